@@ -1,0 +1,100 @@
+"""Per-robot-type data the renderer and the ground truth share, computed once per registry."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from fleetsight.arena.ordering import SeparatingPlanes, all_pairs, find_separating_planes, pad_convex_sets
+from fleetsight.robots.mesh import build_robot_mesh
+from fleetsight.robots.registry import RobotRegistry, RobotType
+
+_SHADOW_METRES_PER_PX = 0.004
+_SHADOW_MARGIN_M = 0.06
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """A robot type flattened for rendering: all arrays in the robot frame, metres."""
+
+    robot: RobotType
+    vertices: np.ndarray  # (V, 3) every part's vertices, concatenated
+    face_vertices: tuple[np.ndarray, ...]  # per face, indices into `vertices`
+    face_normals: np.ndarray  # (F, 3) outward
+    face_points: np.ndarray  # (F, 3) one vertex of each face
+    face_rgb: np.ndarray  # (F, 3) 0..255
+    part_faces: tuple[np.ndarray, ...]  # per part, indices into the face arrays
+    part_centres: np.ndarray  # (P, 3)
+    separating: SeparatingPlanes  # between parts, for the drawing order
+    part_normals: np.ndarray  # (P, Fmax, 3) padded planes for ray tests
+    part_offsets: np.ndarray  # (P, Fmax)
+    keypoints: np.ndarray  # (22, 3)
+    bounds: np.ndarray  # (2, 3) min and max corner
+    shadow: np.ndarray  # (h, w) uint8 blurred footprint, 255 = full shadow
+    shadow_origin: tuple[float, float]  # robot-frame (x, y) of shadow texel (0, 0)
+
+    @property
+    def name(self) -> str:
+        return self.robot.name
+
+    @property
+    def class_id(self) -> int:
+        return self.robot.class_id
+
+    @property
+    def bounding_centre(self) -> np.ndarray:
+        return self.bounds.mean(axis=0)
+
+    @property
+    def bounding_radius(self) -> float:
+        return float(np.linalg.norm(self.bounds[1] - self.bounds[0]) / 2.0)
+
+    def box_corners(self) -> np.ndarray:
+        """The 8 corners of the robot-frame bounding box, (8, 3)."""
+        lo, hi = self.bounds
+        return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+
+
+def _shadow_sprite(vertices_by_part: list[np.ndarray], bounds: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
+    """Top-down silhouette of the mesh, blurred: a soft contact shadow in robot-frame floor texels."""
+    origin = bounds[0, :2] - _SHADOW_MARGIN_M
+    size = np.ceil((bounds[1, :2] - bounds[0, :2] + 2 * _SHADOW_MARGIN_M) / _SHADOW_METRES_PER_PX).astype(int)
+    sprite = np.zeros((int(size[1]), int(size[0])), np.uint8)
+    for vertices in vertices_by_part:
+        texels = ((vertices[:, :2] - origin) / _SHADOW_METRES_PER_PX).astype(np.float32)
+        hull = cv2.convexHull(texels).astype(np.int32)
+        cv2.fillConvexPoly(sprite, hull, 255)
+    blur = int(0.03 / _SHADOW_METRES_PER_PX) | 1
+    return cv2.GaussianBlur(sprite, (blur, blur), 0), (float(origin[0]), float(origin[1]))
+
+
+def build_robot_model(robot: RobotType, registry: RobotRegistry) -> RobotModel:
+    mesh = build_robot_mesh(robot, registry)
+    vertices, faces, normals, points, rgb, part_faces = [], [], [], [], [], []
+    base = 0
+    for part in mesh.parts:
+        first_face = len(faces)
+        for face, normal in zip(part.faces, part.normals):
+            faces.append(face + base)
+            normals.append(normal)
+            points.append(part.vertices[face[0]])
+            rgb.append(part.rgb[::-1])  # registry RGB -> OpenCV BGR
+        part_faces.append(np.arange(first_face, len(faces)))
+        vertices.append(part.vertices)
+        base += len(part.vertices)
+    padded_vertices, padded_normals, padded_offsets = pad_convex_sets(
+        [p.vertices for p in mesh.parts], [p.normals for p in mesh.parts], [p.offsets for p in mesh.parts])
+    separating = find_separating_planes(padded_vertices, padded_normals, padded_offsets, *all_pairs(len(mesh.parts)))
+    bounds = mesh.bounds
+    shadow, shadow_origin = _shadow_sprite([p.vertices for p in mesh.parts], bounds)
+    return RobotModel(robot, np.concatenate(vertices), tuple(faces), np.array(normals), np.array(points),
+                      np.array(rgb), tuple(part_faces), np.array([p.vertices.mean(axis=0) for p in mesh.parts]),
+                      separating, padded_normals, padded_offsets, robot.keypoints_xyz(), bounds, shadow,
+                      shadow_origin)
+
+
+def build_robot_models(registry: RobotRegistry) -> dict[str, RobotModel]:
+    """Models for every robot type, by name."""
+    return {robot.name: build_robot_model(robot, registry) for robot in registry.robot_types}

@@ -1,0 +1,77 @@
+"""Camera service: reads a source at its frame rate and publishes frames on fleetsight/<id>/frame."""
+
+from __future__ import annotations
+
+import time
+
+from fleetsight.common.runtime import ServiceRuntime
+from fleetsight.common.simple_robot import SimpleRobotModel
+from fleetsight.common.frames import encode_frame
+from fleetsight.proto import keys
+from fleetsight.proto.messages import FrameHeader
+
+from .config import CameraSettings
+from .sources.base import FrameSource
+from .sources.synthetic import SyntheticSource
+
+SERVICE = "camera"
+
+
+def make_source(settings: CameraSettings, robot: SimpleRobotModel) -> FrameSource:
+    """The source its `type` names."""
+    return SyntheticSource(settings.source, settings.calibration, robot)
+
+
+class CameraService:
+    """Paces a FrameSource to its frame rate; reports when it cannot keep up."""
+
+    def __init__(self, runtime: ServiceRuntime, settings: CameraSettings, source: FrameSource) -> None:
+        self.runtime = runtime
+        self.settings = settings
+        self.source = source
+        self._key = keys.data_key(settings.id, "frame")
+        self._seq = 0
+
+    def run(self) -> None:
+        self.source.open()
+        period_s = 1.0 / self.settings.source.fps
+        next_due = time.monotonic()
+        try:
+            while not self.runtime.stopping:
+                if not self._publish_next():
+                    # Stay alive and reporting: a finished file is not a crash to restart.
+                    self.runtime.detail = "source ended"
+                    self.runtime.wait_until_stopped()
+                    return
+                next_due += period_s
+                lag_s = time.monotonic() - next_due
+                if lag_s > period_s:
+                    # Behind by more than a frame: say so and restart the schedule from now
+                    # rather than bursting frames to catch up.
+                    self.runtime.state = "degraded"
+                    self.runtime.detail = f"cannot hold {self.settings.source.fps:g} fps"
+                    next_due = time.monotonic()
+                else:
+                    self.runtime.state, self.runtime.detail = "running", ""
+                    self.runtime.wait(max(0.0, -lag_s))
+        finally:
+            self.source.close()
+
+    def _publish_next(self) -> bool:
+        start_ns = time.time_ns()
+        frame = self.source.read()
+        if frame is None:
+            return False
+        height, width = frame.image.shape[:2]
+        header = FrameHeader(
+            camera_id=self.settings.id, seq=self._seq, capture_ns=frame.capture_ns,
+            width=width, height=height, encoding=self.settings.encoding,
+        )
+        header = header.with_stage(SERVICE, start_ns, time.time_ns())
+        payload, encoding, attachment = encode_frame(
+            frame.image, header, jpeg_quality=self.settings.jpeg_quality
+        )
+        self.runtime.publish_bytes(self._key, payload, encoding, attachment)
+        self.runtime.record_output(header, start_ns)
+        self._seq += 1
+        return True

@@ -1,0 +1,288 @@
+"""What every service process shares: publishers, latest-only inputs, status and liveliness.
+
+A service gives the runtime its input selectors and a handler; the runtime owns the threads:
+
+* Zenoh callbacks copy each sample into a LatestChannel and return at once;
+* one worker thread takes the newest pending sample per camera and calls the handler;
+* a status thread publishes ServiceStatus about once a second;
+* a liveliness token announces the instance for as long as the session lives.
+
+A handler rejects bad input by raising MessageRejected (counted under its reason); any other
+exception is counted as an error and logged at a limited rate. Neither stops the loop.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import zenoh
+
+from fleetsight.proto import keys
+from fleetsight.proto.messages import Envelope, ServiceStatus
+
+from .channel import ChannelClosed, LatestChannel
+from .codec import encode_message, zenoh_encoding_of
+from .errors import MessageRejected
+from .ratelimit import RateLimitedLog
+
+ServiceState = Literal["starting", "running", "degraded", "stopping"]
+
+
+@dataclass(frozen=True)
+class InboundSample:
+    """A sample copied out of Zenoh's callback, safe to keep after the callback returns."""
+
+    key: str
+    payload: bytes
+    encoding: str
+    attachment: bytes | None
+    received_ns: int
+
+
+Handler = Callable[[InboundSample], None]
+
+
+class StatusCounters:
+    """Thread-safe counters behind ServiceStatus."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.processed = 0
+        self.errors = 0
+        self.rejected_by_reason: Counter[str] = Counter()
+        self.last_stage_ms: float | None = None
+        self.last_age_ms: float | None = None
+        self._processed_at_last_report = 0
+        self._last_report_monotonic = time.monotonic()
+
+    def record_processed(self, stage_ms: float, age_ms: float | None = None) -> None:
+        with self._lock:
+            self.processed += 1
+            self.last_stage_ms = stage_ms
+            if age_ms is not None:
+                self.last_age_ms = age_ms
+
+    def record_rejected(self, reason: str) -> None:
+        with self._lock:
+            self.rejected_by_reason[reason] += 1
+
+    def record_error(self) -> None:
+        with self._lock:
+            self.errors += 1
+
+    def take_fps(self) -> float:
+        """Processed per second since the previous call."""
+        with self._lock:
+            now = time.monotonic()
+            elapsed = max(now - self._last_report_monotonic, 1e-9)
+            fps = (self.processed - self._processed_at_last_report) / elapsed
+            self._processed_at_last_report = self.processed
+            self._last_report_monotonic = now
+            return fps
+
+
+class ServiceRuntime:
+    """The Zenoh side of one service instance. Open with ``start()``, end with ``close()``."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        service: str,
+        instance: str,
+        *,
+        camera_scope: str = "*",
+        status_period_s: float = 1.0,
+        max_pending_keys: int = 64,
+        logger: logging.Logger | None = None,
+    ) -> None:
+        self.session = session
+        self.service = service
+        self.instance = instance
+        self.camera_scope = camera_scope
+        self.status_period_s = status_period_s
+        self.log = logger or logging.getLogger(f"fleetsight.{service}")
+        self.counters = StatusCounters()
+        self.state: ServiceState = "starting"
+        self.detail = ""
+        self._channel: LatestChannel[InboundSample] = LatestChannel(max_pending_keys)
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._publishers_lock = threading.Lock()
+        self._subscribers: list[zenoh.Subscriber] = []
+        self._token: zenoh.LivelinessToken | None = None
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._status_seq = 0
+        self._started_ns = time.time_ns()
+        self._rate_limited = RateLimitedLog(self.log)
+
+    # -- life cycle ------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Declare the liveliness token and start publishing status."""
+        self._token = self.session.liveliness().declare_token(
+            keys.alive_key(self.service, self.instance)
+        )
+        self._spawn("status", self._status_loop)
+        self.state = "running"
+
+    def close(self) -> None:
+        """Stop the threads, publish a last 'stopping' status, undeclare everything."""
+        self.state = "stopping"
+        self._stop.set()
+        self._channel.close()
+        for thread in self._threads:
+            if thread is not threading.current_thread():
+                thread.join(timeout=5)
+        self._publish_status()
+        for subscriber in self._subscribers:
+            subscriber.undeclare()
+        if self._token is not None:
+            self._token.undeclare()
+        with self._publishers_lock:
+            for publisher in self._publishers.values():
+                publisher.undeclare()
+            self._publishers.clear()
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop.is_set()
+
+    def wait(self, seconds: float) -> bool:
+        """Sleep up to ``seconds``; True if the runtime is stopping."""
+        return self._stop.wait(seconds)
+
+    def wait_until_stopped(self) -> None:
+        while not self._stop.wait(1.0):
+            pass
+
+    # -- inputs ----------------------------------------------------------------------------
+
+    def subscribe(self, selector: str) -> None:
+        """Feed samples matching ``selector`` into the latest-only channel."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            # Runs on a Zenoh thread: copy out and return; no parsing, no Zenoh calls.
+            attachment = sample.attachment
+            self._channel.put(
+                str(sample.key_expr),
+                InboundSample(
+                    key=str(sample.key_expr),
+                    payload=sample.payload.to_bytes(),
+                    encoding=str(sample.encoding),
+                    attachment=attachment.to_bytes() if attachment is not None else None,
+                    received_ns=time.time_ns(),
+                ),
+            )
+
+        self._subscribers.append(self.session.declare_subscriber(selector, on_sample))
+
+    def run_worker(self, handler: Handler) -> None:
+        """Take the newest pending sample per key and handle it, until close()."""
+        while not self._stop.is_set():
+            try:
+                got = self._channel.get(timeout=0.2)
+            except ChannelClosed:
+                return
+            if got is not None:
+                self.handle_safely(handler, got[1])
+
+    def handle_safely(self, handler: Handler, sample: InboundSample) -> None:
+        """Call the handler; count rejections and errors instead of letting them escape."""
+        try:
+            handler(sample)
+        except MessageRejected as rejection:
+            self.counters.record_rejected(rejection.reason)
+            self._rate_limited.warning(
+                f"rejected:{rejection.reason}", "rejected %s: %s", sample.key, rejection
+            )
+        except Exception as error:  # noqa: BLE001 - the loop must survive any bad input
+            self.counters.record_error()
+            self._rate_limited.exception(
+                f"error:{type(error).__name__}", "error handling %s: %r", sample.key, error
+            )
+
+    @property
+    def dropped(self) -> int:
+        return self._channel.dropped
+
+    # -- outputs ---------------------------------------------------------------------------
+
+    def publisher(self, key: str) -> zenoh.Publisher:
+        """A cached publisher for ``key``; congestion drops samples (newest wins), never blocks."""
+        with self._publishers_lock:
+            publisher = self._publishers.get(key)
+            if publisher is None:
+                publisher = self.session.declare_publisher(
+                    key, congestion_control=zenoh.CongestionControl.DROP, express=True
+                )
+                self._publishers[key] = publisher
+            return publisher
+
+    def publish_message(self, key: str, message: Envelope) -> None:
+        self.publisher(key).put(encode_message(message), encoding=zenoh_encoding_of(type(message)))
+
+    def publish_bytes(self, key: str, payload: bytes, encoding: str, attachment: bytes) -> None:
+        self.publisher(key).put(payload, encoding=encoding, attachment=attachment)
+
+    def record_output(self, message: Envelope, stage_start_ns: int) -> int:
+        """Count one processed input; returns the stage's end stamp (wall clock, ns)."""
+        end_ns = time.time_ns()
+        self.counters.record_processed(
+            stage_ms=(end_ns - stage_start_ns) / 1e6, age_ms=(end_ns - message.capture_ns) / 1e6
+        )
+        return end_ns
+
+    # -- status ----------------------------------------------------------------------------
+
+    def status(self) -> ServiceStatus:
+        counters = self.counters
+        self._status_seq += 1
+        now = time.time_ns()
+        return ServiceStatus(
+            camera_id=self.camera_scope,
+            seq=self._status_seq,
+            capture_ns=now,
+            service=self.service,
+            instance=self.instance,
+            pid=os.getpid(),
+            host=socket.gethostname(),
+            started_ns=self._started_ns,
+            state=self.state,
+            fps=counters.take_fps(),
+            processed=counters.processed,
+            dropped=self._channel.dropped,
+            rejected=sum(counters.rejected_by_reason.values()),
+            rejected_by_reason=dict(counters.rejected_by_reason),
+            errors=counters.errors,
+            last_stage_ms=counters.last_stage_ms,
+            last_age_ms=counters.last_age_ms,
+            detail=self.detail,
+        )
+
+    def _publish_status(self) -> None:
+        try:
+            self.publish_message(keys.status_key(self.service, self.instance), self.status())
+        except zenoh.ZError as error:
+            self._rate_limited.warning("status", "cannot publish status: %s", error)
+
+    def _status_loop(self) -> None:
+        while not self._stop.wait(self.status_period_s):
+            self._publish_status()
+
+    def _spawn(self, name: str, target: Callable[[], None]) -> None:
+        thread = threading.Thread(target=target, name=f"{self.service}-{name}", daemon=True)
+        thread.start()
+        self._threads.append(thread)
+
+
+def default_instance_name() -> str:
+    """host-pid: unique on a network of hosts, readable in logs."""
+    return f"{socket.gethostname()}-{os.getpid()}".replace(".", "-")

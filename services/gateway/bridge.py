@@ -1,0 +1,78 @@
+"""Zenoh to gateway: subscribes to tracks, poses, status and liveliness, feeds LiveState and the hub."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+import time
+
+import zenoh
+
+from fleetsight.common.codec import decode_message
+from fleetsight.common.errors import InvalidMessage
+from fleetsight.common.runtime import InboundSample, ServiceRuntime
+from fleetsight.proto import keys
+from fleetsight.proto.messages import PoseSet, ServiceStatus, TrackSet
+
+from .state import LiveState
+from .streams import StreamHub
+
+SERVICE = "gateway"
+
+
+class ZenohBridge:
+    """Runs on the gateway's ServiceRuntime; one worker thread decodes, the loop fans out."""
+
+    def __init__(self, runtime: ServiceRuntime, state: LiveState, hub: StreamHub) -> None:
+        self.runtime = runtime
+        self.state = state
+        self.hub = hub
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._worker: threading.Thread | None = None
+        self._liveliness: zenoh.Subscriber | None = None
+
+    def start(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._loop = loop
+        self._liveliness = self.runtime.session.liveliness().declare_subscriber(
+            keys.ALL_ALIVE, self._on_liveliness, history=True
+        )
+        for selector in (keys.all_cameras("tracks"), keys.all_cameras("poses"), keys.ALL_STATUS):
+            self.runtime.subscribe(selector)
+        self.runtime.start()
+        self._worker = threading.Thread(
+            target=self.runtime.run_worker, args=(self.handle,), name="gateway-bridge", daemon=True
+        )
+        self._worker.start()
+
+    def stop(self) -> None:
+        if self._liveliness is not None:
+            self._liveliness.undeclare()
+        self.runtime.close()
+        if self._worker is not None:
+            self._worker.join(timeout=5)
+
+    def handle(self, sample: InboundSample) -> None:
+        start_ns = time.time_ns()
+        if sample.key.startswith(f"{keys.PREFIX}/@status/"):
+            self.state.put_status(decode_message(sample.payload, ServiceStatus))
+            return
+        try:
+            _, topic = keys.parse_data_key(sample.key)
+        except ValueError as error:
+            raise InvalidMessage(str(error)) from error
+        if topic == "tracks":
+            message = decode_message(sample.payload, TrackSet)
+            self.state.put_tracks(message)
+        else:
+            message = decode_message(sample.payload, PoseSet)
+            self.state.put_poses(message)
+        self.runtime.record_output(message, start_ns)
+        if self._loop is not None:
+            self._loop.call_soon_threadsafe(self.hub.publish, topic, message)
+
+    def _on_liveliness(self, sample: zenoh.Sample) -> None:
+        try:
+            service, instance = keys.parse_service_key(str(sample.key_expr))
+        except ValueError:
+            return
+        self.state.set_alive(service, instance, sample.kind == zenoh.SampleKind.PUT)

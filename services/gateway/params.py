@@ -1,0 +1,69 @@
+"""Query parameters shared by the REST and WebSocket routes, parsed with errors that say why."""
+
+from __future__ import annotations
+
+import re
+
+from fleetsight.proto.messages import CAMERA_ID_PATTERN, Track
+
+from .errors import BadParameter
+
+_CAMERA = re.compile(CAMERA_ID_PATTERN)
+MAX_IDS = 1000
+
+
+def parse_camera(value: str | None) -> str | None:
+    if value is None or value == "":
+        return None
+    if not _CAMERA.match(value):
+        raise BadParameter("camera", f"{value!r} is not a camera id (pattern {CAMERA_ID_PATTERN})")
+    return value
+
+
+def parse_ids(value: str | None, name: str = "id") -> frozenset[int] | None:
+    """'3' or '3,7,12' -> {3, 7, 12}."""
+    if value is None or value == "":
+        return None
+    parts = [p.strip() for p in value.split(",")]
+    if len(parts) > MAX_IDS:
+        raise BadParameter(name, f"at most {MAX_IDS} ids")
+    ids = set()
+    for part in parts:
+        if not part.isdigit():
+            raise BadParameter(name, f"{part!r} is not a non-negative integer track id")
+        ids.add(int(part))
+    return frozenset(ids)
+
+
+def parse_class(value: str | None) -> int | str | None:
+    """A class id (digits) or a class name."""
+    if value is None or value == "":
+        return None
+    if value.isdigit():
+        return int(value)
+    if not re.fullmatch(r"[A-Za-z0-9_.-]{1,64}", value):
+        raise BadParameter("class", f"{value!r} is neither a class id nor a class name")
+    return value
+
+
+def parse_rate(value: str | None, maximum_hz: float) -> float:
+    """max_rate_hz: a positive number up to the gateway's limit; the limit when absent."""
+    if value is None or value == "":
+        return maximum_hz
+    try:
+        rate = float(value)
+    except ValueError:
+        raise BadParameter("max_rate_hz", f"{value!r} is not a number") from None
+    if not 0 < rate <= maximum_hz:
+        raise BadParameter("max_rate_hz", f"must be in (0, {maximum_hz:g}], got {value}")
+    return rate
+
+
+def track_matches(track: Track, class_filter: int | str | None, ids: frozenset[int] | None) -> bool:
+    if ids is not None and track.track_id not in ids:
+        return False
+    if isinstance(class_filter, int):
+        return track.class_id == class_filter
+    if isinstance(class_filter, str):
+        return track.class_name == class_filter
+    return True

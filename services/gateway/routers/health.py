@@ -1,0 +1,54 @@
+"""GET /v1/health and /v1/cameras: who is alive, and what each camera last delivered."""
+
+from __future__ import annotations
+
+import time
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Request
+
+from ..dependencies import live_state
+from ..state import LiveState
+
+router = APIRouter(prefix="/v1", tags=["health"])
+
+
+@router.get("/health", summary="Services alive (from liveliness) with their last status")
+def health(request: Request, state: Annotated[LiveState, Depends(live_state)]) -> dict:
+    timeout_s = request.app.state.settings.gateway.alive_timeout_s
+    services = []
+    healthy = True
+    for row in state.health():
+        stale = row.status_age_s is None or row.status_age_s > timeout_s
+        running = row.status is not None and row.status.state == "running"
+        healthy &= row.alive and not stale and running
+        services.append({
+            "service": row.service, "instance": row.instance, "alive": row.alive, "stale": stale,
+            "status_age_s": row.status_age_s,
+            "status": row.status.model_dump(mode="json", by_alias=True) if row.status else None,
+        })
+    return {"status": "ok" if healthy and services else "degraded", "services": services}
+
+
+@router.get("/cameras", summary="Cameras seen, with their latest frame and camera status")
+def cameras(state: Annotated[LiveState, Depends(live_state)]) -> dict:
+    now_ns = time.time_ns()
+    camera_status = {
+        row.status.camera_id: row.status for row in state.health()
+        if row.status is not None and row.service == "camera"
+    }
+    tracks, poses = state.tracks(), state.poses()
+    rows = []
+    for camera_id in sorted(set(tracks) | set(poses) | set(camera_status)):
+        latest = tracks.get(camera_id) or poses.get(camera_id)
+        status = camera_status.get(camera_id)
+        rows.append({
+            "camera_id": camera_id,
+            "last_seq": latest.seq if latest else None,
+            "last_capture_ns": latest.capture_ns if latest else None,
+            "age_ms": (now_ns - latest.capture_ns) / 1e6 if latest else None,
+            "fps": status.fps if status else None,
+            "camera_state": status.state if status else None,
+            "tracks": len(tracks[camera_id].tracks) if camera_id in tracks else 0,
+        })
+    return {"cameras": rows}

@@ -1,0 +1,32 @@
+"""GET /v1/poses: the latest PoseSet of every camera."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Query
+
+from ..dependencies import live_state
+from ..params import parse_camera, parse_class
+from ..state import LiveState
+
+router = APIRouter(prefix="/v1/poses", tags=["poses"])
+
+
+@router.get("", summary="Latest poses per camera")
+def list_poses(
+    state: Annotated[LiveState, Depends(live_state)],
+    camera: Annotated[str | None, Query(description="only this camera")] = None,
+    class_: Annotated[str | None, Query(alias="class", description="class id or name")] = None,
+) -> dict:
+    camera_id, class_filter = parse_camera(camera), parse_class(class_)
+    sets = []
+    for pose_set in state.poses().values():
+        if camera_id is not None and pose_set.camera_id != camera_id:
+            continue
+        kept = [
+            p for p in pose_set.poses
+            if class_filter is None or class_filter in (p.class_id, p.class_name)
+        ]
+        sets.append(pose_set.model_copy(update={"poses": kept}).model_dump(mode="json", by_alias=True))
+    return {"count": sum(len(s["poses"]) for s in sets), "sets": sets}

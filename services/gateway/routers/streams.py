@@ -1,0 +1,79 @@
+"""WebSocket /v1/stream/tracks and /v1/stream/poses.
+
+Query parameters: camera, ids (tracks only, comma separated), max_rate_hz. Each message is
+``{"type": "tracks"|"poses", "dropped": n, "dropped_total": n, "data": <TrackSet|PoseSet>}``,
+where ``dropped`` counts messages replaced by newer ones for this client since the previous one.
+A bad parameter gets one ``{"type": "error", ...}`` message and close code 1008.
+"""
+
+from __future__ import annotations
+
+import asyncio
+
+from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+
+from ..errors import BadParameter
+from ..params import parse_camera, parse_ids, parse_rate
+from ..streams import StreamClient, StreamFilter, StreamKind
+
+router = APIRouter(prefix="/v1/stream", tags=["streams"])
+_POLICY_VIOLATION = 1008
+
+
+@router.websocket("/tracks")
+async def stream_tracks(websocket: WebSocket) -> None:
+    await _serve(websocket, "tracks")
+
+
+@router.websocket("/poses")
+async def stream_poses(websocket: WebSocket) -> None:
+    await _serve(websocket, "poses")
+
+
+async def _serve(websocket: WebSocket, kind: StreamKind) -> None:
+    await websocket.accept()
+    try:
+        client = _client_from_query(websocket, kind)
+    except BadParameter as error:
+        await websocket.send_json({"type": "error", "error": "invalid_parameter",
+                                   "message": f"{error.parameter}: {error.message}"})
+        await websocket.close(code=_POLICY_VIOLATION, reason=error.message[:120])
+        return
+    hub = websocket.app.state.hub
+    hub.add(client)
+    receiver = asyncio.create_task(_drain_incoming(websocket))
+    try:
+        while not receiver.done():
+            sender = asyncio.create_task(client.next_envelope())
+            done, _ = await asyncio.wait({sender, receiver}, return_when=asyncio.FIRST_COMPLETED)
+            if sender not in done:
+                sender.cancel()
+                break
+            await websocket.send_json(sender.result())
+    except (WebSocketDisconnect, RuntimeError):
+        pass
+    finally:
+        hub.remove(client)
+        receiver.cancel()
+
+
+def _client_from_query(websocket: WebSocket, kind: StreamKind) -> StreamClient:
+    query = websocket.query_params
+    allowed = {"camera", "max_rate_hz"} | ({"ids"} if kind == "tracks" else set())
+    unknown = sorted(set(query) - allowed)
+    if unknown:
+        raise BadParameter(unknown[0], f"unknown parameter; allowed: {', '.join(sorted(allowed))}")
+    maximum_hz = websocket.app.state.settings.gateway.max_stream_rate_hz
+    rate_hz = parse_rate(query.get("max_rate_hz"), maximum_hz)
+    stream_filter = StreamFilter(camera=parse_camera(query.get("camera")),
+                                 ids=parse_ids(query.get("ids"), "ids"))
+    return StreamClient(kind=kind, filter=stream_filter, min_interval_s=1.0 / rate_hz)
+
+
+async def _drain_incoming(websocket: WebSocket) -> None:
+    """Read (and ignore) what the client sends, so a disconnect is noticed at once."""
+    try:
+        while True:
+            await websocket.receive_text()
+    except (WebSocketDisconnect, RuntimeError):
+        return

@@ -1,0 +1,39 @@
+"""`fleetsight run gateway`: the app under uvicorn, with its own Zenoh session."""
+
+from __future__ import annotations
+
+import logging
+
+import uvicorn
+
+from fleetsight.common.runtime import ServiceRuntime
+from fleetsight.common.zenoh_session import open_session
+from fleetsight.settings import FleetSightSettings
+
+from .app import create_app
+from .bridge import SERVICE, ZenohBridge
+from .state import LiveState
+from .streams import StreamHub
+
+log = logging.getLogger("fleetsight.gateway")
+
+
+def serve(settings: FleetSightSettings, *, instance: str) -> int:
+    """Serve until SIGINT/SIGTERM (uvicorn handles both); the process exit code."""
+    session = open_session(settings.zenoh)
+    try:
+        runtime = ServiceRuntime(
+            session, SERVICE, instance, status_period_s=settings.status_period_s
+        )
+        bridge = ZenohBridge(runtime, LiveState(), StreamHub())
+        app = create_app(settings, bridge=bridge)
+        config = uvicorn.Config(
+            app, host=settings.gateway.host, port=settings.gateway.port,
+            log_level=settings.log_level, access_log=False, ws="websockets-sansio",
+        )
+        log.info("gateway listening on http://%s:%d", settings.gateway.host, settings.gateway.port)
+        server = uvicorn.Server(config)
+        server.run()
+        return 0 if server.started else 1
+    finally:
+        session.close()

@@ -1,0 +1,103 @@
+"""The simple pose solver: robots on the floor, seen by a calibrated camera.
+
+This is the foundation's stand-in for PnP-FT. A robot's top plate lies at a known height, so the
+ray through the plate's centre (where its image diagonals cross) meets that plane at the robot's
+position, and the ray through the front marker gives its heading. Roll and pitch are zero by
+assumption (flag `ground_plane_prior`). The model's keypoints are then projected back at the
+solved pose and compared with the detected ones: that reprojection RMSE is checked here, never
+taken on trust.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import Field
+
+from fleetsight.common.calibration import CameraCalibration
+from fleetsight.common.geometry import invert, planar_pose, quaternion_from_rotation
+from fleetsight.common.settings import StrictModel
+from fleetsight.common.simple_robot import SimpleRobotModel
+from fleetsight.proto.messages import Detection, Pose, PoseFailure, Transform
+
+NAME = "planar"
+
+
+class PlanarSolverSettings(StrictModel):
+    type: str = Field(NAME, pattern=f"^{NAME}$")
+    keypoint_confidence_threshold: float = Field(0.3, ge=0, le=1)
+    high_residual_px: float = Field(3.0, gt=0, description="flag poses whose RMSE exceeds this")
+    max_residual_px: float = Field(15.0, gt=0, description="refuse poses whose RMSE exceeds this")
+
+
+class PlanarSolver:
+    def __init__(
+        self, settings: PlanarSolverSettings, calibration: CameraCalibration, robot: SimpleRobotModel
+    ) -> None:
+        self.settings = settings
+        self.calibration = calibration
+        self.robot = robot
+        self._camera_from_world = invert(calibration.world_from_camera)
+        self._model_keypoints = robot.keypoints()
+
+    def solve(self, index: int, detection: Detection) -> Pose | PoseFailure:
+        keypoints = np.asarray(detection.keypoints, dtype=float).reshape(-1, 3)
+        if len(keypoints) != len(self._model_keypoints):
+            return PoseFailure(
+                detection_index=index,
+                reason=f"expected {len(self._model_keypoints)} keypoints, got {len(keypoints)}",
+            )
+        if np.any(keypoints[:, 2] < self.settings.keypoint_confidence_threshold):
+            return PoseFailure(detection_index=index, reason="few_keypoints")
+        world_from_robot = self._planar_pose(keypoints[:, :2])
+        if world_from_robot is None:
+            return PoseFailure(detection_index=index, reason="ray misses the floor plane")
+        residual = self._reprojection_rmse(world_from_robot, keypoints[:, :2])
+        if residual > self.settings.max_residual_px:
+            return PoseFailure(detection_index=index, reason=f"reprojection error {residual:.1f} px")
+        flags = ["ground_plane_prior"]
+        if residual > self.settings.high_residual_px:
+            flags.append("high_residual")
+        return Pose(
+            detection_index=index, class_id=detection.class_id, class_name=detection.class_name,
+            score=detection.score, camera=_as_transform(self._camera_from_world @ world_from_robot),
+            world=_as_transform(world_from_robot), reprojection_error_px=residual,
+            keypoints_used=len(keypoints), flags=flags,
+        )
+
+    def _planar_pose(self, pixels: np.ndarray) -> np.ndarray | None:
+        """(4, 4) T_world_robot from (5, 2) keypoint pixels, or None."""
+        centre_pixel = _diagonal_crossing(pixels[1:5])
+        plate = self.calibration.pixels_to_plane(
+            np.vstack([centre_pixel, pixels[0]]), self.robot.height_m
+        )
+        if np.isnan(plate).any():
+            return None
+        centre, marker = plate
+        yaw = math.atan2(marker[1] - centre[1], marker[0] - centre[0])
+        return planar_pose(float(centre[0]), float(centre[1]), yaw)
+
+    def _reprojection_rmse(self, world_from_robot: np.ndarray, pixels: np.ndarray) -> float:
+        model = np.column_stack([self._model_keypoints, np.ones(len(self._model_keypoints))])
+        projected = self.calibration.project((model @ world_from_robot.T)[:, :3])
+        return float(np.sqrt(np.mean(np.sum((projected - pixels) ** 2, axis=1))))
+
+
+def _diagonal_crossing(corners: np.ndarray) -> np.ndarray:
+    """(2,) image point where the diagonals of a quadrilateral's (4, 2) corners cross.
+
+    Perspective maps the plate's centre to this point exactly; the corners' mean it does not.
+    """
+    a, b, c, d = np.column_stack([corners, np.ones(4)])
+    crossing = np.cross(np.cross(a, c), np.cross(b, d))
+    if abs(crossing[2]) < 1e-12:
+        return corners.mean(axis=0)
+    return crossing[:2] / crossing[2]
+
+
+def _as_transform(matrix: np.ndarray) -> Transform:
+    return Transform(
+        translation_m=[float(v) for v in matrix[:3, 3]],
+        rotation_xyzw=quaternion_from_rotation(matrix[:3, :3]),
+    )

@@ -1,0 +1,130 @@
+"""`fleetsight run <service>`: one service in this process, until SIGINT or SIGTERM.
+
+The service's loop runs on a worker thread; the main thread only waits for a stop signal, so a
+signal never lands inside a lock the loop holds.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+
+from fleetsight.common.errors import FleetSightError
+from fleetsight.common.runtime import ServiceRuntime, default_instance_name
+from fleetsight.common.settings import SUPERVISOR_PID_ENV
+from fleetsight.common.zenoh_session import open_session
+from fleetsight.settings import FleetSightSettings
+
+SERVICES = ("router", "camera", "detector", "pose", "tracker", "gateway")
+_PR_SET_PDEATHSIG = 1
+
+log = logging.getLogger("fleetsight.run")
+
+
+def run_service(
+    service: str, settings: FleetSightSettings, *, instance: str | None, camera_id: str | None
+) -> int:
+    """Run one service; the process exit code (0 on a requested stop)."""
+    _die_with_supervisor()
+    if service == "gateway":
+        from fleetsight.gateway.server import serve  # imported here: only the gateway needs it
+
+        return serve(settings, instance=instance or default_instance_name())
+    zenoh_settings = settings.zenoh
+    if service == "router":
+        zenoh_settings = zenoh_settings.model_copy(
+            update={"mode": "router", "listen": settings.router.listen, "connect": []}
+        )
+    session = open_session(zenoh_settings)
+    try:
+        camera = settings.camera(camera_id) if service == "camera" else None
+        runtime = ServiceRuntime(
+            session, service, instance or (camera.id if camera else default_instance_name()),
+            camera_scope=camera.id if camera else "*", status_period_s=settings.status_period_s,
+        )
+        loop = _service_loop(service, runtime, settings, camera_id)
+        runtime.start()
+        log.info("%s %s started (pid %d)", service, runtime.instance, os.getpid())
+        return _run_until_signal(loop, runtime)
+    finally:
+        session.close()
+
+
+def _service_loop(
+    service: str, runtime: ServiceRuntime, settings: FleetSightSettings, camera_id: str | None
+) -> Callable[[], None]:
+    if service == "router":
+        return runtime.wait_until_stopped
+    if service == "camera":
+        from fleetsight.camera.service import CameraService, make_source
+
+        camera = settings.camera(camera_id)
+        return CameraService(runtime, camera, make_source(camera, settings.robot)).run
+    if service == "detector":
+        from fleetsight.detector.service import DetectorService
+
+        return DetectorService(runtime, settings.detector).run
+    if service == "pose":
+        from fleetsight.pose.service import PoseService
+
+        calibrations = {camera.id: camera.calibration for camera in settings.cameras}
+        return PoseService(runtime, settings.pose, calibrations, settings.robot).run
+    if service == "tracker":
+        from fleetsight.tracker.service import TrackerService
+
+        return TrackerService(runtime, settings.tracker).run
+    raise FleetSightError(f"unknown service {service!r}; services: {', '.join(SERVICES)}")
+
+
+def _run_until_signal(loop: Callable[[], None], runtime: ServiceRuntime) -> int:
+    stop_requested: list[int] = []
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stop_requested.append(signum)
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    failure: list[BaseException] = []
+
+    def guarded() -> None:
+        try:
+            loop()
+        except BaseException as error:  # noqa: BLE001 - reported by the main thread
+            failure.append(error)
+
+    worker = threading.Thread(target=guarded, name=f"{runtime.service}-worker", daemon=True)
+    worker.start()
+    while not stop_requested and worker.is_alive():
+        time.sleep(0.05)
+    runtime.close()
+    worker.join(timeout=5)
+    if failure:
+        error = failure[0]
+        if isinstance(error, FleetSightError):
+            log.error("%s stopped: %s", runtime.service, error)
+        else:
+            log.error("%s crashed", runtime.service, exc_info=error)
+        return 1
+    log.info("%s %s stopped", runtime.service, runtime.instance)
+    return 0
+
+
+def _die_with_supervisor() -> None:
+    """Under `fleetsight up`, ask Linux to SIGTERM this process if the supervisor dies.
+
+    Without it a supervisor killed by SIGKILL would leave its children running as orphans.
+    """
+    supervisor_pid = os.environ.get(SUPERVISOR_PID_ENV)
+    if not supervisor_pid or not sys.platform.startswith("linux"):
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() != int(supervisor_pid):
+        # The supervisor died before prctl took effect.
+        os._exit(1)

@@ -1,0 +1,56 @@
+"""The system configuration: one file describes every service, `fleetsight up` and `run` alike.
+
+Every section has defaults, so an empty file (or none) is the built-in demo: one synthetic camera
+and every service on loopback. See deploy/fleetsight.yaml for an annotated example.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, field_validator
+
+from fleetsight.camera.config import CameraSettings
+from fleetsight.common.settings import RootSettings, ZenohSettings
+from fleetsight.common.simple_robot import SimpleRobotModel
+from fleetsight.detector.config import DetectorSettings
+from fleetsight.gateway.config import GatewaySettings
+from fleetsight.pose.config import PoseSettings
+from fleetsight.supervisor.config import RouterSettings, SupervisorSettings
+from fleetsight.tracker.config import TrackerSettings
+
+
+class FleetSightSettings(RootSettings):
+    zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
+    router: RouterSettings = Field(default_factory=RouterSettings)
+    robot: SimpleRobotModel = Field(default_factory=SimpleRobotModel)
+    cameras: list[CameraSettings] = Field(default_factory=lambda: [CameraSettings()])
+    detector: DetectorSettings = Field(default_factory=DetectorSettings)
+    pose: PoseSettings = Field(default_factory=PoseSettings)
+    tracker: TrackerSettings = Field(default_factory=TrackerSettings)
+    gateway: GatewaySettings = Field(default_factory=GatewaySettings)
+    supervisor: SupervisorSettings = Field(default_factory=SupervisorSettings)
+    status_period_s: float = Field(1.0, gt=0, description="how often services publish status")
+    log_level: Literal["debug", "info", "warning", "error"] = "info"
+
+    @field_validator("cameras")
+    @classmethod
+    def _unique_camera_ids(cls, cameras: list[CameraSettings]) -> list[CameraSettings]:
+        ids = [camera.id for camera in cameras]
+        duplicates = sorted({i for i in ids if ids.count(i) > 1})
+        if duplicates:
+            raise ValueError(f"camera ids must be unique; repeated: {', '.join(duplicates)}")
+        return cameras
+
+    def camera(self, camera_id: str | None) -> CameraSettings:
+        """The camera entry with this id (the first one when None)."""
+        if not self.cameras:
+            raise ValueError("the config lists no cameras")
+        if camera_id is None:
+            return self.cameras[0]
+        for camera in self.cameras:
+            if camera.id == camera_id:
+                return camera
+        raise ValueError(
+            f"no camera {camera_id!r} in the config (cameras: {', '.join(c.id for c in self.cameras)})"
+        )
