@@ -70,14 +70,12 @@ class ColourBlobDetector:
         area = cv2.contourArea(contour)
         if area < self.settings.min_area_px:
             return None
-        rectangle = cv2.minAreaRect(contour)
-        corners = cv2.boxPoints(rectangle)  # (4, 2)
-        rectangle_area = max(rectangle[1][0] * rectangle[1][1], 1.0)
+        corners = _plate_corners(contour)
         marker = self._marker_centre(contour, markers)
-        fill = min(area / rectangle_area, 1.0)
+        fill = min(area / max(cv2.contourArea(corners), 1.0), 1.0)
         if marker is None:
             return None
-        ordered = _order_corners(corners, np.asarray(rectangle[0]), marker)
+        ordered = _order_corners(corners, corners.mean(axis=0), marker)
         x1, y1 = corners.min(axis=0)
         x2, y2 = corners.max(axis=0)
         keypoints = [[float(marker[0]), float(marker[1]), 1.0]]
@@ -98,6 +96,19 @@ class ColourBlobDetector:
         if moments["m00"] < 4:
             return None
         return np.array([x + moments["m10"] / moments["m00"], y + moments["m01"] / moments["m00"]])
+
+
+def _plate_corners(contour: np.ndarray) -> np.ndarray:
+    """(4, 2) float32 corners of the plate's outline.
+
+    Perspective makes a tilted camera see the plate as a general quadrilateral, so the outline's
+    4-vertex polygon is preferred; the minimum-area rectangle is the fallback.
+    """
+    hull = cv2.convexHull(contour)
+    polygon = cv2.approxPolyDP(hull, 0.04 * cv2.arcLength(hull, True), True)
+    if len(polygon) == 4:
+        return polygon.reshape(4, 2).astype(np.float32)
+    return cv2.boxPoints(cv2.minAreaRect(contour))
 
 
 def _order_corners(corners: np.ndarray, centre: np.ndarray, marker: np.ndarray) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 This is the foundation's stand-in for PnP-FT. A robot's top plate lies at a known height, so the
 ray through the plate's centre (where its image diagonals cross) meets that plane at the robot's
-position, and the ray through the front marker gives its heading. Roll and pitch are zero by
+position, and the plate's front and rear edges, found on the same plane, give its heading. Roll and pitch are zero by
 assumption (flag `ground_plane_prior`). The model's keypoints are then projected back at the
 solved pose and compared with the detected ones: that reprojection RMSE is checked here, never
 taken on trust.
@@ -67,15 +67,20 @@ class PlanarSolver:
         )
 
     def _planar_pose(self, pixels: np.ndarray) -> np.ndarray | None:
-        """(4, 4) T_world_robot from (5, 2) keypoint pixels, or None."""
+        """(4, 4) T_world_robot from (5, 2) keypoint pixels, or None.
+
+        Position: the plate's centre. Heading: from the rear edge's middle to the front edge's
+        middle (a 0.3 m lever); the marker only chose which edge is the front.
+        """
         centre_pixel = _diagonal_crossing(pixels[1:5])
         plate = self.calibration.pixels_to_plane(
-            np.vstack([centre_pixel, pixels[0]]), self.robot.height_m
+            np.vstack([centre_pixel, pixels[1:5]]), self.robot.height_m
         )
         if np.isnan(plate).any():
             return None
-        centre, marker = plate
-        yaw = math.atan2(marker[1] - centre[1], marker[0] - centre[0])
+        centre, front_left, front_right, rear_right, rear_left = plate
+        heading = (front_left + front_right - rear_right - rear_left) / 2
+        yaw = math.atan2(heading[1], heading[0])
         return planar_pose(float(centre[0]), float(centre[1]), yaw)
 
     def _reprojection_rmse(self, world_from_robot: np.ndarray, pixels: np.ndarray) -> float:

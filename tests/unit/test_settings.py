@@ -1,0 +1,96 @@
+import pytest
+
+from fleetsight.common.errors import ConfigError
+from fleetsight.common.settings import load_settings
+from fleetsight.settings import FleetSightSettings
+
+
+@pytest.fixture(autouse=True)
+def clean_environment(monkeypatch):
+    import os
+
+    for name in list(os.environ):
+        if name.startswith("FLEETSIGHT_"):
+            monkeypatch.delenv(name)
+
+
+def test_defaults_are_the_demo():
+    settings = load_settings(FleetSightSettings)
+    assert [c.id for c in settings.cameras] == ["cam0"]
+    assert settings.zenoh.connect == ["tcp/127.0.0.1:7447"]
+    assert settings.zenoh.multicast_scouting is False
+    assert settings.gateway.port == 8000
+
+
+def test_yaml_and_toml_files(tmp_path):
+    (tmp_path / "a.yaml").write_text("gateway:\n  port: 9100\ncameras:\n  - id: left\n  - id: right\n")
+    (tmp_path / "a.toml").write_text("[gateway]\nport = 9200\n")
+    from_yaml = load_settings(FleetSightSettings, tmp_path / "a.yaml")
+    assert from_yaml.gateway.port == 9100 and [c.id for c in from_yaml.cameras] == ["left", "right"]
+    assert load_settings(FleetSightSettings, tmp_path / "a.toml").gateway.port == 9200
+
+
+def test_unknown_key_is_named(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("tracker:\n  algorithm:\n    gate_metres: 0.3\n")
+    with pytest.raises(ConfigError, match=r"tracker\.algorithm\.gate_metres: unknown key"):
+        load_settings(FleetSightSettings, path)
+
+
+def test_wrong_value_says_what_and_where(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("gateway:\n  port: seventy\n")
+    with pytest.raises(ConfigError, match=r"gateway\.port: .*integer.*seventy"):
+        load_settings(FleetSightSettings, path)
+
+
+def test_environment_overrides_the_file(tmp_path, monkeypatch):
+    path = tmp_path / "a.yaml"
+    path.write_text("gateway:\n  port: 9100\n  host: 0.0.0.0\n")
+    monkeypatch.setenv("FLEETSIGHT_GATEWAY__PORT", "9300")
+    monkeypatch.setenv("FLEETSIGHT_ZENOH__CONNECT", '["tcp/127.0.0.1:9999"]')
+    settings = load_settings(FleetSightSettings, path)
+    assert settings.gateway.port == 9300 and settings.gateway.host == "0.0.0.0"
+    assert settings.zenoh.connect == ["tcp/127.0.0.1:9999"]
+
+
+def test_unknown_environment_variables_are_errors(monkeypatch):
+    monkeypatch.setenv("FLEETSIGHT_GATEWAY__PROT", "1")
+    with pytest.raises(ConfigError, match=r"gateway\.prot: unknown key"):
+        load_settings(FleetSightSettings)
+    monkeypatch.delenv("FLEETSIGHT_GATEWAY__PROT")
+    monkeypatch.setenv("FLEETSIGHT_GATWAY__PORT", "1")
+    with pytest.raises(ConfigError, match="FLEETSIGHT_GATWAY__PORT"):
+        load_settings(FleetSightSettings)
+
+
+@pytest.mark.parametrize("name, text, message", [
+    ("broken.yaml", "gateway: [unclosed\n", "not valid YAML"),
+    ("broken.toml", "[gateway\n", "not valid TOML"),
+    ("list.yaml", "- 1\n- 2\n", "mapping at the top level"),
+    ("config.ini", "[x]\n", "must end in"),
+])
+def test_unreadable_files(tmp_path, name, text, message):
+    path = tmp_path / name
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        load_settings(FleetSightSettings, path)
+
+
+def test_missing_file():
+    with pytest.raises(ConfigError, match="cannot read config file"):
+        load_settings(FleetSightSettings, "/nonexistent/fleetsight.yaml")
+
+
+def test_duplicate_camera_ids(tmp_path):
+    path = tmp_path / "a.yaml"
+    path.write_text("cameras:\n  - id: a\n  - id: a\n")
+    with pytest.raises(ConfigError, match="repeated: a"):
+        load_settings(FleetSightSettings, path)
+
+
+def test_nan_is_refused(tmp_path):
+    path = tmp_path / "a.yaml"
+    path.write_text("tracker:\n  algorithm:\n    gate_m: .nan\n")
+    with pytest.raises(ConfigError, match="gate_m"):
+        load_settings(FleetSightSettings, path)
