@@ -133,7 +133,7 @@ class Camera:
         u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
         pixels = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-9)
-        rays = cv2.undistortPointsIter(pixels, self.K, self.dist, None, None, criteria)
+        rays = cv2.undistortPoints(pixels, self.K, self.dist, R=None, P=None, criteria=criteria)
         return rays.reshape(self.height, self.width, 2).astype(np.float32)
 
     def to_dict(self) -> dict[str, Any]:

@@ -88,9 +88,9 @@ def blur_region(image: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, i
     x0, y0, x1, y1 = box
     region, region_mask = image[y0:y1, x0:x1], mask[y0:y1, x0:x1]
     blurred = cv2.filter2D(region, -1, kernel, borderType=cv2.BORDER_REPLICATE)
-    weight = cv2.filter2D(region_mask.astype(np.float32) / 255.0, -1, kernel, borderType=cv2.BORDER_CONSTANT)
-    weight = np.minimum(1.0, 2.0 * np.maximum(weight, region_mask / 255.0))[..., None]
-    image[y0:y1, x0:x1] = (weight * blurred + (1.0 - weight) * region).astype(np.uint8)
+    # Where the robot smears: its own pixels plus the kernel's reach around them.
+    reach = cv2.filter2D(region_mask, -1, (kernel > 0).astype(np.float32), borderType=cv2.BORDER_CONSTANT)
+    np.copyto(region, blurred, where=(reach > 0)[..., None])
 
 
 def jpeg_roundtrip(image: np.ndarray, quality: int) -> np.ndarray:

@@ -22,6 +22,7 @@ class RobotModel:
     robot: RobotType
     vertices: np.ndarray  # (V, 3) every part's vertices, concatenated
     face_vertices: tuple[np.ndarray, ...]  # per face, indices into `vertices`
+    face_vertex_table: np.ndarray  # (F, Kmax) the same, padded by repeating an index
     face_normals: np.ndarray  # (F, 3) outward
     face_points: np.ndarray  # (F, 3) one vertex of each face
     face_rgb: np.ndarray  # (F, 3) 0..255
@@ -34,6 +35,7 @@ class RobotModel:
     bounds: np.ndarray  # (2, 3) min and max corner
     shadow: np.ndarray  # (h, w) uint8 blurred footprint, 255 = full shadow
     shadow_origin: tuple[float, float]  # robot-frame (x, y) of shadow texel (0, 0)
+    shadow_metres_per_px: float
 
     @property
     def name(self) -> str:
@@ -89,10 +91,12 @@ def build_robot_model(robot: RobotType, registry: RobotRegistry) -> RobotModel:
     separating = find_separating_planes(padded_vertices, padded_normals, padded_offsets, *all_pairs(len(mesh.parts)))
     bounds = mesh.bounds
     shadow, shadow_origin = _shadow_sprite([p.vertices for p in mesh.parts], bounds)
-    return RobotModel(robot, np.concatenate(vertices), tuple(faces), np.array(normals), np.array(points),
+    widest = max(len(f) for f in faces)
+    table = np.array([np.concatenate([f, np.repeat(f[:1], widest - len(f))]) for f in faces])
+    return RobotModel(robot, np.concatenate(vertices), tuple(faces), table, np.array(normals), np.array(points),
                       np.array(rgb), tuple(part_faces), np.array([p.vertices.mean(axis=0) for p in mesh.parts]),
                       separating, padded_normals, padded_offsets, robot.keypoints_xyz(), bounds, shadow,
-                      shadow_origin)
+                      shadow_origin, _SHADOW_METRES_PER_PX)
 
 
 def build_robot_models(registry: RobotRegistry) -> dict[str, RobotModel]:

@@ -24,8 +24,8 @@ class FormationConfig(_Strict):
     leader_path: Literal["circle", "figure_eight", "waypoints"] = "circle"
     path_scale: float = Field(0.45, gt=0, le=2.0, description="path half-size / smaller half-extent of the view")
     leader_speed_mps: float = Field(0.2, gt=0, le=2.0)
-    shape: Literal["wedge", "line", "column", "grid"] = "wedge"
-    spacing_m: float = Field(0.42, gt=0.2, le=3.0)
+    shape: Literal["double_column", "wedge", "line", "column", "grid"] = "double_column"
+    spacing_m: float = Field(0.44, gt=0.2, le=3.0)
     gain_per_s: float = Field(2.0, gt=0, description="how hard followers pull towards their slot")
 
 
@@ -97,7 +97,9 @@ def formation_offsets(shape: str, followers: int, spacing: float) -> np.ndarray:
     slots = []
     for k in range(1, followers + 1):
         rank, side = (k + 1) // 2, (1 if k % 2 else -1)
-        if shape == "wedge":
+        if shape == "double_column":  # two files behind the leader: compact enough for one camera
+            slots.append((-rank * spacing, side * spacing * 0.55))
+        elif shape == "wedge":
             slots.append((-rank * spacing * 0.8, side * rank * spacing))
         elif shape == "line":
             slots.append((0.0, side * rank * spacing))

@@ -35,7 +35,7 @@ class StreamFilter:
         return message
 
 
-@dataclass
+@dataclass(eq=False)
 class StreamClient:
     """One WebSocket's queue: at most one pending message per camera."""
 

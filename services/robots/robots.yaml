@@ -39,10 +39,10 @@ robots:
       - {name: wheel_fr, shape: cylinder, radius: 0.04, length: 0.035, axis: y, xyz: [0.125, -0.1275, 0.04], material: wheel}
       - {name: wheel_rl, shape: cylinder, radius: 0.04, length: 0.035, axis: y, xyz: [-0.125, 0.1275, 0.04], material: wheel}
       - {name: wheel_rr, shape: cylinder, radius: 0.04, length: 0.035, axis: y, xyz: [-0.125, -0.1275, 0.04], material: wheel}
-      - {name: hub_fl, shape: cylinder, radius: 0.014, length: 0.006, axis: y, xyz: [0.125, 0.148, 0.04], material: hub}
-      - {name: hub_fr, shape: cylinder, radius: 0.014, length: 0.006, axis: y, xyz: [0.125, -0.148, 0.04], material: hub}
-      - {name: hub_rl, shape: cylinder, radius: 0.014, length: 0.006, axis: y, xyz: [-0.125, 0.148, 0.04], material: hub}
-      - {name: hub_rr, shape: cylinder, radius: 0.014, length: 0.006, axis: y, xyz: [-0.125, -0.148, 0.04], material: hub}
+      - {name: hub_fl, shape: cylinder, radius: 0.014, length: 0.006, segments: 8, axis: y, xyz: [0.125, 0.148, 0.04], material: hub}
+      - {name: hub_fr, shape: cylinder, radius: 0.014, length: 0.006, segments: 8, axis: y, xyz: [0.125, -0.148, 0.04], material: hub}
+      - {name: hub_rl, shape: cylinder, radius: 0.014, length: 0.006, segments: 8, axis: y, xyz: [-0.125, 0.148, 0.04], material: hub}
+      - {name: hub_rr, shape: cylinder, radius: 0.014, length: 0.006, segments: 8, axis: y, xyz: [-0.125, -0.148, 0.04], material: hub}
       - {name: bumper, shape: box, size: [0.02, 0.18, 0.04], xyz: [0.18, 0.0, 0.055], material: bumper}
       - {name: rear_marker, shape: box, size: [0.04, 0.04, 0.004], xyz: [-0.11, 0.0, 0.1], material: marker}
       - {name: arm_turret, shape: cylinder, radius: 0.03, length: 0.03, axis: z, xyz: [-0.03, 0.0, 0.113], material: arm}
@@ -123,10 +123,10 @@ robots:
       - {name: wheel_fr, shape: cylinder, radius: 0.04, length: 0.035, axis: y, xyz: [0.11, -0.1275, 0.04], material: wheel}
       - {name: wheel_rl, shape: cylinder, radius: 0.04, length: 0.035, axis: y, xyz: [-0.11, 0.1275, 0.04], material: wheel}
       - {name: wheel_rr, shape: cylinder, radius: 0.04, length: 0.035, axis: y, xyz: [-0.11, -0.1275, 0.04], material: wheel}
-      - {name: hub_fl, shape: cylinder, radius: 0.014, length: 0.006, axis: y, xyz: [0.11, 0.148, 0.04], material: hub}
-      - {name: hub_fr, shape: cylinder, radius: 0.014, length: 0.006, axis: y, xyz: [0.11, -0.148, 0.04], material: hub}
-      - {name: hub_rl, shape: cylinder, radius: 0.014, length: 0.006, axis: y, xyz: [-0.11, 0.148, 0.04], material: hub}
-      - {name: hub_rr, shape: cylinder, radius: 0.014, length: 0.006, axis: y, xyz: [-0.11, -0.148, 0.04], material: hub}
+      - {name: hub_fl, shape: cylinder, radius: 0.014, length: 0.006, segments: 8, axis: y, xyz: [0.11, 0.148, 0.04], material: hub}
+      - {name: hub_fr, shape: cylinder, radius: 0.014, length: 0.006, segments: 8, axis: y, xyz: [0.11, -0.148, 0.04], material: hub}
+      - {name: hub_rl, shape: cylinder, radius: 0.014, length: 0.006, segments: 8, axis: y, xyz: [-0.11, 0.148, 0.04], material: hub}
+      - {name: hub_rr, shape: cylinder, radius: 0.014, length: 0.006, segments: 8, axis: y, xyz: [-0.11, -0.148, 0.04], material: hub}
       - {name: bumper, shape: box, size: [0.02, 0.18, 0.04], xyz: [0.16, 0.0, 0.055], material: bumper}
       - {name: front_marker, shape: box, size: [0.04, 0.04, 0.004], xyz: [0.09, 0.0, 0.1], material: marker}
       - {name: lidar, shape: cylinder, radius: 0.035, length: 0.04, axis: z, xyz: [0.02, 0.0, 0.118], material: sensor}
@@ -176,9 +176,9 @@ robots:
       - {name: wheel_left, shape: cylinder, radius: 0.035, length: 0.03, axis: x, rpy_deg: [0, 0, 60], xyz: [0.075, 0.129904, 0.035], material: wheel}
       - {name: wheel_rear, shape: cylinder, radius: 0.035, length: 0.03, axis: x, rpy_deg: [0, 0, 180], xyz: [-0.15, 0.0, 0.035], material: wheel}
       - {name: wheel_right, shape: cylinder, radius: 0.035, length: 0.03, axis: x, rpy_deg: [0, 0, 300], xyz: [0.075, -0.129904, 0.035], material: wheel}
-      - {name: hub_left, shape: cylinder, radius: 0.012, length: 0.006, axis: x, rpy_deg: [0, 0, 60], xyz: [0.084, 0.145492, 0.035], material: hub}
-      - {name: hub_rear, shape: cylinder, radius: 0.012, length: 0.006, axis: x, rpy_deg: [0, 0, 180], xyz: [-0.168, 0.0, 0.035], material: hub}
-      - {name: hub_right, shape: cylinder, radius: 0.012, length: 0.006, axis: x, rpy_deg: [0, 0, 300], xyz: [0.084, -0.145492, 0.035], material: hub}
+      - {name: hub_left, shape: cylinder, radius: 0.012, length: 0.006, segments: 8, axis: x, rpy_deg: [0, 0, 60], xyz: [0.084, 0.145492, 0.035], material: hub}
+      - {name: hub_rear, shape: cylinder, radius: 0.012, length: 0.006, segments: 8, axis: x, rpy_deg: [0, 0, 180], xyz: [-0.168, 0.0, 0.035], material: hub}
+      - {name: hub_right, shape: cylinder, radius: 0.012, length: 0.006, segments: 8, axis: x, rpy_deg: [0, 0, 300], xyz: [0.084, -0.145492, 0.035], material: hub}
       - {name: bumper, shape: box, size: [0.02, 0.06, 0.035], xyz: [0.14, 0.0, 0.0525], material: bumper}
       - {name: front_marker, shape: box, size: [0.04, 0.03, 0.004], xyz: [0.07, 0.0, 0.09], material: marker}
       - {name: mast, shape: cylinder, radius: 0.03, length: 0.04, axis: z, xyz: [0.0, 0.0, 0.108], material: sensor}

@@ -1,0 +1,175 @@
+"""Ground-truth exporters: COCO keypoints, MOTChallenge, and a BOP-like pose file.
+
+A sequence folder written by `export_sequence` is laid out as MOTChallenge expects, with the
+other formats beside it:
+
+    <out_dir>/img1/000001.png ...        images (MOT frame numbers start at 1)
+    <out_dir>/depth/000001.png ...       optional, uint16 millimetres (RealSense convention, 0 = hole)
+    <out_dir>/gt/gt.txt                  frame,id,x,y,w,h,1,1,visibility  (class 1: TrackEval's target class)
+    <out_dir>/gt/robot_types.json        MOT id -> robot type and class id (MOT has no column for it)
+    <out_dir>/seqinfo.ini
+    <out_dir>/annotations_coco.json      COCO keypoints; category_id = class_id + 1 (COCO ids start at 1)
+    <out_dir>/poses.json                 BOP-like poses: cam_R_m2c (row-major 9), cam_t_m2c (mm), world poses
+    <out_dir>/camera.json                calibration dict (Camera.to_dict)
+    <out_dir>/sequence.json              the ArenaConfig used, seed, purpose
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Literal
+
+import cv2
+import numpy as np
+
+from fleetsight.arena.camera import Camera
+from fleetsight.arena.config import ArenaConfig
+from fleetsight.arena.scene import Arena
+from fleetsight.arena.seeds import require_evaluation_seed, require_training_seed
+from fleetsight.arena.truth import VISIBLE, FrameTruth, RobotTruth
+from fleetsight.robots.registry import RobotRegistry
+
+# OKS falloff per keypoint for COCOeval (pycocotools' default sigmas are the 17 human joints).
+DEFAULT_OKS_SIGMA = 0.025
+COCO_CATEGORY_OFFSET = 1
+
+
+def coco_categories(registry: RobotRegistry) -> list[dict[str, Any]]:
+    """One COCO category per robot type, with its keypoint names and 1-based skeleton."""
+    return [{"id": robot.class_id + COCO_CATEGORY_OFFSET, "name": robot.name, "supercategory": "robot",
+             "keypoints": robot.keypoint_names, "skeleton": (robot.skeleton_indices() + 1).tolist(),
+             "fleetsight_class_id": robot.class_id} for robot in registry.robot_types]
+
+
+def coco_annotation(robot: RobotTruth, annotation_id: int, image_id: int) -> dict[str, Any]:
+    """COCO keypoint annotation: [x, y, v] * 22 with v 2 visible, 1 occluded in image, 0 outside (x = y = 0)."""
+    assert robot.bbox_xywh is not None
+    flags = robot.visibility.astype(int)
+    xy = np.where(flags[:, None] > 0, np.nan_to_num(robot.keypoints_px), 0.0)
+    keypoints = np.column_stack([xy, flags]).ravel().tolist()
+    x, y, w, h = (float(v) for v in robot.bbox_xywh)
+    return {"id": annotation_id, "image_id": image_id, "category_id": robot.class_id + COCO_CATEGORY_OFFSET,
+            "bbox": [x, y, w, h], "area": w * h, "iscrowd": 0, "keypoints": keypoints,
+            "num_keypoints": int((flags > 0).sum()), "track_id": robot.robot_id}
+
+
+class CocoWriter:
+    """Collects frames, then `to_dict()` gives a COCO keypoints dataset."""
+
+    def __init__(self, registry: RobotRegistry, description: str = "FleetSight arena"):
+        self.categories = coco_categories(registry)
+        self.images: list[dict[str, Any]] = []
+        self.annotations: list[dict[str, Any]] = []
+        self.description = description
+
+    def add(self, truth: FrameTruth, image_id: int, file_name: str) -> None:
+        camera = truth.camera
+        self.images.append({"id": image_id, "file_name": file_name, "width": camera.width, "height": camera.height,
+                            "frame_index": truth.frame_index})
+        for robot in truth.in_view():
+            self.annotations.append(coco_annotation(robot, len(self.annotations) + 1, image_id))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"info": {"description": self.description}, "images": self.images,
+                "annotations": self.annotations, "categories": self.categories}
+
+
+def mot_visibility(robot: RobotTruth) -> float:
+    """Share of the 22 keypoints that are visible: MOT's visibility column, by keypoints."""
+    return float((robot.visibility == VISIBLE).mean())
+
+
+def mot_lines(truth: FrameTruth, frame_number: int) -> list[str]:
+    """MOTChallenge gt rows for robots in view: frame,id,x,y,w,h,conf=1,class=1,visibility."""
+    rows = []
+    for robot in truth.in_view():
+        x, y, w, h = robot.bbox_xywh  # type: ignore[misc]
+        rows.append(f"{frame_number},{robot.robot_id},{x:.2f},{y:.2f},{w:.2f},{h:.2f},1,1,{mot_visibility(robot):.3f}")
+    return rows
+
+
+def seqinfo_text(name: str, fps: float, length: int, camera: Camera, image_ext: str) -> str:
+    return (f"[Sequence]\nname={name}\nimDir=img1\nframeRate={fps:g}\nseqLength={length}\n"
+            f"imWidth={camera.width}\nimHeight={camera.height}\nimExt={image_ext}\n")
+
+
+def pose_record(robot: RobotTruth) -> dict[str, Any]:
+    """BOP-like object record: model-to-camera rotation (row-major 9) and translation (mm), plus world pose."""
+    T_cam, T_world = robot.T_camera_robot, robot.T_world_robot
+    return {"obj_id": robot.class_id + COCO_CATEGORY_OFFSET, "class_id": robot.class_id,
+            "class_name": robot.class_name, "robot_id": robot.robot_id, "in_view": robot.in_view,
+            "cam_R_m2c": T_cam[:3, :3].ravel().tolist(), "cam_t_m2c": (T_cam[:3, 3] * 1000.0).tolist(),
+            "world_R_m2w": T_world[:3, :3].ravel().tolist(), "world_t_m2w": (T_world[:3, 3] * 1000.0).tolist(),
+            "T_world_robot": T_world.tolist()}
+
+
+def poses_document(camera: Camera, fps: float, frames: list[dict[str, Any]]) -> dict[str, Any]:
+    T_cw = camera.T_camera_world
+    return {"units": {"cam_t_m2c": "mm", "world_t_m2w": "mm", "T_world_robot": "m"},
+            "camera": {**camera.to_dict(), "cam_K": camera.K.ravel().tolist(),
+                       "cam_R_w2c": T_cw[:3, :3].ravel().tolist(), "cam_t_w2c": (T_cw[:3, 3] * 1000.0).tolist()},
+            "fps": fps, "frames": frames}
+
+
+def _sequence_config(base: ArenaConfig | None, robots: int, height: float, fps: float, seed: int,
+                     write_depth: bool) -> ArenaConfig:
+    data = (base or ArenaConfig()).model_dump()
+    data["seed"], data["fps"] = seed, fps
+    data["motion"]["robots"] = robots
+    data["camera"]["height_m"] = height
+    data["render"]["depth"]["enabled"] = write_depth or data["render"]["depth"]["enabled"]
+    if data["robot_types"] is not None and len(data["robot_types"]) != robots:
+        data["robot_types"] = None
+    return ArenaConfig.model_validate(data)
+
+
+def _write_image(path: Path, image: np.ndarray, image_format: str) -> None:
+    params = [cv2.IMWRITE_JPEG_QUALITY, 95] if image_format == "jpg" else [cv2.IMWRITE_PNG_COMPRESSION, 1]
+    if not cv2.imwrite(str(path), image, params):
+        raise OSError(f"could not write {path}")
+
+
+def export_sequence(out_dir: str | Path, robots: int = 5, frames: int = 600, height: float = 1.5, fps: float = 30.0,
+                    seed: int = 0, *, config: ArenaConfig | None = None,
+                    purpose: Literal["training", "evaluation"] = "training",
+                    image_format: Literal["png", "jpg"] = "png", keyframe_every: int = 1,
+                    write_depth: bool = False, registry: RobotRegistry | None = None) -> dict[str, Any]:
+    """Render a sequence and write images plus COCO, MOT and pose ground truth; returns a summary.
+
+    `purpose` enforces the seed split (training: seed < 10,000; evaluation: seed >= 10,000).
+    `keyframe_every` = n keeps every n-th frame of the full-rate simulation (a low-frame-rate
+    sequence at fps / n); written frames are numbered 1, 2, ... either way.
+    """
+    (require_training_seed if purpose == "training" else require_evaluation_seed)(seed)
+    arena = Arena(_sequence_config(config, robots, height, fps, seed, write_depth), registry)
+    out = Path(out_dir)
+    for folder in ("img1", "gt") + (("depth",) if write_depth else ()):
+        (out / folder).mkdir(parents=True, exist_ok=True)
+    coco, mot_rows, pose_frames = CocoWriter(arena.registry, f"FleetSight arena seed {seed}"), [], []
+    frame_indices = list(range(0, frames * keyframe_every, keyframe_every))
+    for number, frame_index in enumerate(frame_indices, start=1):
+        image, depth, truth = arena.render(frame_index)
+        name = f"img1/{number:06d}.{image_format}"
+        _write_image(out / name, image, image_format)
+        if write_depth and depth is not None:
+            cv2.imwrite(str(out / f"depth/{number:06d}.png"), np.round(depth * 1000.0).clip(0, 65535).astype(np.uint16))
+        coco.add(truth, number, name)
+        mot_rows += mot_lines(truth, number)
+        pose_frames.append({"frame": number, "frame_index": frame_index, "time_s": truth.time_s, "image": name,
+                            "objects": [pose_record(r) for r in truth.robots]})
+    sequence_fps = fps / keyframe_every
+    (out / "gt" / "gt.txt").write_text("\n".join(mot_rows) + ("\n" if mot_rows else ""), encoding="utf-8")
+    (out / "gt" / "robot_types.json").write_text(json.dumps(
+        {str(i): {"class_id": int(c), "class_name": n} for i, c, n in
+         zip(arena.robot_ids, arena.class_ids, arena.robot_type_names)}, indent=1), encoding="utf-8")
+    (out / "seqinfo.ini").write_text(seqinfo_text(out.name, sequence_fps, len(frame_indices), arena.camera,
+                                                  f".{image_format}"), encoding="utf-8")
+    (out / "annotations_coco.json").write_text(json.dumps(coco.to_dict()), encoding="utf-8")
+    (out / "poses.json").write_text(json.dumps(poses_document(arena.camera, sequence_fps, pose_frames)),
+                                    encoding="utf-8")
+    (out / "camera.json").write_text(json.dumps(arena.camera.to_dict(), indent=1), encoding="utf-8")
+    (out / "sequence.json").write_text(json.dumps({"purpose": purpose, "seed": seed, "keyframe_every": keyframe_every,
+                                                   "config": arena.config.model_dump()}, indent=1), encoding="utf-8")
+    return {"out_dir": str(out), "frames": len(frame_indices), "fps": sequence_fps, "annotations": len(coco.annotations),
+            "mot_rows": len(mot_rows)}

@@ -1,0 +1,107 @@
+"""`fleetsight up` as real processes on loopback Zenoh: data, restarts, clean shutdown."""
+
+import ast
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from websockets.sync.client import connect
+
+from conftest import REPO, alive, clean_environment, descendants
+
+pytestmark = pytest.mark.timeout(120)
+SERVICES = {"router", "camera", "detector", "pose", "tracker", "gateway"}
+
+
+@pytest.fixture(scope="module")
+def system(module_systems):
+    running = module_systems.start()
+    running.wait_for(lambda: len(running.tracks()) >= 5, 60, "five tracks at the gateway")
+    running.time_to_first_tracks_s = time.monotonic() - running.started
+    return running
+
+
+def test_tracks_arrive_over_rest(system):
+    tracks = system.tracks()
+    assert len(tracks) == 5 and all(t["state"] == "confirmed" for t in tracks)
+    assert len({t["track_id"] for t in tracks}) == 5
+    track_set = system.get("/v1/tracks")["sets"][0]
+    assert [s["name"] for s in track_set["stages"]] == ["camera", "detector", "pose", "tracker"]
+    assert track_set["frame_id"] == "world"
+    assert system.get(f"/v1/tracks/{tracks[0]['track_id']}")["track"]["track_id"] == tracks[0]["track_id"]
+    assert system.get("/v1/poses")["count"] == 5
+
+
+def test_every_service_is_alive_and_reporting(system):
+    health = system.wait_for(
+        lambda: (h := system.get("/v1/health"))["status"] == "ok" and len(h["services"]) == 6 and h,
+        15, "every service healthy",
+    )
+    assert {row["service"] for row in health["services"]} == SERVICES
+    detector = next(r for r in health["services"] if r["service"] == "detector")["status"]
+    assert detector["fps"] > 10 and detector["processed"] > 0 and detector["rejected"] == 0
+    camera = system.get("/v1/cameras")["cameras"][0]
+    assert camera["camera_id"] == "cam0" and camera["fps"] > 10 and camera["age_ms"] < 1000
+
+
+def test_tracks_arrive_over_websocket(system):
+    url = system.url.replace("http", "ws") + "/v1/stream/tracks?camera=cam0&max_rate_hz=10"
+    with connect(url, open_timeout=10) as socket:
+        messages = [json.loads(socket.recv(timeout=10)) for _ in range(5)]
+    seqs = [m["data"]["seq"] for m in messages]
+    assert all(m["type"] == "tracks" and len(m["data"]["tracks"]) == 5 for m in messages)
+    assert seqs == sorted(seqs) and len(set(seqs)) == 5
+    # 30 fps in, at most 10 Hz out: the client is told what it missed.
+    assert sum(m["dropped"] for m in messages[1:]) > 0
+
+
+def test_plain_zenoh_client_receives_valid_tracks(system):
+    script = REPO / "clients" / "zenoh_example" / "subscribe_tracks.py"
+    imported = {alias.name.split(".")[0] for node in ast.walk(ast.parse(script.read_text()))
+                if isinstance(node, (ast.Import, ast.ImportFrom)) for alias in getattr(node, "names", [])}
+    imported |= {node.module.split(".")[0] for node in ast.walk(ast.parse(script.read_text()))
+                 if isinstance(node, ast.ImportFrom) and node.module}
+    assert "fleetsight" not in imported
+    result = subprocess.run(
+        [sys.executable, str(script), "--connect", system.router_endpoint, "--count", "10",
+         "--schema", str(REPO / "proto" / "schema" / "TrackSet.json")],
+        capture_output=True, text=True, timeout=60, env=clean_environment(),
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "10 valid TrackSet messages" in result.stdout
+
+
+def test_a_killed_service_is_restarted_and_data_flows_again(system):
+    before = system.health_pids()
+    os.kill(before["detector"], signal.SIGKILL)
+    system.wait_for(lambda: system.health_pids().get("detector", before["detector"]) != before["detector"],
+                    30, "a new detector process")
+    seq_after_restart = system.get("/v1/tracks")["sets"][0]["seq"]
+    system.wait_for(lambda: system.get("/v1/tracks")["sets"][0]["seq"] > seq_after_restart + 10, 20,
+                    "tracks flowing again")
+    assert "detector exited (killed by SIGKILL); restarting" in system.log()
+
+
+def test_ctrl_c_stops_everything(system_factory):
+    system = system_factory()
+    system.wait_for(lambda: len(system.health_pids()) == 6, 60, "six services")
+    children = descendants(system.process.pid)
+    assert len(children) >= 6
+    assert system.stop(signal.SIGINT) == 0
+    assert not [pid for pid in children if alive(pid)], "children outlived the supervisor"
+    assert "all services stopped" in system.log()
+
+
+def test_children_die_with_a_killed_supervisor(system_factory):
+    system = system_factory()
+    system.wait_for(lambda: len(system.health_pids()) == 6, 60, "six services")
+    children = descendants(system.process.pid)
+    system.stop(signal.SIGKILL)
+    deadline = time.monotonic() + 15
+    while [pid for pid in children if alive(pid)] and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [pid for pid in children if alive(pid)], "orphans left after SIGKILL of the supervisor"
