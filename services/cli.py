@@ -20,6 +20,7 @@ def main(argv: list[str] | None = None) -> int:
         level=os.environ.get("FLEETSIGHT_LOG_LEVEL", "INFO").upper(),
         format="%(asctime)s %(levelname)s %(name)s: %(message)s", datefmt="%H:%M:%S",
     )
+    logging.getLogger("httpx").setLevel(logging.WARNING)
     try:
         return arguments.handler(arguments)
     except FleetSightError as error:
@@ -48,6 +49,13 @@ def _parser() -> argparse.ArgumentParser:
 
     demo = verbs.add_parser("demo", help="`up` with the built-in demo config; prints the URL")
     demo.set_defaults(handler=_demo)
+
+    bench = verbs.add_parser("bench", help="benchmarks: print figures, optionally write JSON")
+    benches = bench.add_subparsers(dest="bench", required=True)
+    bench_demo = benches.add_parser("demo", help="time to first track and sustained rate of `demo`")
+    bench_demo.add_argument("--seconds", type=float, default=10.0, help="sampling window")
+    bench_demo.add_argument("--json", type=Path, help="write the figures to this file")
+    bench_demo.set_defaults(handler=_bench_demo)
 
     schema = verbs.add_parser("schema", help="write the JSON Schemas of every message")
     schema.add_argument("--out", type=Path, help="directory (default: proto/schema)")
@@ -91,6 +99,13 @@ def _up(arguments: argparse.Namespace, *, demo: bool = False) -> int:
 def _demo(arguments: argparse.Namespace) -> int:
     arguments.config = None
     return _up(arguments, demo=True)
+
+
+def _bench_demo(arguments: argparse.Namespace) -> int:
+    from fleetsight.bench.demo import bench_demo
+
+    bench_demo(arguments.seconds, arguments.json)
+    return 0
 
 
 def _schema(arguments: argparse.Namespace) -> int:

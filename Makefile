@@ -1,0 +1,29 @@
+# FleetSight: two commands on a fresh machine.
+#   make demo   create .venv if missing, install the pinned dependencies, run `fleetsight demo`
+#   make test   the same install, then the whole test suite
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV ?= .venv
+PIP_VERSION = 26.3
+STAMP = $(VENV)/.installed
+
+.PHONY: demo test install schema clean
+
+demo: install
+	$(VENV)/bin/fleetsight demo
+
+test: install
+	$(VENV)/bin/python -m pytest
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml setup.py
+	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install --quiet pip==$(PIP_VERSION)
+	$(VENV)/bin/python -m pip install --quiet -e '.[test]'
+	@touch $@
+
+schema: install
+	$(VENV)/bin/fleetsight schema
+
+clean:
+	rm -rf $(VENV) *.egg-info .pytest_cache

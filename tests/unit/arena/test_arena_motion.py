@@ -1,0 +1,70 @@
+"""Motion: determinism, limits, formations, keyframes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fleetsight.arena.motion import MotionConfig, MotionSimulator, formation_offsets
+
+REGION = (-1.0, 1.0, -0.8, 0.8)
+
+
+def simulate(config: MotionConfig, frames: int, seed: int = 0, drives=None, chunks: int = 1):
+    drives = drives or ["mecanum"] * config.robots
+    sim = MotionSimulator(config, np.zeros(config.robots, int), drives, REGION, 30.0, np.random.default_rng(seed))
+    for end in np.linspace(0, frames - 1, chunks + 1)[1:].astype(int):
+        sim.advance_to(int(end))
+    return sim.trajectory(frames)
+
+
+@pytest.mark.parametrize("mode", ["formation", "random", "mixed"])
+def test_same_seed_same_motion_whatever_the_chunking(mode):
+    config = MotionConfig(mode=mode, robots=6)
+    one, many = simulate(config, 200, seed=3), simulate(config, 200, seed=3, chunks=7)
+    assert np.array_equal(one.poses, many.poses)
+    assert not np.array_equal(one.poses, simulate(config, 200, seed=4).poses)
+
+
+@pytest.mark.parametrize("count", [1, 20])
+def test_robot_counts(count):
+    trajectory = simulate(MotionConfig(mode="random", robots=count), 60)
+    assert trajectory.poses.shape == (60, count, 3)
+    assert list(trajectory.robot_ids) == list(range(1, count + 1))
+
+
+def test_random_motion_respects_limits():
+    config = MotionConfig(mode="random", robots=5, min_separation_m=0.0)
+    trajectory = simulate(config, 600, seed=1)
+    speed = np.linalg.norm(trajectory.velocities[:, :, :2], axis=2)
+    accel = np.linalg.norm(np.diff(trajectory.velocities[:, :, :2], axis=0), axis=2) * 30.0
+    assert speed.max() <= config.random.max_speed_mps * 1.5 + 1e-9
+    assert accel.max() <= config.random.max_accel_mps2 + 1e-6
+    assert np.abs(trajectory.velocities[:, :, 2]).max() <= np.deg2rad(config.random.max_yaw_rate_dps) + 1e-6
+    stopped = speed < 1e-3
+    assert stopped.any() and (~stopped).any()  # stop-and-go happens
+
+
+def test_followers_hold_their_slots():
+    config = MotionConfig(mode="formation", robots=5)
+    trajectory = simulate(config, 300)
+    slots = formation_offsets(config.formation.shape, 4, config.formation.spacing_m)
+    leader = trajectory.poses[-1, 0]
+    rotation = np.array([[np.cos(leader[2]), -np.sin(leader[2])], [np.sin(leader[2]), np.cos(leader[2])]])
+    expected = leader[:2] + slots @ rotation.T
+    assert np.linalg.norm(trajectory.poses[-1, 1:, :2] - expected, axis=1).max() < 0.1
+
+
+def test_differential_drive_never_slides_sideways():
+    trajectory = simulate(MotionConfig(mode="random", robots=3), 300, drives=["differential"] * 3)
+    heading = np.stack([np.cos(trajectory.poses[..., 2]), np.sin(trajectory.poses[..., 2])], axis=-1)
+    sideways = np.abs(heading[..., 0] * trajectory.velocities[..., 1] - heading[..., 1] * trajectory.velocities[..., 0])
+    assert sideways.max() < 1e-9
+
+
+def test_keyframes_make_a_low_frame_rate_copy():
+    trajectory = simulate(MotionConfig(), 90)
+    low = trajectory.keyframes(5)
+    assert low.fps == 6.0 and len(low) == 18
+    assert np.array_equal(low.poses[3], trajectory.poses[15]) and low.frame_indices[3] == 15
+    assert trajectory.world_poses(0).shape == (5, 4, 4)
