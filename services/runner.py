@@ -32,6 +32,8 @@ def run_service(
 ) -> int:
     """Run one service; the process exit code (0 on a requested stop)."""
     _die_with_supervisor()
+    if service not in SERVICES:
+        raise FleetSightError(f"unknown service {service!r}; services: {', '.join(SERVICES)}")
     if service == "gateway":
         from fleetsight.gateway.server import serve  # imported here: only the gateway needs it
 
@@ -41,9 +43,13 @@ def run_service(
         zenoh_settings = zenoh_settings.model_copy(
             update={"mode": "router", "listen": settings.router.listen, "connect": []}
         )
-    session = open_session(zenoh_settings)
     try:
         camera = settings.camera(camera_id) if service == "camera" else None
+    except ValueError as error:
+        raise FleetSightError(str(error)) from error
+    stop_requested = _catch_stop_signals()
+    session = open_session(zenoh_settings)
+    try:
         runtime = ServiceRuntime(
             session, service, instance or (camera.id if camera else default_instance_name()),
             camera_scope=camera.id if camera else "*", status_period_s=settings.status_period_s,
@@ -51,7 +57,7 @@ def run_service(
         loop = _service_loop(service, runtime, settings, camera_id)
         runtime.start()
         log.info("%s %s started (pid %d)", service, runtime.instance, os.getpid())
-        return _run_until_signal(loop, runtime)
+        return _run_until_stopped(loop, runtime, stop_requested)
     finally:
         session.close()
 
@@ -82,7 +88,8 @@ def _service_loop(
     raise FleetSightError(f"unknown service {service!r}; services: {', '.join(SERVICES)}")
 
 
-def _run_until_signal(loop: Callable[[], None], runtime: ServiceRuntime) -> int:
+def _catch_stop_signals() -> list[int]:
+    """From now on SIGINT and SIGTERM only append to the returned list (checked by the main loop)."""
     stop_requested: list[int] = []
 
     def on_signal(signum: int, _frame: object) -> None:
@@ -90,6 +97,12 @@ def _run_until_signal(loop: Callable[[], None], runtime: ServiceRuntime) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    return stop_requested
+
+
+def _run_until_stopped(
+    loop: Callable[[], None], runtime: ServiceRuntime, stop_requested: list[int]
+) -> int:
     failure: list[BaseException] = []
 
     def guarded() -> None:

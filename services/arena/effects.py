@@ -59,13 +59,18 @@ class SensorNoise:
     """Additive Gaussian pixel noise from a small bank of precomputed frames."""
 
     def __init__(self, shape: tuple[int, int], sigma: float, rng: np.random.Generator):
-        self.frames = [np.round(rng.normal(0.0, sigma, size=shape + (3,))).astype(np.int16)
-                       for _ in range(_NOISE_BANK_SIZE)] if sigma > 0 else []
+        # Split into positive and negative uint8 parts: two saturating uint8 ops beat one mixed-type add.
+        self.frames: list[tuple[np.ndarray, np.ndarray]] = []
+        for _ in range(_NOISE_BANK_SIZE if sigma > 0 else 0):
+            noise = np.round(rng.normal(0.0, sigma, size=shape + (3,))).clip(-255, 255)
+            self.frames.append((noise.clip(0, None).astype(np.uint8), (-noise).clip(0, None).astype(np.uint8)))
 
     def apply(self, image: np.ndarray, frame_rng: np.random.Generator) -> np.ndarray:
         if not self.frames:
             return image
-        return cv2.add(image, self.frames[int(frame_rng.integers(len(self.frames)))], dtype=cv2.CV_8U)
+        brighter, darker = self.frames[int(frame_rng.integers(len(self.frames)))]
+        cv2.add(image, brighter, dst=image)
+        return cv2.subtract(image, darker, dst=image)
 
 
 def line_kernel(displacement_px: np.ndarray) -> np.ndarray | None:
@@ -90,7 +95,7 @@ def blur_region(image: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, i
     blurred = cv2.filter2D(region, -1, kernel, borderType=cv2.BORDER_REPLICATE)
     # Where the robot smears: its own pixels plus the kernel's reach around them.
     reach = cv2.filter2D(region_mask, -1, (kernel > 0).astype(np.float32), borderType=cv2.BORDER_CONSTANT)
-    np.copyto(region, blurred, where=(reach > 0)[..., None])
+    cv2.copyTo(blurred, reach, region)  # writes into the view `region`, i.e. into `image`
 
 
 def jpeg_roundtrip(image: np.ndarray, quality: int) -> np.ndarray:

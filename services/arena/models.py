@@ -11,8 +11,6 @@ from fleetsight.arena.ordering import SeparatingPlanes, all_pairs, find_separati
 from fleetsight.robots.mesh import build_robot_mesh
 from fleetsight.robots.registry import RobotRegistry, RobotType
 
-_SHADOW_METRES_PER_PX = 0.004
-_SHADOW_MARGIN_M = 0.06
 
 
 @dataclass(frozen=True)
@@ -33,9 +31,7 @@ class RobotModel:
     part_offsets: np.ndarray  # (P, Fmax)
     keypoints: np.ndarray  # (22, 3)
     bounds: np.ndarray  # (2, 3) min and max corner
-    shadow: np.ndarray  # (h, w) uint8 blurred footprint, 255 = full shadow
-    shadow_origin: tuple[float, float]  # robot-frame (x, y) of shadow texel (0, 0)
-    shadow_metres_per_px: float
+    footprint: np.ndarray  # (K, 3) convex hull of the mesh's top view, on the floor (z = 0)
 
     @property
     def name(self) -> str:
@@ -59,17 +55,10 @@ class RobotModel:
         return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
 
 
-def _shadow_sprite(vertices_by_part: list[np.ndarray], bounds: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
-    """Top-down silhouette of the mesh, blurred: a soft contact shadow in robot-frame floor texels."""
-    origin = bounds[0, :2] - _SHADOW_MARGIN_M
-    size = np.ceil((bounds[1, :2] - bounds[0, :2] + 2 * _SHADOW_MARGIN_M) / _SHADOW_METRES_PER_PX).astype(int)
-    sprite = np.zeros((int(size[1]), int(size[0])), np.uint8)
-    for vertices in vertices_by_part:
-        texels = ((vertices[:, :2] - origin) / _SHADOW_METRES_PER_PX).astype(np.float32)
-        hull = cv2.convexHull(texels).astype(np.int32)
-        cv2.fillConvexPoly(sprite, hull, 255)
-    blur = int(0.03 / _SHADOW_METRES_PER_PX) | 1
-    return cv2.GaussianBlur(sprite, (blur, blur), 0), (float(origin[0]), float(origin[1]))
+def _footprint(vertices: np.ndarray) -> np.ndarray:
+    """Convex hull of the mesh seen from above, as floor points (K, 3): the outline of its contact shadow."""
+    hull = cv2.convexHull(vertices[:, :2].astype(np.float32)).reshape(-1, 2).astype(np.float64)
+    return np.column_stack([hull, np.zeros(len(hull))])
 
 
 def build_robot_model(robot: RobotType, registry: RobotRegistry) -> RobotModel:
@@ -90,13 +79,12 @@ def build_robot_model(robot: RobotType, registry: RobotRegistry) -> RobotModel:
         [p.vertices for p in mesh.parts], [p.normals for p in mesh.parts], [p.offsets for p in mesh.parts])
     separating = find_separating_planes(padded_vertices, padded_normals, padded_offsets, *all_pairs(len(mesh.parts)))
     bounds = mesh.bounds
-    shadow, shadow_origin = _shadow_sprite([p.vertices for p in mesh.parts], bounds)
     widest = max(len(f) for f in faces)
     table = np.array([np.concatenate([f, np.repeat(f[:1], widest - len(f))]) for f in faces])
     return RobotModel(robot, np.concatenate(vertices), tuple(faces), table, np.array(normals), np.array(points),
                       np.array(rgb), tuple(part_faces), np.array([p.vertices.mean(axis=0) for p in mesh.parts]),
-                      separating, padded_normals, padded_offsets, robot.keypoints_xyz(), bounds, shadow,
-                      shadow_origin, _SHADOW_METRES_PER_PX)
+                      separating, padded_normals, padded_offsets, robot.keypoints_xyz(), bounds,
+                      _footprint(np.concatenate(vertices)))
 
 
 def build_robot_models(registry: RobotRegistry) -> dict[str, RobotModel]:

@@ -22,7 +22,7 @@ class _Strict(BaseModel):
 
 class FormationConfig(_Strict):
     leader_path: Literal["circle", "figure_eight", "waypoints"] = "circle"
-    path_scale: float = Field(0.45, gt=0, le=2.0, description="path half-size / smaller half-extent of the view")
+    path_scale: float = Field(1.0, gt=0, le=3.0, description="path half-size / smaller half-extent of the view")
     leader_speed_mps: float = Field(0.2, gt=0, le=2.0)
     shape: Literal["double_column", "wedge", "line", "column", "grid"] = "double_column"
     spacing_m: float = Field(0.44, gt=0.2, le=3.0)
@@ -253,7 +253,10 @@ class MotionSimulator:
                 desired_yaw[i] = ahead[2]
             elif role == "F":
                 slot = self._slot_pose(self.pose[0], i)
-                desired_velocity[i] = self.velocity[0, :2] + gain * (slot[:2] - self.pose[i, :2])
+                lever = slot[:2] - self.pose[0, :2]
+                # Slot velocity = leader velocity + yaw rate x lever arm, plus a pull towards the slot.
+                slot_velocity = self.velocity[0, :2] + self.velocity[0, 2] * np.array([-lever[1], lever[0]])
+                desired_velocity[i] = slot_velocity + gain * (slot[:2] - self.pose[i, :2])
                 desired_yaw[i] = slot[2]
             else:
                 desired_velocity[i], desired_yaw[i] = self._random_command(i)
@@ -268,7 +271,7 @@ class MotionSimulator:
         direction = delta / np.maximum(distance, 1e-6)[..., None]
         return (direction * overlap[..., None]).sum(axis=1) * 4.0
 
-    def _limit_and_integrate(self, desired_velocity: np.ndarray, desired_yaw: np.ndarray) -> None:
+    def _limit(self, desired_velocity: np.ndarray, desired_yaw: np.ndarray) -> None:
         params, dt = self.config.random, self.dt
         is_leader_on_path = (self.role == "L") & (self.config.formation.leader_path != "waypoints")
         # The analytic leader path is smooth already; limits apply to everyone else.
@@ -287,7 +290,9 @@ class MotionSimulator:
         rate = np.where(is_leader_on_path, yaw_error / dt, rate)
         velocity = self._differential_constraint(velocity)
         self.velocity = np.column_stack([velocity, rate])
-        self.pose = self.pose + self.velocity * dt
+
+    def _integrate(self) -> None:
+        self.pose = self.pose + self.velocity * self.dt
         self.pose[:, 2] = wrap_angle(self.pose[:, 2])
 
     def _differential_constraint(self, velocity: np.ndarray) -> np.ndarray:
@@ -299,10 +304,12 @@ class MotionSimulator:
     def advance_to(self, frame: int) -> None:
         """Simulate until frame `frame` (inclusive) is stored."""
         while len(self._poses) <= frame:
+            # Stored with each pose: the velocity that carries it to the next frame.
+            desired_velocity, desired_yaw = self._commands((len(self._poses) + 1) * self.dt)
+            self._limit(desired_velocity, desired_yaw)
             self._poses.append(self.pose.copy())
             self._velocities.append(self.velocity.copy())
-            desired_velocity, desired_yaw = self._commands(len(self._poses) * self.dt)
-            self._limit_and_integrate(desired_velocity, desired_yaw)
+            self._integrate()
 
     def state(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
         """(poses (N, 3), velocities (N, 3)) at `frame`."""

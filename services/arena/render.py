@@ -28,6 +28,7 @@ from fleetsight.arena.truth import SceneRobot
 
 _NEAR_M = 0.05
 _MIN_FACE_AREA_PX = 0.2
+_SHADOW_SOFTNESS_M = 0.025  # blur width of the contact shadow on the floor
 _SHIFT = 4  # fillConvexPoly sub-pixel bits: vertices land within 1/16 px of their projection
 _BOX_FACE_NORMALS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]], dtype=np.float64)
 
@@ -43,8 +44,9 @@ class _Projected:
     normals_camera: np.ndarray  # (F, 3)
     plane_offsets: np.ndarray  # (F,) n . x = d in the camera frame
     box: tuple[int, int, int, int] | None  # clipped pixel box, None if off-image
-    shadow_pixels: np.ndarray | None  # (4, 2) shadow-sprite corners; None if behind the camera
+    shadow_pixels: np.ndarray | None  # (K, 2) shadow outline; None if behind the camera
     blur_pixels: np.ndarray | None  # (2, 2) robot centre at the start and end of the exposure
+    pixels_per_metre: float  # image scale at the robot's floor outline
 
 
 class Renderer:
@@ -73,7 +75,7 @@ class Renderer:
         """(image (H, W, 3) uint8 BGR, depth (H, W) float32 metres or None) for robots at these poses."""
         frame_rng = np.random.default_rng([self.seed, 0x5EED, 2, frame_index])
         gain = self.lighting.gain_at(time_s)
-        image = cv2.convertScaleAbs(self.floor.image_bgr, alpha=gain)
+        image = cv2.LUT(self.floor.image_bgr, np.clip(np.arange(256) * gain, 0, 255).astype(np.uint8))
         projected = self._project_all(robots)
         self._draw_shadows(image, projected)
         want_depth = self.depth_sensor is not None
@@ -105,12 +107,10 @@ class Renderer:
                 for r, T, a, b in zip(robots, transforms, bounds[:-1], bounds[1:])]
 
     def _robot_frame_points(self, robot: SceneRobot, T_camera_robot: np.ndarray) -> np.ndarray:
-        """Camera-frame (V + 6, 3): mesh vertices, 4 shadow-sprite corners, 2 motion-blur end points."""
+        """Camera-frame (V + K + 2, 3): mesh vertices, K shadow-outline points, 2 motion-blur end points."""
         model, rotation_world = robot.model, robot.T_world_robot[:3, :3]
-        h, w = model.shadow.shape
-        corners = np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float64) * model.shadow_metres_per_px
         shadow_shift = rotation_world.T @ np.append(self.lighting.shadow_offset(model.bounds[1, 2] * 0.3), 0.0)
-        shadow = np.column_stack([corners + model.shadow_origin, np.zeros(4)]) + shadow_shift
+        shadow = model.footprint + shadow_shift
         velocity = robot.velocity
         blur_shift = rotation_world.T @ np.array([velocity[0], velocity[1], 0.0]) * self.effects["exposure_s"] / 2.0
         centre = model.bounding_centre
@@ -139,9 +139,11 @@ class Renderer:
             box = (int(low[0]), int(low[1]), int(high[0]), int(high[1])) if np.all(high > low) else None
         pixels16 = np.round(np.nan_to_num(pixels, nan=-1e4).clip(-1e5, 1e5) * (1 << _SHIFT)).astype(np.int32)
         extra_ok = bool(np.all(all_depth[count:] > _NEAR_M))
+        outline = slice(count, len(all_pixels) - 2)
+        scale = float(self.camera.K[0, 0] / np.mean(all_depth[outline]))
         return _Projected(robot, pixels16, pixels, front, normals, offsets, box,
-                          all_pixels[count:count + 4] if extra_ok else None,
-                          all_pixels[count + 4:] if extra_ok else None)
+                          all_pixels[outline] if extra_ok else None,
+                          all_pixels[-2:] if extra_ok else None, scale)
 
     def _robot_order(self, robots: Sequence[SceneRobot]) -> list[int]:
         """Back-to-front robot order from separating planes between their bounding boxes."""
@@ -164,25 +166,24 @@ class Renderer:
 
     # ------------------------------------------------------------------ drawing
     def _draw_shadows(self, image: np.ndarray, projected: list[_Projected]) -> None:
+        """A dark, blurred footprint under each robot (box blur twice: nearly Gaussian, much cheaper)."""
         strength = self.effects["shadow_strength"]
         if strength <= 0:
             return
         for item in projected:
-            if item.box is None:
+            if item.box is None or item.shadow_pixels is None:
                 continue
-            if item.shadow_pixels is None:
-                continue
-            sprite, pixels = item.robot.model.shadow, item.shadow_pixels
-            h, w = sprite.shape
-            low = np.maximum(np.floor(pixels.min(axis=0)).astype(int), 0)
-            high = np.minimum(np.ceil(pixels.max(axis=0)).astype(int) + 1, [self.camera.width, self.camera.height])
+            blur = max(3, int(_SHADOW_SOFTNESS_M * item.pixels_per_metre) | 1)
+            low = np.maximum(np.floor(item.shadow_pixels.min(axis=0)).astype(int) - blur, 0)
+            high = np.minimum(np.ceil(item.shadow_pixels.max(axis=0)).astype(int) + blur + 1,
+                              [self.camera.width, self.camera.height])
             if np.any(high <= low):
                 continue
-            source = np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float32)
-            homography = cv2.getPerspectiveTransform(source, (pixels - low).astype(np.float32))
-            size = (int(high[0] - low[0]), int(high[1] - low[1]))
-            warped = cv2.warpPerspective(sprite, homography, size, flags=cv2.INTER_LINEAR)
-            factor = cv2.cvtColor((255 - warped * strength).astype(np.uint8), cv2.COLOR_GRAY2BGR)
+            mask = np.zeros((int(high[1] - low[1]), int(high[0] - low[0])), np.uint8)
+            outline = np.round((item.shadow_pixels - low) * (1 << _SHIFT)).astype(np.int32)
+            cv2.fillConvexPoly(mask, outline, int(255 * strength), cv2.LINE_8, _SHIFT)
+            mask = cv2.blur(cv2.blur(mask, (blur, blur)), (blur, blur))
+            factor = cv2.cvtColor(255 - mask, cv2.COLOR_GRAY2BGR)
             region = image[low[1]:high[1], low[0]:high[0]]
             cv2.multiply(region, factor, dst=region, scale=1.0 / 255.0)
 
@@ -217,8 +218,9 @@ class Renderer:
         key = (model.name, np.packbits(sides).tobytes())
         order = self._part_orders.get(key)
         if order is None:
-            distances = np.linalg.norm(model.part_centres - eye_robot, axis=1)
-            order = drawing_order(model.separating, len(model.part_faces), eye_robot, distances)
+            # Tie-break on a fixed priority (lower parts first), not on the eye distance, so the order
+            # is a function of `key` alone and the cache cannot make frames depend on render history.
+            order = drawing_order(model.separating, len(model.part_faces), eye_robot, -model.part_centres[:, 2])
             if len(self._part_orders) < 4096:
                 self._part_orders[key] = order
         return order

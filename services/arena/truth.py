@@ -108,8 +108,9 @@ def segments_blocked(eye: np.ndarray, points: np.ndarray, robots: Sequence[Scene
         return blocked
     normals, offsets = _world_planes(robots)
     n, d = normals[robot_index], offsets[robot_index] - _PART_SHRINK_M  # (Q, P, F, 3), (Q, P, F)
-    rate = np.einsum("qpfj,qj->qpf", n, direction[point_index])
-    slack = d - np.einsum("qpfj,j->qpf", n, eye)
+    q, parts, faces = d.shape
+    rate = np.matmul(n.reshape(q, parts * faces, 3), direction[point_index][:, :, None]).reshape(q, parts, faces)
+    slack = d - (n.reshape(-1, 3) @ eye).reshape(q, parts, faces)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = slack / rate
     t_enter = np.where(rate < 0, ratio, -np.inf).max(axis=2).clip(0.0, None)
@@ -120,9 +121,8 @@ def segments_blocked(eye: np.ndarray, points: np.ndarray, robots: Sequence[Scene
     return blocked
 
 
-def _bbox(camera: Camera, model: RobotModel, T_world_robot: np.ndarray) -> np.ndarray | None:
-    world = model.vertices @ T_world_robot[:3, :3].T + T_world_robot[:3, 3]
-    pixels, depth = camera.project(world)
+def _bbox(pixels: np.ndarray, depth: np.ndarray, camera: Camera) -> np.ndarray | None:
+    """Box (x, y, w, h) of projected mesh vertices (V, 2), clipped to the image; None if under a pixel."""
     pixels = pixels[depth > 0]
     if len(pixels) == 0:
         return None
@@ -136,16 +136,23 @@ def _bbox(camera: Camera, model: RobotModel, T_world_robot: np.ndarray) -> np.nd
 def compute_truth(camera: Camera, robots: Sequence[SceneRobot], frame_index: int = 0,
                   time_s: float = 0.0) -> FrameTruth:
     """Ground truth for robots placed in front of `camera`."""
-    keypoints_world = [r.model.keypoints @ r.T_world_robot[:3, :3].T + r.T_world_robot[:3, 3] for r in robots]
-    all_points = np.concatenate(keypoints_world) if robots else np.zeros((0, 3))
-    pixels, depth = camera.project(all_points)
-    inside = camera.in_image(pixels) & (depth > 0)
-    blocked = segments_blocked(camera.centre_world, all_points, robots)
+    if not robots:
+        return FrameTruth(frame_index, float(time_s), camera, ())
+    keypoints = [r.model.keypoints @ r.T_world_robot[:3, :3].T + r.T_world_robot[:3, 3] for r in robots]
+    vertices = [r.model.vertices @ r.T_world_robot[:3, :3].T + r.T_world_robot[:3, 3] for r in robots]
+    all_keypoints = np.concatenate(keypoints)
+    pixels, depth = camera.project(np.concatenate([all_keypoints] + vertices))
+    inside = camera.in_image(pixels[:len(all_keypoints)]) & (depth[:len(all_keypoints)] > 0)
+    blocked = segments_blocked(camera.centre_world, all_keypoints, robots)
     flags = np.where(inside, np.where(blocked, OCCLUDED, VISIBLE), OUTSIDE).astype(np.int8)
+    sizes = [len(k) for k in keypoints] + [len(v) for v in vertices]
+    bounds = np.cumsum([0] + sizes)
     truths = []
     for k, robot in enumerate(robots):
-        rows = slice(k * len(robot.model.keypoints), (k + 1) * len(robot.model.keypoints))
+        rows = slice(bounds[k], bounds[k + 1])
+        mesh_rows = slice(bounds[len(robots) + k], bounds[len(robots) + k + 1])
         truths.append(RobotTruth(robot.robot_id, robot.model.class_id, robot.model.name, robot.T_world_robot.copy(),
                                  camera.T_camera_world @ robot.T_world_robot, pixels[rows].copy(),
-                                 depth[rows].copy(), flags[rows].copy(), _bbox(camera, robot.model, robot.T_world_robot)))
+                                 depth[rows].copy(), flags[rows].copy(),
+                                 _bbox(pixels[mesh_rows], depth[mesh_rows], camera)))
     return FrameTruth(frame_index, float(time_s), camera, tuple(truths))

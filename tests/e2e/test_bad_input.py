@@ -62,11 +62,11 @@ def pipeline(module_systems):
     session.close()
 
 
-def _good_frame(seq: int):
+def _good_frame(seq: int, encoding: str = "bgr8"):
     calibration, robot = CameraCalibration(), SimpleRobotModel()
     image = SyntheticSource(SyntheticSourceSettings(seed=seq), calibration, robot).read().image
     header = FrameHeader(camera_id="cam0", seq=seq, capture_ns=time.time_ns(), width=640, height=480,
-                         encoding="bgr8")
+                         encoding=encoding)
     return encode_frame(image, header)
 
 
@@ -105,6 +105,11 @@ def test_detector_rejects_bad_frames_and_keeps_going(pipeline):
     session.put("fleetsight/cam0/frame", payload, encoding=encoding, attachment=attachment)
     _wait(lambda: any(m["seq"] == 1 for m in outputs["tracks"]), "tracks for the good frame")
     assert len(next(m for m in outputs["detections"] if m["seq"] == 1)["detections"]) == 5
+    jpeg_payload, jpeg_encoding, jpeg_attachment = _good_frame(seq=2, encoding="jpeg")
+    assert jpeg_encoding == "image/jpeg"
+    session.put("fleetsight/cam0/frame", jpeg_payload, encoding=jpeg_encoding, attachment=jpeg_attachment)
+    _wait(lambda: any(m["seq"] == 2 for m in outputs["detections"]), "detections for a JPEG frame")
+    assert len(next(m for m in outputs["detections"] if m["seq"] == 2)["detections"]) == 5
     assert statuses["detector"].errors == 0
 
 

@@ -11,7 +11,7 @@ import time
 import pytest
 from websockets.sync.client import connect
 
-from conftest import REPO, alive, clean_environment, descendants
+from support import REPO, alive, clean_environment, descendants
 
 pytestmark = pytest.mark.timeout(120)
 SERVICES = {"router", "camera", "detector", "pose", "tracker", "gateway"}

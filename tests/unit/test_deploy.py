@@ -8,7 +8,7 @@ import pytest
 import yaml
 import zenoh
 
-from conftest import REPO
+from support import REPO
 from fleetsight.common.settings import load_settings
 from fleetsight.runner import SERVICES
 from fleetsight.settings import FleetSightSettings

@@ -51,7 +51,7 @@ def test_keypoint_behind_a_box(camera, cube, place):
 
 
 def test_keypoints_outside_the_image(camera, cube, place):
-    truth = compute_truth(camera, [SceneRobot(1, cube, place(0.78, 0.0))])  # straddles the right border
+    truth = compute_truth(camera, [SceneRobot(1, cube, place(0.66, 0.0))])  # straddles the right border
     flags = truth.robots[0].visibility
     assert (flags == OUTSIDE).any() and (flags == VISIBLE).any()
     far = compute_truth(camera, [SceneRobot(1, cube, place(5.0, 0.0))]).robots[0]
