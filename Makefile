@@ -4,6 +4,7 @@
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV ?= .venv
 PIP_VERSION = 26.3
+TRACKEVAL_VERSION = 1.3.0
 STAMP = $(VENV)/.installed
 
 .PHONY: demo test install schema clean
@@ -20,6 +21,9 @@ $(STAMP): pyproject.toml setup.py
 	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet pip==$(PIP_VERSION)
 	$(VENV)/bin/python -m pip install --quiet -e '.[test]'
+	# TrackEval declares opencv-python, which would replace opencv-python-headless's cv2; its
+	# real needs are pinned in pyproject.toml, so it goes in without its declared dependencies.
+	$(VENV)/bin/python -m pip install --quiet --no-deps trackeval==$(TRACKEVAL_VERSION)
 	@touch $@
 
 schema: install
