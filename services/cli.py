@@ -1,20 +1,36 @@
-"""The `fleetsight` command: one thin sub-command per verb."""
+"""The `fleetsight` command: thin; each package registers its own sub-commands.
+
+Verbs that several packages share (bench, eval, train, export, sim, calibrate) are named here; a
+package's ``commands.py`` adds its commands with ``register(registry)`` (see CommandRegistry). Command modules
+import nothing heavy at import time: handlers import what they need when they run.
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import logging
 import os
 import sys
-from pathlib import Path
 
 from fleetsight.common.errors import FleetSightError
 
-DEMO_URL_TEMPLATE = "http://{host}:{port}"
+SHARED_VERBS = {
+    "bench": "benchmarks: print figures, optionally write JSON",
+    "eval": "accuracy evaluations: print tables, optionally write JSON",
+    "train": "train a model",
+    "export": "export a model to another format",
+    "sim": "the simulated arena: export sequences with ground truth",
+    "calibrate": "camera calibration",
+}
+COMMAND_MODULES = (
+    "fleetsight.supervisor.commands",
+    "fleetsight.bench.commands",
+)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = _parser()
+    parser = build_parser()
     arguments = parser.parse_args(argv)
     logging.basicConfig(
         level=os.environ.get("FLEETSIGHT_LOG_LEVEL", "INFO").upper(),
@@ -30,98 +46,33 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
-def _parser() -> argparse.ArgumentParser:
-    from fleetsight.runner import SERVICES
+class CommandRegistry:
+    """Where command modules add their commands: top-level ones, or nouns under a shared verb."""
 
-    parser = argparse.ArgumentParser(prog="fleetsight", description=__doc__)
-    verbs = parser.add_subparsers(dest="verb", required=True)
+    def __init__(self, top: argparse._SubParsersAction) -> None:
+        self._top = top
+        self._verbs: dict[str, argparse._SubParsersAction] = {}
 
-    run = verbs.add_parser("run", help="run one service in this process")
-    run.add_argument("service", choices=SERVICES)
-    run.add_argument("--config", help="YAML/TOML system config (FLEETSIGHT_* env overrides it)")
-    run.add_argument("--instance", help="instance name (default: host-pid; camera: its id)")
-    run.add_argument("--camera", help="camera service: which `cameras` entry (default: the first)")
-    run.set_defaults(handler=_run)
+    def command(self, name: str, help: str) -> argparse.ArgumentParser:
+        return self._top.add_parser(name, help=help)
 
-    up = verbs.add_parser("up", help="run the router and every configured service, supervised")
-    up.add_argument("--config", help="YAML/TOML system config (default: the built-in demo)")
-    up.set_defaults(handler=_up)
-
-    demo = verbs.add_parser("demo", help="`up` with the built-in demo config; prints the URL")
-    demo.set_defaults(handler=_demo)
-
-    bench = verbs.add_parser("bench", help="benchmarks: print figures, optionally write JSON")
-    benches = bench.add_subparsers(dest="bench", required=True)
-    bench_demo = benches.add_parser("demo", help="time to first track and sustained rate of `demo`")
-    bench_demo.add_argument("--seconds", type=float, default=10.0, help="sampling window")
-    bench_demo.add_argument("--json", type=Path, help="write the figures to this file")
-    bench_demo.set_defaults(handler=_bench_demo)
-
-    schema = verbs.add_parser("schema", help="write the JSON Schemas of every message")
-    schema.add_argument("--out", type=Path, help="directory (default: proto/schema)")
-    schema.add_argument("--check", action="store_true", help="fail if the files are stale")
-    schema.set_defaults(handler=_schema)
-    return parser
+    def noun(self, verb: str, name: str, help: str) -> argparse.ArgumentParser:
+        """`fleetsight <verb> <name>`; the verb appears once some module registers under it."""
+        if verb not in self._verbs:
+            self._verbs[verb] = self._top.add_parser(verb, help=SHARED_VERBS[verb]).add_subparsers(
+                dest=f"{verb}_what", required=True, metavar="WHAT"
+            )
+        return self._verbs[verb].add_parser(name, help=help)
 
 
-def _load(config: str | None):
-    from fleetsight.common.settings import load_settings
-    from fleetsight.settings import FleetSightSettings
-
-    return load_settings(FleetSightSettings, config)
-
-
-def _run(arguments: argparse.Namespace) -> int:
-    from fleetsight.runner import run_service
-
-    settings = _load(arguments.config)
-    logging.getLogger().setLevel(settings.log_level.upper())
-    return run_service(
-        arguments.service, settings, instance=arguments.instance, camera_id=arguments.camera
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="fleetsight", description="FleetSight: camera-based motion capture for robot fleets."
     )
-
-
-def _up(arguments: argparse.Namespace, *, demo: bool = False) -> int:
-    from fleetsight.supervisor.supervisor import Supervisor, child_specs
-
-    settings = _load(arguments.config)
-    url = DEMO_URL_TEMPLATE.format(host=settings.gateway.host, port=settings.gateway.port)
-    banner = None
-    if "gateway" in settings.supervisor.services:
-        banner = f"FleetSight is up: gateway and dashboard at {url} (API docs at {url}/docs)"
-        if demo:
-            banner += f"; try: curl {url}/v1/tracks"
-    supervisor = Supervisor(child_specs(settings, arguments.config), settings.supervisor.restart,
-                            banner=banner)
-    return supervisor.run()
-
-
-def _demo(arguments: argparse.Namespace) -> int:
-    arguments.config = None
-    return _up(arguments, demo=True)
-
-
-def _bench_demo(arguments: argparse.Namespace) -> int:
-    from fleetsight.bench.demo import bench_demo
-
-    bench_demo(arguments.seconds, arguments.json)
-    return 0
-
-
-def _schema(arguments: argparse.Namespace) -> int:
-    from fleetsight.proto.schema_export import SCHEMA_DIR, stale_schemas, write_schemas
-
-    directory = arguments.out or SCHEMA_DIR
-    if arguments.check:
-        stale = stale_schemas(directory)
-        if stale:
-            print(f"stale JSON Schemas in {directory}: {', '.join(stale)}; run `fleetsight schema`")
-            return 1
-        print(f"JSON Schemas in {directory} are up to date")
-        return 0
-    for path in write_schemas(directory):
-        print(f"wrote {path}")
-    return 0
+    registry = CommandRegistry(parser.add_subparsers(dest="verb", required=True, metavar="COMMAND"))
+    for module in COMMAND_MODULES:
+        importlib.import_module(module).register(registry)
+    return parser
 
 
 if __name__ == "__main__":

@@ -1,0 +1,89 @@
+"""`fleetsight run | up | demo | schema`."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from fleetsight.cli import CommandRegistry
+
+URL_TEMPLATE = "http://{host}:{port}"
+
+
+def register(registry: CommandRegistry) -> None:
+    from fleetsight.runner import SERVICES
+
+    run = registry.command("run", help="run one service in this process")
+    run.add_argument("service", choices=SERVICES)
+    run.add_argument("--config", help="YAML/TOML system config (FLEETSIGHT_* env overrides it)")
+    run.add_argument("--instance", help="instance name (default: host-pid; camera: its id)")
+    run.add_argument("--camera", help="camera service: which `cameras` entry (default: the first)")
+    run.set_defaults(handler=_run)
+
+    up = registry.command("up", help="run the router and every configured service, supervised")
+    up.add_argument("--config", help="YAML/TOML system config (default: the built-in demo)")
+    up.set_defaults(handler=_up)
+
+    demo = registry.command("demo", help="`up` with the built-in demo config; prints the URL")
+    demo.set_defaults(handler=_demo)
+
+    schema = registry.command("schema", help="write the JSON Schemas of every message")
+    schema.add_argument("--out", type=Path, help="directory (default: proto/schema)")
+    schema.add_argument("--check", action="store_true", help="fail if the files are stale")
+    schema.set_defaults(handler=_schema)
+
+
+def load(config: str | None):
+    from fleetsight.common.settings import load_settings
+    from fleetsight.settings import FleetSightSettings
+
+    return load_settings(FleetSightSettings, config)
+
+
+def _run(arguments: argparse.Namespace) -> int:
+    from fleetsight.runner import run_service
+
+    settings = load(arguments.config)
+    logging.getLogger().setLevel(settings.log_level.upper())
+    return run_service(
+        arguments.service, settings, instance=arguments.instance, camera_id=arguments.camera
+    )
+
+
+def _up(arguments: argparse.Namespace, *, demo: bool = False) -> int:
+    from .supervisor import Supervisor, child_specs
+
+    settings = load(arguments.config)
+    url = URL_TEMPLATE.format(host=settings.gateway.host, port=settings.gateway.port)
+    banner = None
+    if "gateway" in settings.supervisor.services:
+        banner = f"FleetSight is up: gateway and dashboard at {url} (API docs at {url}/docs)"
+        if demo:
+            banner += f"; try: curl {url}/v1/tracks"
+    supervisor = Supervisor(child_specs(settings, arguments.config), settings.supervisor.restart,
+                            banner=banner)
+    return supervisor.run()
+
+
+def _demo(arguments: argparse.Namespace) -> int:
+    arguments.config = None
+    return _up(arguments, demo=True)
+
+
+def _schema(arguments: argparse.Namespace) -> int:
+    from fleetsight.proto.schema_export import SCHEMA_DIR, stale_schemas, write_schemas
+
+    directory = arguments.out or SCHEMA_DIR
+    if arguments.check:
+        stale = stale_schemas(directory)
+        if stale:
+            print(f"stale JSON Schemas in {directory}: {', '.join(stale)}; run `fleetsight schema`")
+            return 1
+        print(f"JSON Schemas in {directory} are up to date")
+        return 0
+    for path in write_schemas(directory):
+        print(f"wrote {path}")
+    return 0
