@@ -277,12 +277,38 @@ class ServiceStatus(Envelope):
 
 SCHEMA_TAGS: dict[str, type[Envelope]] = {}
 
+class RobotTruth(WireModel):
+    """What the simulator knows about one robot: the answer perception must find from pixels."""
+
+    robot_id: NonNegativeInt
+    class_id: NonNegativeInt
+    class_name: str = Field(min_length=1)
+    world: Transform
+    camera: Transform
+    keypoints: list[list[float]] = Field(
+        description="K rows of [x_px, y_px, visibility]: 2 visible, 1 occluded, 0 outside the image "
+        "(x, y are -1 when the point is behind the camera)"
+    )
+    box_xyxy: list[float] | None = Field(None, description="null when the robot is out of view")
+
+
+class GroundTruthSet(Envelope):
+    """Simulator only, on fleetsight/<camera>/groundtruth: read by benchmarks and the dashboard's
+    compare-with-truth view, never by the detector, pose or tracker services."""
+
+    schema_: Literal["fleetsight.groundtruthset.v1"] = Field(
+        "fleetsight.groundtruthset.v1", alias="schema"
+    )
+    robots: list[RobotTruth] = Field(default_factory=list)
+
+
 ALL_MESSAGES: tuple[type[Envelope], ...] = (
     FrameHeader,
     DetectionSet,
     PoseSet,
     TrackSet,
     ServiceStatus,
+    GroundTruthSet,
 )
 """Every top-level message type, in pipeline order; each has a JSON Schema in proto/schema/."""
 

@@ -26,6 +26,7 @@ SHARED_VERBS = {
 COMMAND_MODULES = (
     "fleetsight.supervisor.commands",
     "fleetsight.bench.commands",
+    "fleetsight.arena.commands",
 )
 
 

@@ -134,7 +134,8 @@ def export_sequence(out_dir: str | Path, robots: int = 5, frames: int = 600, hei
                     seed: int = 0, *, config: ArenaConfig | None = None,
                     purpose: Literal["training", "evaluation"] = "training",
                     image_format: Literal["png", "jpg"] = "png", keyframe_every: int = 1,
-                    write_depth: bool = False, registry: RobotRegistry | None = None) -> dict[str, Any]:
+                    write_depth: bool = False, registry: RobotRegistry | None = None,
+                    progress: bool = False) -> dict[str, Any]:
     """Render a sequence and write images plus COCO, MOT and pose ground truth; returns a summary.
 
     `purpose` enforces the seed split (training: seed < 10,000; evaluation: seed >= 10,000).
@@ -148,7 +149,12 @@ def export_sequence(out_dir: str | Path, robots: int = 5, frames: int = 600, hei
         (out / folder).mkdir(parents=True, exist_ok=True)
     coco, mot_rows, pose_frames = CocoWriter(arena.registry, f"FleetSight arena seed {seed}"), [], []
     frame_indices = list(range(0, frames * keyframe_every, keyframe_every))
-    for number, frame_index in enumerate(frame_indices, start=1):
+    numbered = enumerate(frame_indices, start=1)
+    if progress:
+        from tqdm import tqdm
+
+        numbered = tqdm(numbered, total=len(frame_indices), desc=f"rendering {out.name}", unit="frame")
+    for number, frame_index in numbered:
         image, depth, truth = arena.render(frame_index)
         name = f"img1/{number:06d}.{image_format}"
         _write_image(out / name, image, image_format)

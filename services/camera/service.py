@@ -12,14 +12,36 @@ from fleetsight.proto.messages import FrameHeader
 
 from .config import CameraSettings
 from .sources.base import FrameSource
-from .sources.synthetic import SyntheticSource
 
 SERVICE = "camera"
 
 
 def make_source(settings: CameraSettings, robot: SimpleRobotModel) -> FrameSource:
-    """The source its `type` names."""
-    return SyntheticSource(settings.source, settings.calibration, robot)
+    """The source its `type` names (imported here: only the chosen one's dependencies load)."""
+    source = settings.source
+    if source.type == "synthetic":
+        from .sources.synthetic import SyntheticSource
+
+        return SyntheticSource(source, settings.calibration, robot)
+    if source.type == "sim":
+        from .sources.sim import SimSource
+
+        return SimSource(source, settings.id)
+    if source.type == "video":
+        from .sources.files import VideoSource
+
+        return VideoSource(source)
+    if source.type == "images":
+        from .sources.files import ImagesSource
+
+        return ImagesSource(source)
+    if source.type == "device":
+        from .sources.device import DeviceSource
+
+        return DeviceSource(source)
+    from .sources.device import RealSenseSource
+
+    return RealSenseSource(source)
 
 
 class CameraService:
@@ -30,11 +52,13 @@ class CameraService:
         self.settings = settings
         self.source = source
         self._key = keys.data_key(settings.id, "frame")
+        self._truth_key = keys.data_key(settings.id, "groundtruth")
         self._seq = 0
 
     def run(self) -> None:
         self.source.open()
-        period_s = 1.0 / self.settings.source.fps
+        fps = self.source.fps
+        period_s = 1.0 / fps
         next_due = time.monotonic()
         try:
             while not self.runtime.stopping:
@@ -49,7 +73,7 @@ class CameraService:
                     # Behind by more than a frame: say so and restart the schedule from now
                     # rather than bursting frames to catch up.
                     self.runtime.state = "degraded"
-                    self.runtime.detail = f"cannot hold {self.settings.source.fps:g} fps"
+                    self.runtime.detail = f"cannot hold {fps:g} fps"
                     next_due = time.monotonic()
                 else:
                     self.runtime.state, self.runtime.detail = "running", ""
@@ -72,6 +96,9 @@ class CameraService:
             frame.image, header, jpeg_quality=self.settings.jpeg_quality
         )
         self.runtime.publish_bytes(self._key, payload, encoding, attachment)
+        if frame.truth is not None:
+            truth = frame.truth.model_copy(update={"seq": self._seq})
+            self.runtime.publish_message(self._truth_key, truth)
         self.runtime.record_output(header, start_ns)
         self._seq += 1
         return True

@@ -34,7 +34,7 @@ def test_round_trip_uses_schema_alias():
 def test_every_message_has_its_own_schema_tag():
     assert set(SCHEMA_TAGS) == {
         "fleetsight.frameheader.v1", "fleetsight.detectionset.v1", "fleetsight.poseset.v1",
-        "fleetsight.trackset.v1", "fleetsight.servicestatus.v1",
+        "fleetsight.trackset.v1", "fleetsight.servicestatus.v1", "fleetsight.groundtruthset.v1",
     }
 
 

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from fleetsight.proto.messages import GroundTruthSet
 
 
 @dataclass(frozen=True)
@@ -16,6 +20,10 @@ class CapturedFrame:
     """(H, W, 3) uint8 BGR."""
     capture_ns: int
     """Wall clock at mid-exposure where the source knows it, else at read time."""
+    depth_m: np.ndarray | None = None
+    """(H, W) float32 metres aligned with the image, where the source has depth (0: no reading)."""
+    truth: GroundTruthSet | None = None
+    """Simulated sources only: the frame's ground truth, published for benchmarks and the dashboard."""
 
 
 class FrameSource(ABC):
@@ -27,7 +35,12 @@ class FrameSource(ABC):
 
     @abstractmethod
     def read(self) -> CapturedFrame | None:
-        """The next frame, or None when a finite source has ended."""
+        """The next frame, or None when a finite source has ended. SourceError if it failed."""
+
+    @property
+    @abstractmethod
+    def fps(self) -> float:
+        """The frame rate the service should hold (known after open())."""
 
     def close(self) -> None:  # noqa: B027 - optional for sources that hold nothing
         """Release the device or file."""

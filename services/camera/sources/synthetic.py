@@ -158,6 +158,10 @@ class SyntheticSource(FrameSource):
     def open(self) -> None:
         """Nothing to open: the scene is computed."""
 
+    @property
+    def fps(self) -> float:
+        return self.settings.fps
+
     def read(self) -> CapturedFrame | None:
         if self.settings.frames is not None and self.frame_index >= self.settings.frames:
             return None

@@ -1,0 +1,78 @@
+"""`fleetsight sim export`, `fleetsight sim contact-sheet` and `fleetsight bench sim`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from fleetsight.cli import CommandRegistry
+
+
+def register(registry: CommandRegistry) -> None:
+    export = registry.noun("sim", "export", help="render a sequence with COCO, MOT and pose ground truth")
+    export.add_argument("--robots", type=int, default=5, help="1-20 robots (default 5)")
+    export.add_argument("--frames", type=int, default=600, help="frames to write (default 600)")
+    export.add_argument("--height", type=float, default=1.5, help="camera height, metres (default 1.5)")
+    export.add_argument("--fps", type=float, default=30.0, help="simulation frame rate (default 30)")
+    export.add_argument("--seed", type=int, default=0,
+                        help="below 10000: a training sequence; 10000 and up: an evaluation one")
+    export.add_argument("--out", type=Path, required=True, help="output folder")
+    export.add_argument("--keyframe-every", type=int, default=1,
+                        help="keep every n-th frame: a low-frame-rate sequence at fps / n")
+    export.add_argument("--format", choices=("png", "jpg"), default="png", help="image files")
+    export.add_argument("--depth", action="store_true", help="also write aligned depth (16-bit PNG, mm)")
+    export.set_defaults(handler=_export)
+
+    sheet = registry.noun("sim", "contact-sheet", help="frames at 0.5, 1.5 and 2.5 m with truth drawn")
+    sheet.add_argument("--out", type=Path, default=Path("docs/arena/contact_sheet.png"))
+    sheet.set_defaults(handler=_contact_sheet)
+
+    bench = registry.noun("bench", "sim", help="renderer frames per second at 640x480 and 1920x1080")
+    bench.add_argument("--seconds", type=float, default=3.0, help="time per configuration")
+    bench.add_argument("--json", type=Path, help='write {"runs": [{"frame", "robots", "fps"}, ...]}')
+    bench.set_defaults(handler=_bench)
+
+
+def _export(arguments: argparse.Namespace) -> int:
+    from fleetsight.common.errors import FleetSightError
+
+    from .export import export_sequence
+    from .seeds import is_evaluation_seed
+
+    if not 1 <= arguments.robots <= 20:
+        raise FleetSightError(f"--robots must be 1..20, got {arguments.robots}")
+    if arguments.frames < 1 or arguments.keyframe_every < 1:
+        raise FleetSightError("--frames and --keyframe-every must be at least 1")
+    summary = export_sequence(
+        arguments.out, robots=arguments.robots, frames=arguments.frames, height=arguments.height,
+        fps=arguments.fps, seed=arguments.seed,
+        purpose="evaluation" if is_evaluation_seed(arguments.seed) else "training",
+        image_format=arguments.format, keyframe_every=arguments.keyframe_every,
+        write_depth=arguments.depth, progress=True,
+    )
+    print(f"wrote {summary['frames']} frames at {summary['fps']:g} fps, {summary['annotations']} COCO "
+          f"annotations, {summary['mot_rows']} MOT rows to {summary['out_dir']}")
+    return 0
+
+
+def _contact_sheet(arguments: argparse.Namespace) -> int:
+    from .contact_sheet import main
+
+    main([str(arguments.out)])
+    return 0
+
+
+def _bench(arguments: argparse.Namespace) -> int:
+    from tabulate import tabulate
+
+    from .benchmark import benchmark_renderer
+
+    runs = benchmark_renderer(seconds=arguments.seconds)
+    print(tabulate([[r["frame"], r["robots"], r["fps"], r["render_only_fps"]] for r in runs],
+                   headers=["frame", "robots", "fps (render + truth)", "fps (image only)"], tablefmt="github"))
+    if arguments.json:
+        arguments.json.write_text(json.dumps({"runs": runs}, indent=2) + "\n")
+    return 0
