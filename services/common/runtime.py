@@ -184,6 +184,12 @@ class ServiceRuntime:
 
         self._subscribers.append(self.session.declare_subscriber(selector, on_sample))
 
+    def consume(self, topic: keys.Topic, cameras: str, handler: Handler) -> None:
+        """Subscribe to ``topic`` of one camera (or ``*``: every camera) and handle it until close()."""
+        selector = keys.all_cameras(topic) if cameras == "*" else keys.data_key(cameras, topic)
+        self.subscribe(selector)
+        self.run_worker(handler)
+
     def run_worker(self, handler: Handler) -> None:
         """Take the newest pending sample per key and handle it, until close()."""
         while not self._stop.is_set():

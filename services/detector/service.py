@@ -22,12 +22,7 @@ class DetectorService:
         self.detector = ColourBlobDetector(settings.model)
 
     def run(self) -> None:
-        selector = (
-            keys.all_cameras("frame") if self.settings.cameras == "*"
-            else keys.data_key(self.settings.cameras, "frame")
-        )
-        self.runtime.subscribe(selector)
-        self.runtime.run_worker(self.handle)
+        self.runtime.consume("frame", self.settings.cameras, self.handle)
 
     def handle(self, sample: InboundSample) -> None:
         start_ns = time.time_ns()

@@ -34,12 +34,7 @@ class PoseService:
         }
 
     def run(self) -> None:
-        selector = (
-            keys.all_cameras("detections") if self.settings.cameras == "*"
-            else keys.data_key(self.settings.cameras, "detections")
-        )
-        self.runtime.subscribe(selector)
-        self.runtime.run_worker(self.handle)
+        self.runtime.consume("detections", self.settings.cameras, self.handle)
 
     def handle(self, sample: InboundSample) -> None:
         start_ns = time.time_ns()

@@ -35,12 +35,7 @@ class TrackerService:
         self._streams: dict[str, _Stream] = {}
 
     def run(self) -> None:
-        selector = (
-            keys.all_cameras("poses") if self.settings.cameras == "*"
-            else keys.data_key(self.settings.cameras, "poses")
-        )
-        self.runtime.subscribe(selector)
-        self.runtime.run_worker(self.handle)
+        self.runtime.consume("poses", self.settings.cameras, self.handle)
 
     def handle(self, sample: InboundSample) -> None:
         start_ns = time.time_ns()

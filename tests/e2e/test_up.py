@@ -105,3 +105,15 @@ def test_children_die_with_a_killed_supervisor(system_factory):
     while [pid for pid in children if alive(pid)] and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not [pid for pid in children if alive(pid)], "orphans left after SIGKILL of the supervisor"
+
+
+def test_a_crash_looping_service_is_left_down_after_its_budget(system_factory):
+    system = system_factory(
+        cameras=[{"id": "cam0", "source": {"type": "video", "path": "/nonexistent/clip.mp4"}}],
+        supervisor={"restart": {"max_restarts": 2, "window_s": 60, "backoff_initial_s": 0.1}},
+    )
+    system.wait_for(lambda: "restart budget spent" in system.log(), 60, "the camera's budget to run out")
+    assert system.log().count("camera-cam0 exited (exit code 1); restarting") == 2
+    assert "video source: no such file /nonexistent/clip.mp4" in system.log()
+    system.wait_for(lambda: system.get("/v1/health")["services"], 30, "the gateway")
+    assert system.process.poll() is None, "the supervisor gave up on everything"
