@@ -79,7 +79,7 @@ def _service_loop(
     if service == "pose":
         from fleetsight.pose.service import PoseService
 
-        calibrations = {camera.id: camera.calibration for camera in settings.cameras}
+        calibrations = {camera.id: camera.effective_calibration() for camera in settings.cameras}
         return PoseService(runtime, settings.pose, calibrations, settings.robot).run
     if service == "tracker":
         from fleetsight.tracker.service import TrackerService
