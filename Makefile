@@ -7,13 +7,18 @@ PIP_VERSION = 26.3
 TRACKEVAL_VERSION = 1.3.0
 STAMP = $(VENV)/.installed
 
-.PHONY: demo test install schema clean
+.PHONY: demo test install browser schema clean
 
 demo: install
 	$(VENV)/bin/fleetsight demo
 
-test: install
+test: install browser
 	$(VENV)/bin/python -m pytest
+
+# The dashboard tests drive Debian's Chromium through Playwright (no browser download).
+browser:
+	@command -v chromium >/dev/null 2>&1 || { \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
 
 install: $(STAMP)
 

@@ -10,9 +10,11 @@ import asyncio
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from importlib.metadata import version
+from pathlib import Path
 
 from fastapi import FastAPI
-from fastapi.responses import HTMLResponse
+from fastapi.responses import FileResponse
+from fastapi.staticfiles import StaticFiles
 
 from fleetsight.settings import FleetSightSettings
 
@@ -22,12 +24,7 @@ from .routers import health, poses, streams, tracks
 from .state import LiveState
 from .streams import StreamHub
 
-_INDEX = """<!doctype html><html><head><meta charset="utf-8"><title>FleetSight</title></head>
-<body style="font-family: sans-serif"><h1>FleetSight gateway</h1><ul>
-<li><a href="/docs">API documentation (OpenAPI)</a></li><li><a href="/v1/health">/v1/health</a></li>
-<li><a href="/v1/cameras">/v1/cameras</a></li><li><a href="/v1/tracks">/v1/tracks</a></li>
-<li><a href="/v1/poses">/v1/poses</a></li><li>WebSocket: /v1/stream/tracks, /v1/stream/poses</li>
-</ul></body></html>"""
+STATIC_DIR = Path(__file__).parent / "static"
 
 
 def create_app(
@@ -63,8 +60,10 @@ def create_app(
     for module in (health, tracks, poses, streams):
         app.include_router(module.router)
 
+    app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+
     @app.get("/", include_in_schema=False)
-    def index() -> HTMLResponse:
-        return HTMLResponse(_INDEX)
+    def dashboard() -> FileResponse:
+        return FileResponse(STATIC_DIR / "index.html")
 
     return app

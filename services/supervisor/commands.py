@@ -60,7 +60,7 @@ def _up(arguments: argparse.Namespace, *, demo: bool = False) -> int:
     url = URL_TEMPLATE.format(host=settings.gateway.host, port=settings.gateway.port)
     banner = None
     if "gateway" in settings.supervisor.services:
-        banner = f"FleetSight is up: gateway at {url} (API docs at {url}/docs)"
+        banner = f"FleetSight is up: dashboard and gateway at {url} (API docs at {url}/docs)"
         if demo:
             banner += f"; try: curl {url}/v1/tracks"
     supervisor = Supervisor(child_specs(settings, arguments.config), settings.supervisor.restart,
