@@ -6,6 +6,7 @@ import re
 
 from fleetsight.proto.messages import CAMERA_ID_PATTERN, Track
 
+from .conventions import Convention
 from .errors import BadParameter
 
 _CAMERA = re.compile(CAMERA_ID_PATTERN)
@@ -67,3 +68,15 @@ def track_matches(track: Track, class_filter: int | str | None, ids: frozenset[i
     if isinstance(class_filter, str):
         return track.class_name == class_filter
     return True
+
+
+_CHOICES = {"frame": ("enu", "ned", "unity"), "quaternion": ("xyzw", "wxyz"), "units": ("m", "mm")}
+
+
+def parse_convention(frame: str | None, quaternion: str | None, units: str | None) -> Convention:
+    """The client's coordinate convention; FleetSight's own (enu, xyzw, m) for absent values."""
+    values = {"frame": frame or "enu", "quaternion": quaternion or "xyzw", "units": units or "m"}
+    for name, value in values.items():
+        if value not in _CHOICES[name]:
+            raise BadParameter(name, f"{value!r} is not one of {', '.join(_CHOICES[name])}")
+    return Convention(**values)

@@ -14,6 +14,8 @@ from typing import Literal
 
 from fleetsight.proto.messages import PoseSet, TrackSet
 
+from .conventions import Convention
+
 StreamKind = Literal["tracks", "poses"]
 Message = TrackSet | PoseSet
 
@@ -42,6 +44,7 @@ class StreamClient:
     kind: StreamKind
     filter: StreamFilter
     min_interval_s: float
+    convention: Convention = field(default_factory=Convention)
     pending: OrderedDict[str, Message] = field(default_factory=OrderedDict)
     dropped_since_sent: int = 0
     dropped_total: int = 0
@@ -73,7 +76,7 @@ class StreamClient:
             "type": self.kind,
             "dropped": self.dropped_since_sent,
             "dropped_total": self.dropped_total,
-            "data": message.model_dump(mode="json", by_alias=True),
+            "data": self.convention.apply(message.model_dump(mode="json", by_alias=True)),
         }
         self.dropped_since_sent = 0
         self.sent += 1

@@ -163,3 +163,24 @@ def _wait_for_clients(hub: StreamHub, count: int) -> None:
     while hub.client_count != count:
         assert time.monotonic() < deadline, f"expected {count} stream clients, have {hub.client_count}"
         time.sleep(0.01)
+
+
+def test_rest_conventions(app_parts):
+    client, state, _ = app_parts
+    state.put_tracks(tracks("cam0", ids=(1,)))
+    track = client.get("/v1/tracks", params={"frame": "ned", "units": "mm"}).json()["sets"][0]["tracks"][0]
+    assert track["pose"]["translation_mm"] == pytest.approx([250.0, 500.0, 0.0])
+    one = client.get("/v1/tracks/1", params={"quaternion": "wxyz"}).json()["track"]
+    assert one["pose"]["rotation_wxyz"] == pytest.approx([1.0, 0.0, 0.0, 0.0])
+    bad = client.get("/v1/tracks", params={"frame": "ecef"})
+    assert bad.status_code == 400 and "frame: 'ecef' is not one of enu, ned, unity" in bad.json()["message"]
+
+
+def test_websocket_conventions(app_parts):
+    client, _, hub = app_parts
+    with client.websocket_connect("/v1/stream/tracks?frame=unity") as socket:
+        _wait_for_clients(hub, 1)
+        client.portal.call(hub.publish, "tracks", tracks(ids=(1,)))
+        message = socket.receive_json()
+        assert message["data"]["tracks"][0]["pose"]["translation_m"] == pytest.approx([-0.25, 0.0, 0.5])
+        assert message["data"]["convention"]["frame"] == "unity"

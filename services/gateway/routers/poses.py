@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, Query
 
 from ..dependencies import live_state
-from ..params import parse_camera, parse_class
+from ..params import parse_camera, parse_class, parse_convention
 from ..state import LiveState
 
 router = APIRouter(prefix="/v1/poses", tags=["poses"])
@@ -18,8 +18,12 @@ def list_poses(
     state: Annotated[LiveState, Depends(live_state)],
     camera: Annotated[str | None, Query(description="only this camera")] = None,
     class_: Annotated[str | None, Query(alias="class", description="class id or name")] = None,
+    frame: Annotated[str | None, Query(description="enu (default), ned or unity")] = None,
+    quaternion: Annotated[str | None, Query(description="xyzw (default) or wxyz")] = None,
+    units: Annotated[str | None, Query(description="m (default) or mm")] = None,
 ) -> dict:
     camera_id, class_filter = parse_camera(camera), parse_class(class_)
+    convention = parse_convention(frame, quaternion, units)
     sets = []
     for pose_set in state.poses().values():
         if camera_id is not None and pose_set.camera_id != camera_id:
@@ -28,5 +32,6 @@ def list_poses(
             p for p in pose_set.poses
             if class_filter is None or class_filter in (p.class_id, p.class_name)
         ]
-        sets.append(pose_set.model_copy(update={"poses": kept}).model_dump(mode="json", by_alias=True))
+        narrowed = pose_set.model_copy(update={"poses": kept}).model_dump(mode="json", by_alias=True)
+        sets.append(convention.apply(narrowed))
     return {"count": sum(len(s["poses"]) for s in sets), "sets": sets}

@@ -1,6 +1,7 @@
 """WebSocket /v1/stream/tracks and /v1/stream/poses.
 
-Query parameters: camera, ids (tracks only, comma separated), max_rate_hz. Each message is
+Query parameters: camera, ids (tracks only, comma separated), max_rate_hz, and the coordinate
+convention (frame, quaternion, units: see conventions.py). Each message is
 ``{"type": "tracks"|"poses", "dropped": n, "dropped_total": n, "data": <TrackSet|PoseSet>}``,
 where ``dropped`` counts messages replaced by newer ones for this client since the previous one.
 A bad parameter gets one ``{"type": "error", ...}`` message and close code 1008.
@@ -13,7 +14,7 @@ import asyncio
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from ..errors import BadParameter
-from ..params import parse_camera, parse_ids, parse_rate
+from ..params import parse_camera, parse_convention, parse_ids, parse_rate
 from ..streams import StreamClient, StreamFilter, StreamKind
 
 router = APIRouter(prefix="/v1/stream", tags=["streams"])
@@ -59,7 +60,7 @@ async def _serve(websocket: WebSocket, kind: StreamKind) -> None:
 
 def _client_from_query(websocket: WebSocket, kind: StreamKind) -> StreamClient:
     query = websocket.query_params
-    allowed = {"camera", "max_rate_hz"} | ({"ids"} if kind == "tracks" else set())
+    allowed = {"camera", "max_rate_hz", "frame", "quaternion", "units"} | ({"ids"} if kind == "tracks" else set())
     unknown = sorted(set(query) - allowed)
     if unknown:
         raise BadParameter(unknown[0], f"unknown parameter; allowed: {', '.join(sorted(allowed))}")
@@ -67,7 +68,8 @@ def _client_from_query(websocket: WebSocket, kind: StreamKind) -> StreamClient:
     rate_hz = parse_rate(query.get("max_rate_hz"), maximum_hz)
     stream_filter = StreamFilter(camera=parse_camera(query.get("camera")),
                                  ids=parse_ids(query.get("ids"), "ids"))
-    return StreamClient(kind=kind, filter=stream_filter, min_interval_s=1.0 / rate_hz)
+    convention = parse_convention(query.get("frame"), query.get("quaternion"), query.get("units"))
+    return StreamClient(kind=kind, filter=stream_filter, min_interval_s=1.0 / rate_hz, convention=convention)
 
 
 async def _drain_incoming(websocket: WebSocket) -> None:

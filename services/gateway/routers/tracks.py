@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, HTTPException, Path, Query
 
 from ..dependencies import live_state
-from ..params import parse_camera, parse_class, parse_ids, track_matches
+from ..params import parse_camera, parse_class, parse_convention, parse_ids, track_matches
 from ..state import LiveState
 
 router = APIRouter(prefix="/v1/tracks", tags=["tracks"])
@@ -19,15 +19,20 @@ def list_tracks(
     camera: Annotated[str | None, Query(description="only this camera")] = None,
     class_: Annotated[str | None, Query(alias="class", description="class id or name")] = None,
     id: Annotated[str | None, Query(description="track ids, comma separated")] = None,
+    frame: Annotated[str | None, Query(description="enu (default), ned or unity")] = None,
+    quaternion: Annotated[str | None, Query(description="xyzw (default) or wxyz")] = None,
+    units: Annotated[str | None, Query(description="m (default) or mm")] = None,
 ) -> dict:
-    """One TrackSet per camera (the newest), narrowed to the filters."""
+    """One TrackSet per camera (the newest), narrowed to the filters, in the asked convention."""
     camera_id, class_filter, ids = parse_camera(camera), parse_class(class_), parse_ids(id)
+    convention = parse_convention(frame, quaternion, units)
     sets = []
     for track_set in state.tracks().values():
         if camera_id is not None and track_set.camera_id != camera_id:
             continue
         kept = [t for t in track_set.tracks if track_matches(t, class_filter, ids)]
-        sets.append(track_set.model_copy(update={"tracks": kept}).model_dump(mode="json", by_alias=True))
+        narrowed = track_set.model_copy(update={"tracks": kept}).model_dump(mode="json", by_alias=True)
+        sets.append(convention.apply(narrowed))
     return {"count": sum(len(s["tracks"]) for s in sets), "sets": sets}
 
 
@@ -35,13 +40,17 @@ def list_tracks(
 def get_track(
     state: Annotated[LiveState, Depends(live_state)],
     track_id: Annotated[int, Path(ge=0, description="track id")],
+    frame: Annotated[str | None, Query(description="enu (default), ned or unity")] = None,
+    quaternion: Annotated[str | None, Query(description="xyzw (default) or wxyz")] = None,
+    units: Annotated[str | None, Query(description="m (default) or mm")] = None,
 ) -> dict:
+    convention = parse_convention(frame, quaternion, units)
     for track_set in state.tracks().values():
         for track in track_set.tracks:
             if track.track_id == track_id:
                 return {
                     "camera_id": track_set.camera_id, "seq": track_set.seq,
                     "capture_ns": track_set.capture_ns, "frame_id": track_set.frame_id,
-                    "track": track.model_dump(mode="json"),
+                    "track": convention.apply_track(track.model_dump(mode="json")),
                 }
     raise HTTPException(status_code=404, detail=f"no track with id {track_id} in the latest tracks")
