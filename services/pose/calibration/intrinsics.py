@@ -1,0 +1,114 @@
+"""Intrinsic calibration from board views (images in a folder, or frames of a video).
+
+Corners: chessboard via findChessboardCorners + cornerSubPix; ChArUco via CharucoDetector. Then
+cv2.calibrateCamera (k1, k2, p1, p2, k3). The result is refused when its RMS reprojection error
+exceeds `max_rms_px`: a bad calibration silently ruins every pose downstream.
+"""
+
+from __future__ import annotations
+
+import datetime
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Iterator
+
+import cv2
+import numpy as np
+
+from fleetsight.common.calibration import CameraCalibration
+
+from ..errors import CalibrationError
+from .boards import BoardSpec
+
+IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
+_SUBPIX = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
+
+
+@dataclass(frozen=True)
+class BoardView:
+    """One detected view: object points (N, 3) metres in the board frame, image points (N, 2) pixels."""
+
+    object_points: np.ndarray
+    image_points: np.ndarray
+
+
+def detect_board(image: np.ndarray, board: BoardSpec, minimum_corners: int = 6) -> BoardView | None:
+    """The board's corners in a (H, W[, 3]) image, or None when it is not (fully enough) seen."""
+    gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    if board.kind == "chessboard":
+        found, corners = cv2.findChessboardCorners(gray, board.inner_corners,
+                                                   cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+        if not found:
+            return None
+        corners = cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1), _SUBPIX)
+        return BoardView(board.chessboard_points(), corners.reshape(-1, 2).astype(np.float64))
+    if board.kind == "charuco":
+        detector = cv2.aruco.CharucoDetector(board.opencv_board())
+        corners, ids, _, _ = detector.detectBoard(gray)
+        if ids is None or len(ids) < minimum_corners:
+            return None
+        object_points = board.opencv_board().getChessboardCorners()[ids.ravel()]
+        return BoardView(np.asarray(object_points, np.float64), corners.reshape(-1, 2).astype(np.float64))
+    parameters = cv2.aruco.DetectorParameters()
+    parameters.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX  # default NONE: ~0.5 px corners
+    detector = cv2.aruco.ArucoDetector(board.aruco_dictionary(), parameters)
+    corners, ids, _ = detector.detectMarkers(gray)
+    if ids is None or len(ids) == 0:
+        return None
+    object_points, image_points = board.opencv_board().matchImagePoints(corners, ids)
+    if object_points is None or len(object_points) < minimum_corners:
+        return None
+    return BoardView(object_points.reshape(-1, 3).astype(np.float64), image_points.reshape(-1, 2).astype(np.float64))
+
+
+def images_in(folder: Path) -> Iterator[tuple[str, np.ndarray]]:
+    paths = sorted(p for p in Path(folder).iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if not paths:
+        raise CalibrationError(f"no images ({', '.join(sorted(IMAGE_SUFFIXES))}) in {folder}")
+    for path in paths:
+        image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            raise CalibrationError(f"cannot read image {path}")
+        yield path.name, image
+
+
+def video_frames(path: Path, every: int) -> Iterator[tuple[str, np.ndarray]]:
+    capture = cv2.VideoCapture(str(path))
+    if not capture.isOpened():
+        raise CalibrationError(f"cannot open video {path}")
+    index = 0
+    try:
+        while True:
+            ok, frame = capture.read()
+            if not ok:
+                break
+            if index % every == 0:
+                yield f"frame {index}", frame
+            index += 1
+    finally:
+        capture.release()
+
+
+def calibrate_intrinsics(views: Iterable[tuple[str, np.ndarray]], board: BoardSpec, camera_id: str,
+                         max_rms_px: float = 1.0, minimum_views: int = 5) -> CameraCalibration:
+    """A calibration (T_world_camera = identity until `calibrate world`), or CalibrationError."""
+    detected, size = [], None
+    for name, image in views:
+        size = (image.shape[1], image.shape[0])
+        view = detect_board(image, board)
+        if view is not None:
+            detected.append(view)
+    if size is None or len(detected) < minimum_views:
+        raise CalibrationError(f"board found in {len(detected)} views; at least {minimum_views} are needed")
+    rms, camera_matrix, distortion, _, _ = cv2.calibrateCamera(
+        [v.object_points.astype(np.float32) for v in detected], [v.image_points.astype(np.float32) for v in detected],
+        size, None, None)
+    if not rms <= max_rms_px:
+        raise CalibrationError(f"calibration RMS {rms:.3f} px exceeds the limit {max_rms_px} px; "
+                               "retake the views (sharper, more angles) or raise --max-rms")
+    return CameraCalibration(
+        camera_id=camera_id, width=size[0], height=size[1], fx=camera_matrix[0, 0], fy=camera_matrix[1, 1],
+        cx=camera_matrix[0, 2], cy=camera_matrix[1, 2], distortion=[float(v) for v in distortion.ravel()[:5]],
+        position_m=[0.0, 0.0, 0.0], rotation_xyzw=[0.0, 0.0, 0.0, 1.0], rms_px=float(rms),
+        source=f"{board.kind} {board.squares_x}x{board.squares_y} {board.square_m} m, {len(detected)} views",
+        created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))

@@ -1,0 +1,90 @@
+"""`fleetsight bench pose` (solvers: accuracy vs speed) and `fleetsight bench pnp-ft` (alpha, beta,
+sigma, tau), both on training seeds (< 10,000) with true keypoints + noise and planted failures."""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from tqdm import tqdm
+
+from fleetsight.arena import Arena
+from fleetsight.arena.seeds import require_training_seed
+from fleetsight.common.calibration import CameraCalibration
+from fleetsight.pose.pnp_ft import PnPFT, PnPFTSettings
+from fleetsight.pose.solvers import SOLVER_NAMES
+from fleetsight.proto.messages import Pose
+
+from .metrics import pose_errors
+from .scenarios import scenarios
+from .sources import Corruption, SourcedDetection, TrueKeypointSource
+
+DEFAULT_TRAINING_SEEDS = (1, 2)
+DETECTOR_LIKE = Corruption(outlier_probability=0.08, occluded_offset_px=(3.0, 15.0))
+
+
+@dataclass(frozen=True)
+class Case:
+    detection: SourcedDetection
+    calibration: CameraCalibration
+
+
+def benchmark_cases(seeds: tuple[int, ...], frames: int, stride: int, corruption: Corruption,
+                    noise_px: float = 1.0) -> list[Case]:
+    """Detections from the circle and formation sequences at every height, on training seeds."""
+    cases = []
+    for seed in (require_training_seed(s) for s in seeds):
+        source = TrueKeypointSource(noise_px, corruption, seed=seed)
+        for scenario in scenarios():
+            arena = Arena.from_config(scenario.arena_config(seed, depth=False))
+            calibration = CameraCalibration.from_dict(arena.camera.to_dict())
+            for frame_index in range(0, frames, stride):
+                cases += [Case(d, calibration) for d in source.detections(None, arena.truth(frame_index))]
+    return cases
+
+
+def score(settings: PnPFTSettings, cases: list[Case]) -> dict[str, float]:
+    """Mean position error (mm, per axis averaged), mean angle error (deg), max position error (mm),
+    missed fraction and mean milliseconds per detection."""
+    estimator = PnPFT(settings)
+    errors, missed = [], 0
+    start = time.perf_counter()
+    results = [estimator.estimate(c.detection.detection, c.calibration) for c in cases]
+    elapsed_ms = (time.perf_counter() - start) * 1000 / max(len(cases), 1)
+    for result, case in zip(results, cases):
+        if isinstance(result, Pose):
+            errors.append(pose_errors(result, case.detection.truth.T_world_robot))
+        else:
+            missed += 1
+    table = np.array(errors).reshape(-1, 6)
+    return {"position_mm": float(table[:, :3].mean() * 1000), "angle_deg": float(table[:, 3:].mean()),
+            "max_position_mm": float(table[:, :3].max() * 1000), "missed": missed / max(len(cases), 1),
+            "ms_per_detection": elapsed_ms, "detections": len(cases)}
+
+
+def bench_solvers(seeds: tuple[int, ...], frames: int, stride: int) -> list[dict]:
+    """Each solver, with and without RANSAC, on clean and on detector-like keypoints."""
+    suites = {"clean": benchmark_cases(seeds, frames, stride, Corruption()),
+              "detector_like": benchmark_cases(seeds, frames, stride, DETECTOR_LIKE)}
+    rows = []
+    for solver, ransac in tqdm(list(itertools.product(SOLVER_NAMES, (False, True))), desc="bench pose"):
+        if solver == "ippe":
+            continue  # planar only: the robots' keypoints are not coplanar
+        settings = PnPFTSettings(solver=solver, ransac=ransac)
+        for suite, cases in suites.items():
+            rows.append({"solver": solver, "ransac": ransac, "keypoints": suite, **score(settings, cases)})
+    return rows
+
+
+def tune_pnp_ft(seeds: tuple[int, ...], frames: int, stride: int) -> list[dict]:
+    """Grid over alpha (beta = 1 - alpha), sigma_fraction and tau, plus the S-only control."""
+    cases = benchmark_cases(seeds, frames, stride, DETECTOR_LIKE)
+    grid = [dict(alpha=a, beta=round(1 - a, 3), sigma_fraction=s, tau=t)
+            for a, s, t in itertools.product((0.3, 0.5, 0.7), (0.02, 0.04, 0.08), (0.5, 0.6, 0.7))]
+    grid.append(dict(alpha=1.0, beta=0.0, sigma_fraction=0.05, tau=0.5))  # S only: no geometry
+    rows = []
+    for parameters in tqdm(grid, desc="bench pnp-ft"):
+        rows.append({**parameters, **score(PnPFTSettings(**parameters), cases)})
+    return rows

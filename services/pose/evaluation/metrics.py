@@ -1,0 +1,54 @@
+"""Per-axis pose errors in the layout of the seed's Tables 2 and 3."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from fleetsight.common.geometry import rotation_from_quaternion
+from fleetsight.proto.messages import Pose
+
+AXES = ("x_m", "y_m", "z_m", "roll_deg", "pitch_deg", "yaw_deg")
+
+
+def pose_errors(pose: Pose, world_from_robot_true: np.ndarray) -> np.ndarray:
+    """(6,) absolute errors: world position x, y, z (m), roll, pitch, yaw (deg, wrapped to [0, 180]).
+
+    Angles are world-frame roll-pitch-yaw (extrinsic x-y-z), compared axis by axis as the seed does.
+    """
+    estimated = np.asarray(pose.world.translation_m)
+    position = np.abs(estimated - world_from_robot_true[:3, 3])
+    estimated_angles = Rotation.from_matrix(rotation_from_quaternion(pose.world.rotation_xyzw)).as_euler("xyz", degrees=True)
+    true_angles = Rotation.from_matrix(world_from_robot_true[:3, :3]).as_euler("xyz", degrees=True)
+    angles = np.abs((estimated_angles - true_angles + 180.0) % 360.0 - 180.0)
+    return np.concatenate([position, angles])
+
+
+@dataclass
+class ErrorSummary:
+    """Accumulates (6,) error rows and misses; `as_dict` gives the issue's JSON layout."""
+
+    errors: list[np.ndarray] = field(default_factory=list)
+    missed: int = 0
+
+    def add(self, errors: np.ndarray | None) -> None:
+        if errors is None:
+            self.missed += 1
+        else:
+            self.errors.append(errors)
+
+    def as_dict(self) -> dict:
+        table = np.array(self.errors) if self.errors else np.full((1, 6), np.nan)
+        mean, worst = table.mean(axis=0), table.max(axis=0)
+        return {
+            "mean_abs_error": {axis: _number(v) for axis, v in zip(AXES, mean)},
+            "max_abs_error": {axis: _number(v) for axis, v in zip(AXES, worst)},
+            "poses": len(self.errors),
+            "missed": self.missed,
+        }
+
+
+def _number(value: float) -> float | None:
+    return None if not np.isfinite(value) else round(float(value), 6)

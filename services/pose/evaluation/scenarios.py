@@ -1,0 +1,70 @@
+"""Arena sequences for pose evaluation and the loop that scores a keypoint source on them.
+
+The seed's section 4.1.2: one robot driving a circle under a camera at 0.5, 1.5 and 2.5 m; we add
+a 5-robot formation (leader on a circle, followers in a double column) at each height.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Iterator
+
+import numpy as np
+
+from fleetsight.arena import Arena
+from fleetsight.common.calibration import CameraCalibration
+from fleetsight.pose.pnp_ft import PnPFT
+from fleetsight.proto.messages import Pose
+
+from .metrics import pose_errors
+from .sources import KeypointSource
+
+HEIGHTS_M = (0.5, 1.5, 2.5)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    height_m: float
+    robots: int
+
+    def arena_config(self, seed: int, depth: bool) -> dict[str, Any]:
+        return {"seed": seed, "camera": {"height_m": self.height_m},
+                "motion": {"mode": "formation", "robots": self.robots, "formation": {"leader_path": "circle"}},
+                "render": {"depth": {"enabled": depth}}}
+
+
+def scenarios(heights: tuple[float, ...] = HEIGHTS_M) -> list[Scenario]:
+    return [Scenario(name, height, robots) for height in heights for name, robots in (("circle", 1), ("formation", 5))]
+
+
+@dataclass(frozen=True)
+class PoseRecord:
+    """One robot in one frame: its (6,) errors (None when it got no pose) and the failure reason."""
+
+    scenario: str
+    height_m: float
+    seed: int
+    frame_index: int
+    time_s: float
+    robot_id: int
+    errors: np.ndarray | None
+    reason: str | None
+
+
+def run_sequence(scenario: Scenario, seed: int, source: KeypointSource, estimator: PnPFT, frames: int,
+                 stride: int = 1, use_depth: bool = False) -> Iterator[PoseRecord]:
+    """Score `estimator` on the keypoints `source` gives for frames 0, stride, ... < frames."""
+    arena = Arena.from_config(scenario.arena_config(seed, use_depth))
+    calibration = CameraCalibration.from_dict(arena.camera.to_dict())  # the sim writes its own calibration
+    for frame_index in range(0, frames, stride):
+        image, depth, truth = arena.render(frame_index) if use_depth else (None, None, arena.truth(frame_index))
+        for index, sourced in enumerate(source.detections(image, truth)):
+            result = estimator.estimate(sourced.detection, calibration, depth_image=depth, detection_index=index)
+            is_pose = isinstance(result, Pose)
+            yield PoseRecord(scenario.name, scenario.height_m, seed, frame_index, truth.time_s, sourced.truth.robot_id,
+                             pose_errors(result, sourced.truth.T_world_robot) if is_pose else None,
+                             None if is_pose else result.reason)
+
+
+SourceFactory = Callable[[int], KeypointSource]

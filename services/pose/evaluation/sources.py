@@ -1,0 +1,93 @@
+"""Where an evaluation's keypoints come from.
+
+A `KeypointSource` turns one rendered frame into DetectionSet-style detections. Only evaluation
+and tuning code uses these (they read the simulator's ground truth, which perception never does):
+
+* `TrueKeypointSource`: the true projections plus Gaussian pixel noise (the solver's own limit),
+  optionally corrupted the way a detector fails: occluded keypoints get a low confidence and a
+  displaced position, and a few visible keypoints become outliers that keep a high confidence.
+* a detector source (later): runs the trained detector on the rendered image; the evaluation takes
+  it through the same protocol, so nothing else changes when it arrives.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from fleetsight.arena.truth import OCCLUDED, OUTSIDE, FrameTruth, RobotTruth
+from fleetsight.proto.messages import Detection
+
+
+@dataclass(frozen=True)
+class SourcedDetection:
+    """A detection and the truth it should be compared with (matched by construction here)."""
+
+    detection: Detection
+    truth: RobotTruth
+
+
+class KeypointSource(Protocol):
+    name: str
+
+    def detections(self, image_bgr: np.ndarray | None, truth: FrameTruth) -> list[SourcedDetection]: ...
+
+
+@dataclass(frozen=True)
+class Corruption:
+    """How detector-like failures are planted (all zero: clean keypoints)."""
+
+    outlier_probability: float = 0.0  # per visible keypoint
+    outlier_offset_px: tuple[float, float] = (8.0, 40.0)
+    occluded_offset_px: tuple[float, float] = (0.0, 0.0)
+    visible_confidence: tuple[float, float] = (0.75, 1.0)
+    outlier_confidence: tuple[float, float] = (0.6, 1.0)
+    occluded_confidence: tuple[float, float] = (0.15, 0.45)
+
+
+class TrueKeypointSource:
+    """True keypoints + N(0, noise_px^2) per axis; keypoints outside the image get confidence 0."""
+
+    def __init__(self, noise_px: float = 1.0, corruption: Corruption | None = None, seed: int = 0,
+                 minimum_in_view: int = 1) -> None:
+        self.noise_px = noise_px
+        self.corruption = corruption or Corruption()
+        self.minimum_in_view = minimum_in_view
+        self.name = f"true_keypoints_{noise_px:g}px"
+        self._rng = np.random.default_rng(seed)
+
+    def detections(self, image_bgr: np.ndarray | None, truth: FrameTruth) -> list[SourcedDetection]:
+        sourced = []
+        for robot in truth.in_view():
+            if int(np.sum(robot.visibility != OUTSIDE)) < self.minimum_in_view:
+                continue
+            sourced.append(SourcedDetection(self._detection(robot, truth), robot))
+        return sourced
+
+    def _detection(self, robot: RobotTruth, truth: FrameTruth) -> Detection:
+        corruption, rng = self.corruption, self._rng
+        count = len(robot.keypoints_px)
+        pixels = np.nan_to_num(robot.keypoints_px, nan=-1.0) + rng.normal(0.0, self.noise_px, (count, 2))
+        confidence = rng.uniform(*corruption.visible_confidence, count)
+        occluded = robot.visibility == OCCLUDED
+        confidence[occluded] = rng.uniform(*corruption.occluded_confidence, int(occluded.sum()))
+        pixels[occluded] += _random_offsets(rng, int(occluded.sum()), corruption.occluded_offset_px)
+        outliers = (robot.visibility > OCCLUDED) & (rng.uniform(size=count) < corruption.outlier_probability)
+        pixels[outliers] += _random_offsets(rng, int(outliers.sum()), corruption.outlier_offset_px)
+        confidence[outliers] = rng.uniform(*corruption.outlier_confidence, int(outliers.sum()))
+        outside = robot.visibility == OUTSIDE
+        confidence[outside] = 0.0
+        pixels[outside] = np.clip(pixels[outside], 0.0, [truth.camera.width - 1, truth.camera.height - 1])
+        x, y, w, h = robot.bbox_xywh
+        return Detection(class_id=robot.class_id, class_name=robot.class_name, score=1.0,
+                         box_xyxy=[float(x), float(y), float(x + w), float(y + h)],
+                         keypoints=np.column_stack([pixels, confidence]).tolist())
+
+
+def _random_offsets(rng: np.random.Generator, count: int, magnitude_px: tuple[float, float]) -> np.ndarray:
+    """(count, 2) offsets in random directions with lengths uniform in magnitude_px."""
+    angle = rng.uniform(0, 2 * np.pi, count)
+    length = rng.uniform(*magnitude_px, count)
+    return np.column_stack([np.cos(angle), np.sin(angle)]) * length[:, None]

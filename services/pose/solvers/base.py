@@ -1,0 +1,113 @@
+"""What every solver shares: the problem (2D-3D correspondences and intrinsics), a camera-frame
+pose, and the reprojection error we compute ourselves rather than trusting a solver's report."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import cv2
+import numpy as np
+
+from fleetsight.common.geometry import transform
+
+
+@dataclass(frozen=True)
+class PnPProblem:
+    """Correspondences for one robot.
+
+    object_points: (N, 3) keypoints in the robot frame, metres.
+    image_points: (N, 2) their detected pixels (distorted, as the camera delivers them).
+    camera_matrix: (3, 3) K, pixels. distortion: (5,) OpenCV k1, k2, p1, p2, k3.
+    """
+
+    object_points: np.ndarray
+    image_points: np.ndarray
+    camera_matrix: np.ndarray
+    distortion: np.ndarray
+
+    def __len__(self) -> int:
+        return int(len(self.object_points))
+
+    def subset(self, mask: np.ndarray) -> "PnPProblem":
+        """The same problem restricted to the correspondences where (N,) `mask` (bool or indices) holds."""
+        return PnPProblem(self.object_points[mask], self.image_points[mask], self.camera_matrix, self.distortion)
+
+    def normalized_image_points(self) -> np.ndarray:
+        """(N, 2) undistorted normalised coordinates (x/z, y/z) of the image points."""
+        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-12)
+        return cv2.undistortPoints(
+            np.ascontiguousarray(self.image_points, dtype=np.float64).reshape(-1, 1, 2),
+            self.camera_matrix, self.distortion, R=None, P=None, criteria=criteria,
+        ).reshape(-1, 2)
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    """T_camera_robot: rotation (3, 3) and translation (3,) metres, OpenCV camera frame."""
+
+    rotation: np.ndarray
+    translation: np.ndarray
+
+    @classmethod
+    def from_rvec(cls, rvec: np.ndarray, tvec: np.ndarray) -> "CameraPose":
+        rotation, _ = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64).reshape(3, 1))
+        return cls(rotation, np.asarray(tvec, dtype=np.float64).reshape(3))
+
+    @classmethod
+    def from_matrix(cls, matrix: np.ndarray) -> "CameraPose":
+        return cls(np.asarray(matrix[:3, :3], dtype=np.float64), np.asarray(matrix[:3, 3], dtype=np.float64))
+
+    @property
+    def rvec(self) -> np.ndarray:
+        """(3,) Rodrigues vector, radians."""
+        return cv2.Rodrigues(self.rotation)[0].reshape(3)
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """(4, 4) T_camera_robot."""
+        return transform(self.rotation, self.translation)
+
+    def is_finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.rotation)) and np.all(np.isfinite(self.translation)))
+
+
+class Solver(Protocol):
+    """A PnP method: candidates for T_camera_robot, best first; raises SolverFailed when it has none."""
+
+    name: str
+    minimum_points: int
+
+    def solve(self, problem: PnPProblem, prior: CameraPose | None = None) -> list[CameraPose]: ...
+
+
+def project(pose: CameraPose, problem: PnPProblem) -> np.ndarray:
+    """(N, 2) pixels of the problem's object points at `pose`, distortion included."""
+    pixels, _ = cv2.projectPoints(
+        np.ascontiguousarray(problem.object_points, dtype=np.float64).reshape(-1, 1, 3),
+        pose.rvec, pose.translation, problem.camera_matrix, problem.distortion,
+    )
+    return pixels.reshape(-1, 2)
+
+
+def reprojection_residuals(pose: CameraPose, problem: PnPProblem) -> np.ndarray:
+    """(N, 2) projected minus detected pixels."""
+    return project(pose, problem) - problem.image_points
+
+
+def reprojection_rmse(pose: CameraPose, problem: PnPProblem) -> float:
+    """Root mean square of the per-point pixel distances; inf for a pose with points behind the camera."""
+    if not pose.is_finite():
+        return float("inf")
+    depth = problem.object_points @ pose.rotation[2] + pose.translation[2]
+    if np.any(depth <= 0):
+        return float("inf")
+    residuals = reprojection_residuals(pose, problem)
+    return float(np.sqrt(np.mean(np.sum(residuals * residuals, axis=1))))
+
+
+def is_planar(points: np.ndarray, relative_tolerance: float = 1e-3) -> bool:
+    """Do (N, 3) points lie on one plane (smallest spread under tolerance x the largest)?"""
+    centred = points - points.mean(axis=0)
+    spread = np.linalg.svd(centred, compute_uv=False)
+    return bool(spread[-1] <= relative_tolerance * max(spread[0], 1e-12))

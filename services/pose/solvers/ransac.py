@@ -1,0 +1,70 @@
+"""RANSAC around any solver: minimal samples, inliers by reprojection distance, refit on inliers."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import SolverFailed
+from .base import CameraPose, PnPProblem, Solver, reprojection_residuals
+
+
+class RansacSolver:
+    """Wraps `inner`; `last_inliers` holds the (N,) bool inlier mask of the latest solve."""
+
+    def __init__(self, inner: Solver, threshold_px: float = 4.0, iterations: int = 60, seed: int = 0,
+                 confidence: float = 0.99) -> None:
+        if threshold_px <= 0 or iterations < 1 or not 0 < confidence < 1:
+            raise ValueError("RANSAC needs threshold_px > 0, iterations >= 1 and 0 < confidence < 1")
+        self.confidence = confidence
+        self.inner = inner
+        self.name = f"ransac_{inner.name}"
+        self.minimum_points = inner.minimum_points
+        self.threshold_px = threshold_px
+        self.iterations = iterations
+        self._rng = np.random.default_rng(seed)
+        self.last_inliers: np.ndarray | None = None
+
+    def solve(self, problem: PnPProblem, prior: CameraPose | None = None) -> list[CameraPose]:
+        count = len(problem)
+        if count < self.minimum_points:
+            raise SolverFailed(f"{self.name} needs >= {self.minimum_points} points, got {count}")
+        best_inliers = self._best_consensus(problem, prior)
+        if best_inliers.sum() < self.minimum_points:
+            raise SolverFailed(f"{self.name}: no consensus of {self.minimum_points} inliers")
+        self.last_inliers = best_inliers
+        return self.inner.solve(problem.subset(best_inliers), prior)
+
+    def _best_consensus(self, problem: PnPProblem, prior: CameraPose | None) -> np.ndarray:
+        """(N,) bool: the largest inlier set any minimal sample's pose explains."""
+        count = len(problem)
+        best = np.zeros(count, dtype=bool)
+        sample_size = min(count, self.minimum_points + 1)
+        for iteration in range(self.iterations):
+            if iteration >= self._iterations_needed(best.mean(), sample_size):
+                break
+            sample = self._rng.choice(count, size=sample_size, replace=False)
+            try:
+                candidates = self.inner.solve(problem.subset(sample), prior)
+            except SolverFailed:
+                continue
+            for candidate in candidates:
+                inliers = self._inliers(candidate, problem)
+                if inliers.sum() > best.sum():
+                    best = inliers
+        return best
+
+    def _iterations_needed(self, inlier_ratio: float, sample_size: int) -> float:
+        """Samples after which an all-inlier one was drawn with `confidence` (the classic RANSAC bound)."""
+        all_inliers = inlier_ratio ** sample_size
+        if all_inliers <= 0:
+            return float("inf")
+        if all_inliers >= 1:
+            return 1.0
+        return float(np.log(1 - self.confidence) / np.log(1 - all_inliers))
+
+    def _inliers(self, pose: CameraPose, problem: PnPProblem) -> np.ndarray:
+        depth = problem.object_points @ pose.rotation[2] + pose.translation[2]
+        if np.any(depth <= 0):
+            return np.zeros(len(problem), dtype=bool)
+        distance = np.linalg.norm(reprojection_residuals(pose, problem), axis=1)
+        return distance < self.threshold_px
