@@ -11,6 +11,7 @@ taken on trust.
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -25,7 +26,7 @@ NAME = "planar"
 
 
 class PlanarSolverSettings(StrictModel):
-    type: str = Field(NAME, pattern=f"^{NAME}$")
+    type: Literal["planar"] = NAME
     keypoint_confidence_threshold: float = Field(0.3, ge=0, le=1)
     high_residual_px: float = Field(3.0, gt=0, description="flag poses whose RMSE exceeds this")
     max_residual_px: float = Field(15.0, gt=0, description="refuse poses whose RMSE exceeds this")

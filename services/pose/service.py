@@ -1,21 +1,30 @@
-"""Pose service: DetectionSet in, PoseSet out on fleetsight/<camera>/poses."""
+"""Pose service: DetectionSet in, PoseSet out on fleetsight/<camera>/poses.
+
+It also listens to the tracker's output on the same cameras: each robot's last tracked pose is the
+prior of PnP-FT's geometric consistency test (the seed's Algorithm 1). Calibrations come from the
+config, or from per-camera files reloaded when they change.
+"""
 
 from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.codec import decode_message
 from fleetsight.common.errors import MessageRejected
+from fleetsight.common.geometry import rotation_from_quaternion, transform
 from fleetsight.common.runtime import InboundSample, ServiceRuntime
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.proto import keys
-from fleetsight.proto.messages import DetectionSet, Pose, PoseSet
+from fleetsight.proto.messages import Detection, DetectionSet, Pose, PoseFailure, PoseSet, TrackSet
 
 from .config import PoseSettings
-from .planar import NAME, PlanarSolver
+from .planar import PlanarSolver, PlanarSolverSettings
 
 SERVICE = "pose"
+_PRIOR_MAX_FRAMES_MISSED = 1
 
 
 class PoseService:
@@ -28,29 +37,95 @@ class PoseService:
     ) -> None:
         self.runtime = runtime
         self.settings = settings
-        self._solvers = {
-            camera_id: PlanarSolver(settings.solver, calibration, robot)
-            for camera_id, calibration in calibrations.items()
-        }
+        self._calibrations = calibrations
+        self._robot = robot
+        self._directory = None
+        if settings.calibration_dir is not None:
+            from .calibration.watcher import CalibrationDirectory
+
+            self._directory = CalibrationDirectory(settings.calibration_dir)
+        self._planar: dict[str, tuple[CameraCalibration, PlanarSolver]] = {}
+        self._pnp_ft = None
+        if not isinstance(settings.solver, PlanarSolverSettings):
+            from .pnp_ft import PnPFT
+
+            self._pnp_ft = PnPFT(settings.solver)
+        self._tracks: dict[str, TrackSet] = {}
 
     def run(self) -> None:
+        if self.settings.track_priors and self._pnp_ft is not None:
+            selector = keys.all_cameras("tracks") if self.settings.cameras == "*" else keys.data_key(
+                self.settings.cameras, "tracks")
+            self.runtime.subscribe(selector)
         self.runtime.consume("detections", self.settings.cameras, self.handle)
 
     def handle(self, sample: InboundSample) -> None:
+        if sample.key.endswith("/tracks"):
+            tracks = decode_message(sample.payload, TrackSet)
+            self._tracks[tracks.camera_id] = tracks
+            return
         start_ns = time.time_ns()
         detections = decode_message(sample.payload, DetectionSet)
-        solver = self._solvers.get(detections.camera_id)
-        if solver is None:
-            raise MessageRejected(
-                f"no calibration for camera {detections.camera_id!r}", reason="unknown_camera"
-            )
+        calibration = self._calibration(detections.camera_id)
         poses, failures = [], []
         for index, detection in enumerate(detections.detections):
-            result = solver.solve(index, detection)
+            result = self._solve(index, detection, detections.camera_id, calibration)
             (poses if isinstance(result, Pose) else failures).append(result)
         message = PoseSet(
             camera_id=detections.camera_id, seq=detections.seq, capture_ns=detections.capture_ns,
-            stages=detections.stages, solver=NAME, poses=poses, failures=failures,
+            stages=detections.stages, solver=self.settings.solver.type, poses=poses, failures=failures,
         ).with_stage(SERVICE, start_ns, time.time_ns())
         self.runtime.publish_message(keys.data_key(detections.camera_id, "poses"), message)
         self.runtime.record_output(message, start_ns)
+
+    def _calibration(self, camera_id: str) -> CameraCalibration:
+        if self._directory is not None:
+            calibration = self._directory.current(camera_id)
+            if calibration is None:
+                reason = self._directory.watcher(camera_id).error or "no calibration file"
+                raise MessageRejected(reason, reason="no_calibration")
+            return calibration
+        calibration = self._calibrations.get(camera_id)
+        if calibration is None:
+            raise MessageRejected(f"no calibration for camera {camera_id!r}", reason="unknown_camera")
+        return calibration
+
+    def _solve(
+        self, index: int, detection: Detection, camera_id: str, calibration: CameraCalibration
+    ) -> Pose | PoseFailure:
+        if self._pnp_ft is None:
+            return self._planar_solver(camera_id, calibration).solve(index, detection)
+        prior = self._prior(detection, camera_id, calibration) if self.settings.track_priors else None
+        return self._pnp_ft.estimate(detection, calibration, prior=prior, detection_index=index)
+
+    def _planar_solver(self, camera_id: str, calibration: CameraCalibration) -> PlanarSolver:
+        cached = self._planar.get(camera_id)
+        if cached is None or cached[0] is not calibration:
+            # A reloaded calibration file is a new object: rebuild the solver once for it.
+            cached = (calibration, PlanarSolver(self.settings.solver, calibration, self._robot))
+            self._planar[camera_id] = cached
+        return cached[1]
+
+    def _prior(
+        self, detection: Detection, camera_id: str, calibration: CameraCalibration
+    ) -> np.ndarray | None:
+        """T_world_robot (4, 4) of the fresh confirmed track of this class whose floor point projects
+        inside the detection's box nearest its centre; None when no track qualifies."""
+        tracks = self._tracks.get(camera_id)
+        if tracks is None or tracks.frame_id != "world":
+            return None
+        x1, y1, x2, y2 = detection.box_xyxy
+        centre = np.array([(x1 + x2) / 2, (y1 + y2) / 2])
+        best, best_distance = None, np.inf
+        for track in tracks.tracks:
+            if (track.pose is None or track.state != "confirmed" or track.class_id != detection.class_id
+                    or track.time_since_update > _PRIOR_MAX_FRAMES_MISSED):
+                continue
+            pixel = calibration.project(np.asarray([track.pose.translation_m]))[0]
+            inside = x1 <= pixel[0] <= x2 and y1 <= pixel[1] <= y2
+            distance = float(np.linalg.norm(pixel - centre))
+            if inside and distance < best_distance:
+                best, best_distance = track, distance
+        if best is None:
+            return None
+        return transform(rotation_from_quaternion(best.pose.rotation_xyzw), best.pose.translation_m)
