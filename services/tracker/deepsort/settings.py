@@ -1,0 +1,81 @@
+"""Configuration of the adapted DeepSORT; every default is explained in docs/tracker.md."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from fleetsight.common.settings import StrictModel
+
+NAME = "deepsort"
+
+
+class ImageSpaceSettings(StrictModel):
+    """Noise of image boxes (cx, cy, aspect, height), relative to the box height."""
+
+    measurement_std_per_height: float = Field(
+        0.05, gt=0, description="std of a detected centre and height, as a fraction of the height"
+    )
+    aspect_measurement_std: float = Field(0.1, gt=0, description="std of a detected aspect w/h")
+    acceleration_std_per_height: float = Field(
+        0.1, gt=0, description="white acceleration of centre and height, heights per s^1.5"
+    )
+    aspect_acceleration_std: float = Field(0.1, gt=0, description="white acceleration of aspect, per s^1.5")
+    initial_velocity_std_per_height: float = Field(
+        2.0, gt=0, description="std of a new track's unknown velocity, heights per second"
+    )
+    max_iou_distance: float = Field(
+        0.7, gt=0, le=1, description="stage-2 pairs are admitted where 1 - IoU is below this"
+    )
+
+
+class WorldSpaceSettings(StrictModel):
+    """Noise on the ground plane (x, y, yaw, z), in metres and radians."""
+
+    position_std_m: float = Field(0.02, gt=0, description="std of a measured x, y without pose covariance")
+    height_std_m: float = Field(0.02, gt=0, description="std of a measured z without pose covariance")
+    yaw_std_rad: float = Field(0.1, gt=0, description="std of a measured yaw without pose covariance")
+    acceleration_std_mps2: float = Field(1.0, gt=0, description="white acceleration on the floor, m/s^1.5")
+    yaw_acceleration_std: float = Field(3.0, gt=0, description="white angular acceleration, rad/s^1.5")
+    height_acceleration_std: float = Field(0.1, gt=0, description="white vertical acceleration, m/s^1.5")
+    initial_velocity_std_mps: float = Field(0.5, gt=0, description="std of a new track's velocity, m/s")
+    initial_yaw_rate_std: float = Field(1.0, gt=0, description="std of a new track's yaw rate, rad/s")
+    proximity_gate_m: float = Field(
+        0.15, gt=0, description="stage-2 pairs are admitted where their floor distance is below this"
+    )
+
+
+class DeepSortSettings(StrictModel):
+    type: Literal["deepsort"] = NAME
+    state_space: Literal["image", "world"] = Field(
+        "image", description="image: boxes in pixels; world: poses on the floor in metres"
+    )
+    motion_weight: float = Field(
+        0.5, ge=0, le=1, description="lambda in c = lambda*d1 + (1-lambda)*d2 (d1 in gate units)"
+    )
+    mahalanobis_gate_probability: float = Field(
+        0.95, gt=0, lt=1, description="chi-square quantile (4 dof) that gates d1"
+    )
+    missing_appearance: Literal["proximity", "motion"] = Field(
+        "proximity",
+        description="where d2 is unknown: proximity scores d2 as 1 - IoU (floor distance in world "
+        "space); motion scores on d1 alone",
+    )
+    appearance_gate: float = Field(0.2, gt=0, le=2, description="largest admitted cosine distance d2")
+    gallery_size: int = Field(100, ge=1, description="L: embeddings kept per track")
+    tentative_motion_matching: bool = Field(
+        True,
+        description="also match tentative tracks on the gated combined cost, after the cascade: "
+        "at low frame rates a new track's box rarely overlaps its next detection",
+    )
+    n_init: int = Field(2, ge=1, description="hits before a tentative track is confirmed")
+    max_age: int = Field(30, ge=1, description="missed frames before a confirmed track is deleted")
+    max_frame_interval_s: float = Field(
+        5.0, gt=0, description="longest time step predicted in one go; longer gaps are clamped"
+    )
+    known_class_ids: list[int] | None = Field(
+        None, description="class ids accepted; None accepts any non-negative id"
+    )
+    image: ImageSpaceSettings = Field(default_factory=ImageSpaceSettings)
+    world: WorldSpaceSettings = Field(default_factory=WorldSpaceSettings)

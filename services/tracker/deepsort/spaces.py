@@ -1,0 +1,155 @@
+"""The two state spaces the tracker runs in: image boxes and the world ground plane.
+
+A space supplies what differs between them: the noise figures, the stage-2 proximity cost
+(1 - IoU for boxes, floor distance for poses) and how a state becomes a wire Track's fields.
+State layout: image (cx, cy, aspect, h, vcx, vcy, vaspect, vh) in pixels and pixels per second;
+world (x, y, yaw, z, vx, vy, yaw_rate, vz) in metres, radians and per second.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from fleetsight.common.geometry import quaternion_from_yaw
+from fleetsight.proto.messages import Transform, Velocity
+
+from ..kalman import ConstantVelocityKalman
+from .observation import Observation
+from .settings import ImageSpaceSettings, WorldSpaceSettings
+
+_MIN_HEIGHT_PX = 1.0
+
+
+class StateSpace(Protocol):
+    frame_id: str
+    kalman: ConstantVelocityKalman
+    proximity_threshold: float
+
+    def measurement_std(self, measurements: np.ndarray) -> np.ndarray:
+        """Default measurement std (N, 4) at measurements or predicted measurements (N, 4)."""
+
+    def acceleration_std(self, means: np.ndarray) -> np.ndarray:
+        """Process noise std (N, 4) at states (N, 8)."""
+
+    def initial_velocity_std(self, measurement: np.ndarray) -> np.ndarray:
+        """Std (4,) of a new track's unknown rates."""
+
+    def proximity_cost(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
+        """Stage-2 cost (N, M); pairs below proximity_threshold are admissible."""
+
+    def track_fields(self, means: np.ndarray) -> list[dict[str, object]]:
+        """pose / box_xyxy / velocity of wire Tracks for states (N, 8)."""
+
+
+class ImageSpace:
+    """Boxes in pixels; the noise scales with the box height as in DeepSORT."""
+
+    frame_id = "image"
+
+    def __init__(self, settings: ImageSpaceSettings) -> None:
+        self.settings = settings
+        self.kalman = ConstantVelocityKalman()
+        self.proximity_threshold = settings.max_iou_distance
+
+    def measurement_std(self, measurements: np.ndarray) -> np.ndarray:
+        height = np.maximum(measurements[:, 3], _MIN_HEIGHT_PX)
+        relative = self.settings.measurement_std_per_height * height
+        aspect = np.full_like(height, self.settings.aspect_measurement_std)
+        return np.stack([relative, relative, aspect, relative], axis=1)
+
+    def acceleration_std(self, means: np.ndarray) -> np.ndarray:
+        height = np.maximum(means[:, 3], _MIN_HEIGHT_PX)
+        relative = self.settings.acceleration_std_per_height * height
+        aspect = np.full_like(height, self.settings.aspect_acceleration_std)
+        return np.stack([relative, relative, aspect, relative], axis=1)
+
+    def initial_velocity_std(self, measurement: np.ndarray) -> np.ndarray:
+        relative = self.settings.initial_velocity_std_per_height * max(measurement[3], _MIN_HEIGHT_PX)
+        return np.array([relative, relative, self.settings.aspect_measurement_std, relative])
+
+    def proximity_cost(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
+        return 1.0 - box_iou(boxes_xyxy(means[:, :4]), boxes_xyxy(measurements))
+
+    def track_fields(self, means: np.ndarray) -> list[dict[str, object]]:
+        boxes = boxes_xyxy(means[:, :4]).tolist()
+        rates = means[:, 4:6].tolist()
+        # Image velocities are pixels per second of the box centre (the wire says m/s for
+        # metric frames; frame_id "image" tells a reader these are pixels).
+        return [
+            {"box_xyxy": box, "velocity": Velocity(linear_mps=[vx, vy, 0.0], angular_radps=[0.0, 0.0, 0.0])}
+            for box, (vx, vy) in zip(boxes, rates)
+        ]
+
+
+class WorldSpace:
+    """Poses on the floor in metres; gates and noise are metric, independent of the camera."""
+
+    frame_id = "world"
+
+    def __init__(self, settings: WorldSpaceSettings) -> None:
+        self.settings = settings
+        self.kalman = ConstantVelocityKalman(angular=(2,))
+        self.proximity_threshold = 1.0
+
+    def measurement_std(self, measurements: np.ndarray) -> np.ndarray:
+        s = self.settings
+        return np.tile([s.position_std_m, s.position_std_m, s.yaw_std_rad, s.height_std_m], (len(measurements), 1))
+
+    def acceleration_std(self, means: np.ndarray) -> np.ndarray:
+        s = self.settings
+        row = [s.acceleration_std_mps2, s.acceleration_std_mps2, s.yaw_acceleration_std, s.height_acceleration_std]
+        return np.tile(row, (len(means), 1))
+
+    def initial_velocity_std(self, measurement: np.ndarray) -> np.ndarray:
+        s = self.settings
+        return np.array([s.initial_velocity_std_mps, s.initial_velocity_std_mps, s.initial_yaw_rate_std, 0.1])
+
+    def proximity_cost(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
+        floor_distance = np.linalg.norm(means[:, None, :2] - measurements[None, :, :2], axis=2)
+        return floor_distance / self.settings.proximity_gate_m
+
+    def track_fields(self, means: np.ndarray) -> list[dict[str, object]]:
+        return [
+            {
+                "pose": Transform(translation_m=[x, y, z], rotation_xyzw=quaternion_from_yaw(yaw)),
+                "velocity": Velocity(linear_mps=[vx, vy, vz], angular_radps=[0.0, 0.0, yaw_rate]),
+            }
+            for x, y, yaw, z, vx, vy, yaw_rate, vz in means.tolist()
+        ]
+
+
+def make_space(state_space: str, image: ImageSpaceSettings, world: WorldSpaceSettings) -> StateSpace:
+    if state_space == "image":
+        return ImageSpace(image)
+    if state_space == "world":
+        return WorldSpace(world)
+    raise ValueError(f"unknown state space {state_space!r}: expected 'image' or 'world'")
+
+
+def observation_stds(space: StateSpace, observations: list[Observation]) -> np.ndarray:
+    """Measurement std (K, 4): an observation's own noise where it carries one, else the default."""
+    stds = space.measurement_std(np.stack([o.measurement for o in observations]))
+    for row, observation in enumerate(observations):
+        if observation.measurement_std is not None:
+            stds[row] = observation.measurement_std
+    return stds
+
+
+def boxes_xyxy(measurements: np.ndarray) -> np.ndarray:
+    """(N, 4) (cx, cy, aspect, h) -> (N, 4) [x1, y1, x2, y2]."""
+    width = measurements[:, 2] * measurements[:, 3]
+    half = np.stack([width / 2, measurements[:, 3] / 2], axis=1)
+    return np.hstack([measurements[:, :2] - half, measurements[:, :2] + half])
+
+
+def box_iou(first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """IoU (N, M) of boxes (N, 4) and (M, 4), [x1, y1, x2, y2]."""
+    top_left = np.maximum(first[:, None, :2], second[None, :, :2])
+    bottom_right = np.minimum(first[:, None, 2:], second[None, :, 2:])
+    intersection = np.prod(np.clip(bottom_right - top_left, 0, None), axis=2)
+    area_first = np.prod(np.clip(first[:, 2:] - first[:, :2], 0, None), axis=1)
+    area_second = np.prod(np.clip(second[:, 2:] - second[:, :2], 0, None), axis=1)
+    union = area_first[:, None] + area_second[None, :] - intersection
+    return np.where(union > 0, intersection / np.maximum(union, 1e-12), 0.0)

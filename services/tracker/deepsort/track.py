@@ -1,0 +1,59 @@
+"""One track's filter state and life cycle (tentative -> confirmed -> deleted)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from .gallery import AppearanceGallery
+
+
+class Life(str, Enum):
+    TENTATIVE = "tentative"
+    CONFIRMED = "confirmed"
+    DELETED = "deleted"
+
+
+@dataclass
+class TrackRecord:
+    """mean (8,) and covariance (8, 8) in the tracker's state space.
+
+    age counts frames since birth, hits the frames with a match, time_since_update the frames
+    since the last match (1 right after a prediction of a track matched last frame).
+    """
+
+    track_id: int
+    class_id: int
+    class_name: str
+    mean: np.ndarray
+    covariance: np.ndarray
+    gallery: AppearanceGallery
+    life: Life = Life.TENTATIVE
+    age: int = 1
+    hits: int = 1
+    time_since_update: int = 0
+    last_box_xyxy: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def is_confirmed(self) -> bool:
+        return self.life is Life.CONFIRMED
+
+    @property
+    def wire_state(self) -> str:
+        """The proto's state: a confirmed track missed this frame is 'lost'."""
+        if self.life is Life.CONFIRMED and self.time_since_update > 0:
+            return "lost"
+        return self.life.value
+
+    def mark_hit(self, n_init: int) -> None:
+        self.hits += 1
+        self.time_since_update = 0
+        if self.life is Life.TENTATIVE and self.hits >= n_init:
+            self.life = Life.CONFIRMED
+
+    def mark_missed(self, max_age: int) -> None:
+        # A tentative track gets no second chance: a false positive rarely repeats in place.
+        if self.life is Life.TENTATIVE or self.time_since_update > max_age:
+            self.life = Life.DELETED

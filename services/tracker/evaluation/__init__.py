@@ -1,0 +1,1 @@
+"""The MOTChallenge tracking benchmark: data layout, protocols, TrackEval scoring, reports."""

@@ -1,0 +1,69 @@
+"""Every tracker the harness can run, behind one interface: boxes and scores in, boxes and IDs out."""
+
+from __future__ import annotations
+
+from typing import Literal, Protocol
+
+import numpy as np
+from pydantic import Field
+
+from fleetsight.common.errors import ConfigError
+from fleetsight.common.settings import StrictModel
+
+from ..deepsort import DeepSortSettings, DeepSortTracker, Observation, build_observations
+from ..peers import PEERS, make_peer
+
+OURS = ("deepsort",)
+TRACKER_NAMES = OURS + tuple(PEERS)
+
+
+class BoxTracker(Protocol):
+    def update(self, boxes_xyxy: np.ndarray, scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """boxes (N, 4) pixels and scores (N,) of one frame -> reported boxes (K, 4) and IDs (K,)."""
+
+
+class DeepSortBenchmarkSettings(StrictModel):
+    """How our tracker runs on MOT data (chosen on the MOT17 training half, see docs/tracker.md)."""
+
+    min_score: float = Field(0.5, ge=0, le=1, description="detections scored below are dropped")
+    reported_box: Literal["filtered", "detection"] = Field(
+        "filtered", description="filtered: the Kalman box; detection: the matched detection's box"
+    )
+    tracker: DeepSortSettings = Field(default_factory=DeepSortSettings)
+
+
+class DeepSortBoxes:
+    """Our DeepSORT on image boxes, class-agnostic; reports confirmed tracks matched this frame."""
+
+    def __init__(self, frame_rate: float, settings: DeepSortBenchmarkSettings) -> None:
+        self._tracker = DeepSortTracker(settings.tracker)
+        self._frame_rate = frame_rate
+        self._min_score = settings.min_score
+        self._reported_box = settings.reported_box
+        self._frame = 0
+
+    def update(self, boxes_xyxy: np.ndarray, scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        keep = scores >= self._min_score
+        observations, _ = build_observations(
+            zip(boxes_xyxy[keep], scores[keep]),
+            lambda item: Observation.from_box_xyxy(item[0], score=float(np.clip(item[1], 0, 1))),
+        )
+        result = self._tracker.step(self._frame, self._frame / self._frame_rate, observations)
+        self._frame += 1
+        reported = [t for t in result.tracks if t.state == "confirmed" and t.time_since_update == 0]
+        if self._reported_box == "detection":
+            by_id = {record.track_id: record.last_box_xyxy for record in self._tracker.tracks}
+            boxes = np.array([by_id[t.track_id] for t in reported], dtype=float).reshape(-1, 4)
+        else:
+            boxes = np.array([t.box_xyxy for t in reported], dtype=float).reshape(-1, 4)
+        return boxes, np.array([t.track_id for t in reported], dtype=int)
+
+
+def make_box_tracker(
+    name: str, frame_rate: float, settings: DeepSortBenchmarkSettings | None = None
+) -> BoxTracker:
+    if name == "deepsort":
+        return DeepSortBoxes(frame_rate, settings or DeepSortBenchmarkSettings())
+    if name in PEERS:
+        return make_peer(name, frame_rate)
+    raise ConfigError(f"unknown tracker {name!r}: expected one of {', '.join(TRACKER_NAMES)}")

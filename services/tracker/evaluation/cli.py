@@ -1,0 +1,66 @@
+"""The handler behind `fleetsight eval tracking`: parse, run every gap, print, write."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from functools import partial
+
+from tqdm import tqdm
+
+from fleetsight.common.errors import ConfigError
+from fleetsight.common.settings import describe_validation_error, read_config_file
+
+from .box_trackers import DeepSortBenchmarkSettings, make_box_tracker
+from .chain import default_chain, parse_seeds
+from .harness import evaluate_gap
+from .mot import read_sequences
+from .report import as_document, markdown_table, plot_hota, write_json
+
+
+def run_eval_tracking(arguments: argparse.Namespace) -> int:
+    gaps = parse_gaps(arguments.gaps)
+    if arguments.arena:
+        parse_seeds(arguments.seeds or "")
+        default_chain()  # refuses with the reason until the detector exists
+    if arguments.data is None:
+        raise ConfigError("eval tracking needs --data DIR (or --arena --seeds S1,...)")
+    settings = _benchmark_settings(arguments)
+    sequences = read_sequences(arguments.data, arguments.det)
+    make_tracker = partial(make_box_tracker, arguments.tracker, settings=settings)
+    make_tracker(30.0)  # a missing peer package fails here, before any work
+    results = []
+    with tqdm(total=len(gaps) * len(sequences), desc=f"{arguments.tracker}", unit="seq", file=sys.stderr) as bar:
+        for gap in gaps:
+            bar.set_postfix(n=gap)
+            results.append(evaluate_gap(make_tracker, sequences, arguments.split, gap, lambda _: bar.update()))
+    document = as_document(arguments.tracker, str(arguments.data), arguments.det, arguments.split, results)
+    print(f"{arguments.data} det={arguments.det} split={arguments.split}")
+    print(markdown_table([document]))
+    if arguments.json is not None:
+        write_json(document, arguments.json)
+    plot = arguments.plot or (arguments.json.with_suffix(".png") if arguments.json is not None else None)
+    if plot is not None:
+        plot_hota([document], plot, f"{arguments.data.name} {arguments.det} {arguments.split}")
+    return 0
+
+
+def parse_gaps(text: str) -> list[int]:
+    try:
+        gaps = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError as error:
+        raise ConfigError(f"--gaps takes comma-separated positive integers, got {text!r}") from error
+    if not gaps or any(g < 1 for g in gaps):
+        raise ConfigError(f"--gaps takes comma-separated positive integers, got {text!r}")
+    return gaps
+
+
+def _benchmark_settings(arguments: argparse.Namespace) -> DeepSortBenchmarkSettings:
+    if arguments.config is None:
+        return DeepSortBenchmarkSettings()
+    import pydantic
+
+    try:
+        return DeepSortBenchmarkSettings(**read_config_file(arguments.config))
+    except pydantic.ValidationError as error:
+        raise ConfigError(describe_validation_error(error, f"config file {arguments.config}")) from error

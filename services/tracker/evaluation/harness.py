@@ -1,0 +1,50 @@
+"""The benchmark: run a tracker over every sequence at every gap and score it with TrackEval."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .box_trackers import BoxTracker
+from .mot import MotSequence, apply_protocol
+from .scoring import score
+
+TrackerFactory = Callable[[float], BoxTracker]
+"""frame rate (Hz) -> a fresh tracker for one sequence."""
+
+
+@dataclass(frozen=True)
+class GapResult:
+    gap: int
+    metrics: dict[str, float]
+    sequences: int
+    frames: int
+
+
+def track_sequence(tracker: BoxTracker, sequence: MotSequence) -> np.ndarray:
+    """The tracker's output rows (K, 6): frame, id, left, top, width, height."""
+    rows: list[np.ndarray] = []
+    for frame in range(1, sequence.length + 1):
+        detections = sequence.detections_in(frame)
+        boxes = np.hstack([detections[:, 2:4], detections[:, 2:4] + detections[:, 4:6]])
+        tracked_boxes, ids = tracker.update(boxes, detections[:, 6])
+        if len(ids):
+            xywh = np.hstack([tracked_boxes[:, :2], tracked_boxes[:, 2:] - tracked_boxes[:, :2]])
+            rows.append(np.hstack([np.full((len(ids), 1), frame), ids[:, None], xywh]))
+    return np.vstack(rows) if rows else np.zeros((0, 6))
+
+
+def evaluate_gap(
+    make_tracker: TrackerFactory, sequences: list[MotSequence], split: str, gap: int,
+    progress: Callable[[str], None] | None = None,
+) -> GapResult:
+    """One gap: every sequence under the protocol, tracked by a fresh tracker, scored together."""
+    selected = [apply_protocol(sequence, split, gap) for sequence in sequences]
+    outputs = {}
+    for sequence in selected:
+        outputs[sequence.name] = track_sequence(make_tracker(sequence.frame_rate), sequence)
+        if progress is not None:
+            progress(sequence.name)
+    return GapResult(gap, score(selected, outputs), len(selected), sum(s.length for s in selected))

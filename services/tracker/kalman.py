@@ -1,0 +1,130 @@
+"""Constant-velocity Kalman filter over a 4-vector measurement and its rates.
+
+State x = (m1, m2, m3, m4, v1, v2, v3, v4): four measured quantities and their rates per second.
+The measured quantities are (cx, cy, aspect, height) for image boxes and (x, y, yaw, z) for the
+world ground plane; the filter does not care which, except that angular components (yaw) have
+their residuals wrapped to (-pi, pi].
+
+Time is continuous: prediction takes the elapsed seconds, and the process noise is white
+acceleration integrated over that interval (Q = q^2 [[dt^3/3, dt^2/2], [dt^2/2, dt]] per
+component). That keeps one set of noise figures valid at 30 fps and at 3 fps, which is what the
+low-frame-rate benchmarks ask of the tracker.
+
+The arrays are batched where the tracker needs speed: ``predict_many`` and ``gating_distances``
+take every track at once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+MEASUREMENT_DIM = 4
+STATE_DIM = 2 * MEASUREMENT_DIM
+
+
+def wrap_angles(values: np.ndarray) -> np.ndarray:
+    """Angles (any shape, radians) wrapped to [-pi, pi)."""
+    return (values + np.pi) % (2.0 * np.pi) - np.pi
+
+
+class ConstantVelocityKalman:
+    """Linear Kalman filter with a constant-velocity motion model.
+
+    ``angular`` lists measurement components (0..3) that are angles in radians.
+    """
+
+    def __init__(self, angular: tuple[int, ...] = ()) -> None:
+        if any(not 0 <= index < MEASUREMENT_DIM for index in angular):
+            raise ValueError(f"angular components must lie in 0..{MEASUREMENT_DIM - 1}, got {angular}")
+        self._angular = np.array(angular, dtype=int)
+
+    def initiate(
+        self, measurement: np.ndarray, measurement_std: np.ndarray, velocity_std: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Mean (8,) and covariance (8, 8) of a track born at ``measurement`` (4,), at rest."""
+        mean = np.concatenate([measurement, np.zeros(MEASUREMENT_DIM)])
+        covariance = np.diag(np.concatenate([measurement_std, velocity_std]) ** 2)
+        return mean, covariance
+
+    def predict_many(
+        self, means: np.ndarray, covariances: np.ndarray, acceleration_std: np.ndarray, dt_s: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Every track moved forward by dt_s seconds.
+
+        means (N, 8), covariances (N, 8, 8), acceleration_std (N, 4) in units per second squared.
+        """
+        transition = np.eye(STATE_DIM)
+        transition[:MEASUREMENT_DIM, MEASUREMENT_DIM:] = dt_s * np.eye(MEASUREMENT_DIM)
+        predicted_means = means @ transition.T
+        predicted_means[:, self._angular] = wrap_angles(predicted_means[:, self._angular])
+        predicted_covariances = transition @ covariances @ transition.T + self._process_noise(
+            acceleration_std, dt_s
+        )
+        return predicted_means, predicted_covariances
+
+    def project_many(
+        self, means: np.ndarray, covariances: np.ndarray, measurement_std: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted measurements (N, 4) and innovation covariances (N, 4, 4)."""
+        projected = means[:, :MEASUREMENT_DIM]
+        innovation = covariances[:, :MEASUREMENT_DIM, :MEASUREMENT_DIM] + _diagonal(measurement_std**2)
+        return projected, innovation
+
+    def update_many(
+        self,
+        means: np.ndarray,
+        covariances: np.ndarray,
+        measurements: np.ndarray,
+        measurement_std: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """K tracks (K, 8), (K, 8, 8) each corrected by its measurement (K, 4) with std (K, 4)."""
+        innovation = covariances[:, :MEASUREMENT_DIM, :MEASUREMENT_DIM] + _diagonal(measurement_std**2)
+        cross = covariances[:, :, :MEASUREMENT_DIM]  # P H^T, (K, 8, 4)
+        # K = P H^T S^-1, solved rather than inverted for stability (S is symmetric).
+        gain = np.swapaxes(np.linalg.solve(innovation, np.swapaxes(cross, 1, 2)), 1, 2)
+        residual = self.residuals(measurements, means[:, :MEASUREMENT_DIM])
+        new_means = means + np.einsum("kij,kj->ki", gain, residual)
+        new_means[:, self._angular] = wrap_angles(new_means[:, self._angular])
+        new_covariances = covariances - gain @ innovation @ np.swapaxes(gain, 1, 2)
+        # Keep it symmetric: round-off accumulates over thousands of frames otherwise.
+        return new_means, 0.5 * (new_covariances + np.swapaxes(new_covariances, 1, 2))
+
+    def gating_distances(
+        self, projected: np.ndarray, innovation: np.ndarray, measurements: np.ndarray
+    ) -> np.ndarray:
+        """Squared Mahalanobis distances (N, M) of measurements (M, 4) to N predicted measurements.
+
+        projected (N, 4) and innovation (N, 4, 4) come from ``project_many``.
+        """
+        if projected.shape[0] == 0 or measurements.shape[0] == 0:
+            return np.zeros((projected.shape[0], measurements.shape[0]))
+        residuals = self.residuals(measurements[None, :, :], projected[:, None, :])  # (N, M, 4)
+        # One 4x4 inverse per track serves all M detections; S is well conditioned by R.
+        inverse = np.linalg.inv(innovation)  # (N, 4, 4)
+        return np.sum((residuals @ inverse) * residuals, axis=-1)
+
+    def residuals(self, measurements: np.ndarray, predicted: np.ndarray) -> np.ndarray:
+        """measurement - predicted, broadcast, with angular components wrapped."""
+        difference = measurements - predicted
+        difference[..., self._angular] = wrap_angles(difference[..., self._angular])
+        return difference
+
+    @staticmethod
+    def _process_noise(acceleration_std: np.ndarray, dt_s: float) -> np.ndarray:
+        """Q (N, 8, 8) of white acceleration acting for dt_s seconds."""
+        variance = acceleration_std**2  # (N, 4)
+        noise = np.zeros((variance.shape[0], STATE_DIM, STATE_DIM))
+        index = np.arange(MEASUREMENT_DIM)
+        noise[:, index, index] = variance * dt_s**3 / 3.0
+        noise[:, index, index + MEASUREMENT_DIM] = variance * dt_s**2 / 2.0
+        noise[:, index + MEASUREMENT_DIM, index] = variance * dt_s**2 / 2.0
+        noise[:, index + MEASUREMENT_DIM, index + MEASUREMENT_DIM] = variance * dt_s
+        return noise
+
+
+def _diagonal(values: np.ndarray) -> np.ndarray:
+    """(N, 4) -> (N, 4, 4) diagonal matrices."""
+    matrices = np.zeros((*values.shape, values.shape[-1]))
+    index = np.arange(values.shape[-1])
+    matrices[..., index, index] = values
+    return matrices

@@ -1,0 +1,74 @@
+"""The constant-velocity Kalman filter: prediction, correction, Mahalanobis distances."""
+
+import numpy as np
+import pytest
+
+from fleetsight.tracker.kalman import ConstantVelocityKalman, wrap_angles
+
+STD = np.array([1.0, 1.0, 0.1, 1.0])
+
+
+def started(kalman, measurement=(10.0, 20.0, 0.5, 100.0), velocity=(0.0, 0.0, 0.0, 0.0)):
+    mean, covariance = kalman.initiate(np.array(measurement), STD, np.full(4, 5.0))
+    mean[4:] = velocity
+    return mean[None], covariance[None]
+
+
+def test_prediction_moves_by_velocity_times_dt_and_grows_uncertainty():
+    kalman = ConstantVelocityKalman()
+    means, covariances = started(kalman, velocity=(3.0, -2.0, 0.0, 1.0))
+    predicted, predicted_cov = kalman.predict_many(means, covariances, np.ones((1, 4)), 0.5)
+    np.testing.assert_allclose(predicted[0, :4], [11.5, 19.0, 0.5, 100.5])
+    assert np.all(np.diag(predicted_cov[0]) > np.diag(covariances[0]))
+
+
+def test_process_noise_grows_with_the_interval():
+    kalman = ConstantVelocityKalman()
+    means, covariances = started(kalman)
+    short = kalman.predict_many(means, covariances, np.ones((1, 4)), 0.1)[1][0, 0, 0]
+    long = kalman.predict_many(means, covariances, np.ones((1, 4)), 1.0)[1][0, 0, 0]
+    assert long > short
+
+
+def test_update_pulls_the_mean_toward_the_measurement_and_shrinks_covariance():
+    kalman = ConstantVelocityKalman()
+    means, covariances = started(kalman)
+    updated, updated_cov = kalman.update_many(means, covariances, np.array([[12.0, 20.0, 0.5, 100.0]]), STD[None])
+    assert 10.0 < updated[0, 0] < 12.0
+    assert updated_cov[0, 0, 0] < covariances[0, 0, 0]
+    np.testing.assert_allclose(updated_cov[0], updated_cov[0].T)
+
+
+def test_gating_distance_equals_the_explicit_mahalanobis_form():
+    kalman = ConstantVelocityKalman()
+    means, covariances = started(kalman)
+    projected, innovation = kalman.project_many(means, covariances, STD[None])
+    measurements = np.array([[11.0, 21.0, 0.6, 98.0], [10.0, 20.0, 0.5, 100.0]])
+    distances = kalman.gating_distances(projected, innovation, measurements)
+    residual = measurements[0] - projected[0]
+    expected = residual @ np.linalg.inv(innovation[0]) @ residual
+    assert distances[0, 0] == pytest.approx(expected)
+    assert distances[0, 1] == pytest.approx(0.0)
+
+
+def test_angular_residual_wraps_across_pi():
+    kalman = ConstantVelocityKalman(angular=(2,))
+    means, covariances = started(kalman, measurement=(0.0, 0.0, np.pi - 0.05, 0.0))
+    projected, innovation = kalman.project_many(means, covariances, STD[None])
+    across = kalman.gating_distances(projected, innovation, np.array([[0.0, 0.0, -np.pi + 0.05, 0.0]]))
+    assert across[0, 0] < 1.0  # 0.1 rad apart, not 2 pi - 0.1
+
+
+@pytest.mark.parametrize("angle, wrapped", [(0.0, 0.0), (np.pi + 0.1, -np.pi + 0.1), (-np.pi - 0.1, np.pi - 0.1), (4 * np.pi, 0.0)])
+def test_wrap_angles(angle, wrapped):
+    assert wrap_angles(np.array(angle)) == pytest.approx(wrapped)
+
+
+def test_empty_inputs_give_empty_distance_matrices():
+    kalman = ConstantVelocityKalman()
+    assert kalman.gating_distances(np.zeros((0, 4)), np.zeros((0, 4, 4)), np.zeros((3, 4))).shape == (0, 3)
+
+
+def test_bad_angular_index_is_refused():
+    with pytest.raises(ValueError, match="angular"):
+        ConstantVelocityKalman(angular=(4,))
