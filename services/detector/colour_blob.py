@@ -8,6 +8,8 @@ network replaces this.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import cv2
 import numpy as np
 from pydantic import Field
@@ -19,7 +21,7 @@ NAME = "colour_blob"
 
 
 class ColourBlobSettings(StrictModel):
-    type: str = Field(NAME, pattern=f"^{NAME}$")
+    type: Literal["colour_blob"] = NAME
     hue_range: tuple[int, int] = Field((3, 25), description="OpenCV hue, 0..179")
     min_saturation: int = Field(110, ge=0, le=255)
     min_value: int = Field(90, ge=0, le=255)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -29,7 +30,7 @@ _UNASSIGNABLE = 1e9
 
 
 class NearestNeighbourSettings(StrictModel):
-    type: str = Field(NAME, pattern=f"^{NAME}$")
+    type: Literal["nearest_neighbour"] = NAME
     gate_m: float = Field(0.25, gt=0, description="largest distance a robot moves between matches")
     n_init: int = Field(3, ge=1, description="hits before a track is confirmed")
     max_age: int = Field(15, ge=1, description="missed frames before a lost track is deleted")

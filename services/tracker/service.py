@@ -1,74 +1,169 @@
-"""Tracker service: PoseSet in, TrackSet out on fleetsight/<camera>/tracks."""
+"""Tracker service: PoseSet (or DetectionSet) in, TrackSet out on fleetsight/<camera>/tracks.
+
+One tracker per camera; track IDs come from one allocator, unique across the service's cameras.
+With a state file, DeepSORT's tracks are saved on stop (and periodically) and restored at start.
+"""
 
 from __future__ import annotations
 
-import itertools
+import json
+import logging
+import os
+import tempfile
 import time
-from dataclasses import dataclass
+from collections import Counter
+from pathlib import Path
 
 from fleetsight.common.codec import decode_message
 from fleetsight.common.errors import MessageRejected
 from fleetsight.common.runtime import InboundSample, ServiceRuntime
 from fleetsight.proto import keys
-from fleetsight.proto.messages import PoseSet, TrackSet
+from fleetsight.proto.messages import DetectionSet, Envelope, PoseSet, Track, TrackSet
 
 from .config import TrackerSettings
-from .nearest import NAME, NearestNeighbourTracker, Observation, frame_interval_s
+from .deepsort.bookkeeping import TrackIdAllocator
+from .deepsort.observation import Observation, build_observations
+from .deepsort.settings import DeepSortSettings
+from .deepsort.tracker import DeepSortTracker, TrackerState
+from .nearest import NearestNeighbourTracker, frame_interval_s
+from .nearest import Observation as FloorObservation
+from .state_io import TrackerStateError, state_from_dict, state_to_dict
 
 SERVICE = "tracker"
-
-
-@dataclass
-class _Stream:
-    tracker: NearestNeighbourTracker
-    last_seq: int | None = None
-    last_capture_ns: int | None = None
+STATE_FORMAT = "fleetsight.tracker-service-state.v1"
+log = logging.getLogger("fleetsight.tracker")
 
 
 class TrackerService:
-    """One tracker per camera; track IDs come from one counter, unique across cameras."""
-
     def __init__(self, runtime: ServiceRuntime, settings: TrackerSettings) -> None:
         self.runtime = runtime
         self.settings = settings
-        self._ids = itertools.count(1)
-        self._streams: dict[str, _Stream] = {}
+        self._input_type = PoseSet if settings.input == "poses" else DetectionSet
+        self._frame_id = "world" if settings.input == "poses" else "image"
+        self._streams: dict[str, _DeepSortStream | _NearestStream] = {}
+        self._ids = TrackIdAllocator()
+        self._next_save = time.monotonic() + settings.state_save_period_s
+        if isinstance(settings.algorithm, DeepSortSettings):
+            self._deepsort = settings.algorithm.model_copy(
+                update={"state_space": "world" if settings.input == "poses" else "image"}
+            )
+            self._restore()
+        else:
+            self._deepsort = None
 
     def run(self) -> None:
-        self.runtime.consume("poses", self.settings.cameras, self.handle)
+        try:
+            self.runtime.consume(self.settings.input, self.settings.cameras, self.handle)
+        finally:
+            self._save()
 
     def handle(self, sample: InboundSample) -> None:
         start_ns = time.time_ns()
-        poses = decode_message(sample.payload, PoseSet)
-        stream = self._stream(poses.camera_id)
-        self._check_order(stream, poses)
-        frame = "world" if all(p.world is not None for p in poses.poses) else "camera"
-        dt_s = frame_interval_s(
-            stream.last_capture_ns, poses.capture_ns, self.settings.default_frame_interval_s
-        )
-        tracks = stream.tracker.update([Observation.from_pose(p, frame) for p in poses.poses], dt_s)
-        stream.last_seq, stream.last_capture_ns = poses.seq, poses.capture_ns
-        message = TrackSet(
-            camera_id=poses.camera_id, seq=poses.seq, capture_ns=poses.capture_ns,
-            stages=poses.stages, tracker=NAME, frame_id=frame, tracks=tracks,
+        message = decode_message(sample.payload, self._input_type)
+        tracks = self._stream(message.camera_id).step(message, self.runtime)
+        out = TrackSet(
+            camera_id=message.camera_id, seq=message.seq, capture_ns=message.capture_ns,
+            stages=message.stages, tracker=self.settings.algorithm.type, frame_id=self._frame_id,
+            tracks=tracks,
         ).with_stage(SERVICE, start_ns, time.time_ns())
-        self.runtime.publish_message(keys.data_key(poses.camera_id, "tracks"), message)
-        self.runtime.record_output(message, start_ns)
+        self.runtime.publish_message(keys.data_key(message.camera_id, "tracks"), out)
+        self.runtime.record_output(out, start_ns)
+        if time.monotonic() >= self._next_save:
+            self._next_save = time.monotonic() + self.settings.state_save_period_s
+            self._save()
 
-    def _stream(self, camera_id: str) -> _Stream:
+    def _stream(self, camera_id: str) -> _DeepSortStream | _NearestStream:
         if camera_id not in self._streams:
-            tracker = NearestNeighbourTracker(self.settings.algorithm, lambda: next(self._ids))
-            self._streams[camera_id] = _Stream(tracker)
+            if self._deepsort is not None:
+                state = TrackerState(ids=self._ids)
+                self._streams[camera_id] = _DeepSortStream(DeepSortTracker(self._deepsort, state))
+            else:
+                self._streams[camera_id] = _NearestStream(self.settings, self._ids)
         return self._streams[camera_id]
 
-    @staticmethod
-    def _check_order(stream: _Stream, poses: PoseSet) -> None:
-        """Refuse repeats and stale frames; a lower seq captured later is a restarted camera."""
-        if stream.last_seq is None or stream.last_capture_ns is None:
+    # -- state file -------------------------------------------------------------------------
+
+    def _save(self) -> None:
+        if self.settings.state_file is None or self._deepsort is None:
             return
-        if poses.seq == stream.last_seq and poses.capture_ns == stream.last_capture_ns:
+        document = {
+            "format": STATE_FORMAT,
+            "cameras": {camera: state_to_dict(stream.tracker) for camera, stream in self._streams.items()},
+        }
+        path = Path(self.settings.state_file)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+            with os.fdopen(handle, "w", encoding="utf-8") as stream:
+                json.dump(document, stream)
+            os.replace(temporary, path)
+        except OSError as error:
+            log.warning("cannot save tracker state to %s: %s", path, error)
+
+    def _restore(self) -> None:
+        if self.settings.state_file is None or not Path(self.settings.state_file).exists():
+            return
+        path = Path(self.settings.state_file)
+        try:
+            document = json.loads(path.read_text(encoding="utf-8"))
+            if document.get("format") != STATE_FORMAT:
+                raise TrackerStateError(f"format {document.get('format')!r} is not {STATE_FORMAT!r}")
+            states = {camera: state_from_dict(data, self._deepsort) for camera, data in document["cameras"].items()}
+        except (OSError, ValueError, KeyError, AttributeError, TrackerStateError) as error:
+            # A bad state file costs the old IDs, not the service: start fresh and say why.
+            log.warning("ignoring tracker state %s: %s", path, error)
+            return
+        self._ids.next_id = max([state.ids.next_id for state in states.values()], default=1)
+        for camera, state in states.items():
+            state.ids = self._ids
+            self._streams[camera] = _DeepSortStream(DeepSortTracker(self._deepsort, state))
+        log.info("restored %d tracks of %d cameras from %s",
+                 sum(len(s.tracks) for s in states.values()), len(states), path)
+
+
+class _DeepSortStream:
+    def __init__(self, tracker: DeepSortTracker) -> None:
+        self.tracker = tracker
+
+    def step(self, message: Envelope, runtime: ServiceRuntime) -> list[Track]:
+        items = message.poses if isinstance(message, PoseSet) else message.detections
+        build = Observation.from_pose if isinstance(message, PoseSet) else Observation.from_detection
+        observations, refused = build_observations(items, build)
+        result = self.tracker.step(message.seq, message.capture_ns / 1e9, observations)
+        if result.frame_rejected is not None:
+            raise MessageRejected(f"frame {message.seq} of {message.camera_id}", reason=result.frame_rejected)
+        for reason, count in (refused + Counter(result.observations_rejected)).items():
+            for _ in range(count):
+                runtime.counters.record_rejected(reason)
+        return result.tracks
+
+
+class _NearestStream:
+    """The foundation's tracker, for poses on the floor."""
+
+    def __init__(self, settings: TrackerSettings, ids: TrackIdAllocator) -> None:
+        self.settings = settings
+        self.tracker = NearestNeighbourTracker(settings.algorithm, ids)
+        self.last_seq: int | None = None
+        self.last_capture_ns: int | None = None
+
+    def step(self, message: Envelope, runtime: ServiceRuntime) -> list[Track]:
+        if not isinstance(message, PoseSet):
+            raise MessageRejected("nearest_neighbour tracks poses only", reason="unsupported_input")
+        self._check_order(message)
+        frame = "world" if all(p.world is not None for p in message.poses) else "camera"
+        dt_s = frame_interval_s(self.last_capture_ns, message.capture_ns, self.settings.default_frame_interval_s)
+        tracks = self.tracker.update([FloorObservation.from_pose(p, frame) for p in message.poses], dt_s)
+        self.last_seq, self.last_capture_ns = message.seq, message.capture_ns
+        return tracks
+
+    def _check_order(self, poses: PoseSet) -> None:
+        """Refuse repeats and stale frames; a lower seq captured later is a restarted camera."""
+        if self.last_seq is None or self.last_capture_ns is None:
+            return
+        if poses.seq == self.last_seq and poses.capture_ns == self.last_capture_ns:
             raise MessageRejected(f"frame {poses.seq} seen already", reason="duplicate")
-        if poses.capture_ns <= stream.last_capture_ns:
+        if poses.capture_ns <= self.last_capture_ns:
             raise MessageRejected(
-                f"frame {poses.seq} captured before frame {stream.last_seq}", reason="out_of_order"
+                f"frame {poses.seq} captured before frame {self.last_seq}", reason="out_of_order"
             )

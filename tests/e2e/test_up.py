@@ -117,3 +117,32 @@ def test_a_crash_looping_service_is_left_down_after_its_budget(system_factory):
     assert "video source: no such file /nonexistent/clip.mp4" in system.log()
     system.wait_for(lambda: system.get("/v1/health")["services"], 30, "the gateway")
     assert system.process.poll() is None, "the supervisor gave up on everything"
+
+
+def test_track_ids_survive_a_tracker_restart(system_factory, tmp_path):
+    state_file = tmp_path / "tracker-state.json"
+    system = system_factory(tracker={"state_file": str(state_file), "state_save_period_s": 0.5})
+    system.wait_for(lambda: len([t for t in system.tracks() if t["state"] == "confirmed"]) == 5, 60,
+                    "five confirmed tracks")
+    before = {t["track_id"] for t in system.tracks()}
+    tracker_pid = system.health_pids()["tracker"]
+    os.kill(tracker_pid, signal.SIGTERM)  # a clean stop saves the state; the supervisor restarts it
+    system.wait_for(lambda: system.health_pids().get("tracker", tracker_pid) != tracker_pid, 30,
+                    "a new tracker process")
+    assert state_file.exists()
+    after_seq = system.get("/v1/tracks")["sets"][0]["seq"]
+    system.wait_for(lambda: system.get("/v1/tracks")["sets"][0]["seq"] > after_seq + 15, 20, "tracks again")
+    after = {t["track_id"] for t in system.tracks() if t["state"] == "confirmed"}
+    assert after == before, f"IDs changed across the restart: {sorted(before)} -> {sorted(after)}"
+    assert "restored 5 tracks of 1 cameras" in system.log()
+
+
+def test_tracking_image_boxes_without_a_pose_service(system_factory):
+    system = system_factory(tracker={"input": "detections"},
+                            supervisor={"services": ["camera", "detector", "tracker", "gateway"]})
+    system.wait_for(lambda: len([t for t in system.tracks() if t["state"] == "confirmed"]) == 5, 60,
+                    "five confirmed image tracks")
+    track_set = system.get("/v1/tracks")["sets"][0]
+    assert track_set["frame_id"] == "image" and track_set["tracker"] == "deepsort"
+    assert all(t["box_xyxy"] is not None for t in track_set["tracks"])
+    assert [s["name"] for s in track_set["stages"]] == ["camera", "detector", "tracker"]
