@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from typing import Literal
 
 from pydantic import Field
 
 from fleetsight.common.calibration import CameraCalibration
-from fleetsight.common.settings import StrictModel
+from fleetsight.common.settings import StrictModel, choice_of
 from fleetsight.proto.messages import CameraId
 
 from .sources.device import DeviceSourceSettings, RealSenseSourceSettings
@@ -16,13 +16,10 @@ from .sources.sim import SimSourceSettings
 from .sources.synthetic import SyntheticSourceSettings
 
 # One member per source type, chosen by its `type` field.
-SourceSettings = Annotated[
-    Union[
-        SyntheticSourceSettings, SimSourceSettings, VideoSourceSettings, ImagesSourceSettings,
-        DeviceSourceSettings, RealSenseSourceSettings,
-    ],
-    Field(discriminator="type"),
-]
+SourceSettings = choice_of(
+    SyntheticSourceSettings, SimSourceSettings, VideoSourceSettings, ImagesSourceSettings,
+    DeviceSourceSettings, RealSenseSourceSettings, default="synthetic",
+)
 
 
 class CameraSettings(StrictModel):

@@ -11,11 +11,11 @@ import json
 import os
 import tomllib
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+from typing import Annotated, Any, Literal, TypeVar, Union
 
 import pydantic
 import yaml
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
 from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, SettingsConfigDict
 
 from .errors import ConfigError
@@ -34,6 +34,22 @@ class StrictModel(BaseModel):
     """Base of every configuration section: unknown keys and NaN are refused."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+def choice_of(*models: type[BaseModel], default: str) -> Any:
+    """A config field holding one of ``models``, chosen by its ``type`` key (``default`` when the
+    key is absent, so ``tracker: {algorithm: {n_init: 3}}`` tunes the default algorithm)."""
+    tags = [model.model_fields["type"].default for model in models]
+    if default not in tags:
+        raise ValueError(f"default {default!r} is not one of {tags}")
+
+    def tag_of(value: Any) -> str:
+        if isinstance(value, dict):
+            return value.get("type", default)
+        return getattr(value, "type", default)
+
+    members = tuple(Annotated[model, Tag(tag)] for model, tag in zip(models, tags))
+    return Annotated[Union[members], Discriminator(tag_of)]  # type: ignore[valid-type]
 
 
 class ZenohSettings(StrictModel):

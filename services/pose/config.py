@@ -3,18 +3,16 @@ per-camera calibration files that are reloaded when they change."""
 
 from __future__ import annotations
 
-from typing import Annotated, Union
-
 from pydantic import Field
 
-from fleetsight.common.settings import StrictModel
+from fleetsight.common.settings import StrictModel, choice_of
 
 from .planar import PlanarSolverSettings
 from .pnp_ft import PnPFTSettings
 
 # The solver its `type` names: the foundation's planar one (for the synthetic box robots and
 # their 5 keypoints) or PnP-FT (the registry's robots and their 22 keypoints).
-SolverSettings = Annotated[Union[PlanarSolverSettings, PnPFTSettings], Field(discriminator="type")]
+SolverSettings = choice_of(PlanarSolverSettings, PnPFTSettings, default="planar")
 
 
 class PoseSettings(StrictModel):

@@ -2,20 +2,18 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from typing import Literal
 
 from pydantic import Field
 
-from fleetsight.common.settings import StrictModel
+from fleetsight.common.settings import StrictModel, choice_of
 
 from .deepsort.settings import DeepSortSettings
 from .nearest import NearestNeighbourSettings
 
 # The algorithm its `type` names: the adapted DeepSORT (default) or the foundation's simple
 # nearest-neighbour tracker.
-AlgorithmSettings = Annotated[
-    Union[DeepSortSettings, NearestNeighbourSettings], Field(discriminator="type")
-]
+AlgorithmSettings = choice_of(DeepSortSettings, NearestNeighbourSettings, default="deepsort")
 
 
 class TrackerSettings(StrictModel):

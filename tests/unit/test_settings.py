@@ -33,7 +33,7 @@ def test_yaml_and_toml_files(tmp_path):
 def test_unknown_key_is_named(tmp_path):
     path = tmp_path / "bad.yaml"
     path.write_text("tracker:\n  algorithm:\n    gate_metres: 0.3\n")
-    with pytest.raises(ConfigError, match=r"tracker\.algorithm\.gate_metres: unknown key"):
+    with pytest.raises(ConfigError, match=r"tracker\.algorithm\.deepsort\.gate_metres: unknown key"):
         load_settings(FleetSightSettings, path)
 
 
@@ -91,6 +91,15 @@ def test_duplicate_camera_ids(tmp_path):
 
 def test_nan_is_refused(tmp_path):
     path = tmp_path / "a.yaml"
-    path.write_text("tracker:\n  algorithm:\n    gate_m: .nan\n")
+    path.write_text("tracker:\n  algorithm:\n    type: nearest_neighbour\n    gate_m: .nan\n")
     with pytest.raises(ConfigError, match="gate_m"):
+        load_settings(FleetSightSettings, path)
+
+
+def test_a_choice_without_type_tunes_the_default(tmp_path):
+    path = tmp_path / "a.yaml"
+    path.write_text("tracker:\n  algorithm:\n    n_init: 4\n")
+    assert load_settings(FleetSightSettings, path).tracker.algorithm.n_init == 4
+    path.write_text("tracker:\n  algorithm:\n    type: kalman\n")
+    with pytest.raises(ConfigError, match="'kalman' .* does not match any of the expected tags"):
         load_settings(FleetSightSettings, path)
