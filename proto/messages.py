@@ -206,7 +206,10 @@ class PoseSet(Envelope):
 
 
 class Velocity(WireModel):
-    linear_mps: Vector3 = Field(description="m/s in the track's frame")
+    linear_mps: Vector3 = Field(
+        description="per second in the set's frame: m/s for world and camera sets; for image sets "
+        "the box centre's px/s in x and y (third component 0)"
+    )
     angular_radps: Vector3 = Field(description="rad/s about the track frame's axes")
 
 
@@ -223,7 +226,9 @@ class Track(WireModel):
     pose: Transform | None = Field(default=None, description="smoothed pose in the set's frame")
     box_xyxy: list[float] | None = Field(default=None, description="image box, pixels")
     velocity: Velocity | None = None
-    covariance: list[list[float]] | None = None
+    covariance: list[list[float]] | None = Field(
+        None, description="the tracker's state covariance (DeepSORT: 8x8, its state order in the docs)"
+    )
     age: NonNegativeInt = Field(description="frames since the track was born")
     hits: NonNegativeInt = Field(description="frames in which it was matched")
     time_since_update: NonNegativeInt = Field(description="frames since its last match")

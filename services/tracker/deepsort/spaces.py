@@ -75,8 +75,8 @@ class ImageSpace:
     def track_fields(self, means: np.ndarray) -> list[dict[str, object]]:
         boxes = boxes_xyxy(means[:, :4]).tolist()
         rates = means[:, 4:6].tolist()
-        # Image velocities are pixels per second of the box centre (the wire says m/s for
-        # metric frames; frame_id "image" tells a reader these are pixels).
+        # Image velocities are pixels per second of the box centre (proto Velocity: the set's
+        # frame_id "image" tells a reader these are pixels).
         return [
             {"box_xyxy": box, "velocity": Velocity(linear_mps=[vx, vy, 0.0], angular_radps=[0.0, 0.0, 0.0])}
             for box, (vx, vy) in zip(boxes, rates)
