@@ -7,7 +7,7 @@ PIP_VERSION = 26.3
 TRACKEVAL_VERSION = 1.3.0
 STAMP = $(VENV)/.installed
 
-.PHONY: demo test install browser schema clean
+.PHONY: demo test install browser peers schema clean
 
 demo: install
 	$(VENV)/bin/fleetsight demo
@@ -30,6 +30,13 @@ $(STAMP): pyproject.toml setup.py
 	# real needs are pinned in pyproject.toml, so it goes in without its declared dependencies.
 	$(VENV)/bin/python -m pip install --quiet --no-deps trackeval==$(TRACKEVAL_VERSION)
 	@touch $@
+
+# Optional: the peer trackers `fleetsight eval tracking --tracker sort|bytetrack|ocsort|sv-bytetrack`
+# runs beside ours. `trackers` declares opencv-python (it would replace the headless cv2) and the
+# supervision that dropped ByteTrack, so both go in without their declared dependencies.
+peers: install
+	$(VENV)/bin/python -m pip install --quiet --no-deps trackers==2.6.1 supervision==0.30.9 pydeprecate==0.13.0
+	$(VENV)/bin/python -m pip install --quiet requests==2.34.2 defusedxml==0.7.1 rich==15.0.0
 
 schema: install
 	$(VENV)/bin/fleetsight schema
