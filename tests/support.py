@@ -25,14 +25,25 @@ def free_port() -> int:
         return probe.getsockname()[1]
 
 
+SIMPLE_PIPELINE = {
+    "cameras": [{"id": "cam0", "source": {"type": "synthetic"}}],
+    "detector": {"model": {"type": "colour_blob"}},
+    "pose": {"solver": {"type": "planar"}},
+}
+"""The foundation's simple stages: exact and fast, so system tests of the plumbing are
+deterministic whatever the demo's default models are."""
+
+
 def write_config(directory: Path, router_port: int, gateway_port: int, **sections) -> Path:
-    """A system config on private loopback ports, with `sections` merged over it."""
+    """A system config on private loopback ports running the simple pipeline, with `sections`
+    merged over it (one level deep)."""
     config = {
         "router": {"listen": [f"tcp/127.0.0.1:{router_port}"]},
         "zenoh": {"connect": [f"tcp/127.0.0.1:{router_port}"]},
         "gateway": {"port": gateway_port},
         "status_period_s": 0.25,
         "supervisor": {"restart": {"backoff_initial_s": 0.2, "max_restarts": 5}},
+        **SIMPLE_PIPELINE,
     }
     for key, value in sections.items():
         if isinstance(value, dict) and isinstance(config.get(key), dict):
