@@ -2,13 +2,35 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
-from fleetsight.common.settings import StrictModel
+from fleetsight.common.settings import StrictModel, choice_of
 
 from .colour_blob import ColourBlobSettings
 
 
+class NetworkDetectorSettings(StrictModel):
+    """The keypoint network (YOLOv8-pose family, trained here): 22 keypoints and an embedding."""
+
+    type: Literal["network"] = "network"
+    weights: str | None = Field(None, description="model file; None: the shipped weights")
+    backend: Literal["torch"] = "torch"
+    device: str = Field("cpu", description="cpu, or cuda / cuda:N")
+    threads: int | None = Field(2, ge=1, description="torch intra-op threads (process-wide)")
+    candidate_score_threshold: float = Field(0.1, ge=0, le=1, description="decode keeps anchors above this")
+    max_candidates: int = Field(300, ge=1, description="best candidates handed to Soft-NMS")
+    soft_nms_method: Literal["gaussian", "linear", "hard"] = "gaussian"
+    soft_nms_sigma: float = Field(0.5, gt=0, description="Gaussian: s <- s * exp(-IoU^2 / sigma)")
+    soft_nms_iou_threshold: float = Field(0.5, ge=0, le=1, description="linear and hard: overlap that decays")
+    score_threshold: float = Field(0.25, ge=0, le=1, description="detections scoring below this are dropped")
+    embeddings: bool = Field(True, description="publish the 64-d appearance embedding")
+
+
+ModelSettings = choice_of(NetworkDetectorSettings, ColourBlobSettings, default="colour_blob")
+
+
 class DetectorSettings(StrictModel):
     cameras: str = Field("*", description="camera id to serve, or * for every camera")
-    model: ColourBlobSettings = Field(default_factory=ColourBlobSettings)
+    model: ModelSettings = Field(default_factory=ColourBlobSettings)

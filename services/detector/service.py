@@ -3,23 +3,55 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
 
 from fleetsight.common.frames import decode_frame
 from fleetsight.common.runtime import InboundSample, ServiceRuntime
 from fleetsight.proto import keys
-from fleetsight.proto.messages import DetectionSet
+from fleetsight.proto.messages import Detection, DetectionSet
 
-from .colour_blob import NAME, ColourBlobDetector
-from .config import DetectorSettings
+from .colour_blob import ColourBlobDetector, ColourBlobSettings
+from .config import DetectorSettings, NetworkDetectorSettings
 
 SERVICE = "detector"
+
+
+@dataclass(frozen=True)
+class FrameDetector:
+    """name: what DetectionSet.detector says; detect: (H, W, 3) uint8 BGR -> detections."""
+
+    name: str
+    detect: Callable[[np.ndarray], list[Detection]]
+
+
+def make_detector(settings: ColourBlobSettings | NetworkDetectorSettings) -> FrameDetector:
+    """The detector the model settings name; a missing or mismatched model file fails here, at start."""
+    if isinstance(settings, ColourBlobSettings):
+        return FrameDetector("colour_blob", ColourBlobDetector(settings).detect)
+    from .backends.detector import Detector, DetectorParams
+    from .backends.torch_backend import TorchBackend
+    from .softnms import SoftNmsParams
+
+    backend = TorchBackend(settings.weights, device=settings.device, threads=settings.threads)
+    params = DetectorParams(
+        candidate_score_threshold=settings.candidate_score_threshold, max_candidates=settings.max_candidates,
+        soft_nms=SoftNmsParams(method=settings.soft_nms_method, sigma=settings.soft_nms_sigma,
+                               iou_threshold=settings.soft_nms_iou_threshold,
+                               score_threshold=settings.score_threshold),
+        embeddings=settings.embeddings,
+    )
+    network = Detector(backend, params)
+    return FrameDetector(f"network:{backend.weights_path.name}", lambda image: network.detect([image])[0])
 
 
 class DetectorService:
     def __init__(self, runtime: ServiceRuntime, settings: DetectorSettings) -> None:
         self.runtime = runtime
         self.settings = settings
-        self.detector = ColourBlobDetector(settings.model)
+        self.detector = make_detector(settings.model)
 
     def run(self) -> None:
         self.runtime.consume("frame", self.settings.cameras, self.handle)
@@ -31,7 +63,7 @@ class DetectorService:
         message = DetectionSet(
             camera_id=header.camera_id, seq=header.seq, capture_ns=header.capture_ns,
             stages=header.stages, image_width=header.width, image_height=header.height,
-            detector=NAME, detections=detections,
+            detector=self.detector.name, detections=detections,
         )
         message = message.with_stage(SERVICE, start_ns, time.time_ns())
         self.runtime.publish_message(keys.data_key(header.camera_id, "detections"), message)
