@@ -123,6 +123,11 @@ class PnPFT:
     def keypoint_scores(self, detection: Detection, calibration: CameraCalibration,
                         prior: Transform | np.ndarray | None = None) -> KeypointScores:
         """Steps 1-3 alone, for diagnostics and tuning: S, G, C and the kept mask; raises NoPose."""
+        return self._score_keypoints(detection, calibration, prior)[2]
+
+    def _score_keypoints(self, detection: Detection, calibration: CameraCalibration,
+                         prior: Transform | np.ndarray | None) -> tuple[PnPProblem, CameraPose, KeypointScores]:
+        """Steps 1-3: the validated problem, the prior pose G was measured against, and S, G, C."""
         robot = self._robot_type(detection)
         keypoints = self._keypoint_rows(detection, robot)
         problem = PnPProblem(robot.keypoints_xyz(), keypoints[:, :2], calibration.camera_matrix,
@@ -130,19 +135,13 @@ class PnPFT:
         response = self._detector_response(keypoints, calibration)
         prior_pose = self._prior_pose(prior, calibration) or self._initial_solve(problem, response)
         consistency, confidence = self._confidence(problem, response, robot, prior_pose, detection)
-        return KeypointScores(response, consistency, confidence, confidence >= self.settings.tau)
+        return problem, prior_pose, KeypointScores(response, consistency, confidence, confidence >= self.settings.tau)
 
     def _estimate(self, detection: Detection, calibration: CameraCalibration | None,
                   prior: Transform | np.ndarray | None, depth_image: np.ndarray | None, index: int) -> Pose:
         calibration = self._require_calibration(calibration)
-        robot = self._robot_type(detection)
-        keypoints = self._keypoint_rows(detection, robot)
-        problem = PnPProblem(robot.keypoints_xyz(), keypoints[:, :2], calibration.camera_matrix,
-                             np.asarray(calibration.distortion, dtype=np.float64))
-        response = self._detector_response(keypoints, calibration)
-        prior_pose = self._prior_pose(prior, calibration) or self._initial_solve(problem, response)
-        _, confidence = self._confidence(problem, response, robot, prior_pose, detection)
-        kept = self._filter(confidence)
+        problem, prior_pose, scores = self._score_keypoints(detection, calibration, prior)
+        kept = self._filter(scores.confidence)
         kept_problem = problem.subset(kept)
         camera_pose = self._solve(kept_problem, prior_pose)
         camera_pose, ambiguous = self._resolve_ambiguity(camera_pose, kept_problem)
