@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from fleetsight.common.arguments import integer_list
 from fleetsight.common.errors import ConfigError
 
 from .evaluation.box_trackers import TRACKER_NAMES, make_box_tracker
@@ -83,10 +84,4 @@ def run_bench(arguments: argparse.Namespace) -> int:
 
 
 def _integers(text: str, flag: str) -> list[int]:
-    try:
-        values = [int(part) for part in text.split(",") if part.strip()]
-    except ValueError as error:
-        raise ConfigError(f"{flag} takes comma-separated positive integers, got {text!r}") from error
-    if not values or any(v < 1 for v in values):
-        raise ConfigError(f"{flag} takes comma-separated positive integers, got {text!r}")
-    return values
+    return integer_list(text, flag)

@@ -12,6 +12,7 @@ from typing import Protocol
 
 import numpy as np
 
+from fleetsight.common.arguments import integer_list
 from fleetsight.common.errors import FleetSightError
 
 
@@ -35,12 +36,7 @@ def parse_seeds(text: str) -> list[int]:
     """'10000,10001' -> [10000, 10001]; every seed must be an evaluation seed."""
     from fleetsight.arena.seeds import require_evaluation_seed
 
-    try:
-        seeds = [int(part) for part in text.split(",") if part.strip()]
-    except ValueError as error:
-        raise FleetSightError(f"--seeds takes comma-separated integers, got {text!r}") from error
-    if not seeds:
-        raise FleetSightError("--seeds needs at least one seed")
+    seeds = integer_list(text, "--seeds", minimum=None)
     for seed in seeds:
         require_evaluation_seed(seed)
     return seeds

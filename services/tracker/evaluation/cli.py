@@ -8,6 +8,7 @@ from functools import partial
 
 from tqdm import tqdm
 
+from fleetsight.common.arguments import integer_list
 from fleetsight.common.errors import ConfigError
 from fleetsight.common.settings import describe_validation_error, read_config_file
 
@@ -46,13 +47,7 @@ def run_eval_tracking(arguments: argparse.Namespace) -> int:
 
 
 def parse_gaps(text: str) -> list[int]:
-    try:
-        gaps = [int(part) for part in text.split(",") if part.strip()]
-    except ValueError as error:
-        raise ConfigError(f"--gaps takes comma-separated positive integers, got {text!r}") from error
-    if not gaps or any(g < 1 for g in gaps):
-        raise ConfigError(f"--gaps takes comma-separated positive integers, got {text!r}")
-    return gaps
+    return integer_list(text, "--gaps")
 
 
 def _benchmark_settings(arguments: argparse.Namespace) -> DeepSortBenchmarkSettings:

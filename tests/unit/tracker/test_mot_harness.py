@@ -106,7 +106,7 @@ def test_cli_scores_our_tracker_and_writes_the_issue_json(tmp_path, capsys):
     [
         (["--arena", "--seeds", "10000"], "not available yet"),
         (["--arena", "--seeds", "5"], "training seed"),
-        (["--gaps", "0"], "positive"),
+        (["--gaps", "0"], "integers >= 1"),
         ([], "needs --data"),
     ],
 )
