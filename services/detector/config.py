@@ -18,7 +18,11 @@ class NetworkDetectorSettings(StrictModel):
     weights: str | None = Field(None, description="model file; None: the shipped weights")
     backend: Literal["torch"] = "torch"
     device: str = Field("cpu", description="cpu, or cuda / cuda:N")
-    threads: int | None = Field(2, ge=1, description="torch intra-op threads (process-wide)")
+    threads: int | None = Field(
+        1, ge=1, description="torch intra-op threads (process-wide); 1 by default because on a 2-core "
+        "machine shared with the camera and pose services two threads contend (measured 40 ms per frame "
+        "with one thread against 0.8-2.7 s with two while another process was busy)"
+    )
     candidate_score_threshold: float = Field(0.1, ge=0, le=1, description="decode keeps anchors above this")
     max_candidates: int = Field(300, ge=1, description="best candidates handed to Soft-NMS")
     soft_nms_method: Literal["gaussian", "linear", "hard"] = "gaussian"

@@ -13,7 +13,6 @@ from fleetsight.common.errors import ConfigError
 from fleetsight.common.settings import describe_validation_error, read_config_file
 
 from .box_trackers import DeepSortBenchmarkSettings, make_box_tracker
-from .chain import default_chain, parse_seeds
 from .harness import evaluate_gap
 from .mot import read_sequences
 from .report import as_document, markdown_table, plot_hota, write_json
@@ -22,8 +21,7 @@ from .report import as_document, markdown_table, plot_hota, write_json
 def run_eval_tracking(arguments: argparse.Namespace) -> int:
     gaps = parse_gaps(arguments.gaps)
     if arguments.arena:
-        parse_seeds(arguments.seeds or "")
-        default_chain()  # refuses with the reason until the detector exists
+        return _run_arena(arguments, gaps)
     if arguments.data is None:
         raise ConfigError("eval tracking needs --data DIR (or --arena --seeds S1,...)")
     settings = _benchmark_settings(arguments)
@@ -36,14 +34,40 @@ def run_eval_tracking(arguments: argparse.Namespace) -> int:
             bar.set_postfix(n=gap)
             results.append(evaluate_gap(make_tracker, sequences, arguments.split, gap, lambda _: bar.update()))
     document = as_document(arguments.tracker, str(arguments.data), arguments.det, arguments.split, results)
-    print(f"{arguments.data} det={arguments.det} split={arguments.split}")
+    _report(arguments, document, f"{arguments.data.name} {arguments.det} {arguments.split}")
+    return 0
+
+
+def _run_arena(arguments: argparse.Namespace, gaps: list[int]) -> int:
+    """Render evaluation seeds, perceive them once, then track every gap."""
+    from .arena import ARENA_FRAMES, DEFAULT_ARENA_SEEDS, evaluate_box_gap, evaluate_world_gap, parse_seeds, perceive
+
+    seeds = parse_seeds(arguments.seeds) if arguments.seeds else list(DEFAULT_ARENA_SEEDS)
+    settings = _benchmark_settings(arguments)
+    make_tracker = partial(make_box_tracker, arguments.tracker, settings=settings)
+    if arguments.tracker != "deepsort":
+        make_tracker(30.0)  # a missing peer package fails here, before any rendering
+    frames = arguments.arena_frames or ARENA_FRAMES
+    perceived = [perceive(seed, frames, arguments.model) for seed in seeds]
+    results = [
+        evaluate_world_gap(perceived, gap, settings.tracker) if arguments.tracker == "deepsort"
+        else evaluate_box_gap(perceived, gap, make_tracker)
+        for gap in gaps
+    ]
+    data = f"arena seeds {','.join(map(str, seeds))} ({frames} frames)"
+    document = as_document(arguments.tracker, data, "network", "all", results)
+    _report(arguments, document, data)
+    return 0
+
+
+def _report(arguments: argparse.Namespace, document: dict, title: str) -> None:
+    print(title if arguments.arena else f"{arguments.data} det={arguments.det} split={arguments.split}")
     print(markdown_table([document]))
     if arguments.json is not None:
         write_json(document, arguments.json)
     plot = arguments.plot or (arguments.json.with_suffix(".png") if arguments.json is not None else None)
     if plot is not None:
-        plot_hota([document], plot, f"{arguments.data.name} {arguments.det} {arguments.split}")
-    return 0
+        plot_hota([document], plot, title)
 
 
 def parse_gaps(text: str) -> list[int]:

@@ -104,7 +104,7 @@ def test_cli_scores_our_tracker_and_writes_the_issue_json(tmp_path, capsys):
 @pytest.mark.parametrize(
     "arguments, message",
     [
-        (["--arena", "--seeds", "10000"], "not available yet"),
+        (["--arena", "--seeds", "10000", "--model", "/nonexistent/weights.pt"], "/nonexistent/weights.pt"),
         (["--arena", "--seeds", "5"], "training seed"),
         (["--gaps", "0"], "integers >= 1"),
         ([], "needs --data"),
