@@ -27,6 +27,8 @@ COMMAND_MODULES = (
     "fleetsight.supervisor.commands",
     "fleetsight.bench.commands",
     "fleetsight.arena.commands",
+    "fleetsight.tracker.commands",
+    "fleetsight.pose.commands",
 )
 
 
