@@ -7,10 +7,10 @@ perception services never subscribe to it (a test checks).
 from __future__ import annotations
 
 import time
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from fleetsight.arena.camera import Camera
 from fleetsight.arena.config import ArenaConfig
@@ -24,15 +24,40 @@ from fleetsight.proto.messages import GroundTruthSet, RobotTruth, Transform
 from .base import CapturedFrame, FrameSource
 
 
+def demo_arena() -> ArenaConfig:
+    """The demo's lab: 5 look-alike robots in a double-column formation whose leader drives a
+    figure-eight, seen from 2 m (high enough that the formation stays in view), at 15 fps so the
+    detector's CPU is not spent rendering frames it would skip."""
+    return ArenaConfig(
+        fps=15.0, camera={"height_m": 2.0},
+        motion={"mode": "formation", "robots": 5, "formation": {"leader_path": "figure_eight", "path_scale": 0.5}},
+    )
+
+
 class SimSourceSettings(StrictModel):
     type: Literal["sim"] = "sim"
-    arena: ArenaConfig = Field(default_factory=ArenaConfig, description="robots, camera, motion, rendering")
+    arena: ArenaConfig = Field(default_factory=demo_arena, description="robots, camera, motion, rendering")
     frames: int | None = Field(None, ge=1, description="stop (or loop) after this many; None: forever")
     loop: bool = Field(False, description="with `frames`: start the sequence again")
 
     @property
     def fps(self) -> float:
         return self.arena.fps
+
+    @model_validator(mode="before")
+    @classmethod
+    def _arena_over_the_demo(cls, data: Any) -> Any:
+        """`arena: {seed: 3}` changes the demo scene's seed and keeps the rest of it."""
+        if isinstance(data, dict) and isinstance(data.get("arena"), dict):
+            data = {**data, "arena": _deep_merge(demo_arena().model_dump(), data["arena"])}
+        return data
+
+
+def _deep_merge(base: dict, override: dict) -> dict:
+    merged = dict(base)
+    for key, value in override.items():
+        merged[key] = _deep_merge(base[key], value) if isinstance(value, dict) and isinstance(base.get(key), dict) else value
+    return merged
 
 
 class SimSource(FrameSource):
