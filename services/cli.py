@@ -27,6 +27,7 @@ COMMAND_MODULES = (
     "fleetsight.supervisor.commands",
     "fleetsight.bench.commands",
     "fleetsight.arena.commands",
+    "fleetsight.detector.commands",
     "fleetsight.tracker.commands",
     "fleetsight.pose.commands",
 )

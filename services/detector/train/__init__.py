@@ -1,0 +1,1 @@
+"""Training of KeypointNet on arena renders: data stream, assignment, losses, loop, checkpoints."""

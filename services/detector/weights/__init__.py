@@ -1,0 +1,1 @@
+"""The shipped detector weights (data only; a package so that package-data ships the .pt file)."""

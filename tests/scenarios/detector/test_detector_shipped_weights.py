@@ -1,0 +1,95 @@
+"""The shipped weights on a freshly rendered evaluation-seed frame (a seed training never uses).
+
+FLEETSIGHT_DETECTOR_WEIGHTS may point the test at another weights file (e.g. a checkpoint export).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from fleetsight.arena import Arena, require_evaluation_seed
+from fleetsight.common.errors import InvalidMessage
+from fleetsight.detector.backends.detector import Detector
+from fleetsight.detector.backends.torch_backend import TorchBackend
+from fleetsight.detector.model_file import DEFAULT_WEIGHTS_PATH, metadata_for_registry, save_model_file
+from fleetsight.detector.network.model import KeypointNet
+from fleetsight.detector.train.validation import score_frame
+from fleetsight.robots.registry import load_registry
+
+WEIGHTS = Path(os.environ.get("FLEETSIGHT_DETECTOR_WEIGHTS", DEFAULT_WEIGHTS_PATH))
+EVALUATION_SEED = 10_007
+# What the shipped weights reach, with margin, and random weights do not (the companion test):
+# this test guards against untrained or broken weights. The accuracy the issue targets (mean
+# visible-keypoint error < 3 px at 1.5 m) is measured by `fleetsight eval detector`; the weights of
+# this release do not reach it yet (see README, "Detector").
+MIN_RECALL = 0.6
+MAX_MEDIAN_KEYPOINT_ERROR_PX = 20.0
+
+
+@pytest.fixture(scope="module")
+def frames() -> list[tuple[np.ndarray, object]]:
+    arena = Arena.from_config({"seed": require_evaluation_seed(EVALUATION_SEED), "motion": {"robots": 5},
+                               "camera": {"height_m": 1.5}})
+    return [arena.render(index)[::2] for index in (0, 60)]
+
+
+@pytest.fixture(scope="module")
+def shipped() -> Detector:
+    assert WEIGHTS.is_file(), f"shipped weights missing: {WEIGHTS}"
+    return Detector(TorchBackend(WEIGHTS))
+
+
+def _accuracy(detector: Detector, frames) -> tuple[float, float]:
+    scores = [score_frame(detector.detect([image])[0], truth) for image, truth in frames]
+    recall = sum(s.matched for s in scores) / sum(s.robots for s in scores)
+    errors = [e for s in scores for e in s.keypoint_errors_px]
+    return recall, float(np.median(errors)) if errors else float("inf")
+
+
+def test_shipped_weights_find_the_robots_and_their_keypoints(shipped, frames):
+    recall, keypoint_error = _accuracy(shipped, frames)
+    assert recall >= MIN_RECALL, f"recall {recall:.2f} < {MIN_RECALL}"
+    assert keypoint_error < MAX_MEDIAN_KEYPOINT_ERROR_PX, f"median visible-keypoint error {keypoint_error:.2f} px"
+
+
+def test_the_accuracy_check_fails_for_random_weights(tmp_path, frames):
+    registry = load_registry()
+    reference = TorchBackend(WEIGHTS) if WEIGHTS.is_file() else None
+    spec = reference.metadata.network if reference else None
+    if spec is None:
+        pytest.skip("needs the shipped weights' spec")
+    torch.manual_seed(1)
+    path = save_model_file(tmp_path / "random.pt", KeypointNet(spec),
+                           metadata_for_registry(registry, *reference.input_size, spec))
+    recall, keypoint_error = _accuracy(Detector(TorchBackend(path)), frames)
+    assert recall < MIN_RECALL or keypoint_error >= MAX_MEDIAN_KEYPOINT_ERROR_PX
+
+
+def test_detections_follow_the_wire_contract(shipped, frames):
+    image, _ = frames[0]
+    detections = shipped.detect([image, image[:240, :320].copy()])
+    assert len(detections) == 2 and detections[0]
+    names = load_registry().class_names
+    for detection in detections[0]:
+        assert detection.class_name == names[detection.class_id]
+        assert len(detection.keypoints) == 22 and all(0.0 <= k[2] <= 1.0 for k in detection.keypoints)
+        assert np.linalg.norm(detection.embedding) == pytest.approx(1.0, abs=1e-4) and len(detection.embedding) == 64
+        x1, y1, x2, y2 = detection.box_xyxy
+        assert 0 <= x1 <= x2 <= 640 and 0 <= y1 <= y2 <= 480
+    assert [d.score for d in detections[0]] == sorted((d.score for d in detections[0]), reverse=True)
+
+
+@pytest.mark.parametrize("bad", [np.zeros((480, 640), np.uint8), np.zeros((480, 640, 3), np.float32),
+                                 np.zeros((0, 640, 3), np.uint8), "not an image"])
+def test_bad_frames_are_rejected_with_a_reason(shipped, bad):
+    with pytest.raises(InvalidMessage, match="bad_frame: frame 0: expected"):
+        shipped.detect([bad])
+
+
+def test_no_frames_no_work(shipped):
+    assert shipped.detect([]) == []
