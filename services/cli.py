@@ -28,6 +28,7 @@ COMMAND_MODULES = (
     "fleetsight.bench.commands",
     "fleetsight.arena.commands",
     "fleetsight.detector.commands",
+    "fleetsight.detector.eval_commands",
     "fleetsight.tracker.commands",
     "fleetsight.pose.commands",
 )

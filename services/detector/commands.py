@@ -40,11 +40,19 @@ def register(registry: CommandRegistry) -> None:
     train.add_argument("--seed", type=int, default=0, help="seeds torch, numpy and the scene stream")
     train.add_argument("--threads", type=int, default=1,
                        help="torch threads for the training step (default 1: the renderer needs the other core)")
+    from .finetune.cli import add_arguments as add_finetune_arguments
+
+    add_finetune_arguments(train)
     train.set_defaults(handler=_train_detector)
 
 
 def _train_detector(arguments: argparse.Namespace) -> int:
     from fleetsight.common.errors import ConfigError
+
+    if arguments.coco is not None:
+        from .finetune.cli import run as fine_tune
+
+        return fine_tune(arguments)
 
     from .model_file import DEFAULT_WEIGHTS_PATH
     from .train.loop import TrainConfig, Trainer

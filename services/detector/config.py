@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from fleetsight.common.settings import StrictModel, choice_of
 
@@ -15,8 +15,16 @@ class NetworkDetectorSettings(StrictModel):
     """The keypoint network (YOLOv8-pose family, trained here): 22 keypoints and an embedding."""
 
     type: Literal["network"] = "network"
-    weights: str | None = Field(None, description="model file; None: the shipped weights")
-    backend: Literal["torch"] = "torch"
+    weights: str | None = Field(
+        None, description="model file; None: the shipped weights (torch) or their ONNX export beside them (onnx)"
+    )
+    backend: Literal["torch", "onnx", "ultralytics_onnx"] = Field(
+        "torch", description="torch: our .pt file; onnx: our ONNX export; ultralytics_onnx: a YOLOv8/YOLO11 "
+        "pose ONNX trained elsewhere"
+    )
+    model_map: str | None = Field(
+        None, description="ultralytics_onnx only: JSON file naming the classes and keypoints"
+    )
     device: str = Field("cpu", description="cpu, or cuda / cuda:N")
     threads: int | None = Field(
         1, ge=1, description="torch intra-op threads (process-wide); 1 by default because on a 2-core "
@@ -30,6 +38,15 @@ class NetworkDetectorSettings(StrictModel):
     soft_nms_iou_threshold: float = Field(0.5, ge=0, le=1, description="linear and hard: overlap that decays")
     score_threshold: float = Field(0.25, ge=0, le=1, description="detections scoring below this are dropped")
     embeddings: bool = Field(True, description="publish the 64-d appearance embedding")
+
+
+    @model_validator(mode="after")
+    def _backend_options_fit(self) -> "NetworkDetectorSettings":
+        if self.model_map is not None and self.backend != "ultralytics_onnx":
+            raise ValueError("model_map is for backend ultralytics_onnx only")
+        if self.backend != "torch" and self.device != "cpu":
+            raise ValueError(f"backend {self.backend} runs on the CPU only (device: cpu)")
+        return self
 
 
 ModelSettings = choice_of(NetworkDetectorSettings, ColourBlobSettings, default="colour_blob")

@@ -31,11 +31,18 @@ def make_detector(settings: ColourBlobSettings | NetworkDetectorSettings) -> Fra
     """The detector the model settings name; a missing or mismatched model file fails here, at start."""
     if isinstance(settings, ColourBlobSettings):
         return FrameDetector("colour_blob", ColourBlobDetector(settings).detect)
-    from .backends.detector import Detector, DetectorParams
-    from .backends.torch_backend import TorchBackend
+    from .backends.detector import DetectorParams
+    from .evaluation.model_loading import detector_for, load_backend
+    from .model_file import DEFAULT_WEIGHTS_PATH
     from .softnms import SoftNmsParams
 
-    backend = TorchBackend(settings.weights, device=settings.device, threads=settings.threads)
+    if settings.backend == "torch":
+        from .backends.torch_backend import TorchBackend
+
+        backend = TorchBackend(settings.weights, device=settings.device, threads=settings.threads)
+    else:
+        weights = settings.weights or str(DEFAULT_WEIGHTS_PATH.with_suffix(".onnx"))
+        backend = load_backend(weights, settings.backend, settings.model_map, settings.threads)
     params = DetectorParams(
         candidate_score_threshold=settings.candidate_score_threshold, max_candidates=settings.max_candidates,
         soft_nms=SoftNmsParams(method=settings.soft_nms_method, sigma=settings.soft_nms_sigma,
@@ -43,7 +50,7 @@ def make_detector(settings: ColourBlobSettings | NetworkDetectorSettings) -> Fra
                                score_threshold=settings.score_threshold),
         embeddings=settings.embeddings,
     )
-    network = Detector(backend, params)
+    network = detector_for(backend, params)
     return FrameDetector(f"network:{backend.weights_path.name}", lambda image: network.detect([image])[0])
 
 

@@ -103,3 +103,13 @@ def test_a_choice_without_type_tunes_the_default(tmp_path):
     path.write_text("tracker:\n  algorithm:\n    type: kalman\n")
     with pytest.raises(ConfigError, match="'kalman' .* does not match any of the expected tags"):
         load_settings(FleetSightSettings, path)
+
+
+def test_detector_backend_options_must_fit(tmp_path):
+    path = tmp_path / "a.yaml"
+    path.write_text("detector:\n  model:\n    type: network\n    backend: onnx\n    model_map: map.json\n")
+    with pytest.raises(ConfigError, match="model_map is for backend ultralytics_onnx only"):
+        load_settings(FleetSightSettings, path)
+    path.write_text("detector:\n  model:\n    type: network\n    backend: onnx\n    device: cuda\n")
+    with pytest.raises(ConfigError, match="runs on the CPU only"):
+        load_settings(FleetSightSettings, path)

@@ -1,0 +1,121 @@
+"""ONNX Runtime backend: runs a KeypointNet exported by `fleetsight export detector --onnx`.
+
+The exported file describes itself: its ONNX metadata_props carry the same ModelMetadata as the
+torch weights file (export_onnx.py writes it), so the backend checks class and keypoint names
+against the robot registry and reads the input size without the .pt file. `open_onnx_session`
+is shared with the Ultralytics backend: it is the one point where onnxruntime's errors become
+ModelError.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pydantic
+
+from fleetsight.common.errors import ModelError
+from fleetsight.robots.registry import RobotRegistry, load_registry
+
+from ..model_file import FORMAT_VERSION, ModelMetadata
+from ..model_file import _check_registry as check_registry
+from .base import Backend
+
+if TYPE_CHECKING:
+    from onnxruntime import InferenceSession
+
+ONNX_FORMAT = "fleetsight.detector.keypointnet.onnx"
+FORMAT_KEY = "fleetsight.format"
+METADATA_KEY = "fleetsight.metadata"
+
+
+def open_onnx_session(path: Path, threads: int | None) -> "InferenceSession":
+    """An onnxruntime CPU session for `path`; missing or unreadable files raise ModelError naming it."""
+    import onnxruntime
+    from onnxruntime.capi import onnxruntime_pybind11_state as runtime_errors
+
+    # onnxruntime's own exception types derive from Exception directly, not from RuntimeError.
+    loading_errors = (runtime_errors.Fail, runtime_errors.InvalidProtobuf, runtime_errors.InvalidGraph,
+                      runtime_errors.NoSuchFile, runtime_errors.InvalidArgument, runtime_errors.NotImplemented,
+                      runtime_errors.RuntimeException, RuntimeError, OSError)
+    if not path.is_file():
+        raise ModelError(f"detector model {path}: file not found")
+    options = onnxruntime.SessionOptions()
+    if threads is not None:
+        options.intra_op_num_threads = int(threads)
+    # One graph, one request at a time: inter-op parallelism would only compete for the 2 cores.
+    options.inter_op_num_threads = 1
+    options.log_severity_level = 3
+    try:
+        return onnxruntime.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
+    except loading_errors as error:
+        raise ModelError(f"detector model {path}: not a loadable ONNX model (corrupt or truncated?): "
+                         f"{error}") from error
+
+
+def session_input_shape(path: Path, session: "InferenceSession") -> list[int | str | None]:
+    """The single input's declared shape; a model with several inputs is refused."""
+    inputs = session.get_inputs()
+    if len(inputs) != 1:
+        raise ModelError(f"detector model {path}: expected one image input, found {len(inputs)}")
+    shape = list(inputs[0].shape)
+    if len(shape) != 4 or shape[1] != 3:
+        raise ModelError(f"detector model {path}: input shape {shape} is not (batch, 3, height, width)")
+    return shape
+
+
+def run_session(session: "InferenceSession", batch: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
+    """batch (B, 3, H, W) float32 -> the model's first output, float32."""
+    expected = (3, *input_size)
+    if batch.ndim != 4 or tuple(batch.shape[1:]) != expected:
+        raise ValueError(f"batch shape {batch.shape} does not match (B, {expected[0]}, {expected[1]}, {expected[2]})")
+    name = session.get_inputs()[0].name
+    return np.asarray(session.run(None, {name: np.ascontiguousarray(batch, dtype=np.float32)})[0], dtype=np.float32)
+
+
+def read_fleetsight_metadata(path: Path, session: "InferenceSession") -> ModelMetadata:
+    """The ModelMetadata an export wrote into metadata_props; ModelError when absent or invalid."""
+    properties = session.get_modelmeta().custom_metadata_map
+    if properties.get(FORMAT_KEY) != ONNX_FORMAT:
+        raise ModelError(f"detector model {path}: not a FleetSight ONNX export (metadata {FORMAT_KEY!r} is "
+                         f"{properties.get(FORMAT_KEY)!r}, expected {ONNX_FORMAT!r}); for an Ultralytics pose "
+                         "export use the ultralytics_onnx backend")
+    try:
+        metadata = ModelMetadata.model_validate(json.loads(properties.get(METADATA_KEY, "")))
+    except (json.JSONDecodeError, pydantic.ValidationError) as error:
+        raise ModelError(f"detector model {path}: invalid {METADATA_KEY!r} metadata: {error}") from error
+    if metadata.format_version != FORMAT_VERSION:
+        raise ModelError(f"detector model {path}: format version {metadata.format_version}, this code reads "
+                         f"{FORMAT_VERSION}")
+    return metadata
+
+
+class OnnxBackend(Backend):
+    """Our KeypointNet under ONNX Runtime (CPU). `threads`: intra-op threads of this session only."""
+
+    name = "onnx"
+
+    def __init__(self, model_path: str | Path, registry: RobotRegistry | None = None,
+                 threads: int | None = None) -> None:
+        self.weights_path = Path(model_path)
+        self.session = open_onnx_session(self.weights_path, threads)
+        self.metadata = read_fleetsight_metadata(self.weights_path, self.session)
+        check_registry(self.weights_path, self.metadata, registry or load_registry())
+        self._check_input(session_input_shape(self.weights_path, self.session))
+
+    def _check_input(self, shape: list[int | str | None]) -> None:
+        height, width = shape[2], shape[3]
+        if (isinstance(height, int) and height != self.metadata.input_height) or \
+                (isinstance(width, int) and width != self.metadata.input_width):
+            raise ModelError(f"detector model {self.weights_path}: graph input {height}x{width} differs from the "
+                             f"metadata's {self.metadata.input_height}x{self.metadata.input_width}")
+
+    def forward(self, batch: np.ndarray) -> np.ndarray:
+        raw = run_session(self.session, batch, self.input_size)
+        channels = self.metadata.network.layout.channels
+        if raw.ndim != 3 or raw.shape[2] != channels:
+            raise ModelError(f"detector model {self.weights_path}: output shape {raw.shape}, expected "
+                             f"(B, N, {channels})")
+        return raw

@@ -1,0 +1,1 @@
+"""Detector evaluation (`fleetsight eval detector`) and speed benchmark (`fleetsight bench detector`)."""

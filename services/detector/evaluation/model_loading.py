@@ -1,0 +1,64 @@
+"""Any supported model file -> a Backend, chosen by what the file is.
+
+`.pt`: a KeypointNet weights file (torch); `.onnx`: our export when its metadata_props say
+so (ONNX Runtime), otherwise an Ultralytics-format pose export. Anything else is refused.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from fleetsight.common.errors import ModelError
+
+from ..backends.base import Backend
+from ..backends.detector import Detector, DetectorParams
+
+BackendName = Literal["torch", "onnx", "ultralytics_onnx"]
+
+
+def backend_for_file(path: Path) -> BackendName:
+    """Which backend reads `path` (its suffix, and for .onnx its metadata)."""
+    if not path.is_file():
+        raise ModelError(f"detector model {path}: file not found")
+    if path.suffix == ".pt":
+        return "torch"
+    if path.suffix != ".onnx":
+        raise ModelError(f"detector model {path}: unknown backend for suffix {path.suffix!r}; supported: .pt "
+                         "(torch weights), .onnx (FleetSight export or Ultralytics pose export)")
+    from ..backends.onnx_backend import FORMAT_KEY, ONNX_FORMAT, open_onnx_session
+
+    properties = open_onnx_session(path, threads=1).get_modelmeta().custom_metadata_map
+    return "onnx" if properties.get(FORMAT_KEY) == ONNX_FORMAT else "ultralytics_onnx"
+
+
+def load_backend(path: str | Path, backend: BackendName | None = None, map_path: str | Path | None = None,
+                 threads: int | None = 2) -> Backend:
+    """The backend `backend` names (None: the one `backend_for_file` picks) loaded from `path`."""
+    path = Path(path)
+    chosen = backend or backend_for_file(path)
+    if map_path is not None and chosen != "ultralytics_onnx":
+        raise ModelError(f"--model-map {map_path} applies to Ultralytics pose ONNX models only; {path} is read by "
+                         f"the {chosen} backend")
+    if chosen == "torch":
+        from ..backends.torch_backend import TorchBackend
+
+        return TorchBackend(path, threads=threads)
+    if chosen == "onnx":
+        from ..backends.onnx_backend import OnnxBackend
+
+        return OnnxBackend(path, threads=threads)
+    if chosen == "ultralytics_onnx":
+        from ..backends.ultralytics_onnx import UltralyticsOnnxBackend
+
+        return UltralyticsOnnxBackend(path, map_path, threads=threads)
+    raise ModelError(f"detector model {path}: unknown backend {chosen!r}; use torch, onnx or ultralytics_onnx")
+
+
+def detector_for(backend: Backend, params: DetectorParams | None = None) -> Detector:
+    """A Detector over `backend`; embeddings are switched off for models that have none."""
+    params = params or DetectorParams()
+    if getattr(backend, "embedding_dim", None) == 0 and params.embeddings:
+        params = DetectorParams(params.candidate_score_threshold, params.max_candidates, params.soft_nms,
+                                embeddings=False)
+    return Detector(backend, params)

@@ -1,0 +1,96 @@
+"""What the eval and bench commands do: load models, run, print Markdown, write JSON."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+
+from fleetsight.common.errors import ConfigError
+
+from ..model_file import DEFAULT_WEIGHTS_PATH
+from .model_loading import backend_for_file, detector_for, load_backend
+
+
+def _write_json(path: Path | None, document: dict[str, object]) -> None:
+    if path is None:
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+    print(f"wrote {path}")
+
+
+def run_labelled_evaluation(model: Path | None, model_map: Path | None, labels: Path, images_dir: Path,
+                            threads: int, json_path: Path | None) -> int:
+    """Score a lab's own COCO-keypoints set with the metrics and JSON of the arena evaluation."""
+    from tqdm import tqdm
+
+    from fleetsight.robots.registry import load_registry
+
+    from ..finetune.coco_labels import load_coco_keypoints
+    from .detector_eval import markdown_table, score_frames
+
+    model_path = model or DEFAULT_WEIGHTS_PATH
+    detector = detector_for(load_backend(model_path, map_path=model_map, threads=threads))
+    registry = load_registry()
+    labelled = load_coco_keypoints(labels, images_dir, registry)
+    with tqdm(total=len(labelled), desc="eval detector", unit="image") as progress:
+        row = score_frames(detector, ((item.read_bgr(), item.robots) for item in labelled), registry, progress)
+    report = {"model": str(model_path), "seeds": [], "labels": str(labels), "images": len(labelled),
+              "by_height": {"all": row}}
+    print(markdown_table(report))
+    _write_json(json_path, report)
+    return 0
+
+
+def run_evaluation(model: Path | None, model_map: Path | None, seeds: tuple[int, ...] | None, frames: int | None,
+                   threads: int, json_path: Path | None) -> int:
+    from tqdm import tqdm
+
+    from fleetsight.arena.seeds import SeedSplitError
+
+    from .detector_eval import DetectorEvaluation, EvaluationPlan, markdown_table
+
+    model_path = model or DEFAULT_WEIGHTS_PATH
+    detector = detector_for(load_backend(model_path, map_path=model_map, threads=threads))
+    try:
+        plan = EvaluationPlan(**{k: v for k, v in (("seeds", seeds), ("frames_per_sequence", frames))
+                                 if v is not None})
+    except (SeedSplitError, ValueError) as error:
+        raise ConfigError(f"eval detector: {error}") from error
+    with tqdm(total=plan.total_frames, desc="eval detector", unit="frame") as progress:
+        report = DetectorEvaluation(detector, plan).run(str(model_path), progress)
+    print(markdown_table(report))
+    _write_json(json_path, report)
+    return 0
+
+
+def run_bench(weights: Path | None, models: list[Path], model_map: Path | None, threads: int, iterations: int,
+              warmup: int, budget_s: float, reference: bool, json_path: Path | None) -> int:
+    from tqdm import tqdm
+
+    from ..export_onnx import export_onnx
+    from .bench import bench_frames, bench_run, markdown_table
+    from .yolo_like import LABEL, export_yolo_like_onnx
+
+    ours = weights or DEFAULT_WEIGHTS_PATH
+    frames = bench_frames()
+    with tempfile.TemporaryDirectory(prefix="fleetsight-bench-") as scratch:
+        entries: list[tuple[str, Path, Path | None]] = [(ours.name, ours, None)]
+        entries.append((f"{ours.name} (ONNX export)", export_onnx(ours, Path(scratch) / "ours.onnx").path, None))
+        entries += [(path.name, path, model_map if backend_for_file(path) == "ultralytics_onnx" else None)
+                    for path in models]
+        if reference:
+            entries.append((LABEL, export_yolo_like_onnx(Path(scratch) / "reference.onnx"), None))
+        runs = []
+        with tqdm(total=len(entries) * len(frames), desc="bench detector", unit="run") as progress:
+            for label, path, map_path in entries:
+                backend = load_backend(path, map_path=map_path, threads=threads)
+                detector = detector_for(backend)
+                for frame_name, frame in frames.items():
+                    runs.append(bench_run(label, detector, frame_name, frame, threads, iterations, warmup,
+                                          budget_s))
+                    progress.update(1)
+    print(markdown_table(runs))
+    _write_json(json_path, {"runs": [run.to_dict() for run in runs]})
+    return 0

@@ -1,0 +1,87 @@
+"""Export a KeypointNet weights file to ONNX, with its metadata inside the ONNX file.
+
+The graph maps images (B, 3, H, W) float32 RGB [0, 1] to the raw head tensor (B, N, D) exactly as
+the torch network does (batch dimension dynamic, input size fixed by the weights' metadata), so
+`OnnxBackend` shares `Backend.decode` with the torch backend. The ModelMetadata JSON goes into the
+ONNX metadata_props (keys in onnx_backend.py): the file alone says which robots, keypoints and
+input size it was trained for.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+from fleetsight.robots.registry import RobotRegistry, load_registry
+
+from .backends.onnx_backend import FORMAT_KEY, METADATA_KEY, ONNX_FORMAT
+from .model_file import DEFAULT_WEIGHTS_PATH, load_model_file
+
+if TYPE_CHECKING:
+    import onnx
+
+OPSET = 17
+INPUT_NAME = "images"
+OUTPUT_NAME = "raw"
+
+
+@dataclass(frozen=True)
+class ExportReport:
+    """Where the export went and how far ONNX Runtime's output is from torch's on a random batch."""
+
+    path: Path
+    max_abs_difference: float
+    size_bytes: int
+
+
+def default_onnx_path(weights_path: Path) -> Path:
+    return weights_path.with_suffix(".onnx")
+
+
+def export_onnx(weights_path: str | Path | None = None, out_path: str | Path | None = None,
+                registry: RobotRegistry | None = None) -> ExportReport:
+    """Write the ONNX twin of a weights file and check it against torch; returns the report."""
+    import onnx
+
+    source = Path(weights_path) if weights_path is not None else DEFAULT_WEIGHTS_PATH
+    target = Path(out_path) if out_path is not None else default_onnx_path(source)
+    network, metadata = load_model_file(source, registry or load_registry())
+    example = torch.rand(1, 3, metadata.input_height, metadata.input_width, generator=torch.Generator().manual_seed(0))
+    target.parent.mkdir(parents=True, exist_ok=True)
+    temporary = target.with_suffix(target.suffix + ".partial")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice, not actionable here
+        torch.onnx.export(network, (example,), str(temporary), dynamo=False, opset_version=OPSET,
+                          input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
+                          dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}})
+    model = onnx.load(str(temporary))
+    _set_metadata(model, {FORMAT_KEY: ONNX_FORMAT, METADATA_KEY: json.dumps(metadata.model_dump(mode="json")),
+                          "fleetsight.source_weights": source.name})
+    onnx.save(model, str(temporary))
+    temporary.replace(target)  # atomic: a reader never sees half a file
+    return ExportReport(target, _max_difference(network, example, target, registry), target.stat().st_size)
+
+
+def _set_metadata(model: "onnx.ModelProto", properties: dict[str, str]) -> None:
+    kept = [p for p in model.metadata_props if p.key not in properties]
+    del model.metadata_props[:]
+    model.metadata_props.extend(kept)
+    for key, value in properties.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
+
+
+def _max_difference(network: torch.nn.Module, example: torch.Tensor, onnx_path: Path,
+                    registry: RobotRegistry | None) -> float:
+    from .backends.onnx_backend import OnnxBackend
+
+    with torch.inference_mode():
+        expected = network(example).numpy()
+    actual = OnnxBackend(onnx_path, registry).forward(example.numpy())
+    return float(np.abs(actual - expected).max())

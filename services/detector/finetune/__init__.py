@@ -1,0 +1,1 @@
+"""A lab's own labelled images (COCO keypoints): reading them, for evaluation and fine-tuning."""

@@ -1,0 +1,55 @@
+"""Tiny model files built once per test session: a KeypointNet weights file, its ONNX export, and an
+Ultralytics-layout pose ONNX (random weights). One torch thread: on this shared 2-core machine two
+OpenMP threads competing with other processes run small convolutions many times slower."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from fleetsight.detector.evaluation.yolo_like import export_yolo_like_onnx
+from fleetsight.detector.export_onnx import export_onnx
+from fleetsight.detector.model_file import metadata_for_registry, save_model_file
+from fleetsight.detector.network.model import KeypointNet, NetworkSpec
+from fleetsight.robots.registry import load_registry
+
+TINY_INPUT = (64, 96)  # height, width: multiples of the largest stride (32)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def single_torch_thread():
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
+@pytest.fixture(scope="session")
+def tiny_weights(tmp_path_factory) -> Path:
+    registry = load_registry()
+    torch.manual_seed(3)
+    spec = NetworkSpec(num_classes=len(registry.class_names), num_keypoints=22, embedding_dim=8, width=0.25)
+    network = KeypointNet(spec).eval()
+    path = tmp_path_factory.mktemp("weights") / "tiny.pt"
+    return save_model_file(path, network, metadata_for_registry(registry, *TINY_INPUT, spec))
+
+
+@pytest.fixture(scope="session")
+def tiny_onnx(tiny_weights) -> Path:
+    return export_onnx(tiny_weights, tiny_weights.with_suffix(".onnx")).path
+
+
+@pytest.fixture(scope="session")
+def tiny_ultralytics(tmp_path_factory) -> Path:
+    """1 class, 17 keypoints, with Ultralytics-style metadata_props (names, kpt_shape, imgsz)."""
+    return export_yolo_like_onnx(tmp_path_factory.mktemp("ultra") / "pose.onnx", 64, 64, width=0.25,
+                                 repeats=(1, 1, 1, 1))
+
+
+@pytest.fixture(scope="session")
+def tiny_ultralytics_bare(tmp_path_factory) -> Path:
+    """Same layout, 2 classes and 22 keypoints, without metadata: only a map file or the shape can say."""
+    return export_yolo_like_onnx(tmp_path_factory.mktemp("bare") / "bare.onnx", 64, 64, width=0.25,
+                                 repeats=(1, 1, 1, 1), num_classes=2, num_keypoints=22, ultralytics_metadata=False)

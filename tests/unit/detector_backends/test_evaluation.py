@@ -1,0 +1,101 @@
+"""Evaluation metrics (OKS sigmas, COCO AP, keypoint error), the eval plan, bench records, the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from fleetsight.arena.seeds import SeedSplitError
+from fleetsight.cli import main
+from fleetsight.detector.evaluation.bench import BenchRun, time_detector
+from fleetsight.detector.evaluation.coco_metrics import CocoAccumulator, keypoint_sigmas
+from fleetsight.detector.evaluation.detector_eval import EvaluationPlan
+from fleetsight.detector.evaluation.keypoint_error import matched_keypoint_errors
+from fleetsight.detector.evaluation.model_loading import detector_for, load_backend
+from fleetsight.detector.evaluation.sequences import TruthRobot
+from fleetsight.proto.messages import Detection
+from fleetsight.robots.registry import load_registry
+
+REGISTRY = load_registry()
+
+
+def robot(class_id: int, x: float, y: float, scale: float = 100.0) -> TruthRobot:
+    """A robot whose 22 keypoints are its registry layout seen from above, scale px per metre-ish."""
+    points = REGISTRY.robot_types[class_id].keypoints_xyz()[:, :2] * scale * 3 + [x, y]
+    low, high = points.min(axis=0), points.max(axis=0)
+    visibility = np.full(22, 2)
+    visibility[-2:] = 1  # two occluded keypoints: scored by OKS, ignored by the pixel error
+    return TruthRobot(class_id, np.array([*low, *(high - low)]), points, visibility)
+
+
+def detection_of(truth: TruthRobot, shift_px: float = 0.0, score: float = 0.9) -> Detection:
+    x, y, w, h = truth.bbox_xywh
+    keypoints = np.concatenate([truth.keypoints_px + [shift_px, 0.0], np.ones((22, 1))], axis=1)
+    return Detection(class_id=truth.class_id, class_name=REGISTRY.class_names[truth.class_id], score=score,
+                     box_xyxy=[x, y, x + w, y + h], keypoints=keypoints.tolist())
+
+
+def test_sigmas_follow_the_keypoint_geometry():
+    for robot_type in REGISTRY.robot_types:
+        sigmas = keypoint_sigmas(robot_type)
+        assert sigmas.shape == (22,) and np.all(sigmas > 0) and np.all(sigmas < 0.2)
+    arm = REGISTRY.robot_types[0]
+    sigmas = keypoint_sigmas(arm)
+    # Mirror-image keypoints (left/right hubs) have mirror-image neighbourhoods: equal sigmas.
+    assert sigmas[arm.keypoint_index("hub_fl")] == pytest.approx(sigmas[arm.keypoint_index("hub_fr")])
+
+
+def test_perfect_detections_score_ap_one_and_misses_lower_it():
+    frames = [(robot(0, 100, 100), robot(1, 300, 120)), (robot(2, 200, 200),)]
+    perfect, shifted = CocoAccumulator(REGISTRY), CocoAccumulator(REGISTRY)
+    for robots in frames:
+        perfect.add(robots, [detection_of(r) for r in robots], 640, 480)
+        shifted.add(robots, [detection_of(r, shift_px=4.0) for r in robots], 640, 480)
+    figures = perfect.figures()
+    assert figures.keypoint_ap == pytest.approx(1.0) and figures.box_ap == pytest.approx(1.0)
+    worse = shifted.figures()
+    assert worse.keypoint_ap < 0.9 and worse.box_ap > 0.9  # a 4 px keypoint shift; boxes barely change
+
+
+def test_keypoint_error_matches_by_class_and_counts_visible_keypoints_only():
+    truth = (robot(0, 100, 100), robot(1, 300, 100))
+    errors = matched_keypoint_errors(truth, [detection_of(truth[0], shift_px=3.0), detection_of(truth[1], 1.0)])
+    assert errors.shape == (40,)
+    np.testing.assert_allclose(np.sort(errors), [1.0] * 20 + [3.0] * 20)
+    wrong_class = detection_of(truth[0]).model_copy(update={"class_id": 2, "class_name": REGISTRY.class_names[2]})
+    assert matched_keypoint_errors(truth, [wrong_class]).size == 0
+
+
+def test_plan_refuses_training_seeds():
+    with pytest.raises(SeedSplitError):
+        EvaluationPlan(seeds=(10000, 42))
+    assert EvaluationPlan(seeds=(10000, 10001), frames_per_sequence=4).total_frames == 24
+
+
+def test_bench_record_keys_and_timing(tiny_onnx):
+    detector = detector_for(load_backend(tiny_onnx, threads=1))
+    ticks = iter(np.arange(0.0, 100.0, 0.01))
+    frame = np.zeros((48, 64, 3), dtype=np.uint8)
+    timings = time_detector(detector, frame, iterations=3, warmup=1, clock=lambda: float(next(ticks)))
+    np.testing.assert_allclose(timings, 10.0)
+    budgeted = time_detector(detector, frame, iterations=50, warmup=0, budget_s=0.05, clock=lambda: float(next(ticks)))
+    assert len(budgeted) == 10  # the budget is spent after 5 calls, but 10 are the minimum
+    record = BenchRun("m", "onnx", "fleetsight", "640x480", "96x64", 2, 10.0, 12.0, 3).to_dict()
+    assert {"model", "backend", "frame", "input", "threads", "median_ms", "p90_ms"} <= set(record)
+
+
+def test_export_and_eval_commands_end_to_end(tiny_weights, tmp_path, capsys):
+    onnx_path = tmp_path / "cli.onnx"
+    assert main(["export", "detector", "--onnx", "--model", str(tiny_weights), "--out", str(onnx_path)]) == 0
+    report_path = tmp_path / "eval.json"
+    assert main(["eval", "detector", "--model", str(onnx_path), "--seeds", "10003", "--frames", "1",
+                 "--threads", "1", "--json", str(report_path)]) == 0
+    report = json.loads(report_path.read_text())
+    assert report["model"] == str(onnx_path) and report["seeds"] == [10003]
+    assert set(report["by_height"]) == {"0.5", "1.5", "2.5"}
+    for row in report["by_height"].values():
+        assert {"keypoint_ap", "keypoint_ap50", "box_ap", "box_ap50", "keypoint_error_px"} <= set(row)
+    assert "| camera height (m) |" in capsys.readouterr().out
+    assert main(["eval", "detector", "--model", str(onnx_path), "--seeds", "5"]) == 2  # a training seed
