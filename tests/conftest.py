@@ -19,3 +19,15 @@ def module_systems(tmp_path_factory):
     factory = SystemFactory(tmp_path_factory.mktemp("systems"))
     yield factory
     factory.close()
+
+
+@pytest.fixture(autouse=True, scope="session")
+def single_torch_thread():
+    """One torch thread in the test process: on a 2-core machine, two OpenMP threads competing with
+    the other processes of a test run convolutions 20-100x slower (they spin at barriers)."""
+    import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)

@@ -1,6 +1,5 @@
 """Tiny model files built once per test session: a KeypointNet weights file, its ONNX export, and an
-Ultralytics-layout pose ONNX (random weights). One torch thread: on this shared 2-core machine two
-OpenMP threads competing with other processes run small convolutions many times slower."""
+Ultralytics-layout pose ONNX (random weights)."""
 
 from __future__ import annotations
 
@@ -16,14 +15,6 @@ from fleetsight.detector.network.model import KeypointNet, NetworkSpec
 from fleetsight.robots.registry import load_registry
 
 TINY_INPUT = (64, 96)  # height, width: multiples of the largest stride (32)
-
-
-@pytest.fixture(autouse=True, scope="module")
-def single_torch_thread():
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 
 @pytest.fixture(scope="session")
