@@ -70,9 +70,9 @@ class StatusCounters:
             if age_ms is not None:
                 self.last_age_ms = age_ms
 
-    def record_rejected(self, reason: str) -> None:
+    def record_rejected(self, reason: str, count: int = 1) -> None:
         with self._lock:
-            self.rejected_by_reason[reason] += 1
+            self.rejected_by_reason[reason] += count
 
     def record_error(self) -> None:
         with self._lock:
@@ -184,10 +184,13 @@ class ServiceRuntime:
 
         self._subscribers.append(self.session.declare_subscriber(selector, on_sample))
 
+    def subscribe_topic(self, topic: keys.Topic, cameras: str) -> None:
+        """Feed ``topic`` of one camera (or ``*``: every camera) into the channel."""
+        self.subscribe(keys.all_cameras(topic) if cameras == "*" else keys.data_key(cameras, topic))
+
     def consume(self, topic: keys.Topic, cameras: str, handler: Handler) -> None:
-        """Subscribe to ``topic`` of one camera (or ``*``: every camera) and handle it until close()."""
-        selector = keys.all_cameras(topic) if cameras == "*" else keys.data_key(cameras, topic)
-        self.subscribe(selector)
+        """Subscribe to ``topic`` of one camera (or ``*``) and handle it until close()."""
+        self.subscribe_topic(topic, cameras)
         self.run_worker(handler)
 
     def run_worker(self, handler: Handler) -> None:

@@ -54,9 +54,7 @@ class PoseService:
 
     def run(self) -> None:
         if self.settings.track_priors and self._pnp_ft is not None:
-            selector = keys.all_cameras("tracks") if self.settings.cameras == "*" else keys.data_key(
-                self.settings.cameras, "tracks")
-            self.runtime.subscribe(selector)
+            self.runtime.subscribe_topic("tracks", self.settings.cameras)
         self.runtime.consume("detections", self.settings.cameras, self.handle)
 
     def handle(self, sample: InboundSample) -> None:

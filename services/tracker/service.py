@@ -133,8 +133,7 @@ class _DeepSortStream:
         if result.frame_rejected is not None:
             raise MessageRejected(f"frame {message.seq} of {message.camera_id}", reason=result.frame_rejected)
         for reason, count in (refused + Counter(result.observations_rejected)).items():
-            for _ in range(count):
-                runtime.counters.record_rejected(reason)
+            runtime.counters.record_rejected(reason, count)
         return result.tracks
 
 

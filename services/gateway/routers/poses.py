@@ -6,8 +6,9 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query
 
-from ..dependencies import live_state
-from ..params import parse_camera, parse_class, parse_convention
+from ..conventions import Convention
+from ..dependencies import client_convention, live_state
+from ..params import parse_camera, parse_class
 from ..state import LiveState
 
 router = APIRouter(prefix="/v1/poses", tags=["poses"])
@@ -16,14 +17,11 @@ router = APIRouter(prefix="/v1/poses", tags=["poses"])
 @router.get("", summary="Latest poses per camera")
 def list_poses(
     state: Annotated[LiveState, Depends(live_state)],
+    convention: Annotated[Convention, Depends(client_convention)],
     camera: Annotated[str | None, Query(description="only this camera")] = None,
     class_: Annotated[str | None, Query(alias="class", description="class id or name")] = None,
-    frame: Annotated[str | None, Query(description="enu (default), ned or unity")] = None,
-    quaternion: Annotated[str | None, Query(description="xyzw (default) or wxyz")] = None,
-    units: Annotated[str | None, Query(description="m (default) or mm")] = None,
 ) -> dict:
     camera_id, class_filter = parse_camera(camera), parse_class(class_)
-    convention = parse_convention(frame, quaternion, units)
     sets = []
     for pose_set in state.poses().values():
         if camera_id is not None and pose_set.camera_id != camera_id:

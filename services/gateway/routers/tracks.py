@@ -6,8 +6,9 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, HTTPException, Path, Query
 
-from ..dependencies import live_state
-from ..params import parse_camera, parse_class, parse_convention, parse_ids, track_matches
+from ..conventions import Convention
+from ..dependencies import client_convention, live_state
+from ..params import parse_camera, parse_class, parse_ids, track_matches
 from ..state import LiveState
 
 router = APIRouter(prefix="/v1/tracks", tags=["tracks"])
@@ -16,16 +17,13 @@ router = APIRouter(prefix="/v1/tracks", tags=["tracks"])
 @router.get("", summary="Latest tracks per camera")
 def list_tracks(
     state: Annotated[LiveState, Depends(live_state)],
+    convention: Annotated[Convention, Depends(client_convention)],
     camera: Annotated[str | None, Query(description="only this camera")] = None,
     class_: Annotated[str | None, Query(alias="class", description="class id or name")] = None,
     id: Annotated[str | None, Query(description="track ids, comma separated")] = None,
-    frame: Annotated[str | None, Query(description="enu (default), ned or unity")] = None,
-    quaternion: Annotated[str | None, Query(description="xyzw (default) or wxyz")] = None,
-    units: Annotated[str | None, Query(description="m (default) or mm")] = None,
 ) -> dict:
     """One TrackSet per camera (the newest), narrowed to the filters, in the asked convention."""
     camera_id, class_filter, ids = parse_camera(camera), parse_class(class_), parse_ids(id)
-    convention = parse_convention(frame, quaternion, units)
     sets = []
     for track_set in state.tracks().values():
         if camera_id is not None and track_set.camera_id != camera_id:
@@ -39,12 +37,9 @@ def list_tracks(
 @router.get("/{track_id}", summary="One track by id")
 def get_track(
     state: Annotated[LiveState, Depends(live_state)],
+    convention: Annotated[Convention, Depends(client_convention)],
     track_id: Annotated[int, Path(ge=0, description="track id")],
-    frame: Annotated[str | None, Query(description="enu (default), ned or unity")] = None,
-    quaternion: Annotated[str | None, Query(description="xyzw (default) or wxyz")] = None,
-    units: Annotated[str | None, Query(description="m (default) or mm")] = None,
 ) -> dict:
-    convention = parse_convention(frame, quaternion, units)
     for track_set in state.tracks().values():
         for track in track_set.tracks:
             if track.track_id == track_id:
