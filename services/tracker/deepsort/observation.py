@@ -97,6 +97,38 @@ class Observation:
         )
 
 
+def observations_from_boxes(
+    boxes_xyxy: np.ndarray, scores: np.ndarray, class_id: int = 0, class_name: str = "object"
+) -> tuple[list[Observation], Counter[str]]:
+    """Many image boxes (N, 4) [x1, y1, x2, y2] px with scores (N,) in [0, 1] at once (vectorised
+    checks, same reasons as from_box_xyxy), and the count of refusals by reason."""
+    boxes = np.asarray(boxes_xyxy, dtype=float).reshape(-1, 4)
+    scores = np.asarray(scores, dtype=float).reshape(-1)
+    if len(scores) != len(boxes):
+        raise ValueError(f"{len(boxes)} boxes but {len(scores)} scores")
+    size = boxes[:, 2:] - boxes[:, :2]
+    checks = [
+        ("non_finite", ~np.isfinite(boxes).all(axis=1)),
+        ("negative_box", (size < 0).any(axis=1)),
+        ("degenerate_box", (size == 0).any(axis=1)),
+        ("bad_score", ~(np.isfinite(scores) & (scores >= 0.0) & (scores <= 1.0))),
+    ]
+    refused = np.zeros(len(boxes), dtype=bool)
+    rejected: Counter[str] = Counter()
+    for reason, failing in checks:  # each box counted once, under its first failing check
+        newly = failing & ~refused
+        if newly.any():
+            rejected[reason] += int(newly.sum())
+        refused |= failing
+    keep = np.flatnonzero(~refused)
+    width, height = size[keep, 0], size[keep, 1]
+    measurements = np.column_stack([boxes[keep, 0] + width / 2, boxes[keep, 1] + height / 2, width / height, height])
+    class_id = _class_id(class_id)
+    observations = [Observation(class_id, class_name, float(scores[k]), measurement, box_xyxy=boxes[k])
+                    for k, measurement in zip(keep, measurements)]
+    return observations, rejected
+
+
 def build_observations(
     items: Iterable[T], build: Callable[[T], Observation]
 ) -> tuple[list[Observation], Counter[str]]:

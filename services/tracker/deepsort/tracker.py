@@ -69,30 +69,34 @@ class DeepSortTracker:
         self.counters = InputCounters()
         self._mahalanobis_gate = float(chi2.ppf(settings.mahalanobis_gate_probability, MEASUREMENT_DIM))
         self._known_classes = None if settings.known_class_ids is None else set(settings.known_class_ids)
-        self._frame_d1 = np.zeros((0, 0))
+        self._frame_d1 = self._frame_proximity = np.zeros((0, 0))
+        self._frame_same_class = np.zeros((0, 0), dtype=bool)
 
     @property
     def tracks(self) -> list[TrackRecord]:
         return self.state.tracks
 
-    def step(self, seq: int, time_s: float, observations: list[Observation]) -> StepResult:
-        """The stream entry point: checks frame order and classes, counts refusals, then updates."""
+    def step(self, seq: int, time_s: float, observations: list[Observation], messages: bool = True) -> StepResult:
+        """The stream entry point: checks frame order and classes, counts refusals, then updates.
+
+        messages False: StepResult.tracks stays empty (callers that read `tracks` records directly,
+        like the benchmark harness, skip building and validating one proto Track per track)."""
         try:
             dt_s, notes = self.state.clock.advance(seq, time_s, self.settings.max_frame_interval_s)
         except FrameRejected as refusal:
             self.counters.frames_rejected[refusal.reason] += 1
-            return StepResult(tracks=self._as_messages(), frame_rejected=refusal.reason)
+            return StepResult(tracks=self._as_messages() if messages else [], frame_rejected=refusal.reason)
         admitted, rejected = self._admit(observations)
         self.counters.frames_processed += 1
         self.counters.observations_accepted += len(admitted)
         self.counters.observations_rejected.update(rejected)
         self.counters.notes.update(notes)
-        return StepResult(self.update(admitted, dt_s), None, dict(rejected), tuple(notes))
+        return StepResult(self.update(admitted, dt_s, messages), None, dict(rejected), tuple(notes))
 
-    def update(self, observations: list[Observation], dt_s: float) -> list[Track]:
+    def update(self, observations: list[Observation], dt_s: float, messages: bool = True) -> list[Track]:
         """Algorithm 2 for one frame, dt_s seconds after the previous one."""
         self._predict(dt_s)
-        self._measure_motion_distances(observations)
+        self._measure_frame(observations)
         cascade_matches, unmatched_tracks, unmatched_detections = self._match_cascade(observations)
         tentative_matches, unmatched_detections = self._match_tentative_by_motion(
             observations, unmatched_detections
@@ -104,7 +108,7 @@ class DeepSortTracker:
         self._mark_missed(unmatched_tracks)
         self._start_tracks(observations, unmatched_detections)
         self._remove_deleted()
-        return self._as_messages()
+        return self._as_messages() if messages else []
 
     def _admit(self, observations: list[Observation]) -> tuple[list[Observation], Counter[str]]:
         rejected: Counter[str] = Counter()
@@ -129,10 +133,13 @@ class DeepSortTracker:
             track.age += 1
             track.time_since_update += 1
 
-    def _measure_motion_distances(self, observations: list[Observation]) -> None:
-        """d1 for every (track, detection) pair once per frame; the stages index into it."""
+    def _measure_frame(self, observations: list[Observation]) -> None:
+        """d1, proximity and class agreement for every (track, detection) pair, once per frame:
+        the matching stages index into these (tracks do not move between the stages)."""
+        shape = (len(self.tracks), len(observations))
         if not self.tracks or not observations:
-            self._frame_d1 = np.zeros((len(self.tracks), len(observations)))
+            self._frame_d1, self._frame_proximity = np.zeros(shape), np.zeros(shape)
+            self._frame_same_class = np.zeros(shape, dtype=bool)
             return
         means = np.stack([t.mean for t in self.tracks])
         covariances = np.stack([t.covariance for t in self.tracks])
@@ -141,6 +148,10 @@ class DeepSortTracker:
         )
         measurements = np.stack([o.measurement for o in observations])
         self._frame_d1 = self.space.kalman.gating_distances(projected, innovation, measurements)
+        self._frame_proximity = np.clip(self.space.proximity_cost(means, measurements), 0.0, 1.0)
+        track_classes = np.array([t.class_id for t in self.tracks])
+        detection_classes = np.array([o.class_id for o in observations])
+        self._frame_same_class = track_classes[:, None] == detection_classes[None, :]
 
     def _match_cascade(self, observations: list[Observation]) -> tuple[list[Match], list[int], list[int]]:
         confirmed = [i for i, t in enumerate(self.tracks) if t.is_confirmed]
@@ -181,9 +192,7 @@ class DeepSortTracker:
     def _proximity(
         self, observations: list[Observation], track_indices: list[int], detection_indices: list[int]
     ) -> np.ndarray:
-        means = np.stack([self.tracks[i].mean for i in track_indices])
-        measurements = np.stack([observations[j].measurement for j in detection_indices])
-        return np.clip(self.space.proximity_cost(means, measurements), 0.0, 1.0)
+        return self._frame_proximity[np.ix_(track_indices, detection_indices)]
 
     def _appearance_distances(
         self, observations: list[Observation], track_indices: list[int], detection_indices: list[int]
@@ -241,9 +250,7 @@ class DeepSortTracker:
     def _same_class(
         self, observations: list[Observation], track_indices: list[int], detection_indices: list[int]
     ) -> np.ndarray:
-        track_classes = np.array([self.tracks[i].class_id for i in track_indices])
-        detection_classes = np.array([observations[j].class_id for j in detection_indices])
-        return track_classes[:, None] == detection_classes[None, :]
+        return self._frame_same_class[np.ix_(track_indices, detection_indices)]
 
     def _update_matched(self, matches: list[Match], observations: list[Observation]) -> None:
         if not matches:

@@ -10,7 +10,9 @@ from pydantic import Field
 from fleetsight.common.errors import ConfigError
 from fleetsight.common.settings import StrictModel
 
-from ..deepsort import DeepSortSettings, DeepSortTracker, Observation, build_observations
+from ..deepsort import DeepSortSettings, DeepSortTracker
+from ..deepsort.observation import observations_from_boxes
+from ..deepsort.spaces import boxes_xyxy as boxes_xyxy_of
 from ..peers import PEERS, make_peer
 
 OURS = ("deepsort",)
@@ -44,18 +46,17 @@ class DeepSortBoxes:
 
     def update(self, boxes_xyxy: np.ndarray, scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         keep = scores >= self._min_score
-        observations, _ = build_observations(
-            zip(boxes_xyxy[keep], scores[keep]),
-            lambda item: Observation.from_box_xyxy(item[0], score=float(np.clip(item[1], 0, 1))),
-        )
-        result = self._tracker.step(self._frame, self._frame / self._frame_rate, observations)
+        observations, _ = observations_from_boxes(boxes_xyxy[keep], np.clip(scores[keep], 0.0, 1.0))
+        self._tracker.step(self._frame, self._frame / self._frame_rate, observations, messages=False)
         self._frame += 1
-        reported = [t for t in result.tracks if t.state == "confirmed" and t.time_since_update == 0]
+        # Read the track records directly: boxes and IDs are all the harness needs.
+        reported = [t for t in self._tracker.tracks if t.is_confirmed and t.time_since_update == 0]
         if self._reported_box == "detection":
-            by_id = {record.track_id: record.last_box_xyxy for record in self._tracker.tracks}
-            boxes = np.array([by_id[t.track_id] for t in reported], dtype=float).reshape(-1, 4)
+            boxes = np.array([t.last_box_xyxy for t in reported], dtype=float).reshape(-1, 4)
+        elif reported:
+            boxes = boxes_xyxy_of(np.stack([t.mean[:4] for t in reported]))
         else:
-            boxes = np.array([t.box_xyxy for t in reported], dtype=float).reshape(-1, 4)
+            boxes = np.zeros((0, 4))
         return boxes, np.array([t.track_id for t in reported], dtype=int)
 
 

@@ -104,3 +104,18 @@ def test_gallery_without_embeddings_or_of_another_dimension_knows_nothing():
     assert np.isnan(AppearanceGallery(3).cosine_distances(np.array([[1.0, 0.0]]))).all()
     gallery = AppearanceGallery(3, [np.array([1.0, 0.0, 0.0])])
     assert np.isnan(gallery.cosine_distances(np.array([[1.0, 0.0]]))).all()
+
+
+def test_boxes_in_bulk_become_the_same_observations_as_one_by_one():
+    from fleetsight.tracker.deepsort.observation import observations_from_boxes
+
+    boxes = np.array([[10, 20, 50, 100], [0, 0, 0, 5], [5, 5, 3, 9], [np.nan, 0, 1, 1], [1, 2, 3, 4], [7, 7, 9, 9]],
+                     dtype=float)
+    scores = np.array([0.9, 0.5, 0.5, 0.5, 1.5, 0.3])
+    observations, rejected = observations_from_boxes(boxes, scores)
+    assert rejected == {"degenerate_box": 1, "negative_box": 1, "non_finite": 1, "bad_score": 1}
+    expected = [Observation.from_box_xyxy(boxes[k], score=scores[k]) for k in (0, 5)]
+    assert len(observations) == 2
+    for got, want in zip(observations, expected):
+        assert np.allclose(got.measurement, want.measurement) and np.allclose(got.box_xyxy, want.box_xyxy)
+        assert (got.score, got.class_id, got.embedding) == (want.score, want.class_id, None)
