@@ -44,6 +44,14 @@ class WorldSpaceSettings(StrictModel):
     proximity_gate_m: float = Field(
         0.15, gt=0, description="stage-2 pairs are admitted where their floor distance is below this"
     )
+    pose_std_floor_fraction: float = Field(
+        0.5, ge=0, description="a pose's own std (from its covariance) is floored at this fraction of the "
+        "defaults above: Jacobian covariances omit model errors and would starve the gate"
+    )
+    duplicate_distance_m: float = Field(
+        0.15, ge=0, description="an unmatched pose this close to a track matched in the same frame starts no "
+        "track (a duplicate detection of that robot); 0 turns this off. Half the smallest robot's length"
+    )
 
 
 class DeepSortSettings(StrictModel):

@@ -42,6 +42,12 @@ class StateSpace(Protocol):
     def track_fields(self, means: np.ndarray) -> list[dict[str, object]]:
         """pose / box_xyxy / velocity of wire Tracks for states (N, 8)."""
 
+    def duplicates(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
+        """(M,) bool: which measurements (M, 4) sit on top of a track state (N, 8) just updated."""
+
+    def own_std_floor(self, measurements: np.ndarray) -> np.ndarray:
+        """(M, 4): the smallest std an observation's own noise estimate may claim."""
+
 
 class ImageSpace:
     """Boxes in pixels; the noise scales with the box height as in DeepSORT."""
@@ -71,6 +77,13 @@ class ImageSpace:
 
     def proximity_cost(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
         return 1.0 - box_iou(boxes_xyxy(means[:, :4]), boxes_xyxy(measurements))
+
+    def own_std_floor(self, measurements: np.ndarray) -> np.ndarray:
+        return np.zeros((len(measurements), 4))
+
+    def duplicates(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
+        # Image boxes may overlap legitimately (people in crowds, robots seen at an angle): no suppression.
+        return np.zeros(len(measurements), dtype=bool)
 
     def track_fields(self, means: np.ndarray) -> list[dict[str, object]]:
         boxes = boxes_xyxy(means[:, :4]).tolist()
@@ -110,6 +123,19 @@ class WorldSpace:
         floor_distance = np.linalg.norm(means[:, None, :2] - measurements[None, :, :2], axis=2)
         return floor_distance / self.settings.proximity_gate_m
 
+    def own_std_floor(self, measurements: np.ndarray) -> np.ndarray:
+        # A pose's covariance comes from its Jacobian and residuals: it misses the model's own errors
+        # (keypoint bias, a wrong class), so alone it can be overconfident by 10x and starve the gate.
+        return self.settings.pose_std_floor_fraction * self.measurement_std(measurements)
+
+    def duplicates(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
+        # Two robots cannot stand closer than their own size: a second pose this close to a track
+        # matched this frame is the same robot seen twice (a duplicate detection Soft-NMS kept).
+        if not len(means) or not len(measurements):
+            return np.zeros(len(measurements), dtype=bool)
+        distance = np.linalg.norm(measurements[:, None, :2] - means[None, :, :2], axis=2)
+        return distance.min(axis=1) < self.settings.duplicate_distance_m
+
     def track_fields(self, means: np.ndarray) -> list[dict[str, object]]:
         return [
             {
@@ -129,11 +155,14 @@ def make_space(state_space: str, image: ImageSpaceSettings, world: WorldSpaceSet
 
 
 def observation_stds(space: StateSpace, observations: list[Observation]) -> np.ndarray:
-    """Measurement std (K, 4): an observation's own noise where it carries one, else the default."""
-    stds = space.measurement_std(np.stack([o.measurement for o in observations]))
+    """Measurement std (K, 4): an observation's own noise where it carries one (floored by the space),
+    else the default."""
+    measurements = np.stack([o.measurement for o in observations])
+    stds = space.measurement_std(measurements)
+    floor = space.own_std_floor(measurements)
     for row, observation in enumerate(observations):
         if observation.measurement_std is not None:
-            stds[row] = observation.measurement_std
+            stds[row] = np.maximum(observation.measurement_std, floor[row])
     return stds
 
 

@@ -12,7 +12,8 @@ Per frame:
 3. proximity matching (1 - IoU for boxes, floor distance for poses) for tentative tracks still
    free and for confirmed tracks matched in the previous frame but not in this one's cascade;
 4. Kalman update of the matched tracks; 5. misses: a tentative track dies at once, a confirmed
-   one after max_age; 6. a tentative track for every unmatched detection.
+   one after max_age; 6. a tentative track for every unmatched detection, except (world space)
+   one sitting on a same-class track matched this frame: the same robot detected twice.
 
 Where a detection or a track has no embedding (MOT detection files carry none), d2 is unknown:
 the pair is gated on motion alone and scored on motion + proximity, c = lambda * d1 / t1 +
@@ -30,7 +31,7 @@ from scipy.stats import chi2
 
 from fleetsight.proto.messages import Track
 
-from ..kalman import MEASUREMENT_DIM
+from ..kalman import MEASUREMENT_DIM, STATE_DIM
 from .bookkeeping import FrameClock, FrameRejected, InputCounters, TrackIdAllocator
 from .gallery import AppearanceGallery
 from .matching import Match, matching_cascade, min_cost_matching
@@ -274,6 +275,7 @@ class DeepSortTracker:
             self.tracks[track_index].mark_missed(self.settings.max_age)
 
     def _start_tracks(self, observations: list[Observation], unmatched_detections: list[int]) -> None:
+        unmatched_detections = self._without_duplicates(observations, unmatched_detections)
         if not unmatched_detections:
             return
         newcomers = [observations[j] for j in unmatched_detections]
@@ -290,6 +292,21 @@ class DeepSortTracker:
                 class_name=observation.class_name, mean=mean, covariance=covariance,
                 gallery=gallery, life=life, last_box_xyxy=observation.box_xyxy,
             ))
+
+    def _without_duplicates(self, observations: list[Observation], detection_indices: list[int]) -> list[int]:
+        """Drop (and count) detections that sit on a same-class track matched this frame."""
+        fresh = [t for t in self.tracks if t.time_since_update == 0]
+        if not fresh or not detection_indices:
+            return detection_indices
+        kept = []
+        for class_id in {observations[j].class_id for j in detection_indices}:
+            means = np.array([t.mean for t in fresh if t.class_id == class_id]).reshape(-1, STATE_DIM)
+            candidates = [j for j in detection_indices if observations[j].class_id == class_id]
+            measurements = np.stack([observations[j].measurement for j in candidates])
+            duplicate = self.space.duplicates(means, measurements)
+            self.counters.notes["duplicate_not_started"] += int(duplicate.sum())
+            kept += [j for j, is_duplicate in zip(candidates, duplicate) if not is_duplicate]
+        return sorted(kept)
 
     def _remove_deleted(self) -> None:
         self.state.tracks = [t for t in self.tracks if t.life is not Life.DELETED]

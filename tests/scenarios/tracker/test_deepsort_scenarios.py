@@ -145,3 +145,26 @@ def test_without_tentative_motion_matching_new_tracks_at_low_frame_rate_rely_on_
     tracker = image_tracker(tentative_motion_matching=False)
     run(tracker, [[box(100 + 45 * f, 300)] for f in range(12)], fps=3.0)
     assert tracker.state.ids.next_id > 3  # the faithful Algorithm 2 restarts the track again and again
+
+
+def test_a_duplicate_detection_of_a_robot_starts_no_track_on_the_floor(world_tracker):
+    tracker = world_tracker()
+    frames = [[robot(0.02 * f, 0.0)] for f in range(20)]
+    for f in range(5, 15):
+        frames[f].append(robot(0.02 * f + 0.06, 0.03))  # the same robot seen twice, 7 cm off
+    results = run(tracker, frames)
+    assert tracker.state.ids.next_id == 2, "the duplicate became a track"
+    assert all(len(r.tracks) == 1 for r in results)
+    assert tracker.counters.notes["duplicate_not_started"] == 10
+
+
+def test_two_robots_side_by_side_still_get_two_tracks(world_tracker):
+    tracker = world_tracker()
+    results = run(tracker, [[robot(0.02 * f, 0.0), robot(0.02 * f, 0.35)] for f in range(10)])
+    assert {t.track_id for t in results[-1].tracks} == {1, 2}
+
+
+def test_overlapping_image_boxes_are_never_suppressed(image_tracker):
+    tracker = image_tracker()
+    results = run(tracker, [[box(100 + 2 * f, 200), box(110 + 2 * f, 205)] for f in range(6)])
+    assert len({t.track_id for t in results[-1].tracks}) == 2

@@ -119,3 +119,16 @@ def test_boxes_in_bulk_become_the_same_observations_as_one_by_one():
     for got, want in zip(observations, expected):
         assert np.allclose(got.measurement, want.measurement) and np.allclose(got.box_xyxy, want.box_xyxy)
         assert (got.score, got.class_id, got.embedding) == (want.score, want.class_id, None)
+
+
+def test_a_poses_own_noise_is_floored_in_world_space_only():
+    from fleetsight.tracker.deepsort.settings import ImageSpaceSettings, WorldSpaceSettings
+    from fleetsight.tracker.deepsort.spaces import make_space, observation_stds
+
+    world = make_space("world", ImageSpaceSettings(), WorldSpaceSettings(pose_std_floor_fraction=0.5))
+    confident = Observation(0, "r", 0.9, np.zeros(4), measurement_std=np.array([0.001, 0.001, 0.001, 0.03]))
+    (stds,) = observation_stds(world, [confident])
+    assert np.allclose(stds, [0.01, 0.01, 0.05, 0.03])  # half the defaults (0.02, 0.02, 0.1, 0.02), or its own
+    image = make_space("image", ImageSpaceSettings(), WorldSpaceSettings())
+    tight = Observation(0, "r", 0.9, np.array([100.0, 100.0, 0.5, 80.0]), measurement_std=np.full(4, 1e-3))
+    assert np.allclose(observation_stds(image, [tight])[0], 1e-3)
