@@ -1,4 +1,5 @@
-"""`fleetsight train detector`: train KeypointNet on arena renders (seeds < 10,000 only)."""
+"""`fleetsight train detector` / `train refiner`: train KeypointNet and the keypoint refiner on arena
+renders (seeds < 10,000 only)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
+
+    from .train.loop import TrainConfig
 
 
 def _input_size(text: str) -> tuple[int, int]:
@@ -44,11 +47,55 @@ def register(registry: CommandRegistry) -> None:
 
     add_finetune_arguments(train)
     train.set_defaults(handler=_train_detector)
+    _register_refiner(registry)
+
+
+def _register_refiner(registry: CommandRegistry) -> None:
+    train = registry.noun("train", "refiner", help="train the top-down keypoint refiner on crops of arena renders")
+    train.add_argument("--minutes", type=float, help="time budget (the schedule ends with it)")
+    train.add_argument("--steps", type=int, help="step budget (with --minutes: whichever ends first)")
+    train.add_argument("--batch", type=int, default=64, help="robot crops per step (default 64)")
+    train.add_argument("--crop-size", type=int, default=96, help="crop side in pixels, a multiple of 16 (default 96)")
+    train.add_argument("--out", type=Path, default=None,
+                       help="weights file to write (default: the shipped weights/keypoint_refiner.pt)")
+    train.add_argument("--resume", type=Path, help="checkpoint to continue from (its step and elapsed time count)")
+    train.add_argument("--export-only", action="store_true",
+                       help="with --resume: write the weights file from that checkpoint, train nothing")
+    train.add_argument("--checkpoint-dir", type=Path, help="default: <out folder>/refiner_checkpoints")
+    train.add_argument("--checkpoint-every", type=int, default=200, help="steps between checkpoints")
+    train.add_argument("--lr", type=float, default=2e-3, help="peak AdamW learning rate")
+    train.add_argument("--seed", type=int, default=0, help="seeds torch, numpy and the scene stream")
+    train.add_argument("--threads", type=int, default=1,
+                       help="torch threads for the training step (default 1: the renderer needs the other core)")
+    train.set_defaults(handler=_train_refiner)
+
+
+def _train_refiner(arguments: argparse.Namespace) -> int:
+    from .refiner.model_file import DEFAULT_REFINER_PATH
+    from .refiner.train import RefinerTrainer
+    from .train.loop import TrainConfig
+
+    out = arguments.out or DEFAULT_REFINER_PATH
+    config = TrainConfig(out=out, steps=arguments.steps, minutes=arguments.minutes, batch=arguments.batch,
+                         learning_rate=arguments.lr, seed=arguments.seed, checkpoint_every=arguments.checkpoint_every,
+                         checkpoint_dir=arguments.checkpoint_dir or out.parent / "refiner_checkpoints",
+                         resume=arguments.resume, threads=arguments.threads)
+    _check_export_only(arguments, config)
+    trainer = RefinerTrainer(config, crop_size=arguments.crop_size)
+    print(f"wrote {trainer.export() if arguments.export_only else trainer.run()}")
+    return 0
+
+
+def _check_export_only(arguments: argparse.Namespace, config: "TrainConfig") -> None:
+    from fleetsight.common.errors import ConfigError
+
+    if arguments.export_only and arguments.resume is None:
+        raise ConfigError("--export-only needs --resume CHECKPOINT")
+    if arguments.export_only and config.steps is None and config.minutes is None:
+        config.steps = 1  # the budget is irrelevant when nothing is trained
 
 
 def _train_detector(arguments: argparse.Namespace) -> int:
-    from fleetsight.common.errors import ConfigError
-
     if arguments.coco is not None:
         from .finetune.cli import run as fine_tune
 
@@ -63,10 +110,7 @@ def _train_detector(arguments: argparse.Namespace) -> int:
                          size=arguments.size, learning_rate=arguments.lr, seed=arguments.seed,
                          checkpoint_every=arguments.checkpoint_every, checkpoint_dir=arguments.checkpoint_dir,
                          resume=arguments.resume, threads=arguments.threads)
-    if arguments.export_only and arguments.resume is None:
-        raise ConfigError("--export-only needs --resume CHECKPOINT")
-    if arguments.export_only and config.steps is None and config.minutes is None:
-        config.steps = 1  # the budget is irrelevant when nothing is trained
+    _check_export_only(arguments, config)
     trainer = Trainer(config)
     path = trainer.export() if arguments.export_only else trainer.run()
     print(f"wrote {path}")

@@ -38,20 +38,27 @@ class NetworkDetectorSettings(StrictModel):
     soft_nms_iou_threshold: float = Field(0.5, ge=0, le=1, description="linear and hard: overlap that decays")
     score_threshold: float = Field(0.25, ge=0, le=1, description="detections scoring below this are dropped")
     embeddings: bool = Field(True, description="publish the 64-d appearance embedding")
+    refiner: bool | None = Field(
+        None, description="run the top-down keypoint refiner on each detected box (precise keypoints and class); "
+        "None: on behind our own models (torch, onnx), off behind ultralytics_onnx (a lab's own classes)"
+    )
+    refiner_weights: str | None = Field(None, description="refiner weights file; None: the shipped one")
 
 
     @model_validator(mode="after")
     def _backend_options_fit(self) -> "NetworkDetectorSettings":
         if self.model_map is not None and self.backend != "ultralytics_onnx":
             raise ValueError("model_map is for backend ultralytics_onnx only")
+        if self.refiner_weights is not None and self.refiner is False:
+            raise ValueError("refiner_weights is set but refiner is false")
         if self.backend != "torch" and self.device != "cpu":
             raise ValueError(f"backend {self.backend} runs on the CPU only (device: cpu)")
         return self
 
 
-ModelSettings = choice_of(NetworkDetectorSettings, ColourBlobSettings, default="colour_blob")
+ModelSettings = choice_of(NetworkDetectorSettings, ColourBlobSettings, default="network")
 
 
 class DetectorSettings(StrictModel):
     cameras: str = Field("*", description="camera id to serve, or * for every camera")
-    model: ModelSettings = Field(default_factory=ColourBlobSettings)
+    model: ModelSettings = Field(default_factory=NetworkDetectorSettings)

@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
 
+    from .evaluation.model_loading import RefinerOption
+
 
 def _seed_list(text: str) -> tuple[int, ...]:
     try:
@@ -25,6 +27,11 @@ def register(registry: CommandRegistry) -> None:
     export.add_argument("--onnx", action="store_true", required=True, help="export to ONNX (the only format)")
     export.add_argument("--model", type=Path, help="weights file (default: the shipped weights)")
     export.add_argument("--out", type=Path, help="ONNX file to write (default: the weights path with .onnx)")
+    export.add_argument("--refiner", type=Path, metavar="FILE",
+                        help="keypoint refiner weights to export too (default: the shipped file)")
+    export.add_argument("--refiner-out", type=Path,
+                        help="its ONNX file (default: keypoint_refiner.onnx beside the detector's ONNX file)")
+    export.add_argument("--no-refiner", action="store_true", help="export the detector only")
     export.set_defaults(handler=_export)
 
     evaluate = registry.noun("eval", "detector", help="keypoint/box AP and keypoint error on arena sequences")
@@ -39,6 +46,7 @@ def register(registry: CommandRegistry) -> None:
                           help="score a labelled COCO-keypoints set instead of arena sequences (needs --images)")
     evaluate.add_argument("--images", type=Path, metavar="DIR", help="folder of the --coco label file's images")
     evaluate.add_argument("--json", type=Path, help="write the figures as JSON here")
+    _add_refiner_arguments(evaluate)
     evaluate.set_defaults(handler=_evaluate)
 
     bench = registry.noun("bench", "detector", help="ms per frame at 640x480 and 1920x1080, torch and ONNX Runtime")
@@ -54,7 +62,25 @@ def register(registry: CommandRegistry) -> None:
     bench.add_argument("--no-reference", action="store_true",
                        help="skip the yolo-n-pose-like architecture (random weights) reference")
     bench.add_argument("--json", type=Path, help="write the runs as JSON here")
+    _add_refiner_arguments(bench)
     bench.set_defaults(handler=_bench)
+
+
+def _add_refiner_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--refiner", type=Path, metavar="FILE",
+                        help="keypoint refiner weights (default: the shipped file, behind our own models only)")
+    parser.add_argument("--no-refiner", action="store_true", help="keypoints from the one-stage head alone")
+
+
+def _refiner_option(arguments: argparse.Namespace) -> "RefinerOption":
+    from fleetsight.common.errors import ConfigError
+
+    from .evaluation.model_loading import RefinerOption
+
+    if arguments.no_refiner and arguments.refiner is not None:
+        raise ConfigError("--refiner FILE and --no-refiner contradict each other")
+    return RefinerOption(enabled=False if arguments.no_refiner else (True if arguments.refiner else None),
+                         path=arguments.refiner)
 
 
 def _export(arguments: argparse.Namespace) -> int:
@@ -63,6 +89,15 @@ def _export(arguments: argparse.Namespace) -> int:
     report = export_onnx(arguments.model, arguments.out)
     print(f"wrote {report.path} ({report.size_bytes / 1e6:.1f} MB); ONNX Runtime vs torch max |difference| "
           f"{report.max_abs_difference:.2e}")
+    if not arguments.no_refiner:
+        from .refiner.model_file import DEFAULT_REFINER_PATH
+        from .refiner.onnx_refiner import ONNX_REFINER_NAME, export_refiner_onnx
+
+        source = arguments.refiner or DEFAULT_REFINER_PATH
+        target = arguments.refiner_out or report.path.parent / ONNX_REFINER_NAME
+        difference = export_refiner_onnx(source, target)
+        print(f"wrote {target} ({target.stat().st_size / 1e6:.1f} MB); ONNX Runtime vs torch max |difference| "
+              f"{difference:.2e}")
     return 0
 
 
@@ -77,9 +112,9 @@ def _evaluate(arguments: argparse.Namespace) -> int:
         if arguments.seeds or arguments.frames:
             raise ConfigError("--seeds and --frames apply to arena sequences, not to a --coco set")
         return run_labelled_evaluation(arguments.model, arguments.model_map, arguments.coco, arguments.images,
-                                       arguments.threads, arguments.json)
+                                       arguments.threads, arguments.json, _refiner_option(arguments))
     return run_evaluation(arguments.model, arguments.model_map, arguments.seeds, arguments.frames,
-                          arguments.threads, arguments.json)
+                          arguments.threads, arguments.json, _refiner_option(arguments))
 
 
 def _bench(arguments: argparse.Namespace) -> int:
@@ -87,4 +122,4 @@ def _bench(arguments: argparse.Namespace) -> int:
 
     return run_bench(arguments.weights, arguments.model or [], arguments.model_map, arguments.threads,
                      arguments.iterations, arguments.warmup, arguments.seconds, not arguments.no_reference,
-                     arguments.json)
+                     arguments.json, _refiner_option(arguments))

@@ -61,14 +61,14 @@ def export_onnx(weights_path: str | Path | None = None, out_path: str | Path | N
                           input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
                           dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}})
     model = onnx.load(str(temporary))
-    _set_metadata(model, {FORMAT_KEY: ONNX_FORMAT, METADATA_KEY: json.dumps(metadata.model_dump(mode="json")),
+    set_metadata(model, {FORMAT_KEY: ONNX_FORMAT, METADATA_KEY: json.dumps(metadata.model_dump(mode="json")),
                           "fleetsight.source_weights": source.name})
     onnx.save(model, str(temporary))
     temporary.replace(target)  # atomic: a reader never sees half a file
     return ExportReport(target, _max_difference(network, example, target, registry), target.stat().st_size)
 
 
-def _set_metadata(model: "onnx.ModelProto", properties: dict[str, str]) -> None:
+def set_metadata(model: "onnx.ModelProto", properties: dict[str, str]) -> None:
     kept = [p for p in model.metadata_props if p.key not in properties]
     del model.metadata_props[:]
     model.metadata_props.extend(kept)

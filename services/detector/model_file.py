@@ -55,19 +55,21 @@ def metadata_for_registry(registry: RobotRegistry, input_height: int, input_widt
                          training=training or TrainingRecord())
 
 
-def save_model_file(path: str | Path, network: KeypointNet, metadata: ModelMetadata) -> Path:
+def save_model_file(path: str | Path, network: torch.nn.Module, metadata: StrictModel,
+                    file_format: str = FORMAT) -> Path:
     """Write fp16 weights and metadata to `path` (parent folders created); returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     state = {name: (t.half() if t.is_floating_point() else t).detach().cpu().clone()
              for name, t in network.state_dict().items()}
     temporary = path.with_suffix(path.suffix + ".partial")
-    torch.save({"format": FORMAT, "metadata": metadata.model_dump(mode="json"), "state_dict": state}, temporary)
+    torch.save({"format": file_format, "metadata": metadata.model_dump(mode="json"), "state_dict": state}, temporary)
     temporary.replace(path)  # atomic: a reader never sees half a file
     return path
 
 
-def _read_archive(path: Path) -> dict[str, Any]:
+def read_archive(path: Path, expected_format: str = FORMAT) -> dict[str, Any]:
+    """The torch archive at `path` if it is of `expected_format`, else a ModelError saying why not."""
     if not path.is_file():
         raise ModelError(f"detector weights {path}: file not found")
     try:
@@ -75,13 +77,14 @@ def _read_archive(path: Path) -> dict[str, Any]:
     except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError, pickle.UnpicklingError) as error:
         raise ModelError(f"detector weights {path}: not a readable weights archive (corrupt or truncated?): "
                          f"{error}") from error
-    if not isinstance(archive, dict) or archive.get("format") != FORMAT:
+    if not isinstance(archive, dict) or archive.get("format") != expected_format:
         found = archive.get("format") if isinstance(archive, dict) else type(archive).__name__
-        raise ModelError(f"detector weights {path}: format {found!r}, expected {FORMAT!r}")
+        raise ModelError(f"detector weights {path}: format {found!r}, expected {expected_format!r}")
     return archive
 
 
-def _check_registry(path: Path, metadata: ModelMetadata, registry: RobotRegistry) -> None:
+def check_registry(path: Path, metadata: "ModelMetadata | Any", registry: RobotRegistry) -> None:
+    """Refuse a file whose class or keypoint names differ from the registry's."""
     if metadata.class_names != registry.class_names:
         raise ModelError(f"detector weights {path}: trained for robot classes {metadata.class_names}, but the "
                          f"registry has {registry.class_names}")
@@ -95,7 +98,7 @@ def _check_registry(path: Path, metadata: ModelMetadata, registry: RobotRegistry
 def load_model_file(path: str | Path, registry: RobotRegistry) -> tuple[KeypointNet, ModelMetadata]:
     """Read, check and build: (network in eval mode, float32, its metadata)."""
     path = Path(path)
-    archive = _read_archive(path)
+    archive = read_archive(path)
     try:
         metadata = ModelMetadata.model_validate(archive.get("metadata"))
     except pydantic.ValidationError as error:
@@ -103,7 +106,7 @@ def load_model_file(path: str | Path, registry: RobotRegistry) -> tuple[Keypoint
     if metadata.format_version != FORMAT_VERSION:
         raise ModelError(f"detector weights {path}: format version {metadata.format_version}, this code reads "
                          f"{FORMAT_VERSION}")
-    _check_registry(path, metadata, registry)
+    check_registry(path, metadata, registry)
     network = KeypointNet(metadata.network)
     state = archive.get("state_dict")
     if not isinstance(state, dict):

@@ -50,7 +50,8 @@ def make_detector(settings: ColourBlobSettings | NetworkDetectorSettings) -> Fra
                                score_threshold=settings.score_threshold),
         embeddings=settings.embeddings,
     )
-    network = detector_for(backend, params)
+    network = detector_for(backend, params, refiner=settings.refiner, refiner_path=settings.refiner_weights,
+                           device=settings.device, threads=settings.threads)
     return FrameDetector(f"network:{backend.weights_path.name}", lambda image: network.detect([image])[0])
 
 

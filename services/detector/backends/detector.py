@@ -1,22 +1,26 @@
 """Detector: frames in, proto Detections out.
 
-letterbox → backend forward → decode → Soft-NMS → inverse letterbox; only the forward pass (and
-reading its raw output) differs between backends.
+letterbox → backend forward → decode → Soft-NMS → inverse letterbox → (optionally) the keypoint
+refiner on each surviving box; only the forward pass (and reading its raw output) differs between backends.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fleetsight.common.errors import InvalidMessage
+from fleetsight.common.errors import InvalidMessage, ModelError
 from fleetsight.proto.messages import Detection
 
 from ..network.decode import Candidates
 from ..network.letterbox import LetterboxTransform, letterbox, to_network_batch
 from ..softnms import SoftNmsParams, soft_nms
 from .base import Backend
+
+if TYPE_CHECKING:  # the refiner needs torch; an ONNX-only detector does not import it
+    from ..refiner.refine import KeypointRefiner, RefinedKeypoints
 
 
 @dataclass(frozen=True)
@@ -33,10 +37,15 @@ class DetectorParams:
 class Detector:
     """Runs one backend over frames of any size; outputs are in each frame's own pixels."""
 
-    def __init__(self, backend: Backend, params: DetectorParams | None = None) -> None:
+    def __init__(self, backend: Backend, params: DetectorParams | None = None,
+                 refiner: KeypointRefiner | None = None) -> None:
         self.backend = backend
         self.params = params or DetectorParams()
         self.class_names = list(backend.metadata.class_names)
+        if refiner is not None and refiner.class_names != self.class_names:
+            raise ModelError(f"keypoint refiner {refiner.weights_path} knows classes {refiner.class_names}, the "
+                             f"detector model {self.class_names}: they must match (or run without the refiner)")
+        self.refiner = refiner
 
     def detect(self, images_bgr: list[np.ndarray]) -> list[list[Detection]]:
         """BGR uint8 frames (H, W, 3) -> per frame, its detections (best score first)."""
@@ -44,7 +53,11 @@ class Detector:
             return []
         inputs, transforms = self._letterbox_all(images_bgr)
         raw = self.backend.forward(to_network_batch(inputs))
-        return [self._postprocess(raw[i], transforms[i]) for i in range(len(images_bgr))]
+        found = [self._postprocess(raw[i], transforms[i]) for i in range(len(images_bgr))]
+        if self.refiner is not None:
+            refined = self.refiner.refine(images_bgr, [f.boxes_xyxy for f in found])
+            found = [f.refined(r) for f, r in zip(found, refined)]
+        return [self._to_messages(f) for f in found]
 
     def _letterbox_all(self, images_bgr: list[np.ndarray]) -> tuple[list[np.ndarray], list[LetterboxTransform]]:
         height, width = self.backend.input_size
@@ -61,11 +74,15 @@ class Detector:
             transforms.append(transform)
         return inputs, transforms
 
-    def _postprocess(self, raw: np.ndarray, transform: LetterboxTransform) -> list[Detection]:
+    def _postprocess(self, raw: np.ndarray, transform: LetterboxTransform) -> "FrameDetections":
         candidates = self._best_candidates(self.backend.decode(raw, self.params.candidate_score_threshold))
         kept, scores = soft_nms(candidates.boxes_xyxy, candidates.scores, candidates.class_ids, self.params.soft_nms)
         survivors = candidates.take(kept)
-        return self._to_messages(survivors, scores, transform)
+        keypoint_xy = transform.to_source(survivors.keypoints[..., :2])
+        confidence = np.clip(survivors.keypoints[..., 2:], 0.0, 1.0)
+        return FrameDetections(transform.boxes_to_source(survivors.boxes_xyxy), np.clip(scores, 0.0, 1.0),
+                               survivors.class_ids, np.concatenate([keypoint_xy, confidence], axis=2),
+                               survivors.embeddings)
 
     def _best_candidates(self, candidates: Candidates) -> Candidates:
         if len(candidates) <= self.params.max_candidates:
@@ -73,17 +90,27 @@ class Detector:
         best = np.argpartition(-candidates.scores, self.params.max_candidates)[:self.params.max_candidates]
         return candidates.take(best)
 
-    def _to_messages(self, candidates: Candidates, scores: np.ndarray,
-                     transform: LetterboxTransform) -> list[Detection]:
-        boxes = transform.boxes_to_source(candidates.boxes_xyxy)
-        keypoint_xy = transform.to_source(candidates.keypoints[..., :2])
-        confidence = np.clip(candidates.keypoints[..., 2:], 0.0, 1.0)
-        keypoints = np.concatenate([keypoint_xy, confidence], axis=2).astype(np.float64)
-        detections = []
-        for k in range(len(candidates)):
-            class_id = int(candidates.class_ids[k])
-            detections.append(Detection(
-                class_id=class_id, class_name=self.class_names[class_id], score=float(np.clip(scores[k], 0.0, 1.0)),
-                box_xyxy=[float(v) for v in boxes[k]], keypoints=keypoints[k].tolist(),
-                embedding=candidates.embeddings[k].astype(np.float64).tolist() if self.params.embeddings else None))
-        return detections
+    def _to_messages(self, found: "FrameDetections") -> list[Detection]:
+        return [Detection(
+            class_id=int(found.class_ids[k]), class_name=self.class_names[int(found.class_ids[k])],
+            score=float(found.scores[k]), box_xyxy=[float(v) for v in found.boxes_xyxy[k]],
+            keypoints=found.keypoints[k].astype(np.float64).tolist(),
+            embedding=found.embeddings[k].astype(np.float64).tolist() if self.params.embeddings else None)
+            for k in range(len(found.scores))]
+
+
+@dataclass(frozen=True)
+class FrameDetections:
+    """One frame's survivors in frame pixels: boxes (M, 4), scores (M,), class_ids (M,), keypoints (M, K, 3)
+    x, y, confidence; embeddings (M, E)."""
+
+    boxes_xyxy: np.ndarray
+    scores: np.ndarray
+    class_ids: np.ndarray
+    keypoints: np.ndarray
+    embeddings: np.ndarray
+
+    def refined(self, refinement: RefinedKeypoints) -> "FrameDetections":
+        """The refiner's keypoints and class replace the one-stage head's."""
+        return FrameDetections(self.boxes_xyxy, self.scores, refinement.class_probabilities.argmax(axis=1),
+                               refinement.keypoints, self.embeddings)

@@ -20,7 +20,7 @@ from fleetsight.common.errors import ModelError
 from fleetsight.robots.registry import RobotRegistry, load_registry
 
 from ..model_file import FORMAT_VERSION, ModelMetadata
-from ..model_file import _check_registry as check_registry
+from ..model_file import check_registry
 from .base import Backend
 
 if TYPE_CHECKING:

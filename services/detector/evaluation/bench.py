@@ -1,6 +1,7 @@
 """`fleetsight bench detector`: milliseconds per camera frame, pre- and post-processing included.
 
-A run times `Detector.detect([frame])` (letterbox, forward, decode, Soft-NMS, inverse mapping)
+A run times `Detector.detect([frame])` (letterbox, forward, decode, Soft-NMS, inverse mapping, and the
+keypoint refiner on every detected robot where it runs)
 on one arena frame per camera size (640×480 and 1920×1080, evaluation seed 10000, 5 robots), after
 warm-up, and reports the median and 90th percentile over the timed calls (at most --iterations,
 stopping early once --seconds of timed calls have passed, so a slow model on a loaded host does
@@ -36,11 +37,13 @@ class BenchRun:
     median_ms: float
     p90_ms: float
     iterations: int
+    refiner: bool = False
+    detections: int = 0
 
     def to_dict(self) -> dict[str, object]:
         return {"model": self.model, "backend": self.backend, "format": self.model_format, "frame": self.frame, "input": self.input,
                 "threads": self.threads, "median_ms": self.median_ms, "p90_ms": self.p90_ms,
-                "iterations": self.iterations}
+                "iterations": self.iterations, "refiner": self.refiner, "detections": self.detections}
 
 
 def bench_frames(seed: int = BENCH_SEED) -> dict[str, np.ndarray]:
@@ -77,13 +80,15 @@ def bench_run(model: str, detector: Detector, frame_name: str, frame_bgr: np.nda
     height, width = detector.backend.input_size
     runtime = "torch" if detector.backend.name == "torch" else "onnx"  # Ultralytics files run on ONNX Runtime too
     model_format = "ultralytics" if detector.backend.name == "ultralytics_onnx" else "fleetsight"
+    detections = len(detector.detect([frame_bgr])[0])  # how many robots the refiner's time covers
     return BenchRun(model, runtime, model_format, frame_name, f"{width}x{height}", threads,
-                    float(np.median(timings)), float(np.percentile(timings, 90)), len(timings))
+                    float(np.median(timings)), float(np.percentile(timings, 90)), len(timings),
+                    detector.refiner is not None, detections)
 
 
 def markdown_table(runs: list[BenchRun]) -> str:
-    lines = ["| model | backend | format | frame | input (W×H) | threads | median ms | p90 ms |",
-             "|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {r.model} | {r.backend} | {r.model_format} | {r.frame} | {r.input} | {r.threads} | {r.median_ms:.1f} | {r.p90_ms:.1f} |"
-              for r in runs]
+    lines = ["| model | backend | format | frame | input (W×H) | threads | refiner (robots) | median ms | p90 ms |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {r.model} | {r.backend} | {r.model_format} | {r.frame} | {r.input} | {r.threads} | "
+              f"{'yes' if r.refiner else 'no'} ({r.detections}) | {r.median_ms:.1f} | {r.p90_ms:.1f} |" for r in runs]
     return "\n".join(lines)

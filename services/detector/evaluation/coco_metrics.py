@@ -8,6 +8,11 @@ the robot's size (√(length · width) of its keypoints' footprint, which stands
 
     σ_i = (nearest_i / 2) / size / √(8 ln 2)
 
+Robots with fewer than MIN_SCORED_KEYPOINTS of their keypoints inside the image (slivers at the
+border while entering or leaving the view) are COCO "iscrowd" ignore regions, as KITTI ignores
+heavily truncated objects: a detection there is neither a hit nor a false positive, and missing
+one costs nothing. Such a robot cannot be posed anyway (PnP needs 4 points).
+
 Each class is scored with its own sigmas (pycocotools takes one sigma vector per run, so one
 COCOeval per class) and keypoint AP is the mean over the classes present, as COCOeval itself
 averages over categories. Box AP is one ordinary COCOeval over all classes.
@@ -25,6 +30,8 @@ from fleetsight.proto.messages import Detection
 from fleetsight.robots.registry import RobotRegistry, RobotType
 
 from .sequences import TruthRobot
+
+MIN_SCORED_KEYPOINTS = 4
 
 
 def keypoint_sigmas(robot: RobotType) -> np.ndarray:
@@ -63,15 +70,20 @@ class CocoAccumulator:
             keypoints = np.concatenate([robot.keypoints_px, robot.visibility[:, None]], axis=1)
             keypoints[robot.visibility == 0] = 0.0  # COCO: v = 0 means "not labelled", position unused
             x, y, w, h = (float(v) for v in robot.bbox_xywh)
+            labelled = int((robot.visibility > 0).sum())
             self.truths.append({"id": len(self.truths) + 1, "image_id": image_id, "category_id": robot.class_id + 1,
-                                "bbox": [x, y, w, h], "area": w * h, "iscrowd": 0,
-                                "keypoints": keypoints.ravel().tolist(),
-                                "num_keypoints": int((robot.visibility > 0).sum())})
+                                "bbox": [x, y, w, h], "area": w * h, "iscrowd": int(labelled < MIN_SCORED_KEYPOINTS),
+                                "keypoints": keypoints.ravel().tolist(), "num_keypoints": labelled})
         for detection in detections:
             x1, y1, x2, y2 = detection.box_xyxy
             self.results.append({"image_id": image_id, "category_id": detection.class_id + 1,
                                  "bbox": [x1, y1, x2 - x1, y2 - y1], "score": detection.score,
                                  "keypoints": np.asarray(detection.keypoints).ravel().tolist()})
+
+    @property
+    def ignored(self) -> int:
+        """Truth robots scored as ignore regions (too few keypoints in the image)."""
+        return sum(t["iscrowd"] for t in self.truths)
 
     def figures(self) -> ApFigures:
         box = self._evaluate("bbox", None, None)
@@ -86,7 +98,8 @@ class CocoAccumulator:
         from pycocotools.coco import COCO
         from pycocotools.cocoeval import COCOeval
 
-        if category_id is not None and not any(t["category_id"] == category_id for t in self.truths):
+        if category_id is not None and not any(t["category_id"] == category_id and not t["iscrowd"]
+                                               for t in self.truths):
             return -1.0, -1.0
         categories = [{"id": r.class_id + 1, "name": r.name} for r in self.registry.robot_types]
         with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints progress chatter

@@ -85,15 +85,15 @@ def score_frames(detector: Detector, frames: Iterable[tuple[np.ndarray, tuple[Tr
     return {"keypoint_ap": figures.keypoint_ap, "keypoint_ap50": figures.keypoint_ap50,
             "box_ap": figures.box_ap, "box_ap50": figures.box_ap50,
             "keypoint_error_px": None if math.isnan(error) else error,
-            "robots_in_view": len(coco.truths), "detections": len(coco.results)}
+            "robots_in_view": len(coco.truths), "robots_ignored": coco.ignored, "detections": len(coco.results)}
 
 
 def markdown_table(report: dict[str, Any]) -> str:
     """The report's figures as a Markdown table, one row per camera height."""
     lines = ["| camera height (m) | keypoint AP | keypoint AP50 | box AP | box AP50 | keypoint error (px) | "
-             "robots in view |", "|---|---|---|---|---|---|---|"]
+             "robots in view (ignored) |", "|---|---|---|---|---|---|---|"]
     for height, row in report["by_height"].items():
         error = "–" if row["keypoint_error_px"] is None else f"{row['keypoint_error_px']:.2f}"
         lines.append(f"| {height} | {row['keypoint_ap']:.3f} | {row['keypoint_ap50']:.3f} | {row['box_ap']:.3f} | "
-                     f"{row['box_ap50']:.3f} | {error} | {row['robots_in_view']} |")
+                     f"{row['box_ap50']:.3f} | {error} | {row['robots_in_view']} ({row.get('robots_ignored', 0)}) |")
     return "\n".join(lines)

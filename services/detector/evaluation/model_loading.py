@@ -6,6 +6,7 @@ so (ONNX Runtime), otherwise an Ultralytics-format pose export. Anything else is
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
@@ -55,10 +56,36 @@ def load_backend(path: str | Path, backend: BackendName | None = None, map_path:
     raise ModelError(f"detector model {path}: unknown backend {chosen!r}; use torch, onnx or ultralytics_onnx")
 
 
-def detector_for(backend: Backend, params: DetectorParams | None = None) -> Detector:
-    """A Detector over `backend`; embeddings are switched off for models that have none."""
+@dataclass(frozen=True)
+class RefinerOption:
+    """enabled None: on behind our own models (torch, onnx), off behind Ultralytics exports; path None: shipped."""
+
+    enabled: bool | None = None
+    path: Path | None = None
+
+
+def detector_for(backend: Backend, params: DetectorParams | None = None, refiner: bool | None = None,
+                 refiner_path: str | Path | None = None, device: str = "cpu", threads: int | None = 1) -> Detector:
+    """A Detector over `backend`; embeddings are switched off for models that have none.
+
+    refiner None: the keypoint refiner runs behind our own models (torch, onnx) and not behind an
+    Ultralytics export, whose classes are a lab's own. refiner_path None: the shipped refiner, its
+    ONNX export beside the model file behind the onnx backend (`fleetsight export detector --onnx`
+    writes both)."""
     params = params or DetectorParams()
     if getattr(backend, "embedding_dim", None) == 0 and params.embeddings:
         params = DetectorParams(params.candidate_score_threshold, params.max_candidates, params.soft_nms,
                                 embeddings=False)
-    return Detector(backend, params)
+    if refiner is None:
+        refiner = backend.name in ("torch", "onnx")
+    if not refiner:
+        return Detector(backend, params)
+    from ..refiner.onnx_refiner import ONNX_REFINER_NAME
+    from ..refiner.refine import KeypointRefiner
+
+    if refiner_path is None and backend.name == "onnx":
+        refiner_path = Path(backend.weights_path).parent / ONNX_REFINER_NAME
+        if not refiner_path.is_file():
+            raise ModelError(f"keypoint refiner {refiner_path}: file not found; `fleetsight export detector --onnx` "
+                             "writes it beside the detector's ONNX file (or run without the refiner)")
+    return Detector(backend, params, KeypointRefiner(refiner_path, device=device, threads=threads))

@@ -9,7 +9,7 @@ from pathlib import Path
 from fleetsight.common.errors import ConfigError
 
 from ..model_file import DEFAULT_WEIGHTS_PATH
-from .model_loading import backend_for_file, detector_for, load_backend
+from .model_loading import RefinerOption, backend_for_file, detector_for, load_backend
 
 
 def _write_json(path: Path | None, document: dict[str, object]) -> None:
@@ -21,7 +21,7 @@ def _write_json(path: Path | None, document: dict[str, object]) -> None:
 
 
 def run_labelled_evaluation(model: Path | None, model_map: Path | None, labels: Path, images_dir: Path,
-                            threads: int, json_path: Path | None) -> int:
+                            threads: int, json_path: Path | None, refiner: RefinerOption = RefinerOption()) -> int:
     """Score a lab's own COCO-keypoints set with the metrics and JSON of the arena evaluation."""
     from tqdm import tqdm
 
@@ -31,7 +31,8 @@ def run_labelled_evaluation(model: Path | None, model_map: Path | None, labels: 
     from .detector_eval import markdown_table, score_frames
 
     model_path = model or DEFAULT_WEIGHTS_PATH
-    detector = detector_for(load_backend(model_path, map_path=model_map, threads=threads))
+    detector = detector_for(load_backend(model_path, map_path=model_map, threads=threads), refiner=refiner.enabled,
+                            refiner_path=refiner.path)
     registry = load_registry()
     labelled = load_coco_keypoints(labels, images_dir, registry)
     with tqdm(total=len(labelled), desc="eval detector", unit="image") as progress:
@@ -44,7 +45,7 @@ def run_labelled_evaluation(model: Path | None, model_map: Path | None, labels: 
 
 
 def run_evaluation(model: Path | None, model_map: Path | None, seeds: tuple[int, ...] | None, frames: int | None,
-                   threads: int, json_path: Path | None) -> int:
+                   threads: int, json_path: Path | None, refiner: RefinerOption = RefinerOption()) -> int:
     from tqdm import tqdm
 
     from fleetsight.arena.seeds import SeedSplitError
@@ -52,7 +53,8 @@ def run_evaluation(model: Path | None, model_map: Path | None, seeds: tuple[int,
     from .detector_eval import DetectorEvaluation, EvaluationPlan, markdown_table
 
     model_path = model or DEFAULT_WEIGHTS_PATH
-    detector = detector_for(load_backend(model_path, map_path=model_map, threads=threads))
+    detector = detector_for(load_backend(model_path, map_path=model_map, threads=threads), refiner=refiner.enabled,
+                            refiner_path=refiner.path)
     try:
         plan = EvaluationPlan(**{k: v for k, v in (("seeds", seeds), ("frames_per_sequence", frames))
                                  if v is not None})
@@ -60,13 +62,15 @@ def run_evaluation(model: Path | None, model_map: Path | None, seeds: tuple[int,
         raise ConfigError(f"eval detector: {error}") from error
     with tqdm(total=plan.total_frames, desc="eval detector", unit="frame") as progress:
         report = DetectorEvaluation(detector, plan).run(str(model_path), progress)
+    report["refiner"] = str(detector.refiner.weights_path) if detector.refiner is not None else None
     print(markdown_table(report))
     _write_json(json_path, report)
     return 0
 
 
 def run_bench(weights: Path | None, models: list[Path], model_map: Path | None, threads: int, iterations: int,
-              warmup: int, budget_s: float, reference: bool, json_path: Path | None) -> int:
+              warmup: int, budget_s: float, reference: bool, json_path: Path | None,
+              refiner: RefinerOption = RefinerOption()) -> int:
     from tqdm import tqdm
 
     from ..export_onnx import export_onnx
@@ -78,6 +82,7 @@ def run_bench(weights: Path | None, models: list[Path], model_map: Path | None, 
     with tempfile.TemporaryDirectory(prefix="fleetsight-bench-") as scratch:
         entries: list[tuple[str, Path, Path | None]] = [(ours.name, ours, None)]
         entries.append((f"{ours.name} (ONNX export)", export_onnx(ours, Path(scratch) / "ours.onnx").path, None))
+        onnx_refiner = _export_refiner_for_bench(refiner, Path(scratch))
         entries += [(path.name, path, model_map if backend_for_file(path) == "ultralytics_onnx" else None)
                     for path in models]
         if reference:
@@ -86,7 +91,10 @@ def run_bench(weights: Path | None, models: list[Path], model_map: Path | None, 
         with tqdm(total=len(entries) * len(frames), desc="bench detector", unit="run") as progress:
             for label, path, map_path in entries:
                 backend = load_backend(path, map_path=map_path, threads=threads)
-                detector = detector_for(backend)
+                # The yolo-like reference and a lab's Ultralytics export know other classes than the refiner.
+                enabled = False if backend.name == "ultralytics_onnx" else refiner.enabled
+                refiner_path = onnx_refiner if backend.name == "onnx" else refiner.path
+                detector = detector_for(backend, refiner=enabled, refiner_path=refiner_path, threads=threads)
                 for frame_name, frame in frames.items():
                     runs.append(bench_run(label, detector, frame_name, frame, threads, iterations, warmup,
                                           budget_s))
@@ -94,3 +102,15 @@ def run_bench(weights: Path | None, models: list[Path], model_map: Path | None, 
     print(markdown_table(runs))
     _write_json(json_path, {"runs": [run.to_dict() for run in runs]})
     return 0
+
+
+def _export_refiner_for_bench(refiner: RefinerOption, scratch: Path) -> Path | None:
+    """The refiner's ONNX twin for the ONNX rows (None when the refiner is off)."""
+    if refiner.enabled is False:
+        return None
+    from ..refiner.model_file import DEFAULT_REFINER_PATH
+    from ..refiner.onnx_refiner import export_refiner_onnx
+
+    target = scratch / "refiner.onnx"
+    export_refiner_onnx(refiner.path or DEFAULT_REFINER_PATH, target)
+    return target

@@ -2,7 +2,8 @@
 
 The train command itself lives in detector/commands.py; it calls `add_arguments(parser)` once and,
 when `arguments.coco` is set, hands over to `run(arguments)` (which uses the train command's own
---steps, --batch, --out, --seed and --threads).
+--steps, --batch, --out, --seed and --threads). The detector is fine-tuned first, then the
+keypoint refiner on crops of the same labels (unless --skip-refiner).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from pathlib import Path
 
 DEFAULT_STEPS = 300
 DEFAULT_OUT_NAME = "keypointnet_finetuned.pt"
+DEFAULT_REFINER_OUT_NAME = "keypoint_refiner_finetuned.pt"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,6 +26,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --coco: fraction of each batch rendered by the arena (default 0.5)")
     parser.add_argument("--finetune-lr", type=float, default=3e-4,
                         help="with --coco: peak learning rate (default 3e-4: the weights start good)")
+    parser.add_argument("--refiner-from", type=Path,
+                        help="with --coco: refiner weights to fine-tune next (default: the shipped refiner)")
+    parser.add_argument("--refiner-out", type=Path,
+                        help=f"with --coco: the fine-tuned refiner (default: {DEFAULT_REFINER_OUT_NAME} beside the labels)")
+    parser.add_argument("--skip-refiner", action="store_true", help="with --coco: fine-tune the detector only")
 
 
 def run(arguments: argparse.Namespace) -> int:
@@ -41,4 +48,14 @@ def run(arguments: argparse.Namespace) -> int:
                             arena_share=arguments.arena_share, learning_rate=arguments.finetune_lr,
                             seed=arguments.seed, threads=arguments.threads)
     print(f"wrote {FineTuner(config).run()}")
+    if not arguments.skip_refiner:
+        from ..refiner.finetune import RefinerFineTuner
+        from ..refiner.model_file import DEFAULT_REFINER_PATH
+
+        refiner_config = FinetuneConfig(
+            weights=arguments.refiner_from or DEFAULT_REFINER_PATH, labels=arguments.coco, images=arguments.images,
+            out=arguments.refiner_out or arguments.coco.parent / DEFAULT_REFINER_OUT_NAME,
+            steps=config.steps, batch=config.batch, arena_share=config.arena_share,
+            learning_rate=config.learning_rate, seed=config.seed, threads=config.threads)
+        print(f"wrote {RefinerFineTuner(refiner_config).run()}")
     return 0

@@ -77,13 +77,15 @@ def labelled_frame(item: LabelledImage) -> RenderedFrame:
 
 
 class FineTuner:
+    progress_label = "fine-tune detector"
+
     def __init__(self, config: FinetuneConfig) -> None:
         config.validate()
         self.config = config
         self.registry = load_registry()
         torch.manual_seed(config.seed)
         torch.set_num_threads(config.threads)
-        self.network, self.metadata = load_model_file(config.weights, self.registry)
+        self._load()
         self.labelled = [labelled_frame(item) for item in load_coco_keypoints(config.labels, config.images,
                                                                                self.registry)]
         if not any(len(frame.class_ids) for frame in self.labelled):
@@ -91,9 +93,13 @@ class FineTuner:
         self.rng = np.random.default_rng(config.seed)
         self.optimizer = torch.optim.AdamW(self.network.parameters(), lr=config.learning_rate,
                                            weight_decay=config.weight_decay)
-        anchors, strides = anchor_points(config.crop_height, config.crop_width)
-        self.loss = DetectionLoss(self.metadata.network.layout, torch.from_numpy(anchors), torch.from_numpy(strides))
         self.step, self.losses = 0, {}
+
+    def _load(self) -> None:
+        """Set self.network, self.metadata and self.loss (the refiner's fine-tuner loads its own)."""
+        self.network, self.metadata = load_model_file(self.config.weights, self.registry)
+        anchors, strides = anchor_points(self.config.crop_height, self.config.crop_width)
+        self.loss = DetectionLoss(self.metadata.network.layout, torch.from_numpy(anchors), torch.from_numpy(strides))
 
     def run(self) -> Path:
         """Fine-tune for the configured steps; write and return the new weights file."""
@@ -112,7 +118,7 @@ class FineTuner:
     def _train(self, renderer: BackgroundRenderer | None, pool: SequencePool, arena_frames: int) -> None:
         self.network.train()
         smoothed: dict[str, float] = {}
-        with tqdm(total=self.config.steps, desc="fine-tune detector", unit="step", dynamic_ncols=True) as bar:
+        with tqdm(total=self.config.steps, desc=self.progress_label, unit="step", dynamic_ncols=True) as bar:
             while self.step < self.config.steps:
                 self._top_up(renderer, pool)
                 self._set_learning_rate()
@@ -139,9 +145,14 @@ class FineTuner:
         if len(pool):
             picked += [(labelled_count + slot, frame)
                        for slot, frame in pool.sample(self.rng, sequences=max(1, arena_frames // 2), frames=2)]
+        return self._optimise(*self._loss(picked))
+
+    def _loss(self, picked: list[tuple[int, RenderedFrame]]) -> tuple[torch.Tensor, dict[str, float]]:
         batch = build_batch(self.rng, picked, (self.metadata.input_height, self.metadata.input_width),
                             self.config.augment, (self.config.crop_height, self.config.crop_width))
-        total, terms = self.loss(self.network(batch.images), batch)
+        return self.loss(self.network(batch.images), batch)
+
+    def _optimise(self, total: torch.Tensor, terms: dict[str, float]) -> dict[str, float]:
         self.optimizer.zero_grad(set_to_none=True)
         total.backward()
         torch.nn.utils.clip_grad_norm_(self.network.parameters(), 10.0)
@@ -160,5 +171,7 @@ class FineTuner:
         record = TrainingRecord(command=self.config.command, seed=self.config.seed, steps=previous.steps + self.step,
                                 wall_s=round(previous.wall_s + wall_s, 1),
                                 final_losses={k: round(v, 4) for k, v in self.losses.items()})
-        metadata = self.metadata.model_copy(update={"training": record})
+        return self._save(self.metadata.model_copy(update={"training": record}))
+
+    def _save(self, metadata) -> Path:  # type: ignore[no-untyped-def]
         return save_model_file(self.config.out, self.network.eval(), metadata)

@@ -72,23 +72,29 @@ class TrainConfig:
 
 
 class Trainer:
+    progress_label = "train detector"
+
     def __init__(self, config: TrainConfig) -> None:
         config.validate()
         self.config = config
         self.registry = load_registry()
-        self.spec = NetworkSpec(num_classes=len(self.registry), num_keypoints=22, **PRESETS[config.size])
         self._seed_everything(config.seed)
         torch.set_num_threads(config.threads)
-        self.network = KeypointNet(self.spec)
+        self._build()
         self.optimizer = torch.optim.AdamW(self.network.parameters(), lr=config.learning_rate,
                                            weight_decay=config.weight_decay)
-        anchors, strides = anchor_points(config.crop_height, config.crop_width)
-        self.loss = DetectionLoss(self.spec.layout, torch.from_numpy(anchors), torch.from_numpy(strides))
         self.step, self.elapsed_s, self.losses = 0, 0.0, {}
         self.checkpoint_dir = config.checkpoint_dir or config.out.parent / "checkpoints"
         if config.resume is not None:
             self._load_checkpoint(config.resume)
         self.rng = np.random.default_rng([config.seed, self.step])
+
+    def _build(self) -> None:
+        """Set self.spec, self.network and self.loss (subclasses train other networks)."""
+        self.spec = NetworkSpec(num_classes=len(self.registry), num_keypoints=22, **PRESETS[self.config.size])
+        self.network = KeypointNet(self.spec)
+        anchors, strides = anchor_points(self.config.crop_height, self.config.crop_width)
+        self.loss = DetectionLoss(self.spec.layout, torch.from_numpy(anchors), torch.from_numpy(strides))
 
     def run(self) -> Path:
         """Train until the budget is spent; write the weights file; return its path."""
@@ -105,7 +111,7 @@ class Trainer:
 
     def _train(self, renderer: BackgroundRenderer, pool: SequencePool) -> None:
         self.network.train()
-        bar = tqdm(total=1000, desc="train detector", unit="‰", dynamic_ncols=True,
+        bar = tqdm(total=1000, desc=self.progress_label, unit="‰", dynamic_ncols=True,
                    initial=int(1000 * self._progress()))
         started = time.monotonic() - self.elapsed_s
         smoothed: dict[str, float] = {}
@@ -129,8 +135,10 @@ class Trainer:
         picked = pool.sample(self.rng, self.config.sequences_per_batch, frames)
         batch = build_batch(self.rng, picked, (self.config.input_height, self.config.input_width), self.config.augment,
                             (self.config.crop_height, self.config.crop_width))
-        raw = self.network(batch.images)
-        total, terms = self.loss(raw, batch)
+        total, terms = self.loss(self.network(batch.images), batch)
+        return self._optimise(total, terms)
+
+    def _optimise(self, total: torch.Tensor, terms: dict[str, float]) -> dict[str, float]:
         self.optimizer.zero_grad(set_to_none=True)
         total.backward()
         torch.nn.utils.clip_grad_norm_(self.network.parameters(), 10.0)
@@ -180,7 +188,7 @@ class Trainer:
     def _load_checkpoint(self, path: Path) -> None:
         try:
             state = torch.load(path, map_location="cpu", weights_only=True)
-            if NetworkSpec.model_validate(state["spec"]) != self.spec:
+            if type(self.spec).model_validate(state["spec"]) != self.spec:
                 raise ConfigError(f"checkpoint {path} is for network {state['spec']}, this run builds "
                                   f"{self.spec.model_dump()}")
             self.network.load_state_dict(state["network"])

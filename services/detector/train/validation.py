@@ -21,6 +21,7 @@ from fleetsight.arena import VISIBLE, Arena, FrameTruth, require_evaluation_seed
 from fleetsight.proto.messages import Detection
 
 from ..backends.detector import Detector
+from ..evaluation.coco_metrics import MIN_SCORED_KEYPOINTS
 from ..softnms import iou_one_to_many
 
 MATCH_IOU = 0.5
@@ -35,8 +36,11 @@ class FrameScore:
 
 
 def score_frame(detections: list[Detection], truth: FrameTruth) -> FrameScore:
-    """Greedy matching by score; keypoint errors (px) of matched robots' visible keypoints."""
+    """Greedy matching by score; keypoint errors (px) of matched robots' visible keypoints. Robots with
+    fewer than MIN_SCORED_KEYPOINTS keypoints in the image (slivers at the border) are ignore
+    regions, as in `eval detector`: not required, and a detection on one is no false positive."""
     robots = list(truth.in_view())
+    required = np.array([(np.asarray(r.visibility) > 0).sum() >= MIN_SCORED_KEYPOINTS for r in robots], bool)
     true_boxes = np.array([[r.bbox_xywh[0], r.bbox_xywh[1], r.bbox_xywh[0] + r.bbox_xywh[2],
                             r.bbox_xywh[1] + r.bbox_xywh[3]] for r in robots]).reshape(-1, 4)
     taken = np.zeros(len(robots), bool)
@@ -54,7 +58,7 @@ def score_frame(detections: list[Detection], truth: FrameTruth) -> FrameScore:
         visible = robots[best].visibility == VISIBLE
         predicted = np.array(detection.keypoints)[:, :2]
         errors += np.linalg.norm(predicted[visible] - robots[best].keypoints_px[visible], axis=1).tolist()
-    return FrameScore(len(robots), int(taken.sum()), false_positives, errors)
+    return FrameScore(int(required.sum()), int((taken & required).sum()), false_positives, errors)
 
 
 def evaluate(detector: Detector, seeds: list[int], heights: list[float], robots: int = 5,
@@ -85,11 +89,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", default="10001,10002,10003")
     parser.add_argument("--heights", default="1.0,1.5,2.0")
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--refiner", type=Path, help="refiner weights (default: the shipped file)")
+    parser.add_argument("--no-refiner", action="store_true")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest on a busy 2-core host)")
     arguments = parser.parse_args(argv)
     from ..backends.torch_backend import TorchBackend
+    from ..evaluation.model_loading import detector_for
 
-    detector = Detector(TorchBackend(arguments.weights, threads=arguments.threads))
+    detector = detector_for(TorchBackend(arguments.weights, threads=arguments.threads),
+                            refiner=False if arguments.no_refiner else None, refiner_path=arguments.refiner)
     report = evaluate(detector, [int(s) for s in arguments.seeds.split(",")],
                       [float(h) for h in arguments.heights.split(",")])
     report["weights"] = str(detector.backend.weights_path)

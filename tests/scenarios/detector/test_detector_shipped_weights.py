@@ -1,6 +1,8 @@
-"""The shipped weights on a freshly rendered evaluation-seed frame (a seed training never uses).
+"""The shipped weights (keypoint network + refiner) on freshly rendered evaluation-seed frames (a
+seed training never uses).
 
-FLEETSIGHT_DETECTOR_WEIGHTS may point the test at another weights file (e.g. a checkpoint export).
+FLEETSIGHT_DETECTOR_WEIGHTS / FLEETSIGHT_REFINER_WEIGHTS may point the test at other weights files
+(e.g. checkpoint exports).
 """
 
 from __future__ import annotations
@@ -18,17 +20,20 @@ from fleetsight.detector.backends.detector import Detector
 from fleetsight.detector.backends.torch_backend import TorchBackend
 from fleetsight.detector.model_file import DEFAULT_WEIGHTS_PATH, metadata_for_registry, save_model_file
 from fleetsight.detector.network.model import KeypointNet
+from fleetsight.detector.refiner.model_file import DEFAULT_REFINER_PATH, refiner_metadata, save_refiner_file
+from fleetsight.detector.refiner.network import RefinerNet
+from fleetsight.detector.refiner.refine import KeypointRefiner
 from fleetsight.detector.train.validation import score_frame
 from fleetsight.robots.registry import load_registry
 
 WEIGHTS = Path(os.environ.get("FLEETSIGHT_DETECTOR_WEIGHTS", DEFAULT_WEIGHTS_PATH))
+REFINER = Path(os.environ.get("FLEETSIGHT_REFINER_WEIGHTS", DEFAULT_REFINER_PATH))
 EVALUATION_SEED = 10_007
-# What the shipped weights reach, with margin, and random weights do not (the companion test):
-# this test guards against untrained or broken weights. The accuracy the issue targets (mean
-# visible-keypoint error < 3 px at 1.5 m) is measured by `fleetsight eval detector`; the weights of
-# this release do not reach it yet (see README, "Detector").
-MIN_RECALL = 0.6
-MAX_MEDIAN_KEYPOINT_ERROR_PX = 20.0
+# Recall over robots with at least 4 keypoints in the frame (slivers at the border are not
+# required, as in `eval detector`); the keypoint error is the mean over visible keypoints of the
+# matched robots, which the issue wants below 3 px. Random weights fail both (companion tests).
+MIN_RECALL = 0.8
+MAX_MEAN_KEYPOINT_ERROR_PX = 3.0
 
 
 @pytest.fixture(scope="module")
@@ -40,34 +45,44 @@ def frames() -> list[tuple[np.ndarray, object]]:
 
 @pytest.fixture(scope="module")
 def shipped() -> Detector:
-    assert WEIGHTS.is_file(), f"shipped weights missing: {WEIGHTS}"
-    return Detector(TorchBackend(WEIGHTS))
+    assert WEIGHTS.is_file() and REFINER.is_file(), f"shipped weights missing: {WEIGHTS}, {REFINER}"
+    return Detector(TorchBackend(WEIGHTS), refiner=KeypointRefiner(REFINER))
 
 
 def _accuracy(detector: Detector, frames) -> tuple[float, float]:
     scores = [score_frame(detector.detect([image])[0], truth) for image, truth in frames]
     recall = sum(s.matched for s in scores) / sum(s.robots for s in scores)
     errors = [e for s in scores for e in s.keypoint_errors_px]
-    return recall, float(np.median(errors)) if errors else float("inf")
+    return recall, float(np.mean(errors)) if errors else float("inf")
 
 
 def test_shipped_weights_find_the_robots_and_their_keypoints(shipped, frames):
     recall, keypoint_error = _accuracy(shipped, frames)
     assert recall >= MIN_RECALL, f"recall {recall:.2f} < {MIN_RECALL}"
-    assert keypoint_error < MAX_MEDIAN_KEYPOINT_ERROR_PX, f"median visible-keypoint error {keypoint_error:.2f} px"
+    assert keypoint_error < MAX_MEAN_KEYPOINT_ERROR_PX, f"mean visible-keypoint error {keypoint_error:.2f} px"
 
 
-def test_the_accuracy_check_fails_for_random_weights(tmp_path, frames):
+def _passes(detector: Detector, frames) -> bool:
+    recall, keypoint_error = _accuracy(detector, frames)
+    return recall >= MIN_RECALL and keypoint_error < MAX_MEAN_KEYPOINT_ERROR_PX
+
+
+def test_the_accuracy_check_fails_for_a_random_keypoint_network(tmp_path, frames):
     registry = load_registry()
-    reference = TorchBackend(WEIGHTS) if WEIGHTS.is_file() else None
-    spec = reference.metadata.network if reference else None
-    if spec is None:
-        pytest.skip("needs the shipped weights' spec")
+    reference = TorchBackend(WEIGHTS)
+    spec = reference.metadata.network
     torch.manual_seed(1)
     path = save_model_file(tmp_path / "random.pt", KeypointNet(spec),
                            metadata_for_registry(registry, *reference.input_size, spec))
-    recall, keypoint_error = _accuracy(Detector(TorchBackend(path)), frames)
-    assert recall < MIN_RECALL or keypoint_error >= MAX_MEDIAN_KEYPOINT_ERROR_PX
+    assert not _passes(Detector(TorchBackend(path), refiner=KeypointRefiner(REFINER)), frames)
+
+
+def test_the_accuracy_check_fails_for_a_random_refiner(tmp_path, frames):
+    registry = load_registry()
+    spec = KeypointRefiner(REFINER).spec
+    torch.manual_seed(2)
+    path = save_refiner_file(tmp_path / "random_refiner.pt", RefinerNet(spec), refiner_metadata(registry, spec))
+    assert not _passes(Detector(TorchBackend(WEIGHTS), refiner=KeypointRefiner(path)), frames)
 
 
 def test_detections_follow_the_wire_contract(shipped, frames):

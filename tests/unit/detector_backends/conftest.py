@@ -29,7 +29,14 @@ def tiny_weights(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def tiny_onnx(tiny_weights) -> Path:
-    return export_onnx(tiny_weights, tiny_weights.with_suffix(".onnx")).path
+    """The tiny net's ONNX export with the shipped refiner's export beside it, as `export detector --onnx`
+    leaves them (the onnx backend looks for the refiner there)."""
+    from fleetsight.detector.refiner.model_file import DEFAULT_REFINER_PATH
+    from fleetsight.detector.refiner.onnx_refiner import ONNX_REFINER_NAME, export_refiner_onnx
+
+    path = export_onnx(tiny_weights, tiny_weights.with_suffix(".onnx")).path
+    export_refiner_onnx(DEFAULT_REFINER_PATH, path.parent / ONNX_REFINER_NAME)
+    return path
 
 
 @pytest.fixture(scope="session")

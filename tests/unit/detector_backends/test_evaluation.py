@@ -59,6 +59,19 @@ def test_perfect_detections_score_ap_one_and_misses_lower_it():
     assert worse.keypoint_ap < 0.9 and worse.box_ap > 0.9  # a 4 px keypoint shift; boxes barely change
 
 
+def test_robots_with_too_few_keypoints_in_the_image_are_ignore_regions():
+    whole = robot(0, 100, 100)
+    sliver = robot(1, 630, 300)
+    sliver = TruthRobot(1, sliver.bbox_xywh, sliver.keypoints_px, np.where(np.arange(22) < 3, 2, 0))
+    missed, found = CocoAccumulator(REGISTRY), CocoAccumulator(REGISTRY)
+    missed.add((whole, sliver), [detection_of(whole)], 640, 480)
+    found.add((whole, sliver), [detection_of(whole), detection_of(sliver, score=0.95)], 640, 480)
+    assert missed.ignored == found.ignored == 1
+    for accumulator in (missed, found):  # neither missing nor finding the sliver changes AP
+        figures = accumulator.figures()
+        assert figures.box_ap == pytest.approx(1.0) and figures.keypoint_ap == pytest.approx(1.0)
+
+
 def test_keypoint_error_matches_by_class_and_counts_visible_keypoints_only():
     truth = (robot(0, 100, 100), robot(1, 300, 100))
     errors = matched_keypoint_errors(truth, [detection_of(truth[0], shift_px=3.0), detection_of(truth[1], 1.0)])

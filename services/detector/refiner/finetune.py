@@ -1,0 +1,46 @@
+"""Fine-tune the keypoint refiner on a lab's own COCO-keypoint labels, mixing in arena renders.
+
+The detector's fine-tuner (finetune/loop.py) with crops: each step cuts robot crops (jittered
+boxes, mirror, colour) from the picked labelled images and arena frames, so the refiner learns the
+lab's robots, floor and light as seen through its camera without forgetting the arena's variety.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from ..finetune.loop import FineTuner
+from ..train.scenes import RenderedFrame
+from .loss import RefinerLoss
+from .model_file import load_refiner_file, save_refiner_file
+from .targets import frame_crops, mirror_index, stack_crops
+
+CROPS_PER_FRAME_LIMIT = 16
+
+
+class RefinerFineTuner(FineTuner):
+    """`config.batch` counts frames per step (their crops, up to 16 each, make the batch)."""
+
+    progress_label = "fine-tune refiner"
+
+    def _load(self) -> None:
+        self.network, self.metadata = load_refiner_file(self.config.weights, self.registry)
+        self.loss = RefinerLoss()
+        self.flip = mirror_index(self.registry)
+
+    def _loss(self, picked: list[tuple[int, RenderedFrame]]) -> tuple[torch.Tensor, dict[str, float]]:
+        spec = self.metadata.network
+        samples = []
+        for _, frame in picked:
+            samples += frame_crops(self.rng, frame, spec.crop_size, spec.expand, self.flip,
+                                   self.config.augment)[:CROPS_PER_FRAME_LIMIT]
+        if not samples:
+            zero = sum(p.sum() for p in self.network.parameters()) * 0.0
+            return zero, {"heatmap": 0.0}
+        batch = stack_crops(samples)
+        return self.loss(self.network(batch.crops), batch)
+
+    def _save(self, metadata) -> Path:  # type: ignore[no-untyped-def]
+        return save_refiner_file(self.config.out, self.network.eval(), metadata)

@@ -1,0 +1,98 @@
+"""Training crops from rendered frames: jittered boxes (as a detector would give), mirror, colour.
+
+Mirroring is label-preserving because every registry robot is mirror-symmetric about its forward
+axis: a mirrored robot looks like the robot itself with its left and right keypoints swapped
+(`mirror_index`; a unit test checks the symmetry on the registry's keypoint coordinates).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from fleetsight.robots.registry import RobotRegistry
+
+from ..train.batches import _colour_jitter
+from ..train.scenes import RenderedFrame
+from .crops import crop_window, cut_crop
+
+_SIDE_PAIRS = (("_fl", "_fr"), ("_rl", "_rr"), ("_left", "_right"), ("_front_left", "_front_right"),
+               ("_rear_left", "_rear_right"))
+MIN_BOX_SIDE_PX = 6.0
+MIN_LABELLED_KEYPOINTS = 4
+
+
+def mirror_name(name: str) -> str:
+    for left, right in sorted(_SIDE_PAIRS, key=lambda pair: -len(pair[0])):  # longest suffix first
+        if name.endswith(left):
+            return name[:-len(left)] + right
+        if name.endswith(right):
+            return name[:-len(right)] + left
+    return name
+
+
+def mirror_index(registry: RobotRegistry) -> np.ndarray:
+    """(C, K) int: per class, the keypoint each keypoint becomes in a mirror image."""
+    indices = []
+    for robot in registry.robot_types:
+        names = robot.keypoint_names
+        try:
+            indices.append([names.index(mirror_name(n)) for n in names])
+        except ValueError as error:
+            raise ValueError(f"robot type {robot.name!r}: a keypoint's mirror twin is missing ({error})") from None
+    return np.array(indices, dtype=np.int64)
+
+
+@dataclass
+class CropBatch:
+    """crops (B, 3, S, S) float RGB [0, 1]; keypoints (B, K, 2) crop px; labelled (B, K) bool (in the image
+    and inside the crop); visible (B, K) bool (COCO v = 2 and inside the crop); classes (B,) int."""
+
+    crops: torch.Tensor
+    keypoints: torch.Tensor
+    labelled: torch.Tensor
+    visible: torch.Tensor
+    classes: torch.Tensor
+
+
+def _jittered_box(rng: np.random.Generator, box: np.ndarray, strength: float) -> np.ndarray:
+    size = box[2:] - box[:2]
+    centre = (box[:2] + box[2:]) / 2.0 + rng.normal(0.0, 0.06 * strength, 2).clip(-0.15, 0.15) * size.max()
+    size = size * np.exp(rng.normal(0.0, 0.1 * strength, 2).clip(-0.3, 0.3))
+    return np.concatenate([centre - size / 2.0, centre + size / 2.0])
+
+
+def frame_crops(rng: np.random.Generator, frame: RenderedFrame, crop_size: int, expand: float,
+                flip: np.ndarray, strength: float) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, int]]:
+    """Per usable robot: (crop (S, S, 3) uint8 BGR, keypoints (K, 2) crop px, visibility (K,) 0/1/2, class id).
+    flip (C, K): mirror_index."""
+    out = []
+    for index in range(len(frame.class_ids)):
+        box = frame.boxes_xyxy[index].astype(np.float64)
+        if (box[2:] - box[:2]).min() < MIN_BOX_SIDE_PX or (frame.visibility[index] > 0).sum() < MIN_LABELLED_KEYPOINTS:
+            continue
+        window = crop_window(_jittered_box(rng, box, strength), crop_size, expand)
+        crop = cut_crop(frame.image_bgr, window, crop_size)
+        keypoints = window.to_crop(frame.keypoints_px[index])
+        visibility = frame.visibility[index].astype(np.int64).copy()
+        inside = ((keypoints >= 0) & (keypoints < crop_size)).all(axis=1)
+        visibility[~inside] = 0
+        if rng.random() < 0.5:
+            crop = crop[:, ::-1]
+            twin = flip[frame.class_ids[index]]
+            keypoints = np.stack([crop_size - 1 - keypoints[:, 0], keypoints[:, 1]], axis=1)[twin]
+            visibility = visibility[twin]
+        out.append((_colour_jitter(rng, np.ascontiguousarray(crop), strength), keypoints, visibility,
+                    int(frame.class_ids[index])))
+    return out
+
+
+def stack_crops(samples: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]]) -> CropBatch:
+    crops = np.stack([s[0] for s in samples])[..., ::-1].transpose(0, 3, 1, 2)
+    keypoints = np.stack([s[1] for s in samples]).astype(np.float32)
+    visibility = np.stack([s[2] for s in samples])
+    return CropBatch(torch.from_numpy(np.ascontiguousarray(crops)).float().div_(255.0), torch.from_numpy(keypoints),
+                     torch.from_numpy(visibility > 0), torch.from_numpy(visibility == 2),
+                     torch.tensor([s[3] for s in samples], dtype=torch.long))

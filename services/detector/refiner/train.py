@@ -1,0 +1,46 @@
+"""`fleetsight train refiner`: the detector's training loop (budget, schedule, checkpoints, resume)
+over crops of rendered robots instead of whole frames."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..model_file import TrainingRecord
+from ..train.batches import SequencePool
+from ..train.loop import Trainer
+from .loss import RefinerLoss
+from .model_file import refiner_metadata, save_refiner_file
+from .network import RefinerNet, RefinerSpec
+from .targets import frame_crops, mirror_index, stack_crops
+
+
+class RefinerTrainer(Trainer):
+    """`config.batch` counts crops per step; `crop_size` is the refiner's input side."""
+
+    progress_label = "train refiner"
+
+    def __init__(self, config, crop_size: int = 96) -> None:  # type: ignore[no-untyped-def]
+        self.crop_size = crop_size
+        super().__init__(config)
+
+    def _build(self) -> None:
+        self.spec = RefinerSpec(num_classes=len(self.registry), num_keypoints=22, crop_size=self.crop_size)
+        self.network = RefinerNet(self.spec)
+        self.loss = RefinerLoss()
+        self.flip = mirror_index(self.registry)
+
+    def _train_step(self, pool: SequencePool) -> dict[str, float]:
+        samples: list = []
+        while len(samples) < self.config.batch:
+            for _, frame in pool.sample(self.rng, 1, 1):
+                samples.extend(frame_crops(self.rng, frame, self.spec.crop_size, self.spec.expand, self.flip,
+                                           self.config.augment))
+        batch = stack_crops(samples[:self.config.batch])
+        total, terms = self.loss(self.network(batch.crops), batch)
+        return self._optimise(total, terms)
+
+    def _export(self) -> Path:
+        record = TrainingRecord(command=self.config.command, seed=self.config.seed, steps=self.step,
+                                wall_s=round(self.elapsed_s, 1),
+                                final_losses={k: round(v, 4) for k, v in self.losses.items()})
+        return save_refiner_file(self.config.out, self.network.eval(), refiner_metadata(self.registry, self.spec, record))

@@ -1,0 +1,205 @@
+"""The keypoint refiner: crops map frame pixels exactly, mirroring is label-preserving on the
+registry's robots, targets and decoding agree, the loss can be minimised, weights files are checked,
+and the Detector hands its boxes to the refiner."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from fleetsight.common.errors import ModelError
+from fleetsight.detector.backends.detector import Detector
+from fleetsight.detector.backends.torch_backend import TorchBackend
+from fleetsight.detector.refiner.crops import crop_window, cut_crop
+from fleetsight.detector.refiner.loss import RefinerLoss, gaussian_targets, keypoint_cells
+from fleetsight.detector.refiner.model_file import load_refiner_file, refiner_metadata, save_refiner_file
+from fleetsight.detector.refiner.network import OUTPUT_STRIDE, RefinerNet, RefinerSpec
+from fleetsight.detector.refiner.refine import KeypointRefiner, RawRefinerOutput, decode_heatmaps
+from fleetsight.detector.refiner.targets import frame_crops, mirror_index, mirror_name, stack_crops
+from fleetsight.detector.train.scenes import RenderedFrame
+from fleetsight.robots.registry import load_registry
+
+REGISTRY = load_registry()
+SPEC = RefinerSpec(num_classes=len(REGISTRY), num_keypoints=22, crop_size=64, channels=(8, 16, 16, 32))
+
+
+def _bright_dot(shape: tuple[int, int], x: int, y: int) -> np.ndarray:
+    image = np.zeros((*shape, 3), np.uint8)
+    image[y - 1:y + 2, x - 1:x + 2] = 255
+    return image
+
+
+@pytest.mark.parametrize("box", [(300.0, 200.0, 340.0, 230.0),      # enlarged: warpAffine path
+                                 (100.0, 50.0, 600.0, 420.0),       # shrunk 4x: INTER_AREA path
+                                 (-80.0, -60.0, 120.0, 100.0)])     # off the frame's corner: padded
+def test_crop_puts_a_frame_pixel_where_the_window_says(box):
+    window = crop_window(np.array(box), 64)
+    x, y = int((box[0] + box[2]) / 2 + 7), int((box[1] + box[3]) / 2 - 5)
+    x, y = max(x, 2), max(y, 2)
+    background = cut_crop(np.zeros((480, 640, 3), np.uint8), window, 64).astype(float)
+    crop = (cut_crop(_bright_dot((480, 640), x, y), window, 64).astype(float) - background).sum(axis=2)
+    rows, columns = np.mgrid[:64, :64]
+    centroid = np.array([(crop * columns).sum(), (crop * rows).sum()]) / crop.sum()
+    assert np.allclose(centroid, window.to_crop([x, y]), atol=0.35)
+    assert np.allclose(window.to_frame(window.to_crop([x, y])), [x, y])
+
+
+def test_crop_is_square_around_the_box_and_padded_grey():
+    window = crop_window(np.array([0.0, 0.0, 40.0, 20.0]), 64, expand=1.25)
+    assert window.scale == pytest.approx(64 / 50.0)
+    assert np.allclose(window.to_crop([20.0, 10.0]), [32.0, 32.0])
+    crop = cut_crop(np.zeros((480, 640, 3), np.uint8), window, 64)
+    assert (crop[0, :] == 114).all() and (crop[-1, -1] == 0).all()
+
+
+def test_every_registry_robot_is_mirror_symmetric_under_the_flip_index():
+    flips = mirror_index(REGISTRY)
+    for robot, flip in zip(REGISTRY.robot_types, flips):
+        xyz = np.array([k.xyz for k in robot.keypoints])
+        assert np.allclose(xyz[flip], xyz * [1, -1, 1], atol=1e-9), robot.name
+        assert (flip[flip] == np.arange(22)).all()
+        mirrored = sorted((p.material, round(p.xyz[0], 4), round(-p.xyz[1], 4), round(p.xyz[2], 4))
+                          for p in robot.primitives)
+        original = sorted((p.material, round(p.xyz[0], 4), round(p.xyz[1], 4), round(p.xyz[2], 4))
+                          for p in robot.primitives)
+        assert mirrored == original, f"{robot.name}: its mesh is not mirror-symmetric"
+    assert mirror_name("plate_rear_left") == "plate_rear_right" and mirror_name("rear_marker") == "rear_marker"
+
+
+def _dotted_frame() -> RenderedFrame:
+    keypoints = np.array([[200.0 + 4 * k, 150.0 + 3 * (k % 5)] for k in range(22)], np.float32)
+    image = np.full((480, 640, 3), 40, np.uint8)
+    image[int(keypoints[0, 1]) - 1:int(keypoints[0, 1]) + 2, int(keypoints[0, 0]) - 1:int(keypoints[0, 0]) + 2] = 255
+    visibility = np.full(22, 2, np.int8)
+    return RenderedFrame(image, np.array([[190.0, 140.0, 300.0, 170.0]], np.float32), np.array([0]), np.array([3]),
+                         keypoints[None], visibility[None])
+
+
+def test_training_crops_keep_keypoint_labels_on_their_pixels_even_mirrored():
+    rng = np.random.default_rng(0)
+    flips = mirror_index(REGISTRY)
+    for _ in range(8):
+        ((crop, keypoints, visibility, class_id),) = frame_crops(rng, _dotted_frame(), 64, 1.25, flips, 0.0)
+        assert class_id == 0 and (visibility == 2).all()
+        # Keypoint 0 is the bright dot; mirrored, the dot is labelled as keypoint 0's twin.
+        grey = crop.astype(float).sum(axis=2)
+        bright = np.array(np.unravel_index(grey.argmax(), grey.shape))[::-1]
+        labelled_as = 0 if np.linalg.norm(keypoints[0] - bright) < 2.0 else flips[0][0]
+        assert np.linalg.norm(keypoints[labelled_as] - bright) < 2.0
+
+
+def test_targets_peak_at_the_keypoint_cell_and_offsets_are_sub_cell():
+    keypoints = torch.tensor([[[10.0, 5.0], [63.9, 0.0]]])
+    cells, offsets = keypoint_cells(keypoints, 16)
+    assert cells.tolist() == [[[2, 1], [15, 0]]]
+    assert torch.allclose(offsets, torch.tensor([[[0.5, 0.25], [0.975, 0.0]]]))
+    targets = gaussian_targets(cells, 16)
+    assert targets[0, 0, 1, 2] == 1.0 and targets[0, 0, 1, 3] == pytest.approx(np.exp(-0.5))
+
+
+def test_decoding_a_hand_built_output_returns_peak_plus_offset():
+    heatmaps = np.full((1, 2, 8, 8), -5.0)
+    heatmaps[0, 0, 3, 6] = 2.0
+    heatmaps[0, 1, 0, 1] = 0.0
+    offsets = np.zeros((1, 2, 2, 8, 8))
+    offsets[0, 0, :, 3, 6] = [0.25, 0.5]
+    xy, confidence = decode_heatmaps(RawRefinerOutput(heatmaps, offsets, np.zeros((1, 3)), np.zeros((1, 2))))
+    assert np.allclose(xy[0, 0], [(6 + 0.25) * OUTPUT_STRIDE, (3 + 0.5) * OUTPUT_STRIDE])
+    assert np.allclose(xy[0, 1], [1 * OUTPUT_STRIDE, 0.0])
+    assert np.allclose(confidence[0], [1 / (1 + np.exp(-2.0)), 0.5])
+
+
+def test_the_refiner_loss_falls_on_one_batch():
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    samples = frame_crops(rng, _dotted_frame(), 64, 1.25, mirror_index(REGISTRY), 0.5) * 4
+    batch = stack_crops(samples)
+    network, loss = RefinerNet(SPEC), RefinerLoss()
+    optimiser = torch.optim.AdamW(network.parameters(), lr=3e-3)
+    history = []
+    for _ in range(40):
+        total, _ = loss(network(batch.crops), batch)
+        optimiser.zero_grad()
+        total.backward()
+        optimiser.step()
+        history.append(float(total.detach()))
+    assert history[-1] < 0.5 * history[0]
+
+
+@pytest.fixture(scope="module")
+def refiner_file(tmp_path_factory):
+    torch.manual_seed(1)
+    path = tmp_path_factory.mktemp("refiner") / "refiner.pt"
+    save_refiner_file(path, RefinerNet(SPEC).eval(), refiner_metadata(REGISTRY, SPEC))
+    return path
+
+
+def test_refiner_file_round_trip_and_refusals(refiner_file, tmp_path):
+    _, metadata = load_refiner_file(refiner_file, REGISTRY)
+    assert metadata.network == SPEC and metadata.class_names == REGISTRY.class_names
+    with pytest.raises(ModelError, match="file not found"):
+        load_refiner_file(tmp_path / "none.pt", REGISTRY)
+    with pytest.raises(ModelError, match="format 'fleetsight.detector.keypointnet'"):
+        from fleetsight.detector.model_file import DEFAULT_WEIGHTS_PATH
+
+        load_refiner_file(DEFAULT_WEIGHTS_PATH, REGISTRY)
+    archive = torch.load(refiner_file, weights_only=True)
+    archive["metadata"]["class_names"] = ["a", "b", "c"]
+    torch.save(archive, tmp_path / "renamed.pt")
+    with pytest.raises(ModelError, match="trained for robot classes"):
+        load_refiner_file(tmp_path / "renamed.pt", REGISTRY)
+
+
+def test_the_detector_publishes_the_refiners_keypoints_and_class(refiner_file):
+    from fleetsight.arena import Arena
+
+    image, _, _ = Arena.from_config({"seed": 3, "motion": {"robots": 4}}).render(0)
+    refiner = KeypointRefiner(refiner_file)
+    messages = Detector(TorchBackend(threads=1), refiner=refiner).detect([image])[0]
+    assert messages, "the shipped detector found no robot to refine"
+    (expected,) = refiner.refine([image], [np.array([m.box_xyxy for m in messages])])
+    assert np.allclose([m.keypoints for m in messages], expected.keypoints, atol=1e-6)
+    assert [m.class_id for m in messages] == expected.class_probabilities.argmax(axis=1).tolist()
+    assert [m.class_name for m in messages] == [REGISTRY.class_names[c] for c in
+                                                expected.class_probabilities.argmax(axis=1)]
+
+
+def test_a_refiner_for_other_classes_is_refused(refiner_file, tmp_path):
+    archive = torch.load(refiner_file, weights_only=True)
+    refiner = KeypointRefiner(refiner_file)
+    refiner.metadata = refiner.metadata.model_copy(update={"class_names": ["x", "y", "z"]})
+    with pytest.raises(ModelError, match="must match"):
+        Detector(TorchBackend(threads=1), refiner=refiner)
+    assert archive["format"] == "fleetsight.detector.refiner"
+
+
+def test_the_onnx_export_refines_like_torch(refiner_file, tmp_path):
+    from fleetsight.detector.refiner.onnx_refiner import export_refiner_onnx
+
+    difference = export_refiner_onnx(refiner_file, tmp_path / "refiner.onnx")
+    assert difference < 1e-3
+    image = np.random.default_rng(4).integers(0, 255, (480, 640, 3), dtype=np.uint8)
+    boxes = np.array([[100.0, 80.0, 260.0, 200.0], [400.0, 300.0, 470.0, 350.0]])
+    (torch_result,) = KeypointRefiner(refiner_file).refine([image], [boxes])
+    (onnx_result,) = KeypointRefiner(tmp_path / "refiner.onnx", threads=1).refine([image], [boxes])
+    assert np.allclose(torch_result.keypoints, onnx_result.keypoints, atol=1e-3)
+    assert np.allclose(torch_result.class_probabilities, onnx_result.class_probabilities, atol=1e-4)
+
+
+def test_a_foreign_onnx_file_is_not_taken_for_a_refiner(tmp_path, refiner_file):
+    from fleetsight.detector.export_onnx import export_onnx
+
+    detector_onnx = export_onnx(None, tmp_path / "detector.onnx").path
+    with pytest.raises(ModelError, match="not a FleetSight refiner export"):
+        KeypointRefiner(detector_onnx)
+
+
+def test_the_onnx_backend_without_a_refiner_export_beside_it_says_how_to_make_one(tmp_path):
+    from fleetsight.detector.evaluation.model_loading import detector_for, load_backend
+    from fleetsight.detector.export_onnx import export_onnx
+
+    backend = load_backend(export_onnx(None, tmp_path / "detector.onnx").path, threads=1)
+    with pytest.raises(ModelError, match=r"keypoint_refiner\.onnx: file not found; `fleetsight export detector --onnx`"):
+        detector_for(backend)
+    assert detector_for(backend, refiner=False).refiner is None
