@@ -12,12 +12,12 @@ from .pnp_ft import PnPFTSettings
 
 # The solver its `type` names: the foundation's planar one (for the synthetic box robots and
 # their 5 keypoints) or PnP-FT (the registry's robots and their 22 keypoints).
-SolverSettings = choice_of(PlanarSolverSettings, PnPFTSettings, default="planar")
+SolverSettings = choice_of(PlanarSolverSettings, PnPFTSettings, default="pnp_ft")
 
 
 class PoseSettings(StrictModel):
     cameras: str = Field("*", description="camera id to serve, or * for every calibrated camera")
-    solver: SolverSettings = Field(default_factory=PlanarSolverSettings)
+    solver: SolverSettings = Field(default_factory=PnPFTSettings)
     calibration_dir: str | None = Field(
         None, description="folder of <camera_id>.json calibration files, reloaded on change; "
         "overrides the config's calibrations"

@@ -26,7 +26,8 @@ from .solvers.base import CameraPose, PnPProblem, reprojection_residuals
 
 
 class GroundPlaneSettings(StrictModel):
-    enabled: bool = Field(False, description="robots drive on the floor: z ~ 0, roll ~ pitch ~ 0")
+    enabled: bool = Field(True, description="robots drive on the floor: z ~ 0, roll ~ pitch ~ 0 (on by default: "
+                          "measured 3-5x smaller errors with detector keypoints, docs/pose.md)")
     height_sigma_m: float = Field(0.005, gt=0, description="how far off the floor a robot may sit")
     tilt_sigma_deg: float = Field(1.0, gt=0, description="how much floor unevenness may tilt a robot")
 

@@ -1,5 +1,6 @@
 """`fleetsight bench pose` (solvers: accuracy vs speed) and `fleetsight bench pnp-ft` (alpha, beta,
-sigma, tau), both on training seeds (< 10,000) with true keypoints + noise and planted failures."""
+sigma, tau), both on training seeds (< 10,000): with true keypoints + noise and planted failures, or
+(`--keypoints detector`) with the shipped detector's keypoints from the rendered pixels."""
 
 from __future__ import annotations
 
@@ -45,6 +46,23 @@ def benchmark_cases(seeds: tuple[int, ...], frames: int, stride: int, corruption
     return cases
 
 
+def detector_cases(seeds: tuple[int, ...], frames: int, stride: int) -> list[Case]:
+    """The same sequences through the shipped detector (robots it misses are left out: PnP-FT never
+    sees them)."""
+    from .evaluate import shipped_detector_source
+
+    source = shipped_detector_source()
+    cases = []
+    for seed in (require_training_seed(s) for s in seeds):
+        for scenario in scenarios():
+            arena = Arena.from_config(scenario.arena_config(seed, depth=False))
+            calibration = CameraCalibration.from_dict(arena.camera.to_dict())
+            for frame_index in range(0, frames, stride):
+                image, _, truth = arena.render(frame_index)
+                cases += [Case(d, calibration) for d in source.detections(image, truth) if d.detection is not None]
+    return cases
+
+
 def score(settings: PnPFTSettings, cases: list[Case]) -> dict[str, float]:
     """Mean position error (mm, per axis averaged), mean angle error (deg), max position error (mm),
     missed fraction and mean milliseconds per detection."""
@@ -78,13 +96,15 @@ def bench_solvers(seeds: tuple[int, ...], frames: int, stride: int) -> list[dict
     return rows
 
 
-def tune_pnp_ft(seeds: tuple[int, ...], frames: int, stride: int) -> list[dict]:
-    """Grid over alpha (beta = 1 - alpha), sigma_fraction and tau, plus the S-only control."""
-    cases = benchmark_cases(seeds, frames, stride, DETECTOR_LIKE)
+def tune_pnp_ft(seeds: tuple[int, ...], frames: int, stride: int, keypoints: str = "detector_like") -> list[dict]:
+    """Grid over alpha (beta = 1 - alpha), sigma_fraction and tau, plus the S-only control, on
+    detector-like true keypoints or (keypoints="detector") the shipped detector's."""
+    cases = (detector_cases(seeds, frames, stride) if keypoints == "detector"
+             else benchmark_cases(seeds, frames, stride, DETECTOR_LIKE))
     grid = [dict(alpha=a, beta=round(1 - a, 3), sigma_fraction=s, tau=t)
             for a, s, t in itertools.product((0.3, 0.5, 0.7), (0.02, 0.04, 0.08), (0.5, 0.6, 0.7))]
     grid.append(dict(alpha=1.0, beta=0.0, sigma_fraction=0.05, tau=0.5))  # S only: no geometry
     rows = []
     for parameters in tqdm(grid, desc="bench pnp-ft"):
-        rows.append({**parameters, **score(PnPFTSettings(**parameters), cases)})
+        rows.append({**parameters, "keypoints": keypoints, **score(PnPFTSettings(**parameters), cases)})
     return rows

@@ -1,11 +1,13 @@
 """`fleetsight eval pose`: PnP-FT on arena sequences at three camera heights, per keypoint source.
 
 Variants (keypoint source x estimator settings):
-  true_keypoints_1px                 true keypoints + N(0, 1 px), default PnPFTSettings (the solver's limit)
-  true_keypoints_1px_ground_plane    the same with the ground-plane prior on
-  true_keypoints_1px_depth           the same with aligned depth (renders every frame: slower)
-  detector                           the trained detector's keypoints: present only once a detector
-                                     source is passed in (none exists yet)
+  true_keypoints_1px          true keypoints + N(0, 1 px), default PnPFTSettings (the solver's limit;
+                              the ground-plane prior is on by default)
+  true_keypoints_1px_free     the same with the ground-plane prior off
+  true_keypoints_1px_depth    the defaults plus aligned depth (renders every frame: slower)
+  detector                    the shipped detector's keypoints from the rendered pixels (the real
+                              pipeline: keypoint network + refiner), default PnPFTSettings
+  detector_free               the same with the ground-plane prior off
 """
 
 from __future__ import annotations
@@ -21,32 +23,34 @@ from fleetsight.pose.pnp_ft import PnPFT, PnPFTSettings
 
 from .report import failure_reasons, markdown_tables, plot_errors_over_time, summarize
 from .scenarios import HEIGHTS_M, PoseRecord, run_sequence, scenarios
-from .sources import KeypointSource, TrueKeypointSource
+from .sources import DetectorKeypointSource, KeypointSource, TrueKeypointSource
 
 DEFAULT_SEEDS = (10_000, 10_001)
-VARIANTS = ("true_keypoints_1px", "true_keypoints_1px_ground_plane", "true_keypoints_1px_depth")
-DEFAULT_VARIANTS = ("true_keypoints_1px", "true_keypoints_1px_ground_plane")
+VARIANTS = ("true_keypoints_1px", "true_keypoints_1px_free", "true_keypoints_1px_depth", "detector", "detector_free")
+DEFAULT_VARIANTS = ("true_keypoints_1px", "true_keypoints_1px_free", "detector", "detector_free")
 
 
 def _variant_settings(variant: str) -> tuple[PnPFTSettings, bool]:
     """(estimator settings, whether the variant needs rendered depth)."""
-    ground = variant.endswith("_ground_plane")
-    return PnPFTSettings.model_validate({"ground_plane": {"enabled": ground}}), variant.endswith("_depth")
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown pose evaluation variant {variant!r}; known: {', '.join(VARIANTS)}")
+    free = variant.endswith("_free")
+    return PnPFTSettings.model_validate({"ground_plane": {"enabled": not free}}), variant.endswith("_depth")
 
 
 def evaluate_pose(seeds: Iterable[int] = DEFAULT_SEEDS, variants: Iterable[str] = DEFAULT_VARIANTS,
                   frames: int = 150, stride: int = 3, heights: tuple[float, ...] = HEIGHTS_M,
                   detector_source: KeypointSource | None = None) -> tuple[dict, dict[str, list[PoseRecord]]]:
-    """(the issue's JSON document, the per-pose records by variant)."""
+    """(the issue's JSON document, the per-pose records by variant); detector variants need detector_source."""
     seeds = [require_evaluation_seed(seed) for seed in seeds]
     plan = [(variant, *_variant_settings(variant)) for variant in variants]
-    if detector_source is not None:
-        plan.append(("detector", PnPFTSettings(), False))
+    if any(v.startswith("detector") for v, _, _ in plan) and detector_source is None:
+        raise ValueError("detector variants need a detector source")
     records: dict[str, list[PoseRecord]] = {variant: [] for variant, _, _ in plan}
     jobs = [(variant, settings, depth, scenario, seed) for variant, settings, depth in plan
             for scenario in scenarios(heights) for seed in seeds]
     for variant, settings, depth, scenario, seed in tqdm(jobs, desc="eval pose", unit="sequence"):
-        source = detector_source if variant == "detector" else TrueKeypointSource(1.0, seed=seed)
+        source = detector_source if variant.startswith("detector") else TrueKeypointSource(1.0, seed=seed)
         estimator = PnPFT(settings, seed=seed)
         records[variant].extend(run_sequence(scenario, seed, source, estimator, frames, stride, depth))
     document = {"seeds": seeds, "frames": frames, "stride": stride, "by_height": summarize(records),
@@ -54,12 +58,22 @@ def evaluate_pose(seeds: Iterable[int] = DEFAULT_SEEDS, variants: Iterable[str] 
     return document, records
 
 
+def shipped_detector_source(model: Path | None = None) -> DetectorKeypointSource:
+    """The detector as the detector service runs it by default (torch, one thread, refiner on)."""
+    from fleetsight.detector.backends.torch_backend import TorchBackend
+    from fleetsight.detector.evaluation.model_loading import detector_for
+
+    detector = detector_for(TorchBackend(model, threads=1))
+    return DetectorKeypointSource(lambda image: detector.detect([image])[0])
+
+
 def run_eval_command(seeds: list[int], variants: list[str], frames: int, stride: int, json_path: Path | None,
-                     plot_path: Path | None) -> int:
-    document, records = evaluate_pose(seeds, variants, frames, stride)
+                     plot_path: Path | None, model: Path | None = None) -> int:
+    needs_detector = any(v.startswith("detector") for v in variants)
+    source = shipped_detector_source(model) if needs_detector else None
+    document, records = evaluate_pose(seeds, variants, frames, stride, detector_source=source)
     for variant in records:
         print(markdown_tables(document["by_height"], variant), end="\n\n")
-    print("no detector source yet: the 'detector' entry appears once a trained detector is passed in")
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)
         json_path.write_text(json.dumps(document, indent=2) + "\n")

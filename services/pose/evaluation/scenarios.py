@@ -57,9 +57,14 @@ def run_sequence(scenario: Scenario, seed: int, source: KeypointSource, estimato
     """Score `estimator` on the keypoints `source` gives for frames 0, stride, ... < frames."""
     arena = Arena.from_config(scenario.arena_config(seed, use_depth))
     calibration = CameraCalibration.from_dict(arena.camera.to_dict())  # the sim writes its own calibration
+    render = use_depth or getattr(source, "needs_image", False)
     for frame_index in range(0, frames, stride):
-        image, depth, truth = arena.render(frame_index) if use_depth else (None, None, arena.truth(frame_index))
+        image, depth, truth = arena.render(frame_index) if render else (None, None, arena.truth(frame_index))
         for index, sourced in enumerate(source.detections(image, truth)):
+            if sourced.detection is None:
+                yield PoseRecord(scenario.name, scenario.height_m, seed, frame_index, truth.time_s,
+                                 sourced.truth.robot_id, None, "not_detected")
+                continue
             result = estimator.estimate(sourced.detection, calibration, depth_image=depth, detection_index=index)
             is_pose = isinstance(result, Pose)
             yield PoseRecord(scenario.name, scenario.height_m, seed, frame_index, truth.time_s, sourced.truth.robot_id,

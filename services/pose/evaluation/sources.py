@@ -6,8 +6,9 @@ and tuning code uses these (they read the simulator's ground truth, which percep
 * `TrueKeypointSource`: the true projections plus Gaussian pixel noise (the solver's own limit),
   optionally corrupted the way a detector fails: occluded keypoints get a low confidence and a
   displaced position, and a few visible keypoints become outliers that keep a high confidence.
-* a detector source (later): runs the trained detector on the rendered image; the evaluation takes
-  it through the same protocol, so nothing else changes when it arrives.
+* `DetectorKeypointSource`: runs the trained detector (keypoint network + refiner) on the rendered
+  pixels; the truth is used only afterwards, to pair each robot with its detection (box IoU >= 0.5,
+  best score first). A robot no detection pairs with is reported with detection None (missed).
 """
 
 from __future__ import annotations
@@ -18,14 +19,15 @@ from typing import Protocol
 import numpy as np
 
 from fleetsight.arena.truth import OCCLUDED, OUTSIDE, FrameTruth, RobotTruth
+from fleetsight.detector.softnms import iou_one_to_many
 from fleetsight.proto.messages import Detection
 
 
 @dataclass(frozen=True)
 class SourcedDetection:
-    """A detection and the truth it should be compared with (matched by construction here)."""
+    """A detection and the truth it should be compared with; detection None: the robot was missed."""
 
-    detection: Detection
+    detection: Detection | None
     truth: RobotTruth
 
 
@@ -91,3 +93,31 @@ def _random_offsets(rng: np.random.Generator, count: int, magnitude_px: tuple[fl
     angle = rng.uniform(0, 2 * np.pi, count)
     length = rng.uniform(*magnitude_px, count)
     return np.column_stack([np.cos(angle), np.sin(angle)]) * length[:, None]
+
+
+class DetectorKeypointSource:
+    """The real pipeline's keypoints: `detect` (BGR frame -> detections) on the rendered image."""
+
+    name = "detector"
+    needs_image = True
+
+    def __init__(self, detect, minimum_in_view: int = 4, match_iou: float = 0.5) -> None:  # type: ignore[no-untyped-def]
+        self._detect = detect
+        self.minimum_in_view = minimum_in_view
+        self.match_iou = match_iou
+
+    def detections(self, image_bgr: np.ndarray | None, truth: FrameTruth) -> list[SourcedDetection]:
+        if image_bgr is None:
+            raise ValueError("the detector source needs the rendered image")
+        robots = [r for r in truth.in_view() if int(np.sum(r.visibility != OUTSIDE)) >= self.minimum_in_view]
+        detections = sorted(self._detect(image_bgr), key=lambda d: -d.score)
+        truth_boxes = np.array([[r.bbox_xywh[0], r.bbox_xywh[1], r.bbox_xywh[0] + r.bbox_xywh[2],
+                                 r.bbox_xywh[1] + r.bbox_xywh[3]] for r in robots], dtype=float).reshape(-1, 4)
+        paired: dict[int, Detection] = {}
+        for detection in detections:
+            overlap = iou_one_to_many(np.asarray(detection.box_xyxy, dtype=float), truth_boxes)
+            overlap[list(paired)] = 0.0
+            if len(overlap) and overlap.max() >= self.match_iou:
+                paired[int(overlap.argmax())] = detection
+        return [SourcedDetection(paired.get(i), robot) for i, robot in enumerate(robots)]
+

@@ -64,13 +64,13 @@ class PerceptionChain:
 
     def __init__(self, arena, model_path: str | None = None) -> None:
         from fleetsight.camera.sources.sim import calibration_of
-        from fleetsight.detector.backends.detector import Detector
         from fleetsight.detector.backends.torch_backend import TorchBackend
+        from fleetsight.detector.evaluation.model_loading import detector_for
         from fleetsight.pose.pnp_ft import PnPFT
 
         # One thread: two contend with the rendering on a 2-core machine (measured 40 ms against
         # 0.8-2.7 s per frame while another process was busy).
-        self._detector = Detector(TorchBackend(model_path, threads=1))
+        self._detector = detector_for(TorchBackend(model_path, threads=1))
         self._pose = PnPFT()
         self._calibration = calibration_of(arena.camera)
 

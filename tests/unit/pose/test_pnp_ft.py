@@ -105,9 +105,9 @@ def test_ground_plane_prior_pulls_the_robot_onto_the_floor(registry, camera, cal
     robot = registry.by_class_id(1)
     truth = world_pose(-0.2, 0.1, 120.0)
     detection = detection_for(camera, robot, truth, noise_px=1.0, seed=7)
-    free = PnPFT(registry=registry).estimate(detection, calibration)
-    settings = PnPFTSettings.model_validate({"ground_plane": {"enabled": True}})
-    grounded = PnPFT(settings, registry=registry).estimate(detection, calibration)
+    free_settings = PnPFTSettings.model_validate({"ground_plane": {"enabled": False}})
+    free = PnPFT(free_settings, registry=registry).estimate(detection, calibration)
+    grounded = PnPFT(registry=registry).estimate(detection, calibration)  # the prior is on by default
     assert "ground_plane_prior" in grounded.flags and "ground_plane_prior" not in free.flags
     assert abs(grounded.world.translation_m[2]) < abs(free.world.translation_m[2])
     assert abs(grounded.world.translation_m[2]) < 0.005
@@ -122,7 +122,8 @@ def test_depth_refines_the_translation(registry, camera, calibration, world_pose
     depth_image = np.zeros((camera.height, camera.width), np.float32)
     for (u, v), z in zip(np.rint(pixels).astype(int), depth):  # a 9x9 patch per keypoint
         depth_image[v - 4:v + 5, u - 4:u + 5] = z
-    estimator = PnPFT(registry=registry)
+    # Without the ground-plane prior, so that depth alone has to fix the translation.
+    estimator = PnPFT(PnPFTSettings.model_validate({"ground_plane": {"enabled": False}}), registry=registry)
     without = estimator.estimate(detection, calibration)
     with_depth = estimator.estimate(detection, calibration, depth_image=depth_image)
     true_translation = (camera.T_camera_world @ truth)[:3, 3]
