@@ -16,20 +16,25 @@ cameras:
   - id: cam0
     encoding: bgr8          # raw pixels on one host; jpeg between hosts
     source:
-      type: synthetic       # the foundation's synthetic arena: box robots driving a circle
-      robots: 5
-      fps: 30
-      seed: 0
-    calibration:            # RealSense D435i-like colour stream, 2 m above the floor, looking down
-      width: 640
-      height: 480
-      fx: 615.0
-      fy: 615.0
-      cx: 320.0
-      cy: 240.0
-      distortion: [0.0, 0.0, 0.0, 0.0, 0.0]
-      position_m: [0.0, 0.0, 2.0]
-      rotation_xyzw: [1.0, 0.0, 0.0, 0.0]
+      type: sim             # the simulated arena (the demo's lab); video, images, device, realsense for real cameras
+      arena:                # merged over the demo arena: 5 look-alike robots in formation, seen from 2 m at 15 fps
+        seed: 0
+    # A sim camera brings its own exact calibration; a real one needs `calibration:` here
+    # (see `fleetsight calibrate intrinsics` and `fleetsight calibrate world`).
+
+detector:
+  model:
+    type: network           # the keypoint network + refiner trained here; colour_blob for the synthetic box robots
+    backend: torch          # torch, onnx (our export) or ultralytics_onnx (a YOLOv8/YOLO11 pose model)
+    threads: 1
+
+pose:
+  solver:
+    type: pnp_ft            # PnP-FT on the 22 registry keypoints; planar for the synthetic box robots
+
+tracker:
+  algorithm:
+    type: deepsort          # DeepSORT on the world floor plane (poses in, metres)
 
 gateway:
   host: 127.0.0.1

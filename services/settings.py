@@ -1,7 +1,7 @@
 """The system configuration: one file describes every service, `fleetsight up` and `run` alike.
 
-Every section has defaults, so an empty file (or none) is the built-in demo: one synthetic camera
-and every service on loopback. See deploy/fleetsight.yaml for an annotated example.
+Every section has defaults, so an empty file (or none) is the built-in demo: one simulated arena
+camera, the keypoint network, PnP-FT and DeepSORT, every service on loopback. See deploy/fleetsight.yaml for an annotated example.
 """
 
 from __future__ import annotations

@@ -10,6 +10,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
 
+    from .config import ArenaConfig
+
 
 def register(registry: CommandRegistry) -> None:
     export = registry.noun("sim", "export", help="render a sequence with COCO, MOT and pose ground truth")
@@ -24,6 +26,11 @@ def register(registry: CommandRegistry) -> None:
                         help="keep every n-th frame: a low-frame-rate sequence at fps / n")
     export.add_argument("--format", choices=("png", "jpg"), default="png", help="image files")
     export.add_argument("--depth", action="store_true", help="also write aligned depth (16-bit PNG, mm)")
+    export.add_argument("--floor", default="random",
+                        help="floor style: random (training's mix), tiles, concrete, planks, checker, speckle, or "
+                             "stripes (held out of training: a new domain)")
+    export.add_argument("--light-gain", type=_gain_range, metavar="LOW,HIGH",
+                        help="light gain range (the arena default is 0.8,1.15; training draws within 0.6-1.4)")
     export.set_defaults(handler=_export)
 
     sheet = registry.noun("sim", "contact-sheet", help="frames at 0.5, 1.5 and 2.5 m with truth drawn")
@@ -34,6 +41,32 @@ def register(registry: CommandRegistry) -> None:
     bench.add_argument("--seconds", type=float, default=3.0, help="time per configuration")
     bench.add_argument("--json", type=Path, help='write {"runs": [{"frame", "robots", "fps"}, ...]}')
     bench.set_defaults(handler=_bench)
+
+
+def _gain_range(text: str) -> tuple[float, float]:
+    try:
+        low, high = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--light-gain takes LOW,HIGH, e.g. 1.6,1.8; got {text!r}") from None
+    if not 0 < low <= high:
+        raise argparse.ArgumentTypeError(f"--light-gain needs 0 < LOW <= HIGH, got {text!r}")
+    return low, high
+
+
+def _render_override(floor: str, light_gain: tuple[float, float] | None) -> "ArenaConfig":
+    import pydantic
+
+    from fleetsight.common.errors import FleetSightError
+
+    from .config import ArenaConfig
+
+    render: dict[str, object] = {"floor_style": floor}
+    if light_gain is not None:
+        render["lighting"] = {"gain": light_gain}
+    try:
+        return ArenaConfig.model_validate({"render": render})
+    except pydantic.ValidationError as error:
+        raise FleetSightError(f"--floor {floor!r}: {error.errors()[0]['msg']}") from None
 
 
 def _export(arguments: argparse.Namespace) -> int:
@@ -51,7 +84,7 @@ def _export(arguments: argparse.Namespace) -> int:
         fps=arguments.fps, seed=arguments.seed,
         purpose="evaluation" if is_evaluation_seed(arguments.seed) else "training",
         image_format=arguments.format, keyframe_every=arguments.keyframe_every,
-        write_depth=arguments.depth, progress=True,
+        write_depth=arguments.depth, progress=True, config=_render_override(arguments.floor, arguments.light_gain),
     )
     print(f"wrote {summary['frames']} frames at {summary['fps']:g} fps, {summary['annotations']} COCO "
           f"annotations, {summary['mot_rows']} MOT rows to {summary['out_dir']}")

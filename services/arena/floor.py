@@ -14,8 +14,11 @@ import numpy as np
 
 from fleetsight.arena.camera import Camera
 
-FloorStyle = Literal["tiles", "concrete", "planks", "checker", "speckle"]
+FloorStyle = Literal["tiles", "concrete", "planks", "checker", "speckle", "stripes"]
+# What floor_style "random" draws from. "stripes" is held out: no training run sees it, so a labelled
+# set rendered on it is a new domain (the fine-tuning test and walk-through use it).
 FLOOR_STYLES: tuple[FloorStyle, ...] = ("tiles", "concrete", "planks", "checker", "speckle")
+HELD_OUT_FLOOR_STYLES: tuple[FloorStyle, ...] = ("stripes",)
 _MAX_TEXTURE_PX = 2048
 _MIN_METRES_PER_PX = 0.002
 
@@ -91,6 +94,13 @@ def make_floor_texture(rng: np.random.Generator, style: FloorStyle, size_px: tup
         grain = cv2.resize(grain, (w, h), interpolation=cv2.INTER_LINEAR)
         shade = shade * _cell_variation(rng, np.zeros(w, int), index, 0.12)[:, :1] * (0.85 + 0.3 * grain)
         shade = np.where(((ys % width) < 0.003)[:, None], 0.5, shade)
+    elif style == "stripes":  # broad diagonal carpet stripes in two colours
+        period = rng.uniform(0.15, 0.35)
+        band = (((xs[None, :] + ys[:, None]) // (period / 2)).astype(int) % 2).astype(np.float32)
+        second = _random_base_colour(rng) / np.maximum(base, 1.0)
+        texture = shade[..., None] * (base * (1 - band[..., None]) + base * second * band[..., None])
+        texture = texture * (0.94 + 0.12 * fine)[..., None]
+        return cv2.GaussianBlur(np.clip(texture, 0, 255).astype(np.uint8), (3, 3), 0)
     elif style == "speckle":
         specks = rng.random((h, w), dtype=np.float32) > 0.985
         shade = np.where(specks, rng.uniform(0.4, 1.5), shade)

@@ -18,13 +18,13 @@ from .sources.synthetic import SyntheticSourceSettings
 # One member per source type, chosen by its `type` field.
 SourceSettings = choice_of(
     SyntheticSourceSettings, SimSourceSettings, VideoSourceSettings, ImagesSourceSettings,
-    DeviceSourceSettings, RealSenseSourceSettings, default="synthetic",
+    DeviceSourceSettings, RealSenseSourceSettings, default="sim",
 )
 
 
 class CameraSettings(StrictModel):
     id: CameraId = "cam0"
-    source: SourceSettings = Field(default_factory=SyntheticSourceSettings)
+    source: SourceSettings = Field(default_factory=SimSourceSettings)
     calibration: CameraCalibration = Field(
         default_factory=CameraCalibration,
         description="intrinsics and pose in the world; a `sim` source brings its own exact one",

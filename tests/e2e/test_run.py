@@ -22,7 +22,7 @@ def test_unknown_config_key_is_named(tmp_path):
     config.write_text("detector:\n  model:\n    score_treshold: 0.4\n")
     result = fleetsight("run", "detector", "--config", str(config))
     assert result.returncode == 2
-    assert "detector.model.colour_blob.score_treshold: unknown key" in result.stderr
+    assert "detector.model.network.score_treshold: unknown key" in result.stderr
 
 
 def test_unknown_environment_variable_is_named():
