@@ -24,7 +24,7 @@ from tqdm import tqdm
 from fleetsight.common.errors import ConfigError
 from fleetsight.robots.registry import load_registry
 
-from ..model_file import TrainingRecord, load_model_file, save_model_file
+from ..model_file import ModelMetadata, TrainingRecord, load_model_file, save_model_file
 from ..network.layout import anchor_points, check_input_size
 from ..train.batches import SequencePool, build_batch
 from ..train.losses import DetectionLoss
@@ -173,5 +173,5 @@ class FineTuner:
                                 final_losses={k: round(v, 4) for k, v in self.losses.items()})
         return self._save(self.metadata.model_copy(update={"training": record}))
 
-    def _save(self, metadata) -> Path:  # type: ignore[no-untyped-def]
+    def _save(self, metadata: ModelMetadata) -> Path:
         return save_model_file(self.config.out, self.network.eval(), metadata)

@@ -14,8 +14,8 @@ import torch
 from ..finetune.loop import FineTuner
 from ..train.scenes import RenderedFrame
 from .loss import RefinerLoss
-from .model_file import load_refiner_file, save_refiner_file
-from .targets import frame_crops, mirror_index, stack_crops
+from .model_file import RefinerMetadata, load_refiner_file, save_refiner_file
+from .targets import CropSample, frame_crops, mirror_index, stack_crops
 
 CROPS_PER_FRAME_LIMIT = 16
 
@@ -32,7 +32,7 @@ class RefinerFineTuner(FineTuner):
 
     def _loss(self, picked: list[tuple[int, RenderedFrame]]) -> tuple[torch.Tensor, dict[str, float]]:
         spec = self.metadata.network
-        samples = []
+        samples: list[CropSample] = []
         for _, frame in picked:
             samples += frame_crops(self.rng, frame, spec.crop_size, spec.expand, self.flip,
                                    self.config.augment)[:CROPS_PER_FRAME_LIMIT]
@@ -42,5 +42,5 @@ class RefinerFineTuner(FineTuner):
         batch = stack_crops(samples)
         return self.loss(self.network(batch.crops), batch)
 
-    def _save(self, metadata) -> Path:  # type: ignore[no-untyped-def]
+    def _save(self, metadata: RefinerMetadata) -> Path:  # type: ignore[override]
         return save_refiner_file(self.config.out, self.network.eval(), metadata)

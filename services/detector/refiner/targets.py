@@ -14,13 +14,15 @@ import torch
 
 from fleetsight.robots.registry import RobotRegistry
 
-from ..train.batches import _colour_jitter
+from ..train.batches import colour_jitter
 from ..train.scenes import RenderedFrame
 from .crops import crop_window, cut_crop
 
 _SIDE_PAIRS = (("_fl", "_fr"), ("_rl", "_rr"), ("_left", "_right"), ("_front_left", "_front_right"),
                ("_rear_left", "_rear_right"))
 MIN_BOX_SIDE_PX = 6.0
+CropSample = tuple[np.ndarray, np.ndarray, np.ndarray, int]
+"""crop (S, S, 3) uint8 BGR, keypoints (K, 2) crop px, visibility (K,) COCO v, class id."""
 MIN_LABELLED_KEYPOINTS = 4
 
 
@@ -65,7 +67,7 @@ def _jittered_box(rng: np.random.Generator, box: np.ndarray, strength: float) ->
 
 
 def frame_crops(rng: np.random.Generator, frame: RenderedFrame, crop_size: int, expand: float,
-                flip: np.ndarray, strength: float) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, int]]:
+                flip: np.ndarray, strength: float) -> list[CropSample]:
     """Per usable robot: (crop (S, S, 3) uint8 BGR, keypoints (K, 2) crop px, visibility (K,) 0/1/2, class id).
     flip (C, K): mirror_index."""
     out = []
@@ -84,12 +86,12 @@ def frame_crops(rng: np.random.Generator, frame: RenderedFrame, crop_size: int, 
             twin = flip[frame.class_ids[index]]
             keypoints = np.stack([crop_size - 1 - keypoints[:, 0], keypoints[:, 1]], axis=1)[twin]
             visibility = visibility[twin]
-        out.append((_colour_jitter(rng, np.ascontiguousarray(crop), strength), keypoints, visibility,
+        out.append((colour_jitter(rng, np.ascontiguousarray(crop), strength), keypoints, visibility,
                     int(frame.class_ids[index])))
     return out
 
 
-def stack_crops(samples: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]]) -> CropBatch:
+def stack_crops(samples: list[CropSample]) -> CropBatch:
     crops = np.stack([s[0] for s in samples])[..., ::-1].transpose(0, 3, 1, 2)
     keypoints = np.stack([s[1] for s in samples]).astype(np.float32)
     visibility = np.stack([s[2] for s in samples])

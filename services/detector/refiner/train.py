@@ -7,11 +7,11 @@ from pathlib import Path
 
 from ..model_file import TrainingRecord
 from ..train.batches import SequencePool
-from ..train.loop import Trainer
+from ..train.loop import TrainConfig, Trainer
 from .loss import RefinerLoss
 from .model_file import refiner_metadata, save_refiner_file
 from .network import RefinerNet, RefinerSpec
-from .targets import frame_crops, mirror_index, stack_crops
+from .targets import CropSample, frame_crops, mirror_index, stack_crops
 
 
 class RefinerTrainer(Trainer):
@@ -19,7 +19,7 @@ class RefinerTrainer(Trainer):
 
     progress_label = "train refiner"
 
-    def __init__(self, config, crop_size: int = 96) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, config: TrainConfig, crop_size: int = 96) -> None:
         self.crop_size = crop_size
         super().__init__(config)
 
@@ -30,7 +30,7 @@ class RefinerTrainer(Trainer):
         self.flip = mirror_index(self.registry)
 
     def _train_step(self, pool: SequencePool) -> dict[str, float]:
-        samples: list = []
+        samples: list[CropSample] = []
         while len(samples) < self.config.batch:
             for _, frame in pool.sample(self.rng, 1, 1):
                 samples.extend(frame_crops(self.rng, frame, self.spec.crop_size, self.spec.expand, self.flip,

@@ -74,7 +74,7 @@ def _augmentation_matrix(rng: np.random.Generator, source_hw: tuple[int, int], i
     return np.array([[scale, 0.0, offset[0]], [0.0, scale, offset[1]]])
 
 
-def _colour_jitter(rng: np.random.Generator, image: np.ndarray, strength: float) -> np.ndarray:
+def colour_jitter(rng: np.random.Generator, image: np.ndarray, strength: float) -> np.ndarray:
     gain = 1.0 + rng.uniform(-0.35, 0.35, size=3) * strength  # per channel: white balance
     contrast = 1.0 + rng.uniform(-0.3, 0.3) * strength
     brightness = rng.uniform(-25, 25) * strength
@@ -89,7 +89,7 @@ def _augment_frame(rng: np.random.Generator, frame: RenderedFrame, input_hw: tup
     input_hw = crop_hw
     image = cv2.warpAffine(frame.image_bgr, matrix, input_hw[::-1], flags=cv2.INTER_AREA if matrix[0, 0] < 1 else
                            cv2.INTER_LINEAR, borderValue=(PAD_VALUE,) * 3)
-    image = _colour_jitter(rng, image, strength)
+    image = colour_jitter(rng, image, strength)
     scale, offset = matrix[0, 0], matrix[:, 2]
     boxes = frame.boxes_xyxy.reshape(-1, 2, 2) * scale + offset
     boxes = boxes.reshape(-1, 4)

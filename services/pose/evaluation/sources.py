@@ -13,6 +13,7 @@ and tuning code uses these (they read the simulator's ground truth, which percep
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -101,7 +102,8 @@ class DetectorKeypointSource:
     name = "detector"
     needs_image = True
 
-    def __init__(self, detect, minimum_in_view: int = 4, match_iou: float = 0.5) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, detect: Callable[[np.ndarray], list[Detection]], minimum_in_view: int = 4,
+                 match_iou: float = 0.5) -> None:
         self._detect = detect
         self.minimum_in_view = minimum_in_view
         self.match_iou = match_iou
