@@ -43,6 +43,10 @@ class NetworkDetectorSettings(StrictModel):
         "None: on behind our own models (torch, onnx), off behind ultralytics_onnx (a lab's own classes)"
     )
     refiner_weights: str | None = Field(None, description="refiner weights file; None: the shipped one")
+    refined_duplicate_iou: float = Field(
+        0.7, gt=0, le=1, description="after the refiner, same-class boxes overlapping this much are one robot "
+        "(1 keeps them all)"
+    )
 
 
     @model_validator(mode="after")

@@ -48,7 +48,7 @@ def make_detector(settings: ColourBlobSettings | NetworkDetectorSettings) -> Fra
         soft_nms=SoftNmsParams(method=settings.soft_nms_method, sigma=settings.soft_nms_sigma,
                                iou_threshold=settings.soft_nms_iou_threshold,
                                score_threshold=settings.score_threshold),
-        embeddings=settings.embeddings,
+        embeddings=settings.embeddings, refined_duplicate_iou=settings.refined_duplicate_iou,
     )
     network = detector_for(backend, params, refiner=settings.refiner, refiner_path=settings.refiner_weights,
                            device=settings.device, threads=settings.threads)

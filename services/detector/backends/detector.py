@@ -32,6 +32,9 @@ class DetectorParams:
     max_candidates: int = 300
     soft_nms: SoftNmsParams = field(default_factory=SoftNmsParams)
     embeddings: bool = True
+    refined_duplicate_iou: float = 0.7
+    """After the refiner: boxes of the same refined class overlapping this much are one robot (Soft-NMS
+    is class-aware on the one-stage classes, so a robot seen as two classes kept two boxes)."""
 
 
 class Detector:
@@ -56,7 +59,7 @@ class Detector:
         found = [self._postprocess(raw[i], transforms[i]) for i in range(len(images_bgr))]
         if self.refiner is not None:
             refined = self.refiner.refine(images_bgr, [f.boxes_xyxy for f in found])
-            found = [f.refined(r) for f, r in zip(found, refined)]
+            found = [f.refined(r).without_duplicates(self.params.refined_duplicate_iou) for f, r in zip(found, refined)]
         return [self._to_messages(f) for f in found]
 
     def _letterbox_all(self, images_bgr: list[np.ndarray]) -> tuple[list[np.ndarray], list[LetterboxTransform]]:
@@ -114,3 +117,13 @@ class FrameDetections:
         """The refiner's keypoints and class replace the one-stage head's."""
         return FrameDetections(self.boxes_xyxy, self.scores, refinement.class_probabilities.argmax(axis=1),
                                refinement.keypoints, self.embeddings)
+
+    def without_duplicates(self, iou_threshold: float) -> "FrameDetections":
+        """Hard NMS per class (best score kept): boxes overlapping >= iou_threshold are one robot."""
+        if len(self.scores) < 2 or iou_threshold >= 1.0:
+            return self
+        kept, _ = soft_nms(self.boxes_xyxy, self.scores, self.class_ids,
+                           SoftNmsParams(method="hard", iou_threshold=iou_threshold, score_threshold=1e-9))
+        kept = np.sort(kept)  # keep the best-first order Soft-NMS gave the survivors
+        return FrameDetections(self.boxes_xyxy[kept], self.scores[kept], self.class_ids[kept], self.keypoints[kept],
+                               self.embeddings[kept])

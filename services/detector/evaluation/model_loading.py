@@ -6,6 +6,7 @@ so (ONNX Runtime), otherwise an Ultralytics-format pose export. Anything else is
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -74,8 +75,7 @@ def detector_for(backend: Backend, params: DetectorParams | None = None, refiner
     writes both)."""
     params = params or DetectorParams()
     if getattr(backend, "embedding_dim", None) == 0 and params.embeddings:
-        params = DetectorParams(params.candidate_score_threshold, params.max_candidates, params.soft_nms,
-                                embeddings=False)
+        params = dataclasses.replace(params, embeddings=False)
     if refiner is None:
         refiner = backend.name in ("torch", "onnx")
     if not refiner:

@@ -203,3 +203,15 @@ def test_the_onnx_backend_without_a_refiner_export_beside_it_says_how_to_make_on
     with pytest.raises(ModelError, match=r"keypoint_refiner\.onnx: file not found; `fleetsight export detector --onnx`"):
         detector_for(backend)
     assert detector_for(backend, refiner=False).refiner is None
+
+
+def test_after_refinement_same_class_duplicates_are_one_robot():
+    from fleetsight.detector.backends.detector import FrameDetections
+
+    boxes = np.array([[0, 0, 100, 60], [4, 2, 102, 62], [200, 0, 300, 60], [2, 0, 100, 61]], dtype=float)
+    found = FrameDetections(boxes, np.array([0.9, 0.8, 0.7, 0.6]), np.array([1, 1, 1, 2]),
+                            np.zeros((4, 22, 3)), np.zeros((4, 64)))
+    merged = found.without_duplicates(0.7)
+    # The second box repeats the first (same refined class); the fourth overlaps too but is another class.
+    assert merged.scores.tolist() == [0.9, 0.7, 0.6] and merged.class_ids.tolist() == [1, 1, 2]
+    assert found.without_duplicates(1.0) is found
