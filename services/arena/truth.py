@@ -143,7 +143,8 @@ def compute_truth(camera: Camera, robots: Sequence[SceneRobot], frame_index: int
     all_keypoints = np.concatenate(keypoints)
     pixels, depth = camera.project(np.concatenate([all_keypoints] + vertices))
     inside = camera.in_image(pixels[:len(all_keypoints)]) & (depth[:len(all_keypoints)] > 0)
-    blocked = segments_blocked(camera.centre_world, all_keypoints, robots)
+    blocked = np.zeros(len(all_keypoints), dtype=bool)  # only keypoints in the image need the ray test
+    blocked[inside] = segments_blocked(camera.centre_world, all_keypoints[inside], robots)
     flags = np.where(inside, np.where(blocked, OCCLUDED, VISIBLE), OUTSIDE).astype(np.int8)
     sizes = [len(k) for k in keypoints] + [len(v) for v in vertices]
     bounds = np.cumsum([0] + sizes)
