@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import pickle
 import zipfile
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -68,52 +70,74 @@ def save_model_file(path: str | Path, network: torch.nn.Module, metadata: Strict
     return path
 
 
-def read_archive(path: Path, expected_format: str = FORMAT) -> dict[str, Any]:
+def read_archive(path: Path, expected_format: str = FORMAT, what: str = "detector weights") -> dict[str, Any]:
     """The torch archive at `path` if it is of `expected_format`, else a ModelError saying why not."""
     if not path.is_file():
-        raise ModelError(f"detector weights {path}: file not found")
+        raise ModelError(f"{what} {path}: file not found")
     try:
         archive = torch.load(path, map_location="cpu", weights_only=True)
     except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError, pickle.UnpicklingError) as error:
-        raise ModelError(f"detector weights {path}: not a readable weights archive (corrupt or truncated?): "
+        raise ModelError(f"{what} {path}: not a readable weights archive (corrupt or truncated?): "
                          f"{error}") from error
     if not isinstance(archive, dict) or archive.get("format") != expected_format:
         found = archive.get("format") if isinstance(archive, dict) else type(archive).__name__
-        raise ModelError(f"detector weights {path}: format {found!r}, expected {expected_format!r}")
+        raise ModelError(f"{what} {path}: format {found!r}, expected {expected_format!r}")
     return archive
 
 
-def check_registry(path: Path, metadata: "ModelMetadata | Any", registry: RobotRegistry) -> None:
-    """Refuse a file whose class or keypoint names differ from the registry's."""
+def check_registry(path: Path, metadata: Any, registry: RobotRegistry, what: str = "detector weights") -> None:
+    """Refuse a file whose class or keypoint names (metadata.class_names, .keypoint_names) differ from the
+    registry's."""
     if metadata.class_names != registry.class_names:
-        raise ModelError(f"detector weights {path}: trained for robot classes {metadata.class_names}, but the "
+        raise ModelError(f"{what} {path}: trained for robot classes {metadata.class_names}, but the "
                          f"registry has {registry.class_names}")
     for robot, names in zip(registry.robot_types, metadata.keypoint_names):
         if names != robot.keypoint_names:
             first = next(i for i, (a, b) in enumerate(zip(names + [""], robot.keypoint_names)) if a != b)
-            raise ModelError(f"detector weights {path}: keypoint names of {robot.name!r} differ from the "
+            raise ModelError(f"{what} {path}: keypoint names of {robot.name!r} differ from the "
                              f"registry's (first difference at index {first})")
+
+
+@dataclass(frozen=True)
+class WeightsKind:
+    """One kind of weights archive: how errors name it, its format tag and version, its metadata model
+    (with `format_version`, `class_names`, `keypoint_names` and a `network` spec), and the network a
+    spec builds."""
+
+    what: str
+    file_format: str
+    format_version: int
+    metadata_type: type[StrictModel]
+    build: Callable[[Any], torch.nn.Module]
+
+
+def load_weights(path: str | Path, kind: WeightsKind, registry: RobotRegistry) -> tuple[Any, Any]:
+    """Read, check and build: (network in eval mode, float32, its metadata); ModelError naming the file."""
+    path = Path(path)
+    archive = read_archive(path, kind.file_format, kind.what)
+    try:
+        metadata = kind.metadata_type.model_validate(archive.get("metadata"))
+    except pydantic.ValidationError as error:
+        raise ModelError(f"{kind.what} {path}: invalid metadata: {error}") from error
+    if metadata.format_version != kind.format_version:
+        raise ModelError(f"{kind.what} {path}: format version {metadata.format_version}, this code reads "
+                         f"{kind.format_version}")
+    check_registry(path, metadata, registry, kind.what)
+    network = kind.build(metadata.network)
+    state = archive.get("state_dict")
+    if not isinstance(state, dict):
+        raise ModelError(f"{kind.what} {path}: no state_dict in the archive")
+    try:
+        network.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state.items()})
+    except (RuntimeError, AttributeError) as error:
+        raise ModelError(f"{kind.what} {path}: tensors do not match the network spec "
+                         f"{metadata.network.model_dump()}: {error}") from error
+    return network.eval(), metadata
+
+
+KEYPOINTNET_WEIGHTS = WeightsKind("detector weights", FORMAT, FORMAT_VERSION, ModelMetadata, KeypointNet)
 
 
 def load_model_file(path: str | Path, registry: RobotRegistry) -> tuple[KeypointNet, ModelMetadata]:
     """Read, check and build: (network in eval mode, float32, its metadata)."""
-    path = Path(path)
-    archive = read_archive(path)
-    try:
-        metadata = ModelMetadata.model_validate(archive.get("metadata"))
-    except pydantic.ValidationError as error:
-        raise ModelError(f"detector weights {path}: invalid metadata: {error}") from error
-    if metadata.format_version != FORMAT_VERSION:
-        raise ModelError(f"detector weights {path}: format version {metadata.format_version}, this code reads "
-                         f"{FORMAT_VERSION}")
-    check_registry(path, metadata, registry)
-    network = KeypointNet(metadata.network)
-    state = archive.get("state_dict")
-    if not isinstance(state, dict):
-        raise ModelError(f"detector weights {path}: no state_dict in the archive")
-    try:
-        network.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state.items()})
-    except (RuntimeError, AttributeError) as error:
-        raise ModelError(f"detector weights {path}: tensors do not match the network spec "
-                         f"{metadata.network.model_dump()}: {error}") from error
-    return network.eval(), metadata
+    return load_weights(path, KEYPOINTNET_WEIGHTS, registry)

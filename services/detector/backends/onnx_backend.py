@@ -11,17 +11,19 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 import pydantic
 
 from fleetsight.common.errors import ModelError
+from fleetsight.common.settings import StrictModel
 from fleetsight.robots.registry import RobotRegistry, load_registry
 
-from ..model_file import FORMAT_VERSION, ModelMetadata
-from ..model_file import check_registry
+from ..model_file import FORMAT_VERSION, ModelMetadata, check_registry
 from .base import Backend
+
+M = TypeVar("M", bound=StrictModel)
 
 if TYPE_CHECKING:
     from onnxruntime import InferenceSession
@@ -82,13 +84,19 @@ def read_fleetsight_metadata(path: Path, session: "InferenceSession") -> ModelMe
         raise ModelError(f"detector model {path}: not a FleetSight ONNX export (metadata {FORMAT_KEY!r} is "
                          f"{properties.get(FORMAT_KEY)!r}, expected {ONNX_FORMAT!r}); for an Ultralytics pose "
                          "export use the ultralytics_onnx backend")
+    return metadata_from_properties(path, properties, METADATA_KEY, ModelMetadata, FORMAT_VERSION, "detector model")
+
+
+def metadata_from_properties(path: Path, properties: dict[str, str], key: str, metadata_type: type[M],
+                             format_version: int, what: str) -> M:
+    """The metadata JSON an export wrote under metadata_props[key], validated and of `format_version`."""
     try:
-        metadata = ModelMetadata.model_validate(json.loads(properties.get(METADATA_KEY, "")))
+        metadata = metadata_type.model_validate(json.loads(properties.get(key, "")))
     except (json.JSONDecodeError, pydantic.ValidationError) as error:
-        raise ModelError(f"detector model {path}: invalid {METADATA_KEY!r} metadata: {error}") from error
-    if metadata.format_version != FORMAT_VERSION:
-        raise ModelError(f"detector model {path}: format version {metadata.format_version}, this code reads "
-                         f"{FORMAT_VERSION}")
+        raise ModelError(f"{what} {path}: invalid {key!r} metadata: {error}") from error
+    if metadata.format_version != format_version:
+        raise ModelError(f"{what} {path}: format version {metadata.format_version}, this code reads "
+                         f"{format_version}")
     return metadata
 
 

@@ -10,7 +10,6 @@ are never modified.
 
 from __future__ import annotations
 
-import math
 import shlex
 import sys
 import time
@@ -27,6 +26,7 @@ from fleetsight.robots.registry import load_registry
 from ..model_file import ModelMetadata, TrainingRecord, load_model_file, save_model_file
 from ..network.layout import anchor_points, check_input_size
 from ..train.batches import SequencePool, build_batch
+from ..train.loop import fill_pool, optimise, set_warmup_cosine_rate
 from ..train.losses import DetectionLoss
 from ..train.scenes import BackgroundRenderer, RenderedFrame
 from .coco_labels import LabelledImage, load_coco_keypoints
@@ -130,12 +130,8 @@ class FineTuner:
         self.losses = smoothed
 
     def _top_up(self, renderer: BackgroundRenderer | None, pool: SequencePool) -> None:
-        if renderer is None:
-            return
-        if len(pool) == 0:
-            pool.add(renderer.get(block=True))
-        while (sequence := renderer.get(block=False)) is not None:
-            pool.add(sequence)
+        if renderer is not None:
+            fill_pool(renderer, pool, minimum=1)
 
     def _train_step(self, pool: SequencePool, arena_frames: int) -> dict[str, float]:
         labelled_count = self.config.batch - (arena_frames if len(pool) else 0)
@@ -153,18 +149,11 @@ class FineTuner:
         return self.loss(self.network(batch.images), batch)
 
     def _optimise(self, total: torch.Tensor, terms: dict[str, float]) -> dict[str, float]:
-        self.optimizer.zero_grad(set_to_none=True)
-        total.backward()
-        torch.nn.utils.clip_grad_norm_(self.network.parameters(), 10.0)
-        self.optimizer.step()
-        terms["total"] = float(total.detach())
-        return terms
+        return optimise(self.optimizer, self.network, total, terms)
 
     def _set_learning_rate(self) -> None:
-        warmup = min(1.0, (self.step + 1) / self.config.warmup_steps)
-        cosine = 0.5 * (1.0 + math.cos(math.pi * self.step / self.config.steps))
-        for group in self.optimizer.param_groups:
-            group["lr"] = self.config.learning_rate * warmup * (0.05 + 0.95 * cosine)
+        set_warmup_cosine_rate(self.optimizer, self.config.learning_rate, self.step, self.config.warmup_steps,
+                               self.step / self.config.steps)
 
     def _export(self, wall_s: float) -> Path:
         previous = self.metadata.training

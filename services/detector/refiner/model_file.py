@@ -1,21 +1,19 @@
 """The refiner's weights file: the detector weights' archive layout with its own format and metadata.
 
 A missing, corrupt, foreign, newer or registry-mismatched file is refused with a ModelError, as
-for the detector weights (model_file.py, whose reader this shares).
+for the detector weights (model_file.py::load_weights reads both).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import pydantic
 from pydantic import Field
 
-from fleetsight.common.errors import ModelError
 from fleetsight.common.settings import StrictModel
 from fleetsight.robots.registry import RobotRegistry
 
-from ..model_file import TrainingRecord, check_registry, read_archive, save_model_file
+from ..model_file import TrainingRecord, WeightsKind, load_weights, save_model_file
 from .network import RefinerNet, RefinerSpec
 
 REFINER_FORMAT = "fleetsight.detector.refiner"
@@ -42,25 +40,9 @@ def save_refiner_file(path: str | Path, network: RefinerNet, metadata: RefinerMe
     return save_model_file(path, network, metadata, file_format=REFINER_FORMAT)
 
 
+REFINER_WEIGHTS = WeightsKind("refiner weights", REFINER_FORMAT, REFINER_FORMAT_VERSION, RefinerMetadata, RefinerNet)
+
+
 def load_refiner_file(path: str | Path, registry: RobotRegistry) -> tuple[RefinerNet, RefinerMetadata]:
     """Read, check and build: (refiner in eval mode, float32, its metadata)."""
-    path = Path(path)
-    archive = read_archive(path, REFINER_FORMAT)
-    try:
-        metadata = RefinerMetadata.model_validate(archive.get("metadata"))
-    except pydantic.ValidationError as error:
-        raise ModelError(f"refiner weights {path}: invalid metadata: {error}") from error
-    if metadata.format_version != REFINER_FORMAT_VERSION:
-        raise ModelError(f"refiner weights {path}: format version {metadata.format_version}, this code reads "
-                         f"{REFINER_FORMAT_VERSION}")
-    check_registry(path, metadata, registry)
-    network = RefinerNet(metadata.network)
-    state = archive.get("state_dict")
-    if not isinstance(state, dict):
-        raise ModelError(f"refiner weights {path}: no state_dict in the archive")
-    try:
-        network.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state.items()})
-    except (RuntimeError, AttributeError) as error:
-        raise ModelError(f"refiner weights {path}: tensors do not match the spec {metadata.network.model_dump()}: "
-                         f"{error}") from error
-    return network.eval(), metadata
+    return load_weights(path, REFINER_WEIGHTS, registry)

@@ -11,13 +11,12 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-import pydantic
 import torch
 
 from fleetsight.common.errors import ModelError
 from fleetsight.robots.registry import RobotRegistry, load_registry
 
-from ..backends.onnx_backend import FORMAT_KEY, open_onnx_session
+from ..backends.onnx_backend import FORMAT_KEY, metadata_from_properties, open_onnx_session
 from ..export_onnx import OPSET, set_metadata
 from ..model_file import check_registry
 from .model_file import REFINER_FORMAT, REFINER_FORMAT_VERSION, RefinerMetadata, load_refiner_file
@@ -73,14 +72,9 @@ class OnnxRefinerRuntime:
         if properties.get(FORMAT_KEY) != REFINER_FORMAT:
             raise ModelError(f"refiner model {path}: not a FleetSight refiner export (metadata {FORMAT_KEY!r} is "
                              f"{properties.get(FORMAT_KEY)!r})")
-        try:
-            self.metadata = RefinerMetadata.model_validate(json.loads(properties.get(METADATA_KEY, "")))
-        except (json.JSONDecodeError, pydantic.ValidationError) as error:
-            raise ModelError(f"refiner model {path}: invalid {METADATA_KEY!r} metadata: {error}") from error
-        if self.metadata.format_version != REFINER_FORMAT_VERSION:
-            raise ModelError(f"refiner model {path}: format version {self.metadata.format_version}, this code "
-                             f"reads {REFINER_FORMAT_VERSION}")
-        check_registry(path, self.metadata, registry)
+        self.metadata = metadata_from_properties(path, properties, METADATA_KEY, RefinerMetadata,
+                                                 REFINER_FORMAT_VERSION, "refiner model")
+        check_registry(path, self.metadata, registry, "refiner model")
 
     def forward(self, crops: np.ndarray) -> RawRefinerOutput:
         outputs = self.session.run(list(OUTPUT_NAMES), {"crops": np.ascontiguousarray(crops, dtype=np.float32)})

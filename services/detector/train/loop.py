@@ -71,6 +71,34 @@ class TrainConfig:
             raise ConfigError("--batch must be >= 2 and sequences per batch >= 1")
 
 
+def optimise(optimizer: torch.optim.Optimizer, network: torch.nn.Module, total: torch.Tensor,
+             terms: dict[str, float]) -> dict[str, float]:
+    """One step on `total` with gradients clipped at norm 10; returns `terms` plus "total"."""
+    optimizer.zero_grad(set_to_none=True)
+    total.backward()
+    torch.nn.utils.clip_grad_norm_(network.parameters(), 10.0)
+    optimizer.step()
+    terms["total"] = float(total.detach())
+    return terms
+
+
+def set_warmup_cosine_rate(optimizer: torch.optim.Optimizer, peak: float, step: int, warmup_steps: int,
+                           progress: float) -> None:
+    """Linear warm-up over `warmup_steps`, then cosine from `peak` to 5 % of it as progress goes 0 -> 1."""
+    warmup = min(1.0, (step + 1) / warmup_steps)
+    cosine = 0.5 * (1.0 + math.cos(math.pi * min(progress, 1.0)))
+    for group in optimizer.param_groups:
+        group["lr"] = peak * warmup * (0.05 + 0.95 * cosine)
+
+
+def fill_pool(renderer: BackgroundRenderer, pool: SequencePool, minimum: int) -> None:
+    """Block until the pool holds `minimum` sequences, then take whatever else is ready."""
+    while len(pool) < minimum:
+        pool.add(renderer.get(block=True))
+    while (sequence := renderer.get(block=False)) is not None:
+        pool.add(sequence)
+
+
 class Trainer:
     progress_label = "train detector"
 
@@ -102,7 +130,7 @@ class Trainer:
                                       frames_per_sequence=self.config.frames_per_sequence)
         pool = SequencePool(self.config.pool_capacity)
         try:
-            self._fill_pool(renderer, pool, minimum=self.config.sequences_per_batch)
+            fill_pool(renderer, pool, minimum=self.config.sequences_per_batch)
             self._train(renderer, pool)
         finally:
             renderer.close()
@@ -116,7 +144,7 @@ class Trainer:
         started = time.monotonic() - self.elapsed_s
         smoothed: dict[str, float] = {}
         while self._progress() < 1.0:
-            self._fill_pool(renderer, pool, minimum=0)
+            fill_pool(renderer, pool, minimum=0)
             self._set_learning_rate()
             terms = self._train_step(pool)
             smoothed = {k: 0.95 * smoothed.get(k, v) + 0.05 * v for k, v in terms.items()}
@@ -139,18 +167,7 @@ class Trainer:
         return self._optimise(total, terms)
 
     def _optimise(self, total: torch.Tensor, terms: dict[str, float]) -> dict[str, float]:
-        self.optimizer.zero_grad(set_to_none=True)
-        total.backward()
-        torch.nn.utils.clip_grad_norm_(self.network.parameters(), 10.0)
-        self.optimizer.step()
-        terms["total"] = float(total.detach())
-        return terms
-
-    def _fill_pool(self, renderer: BackgroundRenderer, pool: SequencePool, minimum: int) -> None:
-        while len(pool) < minimum:
-            pool.add(renderer.get(block=True))
-        while (sequence := renderer.get(block=False)) is not None:
-            pool.add(sequence)
+        return optimise(self.optimizer, self.network, total, terms)
 
     def _progress(self) -> float:
         fractions = []
@@ -161,11 +178,8 @@ class Trainer:
         return max(fractions)
 
     def _set_learning_rate(self) -> None:
-        warmup = min(1.0, (self.step + 1) / self.config.warmup_steps)
-        cosine = 0.5 * (1.0 + math.cos(math.pi * min(self._progress(), 1.0)))
-        rate = self.config.learning_rate * warmup * (0.05 + 0.95 * cosine)
-        for group in self.optimizer.param_groups:
-            group["lr"] = rate
+        set_warmup_cosine_rate(self.optimizer, self.config.learning_rate, self.step, self.config.warmup_steps,
+                               self._progress())
 
     @staticmethod
     def _seed_everything(seed: int) -> None:

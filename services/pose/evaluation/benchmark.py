@@ -5,6 +5,7 @@ sigma, tau), both on training seeds (< 10,000): with true keypoints + noise and 
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 import time
 from dataclasses import dataclass
 
@@ -20,7 +21,7 @@ from fleetsight.proto.messages import Pose
 
 from .metrics import pose_errors
 from .scenarios import scenarios
-from .sources import Corruption, SourcedDetection, TrueKeypointSource
+from .sources import Corruption, KeypointSource, SourcedDetection, TrueKeypointSource
 
 DEFAULT_TRAINING_SEEDS = (1, 2)
 DETECTOR_LIKE = Corruption(outlier_probability=0.08, occluded_offset_px=(3.0, 15.0))
@@ -34,16 +35,9 @@ class Case:
 
 def benchmark_cases(seeds: tuple[int, ...], frames: int, stride: int, corruption: Corruption,
                     noise_px: float = 1.0) -> list[Case]:
-    """Detections from the circle and formation sequences at every height, on training seeds."""
-    cases = []
-    for seed in (require_training_seed(s) for s in seeds):
-        source = TrueKeypointSource(noise_px, corruption, seed=seed)
-        for scenario in scenarios():
-            arena = Arena.from_config(scenario.arena_config(seed, depth=False))
-            calibration = CameraCalibration.from_dict(arena.camera.to_dict())
-            for frame_index in range(0, frames, stride):
-                cases += [Case(d, calibration) for d in source.detections(None, arena.truth(frame_index))]
-    return cases
+    """True keypoints + noise and planted failures on the circle and formation sequences at every
+    height, on training seeds."""
+    return _cases(seeds, frames, stride, lambda seed: TrueKeypointSource(noise_px, corruption, seed=seed))
 
 
 def detector_cases(seeds: tuple[int, ...], frames: int, stride: int) -> list[Case]:
@@ -52,13 +46,20 @@ def detector_cases(seeds: tuple[int, ...], frames: int, stride: int) -> list[Cas
     from .evaluate import shipped_detector_source
 
     source = shipped_detector_source()
+    return _cases(seeds, frames, stride, lambda seed: source)
+
+
+def _cases(seeds: tuple[int, ...], frames: int, stride: int,
+           source_for_seed: Callable[[int], KeypointSource]) -> list[Case]:
     cases = []
     for seed in (require_training_seed(s) for s in seeds):
+        source = source_for_seed(seed)
         for scenario in scenarios():
             arena = Arena.from_config(scenario.arena_config(seed, depth=False))
             calibration = CameraCalibration.from_dict(arena.camera.to_dict())
             for frame_index in range(0, frames, stride):
-                image, _, truth = arena.render(frame_index)
+                image, _, truth = arena.render(frame_index) if source.needs_image else (None, None,
+                                                                                        arena.truth(frame_index))
                 cases += [Case(d, calibration) for d in source.detections(image, truth) if d.detection is not None]
     return cases
 

@@ -57,7 +57,7 @@ def run_sequence(scenario: Scenario, seed: int, source: KeypointSource, estimato
     """Score `estimator` on the keypoints `source` gives for frames 0, stride, ... < frames."""
     arena = Arena.from_config(scenario.arena_config(seed, use_depth))
     calibration = CameraCalibration.from_dict(arena.camera.to_dict())  # the sim writes its own calibration
-    render = use_depth or getattr(source, "needs_image", False)
+    render = use_depth or source.needs_image
     for frame_index in range(0, frames, stride):
         image, depth, truth = arena.render(frame_index) if render else (None, None, arena.truth(frame_index))
         for index, sourced in enumerate(source.detections(image, truth)):

@@ -34,6 +34,7 @@ class SourcedDetection:
 
 class KeypointSource(Protocol):
     name: str
+    needs_image: bool  # False: detections come from the truth alone, so frames need not be rendered
 
     def detections(self, image_bgr: np.ndarray | None, truth: FrameTruth) -> list[SourcedDetection]: ...
 
@@ -52,6 +53,8 @@ class Corruption:
 
 class TrueKeypointSource:
     """True keypoints + N(0, noise_px^2) per axis; keypoints outside the image get confidence 0."""
+
+    needs_image = False
 
     def __init__(self, noise_px: float = 1.0, corruption: Corruption | None = None, seed: int = 0,
                  minimum_in_view: int = 1) -> None:

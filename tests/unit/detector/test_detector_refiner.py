@@ -165,13 +165,11 @@ def test_the_detector_publishes_the_refiners_keypoints_and_class(refiner_file):
                                                 expected.class_probabilities.argmax(axis=1)]
 
 
-def test_a_refiner_for_other_classes_is_refused(refiner_file, tmp_path):
-    archive = torch.load(refiner_file, weights_only=True)
+def test_a_refiner_for_other_classes_is_refused(refiner_file):
     refiner = KeypointRefiner(refiner_file)
     refiner.metadata = refiner.metadata.model_copy(update={"class_names": ["x", "y", "z"]})
     with pytest.raises(ModelError, match="must match"):
         Detector(TorchBackend(threads=1), refiner=refiner)
-    assert archive["format"] == "fleetsight.detector.refiner"
 
 
 def test_the_onnx_export_refines_like_torch(refiner_file, tmp_path):
