@@ -156,7 +156,7 @@ class Transform(WireModel):
         return q
 
 
-PoseFlag = Literal["ambiguous", "few_keypoints", "high_residual", "ground_plane_prior"]
+PoseFlag = Literal["ambiguous", "few_keypoints", "high_residual", "ground_plane_prior", "floor_solve"]
 
 
 class Pose(WireModel):

@@ -44,6 +44,10 @@ class MotionConfig(_Strict):
     mode: Literal["formation", "random", "mixed"] = "formation"
     robots: int = Field(5, ge=1, le=20)
     min_separation_m: float = Field(0.42, ge=0, description="centre distance the robots keep")
+    contact_distance_m: float = Field(
+        0.3, ge=0, description="robots are solid: after every step, centres closer than this are pushed apart "
+        "(the gentle separation push alone let followers cutting a turn drive through each other); 0 turns it off"
+    )
     outside_margin_m: float = Field(0.4, ge=0, description="how far beyond the view random robots roam")
     formation: FormationConfig = FormationConfig()
     random: RandomMotionConfig = RandomMotionConfig()
@@ -90,6 +94,30 @@ def planar_poses_to_matrices(poses: np.ndarray) -> np.ndarray:
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def resolve_contacts(positions: np.ndarray, contact_distance_m: float, movable: np.ndarray,
+                     passes: int = 8) -> np.ndarray:
+    """(N, 2) positions moved apart until no two centres are closer than contact_distance_m.
+
+    Each pass moves both robots of an overlapping pair half the overlap away from each other (all
+    of it for the one that may move when the other may not); a few passes settle chains of contacts.
+    """
+    positions = positions.copy()
+    if contact_distance_m <= 0 or len(positions) < 2 or not movable.any():
+        return positions
+    weight = movable.astype(np.float64)
+    for _ in range(passes):
+        delta = positions[:, None, :] - positions[None, :, :]
+        distance = np.linalg.norm(delta, axis=2) + np.eye(len(positions)) * 1e9
+        overlap = np.clip(contact_distance_m - distance, 0.0, None)
+        if not overlap.any():
+            break
+        total = weight[:, None] + weight[None, :]
+        share = np.divide(weight[:, None], total, out=np.zeros_like(overlap), where=total > 0)
+        direction = delta / np.maximum(distance, 1e-9)[..., None]
+        positions += (direction * (overlap * share)[..., None]).sum(axis=1)
+    return positions
 
 
 def formation_offsets(shape: str, followers: int, spacing: float) -> np.ndarray:
@@ -294,6 +322,9 @@ class MotionSimulator:
     def _integrate(self) -> None:
         self.pose = self.pose + self.velocity * self.dt
         self.pose[:, 2] = wrap_angle(self.pose[:, 2])
+        # The leader on its analytic path does not yield: the others make room.
+        movable = ~((self.role == "L") & (self.config.formation.leader_path != "waypoints"))
+        self.pose[:, :2] = resolve_contacts(self.pose[:, :2], self.config.contact_distance_m, movable)
 
     def _differential_constraint(self, velocity: np.ndarray) -> np.ndarray:
         """Project velocities of differential-drive robots onto their heading (no sideways slip)."""

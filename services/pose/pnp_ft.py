@@ -13,6 +13,10 @@ The seed's Algorithm 1 (../shared/papers/yolpnp-ft.txt, section 3.2.2), per dete
   5. test the planar flip for ambiguity, apply the optional ground-plane and depth priors;
   6. check the reprojection error ourselves, compute the covariance, report flags.
 
+Our addition (floor_solve.py): where step 3 leaves too few keypoints, or the solve fails, and the
+ground-plane prior holds, (x, y, yaw) come from two or more confident keypoints on the floor
+(flag `floor_solve`, counted in `floor_solves`), so a robot half out of the image keeps a pose.
+
 Perception reads pixels only: nothing here touches the simulator's ground truth.
 """
 
@@ -34,6 +38,7 @@ from fleetsight.robots.registry import RobotRegistry, RobotType, load_registry
 
 from .covariance import world_pose_covariance
 from .errors import NoPose, SolverFailed
+from .floor_solve import FloorSolveSettings, floor_covariance, solve_on_floor
 from .refinement import DepthSettings, GroundPlaneSettings, PoseRefiner, sample_depth
 from .solvers import CameraPose, PnPProblem, RansacSolver, Solver, SolverName, make_solver, refine_lm
 from .solvers.base import project, reprojection_rmse
@@ -81,6 +86,12 @@ class PnPFTSettings(StrictModel):
     covariance_noise_floor_px: float = Field(0.5, gt=0, description="smallest pixel sigma the covariance assumes")
     ground_plane: GroundPlaneSettings = Field(default_factory=GroundPlaneSettings)
     depth: DepthSettings = Field(default_factory=DepthSettings)
+    floor_solve: FloorSolveSettings = Field(default_factory=FloorSolveSettings)
+
+
+# Failures the floor solve may rescue: PnP lacked keypoints or found no acceptable solution. Bad
+# input (unknown class, wrong keypoint count, NaN) stays a failure.
+_FLOOR_SOLVE_RESCUES = frozenset({"few_keypoints", "no_solution", "high_residual"})
 
 
 class PnPFT:
@@ -91,6 +102,7 @@ class PnPFT:
         self.settings = settings or PnPFTSettings()
         self.registry = registry or load_registry()
         self.failures: Counter[str] = Counter()
+        self.floor_solves = 0
         self._solver = self._make_solver(seed)
         self._initial_solver: Solver = RansacSolver(make_solver(self.settings.solver), self.settings.ransac_threshold_px,
                                                     self.settings.ransac_iterations, seed + 1)
@@ -140,6 +152,18 @@ class PnPFT:
     def _estimate(self, detection: Detection, calibration: CameraCalibration | None,
                   prior: Transform | np.ndarray | None, depth_image: np.ndarray | None, index: int) -> Pose:
         calibration = self._require_calibration(calibration)
+        try:
+            return self._estimate_pnp(detection, calibration, prior, depth_image, index)
+        except NoPose as no_pose:
+            floor = self.settings.floor_solve
+            if no_pose.reason not in _FLOOR_SOLVE_RESCUES or not (floor.enabled and self.settings.ground_plane.enabled):
+                raise
+            pose = self._estimate_on_floor(detection, calibration, index, no_pose)
+            self.floor_solves += 1
+            return pose
+
+    def _estimate_pnp(self, detection: Detection, calibration: CameraCalibration,
+                      prior: Transform | np.ndarray | None, depth_image: np.ndarray | None, index: int) -> Pose:
         problem, prior_pose, scores = self._score_keypoints(detection, calibration, prior)
         kept = self._filter(scores.confidence)
         kept_problem = problem.subset(kept)
@@ -152,6 +176,28 @@ class PnPFT:
                                            self.settings.covariance_noise_floor_px, self._refiner.ground_information())
         return self._as_pose(index, detection, camera_pose, world_from_robot, residual, len(kept_problem),
                              covariance, ambiguous)
+
+    def _estimate_on_floor(self, detection: Detection, calibration: CameraCalibration, index: int,
+                           pnp_failure: NoPose) -> Pose:
+        """The floor solve on the keypoints the detector is confident about; NoPose naming both
+        failures when it too finds nothing acceptable."""
+        robot = self._robot_type(detection)
+        keypoints = self._keypoint_rows(detection, robot)
+        confident = self._detector_response(keypoints, calibration) >= self.settings.floor_solve.keypoint_confidence
+        problem = PnPProblem(robot.keypoints_xyz(), keypoints[:, :2], calibration.camera_matrix,
+                             np.asarray(calibration.distortion, dtype=np.float64)).subset(confident)
+        try:
+            fit = solve_on_floor(problem, calibration.world_from_camera, self.settings.floor_solve)
+            used = problem.subset(fit.inliers)
+            camera_pose = CameraPose.from_matrix(invert(calibration.world_from_camera) @ fit.world_from_robot)
+            residual = self._checked_residual(camera_pose, used)
+        except NoPose as floor_failure:
+            raise NoPose(pnp_failure.reason, f"{pnp_failure.detail}; {floor_failure}") from None
+        ground = self.settings.ground_plane
+        covariance = floor_covariance(fit, self.settings.floor_solve, ground.height_sigma_m,
+                                      np.deg2rad(ground.tilt_sigma_deg))
+        return self._as_pose(index, detection, camera_pose, fit.world_from_robot, residual, len(used),
+                             covariance, False, floor_solve=True)
 
     # ------------------------------------------------------------------ step 1: the input
     @staticmethod
@@ -316,8 +362,9 @@ class PnPFT:
         return residual
 
     def _as_pose(self, index: int, detection: Detection, camera_pose: CameraPose, world_from_robot: np.ndarray,
-                 residual: float, used: int, covariance: np.ndarray, ambiguous: bool) -> Pose:
-        flags = []
+                 residual: float, used: int, covariance: np.ndarray, ambiguous: bool,
+                 floor_solve: bool = False) -> Pose:
+        flags: list[str] = ["floor_solve"] if floor_solve else []
         if ambiguous:
             flags.append("ambiguous")
         if used < self.settings.few_keypoints_below:

@@ -25,6 +25,8 @@ def register(registry: CommandRegistry) -> None:
     tracking.add_argument("--plot", type=Path, help="PNG of HOTA against n (default: beside --json)")
     tracking.add_argument("--arena", action="store_true", help="render arena sequences and run the real chain")
     tracking.add_argument("--seeds", help="arena evaluation seeds, comma-separated (>= 10000; default 10100,10101)")
+    tracking.add_argument("--tuning-seeds", help="arena seeds below 10000 instead, for choosing parameters "
+                          "(their figures are not evaluation figures)")
     tracking.add_argument("--arena-frames", type=int, help="frames per arena sequence at 30 fps (default 1000)")
     tracking.add_argument("--model", help="arena: detector weights (default: the shipped ones)")
     tracking.set_defaults(handler=_eval_tracking)

@@ -18,6 +18,13 @@ CostFunction = Callable[[list[int], list[int]], np.ndarray]
 _FORBIDDEN_COST = 1e6
 
 
+def sliced(costs: np.ndarray) -> CostFunction:
+    """The cost function reading a precomputed (all tracks, all detections) matrix."""
+    def cost_function(track_indices: list[int], detection_indices: list[int]) -> np.ndarray:
+        return costs[track_indices][:, detection_indices]
+    return cost_function
+
+
 def min_cost_matching(
     cost_function: CostFunction, track_indices: list[int], detection_indices: list[int]
 ) -> tuple[list[Match], list[int], list[int]]:
@@ -53,14 +60,14 @@ def matching_cascade(
     """
     unmatched_detections = list(detection_indices)
     matches: list[Match] = []
-    for level in range(1, cascade_depth + 1):
+    by_level: dict[int, list[int]] = {}
+    for track in track_indices:
+        by_level.setdefault(time_since_update[track], []).append(track)
+    for level in sorted(n for n in by_level if 1 <= n <= cascade_depth):
         if not unmatched_detections:
             break
-        level_tracks = [t for t in track_indices if time_since_update[t] == level]
-        if not level_tracks:
-            continue
         level_matches, _, unmatched_detections = min_cost_matching(
-            cost_function, level_tracks, unmatched_detections
+            cost_function, by_level[level], unmatched_detections
         )
         matches += level_matches
     matched_tracks = {t for t, _ in matches}

@@ -44,13 +44,24 @@ class WorldSpaceSettings(StrictModel):
     proximity_gate_m: float = Field(
         0.15, gt=0, description="stage-2 pairs are admitted where their floor distance is below this"
     )
+    proximity_yaw_gate_rad: float = Field(
+        0.8, gt=0, description="... and their headings differ by at most this (a robot turning at 2 rad/s "
+        "still passes at 3 fps)"
+    )
     pose_std_floor_fraction: float = Field(
         0.5, ge=0, description="a pose's own std (from its covariance) is floored at this fraction of the "
         "defaults above: Jacobian covariances omit model errors and would starve the gate"
     )
     duplicate_distance_m: float = Field(
-        0.15, ge=0, description="an unmatched pose this close to a track matched in the same frame starts no "
-        "track (a duplicate detection of that robot); 0 turns this off. Half the smallest robot's length"
+        0.15, ge=0, description="two poses closer than this on the floor are one robot seen twice: before "
+        "matching the lower-scored one is dropped, and after it an unmatched pose this close to a track "
+        "matched in the same frame starts no track; 0 turns this off. Half the smallest robot's length"
+    )
+    reclassify_distance_m: float = Field(
+        0.1, ge=0, description="a track left unmatched by the class-checked stages takes an unmatched pose of "
+        "another class within this floor distance of its prediction (the detector misread the type: no "
+        "other robot can stand there); the track's class is the score-weighted vote of its poses. 0 turns "
+        "this off"
     )
 
 

@@ -15,7 +15,7 @@ import numpy as np
 from fleetsight.common.geometry import quaternion_from_yaw
 from fleetsight.proto.messages import Transform, Velocity
 
-from ..kalman import ConstantVelocityKalman
+from ..kalman import ConstantVelocityKalman, wrap_angles
 from .observation import Observation
 from .settings import ImageSpaceSettings, WorldSpaceSettings
 
@@ -24,6 +24,7 @@ _MIN_HEIGHT_PX = 1.0
 
 class StateSpace(Protocol):
     frame_id: str
+    suppresses_duplicates: bool  # False: duplicates() and distinct_observations() never drop anything
     kalman: ConstantVelocityKalman
     proximity_threshold: float
 
@@ -45,6 +46,13 @@ class StateSpace(Protocol):
     def duplicates(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
         """(M,) bool: which measurements (M, 4) sit on top of a track state (N, 8) just updated."""
 
+    def distinct_observations(self, measurements: np.ndarray, scores: np.ndarray) -> np.ndarray:
+        """(M,) bool: the measurements (M, 4) to keep when some are one object seen twice."""
+
+    def same_object(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
+        """(N, M) bool: pairs so close that the measurement can only be that track's object,
+        whatever class the detector gave it."""
+
     def own_std_floor(self, measurements: np.ndarray) -> np.ndarray:
         """(M, 4): the smallest std an observation's own noise estimate may claim."""
 
@@ -53,6 +61,7 @@ class ImageSpace:
     """Boxes in pixels; the noise scales with the box height as in DeepSORT."""
 
     frame_id = "image"
+    suppresses_duplicates = False
 
     def __init__(self, settings: ImageSpaceSettings) -> None:
         self.settings = settings
@@ -60,16 +69,12 @@ class ImageSpace:
         self.proximity_threshold = settings.max_iou_distance
 
     def measurement_std(self, measurements: np.ndarray) -> np.ndarray:
-        height = np.maximum(measurements[:, 3], _MIN_HEIGHT_PX)
-        relative = self.settings.measurement_std_per_height * height
-        aspect = np.full_like(height, self.settings.aspect_measurement_std)
-        return np.stack([relative, relative, aspect, relative], axis=1)
+        return _height_relative(measurements[:, 3], self.settings.measurement_std_per_height,
+                                self.settings.aspect_measurement_std)
 
     def acceleration_std(self, means: np.ndarray) -> np.ndarray:
-        height = np.maximum(means[:, 3], _MIN_HEIGHT_PX)
-        relative = self.settings.acceleration_std_per_height * height
-        aspect = np.full_like(height, self.settings.aspect_acceleration_std)
-        return np.stack([relative, relative, aspect, relative], axis=1)
+        return _height_relative(means[:, 3], self.settings.acceleration_std_per_height,
+                                self.settings.aspect_acceleration_std)
 
     def initial_velocity_std(self, measurement: np.ndarray) -> np.ndarray:
         relative = self.settings.initial_velocity_std_per_height * max(measurement[3], _MIN_HEIGHT_PX)
@@ -84,6 +89,12 @@ class ImageSpace:
     def duplicates(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
         # Image boxes may overlap legitimately (people in crowds, robots seen at an angle): no suppression.
         return np.zeros(len(measurements), dtype=bool)
+
+    def distinct_observations(self, measurements: np.ndarray, scores: np.ndarray) -> np.ndarray:
+        return np.ones(len(measurements), dtype=bool)
+
+    def same_object(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
+        return np.zeros((len(means), len(measurements)), dtype=bool)
 
     def track_fields(self, means: np.ndarray) -> list[dict[str, object]]:
         boxes = boxes_xyxy(means[:, :4]).tolist()
@@ -100,6 +111,7 @@ class WorldSpace:
     """Poses on the floor in metres; gates and noise are metric, independent of the camera."""
 
     frame_id = "world"
+    suppresses_duplicates = True
 
     def __init__(self, settings: WorldSpaceSettings) -> None:
         self.settings = settings
@@ -121,7 +133,11 @@ class WorldSpace:
 
     def proximity_cost(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
         floor_distance = np.linalg.norm(means[:, None, :2] - measurements[None, :, :2], axis=2)
-        return floor_distance / self.settings.proximity_gate_m
+        cost = floor_distance / self.settings.proximity_gate_m
+        # A pose facing another way is another robot, or a bad solve that would fling the track's
+        # velocity: close on the floor is not enough.
+        turn = np.abs(wrap_angles(measurements[None, :, 2] - means[:, None, 2]))
+        return np.where(turn <= self.settings.proximity_yaw_gate_rad, cost, np.inf)
 
     def own_std_floor(self, measurements: np.ndarray) -> np.ndarray:
         # A pose's covariance comes from its Jacobian and residuals: it misses the model's own errors
@@ -135,6 +151,24 @@ class WorldSpace:
             return np.zeros(len(measurements), dtype=bool)
         distance = np.linalg.norm(measurements[:, None, :2] - means[None, :, :2], axis=2)
         return distance.min(axis=1) < self.settings.duplicate_distance_m
+
+    def distinct_observations(self, measurements: np.ndarray, scores: np.ndarray) -> np.ndarray:
+        # Greedy non-maximum suppression on the floor, best score first, whatever the class: the
+        # detector keeps decayed duplicates (Soft-NMS) and sometimes two readings of one robot's type.
+        keep = np.ones(len(measurements), dtype=bool)
+        if len(measurements) < 2 or self.settings.duplicate_distance_m == 0:
+            return keep
+        distance = np.linalg.norm(measurements[:, None, :2] - measurements[None, :, :2], axis=2)
+        for index in np.argsort(-scores, kind="stable"):
+            if keep[index]:
+                too_close = distance[index] < self.settings.duplicate_distance_m
+                too_close[index] = False
+                keep &= ~too_close
+        return keep
+
+    def same_object(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
+        distance = np.linalg.norm(means[:, None, :2] - measurements[None, :, :2], axis=2)
+        return distance < self.settings.reclassify_distance_m
 
     def track_fields(self, means: np.ndarray) -> list[dict[str, object]]:
         return [
@@ -154,23 +188,34 @@ def make_space(state_space: str, image: ImageSpaceSettings, world: WorldSpaceSet
     raise ValueError(f"unknown state space {state_space!r}: expected 'image' or 'world'")
 
 
-def observation_stds(space: StateSpace, observations: list[Observation]) -> np.ndarray:
-    """Measurement std (K, 4): an observation's own noise where it carries one (floored by the space),
-    else the default."""
-    measurements = np.stack([o.measurement for o in observations])
+def observation_stds(space: StateSpace, observations: list[Observation], measurements: np.ndarray) -> np.ndarray:
+    """Measurement std (K, 4) of K observations with measurements (K, 4): an observation's own noise
+    where it carries one (floored by the space), else the default."""
     stds = space.measurement_std(measurements)
-    floor = space.own_std_floor(measurements)
-    for row, observation in enumerate(observations):
-        if observation.measurement_std is not None:
-            stds[row] = np.maximum(observation.measurement_std, floor[row])
+    own = [row for row, observation in enumerate(observations) if observation.measurement_std is not None]
+    if own:
+        floor = space.own_std_floor(measurements[own])
+        stds[own] = np.maximum(np.stack([observations[row].measurement_std for row in own]), floor)  # type: ignore[misc]
     return stds
 
 
 def boxes_xyxy(measurements: np.ndarray) -> np.ndarray:
     """(N, 4) (cx, cy, aspect, h) -> (N, 4) [x1, y1, x2, y2]."""
-    width = measurements[:, 2] * measurements[:, 3]
-    half = np.stack([width / 2, measurements[:, 3] / 2], axis=1)
-    return np.hstack([measurements[:, :2] - half, measurements[:, :2] + half])
+    half = np.empty((len(measurements), 2))
+    half[:, 1] = measurements[:, 3] / 2
+    half[:, 0] = measurements[:, 2] * half[:, 1]
+    boxes = np.empty((len(measurements), 4))
+    boxes[:, :2] = measurements[:, :2] - half
+    boxes[:, 2:] = measurements[:, :2] + half
+    return boxes
+
+
+def _height_relative(heights: np.ndarray, per_height: float, aspect: float) -> np.ndarray:
+    """(N, 4) std of (cx, cy, aspect, h): per_height x the box height (at least 1 px), and aspect."""
+    stds = np.empty((len(heights), 4))
+    stds[:, [0, 1, 3]] = (per_height * np.maximum(heights, _MIN_HEIGHT_PX))[:, None]
+    stds[:, 2] = aspect
+    return stds
 
 
 def box_iou(first: np.ndarray, second: np.ndarray) -> np.ndarray:

@@ -35,6 +35,18 @@ class TrackRecord:
     hits: int = 1
     time_since_update: int = 0
     last_box_xyxy: np.ndarray | None = field(default=None, repr=False)
+    class_votes: dict[int, float] = field(default_factory=dict)
+    class_names: dict[int, str] = field(default_factory=dict, repr=False)
+
+    def vote_class(self, class_id: int, class_name: str, weight: float) -> None:
+        """Add an observation's class, weighted by its score; the track's class is the leader.
+
+        A detector that misreads a robot's type now and then (two mecanum variants look alike
+        from above) then cannot relabel a track that has been seen rightly for longer."""
+        self.class_votes[class_id] = self.class_votes.get(class_id, 0.0) + weight
+        self.class_names[class_id] = class_name
+        leader = max(self.class_votes, key=self.class_votes.__getitem__)
+        self.class_id, self.class_name = leader, self.class_names[leader]
 
     @property
     def is_confirmed(self) -> bool:

@@ -11,14 +11,20 @@ Per frame:
    on the same gated cost: at 3 fps a new track's box rarely overlaps its next detection;
 3. proximity matching (1 - IoU for boxes, floor distance for poses) for tentative tracks still
    free and for confirmed tracks matched in the previous frame but not in this one's cascade;
-4. Kalman update of the matched tracks; 5. misses: a tentative track dies at once, a confirmed
-   one after max_age; 6. a tentative track for every unmatched detection, except (world space)
-   one sitting on a same-class track matched this frame: the same robot detected twice.
+   3b. (world space) a track still free takes a pose of another class lying within
+   reclassify_distance_m of it: no other robot can stand there, the detector misread the type;
+4. Kalman update of the matched tracks, each voting for its pose's class; 5. misses: a tentative
+   track dies at once, a confirmed one after max_age; 6. a tentative track for every unmatched
+   detection, except (world space) one sitting on a track matched this frame.
+
+In world space two poses closer than duplicate_distance_m are one robot seen twice: before step
+1 the lower-scored one is dropped (counted as note `duplicate_suppressed`).
 
 Where a detection or a track has no embedding (MOT detection files carry none), d2 is unknown:
 the pair is gated on motion alone and scored on motion + proximity, c = lambda * d1 / t1 +
 (1 - lambda) * (1 - IoU) (documented in docs/tracker.md).
-Classes must match in every stage. One instance serves one camera stream.
+A track's class is the score-weighted vote of the observations it took; classes must match in
+every stage but 3b. One instance serves one camera stream.
 """
 
 from __future__ import annotations
@@ -33,8 +39,9 @@ from fleetsight.proto.messages import Track
 
 from ..kalman import MEASUREMENT_DIM, STATE_DIM
 from .bookkeeping import FrameClock, FrameRejected, InputCounters, TrackIdAllocator
+from .frame_costs import FrameCosts, measure_frame
 from .gallery import AppearanceGallery
-from .matching import Match, matching_cascade, min_cost_matching
+from .matching import Match, matching_cascade, min_cost_matching, sliced
 from .observation import Observation
 from .settings import DeepSortSettings
 from .spaces import StateSpace, make_space, observation_stds
@@ -70,8 +77,6 @@ class DeepSortTracker:
         self.counters = InputCounters()
         self._mahalanobis_gate = float(chi2.ppf(settings.mahalanobis_gate_probability, MEASUREMENT_DIM))
         self._known_classes = None if settings.known_class_ids is None else set(settings.known_class_ids)
-        self._frame_d1 = self._frame_proximity = np.zeros((0, 0))
-        self._frame_same_class = np.zeros((0, 0), dtype=bool)
 
     @property
     def tracks(self) -> list[TrackRecord]:
@@ -96,18 +101,23 @@ class DeepSortTracker:
 
     def update(self, observations: list[Observation], dt_s: float, messages: bool = True) -> list[Track]:
         """Algorithm 2 for one frame, dt_s seconds after the previous one."""
-        self._predict(dt_s)
-        self._measure_frame(observations)
-        cascade_matches, unmatched_tracks, unmatched_detections = self._match_cascade(observations)
-        tentative_matches, unmatched_detections = self._match_tentative_by_motion(
-            observations, unmatched_detections
-        )
+        observations = self._distinct(observations)
+        measurements = np.array([o.measurement for o in observations]).reshape(-1, MEASUREMENT_DIM)
+        means, covariances = self._predict(dt_s)
+        costs = measure_frame(self.tracks, means, covariances, observations, measurements, self.space,
+                              self.settings, self._mahalanobis_gate)
+        cascade_matches, unmatched_tracks, unmatched_detections = self._match_cascade(costs, len(observations))
+        tentative_matches, unmatched_detections = self._match_tentative_by_motion(costs, unmatched_detections)
         proximity_matches, unmatched_tracks, unmatched_detections = self._match_proximity(
-            observations, tentative_matches, unmatched_tracks, unmatched_detections
+            costs, tentative_matches, unmatched_tracks, unmatched_detections
         )
-        self._update_matched(cascade_matches + tentative_matches + proximity_matches, observations)
+        reclassified, unmatched_tracks, unmatched_detections = self._match_reclassified(
+            costs, unmatched_tracks, unmatched_detections
+        )
+        matches = cascade_matches + tentative_matches + proximity_matches + reclassified
+        self._update_matched(matches, observations, measurements, means, covariances)
         self._mark_missed(unmatched_tracks)
-        self._start_tracks(observations, unmatched_detections)
+        self._start_tracks(observations, measurements, unmatched_detections)
         self._remove_deleted()
         return self._as_messages() if messages else []
 
@@ -121,9 +131,21 @@ class DeepSortTracker:
                 admitted.append(observation)
         return admitted, rejected
 
-    def _predict(self, dt_s: float) -> None:
+    def _distinct(self, observations: list[Observation]) -> list[Observation]:
+        if len(observations) < 2 or not self.space.suppresses_duplicates:
+            return observations
+        keep = self.space.distinct_observations(
+            np.array([o.measurement for o in observations]), np.array([o.score for o in observations])
+        )
+        if keep.all():
+            return observations
+        self.counters.notes["duplicate_suppressed"] += int((~keep).sum())
+        return [o for o, kept in zip(observations, keep) if kept]
+
+    def _predict(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Every track moved on by dt_s; returns the predicted means (T, 8) and covariances (T, 8, 8)."""
         if not self.tracks:
-            return
+            return np.zeros((0, STATE_DIM)), np.zeros((0, STATE_DIM, STATE_DIM))
         means = np.stack([t.mean for t in self.tracks])
         covariances = np.stack([t.covariance for t in self.tracks])
         means, covariances = self.space.kalman.predict_many(
@@ -133,101 +155,27 @@ class DeepSortTracker:
             track.mean, track.covariance = mean, covariance
             track.age += 1
             track.time_since_update += 1
+        return means, covariances
 
-    def _measure_frame(self, observations: list[Observation]) -> None:
-        """d1, proximity and class agreement for every (track, detection) pair, once per frame:
-        the matching stages index into these (tracks do not move between the stages)."""
-        shape = (len(self.tracks), len(observations))
-        if not self.tracks or not observations:
-            self._frame_d1, self._frame_proximity = np.zeros(shape), np.zeros(shape)
-            self._frame_same_class = np.zeros(shape, dtype=bool)
-            return
-        means = np.stack([t.mean for t in self.tracks])
-        covariances = np.stack([t.covariance for t in self.tracks])
-        projected, innovation = self.space.kalman.project_many(
-            means, covariances, self.space.measurement_std(means[:, :MEASUREMENT_DIM])
-        )
-        measurements = np.stack([o.measurement for o in observations])
-        self._frame_d1 = self.space.kalman.gating_distances(projected, innovation, measurements)
-        self._frame_proximity = np.clip(self.space.proximity_cost(means, measurements), 0.0, 1.0)
-        track_classes = np.array([t.class_id for t in self.tracks])
-        detection_classes = np.array([o.class_id for o in observations])
-        self._frame_same_class = track_classes[:, None] == detection_classes[None, :]
-
-    def _match_cascade(self, observations: list[Observation]) -> tuple[list[Match], list[int], list[int]]:
+    def _match_cascade(self, costs: FrameCosts, detections: int) -> tuple[list[Match], list[int], list[int]]:
         confirmed = [i for i, t in enumerate(self.tracks) if t.is_confirmed]
-
-        def combined_cost(track_indices: list[int], detection_indices: list[int]) -> np.ndarray:
-            return self._combined_cost(observations, track_indices, detection_indices)
-
         return matching_cascade(
-            combined_cost, confirmed, list(range(len(observations))),
+            sliced(costs.combined), confirmed, list(range(detections)),
             [t.time_since_update for t in self.tracks], self.settings.max_age,
         )
 
-    def _combined_cost(
-        self, observations: list[Observation], track_indices: list[int], detection_indices: list[int]
-    ) -> np.ndarray:
-        """c = lambda * d1 / t1 + (1 - lambda) * d2 where b1 * b2 = 1, +inf elsewhere.
-
-        Where d2 is unknown (no embedding on one side) the pair passes b2, and d2 is replaced by
-        the proximity cost clipped to [0, 1] (1 - IoU for boxes) or, with
-        missing_appearance="motion", c = d1 / t1 alone.
-        """
-        d1 = self._frame_d1[np.ix_(track_indices, detection_indices)]
-        motion = d1 / self._mahalanobis_gate
-        d2 = self._appearance_distances(observations, track_indices, detection_indices)
-        appearance_known = ~np.isnan(d2)
-        if self.settings.missing_appearance == "proximity" and not appearance_known.all():
-            d2 = np.where(appearance_known, d2, self._proximity(observations, track_indices, detection_indices))
-            substitute_weight = self.settings.motion_weight
-        else:
-            d2 = np.where(appearance_known, d2, 0.0)
-            substitute_weight = 1.0
-        weight = np.where(appearance_known, self.settings.motion_weight, substitute_weight)
-        cost = weight * motion + (1 - weight) * d2
-        admissible = (d1 <= self._mahalanobis_gate) & (~appearance_known | (d2 <= self.settings.appearance_gate))
-        admissible &= self._same_class(observations, track_indices, detection_indices)
-        return np.where(admissible, cost, np.inf)
-
-    def _proximity(
-        self, observations: list[Observation], track_indices: list[int], detection_indices: list[int]
-    ) -> np.ndarray:
-        return self._frame_proximity[np.ix_(track_indices, detection_indices)]
-
-    def _appearance_distances(
-        self, observations: list[Observation], track_indices: list[int], detection_indices: list[int]
-    ) -> np.ndarray:
-        """d2 (tracks, detections); NaN where either side has no embedding."""
-        d2 = np.full((len(track_indices), len(detection_indices)), np.nan)
-        with_embedding = [k for k, j in enumerate(detection_indices) if observations[j].embedding is not None]
-        if not with_embedding:
-            return d2
-        embeddings = np.stack([observations[detection_indices[k]].embedding for k in with_embedding])  # type: ignore[misc]
-        for row, track_index in enumerate(track_indices):
-            d2[row, with_embedding] = self.tracks[track_index].gallery.cosine_distances(embeddings)
-        return d2
-
     def _match_tentative_by_motion(
-        self, observations: list[Observation], unmatched_detections: list[int]
+        self, costs: FrameCosts, unmatched_detections: list[int]
     ) -> tuple[list[Match], list[int]]:
         """The adaptation for low frame rates: tentative tracks on the same gated cost."""
         if not self.settings.tentative_motion_matching:
             return [], unmatched_detections
         tentative = [i for i, t in enumerate(self.tracks) if not t.is_confirmed]
-
-        def combined_cost(track_indices: list[int], detection_indices: list[int]) -> np.ndarray:
-            return self._combined_cost(observations, track_indices, detection_indices)
-
-        matches, _, unmatched_detections = min_cost_matching(combined_cost, tentative, unmatched_detections)
+        matches, _, unmatched_detections = min_cost_matching(sliced(costs.combined), tentative, unmatched_detections)
         return matches, unmatched_detections
 
     def _match_proximity(
-        self,
-        observations: list[Observation],
-        matched: list[Match],
-        unmatched_tracks: list[int],
-        unmatched_detections: list[int],
+        self, costs: FrameCosts, matched: list[Match], unmatched_tracks: list[int], unmatched_detections: list[int]
     ) -> tuple[list[Match], list[int], list[int]]:
         """Stage 2: tentative tracks still free, and confirmed ones matched last frame."""
         already = {i for i, _ in matched}
@@ -235,51 +183,53 @@ class DeepSortTracker:
             i for i in unmatched_tracks if self.tracks[i].time_since_update == 1
         ]
         left_out = [i for i in unmatched_tracks if self.tracks[i].time_since_update != 1]
-
-        def proximity_cost(track_indices: list[int], detection_indices: list[int]) -> np.ndarray:
-            cost = self._proximity(observations, track_indices, detection_indices)
-            admissible = (cost < self.space.proximity_threshold) & self._same_class(
-                observations, track_indices, detection_indices
-            )
-            return np.where(admissible, cost, np.inf)
-
         matches, unmatched, unmatched_detections = min_cost_matching(
-            proximity_cost, candidates, unmatched_detections
+            sliced(costs.proximity), candidates, unmatched_detections
         )
         return matches, left_out + unmatched, unmatched_detections
 
-    def _same_class(
-        self, observations: list[Observation], track_indices: list[int], detection_indices: list[int]
-    ) -> np.ndarray:
-        return self._frame_same_class[np.ix_(track_indices, detection_indices)]
+    def _match_reclassified(
+        self, costs: FrameCosts, unmatched_tracks: list[int], unmatched_detections: list[int]
+    ) -> tuple[list[Match], list[int], list[int]]:
+        """Stage 3b: confirmed tracks still free, and poses of another class standing on them."""
+        confirmed = [i for i in unmatched_tracks if self.tracks[i].is_confirmed]
+        matches, still_free, unmatched_detections = min_cost_matching(
+            sliced(costs.reclassify), confirmed, unmatched_detections
+        )
+        self.counters.notes["reclassified"] += len(matches)
+        return matches, still_free + [i for i in unmatched_tracks if not self.tracks[i].is_confirmed], unmatched_detections
 
-    def _update_matched(self, matches: list[Match], observations: list[Observation]) -> None:
+    def _update_matched(self, matches: list[Match], observations: list[Observation], measurements: np.ndarray,
+                        means: np.ndarray, covariances: np.ndarray) -> None:
+        """Kalman update of the matched tracks from their predictions means (T, 8), covariances (T, 8, 8)."""
         if not matches:
             return
-        tracks = [self.tracks[i] for i, _ in matches]
-        matched = [observations[j] for _, j in matches]
+        rows, columns = [i for i, _ in matches], [j for _, j in matches]
+        matched = [observations[j] for j in columns]
         means, covariances = self.space.kalman.update_many(
-            np.stack([t.mean for t in tracks]),
-            np.stack([t.covariance for t in tracks]),
-            np.stack([o.measurement for o in matched]),
-            observation_stds(self.space, matched),
+            means[rows], covariances[rows], measurements[columns],
+            observation_stds(self.space, matched, measurements[columns]),
         )
-        for track, observation, mean, covariance in zip(tracks, matched, means, covariances):
+        for track_index, observation, mean, covariance in zip(rows, matched, means, covariances):
+            track = self.tracks[track_index]
             track.mean, track.covariance = mean, covariance
             track.gallery.add(observation.embedding)
             track.last_box_xyxy = observation.box_xyxy
+            track.vote_class(observation.class_id, observation.class_name, observation.score)
             track.mark_hit(self.settings.n_init)
 
     def _mark_missed(self, unmatched_tracks: list[int]) -> None:
         for track_index in unmatched_tracks:
             self.tracks[track_index].mark_missed(self.settings.max_age)
 
-    def _start_tracks(self, observations: list[Observation], unmatched_detections: list[int]) -> None:
-        unmatched_detections = self._without_duplicates(observations, unmatched_detections)
+    def _start_tracks(self, observations: list[Observation], measurements: np.ndarray,
+                      unmatched_detections: list[int]) -> None:
+        unmatched_detections = self._without_duplicates(measurements, unmatched_detections)
         if not unmatched_detections:
             return
         newcomers = [observations[j] for j in unmatched_detections]
-        for observation, measurement_std in zip(newcomers, observation_stds(self.space, newcomers)):
+        stds = observation_stds(self.space, newcomers, measurements[unmatched_detections])
+        for observation, measurement_std in zip(newcomers, stds):
             mean, covariance = self.space.kalman.initiate(
                 observation.measurement, measurement_std,
                 self.space.initial_velocity_std(observation.measurement),
@@ -287,26 +237,24 @@ class DeepSortTracker:
             gallery = AppearanceGallery(self.settings.gallery_size)
             gallery.add(observation.embedding)
             life = Life.CONFIRMED if self.settings.n_init <= 1 else Life.TENTATIVE
-            self.tracks.append(TrackRecord(
+            track = TrackRecord(
                 track_id=self.state.ids(), class_id=observation.class_id,
                 class_name=observation.class_name, mean=mean, covariance=covariance,
                 gallery=gallery, life=life, last_box_xyxy=observation.box_xyxy,
-            ))
+            )
+            track.vote_class(observation.class_id, observation.class_name, observation.score)
+            self.tracks.append(track)
 
-    def _without_duplicates(self, observations: list[Observation], detection_indices: list[int]) -> list[int]:
-        """Drop (and count) detections that sit on a same-class track matched this frame."""
-        fresh = [t for t in self.tracks if t.time_since_update == 0]
-        if not fresh or not detection_indices:
+    def _without_duplicates(self, measurements: np.ndarray, detection_indices: list[int]) -> list[int]:
+        """Drop (and count) detections that sit on a track matched this frame, whatever its class."""
+        if not self.space.suppresses_duplicates or not detection_indices:
             return detection_indices
-        kept = []
-        for class_id in {observations[j].class_id for j in detection_indices}:
-            means = np.array([t.mean for t in fresh if t.class_id == class_id]).reshape(-1, STATE_DIM)
-            candidates = [j for j in detection_indices if observations[j].class_id == class_id]
-            measurements = np.stack([observations[j].measurement for j in candidates])
-            duplicate = self.space.duplicates(means, measurements)
-            self.counters.notes["duplicate_not_started"] += int(duplicate.sum())
-            kept += [j for j, is_duplicate in zip(candidates, duplicate) if not is_duplicate]
-        return sorted(kept)
+        fresh = [t for t in self.tracks if t.time_since_update == 0]
+        if not fresh:
+            return detection_indices
+        duplicate = self.space.duplicates(np.stack([t.mean for t in fresh]), measurements[detection_indices])
+        self.counters.notes["duplicate_not_started"] += int(duplicate.sum())
+        return [j for j, is_duplicate in zip(detection_indices, duplicate) if not is_duplicate]
 
     def _remove_deleted(self) -> None:
         self.state.tracks = [t for t in self.tracks if t.life is not Life.DELETED]

@@ -34,11 +34,12 @@ ARENA_FPS = 30.0
 DEFAULT_ARENA_SEEDS = (10100, 10101)
 
 
-def parse_seeds(text: str) -> list[int]:
-    """'10100,10101' -> [10100, 10101]; every seed must be an evaluation seed."""
-    from fleetsight.arena.seeds import require_evaluation_seed
+def parse_seeds(text: str, tuning: bool = False) -> list[int]:
+    """'10100,10101' -> [10100, 10101]; evaluation seeds (>= 10000), or with tuning training seeds."""
+    from fleetsight.arena.seeds import require_evaluation_seed, require_training_seed
 
-    return [require_evaluation_seed(seed) for seed in integer_list(text, "--seeds", minimum=None)]
+    check = require_training_seed if tuning else require_evaluation_seed
+    return [check(seed) for seed in integer_list(text, "--tuning-seeds" if tuning else "--seeds", minimum=None)]
 
 
 @dataclass(frozen=True)
@@ -94,12 +95,12 @@ class PerceivedSequence:
 
 
 def perceive(seed: int, frames: int = ARENA_FRAMES, model_path: str | None = None) -> PerceivedSequence:
-    """Render and perceive one evaluation sequence (the slow part: once per seed)."""
+    """Render and perceive one sequence (the slow part: once per seed); seeds come checked from
+    parse_seeds (evaluation seeds, or training seeds for tuning)."""
     from fleetsight.arena.export import mot_lines
     from fleetsight.arena.scene import Arena
-    from fleetsight.arena.seeds import require_evaluation_seed
 
-    arena = Arena.from_config(arena_config(require_evaluation_seed(seed)))
+    arena = Arena.from_config(arena_config(seed))
     chain = PerceptionChain(arena, model_path)
     gt_rows, detection_rows, perceived = [], [], []
     for index in tqdm(range(frames), desc=f"arena seed {seed}", unit="frame", file=sys.stderr):

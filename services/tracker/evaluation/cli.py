@@ -42,7 +42,10 @@ def _run_arena(arguments: argparse.Namespace, gaps: list[int]) -> int:
     """Render evaluation seeds, perceive them once, then track every gap."""
     from .arena import ARENA_FRAMES, DEFAULT_ARENA_SEEDS, evaluate_box_gap, evaluate_world_gap, parse_seeds, perceive
 
-    seeds = parse_seeds(arguments.seeds) if arguments.seeds else list(DEFAULT_ARENA_SEEDS)
+    if arguments.seeds and arguments.tuning_seeds:
+        raise ConfigError("give --seeds (evaluation) or --tuning-seeds (parameter choice), not both")
+    tuning = arguments.tuning_seeds is not None
+    seeds = parse_seeds(arguments.tuning_seeds or arguments.seeds, tuning) if (tuning or arguments.seeds) else list(DEFAULT_ARENA_SEEDS)
     settings = _benchmark_settings(arguments)
     make_tracker = partial(make_box_tracker, arguments.tracker, settings=settings)
     if arguments.tracker != "deepsort":
@@ -54,7 +57,7 @@ def _run_arena(arguments: argparse.Namespace, gaps: list[int]) -> int:
         else evaluate_box_gap(perceived, gap, make_tracker)
         for gap in gaps
     ]
-    data = f"arena seeds {','.join(map(str, seeds))} ({frames} frames)"
+    data = f"arena {'tuning ' if tuning else ''}seeds {','.join(map(str, seeds))} ({frames} frames)"
     document = as_document(arguments.tracker, data, "network", "all", results)
     _report(arguments, document, data)
     return 0

@@ -14,10 +14,10 @@ def box(cx: float, cy: float, width: float = 40.0, height: float = 100.0, **fiel
     return Observation.from_box_xyxy([cx - width / 2, cy - height / 2, cx + width / 2, cy + height / 2], **fields)
 
 
-def robot(x: float, y: float, yaw: float = 0.0, class_id: int = 0, embedding=None) -> Observation:
+def robot(x: float, y: float, yaw: float = 0.0, class_id: int = 0, embedding=None, score: float = 0.9) -> Observation:
     world = Transform(translation_m=[x, y, 0.0], rotation_xyzw=quaternion_from_yaw(yaw))
     camera = Transform(translation_m=[x, y, 2.0], rotation_xyzw=[0.0, 0.0, 0.0, 1.0])
-    pose = Pose(detection_index=0, class_id=class_id, class_name=f"type{class_id}", score=0.9, camera=camera, world=world)
+    pose = Pose(detection_index=0, class_id=class_id, class_name=f"type{class_id}", score=score, camera=camera, world=world)
     return Observation.from_pose(pose, embedding=embedding)
 
 

@@ -82,13 +82,34 @@ def test_appearance_gate_decides_the_cascade(world_tracker, embedding, expected_
     assert sorted(t.track_id for t in result.tracks) == expected_ids
 
 
-def test_classes_never_match_each_other(world_tracker):
+def test_classes_never_match_each_other_where_two_robots_fit(world_tracker):
     tracker = world_tracker()
     run(tracker, [[robot(0.0, 0.0, class_id=0)]] * 5)
-    result = tracker.step(5, 5 / 30, [robot(0.0, 0.0, class_id=1)])
+    result = tracker.step(5, 5 / 30, [robot(0.12, 0.0, class_id=1)])  # inside every gate, 12 cm away
     by_id = {t.track_id: t for t in result.tracks}
     assert by_id[1].class_id == 0 and by_id[1].time_since_update == 1
     assert by_id[2].class_id == 1
+
+
+@pytest.mark.parametrize("reclassify_distance_m, expected_ids", [(0.1, [1]), (0.0, [1, 2])])
+def test_a_misread_type_on_the_tracks_spot_keeps_the_id_and_the_voted_class(
+    world_tracker, reclassify_distance_m, expected_ids
+):
+    tracker = world_tracker(world={"reclassify_distance_m": reclassify_distance_m})
+    run(tracker, [[robot(0.01 * f, 0.0, class_id=0)] for f in range(10)])
+    results = [tracker.step(f + 1, f / 30, [robot(0.01 * f, 0.0, class_id=1)]) for f in range(10, 13)]
+    assert sorted(t.track_id for t in results[-1].tracks) == expected_ids
+    if reclassify_distance_m:
+        assert results[-1].tracks[0].class_id == 0, "three misreads outvoted ten right readings"
+        assert results[-1].tracks[0].time_since_update == 0
+        assert tracker.counters.notes["reclassified"] == 3
+
+
+def test_a_track_takes_the_class_most_of_its_poses_had(world_tracker):
+    tracker = world_tracker()
+    frames = [[robot(0.01 * f, 0.0, class_id=0 if f < 3 else 1)] for f in range(12)]
+    assert run(tracker, frames)[-1].tracks[0].class_id == 1
+    assert tracker.state.ids.next_id == 2
 
 
 def test_ids_belong_to_the_instance(image_tracker):
@@ -155,7 +176,16 @@ def test_a_duplicate_detection_of_a_robot_starts_no_track_on_the_floor(world_tra
     results = run(tracker, frames)
     assert tracker.state.ids.next_id == 2, "the duplicate became a track"
     assert all(len(r.tracks) == 1 for r in results)
-    assert tracker.counters.notes["duplicate_not_started"] == 10
+    notes = tracker.counters.notes
+    assert notes["duplicate_suppressed"] + notes["duplicate_not_started"] == 10
+
+
+def test_two_poses_of_one_robot_in_a_frame_leave_the_better_scored_one(world_tracker):
+    tracker = world_tracker()
+    frames = [[robot(0.02 * f, 0.0, score=0.9), robot(0.02 * f + 0.05, 0.0, class_id=1, score=0.4)] for f in range(8)]
+    results = run(tracker, frames)
+    assert [(t.track_id, t.class_id) for t in results[-1].tracks] == [(1, 0)]
+    assert tracker.counters.notes["duplicate_suppressed"] == 8
 
 
 def test_two_robots_side_by_side_still_get_two_tracks(world_tracker):

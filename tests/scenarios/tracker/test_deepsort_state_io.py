@@ -24,6 +24,7 @@ def test_restored_tracker_continues_with_the_same_ids_and_state(tmp_path):
     restored = load_state(tmp_path / "state.json", SETTINGS)
     for a, b in zip(original.tracks, restored.tracks):
         assert (a.track_id, a.life, a.hits, a.age) == (b.track_id, b.life, b.hits, b.age)
+        assert (a.class_id, a.class_votes) == (b.class_id, b.class_votes)
         np.testing.assert_allclose(a.mean, b.mean)
         np.testing.assert_allclose(a.covariance, b.covariance)
     assert len(restored.tracks[0].gallery) == 10
@@ -53,19 +54,31 @@ def corrupt(data: dict, change: str) -> dict:
         data["tracks"][0]["covariance"] = [[1.0]]
     elif change == "missing":
         del data["tracks"][0]["mean"]
+    elif change == "vote":
+        data["tracks"][0]["class_votes"][0][2] = float("inf")
     return data
 
 
 @pytest.mark.parametrize(
     "change, message",
     [("format", "format"), ("space", "space"), ("next_id", "reissue"), ("nan", "non-finite"),
-     ("shape", "shape"), ("missing", "malformed")],
+     ("shape", "shape"), ("missing", "malformed"), ("vote", "class vote is not finite")],
 )
 def test_bad_state_files_are_refused_with_the_reason(tmp_path, change, message):
     path = tmp_path / "state.json"
     path.write_text(json.dumps(corrupt(state_to_dict(tracked()), change)))
     with pytest.raises(TrackerStateError, match=message):
         load_state(path, SETTINGS)
+
+
+def test_a_state_saved_before_class_votes_restores_the_saved_class(tmp_path):
+    data = state_to_dict(tracked())
+    for track in data["tracks"]:
+        del track["class_votes"]
+    path = tmp_path / "state.json"
+    path.write_text(json.dumps(data))
+    restored = load_state(path, SETTINGS)
+    assert [(t.class_id, t.class_votes) for t in restored.tracks] == [(0, {0: 10.0}), (0, {0: 10.0})]
 
 
 @pytest.mark.parametrize("content, message", [("{not json", "not JSON"), ("[1, 2]", "object")])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fleetsight.arena.motion import MotionConfig, MotionSimulator, formation_offsets
+from fleetsight.arena.motion import MotionConfig, MotionSimulator, formation_offsets, resolve_contacts
 
 REGION = (-1.0, 1.0, -0.8, 0.8)
 
@@ -68,3 +68,22 @@ def test_keyframes_make_a_low_frame_rate_copy():
     assert low.fps == 6.0 and len(low) == 18
     assert np.array_equal(low.poses[3], trajectory.poses[15]) and low.frame_indices[3] == 15
     assert trajectory.world_poses(0).shape == (5, 4, 4)
+
+
+def test_contacts_are_resolved_by_hand():
+    positions = np.array([[0.0, 0.0], [0.1, 0.0], [5.0, 5.0]])
+    both = resolve_contacts(positions, 0.3, np.array([True, True, True]))
+    np.testing.assert_allclose(both, [[-0.1, 0.0], [0.2, 0.0], [5.0, 5.0]], atol=1e-12)
+    only_second = resolve_contacts(positions, 0.3, np.array([False, True, True]))
+    np.testing.assert_allclose(only_second, [[0.0, 0.0], [0.3, 0.0], [5.0, 5.0]], atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [2, 5])
+def test_formation_robots_never_drive_through_each_other(seed):
+    config = MotionConfig(mode="formation", robots=5, formation={"leader_path": "figure_eight", "path_scale": 0.5})
+    poses = simulate(config, 900, seed=seed).poses[:, :, :2]
+    distance = np.linalg.norm(poses[:, :, None] - poses[:, None], axis=3) + np.eye(5) * 9
+    assert distance.min() >= config.contact_distance_m - 0.01
+    unsolid = simulate(config.model_copy(update={"contact_distance_m": 0.0}), 900, seed=seed).poses[:, :, :2]
+    distance = np.linalg.norm(unsolid[:, :, None] - unsolid[:, None], axis=3) + np.eye(5) * 9
+    assert distance.min() < 0.2, "the scene no longer needs the contact constraint: the test proves nothing"

@@ -127,8 +127,8 @@ def test_a_poses_own_noise_is_floored_in_world_space_only():
 
     world = make_space("world", ImageSpaceSettings(), WorldSpaceSettings(pose_std_floor_fraction=0.5))
     confident = Observation(0, "r", 0.9, np.zeros(4), measurement_std=np.array([0.001, 0.001, 0.001, 0.03]))
-    (stds,) = observation_stds(world, [confident])
+    (stds,) = observation_stds(world, [confident], confident.measurement[None])
     assert np.allclose(stds, [0.01, 0.01, 0.05, 0.03])  # half the defaults (0.02, 0.02, 0.1, 0.02), or its own
     image = make_space("image", ImageSpaceSettings(), WorldSpaceSettings())
     tight = Observation(0, "r", 0.9, np.array([100.0, 100.0, 0.5, 80.0]), measurement_std=np.full(4, 1e-3))
-    assert np.allclose(observation_stds(image, [tight])[0], 1e-3)
+    assert np.allclose(observation_stds(image, [tight], tight.measurement[None])[0], 1e-3)

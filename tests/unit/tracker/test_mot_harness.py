@@ -106,6 +106,8 @@ def test_cli_scores_our_tracker_and_writes_the_issue_json(tmp_path, capsys):
     [
         (["--arena", "--seeds", "10000", "--model", "/nonexistent/weights.pt"], "/nonexistent/weights.pt"),
         (["--arena", "--seeds", "5"], "training seed"),
+        (["--arena", "--tuning-seeds", "10100"], "reserved for evaluation"),
+        (["--arena", "--seeds", "10100", "--tuning-seeds", "3"], "not both"),
         (["--gaps", "0"], "integers >= 1"),
         ([], "needs --data"),
     ],

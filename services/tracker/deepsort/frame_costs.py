@@ -1,0 +1,99 @@
+"""Every (track, detection) cost of one frame, computed once: the matching stages only slice it.
+
+Tracks do not move between the stages of one frame, so d1, d2, proximity and the class and
+same-object tests are matrices over all tracks and all detections; each stage's cost is one of
+the three stage matrices below restricted to its candidates (+inf = the pair may never match):
+
+* ``combined``: c = lambda * d1 / t1 + (1 - lambda) * d2 where b1 * b2 = 1 and classes match
+  (cascade and tentative stages). Where d2 is unknown (no embedding on one side) the pair passes
+  b2 and d2 is replaced by the proximity cost clipped to [0, 1], or with missing_appearance =
+  "motion" c = d1 / t1 alone;
+* ``proximity``: the space's proximity cost where it passes the space's threshold and classes match;
+* ``reclassify``: the proximity cost where the detection, of another class, stands on the track
+  (the space's same-object test) and its appearance, where known, passes the gate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..kalman import MEASUREMENT_DIM
+from .observation import Observation
+from .settings import DeepSortSettings
+from .spaces import StateSpace
+from .track import TrackRecord
+
+
+@dataclass(frozen=True)
+class FrameCosts:
+    """Stage cost matrices (tracks, detections), +inf where a pair is inadmissible."""
+
+    combined: np.ndarray
+    proximity: np.ndarray
+    reclassify: np.ndarray
+
+    @classmethod
+    def empty(cls, tracks: int, detections: int) -> FrameCosts:
+        blocked = np.full((tracks, detections), np.inf)
+        return cls(blocked, blocked, blocked)
+
+
+def measure_frame(
+    tracks: list[TrackRecord], means: np.ndarray, covariances: np.ndarray, observations: list[Observation],
+    measurements: np.ndarray, space: StateSpace, settings: DeepSortSettings, mahalanobis_gate: float,
+) -> FrameCosts:
+    """The frame's costs; means (T, 8) and covariances (T, 8, 8) are the tracks' predictions,
+    measurements (D, 4) the observations'."""
+    if not tracks or not observations:
+        return FrameCosts.empty(len(tracks), len(observations))
+    projected, innovation = space.kalman.project_many(
+        means, covariances, space.measurement_std(means[:, :MEASUREMENT_DIM])
+    )
+    d1 = space.kalman.gating_distances(projected, innovation, measurements)
+    raw_proximity = space.proximity_cost(means, measurements)
+    near = raw_proximity < space.proximity_threshold
+    proximity = np.clip(raw_proximity, 0.0, 1.0)
+    same_class = np.array([t.class_id for t in tracks])[:, None] == np.array([o.class_id for o in observations])[None, :]
+    d2 = appearance_distances(tracks, observations)
+    appearance_known = ~np.isnan(d2)
+    appearance_passes = ~appearance_known | (d2 <= settings.appearance_gate)
+
+    combined = _combined_cost(d1 / mahalanobis_gate, d2, appearance_known, proximity, settings)
+    combined_admissible = (d1 <= mahalanobis_gate) & appearance_passes & same_class
+    reclassify_admissible = space.same_object(means, measurements) & near & ~same_class & appearance_passes
+    return FrameCosts(
+        combined=np.where(combined_admissible, combined, np.inf),
+        proximity=np.where(near & same_class, proximity, np.inf),
+        reclassify=np.where(reclassify_admissible, proximity, np.inf),
+    )
+
+
+def appearance_distances(tracks: list[TrackRecord], observations: list[Observation]) -> np.ndarray:
+    """d2 (tracks, detections): the smallest cosine distance to each track's gallery; NaN where
+    either side has no embedding."""
+    d2 = np.full((len(tracks), len(observations)), np.nan)
+    with_embedding = [j for j, o in enumerate(observations) if o.embedding is not None]
+    if not with_embedding:
+        return d2
+    embeddings = np.stack([observations[j].embedding for j in with_embedding])  # type: ignore[misc]
+    for row, track in enumerate(tracks):
+        d2[row, with_embedding] = track.gallery.cosine_distances(embeddings)
+    return d2
+
+
+def _combined_cost(
+    motion: np.ndarray, d2: np.ndarray, appearance_known: np.ndarray, proximity: np.ndarray,
+    settings: DeepSortSettings,
+) -> np.ndarray:
+    """c = lambda * motion + (1 - lambda) * d2, with d2's substitute where it is unknown."""
+    if settings.missing_appearance == "proximity":
+        return np.where(
+            appearance_known,
+            settings.motion_weight * motion + (1 - settings.motion_weight) * np.nan_to_num(d2),
+            settings.motion_weight * motion + (1 - settings.motion_weight) * proximity,
+        )
+    return np.where(
+        appearance_known, settings.motion_weight * motion + (1 - settings.motion_weight) * np.nan_to_num(d2), motion
+    )
