@@ -56,7 +56,8 @@ class ConstantVelocityKalman:
         transition = np.eye(STATE_DIM)
         transition[:MEASUREMENT_DIM, MEASUREMENT_DIM:] = dt_s * np.eye(MEASUREMENT_DIM)
         predicted_means = means @ transition.T
-        predicted_means[:, self._angular] = wrap_angles(predicted_means[:, self._angular])
+        if self._angular.size:
+            predicted_means[:, self._angular] = wrap_angles(predicted_means[:, self._angular])
         predicted_covariances = transition @ covariances @ transition.T + self._process_noise(
             acceleration_std, dt_s
         )
@@ -84,7 +85,8 @@ class ConstantVelocityKalman:
         gain = np.swapaxes(np.linalg.solve(innovation, np.swapaxes(cross, 1, 2)), 1, 2)
         residual = self.residuals(measurements, means[:, :MEASUREMENT_DIM])
         new_means = means + np.einsum("kij,kj->ki", gain, residual)
-        new_means[:, self._angular] = wrap_angles(new_means[:, self._angular])
+        if self._angular.size:
+            new_means[:, self._angular] = wrap_angles(new_means[:, self._angular])
         new_covariances = covariances - gain @ innovation @ np.swapaxes(gain, 1, 2)
         # Keep it symmetric: round-off accumulates over thousands of frames otherwise.
         return new_means, 0.5 * (new_covariances + np.swapaxes(new_covariances, 1, 2))
@@ -106,7 +108,8 @@ class ConstantVelocityKalman:
     def residuals(self, measurements: np.ndarray, predicted: np.ndarray) -> np.ndarray:
         """measurement - predicted, broadcast, with angular components wrapped."""
         difference = measurements - predicted
-        difference[..., self._angular] = wrap_angles(difference[..., self._angular])
+        if self._angular.size:
+            difference[..., self._angular] = wrap_angles(difference[..., self._angular])
         return difference
 
     @staticmethod

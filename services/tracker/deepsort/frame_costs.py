@@ -2,10 +2,12 @@
 
 Tracks do not move between the stages of one frame, so d1, d2, proximity and the class and
 same-object tests are matrices over all tracks and all detections; each stage's cost is one of
-the three stage matrices below restricted to its candidates (+inf = the pair may never match):
+the stage matrices below restricted to its candidates (+inf = the pair may never match):
 
 * ``combined``: c = lambda * d1 / t1 + (1 - lambda) * d2 where b1 * b2 = 1 and classes match
-  (cascade and tentative stages). Where d2 is unknown (no embedding on one side) the pair passes
+  (the tentative stage); ``cascade`` the same, in image space only where the predicted box and
+  the detection overlap at least ``image.cascade_min_iou`` (confirmed tracks know their velocity;
+  a new track's prediction stands still, so its next box may not overlap at low frame rates). Where d2 is unknown (no embedding on one side) the pair passes
   b2 and d2 is replaced by the proximity cost clipped to [0, 1], or with missing_appearance =
   "motion" c = d1 / t1 alone;
 * ``proximity``: the space's proximity cost where it passes the space's threshold and classes match;
@@ -30,6 +32,7 @@ from .track import TrackRecord
 class FrameCosts:
     """Stage cost matrices (tracks, detections), +inf where a pair is inadmissible."""
 
+    cascade: np.ndarray
     combined: np.ndarray
     proximity: np.ndarray
     reclassify: np.ndarray
@@ -37,7 +40,7 @@ class FrameCosts:
     @classmethod
     def empty(cls, tracks: int, detections: int) -> FrameCosts:
         blocked = np.full((tracks, detections), np.inf)
-        return cls(blocked, blocked, blocked)
+        return cls(blocked, blocked, blocked, blocked)
 
 
 def measure_frame(
@@ -62,8 +65,12 @@ def measure_frame(
 
     combined = _combined_cost(d1 / mahalanobis_gate, d2, appearance_known, proximity, settings)
     combined_admissible = (d1 <= mahalanobis_gate) & appearance_passes & same_class
+    cascade_admissible = combined_admissible
+    if space.cascade_max_proximity is not None:
+        cascade_admissible = combined_admissible & (raw_proximity <= space.cascade_max_proximity)
     reclassify_admissible = space.same_object(means, measurements) & near & ~same_class & appearance_passes
     return FrameCosts(
+        cascade=np.where(cascade_admissible, combined, np.inf),
         combined=np.where(combined_admissible, combined, np.inf),
         proximity=np.where(near & same_class, proximity, np.inf),
         reclassify=np.where(reclassify_admissible, proximity, np.inf),

@@ -107,6 +107,22 @@ def observations_from_boxes(
     if len(scores) != len(boxes):
         raise ValueError(f"{len(boxes)} boxes but {len(scores)} scores")
     size = boxes[:, 2:] - boxes[:, :2]
+    with np.errstate(invalid="ignore"):
+        good = np.isfinite(boxes).all(axis=1) & (size > 0).all(axis=1) & (scores >= 0.0) & (scores <= 1.0)
+    rejected: Counter[str] = Counter()
+    if not good.all():  # the common case, every box fine, skips the per-reason accounting
+        rejected = _refusal_reasons(boxes, size, scores)
+    keep = np.flatnonzero(good)
+    width, height = size[keep, 0], size[keep, 1]
+    measurements = np.column_stack([boxes[keep, 0] + width / 2, boxes[keep, 1] + height / 2, width / height, height])
+    class_id = _class_id(class_id)
+    observations = [Observation(class_id, class_name, score, measurement, box_xyxy=box)
+                    for score, measurement, box in zip(scores[keep].tolist(), measurements, boxes[keep])]
+    return observations, rejected
+
+
+def _refusal_reasons(boxes: np.ndarray, size: np.ndarray, scores: np.ndarray) -> Counter[str]:
+    """Refused boxes counted by reason, each under the first check it fails."""
     checks = [
         ("non_finite", ~np.isfinite(boxes).all(axis=1)),
         ("negative_box", (size < 0).any(axis=1)),
@@ -115,18 +131,12 @@ def observations_from_boxes(
     ]
     refused = np.zeros(len(boxes), dtype=bool)
     rejected: Counter[str] = Counter()
-    for reason, failing in checks:  # each box counted once, under its first failing check
+    for reason, failing in checks:
         newly = failing & ~refused
         if newly.any():
             rejected[reason] += int(newly.sum())
         refused |= failing
-    keep = np.flatnonzero(~refused)
-    width, height = size[keep, 0], size[keep, 1]
-    measurements = np.column_stack([boxes[keep, 0] + width / 2, boxes[keep, 1] + height / 2, width / height, height])
-    class_id = _class_id(class_id)
-    observations = [Observation(class_id, class_name, float(scores[k]), measurement, box_xyxy=boxes[k])
-                    for k, measurement in zip(keep, measurements)]
-    return observations, rejected
+    return rejected
 
 
 def build_observations(

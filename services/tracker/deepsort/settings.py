@@ -28,6 +28,11 @@ class ImageSpaceSettings(StrictModel):
     max_iou_distance: float = Field(
         0.7, gt=0, le=1, description="stage-2 pairs are admitted where 1 - IoU is below this"
     )
+    cascade_min_iou: float = Field(
+        0.01, ge=0, lt=1, description="the cascade admits a pair only where the track's predicted box "
+        "and the detection overlap at least this much (boxes that do not touch are not the same "
+        "object, whatever the Mahalanobis gate says); 0 turns it off"
+    )
 
 
 class WorldSpaceSettings(StrictModel):

@@ -25,6 +25,7 @@ _MIN_HEIGHT_PX = 1.0
 class StateSpace(Protocol):
     frame_id: str
     suppresses_duplicates: bool  # False: duplicates() and distinct_observations() never drop anything
+    cascade_max_proximity: float | None  # the cascade admits pairs with proximity cost <= this; None: any
     kalman: ConstantVelocityKalman
     proximity_threshold: float
 
@@ -67,6 +68,7 @@ class ImageSpace:
         self.settings = settings
         self.kalman = ConstantVelocityKalman()
         self.proximity_threshold = settings.max_iou_distance
+        self.cascade_max_proximity = 1.0 - settings.cascade_min_iou if settings.cascade_min_iou else None
 
     def measurement_std(self, measurements: np.ndarray) -> np.ndarray:
         return _height_relative(measurements[:, 3], self.settings.measurement_std_per_height,
@@ -117,6 +119,7 @@ class WorldSpace:
         self.settings = settings
         self.kalman = ConstantVelocityKalman(angular=(2,))
         self.proximity_threshold = 1.0
+        self.cascade_max_proximity = None
 
     def measurement_std(self, measurements: np.ndarray) -> np.ndarray:
         s = self.settings

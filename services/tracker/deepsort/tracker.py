@@ -106,7 +106,7 @@ class DeepSortTracker:
         means, covariances = self._predict(dt_s)
         costs = measure_frame(self.tracks, means, covariances, observations, measurements, self.space,
                               self.settings, self._mahalanobis_gate)
-        cascade_matches, unmatched_tracks, unmatched_detections = self._match_cascade(costs, len(observations))
+        cascade_matches, unmatched_tracks, unmatched_detections = self._match_cascade(costs, list(range(len(observations))))
         tentative_matches, unmatched_detections = self._match_tentative_by_motion(costs, unmatched_detections)
         proximity_matches, unmatched_tracks, unmatched_detections = self._match_proximity(
             costs, tentative_matches, unmatched_tracks, unmatched_detections
@@ -157,10 +157,10 @@ class DeepSortTracker:
             track.time_since_update += 1
         return means, covariances
 
-    def _match_cascade(self, costs: FrameCosts, detections: int) -> tuple[list[Match], list[int], list[int]]:
+    def _match_cascade(self, costs: FrameCosts, detection_indices: list[int]) -> tuple[list[Match], list[int], list[int]]:
         confirmed = [i for i, t in enumerate(self.tracks) if t.is_confirmed]
         return matching_cascade(
-            sliced(costs.combined), confirmed, list(range(detections)),
+            sliced(costs.cascade), confirmed, detection_indices,
             [t.time_since_update for t in self.tracks], self.settings.max_age,
         )
 
