@@ -53,15 +53,13 @@ class ConstantVelocityKalman:
 
         means (N, 8), covariances (N, 8, 8), acceleration_std (N, 4) in units per second squared.
         """
-        transition = np.eye(STATE_DIM)
-        transition[:MEASUREMENT_DIM, MEASUREMENT_DIM:] = dt_s * np.eye(MEASUREMENT_DIM)
-        predicted_means = means @ transition.T
+        predicted_means = means.copy()
+        predicted_means[:, :MEASUREMENT_DIM] += dt_s * means[:, MEASUREMENT_DIM:]
         if self._angular.size:
             predicted_means[:, self._angular] = wrap_angles(predicted_means[:, self._angular])
-        predicted_covariances = transition @ covariances @ transition.T + self._process_noise(
-            acceleration_std, dt_s
-        )
-        return predicted_means, predicted_covariances
+        transition = np.eye(STATE_DIM)
+        transition[:MEASUREMENT_DIM, MEASUREMENT_DIM:] = dt_s * np.eye(MEASUREMENT_DIM)
+        return predicted_means, transition @ covariances @ transition.T + self._process_noise(acceleration_std, dt_s)
 
     def project_many(
         self, means: np.ndarray, covariances: np.ndarray, measurement_std: np.ndarray
@@ -84,10 +82,10 @@ class ConstantVelocityKalman:
         # K = P H^T S^-1, solved rather than inverted for stability (S is symmetric).
         gain = np.swapaxes(np.linalg.solve(innovation, np.swapaxes(cross, 1, 2)), 1, 2)
         residual = self.residuals(measurements, means[:, :MEASUREMENT_DIM])
-        new_means = means + np.einsum("kij,kj->ki", gain, residual)
+        new_means = means + (gain @ residual[:, :, None])[:, :, 0]
         if self._angular.size:
             new_means[:, self._angular] = wrap_angles(new_means[:, self._angular])
-        new_covariances = covariances - gain @ innovation @ np.swapaxes(gain, 1, 2)
+        new_covariances = covariances - gain @ np.swapaxes(cross, 1, 2)  # K S K^T = K (P H^T)^T
         # Keep it symmetric: round-off accumulates over thousands of frames otherwise.
         return new_means, 0.5 * (new_covariances + np.swapaxes(new_covariances, 1, 2))
 
@@ -100,10 +98,12 @@ class ConstantVelocityKalman:
         """
         if projected.shape[0] == 0 or measurements.shape[0] == 0:
             return np.zeros((projected.shape[0], measurements.shape[0]))
-        residuals = self.residuals(measurements[None, :, :], projected[:, None, :])  # (N, M, 4)
+        # Laid out (N, 4, M) so one batched (4, 4) @ (4, M) product per track whitens all M residuals.
+        residuals = measurements.T[None, :, :] - projected[:, :, None]
+        if self._angular.size:
+            residuals[:, self._angular, :] = wrap_angles(residuals[:, self._angular, :])
         # One 4x4 inverse per track serves all M detections; S is well conditioned by R.
-        inverse = np.linalg.inv(innovation)  # (N, 4, 4)
-        return np.sum((residuals @ inverse) * residuals, axis=-1)
+        return np.sum((np.linalg.inv(innovation) @ residuals) * residuals, axis=1)
 
     def residuals(self, measurements: np.ndarray, predicted: np.ndarray) -> np.ndarray:
         """measurement - predicted, broadcast, with angular components wrapped."""
@@ -114,15 +114,18 @@ class ConstantVelocityKalman:
 
     @staticmethod
     def _process_noise(acceleration_std: np.ndarray, dt_s: float) -> np.ndarray:
-        """Q (N, 8, 8) of white acceleration acting for dt_s seconds."""
-        variance = acceleration_std**2  # (N, 4)
-        noise = np.zeros((variance.shape[0], STATE_DIM, STATE_DIM))
+        """Q (N, 8, 8) of white acceleration acting for dt_s seconds.
+
+        Q is linear in the per-component variances: one (8, 8) template per component, weighted by
+        each track's variances in a single matrix product (cheaper than filling N matrices)."""
         index = np.arange(MEASUREMENT_DIM)
-        noise[:, index, index] = variance * dt_s**3 / 3.0
-        noise[:, index, index + MEASUREMENT_DIM] = variance * dt_s**2 / 2.0
-        noise[:, index + MEASUREMENT_DIM, index] = variance * dt_s**2 / 2.0
-        noise[:, index + MEASUREMENT_DIM, index + MEASUREMENT_DIM] = variance * dt_s
-        return noise
+        templates = np.zeros((MEASUREMENT_DIM, STATE_DIM, STATE_DIM))
+        templates[index, index, index] = dt_s**3 / 3.0
+        templates[index, index, index + MEASUREMENT_DIM] = dt_s**2 / 2.0
+        templates[index, index + MEASUREMENT_DIM, index] = dt_s**2 / 2.0
+        templates[index, index + MEASUREMENT_DIM, index + MEASUREMENT_DIM] = dt_s
+        variance = acceleration_std**2  # (N, 4)
+        return (variance @ templates.reshape(MEASUREMENT_DIM, -1)).reshape(-1, STATE_DIM, STATE_DIM)
 
 
 def _diagonal(values: np.ndarray) -> np.ndarray:

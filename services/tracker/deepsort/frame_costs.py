@@ -57,7 +57,7 @@ def measure_frame(
     d1 = space.kalman.gating_distances(projected, innovation, measurements)
     raw_proximity = space.proximity_cost(means, measurements)
     near = raw_proximity < space.proximity_threshold
-    proximity = np.clip(raw_proximity, 0.0, 1.0)
+    proximity = np.minimum(np.maximum(raw_proximity, 0.0), 1.0)
     same_class = np.array([t.class_id for t in tracks])[:, None] == np.array([o.class_id for o in observations])[None, :]
     d2 = appearance_distances(tracks, observations)
     appearance_known = ~np.isnan(d2)
@@ -95,12 +95,8 @@ def _combined_cost(
     settings: DeepSortSettings,
 ) -> np.ndarray:
     """c = lambda * motion + (1 - lambda) * d2, with d2's substitute where it is unknown."""
-    if settings.missing_appearance == "proximity":
-        return np.where(
-            appearance_known,
-            settings.motion_weight * motion + (1 - settings.motion_weight) * np.nan_to_num(d2),
-            settings.motion_weight * motion + (1 - settings.motion_weight) * proximity,
-        )
-    return np.where(
-        appearance_known, settings.motion_weight * motion + (1 - settings.motion_weight) * np.nan_to_num(d2), motion
-    )
+    weight = settings.motion_weight
+    substitute = weight * motion + (1 - weight) * proximity if settings.missing_appearance == "proximity" else motion
+    if not appearance_known.any():  # MOT files and poses carry no embeddings: the common case
+        return substitute
+    return np.where(appearance_known, weight * motion + (1 - weight) * np.where(appearance_known, d2, 0.0), substitute)

@@ -33,6 +33,8 @@ def min_cost_matching(
         return [], list(track_indices), list(detection_indices)
     cost = cost_function(track_indices, detection_indices)
     admissible = np.isfinite(cost)
+    if not admissible.any():
+        return [], list(track_indices), list(detection_indices)
     rows, cols = linear_sum_assignment(np.where(admissible, cost, _FORBIDDEN_COST))
     matches = [
         (track_indices[r], detection_indices[c]) for r, c in zip(rows, cols) if admissible[r, c]

@@ -110,14 +110,16 @@ def observations_from_boxes(
     with np.errstate(invalid="ignore"):
         good = np.isfinite(boxes).all(axis=1) & (size > 0).all(axis=1) & (scores >= 0.0) & (scores <= 1.0)
     rejected: Counter[str] = Counter()
-    if not good.all():  # the common case, every box fine, skips the per-reason accounting
+    if not good.all():  # the common case, every box fine, skips the per-reason accounting and the indexing
         rejected = _refusal_reasons(boxes, size, scores)
-    keep = np.flatnonzero(good)
-    width, height = size[keep, 0], size[keep, 1]
-    measurements = np.column_stack([boxes[keep, 0] + width / 2, boxes[keep, 1] + height / 2, width / height, height])
+        boxes, size, scores = boxes[good], size[good], scores[good]
+    measurements = np.empty((len(boxes), 4))
+    measurements[:, :2] = boxes[:, :2] + size / 2
+    measurements[:, 2] = size[:, 0] / size[:, 1]
+    measurements[:, 3] = size[:, 1]
     class_id = _class_id(class_id)
     observations = [Observation(class_id, class_name, score, measurement, box_xyxy=box)
-                    for score, measurement, box in zip(scores[keep].tolist(), measurements, boxes[keep])]
+                    for score, measurement, box in zip(scores.tolist(), measurements, boxes)]
     return observations, rejected
 
 

@@ -215,18 +215,23 @@ def boxes_xyxy(measurements: np.ndarray) -> np.ndarray:
 
 def _height_relative(heights: np.ndarray, per_height: float, aspect: float) -> np.ndarray:
     """(N, 4) std of (cx, cy, aspect, h): per_height x the box height (at least 1 px), and aspect."""
+    relative = per_height * np.maximum(heights, _MIN_HEIGHT_PX)
     stds = np.empty((len(heights), 4))
-    stds[:, [0, 1, 3]] = (per_height * np.maximum(heights, _MIN_HEIGHT_PX))[:, None]
+    stds[:, 0] = relative
+    stds[:, 1] = relative
     stds[:, 2] = aspect
+    stds[:, 3] = relative
     return stds
 
 
 def box_iou(first: np.ndarray, second: np.ndarray) -> np.ndarray:
     """IoU (N, M) of boxes (N, 4) and (M, 4), [x1, y1, x2, y2]."""
-    top_left = np.maximum(first[:, None, :2], second[None, :, :2])
-    bottom_right = np.minimum(first[:, None, 2:], second[None, :, 2:])
-    intersection = np.prod(np.clip(bottom_right - top_left, 0, None), axis=2)
-    area_first = np.prod(np.clip(first[:, 2:] - first[:, :2], 0, None), axis=1)
-    area_second = np.prod(np.clip(second[:, 2:] - second[:, :2], 0, None), axis=1)
+    overlap_width = np.minimum(first[:, None, 2], second[None, :, 2]) - np.maximum(first[:, None, 0], second[None, :, 0])
+    overlap_height = np.minimum(first[:, None, 3], second[None, :, 3]) - np.maximum(first[:, None, 1], second[None, :, 1])
+    # np.maximum rather than np.clip: the same here, and a plain ufunc call (np.clip's wrapper costs
+    # more than the arithmetic at tracker sizes).
+    intersection = np.maximum(overlap_width, 0.0) * np.maximum(overlap_height, 0.0)
+    area_first = np.maximum(first[:, 2] - first[:, 0], 0.0) * np.maximum(first[:, 3] - first[:, 1], 0.0)
+    area_second = np.maximum(second[:, 2] - second[:, 0], 0.0) * np.maximum(second[:, 3] - second[:, 1], 0.0)
     union = area_first[:, None] + area_second[None, :] - intersection
     return np.where(union > 0, intersection / np.maximum(union, 1e-12), 0.0)

@@ -43,10 +43,12 @@ class TrackRecord:
 
         A detector that misreads a robot's type now and then (two mecanum variants look alike
         from above) then cannot relabel a track that has been seen rightly for longer."""
-        self.class_votes[class_id] = self.class_votes.get(class_id, 0.0) + weight
+        votes = self.class_votes
+        votes[class_id] = votes.get(class_id, 0.0) + weight
         self.class_names[class_id] = class_name
-        leader = max(self.class_votes, key=self.class_votes.__getitem__)
-        self.class_id, self.class_name = leader, self.class_names[leader]
+        # Only the class just voted for can overtake the leader (a tie keeps the leader).
+        if class_id != self.class_id and votes[class_id] > votes.get(self.class_id, 0.0):
+            self.class_id, self.class_name = class_id, class_name
 
     @property
     def is_confirmed(self) -> bool:

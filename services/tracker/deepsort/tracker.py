@@ -106,7 +106,7 @@ class DeepSortTracker:
         means, covariances = self._predict(dt_s)
         costs = measure_frame(self.tracks, means, covariances, observations, measurements, self.space,
                               self.settings, self._mahalanobis_gate)
-        cascade_matches, unmatched_tracks, unmatched_detections = self._match_cascade(costs, list(range(len(observations))))
+        cascade_matches, unmatched_tracks, unmatched_detections = self._match_cascade(costs, len(observations))
         tentative_matches, unmatched_detections = self._match_tentative_by_motion(costs, unmatched_detections)
         proximity_matches, unmatched_tracks, unmatched_detections = self._match_proximity(
             costs, tentative_matches, unmatched_tracks, unmatched_detections
@@ -157,10 +157,10 @@ class DeepSortTracker:
             track.time_since_update += 1
         return means, covariances
 
-    def _match_cascade(self, costs: FrameCosts, detection_indices: list[int]) -> tuple[list[Match], list[int], list[int]]:
+    def _match_cascade(self, costs: FrameCosts, detections: int) -> tuple[list[Match], list[int], list[int]]:
         confirmed = [i for i, t in enumerate(self.tracks) if t.is_confirmed]
         return matching_cascade(
-            sliced(costs.cascade), confirmed, detection_indices,
+            sliced(costs.cascade), confirmed, list(range(detections)),
             [t.time_since_update for t in self.tracks], self.settings.max_age,
         )
 
@@ -193,11 +193,13 @@ class DeepSortTracker:
     ) -> tuple[list[Match], list[int], list[int]]:
         """Stage 3b: confirmed tracks still free, and poses of another class standing on them."""
         confirmed = [i for i in unmatched_tracks if self.tracks[i].is_confirmed]
+        tentative = [i for i in unmatched_tracks if not self.tracks[i].is_confirmed]
         matches, still_free, unmatched_detections = min_cost_matching(
             sliced(costs.reclassify), confirmed, unmatched_detections
         )
-        self.counters.notes["reclassified"] += len(matches)
-        return matches, still_free + [i for i in unmatched_tracks if not self.tracks[i].is_confirmed], unmatched_detections
+        if matches:
+            self.counters.notes["reclassified"] += len(matches)
+        return matches, still_free + tentative, unmatched_detections
 
     def _update_matched(self, matches: list[Match], observations: list[Observation], measurements: np.ndarray,
                         means: np.ndarray, covariances: np.ndarray) -> None:
