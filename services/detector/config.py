@@ -43,6 +43,10 @@ class NetworkDetectorSettings(StrictModel):
         "None: on behind our own models (torch, onnx), off behind ultralytics_onnx (a lab's own classes)"
     )
     refiner_weights: str | None = Field(None, description="refiner weights file; None: the shipped one")
+    refiner_flip_test: bool = Field(
+        False, description="the refiner also reads each crop mirrored and averages the two: keypoint AP at 1.5 m "
+        "0.802 -> 0.839 for twice the refiner's time (docs/detector.md); off so the demo keeps its frame rate"
+    )
     refined_duplicate_iou: float = Field(
         0.7, gt=0, le=1, description="after the refiner, same-class boxes overlapping this much are one robot "
         "(1 keeps them all)"
@@ -55,6 +59,8 @@ class NetworkDetectorSettings(StrictModel):
             raise ValueError("model_map is for backend ultralytics_onnx only")
         if self.refiner_weights is not None and self.refiner is False:
             raise ValueError("refiner_weights is set but refiner is false")
+        if self.refiner_flip_test and self.refiner is False:
+            raise ValueError("refiner_flip_test is set but refiner is false")
         if self.backend != "torch" and self.device != "cpu":
             raise ValueError(f"backend {self.backend} runs on the CPU only (device: cpu)")
         return self

@@ -70,6 +70,8 @@ def _add_refiner_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--refiner", type=Path, metavar="FILE",
                         help="keypoint refiner weights (default: the shipped file, behind our own models only)")
     parser.add_argument("--no-refiner", action="store_true", help="keypoints from the one-stage head alone")
+    parser.add_argument("--refiner-flip-test", action="store_true",
+                        help="the refiner also reads each crop mirrored and averages (smaller error, twice its time)")
 
 
 def _refiner_option(arguments: argparse.Namespace) -> "RefinerOption":
@@ -79,8 +81,10 @@ def _refiner_option(arguments: argparse.Namespace) -> "RefinerOption":
 
     if arguments.no_refiner and arguments.refiner is not None:
         raise ConfigError("--refiner FILE and --no-refiner contradict each other")
+    if arguments.no_refiner and arguments.refiner_flip_test:
+        raise ConfigError("--refiner-flip-test needs the refiner; drop --no-refiner")
     return RefinerOption(enabled=False if arguments.no_refiner else (True if arguments.refiner else None),
-                         path=arguments.refiner)
+                         path=arguments.refiner, flip_test=arguments.refiner_flip_test)
 
 
 def _export(arguments: argparse.Namespace) -> int:

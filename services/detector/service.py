@@ -51,7 +51,8 @@ def make_detector(settings: ColourBlobSettings | NetworkDetectorSettings) -> Fra
         embeddings=settings.embeddings, refined_duplicate_iou=settings.refined_duplicate_iou,
     )
     network = detector_for(backend, params, refiner=settings.refiner, refiner_path=settings.refiner_weights,
-                           device=settings.device, threads=settings.threads)
+                           device=settings.device, threads=settings.threads,
+                           refiner_flip_test=settings.refiner_flip_test)
     return FrameDetector(f"network:{backend.weights_path.name}", lambda image: network.detect([image])[0])
 
 

@@ -63,16 +63,18 @@ class RefinerOption:
 
     enabled: bool | None = None
     path: Path | None = None
+    flip_test: bool = False
 
 
 def detector_for(backend: Backend, params: DetectorParams | None = None, refiner: bool | None = None,
-                 refiner_path: str | Path | None = None, device: str = "cpu", threads: int | None = 1) -> Detector:
+                 refiner_path: str | Path | None = None, device: str = "cpu", threads: int | None = 1,
+                 refiner_flip_test: bool = False) -> Detector:
     """A Detector over `backend`; embeddings are switched off for models that have none.
 
     refiner None: the keypoint refiner runs behind our own models (torch, onnx) and not behind an
     Ultralytics export, whose classes are a lab's own. refiner_path None: the shipped refiner, its
     ONNX export beside the model file behind the onnx backend (`fleetsight export detector --onnx`
-    writes both)."""
+    writes both). refiner_flip_test: the refiner also reads each crop mirrored (KeypointRefiner)."""
     params = params or DetectorParams()
     if getattr(backend, "embedding_dim", None) == 0 and params.embeddings:
         params = dataclasses.replace(params, embeddings=False)
@@ -88,4 +90,5 @@ def detector_for(backend: Backend, params: DetectorParams | None = None, refiner
         if not refiner_path.is_file():
             raise ModelError(f"keypoint refiner {refiner_path}: file not found; `fleetsight export detector --onnx` "
                              "writes it beside the detector's ONNX file (or run without the refiner)")
-    return Detector(backend, params, KeypointRefiner(refiner_path, device=device, threads=threads))
+    return Detector(backend, params, KeypointRefiner(refiner_path, device=device, threads=threads,
+                                                     flip_test=refiner_flip_test))

@@ -32,7 +32,7 @@ def run_labelled_evaluation(model: Path | None, model_map: Path | None, labels: 
 
     model_path = model or DEFAULT_WEIGHTS_PATH
     detector = detector_for(load_backend(model_path, map_path=model_map, threads=threads), refiner=refiner.enabled,
-                            refiner_path=refiner.path)
+                            refiner_path=refiner.path, refiner_flip_test=refiner.flip_test)
     registry = load_registry()
     labelled = load_coco_keypoints(labels, images_dir, registry)
     with tqdm(total=len(labelled), desc="eval detector", unit="image") as progress:
@@ -54,7 +54,7 @@ def run_evaluation(model: Path | None, model_map: Path | None, seeds: tuple[int,
 
     model_path = model or DEFAULT_WEIGHTS_PATH
     detector = detector_for(load_backend(model_path, map_path=model_map, threads=threads), refiner=refiner.enabled,
-                            refiner_path=refiner.path)
+                            refiner_path=refiner.path, refiner_flip_test=refiner.flip_test)
     try:
         plan = EvaluationPlan(**{k: v for k, v in (("seeds", seeds), ("frames_per_sequence", frames))
                                  if v is not None})
@@ -94,7 +94,8 @@ def run_bench(weights: Path | None, models: list[Path], model_map: Path | None, 
                 # The yolo-like reference and a lab's Ultralytics export know other classes than the refiner.
                 enabled = False if backend.name == "ultralytics_onnx" else refiner.enabled
                 refiner_path = onnx_refiner if backend.name == "onnx" else refiner.path
-                detector = detector_for(backend, refiner=enabled, refiner_path=refiner_path, threads=threads)
+                detector = detector_for(backend, refiner=enabled, refiner_path=refiner_path, threads=threads,
+                                        refiner_flip_test=refiner.flip_test)
                 for frame_name, frame in frames.items():
                     runs.append(bench_run(label, detector, frame_name, frame, threads, iterations, warmup,
                                           budget_s))

@@ -4,6 +4,11 @@ Per box: cut the crop (crops.py), run RefinerNet (torch, from the .pt weights, o
 from their export: the file's suffix decides), take each keypoint's heatmap peak plus the
 sub-cell offset there, map back through the crop window. A keypoint's confidence is its heatmap
 peak probability: high where the network sees the keypoint, low where it only guesses (occluded).
+
+With flip_test the mirrored crop is read too (test-time augmentation): its keypoints are mirrored
+back (x -> S - 1 - x, pixel centres), renamed by the class's mirror index (its left wheel is our
+right wheel) and averaged with the direct reading, weighted by confidence; class probabilities are
+averaged. Twice the refiner's work for a smaller error (docs/detector.md).
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from fleetsight.robots.registry import RobotRegistry, load_registry
 from .crops import crop_window, cut_crop
 from .model_file import DEFAULT_REFINER_PATH
 from .network import OUTPUT_STRIDE
+from .targets import mirror_index
 
 
 @dataclass(frozen=True)
@@ -65,9 +71,11 @@ class KeypointRefiner:
     refuses a missing or mismatched file at construction."""
 
     def __init__(self, weights_path: str | Path | None = None, registry: RobotRegistry | None = None,
-                 device: str = "cpu", threads: int | None = None) -> None:
+                 device: str = "cpu", threads: int | None = None, flip_test: bool = False) -> None:
         self.weights_path = Path(weights_path) if weights_path is not None else DEFAULT_REFINER_PATH
         registry = registry or load_registry()
+        self.flip_test = flip_test
+        self._mirror = mirror_index(registry)  # (C, K)
         if self.weights_path.suffix == ".onnx":
             from .onnx_refiner import OnnxRefinerRuntime
 
@@ -96,10 +104,32 @@ class KeypointRefiner:
             empty = RefinedKeypoints(np.zeros((0, self.spec.num_keypoints, 3)), np.zeros((0, self.spec.num_classes)))
             return [empty for _ in images_bgr]
         batch = np.stack(crops)[..., ::-1].transpose(0, 3, 1, 2).astype(np.float32) / np.float32(255.0)
-        output = self._runtime.forward(np.ascontiguousarray(batch))
-        crop_xy, confidence = decode_heatmaps(output)
+        crop_xy, confidence, classes = self._read(batch)
+        if self.flip_test:
+            crop_xy, confidence, classes = self._with_mirror_reading(batch, crop_xy, confidence, classes)
         frame_xy = np.stack([w.to_frame(xy) for w, xy in zip(windows, crop_xy)])
         keypoints = np.concatenate([frame_xy, confidence[..., None]], axis=2)
-        classes = _softmax(output.class_logits.astype(np.float64))
         owner = np.array(owners)
         return [RefinedKeypoints(keypoints[owner == i], classes[owner == i]) for i in range(len(images_bgr))]
+
+    def _read(self, batch: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """crops (B, 3, S, S) -> keypoints (B, K, 2) crop px, confidence (B, K), class probabilities (B, C)."""
+        output = self._runtime.forward(np.ascontiguousarray(batch))
+        crop_xy, confidence = decode_heatmaps(output)
+        return crop_xy, confidence, _softmax(output.class_logits.astype(np.float64))
+
+    def _with_mirror_reading(self, batch: np.ndarray, crop_xy: np.ndarray, confidence: np.ndarray,
+                             classes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The direct reading averaged with the mirrored crop's, mirrored back and renamed."""
+        mirrored_xy, mirrored_confidence, mirrored_classes = self._read(batch[..., ::-1])
+        mirrored_xy[..., 0] = self.spec.crop_size - 1 - mirrored_xy[..., 0]
+        classes = (classes + mirrored_classes) / 2
+        # Mirrored keypoint k is keypoint mirror[class, k] of the robot as seen.
+        twin = self._mirror[classes.argmax(axis=1)]  # (B, K)
+        rows = np.arange(len(twin))[:, None]
+        back_xy, back_confidence = np.empty_like(mirrored_xy), np.empty_like(mirrored_confidence)
+        back_xy[rows, twin] = mirrored_xy
+        back_confidence[rows, twin] = mirrored_confidence
+        weight = np.maximum(confidence + back_confidence, 1e-9)[..., None]
+        averaged = (crop_xy * confidence[..., None] + back_xy * back_confidence[..., None]) / weight
+        return averaged, np.maximum(confidence, back_confidence), classes

@@ -213,3 +213,41 @@ def test_after_refinement_same_class_duplicates_are_one_robot():
     # The second box repeats the first (same refined class); the fourth overlaps too but is another class.
     assert merged.scores.tolist() == [0.9, 0.7, 0.6] and merged.class_ids.tolist() == [1, 1, 2]
     assert found.without_duplicates(1.0) is found
+
+
+class _DotReader:
+    """A stand-in refiner runtime that 'sees' keypoint 0 at the brightest crop pixel and says class 1."""
+
+    def forward(self, crops: np.ndarray) -> RawRefinerOutput:
+        batch, _, size, _ = crops.shape
+        cells = size // OUTPUT_STRIDE
+        heatmaps = np.full((batch, 22, cells, cells), -10.0)
+        offsets = np.zeros((batch, 22, 2, cells, cells))
+        for b in range(batch):
+            y, x = np.unravel_index(crops[b].sum(axis=0).argmax(), (size, size))
+            column, row = x // OUTPUT_STRIDE, y // OUTPUT_STRIDE
+            heatmaps[b, 0, row, column] = 10.0
+            offsets[b, 0, :, row, column] = [x / OUTPUT_STRIDE - column, y / OUTPUT_STRIDE - row]
+        class_logits = np.tile([0.0, 10.0, 0.0], (batch, 1))
+        return RawRefinerOutput(heatmaps, offsets, class_logits, np.zeros((batch, 22)))
+
+
+def test_the_flip_test_mirrors_the_second_reading_back_onto_the_right_keypoint(refiner_file):
+    image = _bright_dot((240, 320), x=157, y=121) // 2
+    image[121, 157] = 255  # one brightest pixel: the crop's argmax is unique, its mirror too
+    box = np.array([[140.0, 105.0, 180.0, 135.0]])  # enlarged into the crop: 1 crop px = 0.78 frame px
+    refiner = KeypointRefiner(refiner_file, flip_test=True)
+    refiner._runtime = _DotReader()
+    (refined,) = refiner.refine([image], [box])
+    twin = mirror_index(REGISTRY)[1, 0]  # what keypoint 0 is called in the mirror image
+    assert twin != 0
+    # The direct reading puts keypoint 0 on the dot; the mirrored crop's keypoint 0 is the robot's
+    # keypoint `twin`, and mirrored back it lands on the dot too.
+    np.testing.assert_allclose(refined.keypoints[0, 0, :2], [157.0, 121.0], atol=0.5)
+    # Equal up to the other reading's near-zero weight; a mapping off by one crop pixel is 0.78 px away.
+    np.testing.assert_allclose(refined.keypoints[0, twin, :2], refined.keypoints[0, 0, :2], atol=0.01)
+    assert refined.keypoints[0, 0, 2] > 0.99 and refined.keypoints[0, twin, 2] > 0.99
+    assert refined.class_probabilities[0].argmax() == 1
+    plain = KeypointRefiner(refiner_file)
+    plain._runtime = _DotReader()
+    assert plain.refine([image], [box])[0].keypoints[0, twin, 2] < 0.01, "without the flip test only keypoint 0 is seen"

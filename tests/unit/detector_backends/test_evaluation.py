@@ -112,3 +112,17 @@ def test_export_and_eval_commands_end_to_end(tiny_weights, tmp_path, capsys):
         assert {"keypoint_ap", "keypoint_ap50", "box_ap", "box_ap50", "keypoint_error_px"} <= set(row)
     assert "| camera height (m) |" in capsys.readouterr().out
     assert main(["eval", "detector", "--model", str(onnx_path), "--seeds", "5"]) == 2  # a training seed
+
+
+def test_the_flip_test_needs_the_refiner(capsys):
+    assert main(["eval", "detector", "--no-refiner", "--refiner-flip-test"]) == 2
+    assert "--refiner-flip-test needs the refiner" in capsys.readouterr().err
+
+
+def test_the_detector_setting_refuses_a_flip_test_without_refiner():
+    from pydantic import ValidationError
+
+    from fleetsight.detector.config import NetworkDetectorSettings
+
+    with pytest.raises(ValidationError, match="refiner_flip_test is set but refiner is false"):
+        NetworkDetectorSettings(refiner=False, refiner_flip_test=True)
