@@ -5,11 +5,12 @@ same-object tests are matrices over all tracks and all detections; each stage's 
 the stage matrices below restricted to its candidates (+inf = the pair may never match):
 
 * ``combined``: c = lambda * d1 / t1 + (1 - lambda) * d2 where b1 * b2 = 1 and classes match
-  (the tentative stage); ``cascade`` the same, in image space only where the predicted box and
-  the detection overlap at least ``image.cascade_min_iou`` (confirmed tracks know their velocity;
-  a new track's prediction stands still, so its next box may not overlap at low frame rates). Where d2 is unknown (no embedding on one side) the pair passes
-  b2 and d2 is replaced by the proximity cost clipped to [0, 1], or with missing_appearance =
-  "motion" c = d1 / t1 alone;
+  (the tentative stage). Where d2 is unknown (no embedding on one side) the pair passes b2 and d2
+  is replaced by the proximity cost clipped to [0, 1], or with missing_appearance = "motion"
+  c = d1 / t1 alone;
+* ``cascade``: the same, in image space only where the predicted box and the detection overlap at
+  least ``image.cascade_min_iou`` (confirmed tracks know their velocity; a new track's prediction
+  stands still, so its next box may not overlap at low frame rates);
 * ``proximity``: the space's proximity cost where it passes the space's threshold and classes match;
 * ``reclassify``: the proximity cost where the detection, of another class, stands on the track
   (the space's same-object test) and its appearance, where known, passes the gate.
