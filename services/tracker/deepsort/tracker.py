@@ -6,7 +6,8 @@ Per frame:
 2. matching cascade over confirmed tracks, most recently updated first, on the combined cost
    c = lambda * d1 + (1 - lambda) * d2, admitted only where both gates pass (b = b1 * b2):
    d1 the squared Mahalanobis distance in units of its chi-square gate, d2 the smallest cosine
-   distance to the track's gallery of its last L embeddings;
+   distance to the track's gallery of its last L embeddings; in image space the boxes must also
+   overlap (image.cascade_min_iou);
    2b. (our adaptation for low frame rates, setting tentative_motion_matching) tentative tracks
    on the same gated cost: at 3 fps a new track's box rarely overlaps its next detection;
 3. proximity matching (1 - IoU for boxes, floor distance for poses) for tentative tracks still
