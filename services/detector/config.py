@@ -43,6 +43,10 @@ class NetworkDetectorSettings(StrictModel):
         "None: on behind our own models (torch, onnx), off behind ultralytics_onnx (a lab's own classes)"
     )
     refiner_weights: str | None = Field(None, description="refiner weights file; None: the shipped one")
+    keypoint_rescoring: bool = Field(
+        True, description="after the refiner, score = box score x mean confidence of the keypoints it sees (> 0.2): "
+        "keypoint AP +0.008 at 1.5 m and +0.047 at 0.5 m on tuning seeds 1-3 (docs/detector.md)"
+    )
     refiner_flip_test: bool = Field(
         False, description="the refiner also reads each crop mirrored and averages the two: keypoint AP at 1.5 m "
         "0.802 -> 0.839 for twice the refiner's time (docs/detector.md); off so the demo keeps its frame rate"

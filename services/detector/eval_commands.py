@@ -36,6 +36,8 @@ def register(registry: CommandRegistry) -> None:
 
     evaluate = registry.noun("eval", "detector", help="keypoint/box AP and keypoint error on arena sequences")
     evaluate.add_argument("--seeds", type=_seed_list, help="evaluation seeds, >= 10000 (default 10000,10001,10002)")
+    evaluate.add_argument("--tuning-seeds", type=_seed_list,
+                          help="training-range seeds (< 10000) instead, for choosing settings (not evaluation figures)")
     evaluate.add_argument("--model", type=Path, help="any supported model file (default: the shipped weights)")
     evaluate.add_argument("--model-map", type=Path, help="JSON map for an Ultralytics pose ONNX model")
     evaluate.add_argument("--frames", type=int, help="frames per sequence (default 12, 0.5 s apart)")
@@ -112,13 +114,16 @@ def _evaluate(arguments: argparse.Namespace) -> int:
 
     if (arguments.coco is None) != (arguments.images is None):
         raise ConfigError("--coco LABELS.json and --images DIR go together")
+    if arguments.seeds and arguments.tuning_seeds:
+        raise ConfigError("give --seeds (evaluation) or --tuning-seeds (choosing settings), not both")
     if arguments.coco is not None:
-        if arguments.seeds or arguments.frames:
-            raise ConfigError("--seeds and --frames apply to arena sequences, not to a --coco set")
+        if arguments.seeds or arguments.tuning_seeds or arguments.frames:
+            raise ConfigError("--seeds, --tuning-seeds and --frames apply to arena sequences, not to a --coco set")
         return run_labelled_evaluation(arguments.model, arguments.model_map, arguments.coco, arguments.images,
                                        arguments.threads, arguments.json, _refiner_option(arguments))
-    return run_evaluation(arguments.model, arguments.model_map, arguments.seeds, arguments.frames,
-                          arguments.threads, arguments.json, _refiner_option(arguments))
+    return run_evaluation(arguments.model, arguments.model_map, arguments.tuning_seeds or arguments.seeds,
+                          arguments.frames, arguments.threads, arguments.json, _refiner_option(arguments),
+                          tuning=arguments.tuning_seeds is not None)
 
 
 def _bench(arguments: argparse.Namespace) -> int:

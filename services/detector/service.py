@@ -49,6 +49,7 @@ def make_detector(settings: ColourBlobSettings | NetworkDetectorSettings) -> Fra
                                iou_threshold=settings.soft_nms_iou_threshold,
                                score_threshold=settings.score_threshold),
         embeddings=settings.embeddings, refined_duplicate_iou=settings.refined_duplicate_iou,
+        keypoint_rescoring=settings.keypoint_rescoring,
     )
     network = detector_for(backend, params, refiner=settings.refiner, refiner_path=settings.refiner_weights,
                            device=settings.device, threads=settings.threads,

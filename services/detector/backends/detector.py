@@ -35,6 +35,8 @@ class DetectorParams:
     refined_duplicate_iou: float = 0.7
     """After the refiner: boxes of the same refined class overlapping this much are one robot (Soft-NMS
     is class-aware on the one-stage classes, so a robot seen as two classes kept two boxes)."""
+    keypoint_rescoring: bool = True
+    """After the refiner: score = box score x mean confidence of the keypoints it sees (FrameDetections.refined)."""
 
 
 class Detector:
@@ -59,7 +61,8 @@ class Detector:
         found = [self._postprocess(raw[i], transforms[i]) for i in range(len(images_bgr))]
         if self.refiner is not None:
             refined = self.refiner.refine(images_bgr, [f.boxes_xyxy for f in found])
-            found = [f.refined(r).without_duplicates(self.params.refined_duplicate_iou) for f, r in zip(found, refined)]
+            found = [f.refined(r, self.params.keypoint_rescoring).without_duplicates(self.params.refined_duplicate_iou)
+                     for f, r in zip(found, refined)]
         return [self._to_messages(f) for f in found]
 
     def _letterbox_all(self, images_bgr: list[np.ndarray]) -> tuple[list[np.ndarray], list[LetterboxTransform]]:
@@ -102,6 +105,9 @@ class Detector:
             for k in range(len(found.scores))]
 
 
+SEEN_KEYPOINT_CONFIDENCE = 0.2  # a refined keypoint above this counts towards its detection's keypoint quality
+
+
 @dataclass(frozen=True)
 class FrameDetections:
     """One frame's survivors in frame pixels: boxes (M, 4), scores (M,), class_ids (M,), keypoints (M, K, 3)
@@ -113,10 +119,22 @@ class FrameDetections:
     keypoints: np.ndarray
     embeddings: np.ndarray
 
-    def refined(self, refinement: RefinedKeypoints) -> "FrameDetections":
-        """The refiner's keypoints and class replace the one-stage head's."""
-        return FrameDetections(self.boxes_xyxy, self.scores, refinement.class_probabilities.argmax(axis=1),
-                               refinement.keypoints, self.embeddings)
+    def refined(self, refinement: RefinedKeypoints, rescore: bool = False) -> "FrameDetections":
+        """The refiner's keypoints and class replace the one-stage head's. rescore: the score becomes
+        the box score x the mean confidence of the keypoints the refiner sees (the usual top-down
+        pose scoring: a robot whose keypoints are found ranks before one whose box alone is sure),
+        a box in which it sees none is dropped, and the detections are re-ordered best first."""
+        scores = self.scores
+        order = np.arange(len(scores))
+        if rescore and len(scores):
+            confidence = refinement.keypoints[..., 2]
+            seen = confidence > SEEN_KEYPOINT_CONFIDENCE
+            scores = scores * (confidence * seen).sum(axis=1) / np.maximum(seen.sum(axis=1), 1)
+            order = np.flatnonzero(seen.any(axis=1))
+        order = order[np.argsort(-scores[order], kind="stable")]
+        return FrameDetections(self.boxes_xyxy[order], scores[order],
+                               refinement.class_probabilities.argmax(axis=1)[order],
+                               refinement.keypoints[order], self.embeddings[order])
 
     def without_duplicates(self, iou_threshold: float) -> "FrameDetections":
         """Hard NMS per class (best score kept): boxes overlapping >= iou_threshold are one robot."""

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from fleetsight.arena.seeds import require_evaluation_seed
+from fleetsight.arena.seeds import require_evaluation_seed, require_training_seed
 from fleetsight.robots.registry import RobotRegistry, load_registry
 
 from ..backends.detector import Detector
@@ -31,12 +31,13 @@ class EvaluationPlan:
     seeds: tuple[int, ...] = DEFAULT_SEEDS
     heights_m: tuple[float, ...] = CAMERA_HEIGHTS_M
     frames_per_sequence: int = FRAMES_PER_SEQUENCE
+    tuning: bool = False  # training-range seeds, for choosing settings without the evaluation seeds
 
     def __post_init__(self) -> None:
         if not self.seeds:
             raise ValueError("at least one evaluation seed is needed")
         for seed in self.seeds:
-            require_evaluation_seed(seed)
+            (require_training_seed if self.tuning else require_evaluation_seed)(seed)
         if self.frames_per_sequence < 1:
             raise ValueError(f"frames per sequence must be >= 1, got {self.frames_per_sequence}")
 

@@ -45,7 +45,8 @@ def run_labelled_evaluation(model: Path | None, model_map: Path | None, labels: 
 
 
 def run_evaluation(model: Path | None, model_map: Path | None, seeds: tuple[int, ...] | None, frames: int | None,
-                   threads: int, json_path: Path | None, refiner: RefinerOption = RefinerOption()) -> int:
+                   threads: int, json_path: Path | None, refiner: RefinerOption = RefinerOption(),
+                   tuning: bool = False) -> int:
     from tqdm import tqdm
 
     from fleetsight.arena.seeds import SeedSplitError
@@ -56,8 +57,8 @@ def run_evaluation(model: Path | None, model_map: Path | None, seeds: tuple[int,
     detector = detector_for(load_backend(model_path, map_path=model_map, threads=threads), refiner=refiner.enabled,
                             refiner_path=refiner.path, refiner_flip_test=refiner.flip_test)
     try:
-        plan = EvaluationPlan(**{k: v for k, v in (("seeds", seeds), ("frames_per_sequence", frames))
-                                 if v is not None})
+        plan = EvaluationPlan(tuning=tuning, **{k: v for k, v in (("seeds", seeds), ("frames_per_sequence", frames))
+                                                if v is not None})
     except (SeedSplitError, ValueError) as error:
         raise ConfigError(f"eval detector: {error}") from error
     with tqdm(total=plan.total_frames, desc="eval detector", unit="frame") as progress:

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from fleetsight.arena.scene import Arena
-from fleetsight.arena.seeds import require_evaluation_seed
 
 CAMERA_HEIGHTS_M: tuple[float, ...] = (0.5, 1.5, 2.5)
 ROBOTS = 5
@@ -39,8 +38,9 @@ class EvaluationFrame:
 
 
 def arena_config(seed: int, height_m: float, robots: int = ROBOTS) -> dict[str, object]:
-    """The arena of one evaluation sequence: the default camera and scene at the given height."""
-    return {"seed": require_evaluation_seed(seed), "camera": {"height_m": height_m}, "motion": {"robots": robots}}
+    """The arena of one evaluation sequence: the default camera and scene at the given height.
+    The seed comes checked from EvaluationPlan (an evaluation seed, or a training seed for tuning)."""
+    return {"seed": int(seed), "camera": {"height_m": height_m}, "motion": {"robots": robots}}
 
 
 def evaluation_frames(seed: int, height_m: float, frames: int = FRAMES_PER_SEQUENCE,

@@ -9,13 +9,13 @@ import pytest
 import torch
 
 from fleetsight.common.errors import ModelError
-from fleetsight.detector.backends.detector import Detector
+from fleetsight.detector.backends.detector import Detector, DetectorParams, FrameDetections
 from fleetsight.detector.backends.torch_backend import TorchBackend
 from fleetsight.detector.refiner.crops import crop_window, cut_crop
 from fleetsight.detector.refiner.loss import RefinerLoss, gaussian_targets, keypoint_cells
 from fleetsight.detector.refiner.model_file import load_refiner_file, refiner_metadata, save_refiner_file
 from fleetsight.detector.refiner.network import OUTPUT_STRIDE, RefinerNet, RefinerSpec
-from fleetsight.detector.refiner.refine import KeypointRefiner, RawRefinerOutput, decode_heatmaps
+from fleetsight.detector.refiner.refine import KeypointRefiner, RawRefinerOutput, RefinedKeypoints, decode_heatmaps
 from fleetsight.detector.refiner.targets import frame_crops, mirror_index, mirror_name, stack_crops
 from fleetsight.detector.train.scenes import RenderedFrame
 from fleetsight.robots.registry import load_registry
@@ -156,7 +156,9 @@ def test_the_detector_publishes_the_refiners_keypoints_and_class(refiner_file):
 
     image, _, _ = Arena.from_config({"seed": 3, "motion": {"robots": 4}}).render(0)
     refiner = KeypointRefiner(refiner_file)
-    messages = Detector(TorchBackend(threads=1), refiner=refiner).detect([image])[0]
+    # A random refiner sees no keypoint: rescoring would drop every box (tested below).
+    params = DetectorParams(keypoint_rescoring=False)
+    messages = Detector(TorchBackend(threads=1), params, refiner=refiner).detect([image])[0]
     assert messages, "the shipped detector found no robot to refine"
     (expected,) = refiner.refine([image], [np.array([m.box_xyxy for m in messages])])
     assert np.allclose([m.keypoints for m in messages], expected.keypoints, atol=1e-6)
@@ -251,3 +253,19 @@ def test_the_flip_test_mirrors_the_second_reading_back_onto_the_right_keypoint(r
     plain = KeypointRefiner(refiner_file)
     plain._runtime = _DotReader()
     assert plain.refine([image], [box])[0].keypoints[0, twin, 2] < 0.01, "without the flip test only keypoint 0 is seen"
+
+
+def test_keypoint_rescoring_ranks_by_keypoint_quality_and_drops_boxes_with_none_seen():
+    boxes = np.array([[0, 0, 10, 10], [20, 0, 30, 10], [40, 0, 50, 10]], dtype=float)
+    found = FrameDetections(boxes, np.array([0.9, 0.8, 0.7]), np.zeros(3, int), np.zeros((3, 22, 3)), np.zeros((3, 4)))
+    keypoints = np.zeros((3, 22, 3))
+    keypoints[0, :2, 2] = [0.5, 0.3]          # two seen: quality 0.4 -> 0.36
+    keypoints[1, :3, 2] = [0.9, 0.9, 0.1]     # 0.1 is not seen: quality 0.9 -> 0.72
+    keypoints[2, :, 2] = 0.15                 # none seen: dropped
+    refinement = RefinedKeypoints(keypoints, np.tile([0.1, 0.8, 0.1], (3, 1)))
+    rescored = found.refined(refinement, rescore=True)
+    np.testing.assert_allclose(rescored.scores, [0.72, 0.36])
+    np.testing.assert_array_equal(rescored.boxes_xyxy, boxes[[1, 0]])
+    assert rescored.class_ids.tolist() == [1, 1]
+    plain = found.refined(refinement)
+    np.testing.assert_allclose(plain.scores, [0.9, 0.8, 0.7])

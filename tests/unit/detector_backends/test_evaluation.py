@@ -126,3 +126,12 @@ def test_the_detector_setting_refuses_a_flip_test_without_refiner():
 
     with pytest.raises(ValidationError, match="refiner_flip_test is set but refiner is false"):
         NetworkDetectorSettings(refiner=False, refiner_flip_test=True)
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--tuning-seeds", "10000"], "reserved for evaluation"),
+    (["--seeds", "10000", "--tuning-seeds", "1"], "not both"),
+])
+def test_tuning_seeds_are_training_seeds_and_exclusive(arguments, message, capsys):
+    assert main(["eval", "detector", *arguments]) == 2
+    assert message in capsys.readouterr().err
