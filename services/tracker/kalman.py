@@ -66,7 +66,7 @@ class ConstantVelocityKalman:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Predicted measurements (N, 4) and innovation covariances (N, 4, 4)."""
         projected = means[:, :MEASUREMENT_DIM]
-        innovation = covariances[:, :MEASUREMENT_DIM, :MEASUREMENT_DIM] + _diagonal(measurement_std**2)
+        innovation = _plus_diagonal(covariances[:, :MEASUREMENT_DIM, :MEASUREMENT_DIM], measurement_std**2)
         return projected, innovation
 
     def update_many(
@@ -77,7 +77,7 @@ class ConstantVelocityKalman:
         measurement_std: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """K tracks (K, 8), (K, 8, 8) each corrected by its measurement (K, 4) with std (K, 4)."""
-        innovation = covariances[:, :MEASUREMENT_DIM, :MEASUREMENT_DIM] + _diagonal(measurement_std**2)
+        innovation = _plus_diagonal(covariances[:, :MEASUREMENT_DIM, :MEASUREMENT_DIM], measurement_std**2)
         cross = covariances[:, :, :MEASUREMENT_DIM]  # P H^T, (K, 8, 4)
         # K = P H^T S^-1, solved rather than inverted for stability (S is symmetric).
         gain = np.swapaxes(np.linalg.solve(innovation, np.swapaxes(cross, 1, 2)), 1, 2)
@@ -128,9 +128,9 @@ class ConstantVelocityKalman:
         return (variance @ templates.reshape(MEASUREMENT_DIM, -1)).reshape(-1, STATE_DIM, STATE_DIM)
 
 
-def _diagonal(values: np.ndarray) -> np.ndarray:
-    """(N, 4) -> (N, 4, 4) diagonal matrices."""
-    matrices = np.zeros((*values.shape, values.shape[-1]))
+def _plus_diagonal(matrices: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) matrices + diag(values (N, 4)), as a new array."""
+    result = matrices.copy()
     index = np.arange(values.shape[-1])
-    matrices[..., index, index] = values
-    return matrices
+    result[:, index, index] += values
+    return result

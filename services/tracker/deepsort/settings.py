@@ -28,6 +28,16 @@ class ImageSpaceSettings(StrictModel):
     max_iou_distance: float = Field(
         0.7, gt=0, le=1, description="stage-2 pairs are admitted where 1 - IoU is below this"
     )
+    camera_motion_compensation: bool = Field(
+        True, description="shift every prediction by the frame's common motion: the median offset between the "
+        "tracks matched last frame and their nearest detections (a moving camera moves everyone)"
+    )
+    camera_motion_min_matches: int = Field(
+        3, ge=1, description="fewer such pairs (centres within camera_motion_max_offset): no shift this frame"
+    )
+    camera_motion_max_offset: float = Field(
+        0.5, gt=0, description="a pair measures the shift only if its centres are this many box heights apart or less"
+    )
     cascade_min_iou: float = Field(
         0.01, ge=0, lt=1, description="the cascade admits a pair only where the track's predicted box "
         "and the detection overlap at least this much (boxes that do not touch are not the same "

@@ -57,6 +57,10 @@ class StateSpace(Protocol):
     def own_std_floor(self, measurements: np.ndarray) -> np.ndarray:
         """(M, 4): the smallest std an observation's own noise estimate may claim."""
 
+    def camera_shift(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
+        """(2,) the frame's common motion of the measurements (M, 4) from the tracks (N, 8) matched last
+        frame, to add to every prediction; None when there is none to measure (or nothing moves)."""
+
 
 class ImageSpace:
     """Boxes in pixels; the noise scales with the box height as in DeepSORT."""
@@ -87,6 +91,22 @@ class ImageSpace:
 
     def own_std_floor(self, measurements: np.ndarray) -> np.ndarray:
         return np.zeros((len(measurements), 4))
+
+    def camera_shift(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
+        s = self.settings
+        if not s.camera_motion_compensation or min(len(means), len(measurements)) < s.camera_motion_min_matches:
+            return None
+        dx = measurements[None, :, 0] - means[:, 0, None]  # (N, M) px
+        dy = measurements[None, :, 1] - means[:, 1, None]
+        squared = dx * dx + dy * dy
+        rows = np.arange(len(means))
+        nearest = squared.argmin(axis=1)  # each track's nearest detection; the median shrugs off a shared one
+        close = squared[rows, nearest] < (s.camera_motion_max_offset * means[:, 3]) ** 2
+        if np.count_nonzero(close) < s.camera_motion_min_matches:
+            return None
+        # The median: pedestrians walking their own ways are outliers to the camera's motion.
+        rows, nearest = rows[close], nearest[close]
+        return np.array([_median(dx[rows, nearest]), _median(dy[rows, nearest])])
 
     def duplicates(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
         # Image boxes may overlap legitimately (people in crowds, robots seen at an angle): no suppression.
@@ -146,6 +166,9 @@ class WorldSpace:
         # A pose's covariance comes from its Jacobian and residuals: it misses the model's own errors
         # (keypoint bias, a wrong class), so alone it can be overconfident by 10x and starve the gate.
         return self.settings.pose_std_floor_fraction * self.measurement_std(measurements)
+
+    def camera_shift(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
+        return None  # the world frame does not move with the camera
 
     def duplicates(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
         # Two robots cannot stand closer than their own size: a second pose this close to a track
@@ -211,6 +234,13 @@ def boxes_xyxy(measurements: np.ndarray) -> np.ndarray:
     boxes[:, :2] = measurements[:, :2] - half
     boxes[:, 2:] = measurements[:, :2] + half
     return boxes
+
+
+def _median(values: np.ndarray) -> float:
+    """The median of (K,) values (np.median's machinery costs more than the sort at tracker sizes)."""
+    ordered = np.sort(values)
+    middle = len(ordered) // 2
+    return float(ordered[middle] if len(ordered) % 2 else (ordered[middle - 1] + ordered[middle]) / 2)
 
 
 def _height_relative(heights: np.ndarray, per_height: float, aspect: float) -> np.ndarray:

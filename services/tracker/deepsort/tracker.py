@@ -105,6 +105,7 @@ class DeepSortTracker:
         observations = self._distinct(observations)
         measurements = np.array([o.measurement for o in observations]).reshape(-1, MEASUREMENT_DIM)
         means, covariances = self._predict(dt_s)
+        means = self._follow_the_camera(means, measurements)
         costs = measure_frame(self.tracks, means, covariances, observations, measurements, self.space,
                               self.settings, self._mahalanobis_gate)
         cascade_matches, unmatched_tracks, unmatched_detections = self._match_cascade(costs, len(observations))
@@ -153,10 +154,18 @@ class DeepSortTracker:
             means, covariances, self.space.acceleration_std(means), dt_s
         )
         for track, mean, covariance in zip(self.tracks, means, covariances):
-            track.mean, track.covariance = mean, covariance
+            track.mean, track.covariance = mean, covariance  # views: _follow_the_camera shifts them in place
             track.age += 1
             track.time_since_update += 1
         return means, covariances
+
+    def _follow_the_camera(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
+        """Every prediction moved by the frame's common motion, measured on the tracks matched last frame."""
+        fresh = [i for i, t in enumerate(self.tracks) if t.is_confirmed and t.time_since_update == 1]
+        shift = self.space.camera_shift(means[fresh], measurements) if fresh else None
+        if shift is not None:
+            means[:, :2] += shift  # in place: each track's mean is a row of this array since _predict
+        return means
 
     def _match_cascade(self, costs: FrameCosts, detections: int) -> tuple[list[Match], list[int], list[int]]:
         confirmed = [i for i, t in enumerate(self.tracks) if t.is_confirmed]

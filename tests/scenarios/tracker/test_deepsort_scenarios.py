@@ -198,3 +198,16 @@ def test_overlapping_image_boxes_are_never_suppressed(image_tracker):
     tracker = image_tracker()
     results = run(tracker, [[box(100 + 2 * f, 200), box(110 + 2 * f, 205)] for f in range(6)])
     assert len({t.track_id for t in results[-1].tracks}) == 2
+
+
+@pytest.mark.parametrize("compensation, expected_shift", [(True, 12.0), (False, 0.0)])
+def test_a_camera_pan_moves_every_prediction_even_an_occluded_ones_prediction(image_tracker, compensation, expected_shift):
+    tracker = image_tracker(image={"camera_motion_compensation": compensation})
+    still = [box(100 + 120 * k, 300) for k in range(4)]
+    run(tracker, [still] * 10)
+    occluded_x = tracker.tracks[3].mean[0]
+    panned = [box(100 + 120 * k + 12, 300) for k in range(3)]  # the camera turned; robot 4 is hidden
+    tracker.step(10, 10 / 30, panned)
+    assert tracker.tracks[3].time_since_update == 1
+    assert tracker.tracks[3].mean[0] - occluded_x == pytest.approx(expected_shift, abs=0.5)
+    assert tracker.state.ids.next_id == 5
