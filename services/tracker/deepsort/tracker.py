@@ -102,8 +102,8 @@ class DeepSortTracker:
 
     def update(self, observations: list[Observation], dt_s: float, messages: bool = True) -> list[Track]:
         """Algorithm 2 for one frame, dt_s seconds after the previous one."""
-        observations = self._distinct(observations)
         measurements = np.array([o.measurement for o in observations]).reshape(-1, MEASUREMENT_DIM)
+        observations, measurements = self._distinct(observations, measurements)
         means, covariances = self._predict(dt_s)
         means = self._follow_the_camera(means, measurements)
         costs = measure_frame(self.tracks, means, covariances, observations, measurements, self.space,
@@ -133,16 +133,15 @@ class DeepSortTracker:
                 admitted.append(observation)
         return admitted, rejected
 
-    def _distinct(self, observations: list[Observation]) -> list[Observation]:
+    def _distinct(self, observations: list[Observation], measurements: np.ndarray) -> tuple[list[Observation], np.ndarray]:
+        """The observations (and their measurements (N, 4)) left when one object seen twice counts once."""
         if len(observations) < 2 or not self.space.suppresses_duplicates:
-            return observations
-        keep = self.space.distinct_observations(
-            np.array([o.measurement for o in observations]), np.array([o.score for o in observations])
-        )
+            return observations, measurements
+        keep = self.space.distinct_observations(measurements, np.array([o.score for o in observations]))
         if keep.all():
-            return observations
+            return observations, measurements
         self.counters.notes["duplicate_suppressed"] += int((~keep).sum())
-        return [o for o, kept in zip(observations, keep) if kept]
+        return [o for o, kept in zip(observations, keep) if kept], measurements[keep]
 
     def _predict(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Every track moved on by dt_s; returns the predicted means (T, 8) and covariances (T, 8, 8)."""
