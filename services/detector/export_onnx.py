@@ -2,7 +2,10 @@
 
 The graph maps images (B, 3, H, W) float32 RGB [0, 1] to the raw head tensor (B, N, D) exactly as
 the torch network does (batch dimension dynamic, input size fixed by the weights' metadata), so
-`OnnxBackend` shares `Backend.decode` with the torch backend. The ModelMetadata JSON goes into the
+`OnnxBackend` shares `Backend.decode` with the torch backend. It has two outputs over one backbone
+and neck: `raw`, and `raw_without_keypoints` (the keypoint channels zero, as
+`KeypointNet(images, head_keypoints=False)` gives them); the backend keeps the subgraph of the one it
+needs (behind the keypoint refiner the lean one, a quarter faster). The ModelMetadata JSON goes into the
 ONNX metadata_props (keys in onnx_backend.py): the file alone says which robots, keypoints and
 input size it was trained for.
 """
@@ -20,7 +23,7 @@ import torch
 
 from fleetsight.robots.registry import RobotRegistry, load_registry
 
-from .backends.onnx_backend import FORMAT_KEY, METADATA_KEY, ONNX_FORMAT
+from .backends.onnx_backend import FORMAT_KEY, LEAN_OUTPUT_NAME, METADATA_KEY, ONNX_FORMAT, OUTPUT_NAME
 from .model_file import DEFAULT_WEIGHTS_PATH, load_model_file
 
 if TYPE_CHECKING:
@@ -28,7 +31,18 @@ if TYPE_CHECKING:
 
 OPSET = 17
 INPUT_NAME = "images"
-OUTPUT_NAME = "raw"
+
+
+class _BothOutputs(torch.nn.Module):
+    """The network's raw output with and without the head's keypoints, over one backbone and neck."""
+
+    def __init__(self, network: torch.nn.Module) -> None:
+        super().__init__()
+        self.network = network
+
+    def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        levels = self.network.neck(*self.network.backbone(images))
+        return self.network.head(levels), self.network.head(levels, keypoints=False)
 
 
 @dataclass(frozen=True)
@@ -57,9 +71,9 @@ def export_onnx(weights_path: str | Path | None = None, out_path: str | Path | N
     temporary = target.with_suffix(target.suffix + ".partial")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice, not actionable here
-        torch.onnx.export(network, (example,), str(temporary), dynamo=False, opset_version=OPSET,
-                          input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
-                          dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}})
+        torch.onnx.export(_BothOutputs(network).eval(), (example,), str(temporary), dynamo=False,
+                          opset_version=OPSET, input_names=[INPUT_NAME], output_names=[OUTPUT_NAME, LEAN_OUTPUT_NAME],
+                          dynamic_axes={name: {0: "batch"} for name in (INPUT_NAME, OUTPUT_NAME, LEAN_OUTPUT_NAME)})
     model = onnx.load(str(temporary))
     set_metadata(model, {FORMAT_KEY: ONNX_FORMAT, METADATA_KEY: json.dumps(metadata.model_dump(mode="json")),
                           "fleetsight.source_weights": source.name})
@@ -81,7 +95,11 @@ def _max_difference(network: torch.nn.Module, example: torch.Tensor, onnx_path: 
                     registry: RobotRegistry | None) -> float:
     from .backends.onnx_backend import OnnxBackend
 
-    with torch.inference_mode():
-        expected = network(example).numpy()
-    actual = OnnxBackend(onnx_path, registry).forward(example.numpy())
-    return float(np.abs(actual - expected).max())
+    backend = OnnxBackend(onnx_path, registry)
+    differences = []
+    for head_keypoints in (True, False):
+        with torch.inference_mode():
+            expected = network(example, head_keypoints=head_keypoints).numpy()
+        backend.set_head_keypoints(head_keypoints)
+        differences.append(float(np.abs(backend.forward(example.numpy()) - expected).max()))
+    return max(differences)

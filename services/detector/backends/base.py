@@ -23,6 +23,8 @@ class Backend(ABC):
 
     name: str = "backend"
     metadata: ModelMetadata
+    head_keypoints: bool = True
+    """False after set_head_keypoints(False) took: the raw keypoint channels are zeros."""
 
     @property
     def input_size(self) -> tuple[int, int]:
@@ -32,6 +34,12 @@ class Backend(ABC):
     @abstractmethod
     def forward(self, batch: np.ndarray) -> np.ndarray:
         """batch (B, 3, H, W) float32 RGB in [0, 1] -> raw head output (B, N, D) float32."""
+
+    def set_head_keypoints(self, needed: bool) -> bool:
+        """needed False: stop computing the one-stage head's keypoints (their raw channels become
+        zeros) where the model allows it; returns whether they are computed now. The Detector sets it
+        (False when the keypoint refiner replaces them), so a backend serves one Detector at a time."""
+        return True
 
     def decode(self, raw: np.ndarray, score_threshold: float) -> Candidates:
         """One image's raw output (N, D) -> candidates (input pixels) scoring >= score_threshold."""

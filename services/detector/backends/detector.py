@@ -51,6 +51,7 @@ class Detector:
             raise ModelError(f"keypoint refiner {refiner.weights_path} knows classes {refiner.class_names}, the "
                              f"detector model {self.class_names}: they must match (or run without the refiner)")
         self.refiner = refiner
+        backend.set_head_keypoints(refiner is None)  # the refiner's keypoints replace the head's
 
     def detect(self, images_bgr: list[np.ndarray]) -> list[list[Detection]]:
         """BGR uint8 frames (H, W, 3) -> per frame, its detections (best score first)."""

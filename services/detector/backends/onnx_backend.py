@@ -29,12 +29,22 @@ if TYPE_CHECKING:
     from onnxruntime import InferenceSession
 
 ONNX_FORMAT = "fleetsight.detector.keypointnet.onnx"
+OUTPUT_NAME = "raw"
+LEAN_OUTPUT_NAME = "raw_without_keypoints"  # export_onnx.py: the head's keypoint channels zero, their branch absent
 FORMAT_KEY = "fleetsight.format"
 METADATA_KEY = "fleetsight.metadata"
 
 
-def open_onnx_session(path: Path, threads: int | None) -> "InferenceSession":
-    """An onnxruntime CPU session for `path`; missing or unreadable files raise ModelError naming it."""
+def open_onnx_session(path: Path, threads: int | None, thread_spinning: bool = False,
+                      graph: bytes | None = None) -> "InferenceSession":
+    """An onnxruntime CPU session for `path` (or for `graph`, a serialized model derived from it);
+    missing or unreadable files raise ModelError naming it.
+
+    thread_spinning False (the default): the intra-op threads sleep when a run ends instead of
+    spinning for the next one. Spinning helps a lone session a little, but a spinning pool steals
+    the cores from the next session in the pipeline (the refiner after the detector) and from the
+    other services on the host: measured on this 2-core machine, detector + refiner 33.2 ms per frame
+    with spinning, 18.4 ms without (docs/detector.md)."""
     import onnxruntime
     from onnxruntime.capi import onnxruntime_pybind11_state as runtime_errors
 
@@ -49,12 +59,29 @@ def open_onnx_session(path: Path, threads: int | None) -> "InferenceSession":
         options.intra_op_num_threads = int(threads)
     # One graph, one request at a time: inter-op parallelism would only compete for the 2 cores.
     options.inter_op_num_threads = 1
+    if not thread_spinning:
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     options.log_severity_level = 3
     try:
-        return onnxruntime.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
+        return onnxruntime.InferenceSession(graph if graph is not None else str(path), sess_options=options,
+                                            providers=["CPUExecutionProvider"])
     except loading_errors as error:
         raise ModelError(f"detector model {path}: not a loadable ONNX model (corrupt or truncated?): "
                          f"{error}") from error
+
+
+def single_output_graph(path: Path, output_name: str) -> bytes:
+    """The model at `path` cut down to the nodes `output_name` needs (ONNX Runtime runs every node of
+    a graph whichever outputs are fetched), metadata kept; serialized."""
+    import onnx
+    from onnx.utils import Extractor
+
+    model = onnx.load(str(path))
+    inputs = [i.name for i in model.graph.input]
+    pruned = Extractor(model).extract_model(inputs, [output_name])
+    pruned.metadata_props.extend(model.metadata_props)
+    pruned.ir_version = model.ir_version
+    return pruned.SerializeToString()
 
 
 def session_input_shape(path: Path, session: "InferenceSession") -> list[int | str | None]:
@@ -101,17 +128,35 @@ def metadata_from_properties(path: Path, properties: dict[str, str], key: str, m
 
 
 class OnnxBackend(Backend):
-    """Our KeypointNet under ONNX Runtime (CPU). `threads`: intra-op threads of this session only."""
+    """Our KeypointNet under ONNX Runtime (CPU). `threads`: intra-op threads of this session only;
+    thread_spinning: see open_onnx_session (on only where no refiner session follows)."""
 
     name = "onnx"
 
     def __init__(self, model_path: str | Path, registry: RobotRegistry | None = None,
-                 threads: int | None = None) -> None:
+                 threads: int | None = None, thread_spinning: bool = False) -> None:
         self.weights_path = Path(model_path)
-        self.session = open_onnx_session(self.weights_path, threads)
+        self._session_options = (threads, thread_spinning)
+        self.session = open_onnx_session(self.weights_path, threads, thread_spinning)
         self.metadata = read_fleetsight_metadata(self.weights_path, self.session)
         check_registry(self.weights_path, self.metadata, registry or load_registry())
         self._check_input(session_input_shape(self.weights_path, self.session))
+        self._output_names = [output.name for output in self.session.get_outputs()]
+        self._open_for(OUTPUT_NAME)
+
+    def set_head_keypoints(self, needed: bool) -> bool:
+        if LEAN_OUTPUT_NAME not in self._output_names:
+            return True  # an export without the lean output (before 2026-12-14) always computes them
+        if needed != self.head_keypoints:
+            self._open_for(OUTPUT_NAME if needed else LEAN_OUTPUT_NAME)
+            self.head_keypoints = needed
+        return needed
+
+    def _open_for(self, output_name: str) -> None:
+        if self._output_names == [output_name]:
+            return
+        graph = single_output_graph(self.weights_path, output_name)
+        self.session = open_onnx_session(self.weights_path, *self._session_options, graph=graph)
 
     def _check_input(self, shape: list[int | str | None]) -> None:
         height, width = shape[2], shape[3]

@@ -32,11 +32,16 @@ class TorchBackend(Backend):
         self.device = torch.device(device)
         self.network.to(self.device)
 
+    def set_head_keypoints(self, needed: bool) -> bool:
+        self.head_keypoints = needed
+        return needed
+
     def forward(self, batch: np.ndarray) -> np.ndarray:
         expected = (3, *self.input_size)
         if batch.ndim != 4 or tuple(batch.shape[1:]) != expected:
             raise ValueError(f"batch shape {batch.shape} does not match (B, {expected[0]}, {expected[1]}, "
                              f"{expected[2]})")
         with torch.inference_mode():
-            raw = self.network(torch.from_numpy(np.ascontiguousarray(batch, dtype=np.float32)).to(self.device))
+            images = torch.from_numpy(np.ascontiguousarray(batch, dtype=np.float32)).to(self.device)
+            raw = self.network(images, head_keypoints=self.head_keypoints)
         return raw.float().cpu().numpy()

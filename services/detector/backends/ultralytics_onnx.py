@@ -36,16 +36,17 @@ class ForeignModelMetadata(ModelMetadata):
 
 
 class UltralyticsOnnxBackend(Backend):
-    """`map_path`: optional JSON map (class and keypoint names, score kinds, input size)."""
+    """`map_path`: optional JSON map (class and keypoint names, score kinds, input size);
+    thread_spinning: see open_onnx_session."""
 
     name = "ultralytics_onnx"
     embedding_dim = 0
 
     def __init__(self, model_path: str | Path, map_path: str | Path | None = None,
-                 threads: int | None = None) -> None:
+                 threads: int | None = None, thread_spinning: bool = False) -> None:
         self.weights_path = Path(model_path)
         self.pose_map = load_pose_map(map_path) if map_path is not None else UltralyticsPoseMap()
-        self.session = open_onnx_session(self.weights_path, threads)
+        self.session = open_onnx_session(self.weights_path, threads, thread_spinning)
         properties = ultralytics_properties(self.session.get_modelmeta().custom_metadata_map)
         input_shape = session_input_shape(self.weights_path, self.session)
         # Ultralytics exports a fixed batch of 1 unless exported with dynamic=True.

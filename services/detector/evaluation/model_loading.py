@@ -35,8 +35,10 @@ def backend_for_file(path: Path) -> BackendName:
 
 
 def load_backend(path: str | Path, backend: BackendName | None = None, map_path: str | Path | None = None,
-                 threads: int | None = 2) -> Backend:
-    """The backend `backend` names (None: the one `backend_for_file` picks) loaded from `path`."""
+                 threads: int | None = 2, thread_spinning: bool = False) -> Backend:
+    """The backend `backend` names (None: the one `backend_for_file` picks) loaded from `path`;
+    thread_spinning: ONNX Runtime's threads spin between runs (open_onnx_session; only worth it for a
+    model that runs alone, without the refiner)."""
     path = Path(path)
     chosen = backend or backend_for_file(path)
     if map_path is not None and chosen != "ultralytics_onnx":
@@ -49,11 +51,11 @@ def load_backend(path: str | Path, backend: BackendName | None = None, map_path:
     if chosen == "onnx":
         from ..backends.onnx_backend import OnnxBackend
 
-        return OnnxBackend(path, threads=threads)
+        return OnnxBackend(path, threads=threads, thread_spinning=thread_spinning)
     if chosen == "ultralytics_onnx":
         from ..backends.ultralytics_onnx import UltralyticsOnnxBackend
 
-        return UltralyticsOnnxBackend(path, map_path, threads=threads)
+        return UltralyticsOnnxBackend(path, map_path, threads=threads, thread_spinning=thread_spinning)
     raise ModelError(f"detector model {path}: unknown backend {chosen!r}; use torch, onnx or ultralytics_onnx")
 
 

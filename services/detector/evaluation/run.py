@@ -91,10 +91,12 @@ def run_bench(weights: Path | None, models: list[Path], model_map: Path | None, 
         runs = []
         with tqdm(total=len(entries) * len(frames), desc="bench detector", unit="run") as progress:
             for label, path, map_path in entries:
-                backend = load_backend(path, map_path=map_path, threads=threads)
+                name = backend_for_file(path)
                 # The yolo-like reference and a lab's Ultralytics export know other classes than the refiner.
-                enabled = False if backend.name == "ultralytics_onnx" else refiner.enabled
-                refiner_path = onnx_refiner if backend.name == "onnx" else refiner.path
+                enabled = name != "ultralytics_onnx" and refiner.enabled is not False
+                # A model without the refiner is its pipeline's only session: its threads may spin.
+                backend = load_backend(path, name, map_path, threads, thread_spinning=not enabled)
+                refiner_path = onnx_refiner if name == "onnx" else refiner.path
                 detector = detector_for(backend, refiner=enabled, refiner_path=refiner_path, threads=threads,
                                         refiner_flip_test=refiner.flip_test)
                 for frame_name, frame in frames.items():

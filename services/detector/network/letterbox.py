@@ -1,7 +1,9 @@
 """Letterbox: scale a frame to fit the network input keeping its aspect ratio, pad the rest.
 
 Padding is split evenly (to whole pixels) on both sides (grey 114, as YOLO trains), so the inverse mapping of a
-point is (x - pad_x) / scale, (y - pad_y) / scale.
+point is (x - pad_x) / scale, (y - pad_y) / scale. The frame is resampled by network/resample.py:
+bilinear with warpAffine's pixel convention, exactly as training warps its frames (area-averaged
+below half size).
 """
 
 from __future__ import annotations
@@ -11,7 +13,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-PAD_VALUE = 114
+from .resample import PAD_VALUE, resample
+
+__all__ = ["PAD_VALUE", "LetterboxTransform", "letterbox", "letterbox_transform", "to_network_batch"]
 
 
 @dataclass(frozen=True)
@@ -52,24 +56,20 @@ def letterbox_transform(source_height: int, source_width: int, input_height: int
 
 
 def letterbox(image_bgr: np.ndarray, input_height: int, input_width: int) -> tuple[np.ndarray, LetterboxTransform]:
-    """BGR frame (H, W, 3) uint8 -> (input image (input_height, input_width, 3) uint8 BGR, transform)."""
+    """BGR frame (H, W, 3) uint8 -> (input image (input_height, input_width, 3) uint8 BGR, transform);
+    the input image is the frame itself (not a copy) when the frame already has the input size."""
     if image_bgr.ndim != 3 or image_bgr.shape[2] != 3 or image_bgr.dtype != np.uint8 or image_bgr.size == 0:
         raise ValueError(f"expected a non-empty (H, W, 3) uint8 BGR image, got shape {image_bgr.shape} "
                          f"dtype {image_bgr.dtype}")
     height, width = image_bgr.shape[:2]
     transform = letterbox_transform(height, width, input_height, input_width)
-    resized_w, resized_h = round(width * transform.scale), round(height * transform.scale)
-    if (resized_w, resized_h) != (width, height):
-        # INTER_AREA when shrinking avoids the aliasing that would shift small keypoints.
-        interpolation = cv2.INTER_AREA if transform.scale < 1.0 else cv2.INTER_LINEAR
-        image_bgr = cv2.resize(image_bgr, (resized_w, resized_h), interpolation=interpolation)
-    left, top = int(transform.pad_x), int(transform.pad_y)
-    canvas = np.full((input_height, input_width, 3), PAD_VALUE, dtype=np.uint8)
-    canvas[top:top + resized_h, left:left + resized_w] = image_bgr
-    return canvas, transform
+    if (height, width) == (input_height, input_width):
+        return image_bgr, transform  # the frame is the input: nothing to scale or pad
+    origin = -np.array([transform.pad_x, transform.pad_y]) / transform.scale
+    return resample(image_bgr, origin, transform.scale, input_width, input_height), transform
 
 
 def to_network_batch(images_bgr: list[np.ndarray]) -> np.ndarray:
-    """Letterboxed BGR uint8 images (H, W, 3) -> float32 batch (B, 3, H, W), RGB, values in [0, 1]."""
-    batch = np.stack(images_bgr)[..., ::-1].transpose(0, 3, 1, 2)
-    return np.ascontiguousarray(batch, dtype=np.float32) / np.float32(255.0)
+    """BGR uint8 images (H, W, 3) of one size -> float32 batch (B, 3, H, W), RGB, values in [0, 1].
+    (OpenCV's blob builder does it in one pass: half the time of numpy's stack, flip, transpose, scale.)"""
+    return cv2.dnn.blobFromImages(images_bgr, 1.0 / 255.0, swapRB=True)

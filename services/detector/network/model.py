@@ -121,11 +121,18 @@ class Head(nn.Module):
         for branch in self.box:
             nn.init.constant_(branch[-1].bias, 1.0)
 
-    def forward(self, levels: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    def forward(self, levels: tuple[torch.Tensor, ...], keypoints: bool = True) -> torch.Tensor:
+        """keypoints False: the keypoint channels are zeros and their branch does not run (behind the
+        keypoint refiner, which replaces them, it is a quarter of the network's time)."""
         outputs = []
         for index, features in enumerate(levels):
-            parts = [self.box[index](features), self.classes[index](features),
-                     self.keypoints[index](features), self.embedding[index](features)]
+            if keypoints:
+                keypoint_part = self.keypoints[index](features)
+            else:
+                batch, _, height, width = features.shape
+                keypoint_part = features.new_zeros((batch, 3 * self.layout.num_keypoints, height, width))
+            parts = [self.box[index](features), self.classes[index](features), keypoint_part,
+                     self.embedding[index](features)]
             level = torch.cat(parts, dim=1)
             outputs.append(level.flatten(2))
         return torch.cat(outputs, dim=2).transpose(1, 2)
@@ -142,5 +149,6 @@ class KeypointNet(nn.Module):
         self.head = Head(spec)
         self.strides = STRIDES
 
-    def forward(self, images: torch.Tensor) -> torch.Tensor:
-        return self.head(self.neck(*self.backbone(images)))
+    def forward(self, images: torch.Tensor, head_keypoints: bool = True) -> torch.Tensor:
+        """head_keypoints False: keypoint channels zero, their branch skipped (Head.forward)."""
+        return self.head(self.neck(*self.backbone(images)), keypoints=head_keypoints)

@@ -1,18 +1,17 @@
 """Square, scale-normalised crops around detection boxes, and the maps between crop and frame pixels.
 
 A crop is the box's centre with side `expand` × the box's longer side, resampled to S×S pixels, so a
-robot fills about the same share of the crop at every camera height. Padding outside the frame is
-the letterbox grey. The same function cuts training and inference crops, so both see the same pixels.
+robot fills about the same share of the crop at every camera height (network/resample.py: padding
+outside the frame is the letterbox grey). The same function cuts training and inference crops, so both see the same pixels.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
-from ..network.letterbox import PAD_VALUE
+from ..network.resample import resample
 
 DEFAULT_EXPAND = 1.25
 
@@ -45,30 +44,5 @@ def crop_window(box_xyxy: np.ndarray, crop_size: int, expand: float = DEFAULT_EX
 
 
 def cut_crop(image_bgr: np.ndarray, window: CropWindow, crop_size: int) -> np.ndarray:
-    """(S, S, 3) uint8 crop of the frame through `window`; area-averaged when shrinking (no aliasing)."""
-    if window.scale < 0.5:
-        # Shrink the region first with INTER_AREA: warpAffine alone would skip most source pixels.
-        return _cut_by_resize(image_bgr, window, crop_size)
-    return cv2.warpAffine(image_bgr, window.matrix(), (crop_size, crop_size), flags=cv2.INTER_LINEAR,
-                          borderMode=cv2.BORDER_CONSTANT, borderValue=(PAD_VALUE,) * 3)
-
-
-def _cut_by_resize(image_bgr: np.ndarray, window: CropWindow, crop_size: int) -> np.ndarray:
-    side = crop_size / window.scale
-    x0, y0 = int(np.floor(window.origin[0])), int(np.floor(window.origin[1]))
-    x1, y1 = int(np.ceil(window.origin[0] + side)) + 1, int(np.ceil(window.origin[1] + side)) + 1
-    height, width = image_bgr.shape[:2]
-    region = np.full((y1 - y0, x1 - x0, 3), PAD_VALUE, dtype=np.uint8)
-    sx0, sy0, sx1, sy1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
-    if sx1 > sx0 and sy1 > sy0:
-        region[sy0 - y0:sy1 - y0, sx0 - x0:sx1 - x0] = image_bgr[sy0:sy1, sx0:sx1]
-    shrunk = cv2.resize(region, (crop_size, crop_size), interpolation=cv2.INTER_AREA)
-    # cv2.resize maps region pixel u to (u + 0.5)·s − 0.5; compose with the region's offset so the
-    # result matches window.to_crop exactly (pixel centres at integer coordinates, as warpAffine has it).
-    matrix = np.zeros((2, 3))
-    for axis, (start_px, length) in enumerate(((x0, x1 - x0), (y0, y1 - y0))):
-        resize_scale = crop_size / length
-        matrix[axis, axis] = window.scale / resize_scale
-        matrix[axis, 2] = (0.5 / resize_scale - 0.5 + start_px - window.origin[axis]) * window.scale
-    return cv2.warpAffine(shrunk, matrix, (crop_size, crop_size), flags=cv2.INTER_LINEAR,
-                          borderMode=cv2.BORDER_CONSTANT, borderValue=(PAD_VALUE,) * 3)
+    """(S, S, 3) uint8 crop of the frame through `window`; area-averaged when shrinking below half."""
+    return resample(image_bgr, window.origin, window.scale, crop_size, crop_size)

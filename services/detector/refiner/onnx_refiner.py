@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import json
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -22,6 +24,9 @@ from ..model_file import check_registry
 from .model_file import REFINER_FORMAT, REFINER_FORMAT_VERSION, RefinerMetadata, load_refiner_file
 from .network import RefinerNet
 from .refine import RawRefinerOutput
+
+if TYPE_CHECKING:
+    from onnxruntime import InferenceSession
 
 METADATA_KEY = "fleetsight.refiner_metadata"
 ONNX_REFINER_NAME = "keypoint_refiner.onnx"  # beside the detector's ONNX export, where the onnx backend looks
@@ -65,9 +70,19 @@ def export_refiner_onnx(weights_path: Path, out_path: Path, registry: RobotRegis
 
 
 class OnnxRefinerRuntime:
+    """threads > 1: a batch of several crops is split across that many threads, each running whole
+    crops on one core. The crops are independent, and ONNX Runtime's intra-op threads share each
+    small convolution only ~80 % efficiently: measured here, 6 crops 8.9 ms on 2 intra-op threads,
+    7.2 ms as two 3-crop runs side by side (docs/detector.md). A single crop still uses the
+    intra-op threads."""
+
     def __init__(self, path: Path, registry: RobotRegistry, threads: int | None = None) -> None:
         self.path = path
         self.session = open_onnx_session(path, threads)
+        self._workers = max(int(threads or 1), 1)
+        if self._workers > 1:
+            self._crop_session = open_onnx_session(path, 1)
+            self._pool = ThreadPoolExecutor(self._workers - 1, thread_name_prefix="refiner")
         properties = self.session.get_modelmeta().custom_metadata_map
         if properties.get(FORMAT_KEY) != REFINER_FORMAT:
             raise ModelError(f"refiner model {path}: not a FleetSight refiner export (metadata {FORMAT_KEY!r} is "
@@ -77,5 +92,17 @@ class OnnxRefinerRuntime:
         check_registry(path, self.metadata, registry, "refiner model")
 
     def forward(self, crops: np.ndarray) -> RawRefinerOutput:
-        outputs = self.session.run(list(OUTPUT_NAMES), {"crops": np.ascontiguousarray(crops, dtype=np.float32)})
+        """crops (B, 3, S, S) float32 -> the four raw outputs, in crop order."""
+        crops = np.ascontiguousarray(crops, dtype=np.float32)
+        if self._workers == 1 or len(crops) < 2:
+            return self._run(self.session, crops)
+        first, *rest = np.array_split(crops, min(self._workers, len(crops)))
+        others = [self._pool.submit(self._run, self._crop_session, chunk) for chunk in rest]
+        parts = [self._run(self._crop_session, first)] + [future.result() for future in others]
+        return RawRefinerOutput(*(np.concatenate([getattr(part, name) for part in parts])
+                                  for name in OUTPUT_NAMES))  # the outputs are named as its fields
+
+    @staticmethod
+    def _run(session: "InferenceSession", crops: np.ndarray) -> RawRefinerOutput:
+        outputs = session.run(list(OUTPUT_NAMES), {"crops": crops})
         return RawRefinerOutput(*(np.asarray(o, dtype=np.float32) for o in outputs))

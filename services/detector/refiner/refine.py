@@ -20,6 +20,7 @@ import numpy as np
 
 from fleetsight.robots.registry import RobotRegistry, load_registry
 
+from ..network.letterbox import to_network_batch
 from .crops import crop_window, cut_crop
 from .model_file import DEFAULT_REFINER_PATH
 from .network import OUTPUT_STRIDE
@@ -49,16 +50,35 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + np.tanh(0.5 * x))
 
 
-def decode_heatmaps(output: RawRefinerOutput) -> tuple[np.ndarray, np.ndarray]:
-    """-> (keypoints (B, K, 2) crop px, peak probability (B, K)) from each keypoint's best cell."""
+PEAK_TEMPERATURE = 0.75
+"""Logit temperature of the peak-neighbourhood vote (decode_heatmaps); chosen on tuning seeds 1-6
+(docs/detector.md): keypoint AP at 1.5 m 0.817 -> 0.831 with the flip test, 0.795 -> 0.819 without."""
+
+
+def decode_heatmaps(output: RawRefinerOutput, temperature: float | None = PEAK_TEMPERATURE,
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """-> (keypoints (B, K, 2) crop px, peak probability (B, K)).
+
+    Each keypoint's best cell and its 3×3 neighbours vote for their own cell + offset, weighted by
+    exp((logit − peak logit) / temperature): a keypoint between two cells is read from both, where
+    the peak cell's offset alone snaps it towards one. temperature None: the best cell's vote only."""
     batch, keypoints, height, width = output.heatmaps.shape
     flat = output.heatmaps.reshape(batch, keypoints, height * width)
     peak = flat.argmax(axis=2)
-    rows, columns = peak // width, peak % width
-    b, k = np.meshgrid(np.arange(batch), np.arange(keypoints), indexing="ij")
-    offsets = output.offsets[b, k, :, rows, columns]  # (B, K, 2) in cells
-    crop_xy = (np.stack([columns, rows], axis=-1) + offsets) * OUTPUT_STRIDE
-    return crop_xy, _sigmoid(np.take_along_axis(flat, peak[..., None], axis=2)[..., 0])
+    top = np.take_along_axis(flat, peak[..., None], axis=2)[..., 0]
+    step = np.array([-1, 0, 1]) if temperature is not None else np.array([0])
+    rows = (peak // width)[..., None, None] + step[:, None]  # (B, K, 3, 1)
+    columns = (peak % width)[..., None, None] + step[None, :]  # (B, K, 1, 3)
+    rows, columns = np.broadcast_arrays(rows, columns)
+    inside = (rows >= 0) & (rows < height) & (columns >= 0) & (columns < width)
+    rows, columns = rows.clip(0, height - 1), columns.clip(0, width - 1)
+    b = np.arange(batch)[:, None, None, None]
+    k = np.arange(keypoints)[None, :, None, None]
+    weights = np.where(inside, np.exp((output.heatmaps[b, k, rows, columns] - top[..., None, None])
+                                      / (temperature or 1.0)), 0.0)  # (B, K, n, n); the peak's is 1
+    votes = np.stack([columns, rows], axis=-1) + output.offsets[b, k, :, rows, columns]  # (B, K, n, n, 2) cells
+    crop_xy = (weights[..., None] * votes).sum(axis=(2, 3)) / weights.sum(axis=(2, 3))[..., None] * OUTPUT_STRIDE
+    return crop_xy, _sigmoid(top)
 
 
 def _softmax(logits: np.ndarray) -> np.ndarray:
@@ -103,10 +123,10 @@ class KeypointRefiner:
         if not crops:
             empty = RefinedKeypoints(np.zeros((0, self.spec.num_keypoints, 3)), np.zeros((0, self.spec.num_classes)))
             return [empty for _ in images_bgr]
-        batch = np.stack(crops)[..., ::-1].transpose(0, 3, 1, 2).astype(np.float32) / np.float32(255.0)
-        crop_xy, confidence, classes = self._read(batch)
+        readings = crops + [crop[:, ::-1] for crop in crops] if self.flip_test else crops  # one forward for both
+        crop_xy, confidence, classes = self._read(to_network_batch(readings))
         if self.flip_test:
-            crop_xy, confidence, classes = self._with_mirror_reading(batch, crop_xy, confidence, classes)
+            crop_xy, confidence, classes = self._merge_mirror_reading(crop_xy, confidence, classes)
         frame_xy = np.stack([w.to_frame(xy) for w, xy in zip(windows, crop_xy)])
         keypoints = np.concatenate([frame_xy, confidence[..., None]], axis=2)
         owner = np.array(owners)
@@ -118,10 +138,14 @@ class KeypointRefiner:
         crop_xy, confidence = decode_heatmaps(output)
         return crop_xy, confidence, _softmax(output.class_logits.astype(np.float64))
 
-    def _with_mirror_reading(self, batch: np.ndarray, crop_xy: np.ndarray, confidence: np.ndarray,
-                             classes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The direct reading averaged with the mirrored crop's, mirrored back and renamed."""
-        mirrored_xy, mirrored_confidence, mirrored_classes = self._read(batch[..., ::-1])
+    def _merge_mirror_reading(self, both_xy: np.ndarray, both_confidence: np.ndarray,
+                              both_classes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Readings of B direct then B mirrored crops -> the direct ones averaged with the mirrored
+        ones, mirrored back and renamed."""
+        count = len(both_xy) // 2
+        crop_xy, confidence, classes = both_xy[:count], both_confidence[:count], both_classes[:count]
+        mirrored_xy, mirrored_confidence = both_xy[count:], both_confidence[count:]
+        mirrored_classes = both_classes[count:]
         mirrored_xy[..., 0] = self.spec.crop_size - 1 - mirrored_xy[..., 0]
         classes = (classes + mirrored_classes) / 2
         # Mirrored keypoint k is keypoint mirror[class, k] of the robot as seen.

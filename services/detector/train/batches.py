@@ -15,7 +15,8 @@ import cv2
 import numpy as np
 import torch
 
-from ..network.letterbox import PAD_VALUE, letterbox_transform
+from ..network.letterbox import letterbox_transform
+from ..network.resample import PAD_VALUE
 from .scenes import RenderedFrame, RenderedSequence
 
 _MIN_BOX_SIDE_PX = 3.0
@@ -87,8 +88,9 @@ def _augment_frame(rng: np.random.Generator, frame: RenderedFrame, input_hw: tup
                    strength: float, crop_hw: tuple[int, int]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     matrix = _augmentation_matrix(rng, frame.image_bgr.shape[:2], input_hw, strength, crop_hw)
     input_hw = crop_hw
-    image = cv2.warpAffine(frame.image_bgr, matrix, input_hw[::-1], flags=cv2.INTER_AREA if matrix[0, 0] < 1 else
-                           cv2.INTER_LINEAR, borderValue=(PAD_VALUE,) * 3)
+    # Bilinear (warpAffine has no area mode: the INTER_AREA these weights were trained with was bilinear).
+    image = cv2.warpAffine(frame.image_bgr, matrix, input_hw[::-1], flags=cv2.INTER_LINEAR,
+                           borderValue=(PAD_VALUE,) * 3)
     image = colour_jitter(rng, image, strength)
     scale, offset = matrix[0, 0], matrix[:, 2]
     boxes = frame.boxes_xyxy.reshape(-1, 2, 2) * scale + offset

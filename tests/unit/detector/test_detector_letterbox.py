@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -35,10 +36,11 @@ def test_round_trip_and_image_placement(source_hw, input_hw):
     x1, y1 = transform.to_input(np.array([source_hw[1], source_hw[0]]))
     inside = boxed[int(y0) + 1:int(y1) - 1, int(x0) + 1:int(x1) - 1]
     assert (inside == (10, 200, 30)).all()
-    if y0 >= 1:
-        assert (boxed[: int(y0)] == PAD_VALUE).all()
-    if x0 >= 1:
-        assert (boxed[:, : int(x0)] == PAD_VALUE).all()
+    # Bilinear sampling blends the one pad row or column touching the frame; beyond it, pure grey.
+    if y0 >= 2:
+        assert (boxed[: int(y0) - 1] == PAD_VALUE).all()
+    if x0 >= 2:
+        assert (boxed[:, : int(x0) - 1] == PAD_VALUE).all()
 
 
 def test_a_marked_pixel_maps_back_to_where_it_was():
@@ -49,6 +51,32 @@ def test_a_marked_pixel_maps_back_to_where_it_was():
     centre_in_input = np.array([(xs.min() + xs.max()) / 2 + 0.5, (ys.min() + ys.max()) / 2 + 0.5])
     # Pixel centres: input pixel edges (0..) map to frame edges, so compare square centres in edge coordinates.
     assert transform.to_source(centre_in_input) == pytest.approx([305.0, 205.0], abs=1.0)
+
+
+@pytest.mark.parametrize("source_hw, input_hw, sigma", [((480, 640), (256, 320), 6.0), ((480, 640), (288, 384), 6.0),
+                                                        ((1080, 1920), (288, 384), 15.0)])
+def test_a_blob_lands_where_the_transform_says_pixel_centres_at_integers(source_hw, input_hw, sigma):
+    """The convention training warps its frames with (x_in = x * scale + pad, pixel centres at integer
+    coordinates): a smooth blob's centroid maps back onto its centre. (cv2.resize's convention, pixel
+    edges at integers, would be 0.5 (1 - scale) input px off: 0.33 frame px at scale 0.6.)"""
+    centre = np.array([300.3, 200.6])
+    ys, xs = np.mgrid[:source_hw[0], :source_hw[1]]
+    blob = np.exp(-((xs - centre[0]) ** 2 + (ys - centre[1]) ** 2) / (2 * sigma ** 2))
+    image = np.repeat(np.round(PAD_VALUE + 140 * blob)[..., None], 3, axis=2).astype(np.uint8)
+    boxed, transform = letterbox(image, *input_hw)
+    weights = boxed[..., 0].astype(np.float64) - PAD_VALUE
+    ys, xs = np.mgrid[:input_hw[0], :input_hw[1]]
+    centroid = np.array([(weights * xs).sum(), (weights * ys).sum()]) / weights.sum()
+    assert transform.to_source(centroid) == pytest.approx(centre, abs=0.03 / transform.scale)
+
+
+def test_the_letterbox_is_the_training_warp():
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)
+    boxed, transform = letterbox(image, 256, 320)
+    matrix = np.array([[transform.scale, 0.0, transform.pad_x], [0.0, transform.scale, transform.pad_y]])
+    warped = cv2.warpAffine(image, matrix, (320, 256), flags=cv2.INTER_LINEAR, borderValue=(PAD_VALUE,) * 3)
+    np.testing.assert_array_equal(boxed, warped)
 
 
 def test_boxes_are_clipped_to_the_frame():

@@ -104,10 +104,32 @@ def test_decoding_a_hand_built_output_returns_peak_plus_offset():
     heatmaps[0, 1, 0, 1] = 0.0
     offsets = np.zeros((1, 2, 2, 8, 8))
     offsets[0, 0, :, 3, 6] = [0.25, 0.5]
-    xy, confidence = decode_heatmaps(RawRefinerOutput(heatmaps, offsets, np.zeros((1, 3)), np.zeros((1, 2))))
+    output = RawRefinerOutput(heatmaps, offsets, np.zeros((1, 3)), np.zeros((1, 2)))
+    xy, confidence = decode_heatmaps(output, temperature=None)
     assert np.allclose(xy[0, 0], [(6 + 0.25) * OUTPUT_STRIDE, (3 + 0.5) * OUTPUT_STRIDE])
     assert np.allclose(xy[0, 1], [1 * OUTPUT_STRIDE, 0.0])
     assert np.allclose(confidence[0], [1 / (1 + np.exp(-2.0)), 0.5])
+    # With the neighbourhood vote, cells 5 or more logits below the peak move it by < 0.05 px.
+    assert np.allclose(decode_heatmaps(output)[0], xy, atol=0.05)
+
+
+def test_the_peak_neighbours_vote_for_their_own_cell_plus_offset_weighted_by_their_logit():
+    heatmaps = np.full((1, 1, 8, 8), -50.0)
+    heatmaps[0, 0, 3, 6] = 2.0
+    heatmaps[0, 0, 3, 7] = 2.0 - 0.5 * np.log(3.0)  # weight exp(-ln 3) = 1/3 at temperature 0.5
+    heatmaps[0, 0, 5, 7] = 1.9  # outside the 3×3 neighbourhood: no vote
+    offsets = np.zeros((1, 1, 2, 8, 8))
+    offsets[0, 0, :, 3, 6] = [0.25, 0.5]
+    offsets[0, 0, :, 3, 7] = [0.0, 0.5]
+    xy, confidence = decode_heatmaps(RawRefinerOutput(heatmaps, offsets, np.zeros((1, 3)), np.zeros((1, 1))), 0.5)
+    expected_column = (1.0 * 6.25 + (1 / 3) * 7.0) / (4 / 3)
+    np.testing.assert_allclose(xy[0, 0], [expected_column * OUTPUT_STRIDE, 3.5 * OUTPUT_STRIDE], atol=1e-9)
+    assert confidence[0, 0] == pytest.approx(1 / (1 + np.exp(-2.0)))
+    # At the border the neighbourhood is cut, not wrapped: a peak in the corner stays in it.
+    corner = np.full((1, 1, 8, 8), -50.0)
+    corner[0, 0, 0, 0], corner[0, 0, 7, 7] = 3.0, 2.9
+    xy, _ = decode_heatmaps(RawRefinerOutput(corner, np.zeros((1, 1, 2, 8, 8)), np.zeros((1, 3)), np.zeros((1, 1))))
+    np.testing.assert_allclose(xy[0, 0], [0.0, 0.0], atol=1e-9)
 
 
 def test_the_refiner_loss_falls_on_one_batch():
@@ -185,6 +207,20 @@ def test_the_onnx_export_refines_like_torch(refiner_file, tmp_path):
     (onnx_result,) = KeypointRefiner(tmp_path / "refiner.onnx", threads=1).refine([image], [boxes])
     assert np.allclose(torch_result.keypoints, onnx_result.keypoints, atol=1e-3)
     assert np.allclose(torch_result.class_probabilities, onnx_result.class_probabilities, atol=1e-4)
+
+
+def test_crops_split_across_threads_read_as_in_one_run(refiner_file, tmp_path):
+    from fleetsight.detector.refiner.onnx_refiner import OnnxRefinerRuntime, export_refiner_onnx
+
+    export_refiner_onnx(refiner_file, tmp_path / "refiner.onnx")
+    crops = np.random.default_rng(5).random((5, 3, SPEC.crop_size, SPEC.crop_size), dtype=np.float32)
+    one = OnnxRefinerRuntime(tmp_path / "refiner.onnx", REGISTRY, threads=1).forward(crops)
+    split_runtime = OnnxRefinerRuntime(tmp_path / "refiner.onnx", REGISTRY, threads=3)
+    split = split_runtime.forward(crops)  # chunks of 2, 2 and 1 crops
+    for name in ("heatmaps", "offsets", "class_logits", "visibility_logits"):
+        np.testing.assert_allclose(getattr(split, name), getattr(one, name), atol=1e-5)
+    single = split_runtime.forward(crops[3:4])  # one crop: the intra-op session
+    np.testing.assert_allclose(single.heatmaps, one.heatmaps[3:4], atol=1e-5)
 
 
 def test_a_foreign_onnx_file_is_not_taken_for_a_refiner(tmp_path, refiner_file):
