@@ -48,8 +48,8 @@ class NetworkDetectorSettings(StrictModel):
         "keypoint AP +0.008 at 1.5 m and +0.047 at 0.5 m on tuning seeds 1-3 (docs/detector.md)"
     )
     refiner_flip_test: bool = Field(
-        False, description="the refiner also reads each crop mirrored and averages the two: keypoint AP at 1.5 m "
-        "0.802 -> 0.839 for twice the refiner's time (docs/detector.md); off so the demo keeps its frame rate"
+        True, description="the refiner also reads each crop mirrored and averages the two: keypoint AP at 1.5 m "
+        "0.836 -> 0.850 on the evaluation seeds for twice the refiner's time (docs/detector.md)"
     )
     refined_duplicate_iou: float = Field(
         0.7, gt=0, le=1, description="after the refiner, same-class boxes overlapping this much are one robot "

@@ -72,8 +72,9 @@ def _add_refiner_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--refiner", type=Path, metavar="FILE",
                         help="keypoint refiner weights (default: the shipped file, behind our own models only)")
     parser.add_argument("--no-refiner", action="store_true", help="keypoints from the one-stage head alone")
-    parser.add_argument("--refiner-flip-test", action="store_true",
-                        help="the refiner also reads each crop mirrored and averages (smaller error, twice its time)")
+    parser.add_argument("--refiner-flip-test", action=argparse.BooleanOptionalAction, default=None,
+                        help="the refiner also reads each crop mirrored and averages (smaller error, twice its "
+                        "time; default: on where the refiner runs)")
 
 
 def _refiner_option(arguments: argparse.Namespace) -> "RefinerOption":
@@ -86,7 +87,7 @@ def _refiner_option(arguments: argparse.Namespace) -> "RefinerOption":
     if arguments.no_refiner and arguments.refiner_flip_test:
         raise ConfigError("--refiner-flip-test needs the refiner; drop --no-refiner")
     return RefinerOption(enabled=False if arguments.no_refiner else (True if arguments.refiner else None),
-                         path=arguments.refiner, flip_test=arguments.refiner_flip_test)
+                         path=arguments.refiner, flip_test=arguments.refiner_flip_test is not False)
 
 
 def _export(arguments: argparse.Namespace) -> int:

@@ -37,6 +37,9 @@ class ConstantVelocityKalman:
         if any(not 0 <= index < MEASUREMENT_DIM for index in angular):
             raise ValueError(f"angular components must lie in 0..{MEASUREMENT_DIM - 1}, got {angular}")
         self._angular = np.array(angular, dtype=int)
+        self._motion_dt_s: float | None = None  # the interval the cached motion matrices below are for
+        self._transition = np.eye(STATE_DIM)
+        self._noise_templates = np.zeros((MEASUREMENT_DIM, STATE_DIM * STATE_DIM))
 
     def initiate(
         self, measurement: np.ndarray, measurement_std: np.ndarray, velocity_std: np.ndarray
@@ -57,9 +60,9 @@ class ConstantVelocityKalman:
         predicted_means[:, :MEASUREMENT_DIM] += dt_s * means[:, MEASUREMENT_DIM:]
         if self._angular.size:
             predicted_means[:, self._angular] = wrap_angles(predicted_means[:, self._angular])
-        transition = np.eye(STATE_DIM)
-        transition[:MEASUREMENT_DIM, MEASUREMENT_DIM:] = dt_s * np.eye(MEASUREMENT_DIM)
-        return predicted_means, transition @ covariances @ transition.T + self._process_noise(acceleration_std, dt_s)
+        transition, templates = self._motion_matrices(dt_s)
+        noise = ((acceleration_std**2) @ templates).reshape(-1, STATE_DIM, STATE_DIM)
+        return predicted_means, transition @ covariances @ transition.T + noise
 
     def project_many(
         self, means: np.ndarray, covariances: np.ndarray, measurement_std: np.ndarray
@@ -79,8 +82,9 @@ class ConstantVelocityKalman:
         """K tracks (K, 8), (K, 8, 8) each corrected by its measurement (K, 4) with std (K, 4)."""
         innovation = _plus_diagonal(covariances[:, :MEASUREMENT_DIM, :MEASUREMENT_DIM], measurement_std**2)
         cross = covariances[:, :, :MEASUREMENT_DIM]  # P H^T, (K, 8, 4)
-        # K = P H^T S^-1, solved rather than inverted for stability (S is symmetric).
-        gain = np.swapaxes(np.linalg.solve(innovation, np.swapaxes(cross, 1, 2)), 1, 2)
+        # K = P H^T S^-1. S = H P H^T + R is 4x4, symmetric and kept well conditioned by R, so the
+        # batched inverse is as exact here as a solve, and cheaper at tracker sizes.
+        gain = cross @ np.linalg.inv(innovation)
         residual = self.residuals(measurements, means[:, :MEASUREMENT_DIM])
         new_means = means + (gain @ residual[:, :, None])[:, :, 0]
         if self._angular.size:
@@ -112,25 +116,30 @@ class ConstantVelocityKalman:
             difference[..., self._angular] = wrap_angles(difference[..., self._angular])
         return difference
 
-    @staticmethod
-    def _process_noise(acceleration_std: np.ndarray, dt_s: float) -> np.ndarray:
-        """Q (N, 8, 8) of white acceleration acting for dt_s seconds.
+    def _motion_matrices(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The transition F (8, 8) and the process-noise templates (4, 64) for an interval of dt_s,
+        rebuilt only when the interval changes (a stream's frames mostly come at one rate).
 
-        Q is linear in the per-component variances: one (8, 8) template per component, weighted by
-        each track's variances in a single matrix product (cheaper than filling N matrices)."""
-        index = np.arange(MEASUREMENT_DIM)
-        templates = np.zeros((MEASUREMENT_DIM, STATE_DIM, STATE_DIM))
-        templates[index, index, index] = dt_s**3 / 3.0
-        templates[index, index, index + MEASUREMENT_DIM] = dt_s**2 / 2.0
-        templates[index, index + MEASUREMENT_DIM, index] = dt_s**2 / 2.0
-        templates[index, index + MEASUREMENT_DIM, index + MEASUREMENT_DIM] = dt_s
-        variance = acceleration_std**2  # (N, 4)
-        return (variance @ templates.reshape(MEASUREMENT_DIM, -1)).reshape(-1, STATE_DIM, STATE_DIM)
+        Q is linear in the per-component acceleration variances: one (8, 8) template per component,
+        weighted by each track's variances in one matrix product (cheaper than filling N matrices)."""
+        if dt_s != self._motion_dt_s:
+            index = np.arange(MEASUREMENT_DIM)
+            transition = np.eye(STATE_DIM)
+            transition[index, index + MEASUREMENT_DIM] = dt_s
+            templates = np.zeros((MEASUREMENT_DIM, STATE_DIM, STATE_DIM))
+            templates[index, index, index] = dt_s**3 / 3.0
+            templates[index, index, index + MEASUREMENT_DIM] = dt_s**2 / 2.0
+            templates[index, index + MEASUREMENT_DIM, index] = dt_s**2 / 2.0
+            templates[index, index + MEASUREMENT_DIM, index + MEASUREMENT_DIM] = dt_s
+            self._transition, self._noise_templates = transition, templates.reshape(MEASUREMENT_DIM, -1)
+            self._motion_dt_s = dt_s
+        return self._transition, self._noise_templates
+
+
+_IDENTITY = np.eye(MEASUREMENT_DIM)
 
 
 def _plus_diagonal(matrices: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """(N, 4, 4) matrices + diag(values (N, 4)), as a new array."""
-    result = matrices.copy()
-    index = np.arange(values.shape[-1])
-    result[:, index, index] += values
-    return result
+    """(N, 4, 4) matrices + diag(values (N, 4)), as a new array (broadcast against the identity:
+    two ufunc calls, cheaper than a copy and a fancy-indexed add)."""
+    return matrices + values[:, :, None] * _IDENTITY

@@ -65,12 +65,12 @@ class RefinerOption:
 
     enabled: bool | None = None
     path: Path | None = None
-    flip_test: bool = False
+    flip_test: bool = True
 
 
 def detector_for(backend: Backend, params: DetectorParams | None = None, refiner: bool | None = None,
                  refiner_path: str | Path | None = None, device: str = "cpu", threads: int | None = 1,
-                 refiner_flip_test: bool = False) -> Detector:
+                 refiner_flip_test: bool = True) -> Detector:
     """A Detector over `backend`; embeddings are switched off for models that have none.
 
     refiner None: the keypoint refiner runs behind our own models (torch, onnx) and not behind an

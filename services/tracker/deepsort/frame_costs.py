@@ -61,30 +61,37 @@ def measure_frame(
     proximity = np.minimum(np.maximum(raw_proximity, 0.0), 1.0)
     same_class = np.array([t.class_id for t in tracks])[:, None] == np.array([o.class_id for o in observations])[None, :]
     d2 = appearance_distances(tracks, observations)
-    appearance_known = ~np.isnan(d2)
-    appearance_passes = ~appearance_known | (d2 <= settings.appearance_gate)
+    if d2 is None:  # no embeddings this frame (MOT files, poses): every pair passes b2 on motion alone
+        appearance_known, appearance_passes = None, True
+    else:
+        appearance_known = ~np.isnan(d2)
+        appearance_passes = ~appearance_known | (d2 <= settings.appearance_gate)
 
     combined = _combined_cost(d1 / mahalanobis_gate, d2, appearance_known, proximity, settings)
     combined_admissible = (d1 <= mahalanobis_gate) & appearance_passes & same_class
     cascade_admissible = combined_admissible
     if space.cascade_max_proximity is not None:
         cascade_admissible = combined_admissible & (raw_proximity <= space.cascade_max_proximity)
-    reclassify_admissible = space.same_object(means, measurements) & near & ~same_class & appearance_passes
+    same_object = space.same_object(means, measurements)
+    if same_object is None:
+        reclassify = np.full(d1.shape, np.inf)
+    else:
+        reclassify = np.where(same_object & near & ~same_class & appearance_passes, proximity, np.inf)
     return FrameCosts(
         cascade=np.where(cascade_admissible, combined, np.inf),
         combined=np.where(combined_admissible, combined, np.inf),
         proximity=np.where(near & same_class, proximity, np.inf),
-        reclassify=np.where(reclassify_admissible, proximity, np.inf),
+        reclassify=reclassify,
     )
 
 
-def appearance_distances(tracks: list[TrackRecord], observations: list[Observation]) -> np.ndarray:
+def appearance_distances(tracks: list[TrackRecord], observations: list[Observation]) -> np.ndarray | None:
     """d2 (tracks, detections): the smallest cosine distance to each track's gallery; NaN where
-    either side has no embedding."""
-    d2 = np.full((len(tracks), len(observations)), np.nan)
+    either side has no embedding; None when no observation has one."""
     with_embedding = [j for j, o in enumerate(observations) if o.embedding is not None]
     if not with_embedding:
-        return d2
+        return None
+    d2 = np.full((len(tracks), len(observations)), np.nan)
     embeddings = np.stack([observations[j].embedding for j in with_embedding])  # type: ignore[misc]
     for row, track in enumerate(tracks):
         d2[row, with_embedding] = track.gallery.cosine_distances(embeddings)
@@ -92,12 +99,12 @@ def appearance_distances(tracks: list[TrackRecord], observations: list[Observati
 
 
 def _combined_cost(
-    motion: np.ndarray, d2: np.ndarray, appearance_known: np.ndarray, proximity: np.ndarray,
+    motion: np.ndarray, d2: np.ndarray | None, appearance_known: np.ndarray | None, proximity: np.ndarray,
     settings: DeepSortSettings,
 ) -> np.ndarray:
-    """c = lambda * motion + (1 - lambda) * d2, with d2's substitute where it is unknown."""
+    """c = lambda * motion + (1 - lambda) * d2, with d2's substitute where it is unknown (None: everywhere)."""
     weight = settings.motion_weight
     substitute = weight * motion + (1 - weight) * proximity if settings.missing_appearance == "proximity" else motion
-    if not appearance_known.any():  # MOT files and poses carry no embeddings: the common case
+    if d2 is None or appearance_known is None or not appearance_known.any():  # MOT files and poses: the common case
         return substitute
     return np.where(appearance_known, weight * motion + (1 - weight) * np.where(appearance_known, d2, 0.0), substitute)

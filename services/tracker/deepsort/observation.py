@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
-from typing import TypeVar
+from typing import NamedTuple, TypeVar
 
 import numpy as np
 
@@ -27,12 +26,13 @@ class InvalidObservation(MessageRejected):
     reason = "invalid_observation"
 
 
-@dataclass(frozen=True)
-class Observation:
+class Observation(NamedTuple):
     """measurement (4,) in the state space's units; embedding (D,) unit norm or None.
 
     measurement_std (4,) overrides the space's default noise (a pose's own covariance).
     box_xyxy (4,) pixels, kept for output in image space.
+    (A NamedTuple: immutable like a frozen dataclass, built in a third of the time, which counts
+    at one observation per object per frame.)
     """
 
     class_id: int

@@ -50,9 +50,9 @@ class StateSpace(Protocol):
     def distinct_observations(self, measurements: np.ndarray, scores: np.ndarray) -> np.ndarray:
         """(M,) bool: the measurements (M, 4) to keep when some are one object seen twice."""
 
-    def same_object(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
+    def same_object(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
         """(N, M) bool: pairs so close that the measurement can only be that track's object,
-        whatever class the detector gave it."""
+        whatever class the detector gave it; None: the space has no such test (no pair)."""
 
     def own_std_floor(self, measurements: np.ndarray) -> np.ndarray:
         """(M, 4): the smallest std an observation's own noise estimate may claim."""
@@ -115,8 +115,8 @@ class ImageSpace:
     def distinct_observations(self, measurements: np.ndarray, scores: np.ndarray) -> np.ndarray:
         return np.ones(len(measurements), dtype=bool)
 
-    def same_object(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
-        return np.zeros((len(means), len(measurements)), dtype=bool)
+    def same_object(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
+        return None  # boxes may overlap legitimately: no pair is one object by position alone
 
     def track_fields(self, means: np.ndarray) -> list[dict[str, object]]:
         boxes = boxes_xyxy(means[:, :4]).tolist()

@@ -30,6 +30,20 @@ def test_process_noise_grows_with_the_interval():
     assert long > short
 
 
+def test_prediction_matches_the_closed_form_whatever_intervals_came_before():
+    """F P F^T + Q by hand for one component pair (q^2 [[dt^3/3, dt^2/2], [dt^2/2, dt]]), after
+    predictions at other intervals (the motion matrices are cached per interval)."""
+    kalman = ConstantVelocityKalman()
+    means, covariances = started(kalman)
+    acceleration_std = np.array([[2.0, 1.0, 0.5, 3.0]])
+    for dt in (0.1, 1.0 / 30.0, 0.5, 0.1):
+        predicted = kalman.predict_many(means, covariances, acceleration_std, dt)[1][0]
+        transition = np.array([[1.0, dt], [0.0, 1.0]])
+        block = covariances[0][np.ix_([0, 4], [0, 4])]
+        expected = transition @ block @ transition.T + 4.0 * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+        np.testing.assert_allclose(predicted[np.ix_([0, 4], [0, 4])], expected, rtol=1e-12)
+
+
 def test_update_pulls_the_mean_toward_the_measurement_and_shrinks_covariance():
     kalman = ConstantVelocityKalman()
     means, covariances = started(kalman)
