@@ -100,8 +100,9 @@ def test_detector_rejects_bad_frames_and_keeps_going(pipeline):
     for bad_payload, bad_attachment, reason in bad:
         session.put("fleetsight/cam0/frame", bad_payload, attachment=bad_attachment)
         expected[reason] = expected.get(reason, 0) + 1
-        time.sleep(0.15)
-    _wait(lambda: _rejections(statuses, "detector") == expected, "detector rejection counts")
+        # One at a time: the detector decodes in its newest-only worker, so a frame that arrives
+        # while the worker is busy replaces the waiting one (counted as dropped, by design).
+        _wait(lambda: _rejections(statuses, "detector") == expected, f"detector rejection counts {expected}")
     session.put("fleetsight/cam0/frame", payload, encoding=encoding, attachment=attachment)
     _wait(lambda: any(m["seq"] == 1 for m in outputs["tracks"]), "tracks for the good frame")
     assert len(next(m for m in outputs["detections"] if m["seq"] == 1)["detections"]) == 5

@@ -146,7 +146,7 @@ class OnnxBackend(Backend):
 
     def set_head_keypoints(self, needed: bool) -> bool:
         if LEAN_OUTPUT_NAME not in self._output_names:
-            return True  # an export without the lean output (before 2026-12-14) always computes them
+            return True  # an export without the lean output (written before 2026-12-13) always computes them
         if needed != self.head_keypoints:
             self._open_for(OUTPUT_NAME if needed else LEAN_OUTPUT_NAME)
             self.head_keypoints = needed

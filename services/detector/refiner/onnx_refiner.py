@@ -79,10 +79,6 @@ class OnnxRefinerRuntime:
     def __init__(self, path: Path, registry: RobotRegistry, threads: int | None = None) -> None:
         self.path = path
         self.session = open_onnx_session(path, threads)
-        self._workers = max(int(threads or 1), 1)
-        if self._workers > 1:
-            self._crop_session = open_onnx_session(path, 1)
-            self._pool = ThreadPoolExecutor(self._workers - 1, thread_name_prefix="refiner")
         properties = self.session.get_modelmeta().custom_metadata_map
         if properties.get(FORMAT_KEY) != REFINER_FORMAT:
             raise ModelError(f"refiner model {path}: not a FleetSight refiner export (metadata {FORMAT_KEY!r} is "
@@ -90,6 +86,10 @@ class OnnxRefinerRuntime:
         self.metadata = metadata_from_properties(path, properties, METADATA_KEY, RefinerMetadata,
                                                  REFINER_FORMAT_VERSION, "refiner model")
         check_registry(path, self.metadata, registry, "refiner model")
+        self._workers = max(int(threads or 1), 1)
+        if self._workers > 1:
+            self._crop_session = open_onnx_session(path, 1)
+            self._pool = ThreadPoolExecutor(self._workers - 1, thread_name_prefix="refiner")
 
     def forward(self, crops: np.ndarray) -> RawRefinerOutput:
         """crops (B, 3, S, S) float32 -> the four raw outputs, in crop order."""
