@@ -47,6 +47,10 @@ def register(registry: CommandRegistry) -> None:
     evaluate.add_argument("--coco", type=Path, metavar="LABELS.json",
                           help="score a labelled COCO-keypoints set instead of arena sequences (needs --images)")
     evaluate.add_argument("--images", type=Path, metavar="DIR", help="folder of the --coco label file's images")
+    evaluate.add_argument("--score-threshold", type=float, default=0.01,  # evaluation/run.py: EVALUATION_SCORE_THRESHOLD
+                          help="keep detections scoring at least this (default 0.01: AP sweeps the score threshold "
+                               "itself, so it is scored on the whole ranked list, as COCO evaluations are; the service "
+                               "publishes >= detector.model.score_threshold, 0.25)")
     evaluate.add_argument("--json", type=Path, help="write the figures as JSON here")
     _add_refiner_arguments(evaluate)
     evaluate.set_defaults(handler=_evaluate)
@@ -113,6 +117,8 @@ def _evaluate(arguments: argparse.Namespace) -> int:
 
     from .evaluation.run import run_evaluation, run_labelled_evaluation
 
+    if not 0.0 <= arguments.score_threshold <= 1.0:
+        raise ConfigError(f"--score-threshold {arguments.score_threshold}: must lie in [0, 1]")
     if (arguments.coco is None) != (arguments.images is None):
         raise ConfigError("--coco LABELS.json and --images DIR go together")
     if arguments.seeds and arguments.tuning_seeds:
@@ -121,10 +127,11 @@ def _evaluate(arguments: argparse.Namespace) -> int:
         if arguments.seeds or arguments.tuning_seeds or arguments.frames:
             raise ConfigError("--seeds, --tuning-seeds and --frames apply to arena sequences, not to a --coco set")
         return run_labelled_evaluation(arguments.model, arguments.model_map, arguments.coco, arguments.images,
-                                       arguments.threads, arguments.json, _refiner_option(arguments))
+                                       arguments.threads, arguments.json, _refiner_option(arguments),
+                                       arguments.score_threshold)
     return run_evaluation(arguments.model, arguments.model_map, arguments.tuning_seeds or arguments.seeds,
                           arguments.frames, arguments.threads, arguments.json, _refiner_option(arguments),
-                          tuning=arguments.tuning_seeds is not None)
+                          tuning=arguments.tuning_seeds is not None, score_threshold=arguments.score_threshold)
 
 
 def _bench(arguments: argparse.Namespace) -> int:

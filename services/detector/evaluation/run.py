@@ -8,8 +8,14 @@ from pathlib import Path
 
 from fleetsight.common.errors import ConfigError
 
+from ..backends.detector import Detector, DetectorParams
 from ..model_file import DEFAULT_WEIGHTS_PATH
+from ..softnms import SoftNmsParams
 from .model_loading import RefinerOption, backend_for_file, detector_for, load_backend
+
+EVALUATION_SCORE_THRESHOLD = 0.01
+"""Detections kept for scoring: AP sweeps the score threshold itself, so it is scored on the whole
+ranked list, as COCO evaluations are (the service publishes >= its score_threshold, 0.25)."""
 
 
 def _write_json(path: Path | None, document: dict[str, object]) -> None:
@@ -20,8 +26,17 @@ def _write_json(path: Path | None, document: dict[str, object]) -> None:
     print(f"wrote {path}")
 
 
+def _evaluated_detector(model_path: Path, model_map: Path | None, threads: int, refiner: RefinerOption,
+                        score_threshold: float) -> Detector:
+    """The detector as the service builds it, keeping detections down to `score_threshold`."""
+    params = DetectorParams(soft_nms=SoftNmsParams(score_threshold=score_threshold))
+    return detector_for(load_backend(model_path, map_path=model_map, threads=threads), params,
+                        refiner=refiner.enabled, refiner_path=refiner.path, refiner_flip_test=refiner.flip_test)
+
+
 def run_labelled_evaluation(model: Path | None, model_map: Path | None, labels: Path, images_dir: Path,
-                            threads: int, json_path: Path | None, refiner: RefinerOption = RefinerOption()) -> int:
+                            threads: int, json_path: Path | None, refiner: RefinerOption = RefinerOption(),
+                            score_threshold: float = EVALUATION_SCORE_THRESHOLD) -> int:
     """Score a lab's own COCO-keypoints set with the metrics and JSON of the arena evaluation."""
     from tqdm import tqdm
 
@@ -31,14 +46,13 @@ def run_labelled_evaluation(model: Path | None, model_map: Path | None, labels: 
     from .detector_eval import markdown_table, score_frames
 
     model_path = model or DEFAULT_WEIGHTS_PATH
-    detector = detector_for(load_backend(model_path, map_path=model_map, threads=threads), refiner=refiner.enabled,
-                            refiner_path=refiner.path, refiner_flip_test=refiner.flip_test)
+    detector = _evaluated_detector(model_path, model_map, threads, refiner, score_threshold)
     registry = load_registry()
     labelled = load_coco_keypoints(labels, images_dir, registry)
     with tqdm(total=len(labelled), desc="eval detector", unit="image") as progress:
         row = score_frames(detector, ((item.read_bgr(), item.robots) for item in labelled), registry, progress)
     report = {"model": str(model_path), "seeds": [], "labels": str(labels), "images": len(labelled),
-              "by_height": {"all": row}}
+              "score_threshold": score_threshold, "by_height": {"all": row}}
     print(markdown_table(report))
     _write_json(json_path, report)
     return 0
@@ -46,7 +60,7 @@ def run_labelled_evaluation(model: Path | None, model_map: Path | None, labels: 
 
 def run_evaluation(model: Path | None, model_map: Path | None, seeds: tuple[int, ...] | None, frames: int | None,
                    threads: int, json_path: Path | None, refiner: RefinerOption = RefinerOption(),
-                   tuning: bool = False) -> int:
+                   tuning: bool = False, score_threshold: float = EVALUATION_SCORE_THRESHOLD) -> int:
     from tqdm import tqdm
 
     from fleetsight.arena.seeds import SeedSplitError
@@ -54,8 +68,7 @@ def run_evaluation(model: Path | None, model_map: Path | None, seeds: tuple[int,
     from .detector_eval import DetectorEvaluation, EvaluationPlan, markdown_table
 
     model_path = model or DEFAULT_WEIGHTS_PATH
-    detector = detector_for(load_backend(model_path, map_path=model_map, threads=threads), refiner=refiner.enabled,
-                            refiner_path=refiner.path, refiner_flip_test=refiner.flip_test)
+    detector = _evaluated_detector(model_path, model_map, threads, refiner, score_threshold)
     try:
         plan = EvaluationPlan(tuning=tuning, **{k: v for k, v in (("seeds", seeds), ("frames_per_sequence", frames))
                                                 if v is not None})
@@ -64,6 +77,7 @@ def run_evaluation(model: Path | None, model_map: Path | None, seeds: tuple[int,
     with tqdm(total=plan.total_frames, desc="eval detector", unit="frame") as progress:
         report = DetectorEvaluation(detector, plan).run(str(model_path), progress)
     report["refiner"] = str(detector.refiner.weights_path) if detector.refiner is not None else None
+    report["score_threshold"] = score_threshold
     print(markdown_table(report))
     _write_json(json_path, report)
     return 0

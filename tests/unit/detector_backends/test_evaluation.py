@@ -114,6 +114,21 @@ def test_export_and_eval_commands_end_to_end(tiny_weights, tmp_path, capsys):
     assert main(["eval", "detector", "--model", str(onnx_path), "--seeds", "5"]) == 2  # a training seed
 
 
+def test_eval_keeps_detections_down_to_its_score_threshold_and_says_which(tmp_path, capsys):
+    report_path = tmp_path / "eval.json"  # the shipped weights: a random net detects nothing at any threshold
+    common = ["eval", "detector", "--seeds", "10003", "--frames", "1", "--threads", "1", "--json", str(report_path)]
+    assert main(common) == 0
+    report = json.loads(report_path.read_text())
+    assert report["score_threshold"] == 0.01  # the whole ranked list, as COCO scores it
+    assert sum(row["detections"] for row in report["by_height"].values()) > 0
+    assert main(common + ["--score-threshold", "1.0"]) == 0
+    report = json.loads(report_path.read_text())
+    assert report["score_threshold"] == 1.0
+    assert all(row["detections"] == 0 for row in report["by_height"].values())
+    assert main(["eval", "detector", "--score-threshold", "1.5"]) == 2
+    assert "--score-threshold 1.5: must lie in [0, 1]" in capsys.readouterr().err
+
+
 def test_the_flip_test_needs_the_refiner(capsys):
     assert main(["eval", "detector", "--no-refiner", "--refiner-flip-test"]) == 2
     assert "--refiner-flip-test needs the refiner" in capsys.readouterr().err
