@@ -88,10 +88,11 @@ def _softmax(logits: np.ndarray) -> np.ndarray:
 
 class KeypointRefiner:
     """Loads the refiner (the shipped .pt by default; an .onnx export runs under ONNX Runtime) and
-    refuses a missing or mismatched file at construction."""
+    refuses a missing or mismatched file at construction. flip_test (on, as in the service): also
+    read each crop mirrored (module doc)."""
 
     def __init__(self, weights_path: str | Path | None = None, registry: RobotRegistry | None = None,
-                 device: str = "cpu", threads: int | None = None, flip_test: bool = False) -> None:
+                 device: str = "cpu", threads: int | None = None, flip_test: bool = True) -> None:
         self.weights_path = Path(weights_path) if weights_path is not None else DEFAULT_REFINER_PATH
         registry = registry or load_registry()
         self.flip_test = flip_test

@@ -286,7 +286,7 @@ def test_the_flip_test_mirrors_the_second_reading_back_onto_the_right_keypoint(r
     np.testing.assert_allclose(refined.keypoints[0, twin, :2], refined.keypoints[0, 0, :2], atol=0.01)
     assert refined.keypoints[0, 0, 2] > 0.99 and refined.keypoints[0, twin, 2] > 0.99
     assert refined.class_probabilities[0].argmax() == 1
-    plain = KeypointRefiner(refiner_file)
+    plain = KeypointRefiner(refiner_file, flip_test=False)
     plain._runtime = _DotReader()
     assert plain.refine([image], [box])[0].keypoints[0, twin, 2] < 0.01, "without the flip test only keypoint 0 is seen"
 
