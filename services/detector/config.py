@@ -47,9 +47,10 @@ class NetworkDetectorSettings(StrictModel):
         True, description="after the refiner, score = box score x mean confidence of the keypoints it sees (> 0.2): "
         "keypoint AP +0.008 at 1.5 m and +0.047 at 0.5 m on tuning seeds 1-3 (docs/detector.md)"
     )
-    refiner_flip_test: bool = Field(
-        True, description="the refiner also reads each crop mirrored and averages the two: keypoint AP at 1.5 m "
-        "0.836 -> 0.850 on the evaluation seeds for twice the refiner's time (docs/detector.md)"
+    refiner_flip_test: bool | None = Field(
+        None, description="the refiner also reads each crop mirrored and averages the two: keypoint AP at 1.5 m "
+        "0.831 -> 0.850 on the evaluation seeds (the service's 0.25 cut) for twice the refiner's time "
+        "(docs/detector.md); None: on wherever the refiner runs"
     )
     refined_duplicate_iou: float = Field(
         0.7, gt=0, le=1, description="after the refiner, same-class boxes overlapping this much are one robot "
@@ -63,7 +64,7 @@ class NetworkDetectorSettings(StrictModel):
             raise ValueError("model_map is for backend ultralytics_onnx only")
         if self.refiner_weights is not None and self.refiner is False:
             raise ValueError("refiner_weights is set but refiner is false")
-        if self.refiner_flip_test and self.refiner is False:
+        if self.refiner_flip_test is True and self.refiner is False:
             raise ValueError("refiner_flip_test is set but refiner is false")
         if self.backend != "torch" and self.device != "cpu":
             raise ValueError(f"backend {self.backend} runs on the CPU only (device: cpu)")

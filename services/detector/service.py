@@ -53,7 +53,7 @@ def make_detector(settings: ColourBlobSettings | NetworkDetectorSettings) -> Fra
     )
     network = detector_for(backend, params, refiner=settings.refiner, refiner_path=settings.refiner_weights,
                            device=settings.device, threads=settings.threads,
-                           refiner_flip_test=settings.refiner_flip_test)
+                           refiner_flip_test=settings.refiner_flip_test is not False)
     return FrameDetector(f"network:{backend.weights_path.name}", lambda image: network.detect([image])[0])
 
 

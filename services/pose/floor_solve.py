@@ -117,9 +117,10 @@ def _best_hypothesis_inliers(model_xy: np.ndarray, world_xy: np.ndarray, inlier_
     world_mid = (world_xy[first] + world_xy[second]) / 2
     translations = world_mid - np.einsum("hij,hj->hi", rotations, model_mid)
     predicted = np.einsum("hij,kj->hki", rotations, model_xy) + translations[:, None, :]  # (H, K, 2)
-    agree = np.linalg.norm(predicted - world_xy[None], axis=2) < inlier_distance_m
+    distance = np.linalg.norm(predicted - world_xy[None], axis=2)  # (H, K) m
+    agree = distance < inlier_distance_m
     # Ties go to the hypothesis with the smaller total residual among its inliers.
-    residual = np.where(agree, np.linalg.norm(predicted - world_xy[None], axis=2), 0.0).sum(axis=1)
+    residual = np.where(agree, distance, 0.0).sum(axis=1)
     best = np.lexsort((residual, -agree.sum(axis=1)))[0]
     return agree[best]
 

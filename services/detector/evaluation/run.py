@@ -95,17 +95,18 @@ def run_bench(weights: Path | None, models: list[Path], model_map: Path | None, 
     ours = weights or DEFAULT_WEIGHTS_PATH
     frames = bench_frames()
     with tempfile.TemporaryDirectory(prefix="fleetsight-bench-") as scratch:
-        entries: list[tuple[str, Path, Path | None]] = [(ours.name, ours, None)]
-        entries.append((f"{ours.name} (ONNX export)", export_onnx(ours, Path(scratch) / "ours.onnx").path, None))
+        # (label, file, whether --model-map applies: only to the user's own models)
+        entries: list[tuple[str, Path, bool]] = [(ours.name, ours, False)]
+        entries.append((f"{ours.name} (ONNX export)", export_onnx(ours, Path(scratch) / "ours.onnx").path, False))
         onnx_refiner = _export_refiner_for_bench(refiner, Path(scratch))
-        entries += [(path.name, path, model_map if backend_for_file(path) == "ultralytics_onnx" else None)
-                    for path in models]
+        entries += [(path.name, path, True) for path in models]
         if reference:
-            entries.append((LABEL, export_yolo_like_onnx(Path(scratch) / "reference.onnx"), None))
+            entries.append((LABEL, export_yolo_like_onnx(Path(scratch) / "reference.onnx"), False))
         runs = []
         with tqdm(total=len(entries) * len(frames), desc="bench detector", unit="run") as progress:
-            for label, path, map_path in entries:
+            for label, path, users_model in entries:
                 name = backend_for_file(path)
+                map_path = model_map if users_model and name == "ultralytics_onnx" else None
                 # The yolo-like reference and a lab's Ultralytics export know other classes than the refiner.
                 enabled = name != "ultralytics_onnx" and refiner.enabled is not False
                 # A model without the refiner is its pipeline's only session: its threads may spin.

@@ -29,11 +29,6 @@ class CropWindow:
     def to_frame(self, points_xy: np.ndarray) -> np.ndarray:
         return np.asarray(points_xy, dtype=np.float64) / self.scale + self.origin
 
-    def matrix(self) -> np.ndarray:
-        """2×3 affine frame -> crop, for cv2.warpAffine."""
-        return np.array([[self.scale, 0.0, -self.origin[0] * self.scale],
-                         [0.0, self.scale, -self.origin[1] * self.scale]])
-
 
 def crop_window(box_xyxy: np.ndarray, crop_size: int, expand: float = DEFAULT_EXPAND) -> CropWindow:
     """The window of box (4,) x1, y1, x2, y2 px: centred on it, side expand × its longer side."""

@@ -1,9 +1,10 @@
 """KeypointRefiner: detection boxes in, precise keypoints and class probabilities out (frame pixels).
 
 Per box: cut the crop (crops.py), run RefinerNet (torch, from the .pt weights, or ONNX Runtime,
-from their export: the file's suffix decides), take each keypoint's heatmap peak plus the
-sub-cell offset there, map back through the crop window. A keypoint's confidence is its heatmap
-peak probability: high where the network sees the keypoint, low where it only guesses (occluded).
+from their export: the file's suffix decides), read each keypoint from its heatmap peak and the
+peak's neighbours, each voting for its cell plus the sub-cell offset there (decode_heatmaps), map
+back through the crop window. A keypoint's confidence is its heatmap peak probability: high where
+the network sees the keypoint, low where it only guesses (occluded).
 
 With flip_test the mirrored crop is read too (test-time augmentation): its keypoints are mirrored
 back (x -> S - 1 - x, pixel centres), renamed by the class's mirror index (its left wheel is our
@@ -51,8 +52,9 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
 
 
 PEAK_TEMPERATURE = 0.75
-"""Logit temperature of the peak-neighbourhood vote (decode_heatmaps); chosen on tuning seeds 1-6
-(docs/detector.md): keypoint AP at 1.5 m 0.817 -> 0.831 with the flip test, 0.795 -> 0.819 without."""
+"""Logit temperature of the peak-neighbourhood vote (decode_heatmaps); chosen on tuning seeds
+(docs/detector.md): keypoint AP at 1.5 m on seeds 1-3 0.817 -> 0.831 with the flip test, 0.795 ->
+0.819 without; seeds 4-6 and 2.5 m alike."""
 
 
 def decode_heatmaps(output: RawRefinerOutput, temperature: float | None = PEAK_TEMPERATURE,
@@ -135,7 +137,7 @@ class KeypointRefiner:
 
     def _read(self, batch: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """crops (B, 3, S, S) -> keypoints (B, K, 2) crop px, confidence (B, K), class probabilities (B, C)."""
-        output = self._runtime.forward(np.ascontiguousarray(batch))
+        output = self._runtime.forward(batch)
         crop_xy, confidence = decode_heatmaps(output)
         return crop_xy, confidence, _softmax(output.class_logits.astype(np.float64))
 

@@ -155,8 +155,7 @@ class WorldSpace:
         return np.array([s.initial_velocity_std_mps, s.initial_velocity_std_mps, s.initial_yaw_rate_std, 0.1])
 
     def proximity_cost(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
-        floor_distance = np.linalg.norm(means[:, None, :2] - measurements[None, :, :2], axis=2)
-        cost = floor_distance / self.settings.proximity_gate_m
+        cost = _floor_distances(means, measurements) / self.settings.proximity_gate_m
         # A pose facing another way is another robot, or a bad solve that would fling the track's
         # velocity: close on the floor is not enough.
         turn = np.abs(wrap_angles(measurements[None, :, 2] - means[:, None, 2]))
@@ -175,8 +174,7 @@ class WorldSpace:
         # matched this frame is the same robot seen twice (a duplicate detection Soft-NMS kept).
         if not len(means) or not len(measurements):
             return np.zeros(len(measurements), dtype=bool)
-        distance = np.linalg.norm(measurements[:, None, :2] - means[None, :, :2], axis=2)
-        return distance.min(axis=1) < self.settings.duplicate_distance_m
+        return _floor_distances(measurements, means).min(axis=1) < self.settings.duplicate_distance_m
 
     def distinct_observations(self, measurements: np.ndarray, scores: np.ndarray) -> np.ndarray:
         # Greedy non-maximum suppression on the floor, best score first, whatever the class: the
@@ -184,7 +182,7 @@ class WorldSpace:
         keep = np.ones(len(measurements), dtype=bool)
         if len(measurements) < 2 or self.settings.duplicate_distance_m == 0:
             return keep
-        distance = np.linalg.norm(measurements[:, None, :2] - measurements[None, :, :2], axis=2)
+        distance = _floor_distances(measurements, measurements)
         for index in np.argsort(-scores, kind="stable"):
             if keep[index]:
                 too_close = distance[index] < self.settings.duplicate_distance_m
@@ -193,8 +191,7 @@ class WorldSpace:
         return keep
 
     def same_object(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
-        distance = np.linalg.norm(means[:, None, :2] - measurements[None, :, :2], axis=2)
-        return distance < self.settings.reclassify_distance_m
+        return _floor_distances(means, measurements) < self.settings.reclassify_distance_m
 
     def track_fields(self, means: np.ndarray) -> list[dict[str, object]]:
         return [
@@ -234,6 +231,11 @@ def boxes_xyxy(measurements: np.ndarray) -> np.ndarray:
     boxes[:, :2] = measurements[:, :2] - half
     boxes[:, 2:] = measurements[:, :2] + half
     return boxes
+
+
+def _floor_distances(first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """(N, M) metres on the floor between states or measurements (N, >=2) and (M, >=2), x and y first."""
+    return np.linalg.norm(first[:, None, :2] - second[None, :, :2], axis=2)
 
 
 def _median(values: np.ndarray) -> float:

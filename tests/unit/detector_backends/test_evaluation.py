@@ -129,6 +129,20 @@ def test_eval_keeps_detections_down_to_its_score_threshold_and_says_which(tmp_pa
     assert "--score-threshold 1.5: must lie in [0, 1]" in capsys.readouterr().err
 
 
+def test_bench_times_a_users_ultralytics_model_with_its_map_beside_ours(tiny_ultralytics_bare, tmp_path):
+    """The map reaches the user's model (a bare export without one is refused: its layout is ambiguous)."""
+    map_path = tmp_path / "map.json"
+    map_path.write_text(json.dumps({"class_names": ["mecanum_arm", "mecanum_standard"]}))
+    out = tmp_path / "bench.json"
+    assert main(["bench", "detector", "--model", str(tiny_ultralytics_bare), "--model-map", str(map_path),
+                 "--no-reference", "--iterations", "1", "--warmup", "0", "--threads", "1", "--json", str(out)]) == 0
+    runs = json.loads(out.read_text())["runs"]
+    assert {(r["model"], r["format"]) for r in runs} == {
+        ("keypointnet_small.pt", "fleetsight"), ("keypointnet_small.pt (ONNX export)", "fleetsight"),
+        ("bare.onnx", "ultralytics")}
+    assert len(runs) == 6 and not any(r["refiner"] for r in runs if r["format"] == "ultralytics")
+
+
 def test_the_flip_test_needs_the_refiner(capsys):
     assert main(["eval", "detector", "--no-refiner", "--refiner-flip-test"]) == 2
     assert "--refiner-flip-test needs the refiner" in capsys.readouterr().err
@@ -141,6 +155,9 @@ def test_the_detector_setting_refuses_a_flip_test_without_refiner():
 
     with pytest.raises(ValidationError, match="refiner_flip_test is set but refiner is false"):
         NetworkDetectorSettings(refiner=False, refiner_flip_test=True)
+    # Left unset, the flip test follows the refiner: switching the refiner off alone is fine.
+    assert NetworkDetectorSettings(refiner=False).refiner_flip_test is None
+    assert NetworkDetectorSettings(refiner=False, refiner_flip_test=False).refiner is False
 
 
 @pytest.mark.parametrize("arguments, message", [
