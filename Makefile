@@ -7,13 +7,17 @@ PIP_VERSION = 26.3
 TRACKEVAL_VERSION = 1.3.0
 STAMP = $(VENV)/.installed
 
-.PHONY: demo test install browser peers schema clean
+.PHONY: demo test lint install browser peers schema clean
 
 demo: install
 	$(VENV)/bin/fleetsight demo
 
 test: install browser
 	$(VENV)/bin/python -m pytest
+
+# ruff (style), import-linter (the import contracts in pyproject.toml) and mypy; see tools/lint.py.
+lint: install
+	$(VENV)/bin/python tools/lint.py
 
 # The dashboard tests drive Debian's Chromium through Playwright (no browser download).
 browser:

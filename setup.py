@@ -14,8 +14,11 @@ def _packages() -> list[str]:
     found = []
     for package, folder in PACKAGE_ROOTS.items():
         found.append(package)
-        found += [f"{package}.{sub}" for sub in find_namespace_packages(folder, exclude=["*__pycache__*"])
-                  if not sub.startswith("schema")]
+        found += [
+            f"{package}.{sub}"
+            for sub in find_namespace_packages(folder, exclude=["*__pycache__*"])
+            if not sub.startswith("schema")
+        ]
     return found
 
 

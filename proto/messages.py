@@ -78,7 +78,9 @@ class FrameHeader(Envelope):
 
     # Each message pins `schema` to its own literal: a payload of one type published on
     # another type's key is refused by name, and a newer version is refused explicitly.
-    schema_: Literal["fleetsight.frameheader.v1"] = Field("fleetsight.frameheader.v1", alias="schema")
+    schema_: Literal["fleetsight.frameheader.v1"] = Field(
+        "fleetsight.frameheader.v1", alias="schema"
+    )
 
     width: int = Field(gt=0, le=16384)
     height: int = Field(gt=0, le=16384)
@@ -133,7 +135,9 @@ class DetectionSet(Envelope):
 
     # Each message pins `schema` to its own literal: a payload of one type published on
     # another type's key is refused by name, and a newer version is refused explicitly.
-    schema_: Literal["fleetsight.detectionset.v1"] = Field("fleetsight.detectionset.v1", alias="schema")
+    schema_: Literal["fleetsight.detectionset.v1"] = Field(
+        "fleetsight.detectionset.v1", alias="schema"
+    )
 
     image_width: int = Field(gt=0)
     image_height: int = Field(gt=0)
@@ -156,7 +160,9 @@ class Transform(WireModel):
         return q
 
 
-PoseFlag = Literal["ambiguous", "few_keypoints", "high_residual", "ground_plane_prior", "floor_solve"]
+PoseFlag = Literal[
+    "ambiguous", "few_keypoints", "high_residual", "ground_plane_prior", "floor_solve"
+]
 
 
 class Pose(WireModel):
@@ -227,7 +233,8 @@ class Track(WireModel):
     box_xyxy: list[float] | None = Field(default=None, description="image box, pixels")
     velocity: Velocity | None = None
     covariance: list[list[float]] | None = Field(
-        None, description="the tracker's state covariance (DeepSORT: 8x8, its state order in the docs)"
+        None,
+        description="the tracker's state covariance (DeepSORT: 8x8, its state order in the docs)",
     )
     age: NonNegativeInt = Field(description="frames since the track was born")
     hits: NonNegativeInt = Field(description="frames in which it was matched")
@@ -258,7 +265,9 @@ class ServiceStatus(Envelope):
 
     # Each message pins `schema` to its own literal: a payload of one type published on
     # another type's key is refused by name, and a newer version is refused explicitly.
-    schema_: Literal["fleetsight.servicestatus.v1"] = Field("fleetsight.servicestatus.v1", alias="schema")
+    schema_: Literal["fleetsight.servicestatus.v1"] = Field(
+        "fleetsight.servicestatus.v1", alias="schema"
+    )
 
     camera_id: str = Field(pattern=r"^(\*|[A-Za-z0-9][A-Za-z0-9_.-]{0,63})$")
     service: str = Field(min_length=1)
@@ -281,6 +290,7 @@ class ServiceStatus(Envelope):
 
 
 SCHEMA_TAGS: dict[str, type[Envelope]] = {}
+
 
 class RobotTruth(WireModel):
     """What the simulator knows about one robot: the answer perception must find from pixels."""

@@ -51,8 +51,11 @@ def run_service(
     session = open_session(zenoh_settings)
     try:
         runtime = ServiceRuntime(
-            session, service, instance or (camera.id if camera else default_instance_name()),
-            camera_scope=camera.id if camera else "*", status_period_s=settings.status_period_s,
+            session,
+            service,
+            instance or (camera.id if camera else default_instance_name()),
+            camera_scope=camera.id if camera else "*",
+            status_period_s=settings.status_period_s,
         )
         loop = _service_loop(service, runtime, settings, camera_id)
         runtime.start()

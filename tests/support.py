@@ -97,7 +97,10 @@ class RunningSystem:
         self._log = open(log_path, "wb")
         self.process = subprocess.Popen(
             [sys.executable, "-m", "fleetsight.cli", "up", "--config", str(config)],
-            stdout=self._log, stderr=subprocess.STDOUT, env=clean_environment(), cwd=REPO,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            env=clean_environment(),
+            cwd=REPO,
         )
         self.started = time.monotonic()
 
@@ -108,7 +111,9 @@ class RunningSystem:
         deadline = time.monotonic() + timeout_s
         last_error = None
         while time.monotonic() < deadline:
-            assert self.process.poll() is None, f"supervisor exited while waiting for {what}:\n{self.log()}"
+            assert self.process.poll() is None, (
+                f"supervisor exited while waiting for {what}:\n{self.log()}"
+            )
             try:
                 result = predicate()
                 if result:
@@ -116,7 +121,9 @@ class RunningSystem:
             except (httpx.HTTPError, KeyError, ValueError) as error:
                 last_error = error
             time.sleep(0.1)
-        raise AssertionError(f"timed out waiting for {what} ({last_error!r}):\n{self.log()[-6000:]}")
+        raise AssertionError(
+            f"timed out waiting for {what} ({last_error!r}):\n{self.log()[-6000:]}"
+        )
 
     def get(self, path: str, **params):
         return httpx.get(self.url + path, params=params, timeout=5).json()
@@ -160,5 +167,3 @@ class SystemFactory:
             for pid in pids:
                 if alive(pid):
                     os.kill(pid, signal.SIGKILL)
-
-

@@ -38,7 +38,9 @@ def main() -> int:
     with zenoh.open(config) as session:
         session.declare_subscriber(
             f"fleetsight/{arguments.camera}/tracks",
-            lambda sample: inbox.put_nowait(sample.payload.to_bytes()) if not inbox.full() else None,
+            lambda sample: (
+                inbox.put_nowait(sample.payload.to_bytes()) if not inbox.full() else None
+            ),
         )
         received = 0
         while arguments.count == 0 or received < arguments.count:
@@ -68,7 +70,8 @@ def _print(message: dict) -> None:
     age_ms = (time.time_ns() - message["capture_ns"]) / 1e6
     tracks = ", ".join(
         f"#{t['track_id']} ({t['pose']['translation_m'][0]:+.3f}, {t['pose']['translation_m'][1]:+.3f}) m"
-        for t in message["tracks"] if t["pose"] is not None
+        for t in message["tracks"]
+        if t["pose"] is not None
     )
     print(f"{message['camera_id']} frame {message['seq']} age {age_ms:.1f} ms: {tracks}")
 

@@ -8,7 +8,8 @@ for up to 6 robots and 2.5 m up for more, so they fit on the floor it sees.
 from __future__ import annotations
 
 import time
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import cv2
 
@@ -19,11 +20,13 @@ _PRESET_BY_FRAME = {"640x480": "d435i_640x480", "1920x1080": "d435i_1920x1080"}
 
 
 def _bench_config(frame: str, robots: int, seed: int) -> ArenaConfig:
-    return ArenaConfig.model_validate({
-        "seed": seed,
-        "camera": {"preset": _PRESET_BY_FRAME[frame], "height_m": 1.5 if robots <= 6 else 2.5},
-        "motion": {"mode": "random", "robots": robots, "outside_margin_m": 0.0},
-    })
+    return ArenaConfig.model_validate(
+        {
+            "seed": seed,
+            "camera": {"preset": _PRESET_BY_FRAME[frame], "height_m": 1.5 if robots <= 6 else 2.5},
+            "motion": {"mode": "random", "robots": robots, "outside_margin_m": 0.0},
+        }
+    )
 
 
 def _measure(arena: Arena, seconds: float) -> dict[str, float]:
@@ -40,8 +43,12 @@ def _measure(arena: Arena, seconds: float) -> dict[str, float]:
     return {"fps": frames / total, "render_only_fps": frames / render_s, "frames": frames}
 
 
-def benchmark_renderer(frames: Sequence[str] = ("640x480", "1920x1080"), robots: Sequence[int] = (5, 20),
-                       seconds: float = 3.0, seed: int = 0) -> list[dict[str, Any]]:
+def benchmark_renderer(
+    frames: Sequence[str] = ("640x480", "1920x1080"),
+    robots: Sequence[int] = (5, 20),
+    seconds: float = 3.0,
+    seed: int = 0,
+) -> list[dict[str, Any]]:
     """fps of motion + image + ground truth per (frame size, robot count), one OpenCV thread.
 
     "fps" counts everything Arena.render does; "render_only_fps" the image alone.
@@ -53,8 +60,15 @@ def benchmark_renderer(frames: Sequence[str] = ("640x480", "1920x1080"), robots:
         for frame in frames:
             for count in robots:
                 result = _measure(Arena(_bench_config(frame, count, seed)), seconds)
-                runs.append({"frame": frame, "robots": count, "fps": round(result["fps"], 1),
-                             "render_only_fps": round(result["render_only_fps"], 1), "frames": result["frames"]})
+                runs.append(
+                    {
+                        "frame": frame,
+                        "robots": count,
+                        "fps": round(result["fps"], 1),
+                        "render_only_fps": round(result["render_only_fps"], 1),
+                        "frames": result["frames"],
+                    }
+                )
         return runs
     finally:
         cv2.setNumThreads(threads)

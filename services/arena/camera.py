@@ -21,15 +21,30 @@ CameraPresetName = Literal["d435i_640x480", "d435i_1920x1080"]
 # Intel RealSense D435i colour stream, typical factory values; distortion is small and made up
 # (RealSense reports ~zero), enough to exercise the distortion path everywhere downstream.
 _PRESETS: dict[str, dict[str, Any]] = {
-    "d435i_640x480": {"width": 640, "height": 480, "fx": 615.0, "fy": 615.0, "cx": 320.0, "cy": 240.0,
-                      "dist": (0.05, -0.10, 0.0008, -0.0005, 0.02)},
-    "d435i_1920x1080": {"width": 1920, "height": 1080, "fx": 1380.0, "fy": 1380.0, "cx": 960.0, "cy": 540.0,
-                        "dist": (0.05, -0.10, 0.0008, -0.0005, 0.02)},
+    "d435i_640x480": {
+        "width": 640,
+        "height": 480,
+        "fx": 615.0,
+        "fy": 615.0,
+        "cx": 320.0,
+        "cy": 240.0,
+        "dist": (0.05, -0.10, 0.0008, -0.0005, 0.02),
+    },
+    "d435i_1920x1080": {
+        "width": 1920,
+        "height": 1080,
+        "fx": 1380.0,
+        "fy": 1380.0,
+        "cx": 960.0,
+        "cy": 540.0,
+        "dist": (0.05, -0.10, 0.0008, -0.0005, 0.02),
+    },
 }
 
 
-def mount_pose(height: float, tilt_deg: float = 0.0, yaw_deg: float = 0.0,
-               x: float = 0.0, y: float = 0.0) -> np.ndarray:
+def mount_pose(
+    height: float, tilt_deg: float = 0.0, yaw_deg: float = 0.0, x: float = 0.0, y: float = 0.0
+) -> np.ndarray:
     """T_world_camera (4, 4) for a camera at (x, y, height) metres looking down.
 
     At tilt 0 the optical axis points straight down and the image's up direction is world +Y
@@ -40,7 +55,9 @@ def mount_pose(height: float, tilt_deg: float = 0.0, yaw_deg: float = 0.0,
     x_axis = np.array([1.0, 0.0, 0.0])
     y_axis = np.array([0.0, -np.cos(tilt), -np.sin(tilt)])
     z_axis = np.array([0.0, np.sin(tilt), -np.cos(tilt)])
-    rz = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+    rz = np.array(
+        [[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]]
+    )
     pose = np.eye(4)
     pose[:3, :3] = rz @ np.column_stack([x_axis, y_axis, z_axis])
     pose[:3, 3] = (x, y, height)
@@ -81,17 +98,37 @@ class Camera:
     def __post_init__(self) -> None:
         object.__setattr__(self, "K", np.asarray(self.K, dtype=np.float64).reshape(3, 3))
         object.__setattr__(self, "dist", np.asarray(self.dist, dtype=np.float64).reshape(5))
-        object.__setattr__(self, "T_world_camera", np.asarray(self.T_world_camera, dtype=np.float64).reshape(4, 4))
+        object.__setattr__(
+            self, "T_world_camera", np.asarray(self.T_world_camera, dtype=np.float64).reshape(4, 4)
+        )
         object.__setattr__(self, "T_camera_world", invert_pose(self.T_world_camera))
 
     @classmethod
-    def from_preset(cls, preset: CameraPresetName = "d435i_640x480", *, camera_id: str = "cam0",
-                    height: float = 1.5, tilt_deg: float = 0.0, yaw_deg: float = 0.0,
-                    x: float = 0.0, y: float = 0.0, distortion: bool = True) -> "Camera":
+    def from_preset(
+        cls,
+        preset: CameraPresetName = "d435i_640x480",
+        *,
+        camera_id: str = "cam0",
+        height: float = 1.5,
+        tilt_deg: float = 0.0,
+        yaw_deg: float = 0.0,
+        x: float = 0.0,
+        y: float = 0.0,
+        distortion: bool = True,
+    ) -> Camera:
         spec = _PRESETS[preset]
-        K = np.array([[spec["fx"], 0.0, spec["cx"]], [0.0, spec["fy"], spec["cy"]], [0.0, 0.0, 1.0]])
+        K = np.array(
+            [[spec["fx"], 0.0, spec["cx"]], [0.0, spec["fy"], spec["cy"]], [0.0, 0.0, 1.0]]
+        )
         dist = np.asarray(spec["dist"]) if distortion else np.zeros(5)
-        return cls(camera_id, spec["width"], spec["height"], K, dist, mount_pose(height, tilt_deg, yaw_deg, x, y))
+        return cls(
+            camera_id,
+            spec["width"],
+            spec["height"],
+            K,
+            dist,
+            mount_pose(height, tilt_deg, yaw_deg, x, y),
+        )
 
     @property
     def centre_world(self) -> np.ndarray:
@@ -130,7 +167,9 @@ class Camera:
 
     def pixel_rays(self) -> np.ndarray:
         """Undistorted normalized ray (x/z, y/z) of every pixel centre, (H, W, 2) float32."""
-        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
+        u, v = np.meshgrid(
+            np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64)
+        )
         pixels = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-9)
         rays = cv2.undistortPoints(pixels, self.K, self.dist, R=None, P=None, criteria=criteria)
@@ -138,13 +177,25 @@ class Camera:
 
     def to_dict(self) -> dict[str, Any]:
         """Calibration dict: camera_id, width, height, K (3x3 list), dist (5 list), T_world_camera (4x4 list)."""
-        return {"camera_id": self.camera_id, "width": int(self.width), "height": int(self.height),
-                "K": self.K.tolist(), "dist": self.dist.tolist(), "T_world_camera": self.T_world_camera.tolist()}
+        return {
+            "camera_id": self.camera_id,
+            "width": int(self.width),
+            "height": int(self.height),
+            "K": self.K.tolist(),
+            "dist": self.dist.tolist(),
+            "T_world_camera": self.T_world_camera.tolist(),
+        }
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Camera":
+    def from_dict(cls, data: dict[str, Any]) -> Camera:
         expected = {"camera_id", "width", "height", "K", "dist", "T_world_camera"}
         if set(data) != expected:
             raise ValueError(f"calibration keys must be {sorted(expected)}, got {sorted(data)}")
-        return cls(str(data["camera_id"]), int(data["width"]), int(data["height"]),
-                   np.asarray(data["K"]), np.asarray(data["dist"]), np.asarray(data["T_world_camera"]))
+        return cls(
+            str(data["camera_id"]),
+            int(data["width"]),
+            int(data["height"]),
+            np.asarray(data["K"]),
+            np.asarray(data["dist"]),
+            np.asarray(data["T_world_camera"]),
+        )

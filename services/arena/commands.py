@@ -14,32 +14,61 @@ if TYPE_CHECKING:
 
 
 def register(registry: CommandRegistry) -> None:
-    export = registry.noun("sim", "export", help="render a sequence with COCO, MOT and pose ground truth")
+    export = registry.noun(
+        "sim", "export", help="render a sequence with COCO, MOT and pose ground truth"
+    )
     export.add_argument("--robots", type=int, default=5, help="1-20 robots (default 5)")
     export.add_argument("--frames", type=int, default=600, help="frames to write (default 600)")
-    export.add_argument("--height", type=float, default=1.5, help="camera height, metres (default 1.5)")
-    export.add_argument("--fps", type=float, default=30.0, help="simulation frame rate (default 30)")
-    export.add_argument("--seed", type=int, default=0,
-                        help="below 10000: a training sequence; 10000 and up: an evaluation one")
+    export.add_argument(
+        "--height", type=float, default=1.5, help="camera height, metres (default 1.5)"
+    )
+    export.add_argument(
+        "--fps", type=float, default=30.0, help="simulation frame rate (default 30)"
+    )
+    export.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="below 10000: a training sequence; 10000 and up: an evaluation one",
+    )
     export.add_argument("--out", type=Path, required=True, help="output folder")
-    export.add_argument("--keyframe-every", type=int, default=1,
-                        help="keep every n-th frame: a low-frame-rate sequence at fps / n")
+    export.add_argument(
+        "--keyframe-every",
+        type=int,
+        default=1,
+        help="keep every n-th frame: a low-frame-rate sequence at fps / n",
+    )
     export.add_argument("--format", choices=("png", "jpg"), default="png", help="image files")
-    export.add_argument("--depth", action="store_true", help="also write aligned depth (16-bit PNG, mm)")
-    export.add_argument("--floor", default="random",
-                        help="floor style: random (training's mix), tiles, concrete, planks, checker, speckle, or "
-                             "stripes (held out of training: a new domain)")
-    export.add_argument("--light-gain", type=_gain_range, metavar="LOW,HIGH",
-                        help="light gain range (the arena default is 0.8,1.15; training draws within 0.6-1.4)")
+    export.add_argument(
+        "--depth", action="store_true", help="also write aligned depth (16-bit PNG, mm)"
+    )
+    export.add_argument(
+        "--floor",
+        default="random",
+        help="floor style: random (training's mix), tiles, concrete, planks, checker, speckle, or "
+        "stripes (held out of training: a new domain)",
+    )
+    export.add_argument(
+        "--light-gain",
+        type=_gain_range,
+        metavar="LOW,HIGH",
+        help="light gain range (the arena default is 0.8,1.15; training draws within 0.6-1.4)",
+    )
     export.set_defaults(handler=_export)
 
-    sheet = registry.noun("sim", "contact-sheet", help="frames at 0.5, 1.5 and 2.5 m with truth drawn")
+    sheet = registry.noun(
+        "sim", "contact-sheet", help="frames at 0.5, 1.5 and 2.5 m with truth drawn"
+    )
     sheet.add_argument("--out", type=Path, default=Path("docs/arena/contact_sheet.png"))
     sheet.set_defaults(handler=_contact_sheet)
 
-    bench = registry.noun("bench", "sim", help="renderer frames per second at 640x480 and 1920x1080")
+    bench = registry.noun(
+        "bench", "sim", help="renderer frames per second at 640x480 and 1920x1080"
+    )
     bench.add_argument("--seconds", type=float, default=3.0, help="time per configuration")
-    bench.add_argument("--json", type=Path, help='write {"runs": [{"frame", "robots", "fps"}, ...]}')
+    bench.add_argument(
+        "--json", type=Path, help='write {"runs": [{"frame", "robots", "fps"}, ...]}'
+    )
     bench.set_defaults(handler=_bench)
 
 
@@ -47,13 +76,15 @@ def _gain_range(text: str) -> tuple[float, float]:
     try:
         low, high = (float(v) for v in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--light-gain takes LOW,HIGH, e.g. 1.6,1.8; got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"--light-gain takes LOW,HIGH, e.g. 1.6,1.8; got {text!r}"
+        ) from None
     if not 0 < low <= high:
         raise argparse.ArgumentTypeError(f"--light-gain needs 0 < LOW <= HIGH, got {text!r}")
     return low, high
 
 
-def _render_override(floor: str, light_gain: tuple[float, float] | None) -> "ArenaConfig":
+def _render_override(floor: str, light_gain: tuple[float, float] | None) -> ArenaConfig:
     import pydantic
 
     from fleetsight.common.errors import FleetSightError
@@ -80,14 +111,23 @@ def _export(arguments: argparse.Namespace) -> int:
     if arguments.frames < 1 or arguments.keyframe_every < 1:
         raise FleetSightError("--frames and --keyframe-every must be at least 1")
     summary = export_sequence(
-        arguments.out, robots=arguments.robots, frames=arguments.frames, height=arguments.height,
-        fps=arguments.fps, seed=arguments.seed,
+        arguments.out,
+        robots=arguments.robots,
+        frames=arguments.frames,
+        height=arguments.height,
+        fps=arguments.fps,
+        seed=arguments.seed,
         purpose="evaluation" if is_evaluation_seed(arguments.seed) else "training",
-        image_format=arguments.format, keyframe_every=arguments.keyframe_every,
-        write_depth=arguments.depth, progress=True, config=_render_override(arguments.floor, arguments.light_gain),
+        image_format=arguments.format,
+        keyframe_every=arguments.keyframe_every,
+        write_depth=arguments.depth,
+        progress=True,
+        config=_render_override(arguments.floor, arguments.light_gain),
     )
-    print(f"wrote {summary['frames']} frames at {summary['fps']:g} fps, {summary['annotations']} COCO "
-          f"annotations, {summary['mot_rows']} MOT rows to {summary['out_dir']}")
+    print(
+        f"wrote {summary['frames']} frames at {summary['fps']:g} fps, {summary['annotations']} COCO "
+        f"annotations, {summary['mot_rows']} MOT rows to {summary['out_dir']}"
+    )
     return 0
 
 
@@ -104,8 +144,13 @@ def _bench(arguments: argparse.Namespace) -> int:
     from .benchmark import benchmark_renderer
 
     runs = benchmark_renderer(seconds=arguments.seconds)
-    print(tabulate([[r["frame"], r["robots"], r["fps"], r["render_only_fps"]] for r in runs],
-                   headers=["frame", "robots", "fps (render + truth)", "fps (image only)"], tablefmt="github"))
+    print(
+        tabulate(
+            [[r["frame"], r["robots"], r["fps"], r["render_only_fps"]] for r in runs],
+            headers=["frame", "robots", "fps (render + truth)", "fps (image only)"],
+            tablefmt="github",
+        )
+    )
     if arguments.json:
         arguments.json.write_text(json.dumps({"runs": runs}, indent=2) + "\n")
     return 0

@@ -37,7 +37,9 @@ class CameraConfig(_Strict):
     y_m: float = 0.0
     distortion: bool = True
     calibration: dict[str, Any] | None = Field(
-        None, description="a full calibration dict (Camera.to_dict format); overrides every other field")
+        None,
+        description="a full calibration dict (Camera.to_dict format); overrides every other field",
+    )
 
 
 class LightingConfig(_Strict):
@@ -49,7 +51,7 @@ class LightingConfig(_Strict):
     flicker_period_s: Range = (6.0, 30.0)
 
     @model_validator(mode="after")
-    def _ranges(self) -> "LightingConfig":
+    def _ranges(self) -> LightingConfig:
         for name in type(self).model_fields:
             _ordered(getattr(self, name))
         return self
@@ -83,12 +85,16 @@ class ArenaConfig(_Strict):
     motion: MotionConfig = MotionConfig()
     render: RenderConfig = RenderConfig()
     robot_types: list[str] | None = Field(
-        None, description="type name per robot; None: robot 0 is the leader type (class 0), the rest cycle "
-                          "through the other types")
+        None,
+        description="type name per robot; None: robot 0 is the leader type (class 0), the rest cycle "
+        "through the other types",
+    )
     registry_path: str | None = None
 
     @model_validator(mode="after")
-    def _types_match_count(self) -> "ArenaConfig":
+    def _types_match_count(self) -> ArenaConfig:
         if self.robot_types is not None and len(self.robot_types) != self.motion.robots:
-            raise ValueError(f"robot_types has {len(self.robot_types)} names for {self.motion.robots} robots")
+            raise ValueError(
+                f"robot_types has {len(self.robot_types)} names for {self.motion.robots} robots"
+            )
         return self

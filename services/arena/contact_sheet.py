@@ -31,8 +31,14 @@ def draw_truth(image: np.ndarray, truth: FrameTruth, arena: Arena) -> np.ndarray
         points = robot.keypoints_px
         for a, b in edges:
             if robot.visibility[a] > 0 and robot.visibility[b] > 0:
-                cv2.line(canvas, tuple(np.round(points[a]).astype(int)), tuple(np.round(points[b]).astype(int)),
-                         (0, 215, 255), 1, cv2.LINE_AA)
+                cv2.line(
+                    canvas,
+                    tuple(np.round(points[a]).astype(int)),
+                    tuple(np.round(points[b]).astype(int)),
+                    (0, 215, 255),
+                    1,
+                    cv2.LINE_AA,
+                )
         for point, flag in zip(points, robot.visibility):
             centre = tuple(np.round(point).astype(int))
             if flag == VISIBLE:
@@ -41,27 +47,49 @@ def draw_truth(image: np.ndarray, truth: FrameTruth, arena: Arena) -> np.ndarray
                 cv2.circle(canvas, centre, 4, (40, 40, 230), 1, cv2.LINE_AA)
         x, y, w, h = np.round(robot.bbox_xywh).astype(int)  # type: ignore[arg-type]
         cv2.rectangle(canvas, (x, y), (x + w, y + h), (230, 120, 30), 1)
-        cv2.putText(canvas, f"{robot.robot_id}:{robot.class_name}", (x + 2, max(y - 4, 12)),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.putText(
+            canvas,
+            f"{robot.robot_id}:{robot.class_name}",
+            (x + 2, max(y - 4, 12)),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.4,
+            (255, 255, 255),
+            1,
+            cv2.LINE_AA,
+        )
     return canvas
 
 
 def render_tile(height_m: float, tilt_deg: float, seed: int, frame_index: int) -> np.ndarray:
     robots = 3 if height_m < 1.0 else 5
-    config = ArenaConfig.model_validate({
-        "seed": seed, "camera": {"height_m": height_m, "tilt_deg": tilt_deg},
-        "motion": {"robots": robots, "mode": "random", "outside_margin_m": 0.0}})
+    config = ArenaConfig.model_validate(
+        {
+            "seed": seed,
+            "camera": {"height_m": height_m, "tilt_deg": tilt_deg},
+            "motion": {"robots": robots, "mode": "random", "outside_margin_m": 0.0},
+        }
+    )
     arena = Arena(config)
     image, _, truth = arena.render(frame_index)
     tile = draw_truth(image, truth, arena)
-    cv2.putText(tile, f"h={height_m} m tilt={tilt_deg:g} deg seed={seed}", (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55,
-                (255, 255, 255), 2, cv2.LINE_AA)
+    cv2.putText(
+        tile,
+        f"h={height_m} m tilt={tilt_deg:g} deg seed={seed}",
+        (8, 20),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.55,
+        (255, 255, 255),
+        2,
+        cv2.LINE_AA,
+    )
     return tile
 
 
 def contact_sheet(seed: int = 3, frame_index: int = 45) -> np.ndarray:
-    rows = [np.hstack([render_tile(h, tilt, seed + k, frame_index) for k, h in enumerate(HEIGHTS_M)])
-            for tilt in TILTS_DEG]
+    rows = [
+        np.hstack([render_tile(h, tilt, seed + k, frame_index) for k, h in enumerate(HEIGHTS_M)])
+        for tilt in TILTS_DEG
+    ]
     return np.vstack(rows)
 
 

@@ -33,18 +33,32 @@ class Lighting:
     flicker_phase: float
 
     @classmethod
-    def sample(cls, config: LightingConfig, rng: np.random.Generator) -> "Lighting":
+    def sample(cls, config: LightingConfig, rng: np.random.Generator) -> Lighting:
         elevation, azimuth = np.deg2rad(_draw(rng, config.elevation_deg)), rng.uniform(0, 2 * np.pi)
-        direction = np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
-                              np.sin(elevation)])
-        return cls(direction, _draw(rng, config.ambient), _draw(rng, config.diffuse), _draw(rng, config.gain),
-                   _draw(rng, config.flicker_amplitude), _draw(rng, config.flicker_period_s),
-                   float(rng.uniform(0, 2 * np.pi)))
+        direction = np.array(
+            [
+                np.cos(elevation) * np.cos(azimuth),
+                np.cos(elevation) * np.sin(azimuth),
+                np.sin(elevation),
+            ]
+        )
+        return cls(
+            direction,
+            _draw(rng, config.ambient),
+            _draw(rng, config.diffuse),
+            _draw(rng, config.gain),
+            _draw(rng, config.flicker_amplitude),
+            _draw(rng, config.flicker_period_s),
+            float(rng.uniform(0, 2 * np.pi)),
+        )
 
     def gain_at(self, time_s: float) -> float:
         """Overall brightness factor at time_s (slow drift, like daylight or dimming lights)."""
-        return self.gain * (1.0 + self.flicker_amplitude * np.sin(2 * np.pi * time_s / self.flicker_period_s
-                                                                   + self.flicker_phase))
+        return self.gain * (
+            1.0
+            + self.flicker_amplitude
+            * np.sin(2 * np.pi * time_s / self.flicker_period_s + self.flicker_phase)
+        )
 
     def shade(self, normals_world: np.ndarray) -> np.ndarray:
         """Lambert factor per face, (F,), from world normals (F, 3)."""
@@ -63,7 +77,9 @@ class SensorNoise:
         self.frames: list[tuple[np.ndarray, np.ndarray]] = []
         for _ in range(_NOISE_BANK_SIZE if sigma > 0 else 0):
             noise = np.round(rng.normal(0.0, sigma, size=shape + (3,))).clip(-255, 255)
-            self.frames.append((noise.clip(0, None).astype(np.uint8), (-noise).clip(0, None).astype(np.uint8)))
+            self.frames.append(
+                (noise.clip(0, None).astype(np.uint8), (-noise).clip(0, None).astype(np.uint8))
+            )
 
     def apply(self, image: np.ndarray, frame_rng: np.random.Generator) -> np.ndarray:
         if not self.frames:
@@ -88,13 +104,17 @@ def line_kernel(displacement_px: np.ndarray) -> np.ndarray | None:
     return kernel / kernel.sum()
 
 
-def blur_region(image: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int], kernel: np.ndarray) -> None:
+def blur_region(
+    image: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int], kernel: np.ndarray
+) -> None:
     """Motion-blur the robot drawn in `mask` (uint8, full frame) inside `box` (x0, y0, x1, y1), in place."""
     x0, y0, x1, y1 = box
     region, region_mask = image[y0:y1, x0:x1], mask[y0:y1, x0:x1]
     blurred = cv2.filter2D(region, -1, kernel, borderType=cv2.BORDER_REPLICATE)
     # Where the robot smears: its own pixels plus the kernel's reach around them.
-    reach = cv2.filter2D(region_mask, -1, (kernel > 0).astype(np.float32), borderType=cv2.BORDER_CONSTANT)
+    reach = cv2.filter2D(
+        region_mask, -1, (kernel > 0).astype(np.float32), borderType=cv2.BORDER_CONSTANT
+    )
     cv2.copyTo(blurred, reach, region)  # writes into the view `region`, i.e. into `image`
 
 
@@ -109,7 +129,11 @@ class DepthSensor:
     """RealSense-like aligned depth: noise growing with z squared, 1 mm steps, holes as 0."""
 
     def __init__(self, shape: tuple[int, int], noise: bool, holes: bool, rng: np.random.Generator):
-        self.noise = [rng.standard_normal(shape).astype(np.float32) for _ in range(_NOISE_BANK_SIZE)] if noise else []
+        self.noise = (
+            [rng.standard_normal(shape).astype(np.float32) for _ in range(_NOISE_BANK_SIZE)]
+            if noise
+            else []
+        )
         self.holes = [self._hole_mask(shape, rng) for _ in range(_NOISE_BANK_SIZE)] if holes else []
 
     @staticmethod
@@ -124,7 +148,9 @@ class DepthSensor:
             sigma = 0.001 + 0.0015 * depth * depth
             depth += sigma * self.noise[int(frame_rng.integers(len(self.noise)))]
         if self.holes:
-            edges = np.abs(cv2.Laplacian(depth_m, cv2.CV_32F)) > 0.05  # flying pixels at depth steps
+            edges = (
+                np.abs(cv2.Laplacian(depth_m, cv2.CV_32F)) > 0.05
+            )  # flying pixels at depth steps
             depth[edges | self.holes[int(frame_rng.integers(len(self.holes)))]] = 0.0
         depth = np.round(depth * 1000.0) / 1000.0
         depth[~np.isfinite(depth)] = 0.0
@@ -133,5 +159,8 @@ class DepthSensor:
 
 def sample_effects(config: EffectsConfig, rng: np.random.Generator) -> dict[str, float]:
     """This sequence's noise sigma, exposure (s) and shadow strength."""
-    return {"noise_sigma": _draw(rng, config.noise_sigma), "exposure_s": _draw(rng, config.exposure_ms) / 1000.0,
-            "shadow_strength": _draw(rng, config.shadow_strength)}
+    return {
+        "noise_sigma": _draw(rng, config.noise_sigma),
+        "exposure_s": _draw(rng, config.exposure_ms) / 1000.0,
+        "shadow_strength": _draw(rng, config.shadow_strength),
+    }

@@ -37,9 +37,17 @@ COCO_CATEGORY_OFFSET = 1
 
 def coco_categories(registry: RobotRegistry) -> list[dict[str, Any]]:
     """One COCO category per robot type, with its keypoint names and 1-based skeleton."""
-    return [{"id": robot.class_id + COCO_CATEGORY_OFFSET, "name": robot.name, "supercategory": "robot",
-             "keypoints": robot.keypoint_names, "skeleton": (robot.skeleton_indices() + 1).tolist(),
-             "fleetsight_class_id": robot.class_id} for robot in registry.robot_types]
+    return [
+        {
+            "id": robot.class_id + COCO_CATEGORY_OFFSET,
+            "name": robot.name,
+            "supercategory": "robot",
+            "keypoints": robot.keypoint_names,
+            "skeleton": (robot.skeleton_indices() + 1).tolist(),
+            "fleetsight_class_id": robot.class_id,
+        }
+        for robot in registry.robot_types
+    ]
 
 
 def coco_annotation(robot: RobotTruth, annotation_id: int, image_id: int) -> dict[str, Any]:
@@ -49,9 +57,17 @@ def coco_annotation(robot: RobotTruth, annotation_id: int, image_id: int) -> dic
     xy = np.where(flags[:, None] > 0, np.nan_to_num(robot.keypoints_px), 0.0)
     keypoints = np.column_stack([xy, flags]).ravel().tolist()
     x, y, w, h = (float(v) for v in robot.bbox_xywh)
-    return {"id": annotation_id, "image_id": image_id, "category_id": robot.class_id + COCO_CATEGORY_OFFSET,
-            "bbox": [x, y, w, h], "area": w * h, "iscrowd": 0, "keypoints": keypoints,
-            "num_keypoints": int((flags > 0).sum()), "track_id": robot.robot_id}
+    return {
+        "id": annotation_id,
+        "image_id": image_id,
+        "category_id": robot.class_id + COCO_CATEGORY_OFFSET,
+        "bbox": [x, y, w, h],
+        "area": w * h,
+        "iscrowd": 0,
+        "keypoints": keypoints,
+        "num_keypoints": int((flags > 0).sum()),
+        "track_id": robot.robot_id,
+    }
 
 
 class CocoWriter:
@@ -65,14 +81,25 @@ class CocoWriter:
 
     def add(self, truth: FrameTruth, image_id: int, file_name: str) -> None:
         camera = truth.camera
-        self.images.append({"id": image_id, "file_name": file_name, "width": camera.width, "height": camera.height,
-                            "frame_index": truth.frame_index})
+        self.images.append(
+            {
+                "id": image_id,
+                "file_name": file_name,
+                "width": camera.width,
+                "height": camera.height,
+                "frame_index": truth.frame_index,
+            }
+        )
         for robot in truth.in_view():
             self.annotations.append(coco_annotation(robot, len(self.annotations) + 1, image_id))
 
     def to_dict(self) -> dict[str, Any]:
-        return {"info": {"description": self.description}, "images": self.images,
-                "annotations": self.annotations, "categories": self.categories}
+        return {
+            "info": {"description": self.description},
+            "images": self.images,
+            "annotations": self.annotations,
+            "categories": self.categories,
+        }
 
 
 def mot_visibility(robot: RobotTruth) -> float:
@@ -85,35 +112,54 @@ def mot_lines(truth: FrameTruth, frame_number: int) -> list[str]:
     rows = []
     for robot in truth.in_view():
         x, y, w, h = robot.bbox_xywh  # type: ignore[misc]
-        rows.append(f"{frame_number},{robot.robot_id},{x:.2f},{y:.2f},{w:.2f},{h:.2f},1,1,{mot_visibility(robot):.3f}")
+        rows.append(
+            f"{frame_number},{robot.robot_id},{x:.2f},{y:.2f},{w:.2f},{h:.2f},1,1,{mot_visibility(robot):.3f}"
+        )
     return rows
 
 
 def seqinfo_text(name: str, fps: float, length: int, camera: Camera, image_ext: str) -> str:
-    return (f"[Sequence]\nname={name}\nimDir=img1\nframeRate={fps:g}\nseqLength={length}\n"
-            f"imWidth={camera.width}\nimHeight={camera.height}\nimExt={image_ext}\n")
+    return (
+        f"[Sequence]\nname={name}\nimDir=img1\nframeRate={fps:g}\nseqLength={length}\n"
+        f"imWidth={camera.width}\nimHeight={camera.height}\nimExt={image_ext}\n"
+    )
 
 
 def pose_record(robot: RobotTruth) -> dict[str, Any]:
     """BOP-like object record: model-to-camera rotation (row-major 9) and translation (mm), plus world pose."""
     T_cam, T_world = robot.T_camera_robot, robot.T_world_robot
-    return {"obj_id": robot.class_id + COCO_CATEGORY_OFFSET, "class_id": robot.class_id,
-            "class_name": robot.class_name, "robot_id": robot.robot_id, "in_view": robot.in_view,
-            "cam_R_m2c": T_cam[:3, :3].ravel().tolist(), "cam_t_m2c": (T_cam[:3, 3] * 1000.0).tolist(),
-            "world_R_m2w": T_world[:3, :3].ravel().tolist(), "world_t_m2w": (T_world[:3, 3] * 1000.0).tolist(),
-            "T_world_robot": T_world.tolist()}
+    return {
+        "obj_id": robot.class_id + COCO_CATEGORY_OFFSET,
+        "class_id": robot.class_id,
+        "class_name": robot.class_name,
+        "robot_id": robot.robot_id,
+        "in_view": robot.in_view,
+        "cam_R_m2c": T_cam[:3, :3].ravel().tolist(),
+        "cam_t_m2c": (T_cam[:3, 3] * 1000.0).tolist(),
+        "world_R_m2w": T_world[:3, :3].ravel().tolist(),
+        "world_t_m2w": (T_world[:3, 3] * 1000.0).tolist(),
+        "T_world_robot": T_world.tolist(),
+    }
 
 
 def poses_document(camera: Camera, fps: float, frames: list[dict[str, Any]]) -> dict[str, Any]:
     T_cw = camera.T_camera_world
-    return {"units": {"cam_t_m2c": "mm", "world_t_m2w": "mm", "T_world_robot": "m"},
-            "camera": {**camera.to_dict(), "cam_K": camera.K.ravel().tolist(),
-                       "cam_R_w2c": T_cw[:3, :3].ravel().tolist(), "cam_t_w2c": (T_cw[:3, 3] * 1000.0).tolist()},
-            "fps": fps, "frames": frames}
+    return {
+        "units": {"cam_t_m2c": "mm", "world_t_m2w": "mm", "T_world_robot": "m"},
+        "camera": {
+            **camera.to_dict(),
+            "cam_K": camera.K.ravel().tolist(),
+            "cam_R_w2c": T_cw[:3, :3].ravel().tolist(),
+            "cam_t_w2c": (T_cw[:3, 3] * 1000.0).tolist(),
+        },
+        "fps": fps,
+        "frames": frames,
+    }
 
 
-def _sequence_config(base: ArenaConfig | None, robots: int, height: float, fps: float, seed: int,
-                     write_depth: bool) -> ArenaConfig:
+def _sequence_config(
+    base: ArenaConfig | None, robots: int, height: float, fps: float, seed: int, write_depth: bool
+) -> ArenaConfig:
     data = (base or ArenaConfig()).model_dump()
     data["seed"], data["fps"] = seed, fps
     data["motion"]["robots"] = robots
@@ -125,17 +171,31 @@ def _sequence_config(base: ArenaConfig | None, robots: int, height: float, fps: 
 
 
 def _write_image(path: Path, image: np.ndarray, image_format: str) -> None:
-    params = [cv2.IMWRITE_JPEG_QUALITY, 95] if image_format == "jpg" else [cv2.IMWRITE_PNG_COMPRESSION, 1]
+    params = (
+        [cv2.IMWRITE_JPEG_QUALITY, 95]
+        if image_format == "jpg"
+        else [cv2.IMWRITE_PNG_COMPRESSION, 1]
+    )
     if not cv2.imwrite(str(path), image, params):
         raise OSError(f"could not write {path}")
 
 
-def export_sequence(out_dir: str | Path, robots: int = 5, frames: int = 600, height: float = 1.5, fps: float = 30.0,
-                    seed: int = 0, *, config: ArenaConfig | None = None,
-                    purpose: Literal["training", "evaluation"] = "training",
-                    image_format: Literal["png", "jpg"] = "png", keyframe_every: int = 1,
-                    write_depth: bool = False, registry: RobotRegistry | None = None,
-                    progress: bool = False) -> dict[str, Any]:
+def export_sequence(
+    out_dir: str | Path,
+    robots: int = 5,
+    frames: int = 600,
+    height: float = 1.5,
+    fps: float = 30.0,
+    seed: int = 0,
+    *,
+    config: ArenaConfig | None = None,
+    purpose: Literal["training", "evaluation"] = "training",
+    image_format: Literal["png", "jpg"] = "png",
+    keyframe_every: int = 1,
+    write_depth: bool = False,
+    registry: RobotRegistry | None = None,
+    progress: bool = False,
+) -> dict[str, Any]:
     """Render a sequence and write images plus COCO, MOT and pose ground truth; returns a summary.
 
     `purpose` enforces the seed split (training: seed < 10,000; evaluation: seed >= 10,000).
@@ -147,35 +207,78 @@ def export_sequence(out_dir: str | Path, robots: int = 5, frames: int = 600, hei
     out = Path(out_dir)
     for folder in ("img1", "gt") + (("depth",) if write_depth else ()):
         (out / folder).mkdir(parents=True, exist_ok=True)
-    coco, mot_rows, pose_frames = CocoWriter(arena.registry, f"FleetSight arena seed {seed}"), [], []
+    coco, mot_rows, pose_frames = (
+        CocoWriter(arena.registry, f"FleetSight arena seed {seed}"),
+        [],
+        [],
+    )
     frame_indices = list(range(0, frames * keyframe_every, keyframe_every))
     numbered = enumerate(frame_indices, start=1)
     if progress:
         from tqdm import tqdm
 
-        numbered = tqdm(numbered, total=len(frame_indices), desc=f"rendering {out.name}", unit="frame")
+        numbered = tqdm(
+            numbered, total=len(frame_indices), desc=f"rendering {out.name}", unit="frame"
+        )
     for number, frame_index in numbered:
         image, depth, truth = arena.render(frame_index)
         name = f"img1/{number:06d}.{image_format}"
         _write_image(out / name, image, image_format)
         if write_depth and depth is not None:
-            cv2.imwrite(str(out / f"depth/{number:06d}.png"), np.round(depth * 1000.0).clip(0, 65535).astype(np.uint16))
+            cv2.imwrite(
+                str(out / f"depth/{number:06d}.png"),
+                np.round(depth * 1000.0).clip(0, 65535).astype(np.uint16),
+            )
         coco.add(truth, number, name)
         mot_rows += mot_lines(truth, number)
-        pose_frames.append({"frame": number, "frame_index": frame_index, "time_s": truth.time_s, "image": name,
-                            "objects": [pose_record(r) for r in truth.robots]})
+        pose_frames.append(
+            {
+                "frame": number,
+                "frame_index": frame_index,
+                "time_s": truth.time_s,
+                "image": name,
+                "objects": [pose_record(r) for r in truth.robots],
+            }
+        )
     sequence_fps = fps / keyframe_every
-    (out / "gt" / "gt.txt").write_text("\n".join(mot_rows) + ("\n" if mot_rows else ""), encoding="utf-8")
-    (out / "gt" / "robot_types.json").write_text(json.dumps(
-        {str(i): {"class_id": int(c), "class_name": n} for i, c, n in
-         zip(arena.robot_ids, arena.class_ids, arena.robot_type_names)}, indent=1), encoding="utf-8")
-    (out / "seqinfo.ini").write_text(seqinfo_text(out.name, sequence_fps, len(frame_indices), arena.camera,
-                                                  f".{image_format}"), encoding="utf-8")
+    (out / "gt" / "gt.txt").write_text(
+        "\n".join(mot_rows) + ("\n" if mot_rows else ""), encoding="utf-8"
+    )
+    (out / "gt" / "robot_types.json").write_text(
+        json.dumps(
+            {
+                str(i): {"class_id": int(c), "class_name": n}
+                for i, c, n in zip(arena.robot_ids, arena.class_ids, arena.robot_type_names)
+            },
+            indent=1,
+        ),
+        encoding="utf-8",
+    )
+    (out / "seqinfo.ini").write_text(
+        seqinfo_text(out.name, sequence_fps, len(frame_indices), arena.camera, f".{image_format}"),
+        encoding="utf-8",
+    )
     (out / "annotations_coco.json").write_text(json.dumps(coco.to_dict()), encoding="utf-8")
-    (out / "poses.json").write_text(json.dumps(poses_document(arena.camera, sequence_fps, pose_frames)),
-                                    encoding="utf-8")
+    (out / "poses.json").write_text(
+        json.dumps(poses_document(arena.camera, sequence_fps, pose_frames)), encoding="utf-8"
+    )
     (out / "camera.json").write_text(json.dumps(arena.camera.to_dict(), indent=1), encoding="utf-8")
-    (out / "sequence.json").write_text(json.dumps({"purpose": purpose, "seed": seed, "keyframe_every": keyframe_every,
-                                                   "config": arena.config.model_dump()}, indent=1), encoding="utf-8")
-    return {"out_dir": str(out), "frames": len(frame_indices), "fps": sequence_fps, "annotations": len(coco.annotations),
-            "mot_rows": len(mot_rows)}
+    (out / "sequence.json").write_text(
+        json.dumps(
+            {
+                "purpose": purpose,
+                "seed": seed,
+                "keyframe_every": keyframe_every,
+                "config": arena.config.model_dump(),
+            },
+            indent=1,
+        ),
+        encoding="utf-8",
+    )
+    return {
+        "out_dir": str(out),
+        "frames": len(frame_indices),
+        "fps": sequence_fps,
+        "annotations": len(coco.annotations),
+        "mot_rows": len(mot_rows),
+    }

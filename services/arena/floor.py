@@ -48,29 +48,47 @@ def _value_noise(rng: np.random.Generator, shape: tuple[int, int], cells: int) -
     return cv2.resize(grid, (w, h), interpolation=cv2.INTER_CUBIC).clip(0.0, 1.0)
 
 
-def _fractal_noise(rng: np.random.Generator, shape: tuple[int, int], base_cells: int, octaves: int = 4) -> np.ndarray:
+def _fractal_noise(
+    rng: np.random.Generator, shape: tuple[int, int], base_cells: int, octaves: int = 4
+) -> np.ndarray:
     total, weight, norm = np.zeros(shape, np.float32), 1.0, 0.0
     for octave in range(octaves):
-        total += weight * _value_noise(rng, shape, base_cells * 2 ** octave)
+        total += weight * _value_noise(rng, shape, base_cells * 2**octave)
         norm, weight = norm + weight, weight * 0.5
     return total / norm
 
 
 def _random_base_colour(rng: np.random.Generator) -> np.ndarray:
     """A plausible floor colour (BGR, 0..255): greys, beiges, blue-greys, greens, wood."""
-    palettes = np.array([[150, 150, 150], [120, 150, 175], [165, 150, 120], [95, 110, 95],
-                         [70, 110, 150], [200, 200, 195], [85, 85, 90], [110, 120, 60]], dtype=np.float32)
+    palettes = np.array(
+        [
+            [150, 150, 150],
+            [120, 150, 175],
+            [165, 150, 120],
+            [95, 110, 95],
+            [70, 110, 150],
+            [200, 200, 195],
+            [85, 85, 90],
+            [110, 120, 60],
+        ],
+        dtype=np.float32,
+    )
     return palettes[rng.integers(len(palettes))] * rng.uniform(0.8, 1.15)
 
 
-def _cell_variation(rng: np.random.Generator, index_x: np.ndarray, index_y: np.ndarray, spread: float) -> np.ndarray:
+def _cell_variation(
+    rng: np.random.Generator, index_x: np.ndarray, index_y: np.ndarray, spread: float
+) -> np.ndarray:
     """Per-cell brightness factor from integer cell indices, (h, w) float32."""
-    table = rng.uniform(1.0 - spread, 1.0 + spread, size=(index_y.max() + 1, index_x.max() + 1)).astype(np.float32)
+    table = rng.uniform(
+        1.0 - spread, 1.0 + spread, size=(index_y.max() + 1, index_x.max() + 1)
+    ).astype(np.float32)
     return table[index_y[:, None], index_x[None, :]]
 
 
-def make_floor_texture(rng: np.random.Generator, style: FloorStyle, size_px: tuple[int, int],
-                       metres_per_px: float) -> np.ndarray:
+def make_floor_texture(
+    rng: np.random.Generator, style: FloorStyle, size_px: tuple[int, int], metres_per_px: float
+) -> np.ndarray:
     """A (h, w, 3) uint8 BGR texture of the given style; `size_px` is (h, w)."""
     h, w = size_px
     base = _random_base_colour(rng)
@@ -92,13 +110,19 @@ def make_floor_texture(rng: np.random.Generator, style: FloorStyle, size_px: tup
         index = (ys // width).astype(int)
         grain = _value_noise(rng, (h, max(2, w // 40)), w // 80)
         grain = cv2.resize(grain, (w, h), interpolation=cv2.INTER_LINEAR)
-        shade = shade * _cell_variation(rng, np.zeros(w, int), index, 0.12)[:, :1] * (0.85 + 0.3 * grain)
+        shade = (
+            shade
+            * _cell_variation(rng, np.zeros(w, int), index, 0.12)[:, :1]
+            * (0.85 + 0.3 * grain)
+        )
         shade = np.where(((ys % width) < 0.003)[:, None], 0.5, shade)
     elif style == "stripes":  # broad diagonal carpet stripes in two colours
         period = rng.uniform(0.15, 0.35)
         band = (((xs[None, :] + ys[:, None]) // (period / 2)).astype(int) % 2).astype(np.float32)
         second = _random_base_colour(rng) / np.maximum(base, 1.0)
-        texture = shade[..., None] * (base * (1 - band[..., None]) + base * second * band[..., None])
+        texture = shade[..., None] * (
+            base * (1 - band[..., None]) + base * second * band[..., None]
+        )
         texture = texture * (0.94 + 0.12 * fine)[..., None]
         return cv2.GaussianBlur(np.clip(texture, 0, 255).astype(np.uint8), (3, 3), 0)
     elif style == "speckle":
@@ -115,7 +139,9 @@ def _floor_hits(camera: Camera, rays: np.ndarray) -> tuple[np.ndarray, np.ndarra
     """World (x, y) where each pixel ray meets z = 0, (H, W, 2), and the depth there, (H, W)."""
     rotation = camera.T_world_camera[:3, :3].astype(np.float32)
     centre = camera.centre_world.astype(np.float32)
-    directions = np.concatenate([rays, np.ones(rays.shape[:2] + (1,), np.float32)], axis=2) @ rotation.T
+    directions = (
+        np.concatenate([rays, np.ones(rays.shape[:2] + (1,), np.float32)], axis=2) @ rotation.T
+    )
     with np.errstate(divide="ignore", invalid="ignore"):
         depth = -centre[2] / directions[..., 2]
     depth = np.where(depth > 0, depth, np.inf).astype(np.float32)
@@ -123,8 +149,9 @@ def _floor_hits(camera: Camera, rays: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return centre[None, None, :2] + finite * directions[..., :2], depth
 
 
-def build_floor_texture(camera: Camera, rays: np.ndarray, rng: np.random.Generator,
-                        style: FloorStyle) -> FloorTexture:
+def build_floor_texture(
+    camera: Camera, rays: np.ndarray, rng: np.random.Generator, style: FloorStyle
+) -> FloorTexture:
     """A texture big enough for the visible floor (clipped to 30 m), at <= 2048 px a side."""
     hits, depth = _floor_hits(camera, rays[::8, ::8])
     seen = hits[np.isfinite(depth)]
@@ -137,12 +164,18 @@ def build_floor_texture(camera: Camera, rays: np.ndarray, rng: np.random.Generat
     return FloorTexture(image, (float(low[0]), float(low[1])), metres_per_px)
 
 
-def render_floor(camera: Camera, rays: np.ndarray, texture: FloorTexture,
-                 wall_bgr: tuple[int, int, int] = (90, 90, 95)) -> FloorView:
+def render_floor(
+    camera: Camera,
+    rays: np.ndarray,
+    texture: FloorTexture,
+    wall_bgr: tuple[int, int, int] = (90, 90, 95),
+) -> FloorView:
     """The floor as the camera sees it, with distortion, sampled once per sequence."""
     hits, depth = _floor_hits(camera, rays)
     map_x = ((hits[..., 0] - texture.origin_xy[0]) / texture.metres_per_px).astype(np.float32)
     map_y = ((hits[..., 1] - texture.origin_xy[1]) / texture.metres_per_px).astype(np.float32)
-    image = cv2.remap(texture.image_bgr, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    image = cv2.remap(
+        texture.image_bgr, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
+    )
     image[~np.isfinite(depth)] = wall_bgr
     return FloorView(image, depth)

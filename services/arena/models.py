@@ -7,10 +7,14 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from fleetsight.arena.ordering import SeparatingPlanes, all_pairs, find_separating_planes, pad_convex_sets
+from fleetsight.arena.ordering import (
+    SeparatingPlanes,
+    all_pairs,
+    find_separating_planes,
+    pad_convex_sets,
+)
 from fleetsight.robots.mesh import build_robot_mesh
 from fleetsight.robots.registry import RobotRegistry, RobotType
-
 
 
 @dataclass(frozen=True)
@@ -52,7 +56,9 @@ class RobotModel:
     def box_corners(self) -> np.ndarray:
         """The 8 corners of the robot-frame bounding box, (8, 3)."""
         lo, hi = self.bounds
-        return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        return np.array(
+            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+        )
 
 
 def _footprint(vertices: np.ndarray) -> np.ndarray:
@@ -76,15 +82,33 @@ def build_robot_model(robot: RobotType, registry: RobotRegistry) -> RobotModel:
         vertices.append(part.vertices)
         base += len(part.vertices)
     padded_vertices, padded_normals, padded_offsets = pad_convex_sets(
-        [p.vertices for p in mesh.parts], [p.normals for p in mesh.parts], [p.offsets for p in mesh.parts])
-    separating = find_separating_planes(padded_vertices, padded_normals, padded_offsets, *all_pairs(len(mesh.parts)))
+        [p.vertices for p in mesh.parts],
+        [p.normals for p in mesh.parts],
+        [p.offsets for p in mesh.parts],
+    )
+    separating = find_separating_planes(
+        padded_vertices, padded_normals, padded_offsets, *all_pairs(len(mesh.parts))
+    )
     bounds = mesh.bounds
     widest = max(len(f) for f in faces)
     table = np.array([np.concatenate([f, np.repeat(f[:1], widest - len(f))]) for f in faces])
-    return RobotModel(robot, np.concatenate(vertices), tuple(faces), table, np.array(normals), np.array(points),
-                      np.array(rgb), tuple(part_faces), np.array([p.vertices.mean(axis=0) for p in mesh.parts]),
-                      separating, padded_normals, padded_offsets, robot.keypoints_xyz(), bounds,
-                      _footprint(np.concatenate(vertices)))
+    return RobotModel(
+        robot,
+        np.concatenate(vertices),
+        tuple(faces),
+        table,
+        np.array(normals),
+        np.array(points),
+        np.array(rgb),
+        tuple(part_faces),
+        np.array([p.vertices.mean(axis=0) for p in mesh.parts]),
+        separating,
+        padded_normals,
+        padded_offsets,
+        robot.keypoints_xyz(),
+        bounds,
+        _footprint(np.concatenate(vertices)),
+    )
 
 
 def build_robot_models(registry: RobotRegistry) -> dict[str, RobotModel]:

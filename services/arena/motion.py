@@ -22,7 +22,9 @@ class _Strict(BaseModel):
 
 class FormationConfig(_Strict):
     leader_path: Literal["circle", "figure_eight", "waypoints"] = "circle"
-    path_scale: float = Field(1.0, gt=0, le=3.0, description="path half-size / smaller half-extent of the view")
+    path_scale: float = Field(
+        1.0, gt=0, le=3.0, description="path half-size / smaller half-extent of the view"
+    )
     leader_speed_mps: float = Field(0.2, gt=0, le=2.0)
     shape: Literal["double_column", "wedge", "line", "column", "grid"] = "double_column"
     spacing_m: float = Field(0.44, gt=0.2, le=3.0)
@@ -45,10 +47,14 @@ class MotionConfig(_Strict):
     robots: int = Field(5, ge=1, le=20)
     min_separation_m: float = Field(0.42, ge=0, description="centre distance the robots keep")
     contact_distance_m: float = Field(
-        0.3, ge=0, description="robots are solid: after every step, centres closer than this are pushed apart "
-        "(the gentle separation push alone let followers cutting a turn drive through each other); 0 turns it off"
+        0.3,
+        ge=0,
+        description="robots are solid: after every step, centres closer than this are pushed apart "
+        "(the gentle separation push alone let followers cutting a turn drive through each other); 0 turns it off",
     )
-    outside_margin_m: float = Field(0.4, ge=0, description="how far beyond the view random robots roam")
+    outside_margin_m: float = Field(
+        0.4, ge=0, description="how far beyond the view random robots roam"
+    )
     formation: FormationConfig = FormationConfig()
     random: RandomMotionConfig = RandomMotionConfig()
 
@@ -75,12 +81,18 @@ class Trajectory:
         """(N, 4, 4) robot-to-world transforms at trajectory row `row`."""
         return planar_poses_to_matrices(self.poses[row])
 
-    def keyframes(self, every: int) -> "Trajectory":
+    def keyframes(self, every: int) -> Trajectory:
         """A low-frame-rate version: every `every`-th frame, fps divided accordingly."""
         if every < 1:
             raise ValueError("every must be >= 1")
-        return Trajectory(self.fps / every, self.robot_ids, self.class_ids, self.poses[::every],
-                          self.velocities[::every], self.frame_indices[::every])
+        return Trajectory(
+            self.fps / every,
+            self.robot_ids,
+            self.class_ids,
+            self.poses[::every],
+            self.velocities[::every],
+            self.frame_indices[::every],
+        )
 
 
 def planar_poses_to_matrices(poses: np.ndarray) -> np.ndarray:
@@ -96,8 +108,9 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def resolve_contacts(positions: np.ndarray, contact_distance_m: float, movable: np.ndarray,
-                     passes: int = 8) -> np.ndarray:
+def resolve_contacts(
+    positions: np.ndarray, contact_distance_m: float, movable: np.ndarray, passes: int = 8
+) -> np.ndarray:
     """(N, 2) positions moved apart until no two centres are closer than contact_distance_m.
 
     Each pass moves both robots of an overlapping pair half the overlap away from each other (all
@@ -149,8 +162,15 @@ def _leader_path_point(kind: str, phase: float, centre: np.ndarray, half_size: f
 class MotionSimulator:
     """Steps all robots at `fps`; `advance_to(frame)` grows the stored trajectory."""
 
-    def __init__(self, config: MotionConfig, class_ids: np.ndarray, drives: list[str],
-                 view_region: Region, fps: float, rng: np.random.Generator):
+    def __init__(
+        self,
+        config: MotionConfig,
+        class_ids: np.ndarray,
+        drives: list[str],
+        view_region: Region,
+        fps: float,
+        rng: np.random.Generator,
+    ):
         self.config, self.fps, self.dt, self.rng = config, float(fps), 1.0 / float(fps), rng
         self.class_ids = np.asarray(class_ids, dtype=np.int64)
         self.differential = np.array([d == "differential" for d in drives])
@@ -159,9 +179,13 @@ class MotionSimulator:
         margin = config.outside_margin_m
         self.roam = self.view + np.array([-margin, margin, -margin, margin])
         self.centre = np.array([self.view[:2].mean(), self.view[2:].mean()])
-        self.half_size = config.formation.path_scale * 0.5 * min(np.ptp(self.view[:2]), np.ptp(self.view[2:]))
+        self.half_size = (
+            config.formation.path_scale * 0.5 * min(np.ptp(self.view[:2]), np.ptp(self.view[2:]))
+        )
         self.role = self._assign_roles(count)
-        self.offsets = formation_offsets(config.formation.shape, count - 1, config.formation.spacing_m)
+        self.offsets = formation_offsets(
+            config.formation.shape, count - 1, config.formation.spacing_m
+        )
         self.pose = np.zeros((count, 3))
         self.velocity = np.zeros((count, 3))
         self.phase = float(rng.uniform(0, 2 * np.pi))
@@ -200,7 +224,10 @@ class MotionSimulator:
         spot = np.zeros(2)
         for _ in range(200):
             spot = self.rng.uniform(self.roam[[0, 2]], self.roam[[1, 3]])
-            if len(taken) == 0 or np.min(np.linalg.norm(taken - spot, axis=1)) > self.config.min_separation_m:
+            if (
+                len(taken) == 0
+                or np.min(np.linalg.norm(taken - spot, axis=1)) > self.config.min_separation_m
+            ):
                 break
         return spot
 
@@ -220,7 +247,9 @@ class MotionSimulator:
     def _slot_pose(self, leader: np.ndarray, robot: int) -> np.ndarray:
         offset = self.offsets[robot - 1]
         cos, sin = np.cos(leader[2]), np.sin(leader[2])
-        slot = leader[:2] + np.array([cos * offset[0] - sin * offset[1], sin * offset[0] + cos * offset[1]])
+        slot = leader[:2] + np.array(
+            [cos * offset[0] - sin * offset[1], sin * offset[0] + cos * offset[1]]
+        )
         return np.array([slot[0], slot[1], leader[2]])
 
     def _next_action(self, i: int) -> None:
@@ -235,7 +264,9 @@ class MotionSimulator:
         if roll < params.stop_probability + params.spin_probability:
             self.spinning[i] = True
             self.waypoint[i] = self.pose[i, :2]
-            self.target_yaw[i] = self.pose[i, 2] + self.rng.choice([-1, 1]) * self.rng.uniform(np.pi / 2, 2 * np.pi)
+            self.target_yaw[i] = self.pose[i, 2] + self.rng.choice([-1, 1]) * self.rng.uniform(
+                np.pi / 2, 2 * np.pi
+            )
             return
         others = [j for j in range(len(self.pose)) if j != i]
         if others and self.rng.uniform() < params.close_pass_probability:
@@ -257,7 +288,10 @@ class MotionSimulator:
                 self._next_action(i)
             return np.zeros(2), self.pose[i, 2]
         if self.spinning[i]:
-            if abs(wrap_angle(self.target_yaw[i] - self.pose[i, 2])) < 0.05 and abs(self.velocity[i, 2]) < 0.3:
+            if (
+                abs(wrap_angle(self.target_yaw[i] - self.pose[i, 2])) < 0.05
+                and abs(self.velocity[i, 2]) < 0.3
+            ):
                 self._next_action(i)
             return np.zeros(2), self.target_yaw[i]
         to_goal = self.waypoint[i] - self.pose[i, :2]
@@ -267,7 +301,9 @@ class MotionSimulator:
             return np.zeros(2), self.pose[i, 2]
         speed = min(params.max_speed_mps, np.sqrt(2.0 * params.max_accel_mps2 * distance) * 0.8)
         travel_yaw = np.arctan2(to_goal[1], to_goal[0])
-        return to_goal / distance * speed, (travel_yaw if self.face_travel[i] else self.target_yaw[i])
+        return to_goal / distance * speed, (
+            travel_yaw if self.face_travel[i] else self.target_yaw[i]
+        )
 
     # ------------------------------------------------------------------ stepping
     def _commands(self, time_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -283,7 +319,9 @@ class MotionSimulator:
                 slot = self._slot_pose(self.pose[0], i)
                 lever = slot[:2] - self.pose[0, :2]
                 # Slot velocity = leader velocity + yaw rate x lever arm, plus a pull towards the slot.
-                slot_velocity = self.velocity[0, :2] + self.velocity[0, 2] * np.array([-lever[1], lever[0]])
+                slot_velocity = self.velocity[0, :2] + self.velocity[0, 2] * np.array(
+                    [-lever[1], lever[0]]
+                )
                 desired_velocity[i] = slot_velocity + gain * (slot[:2] - self.pose[i, :2])
                 desired_yaw[i] = slot[2]
             else:
@@ -307,14 +345,21 @@ class MotionSimulator:
         max_change = params.max_accel_mps2 * dt
         norm = np.linalg.norm(change, axis=1, keepdims=True)
         limited = np.where(norm > max_change, change / np.maximum(norm, 1e-9) * max_change, change)
-        velocity = np.where(is_leader_on_path[:, None], desired_velocity, self.velocity[:, :2] + limited)
+        velocity = np.where(
+            is_leader_on_path[:, None], desired_velocity, self.velocity[:, :2] + limited
+        )
         speed = np.linalg.norm(velocity, axis=1, keepdims=True)
         top = params.max_speed_mps * 1.5
         velocity = np.where(speed > top, velocity / np.maximum(speed, 1e-9) * top, velocity)
-        yaw_rate_max, yaw_accel = np.deg2rad(params.max_yaw_rate_dps), np.deg2rad(params.max_yaw_accel_dps2)
+        yaw_rate_max, yaw_accel = (
+            np.deg2rad(params.max_yaw_rate_dps),
+            np.deg2rad(params.max_yaw_accel_dps2),
+        )
         yaw_error = wrap_angle(desired_yaw - self.pose[:, 2])
         wanted_rate = np.clip(yaw_error * 4.0, -yaw_rate_max, yaw_rate_max)
-        rate = self.velocity[:, 2] + np.clip(wanted_rate - self.velocity[:, 2], -yaw_accel * dt, yaw_accel * dt)
+        rate = self.velocity[:, 2] + np.clip(
+            wanted_rate - self.velocity[:, 2], -yaw_accel * dt, yaw_accel * dt
+        )
         rate = np.where(is_leader_on_path, yaw_error / dt, rate)
         velocity = self._differential_constraint(velocity)
         self.velocity = np.column_stack([velocity, rate])
@@ -324,7 +369,9 @@ class MotionSimulator:
         self.pose[:, 2] = wrap_angle(self.pose[:, 2])
         # The leader on its analytic path does not yield: the others make room.
         movable = ~((self.role == "L") & (self.config.formation.leader_path != "waypoints"))
-        self.pose[:, :2] = resolve_contacts(self.pose[:, :2], self.config.contact_distance_m, movable)
+        self.pose[:, :2] = resolve_contacts(
+            self.pose[:, :2], self.config.contact_distance_m, movable
+        )
 
     def _differential_constraint(self, velocity: np.ndarray) -> np.ndarray:
         """Project velocities of differential-drive robots onto their heading (no sideways slip)."""
@@ -350,5 +397,11 @@ class MotionSimulator:
     def trajectory(self, frames: int, robot_ids: np.ndarray | None = None) -> Trajectory:
         self.advance_to(frames - 1)
         ids = np.arange(1, len(self.pose) + 1) if robot_ids is None else np.asarray(robot_ids)
-        return Trajectory(self.fps, ids, self.class_ids.copy(), np.array(self._poses[:frames]),
-                          np.array(self._velocities[:frames]), np.arange(frames))
+        return Trajectory(
+            self.fps,
+            ids,
+            self.class_ids.copy(),
+            np.array(self._poses[:frames]),
+            np.array(self._velocities[:frames]),
+            np.arange(frames),
+        )

@@ -11,26 +11,40 @@ inside a face; vertices, keypoints and the floor are distorted exactly.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import cv2
 import numpy as np
 
 from fleetsight.arena.camera import Camera
 from fleetsight.arena.config import RenderConfig
-from fleetsight.arena.models import RobotModel
-from fleetsight.arena.effects import (DepthSensor, Lighting, SensorNoise, blur_region, jpeg_roundtrip, line_kernel,
-                                      sample_effects)
+from fleetsight.arena.effects import (
+    DepthSensor,
+    Lighting,
+    SensorNoise,
+    blur_region,
+    jpeg_roundtrip,
+    line_kernel,
+    sample_effects,
+)
 from fleetsight.arena.floor import FLOOR_STYLES, build_floor_texture, render_floor
-from fleetsight.arena.ordering import SeparatingPlanes, all_pairs, drawing_order, find_separating_planes
+from fleetsight.arena.models import RobotModel
+from fleetsight.arena.ordering import (
+    SeparatingPlanes,
+    all_pairs,
+    drawing_order,
+    find_separating_planes,
+)
 from fleetsight.arena.truth import SceneRobot
 
 _NEAR_M = 0.05
 _MIN_FACE_AREA_PX = 0.2
 _SHADOW_SOFTNESS_M = 0.025  # blur width of the contact shadow on the floor
 _SHIFT = 4  # fillConvexPoly sub-pixel bits: vertices land within 1/16 px of their projection
-_BOX_FACE_NORMALS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]], dtype=np.float64)
+_BOX_FACE_NORMALS = np.array(
+    [[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]], dtype=np.float64
+)
 
 
 @dataclass
@@ -58,24 +72,31 @@ class Renderer:
         self.rays = camera.pixel_rays()
         style = self.config.floor_style
         style = FLOOR_STYLES[int(rng.integers(len(FLOOR_STYLES)))] if style == "random" else style
-        self.floor = render_floor(camera, self.rays, build_floor_texture(camera, self.rays, rng, style))
+        self.floor = render_floor(
+            camera, self.rays, build_floor_texture(camera, self.rays, rng, style)
+        )
         self.lighting = Lighting.sample(self.config.lighting, rng)
         self.effects = sample_effects(self.config.effects, rng)
         shape = (camera.height, camera.width)
         self.noise = SensorNoise(shape, self.effects["noise_sigma"], rng)
         depth = self.config.depth
-        self.depth_sensor = DepthSensor(shape, depth.noise, depth.holes, rng) if depth.enabled else None
+        self.depth_sensor = (
+            DepthSensor(shape, depth.noise, depth.holes, rng) if depth.enabled else None
+        )
         self.seed = seed
         self._part_orders: dict[tuple[str, bytes], list[int]] = {}
         self._line_type = cv2.LINE_AA if self.config.effects.antialias else cv2.LINE_8
 
     # ------------------------------------------------------------------ public
-    def render(self, robots: Sequence[SceneRobot], frame_index: int = 0,
-               time_s: float = 0.0) -> tuple[np.ndarray, np.ndarray | None]:
+    def render(
+        self, robots: Sequence[SceneRobot], frame_index: int = 0, time_s: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """(image (H, W, 3) uint8 BGR, depth (H, W) float32 metres or None) for robots at these poses."""
         frame_rng = np.random.default_rng([self.seed, 0x5EED, 2, frame_index])
         gain = self.lighting.gain_at(time_s)
-        image = cv2.LUT(self.floor.image_bgr, np.clip(np.arange(256) * gain, 0, 255).astype(np.uint8))
+        image = cv2.LUT(
+            self.floor.image_bgr, np.clip(np.arange(256) * gain, 0, 255).astype(np.uint8)
+        )
         projected = self._project_all(robots)
         self._draw_shadows(image, projected)
         want_depth = self.depth_sensor is not None
@@ -103,22 +124,36 @@ class Renderer:
         points = [self._robot_frame_points(r, T) for r, T in zip(robots, transforms)]
         pixels, depth = self.camera.project_camera_points(np.concatenate(points))
         bounds = np.cumsum([0] + [len(p) for p in points])
-        return [self._project(r, T, pixels[a:b], depth[a:b])
-                for r, T, a, b in zip(robots, transforms, bounds[:-1], bounds[1:])]
+        return [
+            self._project(r, T, pixels[a:b], depth[a:b])
+            for r, T, a, b in zip(robots, transforms, bounds[:-1], bounds[1:])
+        ]
 
     def _robot_frame_points(self, robot: SceneRobot, T_camera_robot: np.ndarray) -> np.ndarray:
         """Camera-frame (V + K + 2, 3): mesh vertices, K shadow-outline points, 2 motion-blur end points."""
         model, rotation_world = robot.model, robot.T_world_robot[:3, :3]
-        shadow_shift = rotation_world.T @ np.append(self.lighting.shadow_offset(model.bounds[1, 2] * 0.3), 0.0)
+        shadow_shift = rotation_world.T @ np.append(
+            self.lighting.shadow_offset(model.bounds[1, 2] * 0.3), 0.0
+        )
         shadow = model.footprint + shadow_shift
         velocity = robot.velocity
-        blur_shift = rotation_world.T @ np.array([velocity[0], velocity[1], 0.0]) * self.effects["exposure_s"] / 2.0
+        blur_shift = (
+            rotation_world.T
+            @ np.array([velocity[0], velocity[1], 0.0])
+            * self.effects["exposure_s"]
+            / 2.0
+        )
         centre = model.bounding_centre
         local = np.concatenate([model.vertices, shadow, [centre - blur_shift, centre + blur_shift]])
         return local @ T_camera_robot[:3, :3].T + T_camera_robot[:3, 3]
 
-    def _project(self, robot: SceneRobot, T_camera_robot: np.ndarray, all_pixels: np.ndarray,
-                 all_depth: np.ndarray) -> _Projected:
+    def _project(
+        self,
+        robot: SceneRobot,
+        T_camera_robot: np.ndarray,
+        all_pixels: np.ndarray,
+        all_depth: np.ndarray,
+    ) -> _Projected:
         model = robot.model
         count = len(model.vertices)
         pixels, depth = all_pixels[:count], all_depth[:count]
@@ -128,22 +163,46 @@ class Renderer:
         in_front = depth > _NEAR_M
         corners = pixels[model.face_vertex_table]  # (F, K, 2)
         rolled = np.roll(corners, -1, axis=1)
-        area = 0.5 * np.abs((corners[..., 0] * rolled[..., 1] - rolled[..., 0] * corners[..., 1]).sum(axis=1))
+        area = 0.5 * np.abs(
+            (corners[..., 0] * rolled[..., 1] - rolled[..., 0] * corners[..., 1]).sum(axis=1)
+        )
         # Faces seen edge-on cover no pixel centre; skipping them saves a third of the draw calls.
-        front = (offsets < 0) & in_front[model.face_vertex_table].all(axis=1) & (area > _MIN_FACE_AREA_PX)
+        front = (
+            (offsets < 0)
+            & in_front[model.face_vertex_table].all(axis=1)
+            & (area > _MIN_FACE_AREA_PX)
+        )
         box = None
         if in_front.any():
             low = np.floor(np.nanmin(pixels[in_front], axis=0)).astype(int) - 2
             high = np.ceil(np.nanmax(pixels[in_front], axis=0)).astype(int) + 3
-            low, high = np.maximum(low, 0), np.minimum(high, [self.camera.width, self.camera.height])
-            box = (int(low[0]), int(low[1]), int(high[0]), int(high[1])) if np.all(high > low) else None
-        pixels16 = np.round(np.nan_to_num(pixels, nan=-1e4).clip(-1e5, 1e5) * (1 << _SHIFT)).astype(np.int32)
+            low, high = (
+                np.maximum(low, 0),
+                np.minimum(high, [self.camera.width, self.camera.height]),
+            )
+            box = (
+                (int(low[0]), int(low[1]), int(high[0]), int(high[1]))
+                if np.all(high > low)
+                else None
+            )
+        pixels16 = np.round(np.nan_to_num(pixels, nan=-1e4).clip(-1e5, 1e5) * (1 << _SHIFT)).astype(
+            np.int32
+        )
         extra_ok = bool(np.all(all_depth[count:] > _NEAR_M))
         outline = slice(count, len(all_pixels) - 2)
         scale = float(self.camera.K[0, 0] / np.mean(all_depth[outline]))
-        return _Projected(robot, pixels16, pixels, front, normals, offsets, box,
-                          all_pixels[outline] if extra_ok else None,
-                          all_pixels[-2:] if extra_ok else None, scale)
+        return _Projected(
+            robot,
+            pixels16,
+            pixels,
+            front,
+            normals,
+            offsets,
+            box,
+            all_pixels[outline] if extra_ok else None,
+            all_pixels[-2:] if extra_ok else None,
+            scale,
+        )
 
     def _robot_order(self, robots: Sequence[SceneRobot]) -> list[int]:
         """Back-to-front robot order from separating planes between their bounding boxes."""
@@ -158,8 +217,9 @@ class Renderer:
             local_offsets = np.array([-lo[0], hi[0], -lo[1], hi[1], -lo[2], hi[2]])
             normals.append(world_normals)
             offsets.append(local_offsets + world_normals @ translation)
-        planes: SeparatingPlanes = find_separating_planes(np.array(corners), np.array(normals), np.array(offsets),
-                                                          *all_pairs(len(robots)))
+        planes: SeparatingPlanes = find_separating_planes(
+            np.array(corners), np.array(normals), np.array(offsets), *all_pairs(len(robots))
+        )
         eye = self.camera.centre_world
         distances = np.linalg.norm(np.array(corners).mean(axis=1) - eye, axis=1)
         return drawing_order(planes, len(robots), eye, distances)
@@ -175,8 +235,10 @@ class Renderer:
                 continue
             blur = max(3, int(_SHADOW_SOFTNESS_M * item.pixels_per_metre) | 1)
             low = np.maximum(np.floor(item.shadow_pixels.min(axis=0)).astype(int) - blur, 0)
-            high = np.minimum(np.ceil(item.shadow_pixels.max(axis=0)).astype(int) + blur + 1,
-                              [self.camera.width, self.camera.height])
+            high = np.minimum(
+                np.ceil(item.shadow_pixels.max(axis=0)).astype(int) + blur + 1,
+                [self.camera.width, self.camera.height],
+            )
             if np.any(high <= low):
                 continue
             mask = np.zeros((int(high[1] - low[1]), int(high[0] - low[0])), np.uint8)
@@ -184,11 +246,18 @@ class Renderer:
             cv2.fillConvexPoly(mask, outline, int(255 * strength), cv2.LINE_8, _SHIFT)
             mask = cv2.blur(cv2.blur(mask, (blur, blur)), (blur, blur))
             factor = cv2.cvtColor(255 - mask, cv2.COLOR_GRAY2BGR)
-            region = image[low[1]:high[1], low[0]:high[0]]
+            region = image[low[1] : high[1], low[0] : high[0]]
             cv2.multiply(region, factor, dst=region, scale=1.0 / 255.0)
 
-    def _draw_robot(self, image: np.ndarray, item: _Projected, gain: float, face_ids: np.ndarray | None,
-                    first_face: int, mask: np.ndarray) -> None:
+    def _draw_robot(
+        self,
+        image: np.ndarray,
+        item: _Projected,
+        gain: float,
+        face_ids: np.ndarray | None,
+        first_face: int,
+        mask: np.ndarray,
+    ) -> None:
         model, pose = item.robot.model, item.robot.T_world_robot
         shade = self.lighting.shade(model.face_normals @ pose[:3, :3].T) * gain
         colours = np.clip(model.face_rgb * shade[:, None], 0, 255).tolist()
@@ -208,19 +277,26 @@ class Renderer:
             cv2.fillConvexPoly(mask, cv2.convexHull(visible), 255, cv2.LINE_8, _SHIFT)
             x0, y0, x1, y1 = item.box
             pad = kernel.shape[0]
-            box = (max(x0 - pad, 0), max(y0 - pad, 0), min(x1 + pad, image.shape[1]), min(y1 + pad, image.shape[0]))
+            box = (
+                max(x0 - pad, 0),
+                max(y0 - pad, 0),
+                min(x1 + pad, image.shape[1]),
+                min(y1 + pad, image.shape[0]),
+            )
             blur_region(image, mask, box, kernel)
-            mask[box[1]:box[3], box[0]:box[2]] = 0
+            mask[box[1] : box[3], box[0] : box[2]] = 0
 
     def _part_order(self, model: RobotModel, eye_robot: np.ndarray) -> list[int]:
         """Back-to-front part order; it only changes when the eye crosses a separating plane."""
-        sides = (model.separating.normals @ eye_robot > model.separating.offsets)
+        sides = model.separating.normals @ eye_robot > model.separating.offsets
         key = (model.name, np.packbits(sides).tobytes())
         order = self._part_orders.get(key)
         if order is None:
             # Tie-break on a fixed priority (lower parts first), not on the eye distance, so the order
             # is a function of `key` alone and the cache cannot make frames depend on render history.
-            order = drawing_order(model.separating, len(model.part_faces), eye_robot, -model.part_centres[:, 2])
+            order = drawing_order(
+                model.separating, len(model.part_faces), eye_robot, -model.part_centres[:, 2]
+            )
             if len(self._part_orders) < 4096:
                 self._part_orders[key] = order
         return order
@@ -232,8 +308,12 @@ class Renderer:
         pixels = item.blur_pixels
         return line_kernel(pixels[1] - pixels[0])
 
-    def _depth(self, face_ids: np.ndarray, planes: list[tuple[int, _Projected]],
-               frame_rng: np.random.Generator) -> np.ndarray:
+    def _depth(
+        self,
+        face_ids: np.ndarray,
+        planes: list[tuple[int, _Projected]],
+        frame_rng: np.random.Generator,
+    ) -> np.ndarray:
         depth = self.floor.depth_m.copy()
         if planes:
             normals = np.concatenate([item.normals_camera for _, item in planes])

@@ -28,16 +28,26 @@ from fleetsight.robots.registry import RobotRegistry, load_registry
 def camera_from_config(config: CameraConfig) -> Camera:
     if config.calibration is not None:
         return Camera.from_dict(config.calibration)
-    return Camera.from_preset(config.preset, camera_id=config.camera_id, height=config.height_m,
-                              tilt_deg=config.tilt_deg, yaw_deg=config.yaw_deg, x=config.x_m, y=config.y_m,
-                              distortion=config.distortion)
+    return Camera.from_preset(
+        config.preset,
+        camera_id=config.camera_id,
+        height=config.height_m,
+        tilt_deg=config.tilt_deg,
+        yaw_deg=config.yaw_deg,
+        x=config.x_m,
+        y=config.y_m,
+        distortion=config.distortion,
+    )
 
 
 def floor_view_region(camera: Camera, inset: float = 0.0) -> Region:
     """Bounding box (xmin, xmax, ymin, ymax) of the floor the image sees, shrunk by `inset` metres."""
     w, h = camera.width, camera.height
-    border = np.array([[u, v] for u in np.linspace(0, w - 1, 9) for v in (0, h - 1)]
-                      + [[u, v] for v in np.linspace(0, h - 1, 9) for u in (0, w - 1)], dtype=np.float64)
+    border = np.array(
+        [[u, v] for u in np.linspace(0, w - 1, 9) for v in (0, h - 1)]
+        + [[u, v] for v in np.linspace(0, h - 1, 9) for u in (0, w - 1)],
+        dtype=np.float64,
+    )
     rays = cv2.undistortPoints(border.reshape(-1, 1, 2), camera.K, camera.dist).reshape(-1, 2)
     directions = np.column_stack([rays, np.ones(len(rays))]) @ camera.T_world_camera[:3, :3].T
     centre = camera.centre_world
@@ -68,13 +78,22 @@ class Arena:
         self.class_ids = np.array([self.models[n].class_id for n in self.robot_type_names])
         drives = [self.models[n].robot.drive for n in self.robot_type_names]
         self.view_region = floor_view_region(self.camera, inset=0.15)
-        self.motion = MotionSimulator(self.config.motion, self.class_ids, drives, self.view_region, self.config.fps,
-                                      np.random.default_rng([self.config.seed, 0x5EED, 0]))
+        self.motion = MotionSimulator(
+            self.config.motion,
+            self.class_ids,
+            drives,
+            self.view_region,
+            self.config.fps,
+            np.random.default_rng([self.config.seed, 0x5EED, 0]),
+        )
         self._renderer: Renderer | None = None
 
     @classmethod
-    def from_config(cls, config: ArenaConfig | dict[str, Any] | str | Path | None = None,
-                    registry: RobotRegistry | None = None) -> "Arena":
+    def from_config(
+        cls,
+        config: ArenaConfig | dict[str, Any] | str | Path | None = None,
+        registry: RobotRegistry | None = None,
+    ) -> Arena:
         """From a model, a plain dict, or a YAML/JSON file path."""
         if isinstance(config, (str, Path)):
             config = yaml.safe_load(Path(config).read_text(encoding="utf-8")) or {}
@@ -99,12 +118,16 @@ class Arena:
     def scene_robots(self, frame_index: int) -> list[SceneRobot]:
         poses, velocities = self.motion.state(frame_index)
         matrices = planar_poses_to_matrices(poses)
-        return [SceneRobot(int(self.robot_ids[k]), self.models[name], matrices[k], velocities[k])
-                for k, name in enumerate(self.robot_type_names)]
+        return [
+            SceneRobot(int(self.robot_ids[k]), self.models[name], matrices[k], velocities[k])
+            for k, name in enumerate(self.robot_type_names)
+        ]
 
     def truth(self, frame_index: int) -> FrameTruth:
         """Ground truth only (no pixels rendered)."""
-        return compute_truth(self.camera, self.scene_robots(frame_index), frame_index, self.time_s(frame_index))
+        return compute_truth(
+            self.camera, self.scene_robots(frame_index), frame_index, self.time_s(frame_index)
+        )
 
     def render(self, frame_index: int) -> tuple[np.ndarray, np.ndarray | None, FrameTruth]:
         """(image (H, W, 3) uint8 BGR, depth (H, W) float32 metres or None, FrameTruth) for a frame."""

@@ -26,13 +26,17 @@ def is_evaluation_seed(seed: int) -> bool:
 def require_training_seed(seed: int) -> int:
     """Return `seed` if it may be used to render training data, else raise SeedSplitError."""
     if int(seed) < 0 or is_evaluation_seed(seed):
-        raise SeedSplitError(f"seed {seed} is not a training seed: training data must use seeds in "
-                             f"[0, {EVALUATION_SEED_START}); seeds >= {EVALUATION_SEED_START} are reserved for evaluation")
+        raise SeedSplitError(
+            f"seed {seed} is not a training seed: training data must use seeds in "
+            f"[0, {EVALUATION_SEED_START}); seeds >= {EVALUATION_SEED_START} are reserved for evaluation"
+        )
     return int(seed)
 
 
 def require_evaluation_seed(seed: int) -> int:
     """Return `seed` if it belongs to the evaluation range, else raise SeedSplitError."""
     if not is_evaluation_seed(seed):
-        raise SeedSplitError(f"seed {seed} is a training seed; evaluation sequences use seeds >= {EVALUATION_SEED_START}")
+        raise SeedSplitError(
+            f"seed {seed} is a training seed; evaluation sequences use seeds >= {EVALUATION_SEED_START}"
+        )
     return int(seed)

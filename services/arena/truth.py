@@ -7,8 +7,9 @@ a keypoint is occluded when the segment from the camera centre to it passes thro
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -47,11 +48,16 @@ class RobotTruth:
         return self.bbox_xywh is not None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"robot_id": self.robot_id, "class_id": self.class_id, "class_name": self.class_name,
-                "T_world_robot": self.T_world_robot.tolist(), "T_camera_robot": self.T_camera_robot.tolist(),
-                "keypoints_px": np.nan_to_num(self.keypoints_px, nan=-1.0).tolist(),
-                "visibility": self.visibility.tolist(),
-                "bbox_xywh": None if self.bbox_xywh is None else self.bbox_xywh.tolist()}
+        return {
+            "robot_id": self.robot_id,
+            "class_id": self.class_id,
+            "class_name": self.class_name,
+            "T_world_robot": self.T_world_robot.tolist(),
+            "T_camera_robot": self.T_camera_robot.tolist(),
+            "keypoints_px": np.nan_to_num(self.keypoints_px, nan=-1.0).tolist(),
+            "visibility": self.visibility.tolist(),
+            "bbox_xywh": None if self.bbox_xywh is None else self.bbox_xywh.tolist(),
+        }
 
 
 @dataclass(frozen=True)
@@ -66,8 +72,12 @@ class FrameTruth:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: what the sim camera publishes on fleetsight/<camera>/groundtruth."""
-        return {"frame_index": self.frame_index, "time_s": self.time_s, "camera": self.camera.to_dict(),
-                "robots": [r.to_dict() for r in self.robots]}
+        return {
+            "frame_index": self.frame_index,
+            "time_s": self.time_s,
+            "camera": self.camera.to_dict(),
+            "robots": [r.to_dict() for r in self.robots],
+        }
 
 
 def _world_planes(robots: Sequence[SceneRobot]) -> tuple[np.ndarray, np.ndarray]:
@@ -88,18 +98,26 @@ def _world_planes(robots: Sequence[SceneRobot]) -> tuple[np.ndarray, np.ndarray]
     return normals, offsets
 
 
-def segments_blocked(eye: np.ndarray, points: np.ndarray, robots: Sequence[SceneRobot]) -> np.ndarray:
+def segments_blocked(
+    eye: np.ndarray, points: np.ndarray, robots: Sequence[SceneRobot]
+) -> np.ndarray:
     """(K,) bool: does the segment eye -> points[k] (stopping 2 mm short) pass through any part?"""
     if len(points) == 0 or len(robots) == 0:
         return np.zeros(len(points), dtype=bool)
     direction = points - eye  # (K, 3)
     length = np.linalg.norm(direction, axis=1)
     t_end = 1.0 - _SURFACE_GAP_M / np.maximum(length, 1e-9)
-    centres = np.array([r.T_world_robot[:3, :3] @ r.model.bounding_centre + r.T_world_robot[:3, 3] for r in robots])
+    centres = np.array(
+        [r.T_world_robot[:3, :3] @ r.model.bounding_centre + r.T_world_robot[:3, 3] for r in robots]
+    )
     radii = np.array([r.model.bounding_radius for r in robots])
     # Broad phase: only robots whose bounding sphere the segment comes near.
-    along = np.clip(np.einsum("kj,rkj->rk", direction, centres[:, None, :] - eye) / np.maximum(length ** 2, 1e-12),
-                    0.0, 1.0)
+    along = np.clip(
+        np.einsum("kj,rkj->rk", direction, centres[:, None, :] - eye)
+        / np.maximum(length**2, 1e-12),
+        0.0,
+        1.0,
+    )
     nearest = eye + along[..., None] * direction[None]
     near = np.linalg.norm(nearest - centres[:, None, :], axis=2) < radii[:, None]  # (R, K)
     robot_index, point_index = np.nonzero(near)
@@ -109,7 +127,9 @@ def segments_blocked(eye: np.ndarray, points: np.ndarray, robots: Sequence[Scene
     normals, offsets = _world_planes(robots)
     n, d = normals[robot_index], offsets[robot_index] - _PART_SHRINK_M  # (Q, P, F, 3), (Q, P, F)
     q, parts, faces = d.shape
-    rate = np.matmul(n.reshape(q, parts * faces, 3), direction[point_index][:, :, None]).reshape(q, parts, faces)
+    rate = np.matmul(n.reshape(q, parts * faces, 3), direction[point_index][:, :, None]).reshape(
+        q, parts, faces
+    )
     slack = d - (n.reshape(-1, 3) @ eye).reshape(q, parts, faces)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = slack / rate
@@ -133,17 +153,24 @@ def _bbox(pixels: np.ndarray, depth: np.ndarray, camera: Camera) -> np.ndarray |
     return np.array([low[0], low[1], high[0] - low[0], high[1] - low[1]])
 
 
-def compute_truth(camera: Camera, robots: Sequence[SceneRobot], frame_index: int = 0,
-                  time_s: float = 0.0) -> FrameTruth:
+def compute_truth(
+    camera: Camera, robots: Sequence[SceneRobot], frame_index: int = 0, time_s: float = 0.0
+) -> FrameTruth:
     """Ground truth for robots placed in front of `camera`."""
     if not robots:
         return FrameTruth(frame_index, float(time_s), camera, ())
-    keypoints = [r.model.keypoints @ r.T_world_robot[:3, :3].T + r.T_world_robot[:3, 3] for r in robots]
-    vertices = [r.model.vertices @ r.T_world_robot[:3, :3].T + r.T_world_robot[:3, 3] for r in robots]
+    keypoints = [
+        r.model.keypoints @ r.T_world_robot[:3, :3].T + r.T_world_robot[:3, 3] for r in robots
+    ]
+    vertices = [
+        r.model.vertices @ r.T_world_robot[:3, :3].T + r.T_world_robot[:3, 3] for r in robots
+    ]
     all_keypoints = np.concatenate(keypoints)
     pixels, depth = camera.project(np.concatenate([all_keypoints] + vertices))
-    inside = camera.in_image(pixels[:len(all_keypoints)]) & (depth[:len(all_keypoints)] > 0)
-    blocked = np.zeros(len(all_keypoints), dtype=bool)  # only keypoints in the image need the ray test
+    inside = camera.in_image(pixels[: len(all_keypoints)]) & (depth[: len(all_keypoints)] > 0)
+    blocked = np.zeros(
+        len(all_keypoints), dtype=bool
+    )  # only keypoints in the image need the ray test
     blocked[inside] = segments_blocked(camera.centre_world, all_keypoints[inside], robots)
     flags = np.where(inside, np.where(blocked, OCCLUDED, VISIBLE), OUTSIDE).astype(np.int8)
     sizes = [len(k) for k in keypoints] + [len(v) for v in vertices]
@@ -152,8 +179,17 @@ def compute_truth(camera: Camera, robots: Sequence[SceneRobot], frame_index: int
     for k, robot in enumerate(robots):
         rows = slice(bounds[k], bounds[k + 1])
         mesh_rows = slice(bounds[len(robots) + k], bounds[len(robots) + k + 1])
-        truths.append(RobotTruth(robot.robot_id, robot.model.class_id, robot.model.name, robot.T_world_robot.copy(),
-                                 camera.T_camera_world @ robot.T_world_robot, pixels[rows].copy(),
-                                 depth[rows].copy(), flags[rows].copy(),
-                                 _bbox(pixels[mesh_rows], depth[mesh_rows], camera)))
+        truths.append(
+            RobotTruth(
+                robot.robot_id,
+                robot.model.class_id,
+                robot.model.name,
+                robot.T_world_robot.copy(),
+                camera.T_camera_world @ robot.T_world_robot,
+                pixels[rows].copy(),
+                depth[rows].copy(),
+                flags[rows].copy(),
+                _bbox(pixels[mesh_rows], depth[mesh_rows], camera),
+            )
+        )
     return FrameTruth(frame_index, float(time_s), camera, tuple(truths))

@@ -20,14 +20,20 @@ import httpx
 from fleetsight.common.errors import FleetSightError
 
 
-def bench_demo(seconds: float = 10.0, json_path: Path | None = None, url: str = "http://127.0.0.1:8000") -> dict:
+def bench_demo(
+    seconds: float = 10.0, json_path: Path | None = None, url: str = "http://127.0.0.1:8000"
+) -> dict:
     started = time.monotonic()
     process = subprocess.Popen(
-        [sys.executable, "-m", "fleetsight.cli", "demo"], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT
+        [sys.executable, "-m", "fleetsight.cli", "demo"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.STDOUT,
     )
     try:
         first_track_s = _wait_for_tracks(process, url, started)
-        print(f"first track at the gateway {first_track_s:.1f} s after start; sampling {seconds:g} s…")
+        print(
+            f"first track at the gateway {first_track_s:.1f} s after start; sampling {seconds:g} s…"
+        )
         fps, ages_ms = _sample(url, seconds)
     finally:
         process.send_signal(signal.SIGINT)
@@ -35,21 +41,29 @@ def bench_demo(seconds: float = 10.0, json_path: Path | None = None, url: str = 
     result = {
         "time_to_first_track_s": round(first_track_s, 2),
         "gateway_fps": round(fps, 2),
-        "track_age_on_receipt_ms": {"median": round(statistics.median(ages_ms), 2),
-                         "p90": round(statistics.quantiles(ages_ms, n=10)[-1], 2)},
+        "track_age_on_receipt_ms": {
+            "median": round(statistics.median(ages_ms), 2),
+            "p90": round(statistics.quantiles(ages_ms, n=10)[-1], 2),
+        },
         "seconds_sampled": seconds,
     }
-    print(f"sustained {fps:.1f} fps at the gateway; age on receipt (capture to WebSocket client) median "
-          f"{result['track_age_on_receipt_ms']['median']:.1f} ms, p90 {result['track_age_on_receipt_ms']['p90']:.1f} ms")
+    print(
+        f"sustained {fps:.1f} fps at the gateway; age on receipt (capture to WebSocket client) median "
+        f"{result['track_age_on_receipt_ms']['median']:.1f} ms, p90 {result['track_age_on_receipt_ms']['p90']:.1f} ms"
+    )
     if json_path is not None:
         json_path.write_text(json.dumps(result, indent=2) + "\n")
     return result
 
 
-def _wait_for_tracks(process: subprocess.Popen, url: str, started: float, timeout_s: float = 120) -> float:
+def _wait_for_tracks(
+    process: subprocess.Popen, url: str, started: float, timeout_s: float = 120
+) -> float:
     while time.monotonic() - started < timeout_s:
         if process.poll() is not None:
-            raise FleetSightError(f"fleetsight demo exited with {process.returncode} before any track")
+            raise FleetSightError(
+                f"fleetsight demo exited with {process.returncode} before any track"
+            )
         try:
             if httpx.get(f"{url}/v1/tracks", timeout=1).json()["count"] > 0:
                 return time.monotonic() - started

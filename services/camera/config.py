@@ -17,8 +17,13 @@ from .sources.synthetic import SyntheticSourceSettings
 
 # One member per source type, chosen by its `type` field.
 SourceSettings = choice_of(
-    SyntheticSourceSettings, SimSourceSettings, VideoSourceSettings, ImagesSourceSettings,
-    DeviceSourceSettings, RealSenseSourceSettings, default="sim",
+    SyntheticSourceSettings,
+    SimSourceSettings,
+    VideoSourceSettings,
+    ImagesSourceSettings,
+    DeviceSourceSettings,
+    RealSenseSourceSettings,
+    default="sim",
 )
 
 

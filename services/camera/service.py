@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import time
 
+from fleetsight.common.frames import encode_frame
 from fleetsight.common.runtime import ServiceRuntime
 from fleetsight.common.simple_robot import SimpleRobotModel
-from fleetsight.common.frames import encode_frame
 from fleetsight.proto import keys
 from fleetsight.proto.messages import FrameHeader
 
@@ -47,7 +47,9 @@ def make_source(settings: CameraSettings, robot: SimpleRobotModel) -> FrameSourc
 class CameraService:
     """Paces a FrameSource to its frame rate; reports when it cannot keep up."""
 
-    def __init__(self, runtime: ServiceRuntime, settings: CameraSettings, source: FrameSource) -> None:
+    def __init__(
+        self, runtime: ServiceRuntime, settings: CameraSettings, source: FrameSource
+    ) -> None:
         self.runtime = runtime
         self.settings = settings
         self.source = source
@@ -88,8 +90,12 @@ class CameraService:
             return False
         height, width = frame.image.shape[:2]
         header = FrameHeader(
-            camera_id=self.settings.id, seq=self._seq, capture_ns=frame.capture_ns,
-            width=width, height=height, encoding=self.settings.encoding,
+            camera_id=self.settings.id,
+            seq=self._seq,
+            capture_ns=frame.capture_ns,
+            width=width,
+            height=height,
+            encoding=self.settings.encoding,
         )
         header = header.with_stage(SERVICE, start_ns, time.time_ns())
         payload, encoding, attachment = encode_frame(

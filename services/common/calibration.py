@@ -35,7 +35,9 @@ def _matrix(data: dict[str, Any], key: str, shape: tuple[int, ...]) -> np.ndarra
     except (TypeError, ValueError) as error:
         raise ConfigError(f"calibration {key!r} is not numeric: {error}") from error
     if matrix.shape != shape or not np.all(np.isfinite(matrix)):
-        raise ConfigError(f"calibration {key!r} must be finite with shape {shape}, got {matrix.shape}")
+        raise ConfigError(
+            f"calibration {key!r} must be finite with shape {shape}, got {matrix.shape}"
+        )
     return matrix
 
 
@@ -53,46 +55,66 @@ class CalibrationFileMixin:
     optional rms_px, source, created}; the arena's Camera.to_dict() writes the same shape."""
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "CameraCalibration":
+    def from_dict(cls, data: dict[str, Any]) -> CameraCalibration:
         if not isinstance(data, dict):
             raise ConfigError("a calibration must be a JSON object")
         missing, unknown = _FILE_KEYS - set(data), set(data) - _FILE_KEYS - _OPTIONAL_FILE_KEYS
         if missing or unknown:
-            raise ConfigError(f"calibration keys: missing {sorted(missing)}, unknown {sorted(unknown)}")
+            raise ConfigError(
+                f"calibration keys: missing {sorted(missing)}, unknown {sorted(unknown)}"
+            )
         camera_matrix = _matrix(data, "K", (3, 3))
         world_from_camera = _matrix(data, "T_world_camera", (4, 4))
         if abs(camera_matrix[0, 1]) > 1e-9 or not np.allclose(camera_matrix[2], [0, 0, 1]):
-            raise ConfigError("calibration 'K' must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew)")
+            raise ConfigError(
+                "calibration 'K' must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew)"
+            )
         try:
             return CameraCalibration(
-                camera_id=data["camera_id"], width=data["width"], height=data["height"],
-                fx=camera_matrix[0, 0], fy=camera_matrix[1, 1], cx=camera_matrix[0, 2], cy=camera_matrix[1, 2],
+                camera_id=data["camera_id"],
+                width=data["width"],
+                height=data["height"],
+                fx=camera_matrix[0, 0],
+                fy=camera_matrix[1, 1],
+                cx=camera_matrix[0, 2],
+                cy=camera_matrix[1, 2],
                 distortion=[float(v) for v in _matrix(data, "dist", (5,))],
                 position_m=[float(v) for v in world_from_camera[:3, 3]],
                 rotation_xyzw=quaternion_from_rotation(_rigid_rotation(world_from_camera)),
-                rms_px=data.get("rms_px"), source=data.get("source"), created=data.get("created"),
+                rms_px=data.get("rms_px"),
+                source=data.get("source"),
+                created=data.get("created"),
             )
         except pydantic.ValidationError as error:
             raise ConfigError(f"invalid calibration: {error}") from error
 
-    def to_dict(self: "CameraCalibration") -> dict[str, Any]:  # type: ignore[misc]
+    def to_dict(self: CameraCalibration) -> dict[str, Any]:  # type: ignore[misc]
         data: dict[str, Any] = {
-            "camera_id": self.camera_id, "width": self.width, "height": self.height,
-            "K": self.camera_matrix.tolist(), "dist": [float(v) for v in self.distortion],
+            "camera_id": self.camera_id,
+            "width": self.width,
+            "height": self.height,
+            "K": self.camera_matrix.tolist(),
+            "dist": [float(v) for v in self.distortion],
             "T_world_camera": self.world_from_camera.tolist(),
         }
-        data.update({key: getattr(self, key) for key in sorted(_OPTIONAL_FILE_KEYS) if getattr(self, key) is not None})
+        data.update(
+            {
+                key: getattr(self, key)
+                for key in sorted(_OPTIONAL_FILE_KEYS)
+                if getattr(self, key) is not None
+            }
+        )
         return data
 
     @classmethod
-    def from_file(cls, path: str | Path) -> "CameraCalibration":
+    def from_file(cls, path: str | Path) -> CameraCalibration:
         try:
             data = json.loads(Path(path).read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
             raise ConfigError(f"cannot read calibration {path}: {error}") from error
         return cls.from_dict(data)
 
-    def to_file(self: "CameraCalibration", path: str | Path) -> Path:  # type: ignore[misc]
+    def to_file(self: CameraCalibration, path: str | Path) -> Path:  # type: ignore[misc]
         """Write atomically (temporary file, then rename) so a watcher never reads half a file."""
         if self.camera_id is None:
             raise ConfigError("a calibration file needs a camera_id")
@@ -110,9 +132,15 @@ class CameraCalibration(CalibrationFileMixin, StrictModel):
     Files: `from_file` / `to_file` / `from_dict` / `to_dict` (see CalibrationFileMixin).
     """
 
-    camera_id: str | None = Field(None, description="camera this calibration belongs to (files carry it)")
-    rms_px: float | None = Field(None, ge=0, description="reprojection RMS of the intrinsic calibration")
-    source: str | None = Field(None, description="how it was made, e.g. 'chessboard 9x6, 23 images'")
+    camera_id: str | None = Field(
+        None, description="camera this calibration belongs to (files carry it)"
+    )
+    rms_px: float | None = Field(
+        None, ge=0, description="reprojection RMS of the intrinsic calibration"
+    )
+    source: str | None = Field(
+        None, description="how it was made, e.g. 'chessboard 9x6, 23 images'"
+    )
     created: str | None = Field(None, description="ISO 8601 time of the calibration")
 
     width: int = Field(640, gt=0)
@@ -125,11 +153,15 @@ class CameraCalibration(CalibrationFileMixin, StrictModel):
         default_factory=lambda: [0.0] * 5, description="OpenCV order k1, k2, p1, p2, k3"
     )
     position_m: list[float] = Field(
-        default_factory=lambda: [0.0, 0.0, 2.0], min_length=3, max_length=3,
+        default_factory=lambda: [0.0, 0.0, 2.0],
+        min_length=3,
+        max_length=3,
         description="camera centre in the world frame",
     )
     rotation_xyzw: list[float] = Field(
-        default_factory=lambda: list(LOOKING_STRAIGHT_DOWN), min_length=4, max_length=4,
+        default_factory=lambda: list(LOOKING_STRAIGHT_DOWN),
+        min_length=4,
+        max_length=4,
         description="camera orientation in the world frame",
     )
 
@@ -157,7 +189,9 @@ class CameraCalibration(CalibrationFileMixin, StrictModel):
         translation = -rotation @ world_from_camera[:3, 3]
         pixels, _ = cv2.projectPoints(
             np.asarray(points_world, dtype=np.float64).reshape(-1, 1, 3),
-            cv2.Rodrigues(rotation)[0], translation, self.camera_matrix,
+            cv2.Rodrigues(rotation)[0],
+            translation,
+            self.camera_matrix,
             np.asarray(self.distortion, dtype=np.float64),
         )
         return pixels.reshape(-1, 2)
@@ -169,7 +203,8 @@ class CameraCalibration(CalibrationFileMixin, StrictModel):
         """
         undistorted = cv2.undistortPoints(
             np.asarray(pixels, dtype=np.float64).reshape(-1, 1, 2),
-            self.camera_matrix, np.asarray(self.distortion, dtype=np.float64),
+            self.camera_matrix,
+            np.asarray(self.distortion, dtype=np.float64),
         ).reshape(-1, 2)
         rays_camera = np.column_stack([undistorted, np.ones(len(undistorted))])
         world_from_camera = self.world_from_camera

@@ -49,7 +49,8 @@ def choice_of(*models: type[BaseModel], default: str) -> Any:
         return getattr(value, "type", default)
 
     members = tuple(Annotated[model, Tag(tag)] for model, tag in zip(models, tags))
-    return Annotated[Union[members], Discriminator(tag_of)]  # type: ignore[valid-type]
+    # A union built at run time: Union[...] over a tuple (the | operator has no tuple form).
+    return Annotated[Union[members], Discriminator(tag_of)]  # type: ignore[valid-type]  # noqa: UP007
 
 
 class ZenohSettings(StrictModel):
@@ -111,7 +112,9 @@ def read_config_file(path: str | os.PathLike[str]) -> dict[str, Any]:
         else:
             raise ConfigError(f"config file {path} must end in .yaml, .yml, .toml or .json")
     except (yaml.YAMLError, tomllib.TOMLDecodeError, json.JSONDecodeError) as error:
-        raise ConfigError(f"config file {path} is not valid {path.suffix[1:].upper()}: {error}") from error
+        raise ConfigError(
+            f"config file {path} is not valid {path.suffix[1:].upper()}: {error}"
+        ) from error
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -153,7 +156,7 @@ def _refuse_unknown_environment(
         upper = name.upper()
         if not upper.startswith(ENV_PREFIX) or upper in _ENV_NOT_SETTINGS:
             continue
-        section = upper[len(ENV_PREFIX):].split(ENV_NESTED_DELIMITER)[0].lower()
+        section = upper[len(ENV_PREFIX) :].split(ENV_NESTED_DELIMITER)[0].lower()
         if section not in sections:
             raise ConfigError(
                 f"unknown environment variable {name}: {section!r} is not a settings section "

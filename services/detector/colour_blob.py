@@ -65,7 +65,9 @@ class ColourBlobDetector:
 
     def _marker_mask(self, hsv: np.ndarray) -> np.ndarray:
         return cv2.inRange(
-            hsv, (0, 0, self.settings.marker_min_value), (179, self.settings.marker_max_saturation, 255)
+            hsv,
+            (0, 0, self.settings.marker_min_value),
+            (179, self.settings.marker_max_saturation, 255),
         )
 
     def _detection(self, contour: np.ndarray, markers: np.ndarray) -> Detection | None:
@@ -83,8 +85,10 @@ class ColourBlobDetector:
         keypoints = [[float(marker[0]), float(marker[1]), 1.0]]
         keypoints += [[float(x), float(y), fill] for x, y in ordered]
         return Detection(
-            class_id=self.settings.class_id, class_name=self.settings.class_name,
-            score=float(fill), box_xyxy=[float(x1), float(y1), float(x2), float(y2)],
+            class_id=self.settings.class_id,
+            class_name=self.settings.class_name,
+            score=float(fill),
+            box_xyxy=[float(x1), float(y1), float(x2), float(y2)],
             keypoints=keypoints,
         )
 

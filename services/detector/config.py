@@ -16,50 +16,67 @@ class NetworkDetectorSettings(StrictModel):
 
     type: Literal["network"] = "network"
     weights: str | None = Field(
-        None, description="model file; None: the shipped weights (torch) or their ONNX export beside them (onnx)"
+        None,
+        description="model file; None: the shipped weights (torch) or their ONNX export beside them (onnx)",
     )
     backend: Literal["torch", "onnx", "ultralytics_onnx"] = Field(
-        "torch", description="torch: our .pt file; onnx: our ONNX export; ultralytics_onnx: a YOLOv8/YOLO11 "
-        "pose ONNX trained elsewhere"
+        "torch",
+        description="torch: our .pt file; onnx: our ONNX export; ultralytics_onnx: a YOLOv8/YOLO11 "
+        "pose ONNX trained elsewhere",
     )
     model_map: str | None = Field(
         None, description="ultralytics_onnx only: JSON file naming the classes and keypoints"
     )
     device: str = Field("cpu", description="cpu, or cuda / cuda:N")
     threads: int | None = Field(
-        1, ge=1, description="torch intra-op threads (process-wide); 1 by default because on a 2-core "
+        1,
+        ge=1,
+        description="torch intra-op threads (process-wide); 1 by default because on a 2-core "
         "machine shared with the camera and pose services two threads contend (measured 40 ms per frame "
-        "with one thread against 0.8-2.7 s with two while another process was busy)"
+        "with one thread against 0.8-2.7 s with two while another process was busy)",
     )
-    candidate_score_threshold: float = Field(0.1, ge=0, le=1, description="decode keeps anchors above this")
+    candidate_score_threshold: float = Field(
+        0.1, ge=0, le=1, description="decode keeps anchors above this"
+    )
     max_candidates: int = Field(300, ge=1, description="best candidates handed to Soft-NMS")
     soft_nms_method: Literal["gaussian", "linear", "hard"] = "gaussian"
     soft_nms_sigma: float = Field(0.5, gt=0, description="Gaussian: s <- s * exp(-IoU^2 / sigma)")
-    soft_nms_iou_threshold: float = Field(0.5, ge=0, le=1, description="linear and hard: overlap that decays")
-    score_threshold: float = Field(0.25, ge=0, le=1, description="detections scoring below this are dropped")
+    soft_nms_iou_threshold: float = Field(
+        0.5, ge=0, le=1, description="linear and hard: overlap that decays"
+    )
+    score_threshold: float = Field(
+        0.25, ge=0, le=1, description="detections scoring below this are dropped"
+    )
     embeddings: bool = Field(True, description="publish the 64-d appearance embedding")
     refiner: bool | None = Field(
-        None, description="run the top-down keypoint refiner on each detected box (precise keypoints and class); "
-        "None: on behind our own models (torch, onnx), off behind ultralytics_onnx (a lab's own classes)"
+        None,
+        description="run the top-down keypoint refiner on each detected box (precise keypoints and class); "
+        "None: on behind our own models (torch, onnx), off behind ultralytics_onnx (a lab's own classes)",
     )
-    refiner_weights: str | None = Field(None, description="refiner weights file; None: the shipped one")
+    refiner_weights: str | None = Field(
+        None, description="refiner weights file; None: the shipped one"
+    )
     keypoint_rescoring: bool = Field(
-        True, description="after the refiner, score = box score x mean confidence of the keypoints it sees (> 0.2): "
-        "keypoint AP +0.008 at 1.5 m and +0.047 at 0.5 m on tuning seeds 1-3 (docs/detector.md)"
+        True,
+        description="after the refiner, score = box score x mean confidence of the keypoints it sees (> 0.2): "
+        "keypoint AP +0.008 at 1.5 m and +0.047 at 0.5 m on tuning seeds 1-3 (docs/detector.md)",
     )
     refiner_flip_test: bool | None = Field(
-        None, description="the refiner also reads each crop mirrored and averages the two: keypoint AP at 1.5 m "
+        None,
+        description="the refiner also reads each crop mirrored and averages the two: keypoint AP at 1.5 m "
         "0.831 -> 0.850 on the evaluation seeds (the service's 0.25 cut) for twice the refiner's time "
-        "(docs/detector.md); None: on wherever the refiner runs"
+        "(docs/detector.md); None: on wherever the refiner runs",
     )
     refined_duplicate_iou: float = Field(
-        0.7, gt=0, le=1, description="after the refiner, same-class boxes overlapping this much are one robot "
-        "(1 keeps them all)"
+        0.7,
+        gt=0,
+        le=1,
+        description="after the refiner, same-class boxes overlapping this much are one robot "
+        "(1 keeps them all)",
     )
 
-
     @model_validator(mode="after")
-    def _backend_options_fit(self) -> "NetworkDetectorSettings":
+    def _backend_options_fit(self) -> NetworkDetectorSettings:
         if self.model_map is not None and self.backend != "ultralytics_onnx":
             raise ValueError("model_map is for backend ultralytics_onnx only")
         if self.refiner_weights is not None and self.refiner is False:

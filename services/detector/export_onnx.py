@@ -23,7 +23,13 @@ import torch
 
 from fleetsight.robots.registry import RobotRegistry, load_registry
 
-from .backends.onnx_backend import FORMAT_KEY, LEAN_OUTPUT_NAME, METADATA_KEY, ONNX_FORMAT, OUTPUT_NAME
+from .backends.onnx_backend import (
+    FORMAT_KEY,
+    LEAN_OUTPUT_NAME,
+    METADATA_KEY,
+    ONNX_FORMAT,
+    OUTPUT_NAME,
+)
 from .model_file import DEFAULT_WEIGHTS_PATH, load_model_file
 
 if TYPE_CHECKING:
@@ -58,31 +64,59 @@ def default_onnx_path(weights_path: Path) -> Path:
     return weights_path.with_suffix(".onnx")
 
 
-def export_onnx(weights_path: str | Path | None = None, out_path: str | Path | None = None,
-                registry: RobotRegistry | None = None) -> ExportReport:
+def export_onnx(
+    weights_path: str | Path | None = None,
+    out_path: str | Path | None = None,
+    registry: RobotRegistry | None = None,
+) -> ExportReport:
     """Write the ONNX twin of a weights file and check it against torch; returns the report."""
     import onnx
 
     source = Path(weights_path) if weights_path is not None else DEFAULT_WEIGHTS_PATH
     target = Path(out_path) if out_path is not None else default_onnx_path(source)
     network, metadata = load_model_file(source, registry or load_registry())
-    example = torch.rand(1, 3, metadata.input_height, metadata.input_width, generator=torch.Generator().manual_seed(0))
+    example = torch.rand(
+        1,
+        3,
+        metadata.input_height,
+        metadata.input_width,
+        generator=torch.Generator().manual_seed(0),
+    )
     target.parent.mkdir(parents=True, exist_ok=True)
     temporary = target.with_suffix(target.suffix + ".partial")
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice, not actionable here
-        torch.onnx.export(_BothOutputs(network).eval(), (example,), str(temporary), dynamo=False,
-                          opset_version=OPSET, input_names=[INPUT_NAME], output_names=[OUTPUT_NAME, LEAN_OUTPUT_NAME],
-                          dynamic_axes={name: {0: "batch"} for name in (INPUT_NAME, OUTPUT_NAME, LEAN_OUTPUT_NAME)})
+        warnings.simplefilter(
+            "ignore"
+        )  # the TorchScript exporter's deprecation notice, not actionable here
+        torch.onnx.export(
+            _BothOutputs(network).eval(),
+            (example,),
+            str(temporary),
+            dynamo=False,
+            opset_version=OPSET,
+            input_names=[INPUT_NAME],
+            output_names=[OUTPUT_NAME, LEAN_OUTPUT_NAME],
+            dynamic_axes={
+                name: {0: "batch"} for name in (INPUT_NAME, OUTPUT_NAME, LEAN_OUTPUT_NAME)
+            },
+        )
     model = onnx.load(str(temporary))
-    set_metadata(model, {FORMAT_KEY: ONNX_FORMAT, METADATA_KEY: json.dumps(metadata.model_dump(mode="json")),
-                          "fleetsight.source_weights": source.name})
+    set_metadata(
+        model,
+        {
+            FORMAT_KEY: ONNX_FORMAT,
+            METADATA_KEY: json.dumps(metadata.model_dump(mode="json")),
+            "fleetsight.source_weights": source.name,
+        },
+    )
     onnx.save(model, str(temporary))
     temporary.replace(target)  # atomic: a reader never sees half a file
-    return ExportReport(target, _max_difference(network, example, target, registry), target.stat().st_size)
+    return ExportReport(
+        target, _max_difference(network, example, target, registry), target.stat().st_size
+    )
 
 
-def set_metadata(model: "onnx.ModelProto", properties: dict[str, str]) -> None:
+def set_metadata(model: onnx.ModelProto, properties: dict[str, str]) -> None:
     kept = [p for p in model.metadata_props if p.key not in properties]
     del model.metadata_props[:]
     model.metadata_props.extend(kept)
@@ -91,8 +125,9 @@ def set_metadata(model: "onnx.ModelProto", properties: dict[str, str]) -> None:
         entry.key, entry.value = key, value
 
 
-def _max_difference(network: torch.nn.Module, example: torch.Tensor, onnx_path: Path,
-                    registry: RobotRegistry | None) -> float:
+def _max_difference(
+    network: torch.nn.Module, example: torch.Tensor, onnx_path: Path, registry: RobotRegistry | None
+) -> float:
     from .backends.onnx_backend import OnnxBackend
 
     backend = OnnxBackend(onnx_path, registry)

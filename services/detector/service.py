@@ -44,17 +44,30 @@ def make_detector(settings: ColourBlobSettings | NetworkDetectorSettings) -> Fra
         weights = settings.weights or str(DEFAULT_WEIGHTS_PATH.with_suffix(".onnx"))
         backend = load_backend(weights, settings.backend, settings.model_map, settings.threads)
     params = DetectorParams(
-        candidate_score_threshold=settings.candidate_score_threshold, max_candidates=settings.max_candidates,
-        soft_nms=SoftNmsParams(method=settings.soft_nms_method, sigma=settings.soft_nms_sigma,
-                               iou_threshold=settings.soft_nms_iou_threshold,
-                               score_threshold=settings.score_threshold),
-        embeddings=settings.embeddings, refined_duplicate_iou=settings.refined_duplicate_iou,
+        candidate_score_threshold=settings.candidate_score_threshold,
+        max_candidates=settings.max_candidates,
+        soft_nms=SoftNmsParams(
+            method=settings.soft_nms_method,
+            sigma=settings.soft_nms_sigma,
+            iou_threshold=settings.soft_nms_iou_threshold,
+            score_threshold=settings.score_threshold,
+        ),
+        embeddings=settings.embeddings,
+        refined_duplicate_iou=settings.refined_duplicate_iou,
         keypoint_rescoring=settings.keypoint_rescoring,
     )
-    network = detector_for(backend, params, refiner=settings.refiner, refiner_path=settings.refiner_weights,
-                           device=settings.device, threads=settings.threads,
-                           refiner_flip_test=settings.refiner_flip_test is not False)
-    return FrameDetector(f"network:{backend.weights_path.name}", lambda image: network.detect([image])[0])
+    network = detector_for(
+        backend,
+        params,
+        refiner=settings.refiner,
+        refiner_path=settings.refiner_weights,
+        device=settings.device,
+        threads=settings.threads,
+        refiner_flip_test=settings.refiner_flip_test is not False,
+    )
+    return FrameDetector(
+        f"network:{backend.weights_path.name}", lambda image: network.detect([image])[0]
+    )
 
 
 class DetectorService:
@@ -71,9 +84,14 @@ class DetectorService:
         image, header = decode_frame(sample.payload, sample.attachment)
         detections = self.detector.detect(image)
         message = DetectionSet(
-            camera_id=header.camera_id, seq=header.seq, capture_ns=header.capture_ns,
-            stages=header.stages, image_width=header.width, image_height=header.height,
-            detector=self.detector.name, detections=detections,
+            camera_id=header.camera_id,
+            seq=header.seq,
+            capture_ns=header.capture_ns,
+            stages=header.stages,
+            image_width=header.width,
+            image_height=header.height,
+            detector=self.detector.name,
+            detections=detections,
         )
         message = message.with_stage(SERVICE, start_ns, time.time_ns())
         self.runtime.publish_message(keys.data_key(header.camera_id, "detections"), message)

@@ -25,7 +25,9 @@ class SoftNmsParams:
 
     def __post_init__(self) -> None:
         if self.method not in ("gaussian", "linear", "hard"):
-            raise ValueError(f"unknown Soft-NMS method {self.method!r}; use gaussian, linear or hard")
+            raise ValueError(
+                f"unknown Soft-NMS method {self.method!r}; use gaussian, linear or hard"
+            )
         if self.sigma <= 0.0:
             raise ValueError(f"sigma must be > 0, got {self.sigma}")
         if not 0.0 <= self.iou_threshold <= 1.0:
@@ -44,22 +46,28 @@ def iou_one_to_many(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
 
 def _decay(iou: np.ndarray, params: SoftNmsParams) -> np.ndarray:
     if params.method == "gaussian":
-        return np.exp(-(iou ** 2) / params.sigma)
+        return np.exp(-(iou**2) / params.sigma)
     overlapping = iou >= params.iou_threshold
     if params.method == "linear":
         return np.where(overlapping, 1.0 - iou, 1.0)
     return np.where(overlapping, 0.0, 1.0)
 
 
-def soft_nms(boxes_xyxy: np.ndarray, scores: np.ndarray, class_ids: np.ndarray,
-             params: SoftNmsParams = SoftNmsParams()) -> tuple[np.ndarray, np.ndarray]:
+def soft_nms(
+    boxes_xyxy: np.ndarray,
+    scores: np.ndarray,
+    class_ids: np.ndarray,
+    params: SoftNmsParams = SoftNmsParams(),
+) -> tuple[np.ndarray, np.ndarray]:
     """boxes (M, 4) px, scores (M,), class ids (M,) -> (kept indices (P,) best first, their decayed scores (P,))."""
     boxes = np.asarray(boxes_xyxy, dtype=np.float64).reshape(-1, 4)
     current = np.asarray(scores, dtype=np.float64).copy()
     classes = np.asarray(class_ids)
     if not (len(boxes) == len(current) == len(classes)):
-        raise ValueError(f"boxes ({len(boxes)}), scores ({len(current)}) and class ids ({len(classes)}) "
-                         "differ in length")
+        raise ValueError(
+            f"boxes ({len(boxes)}), scores ({len(current)}) and class ids ({len(classes)}) "
+            "differ in length"
+        )
     alive = current >= params.score_threshold
     kept: list[int] = []
     kept_scores: list[float] = []

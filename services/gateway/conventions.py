@@ -55,7 +55,11 @@ class Convention:
             converted["tracks"] = [self._track(t) for t in message["tracks"]]
         if "poses" in message:
             converted["poses"] = [self._pose(p) for p in message["poses"]]
-        converted["convention"] = {"frame": self.frame, "quaternion": self.quaternion, "units": self.units}
+        converted["convention"] = {
+            "frame": self.frame,
+            "quaternion": self.quaternion,
+            "units": self.units,
+        }
         return converted
 
     def apply_track(self, track: dict[str, Any]) -> dict[str, Any]:
@@ -86,7 +90,11 @@ class Convention:
         rotation = world @ rotation_from_quaternion(transform["rotation_xyzw"]) @ body.T
         translation = world @ np.asarray(transform["translation_m"]) * self._scale
         x, y, z, w = quaternion_from_rotation(rotation)
-        key, order = ("rotation_xyzw", [x, y, z, w]) if self.quaternion == "xyzw" else ("rotation_wxyz", [w, x, y, z])
+        key, order = (
+            ("rotation_xyzw", [x, y, z, w])
+            if self.quaternion == "xyzw"
+            else ("rotation_wxyz", [w, x, y, z])
+        )
         return {self._translation_key: [float(v) for v in translation], key: order}
 
     def _velocity(self, velocity: dict[str, Any]) -> dict[str, Any]:
@@ -94,7 +102,10 @@ class Convention:
         linear = world @ np.asarray(velocity["linear_mps"]) * self._scale
         angular = np.linalg.det(world) * world @ np.asarray(velocity["angular_radps"])
         linear_key = "linear_mps" if self.units == "m" else "linear_mmps"
-        return {linear_key: [float(v) for v in linear], "angular_radps": [float(v) for v in angular]}
+        return {
+            linear_key: [float(v) for v in linear],
+            "angular_radps": [float(v) for v in angular],
+        }
 
     def _covariance(self, covariance: list[list[float]]) -> list[list[float]]:
         world, _ = _AXES[self.frame]

@@ -8,7 +8,6 @@ from fastapi import Query, Request
 
 from .conventions import Convention
 from .params import parse_convention
-
 from .state import LiveState
 from .streams import StreamHub
 

@@ -21,8 +21,11 @@ def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(RequestValidationError)
     async def _invalid_request(_request: Request, error: RequestValidationError) -> JSONResponse:
         problems = [
-            {"parameter": ".".join(str(p) for p in e["loc"][1:]) or str(e["loc"][0]),
-             "in": str(e["loc"][0]), "message": e["msg"]}
+            {
+                "parameter": ".".join(str(p) for p in e["loc"][1:]) or str(e["loc"][0]),
+                "in": str(e["loc"][0]),
+                "message": e["msg"],
+            }
             for e in error.errors()
         ]
         summary = "; ".join(f"{p['parameter']}: {p['message']}" for p in problems)
@@ -35,14 +38,21 @@ def install_error_handlers(app: FastAPI) -> None:
     async def _bad_parameter(_request: Request, error: BadParameter) -> JSONResponse:
         return JSONResponse(
             status_code=400,
-            content={"error": "invalid_parameter", "message": f"{error.parameter}: {error.message}",
-                     "problems": [{"parameter": error.parameter, "in": "query", "message": error.message}]},
+            content={
+                "error": "invalid_parameter",
+                "message": f"{error.parameter}: {error.message}",
+                "problems": [
+                    {"parameter": error.parameter, "in": "query", "message": error.message}
+                ],
+            },
         )
 
     @app.exception_handler(HTTPException)
     async def _http_error(_request: Request, error: HTTPException) -> JSONResponse:
         return JSONResponse(
             status_code=error.status_code,
-            content={"error": "not_found" if error.status_code == 404 else "http_error",
-                     "message": str(error.detail)},
+            content={
+                "error": "not_found" if error.status_code == 404 else "http_error",
+                "message": str(error.detail),
+            },
         )

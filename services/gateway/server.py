@@ -28,8 +28,12 @@ def serve(settings: FleetSightSettings, *, instance: str) -> int:
         bridge = ZenohBridge(runtime, LiveState(), StreamHub())
         app = create_app(settings, bridge=bridge)
         config = uvicorn.Config(
-            app, host=settings.gateway.host, port=settings.gateway.port,
-            log_level=settings.log_level, access_log=False, ws="websockets-sansio",
+            app,
+            host=settings.gateway.host,
+            port=settings.gateway.port,
+            log_level=settings.log_level,
+            access_log=False,
+            ws="websockets-sansio",
         )
         log.info("gateway listening on http://%s:%d", settings.gateway.host, settings.gateway.port)
         server = uvicorn.Server(config)

@@ -67,8 +67,11 @@ class LiveState:
                 status, received = self._statuses.get((service, instance), (None, None))
                 rows.append(
                     InstanceHealth(
-                        service=service, instance=instance, alive=(service, instance) in self._alive,
-                        status=status, status_age_s=None if received is None else now - received,
+                        service=service,
+                        instance=instance,
+                        alive=(service, instance) in self._alive,
+                        status=status,
+                        status_age_s=None if received is None else now - received,
                     )
                 )
             return rows

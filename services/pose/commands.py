@@ -15,7 +15,9 @@ def _int_list(text: str) -> list[int]:
     try:
         return [int(part) for part in text.split(",") if part.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers, got {text!r}"
+        ) from None
 
 
 def _name_list(text: str) -> list[str]:
@@ -23,29 +25,46 @@ def _name_list(text: str) -> list[str]:
 
 
 def register(registry: CommandRegistry) -> None:
-    evaluate = registry.noun("eval", "pose", help="pose errors per axis on arena sequences at 0.5/1.5/2.5 m")
-    evaluate.add_argument("--seeds", type=_int_list, default=[10_000, 10_001], help="evaluation seeds (>= 10000)")
-    evaluate.add_argument("--variants", type=_name_list,
-                          default=["true_keypoints_1px", "true_keypoints_1px_free", "detector", "detector_free"],
-                          help="comma-separated: true_keypoints_1px, true_keypoints_1px_free (ground-plane prior "
-                               "off), true_keypoints_1px_depth, detector, detector_free (default: all but depth)")
-    evaluate.add_argument("--model", type=Path, help="detector weights for the detector variants (default: shipped)")
+    evaluate = registry.noun(
+        "eval", "pose", help="pose errors per axis on arena sequences at 0.5/1.5/2.5 m"
+    )
+    evaluate.add_argument(
+        "--seeds", type=_int_list, default=[10_000, 10_001], help="evaluation seeds (>= 10000)"
+    )
+    evaluate.add_argument(
+        "--variants",
+        type=_name_list,
+        default=["true_keypoints_1px", "true_keypoints_1px_free", "detector", "detector_free"],
+        help="comma-separated: true_keypoints_1px, true_keypoints_1px_free (ground-plane prior "
+        "off), true_keypoints_1px_depth, detector, detector_free (default: all but depth)",
+    )
+    evaluate.add_argument(
+        "--model", type=Path, help="detector weights for the detector variants (default: shipped)"
+    )
     evaluate.add_argument("--frames", type=int, default=150, help="frames per sequence (30 fps)")
     evaluate.add_argument("--stride", type=int, default=3, help="evaluate every n-th frame")
     evaluate.add_argument("--json", type=Path, help="write the results to this file")
     evaluate.add_argument("--plot", type=Path, help="write the error-over-time PNG here")
     evaluate.set_defaults(handler=_eval_pose)
 
-    for name, text in (("pose", "PnP solvers: accuracy vs speed on training seeds"),
-                       ("pnp-ft", "PnP-FT's alpha, beta, sigma, tau on training seeds with planted outliers")):
+    for name, text in (
+        ("pose", "PnP solvers: accuracy vs speed on training seeds"),
+        ("pnp-ft", "PnP-FT's alpha, beta, sigma, tau on training seeds with planted outliers"),
+    ):
         bench = registry.noun("bench", name, help=text)
-        bench.add_argument("--seeds", type=_int_list, default=[1, 2], help="training seeds (< 10000)")
+        bench.add_argument(
+            "--seeds", type=_int_list, default=[1, 2], help="training seeds (< 10000)"
+        )
         bench.add_argument("--frames", type=int, default=90)
         bench.add_argument("--stride", type=int, default=6)
         bench.add_argument("--json", type=Path, help="write the rows to this file")
         if name == "pnp-ft":
-            bench.add_argument("--keypoints", choices=["detector_like", "detector"], default="detector_like",
-                               help="true keypoints with planted failures (default), or the shipped detector's")
+            bench.add_argument(
+                "--keypoints",
+                choices=["detector_like", "detector"],
+                default="detector_like",
+                help="true keypoints with planted failures (default), or the shipped detector's",
+            )
         bench.set_defaults(handler=_bench_solvers if name == "pose" else _bench_pnp_ft)
 
     from .calibration.commands import register_calibration
@@ -61,8 +80,15 @@ def _eval_pose(arguments: argparse.Namespace) -> int:
     unknown = sorted(set(arguments.variants) - set(VARIANTS))
     if unknown:
         raise ConfigError(f"unknown variants {unknown}; known: {list(VARIANTS)}")
-    return run_eval_command(arguments.seeds, arguments.variants, arguments.frames, arguments.stride,
-                            arguments.json, arguments.plot, arguments.model)
+    return run_eval_command(
+        arguments.seeds,
+        arguments.variants,
+        arguments.frames,
+        arguments.stride,
+        arguments.json,
+        arguments.plot,
+        arguments.model,
+    )
 
 
 def _print_rows(rows: list[dict], json_path: Path | None) -> None:
@@ -78,14 +104,18 @@ def _print_rows(rows: list[dict], json_path: Path | None) -> None:
 def _bench_solvers(arguments: argparse.Namespace) -> int:
     from .evaluation.benchmark import bench_solvers
 
-    _print_rows(bench_solvers(tuple(arguments.seeds), arguments.frames, arguments.stride), arguments.json)
+    _print_rows(
+        bench_solvers(tuple(arguments.seeds), arguments.frames, arguments.stride), arguments.json
+    )
     return 0
 
 
 def _bench_pnp_ft(arguments: argparse.Namespace) -> int:
     from .evaluation.benchmark import tune_pnp_ft
 
-    rows = tune_pnp_ft(tuple(arguments.seeds), arguments.frames, arguments.stride, arguments.keypoints)
+    rows = tune_pnp_ft(
+        tuple(arguments.seeds), arguments.frames, arguments.stride, arguments.keypoints
+    )
     rows.sort(key=lambda row: row["position_mm"] + 100 * row["missed"])
     _print_rows(rows, arguments.json)
     return 0

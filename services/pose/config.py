@@ -19,9 +19,11 @@ class PoseSettings(StrictModel):
     cameras: str = Field("*", description="camera id to serve, or * for every calibrated camera")
     solver: SolverSettings = Field(default_factory=PnPFTSettings)
     calibration_dir: str | None = Field(
-        None, description="folder of <camera_id>.json calibration files, reloaded on change; "
-        "overrides the config's calibrations"
+        None,
+        description="folder of <camera_id>.json calibration files, reloaded on change; "
+        "overrides the config's calibrations",
     )
     track_priors: bool = Field(
-        True, description="use each robot's last tracked pose as the prior of PnP-FT's consistency test"
+        True,
+        description="use each robot's last tracked pose as the prior of PnP-FT's consistency test",
     )

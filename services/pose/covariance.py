@@ -22,13 +22,17 @@ _STEP = 1e-6  # metres / radians: central differences, well above float64 round-
 def perturbed(world_from_robot: np.ndarray, delta: np.ndarray) -> np.ndarray:
     """(4, 4) T_world_robot moved by (6,) delta = (tx, ty, tz, rx, ry, rz) in the world frame."""
     moved = world_from_robot.copy()
-    moved[:3, :3] = cv2.Rodrigues(np.asarray(delta[3:], dtype=np.float64).reshape(3, 1))[0] @ world_from_robot[:3, :3]
+    moved[:3, :3] = (
+        cv2.Rodrigues(np.asarray(delta[3:], dtype=np.float64).reshape(3, 1))[0]
+        @ world_from_robot[:3, :3]
+    )
     moved[:3, 3] = world_from_robot[:3, 3] + delta[:3]
     return moved
 
 
-def reprojection_jacobian(world_from_robot: np.ndarray, world_from_camera: np.ndarray,
-                          problem: PnPProblem) -> np.ndarray:
+def reprojection_jacobian(
+    world_from_robot: np.ndarray, world_from_camera: np.ndarray, problem: PnPProblem
+) -> np.ndarray:
     """(2N, 6) d(residual px) / d(world perturbation), central differences."""
     camera_from_world = invert(world_from_camera)
     columns = []
@@ -47,11 +51,15 @@ def residual_variance(residuals_px: np.ndarray, noise_floor_px: float) -> float:
     values = np.asarray(residuals_px, dtype=np.float64).reshape(-1)
     degrees_of_freedom = len(values) - 6
     estimate = float(values @ values / degrees_of_freedom) if degrees_of_freedom > 0 else 0.0
-    return max(estimate, noise_floor_px ** 2)
+    return max(estimate, noise_floor_px**2)
 
 
-def pose_covariance(jacobian_px: np.ndarray, residuals_px: np.ndarray, noise_floor_px: float,
-                    prior_information: np.ndarray | None = None) -> np.ndarray:
+def pose_covariance(
+    jacobian_px: np.ndarray,
+    residuals_px: np.ndarray,
+    noise_floor_px: float,
+    prior_information: np.ndarray | None = None,
+) -> np.ndarray:
     """(6, 6) covariance of (tx, ty, tz, rx, ry, rz) from a (2N, 6) Jacobian and (N, 2) residuals.
 
     prior_information: optional (6, 6) information (inverse covariance) of priors that were used
@@ -64,8 +72,13 @@ def pose_covariance(jacobian_px: np.ndarray, residuals_px: np.ndarray, noise_flo
     return (covariance + covariance.T) / 2
 
 
-def world_pose_covariance(world_from_robot: np.ndarray, world_from_camera: np.ndarray, problem: PnPProblem,
-                          noise_floor_px: float, prior_information: np.ndarray | None = None) -> np.ndarray:
+def world_pose_covariance(
+    world_from_robot: np.ndarray,
+    world_from_camera: np.ndarray,
+    problem: PnPProblem,
+    noise_floor_px: float,
+    prior_information: np.ndarray | None = None,
+) -> np.ndarray:
     """(6, 6) world-frame covariance of T_world_robot fitted to `problem`."""
     camera_pose = CameraPose.from_matrix(invert(world_from_camera) @ world_from_robot)
     jacobian = reprojection_jacobian(world_from_robot, world_from_camera, problem)

@@ -26,15 +26,31 @@ from .solvers.base import PnPProblem
 
 
 class FloorSolveSettings(StrictModel):
-    enabled: bool = Field(True, description="solve (x, y, yaw) on the floor when too few keypoints for PnP "
-                          "survive (needs the ground-plane prior switched on)")
-    keypoint_confidence: float = Field(0.3, ge=0, le=1, description="detector confidence S a keypoint needs")
+    enabled: bool = Field(
+        True,
+        description="solve (x, y, yaw) on the floor when too few keypoints for PnP "
+        "survive (needs the ground-plane prior switched on)",
+    )
+    keypoint_confidence: float = Field(
+        0.3, ge=0, le=1, description="detector confidence S a keypoint needs"
+    )
     minimum_keypoints: int = Field(2, ge=2, description="fewer usable keypoints: no pose")
-    minimum_inliers: int = Field(2, ge=2, description="fewer keypoints agreeing with the best fit: no pose")
-    minimum_inlier_fraction: float = Field(0.5, gt=0, le=1, description="... or fewer than this share of the "
-                                           "usable keypoints: two points always fit, so the others must vouch")
-    inlier_distance_m: float = Field(0.02, gt=0, description="a keypoint agrees within this floor distance")
-    position_std_floor_m: float = Field(0.02, gt=0, description="smallest position std the pose claims")
+    minimum_inliers: int = Field(
+        2, ge=2, description="fewer keypoints agreeing with the best fit: no pose"
+    )
+    minimum_inlier_fraction: float = Field(
+        0.5,
+        gt=0,
+        le=1,
+        description="... or fewer than this share of the "
+        "usable keypoints: two points always fit, so the others must vouch",
+    )
+    inlier_distance_m: float = Field(
+        0.02, gt=0, description="a keypoint agrees within this floor distance"
+    )
+    position_std_floor_m: float = Field(
+        0.02, gt=0, description="smallest position std the pose claims"
+    )
 
 
 @dataclass(frozen=True)
@@ -48,7 +64,9 @@ class FloorFit:
     spread_m: float
 
 
-def floor_points(normalised_points: np.ndarray, heights_m: np.ndarray, world_from_camera: np.ndarray) -> np.ndarray:
+def floor_points(
+    normalised_points: np.ndarray, heights_m: np.ndarray, world_from_camera: np.ndarray
+) -> np.ndarray:
     """(K, 2) world (X, Y) where the camera rays through (K, 2) undistorted normalised points meet
     the planes z = heights_m (K,); NaN where a ray runs parallel to or away from its plane."""
     rays_camera = np.concatenate([normalised_points, np.ones((len(normalised_points), 1))], axis=1)
@@ -64,59 +82,93 @@ def rigid_fit_2d(model_xy: np.ndarray, world_xy: np.ndarray) -> tuple[float, np.
     """(yaw rad, translation (2,) m) minimising sum |R(yaw) model_k + t - world_k|^2 over (K, 2) pairs."""
     model_centre, world_centre = model_xy.mean(axis=0), world_xy.mean(axis=0)
     a, b = model_xy - model_centre, world_xy - world_centre
-    yaw = float(np.arctan2(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1])))
+    yaw = float(
+        np.arctan2(
+            np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]),
+            np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]),
+        )
+    )
     return yaw, world_centre - _rotation(yaw) @ model_centre
 
 
-def solve_on_floor(problem: PnPProblem, world_from_camera: np.ndarray, settings: FloorSolveSettings) -> FloorFit:
+def solve_on_floor(
+    problem: PnPProblem, world_from_camera: np.ndarray, settings: FloorSolveSettings
+) -> FloorFit:
     """The level pose best explaining the problem's keypoints; NoPose otherwise. Inliers index
     the problem's correspondences."""
     object_points = problem.object_points
     if len(object_points):
-        world_xy = floor_points(problem.normalized_image_points(), object_points[:, 2], world_from_camera)
+        world_xy = floor_points(
+            problem.normalized_image_points(), object_points[:, 2], world_from_camera
+        )
     else:
         world_xy = np.zeros((0, 2))
     usable = np.flatnonzero(np.isfinite(world_xy).all(axis=1))
     if len(usable) < settings.minimum_keypoints:
-        raise NoPose("few_keypoints", f"floor solve: {len(usable)} usable keypoints, {settings.minimum_keypoints} needed")
+        raise NoPose(
+            "few_keypoints",
+            f"floor solve: {len(usable)} usable keypoints, {settings.minimum_keypoints} needed",
+        )
     model_xy, world_xy = object_points[usable, :2], world_xy[usable]
     inliers = _best_hypothesis_inliers(model_xy, world_xy, settings.inlier_distance_m)
-    needed = max(settings.minimum_inliers, int(np.ceil(settings.minimum_inlier_fraction * len(usable))))
+    needed = max(
+        settings.minimum_inliers, int(np.ceil(settings.minimum_inlier_fraction * len(usable)))
+    )
     if inliers.sum() < needed:
-        raise NoPose("no_solution", f"floor solve: {int(inliers.sum())} of {len(usable)} keypoints agree, {needed} needed")
+        raise NoPose(
+            "no_solution",
+            f"floor solve: {int(inliers.sum())} of {len(usable)} keypoints agree, {needed} needed",
+        )
     yaw, translation = rigid_fit_2d(model_xy[inliers], world_xy[inliers])
-    residual = np.linalg.norm(model_xy[inliers] @ _rotation(yaw).T + translation - world_xy[inliers], axis=1)
+    residual = np.linalg.norm(
+        model_xy[inliers] @ _rotation(yaw).T + translation - world_xy[inliers], axis=1
+    )
     world_from_robot = np.eye(4)
     world_from_robot[:2, :2] = _rotation(yaw)
     world_from_robot[:2, 3] = translation
     all_inliers = np.zeros(len(object_points), dtype=bool)
     all_inliers[usable[inliers]] = True
     spread = float(np.linalg.norm(model_xy[inliers] - model_xy[inliers].mean(axis=0), axis=1).max())
-    return FloorFit(world_from_robot, all_inliers, float(np.sqrt(np.mean(residual ** 2))), spread)
+    return FloorFit(world_from_robot, all_inliers, float(np.sqrt(np.mean(residual**2))), spread)
 
 
-def floor_covariance(fit: FloorFit, settings: FloorSolveSettings, height_sigma_m: float,
-                     tilt_sigma_rad: float) -> np.ndarray:
+def floor_covariance(
+    fit: FloorFit, settings: FloorSolveSettings, height_sigma_m: float, tilt_sigma_rad: float
+) -> np.ndarray:
     """(6, 6) diagonal covariance of (tx, ty, tz, rx, ry, rz): position from the residual (floored),
     yaw from the position error across the keypoints' spread, z and tilt from the ground prior."""
     position_std = max(fit.rms_m, settings.position_std_floor_m)
     yaw_std = position_std / max(fit.spread_m, position_std)
-    return np.diag([position_std ** 2, position_std ** 2, height_sigma_m ** 2,
-                    tilt_sigma_rad ** 2, tilt_sigma_rad ** 2, yaw_std ** 2])
+    return np.diag(
+        [
+            position_std**2,
+            position_std**2,
+            height_sigma_m**2,
+            tilt_sigma_rad**2,
+            tilt_sigma_rad**2,
+            yaw_std**2,
+        ]
+    )
 
 
-def _best_hypothesis_inliers(model_xy: np.ndarray, world_xy: np.ndarray, inlier_distance_m: float) -> np.ndarray:
+def _best_hypothesis_inliers(
+    model_xy: np.ndarray, world_xy: np.ndarray, inlier_distance_m: float
+) -> np.ndarray:
     """(K,) bool: the keypoints within inlier_distance_m of the pair hypothesis most agree with."""
     first, second = np.triu_indices(len(model_xy), k=1)
     model_vectors = model_xy[second] - model_xy[first]
     world_vectors = world_xy[second] - world_xy[first]
-    yaws = np.arctan2(world_vectors[:, 1], world_vectors[:, 0]) - np.arctan2(model_vectors[:, 1], model_vectors[:, 0])
+    yaws = np.arctan2(world_vectors[:, 1], world_vectors[:, 0]) - np.arctan2(
+        model_vectors[:, 1], model_vectors[:, 0]
+    )
     cos, sin = np.cos(yaws), np.sin(yaws)
     rotations = np.stack([np.stack([cos, -sin], -1), np.stack([sin, cos], -1)], -2)  # (H, 2, 2)
     model_mid = (model_xy[first] + model_xy[second]) / 2
     world_mid = (world_xy[first] + world_xy[second]) / 2
     translations = world_mid - np.einsum("hij,hj->hi", rotations, model_mid)
-    predicted = np.einsum("hij,kj->hki", rotations, model_xy) + translations[:, None, :]  # (H, K, 2)
+    predicted = (
+        np.einsum("hij,kj->hki", rotations, model_xy) + translations[:, None, :]
+    )  # (H, K, 2)
     distance = np.linalg.norm(predicted - world_xy[None], axis=2)  # (H, K) m
     agree = distance < inlier_distance_m
     # Ties go to the hypothesis with the smaller total residual among its inliers.

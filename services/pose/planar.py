@@ -34,7 +34,10 @@ class PlanarSolverSettings(StrictModel):
 
 class PlanarSolver:
     def __init__(
-        self, settings: PlanarSolverSettings, calibration: CameraCalibration, robot: SimpleRobotModel
+        self,
+        settings: PlanarSolverSettings,
+        calibration: CameraCalibration,
+        robot: SimpleRobotModel,
     ) -> None:
         self.settings = settings
         self.calibration = calibration
@@ -56,15 +59,22 @@ class PlanarSolver:
             return PoseFailure(detection_index=index, reason="ray misses the floor plane")
         residual = self._reprojection_rmse(world_from_robot, keypoints[:, :2])
         if residual > self.settings.max_residual_px:
-            return PoseFailure(detection_index=index, reason=f"reprojection error {residual:.1f} px")
+            return PoseFailure(
+                detection_index=index, reason=f"reprojection error {residual:.1f} px"
+            )
         flags = ["ground_plane_prior"]
         if residual > self.settings.high_residual_px:
             flags.append("high_residual")
         return Pose(
-            detection_index=index, class_id=detection.class_id, class_name=detection.class_name,
-            score=detection.score, camera=_as_transform(self._camera_from_world @ world_from_robot),
-            world=_as_transform(world_from_robot), reprojection_error_px=residual,
-            keypoints_used=len(keypoints), flags=flags,
+            detection_index=index,
+            class_id=detection.class_id,
+            class_name=detection.class_name,
+            score=detection.score,
+            camera=_as_transform(self._camera_from_world @ world_from_robot),
+            world=_as_transform(world_from_robot),
+            reprojection_error_px=residual,
+            keypoints_used=len(keypoints),
+            flags=flags,
         )
 
     def _planar_pose(self, pixels: np.ndarray) -> np.ndarray | None:

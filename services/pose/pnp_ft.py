@@ -31,7 +31,12 @@ import numpy as np
 from pydantic import Field
 
 from fleetsight.common.calibration import CameraCalibration
-from fleetsight.common.geometry import invert, quaternion_from_rotation, rotation_from_quaternion, transform
+from fleetsight.common.geometry import (
+    invert,
+    quaternion_from_rotation,
+    rotation_from_quaternion,
+    transform,
+)
 from fleetsight.common.settings import StrictModel
 from fleetsight.proto.messages import Detection, Pose, PoseFailure, Transform
 from fleetsight.robots.registry import RobotRegistry, RobotType, load_registry
@@ -40,7 +45,15 @@ from .covariance import world_pose_covariance
 from .errors import NoPose, SolverFailed
 from .floor_solve import FloorSolveSettings, floor_covariance, solve_on_floor
 from .refinement import DepthSettings, GroundPlaneSettings, PoseRefiner, sample_depth
-from .solvers import CameraPose, PnPProblem, RansacSolver, Solver, SolverName, make_solver, refine_lm
+from .solvers import (
+    CameraPose,
+    PnPProblem,
+    RansacSolver,
+    Solver,
+    SolverName,
+    make_solver,
+    refine_lm,
+)
 from .solvers.base import project, reprojection_rmse
 
 NAME = "pnp_ft"
@@ -62,13 +75,24 @@ class PnPFTSettings(StrictModel):
     type: Literal["pnp_ft"] = NAME
     alpha: float = Field(0.5, ge=0, description="weight of the detector's keypoint confidence S")
     beta: float = Field(0.5, ge=0, description="weight of the geometric consistency G")
-    sigma_fraction: float = Field(0.04, gt=0, description="sigma of G as a fraction of the box diagonal")
+    sigma_fraction: float = Field(
+        0.04, gt=0, description="sigma of G as a fraction of the box diagonal"
+    )
     tau: float = Field(0.6, ge=0, description="keep keypoints with C >= tau")
-    initial_confidence: float = Field(0.3, ge=0, le=1, description="S needed to enter the initial solve "
-                                      "and to serve as a neighbour in G")
-    consistency_passes: int = Field(2, ge=1, le=5, description="pass n>1 judges each keypoint only by "
-                                    "neighbours that passed pass n-1, so an outlier stops dragging its "
-                                    "neighbours' G down")
+    initial_confidence: float = Field(
+        0.3,
+        ge=0,
+        le=1,
+        description="S needed to enter the initial solve and to serve as a neighbour in G",
+    )
+    consistency_passes: int = Field(
+        2,
+        ge=1,
+        le=5,
+        description="pass n>1 judges each keypoint only by "
+        "neighbours that passed pass n-1, so an outlier stops dragging its "
+        "neighbours' G down",
+    )
     initial_solve_ransac: bool = Field(True, description="robust initial solve (no track prior)")
     solver: SolverName = "sqpnp"
     ransac: bool = Field(False, description="run the final solve inside RANSAC")
@@ -80,10 +104,18 @@ class PnPFTSettings(StrictModel):
     few_keypoints_below: int = Field(8, ge=4, description="flag few_keypoints under this many")
     high_residual_px: float = Field(3.0, gt=0, description="flag high_residual above this RMSE")
     max_residual_px: float = Field(12.0, gt=0, description="no pose above this RMSE")
-    ambiguity_ratio: float = Field(1.5, ge=1, description="flip solution within this RMSE ratio: ambiguous")
-    ambiguity_min_angle_deg: float = Field(5.0, gt=0, description="flips closer than this are the same pose")
-    keypoint_sigma_px: float = Field(1.0, gt=0, description="keypoint noise assumed by the prior refinement")
-    covariance_noise_floor_px: float = Field(0.5, gt=0, description="smallest pixel sigma the covariance assumes")
+    ambiguity_ratio: float = Field(
+        1.5, ge=1, description="flip solution within this RMSE ratio: ambiguous"
+    )
+    ambiguity_min_angle_deg: float = Field(
+        5.0, gt=0, description="flips closer than this are the same pose"
+    )
+    keypoint_sigma_px: float = Field(
+        1.0, gt=0, description="keypoint noise assumed by the prior refinement"
+    )
+    covariance_noise_floor_px: float = Field(
+        0.5, gt=0, description="smallest pixel sigma the covariance assumes"
+    )
     ground_plane: GroundPlaneSettings = Field(default_factory=GroundPlaneSettings)
     depth: DepthSettings = Field(default_factory=DepthSettings)
     floor_solve: FloorSolveSettings = Field(default_factory=FloorSolveSettings)
@@ -97,30 +129,51 @@ _FLOOR_SOLVE_RESCUES = frozenset({"few_keypoints", "no_solution", "high_residual
 class PnPFT:
     """One estimator per process; `failures` counts the reasons detections got no pose."""
 
-    def __init__(self, settings: PnPFTSettings | None = None, registry: RobotRegistry | None = None,
-                 seed: int = 0) -> None:
+    def __init__(
+        self,
+        settings: PnPFTSettings | None = None,
+        registry: RobotRegistry | None = None,
+        seed: int = 0,
+    ) -> None:
         self.settings = settings or PnPFTSettings()
         self.registry = registry or load_registry()
         self.failures: Counter[str] = Counter()
         self.floor_solves = 0
         self._solver = self._make_solver(seed)
-        self._initial_solver: Solver = RansacSolver(make_solver(self.settings.solver), self.settings.ransac_threshold_px,
-                                                    self.settings.ransac_iterations, seed + 1)
-        self._refiner = PoseRefiner(self.settings.keypoint_sigma_px, self.settings.ground_plane, self.settings.depth)
+        self._initial_solver: Solver = RansacSolver(
+            make_solver(self.settings.solver),
+            self.settings.ransac_threshold_px,
+            self.settings.ransac_iterations,
+            seed + 1,
+        )
+        self._refiner = PoseRefiner(
+            self.settings.keypoint_sigma_px, self.settings.ground_plane, self.settings.depth
+        )
 
     def _make_solver(self, seed: int) -> Solver:
         solver = make_solver(self.settings.solver)
         if self.settings.ransac:
-            return RansacSolver(solver, self.settings.ransac_threshold_px, self.settings.ransac_iterations, seed)
+            return RansacSolver(
+                solver, self.settings.ransac_threshold_px, self.settings.ransac_iterations, seed
+            )
         return solver
 
     @property
     def minimum_keypoints(self) -> int:
-        return self.settings.minimum_keypoints_dlt if self.settings.solver == "dlt" else self.settings.minimum_keypoints
+        return (
+            self.settings.minimum_keypoints_dlt
+            if self.settings.solver == "dlt"
+            else self.settings.minimum_keypoints
+        )
 
-    def estimate(self, detection: Detection, calibration: CameraCalibration | None,
-                 prior: Transform | np.ndarray | None = None, depth_image: np.ndarray | None = None,
-                 detection_index: int = 0) -> Pose | PoseFailure:
+    def estimate(
+        self,
+        detection: Detection,
+        calibration: CameraCalibration | None,
+        prior: Transform | np.ndarray | None = None,
+        depth_image: np.ndarray | None = None,
+        detection_index: int = 0,
+    ) -> Pose | PoseFailure:
         """The pose of one detected robot, or the reason it has none (also counted in `failures`).
 
         prior: the track's last T_world_robot ((4, 4) or a Transform), if any.
@@ -132,85 +185,154 @@ class PnPFT:
             self.failures[no_pose.reason] += 1
             return PoseFailure(detection_index=detection_index, reason=str(no_pose))
 
-    def keypoint_scores(self, detection: Detection, calibration: CameraCalibration,
-                        prior: Transform | np.ndarray | None = None) -> KeypointScores:
+    def keypoint_scores(
+        self,
+        detection: Detection,
+        calibration: CameraCalibration,
+        prior: Transform | np.ndarray | None = None,
+    ) -> KeypointScores:
         """Steps 1-3 alone, for diagnostics and tuning: S, G, C and the kept mask; raises NoPose."""
         return self._score_keypoints(detection, calibration, prior)[2]
 
-    def _score_keypoints(self, detection: Detection, calibration: CameraCalibration,
-                         prior: Transform | np.ndarray | None) -> tuple[PnPProblem, CameraPose, KeypointScores]:
+    def _score_keypoints(
+        self,
+        detection: Detection,
+        calibration: CameraCalibration,
+        prior: Transform | np.ndarray | None,
+    ) -> tuple[PnPProblem, CameraPose, KeypointScores]:
         """Steps 1-3: the validated problem, the prior pose G was measured against, and S, G, C."""
         robot = self._robot_type(detection)
         keypoints = self._keypoint_rows(detection, robot)
-        problem = PnPProblem(robot.keypoints_xyz(), keypoints[:, :2], calibration.camera_matrix,
-                             np.asarray(calibration.distortion, dtype=np.float64))
+        problem = PnPProblem(
+            robot.keypoints_xyz(),
+            keypoints[:, :2],
+            calibration.camera_matrix,
+            np.asarray(calibration.distortion, dtype=np.float64),
+        )
         response = self._detector_response(keypoints, calibration)
         prior_pose = self._prior_pose(prior, calibration) or self._initial_solve(problem, response)
         consistency, confidence = self._confidence(problem, response, robot, prior_pose, detection)
-        return problem, prior_pose, KeypointScores(response, consistency, confidence, confidence >= self.settings.tau)
+        return (
+            problem,
+            prior_pose,
+            KeypointScores(response, consistency, confidence, confidence >= self.settings.tau),
+        )
 
-    def _estimate(self, detection: Detection, calibration: CameraCalibration | None,
-                  prior: Transform | np.ndarray | None, depth_image: np.ndarray | None, index: int) -> Pose:
+    def _estimate(
+        self,
+        detection: Detection,
+        calibration: CameraCalibration | None,
+        prior: Transform | np.ndarray | None,
+        depth_image: np.ndarray | None,
+        index: int,
+    ) -> Pose:
         calibration = self._require_calibration(calibration)
         try:
             return self._estimate_pnp(detection, calibration, prior, depth_image, index)
         except NoPose as no_pose:
             floor = self.settings.floor_solve
-            if no_pose.reason not in _FLOOR_SOLVE_RESCUES or not (floor.enabled and self.settings.ground_plane.enabled):
+            if no_pose.reason not in _FLOOR_SOLVE_RESCUES or not (
+                floor.enabled and self.settings.ground_plane.enabled
+            ):
                 raise
             pose = self._estimate_on_floor(detection, calibration, index, no_pose)
             self.floor_solves += 1
             return pose
 
-    def _estimate_pnp(self, detection: Detection, calibration: CameraCalibration,
-                      prior: Transform | np.ndarray | None, depth_image: np.ndarray | None, index: int) -> Pose:
+    def _estimate_pnp(
+        self,
+        detection: Detection,
+        calibration: CameraCalibration,
+        prior: Transform | np.ndarray | None,
+        depth_image: np.ndarray | None,
+        index: int,
+    ) -> Pose:
         problem, prior_pose, scores = self._score_keypoints(detection, calibration, prior)
         kept = self._filter(scores.confidence)
         kept_problem = problem.subset(kept)
         camera_pose = self._solve(kept_problem, prior_pose)
         camera_pose, ambiguous = self._resolve_ambiguity(camera_pose, kept_problem)
         world_from_robot = self._apply_priors(camera_pose, kept_problem, calibration, depth_image)
-        camera_pose = CameraPose.from_matrix(invert(calibration.world_from_camera) @ world_from_robot)
+        camera_pose = CameraPose.from_matrix(
+            invert(calibration.world_from_camera) @ world_from_robot
+        )
         residual = self._checked_residual(camera_pose, kept_problem)
-        covariance = world_pose_covariance(world_from_robot, calibration.world_from_camera, kept_problem,
-                                           self.settings.covariance_noise_floor_px, self._refiner.ground_information())
-        return self._as_pose(index, detection, camera_pose, world_from_robot, residual, len(kept_problem),
-                             covariance, ambiguous)
+        covariance = world_pose_covariance(
+            world_from_robot,
+            calibration.world_from_camera,
+            kept_problem,
+            self.settings.covariance_noise_floor_px,
+            self._refiner.ground_information(),
+        )
+        return self._as_pose(
+            index,
+            detection,
+            camera_pose,
+            world_from_robot,
+            residual,
+            len(kept_problem),
+            covariance,
+            ambiguous,
+        )
 
-    def _estimate_on_floor(self, detection: Detection, calibration: CameraCalibration, index: int,
-                           pnp_failure: NoPose) -> Pose:
+    def _estimate_on_floor(
+        self, detection: Detection, calibration: CameraCalibration, index: int, pnp_failure: NoPose
+    ) -> Pose:
         """The floor solve on the keypoints the detector is confident about; NoPose naming both
         failures when it too finds nothing acceptable."""
         robot = self._robot_type(detection)
         keypoints = self._keypoint_rows(detection, robot)
-        confident = self._detector_response(keypoints, calibration) >= self.settings.floor_solve.keypoint_confidence
-        problem = PnPProblem(robot.keypoints_xyz(), keypoints[:, :2], calibration.camera_matrix,
-                             np.asarray(calibration.distortion, dtype=np.float64)).subset(confident)
+        confident = (
+            self._detector_response(keypoints, calibration)
+            >= self.settings.floor_solve.keypoint_confidence
+        )
+        problem = PnPProblem(
+            robot.keypoints_xyz(),
+            keypoints[:, :2],
+            calibration.camera_matrix,
+            np.asarray(calibration.distortion, dtype=np.float64),
+        ).subset(confident)
         try:
             fit = solve_on_floor(problem, calibration.world_from_camera, self.settings.floor_solve)
             used = problem.subset(fit.inliers)
-            camera_pose = CameraPose.from_matrix(invert(calibration.world_from_camera) @ fit.world_from_robot)
+            camera_pose = CameraPose.from_matrix(
+                invert(calibration.world_from_camera) @ fit.world_from_robot
+            )
             residual = self._checked_residual(camera_pose, used)
         except NoPose as floor_failure:
             raise NoPose(pnp_failure.reason, f"{pnp_failure.detail}; {floor_failure}") from None
         ground = self.settings.ground_plane
-        covariance = floor_covariance(fit, self.settings.floor_solve, ground.height_sigma_m,
-                                      np.deg2rad(ground.tilt_sigma_deg))
-        return self._as_pose(index, detection, camera_pose, fit.world_from_robot, residual, len(used),
-                             covariance, False, floor_solve=True)
+        covariance = floor_covariance(
+            fit, self.settings.floor_solve, ground.height_sigma_m, np.deg2rad(ground.tilt_sigma_deg)
+        )
+        return self._as_pose(
+            index,
+            detection,
+            camera_pose,
+            fit.world_from_robot,
+            residual,
+            len(used),
+            covariance,
+            False,
+            floor_solve=True,
+        )
 
     # ------------------------------------------------------------------ step 1: the input
     @staticmethod
     def _require_calibration(calibration: CameraCalibration | None) -> CameraCalibration:
         if calibration is None:
-            raise NoPose("no_calibration", "no calibration for this camera (missing or unreadable file)")
+            raise NoPose(
+                "no_calibration", "no calibration for this camera (missing or unreadable file)"
+            )
         return calibration
 
     def _robot_type(self, detection: Detection) -> RobotType:
         try:
             return self.registry.by_class_id(detection.class_id)
         except KeyError:
-            raise NoPose("unknown_class", f"class id {detection.class_id} is not in the robot registry") from None
+            raise NoPose(
+                "unknown_class", f"class id {detection.class_id} is not in the robot registry"
+            ) from None
 
     @staticmethod
     def _keypoint_rows(detection: Detection, robot: RobotType) -> np.ndarray:
@@ -218,10 +340,15 @@ class PnPFT:
         try:
             keypoints = np.asarray(detection.keypoints, dtype=np.float64).reshape(-1, 3)
         except (TypeError, ValueError):
-            raise NoPose("invalid_keypoints", "keypoints are not rows of [x, y, confidence]") from None
+            raise NoPose(
+                "invalid_keypoints", "keypoints are not rows of [x, y, confidence]"
+            ) from None
         expected = len(robot.keypoints)
         if len(keypoints) != expected:
-            raise NoPose("keypoint_count", f"{robot.name} has {expected} keypoints, detection has {len(keypoints)}")
+            raise NoPose(
+                "keypoint_count",
+                f"{robot.name} has {expected} keypoints, detection has {len(keypoints)}",
+            )
         if not (np.all(np.isfinite(keypoints)) and np.all(np.isfinite(detection.box_xyxy))):
             raise NoPose("non_finite", "keypoints or box contain NaN or infinite values")
         return keypoints
@@ -230,12 +357,19 @@ class PnPFT:
     def _detector_response(keypoints: np.ndarray, calibration: CameraCalibration) -> np.ndarray:
         """(K,) S(k): the detector's confidence clipped to [0, 1], zero for pixels outside the image."""
         x, y = keypoints[:, 0], keypoints[:, 1]
-        inside = (x >= -0.5) & (x < calibration.width - 0.5) & (y >= -0.5) & (y < calibration.height - 0.5)
+        inside = (
+            (x >= -0.5)
+            & (x < calibration.width - 0.5)
+            & (y >= -0.5)
+            & (y < calibration.height - 0.5)
+        )
         return np.where(inside, np.clip(keypoints[:, 2], 0.0, 1.0), 0.0)
 
     # ------------------------------------------------------------------ step 2: C(k)
     @staticmethod
-    def _prior_pose(prior: Transform | np.ndarray | None, calibration: CameraCalibration) -> CameraPose | None:
+    def _prior_pose(
+        prior: Transform | np.ndarray | None, calibration: CameraCalibration
+    ) -> CameraPose | None:
         if prior is None:
             return None
         if isinstance(prior, Transform):
@@ -250,24 +384,44 @@ class PnPFT:
         """A first pose from every keypoint the detector is confident about (no track prior)."""
         confident = response >= self.settings.initial_confidence
         if confident.sum() < self.minimum_keypoints:
-            raise NoPose("few_keypoints", f"{int(confident.sum())} confident keypoints, "
-                                          f"{self.minimum_keypoints} needed")
+            raise NoPose(
+                "few_keypoints",
+                f"{int(confident.sum())} confident keypoints, {self.minimum_keypoints} needed",
+            )
         subset = problem.subset(confident)
-        solver = self._initial_solver if self.settings.initial_solve_ransac else make_solver(self.settings.solver)
+        solver = (
+            self._initial_solver
+            if self.settings.initial_solve_ransac
+            else make_solver(self.settings.solver)
+        )
         try:
-            return min((refine_lm(c, subset) for c in solver.solve(subset)),
-                       key=lambda c: reprojection_rmse(c, subset))
+            return min(
+                (refine_lm(c, subset) for c in solver.solve(subset)),
+                key=lambda c: reprojection_rmse(c, subset),
+            )
         except SolverFailed as failure:
             raise NoPose("no_solution", f"initial solve failed: {failure}") from failure
 
-    def _confidence(self, problem: PnPProblem, response: np.ndarray, robot: RobotType, prior_pose: CameraPose,
-                    detection: Detection) -> tuple[np.ndarray, np.ndarray]:
+    def _confidence(
+        self,
+        problem: PnPProblem,
+        response: np.ndarray,
+        robot: RobotType,
+        prior_pose: CameraPose,
+        detection: Detection,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(G, C) per keypoint (K,): C = alpha S + beta G, G re-judged by the survivors each pass."""
-        sigma = self.settings.sigma_fraction * self._detection_size_px(detection, problem.image_points, response)
+        sigma = self.settings.sigma_fraction * self._detection_size_px(
+            detection, problem.image_points, response
+        )
         edges = robot.skeleton_indices()
         expected_pixels = project(prior_pose, problem)
-        expected = np.linalg.norm(expected_pixels[edges[:, 0]] - expected_pixels[edges[:, 1]], axis=1)
-        observed = np.linalg.norm(problem.image_points[edges[:, 0]] - problem.image_points[edges[:, 1]], axis=1)
+        expected = np.linalg.norm(
+            expected_pixels[edges[:, 0]] - expected_pixels[edges[:, 1]], axis=1
+        )
+        observed = np.linalg.norm(
+            problem.image_points[edges[:, 0]] - problem.image_points[edges[:, 1]], axis=1
+        )
         deviation = np.abs(observed - expected) / sigma
         judges = response >= self.settings.initial_confidence
         for _ in range(self.settings.consistency_passes):
@@ -277,7 +431,9 @@ class PnPFT:
         return consistency, confidence
 
     @staticmethod
-    def _geometric_consistency(edges: np.ndarray, deviation: np.ndarray, present: np.ndarray) -> np.ndarray:
+    def _geometric_consistency(
+        edges: np.ndarray, deviation: np.ndarray, present: np.ndarray
+    ) -> np.ndarray:
         """(K,) G(k) = exp(-mean over present neighbours of |observed - expected| / sigma).
 
         edges: (E, 2) skeleton; deviation: (E,) per edge, in sigmas; present: (K,) neighbours that
@@ -309,8 +465,11 @@ class PnPFT:
         """(K,) bool: C(k) >= tau, refused when fewer than the solver needs."""
         kept = confidence >= self.settings.tau
         if kept.sum() < self.minimum_keypoints:
-            raise NoPose("few_keypoints", f"{int(kept.sum())} keypoints pass C >= {self.settings.tau}, "
-                                          f"{self.settings.solver} needs {self.minimum_keypoints}")
+            raise NoPose(
+                "few_keypoints",
+                f"{int(kept.sum())} keypoints pass C >= {self.settings.tau}, "
+                f"{self.settings.solver} needs {self.minimum_keypoints}",
+            )
         return kept
 
     # ------------------------------------------------------------------ step 4: PnP
@@ -337,19 +496,34 @@ class PnPFT:
         errors = reprojection_rmse(pose, problem), reprojection_rmse(flipped, problem)
         best, other = (pose, flipped) if errors[0] <= errors[1] else (flipped, pose)
         best_error, other_error = min(errors), max(errors)
-        apart = _rotation_angle_deg(best.rotation.T @ other.rotation) > self.settings.ambiguity_min_angle_deg
-        near = other_error <= self.settings.ambiguity_ratio * max(best_error, self.settings.covariance_noise_floor_px)
+        apart = (
+            _rotation_angle_deg(best.rotation.T @ other.rotation)
+            > self.settings.ambiguity_min_angle_deg
+        )
+        near = other_error <= self.settings.ambiguity_ratio * max(
+            best_error, self.settings.covariance_noise_floor_px
+        )
         return best, bool(apart and near)
 
-    def _apply_priors(self, pose: CameraPose, problem: PnPProblem, calibration: CameraCalibration,
-                      depth_image: np.ndarray | None) -> np.ndarray:
+    def _apply_priors(
+        self,
+        pose: CameraPose,
+        problem: PnPProblem,
+        calibration: CameraCalibration,
+        depth_image: np.ndarray | None,
+    ) -> np.ndarray:
         """(4, 4) T_world_robot, refined under the ground-plane and depth priors when they apply."""
         world_from_robot = calibration.world_from_camera @ pose.matrix
         depth = None
         if depth_image is not None and self.settings.depth.enabled:
             predicted = problem.object_points @ pose.rotation[2] + pose.translation[2]
-            depth = sample_depth(np.asarray(depth_image), problem.image_points, problem.object_points,
-                                 predicted, self.settings.depth)
+            depth = sample_depth(
+                np.asarray(depth_image),
+                problem.image_points,
+                problem.object_points,
+                predicted,
+                self.settings.depth,
+            )
         if depth is None and not self.settings.ground_plane.enabled:
             return world_from_robot
         return self._refiner.refine(world_from_robot, calibration.world_from_camera, problem, depth)
@@ -358,12 +532,24 @@ class PnPFT:
     def _checked_residual(self, pose: CameraPose, problem: PnPProblem) -> float:
         residual = reprojection_rmse(pose, problem)
         if not residual <= self.settings.max_residual_px:
-            raise NoPose("high_residual", f"reprojection RMSE {residual:.1f} px > {self.settings.max_residual_px} px")
+            raise NoPose(
+                "high_residual",
+                f"reprojection RMSE {residual:.1f} px > {self.settings.max_residual_px} px",
+            )
         return residual
 
-    def _as_pose(self, index: int, detection: Detection, camera_pose: CameraPose, world_from_robot: np.ndarray,
-                 residual: float, used: int, covariance: np.ndarray, ambiguous: bool,
-                 floor_solve: bool = False) -> Pose:
+    def _as_pose(
+        self,
+        index: int,
+        detection: Detection,
+        camera_pose: CameraPose,
+        world_from_robot: np.ndarray,
+        residual: float,
+        used: int,
+        covariance: np.ndarray,
+        ambiguous: bool,
+        floor_solve: bool = False,
+    ) -> Pose:
         flags: list[str] = ["floor_solve"] if floor_solve else []
         if ambiguous:
             flags.append("ambiguous")
@@ -373,16 +559,26 @@ class PnPFT:
             flags.append("high_residual")
         if self.settings.ground_plane.enabled:
             flags.append("ground_plane_prior")
-        return Pose(detection_index=index, class_id=detection.class_id, class_name=detection.class_name,
-                    score=detection.score, camera=as_transform(camera_pose.matrix), world=as_transform(world_from_robot),
-                    reprojection_error_px=residual, keypoints_used=used,
-                    covariance=covariance.tolist() if np.all(np.isfinite(covariance)) else None, flags=flags)
+        return Pose(
+            detection_index=index,
+            class_id=detection.class_id,
+            class_name=detection.class_name,
+            score=detection.score,
+            camera=as_transform(camera_pose.matrix),
+            world=as_transform(world_from_robot),
+            reprojection_error_px=residual,
+            keypoints_used=used,
+            covariance=covariance.tolist() if np.all(np.isfinite(covariance)) else None,
+            flags=flags,
+        )
 
 
 def as_transform(matrix: np.ndarray) -> Transform:
     """Wire Transform of a (4, 4) rigid transform."""
-    return Transform(translation_m=[float(v) for v in matrix[:3, 3]],
-                     rotation_xyzw=quaternion_from_rotation(matrix[:3, :3]))
+    return Transform(
+        translation_m=[float(v) for v in matrix[:3, 3]],
+        rotation_xyzw=quaternion_from_rotation(matrix[:3, :3]),
+    )
 
 
 def _planar_flip(pose: CameraPose, object_points: np.ndarray) -> CameraPose | None:

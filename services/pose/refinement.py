@@ -26,15 +26,22 @@ from .solvers.base import CameraPose, PnPProblem, reprojection_residuals
 
 
 class GroundPlaneSettings(StrictModel):
-    enabled: bool = Field(True, description="robots drive on the floor: z ~ 0, roll ~ pitch ~ 0 (on by default: "
-                          "measured 3-5x smaller errors with detector keypoints, docs/pose.md)")
+    enabled: bool = Field(
+        True,
+        description="robots drive on the floor: z ~ 0, roll ~ pitch ~ 0 (on by default: "
+        "measured 3-5x smaller errors with detector keypoints, docs/pose.md)",
+    )
     height_sigma_m: float = Field(0.005, gt=0, description="how far off the floor a robot may sit")
-    tilt_sigma_deg: float = Field(1.0, gt=0, description="how much floor unevenness may tilt a robot")
+    tilt_sigma_deg: float = Field(
+        1.0, gt=0, description="how much floor unevenness may tilt a robot"
+    )
 
 
 class DepthSettings(StrictModel):
     enabled: bool = Field(True, description="use aligned depth when the frame has it")
-    sigma_constant_m: float = Field(0.001, gt=0, description="depth noise a in a + b z^2 (RealSense-like)")
+    sigma_constant_m: float = Field(
+        0.001, gt=0, description="depth noise a in a + b z^2 (RealSense-like)"
+    )
     sigma_quadratic_per_m: float = Field(0.0015, ge=0, description="depth noise b in a + b z^2")
     gate_m: float = Field(0.03, gt=0, description="drop samples this far from the PnP prediction")
     minimum_samples: int = Field(3, ge=1, description="fewer usable samples: depth is ignored")
@@ -48,8 +55,13 @@ class DepthSamples:
     depth_m: np.ndarray
 
 
-def sample_depth(depth_image: np.ndarray, pixels: np.ndarray, object_points: np.ndarray,
-                 predicted_depth_m: np.ndarray, settings: DepthSettings) -> DepthSamples | None:
+def sample_depth(
+    depth_image: np.ndarray,
+    pixels: np.ndarray,
+    object_points: np.ndarray,
+    predicted_depth_m: np.ndarray,
+    settings: DepthSettings,
+) -> DepthSamples | None:
     """Depth at (M, 2) keypoint pixels of an (H, W) metres image, gated against (M,) predictions."""
     height, width = depth_image.shape[:2]
     columns = np.rint(pixels[:, 0]).astype(int)
@@ -57,7 +69,12 @@ def sample_depth(depth_image: np.ndarray, pixels: np.ndarray, object_points: np.
     inside = (columns >= 0) & (columns < width) & (rows >= 0) & (rows < height)
     measured = np.zeros(len(pixels))
     measured[inside] = depth_image[rows[inside], columns[inside]]
-    usable = inside & np.isfinite(measured) & (measured > 0) & (np.abs(measured - predicted_depth_m) < settings.gate_m)
+    usable = (
+        inside
+        & np.isfinite(measured)
+        & (measured > 0)
+        & (np.abs(measured - predicted_depth_m) < settings.gate_m)
+    )
     if usable.sum() < settings.minimum_samples:
         return None
     return DepthSamples(object_points[usable], measured[usable])
@@ -66,7 +83,9 @@ def sample_depth(depth_image: np.ndarray, pixels: np.ndarray, object_points: np.
 class PoseRefiner:
     """Least-squares polish of T_world_robot under the priors that are switched on."""
 
-    def __init__(self, keypoint_sigma_px: float, ground: GroundPlaneSettings, depth: DepthSettings) -> None:
+    def __init__(
+        self, keypoint_sigma_px: float, ground: GroundPlaneSettings, depth: DepthSettings
+    ) -> None:
         self.keypoint_sigma_px = keypoint_sigma_px
         self.ground = ground
         self.depth = depth
@@ -76,33 +95,47 @@ class PoseRefiner:
         if not self.ground.enabled:
             return None
         tilt = np.deg2rad(self.ground.tilt_sigma_deg)
-        return np.diag([0.0, 0.0, self.ground.height_sigma_m ** -2, tilt ** -2, tilt ** -2, 0.0])
+        return np.diag([0.0, 0.0, self.ground.height_sigma_m**-2, tilt**-2, tilt**-2, 0.0])
 
-    def refine(self, world_from_robot: np.ndarray, world_from_camera: np.ndarray, problem: PnPProblem,
-               depth: DepthSamples | None) -> np.ndarray:
+    def refine(
+        self,
+        world_from_robot: np.ndarray,
+        world_from_camera: np.ndarray,
+        problem: PnPProblem,
+        depth: DepthSamples | None,
+    ) -> np.ndarray:
         """(4, 4) refined T_world_robot."""
         camera_from_world = invert(world_from_camera)
 
         def residuals(delta: np.ndarray) -> np.ndarray:
             candidate = perturbed(world_from_robot, delta)
             camera_pose = CameraPose.from_matrix(camera_from_world @ candidate)
-            parts = [reprojection_residuals(camera_pose, problem).reshape(-1) / self.keypoint_sigma_px]
+            parts = [
+                reprojection_residuals(camera_pose, problem).reshape(-1) / self.keypoint_sigma_px
+            ]
             if self.ground.enabled:
                 parts.append(self._ground_residuals(candidate))
             if depth is not None:
                 parts.append(self._depth_residuals(camera_pose, depth))
             return np.concatenate(parts)
 
-        solution = least_squares(residuals, np.zeros(6), method="lm", x_scale=[0.01] * 3 + [0.02] * 3)
+        solution = least_squares(
+            residuals, np.zeros(6), method="lm", x_scale=[0.01] * 3 + [0.02] * 3
+        )
         return perturbed(world_from_robot, solution.x)
 
     def _ground_residuals(self, world_from_robot: np.ndarray) -> np.ndarray:
         up = world_from_robot[:3, 2]  # robot z axis in the world; level robot: (0, 0, 1)
         tilt_sigma = np.deg2rad(self.ground.tilt_sigma_deg)
-        return np.array([world_from_robot[2, 3] / self.ground.height_sigma_m,
-                         up[0] / tilt_sigma, up[1] / tilt_sigma])
+        return np.array(
+            [
+                world_from_robot[2, 3] / self.ground.height_sigma_m,
+                up[0] / tilt_sigma,
+                up[1] / tilt_sigma,
+            ]
+        )
 
     def _depth_residuals(self, camera_pose: CameraPose, depth: DepthSamples) -> np.ndarray:
         predicted = depth.object_points @ camera_pose.rotation[2] + camera_pose.translation[2]
-        sigma = self.depth.sigma_constant_m + self.depth.sigma_quadratic_per_m * depth.depth_m ** 2
+        sigma = self.depth.sigma_constant_m + self.depth.sigma_quadratic_per_m * depth.depth_m**2
         return (predicted - depth.depth_m) / sigma

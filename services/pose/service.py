@@ -70,8 +70,13 @@ class PoseService:
             result = self._solve(index, detection, detections.camera_id, calibration)
             (poses if isinstance(result, Pose) else failures).append(result)
         message = PoseSet(
-            camera_id=detections.camera_id, seq=detections.seq, capture_ns=detections.capture_ns,
-            stages=detections.stages, solver=self.settings.solver.type, poses=poses, failures=failures,
+            camera_id=detections.camera_id,
+            seq=detections.seq,
+            capture_ns=detections.capture_ns,
+            stages=detections.stages,
+            solver=self.settings.solver.type,
+            poses=poses,
+            failures=failures,
         ).with_stage(SERVICE, start_ns, time.time_ns())
         self.runtime.publish_message(keys.data_key(detections.camera_id, "poses"), message)
         self.runtime.record_output(message, start_ns)
@@ -85,7 +90,9 @@ class PoseService:
             return calibration
         calibration = self._calibrations.get(camera_id)
         if calibration is None:
-            raise MessageRejected(f"no calibration for camera {camera_id!r}", reason="unknown_camera")
+            raise MessageRejected(
+                f"no calibration for camera {camera_id!r}", reason="unknown_camera"
+            )
         return calibration
 
     def _solve(
@@ -93,7 +100,9 @@ class PoseService:
     ) -> Pose | PoseFailure:
         if self._pnp_ft is None:
             return self._planar_solver(camera_id, calibration).solve(index, detection)
-        prior = self._prior(detection, camera_id, calibration) if self.settings.track_priors else None
+        prior = (
+            self._prior(detection, camera_id, calibration) if self.settings.track_priors else None
+        )
         return self._pnp_ft.estimate(detection, calibration, prior=prior, detection_index=index)
 
     def _planar_solver(self, camera_id: str, calibration: CameraCalibration) -> PlanarSolver:
@@ -116,8 +125,12 @@ class PoseService:
         centre = np.array([(x1 + x2) / 2, (y1 + y2) / 2])
         best, best_distance = None, np.inf
         for track in tracks.tracks:
-            if (track.pose is None or track.state != "confirmed" or track.class_id != detection.class_id
-                    or track.time_since_update > _PRIOR_MAX_FRAMES_MISSED):
+            if (
+                track.pose is None
+                or track.state != "confirmed"
+                or track.class_id != detection.class_id
+                or track.time_since_update > _PRIOR_MAX_FRAMES_MISSED
+            ):
                 continue
             pixel = calibration.project(np.asarray([track.pose.translation_m]))[0]
             inside = x1 <= pixel[0] <= x2 and y1 <= pixel[1] <= y2

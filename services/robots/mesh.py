@@ -40,7 +40,14 @@ class RobotMesh:
 def rotation_from_rpy_deg(rpy_deg: tuple[float, float, float]) -> np.ndarray:
     """Rz(yaw) @ Ry(pitch) @ Rx(roll), (3, 3)."""
     roll, pitch, yaw = np.deg2rad(rpy_deg)
-    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    cr, sr, cp, sp, cy, sy = (
+        np.cos(roll),
+        np.sin(roll),
+        np.cos(pitch),
+        np.sin(pitch),
+        np.cos(yaw),
+        np.sin(yaw),
+    )
     rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
     ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
     rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
@@ -58,18 +65,25 @@ _AXIS_FRAMES = {
 
 def _box_local(size: tuple[float, float, float]) -> tuple[np.ndarray, list[list[int]]]:
     half = np.asarray(size) / 2.0
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
+    signs = np.array(
+        [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64
+    )
     faces = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
     return signs * half, faces
 
 
-def _cylinder_local(radius: float, length: float, segments: int) -> tuple[np.ndarray, list[list[int]]]:
+def _cylinder_local(
+    radius: float, length: float, segments: int
+) -> tuple[np.ndarray, list[list[int]]]:
     # Vertices half a step off the face centres and pushed out so each face touches the cylinder.
     angles = (np.arange(segments) + 0.5) * 2.0 * np.pi / segments
     ring = np.stack([np.cos(angles), np.sin(angles)], axis=1) * radius / np.cos(np.pi / segments)
     bottom = np.column_stack([ring, np.full(segments, -length / 2.0)])
     top = np.column_stack([ring, np.full(segments, length / 2.0)])
-    sides = [[k, (k + 1) % segments, segments + (k + 1) % segments, segments + k] for k in range(segments)]
+    sides = [
+        [k, (k + 1) % segments, segments + (k + 1) % segments, segments + k]
+        for k in range(segments)
+    ]
     caps = [list(range(segments)), list(range(segments, 2 * segments))]
     return np.concatenate([bottom, top]), sides + caps
 
@@ -98,8 +112,14 @@ def primitive_to_part(primitive: BoxPrimitive | CylinderPrimitive, rgb: np.ndarr
         rotation = rotation_from_rpy_deg(primitive.rpy_deg) @ _AXIS_FRAMES[primitive.axis]
     vertices = local @ rotation.T + np.asarray(primitive.xyz)
     normals, offsets = _face_planes(vertices, faces)
-    return ConvexPart(primitive.name, vertices, tuple(np.asarray(f, dtype=np.int64) for f in faces),
-                      normals, offsets, np.asarray(rgb, dtype=np.float64))
+    return ConvexPart(
+        primitive.name,
+        vertices,
+        tuple(np.asarray(f, dtype=np.int64) for f in faces),
+        normals,
+        offsets,
+        np.asarray(rgb, dtype=np.float64),
+    )
 
 
 def build_robot_mesh(robot: RobotType, registry: RobotRegistry) -> RobotMesh:

@@ -19,8 +19,11 @@ NUM_KEYPOINTS = 22
 DEFAULT_REGISTRY_PATH = Path(__file__).with_name("robots.yaml")
 
 Vec3 = tuple[float, float, float]
-RGB = tuple[Annotated[int, Field(ge=0, le=255)], Annotated[int, Field(ge=0, le=255)],
-            Annotated[int, Field(ge=0, le=255)]]
+RGB = tuple[
+    Annotated[int, Field(ge=0, le=255)],
+    Annotated[int, Field(ge=0, le=255)],
+    Annotated[int, Field(ge=0, le=255)],
+]
 
 
 class _Strict(BaseModel):
@@ -32,7 +35,9 @@ class BoxPrimitive(_Strict):
 
     shape: Literal["box"]
     name: str
-    size: tuple[Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)]]
+    size: tuple[
+        Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)]
+    ]
     xyz: Vec3
     rpy_deg: Vec3 = (0.0, 0.0, 0.0)
     material: str
@@ -90,7 +95,7 @@ class RobotType(_Strict):
         return keypoints
 
     @model_validator(mode="after")
-    def _edges_and_names_consistent(self) -> "RobotType":
+    def _edges_and_names_consistent(self) -> RobotType:
         names = set(self.keypoint_names)
         seen: set[frozenset[str]] = set()
         for a, b in self.edges:
@@ -133,7 +138,7 @@ class RobotRegistry(_Strict):
     robots: list[RobotType] = Field(min_length=1)
 
     @model_validator(mode="after")
-    def _ids_names_materials(self) -> "RobotRegistry":
+    def _ids_names_materials(self) -> RobotRegistry:
         ids = sorted(r.class_id for r in self.robots)
         if ids != list(range(len(ids))):
             raise ValueError(f"class ids must be 0..{len(ids) - 1} without gaps, got {ids}")
@@ -143,7 +148,9 @@ class RobotRegistry(_Strict):
         for robot in self.robots:
             for primitive in robot.primitives:
                 if primitive.material not in self.materials:
-                    raise ValueError(f"{robot.name}.{primitive.name}: unknown material {primitive.material!r}")
+                    raise ValueError(
+                        f"{robot.name}.{primitive.name}: unknown material {primitive.material!r}"
+                    )
         return self
 
     @cached_property
@@ -164,7 +171,9 @@ class RobotRegistry(_Strict):
         try:
             return self._by_class_id[int(class_id)]
         except KeyError:
-            raise KeyError(f"unknown robot class id {class_id}; known: {sorted(self._by_class_id)}") from None
+            raise KeyError(
+                f"unknown robot class id {class_id}; known: {sorted(self._by_class_id)}"
+            ) from None
 
     @property
     def class_names(self) -> list[str]:

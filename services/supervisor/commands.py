@@ -63,8 +63,9 @@ def _up(arguments: argparse.Namespace, *, demo: bool = False) -> int:
         banner = f"FleetSight is up: dashboard and gateway at {url} (API docs at {url}/docs)"
         if demo:
             banner += f"; try: curl {url}/v1/tracks"
-    supervisor = Supervisor(child_specs(settings, arguments.config), settings.supervisor.restart,
-                            banner=banner)
+    supervisor = Supervisor(
+        child_specs(settings, arguments.config), settings.supervisor.restart, banner=banner
+    )
     return supervisor.run()
 
 

@@ -78,7 +78,11 @@ class _Child:
 
 class Supervisor:
     def __init__(
-        self, specs: list[ChildSpec], policy: RestartPolicy, *, out: IO[str] | None = None,
+        self,
+        specs: list[ChildSpec],
+        policy: RestartPolicy,
+        *,
+        out: IO[str] | None = None,
         banner: str | None = None,
     ) -> None:
         self.policy = policy
@@ -121,7 +125,11 @@ class Supervisor:
                         if child.spec.name == ROUTER:
                             self.say("the Zenoh router keeps failing; stopping everything")
                             return 1
-                elif child.process is None and child.restart_at is not None and now >= child.restart_at:
+                elif (
+                    child.process is None
+                    and child.restart_at is not None
+                    and now >= child.restart_at
+                ):
                     child.restarts += 1
                     self._start(child)
             if all(child.given_up for child in self._children):
@@ -145,10 +153,16 @@ class Supervisor:
         return True
 
     def _start(self, child: _Child) -> None:
-        environment = dict(os.environ, PYTHONUNBUFFERED="1", **{SUPERVISOR_PID_ENV: str(os.getpid())})
+        environment = dict(
+            os.environ, PYTHONUNBUFFERED="1", **{SUPERVISOR_PID_ENV: str(os.getpid())}
+        )
         child.process = subprocess.Popen(
-            child.spec.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            env=environment, start_new_session=True,
+            child.spec.argv,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            env=environment,
+            start_new_session=True,
         )
         child.started_at = time.monotonic()
         child.restart_at = None
@@ -181,7 +195,9 @@ class Supervisor:
             try:
                 child.process.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                self.say(f"{child.spec.name} ignored SIGTERM for {self.policy.stop_timeout_s:g} s; killing it")
+                self.say(
+                    f"{child.spec.name} ignored SIGTERM for {self.policy.stop_timeout_s:g} s; killing it"
+                )
                 _signal_group(child.process, signal.SIGKILL)
                 child.process.wait()
         for child in self._children:
@@ -206,16 +222,30 @@ def child_specs(settings: FleetSightSettings, config_path: str | None) -> list[C
     config = ["--config", str(config_path)] if config_path else []
     specs = []
     if settings.router.enabled:
-        specs.append(ChildSpec(
-            ROUTER, [*base, ROUTER, "--instance", ROUTER, *config], _tcp_endpoint(settings.router.listen)
-        ))
+        specs.append(
+            ChildSpec(
+                ROUTER,
+                [*base, ROUTER, "--instance", ROUTER, *config],
+                _tcp_endpoint(settings.router.listen),
+            )
+        )
     for service in settings.supervisor.services:
         if service == "camera":
             for camera in settings.cameras:
-                specs.append(ChildSpec(f"camera-{camera.id}", [*base, "camera", "--camera", camera.id, *config]))
+                specs.append(
+                    ChildSpec(
+                        f"camera-{camera.id}", [*base, "camera", "--camera", camera.id, *config]
+                    )
+                )
         else:
-            ready = (_connectable(settings.gateway.host), settings.gateway.port) if service == "gateway" else None
-            specs.append(ChildSpec(service, [*base, service, "--instance", service, *config], ready))
+            ready = (
+                (_connectable(settings.gateway.host), settings.gateway.port)
+                if service == "gateway"
+                else None
+            )
+            specs.append(
+                ChildSpec(service, [*base, service, "--instance", service, *config], ready)
+            )
     return specs
 
 

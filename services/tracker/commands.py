@@ -13,29 +13,64 @@ TRACKER_CHOICES = ("deepsort", "sort", "bytetrack", "ocsort", "sv-bytetrack")
 
 
 def register(registry: CommandRegistry) -> None:
-    tracking = registry.noun("eval", "tracking", help="HOTA/IDF1/MOTA of a tracker on MOTChallenge data, per gap")
-    tracking.add_argument("--data", type=Path, help="a MOTChallenge folder: <seq>/seqinfo.ini, gt/gt.txt, det/")
-    tracking.add_argument("--det", default="det_noise", metavar="NAME", help="detections det/NAME.txt")
-    tracking.add_argument("--split", default="all", choices=("all", "val-half", "train-half"),
-                          help="val-half: frames > seqLength // 2 (MOT17 protocol); train-half: the rest")
-    tracking.add_argument("--gaps", default="1,2,5,10", help="keep every n-th frame, for each n listed")
-    tracking.add_argument("--tracker", default="deepsort", choices=TRACKER_CHOICES, help="ours or a peer")
-    tracking.add_argument("--config", type=Path, help="YAML/JSON overrides of our tracker's benchmark settings")
-    tracking.add_argument("--json", type=Path, help="write {tracker, data, det, gaps: {n: metrics}} here")
-    tracking.add_argument("--plot", type=Path, help="PNG of HOTA against n (default: beside --json)")
-    tracking.add_argument("--arena", action="store_true", help="render arena sequences and run the real chain")
-    tracking.add_argument("--seeds", help="arena evaluation seeds, comma-separated (>= 10000; default 10100,10101)")
-    tracking.add_argument("--tuning-seeds", help="arena seeds below 10000 instead, for choosing parameters "
-                          "(their figures are not evaluation figures)")
-    tracking.add_argument("--arena-frames", type=int, help="frames per arena sequence at 30 fps (default 1000)")
+    tracking = registry.noun(
+        "eval", "tracking", help="HOTA/IDF1/MOTA of a tracker on MOTChallenge data, per gap"
+    )
+    tracking.add_argument(
+        "--data", type=Path, help="a MOTChallenge folder: <seq>/seqinfo.ini, gt/gt.txt, det/"
+    )
+    tracking.add_argument(
+        "--det", default="det_noise", metavar="NAME", help="detections det/NAME.txt"
+    )
+    tracking.add_argument(
+        "--split",
+        default="all",
+        choices=("all", "val-half", "train-half"),
+        help="val-half: frames > seqLength // 2 (MOT17 protocol); train-half: the rest",
+    )
+    tracking.add_argument(
+        "--gaps", default="1,2,5,10", help="keep every n-th frame, for each n listed"
+    )
+    tracking.add_argument(
+        "--tracker", default="deepsort", choices=TRACKER_CHOICES, help="ours or a peer"
+    )
+    tracking.add_argument(
+        "--config", type=Path, help="YAML/JSON overrides of our tracker's benchmark settings"
+    )
+    tracking.add_argument(
+        "--json", type=Path, help="write {tracker, data, det, gaps: {n: metrics}} here"
+    )
+    tracking.add_argument(
+        "--plot", type=Path, help="PNG of HOTA against n (default: beside --json)"
+    )
+    tracking.add_argument(
+        "--arena", action="store_true", help="render arena sequences and run the real chain"
+    )
+    tracking.add_argument(
+        "--seeds", help="arena evaluation seeds, comma-separated (>= 10000; default 10100,10101)"
+    )
+    tracking.add_argument(
+        "--tuning-seeds",
+        help="arena seeds below 10000 instead, for choosing parameters "
+        "(their figures are not evaluation figures)",
+    )
+    tracking.add_argument(
+        "--arena-frames", type=int, help="frames per arena sequence at 30 fps (default 1000)"
+    )
     tracking.add_argument("--model", help="arena: detector weights (default: the shipped ones)")
     tracking.set_defaults(handler=_eval_tracking)
 
-    bench = registry.noun("bench", "tracker", help="ms per tracker update for 10, 50, 200 objects, ours and peers")
+    bench = registry.noun(
+        "bench", "tracker", help="ms per tracker update for 10, 50, 200 objects, ours and peers"
+    )
     bench.add_argument("--objects", default="10,50,200", help="object counts, comma-separated")
     bench.add_argument("--frames", type=int, default=200, help="timed frames per run")
-    bench.add_argument("--trackers", default=",".join(TRACKER_CHOICES), help="trackers, comma-separated")
-    bench.add_argument("--json", type=Path, help='write {"runs": [{tracker, objects, median_ms, p90_ms}]}')
+    bench.add_argument(
+        "--trackers", default=",".join(TRACKER_CHOICES), help="trackers, comma-separated"
+    )
+    bench.add_argument(
+        "--json", type=Path, help='write {"runs": [{tracker, objects, median_ms, p90_ms}]}'
+    )
     bench.set_defaults(handler=_bench_tracker)
 
 

@@ -19,13 +19,15 @@ AlgorithmSettings = choice_of(DeepSortSettings, NearestNeighbourSettings, defaul
 class TrackerSettings(StrictModel):
     cameras: str = Field("*", description="camera id to serve, or * for every camera")
     input: Literal["poses", "detections"] = Field(
-        "poses", description="poses: track on the floor in metres; detections: track image boxes "
-        "(when no pose service runs). DeepSORT's state_space follows this."
+        "poses",
+        description="poses: track on the floor in metres; detections: track image boxes "
+        "(when no pose service runs). DeepSORT's state_space follows this.",
     )
     algorithm: AlgorithmSettings = Field(default_factory=DeepSortSettings)
     state_file: str | None = Field(
-        None, description="DeepSORT: save the tracks here (on stop and every state_save_period_s) and "
-        "restore them at start, so IDs survive a restart"
+        None,
+        description="DeepSORT: save the tracks here (on stop and every state_save_period_s) and "
+        "restore them at start, so IDs survive a restart",
     )
     state_save_period_s: float = Field(5.0, gt=0)
     default_frame_interval_s: float = Field(

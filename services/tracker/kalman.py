@@ -35,9 +35,13 @@ class ConstantVelocityKalman:
 
     def __init__(self, angular: tuple[int, ...] = ()) -> None:
         if any(not 0 <= index < MEASUREMENT_DIM for index in angular):
-            raise ValueError(f"angular components must lie in 0..{MEASUREMENT_DIM - 1}, got {angular}")
+            raise ValueError(
+                f"angular components must lie in 0..{MEASUREMENT_DIM - 1}, got {angular}"
+            )
         self._angular = np.array(angular, dtype=int)
-        self._motion_dt_s: float | None = None  # the interval the cached motion matrices below are for
+        self._motion_dt_s: float | None = (
+            None  # the interval the cached motion matrices below are for
+        )
         self._transition = np.eye(STATE_DIM)
         self._noise_templates = np.zeros((MEASUREMENT_DIM, STATE_DIM * STATE_DIM))
 
@@ -69,7 +73,9 @@ class ConstantVelocityKalman:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Predicted measurements (N, 4) and innovation covariances (N, 4, 4)."""
         projected = means[:, :MEASUREMENT_DIM]
-        innovation = _plus_diagonal(covariances[:, :MEASUREMENT_DIM, :MEASUREMENT_DIM], measurement_std**2)
+        innovation = _plus_diagonal(
+            covariances[:, :MEASUREMENT_DIM, :MEASUREMENT_DIM], measurement_std**2
+        )
         return projected, innovation
 
     def update_many(
@@ -80,7 +86,9 @@ class ConstantVelocityKalman:
         measurement_std: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """K tracks (K, 8), (K, 8, 8) each corrected by its measurement (K, 4) with std (K, 4)."""
-        innovation = _plus_diagonal(covariances[:, :MEASUREMENT_DIM, :MEASUREMENT_DIM], measurement_std**2)
+        innovation = _plus_diagonal(
+            covariances[:, :MEASUREMENT_DIM, :MEASUREMENT_DIM], measurement_std**2
+        )
         cross = covariances[:, :, :MEASUREMENT_DIM]  # P H^T, (K, 8, 4)
         # K = P H^T S^-1. S = H P H^T + R is 4x4, symmetric and kept well conditioned by R, so the
         # batched inverse is as exact here as a solve, and cheaper at tracker sizes.
@@ -131,7 +139,10 @@ class ConstantVelocityKalman:
             templates[index, index, index + MEASUREMENT_DIM] = dt_s**2 / 2.0
             templates[index, index + MEASUREMENT_DIM, index] = dt_s**2 / 2.0
             templates[index, index + MEASUREMENT_DIM, index + MEASUREMENT_DIM] = dt_s
-            self._transition, self._noise_templates = transition, templates.reshape(MEASUREMENT_DIM, -1)
+            self._transition, self._noise_templates = (
+                transition,
+                templates.reshape(MEASUREMENT_DIM, -1),
+            )
             self._motion_dt_s = dt_s
         return self._transition, self._noise_templates
 

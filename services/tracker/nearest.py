@@ -66,7 +66,8 @@ class Observation:
     def from_pose(cls, pose: Pose, frame: str) -> Observation:
         transform = pose.world if frame == "world" and pose.world is not None else pose.camera
         return cls(
-            class_id=pose.class_id, class_name=pose.class_name,
+            class_id=pose.class_id,
+            class_name=pose.class_name,
             position=np.asarray(transform.translation_m[:2], dtype=float),
             yaw=yaw_from_quaternion(transform.rotation_xyzw),
         )
@@ -104,7 +105,9 @@ class NearestNeighbourTracker:
         track_positions = np.array([t.position for t in self._tracks])
         observed_positions = np.array([o.position for o in observations])
         cost = np.linalg.norm(track_positions[:, None, :] - observed_positions[None, :, :], axis=2)
-        same_class = np.array([[t.class_id == o.class_id for o in observations] for t in self._tracks])
+        same_class = np.array(
+            [[t.class_id == o.class_id for o in observations] for t in self._tracks]
+        )
         cost[(cost > self.settings.gate_m) | ~same_class] = _UNASSIGNABLE
         rows, cols = linear_sum_assignment(cost)
         matches = [(r, c) for r, c in zip(rows, cols) if cost[r, c] < _UNASSIGNABLE]
@@ -126,7 +129,9 @@ class NearestNeighbourTracker:
         track.yaw_rate += beta * yaw_residual / max(dt_s, 1e-3)
         track.hits += 1
         track.time_since_update = 0
-        if track.state == "lost" or (track.state == "tentative" and track.hits >= self.settings.n_init):
+        if track.state == "lost" or (
+            track.state == "tentative" and track.hits >= self.settings.n_init
+        ):
             track.state = "confirmed"
 
     def _age(self, unmatched: list[int]) -> None:
@@ -146,8 +151,10 @@ class NearestNeighbourTracker:
 
     def _start(self, observation: Observation) -> None:
         track = _TrackState(
-            track_id=self._next_id(), class_id=observation.class_id,
-            class_name=observation.class_name, position=observation.position.copy(),
+            track_id=self._next_id(),
+            class_id=observation.class_id,
+            class_name=observation.class_name,
+            position=observation.position.copy(),
             yaw=observation.yaw,
         )
         if self.settings.n_init <= 1:
@@ -157,7 +164,9 @@ class NearestNeighbourTracker:
     @staticmethod
     def _as_message(track: _TrackState) -> Track:
         return Track(
-            track_id=track.track_id, class_id=track.class_id, class_name=track.class_name,
+            track_id=track.track_id,
+            class_id=track.class_id,
+            class_name=track.class_name,
             state=track.state,
             pose=Transform(
                 translation_m=[float(track.position[0]), float(track.position[1]), 0.0],
@@ -167,7 +176,9 @@ class NearestNeighbourTracker:
                 linear_mps=[float(track.velocity[0]), float(track.velocity[1]), 0.0],
                 angular_radps=[0.0, 0.0, float(track.yaw_rate)],
             ),
-            age=track.age, hits=track.hits, time_since_update=track.time_since_update,
+            age=track.age,
+            hits=track.hits,
+            time_since_update=track.time_since_update,
         )
 
 
@@ -176,5 +187,3 @@ def frame_interval_s(previous_capture_ns: int | None, capture_ns: int, fallback_
     if previous_capture_ns is None or capture_ns <= previous_capture_ns:
         return fallback_s
     return min((capture_ns - previous_capture_ns) / 1e9, 10.0)
-
-

@@ -62,8 +62,12 @@ class TrackerService:
         message = decode_message(sample.payload, self._input_type)
         tracks = self._stream(message.camera_id).step(message, self.runtime)
         out = TrackSet(
-            camera_id=message.camera_id, seq=message.seq, capture_ns=message.capture_ns,
-            stages=message.stages, tracker=self.settings.algorithm.type, frame_id=self._frame_id,
+            camera_id=message.camera_id,
+            seq=message.seq,
+            capture_ns=message.capture_ns,
+            stages=message.stages,
+            tracker=self.settings.algorithm.type,
+            frame_id=self._frame_id,
             tracks=tracks,
         ).with_stage(SERVICE, start_ns, time.time_ns())
         self.runtime.publish_message(keys.data_key(message.camera_id, "tracks"), out)
@@ -88,7 +92,9 @@ class TrackerService:
             return
         document = {
             "format": STATE_FORMAT,
-            "cameras": {camera: state_to_dict(stream.tracker) for camera, stream in self._streams.items()},
+            "cameras": {
+                camera: state_to_dict(stream.tracker) for camera, stream in self._streams.items()
+            },
         }
         path = Path(self.settings.state_file)
         try:
@@ -107,8 +113,13 @@ class TrackerService:
         try:
             document = json.loads(path.read_text(encoding="utf-8"))
             if document.get("format") != STATE_FORMAT:
-                raise TrackerStateError(f"format {document.get('format')!r} is not {STATE_FORMAT!r}")
-            states = {camera: state_from_dict(data, self._deepsort) for camera, data in document["cameras"].items()}
+                raise TrackerStateError(
+                    f"format {document.get('format')!r} is not {STATE_FORMAT!r}"
+                )
+            states = {
+                camera: state_from_dict(data, self._deepsort)
+                for camera, data in document["cameras"].items()
+            }
         except (OSError, ValueError, KeyError, AttributeError, TrackerStateError) as error:
             # A bad state file costs the old IDs, not the service: start fresh and say why.
             log.warning("ignoring tracker state %s: %s", path, error)
@@ -117,8 +128,12 @@ class TrackerService:
         for camera, state in states.items():
             state.ids = self._ids
             self._streams[camera] = _DeepSortStream(DeepSortTracker(self._deepsort, state))
-        log.info("restored %d tracks of %d cameras from %s",
-                 sum(len(s.tracks) for s in states.values()), len(states), path)
+        log.info(
+            "restored %d tracks of %d cameras from %s",
+            sum(len(s.tracks) for s in states.values()),
+            len(states),
+            path,
+        )
 
 
 class _DeepSortStream:
@@ -127,11 +142,15 @@ class _DeepSortStream:
 
     def step(self, message: Envelope, runtime: ServiceRuntime) -> list[Track]:
         items = message.poses if isinstance(message, PoseSet) else message.detections
-        build = Observation.from_pose if isinstance(message, PoseSet) else Observation.from_detection
+        build = (
+            Observation.from_pose if isinstance(message, PoseSet) else Observation.from_detection
+        )
         observations, refused = build_observations(items, build)
         result = self.tracker.step(message.seq, message.capture_ns / 1e9, observations)
         if result.frame_rejected is not None:
-            raise MessageRejected(f"frame {message.seq} of {message.camera_id}", reason=result.frame_rejected)
+            raise MessageRejected(
+                f"frame {message.seq} of {message.camera_id}", reason=result.frame_rejected
+            )
         for reason, count in (refused + Counter(result.observations_rejected)).items():
             runtime.counters.record_rejected(reason, count)
         return result.tracks
@@ -151,8 +170,12 @@ class _NearestStream:
             raise MessageRejected("nearest_neighbour tracks poses only", reason="unsupported_input")
         self._check_order(message)
         frame = "world" if all(p.world is not None for p in message.poses) else "camera"
-        dt_s = frame_interval_s(self.last_capture_ns, message.capture_ns, self.settings.default_frame_interval_s)
-        tracks = self.tracker.update([FloorObservation.from_pose(p, frame) for p in message.poses], dt_s)
+        dt_s = frame_interval_s(
+            self.last_capture_ns, message.capture_ns, self.settings.default_frame_interval_s
+        )
+        tracks = self.tracker.update(
+            [FloorObservation.from_pose(p, frame) for p in message.poses], dt_s
+        )
         self.last_seq, self.last_capture_ns = message.seq, message.capture_ns
         return tracks
 

@@ -26,7 +26,9 @@ WARM_UP_FRAMES = 20
 IMAGE_SIZE = np.array([1920.0, 1080.0])
 
 
-def synthetic_frames(objects: int, frames: int, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
+def synthetic_frames(
+    objects: int, frames: int, seed: int = 0
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per frame: boxes (n, 4) [x1, y1, x2, y2] pixels and scores (n,)."""
     rng = np.random.default_rng(seed)
     size = np.stack([rng.uniform(30, 60, objects), rng.uniform(80, 160, objects)], axis=1)
@@ -61,7 +63,9 @@ def run_bench(arguments: argparse.Namespace) -> int:
     names = [n.strip() for n in arguments.trackers.split(",") if n.strip()]
     unknown = [n for n in names if n not in TRACKER_NAMES]
     if unknown or not names or arguments.frames < 1:
-        raise ConfigError(f"--trackers takes names from {', '.join(TRACKER_NAMES)} and --frames >= 1 (got {unknown or names})")
+        raise ConfigError(
+            f"--trackers takes names from {', '.join(TRACKER_NAMES)} and --frames >= 1 (got {unknown or names})"
+        )
     runs = []
     for count in counts:
         frames = synthetic_frames(count, arguments.frames + WARM_UP_FRAMES)
@@ -71,13 +75,19 @@ def run_bench(arguments: argparse.Namespace) -> int:
             except PeerUnavailable as missing:
                 print(f"skipped {name}: {missing}", file=sys.stderr)
                 continue
-            runs.append({
-                "tracker": name, "objects": count,
-                "median_ms": round(float(np.median(timings)), 3), "p90_ms": round(float(np.percentile(timings, 90)), 3),
-            })
+            runs.append(
+                {
+                    "tracker": name,
+                    "objects": count,
+                    "median_ms": round(float(np.median(timings)), 3),
+                    "p90_ms": round(float(np.percentile(timings, 90)), 3),
+                }
+            )
     print("| tracker | objects | median ms | p90 ms |\n|---|---|---|---|")
     for run in runs:
-        print(f"| {run['tracker']} | {run['objects']} | {run['median_ms']:.3f} | {run['p90_ms']:.3f} |")
+        print(
+            f"| {run['tracker']} | {run['objects']} | {run['median_ms']:.3f} | {run['p90_ms']:.3f} |"
+        )
     if arguments.json is not None:
         write_json({"runs": runs}, arguments.json)
     return 0

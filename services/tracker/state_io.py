@@ -109,7 +109,10 @@ def _track_to_dict(track: TrackRecord) -> dict[str, Any]:
         "time_since_update": track.time_since_update,
         "gallery": [embedding.tolist() for embedding in track.gallery.embeddings],
         "last_box_xyxy": None if track.last_box_xyxy is None else track.last_box_xyxy.tolist(),
-        "class_votes": [[class_id, track.class_names[class_id], weight] for class_id, weight in track.class_votes.items()],
+        "class_votes": [
+            [class_id, track.class_names[class_id], weight]
+            for class_id, weight in track.class_votes.items()
+        ],
     }
 
 
@@ -121,15 +124,24 @@ def _track_from_dict(item: dict[str, Any], gallery_size: int) -> TrackRecord:
         raise TrackerStateError(f"track {item['track_id']} is saved as deleted")
     box = item.get("last_box_xyxy")
     track = TrackRecord(
-        track_id=int(item["track_id"]), class_id=int(item["class_id"]), class_name=str(item["class_name"]),
-        mean=mean, covariance=covariance,
-        gallery=AppearanceGallery(gallery_size, [np.asarray(e, dtype=float) for e in item["gallery"]]),
-        life=life, age=int(item["age"]), hits=int(item["hits"]),
+        track_id=int(item["track_id"]),
+        class_id=int(item["class_id"]),
+        class_name=str(item["class_name"]),
+        mean=mean,
+        covariance=covariance,
+        gallery=AppearanceGallery(
+            gallery_size, [np.asarray(e, dtype=float) for e in item["gallery"]]
+        ),
+        life=life,
+        age=int(item["age"]),
+        hits=int(item["hits"]),
         time_since_update=int(item["time_since_update"]),
         last_box_xyxy=None if box is None else _finite_array(box, (4,), "last_box_xyxy"),
     )
     # Files written before class votes existed: the saved class, as if every hit had voted for it.
-    for class_id, class_name, weight in item.get("class_votes") or [[track.class_id, track.class_name, track.hits]]:
+    for class_id, class_name, weight in item.get("class_votes") or [
+        [track.class_id, track.class_name, track.hits]
+    ]:
         track.vote_class(int(class_id), str(class_name), _finite(float(weight), "class vote"))
     return track
 

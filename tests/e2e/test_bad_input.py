@@ -38,9 +38,14 @@ def _json_garbage(message) -> list[tuple[str, bytes]]:
 
 @pytest.fixture(scope="module")
 def pipeline(module_systems):
-    system = module_systems.start(supervisor={"services": ["detector", "pose", "tracker", "gateway"]})
-    system.wait_for(lambda: {"detector", "pose", "tracker", "gateway"} <= set(system.health_pids()), 60,
-                    "services up")
+    system = module_systems.start(
+        supervisor={"services": ["detector", "pose", "tracker", "gateway"]}
+    )
+    system.wait_for(
+        lambda: {"detector", "pose", "tracker", "gateway"} <= set(system.health_pids()),
+        60,
+        "services up",
+    )
     session = open_session(ZenohSettings(connect=[system.router_endpoint]))
     statuses: dict[str, ServiceStatus] = {}
     outputs: dict[str, list[dict]] = {"detections": [], "poses": [], "tracks": []}
@@ -53,8 +58,10 @@ def pipeline(module_systems):
         _, topic = keys.parse_data_key(str(sample.key_expr))
         outputs[topic].append(json.loads(sample.payload.to_bytes()))
 
-    subscribers = [session.declare_subscriber(keys.ALL_STATUS, on_status),
-                   session.declare_subscriber("fleetsight/cam0/*", on_output)]
+    subscribers = [
+        session.declare_subscriber(keys.ALL_STATUS, on_status),
+        session.declare_subscriber("fleetsight/cam0/*", on_output),
+    ]
     time.sleep(0.5)
     yield system, session, statuses, outputs
     for subscriber in subscribers:
@@ -65,8 +72,14 @@ def pipeline(module_systems):
 def _good_frame(seq: int, encoding: str = "bgr8"):
     calibration, robot = CameraCalibration(), SimpleRobotModel()
     image = SyntheticSource(SyntheticSourceSettings(seed=seq), calibration, robot).read().image
-    header = FrameHeader(camera_id="cam0", seq=seq, capture_ns=time.time_ns(), width=640, height=480,
-                         encoding=encoding)
+    header = FrameHeader(
+        camera_id="cam0",
+        seq=seq,
+        capture_ns=time.time_ns(),
+        width=640,
+        height=480,
+        encoding=encoding,
+    )
     return encode_frame(image, header)
 
 
@@ -91,10 +104,18 @@ def test_detector_rejects_bad_frames_and_keeps_going(pipeline):
     bad = [
         (b"random bytes", None, "undecodable_frame"),
         (payload, b"\x00\x01 not json", "not_json"),
-        (payload, json.dumps(dict(header, schema="fleetsight.frameheader.v2")).encode(), "wrong_schema"),
+        (
+            payload,
+            json.dumps(dict(header, schema="fleetsight.frameheader.v2")).encode(),
+            "wrong_schema",
+        ),
         (payload, attachment.replace(b'"capture_ns":', b'"capture_ns":NaN,"x":', 1), "non_finite"),
         (payload[:1000], attachment, "undecodable_frame"),
-        (b"\xff\xd8garbage", json.dumps(dict(header, encoding="jpeg")).encode(), "undecodable_frame"),
+        (
+            b"\xff\xd8garbage",
+            json.dumps(dict(header, encoding="jpeg")).encode(),
+            "undecodable_frame",
+        ),
     ]
     expected: dict[str, int] = {}
     for bad_payload, bad_attachment, reason in bad:
@@ -102,21 +123,31 @@ def test_detector_rejects_bad_frames_and_keeps_going(pipeline):
         expected[reason] = expected.get(reason, 0) + 1
         # One at a time: the detector decodes in its newest-only worker, so a frame that arrives
         # while the worker is busy replaces the waiting one (counted as dropped, by design).
-        _wait(lambda: _rejections(statuses, "detector") == expected, f"detector rejection counts {expected}")
+        _wait(
+            lambda: _rejections(statuses, "detector") == expected,
+            f"detector rejection counts {expected}",
+        )
     session.put("fleetsight/cam0/frame", payload, encoding=encoding, attachment=attachment)
     _wait(lambda: any(m["seq"] == 1 for m in outputs["tracks"]), "tracks for the good frame")
     assert len(next(m for m in outputs["detections"] if m["seq"] == 1)["detections"]) == 5
     jpeg_payload, jpeg_encoding, jpeg_attachment = _good_frame(seq=2, encoding="jpeg")
     assert jpeg_encoding == "image/jpeg"
-    session.put("fleetsight/cam0/frame", jpeg_payload, encoding=jpeg_encoding, attachment=jpeg_attachment)
+    session.put(
+        "fleetsight/cam0/frame", jpeg_payload, encoding=jpeg_encoding, attachment=jpeg_attachment
+    )
     _wait(lambda: any(m["seq"] == 2 for m in outputs["detections"]), "detections for a JPEG frame")
     assert len(next(m for m in outputs["detections"] if m["seq"] == 2)["detections"]) == 5
     assert statuses["detector"].errors == 0
 
 
-@pytest.mark.parametrize("service, topic, good_type", [
-    ("pose", "detections", DetectionSet), ("tracker", "poses", PoseSet), ("gateway", "tracks", TrackSet),
-])
+@pytest.mark.parametrize(
+    "service, topic, good_type",
+    [
+        ("pose", "detections", DetectionSet),
+        ("tracker", "poses", PoseSet),
+        ("gateway", "tracks", TrackSet),
+    ],
+)
 def test_json_stages_reject_bad_messages_and_keep_going(pipeline, service, topic, good_type):
     _, session, statuses, outputs = pipeline
     seq = 100 + len(topic)
@@ -150,10 +181,19 @@ def _real_message(session, outputs, topic, seq):
 def test_unknown_camera_is_rejected_by_pose(pipeline):
     _, session, statuses, _ = pipeline
     before = _rejections(statuses, "pose").get("unknown_camera", 0)
-    message = DetectionSet(camera_id="nocal", seq=1, capture_ns=time.time_ns(), image_width=640,
-                           image_height=480, detector="test")
+    message = DetectionSet(
+        camera_id="nocal",
+        seq=1,
+        capture_ns=time.time_ns(),
+        image_width=640,
+        image_height=480,
+        detector="test",
+    )
     session.put("fleetsight/nocal/detections", encode_message(message))
-    _wait(lambda: _rejections(statuses, "pose").get("unknown_camera", 0) == before + 1, "unknown_camera")
+    _wait(
+        lambda: _rejections(statuses, "pose").get("unknown_camera", 0) == before + 1,
+        "unknown_camera",
+    )
 
 
 def test_tracker_refuses_stale_frames(pipeline):
@@ -164,5 +204,8 @@ def test_tracker_refuses_stale_frames(pipeline):
     for message in (first, first, stale):
         session.put("fleetsight/cam9/poses", encode_message(message))
         time.sleep(0.15)
-    _wait(lambda: {"duplicate", "out_of_order"} <= set(_rejections(statuses, "tracker")), "order checks")
+    _wait(
+        lambda: {"duplicate", "out_of_order"} <= set(_rejections(statuses, "tracker")),
+        "order checks",
+    )
     assert statuses["tracker"].errors == 0 and not math.isnan(statuses["tracker"].fps)

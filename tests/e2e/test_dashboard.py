@@ -8,28 +8,48 @@ from playwright.sync_api import sync_playwright
 pytestmark = pytest.mark.timeout(120)
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 # Without the background-networking switches Chromium keeps trying to reach Google's hosts.
-CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+CHROMIUM_ARGS = [
+    "--headless=new",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def test_dashboard_shows_live_tracks_and_health(system_factory, tmp_path):
     system = system_factory()
-    system.wait_for(lambda: len(system.tracks()) == 5 and len(system.health_pids()) == 6, 60, "a running demo")
+    system.wait_for(
+        lambda: len(system.tracks()) == 5 and len(system.health_pids()) == 6, 60, "a running demo"
+    )
     errors: list[str] = []
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.on("pageerror", lambda error: errors.append(str(error)))
         page.goto(system.url + "/")
-        page.wait_for_function("document.querySelectorAll('#tracks tbody tr').length === 5", timeout=20_000)
-        page.wait_for_function("document.getElementById('floor').dataset.drawnTracks === '5'", timeout=10_000)
-        page.wait_for_function("document.querySelectorAll('#services li.ok').length === 6", timeout=15_000)
+        page.wait_for_function(
+            "document.querySelectorAll('#tracks tbody tr').length === 5", timeout=20_000
+        )
+        page.wait_for_function(
+            "document.getElementById('floor').dataset.drawnTracks === '5'", timeout=10_000
+        )
+        page.wait_for_function(
+            "document.querySelectorAll('#services li.ok').length === 6", timeout=15_000
+        )
         assert page.text_content("#connection") == "live"
         assert page.input_value("#camera") == "cam0"
         first_frame = int(page.text_content("#latency").split()[1].rstrip(","))
         page.wait_for_timeout(500)
-        assert int(page.text_content("#latency").split()[1].rstrip(",")) > first_frame, "no new frames"
-        states = page.eval_on_selector_all("#tracks tbody tr td:nth-child(3)", "cells => cells.map(c => c.textContent)")
+        assert int(page.text_content("#latency").split()[1].rstrip(",")) > first_frame, (
+            "no new frames"
+        )
+        states = page.eval_on_selector_all(
+            "#tracks tbody tr td:nth-child(3)", "cells => cells.map(c => c.textContent)"
+        )
         assert states == ["confirmed"] * 5
         page.screenshot(path=str(tmp_path / "dashboard.png"))
         browser.close()

@@ -33,8 +33,12 @@ def test_full_pipeline_tracks_the_arena_robots_on_the_floor_with_stable_ids(syst
     assert [s["name"] for s in track_set["stages"]] == ["camera", "detector", "pose", "tracker"]
     poses = system.get("/v1/poses")["sets"][0]
     assert poses["solver"] == "pnp_ft" and len(poses["poses"]) >= 4
-    assert all(abs(p["world"]["translation_m"][2]) < 0.05 for p in poses["poses"]), "robots float off the floor"
+    assert all(abs(p["world"]["translation_m"][2]) < 0.05 for p in poses["poses"]), (
+        "robots float off the floor"
+    )
     first_ids = {t["track_id"] for t in confirmed()}
     time.sleep(5)
     later_ids = {t["track_id"] for t in confirmed()}
-    assert len(first_ids & later_ids) >= 4, f"IDs churned: {sorted(first_ids)} -> {sorted(later_ids)}"
+    assert len(first_ids & later_ids) >= 4, (
+        f"IDs churned: {sorted(first_ids)} -> {sorted(later_ids)}"
+    )

@@ -6,15 +6,20 @@ import sys
 import time
 
 import pytest
-
 from support import REPO, clean_environment, free_port
 
 pytestmark = pytest.mark.timeout(60)
 
 
 def fleetsight(*arguments, env=None, timeout=30):
-    return subprocess.run([sys.executable, "-m", "fleetsight.cli", *arguments], capture_output=True,
-                          text=True, timeout=timeout, env=env or clean_environment(), cwd=REPO)
+    return subprocess.run(
+        [sys.executable, "-m", "fleetsight.cli", *arguments],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env or clean_environment(),
+        cwd=REPO,
+    )
 
 
 def test_unknown_config_key_is_named(tmp_path):
@@ -32,15 +37,22 @@ def test_unknown_environment_variable_is_named():
 
 def test_missing_router_is_a_clear_error():
     port = free_port()
-    result = fleetsight("run", "tracker", env=dict(clean_environment(),
-                                                    FLEETSIGHT_ZENOH__CONNECT=f'["tcp/127.0.0.1:{port}"]'))
+    result = fleetsight(
+        "run",
+        "tracker",
+        env=dict(clean_environment(), FLEETSIGHT_ZENOH__CONNECT=f'["tcp/127.0.0.1:{port}"]'),
+    )
     assert result.returncode == 2
-    assert f"cannot open a Zenoh client session (endpoints ['tcp/127.0.0.1:{port}'])" in result.stderr
+    assert (
+        f"cannot open a Zenoh client session (endpoints ['tcp/127.0.0.1:{port}'])" in result.stderr
+    )
 
 
 def test_unknown_camera_is_a_clear_error(tmp_path):
     router_port = free_port()
-    environment = dict(clean_environment(), FLEETSIGHT_ZENOH__CONNECT=f'["tcp/127.0.0.1:{router_port}"]')
+    environment = dict(
+        clean_environment(), FLEETSIGHT_ZENOH__CONNECT=f'["tcp/127.0.0.1:{router_port}"]'
+    )
     result = fleetsight("run", "camera", "--camera", "nowhere", env=environment)
     assert result.returncode == 2 and "no camera 'nowhere' in the config" in result.stderr
 
@@ -49,8 +61,13 @@ def test_unknown_camera_is_a_clear_error(tmp_path):
 def test_router_stops_cleanly_on_signal(signum):
     port = free_port()
     environment = dict(clean_environment(), FLEETSIGHT_ROUTER__LISTEN=f'["tcp/127.0.0.1:{port}"]')
-    process = subprocess.Popen([sys.executable, "-m", "fleetsight.cli", "run", "router"], env=environment,
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "fleetsight.cli", "run", "router"],
+        env=environment,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     deadline = time.monotonic() + 20
     line = ""
     while "started" not in line and time.monotonic() < deadline:

@@ -13,22 +13,34 @@ pytestmark = pytest.mark.timeout(120)
 
 
 def test_truth_is_published_and_no_perception_service_subscribes(system_factory):
-    system = system_factory(cameras=[{"id": "cam0", "source": {"type": "sim", "arena": {"seed": 3}}}])
-    system.wait_for(lambda: {"camera", "detector", "pose", "tracker", "gateway"} <= set(system.health_pids()),
-                    60, "every service up")
+    system = system_factory(
+        cameras=[{"id": "cam0", "source": {"type": "sim", "arena": {"seed": 3}}}]
+    )
+    system.wait_for(
+        lambda: {"camera", "detector", "pose", "tracker", "gateway"} <= set(system.health_pids()),
+        60,
+        "every service up",
+    )
     observer = open_session(ZenohSettings(connect=[system.router_endpoint]))
     try:
         probe = observer.declare_publisher("fleetsight/cam0/groundtruth")
         time.sleep(1.0)
-        assert not probe.matching_status.matching, "a running service subscribes to the ground truth"
+        assert not probe.matching_status.matching, (
+            "a running service subscribes to the ground truth"
+        )
 
         received: list[GroundTruthSet] = []
         control = open_session(ZenohSettings(connect=[system.router_endpoint]))
         subscriber = control.declare_subscriber(
             "fleetsight/cam0/groundtruth",
-            lambda sample: received.append(GroundTruthSet.model_validate_json(sample.payload.to_bytes())))
+            lambda sample: received.append(
+                GroundTruthSet.model_validate_json(sample.payload.to_bytes())
+            ),
+        )
         deadline = time.monotonic() + 10
-        while (len(received) < 3 or not probe.matching_status.matching) and time.monotonic() < deadline:
+        while (
+            len(received) < 3 or not probe.matching_status.matching
+        ) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert probe.matching_status.matching, "the matching check cannot see subscribers"
         assert len(received) >= 3 and len(received[-1].robots) == 5

@@ -9,9 +9,8 @@ import sys
 import time
 
 import pytest
-from websockets.sync.client import connect
-
 from support import REPO, alive, clean_environment, descendants
+from websockets.sync.client import connect
 
 pytestmark = pytest.mark.timeout(120)
 SERVICES = {"router", "camera", "detector", "pose", "tracker", "gateway"}
@@ -32,14 +31,18 @@ def test_tracks_arrive_over_rest(system):
     track_set = system.get("/v1/tracks")["sets"][0]
     assert [s["name"] for s in track_set["stages"]] == ["camera", "detector", "pose", "tracker"]
     assert track_set["frame_id"] == "world"
-    assert system.get(f"/v1/tracks/{tracks[0]['track_id']}")["track"]["track_id"] == tracks[0]["track_id"]
+    assert (
+        system.get(f"/v1/tracks/{tracks[0]['track_id']}")["track"]["track_id"]
+        == tracks[0]["track_id"]
+    )
     assert system.get("/v1/poses")["count"] == 5
 
 
 def test_every_service_is_alive_and_reporting(system):
     health = system.wait_for(
         lambda: (h := system.get("/v1/health"))["status"] == "ok" and len(h["services"]) == 6 and h,
-        15, "every service healthy",
+        15,
+        "every service healthy",
     )
     assert {row["service"] for row in health["services"]} == SERVICES
     detector = next(r for r in health["services"] if r["service"] == "detector")["status"]
@@ -61,15 +64,33 @@ def test_tracks_arrive_over_websocket(system):
 
 def test_plain_zenoh_client_receives_valid_tracks(system):
     script = REPO / "clients" / "zenoh_example" / "subscribe_tracks.py"
-    imported = {alias.name.split(".")[0] for node in ast.walk(ast.parse(script.read_text()))
-                if isinstance(node, (ast.Import, ast.ImportFrom)) for alias in getattr(node, "names", [])}
-    imported |= {node.module.split(".")[0] for node in ast.walk(ast.parse(script.read_text()))
-                 if isinstance(node, ast.ImportFrom) and node.module}
+    imported = {
+        alias.name.split(".")[0]
+        for node in ast.walk(ast.parse(script.read_text()))
+        if isinstance(node, (ast.Import, ast.ImportFrom))
+        for alias in getattr(node, "names", [])
+    }
+    imported |= {
+        node.module.split(".")[0]
+        for node in ast.walk(ast.parse(script.read_text()))
+        if isinstance(node, ast.ImportFrom) and node.module
+    }
     assert "fleetsight" not in imported
     result = subprocess.run(
-        [sys.executable, str(script), "--connect", system.router_endpoint, "--count", "10",
-         "--schema", str(REPO / "proto" / "schema" / "TrackSet.json")],
-        capture_output=True, text=True, timeout=60, env=clean_environment(),
+        [
+            sys.executable,
+            str(script),
+            "--connect",
+            system.router_endpoint,
+            "--count",
+            "10",
+            "--schema",
+            str(REPO / "proto" / "schema" / "TrackSet.json"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=clean_environment(),
     )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "10 valid TrackSet messages" in result.stdout
@@ -78,11 +99,17 @@ def test_plain_zenoh_client_receives_valid_tracks(system):
 def test_a_killed_service_is_restarted_and_data_flows_again(system):
     before = system.health_pids()
     os.kill(before["detector"], signal.SIGKILL)
-    system.wait_for(lambda: system.health_pids().get("detector", before["detector"]) != before["detector"],
-                    30, "a new detector process")
+    system.wait_for(
+        lambda: system.health_pids().get("detector", before["detector"]) != before["detector"],
+        30,
+        "a new detector process",
+    )
     seq_after_restart = system.get("/v1/tracks")["sets"][0]["seq"]
-    system.wait_for(lambda: system.get("/v1/tracks")["sets"][0]["seq"] > seq_after_restart + 10, 20,
-                    "tracks flowing again")
+    system.wait_for(
+        lambda: system.get("/v1/tracks")["sets"][0]["seq"] > seq_after_restart + 10,
+        20,
+        "tracks flowing again",
+    )
     assert "detector exited (killed by SIGKILL); restarting" in system.log()
 
 
@@ -104,7 +131,9 @@ def test_children_die_with_a_killed_supervisor(system_factory):
     deadline = time.monotonic() + 15
     while [pid for pid in children if alive(pid)] and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert not [pid for pid in children if alive(pid)], "orphans left after SIGKILL of the supervisor"
+    assert not [pid for pid in children if alive(pid)], (
+        "orphans left after SIGKILL of the supervisor"
+    )
 
 
 def test_a_crash_looping_service_is_left_down_after_its_budget(system_factory):
@@ -112,7 +141,9 @@ def test_a_crash_looping_service_is_left_down_after_its_budget(system_factory):
         cameras=[{"id": "cam0", "source": {"type": "video", "path": "/nonexistent/clip.mp4"}}],
         supervisor={"restart": {"max_restarts": 2, "window_s": 60, "backoff_initial_s": 0.1}},
     )
-    system.wait_for(lambda: "restart budget spent" in system.log(), 60, "the camera's budget to run out")
+    system.wait_for(
+        lambda: "restart budget spent" in system.log(), 60, "the camera's budget to run out"
+    )
     assert system.log().count("camera-cam0 exited (exit code 1); restarting") == 2
     assert "video source: no such file /nonexistent/clip.mp4" in system.log()
     system.wait_for(lambda: system.get("/v1/health")["services"], 30, "the gateway")
@@ -122,26 +153,39 @@ def test_a_crash_looping_service_is_left_down_after_its_budget(system_factory):
 def test_track_ids_survive_a_tracker_restart(system_factory, tmp_path):
     state_file = tmp_path / "tracker-state.json"
     system = system_factory(tracker={"state_file": str(state_file), "state_save_period_s": 0.5})
-    system.wait_for(lambda: len([t for t in system.tracks() if t["state"] == "confirmed"]) == 5, 60,
-                    "five confirmed tracks")
+    system.wait_for(
+        lambda: len([t for t in system.tracks() if t["state"] == "confirmed"]) == 5,
+        60,
+        "five confirmed tracks",
+    )
     before = {t["track_id"] for t in system.tracks()}
     tracker_pid = system.health_pids()["tracker"]
     os.kill(tracker_pid, signal.SIGTERM)  # a clean stop saves the state; the supervisor restarts it
-    system.wait_for(lambda: system.health_pids().get("tracker", tracker_pid) != tracker_pid, 30,
-                    "a new tracker process")
+    system.wait_for(
+        lambda: system.health_pids().get("tracker", tracker_pid) != tracker_pid,
+        30,
+        "a new tracker process",
+    )
     assert state_file.exists()
     after_seq = system.get("/v1/tracks")["sets"][0]["seq"]
-    system.wait_for(lambda: system.get("/v1/tracks")["sets"][0]["seq"] > after_seq + 15, 20, "tracks again")
+    system.wait_for(
+        lambda: system.get("/v1/tracks")["sets"][0]["seq"] > after_seq + 15, 20, "tracks again"
+    )
     after = {t["track_id"] for t in system.tracks() if t["state"] == "confirmed"}
     assert after == before, f"IDs changed across the restart: {sorted(before)} -> {sorted(after)}"
     assert "restored 5 tracks of 1 cameras" in system.log()
 
 
 def test_tracking_image_boxes_without_a_pose_service(system_factory):
-    system = system_factory(tracker={"input": "detections"},
-                            supervisor={"services": ["camera", "detector", "tracker", "gateway"]})
-    system.wait_for(lambda: len([t for t in system.tracks() if t["state"] == "confirmed"]) == 5, 60,
-                    "five confirmed image tracks")
+    system = system_factory(
+        tracker={"input": "detections"},
+        supervisor={"services": ["camera", "detector", "tracker", "gateway"]},
+    )
+    system.wait_for(
+        lambda: len([t for t in system.tracks() if t["state"] == "confirmed"]) == 5,
+        60,
+        "five confirmed image tracks",
+    )
     track_set = system.get("/v1/tracks")["sets"][0]
     assert track_set["frame_id"] == "image" and track_set["tracker"] == "deepsort"
     assert all(t["box_xyxy"] is not None for t in track_set["tracks"])

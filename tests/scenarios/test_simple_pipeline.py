@@ -15,15 +15,24 @@ from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.detector.colour_blob import ColourBlobDetector, ColourBlobSettings
 from fleetsight.pose.planar import PlanarSolver, PlanarSolverSettings
 from fleetsight.proto.messages import Pose
-from fleetsight.tracker.nearest import NearestNeighbourSettings, NearestNeighbourTracker, Observation
+from fleetsight.tracker.nearest import (
+    NearestNeighbourSettings,
+    NearestNeighbourTracker,
+    Observation,
+)
 
 
 def tilted_calibration(degrees: float) -> CameraCalibration:
     tilt = math.radians(degrees)
     down = np.diag([1.0, -1.0, -1.0])
-    about_x = np.array([[1, 0, 0], [0, math.cos(tilt), -math.sin(tilt)], [0, math.sin(tilt), math.cos(tilt)]])
-    return CameraCalibration(position_m=[0.0, -1.0, 2.0], rotation_xyzw=quaternion_from_rotation(down @ about_x),
-                             distortion=[0.03, -0.01, 0.0, 0.0, 0.0])
+    about_x = np.array(
+        [[1, 0, 0], [0, math.cos(tilt), -math.sin(tilt)], [0, math.sin(tilt), math.cos(tilt)]]
+    )
+    return CameraCalibration(
+        position_m=[0.0, -1.0, 2.0],
+        rotation_xyzw=quaternion_from_rotation(down @ about_x),
+        distortion=[0.03, -0.01, 0.0, 0.0, 0.0],
+    )
 
 
 def run_pipeline(calibration: CameraCalibration, frames: int, robots: int = 5):
@@ -43,8 +52,11 @@ def run_pipeline(calibration: CameraCalibration, frames: int, robots: int = 5):
         yield truth, detections, poses, tracks
 
 
-@pytest.mark.parametrize("calibration", [CameraCalibration(), tilted_calibration(20)],
-                         ids=["straight-down", "tilted-20deg"])
+@pytest.mark.parametrize(
+    "calibration",
+    [CameraCalibration(), tilted_calibration(20)],
+    ids=["straight-down", "tilted-20deg"],
+)
 def test_poses_match_the_truth(calibration):
     position_errors, yaw_errors = [], []
     for truth, detections, poses, _ in run_pipeline(calibration, frames=20):
@@ -53,7 +65,13 @@ def test_poses_match_the_truth(calibration):
             x, y, _ = pose.world.translation_m
             nearest = truth[np.argmin(np.hypot(truth[:, 0] - x, truth[:, 1] - y))]
             position_errors.append(math.hypot(nearest[0] - x, nearest[1] - y))
-            yaw_errors.append(abs(math.remainder(yaw_from_quaternion(pose.world.rotation_xyzw) - nearest[2], math.tau)))
+            yaw_errors.append(
+                abs(
+                    math.remainder(
+                        yaw_from_quaternion(pose.world.rotation_xyzw) - nearest[2], math.tau
+                    )
+                )
+            )
             assert pose.reprojection_error_px < 3.0
             assert "ground_plane_prior" in pose.flags
     # The simple stages: millimetres and a fraction of a degree typically, never worse than
@@ -71,7 +89,9 @@ def test_ids_stay_on_their_robots():
         for track in confirmed:
             x, y, _ = track.pose.translation_m
             robot = int(np.argmin(np.hypot(truth[:, 0] - x, truth[:, 1] - y)))
-            assert owner.setdefault(track.track_id, robot) == robot, "a track jumped to another robot"
+            assert owner.setdefault(track.track_id, robot) == robot, (
+                "a track jumped to another robot"
+            )
     assert len(owner) == 5
 
 
@@ -81,19 +101,29 @@ def test_camera_frame_pose_agrees_with_world_pose():
     from fleetsight.common.geometry import rotation_from_quaternion, transform
 
     for pose in poses:
-        camera_from_robot = transform(rotation_from_quaternion(pose.camera.rotation_xyzw), pose.camera.translation_m)
-        world_from_robot = transform(rotation_from_quaternion(pose.world.rotation_xyzw), pose.world.translation_m)
-        assert np.allclose(calibration.world_from_camera @ camera_from_robot, world_from_robot, atol=1e-6)
+        camera_from_robot = transform(
+            rotation_from_quaternion(pose.camera.rotation_xyzw), pose.camera.translation_m
+        )
+        world_from_robot = transform(
+            rotation_from_quaternion(pose.world.rotation_xyzw), pose.world.translation_m
+        )
+        assert np.allclose(
+            calibration.world_from_camera @ camera_from_robot, world_from_robot, atol=1e-6
+        )
 
 
 def test_empty_floor_gives_no_detections():
-    source = SyntheticSource(SyntheticSourceSettings(robots=0), CameraCalibration(), SimpleRobotModel())
+    source = SyntheticSource(
+        SyntheticSourceSettings(robots=0), CameraCalibration(), SimpleRobotModel()
+    )
     assert ColourBlobDetector(ColourBlobSettings()).detect(source.read().image) == []
 
 
 def test_same_seed_same_frames():
     def first_frame():
-        source = SyntheticSource(SyntheticSourceSettings(seed=11), CameraCalibration(), SimpleRobotModel())
+        source = SyntheticSource(
+            SyntheticSourceSettings(seed=11), CameraCalibration(), SimpleRobotModel()
+        )
         return source.read().image
 
     assert np.array_equal(first_frame(), first_frame())

@@ -2,11 +2,18 @@
 
 import numpy as np
 
-from fleetsight.tracker.nearest import NearestNeighbourSettings, NearestNeighbourTracker, Observation, frame_interval_s
+from fleetsight.tracker.nearest import (
+    NearestNeighbourSettings,
+    NearestNeighbourTracker,
+    Observation,
+    frame_interval_s,
+)
 
 
 def obs(x, y, class_id=0):
-    return Observation(class_id=class_id, class_name=f"c{class_id}", position=np.array([x, y], float), yaw=0.0)
+    return Observation(
+        class_id=class_id, class_name=f"c{class_id}", position=np.array([x, y], float), yaw=0.0
+    )
 
 
 def make(**settings):

@@ -12,8 +12,12 @@ NORTH_FACING = {"translation_m": [1.0, 2.0, 3.0], "rotation_xyzw": quaternion_fr
 
 
 def track(pose=NORTH_FACING, yaw_rate=1.0):
-    return {"track_id": 1, "pose": pose, "velocity": {"linear_mps": [0.1, 0.2, 0.0], "angular_radps": [0, 0, yaw_rate]},
-            "covariance": None}
+    return {
+        "track_id": 1,
+        "pose": pose,
+        "velocity": {"linear_mps": [0.1, 0.2, 0.0], "angular_radps": [0, 0, yaw_rate]},
+        "covariance": None,
+    }
 
 
 def test_native_is_untouched():
@@ -53,7 +57,9 @@ def test_units_and_quaternion_order():
 
 def test_covariance_scales_with_units_and_turns_with_the_frame():
     covariance = np.diag([1.0, 4.0, 9.0, 0.1, 0.2, 0.3]).tolist()
-    converted = Convention(frame="ned", units="mm").apply_track({**track(), "covariance": covariance})
+    converted = Convention(frame="ned", units="mm").apply_track(
+        {**track(), "covariance": covariance}
+    )
     assert np.diag(converted["covariance"]) == pytest.approx([4e6, 1e6, 9e6, 0.2, 0.1, 0.3])
 
 

@@ -7,8 +7,8 @@ import tomllib
 import pytest
 import yaml
 import zenoh
-
 from support import REPO
+
 from fleetsight.common.settings import load_settings
 from fleetsight.runner import SERVICES
 from fleetsight.settings import FleetSightSettings

@@ -7,8 +7,9 @@ from fleetsight.proto.messages import FrameHeader
 
 
 def header(encoding: str, width: int = 64, height: int = 48) -> FrameHeader:
-    return FrameHeader(camera_id="cam0", seq=3, capture_ns=10, width=width, height=height,
-                       encoding=encoding)
+    return FrameHeader(
+        camera_id="cam0", seq=3, capture_ns=10, width=width, height=height, encoding=encoding
+    )
 
 
 def image() -> np.ndarray:

@@ -17,15 +17,40 @@ ORIGIN = Transform(translation_m=[0.5, 0.25, 0.0], rotation_xyzw=[0.0, 0.0, 0.0,
 
 def tracks(camera="cam0", seq=1, ids=(1, 2), class_names=("leader", "follower")) -> TrackSet:
     return TrackSet(
-        camera_id=camera, seq=seq, capture_ns=time.time_ns(), tracker="test", frame_id="world",
-        tracks=[Track(track_id=i, class_id=k, class_name=class_names[k], state="confirmed", pose=ORIGIN,
-                      age=5, hits=5, time_since_update=0) for k, i in enumerate(ids)],
+        camera_id=camera,
+        seq=seq,
+        capture_ns=time.time_ns(),
+        tracker="test",
+        frame_id="world",
+        tracks=[
+            Track(
+                track_id=i,
+                class_id=k,
+                class_name=class_names[k],
+                state="confirmed",
+                pose=ORIGIN,
+                age=5,
+                hits=5,
+                time_since_update=0,
+            )
+            for k, i in enumerate(ids)
+        ],
     )
 
 
 def status(service="camera", instance="cam0", camera="cam0", state="running") -> ServiceStatus:
-    return ServiceStatus(camera_id=camera, seq=1, capture_ns=time.time_ns(), service=service,
-                         instance=instance, pid=1, host="h", started_ns=1, fps=30.0, state=state)
+    return ServiceStatus(
+        camera_id=camera,
+        seq=1,
+        capture_ns=time.time_ns(),
+        service=service,
+        instance=instance,
+        pid=1,
+        host="h",
+        started_ns=1,
+        fps=30.0,
+        state=state,
+    )
 
 
 @pytest.fixture
@@ -43,8 +68,11 @@ def test_tracks_with_filters(app_parts):
     body = client.get("/v1/tracks").json()
     assert body["count"] == 4 and {s["camera_id"] for s in body["sets"]} == {"cam0", "cam1"}
     assert client.get("/v1/tracks", params={"camera": "cam1"}).json()["count"] == 2
-    assert [t["track_id"] for s in client.get("/v1/tracks", params={"id": "1,4"}).json()["sets"]
-            for t in s["tracks"]] == [1, 4]
+    assert [
+        t["track_id"]
+        for s in client.get("/v1/tracks", params={"id": "1,4"}).json()["sets"]
+        for t in s["tracks"]
+    ] == [1, 4]
     assert client.get("/v1/tracks", params={"class": "follower"}).json()["count"] == 2
     assert client.get("/v1/tracks", params={"class": "0"}).json()["count"] == 2
 
@@ -58,14 +86,17 @@ def test_one_track(app_parts):
     assert missing.status_code == 404 and "no track with id 8" in missing.json()["message"]
 
 
-@pytest.mark.parametrize("path, params, status_code, fragment", [
-    ("/v1/tracks", {"camera": "a/b"}, 400, "camera"),
-    ("/v1/tracks", {"id": "1,x"}, 400, "'x' is not a non-negative integer"),
-    ("/v1/tracks", {"class": "no spaces"}, 400, "class"),
-    ("/v1/tracks/abc", {}, 422, "track_id"),
-    ("/v1/tracks/-1", {}, 422, "track_id"),
-    ("/v1/poses", {"camera": "*"}, 400, "camera"),
-])
+@pytest.mark.parametrize(
+    "path, params, status_code, fragment",
+    [
+        ("/v1/tracks", {"camera": "a/b"}, 400, "camera"),
+        ("/v1/tracks", {"id": "1,x"}, 400, "'x' is not a non-negative integer"),
+        ("/v1/tracks", {"class": "no spaces"}, 400, "class"),
+        ("/v1/tracks/abc", {}, 422, "track_id"),
+        ("/v1/tracks/-1", {}, 422, "track_id"),
+        ("/v1/poses", {"camera": "*"}, 400, "camera"),
+    ],
+)
 def test_bad_parameters_get_json_errors(app_parts, path, params, status_code, fragment):
     client, _, _ = app_parts
     response = client.get(path, params=params)
@@ -76,10 +107,16 @@ def test_bad_parameters_get_json_errors(app_parts, path, params, status_code, fr
 
 def test_poses(app_parts):
     client, state, _ = app_parts
-    pose = Pose(detection_index=0, class_id=0, class_name="robot", score=0.9, camera=ORIGIN, world=ORIGIN)
+    pose = Pose(
+        detection_index=0, class_id=0, class_name="robot", score=0.9, camera=ORIGIN, world=ORIGIN
+    )
     state.put_poses(PoseSet(camera_id="cam0", seq=3, capture_ns=1, solver="planar", poses=[pose]))
     body = client.get("/v1/poses").json()
-    assert body["count"] == 1 and body["sets"][0]["poses"][0]["world"]["translation_m"] == [0.5, 0.25, 0.0]
+    assert body["count"] == 1 and body["sets"][0]["poses"][0]["world"]["translation_m"] == [
+        0.5,
+        0.25,
+        0.0,
+    ]
 
 
 def test_health_and_cameras(app_parts):
@@ -90,7 +127,10 @@ def test_health_and_cameras(app_parts):
     state.put_tracks(tracks("cam0", seq=4))
     health = client.get("/v1/health").json()
     assert health["status"] == "ok"
-    assert health["services"][0]["service"] == "camera" and health["services"][0]["status"]["fps"] == 30.0
+    assert (
+        health["services"][0]["service"] == "camera"
+        and health["services"][0]["status"]["fps"] == 30.0
+    )
     camera = client.get("/v1/cameras").json()["cameras"][0]
     assert camera["camera_id"] == "cam0" and camera["last_seq"] == 4 and camera["tracks"] == 2
     state.set_alive("camera", "cam0", False)
@@ -100,7 +140,9 @@ def test_health_and_cameras(app_parts):
 def test_openapi_is_served(app_parts):
     client, _, _ = app_parts
     paths = client.get("/openapi.json").json()["paths"]
-    assert {"/v1/health", "/v1/cameras", "/v1/tracks", "/v1/tracks/{track_id}", "/v1/poses"} <= set(paths)
+    assert {"/v1/health", "/v1/cameras", "/v1/tracks", "/v1/tracks/{track_id}", "/v1/poses"} <= set(
+        paths
+    )
     assert client.get("/docs").status_code == 200
 
 
@@ -114,7 +156,9 @@ def test_websocket_streams_and_counts_drops_per_client(app_parts):
         for seq in range(1, 11):
             client.portal.call(hub.publish, "tracks", tracks(seq=seq))
         second = slow.receive_json()
-        assert second["data"]["seq"] == 10 and second["dropped"] == 9 and second["dropped_total"] == 9
+        assert (
+            second["data"]["seq"] == 10 and second["dropped"] == 9 and second["dropped_total"] == 9
+        )
 
 
 def test_websocket_filters(app_parts):
@@ -133,14 +177,22 @@ def test_pose_stream(app_parts):
     with client.websocket_connect("/v1/stream/poses") as socket:
         _wait_for_clients(hub, 1)
         client.portal.call(hub.publish, "tracks", tracks())  # not for this stream
-        client.portal.call(hub.publish, "poses", PoseSet(camera_id="cam0", seq=5, capture_ns=1, solver="s"))
+        client.portal.call(
+            hub.publish, "poses", PoseSet(camera_id="cam0", seq=5, capture_ns=1, solver="s")
+        )
         assert socket.receive_json()["data"]["seq"] == 5
 
 
-@pytest.mark.parametrize("query, fragment", [
-    ("max_rate_hz=0", "max_rate_hz"), ("max_rate_hz=fast", "not a number"), ("ids=a", "ids"),
-    ("camera=%2A", "camera"), ("colour=red", "unknown parameter"),
-])
+@pytest.mark.parametrize(
+    "query, fragment",
+    [
+        ("max_rate_hz=0", "max_rate_hz"),
+        ("max_rate_hz=fast", "not a number"),
+        ("ids=a", "ids"),
+        ("camera=%2A", "camera"),
+        ("colour=red", "unknown parameter"),
+    ],
+)
 def test_websocket_bad_parameters(app_parts, query, fragment):
     client, _, _ = app_parts
     with client.websocket_connect(f"/v1/stream/tracks?{query}") as socket:
@@ -161,19 +213,26 @@ def test_a_closed_client_is_forgotten(app_parts):
 def _wait_for_clients(hub: StreamHub, count: int) -> None:
     deadline = time.monotonic() + 5
     while hub.client_count != count:
-        assert time.monotonic() < deadline, f"expected {count} stream clients, have {hub.client_count}"
+        assert time.monotonic() < deadline, (
+            f"expected {count} stream clients, have {hub.client_count}"
+        )
         time.sleep(0.01)
 
 
 def test_rest_conventions(app_parts):
     client, state, _ = app_parts
     state.put_tracks(tracks("cam0", ids=(1,)))
-    track = client.get("/v1/tracks", params={"frame": "ned", "units": "mm"}).json()["sets"][0]["tracks"][0]
+    track = client.get("/v1/tracks", params={"frame": "ned", "units": "mm"}).json()["sets"][0][
+        "tracks"
+    ][0]
     assert track["pose"]["translation_mm"] == pytest.approx([250.0, 500.0, 0.0])
     one = client.get("/v1/tracks/1", params={"quaternion": "wxyz"}).json()["track"]
     assert one["pose"]["rotation_wxyz"] == pytest.approx([1.0, 0.0, 0.0, 0.0])
     bad = client.get("/v1/tracks", params={"frame": "ecef"})
-    assert bad.status_code == 400 and "frame: 'ecef' is not one of enu, ned, unity" in bad.json()["message"]
+    assert (
+        bad.status_code == 400
+        and "frame: 'ecef' is not one of enu, ned, unity" in bad.json()["message"]
+    )
 
 
 def test_websocket_conventions(app_parts):
@@ -182,5 +241,7 @@ def test_websocket_conventions(app_parts):
         _wait_for_clients(hub, 1)
         client.portal.call(hub.publish, "tracks", tracks(ids=(1,)))
         message = socket.receive_json()
-        assert message["data"]["tracks"][0]["pose"]["translation_m"] == pytest.approx([-0.25, 0.0, 0.5])
+        assert message["data"]["tracks"][0]["pose"]["translation_m"] == pytest.approx(
+            [-0.25, 0.0, 0.5]
+        )
         assert message["data"]["convention"]["frame"] == "unity"

@@ -5,8 +5,13 @@ import pytest
 
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.geometry import (
-    invert, planar_pose, quaternion_from_rotation, quaternion_from_yaw, rotation_from_quaternion,
-    wrap_angle, yaw_from_quaternion,
+    invert,
+    planar_pose,
+    quaternion_from_rotation,
+    quaternion_from_yaw,
+    rotation_from_quaternion,
+    wrap_angle,
+    yaw_from_quaternion,
 )
 
 
@@ -46,10 +51,14 @@ def test_camera_looking_down_projects_the_origin_to_the_principal_point():
 def test_pixels_to_plane_inverts_project_with_distortion_and_tilt():
     tilt = math.radians(25)
     down = np.diag([1.0, -1.0, -1.0])
-    tilted = down @ np.array([[1, 0, 0], [0, math.cos(tilt), -math.sin(tilt)], [0, math.sin(tilt), math.cos(tilt)]])
-    calibration = CameraCalibration(distortion=[0.05, -0.02, 0.001, 0.0005, 0.0],
-                                    rotation_xyzw=quaternion_from_rotation(tilted),
-                                    position_m=[0.2, -0.5, 1.5])
+    tilted = down @ np.array(
+        [[1, 0, 0], [0, math.cos(tilt), -math.sin(tilt)], [0, math.sin(tilt), math.cos(tilt)]]
+    )
+    calibration = CameraCalibration(
+        distortion=[0.05, -0.02, 0.001, 0.0005, 0.0],
+        rotation_xyzw=quaternion_from_rotation(tilted),
+        position_m=[0.2, -0.5, 1.5],
+    )
     points = np.array([[0.1, -0.2, 0.12], [0.4, 0.3, 0.12], [-0.3, 0.0, 0.12]])
     pixels = calibration.project(points)
     assert np.allclose(calibration.pixels_to_plane(pixels, 0.12), points, atol=1e-6)

@@ -10,8 +10,15 @@ def test_data_keys_round_trip():
     assert keys.all_cameras("frame") == "fleetsight/*/frame"
 
 
-@pytest.mark.parametrize("key", ["fleetsight/cam0/unknown", "other/cam0/tracks", "fleetsight/a/b/tracks",
-                                 "fleetsight/@status/tracks"])
+@pytest.mark.parametrize(
+    "key",
+    [
+        "fleetsight/cam0/unknown",
+        "other/cam0/tracks",
+        "fleetsight/a/b/tracks",
+        "fleetsight/@status/tracks",
+    ],
+)
 def test_non_data_keys_are_refused(key):
     with pytest.raises(ValueError):
         keys.parse_data_key(key)

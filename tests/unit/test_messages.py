@@ -7,8 +7,17 @@ from pydantic import ValidationError
 from fleetsight.common.codec import decode_message, encode_message
 from fleetsight.common.errors import InvalidMessage, NonFiniteValue, NotJson, WrongSchema
 from fleetsight.proto.messages import (
-    SCHEMA_TAGS, Detection, DetectionSet, FrameHeader, Pose, PoseSet, ServiceStatus, Stage, Track,
-    TrackSet, Transform,
+    SCHEMA_TAGS,
+    Detection,
+    DetectionSet,
+    FrameHeader,
+    Pose,
+    PoseSet,
+    ServiceStatus,
+    Stage,
+    Track,
+    TrackSet,
+    Transform,
 )
 
 IDENTITY = Transform(translation_m=[1.0, 2.0, 0.0], rotation_xyzw=[0.0, 0.0, 0.0, 1.0])
@@ -16,9 +25,23 @@ IDENTITY = Transform(translation_m=[1.0, 2.0, 0.0], rotation_xyzw=[0.0, 0.0, 0.0
 
 def track_set(**overrides) -> TrackSet:
     fields = dict(
-        camera_id="cam0", seq=7, capture_ns=1_000, tracker="test", frame_id="world",
-        tracks=[Track(track_id=3, class_id=0, class_name="robot", state="confirmed", pose=IDENTITY,
-                      age=4, hits=4, time_since_update=0)],
+        camera_id="cam0",
+        seq=7,
+        capture_ns=1_000,
+        tracker="test",
+        frame_id="world",
+        tracks=[
+            Track(
+                track_id=3,
+                class_id=0,
+                class_name="robot",
+                state="confirmed",
+                pose=IDENTITY,
+                age=4,
+                hits=4,
+                time_since_update=0,
+            )
+        ],
     )
     fields.update(overrides)
     return TrackSet(**fields)
@@ -33,16 +56,23 @@ def test_round_trip_uses_schema_alias():
 
 def test_every_message_has_its_own_schema_tag():
     assert set(SCHEMA_TAGS) == {
-        "fleetsight.frameheader.v1", "fleetsight.detectionset.v1", "fleetsight.poseset.v1",
-        "fleetsight.trackset.v1", "fleetsight.servicestatus.v1", "fleetsight.groundtruthset.v1",
+        "fleetsight.frameheader.v1",
+        "fleetsight.detectionset.v1",
+        "fleetsight.poseset.v1",
+        "fleetsight.trackset.v1",
+        "fleetsight.servicestatus.v1",
+        "fleetsight.groundtruthset.v1",
     }
 
 
-@pytest.mark.parametrize("payload, error", [
-    (b"\x00\xff\x13random", NotJson),
-    (b'{"schema": "fleetsight.trackset.v1", "camera_id": "cam0"', NotJson),
-    (b"[1, 2, 3]", InvalidMessage),
-])
+@pytest.mark.parametrize(
+    "payload, error",
+    [
+        (b"\x00\xff\x13random", NotJson),
+        (b'{"schema": "fleetsight.trackset.v1", "camera_id": "cam0"', NotJson),
+        (b"[1, 2, 3]", InvalidMessage),
+    ],
+)
 def test_garbage_is_rejected_with_a_reason(payload, error):
     with pytest.raises(error):
         decode_message(payload, TrackSet)
@@ -81,11 +111,18 @@ def test_camera_ids_must_be_one_key_chunk(camera_id):
 
 
 def test_detection_shapes_are_checked():
-    good = dict(class_id=0, class_name="r", score=0.9, box_xyxy=[0, 0, 10, 10],
-                keypoints=[[1.0, 2.0, 0.5]])
+    good = dict(
+        class_id=0, class_name="r", score=0.9, box_xyxy=[0, 0, 10, 10], keypoints=[[1.0, 2.0, 0.5]]
+    )
     Detection(**good)
-    for bad in ({"box_xyxy": [10, 0, 0, 10]}, {"box_xyxy": [0, 0, 1]}, {"keypoints": [[1.0, 2.0]]},
-                {"keypoints": [[1.0, 2.0, 1.5]]}, {"score": 1.2}, {"score": math.nan}):
+    for bad in (
+        {"box_xyxy": [10, 0, 0, 10]},
+        {"box_xyxy": [0, 0, 1]},
+        {"keypoints": [[1.0, 2.0]]},
+        {"keypoints": [[1.0, 2.0, 1.5]]},
+        {"score": 1.2},
+        {"score": math.nan},
+    ):
         with pytest.raises(ValidationError):
             Detection(**{**good, **bad})
 
@@ -114,6 +151,15 @@ def test_with_stage_appends_and_keeps_original():
 
 
 def test_status_accepts_star_camera_scope():
-    ServiceStatus(camera_id="*", seq=1, capture_ns=1, service="detector", instance="a", pid=1,
-                  host="h", started_ns=1, fps=0.0)
+    ServiceStatus(
+        camera_id="*",
+        seq=1,
+        capture_ns=1,
+        service="detector",
+        instance="a",
+        pid=1,
+        host="h",
+        started_ns=1,
+        fps=0.0,
+    )
     DetectionSet(camera_id="cam0", seq=0, capture_ns=0, image_width=1, image_height=1, detector="d")

@@ -1,6 +1,6 @@
+from fleetsight.settings import FleetSightSettings
 from fleetsight.supervisor.config import RestartPolicy
 from fleetsight.supervisor.supervisor import RestartBudget, _tcp_endpoint, child_specs
-from fleetsight.settings import FleetSightSettings
 
 
 def test_backoff_doubles_up_to_its_cap():

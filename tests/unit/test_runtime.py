@@ -6,8 +6,8 @@ import time
 
 import pytest
 import zenoh
-
 from support import free_port
+
 from fleetsight.common.codec import decode_message, encode_message
 from fleetsight.common.errors import MessageRejected, TransportError
 from fleetsight.common.runtime import ServiceRuntime
@@ -22,7 +22,9 @@ pytestmark = pytest.mark.timeout(60)
 @pytest.fixture(scope="module")
 def network():
     port = free_port()
-    router = open_session(ZenohSettings(mode="router", listen=[f"tcp/127.0.0.1:{port}"], connect=[]))
+    router = open_session(
+        ZenohSettings(mode="router", listen=[f"tcp/127.0.0.1:{port}"], connect=[])
+    )
     clients = [open_session(ZenohSettings(connect=[f"tcp/127.0.0.1:{port}"])) for _ in range(2)]
     yield clients
     for session in clients + [router]:
@@ -39,14 +41,18 @@ def wait_until(predicate, timeout_s=5.0):
 
 
 def test_config_has_explicit_endpoints_and_no_multicast():
-    config = zenoh_config(ZenohSettings(connect=["tcp/127.0.0.1:1"], extra_config={"connect/timeout_ms": 500}))
+    config = zenoh_config(
+        ZenohSettings(connect=["tcp/127.0.0.1:1"], extra_config={"connect/timeout_ms": 500})
+    )
     assert json.loads(config.get_json("scouting/multicast/enabled")) is False
     assert json.loads(config.get_json("connect/endpoints")) == ["tcp/127.0.0.1:1"]
     assert json.loads(config.get_json("mode")) == "client"
 
 
 def test_unreachable_router_is_a_clear_error():
-    with pytest.raises(TransportError, match=r"cannot open a Zenoh client session .*tcp/127\.0\.0\.1:1"):
+    with pytest.raises(
+        TransportError, match=r"cannot open a Zenoh client session .*tcp/127\.0\.0\.1:1"
+    ):
         open_session(ZenohSettings(connect=["tcp/127.0.0.1:1"]))
     with pytest.raises(TransportError, match="invalid Zenoh config entry"):
         zenoh_config(ZenohSettings(extra_config={"mode": "emperor"}))
@@ -71,14 +77,23 @@ def test_worker_counts_rejections_and_keeps_handling(network):
     worker.start()
     statuses: list[ServiceStatus] = []
     status_subscriber = test_session.declare_subscriber(
-        keys.status_key("probe", "a"), lambda s: statuses.append(ServiceStatus.model_validate_json(s.payload.to_bytes())))
+        keys.status_key("probe", "a"),
+        lambda s: statuses.append(ServiceStatus.model_validate_json(s.payload.to_bytes())),
+    )
     time.sleep(0.3)
-    for payload in [b"garbage", *(encode_message(PoseSet(camera_id="cam0", seq=i, capture_ns=i + 1, solver="s"))
-                                   for i in (12, 13, 14, 15))]:
+    for payload in [
+        b"garbage",
+        *(
+            encode_message(PoseSet(camera_id="cam0", seq=i, capture_ns=i + 1, solver="s"))
+            for i in (12, 13, 14, 15)
+        ),
+    ]:
         test_session.put("fleetsight/cam0/poses", payload)
         time.sleep(0.1)
     assert wait_until(lambda: handled == [12, 15])
-    assert wait_until(lambda: statuses and statuses[-1].processed == 0 and statuses[-1].rejected == 2)
+    assert wait_until(
+        lambda: statuses and statuses[-1].processed == 0 and statuses[-1].rejected == 2
+    )
     last = statuses[-1]
     assert last.rejected_by_reason == {"not_json": 1, "superstition": 1} and last.errors == 1
     assert last.service == "probe" and last.camera_id == "*" and last.state == "running"
@@ -93,7 +108,8 @@ def test_liveliness_token_lives_and_dies_with_the_runtime(network):
     service_session, test_session = network
     events: list[tuple[str, zenoh.SampleKind]] = []
     subscriber = test_session.liveliness().declare_subscriber(
-        keys.ALL_ALIVE, lambda s: events.append((str(s.key_expr), s.kind)), history=True)
+        keys.ALL_ALIVE, lambda s: events.append((str(s.key_expr), s.kind)), history=True
+    )
     runtime = ServiceRuntime(service_session, "probe", "b")
     runtime.start()
     assert wait_until(lambda: ("fleetsight/@alive/probe/b", zenoh.SampleKind.PUT) in events)
@@ -118,7 +134,10 @@ def test_slow_worker_takes_the_newest_sample(network):
     worker.start()
     time.sleep(0.3)
     for seq in range(20):
-        test_session.put("fleetsight/slow/poses", encode_message(PoseSet(camera_id="slow", seq=seq, capture_ns=1, solver="s")))
+        test_session.put(
+            "fleetsight/slow/poses",
+            encode_message(PoseSet(camera_id="slow", seq=seq, capture_ns=1, solver="s")),
+        )
     time.sleep(0.5)
     gate.set()
     assert wait_until(lambda: seen and seen[-1] == 19)

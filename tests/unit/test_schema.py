@@ -22,8 +22,11 @@ def test_stale_detection_notices_a_change(tmp_path):
 
 def test_messages_validate_against_their_schema():
     schema = json.loads((SCHEMA_DIR / "TrackSet.json").read_text())
-    message = json.loads(encode_message(TrackSet(camera_id="cam0", seq=1, capture_ns=2, tracker="t",
-                                                 frame_id="world")))
+    message = json.loads(
+        encode_message(
+            TrackSet(camera_id="cam0", seq=1, capture_ns=2, tracker="t", frame_id="world")
+        )
+    )
     jsonschema.validate(message, schema)
     message["schema"] = "fleetsight.trackset.v2"
     try:
@@ -37,6 +40,18 @@ def test_messages_validate_against_their_schema():
 def test_header_schema_lists_encodings():
     schema = json.loads((SCHEMA_DIR / "FrameHeader.json").read_text())
     assert set(schema["properties"]["encoding"]["enum"]) == {"bgr8", "jpeg"}
-    FrameHeader.model_validate(json.loads(json.dumps(
-        {"schema": "fleetsight.frameheader.v1", "camera_id": "c", "seq": 0, "capture_ns": 0,
-         "width": 2, "height": 2, "encoding": "jpeg"})))
+    FrameHeader.model_validate(
+        json.loads(
+            json.dumps(
+                {
+                    "schema": "fleetsight.frameheader.v1",
+                    "camera_id": "c",
+                    "seq": 0,
+                    "capture_ns": 0,
+                    "width": 2,
+                    "height": 2,
+                    "encoding": "jpeg",
+                }
+            )
+        )
+    )

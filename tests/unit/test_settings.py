@@ -23,7 +23,9 @@ def test_defaults_are_the_demo():
 
 
 def test_yaml_and_toml_files(tmp_path):
-    (tmp_path / "a.yaml").write_text("gateway:\n  port: 9100\ncameras:\n  - id: left\n  - id: right\n")
+    (tmp_path / "a.yaml").write_text(
+        "gateway:\n  port: 9100\ncameras:\n  - id: left\n  - id: right\n"
+    )
     (tmp_path / "a.toml").write_text("[gateway]\nport = 9200\n")
     from_yaml = load_settings(FleetSightSettings, tmp_path / "a.yaml")
     assert from_yaml.gateway.port == 9100 and [c.id for c in from_yaml.cameras] == ["left", "right"]
@@ -33,7 +35,9 @@ def test_yaml_and_toml_files(tmp_path):
 def test_unknown_key_is_named(tmp_path):
     path = tmp_path / "bad.yaml"
     path.write_text("tracker:\n  algorithm:\n    gate_metres: 0.3\n")
-    with pytest.raises(ConfigError, match=r"tracker\.algorithm\.deepsort\.gate_metres: unknown key"):
+    with pytest.raises(
+        ConfigError, match=r"tracker\.algorithm\.deepsort\.gate_metres: unknown key"
+    ):
         load_settings(FleetSightSettings, path)
 
 
@@ -64,12 +68,15 @@ def test_unknown_environment_variables_are_errors(monkeypatch):
         load_settings(FleetSightSettings)
 
 
-@pytest.mark.parametrize("name, text, message", [
-    ("broken.yaml", "gateway: [unclosed\n", "not valid YAML"),
-    ("broken.toml", "[gateway\n", "not valid TOML"),
-    ("list.yaml", "- 1\n- 2\n", "mapping at the top level"),
-    ("config.ini", "[x]\n", "must end in"),
-])
+@pytest.mark.parametrize(
+    "name, text, message",
+    [
+        ("broken.yaml", "gateway: [unclosed\n", "not valid YAML"),
+        ("broken.toml", "[gateway\n", "not valid TOML"),
+        ("list.yaml", "- 1\n- 2\n", "mapping at the top level"),
+        ("config.ini", "[x]\n", "must end in"),
+    ],
+)
 def test_unreadable_files(tmp_path, name, text, message):
     path = tmp_path / name
     path.write_text(text)
@@ -107,7 +114,9 @@ def test_a_choice_without_type_tunes_the_default(tmp_path):
 
 def test_detector_backend_options_must_fit(tmp_path):
     path = tmp_path / "a.yaml"
-    path.write_text("detector:\n  model:\n    type: network\n    backend: onnx\n    model_map: map.json\n")
+    path.write_text(
+        "detector:\n  model:\n    type: network\n    backend: onnx\n    model_map: map.json\n"
+    )
     with pytest.raises(ConfigError, match="model_map is for backend ultralytics_onnx only"):
         load_settings(FleetSightSettings, path)
     path.write_text("detector:\n  model:\n    type: network\n    backend: onnx\n    device: cuda\n")

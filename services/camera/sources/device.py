@@ -20,7 +20,9 @@ _OPEN_TIMEOUT_MS = 5000
 
 class DeviceSourceSettings(StrictModel):
     type: Literal["device"] = "device"
-    device: int | str = Field(0, description="V4L2 index (0 is /dev/video0) or an rtsp:// or http:// URL")
+    device: int | str = Field(
+        0, description="V4L2 index (0 is /dev/video0) or an rtsp:// or http:// URL"
+    )
     width: int | None = Field(None, gt=0, description="request this width from the device")
     height: int | None = Field(None, gt=0)
     fps: float = Field(30.0, gt=0, le=240)
@@ -45,11 +47,20 @@ class DeviceSource(FrameSource):
         if isinstance(device, str) and device.isdigit():
             device = int(device)
         if isinstance(device, str) and device.split("://", 1)[0] not in ("rtsp", "http", "https"):
-            raise SourceError(f"device source: {device!r} is neither a device index nor an rtsp/http URL")
-        parameters = [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, _OPEN_TIMEOUT_MS, cv2.CAP_PROP_READ_TIMEOUT_MSEC, _OPEN_TIMEOUT_MS]
+            raise SourceError(
+                f"device source: {device!r} is neither a device index nor an rtsp/http URL"
+            )
+        parameters = [
+            cv2.CAP_PROP_OPEN_TIMEOUT_MSEC,
+            _OPEN_TIMEOUT_MS,
+            cv2.CAP_PROP_READ_TIMEOUT_MSEC,
+            _OPEN_TIMEOUT_MS,
+        ]
         capture = cv2.VideoCapture(device, cv2.CAP_ANY, parameters)
         if not capture.isOpened():
-            raise SourceError(f"device source: cannot open {device!r} (no such camera, busy, or unreachable)")
+            raise SourceError(
+                f"device source: cannot open {device!r} (no such camera, busy, or unreachable)"
+            )
         if self.settings.width:
             capture.set(cv2.CAP_PROP_FRAME_WIDTH, self.settings.width)
         if self.settings.height:
@@ -127,8 +138,13 @@ class RealSenseSource(FrameSource):
         capture_ns = time.time_ns()
         depth = None
         if self._align is not None:
-            depth = np.asanyarray(frames.get_depth_frame().get_data()).astype(np.float32) * self._depth_scale
-        return CapturedFrame(image=np.asanyarray(colour.get_data()).copy(), capture_ns=capture_ns, depth_m=depth)
+            depth = (
+                np.asanyarray(frames.get_depth_frame().get_data()).astype(np.float32)
+                * self._depth_scale
+            )
+        return CapturedFrame(
+            image=np.asanyarray(colour.get_data()).copy(), capture_ns=capture_ns, depth_m=depth
+        )
 
     def close(self) -> None:
         if self._pipeline is not None:

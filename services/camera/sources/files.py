@@ -44,7 +44,9 @@ class VideoSource(FrameSource):
             raise SourceError(f"video source: no such file {path}")
         capture = cv2.VideoCapture(str(path))
         if not capture.isOpened():
-            raise SourceError(f"video source: OpenCV cannot open {path} (unsupported or corrupt file)")
+            raise SourceError(
+                f"video source: OpenCV cannot open {path} (unsupported or corrupt file)"
+            )
         self._capture = capture
         file_fps = capture.get(cv2.CAP_PROP_FPS)
         if self.settings.fps is None and file_fps and np.isfinite(file_fps) and file_fps > 0:

@@ -29,15 +29,24 @@ def demo_arena() -> ArenaConfig:
     figure-eight, seen from 2 m (high enough that the formation stays in view), at 15 fps so the
     detector's CPU is not spent rendering frames it would skip."""
     return ArenaConfig(
-        fps=15.0, camera={"height_m": 2.0},
-        motion={"mode": "formation", "robots": 5, "formation": {"leader_path": "figure_eight", "path_scale": 0.5}},
+        fps=15.0,
+        camera={"height_m": 2.0},
+        motion={
+            "mode": "formation",
+            "robots": 5,
+            "formation": {"leader_path": "figure_eight", "path_scale": 0.5},
+        },
     )
 
 
 class SimSourceSettings(StrictModel):
     type: Literal["sim"] = "sim"
-    arena: ArenaConfig = Field(default_factory=demo_arena, description="robots, camera, motion, rendering")
-    frames: int | None = Field(None, ge=1, description="stop (or loop) after this many; None: forever")
+    arena: ArenaConfig = Field(
+        default_factory=demo_arena, description="robots, camera, motion, rendering"
+    )
+    frames: int | None = Field(
+        None, ge=1, description="stop (or loop) after this many; None: forever"
+    )
     loop: bool = Field(False, description="with `frames`: start the sequence again")
 
     @property
@@ -56,7 +65,11 @@ class SimSourceSettings(StrictModel):
 def _deep_merge(base: dict, override: dict) -> dict:
     merged = dict(base)
     for key, value in override.items():
-        merged[key] = _deep_merge(base[key], value) if isinstance(value, dict) and isinstance(base.get(key), dict) else value
+        merged[key] = (
+            _deep_merge(base[key], value)
+            if isinstance(value, dict) and isinstance(base.get(key), dict)
+            else value
+        )
     return merged
 
 
@@ -83,16 +96,25 @@ class SimSource(FrameSource):
         image, depth, truth = self.arena.render(self._frame_index)
         capture_ns = time.time_ns()
         self._frame_index += 1
-        return CapturedFrame(image=image, capture_ns=capture_ns, depth_m=depth,
-                             truth=ground_truth_message(truth, self.camera_id, capture_ns))
+        return CapturedFrame(
+            image=image,
+            capture_ns=capture_ns,
+            depth_m=depth,
+            truth=ground_truth_message(truth, self.camera_id, capture_ns),
+        )
 
 
 def calibration_of(camera: Camera) -> CameraCalibration:
     """The arena camera's exact calibration, as a lab's calibration file would give it."""
     K = camera.K
     return CameraCalibration(
-        width=camera.width, height=camera.height, fx=float(K[0, 0]), fy=float(K[1, 1]),
-        cx=float(K[0, 2]), cy=float(K[1, 2]), distortion=[float(d) for d in camera.dist],
+        width=camera.width,
+        height=camera.height,
+        fx=float(K[0, 0]),
+        fy=float(K[1, 1]),
+        cx=float(K[0, 2]),
+        cy=float(K[1, 2]),
+        distortion=[float(d) for d in camera.dist],
         position_m=[float(v) for v in camera.T_world_camera[:3, 3]],
         rotation_xyzw=quaternion_from_rotation(camera.T_world_camera[:3, :3]),
     )
@@ -108,14 +130,24 @@ def ground_truth_message(truth: FrameTruth, camera_id: str, capture_ns: int) -> 
         if robot.bbox_xywh is not None:
             x, y, w, h = (float(v) for v in robot.bbox_xywh)
             box = [x, y, x + w, y + h]
-        robots.append(RobotTruth(
-            robot_id=robot.robot_id, class_id=robot.class_id, class_name=robot.class_name,
-            world=_transform(robot.T_world_robot), camera=_transform(robot.T_camera_robot),
-            keypoints=keypoints, box_xyxy=box,
-        ))
-    return GroundTruthSet(camera_id=camera_id, seq=truth.frame_index, capture_ns=capture_ns, robots=robots)
+        robots.append(
+            RobotTruth(
+                robot_id=robot.robot_id,
+                class_id=robot.class_id,
+                class_name=robot.class_name,
+                world=_transform(robot.T_world_robot),
+                camera=_transform(robot.T_camera_robot),
+                keypoints=keypoints,
+                box_xyxy=box,
+            )
+        )
+    return GroundTruthSet(
+        camera_id=camera_id, seq=truth.frame_index, capture_ns=capture_ns, robots=robots
+    )
 
 
 def _transform(matrix: np.ndarray) -> Transform:
-    return Transform(translation_m=[float(v) for v in matrix[:3, 3]],
-                     rotation_xyzw=quaternion_from_rotation(matrix[:3, :3]))
+    return Transform(
+        translation_m=[float(v) for v in matrix[:3, 3]],
+        rotation_xyzw=quaternion_from_rotation(matrix[:3, :3]),
+    )

@@ -76,7 +76,9 @@ class SyntheticRenderer:
         shape = (_NOISE_BANK_SIZE, calibration.height, calibration.width, 3)
         # A bank of noise frames drawn once: fresh Gaussian noise per frame costs more than
         # the whole render and adds nothing the detector could tell apart.
-        self._noise = (rng.normal(0.0, noise_sigma, shape)).astype(np.int16) if noise_sigma else None
+        self._noise = (
+            (rng.normal(0.0, noise_sigma, shape)).astype(np.int16) if noise_sigma else None
+        )
 
     def render(self, poses: np.ndarray, frame_index: int) -> np.ndarray:
         """(H, W, 3) uint8 BGR image of robots at (N, 3) poses (x, y, yaw)."""
@@ -90,7 +92,9 @@ class SyntheticRenderer:
 
     def _far_to_near(self, poses: np.ndarray) -> np.ndarray:
         camera = np.asarray(self.calibration.position_m)
-        distance = np.linalg.norm(np.column_stack([poses[:, :2], np.zeros(len(poses))]) - camera, axis=1)
+        distance = np.linalg.norm(
+            np.column_stack([poses[:, :2], np.zeros(len(poses))]) - camera, axis=1
+        )
         return poses[np.argsort(-distance)]
 
     def _draw_robot(self, image: np.ndarray, world_from_robot: np.ndarray) -> None:
@@ -99,31 +103,75 @@ class SyntheticRenderer:
         wheel_length, wheel_width, wheel_height = 0.09, 0.045, 0.07
         for sx in (-1, 1):
             for sy in (-1, 1):
-                centre = (sx * (half_length - wheel_length / 2 - 0.01), sy * (half_width + wheel_width / 2))
-                self._fill_rectangle(image, world_from_robot, centre, wheel_length, wheel_width, wheel_height, WHEEL_BGR)
-        self._fill_rectangle(image, world_from_robot, (0.0, 0.0), robot.length_m, robot.width_m, robot.height_m, BODY_BGR)
-        self._fill_disc(image, world_from_robot, robot.marker_offset_m, robot.marker_radius_m, robot.height_m)
+                centre = (
+                    sx * (half_length - wheel_length / 2 - 0.01),
+                    sy * (half_width + wheel_width / 2),
+                )
+                self._fill_rectangle(
+                    image,
+                    world_from_robot,
+                    centre,
+                    wheel_length,
+                    wheel_width,
+                    wheel_height,
+                    WHEEL_BGR,
+                )
+        self._fill_rectangle(
+            image,
+            world_from_robot,
+            (0.0, 0.0),
+            robot.length_m,
+            robot.width_m,
+            robot.height_m,
+            BODY_BGR,
+        )
+        self._fill_disc(
+            image, world_from_robot, robot.marker_offset_m, robot.marker_radius_m, robot.height_m
+        )
 
     def _fill_rectangle(
-        self, image: np.ndarray, world_from_robot: np.ndarray, centre: tuple[float, float],
-        length: float, width: float, height: float, colour: tuple[int, int, int],
+        self,
+        image: np.ndarray,
+        world_from_robot: np.ndarray,
+        centre: tuple[float, float],
+        length: float,
+        width: float,
+        height: float,
+        colour: tuple[int, int, int],
     ) -> None:
         cx, cy = centre
         corners = np.array(
-            [[cx + dx * length / 2, cy + dy * width / 2, height, 1.0] for dx, dy in ((1, 1), (1, -1), (-1, -1), (-1, 1))]
+            [
+                [cx + dx * length / 2, cy + dy * width / 2, height, 1.0]
+                for dx, dy in ((1, 1), (1, -1), (-1, -1), (-1, 1))
+            ]
         )
         pixels = self.calibration.project((corners @ world_from_robot.T)[:, :3])
-        cv2.fillConvexPoly(image, np.round(pixels * 16).astype(np.int32), colour, cv2.LINE_AA, shift=4)
+        cv2.fillConvexPoly(
+            image, np.round(pixels * 16).astype(np.int32), colour, cv2.LINE_AA, shift=4
+        )
 
     def _fill_disc(
-        self, image: np.ndarray, world_from_robot: np.ndarray, offset: float, radius: float, height: float
+        self,
+        image: np.ndarray,
+        world_from_robot: np.ndarray,
+        offset: float,
+        radius: float,
+        height: float,
     ) -> None:
         angles = np.linspace(0, 2 * math.pi, 24, endpoint=False)
         rim = np.column_stack(
-            [offset + radius * np.cos(angles), radius * np.sin(angles), np.full(24, height), np.ones(24)]
+            [
+                offset + radius * np.cos(angles),
+                radius * np.sin(angles),
+                np.full(24, height),
+                np.ones(24),
+            ]
         )
         pixels = self.calibration.project((rim @ world_from_robot.T)[:, :3])
-        cv2.fillConvexPoly(image, np.round(pixels * 16).astype(np.int32), MARKER_BGR, cv2.LINE_AA, shift=4)
+        cv2.fillConvexPoly(
+            image, np.round(pixels * 16).astype(np.int32), MARKER_BGR, cv2.LINE_AA, shift=4
+        )
 
     def _render_floor(self) -> np.ndarray:
         """The floor texture warped into the image once: the camera does not move."""
@@ -135,12 +183,17 @@ class SyntheticRenderer:
             cv2.line(texture, (0, i), (size, i), (120, 128, 132), 3)
         half = _FLOOR_EXTENT_M / 2
         texture_corners = np.array([[0, 0], [size, 0], [size, size], [0, size]], np.float32)
-        world_corners = np.array([[-half, half, 0], [half, half, 0], [half, -half, 0], [-half, -half, 0]])
+        world_corners = np.array(
+            [[-half, half, 0], [half, half, 0], [half, -half, 0], [-half, -half, 0]]
+        )
         image_corners = self.calibration.project(world_corners).astype(np.float32)
         homography = cv2.getPerspectiveTransform(texture_corners, image_corners)
         return cv2.warpPerspective(
-            texture, homography, (self.calibration.width, self.calibration.height),
-            flags=cv2.INTER_AREA, borderValue=(90, 90, 90),
+            texture,
+            homography,
+            (self.calibration.width, self.calibration.height),
+            flags=cv2.INTER_AREA,
+            borderValue=(90, 90, 90),
         )
 
 
@@ -148,7 +201,10 @@ class SyntheticSource(FrameSource):
     """Frames of a SyntheticScene, stamped with the wall clock at read time."""
 
     def __init__(
-        self, settings: SyntheticSourceSettings, calibration: CameraCalibration, robot: SimpleRobotModel
+        self,
+        settings: SyntheticSourceSettings,
+        calibration: CameraCalibration,
+        robot: SimpleRobotModel,
     ) -> None:
         self.settings = settings
         self.scene = SyntheticScene(settings)

@@ -42,14 +42,20 @@ class DetectorParams:
 class Detector:
     """Runs one backend over frames of any size; outputs are in each frame's own pixels."""
 
-    def __init__(self, backend: Backend, params: DetectorParams | None = None,
-                 refiner: KeypointRefiner | None = None) -> None:
+    def __init__(
+        self,
+        backend: Backend,
+        params: DetectorParams | None = None,
+        refiner: KeypointRefiner | None = None,
+    ) -> None:
         self.backend = backend
         self.params = params or DetectorParams()
         self.class_names = list(backend.metadata.class_names)
         if refiner is not None and refiner.class_names != self.class_names:
-            raise ModelError(f"keypoint refiner {refiner.weights_path} knows classes {refiner.class_names}, the "
-                             f"detector model {self.class_names}: they must match (or run without the refiner)")
+            raise ModelError(
+                f"keypoint refiner {refiner.weights_path} knows classes {refiner.class_names}, the "
+                f"detector model {self.class_names}: they must match (or run without the refiner)"
+            )
         self.refiner = refiner
         backend.set_head_keypoints(refiner is None)  # the refiner's keypoints replace the head's
 
@@ -62,51 +68,84 @@ class Detector:
         found = [self._postprocess(raw[i], transforms[i]) for i in range(len(images_bgr))]
         if self.refiner is not None:
             refined = self.refiner.refine(images_bgr, [f.boxes_xyxy for f in found])
-            found = [f.refined(r, self.params.keypoint_rescoring).without_duplicates(self.params.refined_duplicate_iou)
-                     for f, r in zip(found, refined)]
+            found = [
+                f.refined(r, self.params.keypoint_rescoring).without_duplicates(
+                    self.params.refined_duplicate_iou
+                )
+                for f, r in zip(found, refined)
+            ]
         return [self._to_messages(f) for f in found]
 
-    def _letterbox_all(self, images_bgr: list[np.ndarray]) -> tuple[list[np.ndarray], list[LetterboxTransform]]:
+    def _letterbox_all(
+        self, images_bgr: list[np.ndarray]
+    ) -> tuple[list[np.ndarray], list[LetterboxTransform]]:
         height, width = self.backend.input_size
         inputs, transforms = [], []
         for index, image in enumerate(images_bgr):
-            if not isinstance(image, np.ndarray) or image.ndim != 3 or image.shape[2] != 3 \
-                    or image.dtype != np.uint8 or image.shape[0] < 2 or image.shape[1] < 2:
+            if (
+                not isinstance(image, np.ndarray)
+                or image.ndim != 3
+                or image.shape[2] != 3
+                or image.dtype != np.uint8
+                or image.shape[0] < 2
+                or image.shape[1] < 2
+            ):
                 shape = getattr(image, "shape", None)
                 dtype = getattr(image, "dtype", type(image).__name__)
-                raise InvalidMessage(f"frame {index}: expected (H, W, 3) uint8 BGR, got shape {shape} dtype {dtype}",
-                                     reason="bad_frame")
+                raise InvalidMessage(
+                    f"frame {index}: expected (H, W, 3) uint8 BGR, got shape {shape} dtype {dtype}",
+                    reason="bad_frame",
+                )
             letterboxed, transform = letterbox(image, height, width)
             inputs.append(letterboxed)
             transforms.append(transform)
         return inputs, transforms
 
-    def _postprocess(self, raw: np.ndarray, transform: LetterboxTransform) -> "FrameDetections":
-        candidates = self._best_candidates(self.backend.decode(raw, self.params.candidate_score_threshold))
-        kept, scores = soft_nms(candidates.boxes_xyxy, candidates.scores, candidates.class_ids, self.params.soft_nms)
+    def _postprocess(self, raw: np.ndarray, transform: LetterboxTransform) -> FrameDetections:
+        candidates = self._best_candidates(
+            self.backend.decode(raw, self.params.candidate_score_threshold)
+        )
+        kept, scores = soft_nms(
+            candidates.boxes_xyxy, candidates.scores, candidates.class_ids, self.params.soft_nms
+        )
         survivors = candidates.take(kept)
         keypoint_xy = transform.to_source(survivors.keypoints[..., :2])
         confidence = np.clip(survivors.keypoints[..., 2:], 0.0, 1.0)
-        return FrameDetections(transform.boxes_to_source(survivors.boxes_xyxy), np.clip(scores, 0.0, 1.0),
-                               survivors.class_ids, np.concatenate([keypoint_xy, confidence], axis=2),
-                               survivors.embeddings)
+        return FrameDetections(
+            transform.boxes_to_source(survivors.boxes_xyxy),
+            np.clip(scores, 0.0, 1.0),
+            survivors.class_ids,
+            np.concatenate([keypoint_xy, confidence], axis=2),
+            survivors.embeddings,
+        )
 
     def _best_candidates(self, candidates: Candidates) -> Candidates:
         if len(candidates) <= self.params.max_candidates:
             return candidates
-        best = np.argpartition(-candidates.scores, self.params.max_candidates)[:self.params.max_candidates]
+        best = np.argpartition(-candidates.scores, self.params.max_candidates)[
+            : self.params.max_candidates
+        ]
         return candidates.take(best)
 
-    def _to_messages(self, found: "FrameDetections") -> list[Detection]:
-        return [Detection(
-            class_id=int(found.class_ids[k]), class_name=self.class_names[int(found.class_ids[k])],
-            score=float(found.scores[k]), box_xyxy=[float(v) for v in found.boxes_xyxy[k]],
-            keypoints=found.keypoints[k].astype(np.float64).tolist(),
-            embedding=found.embeddings[k].astype(np.float64).tolist() if self.params.embeddings else None)
-            for k in range(len(found.scores))]
+    def _to_messages(self, found: FrameDetections) -> list[Detection]:
+        return [
+            Detection(
+                class_id=int(found.class_ids[k]),
+                class_name=self.class_names[int(found.class_ids[k])],
+                score=float(found.scores[k]),
+                box_xyxy=[float(v) for v in found.boxes_xyxy[k]],
+                keypoints=found.keypoints[k].astype(np.float64).tolist(),
+                embedding=found.embeddings[k].astype(np.float64).tolist()
+                if self.params.embeddings
+                else None,
+            )
+            for k in range(len(found.scores))
+        ]
 
 
-SEEN_KEYPOINT_CONFIDENCE = 0.2  # a refined keypoint above this counts towards its detection's keypoint quality
+SEEN_KEYPOINT_CONFIDENCE = (
+    0.2  # a refined keypoint above this counts towards its detection's keypoint quality
+)
 
 
 @dataclass(frozen=True)
@@ -120,7 +159,7 @@ class FrameDetections:
     keypoints: np.ndarray
     embeddings: np.ndarray
 
-    def refined(self, refinement: RefinedKeypoints, rescore: bool = False) -> "FrameDetections":
+    def refined(self, refinement: RefinedKeypoints, rescore: bool = False) -> FrameDetections:
         """The refiner's keypoints and class replace the one-stage head's. rescore: the score becomes
         the box score x the mean confidence of the keypoints the refiner sees (the usual top-down
         pose scoring: a robot whose keypoints are found ranks before one whose box alone is sure),
@@ -133,16 +172,29 @@ class FrameDetections:
             scores = scores * (confidence * seen).sum(axis=1) / np.maximum(seen.sum(axis=1), 1)
             order = np.flatnonzero(seen.any(axis=1))
         order = order[np.argsort(-scores[order], kind="stable")]
-        return FrameDetections(self.boxes_xyxy[order], scores[order],
-                               refinement.class_probabilities.argmax(axis=1)[order],
-                               refinement.keypoints[order], self.embeddings[order])
+        return FrameDetections(
+            self.boxes_xyxy[order],
+            scores[order],
+            refinement.class_probabilities.argmax(axis=1)[order],
+            refinement.keypoints[order],
+            self.embeddings[order],
+        )
 
-    def without_duplicates(self, iou_threshold: float) -> "FrameDetections":
+    def without_duplicates(self, iou_threshold: float) -> FrameDetections:
         """Hard NMS per class (best score kept): boxes overlapping >= iou_threshold are one robot."""
         if len(self.scores) < 2 or iou_threshold >= 1.0:
             return self
-        kept, _ = soft_nms(self.boxes_xyxy, self.scores, self.class_ids,
-                           SoftNmsParams(method="hard", iou_threshold=iou_threshold, score_threshold=1e-9))
+        kept, _ = soft_nms(
+            self.boxes_xyxy,
+            self.scores,
+            self.class_ids,
+            SoftNmsParams(method="hard", iou_threshold=iou_threshold, score_threshold=1e-9),
+        )
         kept = np.sort(kept)  # keep the best-first order Soft-NMS gave the survivors
-        return FrameDetections(self.boxes_xyxy[kept], self.scores[kept], self.class_ids[kept], self.keypoints[kept],
-                               self.embeddings[kept])
+        return FrameDetections(
+            self.boxes_xyxy[kept],
+            self.scores[kept],
+            self.class_ids[kept],
+            self.keypoints[kept],
+            self.embeddings[kept],
+        )

@@ -35,8 +35,9 @@ FORMAT_KEY = "fleetsight.format"
 METADATA_KEY = "fleetsight.metadata"
 
 
-def open_onnx_session(path: Path, threads: int | None, thread_spinning: bool = False,
-                      graph: bytes | None = None) -> "InferenceSession":
+def open_onnx_session(
+    path: Path, threads: int | None, thread_spinning: bool = False, graph: bytes | None = None
+) -> InferenceSession:
     """An onnxruntime CPU session for `path` (or for `graph`, a serialized model derived from it);
     missing or unreadable files raise ModelError naming it.
 
@@ -49,9 +50,17 @@ def open_onnx_session(path: Path, threads: int | None, thread_spinning: bool = F
     from onnxruntime.capi import onnxruntime_pybind11_state as runtime_errors
 
     # onnxruntime's own exception types derive from Exception directly, not from RuntimeError.
-    loading_errors = (runtime_errors.Fail, runtime_errors.InvalidProtobuf, runtime_errors.InvalidGraph,
-                      runtime_errors.NoSuchFile, runtime_errors.InvalidArgument, runtime_errors.NotImplemented,
-                      runtime_errors.RuntimeException, RuntimeError, OSError)
+    loading_errors = (
+        runtime_errors.Fail,
+        runtime_errors.InvalidProtobuf,
+        runtime_errors.InvalidGraph,
+        runtime_errors.NoSuchFile,
+        runtime_errors.InvalidArgument,
+        runtime_errors.NotImplemented,
+        runtime_errors.RuntimeException,
+        RuntimeError,
+        OSError,
+    )
     if not path.is_file():
         raise ModelError(f"detector model {path}: file not found")
     options = onnxruntime.SessionOptions()
@@ -63,11 +72,15 @@ def open_onnx_session(path: Path, threads: int | None, thread_spinning: bool = F
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     options.log_severity_level = 3
     try:
-        return onnxruntime.InferenceSession(graph if graph is not None else str(path), sess_options=options,
-                                            providers=["CPUExecutionProvider"])
+        return onnxruntime.InferenceSession(
+            graph if graph is not None else str(path),
+            sess_options=options,
+            providers=["CPUExecutionProvider"],
+        )
     except loading_errors as error:
-        raise ModelError(f"detector model {path}: not a loadable ONNX model (corrupt or truncated?): "
-                         f"{error}") from error
+        raise ModelError(
+            f"detector model {path}: not a loadable ONNX model (corrupt or truncated?): {error}"
+        ) from error
 
 
 def single_output_graph(path: Path, output_name: str) -> bytes:
@@ -84,46 +97,67 @@ def single_output_graph(path: Path, output_name: str) -> bytes:
     return pruned.SerializeToString()
 
 
-def session_input_shape(path: Path, session: "InferenceSession") -> list[int | str | None]:
+def session_input_shape(path: Path, session: InferenceSession) -> list[int | str | None]:
     """The single input's declared shape; a model with several inputs is refused."""
     inputs = session.get_inputs()
     if len(inputs) != 1:
         raise ModelError(f"detector model {path}: expected one image input, found {len(inputs)}")
     shape = list(inputs[0].shape)
     if len(shape) != 4 or shape[1] != 3:
-        raise ModelError(f"detector model {path}: input shape {shape} is not (batch, 3, height, width)")
+        raise ModelError(
+            f"detector model {path}: input shape {shape} is not (batch, 3, height, width)"
+        )
     return shape
 
 
-def run_session(session: "InferenceSession", batch: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
+def run_session(
+    session: InferenceSession, batch: np.ndarray, input_size: tuple[int, int]
+) -> np.ndarray:
     """batch (B, 3, H, W) float32 -> the model's first output, float32."""
     expected = (3, *input_size)
     if batch.ndim != 4 or tuple(batch.shape[1:]) != expected:
-        raise ValueError(f"batch shape {batch.shape} does not match (B, {expected[0]}, {expected[1]}, {expected[2]})")
+        raise ValueError(
+            f"batch shape {batch.shape} does not match (B, {expected[0]}, {expected[1]}, {expected[2]})"
+        )
     name = session.get_inputs()[0].name
-    return np.asarray(session.run(None, {name: np.ascontiguousarray(batch, dtype=np.float32)})[0], dtype=np.float32)
+    return np.asarray(
+        session.run(None, {name: np.ascontiguousarray(batch, dtype=np.float32)})[0],
+        dtype=np.float32,
+    )
 
 
-def read_fleetsight_metadata(path: Path, session: "InferenceSession") -> ModelMetadata:
+def read_fleetsight_metadata(path: Path, session: InferenceSession) -> ModelMetadata:
     """The ModelMetadata an export wrote into metadata_props; ModelError when absent or invalid."""
     properties = session.get_modelmeta().custom_metadata_map
     if properties.get(FORMAT_KEY) != ONNX_FORMAT:
-        raise ModelError(f"detector model {path}: not a FleetSight ONNX export (metadata {FORMAT_KEY!r} is "
-                         f"{properties.get(FORMAT_KEY)!r}, expected {ONNX_FORMAT!r}); for an Ultralytics pose "
-                         "export use the ultralytics_onnx backend")
-    return metadata_from_properties(path, properties, METADATA_KEY, ModelMetadata, FORMAT_VERSION, "detector model")
+        raise ModelError(
+            f"detector model {path}: not a FleetSight ONNX export (metadata {FORMAT_KEY!r} is "
+            f"{properties.get(FORMAT_KEY)!r}, expected {ONNX_FORMAT!r}); for an Ultralytics pose "
+            "export use the ultralytics_onnx backend"
+        )
+    return metadata_from_properties(
+        path, properties, METADATA_KEY, ModelMetadata, FORMAT_VERSION, "detector model"
+    )
 
 
-def metadata_from_properties(path: Path, properties: dict[str, str], key: str, metadata_type: type[M],
-                             format_version: int, what: str) -> M:
+def metadata_from_properties(
+    path: Path,
+    properties: dict[str, str],
+    key: str,
+    metadata_type: type[M],
+    format_version: int,
+    what: str,
+) -> M:
     """The metadata JSON an export wrote under metadata_props[key], validated and of `format_version`."""
     try:
         metadata = metadata_type.model_validate(json.loads(properties.get(key, "")))
     except (json.JSONDecodeError, pydantic.ValidationError) as error:
         raise ModelError(f"{what} {path}: invalid {key!r} metadata: {error}") from error
     if metadata.format_version != format_version:
-        raise ModelError(f"{what} {path}: format version {metadata.format_version}, this code reads "
-                         f"{format_version}")
+        raise ModelError(
+            f"{what} {path}: format version {metadata.format_version}, this code reads "
+            f"{format_version}"
+        )
     return metadata
 
 
@@ -133,8 +167,13 @@ class OnnxBackend(Backend):
 
     name = "onnx"
 
-    def __init__(self, model_path: str | Path, registry: RobotRegistry | None = None,
-                 threads: int | None = None, thread_spinning: bool = False) -> None:
+    def __init__(
+        self,
+        model_path: str | Path,
+        registry: RobotRegistry | None = None,
+        threads: int | None = None,
+        thread_spinning: bool = False,
+    ) -> None:
         self.weights_path = Path(model_path)
         self._session_options = (threads, thread_spinning)
         self.session = open_onnx_session(self.weights_path, threads, thread_spinning)
@@ -160,15 +199,20 @@ class OnnxBackend(Backend):
 
     def _check_input(self, shape: list[int | str | None]) -> None:
         height, width = shape[2], shape[3]
-        if (isinstance(height, int) and height != self.metadata.input_height) or \
-                (isinstance(width, int) and width != self.metadata.input_width):
-            raise ModelError(f"detector model {self.weights_path}: graph input {height}x{width} differs from the "
-                             f"metadata's {self.metadata.input_height}x{self.metadata.input_width}")
+        if (isinstance(height, int) and height != self.metadata.input_height) or (
+            isinstance(width, int) and width != self.metadata.input_width
+        ):
+            raise ModelError(
+                f"detector model {self.weights_path}: graph input {height}x{width} differs from the "
+                f"metadata's {self.metadata.input_height}x{self.metadata.input_width}"
+            )
 
     def forward(self, batch: np.ndarray) -> np.ndarray:
         raw = run_session(self.session, batch, self.input_size)
         channels = self.metadata.network.layout.channels
         if raw.ndim != 3 or raw.shape[2] != channels:
-            raise ModelError(f"detector model {self.weights_path}: output shape {raw.shape}, expected "
-                             f"(B, N, {channels})")
+            raise ModelError(
+                f"detector model {self.weights_path}: output shape {raw.shape}, expected "
+                f"(B, N, {channels})"
+            )
         return raw

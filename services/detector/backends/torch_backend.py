@@ -19,16 +19,25 @@ class TorchBackend(Backend):
 
     name = "torch"
 
-    def __init__(self, weights_path: str | Path | None = None, registry: RobotRegistry | None = None,
-                 device: str = "cpu", threads: int | None = None) -> None:
+    def __init__(
+        self,
+        weights_path: str | Path | None = None,
+        registry: RobotRegistry | None = None,
+        device: str = "cpu",
+        threads: int | None = None,
+    ) -> None:
         self.weights_path = Path(weights_path) if weights_path is not None else DEFAULT_WEIGHTS_PATH
         if device.startswith("cuda") and not torch.cuda.is_available():
-            raise ModelError(f"device {device!r} asked for, but this torch build sees no CUDA device")
+            raise ModelError(
+                f"device {device!r} asked for, but this torch build sees no CUDA device"
+            )
         if device != "cpu" and not device.startswith("cuda"):
             raise ModelError(f"unknown device {device!r}; use cpu or cuda[:N]")
         if threads is not None:
             torch.set_num_threads(int(threads))
-        self.network, self.metadata = load_model_file(self.weights_path, registry or load_registry())
+        self.network, self.metadata = load_model_file(
+            self.weights_path, registry or load_registry()
+        )
         self.device = torch.device(device)
         self.network.to(self.device)
 
@@ -39,8 +48,10 @@ class TorchBackend(Backend):
     def forward(self, batch: np.ndarray) -> np.ndarray:
         expected = (3, *self.input_size)
         if batch.ndim != 4 or tuple(batch.shape[1:]) != expected:
-            raise ValueError(f"batch shape {batch.shape} does not match (B, {expected[0]}, {expected[1]}, "
-                             f"{expected[2]})")
+            raise ValueError(
+                f"batch shape {batch.shape} does not match (B, {expected[0]}, {expected[1]}, "
+                f"{expected[2]})"
+            )
         with torch.inference_mode():
             images = torch.from_numpy(np.ascontiguousarray(batch, dtype=np.float32)).to(self.device)
             raw = self.network(images, head_keypoints=self.head_keypoints)

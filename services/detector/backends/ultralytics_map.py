@@ -36,7 +36,9 @@ class UltralyticsPoseMap(StrictModel):
 
     class_names: list[str] | None = Field(None, min_length=1)
     keypoint_names: list[str] | None = Field(None, min_length=1)
-    keypoint_dims: Literal[2, 3] | None = Field(None, description="3: x, y, visibility; 2: x, y only")
+    keypoint_dims: Literal[2, 3] | None = Field(
+        None, description="3: x, y, visibility; 2: x, y only"
+    )
     class_scores: ScoreKind = "score"
     keypoint_confidence: Literal["auto", "score", "logit"] = "auto"
     input_height: int | None = Field(None, gt=0)
@@ -86,8 +88,10 @@ def infer_layout(channels: int) -> PoseLayout:
     readings of the same count (C = 4, K = 16, ...) are possible, so anything else needs a map."""
     keypoint_rows = channels - 5
     if keypoint_rows < 3 or keypoint_rows % 3:
-        raise ModelError(f"output has {channels} channels, which is not 4 + 1 class + 3K; give a map file naming "
-                         "the classes and keypoints")
+        raise ModelError(
+            f"output has {channels} channels, which is not 4 + 1 class + 3K; give a map file naming "
+            "the classes and keypoints"
+        )
     return PoseLayout(("class0",), generic_names("keypoint", keypoint_rows // 3), 3)
 
 
@@ -102,13 +106,20 @@ def ultralytics_properties(properties: dict[str, str]) -> dict[str, object]:
     return parsed
 
 
-def resolve_layout(channels: int, pose_map: UltralyticsPoseMap, properties: dict[str, object]) -> PoseLayout:
+def resolve_layout(
+    channels: int, pose_map: UltralyticsPoseMap, properties: dict[str, object]
+) -> PoseLayout:
     """The layout from map file, then Ultralytics metadata, then the shape; it must fit `channels`."""
     class_names = pose_map.class_names or _names_from_properties(properties)
     kpt_shape = properties.get("kpt_shape")
-    dims = pose_map.keypoint_dims or (int(kpt_shape[1]) if isinstance(kpt_shape, (list, tuple)) else 3)
-    keypoint_count = len(pose_map.keypoint_names) if pose_map.keypoint_names else (
-        int(kpt_shape[0]) if isinstance(kpt_shape, (list, tuple)) else None)
+    dims = pose_map.keypoint_dims or (
+        int(kpt_shape[1]) if isinstance(kpt_shape, (list, tuple)) else 3
+    )
+    keypoint_count = (
+        len(pose_map.keypoint_names)
+        if pose_map.keypoint_names
+        else (int(kpt_shape[0]) if isinstance(kpt_shape, (list, tuple)) else None)
+    )
     if class_names is None and keypoint_count is None:
         layout = infer_layout(channels)
     else:
@@ -119,8 +130,10 @@ def resolve_layout(channels: int, pose_map: UltralyticsPoseMap, properties: dict
         keypoint_names = pose_map.keypoint_names or generic_names("keypoint", keypoint_count)
         layout = PoseLayout(tuple(class_names), tuple(keypoint_names), dims)
     if layout.num_classes < 1 or layout.num_keypoints < 1 or layout.channels != channels:
-        raise ModelError(f"{layout.num_classes} classes and {layout.num_keypoints} keypoints × {layout.keypoint_dims} "
-                         f"give {layout.channels} channels, but the output has {channels}")
+        raise ModelError(
+            f"{layout.num_classes} classes and {layout.num_keypoints} keypoints × {layout.keypoint_dims} "
+            f"give {layout.channels} channels, but the output has {channels}"
+        )
     return layout
 
 

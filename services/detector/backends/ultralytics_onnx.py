@@ -21,7 +21,13 @@ from ..network.decode import Candidates
 from ..network.model import NetworkSpec
 from .base import Backend
 from .onnx_backend import open_onnx_session, run_session, session_input_shape
-from .ultralytics_map import PoseLayout, UltralyticsPoseMap, load_pose_map, resolve_layout, ultralytics_properties
+from .ultralytics_map import (
+    PoseLayout,
+    UltralyticsPoseMap,
+    load_pose_map,
+    resolve_layout,
+    ultralytics_properties,
+)
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
@@ -42,8 +48,13 @@ class UltralyticsOnnxBackend(Backend):
     name = "ultralytics_onnx"
     embedding_dim = 0
 
-    def __init__(self, model_path: str | Path, map_path: str | Path | None = None,
-                 threads: int | None = None, thread_spinning: bool = False) -> None:
+    def __init__(
+        self,
+        model_path: str | Path,
+        map_path: str | Path | None = None,
+        threads: int | None = None,
+        thread_spinning: bool = False,
+    ) -> None:
         self.weights_path = Path(model_path)
         self.pose_map = load_pose_map(map_path) if map_path is not None else UltralyticsPoseMap()
         self.session = open_onnx_session(self.weights_path, threads, thread_spinning)
@@ -56,9 +67,13 @@ class UltralyticsOnnxBackend(Backend):
         self.metadata = ForeignModelMetadata(
             class_names=list(self.layout.class_names),
             keypoint_names=[list(self.layout.keypoint_names)] * self.layout.num_classes,
-            input_height=height, input_width=width)
+            input_height=height,
+            input_width=width,
+        )
 
-    def _input_size(self, shape: list[int | str | None], properties: dict[str, object]) -> tuple[int, int]:
+    def _input_size(
+        self, shape: list[int | str | None], properties: dict[str, object]
+    ) -> tuple[int, int]:
         if isinstance(shape[2], int) and isinstance(shape[3], int):
             return shape[2], shape[3]
         if self.pose_map.input_height and self.pose_map.input_width:
@@ -66,15 +81,19 @@ class UltralyticsOnnxBackend(Backend):
         imgsz = properties.get("imgsz")
         if isinstance(imgsz, (list, tuple)) and len(imgsz) == 2:
             return int(imgsz[0]), int(imgsz[1])
-        raise ModelError(f"detector model {self.weights_path}: input size is dynamic ({shape}); give input_height "
-                         "and input_width in the map file")
+        raise ModelError(
+            f"detector model {self.weights_path}: input size is dynamic ({shape}); give input_height "
+            "and input_width in the map file"
+        )
 
     def _layout(self, properties: dict[str, object]) -> PoseLayout:
         outputs = self.session.get_outputs()
         shape = list(outputs[0].shape)
         if len(outputs) != 1 or len(shape) != 3 or not isinstance(shape[1], int):
-            raise ModelError(f"detector model {self.weights_path}: expected one output [1, 4 + classes + 3K, N], "
-                             f"found {[list(o.shape) for o in outputs]} (an end-to-end/NMS export is not supported)")
+            raise ModelError(
+                f"detector model {self.weights_path}: expected one output [1, 4 + classes + 3K, N], "
+                f"found {[list(o.shape) for o in outputs]} (an end-to-end/NMS export is not supported)"
+            )
         try:
             return resolve_layout(shape[1], self.pose_map, properties)
         except ModelError as error:
@@ -84,21 +103,32 @@ class UltralyticsOnnxBackend(Backend):
         """batch (B, 3, H, W) -> (B, N, 4 + C + K·dims): anchors along axis 1, like our layout."""
         if self.fixed_batch is not None and len(batch) != self.fixed_batch:
             if self.fixed_batch != 1:
-                raise ValueError(f"this model takes batches of exactly {self.fixed_batch}, got {len(batch)}")
-            raw = np.concatenate([run_session(self.session, batch[i:i + 1], self.input_size) for i in range(len(batch))])
+                raise ValueError(
+                    f"this model takes batches of exactly {self.fixed_batch}, got {len(batch)}"
+                )
+            raw = np.concatenate(
+                [
+                    run_session(self.session, batch[i : i + 1], self.input_size)
+                    for i in range(len(batch))
+                ]
+            )
         else:
             raw = run_session(self.session, batch, self.input_size)
         if raw.ndim != 3 or raw.shape[1] != self.layout.channels:
-            raise ModelError(f"detector model {self.weights_path}: output shape {raw.shape}, expected "
-                             f"(B, {self.layout.channels}, N)")
+            raise ModelError(
+                f"detector model {self.weights_path}: output shape {raw.shape}, expected "
+                f"(B, {self.layout.channels}, N)"
+            )
         return np.ascontiguousarray(raw.transpose(0, 2, 1))
 
     def decode(self, raw: np.ndarray, score_threshold: float) -> Candidates:
         """One image's rows (N, 4 + C + K·dims) -> candidates (input pixels) scoring >= score_threshold."""
         layout = self.layout
         if raw.ndim != 2 or raw.shape[1] != layout.channels:
-            raise ValueError(f"Ultralytics pose output rows {raw.shape} do not have {layout.channels} channels")
-        class_scores = raw[:, 4:4 + layout.num_classes]
+            raise ValueError(
+                f"Ultralytics pose output rows {raw.shape} do not have {layout.channels} channels"
+            )
+        class_scores = raw[:, 4 : 4 + layout.num_classes]
         if self.pose_map.class_scores == "logit":
             class_scores = _sigmoid(class_scores)
         class_ids = class_scores.argmax(axis=1)
@@ -107,8 +137,13 @@ class UltralyticsOnnxBackend(Backend):
         centre, size = raw[keep, 0:2], raw[keep, 2:4]
         boxes = np.concatenate([centre - size / 2.0, centre + size / 2.0], axis=1)
         keypoints = self._keypoints(raw, keep, scores[keep])
-        return Candidates(boxes.astype(np.float32), scores[keep].astype(np.float32), class_ids[keep].astype(np.int64),
-                          keypoints.astype(np.float32), np.zeros((len(keep), 0), dtype=np.float32))
+        return Candidates(
+            boxes.astype(np.float32),
+            scores[keep].astype(np.float32),
+            class_ids[keep].astype(np.int64),
+            keypoints.astype(np.float32),
+            np.zeros((len(keep), 0), dtype=np.float32),
+        )
 
     def _keypoints(self, raw: np.ndarray, keep: np.ndarray, kept_scores: np.ndarray) -> np.ndarray:
         layout = self.layout
@@ -120,6 +155,8 @@ class UltralyticsOnnxBackend(Backend):
             return np.concatenate([block[keep], confidence], axis=2)
         visibility = block[..., 2]
         as_logits = self.pose_map.keypoint_confidence == "logit" or (
-            self.pose_map.keypoint_confidence == "auto" and bool(((visibility < 0) | (visibility > 1)).any()))
+            self.pose_map.keypoint_confidence == "auto"
+            and bool(((visibility < 0) | (visibility > 1)).any())
+        )
         confidence = _sigmoid(visibility[keep]) if as_logits else visibility[keep]
         return np.concatenate([block[keep, :, :2], confidence[..., None]], axis=2)

@@ -41,22 +41,40 @@ class BenchRun:
     detections: int = 0
 
     def to_dict(self) -> dict[str, object]:
-        return {"model": self.model, "backend": self.backend, "format": self.model_format, "frame": self.frame, "input": self.input,
-                "threads": self.threads, "median_ms": self.median_ms, "p90_ms": self.p90_ms,
-                "iterations": self.iterations, "refiner": self.refiner, "detections": self.detections}
+        return {
+            "model": self.model,
+            "backend": self.backend,
+            "format": self.model_format,
+            "frame": self.frame,
+            "input": self.input,
+            "threads": self.threads,
+            "median_ms": self.median_ms,
+            "p90_ms": self.p90_ms,
+            "iterations": self.iterations,
+            "refiner": self.refiner,
+            "detections": self.detections,
+        }
 
 
 def bench_frames(seed: int = BENCH_SEED) -> dict[str, np.ndarray]:
     """One rendered BGR frame per camera size name ("640x480", "1920x1080")."""
     frames = {}
     for name, preset in FRAME_PRESETS.items():
-        arena = Arena.from_config({"seed": require_evaluation_seed(seed), "camera": {"preset": preset}})
+        arena = Arena.from_config(
+            {"seed": require_evaluation_seed(seed), "camera": {"preset": preset}}
+        )
         frames[name] = arena.render(0)[0]
     return frames
 
 
-def time_detector(detector: Detector, frame_bgr: np.ndarray, iterations: int, warmup: int,
-                  budget_s: float = float("inf"), clock: Callable[[], float] = time.perf_counter) -> np.ndarray:
+def time_detector(
+    detector: Detector,
+    frame_bgr: np.ndarray,
+    iterations: int,
+    warmup: int,
+    budget_s: float = float("inf"),
+    clock: Callable[[], float] = time.perf_counter,
+) -> np.ndarray:
     """Wall-clock milliseconds of detect([frame]) after `warmup` untimed calls: `iterations` calls,
     or fewer (at least MIN_ITERATIONS) once `budget_s` seconds of timed calls have passed."""
     if iterations < 1:
@@ -65,7 +83,9 @@ def time_detector(detector: Detector, frame_bgr: np.ndarray, iterations: int, wa
         detector.detect([frame_bgr])
     timings: list[float] = []
     spent = 0.0
-    while len(timings) < iterations and (spent < budget_s or len(timings) < min(MIN_ITERATIONS, iterations)):
+    while len(timings) < iterations and (
+        spent < budget_s or len(timings) < min(MIN_ITERATIONS, iterations)
+    ):
         start = clock()
         detector.detect([frame_bgr])
         elapsed = clock() - start
@@ -74,21 +94,46 @@ def time_detector(detector: Detector, frame_bgr: np.ndarray, iterations: int, wa
     return np.array(timings)
 
 
-def bench_run(model: str, detector: Detector, frame_name: str, frame_bgr: np.ndarray, threads: int,
-              iterations: int, warmup: int, budget_s: float) -> BenchRun:
+def bench_run(
+    model: str,
+    detector: Detector,
+    frame_name: str,
+    frame_bgr: np.ndarray,
+    threads: int,
+    iterations: int,
+    warmup: int,
+    budget_s: float,
+) -> BenchRun:
     timings = time_detector(detector, frame_bgr, iterations, warmup, budget_s)
     height, width = detector.backend.input_size
-    runtime = "torch" if detector.backend.name == "torch" else "onnx"  # Ultralytics files run on ONNX Runtime too
+    runtime = (
+        "torch" if detector.backend.name == "torch" else "onnx"
+    )  # Ultralytics files run on ONNX Runtime too
     model_format = "ultralytics" if detector.backend.name == "ultralytics_onnx" else "fleetsight"
     detections = len(detector.detect([frame_bgr])[0])  # how many robots the refiner's time covers
-    return BenchRun(model, runtime, model_format, frame_name, f"{width}x{height}", threads,
-                    float(np.median(timings)), float(np.percentile(timings, 90)), len(timings),
-                    detector.refiner is not None, detections)
+    return BenchRun(
+        model,
+        runtime,
+        model_format,
+        frame_name,
+        f"{width}x{height}",
+        threads,
+        float(np.median(timings)),
+        float(np.percentile(timings, 90)),
+        len(timings),
+        detector.refiner is not None,
+        detections,
+    )
 
 
 def markdown_table(runs: list[BenchRun]) -> str:
-    lines = ["| model | backend | format | frame | input (W×H) | threads | refiner (robots) | median ms | p90 ms |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {r.model} | {r.backend} | {r.model_format} | {r.frame} | {r.input} | {r.threads} | "
-              f"{'yes' if r.refiner else 'no'} ({r.detections}) | {r.median_ms:.1f} | {r.p90_ms:.1f} |" for r in runs]
+    lines = [
+        "| model | backend | format | frame | input (W×H) | threads | refiner (robots) | median ms | p90 ms |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {r.model} | {r.backend} | {r.model_format} | {r.frame} | {r.input} | {r.threads} | "
+        f"{'yes' if r.refiner else 'no'} ({r.detections}) | {r.median_ms:.1f} | {r.p90_ms:.1f} |"
+        for r in runs
+    ]
     return "\n".join(lines)

@@ -63,22 +63,41 @@ class CocoAccumulator:
     truths: list[dict[str, object]] = field(default_factory=list)
     results: list[dict[str, object]] = field(default_factory=list)
 
-    def add(self, robots: tuple[TruthRobot, ...], detections: list[Detection], width: int, height: int) -> None:
+    def add(
+        self, robots: tuple[TruthRobot, ...], detections: list[Detection], width: int, height: int
+    ) -> None:
         image_id = len(self.images) + 1
         self.images.append({"id": image_id, "width": width, "height": height})
         for robot in robots:
             keypoints = np.concatenate([robot.keypoints_px, robot.visibility[:, None]], axis=1)
-            keypoints[robot.visibility == 0] = 0.0  # COCO: v = 0 means "not labelled", position unused
+            keypoints[robot.visibility == 0] = (
+                0.0  # COCO: v = 0 means "not labelled", position unused
+            )
             x, y, w, h = (float(v) for v in robot.bbox_xywh)
             labelled = int((robot.visibility > 0).sum())
-            self.truths.append({"id": len(self.truths) + 1, "image_id": image_id, "category_id": robot.class_id + 1,
-                                "bbox": [x, y, w, h], "area": w * h, "iscrowd": int(labelled < MIN_SCORED_KEYPOINTS),
-                                "keypoints": keypoints.ravel().tolist(), "num_keypoints": labelled})
+            self.truths.append(
+                {
+                    "id": len(self.truths) + 1,
+                    "image_id": image_id,
+                    "category_id": robot.class_id + 1,
+                    "bbox": [x, y, w, h],
+                    "area": w * h,
+                    "iscrowd": int(labelled < MIN_SCORED_KEYPOINTS),
+                    "keypoints": keypoints.ravel().tolist(),
+                    "num_keypoints": labelled,
+                }
+            )
         for detection in detections:
             x1, y1, x2, y2 = detection.box_xyxy
-            self.results.append({"image_id": image_id, "category_id": detection.class_id + 1,
-                                 "bbox": [x1, y1, x2 - x1, y2 - y1], "score": detection.score,
-                                 "keypoints": np.asarray(detection.keypoints).ravel().tolist()})
+            self.results.append(
+                {
+                    "image_id": image_id,
+                    "category_id": detection.class_id + 1,
+                    "bbox": [x1, y1, x2 - x1, y2 - y1],
+                    "score": detection.score,
+                    "keypoints": np.asarray(detection.keypoints).ravel().tolist(),
+                }
+            )
 
     @property
     def ignored(self) -> int:
@@ -87,26 +106,37 @@ class CocoAccumulator:
 
     def figures(self) -> ApFigures:
         box = self._evaluate("bbox", None, None)
-        per_class = [self._evaluate("keypoints", robot.class_id + 1, keypoint_sigmas(robot))
-                     for robot in self.registry.robot_types]
+        per_class = [
+            self._evaluate("keypoints", robot.class_id + 1, keypoint_sigmas(robot))
+            for robot in self.registry.robot_types
+        ]
         scored = [s for s in per_class if s[0] >= 0]
         keypoint_ap = float(np.mean([s[0] for s in scored])) if scored else -1.0
         keypoint_ap50 = float(np.mean([s[1] for s in scored])) if scored else -1.0
         return ApFigures(keypoint_ap, keypoint_ap50, float(box[0]), float(box[1]))
 
-    def _evaluate(self, kind: str, category_id: int | None, sigmas: np.ndarray | None) -> tuple[float, float]:
+    def _evaluate(
+        self, kind: str, category_id: int | None, sigmas: np.ndarray | None
+    ) -> tuple[float, float]:
         from pycocotools.coco import COCO
         from pycocotools.cocoeval import COCOeval
 
-        if category_id is not None and not any(t["category_id"] == category_id and not t["iscrowd"]
-                                               for t in self.truths):
+        if category_id is not None and not any(
+            t["category_id"] == category_id and not t["iscrowd"] for t in self.truths
+        ):
             return -1.0, -1.0
         categories = [{"id": r.class_id + 1, "name": r.name} for r in self.registry.robot_types]
         with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints progress chatter
             truth = COCO()
-            truth.dataset = {"images": self.images, "annotations": self.truths, "categories": categories}
+            truth.dataset = {
+                "images": self.images,
+                "annotations": self.truths,
+                "categories": categories,
+            }
             truth.createIndex()
-            results = [r for r in self.results if category_id is None or r["category_id"] == category_id]
+            results = [
+                r for r in self.results if category_id is None or r["category_id"] == category_id
+            ]
             if not results:
                 return 0.0, 0.0
             evaluation = COCOeval(truth, truth.loadRes(results), kind)

@@ -49,28 +49,42 @@ class EvaluationPlan:
 class DetectorEvaluation:
     """Runs one detector over an EvaluationPlan; `progress` is called once per frame."""
 
-    def __init__(self, detector: Detector, plan: EvaluationPlan, registry: RobotRegistry | None = None) -> None:
+    def __init__(
+        self, detector: Detector, plan: EvaluationPlan, registry: RobotRegistry | None = None
+    ) -> None:
         self.detector = detector
         self.plan = plan
         self.registry = registry or load_registry()
 
     def run(self, model_name: str, progress: Any = None) -> dict[str, Any]:
         by_height = {self._key(h): self._score_height(h, progress) for h in self.plan.heights_m}
-        return {"model": model_name, "seeds": list(self.plan.seeds), "frames_per_sequence":
-                self.plan.frames_per_sequence, "robots": ROBOTS, "by_height": by_height}
+        return {
+            "model": model_name,
+            "seeds": list(self.plan.seeds),
+            "frames_per_sequence": self.plan.frames_per_sequence,
+            "robots": ROBOTS,
+            "by_height": by_height,
+        }
 
     @staticmethod
     def _key(height_m: float) -> str:
         return f"{height_m:.1f}"
 
     def _score_height(self, height_m: float, progress: Any) -> dict[str, float | None]:
-        frames = ((frame.image_bgr, frame.robots) for seed in self.plan.seeds
-                  for frame in evaluation_frames(seed, height_m, self.plan.frames_per_sequence))
+        frames = (
+            (frame.image_bgr, frame.robots)
+            for seed in self.plan.seeds
+            for frame in evaluation_frames(seed, height_m, self.plan.frames_per_sequence)
+        )
         return score_frames(self.detector, frames, self.registry, progress)
 
 
-def score_frames(detector: Detector, frames: Iterable[tuple[np.ndarray, tuple[TruthRobot, ...]]],
-                 registry: RobotRegistry, progress: Any = None) -> dict[str, float | None]:
+def score_frames(
+    detector: Detector,
+    frames: Iterable[tuple[np.ndarray, tuple[TruthRobot, ...]]],
+    registry: RobotRegistry,
+    progress: Any = None,
+) -> dict[str, float | None]:
     """Detect on every (BGR image, true robots) pair and score them all together."""
     coco = CocoAccumulator(registry)
     keypoint_errors = KeypointErrorAccumulator()
@@ -83,18 +97,29 @@ def score_frames(detector: Detector, frames: Iterable[tuple[np.ndarray, tuple[Tr
             progress.update(1)
     figures = coco.figures()
     error = keypoint_errors.mean_px()
-    return {"keypoint_ap": figures.keypoint_ap, "keypoint_ap50": figures.keypoint_ap50,
-            "box_ap": figures.box_ap, "box_ap50": figures.box_ap50,
-            "keypoint_error_px": None if math.isnan(error) else error,
-            "robots_in_view": len(coco.truths), "robots_ignored": coco.ignored, "detections": len(coco.results)}
+    return {
+        "keypoint_ap": figures.keypoint_ap,
+        "keypoint_ap50": figures.keypoint_ap50,
+        "box_ap": figures.box_ap,
+        "box_ap50": figures.box_ap50,
+        "keypoint_error_px": None if math.isnan(error) else error,
+        "robots_in_view": len(coco.truths),
+        "robots_ignored": coco.ignored,
+        "detections": len(coco.results),
+    }
 
 
 def markdown_table(report: dict[str, Any]) -> str:
     """The report's figures as a Markdown table, one row per camera height."""
-    lines = ["| camera height (m) | keypoint AP | keypoint AP50 | box AP | box AP50 | keypoint error (px) | "
-             "robots in view (ignored) |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| camera height (m) | keypoint AP | keypoint AP50 | box AP | box AP50 | keypoint error (px) | "
+        "robots in view (ignored) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for height, row in report["by_height"].items():
         error = "–" if row["keypoint_error_px"] is None else f"{row['keypoint_error_px']:.2f}"
-        lines.append(f"| {height} | {row['keypoint_ap']:.3f} | {row['keypoint_ap50']:.3f} | {row['box_ap']:.3f} | "
-                     f"{row['box_ap50']:.3f} | {error} | {row['robots_in_view']} ({row.get('robots_ignored', 0)}) |")
+        lines.append(
+            f"| {height} | {row['keypoint_ap']:.3f} | {row['keypoint_ap50']:.3f} | {row['box_ap']:.3f} | "
+            f"{row['box_ap50']:.3f} | {error} | {row['robots_in_view']} ({row.get('robots_ignored', 0)}) |"
+        )
     return "\n".join(lines)

@@ -26,24 +26,33 @@ def backend_for_file(path: Path) -> BackendName:
     if path.suffix == ".pt":
         return "torch"
     if path.suffix != ".onnx":
-        raise ModelError(f"detector model {path}: unknown backend for suffix {path.suffix!r}; supported: .pt "
-                         "(torch weights), .onnx (FleetSight export or Ultralytics pose export)")
+        raise ModelError(
+            f"detector model {path}: unknown backend for suffix {path.suffix!r}; supported: .pt "
+            "(torch weights), .onnx (FleetSight export or Ultralytics pose export)"
+        )
     from ..backends.onnx_backend import FORMAT_KEY, ONNX_FORMAT, open_onnx_session
 
     properties = open_onnx_session(path, threads=1).get_modelmeta().custom_metadata_map
     return "onnx" if properties.get(FORMAT_KEY) == ONNX_FORMAT else "ultralytics_onnx"
 
 
-def load_backend(path: str | Path, backend: BackendName | None = None, map_path: str | Path | None = None,
-                 threads: int | None = 2, thread_spinning: bool = False) -> Backend:
+def load_backend(
+    path: str | Path,
+    backend: BackendName | None = None,
+    map_path: str | Path | None = None,
+    threads: int | None = 2,
+    thread_spinning: bool = False,
+) -> Backend:
     """The backend `backend` names (None: the one `backend_for_file` picks) loaded from `path`;
     thread_spinning: ONNX Runtime's threads spin between runs (open_onnx_session; only worth it for a
     model that runs alone, without the refiner)."""
     path = Path(path)
     chosen = backend or backend_for_file(path)
     if map_path is not None and chosen != "ultralytics_onnx":
-        raise ModelError(f"--model-map {map_path} applies to Ultralytics pose ONNX models only; {path} is read by "
-                         f"the {chosen} backend")
+        raise ModelError(
+            f"--model-map {map_path} applies to Ultralytics pose ONNX models only; {path} is read by "
+            f"the {chosen} backend"
+        )
     if chosen == "torch":
         from ..backends.torch_backend import TorchBackend
 
@@ -55,8 +64,12 @@ def load_backend(path: str | Path, backend: BackendName | None = None, map_path:
     if chosen == "ultralytics_onnx":
         from ..backends.ultralytics_onnx import UltralyticsOnnxBackend
 
-        return UltralyticsOnnxBackend(path, map_path, threads=threads, thread_spinning=thread_spinning)
-    raise ModelError(f"detector model {path}: unknown backend {chosen!r}; use torch, onnx or ultralytics_onnx")
+        return UltralyticsOnnxBackend(
+            path, map_path, threads=threads, thread_spinning=thread_spinning
+        )
+    raise ModelError(
+        f"detector model {path}: unknown backend {chosen!r}; use torch, onnx or ultralytics_onnx"
+    )
 
 
 @dataclass(frozen=True)
@@ -68,9 +81,15 @@ class RefinerOption:
     flip_test: bool = True
 
 
-def detector_for(backend: Backend, params: DetectorParams | None = None, refiner: bool | None = None,
-                 refiner_path: str | Path | None = None, device: str = "cpu", threads: int | None = 1,
-                 refiner_flip_test: bool = True) -> Detector:
+def detector_for(
+    backend: Backend,
+    params: DetectorParams | None = None,
+    refiner: bool | None = None,
+    refiner_path: str | Path | None = None,
+    device: str = "cpu",
+    threads: int | None = 1,
+    refiner_flip_test: bool = True,
+) -> Detector:
     """A Detector over `backend`; embeddings are switched off for models that have none.
 
     refiner None: the keypoint refiner runs behind our own models (torch, onnx) and not behind an
@@ -90,7 +109,12 @@ def detector_for(backend: Backend, params: DetectorParams | None = None, refiner
     if refiner_path is None and backend.name == "onnx":
         refiner_path = Path(backend.weights_path).parent / ONNX_REFINER_NAME
         if not refiner_path.is_file():
-            raise ModelError(f"keypoint refiner {refiner_path}: file not found; `fleetsight export detector --onnx` "
-                             "writes it beside the detector's ONNX file (or run without the refiner)")
-    return Detector(backend, params, KeypointRefiner(refiner_path, device=device, threads=threads,
-                                                     flip_test=refiner_flip_test))
+            raise ModelError(
+                f"keypoint refiner {refiner_path}: file not found; `fleetsight export detector --onnx` "
+                "writes it beside the detector's ONNX file (or run without the refiner)"
+            )
+    return Detector(
+        backend,
+        params,
+        KeypointRefiner(refiner_path, device=device, threads=threads, flip_test=refiner_flip_test),
+    )

@@ -26,17 +26,34 @@ def _write_json(path: Path | None, document: dict[str, object]) -> None:
     print(f"wrote {path}")
 
 
-def _evaluated_detector(model_path: Path, model_map: Path | None, threads: int, refiner: RefinerOption,
-                        score_threshold: float) -> Detector:
+def _evaluated_detector(
+    model_path: Path,
+    model_map: Path | None,
+    threads: int,
+    refiner: RefinerOption,
+    score_threshold: float,
+) -> Detector:
     """The detector as the service builds it, keeping detections down to `score_threshold`."""
     params = DetectorParams(soft_nms=SoftNmsParams(score_threshold=score_threshold))
-    return detector_for(load_backend(model_path, map_path=model_map, threads=threads), params,
-                        refiner=refiner.enabled, refiner_path=refiner.path, refiner_flip_test=refiner.flip_test)
+    return detector_for(
+        load_backend(model_path, map_path=model_map, threads=threads),
+        params,
+        refiner=refiner.enabled,
+        refiner_path=refiner.path,
+        refiner_flip_test=refiner.flip_test,
+    )
 
 
-def run_labelled_evaluation(model: Path | None, model_map: Path | None, labels: Path, images_dir: Path,
-                            threads: int, json_path: Path | None, refiner: RefinerOption = RefinerOption(),
-                            score_threshold: float = EVALUATION_SCORE_THRESHOLD) -> int:
+def run_labelled_evaluation(
+    model: Path | None,
+    model_map: Path | None,
+    labels: Path,
+    images_dir: Path,
+    threads: int,
+    json_path: Path | None,
+    refiner: RefinerOption = RefinerOption(),
+    score_threshold: float = EVALUATION_SCORE_THRESHOLD,
+) -> int:
     """Score a lab's own COCO-keypoints set with the metrics and JSON of the arena evaluation."""
     from tqdm import tqdm
 
@@ -50,17 +67,33 @@ def run_labelled_evaluation(model: Path | None, model_map: Path | None, labels: 
     registry = load_registry()
     labelled = load_coco_keypoints(labels, images_dir, registry)
     with tqdm(total=len(labelled), desc="eval detector", unit="image") as progress:
-        row = score_frames(detector, ((item.read_bgr(), item.robots) for item in labelled), registry, progress)
-    report = {"model": str(model_path), "seeds": [], "labels": str(labels), "images": len(labelled),
-              "score_threshold": score_threshold, "by_height": {"all": row}}
+        row = score_frames(
+            detector, ((item.read_bgr(), item.robots) for item in labelled), registry, progress
+        )
+    report = {
+        "model": str(model_path),
+        "seeds": [],
+        "labels": str(labels),
+        "images": len(labelled),
+        "score_threshold": score_threshold,
+        "by_height": {"all": row},
+    }
     print(markdown_table(report))
     _write_json(json_path, report)
     return 0
 
 
-def run_evaluation(model: Path | None, model_map: Path | None, seeds: tuple[int, ...] | None, frames: int | None,
-                   threads: int, json_path: Path | None, refiner: RefinerOption = RefinerOption(),
-                   tuning: bool = False, score_threshold: float = EVALUATION_SCORE_THRESHOLD) -> int:
+def run_evaluation(
+    model: Path | None,
+    model_map: Path | None,
+    seeds: tuple[int, ...] | None,
+    frames: int | None,
+    threads: int,
+    json_path: Path | None,
+    refiner: RefinerOption = RefinerOption(),
+    tuning: bool = False,
+    score_threshold: float = EVALUATION_SCORE_THRESHOLD,
+) -> int:
     from tqdm import tqdm
 
     from fleetsight.arena.seeds import SeedSplitError
@@ -70,8 +103,14 @@ def run_evaluation(model: Path | None, model_map: Path | None, seeds: tuple[int,
     model_path = model or DEFAULT_WEIGHTS_PATH
     detector = _evaluated_detector(model_path, model_map, threads, refiner, score_threshold)
     try:
-        plan = EvaluationPlan(tuning=tuning, **{k: v for k, v in (("seeds", seeds), ("frames_per_sequence", frames))
-                                                if v is not None})
+        plan = EvaluationPlan(
+            tuning=tuning,
+            **{
+                k: v
+                for k, v in (("seeds", seeds), ("frames_per_sequence", frames))
+                if v is not None
+            },
+        )
     except (SeedSplitError, ValueError) as error:
         raise ConfigError(f"eval detector: {error}") from error
     with tqdm(total=plan.total_frames, desc="eval detector", unit="frame") as progress:
@@ -83,9 +122,18 @@ def run_evaluation(model: Path | None, model_map: Path | None, seeds: tuple[int,
     return 0
 
 
-def run_bench(weights: Path | None, models: list[Path], model_map: Path | None, threads: int, iterations: int,
-              warmup: int, budget_s: float, reference: bool, json_path: Path | None,
-              refiner: RefinerOption = RefinerOption()) -> int:
+def run_bench(
+    weights: Path | None,
+    models: list[Path],
+    model_map: Path | None,
+    threads: int,
+    iterations: int,
+    warmup: int,
+    budget_s: float,
+    reference: bool,
+    json_path: Path | None,
+    refiner: RefinerOption = RefinerOption(),
+) -> int:
     from tqdm import tqdm
 
     from ..export_onnx import export_onnx
@@ -97,7 +145,13 @@ def run_bench(weights: Path | None, models: list[Path], model_map: Path | None, 
     with tempfile.TemporaryDirectory(prefix="fleetsight-bench-") as scratch:
         # (label, file, whether --model-map applies: only to the user's own models)
         entries: list[tuple[str, Path, bool]] = [(ours.name, ours, False)]
-        entries.append((f"{ours.name} (ONNX export)", export_onnx(ours, Path(scratch) / "ours.onnx").path, False))
+        entries.append(
+            (
+                f"{ours.name} (ONNX export)",
+                export_onnx(ours, Path(scratch) / "ours.onnx").path,
+                False,
+            )
+        )
         onnx_refiner = _export_refiner_for_bench(refiner, Path(scratch))
         entries += [(path.name, path, True) for path in models]
         if reference:
@@ -112,11 +166,26 @@ def run_bench(weights: Path | None, models: list[Path], model_map: Path | None, 
                 # A model without the refiner is its pipeline's only session: its threads may spin.
                 backend = load_backend(path, name, map_path, threads, thread_spinning=not enabled)
                 refiner_path = onnx_refiner if name == "onnx" else refiner.path
-                detector = detector_for(backend, refiner=enabled, refiner_path=refiner_path, threads=threads,
-                                        refiner_flip_test=refiner.flip_test)
+                detector = detector_for(
+                    backend,
+                    refiner=enabled,
+                    refiner_path=refiner_path,
+                    threads=threads,
+                    refiner_flip_test=refiner.flip_test,
+                )
                 for frame_name, frame in frames.items():
-                    runs.append(bench_run(label, detector, frame_name, frame, threads, iterations, warmup,
-                                          budget_s))
+                    runs.append(
+                        bench_run(
+                            label,
+                            detector,
+                            frame_name,
+                            frame,
+                            threads,
+                            iterations,
+                            warmup,
+                            budget_s,
+                        )
+                    )
                     progress.update(1)
     print(markdown_table(runs))
     _write_json(json_path, {"runs": [run.to_dict() for run in runs]})

@@ -43,13 +43,20 @@ def arena_config(seed: int, height_m: float, robots: int = ROBOTS) -> dict[str, 
     return {"seed": int(seed), "camera": {"height_m": height_m}, "motion": {"robots": robots}}
 
 
-def evaluation_frames(seed: int, height_m: float, frames: int = FRAMES_PER_SEQUENCE,
-                      stride: int = FRAME_STRIDE) -> Iterator[EvaluationFrame]:
+def evaluation_frames(
+    seed: int, height_m: float, frames: int = FRAMES_PER_SEQUENCE, stride: int = FRAME_STRIDE
+) -> Iterator[EvaluationFrame]:
     """Render `frames` frames, `stride` apart, of the sequence (seed, height_m)."""
     arena = Arena.from_config(arena_config(seed, height_m))
     for frame_index in range(0, frames * stride, stride):
         image, _, truth = arena.render(frame_index)
-        robots = tuple(TruthRobot(r.class_id, np.asarray(r.bbox_xywh, dtype=np.float64),
-                                  np.nan_to_num(r.keypoints_px, nan=0.0), np.asarray(r.visibility, dtype=np.int64))
-                       for r in truth.in_view())
+        robots = tuple(
+            TruthRobot(
+                r.class_id,
+                np.asarray(r.bbox_xywh, dtype=np.float64),
+                np.nan_to_num(r.keypoints_px, nan=0.0),
+                np.asarray(r.visibility, dtype=np.int64),
+            )
+            for r in truth.in_view()
+        )
         yield EvaluationFrame(seed, height_m, frame_index, image, robots)

@@ -34,35 +34,67 @@ class UltralyticsLayoutNet(nn.Module):
         self.register_buffer("strides", torch.from_numpy(strides))
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        decoded = decode_torch(self.network(images), self.network.spec.layout, self.anchors, self.strides)
+        decoded = decode_torch(
+            self.network(images), self.network.spec.layout, self.anchors, self.strides
+        )
         centre = (decoded.boxes[..., :2] + decoded.boxes[..., 2:]) / 2.0
         size = decoded.boxes[..., 2:] - decoded.boxes[..., :2]
-        keypoints = torch.cat([decoded.keypoints, decoded.visibility_logits.sigmoid()[..., None]], dim=-1)
-        rows = torch.cat([centre, size, decoded.class_logits.sigmoid(), keypoints.flatten(2)], dim=-1)
+        keypoints = torch.cat(
+            [decoded.keypoints, decoded.visibility_logits.sigmoid()[..., None]], dim=-1
+        )
+        rows = torch.cat(
+            [centre, size, decoded.class_logits.sigmoid(), keypoints.flatten(2)], dim=-1
+        )
         return rows.transpose(1, 2)
 
 
-def export_yolo_like_onnx(path: str | Path, input_height: int = 480, input_width: int = 640, width: float = 1.0,
-                          repeats: tuple[int, int, int, int] = (1, 2, 2, 1), num_classes: int = 1,
-                          num_keypoints: int = 17, seed: int = 0, ultralytics_metadata: bool = True) -> Path:
+def export_yolo_like_onnx(
+    path: str | Path,
+    input_height: int = 480,
+    input_width: int = 640,
+    width: float = 1.0,
+    repeats: tuple[int, int, int, int] = (1, 2, 2, 1),
+    num_classes: int = 1,
+    num_keypoints: int = 17,
+    seed: int = 0,
+    ultralytics_metadata: bool = True,
+) -> Path:
     """Write the stand-in ONNX (fixed batch 1, like a default Ultralytics export); returns the path."""
     import onnx
 
     torch.manual_seed(seed)
-    spec = NetworkSpec(num_classes=num_classes, num_keypoints=num_keypoints, embedding_dim=1, width=width,
-                       repeats=repeats)
+    spec = NetworkSpec(
+        num_classes=num_classes,
+        num_keypoints=num_keypoints,
+        embedding_dim=1,
+        width=width,
+        repeats=repeats,
+    )
     model = UltralyticsLayoutNet(spec, input_height, input_width).eval()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        torch.onnx.export(model, (torch.rand(1, 3, input_height, input_width),), str(path), dynamo=False,
-                          opset_version=17, input_names=["images"], output_names=["output0"])
+        torch.onnx.export(
+            model,
+            (torch.rand(1, 3, input_height, input_width),),
+            str(path),
+            dynamo=False,
+            opset_version=17,
+            input_names=["images"],
+            output_names=["output0"],
+        )
     graph = onnx.load(str(path))
     properties = {"description": LABEL}
     if ultralytics_metadata:  # the keys and Python-literal formatting of a real Ultralytics export
-        properties.update({"task": "pose", "names": str({i: f"robot{i}" for i in range(num_classes)}),
-                           "kpt_shape": str([num_keypoints, 3]), "imgsz": str([input_height, input_width])})
+        properties.update(
+            {
+                "task": "pose",
+                "names": str({i: f"robot{i}" for i in range(num_classes)}),
+                "kpt_shape": str([num_keypoints, 3]),
+                "imgsz": str([input_height, input_width]),
+            }
+        )
     for key, value in properties.items():
         entry = graph.metadata_props.add()
         entry.key, entry.value = key, value
@@ -70,7 +102,10 @@ def export_yolo_like_onnx(path: str | Path, input_height: int = 480, input_width
     return path
 
 
-def parameter_count(width: float = 1.0, repeats: tuple[int, int, int, int] = (1, 2, 2, 1),
-                    num_keypoints: int = 17) -> int:
-    spec = NetworkSpec(num_classes=1, num_keypoints=num_keypoints, embedding_dim=1, width=width, repeats=repeats)
+def parameter_count(
+    width: float = 1.0, repeats: tuple[int, int, int, int] = (1, 2, 2, 1), num_keypoints: int = 17
+) -> int:
+    spec = NetworkSpec(
+        num_classes=1, num_keypoints=num_keypoints, embedding_dim=1, width=width, repeats=repeats
+    )
     return sum(p.numel() for p in KeypointNet(spec).parameters())

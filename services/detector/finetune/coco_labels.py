@@ -35,7 +35,9 @@ class LabelledImage:
         return image
 
 
-def load_coco_keypoints(labels_path: str | Path, images_dir: str | Path, registry: RobotRegistry) -> list[LabelledImage]:
+def load_coco_keypoints(
+    labels_path: str | Path, images_dir: str | Path, registry: RobotRegistry
+) -> list[LabelledImage]:
     """Every image of the label file with its robots in registry keypoint order."""
     labels_path, images_dir = Path(labels_path), Path(images_dir)
     document = _read_json(labels_path)
@@ -45,8 +47,12 @@ def load_coco_keypoints(labels_path: str | Path, images_dir: str | Path, registr
         robot = _robot(labels_path, annotation, orders)
         if robot is not None:
             robots_by_image.setdefault(int(annotation["image_id"]), []).append(robot)
-    return [LabelledImage(images_dir / str(image["file_name"]), tuple(robots_by_image.get(int(image["id"]), ())))
-            for image in _entries(labels_path, document, "images")]
+    return [
+        LabelledImage(
+            images_dir / str(image["file_name"]), tuple(robots_by_image.get(int(image["id"]), ()))
+        )
+        for image in _entries(labels_path, document, "images")
+    ]
 
 
 def _read_json(path: Path) -> dict[str, Any]:
@@ -57,7 +63,9 @@ def _read_json(path: Path) -> dict[str, Any]:
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise ConfigError(f"labels {path}: not a JSON document: {error}") from error
     if not isinstance(document, dict):
-        raise ConfigError(f"labels {path}: expected a COCO object with images, annotations, categories")
+        raise ConfigError(
+            f"labels {path}: expected a COCO object with images, annotations, categories"
+        )
     return document
 
 
@@ -68,8 +76,9 @@ def _entries(path: Path, document: dict[str, Any], key: str) -> Iterator[dict[st
     yield from entries
 
 
-def _category_orders(path: Path, document: dict[str, Any],
-                     registry: RobotRegistry) -> dict[int, tuple[int, np.ndarray]]:
+def _category_orders(
+    path: Path, document: dict[str, Any], registry: RobotRegistry
+) -> dict[int, tuple[int, np.ndarray]]:
     """category id -> (class id, index into the category's keypoint list for each registry keypoint)."""
     orders = {}
     for category in _entries(path, document, "categories"):
@@ -77,27 +86,40 @@ def _category_orders(path: Path, document: dict[str, Any],
         try:
             robot = registry.by_name(name)
         except KeyError:
-            raise ConfigError(f"labels {path}: category {name!r} is not a robot type of the registry "
-                              f"({registry.class_names})") from None
+            raise ConfigError(
+                f"labels {path}: category {name!r} is not a robot type of the registry "
+                f"({registry.class_names})"
+            ) from None
         names = list(category.get("keypoints") or [])
         missing = [k for k in robot.keypoint_names if k not in names]
         if missing:
-            raise ConfigError(f"labels {path}: category {name!r} lacks keypoints {missing[:3]}"
-                              f"{' ...' if len(missing) > 3 else ''}")
-        orders[int(category["id"])] = (robot.class_id, np.array([names.index(k) for k in robot.keypoint_names]))
+            raise ConfigError(
+                f"labels {path}: category {name!r} lacks keypoints {missing[:3]}"
+                f"{' ...' if len(missing) > 3 else ''}"
+            )
+        orders[int(category["id"])] = (
+            robot.class_id,
+            np.array([names.index(k) for k in robot.keypoint_names]),
+        )
     return orders
 
 
-def _robot(path: Path, annotation: dict[str, Any], orders: dict[int, tuple[int, np.ndarray]]) -> TruthRobot | None:
+def _robot(
+    path: Path, annotation: dict[str, Any], orders: dict[int, tuple[int, np.ndarray]]
+) -> TruthRobot | None:
     category = int(annotation.get("category_id", -1))
     if category not in orders:
-        raise ConfigError(f"labels {path}: annotation {annotation.get('id')} has unknown category {category}")
+        raise ConfigError(
+            f"labels {path}: annotation {annotation.get('id')} has unknown category {category}"
+        )
     class_id, order = orders[category]
     try:
         keypoints = np.asarray(annotation["keypoints"], dtype=np.float64).reshape(-1, 3)[order]
         bbox = np.asarray(annotation["bbox"], dtype=np.float64).reshape(4)
     except (KeyError, ValueError, IndexError) as error:
-        raise ConfigError(f"labels {path}: annotation {annotation.get('id')}: bad keypoints or bbox: {error}") from error
+        raise ConfigError(
+            f"labels {path}: annotation {annotation.get('id')}: bad keypoints or bbox: {error}"
+        ) from error
     if annotation.get("iscrowd"):
         return None
     return TruthRobot(class_id, bbox, keypoints[:, :2], keypoints[:, 2].astype(np.int64))

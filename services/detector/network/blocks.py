@@ -9,7 +9,9 @@ from torch import nn
 class ConvBnAct(nn.Module):
     """k×k convolution, batch norm, SiLU; 'same' padding, so only `stride` changes the size."""
 
-    def __init__(self, in_channels: int, out_channels: int, kernel: int = 1, stride: int = 1) -> None:
+    def __init__(
+        self, in_channels: int, out_channels: int, kernel: int = 1, stride: int = 1
+    ) -> None:
         super().__init__()
         self.conv = nn.Conv2d(in_channels, out_channels, kernel, stride, kernel // 2, bias=False)
         self.bn = nn.BatchNorm2d(out_channels, eps=1e-3, momentum=0.03)
@@ -36,7 +38,9 @@ class Bottleneck(nn.Module):
 class C2f(nn.Module):
     """Cross-stage partial block with two convolutions (YOLOv8): split, chain bottlenecks, concat all."""
 
-    def __init__(self, in_channels: int, out_channels: int, repeats: int = 1, shortcut: bool = True) -> None:
+    def __init__(
+        self, in_channels: int, out_channels: int, repeats: int = 1, shortcut: bool = True
+    ) -> None:
         super().__init__()
         self.hidden = out_channels // 2
         self.stem = ConvBnAct(in_channels, 2 * self.hidden, 1)

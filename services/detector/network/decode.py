@@ -30,9 +30,14 @@ class Candidates:
     def __len__(self) -> int:
         return int(self.scores.shape[0])
 
-    def take(self, index: np.ndarray) -> "Candidates":
-        return Candidates(self.boxes_xyxy[index], self.scores[index], self.class_ids[index],
-                          self.keypoints[index], self.embeddings[index])
+    def take(self, index: np.ndarray) -> Candidates:
+        return Candidates(
+            self.boxes_xyxy[index],
+            self.scores[index],
+            self.class_ids[index],
+            self.keypoints[index],
+            self.embeddings[index],
+        )
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
@@ -43,15 +48,22 @@ def _softplus(x: np.ndarray) -> np.ndarray:
     return np.logaddexp(0.0, x)
 
 
-def decode(raw: np.ndarray, layout: HeadLayout, anchors_xy: np.ndarray, strides: np.ndarray,
-           score_threshold: float) -> Candidates:
+def decode(
+    raw: np.ndarray,
+    layout: HeadLayout,
+    anchors_xy: np.ndarray,
+    strides: np.ndarray,
+    score_threshold: float,
+) -> Candidates:
     """raw (N, D) float, anchors_xy (N, 2) px, strides (N,) px -> candidates scoring >= score_threshold.
 
     Each anchor gives one candidate of its best class; its score is that class's sigmoid.
     """
     if raw.ndim != 2 or raw.shape[1] != layout.channels or raw.shape[0] != anchors_xy.shape[0]:
-        raise ValueError(f"head output shape {raw.shape} does not match {anchors_xy.shape[0]} anchors × "
-                         f"{layout.channels} channels")
+        raise ValueError(
+            f"head output shape {raw.shape} does not match {anchors_xy.shape[0]} anchors × "
+            f"{layout.channels} channels"
+        )
     class_logits = raw[:, layout.classes]
     class_ids = class_logits.argmax(axis=1)
     scores = _sigmoid(class_logits[np.arange(len(raw)), class_ids])
@@ -64,5 +76,10 @@ def decode(raw: np.ndarray, layout: HeadLayout, anchors_xy: np.ndarray, strides:
     keypoints = np.concatenate([keypoint_xy, _sigmoid(keypoint_raw[..., 2:])], axis=2)
     embeddings = rows[:, layout.embedding]
     embeddings = embeddings / np.maximum(np.linalg.norm(embeddings, axis=1, keepdims=True), 1e-12)
-    return Candidates(boxes.astype(np.float32), scores[keep].astype(np.float32), class_ids[keep].astype(np.int64),
-                      keypoints.astype(np.float32), embeddings.astype(np.float32))
+    return Candidates(
+        boxes.astype(np.float32),
+        scores[keep].astype(np.float32),
+        class_ids[keep].astype(np.int64),
+        keypoints.astype(np.float32),
+        embeddings.astype(np.float32),
+    )

@@ -56,7 +56,9 @@ def check_input_size(height: int, width: int) -> None:
         raise ValueError(f"input size {height}x{width} must be positive multiples of {step}")
 
 
-def anchor_points(height: int, width: int, strides: tuple[int, ...] = STRIDES) -> tuple[np.ndarray, np.ndarray]:
+def anchor_points(
+    height: int, width: int, strides: tuple[int, ...] = STRIDES
+) -> tuple[np.ndarray, np.ndarray]:
     """Anchor centres (N, 2) x, y in input pixels and their strides (N,), in head-output order."""
     check_input_size(height, width)
     centres, steps = [], []

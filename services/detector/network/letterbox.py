@@ -15,7 +15,13 @@ import numpy as np
 
 from .resample import PAD_VALUE, resample
 
-__all__ = ["PAD_VALUE", "LetterboxTransform", "letterbox", "letterbox_transform", "to_network_batch"]
+__all__ = [
+    "PAD_VALUE",
+    "LetterboxTransform",
+    "letterbox",
+    "letterbox_transform",
+    "to_network_batch",
+]
 
 
 @dataclass(frozen=True)
@@ -40,27 +46,44 @@ class LetterboxTransform:
 
     def boxes_to_source(self, boxes_xyxy: np.ndarray) -> np.ndarray:
         """Input-pixel boxes (M, 4) -> source-frame boxes (M, 4), clipped to the frame."""
-        corners = self.to_source(np.asarray(boxes_xyxy, dtype=np.float32).reshape(-1, 2, 2)).reshape(-1, 4)
+        corners = self.to_source(
+            np.asarray(boxes_xyxy, dtype=np.float32).reshape(-1, 2, 2)
+        ).reshape(-1, 4)
         corners[:, 0::2] = corners[:, 0::2].clip(0.0, self.source_width)
         corners[:, 1::2] = corners[:, 1::2].clip(0.0, self.source_height)
         return corners
 
 
-def letterbox_transform(source_height: int, source_width: int, input_height: int,
-                        input_width: int) -> LetterboxTransform:
+def letterbox_transform(
+    source_height: int, source_width: int, input_height: int, input_width: int
+) -> LetterboxTransform:
     scale = min(input_height / source_height, input_width / source_width)
     resized_w, resized_h = round(source_width * scale), round(source_height * scale)
     # Whole-pixel padding, so the image placed on the canvas is exactly where the transform says.
-    return LetterboxTransform(scale, float((input_width - resized_w) // 2), float((input_height - resized_h) // 2),
-                              source_height, source_width)
+    return LetterboxTransform(
+        scale,
+        float((input_width - resized_w) // 2),
+        float((input_height - resized_h) // 2),
+        source_height,
+        source_width,
+    )
 
 
-def letterbox(image_bgr: np.ndarray, input_height: int, input_width: int) -> tuple[np.ndarray, LetterboxTransform]:
+def letterbox(
+    image_bgr: np.ndarray, input_height: int, input_width: int
+) -> tuple[np.ndarray, LetterboxTransform]:
     """BGR frame (H, W, 3) uint8 -> (input image (input_height, input_width, 3) uint8 BGR, transform);
     the input image is the frame itself (not a copy) when the frame already has the input size."""
-    if image_bgr.ndim != 3 or image_bgr.shape[2] != 3 or image_bgr.dtype != np.uint8 or image_bgr.size == 0:
-        raise ValueError(f"expected a non-empty (H, W, 3) uint8 BGR image, got shape {image_bgr.shape} "
-                         f"dtype {image_bgr.dtype}")
+    if (
+        image_bgr.ndim != 3
+        or image_bgr.shape[2] != 3
+        or image_bgr.dtype != np.uint8
+        or image_bgr.size == 0
+    ):
+        raise ValueError(
+            f"expected a non-empty (H, W, 3) uint8 BGR image, got shape {image_bgr.shape} "
+            f"dtype {image_bgr.dtype}"
+        )
     height, width = image_bgr.shape[:2]
     transform = letterbox_transform(height, width, input_height, input_width)
     if (height, width) == (input_height, input_width):

@@ -15,7 +15,7 @@ from torch import nn
 
 from fleetsight.common.settings import StrictModel
 
-from .blocks import C2f, SPPF, ConvBnAct
+from .blocks import SPPF, C2f, ConvBnAct
 from .layout import STRIDES, HeadLayout
 
 NANO_CHANNELS = (16, 32, 64, 128, 256)
@@ -28,7 +28,9 @@ class NetworkSpec(StrictModel):
     num_keypoints: int = Field(ge=1)
     embedding_dim: int = Field(64, ge=1)
     width: float = Field(0.5, gt=0.0, le=4.0, description="channel multiplier over YOLOv8-nano")
-    repeats: tuple[int, int, int, int] = Field((1, 1, 1, 1), description="C2f repeats at strides 4, 8, 16, 32")
+    repeats: tuple[int, int, int, int] = Field(
+        (1, 1, 1, 1), description="C2f repeats at strides 4, 8, 16, 32"
+    )
 
     @property
     def layout(self) -> HeadLayout:
@@ -51,10 +53,14 @@ class Backbone(nn.Module):
         super().__init__()
         c = spec.channels()
         r = spec.repeats
-        self.stem = nn.Sequential(ConvBnAct(3, c[0], 3, 2), ConvBnAct(c[0], c[1], 3, 2), C2f(c[1], c[1], r[0]))
+        self.stem = nn.Sequential(
+            ConvBnAct(3, c[0], 3, 2), ConvBnAct(c[0], c[1], 3, 2), C2f(c[1], c[1], r[0])
+        )
         self.stage8 = nn.Sequential(ConvBnAct(c[1], c[2], 3, 2), C2f(c[2], c[2], r[1]))
         self.stage16 = nn.Sequential(ConvBnAct(c[2], c[3], 3, 2), C2f(c[3], c[3], r[2]))
-        self.stage32 = nn.Sequential(ConvBnAct(c[3], c[4], 3, 2), C2f(c[4], c[4], r[3]), SPPF(c[4], c[4]))
+        self.stage32 = nn.Sequential(
+            ConvBnAct(c[3], c[4], 3, 2), C2f(c[4], c[4], r[3]), SPPF(c[4], c[4])
+        )
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         p8 = self.stage8(self.stem(x))
@@ -76,8 +82,9 @@ class Neck(nn.Module):
         self.down16 = ConvBnAct(c[3], c[3], 3, 2)
         self.bottom_up32 = C2f(c[3] + c[4], c[4], 1, shortcut=False)
 
-    def forward(self, p8: torch.Tensor, p16: torch.Tensor,
-                p32: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def forward(
+        self, p8: torch.Tensor, p16: torch.Tensor, p32: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         t16 = self.top_down16(torch.cat([self.up(p32), p16], 1))
         n8 = self.top_down8(torch.cat([self.up(t16), p8], 1))
         n16 = self.bottom_up16(torch.cat([self.down8(n8), t16], 1))
@@ -106,10 +113,13 @@ class Head(nn.Module):
         keypoint_hidden = max(c[2], k3 // 2)
         embed_hidden = max(c[2], spec.embedding_dim // 2)
         self.box = nn.ModuleList(_branch(ch, box_hidden, 4) for ch in level_channels)
-        self.classes = nn.ModuleList(_branch(ch, class_hidden, spec.num_classes) for ch in level_channels)
+        self.classes = nn.ModuleList(
+            _branch(ch, class_hidden, spec.num_classes) for ch in level_channels
+        )
         self.keypoints = nn.ModuleList(_branch(ch, keypoint_hidden, k3) for ch in level_channels)
-        self.embedding = nn.ModuleList(_branch(ch, embed_hidden, spec.embedding_dim, depth=1)
-                                       for ch in level_channels)
+        self.embedding = nn.ModuleList(
+            _branch(ch, embed_hidden, spec.embedding_dim, depth=1) for ch in level_channels
+        )
         self._initialise_biases()
 
     def _initialise_biases(self) -> None:
@@ -130,9 +140,15 @@ class Head(nn.Module):
                 keypoint_part = self.keypoints[index](features)
             else:
                 batch, _, height, width = features.shape
-                keypoint_part = features.new_zeros((batch, 3 * self.layout.num_keypoints, height, width))
-            parts = [self.box[index](features), self.classes[index](features), keypoint_part,
-                     self.embedding[index](features)]
+                keypoint_part = features.new_zeros(
+                    (batch, 3 * self.layout.num_keypoints, height, width)
+                )
+            parts = [
+                self.box[index](features),
+                self.classes[index](features),
+                keypoint_part,
+                self.embedding[index](features),
+            ]
             level = torch.cat(parts, dim=1)
             outputs.append(level.flatten(2))
         return torch.cat(outputs, dim=2).transpose(1, 2)

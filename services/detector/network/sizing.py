@@ -22,7 +22,12 @@ import torch
 from .model import PRESETS, KeypointNet, NetworkSpec
 
 CANDIDATE_INPUTS = ((256, 320), (288, 384), (320, 416), (480, 640))
-CANDIDATE_WIDTHS = ((0.25, (1, 1, 1, 1)), (0.5, (1, 1, 1, 1)), (0.75, (1, 1, 1, 1)), tuple(PRESETS["large"].values()))
+CANDIDATE_WIDTHS = (
+    (0.25, (1, 1, 1, 1)),
+    (0.5, (1, 1, 1, 1)),
+    (0.75, (1, 1, 1, 1)),
+    tuple(PRESETS["large"].values()),
+)
 
 
 def time_forward(spec: NetworkSpec, height: int, width: int, repeats: int) -> float:
@@ -57,10 +62,15 @@ def time_detector(repeats: int) -> list[dict[str, object]]:
             if index >= 3:
                 timings.append(1000.0 * (time.perf_counter() - start))
         timings.sort()
-        rows.append({"frame": f"{image.shape[1]}x{image.shape[0]}", "backend": "torch",
-                     "input": f"{detector.backend.input_size[0]}x{detector.backend.input_size[1]}",
-                     "median_ms": round(timings[len(timings) // 2], 1),
-                     "p90_ms": round(timings[int(0.9 * (len(timings) - 1))], 1)})
+        rows.append(
+            {
+                "frame": f"{image.shape[1]}x{image.shape[0]}",
+                "backend": "torch",
+                "input": f"{detector.backend.input_size[0]}x{detector.backend.input_size[1]}",
+                "median_ms": round(timings[len(timings) // 2], 1),
+                "p90_ms": round(timings[int(0.9 * (len(timings) - 1))], 1),
+            }
+        )
         print(f"Detector.detect {rows[-1]}")
     return rows
 
@@ -70,7 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--json", type=Path)
-    parser.add_argument("--frames", action="store_true", help="also time the shipped Detector per camera frame")
+    parser.add_argument(
+        "--frames", action="store_true", help="also time the shipped Detector per camera frame"
+    )
     arguments = parser.parse_args(argv)
     torch.set_num_threads(arguments.threads)
     rows = []
@@ -79,16 +91,27 @@ def main(argv: list[str] | None = None) -> int:
         parameters = sum(p.numel() for p in KeypointNet(spec).parameters())
         for height, input_width in CANDIDATE_INPUTS:
             milliseconds = time_forward(spec, height, input_width, arguments.repeats)
-            rows.append({"width": width, "repeats": list(repeats), "parameters": parameters,
-                         "input": f"{height}x{input_width}", "threads": arguments.threads,
-                         "median_ms": round(milliseconds, 1)})
-            print(f"width {width:<5} repeats {repeats} {parameters / 1e6:.2f} M params  input {height}x{input_width}: "
-                  f"{milliseconds:6.1f} ms")
+            rows.append(
+                {
+                    "width": width,
+                    "repeats": list(repeats),
+                    "parameters": parameters,
+                    "input": f"{height}x{input_width}",
+                    "threads": arguments.threads,
+                    "median_ms": round(milliseconds, 1),
+                }
+            )
+            print(
+                f"width {width:<5} repeats {repeats} {parameters / 1e6:.2f} M params  input {height}x{input_width}: "
+                f"{milliseconds:6.1f} ms"
+            )
     frames = time_detector(arguments.repeats) if arguments.frames else []
     for row in frames:
         row["threads"] = arguments.threads
     if arguments.json:
-        arguments.json.write_text(json.dumps({"runs": rows, "frames": frames}, indent=1) + "\n", encoding="utf-8")
+        arguments.json.write_text(
+            json.dumps({"runs": rows, "frames": frames}, indent=1) + "\n", encoding="utf-8"
+        )
     return 0
 
 

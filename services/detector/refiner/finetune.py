@@ -30,12 +30,15 @@ class RefinerFineTuner(FineTuner):
         self.loss = RefinerLoss()
         self.flip = mirror_index(self.registry)
 
-    def _loss(self, picked: list[tuple[int, RenderedFrame]]) -> tuple[torch.Tensor, dict[str, float]]:
+    def _loss(
+        self, picked: list[tuple[int, RenderedFrame]]
+    ) -> tuple[torch.Tensor, dict[str, float]]:
         spec = self.metadata.network
         samples: list[CropSample] = []
         for _, frame in picked:
-            samples += frame_crops(self.rng, frame, spec.crop_size, spec.expand, self.flip,
-                                   self.config.augment)[:CROPS_PER_FRAME_LIMIT]
+            samples += frame_crops(
+                self.rng, frame, spec.crop_size, spec.expand, self.flip, self.config.augment
+            )[:CROPS_PER_FRAME_LIMIT]
         if not samples:
             zero = sum(p.sum() for p in self.network.parameters()) * 0.0
             return zero, {"heatmap": 0.0}

@@ -32,15 +32,17 @@ def gaussian_targets(cells: torch.Tensor, size: int, sigma_cells: float = 1.0) -
     grid = torch.arange(size, dtype=torch.float32)
     dx = (grid[None, None, None, :] - cells[..., 0, None, None].float()) ** 2
     dy = (grid[None, None, :, None] - cells[..., 1, None, None].float()) ** 2
-    return torch.exp(-(dx + dy) / (2.0 * sigma_cells ** 2))
+    return torch.exp(-(dx + dy) / (2.0 * sigma_cells**2))
 
 
-def focal_heatmap_loss(logits: torch.Tensor, targets: torch.Tensor, labelled: torch.Tensor) -> torch.Tensor:
+def focal_heatmap_loss(
+    logits: torch.Tensor, targets: torch.Tensor, labelled: torch.Tensor
+) -> torch.Tensor:
     """CenterNet focal loss over labelled keypoints' maps, normalised by the number of peaks."""
     probability = logits.sigmoid().clamp(1e-4, 1 - 1e-4)
     positive = targets > 0.999
     positive_loss = -((1 - probability) ** 2) * probability.log() * positive
-    negative_loss = -((1 - targets) ** 4) * probability ** 2 * (1 - probability).log() * ~positive
+    negative_loss = -((1 - targets) ** 4) * probability**2 * (1 - probability).log() * ~positive
     mask = labelled[:, :, None, None].float()
     return ((positive_loss + negative_loss) * mask).sum() / labelled.sum().clamp(min=1)
 
@@ -49,15 +51,26 @@ class RefinerLoss:
     def __init__(self, weights: RefinerLossWeights = RefinerLossWeights()) -> None:
         self.weights = weights
 
-    def __call__(self, output: RefinerOutput, batch: CropBatch) -> tuple[torch.Tensor, dict[str, float]]:
+    def __call__(
+        self, output: RefinerOutput, batch: CropBatch
+    ) -> tuple[torch.Tensor, dict[str, float]]:
         size = output.heatmaps.shape[-1]
         cells, offsets = keypoint_cells(batch.keypoints, size)
         heatmap = focal_heatmap_loss(output.heatmaps, gaussian_targets(cells, size), batch.labelled)
-        b, k = torch.meshgrid(torch.arange(cells.shape[0]), torch.arange(cells.shape[1]), indexing="ij")
+        b, k = torch.meshgrid(
+            torch.arange(cells.shape[0]), torch.arange(cells.shape[1]), indexing="ij"
+        )
         predicted_offsets = output.offsets[b, k, :, cells[..., 1], cells[..., 0]]  # (B, K, 2)
-        offset = ((predicted_offsets - offsets).abs().sum(-1) * batch.labelled).sum() / batch.labelled.sum().clamp(min=1)
-        terms = {"heatmap": heatmap, "offset": offset,
-                 "visibility": F.binary_cross_entropy_with_logits(output.visibility_logits, batch.visible.float()),
-                 "classes": F.cross_entropy(output.class_logits, batch.classes)}
+        offset = (
+            (predicted_offsets - offsets).abs().sum(-1) * batch.labelled
+        ).sum() / batch.labelled.sum().clamp(min=1)
+        terms = {
+            "heatmap": heatmap,
+            "offset": offset,
+            "visibility": F.binary_cross_entropy_with_logits(
+                output.visibility_logits, batch.visible.float()
+            ),
+            "classes": F.cross_entropy(output.class_logits, batch.classes),
+        }
         total = sum(getattr(self.weights, name) * value for name, value in terms.items())
         return total, {name: float(value.detach()) for name, value in terms.items()}

@@ -29,20 +29,28 @@ class RefinerMetadata(StrictModel):
     training: TrainingRecord = Field(default_factory=TrainingRecord)
 
 
-def refiner_metadata(registry: RobotRegistry, spec: RefinerSpec,
-                     training: TrainingRecord | None = None) -> RefinerMetadata:
-    return RefinerMetadata(class_names=registry.class_names,
-                           keypoint_names=[r.keypoint_names for r in registry.robot_types], network=spec,
-                           training=training or TrainingRecord())
+def refiner_metadata(
+    registry: RobotRegistry, spec: RefinerSpec, training: TrainingRecord | None = None
+) -> RefinerMetadata:
+    return RefinerMetadata(
+        class_names=registry.class_names,
+        keypoint_names=[r.keypoint_names for r in registry.robot_types],
+        network=spec,
+        training=training or TrainingRecord(),
+    )
 
 
 def save_refiner_file(path: str | Path, network: RefinerNet, metadata: RefinerMetadata) -> Path:
     return save_model_file(path, network, metadata, file_format=REFINER_FORMAT)
 
 
-REFINER_WEIGHTS = WeightsKind("refiner weights", REFINER_FORMAT, REFINER_FORMAT_VERSION, RefinerMetadata, RefinerNet)
+REFINER_WEIGHTS = WeightsKind(
+    "refiner weights", REFINER_FORMAT, REFINER_FORMAT_VERSION, RefinerMetadata, RefinerNet
+)
 
 
-def load_refiner_file(path: str | Path, registry: RobotRegistry) -> tuple[RefinerNet, RefinerMetadata]:
+def load_refiner_file(
+    path: str | Path, registry: RobotRegistry
+) -> tuple[RefinerNet, RefinerMetadata]:
     """Read, check and build: (refiner in eval mode, float32, its metadata)."""
     return load_weights(path, REFINER_WEIGHTS, registry)

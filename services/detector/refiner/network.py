@@ -32,7 +32,9 @@ class RefinerSpec(StrictModel):
     num_keypoints: int = Field(ge=1)
     crop_size: int = Field(96, ge=32, description="crop side in pixels (a multiple of 16)")
     expand: float = Field(1.25, gt=1.0, description="crop side / the box's longer side")
-    channels: tuple[int, int, int, int] = Field((16, 32, 64, 128), description="encoder widths, strides 2-16")
+    channels: tuple[int, int, int, int] = Field(
+        (16, 32, 64, 128), description="encoder widths, strides 2-16"
+    )
 
     @property
     def heatmap_size(self) -> int:
@@ -70,7 +72,9 @@ class RefinerNet(nn.Module):
         self.heatmap = nn.Conv2d(c4, k, 1)
         self.offset = nn.Conv2d(c4, 2 * k, 1)
         self.global_head = nn.Linear(c16, spec.num_classes + k)
-        nn.init.constant_(self.heatmap.bias, -math.log(99.0))  # ~1 % at the start: focal loss stays calm
+        nn.init.constant_(
+            self.heatmap.bias, -math.log(99.0)
+        )  # ~1 % at the start: focal loss stays calm
 
     def forward(self, crops: torch.Tensor) -> RefinerOutput:
         s2 = self.stem(crops)
@@ -83,5 +87,9 @@ class RefinerNet(nn.Module):
         batch, _, height, width = u2.shape
         pooled = self.global_head(s16.mean(dim=(2, 3)))
         k = self.spec.num_keypoints
-        return RefinerOutput(self.heatmap(u2), self.offset(u2).view(batch, k, 2, height, width),
-                             pooled[:, :self.spec.num_classes], pooled[:, self.spec.num_classes:])
+        return RefinerOutput(
+            self.heatmap(u2),
+            self.offset(u2).view(batch, k, 2, height, width),
+            pooled[:, : self.spec.num_classes],
+            pooled[:, self.spec.num_classes :],
+        )

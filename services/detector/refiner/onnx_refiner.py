@@ -29,7 +29,9 @@ if TYPE_CHECKING:
     from onnxruntime import InferenceSession
 
 METADATA_KEY = "fleetsight.refiner_metadata"
-ONNX_REFINER_NAME = "keypoint_refiner.onnx"  # beside the detector's ONNX export, where the onnx backend looks
+ONNX_REFINER_NAME = (
+    "keypoint_refiner.onnx"  # beside the detector's ONNX export, where the onnx backend looks
+)
 OUTPUT_NAMES = ("heatmaps", "offsets", "class_logits", "visibility_logits")
 
 
@@ -43,7 +45,9 @@ class _TupleOutputs(torch.nn.Module):
         return output.heatmaps, output.offsets, output.class_logits, output.visibility_logits
 
 
-def export_refiner_onnx(weights_path: Path, out_path: Path, registry: RobotRegistry | None = None) -> float:
+def export_refiner_onnx(
+    weights_path: Path, out_path: Path, registry: RobotRegistry | None = None
+) -> float:
     """Write the ONNX twin of a refiner weights file; returns max |ONNX − torch| on a random batch."""
     import onnx
 
@@ -58,11 +62,21 @@ def export_refiner_onnx(weights_path: Path, out_path: Path, registry: RobotRegis
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
         # eval(): the exporter restores the wrapper's mode afterwards, and a new Module starts in train mode.
-        torch.onnx.export(_TupleOutputs(network).eval(), (example,), str(temporary), dynamo=False, opset_version=OPSET,
-                          input_names=["crops"], output_names=list(OUTPUT_NAMES),
-                          dynamic_axes={name: {0: "batch"} for name in ("crops", *OUTPUT_NAMES)})
+        torch.onnx.export(
+            _TupleOutputs(network).eval(),
+            (example,),
+            str(temporary),
+            dynamo=False,
+            opset_version=OPSET,
+            input_names=["crops"],
+            output_names=list(OUTPUT_NAMES),
+            dynamic_axes={name: {0: "batch"} for name in ("crops", *OUTPUT_NAMES)},
+        )
     model = onnx.load(str(temporary))
-    set_metadata(model, {FORMAT_KEY: REFINER_FORMAT, METADATA_KEY: json.dumps(metadata.model_dump(mode="json"))})
+    set_metadata(
+        model,
+        {FORMAT_KEY: REFINER_FORMAT, METADATA_KEY: json.dumps(metadata.model_dump(mode="json"))},
+    )
     onnx.save(model, str(temporary))
     temporary.replace(out_path)
     actual = OnnxRefinerRuntime(out_path, registry).forward(example.numpy()).heatmaps
@@ -81,10 +95,13 @@ class OnnxRefinerRuntime:
         self.session = open_onnx_session(path, threads)
         properties = self.session.get_modelmeta().custom_metadata_map
         if properties.get(FORMAT_KEY) != REFINER_FORMAT:
-            raise ModelError(f"refiner model {path}: not a FleetSight refiner export (metadata {FORMAT_KEY!r} is "
-                             f"{properties.get(FORMAT_KEY)!r})")
-        self.metadata = metadata_from_properties(path, properties, METADATA_KEY, RefinerMetadata,
-                                                 REFINER_FORMAT_VERSION, "refiner model")
+            raise ModelError(
+                f"refiner model {path}: not a FleetSight refiner export (metadata {FORMAT_KEY!r} is "
+                f"{properties.get(FORMAT_KEY)!r})"
+            )
+        self.metadata = metadata_from_properties(
+            path, properties, METADATA_KEY, RefinerMetadata, REFINER_FORMAT_VERSION, "refiner model"
+        )
         check_registry(path, self.metadata, registry, "refiner model")
         self._workers = max(int(threads or 1), 1)
         if self._workers > 1:
@@ -99,10 +116,11 @@ class OnnxRefinerRuntime:
         first, *rest = np.array_split(crops, min(self._workers, len(crops)))
         others = [self._pool.submit(self._run, self._crop_session, chunk) for chunk in rest]
         parts = [self._run(self._crop_session, first)] + [future.result() for future in others]
-        return RawRefinerOutput(*(np.concatenate([getattr(part, name) for part in parts])
-                                  for name in OUTPUT_NAMES))  # the outputs are named as its fields
+        return RawRefinerOutput(
+            *(np.concatenate([getattr(part, name) for part in parts]) for name in OUTPUT_NAMES)
+        )  # the outputs are named as its fields
 
     @staticmethod
-    def _run(session: "InferenceSession", crops: np.ndarray) -> RawRefinerOutput:
+    def _run(session: InferenceSession, crops: np.ndarray) -> RawRefinerOutput:
         outputs = session.run(list(OUTPUT_NAMES), {"crops": crops})
         return RawRefinerOutput(*(np.asarray(o, dtype=np.float32) for o in outputs))

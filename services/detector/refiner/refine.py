@@ -57,8 +57,10 @@ PEAK_TEMPERATURE = 0.75
 0.819 without; seeds 4-6 and 2.5 m alike."""
 
 
-def decode_heatmaps(output: RawRefinerOutput, temperature: float | None = PEAK_TEMPERATURE,
-                    ) -> tuple[np.ndarray, np.ndarray]:
+def decode_heatmaps(
+    output: RawRefinerOutput,
+    temperature: float | None = PEAK_TEMPERATURE,
+) -> tuple[np.ndarray, np.ndarray]:
     """-> (keypoints (B, K, 2) crop px, peak probability (B, K)).
 
     Each keypoint's best cell and its 3×3 neighbours vote for their own cell + offset, weighted by
@@ -76,10 +78,21 @@ def decode_heatmaps(output: RawRefinerOutput, temperature: float | None = PEAK_T
     rows, columns = rows.clip(0, height - 1), columns.clip(0, width - 1)
     b = np.arange(batch)[:, None, None, None]
     k = np.arange(keypoints)[None, :, None, None]
-    weights = np.where(inside, np.exp((output.heatmaps[b, k, rows, columns] - top[..., None, None])
-                                      / (temperature or 1.0)), 0.0)  # (B, K, n, n); the peak's is 1
-    votes = np.stack([columns, rows], axis=-1) + output.offsets[b, k, :, rows, columns]  # (B, K, n, n, 2) cells
-    crop_xy = (weights[..., None] * votes).sum(axis=(2, 3)) / weights.sum(axis=(2, 3))[..., None] * OUTPUT_STRIDE
+    weights = np.where(
+        inside,
+        np.exp(
+            (output.heatmaps[b, k, rows, columns] - top[..., None, None]) / (temperature or 1.0)
+        ),
+        0.0,
+    )  # (B, K, n, n); the peak's is 1
+    votes = (
+        np.stack([columns, rows], axis=-1) + output.offsets[b, k, :, rows, columns]
+    )  # (B, K, n, n, 2) cells
+    crop_xy = (
+        (weights[..., None] * votes).sum(axis=(2, 3))
+        / weights.sum(axis=(2, 3))[..., None]
+        * OUTPUT_STRIDE
+    )
     return crop_xy, _sigmoid(top)
 
 
@@ -93,8 +106,14 @@ class KeypointRefiner:
     refuses a missing or mismatched file at construction. flip_test (on, as in the service): also
     read each crop mirrored (module doc)."""
 
-    def __init__(self, weights_path: str | Path | None = None, registry: RobotRegistry | None = None,
-                 device: str = "cpu", threads: int | None = None, flip_test: bool = True) -> None:
+    def __init__(
+        self,
+        weights_path: str | Path | None = None,
+        registry: RobotRegistry | None = None,
+        device: str = "cpu",
+        threads: int | None = None,
+        flip_test: bool = True,
+    ) -> None:
         self.weights_path = Path(weights_path) if weights_path is not None else DEFAULT_REFINER_PATH
         registry = registry or load_registry()
         self.flip_test = flip_test
@@ -114,7 +133,9 @@ class KeypointRefiner:
     def class_names(self) -> list[str]:
         return list(self.metadata.class_names)
 
-    def refine(self, images_bgr: list[np.ndarray], boxes_xyxy: list[np.ndarray]) -> list[RefinedKeypoints]:
+    def refine(
+        self, images_bgr: list[np.ndarray], boxes_xyxy: list[np.ndarray]
+    ) -> list[RefinedKeypoints]:
         """Per image, its boxes (M, 4) frame px -> their refined keypoints; one forward for all boxes."""
         windows, crops, owners = [], [], []
         for index, (image, boxes) in enumerate(zip(images_bgr, boxes_xyxy)):
@@ -124,16 +145,23 @@ class KeypointRefiner:
                 crops.append(cut_crop(image, window, self.spec.crop_size))
                 owners.append(index)
         if not crops:
-            empty = RefinedKeypoints(np.zeros((0, self.spec.num_keypoints, 3)), np.zeros((0, self.spec.num_classes)))
+            empty = RefinedKeypoints(
+                np.zeros((0, self.spec.num_keypoints, 3)), np.zeros((0, self.spec.num_classes))
+            )
             return [empty for _ in images_bgr]
-        readings = crops + [crop[:, ::-1] for crop in crops] if self.flip_test else crops  # one forward for both
+        readings = (
+            crops + [crop[:, ::-1] for crop in crops] if self.flip_test else crops
+        )  # one forward for both
         crop_xy, confidence, classes = self._read(to_network_batch(readings))
         if self.flip_test:
             crop_xy, confidence, classes = self._merge_mirror_reading(crop_xy, confidence, classes)
         frame_xy = np.stack([w.to_frame(xy) for w, xy in zip(windows, crop_xy)])
         keypoints = np.concatenate([frame_xy, confidence[..., None]], axis=2)
         owner = np.array(owners)
-        return [RefinedKeypoints(keypoints[owner == i], classes[owner == i]) for i in range(len(images_bgr))]
+        return [
+            RefinedKeypoints(keypoints[owner == i], classes[owner == i])
+            for i in range(len(images_bgr))
+        ]
 
     def _read(self, batch: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """crops (B, 3, S, S) -> keypoints (B, K, 2) crop px, confidence (B, K), class probabilities (B, C)."""
@@ -141,12 +169,17 @@ class KeypointRefiner:
         crop_xy, confidence = decode_heatmaps(output)
         return crop_xy, confidence, _softmax(output.class_logits.astype(np.float64))
 
-    def _merge_mirror_reading(self, both_xy: np.ndarray, both_confidence: np.ndarray,
-                              both_classes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _merge_mirror_reading(
+        self, both_xy: np.ndarray, both_confidence: np.ndarray, both_classes: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Readings of B direct then B mirrored crops -> the direct ones averaged with the mirrored
         ones, mirrored back and renamed."""
         count = len(both_xy) // 2
-        crop_xy, confidence, classes = both_xy[:count], both_confidence[:count], both_classes[:count]
+        crop_xy, confidence, classes = (
+            both_xy[:count],
+            both_confidence[:count],
+            both_classes[:count],
+        )
         mirrored_xy, mirrored_confidence = both_xy[count:], both_confidence[count:]
         mirrored_classes = both_classes[count:]
         mirrored_xy[..., 0] = self.spec.crop_size - 1 - mirrored_xy[..., 0]

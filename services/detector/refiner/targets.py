@@ -18,8 +18,13 @@ from ..train.batches import colour_jitter
 from ..train.scenes import RenderedFrame
 from .crops import crop_window, cut_crop
 
-_SIDE_PAIRS = (("_fl", "_fr"), ("_rl", "_rr"), ("_left", "_right"), ("_front_left", "_front_right"),
-               ("_rear_left", "_rear_right"))
+_SIDE_PAIRS = (
+    ("_fl", "_fr"),
+    ("_rl", "_rr"),
+    ("_left", "_right"),
+    ("_front_left", "_front_right"),
+    ("_rear_left", "_rear_right"),
+)
 MIN_BOX_SIDE_PX = 6.0
 CropSample = tuple[np.ndarray, np.ndarray, np.ndarray, int]
 """crop (S, S, 3) uint8 BGR, keypoints (K, 2) crop px, visibility (K,) COCO v, class id."""
@@ -29,9 +34,9 @@ MIN_LABELLED_KEYPOINTS = 4
 def mirror_name(name: str) -> str:
     for left, right in sorted(_SIDE_PAIRS, key=lambda pair: -len(pair[0])):  # longest suffix first
         if name.endswith(left):
-            return name[:-len(left)] + right
+            return name[: -len(left)] + right
         if name.endswith(right):
-            return name[:-len(right)] + left
+            return name[: -len(right)] + left
     return name
 
 
@@ -43,7 +48,9 @@ def mirror_index(registry: RobotRegistry) -> np.ndarray:
         try:
             indices.append([names.index(mirror_name(n)) for n in names])
         except ValueError as error:
-            raise ValueError(f"robot type {robot.name!r}: a keypoint's mirror twin is missing ({error})") from None
+            raise ValueError(
+                f"robot type {robot.name!r}: a keypoint's mirror twin is missing ({error})"
+            ) from None
     return np.array(indices, dtype=np.int64)
 
 
@@ -61,19 +68,29 @@ class CropBatch:
 
 def _jittered_box(rng: np.random.Generator, box: np.ndarray, strength: float) -> np.ndarray:
     size = box[2:] - box[:2]
-    centre = (box[:2] + box[2:]) / 2.0 + rng.normal(0.0, 0.06 * strength, 2).clip(-0.15, 0.15) * size.max()
+    centre = (box[:2] + box[2:]) / 2.0 + rng.normal(0.0, 0.06 * strength, 2).clip(
+        -0.15, 0.15
+    ) * size.max()
     size = size * np.exp(rng.normal(0.0, 0.1 * strength, 2).clip(-0.3, 0.3))
     return np.concatenate([centre - size / 2.0, centre + size / 2.0])
 
 
-def frame_crops(rng: np.random.Generator, frame: RenderedFrame, crop_size: int, expand: float,
-                flip: np.ndarray, strength: float) -> list[CropSample]:
+def frame_crops(
+    rng: np.random.Generator,
+    frame: RenderedFrame,
+    crop_size: int,
+    expand: float,
+    flip: np.ndarray,
+    strength: float,
+) -> list[CropSample]:
     """Per usable robot: (crop (S, S, 3) uint8 BGR, keypoints (K, 2) crop px, visibility (K,) 0/1/2, class id).
     flip (C, K): mirror_index."""
     out = []
     for index in range(len(frame.class_ids)):
         box = frame.boxes_xyxy[index].astype(np.float64)
-        if (box[2:] - box[:2]).min() < MIN_BOX_SIDE_PX or (frame.visibility[index] > 0).sum() < MIN_LABELLED_KEYPOINTS:
+        if (box[2:] - box[:2]).min() < MIN_BOX_SIDE_PX or (
+            frame.visibility[index] > 0
+        ).sum() < MIN_LABELLED_KEYPOINTS:
             continue
         window = crop_window(_jittered_box(rng, box, strength), crop_size, expand)
         crop = cut_crop(frame.image_bgr, window, crop_size)
@@ -86,8 +103,14 @@ def frame_crops(rng: np.random.Generator, frame: RenderedFrame, crop_size: int, 
             twin = flip[frame.class_ids[index]]
             keypoints = np.stack([crop_size - 1 - keypoints[:, 0], keypoints[:, 1]], axis=1)[twin]
             visibility = visibility[twin]
-        out.append((colour_jitter(rng, np.ascontiguousarray(crop), strength), keypoints, visibility,
-                    int(frame.class_ids[index])))
+        out.append(
+            (
+                colour_jitter(rng, np.ascontiguousarray(crop), strength),
+                keypoints,
+                visibility,
+                int(frame.class_ids[index]),
+            )
+        )
     return out
 
 
@@ -95,6 +118,10 @@ def stack_crops(samples: list[CropSample]) -> CropBatch:
     crops = np.stack([s[0] for s in samples])[..., ::-1].transpose(0, 3, 1, 2)
     keypoints = np.stack([s[1] for s in samples]).astype(np.float32)
     visibility = np.stack([s[2] for s in samples])
-    return CropBatch(torch.from_numpy(np.ascontiguousarray(crops)).float().div_(255.0), torch.from_numpy(keypoints),
-                     torch.from_numpy(visibility > 0), torch.from_numpy(visibility == 2),
-                     torch.tensor([s[3] for s in samples], dtype=torch.long))
+    return CropBatch(
+        torch.from_numpy(np.ascontiguousarray(crops)).float().div_(255.0),
+        torch.from_numpy(keypoints),
+        torch.from_numpy(visibility > 0),
+        torch.from_numpy(visibility == 2),
+        torch.tensor([s[3] for s in samples], dtype=torch.long),
+    )

@@ -17,7 +17,9 @@ from .refine import RawRefinerOutput
 class TorchRefinerRuntime:
     def __init__(self, path: Path, registry: RobotRegistry, device: str = "cpu") -> None:
         if device.startswith("cuda") and not torch.cuda.is_available():
-            raise ModelError(f"device {device!r} asked for, but this torch build sees no CUDA device")
+            raise ModelError(
+                f"device {device!r} asked for, but this torch build sees no CUDA device"
+            )
         self.network, self.metadata = load_refiner_file(path, registry)
         self.device = torch.device(device)
         self.network.to(self.device)
@@ -26,5 +28,14 @@ class TorchRefinerRuntime:
         """crops (B, 3, S, S) float32 RGB [0, 1] -> the network's outputs as numpy."""
         with torch.inference_mode():
             output = self.network(torch.from_numpy(crops).to(self.device))
-        return RawRefinerOutput(*(t.float().cpu().numpy() for t in (
-            output.heatmaps, output.offsets, output.class_logits, output.visibility_logits)))
+        return RawRefinerOutput(
+            *(
+                t.float().cpu().numpy()
+                for t in (
+                    output.heatmaps,
+                    output.offsets,
+                    output.class_logits,
+                    output.visibility_logits,
+                )
+            )
+        )

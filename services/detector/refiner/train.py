@@ -24,7 +24,9 @@ class RefinerTrainer(Trainer):
         super().__init__(config)
 
     def _build(self) -> None:
-        self.spec = RefinerSpec(num_classes=len(self.registry), num_keypoints=22, crop_size=self.crop_size)
+        self.spec = RefinerSpec(
+            num_classes=len(self.registry), num_keypoints=22, crop_size=self.crop_size
+        )
         self.network = RefinerNet(self.spec)
         self.loss = RefinerLoss()
         self.flip = mirror_index(self.registry)
@@ -33,14 +35,28 @@ class RefinerTrainer(Trainer):
         samples: list[CropSample] = []
         while len(samples) < self.config.batch:
             for _, frame in pool.sample(self.rng, 1, 1):
-                samples.extend(frame_crops(self.rng, frame, self.spec.crop_size, self.spec.expand, self.flip,
-                                           self.config.augment))
-        batch = stack_crops(samples[:self.config.batch])
+                samples.extend(
+                    frame_crops(
+                        self.rng,
+                        frame,
+                        self.spec.crop_size,
+                        self.spec.expand,
+                        self.flip,
+                        self.config.augment,
+                    )
+                )
+        batch = stack_crops(samples[: self.config.batch])
         total, terms = self.loss(self.network(batch.crops), batch)
         return self._optimise(total, terms)
 
     def _export(self) -> Path:
-        record = TrainingRecord(command=self.config.command, seed=self.config.seed, steps=self.step,
-                                wall_s=round(self.elapsed_s, 1),
-                                final_losses={k: round(v, 4) for k, v in self.losses.items()})
-        return save_refiner_file(self.config.out, self.network.eval(), refiner_metadata(self.registry, self.spec, record))
+        record = TrainingRecord(
+            command=self.config.command,
+            seed=self.config.seed,
+            steps=self.step,
+            wall_s=round(self.elapsed_s, 1),
+            final_losses={k: round(v, 4) for k, v in self.losses.items()},
+        )
+        return save_refiner_file(
+            self.config.out, self.network.eval(), refiner_metadata(self.registry, self.spec, record)
+        )

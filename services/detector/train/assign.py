@@ -32,16 +32,28 @@ class TaskAlignedAssigner:
     beta: float = 6.0
 
     @torch.no_grad()
-    def assign(self, scores: torch.Tensor, boxes: torch.Tensor, anchors: torch.Tensor, true_boxes: torch.Tensor,
-               true_classes: torch.Tensor, valid: torch.Tensor) -> Assignment:
+    def assign(
+        self,
+        scores: torch.Tensor,
+        boxes: torch.Tensor,
+        anchors: torch.Tensor,
+        true_boxes: torch.Tensor,
+        true_classes: torch.Tensor,
+        valid: torch.Tensor,
+    ) -> Assignment:
         """scores (B, N, C) probabilities; boxes (B, N, 4) px; anchors (N, 2) px; true_* (B, M, ...); valid (B, M)."""
         batch, anchors_count, classes = scores.shape
         if true_boxes.shape[1] == 0 or not valid.any():
-            return Assignment(torch.zeros(batch, anchors_count, dtype=torch.bool),
-                              torch.zeros(batch, anchors_count, dtype=torch.long), torch.zeros_like(scores))
+            return Assignment(
+                torch.zeros(batch, anchors_count, dtype=torch.bool),
+                torch.zeros(batch, anchors_count, dtype=torch.long),
+                torch.zeros_like(scores),
+            )
         inside = self._centres_inside(anchors, true_boxes) & valid[:, :, None]
         overlaps = pairwise_box_iou(true_boxes, boxes).clamp(min=0) * inside
-        class_scores = torch.gather(scores.transpose(1, 2), 1, true_classes[:, :, None].expand(-1, -1, anchors_count))
+        class_scores = torch.gather(
+            scores.transpose(1, 2), 1, true_classes[:, :, None].expand(-1, -1, anchors_count)
+        )
         alignment = class_scores.pow(self.alpha) * overlaps.pow(self.beta) * inside
         candidates = self._top_k(alignment, inside)
         candidates = self._resolve_conflicts(candidates, overlaps)

@@ -47,9 +47,13 @@ class SequencePool:
     def __len__(self) -> int:
         return len(self._sequences)
 
-    def sample(self, rng: np.random.Generator, sequences: int, frames: int) -> list[tuple[int, RenderedFrame]]:
+    def sample(
+        self, rng: np.random.Generator, sequences: int, frames: int
+    ) -> list[tuple[int, RenderedFrame]]:
         """(sequence slot in this batch, frame) pairs: `sequences` distinct sequences × `frames` frames each."""
-        chosen = rng.choice(len(self._sequences), size=min(sequences, len(self._sequences)), replace=False)
+        chosen = rng.choice(
+            len(self._sequences), size=min(sequences, len(self._sequences)), replace=False
+        )
         picked = []
         for slot, index in enumerate(chosen):
             available = self._sequences[int(index)].frames
@@ -58,8 +62,13 @@ class SequencePool:
         return picked
 
 
-def _augmentation_matrix(rng: np.random.Generator, source_hw: tuple[int, int], input_hw: tuple[int, int],
-                         strength: float, crop_hw: tuple[int, int]) -> np.ndarray:
+def _augmentation_matrix(
+    rng: np.random.Generator,
+    source_hw: tuple[int, int],
+    input_hw: tuple[int, int],
+    strength: float,
+    crop_hw: tuple[int, int],
+) -> np.ndarray:
     """2×3 affine: letterbox into input_hw, a random zoom and shift (no rotation, so boxes stay tight),
     then a random crop_hw window of that (the network is fully convolutional: a crop keeps the pixel
     scale the network sees at inference and costs proportionally less to train on)."""
@@ -69,8 +78,12 @@ def _augmentation_matrix(rng: np.random.Generator, source_hw: tuple[int, int], i
     centre = np.array(input_hw[::-1], dtype=np.float64) / 2.0
     scale = base.scale * zoom
     offset = (np.array([base.pad_x, base.pad_y]) - centre) * zoom + centre + shift
-    crop_origin = np.array([rng.integers(0, input_hw[1] - crop_hw[1] + 1),
-                            rng.integers(0, input_hw[0] - crop_hw[0] + 1)])
+    crop_origin = np.array(
+        [
+            rng.integers(0, input_hw[1] - crop_hw[1] + 1),
+            rng.integers(0, input_hw[0] - crop_hw[0] + 1),
+        ]
+    )
     offset = offset - crop_origin
     return np.array([[scale, 0.0, offset[0]], [0.0, scale, offset[1]]])
 
@@ -84,13 +97,23 @@ def colour_jitter(rng: np.random.Generator, image: np.ndarray, strength: float) 
     return np.clip(out * gain, 0, 255).astype(np.uint8)
 
 
-def _augment_frame(rng: np.random.Generator, frame: RenderedFrame, input_hw: tuple[int, int],
-                   strength: float, crop_hw: tuple[int, int]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def _augment_frame(
+    rng: np.random.Generator,
+    frame: RenderedFrame,
+    input_hw: tuple[int, int],
+    strength: float,
+    crop_hw: tuple[int, int],
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     matrix = _augmentation_matrix(rng, frame.image_bgr.shape[:2], input_hw, strength, crop_hw)
     input_hw = crop_hw
     # Bilinear (warpAffine has no area mode: the INTER_AREA these weights were trained with was bilinear).
-    image = cv2.warpAffine(frame.image_bgr, matrix, input_hw[::-1], flags=cv2.INTER_LINEAR,
-                           borderValue=(PAD_VALUE,) * 3)
+    image = cv2.warpAffine(
+        frame.image_bgr,
+        matrix,
+        input_hw[::-1],
+        flags=cv2.INTER_LINEAR,
+        borderValue=(PAD_VALUE,) * 3,
+    )
     image = colour_jitter(rng, image, strength)
     scale, offset = matrix[0, 0], matrix[:, 2]
     boxes = frame.boxes_xyxy.reshape(-1, 2, 2) * scale + offset
@@ -101,12 +124,22 @@ def _augment_frame(rng: np.random.Generator, frame: RenderedFrame, input_hw: tup
     inside = ((keypoints >= 0) & (keypoints < np.array(input_hw[::-1]))).all(axis=2)
     visibility = np.where(inside, frame.visibility, 0).astype(np.int64)
     keep = ((boxes[:, 2:] - boxes[:, :2]) >= _MIN_BOX_SIDE_PX).all(axis=1)
-    return image, {"boxes": boxes[keep], "classes": frame.class_ids[keep], "keypoints": keypoints[keep],
-                   "visibility": visibility[keep], "robot_ids": frame.robot_ids[keep]}
+    return image, {
+        "boxes": boxes[keep],
+        "classes": frame.class_ids[keep],
+        "keypoints": keypoints[keep],
+        "visibility": visibility[keep],
+        "robot_ids": frame.robot_ids[keep],
+    }
 
 
-def build_batch(rng: np.random.Generator, picked: list[tuple[int, RenderedFrame]], input_hw: tuple[int, int],
-                augment_strength: float, crop_hw: tuple[int, int] | None = None) -> Batch:
+def build_batch(
+    rng: np.random.Generator,
+    picked: list[tuple[int, RenderedFrame]],
+    input_hw: tuple[int, int],
+    augment_strength: float,
+    crop_hw: tuple[int, int] | None = None,
+) -> Batch:
     """Images of crop_hw (default: the whole input_hw) cut from frames letterboxed to input_hw."""
     crop_hw = crop_hw or input_hw
     if crop_hw[0] > input_hw[0] or crop_hw[1] > input_hw[1]:
@@ -128,9 +161,23 @@ def build_batch(rng: np.random.Generator, picked: list[tuple[int, RenderedFrame]
     valid = np.zeros((size, most), bool)
     for i, target in enumerate(targets):
         m = len(target["classes"])
-        boxes[i, :m], classes[i, :m], keypoints[i, :m] = target["boxes"], target["classes"], target["keypoints"]
-        visibility[i, :m], instance[i, :m], valid[i, :m] = target["visibility"], target["instance"], True
+        boxes[i, :m], classes[i, :m], keypoints[i, :m] = (
+            target["boxes"],
+            target["classes"],
+            target["keypoints"],
+        )
+        visibility[i, :m], instance[i, :m], valid[i, :m] = (
+            target["visibility"],
+            target["instance"],
+            True,
+        )
     batch = np.stack(images)[..., ::-1].transpose(0, 3, 1, 2)
-    return Batch(torch.from_numpy(np.ascontiguousarray(batch)).float().div_(255.0), torch.from_numpy(boxes),
-                 torch.from_numpy(classes), torch.from_numpy(keypoints), torch.from_numpy(visibility),
-                 torch.from_numpy(instance), torch.from_numpy(valid))
+    return Batch(
+        torch.from_numpy(np.ascontiguousarray(batch)).float().div_(255.0),
+        torch.from_numpy(boxes),
+        torch.from_numpy(classes),
+        torch.from_numpy(keypoints),
+        torch.from_numpy(visibility),
+        torch.from_numpy(instance),
+        torch.from_numpy(valid),
+    )

@@ -28,10 +28,16 @@ def complete_iou(predicted: torch.Tensor, target: torch.Tensor, eps: float = 1e-
     wh_t = (target[:, 2:] - target[:, :2]).clamp(min=eps)
     union = wh_p.prod(-1) + wh_t.prod(-1) - intersection + eps
     iou = intersection / union
-    enclosing = torch.maximum(predicted[:, 2:], target[:, 2:]) - torch.minimum(predicted[:, :2], target[:, :2])
+    enclosing = torch.maximum(predicted[:, 2:], target[:, 2:]) - torch.minimum(
+        predicted[:, :2], target[:, :2]
+    )
     diagonal = enclosing.pow(2).sum(-1) + eps
-    centre_distance = ((predicted[:, :2] + predicted[:, 2:]) - (target[:, :2] + target[:, 2:])).pow(2).sum(-1) / 4
-    v = (4 / math.pi ** 2) * (torch.atan(wh_t[:, 0] / wh_t[:, 1]) - torch.atan(wh_p[:, 0] / wh_p[:, 1])).pow(2)
+    centre_distance = ((predicted[:, :2] + predicted[:, 2:]) - (target[:, :2] + target[:, 2:])).pow(
+        2
+    ).sum(-1) / 4
+    v = (4 / math.pi**2) * (
+        torch.atan(wh_t[:, 0] / wh_t[:, 1]) - torch.atan(wh_p[:, 0] / wh_p[:, 1])
+    ).pow(2)
     with torch.no_grad():
         alpha = v / (v - iou + (1 + eps))
     return iou - (centre_distance / diagonal + v * alpha)

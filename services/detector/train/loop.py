@@ -53,7 +53,9 @@ class TrainConfig:
     augment: float = 1.0
     pool_capacity: int = 40
     frames_per_sequence: int = 6
-    command: str = field(default_factory=lambda: " ".join(shlex.quote(a) for a in ["fleetsight", *sys.argv[1:]]))
+    command: str = field(
+        default_factory=lambda: " ".join(shlex.quote(a) for a in ["fleetsight", *sys.argv[1:]])
+    )
 
     def validate(self) -> None:
         if self.steps is None and self.minutes is None:
@@ -64,15 +66,21 @@ class TrainConfig:
             check_input_size(self.input_height, self.input_width)
             check_input_size(self.crop_height, self.crop_width)
             if self.crop_height > self.input_height or self.crop_width > self.input_width:
-                raise ValueError(f"crop {self.crop_height}x{self.crop_width} is larger than the input")
+                raise ValueError(
+                    f"crop {self.crop_height}x{self.crop_width} is larger than the input"
+                )
         except ValueError as error:
             raise ConfigError(str(error)) from error
         if self.batch < 2 or self.sequences_per_batch < 1:
             raise ConfigError("--batch must be >= 2 and sequences per batch >= 1")
 
 
-def optimise(optimizer: torch.optim.Optimizer, network: torch.nn.Module, total: torch.Tensor,
-             terms: dict[str, float]) -> dict[str, float]:
+def optimise(
+    optimizer: torch.optim.Optimizer,
+    network: torch.nn.Module,
+    total: torch.Tensor,
+    terms: dict[str, float],
+) -> dict[str, float]:
     """One step on `total` with gradients clipped at norm 10; returns `terms` plus "total"."""
     optimizer.zero_grad(set_to_none=True)
     total.backward()
@@ -82,8 +90,9 @@ def optimise(optimizer: torch.optim.Optimizer, network: torch.nn.Module, total: 
     return terms
 
 
-def set_warmup_cosine_rate(optimizer: torch.optim.Optimizer, peak: float, step: int, warmup_steps: int,
-                           progress: float) -> None:
+def set_warmup_cosine_rate(
+    optimizer: torch.optim.Optimizer, peak: float, step: int, warmup_steps: int, progress: float
+) -> None:
     """Linear warm-up over `warmup_steps`, then cosine from `peak` to 5 % of it as progress goes 0 -> 1."""
     warmup = min(1.0, (step + 1) / warmup_steps)
     cosine = 0.5 * (1.0 + math.cos(math.pi * min(progress, 1.0)))
@@ -109,8 +118,9 @@ class Trainer:
         self._seed_everything(config.seed)
         torch.set_num_threads(config.threads)
         self._build()
-        self.optimizer = torch.optim.AdamW(self.network.parameters(), lr=config.learning_rate,
-                                           weight_decay=config.weight_decay)
+        self.optimizer = torch.optim.AdamW(
+            self.network.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
+        )
         self.step, self.elapsed_s, self.losses = 0, 0.0, {}
         self.checkpoint_dir = config.checkpoint_dir or config.out.parent / "checkpoints"
         if config.resume is not None:
@@ -119,15 +129,23 @@ class Trainer:
 
     def _build(self) -> None:
         """Set self.spec, self.network and self.loss (subclasses train other networks)."""
-        self.spec = NetworkSpec(num_classes=len(self.registry), num_keypoints=22, **PRESETS[self.config.size])
+        self.spec = NetworkSpec(
+            num_classes=len(self.registry), num_keypoints=22, **PRESETS[self.config.size]
+        )
         self.network = KeypointNet(self.spec)
         anchors, strides = anchor_points(self.config.crop_height, self.config.crop_width)
-        self.loss = DetectionLoss(self.spec.layout, torch.from_numpy(anchors), torch.from_numpy(strides))
+        self.loss = DetectionLoss(
+            self.spec.layout, torch.from_numpy(anchors), torch.from_numpy(strides)
+        )
 
     def run(self) -> Path:
         """Train until the budget is spent; write the weights file; return its path."""
-        renderer = BackgroundRenderer(self.config.seed, first_sequence=self.step, class_names=self.registry.class_names,
-                                      frames_per_sequence=self.config.frames_per_sequence)
+        renderer = BackgroundRenderer(
+            self.config.seed,
+            first_sequence=self.step,
+            class_names=self.registry.class_names,
+            frames_per_sequence=self.config.frames_per_sequence,
+        )
         pool = SequencePool(self.config.pool_capacity)
         try:
             fill_pool(renderer, pool, minimum=self.config.sequences_per_batch)
@@ -139,8 +157,13 @@ class Trainer:
 
     def _train(self, renderer: BackgroundRenderer, pool: SequencePool) -> None:
         self.network.train()
-        bar = tqdm(total=1000, desc=self.progress_label, unit="‰", dynamic_ncols=True,
-                   initial=int(1000 * self._progress()))
+        bar = tqdm(
+            total=1000,
+            desc=self.progress_label,
+            unit="‰",
+            dynamic_ncols=True,
+            initial=int(1000 * self._progress()),
+        )
         started = time.monotonic() - self.elapsed_s
         smoothed: dict[str, float] = {}
         while self._progress() < 1.0:
@@ -152,7 +175,9 @@ class Trainer:
             self.elapsed_s = time.monotonic() - started
             self.losses = smoothed
             bar.n = int(1000 * min(self._progress(), 1.0))
-            bar.set_postfix(step=self.step, **{k: f"{v:.3f}" for k, v in smoothed.items()}, refresh=False)
+            bar.set_postfix(
+                step=self.step, **{k: f"{v:.3f}" for k, v in smoothed.items()}, refresh=False
+            )
             bar.update(0)
             if self.step % self.config.checkpoint_every == 0:
                 self.save_checkpoint()
@@ -161,8 +186,13 @@ class Trainer:
     def _train_step(self, pool: SequencePool) -> dict[str, float]:
         frames = max(1, self.config.batch // self.config.sequences_per_batch)
         picked = pool.sample(self.rng, self.config.sequences_per_batch, frames)
-        batch = build_batch(self.rng, picked, (self.config.input_height, self.config.input_width), self.config.augment,
-                            (self.config.crop_height, self.config.crop_width))
+        batch = build_batch(
+            self.rng,
+            picked,
+            (self.config.input_height, self.config.input_width),
+            self.config.augment,
+            (self.config.crop_height, self.config.crop_width),
+        )
         total, terms = self.loss(self.network(batch.images), batch)
         return self._optimise(total, terms)
 
@@ -178,8 +208,13 @@ class Trainer:
         return max(fractions)
 
     def _set_learning_rate(self) -> None:
-        set_warmup_cosine_rate(self.optimizer, self.config.learning_rate, self.step, self.config.warmup_steps,
-                               self._progress())
+        set_warmup_cosine_rate(
+            self.optimizer,
+            self.config.learning_rate,
+            self.step,
+            self.config.warmup_steps,
+            self._progress(),
+        )
 
     @staticmethod
     def _seed_everything(seed: int) -> None:
@@ -192,9 +227,15 @@ class Trainer:
 
     def save_checkpoint(self) -> None:
         self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
-        state = {"network": self.network.state_dict(), "optimizer": self.optimizer.state_dict(), "step": self.step,
-                 "elapsed_s": self.elapsed_s, "spec": self.spec.model_dump(mode="json"), "losses": self.losses,
-                 "config": {k: str(v) for k, v in asdict(self.config).items()}}
+        state = {
+            "network": self.network.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "step": self.step,
+            "elapsed_s": self.elapsed_s,
+            "spec": self.spec.model_dump(mode="json"),
+            "losses": self.losses,
+            "config": {k: str(v) for k, v in asdict(self.config).items()},
+        }
         temporary = self._checkpoint_path().with_suffix(".partial")
         torch.save(state, temporary)
         temporary.replace(self._checkpoint_path())
@@ -203,24 +244,37 @@ class Trainer:
         try:
             state = torch.load(path, map_location="cpu", weights_only=True)
             if type(self.spec).model_validate(state["spec"]) != self.spec:
-                raise ConfigError(f"checkpoint {path} is for network {state['spec']}, this run builds "
-                                  f"{self.spec.model_dump()}")
+                raise ConfigError(
+                    f"checkpoint {path} is for network {state['spec']}, this run builds "
+                    f"{self.spec.model_dump()}"
+                )
             self.network.load_state_dict(state["network"])
             self.optimizer.load_state_dict(state["optimizer"])
         except KeyError as error:
-            raise ConfigError(f"cannot resume from {path}: not a training checkpoint (no {error} entry)") from error
+            raise ConfigError(
+                f"cannot resume from {path}: not a training checkpoint (no {error} entry)"
+            ) from error
         except (OSError, RuntimeError, pickle.UnpicklingError) as error:
             raise ConfigError(f"cannot resume from {path}: {error}") from error
-        self.step, self.elapsed_s, self.losses = int(state["step"]), float(state["elapsed_s"]), dict(state["losses"])
+        self.step, self.elapsed_s, self.losses = (
+            int(state["step"]),
+            float(state["elapsed_s"]),
+            dict(state["losses"]),
+        )
 
     def export(self) -> Path:
         """Write the weights file from the current (e.g. just resumed) state without training."""
         return self._export()
 
     def _export(self) -> Path:
-        record = TrainingRecord(command=self.config.command, seed=self.config.seed, steps=self.step,
-                                wall_s=round(self.elapsed_s, 1),
-                                final_losses={k: round(v, 4) for k, v in self.losses.items()})
-        metadata = metadata_for_registry(self.registry, self.config.input_height, self.config.input_width,
-                                         self.spec, record)
+        record = TrainingRecord(
+            command=self.config.command,
+            seed=self.config.seed,
+            steps=self.step,
+            wall_s=round(self.elapsed_s, 1),
+            final_losses={k: round(v, 4) for k, v in self.losses.items()},
+        )
+        metadata = metadata_for_registry(
+            self.registry, self.config.input_height, self.config.input_width, self.spec, record
+        )
         return save_model_file(self.config.out, self.network.eval(), metadata)

@@ -32,7 +32,9 @@ class DecodedTorch:
     embeddings: torch.Tensor
 
 
-def decode_torch(raw: torch.Tensor, layout: HeadLayout, anchors: torch.Tensor, strides: torch.Tensor) -> DecodedTorch:
+def decode_torch(
+    raw: torch.Tensor, layout: HeadLayout, anchors: torch.Tensor, strides: torch.Tensor
+) -> DecodedTorch:
     """The torch twin of network.decode.decode, for every anchor, differentiable."""
     steps = strides[None, :, None]
     distances = F.softplus(raw[..., layout.box]) * steps
@@ -41,7 +43,9 @@ def decode_torch(raw: torch.Tensor, layout: HeadLayout, anchors: torch.Tensor, s
     keypoint_raw = raw[..., layout.keypoints].unflatten(-1, (layout.num_keypoints, 3))
     keypoints = centres[:, :, None, :] + keypoint_raw[..., :2] * steps[..., None]
     embeddings = F.normalize(raw[..., layout.embedding], dim=-1)
-    return DecodedTorch(boxes, raw[..., layout.classes], keypoints, keypoint_raw[..., 2], embeddings)
+    return DecodedTorch(
+        boxes, raw[..., layout.classes], keypoints, keypoint_raw[..., 2], embeddings
+    )
 
 
 @dataclass(frozen=True)
@@ -57,9 +61,16 @@ class LossWeights:
 class DetectionLoss:
     """Callable: (raw head (B, N, D), Batch) -> (total loss, {name: value})."""
 
-    def __init__(self, layout: HeadLayout, anchors: torch.Tensor, strides: torch.Tensor,
-                 weights: LossWeights = LossWeights(), keypoint_sigma: float | None = None,
-                 identity_temperature: float = 0.1, identity_max_anchors: int = 512) -> None:
+    def __init__(
+        self,
+        layout: HeadLayout,
+        anchors: torch.Tensor,
+        strides: torch.Tensor,
+        weights: LossWeights = LossWeights(),
+        keypoint_sigma: float | None = None,
+        identity_temperature: float = 0.1,
+        identity_max_anchors: int = 512,
+    ) -> None:
         self.layout, self.anchors, self.strides, self.weights = layout, anchors, strides, weights
         # One sigma for every keypoint (as Ultralytics does for non-COCO skeletons), but wider than its 1/K:
         # with 1/K the OKS gradient vanishes for keypoints a few pixels off, which a CPU-hour of training
@@ -71,27 +82,48 @@ class DetectionLoss:
 
     def __call__(self, raw: torch.Tensor, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
         decoded = decode_torch(raw, self.layout, self.anchors, self.strides)
-        assignment = self.assigner.assign(decoded.class_logits.detach().sigmoid(), decoded.boxes.detach(),
-                                          self.anchors, batch.boxes, batch.classes, batch.valid)
+        assignment = self.assigner.assign(
+            decoded.class_logits.detach().sigmoid(),
+            decoded.boxes.detach(),
+            self.anchors,
+            batch.boxes,
+            batch.classes,
+            batch.valid,
+        )
         normaliser = assignment.class_targets.sum().clamp(min=1.0)
-        terms = {"classes": F.binary_cross_entropy_with_logits(decoded.class_logits, assignment.class_targets,
-                                                               reduction="sum") / normaliser}
+        terms = {
+            "classes": F.binary_cross_entropy_with_logits(
+                decoded.class_logits, assignment.class_targets, reduction="sum"
+            )
+            / normaliser
+        }
         foreground = assignment.foreground
         if foreground.any():
             terms.update(self._foreground_terms(decoded, assignment, batch, normaliser))
         else:
             zero = raw.sum() * 0.0
-            terms.update({"box": zero, "pose": zero, "keypoint_l1": zero, "visibility": zero, "identity": zero})
+            terms.update(
+                {
+                    "box": zero,
+                    "pose": zero,
+                    "keypoint_l1": zero,
+                    "visibility": zero,
+                    "identity": zero,
+                }
+            )
         total = sum(getattr(self.weights, name) * value for name, value in terms.items())
         return total, {name: float(value.detach()) for name, value in terms.items()}
 
-    def _foreground_terms(self, decoded: DecodedTorch, assignment: Assignment, batch: Batch,
-                          normaliser: torch.Tensor) -> dict[str, torch.Tensor]:
+    def _foreground_terms(
+        self, decoded: DecodedTorch, assignment: Assignment, batch: Batch, normaliser: torch.Tensor
+    ) -> dict[str, torch.Tensor]:
         image_index, anchor_index = assignment.foreground.nonzero(as_tuple=True)
         robot = assignment.robot_index[image_index, anchor_index]
         weight = assignment.class_targets[image_index, anchor_index].sum(-1)
         true_boxes = batch.boxes[image_index, robot]
-        box = ((1.0 - complete_iou(decoded.boxes[image_index, anchor_index], true_boxes)) * weight).sum() / normaliser
+        box = (
+            (1.0 - complete_iou(decoded.boxes[image_index, anchor_index], true_boxes)) * weight
+        ).sum() / normaliser
         true_keypoints = batch.keypoints[image_index, robot]
         visibility = batch.visibility[image_index, robot]
         predicted_keypoints = decoded.keypoints[image_index, anchor_index]
@@ -99,14 +131,26 @@ class DetectionLoss:
         keypoint_l1 = self._scaled_l1(predicted_keypoints, true_keypoints, visibility, true_boxes)
         visible_target = (visibility == 2).float()
         keypoint_objectness = F.binary_cross_entropy_with_logits(
-            decoded.visibility_logits[image_index, anchor_index], visible_target)
-        identity = self._identity_loss(decoded.embeddings[image_index, anchor_index],
-                                       batch.instance[image_index, robot])
-        return {"box": box, "pose": pose, "keypoint_l1": keypoint_l1, "visibility": keypoint_objectness,
-                "identity": identity}
+            decoded.visibility_logits[image_index, anchor_index], visible_target
+        )
+        identity = self._identity_loss(
+            decoded.embeddings[image_index, anchor_index], batch.instance[image_index, robot]
+        )
+        return {
+            "box": box,
+            "pose": pose,
+            "keypoint_l1": keypoint_l1,
+            "visibility": keypoint_objectness,
+            "identity": identity,
+        }
 
-    def _oks_loss(self, predicted: torch.Tensor, target: torch.Tensor, visibility: torch.Tensor,
-                  boxes: torch.Tensor) -> torch.Tensor:
+    def _oks_loss(
+        self,
+        predicted: torch.Tensor,
+        target: torch.Tensor,
+        visibility: torch.Tensor,
+        boxes: torch.Tensor,
+    ) -> torch.Tensor:
         """1 - OKS per labelled keypoint (in the image, visible or occluded), YOLOv8-pose's form."""
         labelled = (visibility > 0).float()
         squared_distance = (predicted - target).pow(2).sum(-1)
@@ -116,8 +160,9 @@ class DetectionLoss:
         return balance * ((1 - torch.exp(-error)) * labelled).mean()
 
     @staticmethod
-    def _scaled_l1(predicted: torch.Tensor, target: torch.Tensor, visibility: torch.Tensor,
-                   boxes: torch.Tensor) -> torch.Tensor:
+    def _scaled_l1(
+        predicted: torch.Tensor, target: torch.Tensor, visibility: torch.Tensor, boxes: torch.Tensor
+    ) -> torch.Tensor:
         """Mean |dx| + |dy| of labelled keypoints, in units of the robot's box size (sqrt of its area)."""
         labelled = (visibility > 0).float()
         scale = (boxes[:, 2:] - boxes[:, :2]).prod(-1).clamp(min=1.0).sqrt()[:, None]
@@ -126,7 +171,7 @@ class DetectionLoss:
 
     def _identity_loss(self, embeddings: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
         if len(labels) > self.identity_max_anchors:
-            pick = torch.randperm(len(labels))[:self.identity_max_anchors]
+            pick = torch.randperm(len(labels))[: self.identity_max_anchors]
             embeddings, labels = embeddings[pick], labels[pick]
         similarity = embeddings @ embeddings.T / self.identity_temperature
         eye = torch.eye(len(labels), dtype=torch.bool)
@@ -134,6 +179,8 @@ class DetectionLoss:
         has_positive = positives.any(dim=1)
         if not has_positive.any() or (labels[:, None] != labels[None, :]).sum() == 0:
             return embeddings.sum() * 0.0
-        log_probability = similarity - torch.logsumexp(similarity.masked_fill(eye, -1e9), dim=1, keepdim=True)
+        log_probability = similarity - torch.logsumexp(
+            similarity.masked_fill(eye, -1e9), dim=1, keepdim=True
+        )
         mean_positive = (log_probability * positives).sum(1) / positives.sum(1).clamp(min=1)
         return -mean_positive[has_positive].mean()

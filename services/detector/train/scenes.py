@@ -39,21 +39,41 @@ class RenderedSequence:
     frames: list[RenderedFrame]
 
 
-def random_arena_config(rng: np.random.Generator, arena_seed: int, class_names: list[str]) -> dict[str, Any]:
+def random_arena_config(
+    rng: np.random.Generator, arena_seed: int, class_names: list[str]
+) -> dict[str, Any]:
     """An arena config dict with every randomisable aspect drawn from `rng`."""
     robots = int(rng.integers(1, 16))
     low_light = rng.uniform(0.15, 0.5)
     return {
         "seed": require_training_seed(arena_seed),
-        "motion": {"mode": str(rng.choice(["random", "mixed", "formation"], p=[0.5, 0.3, 0.2])), "robots": robots,
-                   "min_separation_m": float(rng.uniform(0.3, 0.5))},
-        "camera": {"height_m": float(rng.uniform(0.5, 2.5)), "tilt_deg": float(rng.uniform(0.0, 35.0)),
-                   "yaw_deg": float(rng.uniform(0.0, 360.0)), "distortion": bool(rng.random() < 0.8)},
-        "render": {"floor_style": "random",
-                   "lighting": {"elevation_deg": (25.0, 90.0), "ambient": (low_light, low_light + 0.3),
-                                "diffuse": (0.3, 0.8), "gain": (0.6, 1.4), "flicker_amplitude": (0.0, 0.2)},
-                   "effects": {"noise_sigma": (0.5, 7.0), "exposure_ms": (2.0, 25.0), "shadow_strength": (0.2, 0.7),
-                               "jpeg_quality": int(rng.integers(40, 95)) if rng.random() < 0.3 else None}},
+        "motion": {
+            "mode": str(rng.choice(["random", "mixed", "formation"], p=[0.5, 0.3, 0.2])),
+            "robots": robots,
+            "min_separation_m": float(rng.uniform(0.3, 0.5)),
+        },
+        "camera": {
+            "height_m": float(rng.uniform(0.5, 2.5)),
+            "tilt_deg": float(rng.uniform(0.0, 35.0)),
+            "yaw_deg": float(rng.uniform(0.0, 360.0)),
+            "distortion": bool(rng.random() < 0.8),
+        },
+        "render": {
+            "floor_style": "random",
+            "lighting": {
+                "elevation_deg": (25.0, 90.0),
+                "ambient": (low_light, low_light + 0.3),
+                "diffuse": (0.3, 0.8),
+                "gain": (0.6, 1.4),
+                "flicker_amplitude": (0.0, 0.2),
+            },
+            "effects": {
+                "noise_sigma": (0.5, 7.0),
+                "exposure_ms": (2.0, 25.0),
+                "shadow_strength": (0.2, 0.7),
+                "jpeg_quality": int(rng.integers(40, 95)) if rng.random() < 0.3 else None,
+            },
+        },
         "robot_types": [str(n) for n in rng.choice(class_names, size=robots)],
     }
 
@@ -66,18 +86,44 @@ def render_sequence(config: dict[str, Any], frame_indices: list[int]) -> Rendere
     for index in frame_indices:
         image, _, truth = arena.render(index)
         robots = truth.in_view()
-        boxes = np.array([[r.bbox_xywh[0], r.bbox_xywh[1], r.bbox_xywh[0] + r.bbox_xywh[2],
-                           r.bbox_xywh[1] + r.bbox_xywh[3]] for r in robots], dtype=np.float32).reshape(-1, 4)
-        keypoints = np.array([np.nan_to_num(r.keypoints_px, nan=0.0) for r in robots], dtype=np.float32)
-        frames.append(RenderedFrame(
-            image, boxes, np.array([r.class_id for r in robots], dtype=np.int64),
-            np.array([r.robot_id for r in robots], dtype=np.int64), keypoints.reshape(len(robots), NUM_KEYPOINTS, 2),
-            np.array([r.visibility for r in robots], dtype=np.int8).reshape(len(robots), NUM_KEYPOINTS)))
+        boxes = np.array(
+            [
+                [
+                    r.bbox_xywh[0],
+                    r.bbox_xywh[1],
+                    r.bbox_xywh[0] + r.bbox_xywh[2],
+                    r.bbox_xywh[1] + r.bbox_xywh[3],
+                ]
+                for r in robots
+            ],
+            dtype=np.float32,
+        ).reshape(-1, 4)
+        keypoints = np.array(
+            [np.nan_to_num(r.keypoints_px, nan=0.0) for r in robots], dtype=np.float32
+        )
+        frames.append(
+            RenderedFrame(
+                image,
+                boxes,
+                np.array([r.class_id for r in robots], dtype=np.int64),
+                np.array([r.robot_id for r in robots], dtype=np.int64),
+                keypoints.reshape(len(robots), NUM_KEYPOINTS, 2),
+                np.array([r.visibility for r in robots], dtype=np.int8).reshape(
+                    len(robots), NUM_KEYPOINTS
+                ),
+            )
+        )
     return RenderedSequence(int(config["seed"]), frames)
 
 
-def _render_forever(seed: int, first_sequence: int, frames_per_sequence: int, class_names: list[str],
-                    output: mp.Queue, parent_pid: int) -> None:
+def _render_forever(
+    seed: int,
+    first_sequence: int,
+    frames_per_sequence: int,
+    class_names: list[str],
+    output: mp.Queue,
+    parent_pid: int,
+) -> None:
     os.nice(9)  # frames are reused from a pool: the training step should win the CPU
     rng = np.random.default_rng([seed, first_sequence])
     counter = first_sequence
@@ -98,14 +144,22 @@ def _render_forever(seed: int, first_sequence: int, frames_per_sequence: int, cl
 class BackgroundRenderer:
     """A child process rendering sequences into a bounded queue, so rendering overlaps training."""
 
-    def __init__(self, seed: int, first_sequence: int, frames_per_sequence: int, class_names: list[str],
-                 queue_size: int = 6) -> None:
+    def __init__(
+        self,
+        seed: int,
+        first_sequence: int,
+        frames_per_sequence: int,
+        class_names: list[str],
+        queue_size: int = 6,
+    ) -> None:
         context = mp.get_context("spawn")
         self._queue: mp.Queue = context.Queue(maxsize=queue_size)
         self._process = context.Process(
             target=_render_forever,
             args=(seed, first_sequence, frames_per_sequence, class_names, self._queue, os.getpid()),
-            daemon=True, name="detector-train-renderer")
+            daemon=True,
+            name="detector-train-renderer",
+        )
         self._process.start()
 
     def get(self, block: bool) -> RenderedSequence | None:
@@ -113,8 +167,10 @@ class BackgroundRenderer:
             return self._queue.get(block=block, timeout=120.0 if block else None)
         except queue.Empty:
             if not self._process.is_alive():
-                raise RuntimeError(f"the renderer process died (exit code {self._process.exitcode}); "
-                                   "see its traceback above") from None
+                raise RuntimeError(
+                    f"the renderer process died (exit code {self._process.exitcode}); "
+                    "see its traceback above"
+                ) from None
             if block:
                 raise RuntimeError("the renderer process produced nothing for 120 s") from None
             return None

@@ -40,14 +40,29 @@ def score_frame(detections: list[Detection], truth: FrameTruth) -> FrameScore:
     fewer than MIN_SCORED_KEYPOINTS keypoints in the image (slivers at the border) are ignore
     regions, as in `eval detector`: not required, and a detection on one is no false positive."""
     robots = list(truth.in_view())
-    required = np.array([(np.asarray(r.visibility) > 0).sum() >= MIN_SCORED_KEYPOINTS for r in robots], bool)
-    true_boxes = np.array([[r.bbox_xywh[0], r.bbox_xywh[1], r.bbox_xywh[0] + r.bbox_xywh[2],
-                            r.bbox_xywh[1] + r.bbox_xywh[3]] for r in robots]).reshape(-1, 4)
+    required = np.array(
+        [(np.asarray(r.visibility) > 0).sum() >= MIN_SCORED_KEYPOINTS for r in robots], bool
+    )
+    true_boxes = np.array(
+        [
+            [
+                r.bbox_xywh[0],
+                r.bbox_xywh[1],
+                r.bbox_xywh[0] + r.bbox_xywh[2],
+                r.bbox_xywh[1] + r.bbox_xywh[3],
+            ]
+            for r in robots
+        ]
+    ).reshape(-1, 4)
     taken = np.zeros(len(robots), bool)
     errors: list[float] = []
     false_positives = 0
     for detection in sorted(detections, key=lambda d: -d.score):
-        overlaps = iou_one_to_many(np.array(detection.box_xyxy), true_boxes) if len(robots) else np.zeros(0)
+        overlaps = (
+            iou_one_to_many(np.array(detection.box_xyxy), true_boxes)
+            if len(robots)
+            else np.zeros(0)
+        )
         same_class = np.array([r.class_id == detection.class_id for r in robots], bool)
         overlaps = np.where(same_class & ~taken, overlaps, 0.0)
         if len(overlaps) == 0 or overlaps.max() < MATCH_IOU:
@@ -57,19 +72,31 @@ def score_frame(detections: list[Detection], truth: FrameTruth) -> FrameScore:
         taken[best] = True
         visible = robots[best].visibility == VISIBLE
         predicted = np.array(detection.keypoints)[:, :2]
-        errors += np.linalg.norm(predicted[visible] - robots[best].keypoints_px[visible], axis=1).tolist()
+        errors += np.linalg.norm(
+            predicted[visible] - robots[best].keypoints_px[visible], axis=1
+        ).tolist()
     return FrameScore(int(required.sum()), int((taken & required).sum()), false_positives, errors)
 
 
-def evaluate(detector: Detector, seeds: list[int], heights: list[float], robots: int = 5,
-             frames: tuple[int, ...] = (0, 45, 90)) -> dict[str, object]:
+def evaluate(
+    detector: Detector,
+    seeds: list[int],
+    heights: list[float],
+    robots: int = 5,
+    frames: tuple[int, ...] = (0, 45, 90),
+) -> dict[str, object]:
     """Recall, false positives and mean visible-keypoint error (px) per camera height, over seeds × frames."""
     by_height: dict[str, dict[str, float | None]] = {}
     for height in heights:
         scores = []
         for seed in seeds:
-            arena = Arena.from_config({"seed": require_evaluation_seed(seed), "motion": {"robots": robots},
-                                       "camera": {"height_m": height}})
+            arena = Arena.from_config(
+                {
+                    "seed": require_evaluation_seed(seed),
+                    "motion": {"robots": robots},
+                    "camera": {"height_m": height},
+                }
+            )
             for index in frames:
                 image, _, truth = arena.render(index)
                 scores.append(score_frame(detector.detect([image])[0], truth))
@@ -79,7 +106,8 @@ def evaluate(detector: Detector, seeds: list[int], heights: list[float], robots:
             "false_positives_per_frame": sum(s.false_positives for s in scores) / len(scores),
             "keypoint_error_px": float(np.mean(errors)) if errors else None,
             "keypoint_error_median_px": float(np.median(errors)) if errors else None,
-            "frames": len(scores)}
+            "frames": len(scores),
+        }
     return {"seeds": seeds, "robots": robots, "by_height": by_height}
 
 
@@ -91,15 +119,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path)
     parser.add_argument("--refiner", type=Path, help="refiner weights (default: the shipped file)")
     parser.add_argument("--no-refiner", action="store_true")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest on a busy 2-core host)")
+    parser.add_argument(
+        "--threads", type=int, default=1, help="torch threads (1 is fastest on a busy 2-core host)"
+    )
     arguments = parser.parse_args(argv)
     from ..backends.torch_backend import TorchBackend
     from ..evaluation.model_loading import detector_for
 
-    detector = detector_for(TorchBackend(arguments.weights, threads=arguments.threads),
-                            refiner=False if arguments.no_refiner else None, refiner_path=arguments.refiner)
-    report = evaluate(detector, [int(s) for s in arguments.seeds.split(",")],
-                      [float(h) for h in arguments.heights.split(",")])
+    detector = detector_for(
+        TorchBackend(arguments.weights, threads=arguments.threads),
+        refiner=False if arguments.no_refiner else None,
+        refiner_path=arguments.refiner,
+    )
+    report = evaluate(
+        detector,
+        [int(s) for s in arguments.seeds.split(",")],
+        [float(h) for h in arguments.heights.split(",")],
+    )
     report["weights"] = str(detector.backend.weights_path)
     text = json.dumps(report, indent=2)
     print(text)

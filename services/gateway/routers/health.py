@@ -22,11 +22,16 @@ def health(request: Request, state: Annotated[LiveState, Depends(live_state)]) -
         stale = row.status_age_s is None or row.status_age_s > timeout_s
         running = row.status is not None and row.status.state == "running"
         healthy &= row.alive and not stale and running
-        services.append({
-            "service": row.service, "instance": row.instance, "alive": row.alive, "stale": stale,
-            "status_age_s": row.status_age_s,
-            "status": row.status.model_dump(mode="json", by_alias=True) if row.status else None,
-        })
+        services.append(
+            {
+                "service": row.service,
+                "instance": row.instance,
+                "alive": row.alive,
+                "stale": stale,
+                "status_age_s": row.status_age_s,
+                "status": row.status.model_dump(mode="json", by_alias=True) if row.status else None,
+            }
+        )
     return {"status": "ok" if healthy and services else "degraded", "services": services}
 
 
@@ -34,7 +39,8 @@ def health(request: Request, state: Annotated[LiveState, Depends(live_state)]) -
 def cameras(state: Annotated[LiveState, Depends(live_state)]) -> dict:
     now_ns = time.time_ns()
     camera_status = {
-        row.status.camera_id: row.status for row in state.health()
+        row.status.camera_id: row.status
+        for row in state.health()
         if row.status is not None and row.service == "camera"
     }
     tracks, poses = state.tracks(), state.poses()
@@ -42,13 +48,15 @@ def cameras(state: Annotated[LiveState, Depends(live_state)]) -> dict:
     for camera_id in sorted(set(tracks) | set(poses) | set(camera_status)):
         latest = tracks.get(camera_id) or poses.get(camera_id)
         status = camera_status.get(camera_id)
-        rows.append({
-            "camera_id": camera_id,
-            "last_seq": latest.seq if latest else None,
-            "last_capture_ns": latest.capture_ns if latest else None,
-            "age_ms": (now_ns - latest.capture_ns) / 1e6 if latest else None,
-            "fps": status.fps if status else None,
-            "camera_state": status.state if status else None,
-            "tracks": len(tracks[camera_id].tracks) if camera_id in tracks else 0,
-        })
+        rows.append(
+            {
+                "camera_id": camera_id,
+                "last_seq": latest.seq if latest else None,
+                "last_capture_ns": latest.capture_ns if latest else None,
+                "age_ms": (now_ns - latest.capture_ns) / 1e6 if latest else None,
+                "fps": status.fps if status else None,
+                "camera_state": status.state if status else None,
+                "tracks": len(tracks[camera_id].tracks) if camera_id in tracks else 0,
+            }
+        )
     return {"cameras": rows}

@@ -27,9 +27,12 @@ def list_poses(
         if camera_id is not None and pose_set.camera_id != camera_id:
             continue
         kept = [
-            p for p in pose_set.poses
+            p
+            for p in pose_set.poses
             if class_filter is None or class_filter in (p.class_id, p.class_name)
         ]
-        narrowed = pose_set.model_copy(update={"poses": kept}).model_dump(mode="json", by_alias=True)
+        narrowed = pose_set.model_copy(update={"poses": kept}).model_dump(
+            mode="json", by_alias=True
+        )
         sets.append(convention.apply(narrowed))
     return {"count": sum(len(s["poses"]) for s in sets), "sets": sets}

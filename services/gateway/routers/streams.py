@@ -36,8 +36,13 @@ async def _serve(websocket: WebSocket, kind: StreamKind) -> None:
     try:
         client = _client_from_query(websocket, kind)
     except BadParameter as error:
-        await websocket.send_json({"type": "error", "error": "invalid_parameter",
-                                   "message": f"{error.parameter}: {error.message}"})
+        await websocket.send_json(
+            {
+                "type": "error",
+                "error": "invalid_parameter",
+                "message": f"{error.parameter}: {error.message}",
+            }
+        )
         await websocket.close(code=_POLICY_VIOLATION, reason=error.message[:120])
         return
     hub = websocket.app.state.hub
@@ -60,16 +65,21 @@ async def _serve(websocket: WebSocket, kind: StreamKind) -> None:
 
 def _client_from_query(websocket: WebSocket, kind: StreamKind) -> StreamClient:
     query = websocket.query_params
-    allowed = {"camera", "max_rate_hz", "frame", "quaternion", "units"} | ({"ids"} if kind == "tracks" else set())
+    allowed = {"camera", "max_rate_hz", "frame", "quaternion", "units"} | (
+        {"ids"} if kind == "tracks" else set()
+    )
     unknown = sorted(set(query) - allowed)
     if unknown:
         raise BadParameter(unknown[0], f"unknown parameter; allowed: {', '.join(sorted(allowed))}")
     maximum_hz = websocket.app.state.settings.gateway.max_stream_rate_hz
     rate_hz = parse_rate(query.get("max_rate_hz"), maximum_hz)
-    stream_filter = StreamFilter(camera=parse_camera(query.get("camera")),
-                                 ids=parse_ids(query.get("ids"), "ids"))
+    stream_filter = StreamFilter(
+        camera=parse_camera(query.get("camera")), ids=parse_ids(query.get("ids"), "ids")
+    )
     convention = parse_convention(query.get("frame"), query.get("quaternion"), query.get("units"))
-    return StreamClient(kind=kind, filter=stream_filter, min_interval_s=1.0 / rate_hz, convention=convention)
+    return StreamClient(
+        kind=kind, filter=stream_filter, min_interval_s=1.0 / rate_hz, convention=convention
+    )
 
 
 async def _drain_incoming(websocket: WebSocket) -> None:

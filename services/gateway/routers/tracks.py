@@ -29,7 +29,9 @@ def list_tracks(
         if camera_id is not None and track_set.camera_id != camera_id:
             continue
         kept = [t for t in track_set.tracks if track_matches(t, class_filter, ids)]
-        narrowed = track_set.model_copy(update={"tracks": kept}).model_dump(mode="json", by_alias=True)
+        narrowed = track_set.model_copy(update={"tracks": kept}).model_dump(
+            mode="json", by_alias=True
+        )
         sets.append(convention.apply(narrowed))
     return {"count": sum(len(s["tracks"]) for s in sets), "sets": sets}
 
@@ -44,8 +46,10 @@ def get_track(
         for track in track_set.tracks:
             if track.track_id == track_id:
                 return {
-                    "camera_id": track_set.camera_id, "seq": track_set.seq,
-                    "capture_ns": track_set.capture_ns, "frame_id": track_set.frame_id,
+                    "camera_id": track_set.camera_id,
+                    "seq": track_set.seq,
+                    "capture_ns": track_set.capture_ns,
+                    "frame_id": track_set.frame_id,
                     "track": convention.apply_track(track.model_dump(mode="json")),
                 }
     raise HTTPException(status_code=404, detail=f"no track with id {track_id} in the latest tracks")

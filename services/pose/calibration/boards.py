@@ -22,11 +22,13 @@ class BoardSpec(StrictModel):
     squares_x: int = Field(7, ge=3, description="squares (markers for aruco_grid) along x")
     squares_y: int = Field(5, ge=3, description="squares (markers for aruco_grid) along y")
     square_m: float = Field(0.04, gt=0, description="square side (marker side for aruco_grid)")
-    marker_m: float = Field(0.03, gt=0, description="ChArUco marker side; aruco_grid: the gap is square_m - marker_m")
+    marker_m: float = Field(
+        0.03, gt=0, description="ChArUco marker side; aruco_grid: the gap is square_m - marker_m"
+    )
     dictionary: str = Field("DICT_4X4_50", description="cv2.aruco predefined dictionary name")
 
     @model_validator(mode="after")
-    def _marker_fits(self) -> "BoardSpec":
+    def _marker_fits(self) -> BoardSpec:
         if self.kind != "chessboard" and self.marker_m >= self.square_m:
             raise ValueError("marker_m must be smaller than square_m")
         if not hasattr(cv2.aruco, self.dictionary):
@@ -49,11 +51,19 @@ class BoardSpec(StrictModel):
 
     def opencv_board(self) -> cv2.aruco.Board:
         if self.kind == "charuco":
-            return cv2.aruco.CharucoBoard((self.squares_x, self.squares_y), self.square_m, self.marker_m,
-                                          self.aruco_dictionary())
+            return cv2.aruco.CharucoBoard(
+                (self.squares_x, self.squares_y),
+                self.square_m,
+                self.marker_m,
+                self.aruco_dictionary(),
+            )
         if self.kind == "aruco_grid":
-            return cv2.aruco.GridBoard((self.squares_x, self.squares_y), self.marker_m,
-                                       self.square_m - self.marker_m, self.aruco_dictionary())
+            return cv2.aruco.GridBoard(
+                (self.squares_x, self.squares_y),
+                self.marker_m,
+                self.square_m - self.marker_m,
+                self.aruco_dictionary(),
+            )
         raise ValueError("a chessboard has no ArUco board object")
 
     def size_m(self) -> tuple[float, float]:
@@ -69,6 +79,8 @@ class BoardSpec(StrictModel):
         size = (int(round(width_m * pixels_per_m)), int(round(height_m * pixels_per_m)))
         if self.kind == "chessboard":
             square = self.square_m * pixels_per_m
-            v, u = np.mgrid[0:size[1], 0:size[0]]
-            return np.where(((u // square).astype(int) + (v // square).astype(int)) % 2 == 0, 0, 255).astype(np.uint8)
+            v, u = np.mgrid[0 : size[1], 0 : size[0]]
+            return np.where(
+                ((u // square).astype(int) + (v // square).astype(int)) % 2 == 0, 0, 255
+            ).astype(np.uint8)
         return self.opencv_board().generateImage(size, marginSize=0, borderBits=1)

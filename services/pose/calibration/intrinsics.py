@@ -8,9 +8,9 @@ exceeds `max_rms_px`: a bad calibration silently ruins every pose downstream.
 from __future__ import annotations
 
 import datetime
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Iterator
 
 import cv2
 import numpy as np
@@ -36,8 +36,9 @@ def detect_board(image: np.ndarray, board: BoardSpec, minimum_corners: int = 6) 
     """The board's corners in a (H, W[, 3]) image, or None when it is not (fully enough) seen."""
     gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     if board.kind == "chessboard":
-        found, corners = cv2.findChessboardCorners(gray, board.inner_corners,
-                                                   cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+        found, corners = cv2.findChessboardCorners(
+            gray, board.inner_corners, cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+        )
         if not found:
             return None
         corners = cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1), _SUBPIX)
@@ -48,9 +49,13 @@ def detect_board(image: np.ndarray, board: BoardSpec, minimum_corners: int = 6) 
         if ids is None or len(ids) < minimum_corners:
             return None
         object_points = board.opencv_board().getChessboardCorners()[ids.ravel()]
-        return BoardView(np.asarray(object_points, np.float64), corners.reshape(-1, 2).astype(np.float64))
+        return BoardView(
+            np.asarray(object_points, np.float64), corners.reshape(-1, 2).astype(np.float64)
+        )
     parameters = cv2.aruco.DetectorParameters()
-    parameters.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX  # default NONE: ~0.5 px corners
+    parameters.cornerRefinementMethod = (
+        cv2.aruco.CORNER_REFINE_SUBPIX
+    )  # default NONE: ~0.5 px corners
     detector = cv2.aruco.ArucoDetector(board.aruco_dictionary(), parameters)
     corners, ids, _ = detector.detectMarkers(gray)
     if ids is None or len(ids) == 0:
@@ -58,7 +63,10 @@ def detect_board(image: np.ndarray, board: BoardSpec, minimum_corners: int = 6) 
     object_points, image_points = board.opencv_board().matchImagePoints(corners, ids)
     if object_points is None or len(object_points) < minimum_corners:
         return None
-    return BoardView(object_points.reshape(-1, 3).astype(np.float64), image_points.reshape(-1, 2).astype(np.float64))
+    return BoardView(
+        object_points.reshape(-1, 3).astype(np.float64),
+        image_points.reshape(-1, 2).astype(np.float64),
+    )
 
 
 def images_in(folder: Path) -> Iterator[tuple[str, np.ndarray]]:
@@ -89,8 +97,13 @@ def video_frames(path: Path, every: int) -> Iterator[tuple[str, np.ndarray]]:
         capture.release()
 
 
-def calibrate_intrinsics(views: Iterable[tuple[str, np.ndarray]], board: BoardSpec, camera_id: str,
-                         max_rms_px: float = 1.0, minimum_views: int = 5) -> CameraCalibration:
+def calibrate_intrinsics(
+    views: Iterable[tuple[str, np.ndarray]],
+    board: BoardSpec,
+    camera_id: str,
+    max_rms_px: float = 1.0,
+    minimum_views: int = 5,
+) -> CameraCalibration:
     """A calibration (T_world_camera = identity until `calibrate world`), or CalibrationError."""
     detected, size = [], None
     for name, image in views:
@@ -99,16 +112,33 @@ def calibrate_intrinsics(views: Iterable[tuple[str, np.ndarray]], board: BoardSp
         if view is not None:
             detected.append(view)
     if size is None or len(detected) < minimum_views:
-        raise CalibrationError(f"board found in {len(detected)} views; at least {minimum_views} are needed")
+        raise CalibrationError(
+            f"board found in {len(detected)} views; at least {minimum_views} are needed"
+        )
     rms, camera_matrix, distortion, _, _ = cv2.calibrateCamera(
-        [v.object_points.astype(np.float32) for v in detected], [v.image_points.astype(np.float32) for v in detected],
-        size, None, None)
+        [v.object_points.astype(np.float32) for v in detected],
+        [v.image_points.astype(np.float32) for v in detected],
+        size,
+        None,
+        None,
+    )
     if not rms <= max_rms_px:
-        raise CalibrationError(f"calibration RMS {rms:.3f} px exceeds the limit {max_rms_px} px; "
-                               "retake the views (sharper, more angles) or raise --max-rms")
+        raise CalibrationError(
+            f"calibration RMS {rms:.3f} px exceeds the limit {max_rms_px} px; "
+            "retake the views (sharper, more angles) or raise --max-rms"
+        )
     return CameraCalibration(
-        camera_id=camera_id, width=size[0], height=size[1], fx=camera_matrix[0, 0], fy=camera_matrix[1, 1],
-        cx=camera_matrix[0, 2], cy=camera_matrix[1, 2], distortion=[float(v) for v in distortion.ravel()[:5]],
-        position_m=[0.0, 0.0, 0.0], rotation_xyzw=[0.0, 0.0, 0.0, 1.0], rms_px=float(rms),
+        camera_id=camera_id,
+        width=size[0],
+        height=size[1],
+        fx=camera_matrix[0, 0],
+        fy=camera_matrix[1, 1],
+        cx=camera_matrix[0, 2],
+        cy=camera_matrix[1, 2],
+        distortion=[float(v) for v in distortion.ravel()[:5]],
+        position_m=[0.0, 0.0, 0.0],
+        rotation_xyzw=[0.0, 0.0, 0.0, 1.0],
+        rms_px=float(rms),
         source=f"{board.kind} {board.squares_x}x{board.squares_y} {board.square_m} m, {len(detected)} views",
-        created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
+        created=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    )

@@ -13,17 +13,32 @@ import numpy as np
 from .boards import BoardSpec
 
 
-def render_board(board: BoardSpec, camera_matrix: np.ndarray, distortion: np.ndarray, camera_from_board: np.ndarray,
-                 size: tuple[int, int], pixels_per_m: float = 4000.0, background: int = 160) -> np.ndarray:
+def render_board(
+    board: BoardSpec,
+    camera_matrix: np.ndarray,
+    distortion: np.ndarray,
+    camera_from_board: np.ndarray,
+    size: tuple[int, int],
+    pixels_per_m: float = 4000.0,
+    background: int = 160,
+) -> np.ndarray:
     """(H, W) uint8 image of `board` at T_camera_board (4, 4), camera (K, dist), size (W, H)."""
     width, height = size
     texture = board.image(pixels_per_m)
     margin = 40  # white border: detectors need the quiet zone round the outer squares
-    texture = cv2.copyMakeBorder(texture, margin, margin, margin, margin, cv2.BORDER_CONSTANT, value=255)
+    texture = cv2.copyMakeBorder(
+        texture, margin, margin, margin, margin, cv2.BORDER_CONSTANT, value=255
+    )
     u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-10)
-    rays = cv2.undistortPoints(np.stack([u.ravel(), v.ravel()], 1).reshape(-1, 1, 2), camera_matrix, distortion,
-                               R=None, P=None, criteria=criteria).reshape(-1, 2)
+    rays = cv2.undistortPoints(
+        np.stack([u.ravel(), v.ravel()], 1).reshape(-1, 1, 2),
+        camera_matrix,
+        distortion,
+        R=None,
+        P=None,
+        criteria=criteria,
+    ).reshape(-1, 2)
     # normalised image point ~ [r1 r2 t] (X, Y, 1) for board points (X, Y, 0)
     plane_to_rays = camera_from_board[:3, [0, 1, 3]]
     board_xy = np.column_stack([rays, np.ones(len(rays))]) @ np.linalg.inv(plane_to_rays).T
@@ -34,5 +49,11 @@ def render_board(board: BoardSpec, camera_matrix: np.ndarray, distortion: np.nda
     map_x[~in_front] = -1e6
     # The texture is ~3x finer than the camera's pixels: blur it first so sampling does not alias.
     texture = cv2.GaussianBlur(texture, (0, 0), 1.2)
-    return cv2.remap(texture, map_x.reshape(height, width), map_y.reshape(height, width), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_CONSTANT, borderValue=background)
+    return cv2.remap(
+        texture,
+        map_x.reshape(height, width),
+        map_y.reshape(height, width),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=background,
+    )

@@ -8,16 +8,20 @@ reason in `error`: poses stop (with that reason) rather than continue under a st
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.errors import ConfigError
 
 
 class CalibrationWatcher:
-    def __init__(self, path: str | Path, poll_interval_s: float = 1.0,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        poll_interval_s: float = 1.0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.path = Path(path)
         self.poll_interval_s = poll_interval_s
         self.error: str | None = None
@@ -65,7 +69,9 @@ class CalibrationDirectory:
 
     def watcher(self, camera_id: str) -> CalibrationWatcher:
         if camera_id not in self._watchers:
-            self._watchers[camera_id] = CalibrationWatcher(self.directory / f"{camera_id}.json", self.poll_interval_s)
+            self._watchers[camera_id] = CalibrationWatcher(
+                self.directory / f"{camera_id}.json", self.poll_interval_s
+            )
         return self._watchers[camera_id]
 
     def current(self, camera_id: str) -> CameraCalibration | None:

@@ -5,8 +5,8 @@ sigma, tau), both on training seeds (< 10,000): with true keypoints + noise and 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,11 +33,14 @@ class Case:
     calibration: CameraCalibration
 
 
-def benchmark_cases(seeds: tuple[int, ...], frames: int, stride: int, corruption: Corruption,
-                    noise_px: float = 1.0) -> list[Case]:
+def benchmark_cases(
+    seeds: tuple[int, ...], frames: int, stride: int, corruption: Corruption, noise_px: float = 1.0
+) -> list[Case]:
     """True keypoints + noise and planted failures on the circle and formation sequences at every
     height, on training seeds."""
-    return _cases(seeds, frames, stride, lambda seed: TrueKeypointSource(noise_px, corruption, seed=seed))
+    return _cases(
+        seeds, frames, stride, lambda seed: TrueKeypointSource(noise_px, corruption, seed=seed)
+    )
 
 
 def detector_cases(seeds: tuple[int, ...], frames: int, stride: int) -> list[Case]:
@@ -49,8 +52,12 @@ def detector_cases(seeds: tuple[int, ...], frames: int, stride: int) -> list[Cas
     return _cases(seeds, frames, stride, lambda seed: source)
 
 
-def _cases(seeds: tuple[int, ...], frames: int, stride: int,
-           source_for_seed: Callable[[int], KeypointSource]) -> list[Case]:
+def _cases(
+    seeds: tuple[int, ...],
+    frames: int,
+    stride: int,
+    source_for_seed: Callable[[int], KeypointSource],
+) -> list[Case]:
     cases = []
     for seed in (require_training_seed(s) for s in seeds):
         source = source_for_seed(seed)
@@ -58,9 +65,16 @@ def _cases(seeds: tuple[int, ...], frames: int, stride: int,
             arena = Arena.from_config(scenario.arena_config(seed, depth=False))
             calibration = CameraCalibration.from_dict(arena.camera.to_dict())
             for frame_index in range(0, frames, stride):
-                image, _, truth = arena.render(frame_index) if source.needs_image else (None, None,
-                                                                                        arena.truth(frame_index))
-                cases += [Case(d, calibration) for d in source.detections(image, truth) if d.detection is not None]
+                image, _, truth = (
+                    arena.render(frame_index)
+                    if source.needs_image
+                    else (None, None, arena.truth(frame_index))
+                )
+                cases += [
+                    Case(d, calibration)
+                    for d in source.detections(image, truth)
+                    if d.detection is not None
+                ]
     return cases
 
 
@@ -78,34 +92,54 @@ def score(settings: PnPFTSettings, cases: list[Case]) -> dict[str, float]:
         else:
             missed += 1
     table = np.array(errors).reshape(-1, 6)
-    return {"position_mm": float(table[:, :3].mean() * 1000), "angle_deg": float(table[:, 3:].mean()),
-            "max_position_mm": float(table[:, :3].max() * 1000), "missed": missed / max(len(cases), 1),
-            "ms_per_detection": elapsed_ms, "detections": len(cases)}
+    return {
+        "position_mm": float(table[:, :3].mean() * 1000),
+        "angle_deg": float(table[:, 3:].mean()),
+        "max_position_mm": float(table[:, :3].max() * 1000),
+        "missed": missed / max(len(cases), 1),
+        "ms_per_detection": elapsed_ms,
+        "detections": len(cases),
+    }
 
 
 def bench_solvers(seeds: tuple[int, ...], frames: int, stride: int) -> list[dict]:
     """Each solver, with and without RANSAC, on clean and on detector-like keypoints."""
-    suites = {"clean": benchmark_cases(seeds, frames, stride, Corruption()),
-              "detector_like": benchmark_cases(seeds, frames, stride, DETECTOR_LIKE)}
+    suites = {
+        "clean": benchmark_cases(seeds, frames, stride, Corruption()),
+        "detector_like": benchmark_cases(seeds, frames, stride, DETECTOR_LIKE),
+    }
     rows = []
-    for solver, ransac in tqdm(list(itertools.product(SOLVER_NAMES, (False, True))), desc="bench pose"):
+    for solver, ransac in tqdm(
+        list(itertools.product(SOLVER_NAMES, (False, True))), desc="bench pose"
+    ):
         if solver == "ippe":
             continue  # planar only: the robots' keypoints are not coplanar
         settings = PnPFTSettings(solver=solver, ransac=ransac)
         for suite, cases in suites.items():
-            rows.append({"solver": solver, "ransac": ransac, "keypoints": suite, **score(settings, cases)})
+            rows.append(
+                {"solver": solver, "ransac": ransac, "keypoints": suite, **score(settings, cases)}
+            )
     return rows
 
 
-def tune_pnp_ft(seeds: tuple[int, ...], frames: int, stride: int, keypoints: str = "detector_like") -> list[dict]:
+def tune_pnp_ft(
+    seeds: tuple[int, ...], frames: int, stride: int, keypoints: str = "detector_like"
+) -> list[dict]:
     """Grid over alpha (beta = 1 - alpha), sigma_fraction and tau, plus the S-only control, on
     detector-like true keypoints or (keypoints="detector") the shipped detector's."""
-    cases = (detector_cases(seeds, frames, stride) if keypoints == "detector"
-             else benchmark_cases(seeds, frames, stride, DETECTOR_LIKE))
-    grid = [dict(alpha=a, beta=round(1 - a, 3), sigma_fraction=s, tau=t)
-            for a, s, t in itertools.product((0.3, 0.5, 0.7), (0.02, 0.04, 0.08), (0.5, 0.6, 0.7))]
+    cases = (
+        detector_cases(seeds, frames, stride)
+        if keypoints == "detector"
+        else benchmark_cases(seeds, frames, stride, DETECTOR_LIKE)
+    )
+    grid = [
+        dict(alpha=a, beta=round(1 - a, 3), sigma_fraction=s, tau=t)
+        for a, s, t in itertools.product((0.3, 0.5, 0.7), (0.02, 0.04, 0.08), (0.5, 0.6, 0.7))
+    ]
     grid.append(dict(alpha=1.0, beta=0.0, sigma_fraction=0.05, tau=0.5))  # S only: no geometry
     rows = []
     for parameters in tqdm(grid, desc="bench pnp-ft"):
-        rows.append({**parameters, "keypoints": keypoints, **score(PnPFTSettings(**parameters), cases)})
+        rows.append(
+            {**parameters, "keypoints": keypoints, **score(PnPFTSettings(**parameters), cases)}
+        )
     return rows

@@ -13,8 +13,8 @@ Variants (keypoint source x estimator settings):
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 from tqdm import tqdm
 
@@ -26,35 +26,65 @@ from .scenarios import HEIGHTS_M, PoseRecord, run_sequence, scenarios
 from .sources import DetectorKeypointSource, KeypointSource, TrueKeypointSource
 
 DEFAULT_SEEDS = (10_000, 10_001)
-VARIANTS = ("true_keypoints_1px", "true_keypoints_1px_free", "true_keypoints_1px_depth", "detector", "detector_free")
+VARIANTS = (
+    "true_keypoints_1px",
+    "true_keypoints_1px_free",
+    "true_keypoints_1px_depth",
+    "detector",
+    "detector_free",
+)
 DEFAULT_VARIANTS = ("true_keypoints_1px", "true_keypoints_1px_free", "detector", "detector_free")
 
 
 def _variant_settings(variant: str) -> tuple[PnPFTSettings, bool]:
     """(estimator settings, whether the variant needs rendered depth)."""
     if variant not in VARIANTS:
-        raise ValueError(f"unknown pose evaluation variant {variant!r}; known: {', '.join(VARIANTS)}")
+        raise ValueError(
+            f"unknown pose evaluation variant {variant!r}; known: {', '.join(VARIANTS)}"
+        )
     free = variant.endswith("_free")
-    return PnPFTSettings.model_validate({"ground_plane": {"enabled": not free}}), variant.endswith("_depth")
+    return PnPFTSettings.model_validate({"ground_plane": {"enabled": not free}}), variant.endswith(
+        "_depth"
+    )
 
 
-def evaluate_pose(seeds: Iterable[int] = DEFAULT_SEEDS, variants: Iterable[str] = DEFAULT_VARIANTS,
-                  frames: int = 150, stride: int = 3, heights: tuple[float, ...] = HEIGHTS_M,
-                  detector_source: KeypointSource | None = None) -> tuple[dict, dict[str, list[PoseRecord]]]:
+def evaluate_pose(
+    seeds: Iterable[int] = DEFAULT_SEEDS,
+    variants: Iterable[str] = DEFAULT_VARIANTS,
+    frames: int = 150,
+    stride: int = 3,
+    heights: tuple[float, ...] = HEIGHTS_M,
+    detector_source: KeypointSource | None = None,
+) -> tuple[dict, dict[str, list[PoseRecord]]]:
     """(the issue's JSON document, the per-pose records by variant); detector variants need detector_source."""
     seeds = [require_evaluation_seed(seed) for seed in seeds]
     plan = [(variant, *_variant_settings(variant)) for variant in variants]
     if any(v.startswith("detector") for v, _, _ in plan) and detector_source is None:
         raise ValueError("detector variants need a detector source")
     records: dict[str, list[PoseRecord]] = {variant: [] for variant, _, _ in plan}
-    jobs = [(variant, settings, depth, scenario, seed) for variant, settings, depth in plan
-            for scenario in scenarios(heights) for seed in seeds]
+    jobs = [
+        (variant, settings, depth, scenario, seed)
+        for variant, settings, depth in plan
+        for scenario in scenarios(heights)
+        for seed in seeds
+    ]
     for variant, settings, depth, scenario, seed in tqdm(jobs, desc="eval pose", unit="sequence"):
-        source = detector_source if variant.startswith("detector") else TrueKeypointSource(1.0, seed=seed)
+        source = (
+            detector_source
+            if variant.startswith("detector")
+            else TrueKeypointSource(1.0, seed=seed)
+        )
         estimator = PnPFT(settings, seed=seed)
-        records[variant].extend(run_sequence(scenario, seed, source, estimator, frames, stride, depth))
-    document = {"seeds": seeds, "frames": frames, "stride": stride, "by_height": summarize(records),
-                "failures": {variant: failure_reasons(rows) for variant, rows in records.items()}}
+        records[variant].extend(
+            run_sequence(scenario, seed, source, estimator, frames, stride, depth)
+        )
+    document = {
+        "seeds": seeds,
+        "frames": frames,
+        "stride": stride,
+        "by_height": summarize(records),
+        "failures": {variant: failure_reasons(rows) for variant, rows in records.items()},
+    }
     return document, records
 
 
@@ -67,8 +97,15 @@ def shipped_detector_source(model: Path | None = None) -> DetectorKeypointSource
     return DetectorKeypointSource(lambda image: detector.detect([image])[0])
 
 
-def run_eval_command(seeds: list[int], variants: list[str], frames: int, stride: int, json_path: Path | None,
-                     plot_path: Path | None, model: Path | None = None) -> int:
+def run_eval_command(
+    seeds: list[int],
+    variants: list[str],
+    frames: int,
+    stride: int,
+    json_path: Path | None,
+    plot_path: Path | None,
+    model: Path | None = None,
+) -> int:
     needs_detector = any(v.startswith("detector") for v in variants)
     source = shipped_detector_source(model) if needs_detector else None
     document, records = evaluate_pose(seeds, variants, frames, stride, detector_source=source)

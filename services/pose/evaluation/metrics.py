@@ -20,7 +20,9 @@ def pose_errors(pose: Pose, world_from_robot_true: np.ndarray) -> np.ndarray:
     """
     estimated = np.asarray(pose.world.translation_m)
     position = np.abs(estimated - world_from_robot_true[:3, 3])
-    estimated_angles = Rotation.from_matrix(rotation_from_quaternion(pose.world.rotation_xyzw)).as_euler("xyz", degrees=True)
+    estimated_angles = Rotation.from_matrix(
+        rotation_from_quaternion(pose.world.rotation_xyzw)
+    ).as_euler("xyz", degrees=True)
     true_angles = Rotation.from_matrix(world_from_robot_true[:3, :3]).as_euler("xyz", degrees=True)
     angles = np.abs((estimated_angles - true_angles + 180.0) % 360.0 - 180.0)
     return np.concatenate([position, angles])

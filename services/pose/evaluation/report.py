@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 
@@ -28,15 +28,26 @@ def summarize(records_by_variant: dict[str, list[PoseRecord]]) -> dict[str, dict
 
 def markdown_tables(by_height: dict[str, dict[str, dict]], variant: str) -> str:
     """The seed's Table 2 (position, m) and Table 3 (angle, deg) for one variant, plus counts."""
-    lines = [f"**{variant}** — position error (m)", "",
-             "| camera height (m) | " + " | ".join(f"mean {a[0]} | max {a[0]}" for a in _POSITION_AXES)
-             + " | poses | missed |", "|" + "---|" * 9]
+    lines = [
+        f"**{variant}** — position error (m)",
+        "",
+        "| camera height (m) | "
+        + " | ".join(f"mean {a[0]} | max {a[0]}" for a in _POSITION_AXES)
+        + " | poses | missed |",
+        "|" + "---|" * 9,
+    ]
     for height, variants in by_height.items():
         if variant in variants:
             lines.append(_row(height, variants[variant], _POSITION_AXES, "{:.4f}", counts=True))
-    lines += ["", f"**{variant}** — angle error (°)", "",
-              "| camera height (m) | " + " | ".join(f"mean {a.split('_')[0]} | max {a.split('_')[0]}" for a in _ANGLE_AXES)
-              + " |", "|" + "---|" * 7]
+    lines += [
+        "",
+        f"**{variant}** — angle error (°)",
+        "",
+        "| camera height (m) | "
+        + " | ".join(f"mean {a.split('_')[0]} | max {a.split('_')[0]}" for a in _ANGLE_AXES)
+        + " |",
+        "|" + "---|" * 7,
+    ]
     for height, variants in by_height.items():
         if variant in variants:
             lines.append(_row(height, variants[variant], _ANGLE_AXES, "{:.2f}", counts=False))
@@ -62,13 +73,17 @@ def plot_errors_over_time(records_by_variant: dict[str, list[PoseRecord]], path:
     import matplotlib.pyplot as plt
 
     heights = sorted({r.height_m for records in records_by_variant.values() for r in records})
-    figure, axes = plt.subplots(2, max(len(heights), 1), figsize=(5 * max(len(heights), 1), 7), squeeze=False)
+    figure, axes = plt.subplots(
+        2, max(len(heights), 1), figsize=(5 * max(len(heights), 1), 7), squeeze=False
+    )
     for column, height in enumerate(heights):
         for variant, records in records_by_variant.items():
             chosen = [r for r in records if r.height_m == height and r.errors is not None]
             times = np.array([r.time_s for r in chosen])
             errors = np.array([r.errors for r in chosen]).reshape(-1, 6)
-            axes[0, column].plot(times, np.linalg.norm(errors[:, :3], axis=1) * 1000, ".", ms=2, label=variant)
+            axes[0, column].plot(
+                times, np.linalg.norm(errors[:, :3], axis=1) * 1000, ".", ms=2, label=variant
+            )
             axes[1, column].plot(times, errors[:, 5], ".", ms=2, label=variant)
         axes[0, column].set_title(f"camera {height:g} m")
         axes[0, column].set_ylabel("position error (mm)")

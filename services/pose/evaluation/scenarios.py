@@ -6,8 +6,9 @@ a 5-robot formation (leader on a circle, followers in a double column) at each h
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any, Callable, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -29,13 +30,24 @@ class Scenario:
     robots: int
 
     def arena_config(self, seed: int, depth: bool) -> dict[str, Any]:
-        return {"seed": seed, "camera": {"height_m": self.height_m},
-                "motion": {"mode": "formation", "robots": self.robots, "formation": {"leader_path": "circle"}},
-                "render": {"depth": {"enabled": depth}}}
+        return {
+            "seed": seed,
+            "camera": {"height_m": self.height_m},
+            "motion": {
+                "mode": "formation",
+                "robots": self.robots,
+                "formation": {"leader_path": "circle"},
+            },
+            "render": {"depth": {"enabled": depth}},
+        }
 
 
 def scenarios(heights: tuple[float, ...] = HEIGHTS_M) -> list[Scenario]:
-    return [Scenario(name, height, robots) for height in heights for name, robots in (("circle", 1), ("formation", 5))]
+    return [
+        Scenario(name, height, robots)
+        for height in heights
+        for name, robots in (("circle", 1), ("formation", 5))
+    ]
 
 
 @dataclass(frozen=True)
@@ -52,24 +64,52 @@ class PoseRecord:
     reason: str | None
 
 
-def run_sequence(scenario: Scenario, seed: int, source: KeypointSource, estimator: PnPFT, frames: int,
-                 stride: int = 1, use_depth: bool = False) -> Iterator[PoseRecord]:
+def run_sequence(
+    scenario: Scenario,
+    seed: int,
+    source: KeypointSource,
+    estimator: PnPFT,
+    frames: int,
+    stride: int = 1,
+    use_depth: bool = False,
+) -> Iterator[PoseRecord]:
     """Score `estimator` on the keypoints `source` gives for frames 0, stride, ... < frames."""
     arena = Arena.from_config(scenario.arena_config(seed, use_depth))
-    calibration = CameraCalibration.from_dict(arena.camera.to_dict())  # the sim writes its own calibration
+    calibration = CameraCalibration.from_dict(
+        arena.camera.to_dict()
+    )  # the sim writes its own calibration
     render = use_depth or source.needs_image
     for frame_index in range(0, frames, stride):
-        image, depth, truth = arena.render(frame_index) if render else (None, None, arena.truth(frame_index))
+        image, depth, truth = (
+            arena.render(frame_index) if render else (None, None, arena.truth(frame_index))
+        )
         for index, sourced in enumerate(source.detections(image, truth)):
             if sourced.detection is None:
-                yield PoseRecord(scenario.name, scenario.height_m, seed, frame_index, truth.time_s,
-                                 sourced.truth.robot_id, None, "not_detected")
+                yield PoseRecord(
+                    scenario.name,
+                    scenario.height_m,
+                    seed,
+                    frame_index,
+                    truth.time_s,
+                    sourced.truth.robot_id,
+                    None,
+                    "not_detected",
+                )
                 continue
-            result = estimator.estimate(sourced.detection, calibration, depth_image=depth, detection_index=index)
+            result = estimator.estimate(
+                sourced.detection, calibration, depth_image=depth, detection_index=index
+            )
             is_pose = isinstance(result, Pose)
-            yield PoseRecord(scenario.name, scenario.height_m, seed, frame_index, truth.time_s, sourced.truth.robot_id,
-                             pose_errors(result, sourced.truth.T_world_robot) if is_pose else None,
-                             None if is_pose else result.reason)
+            yield PoseRecord(
+                scenario.name,
+                scenario.height_m,
+                seed,
+                frame_index,
+                truth.time_s,
+                sourced.truth.robot_id,
+                pose_errors(result, sourced.truth.T_world_robot) if is_pose else None,
+                None if is_pose else result.reason,
+            )
 
 
 SourceFactory = Callable[[int], KeypointSource]

@@ -36,7 +36,9 @@ class KeypointSource(Protocol):
     name: str
     needs_image: bool  # False: detections come from the truth alone, so frames need not be rendered
 
-    def detections(self, image_bgr: np.ndarray | None, truth: FrameTruth) -> list[SourcedDetection]: ...
+    def detections(
+        self, image_bgr: np.ndarray | None, truth: FrameTruth
+    ) -> list[SourcedDetection]: ...
 
 
 @dataclass(frozen=True)
@@ -56,8 +58,13 @@ class TrueKeypointSource:
 
     needs_image = False
 
-    def __init__(self, noise_px: float = 1.0, corruption: Corruption | None = None, seed: int = 0,
-                 minimum_in_view: int = 1) -> None:
+    def __init__(
+        self,
+        noise_px: float = 1.0,
+        corruption: Corruption | None = None,
+        seed: int = 0,
+        minimum_in_view: int = 1,
+    ) -> None:
         self.noise_px = noise_px
         self.corruption = corruption or Corruption()
         self.minimum_in_view = minimum_in_view
@@ -75,24 +82,36 @@ class TrueKeypointSource:
     def _detection(self, robot: RobotTruth, truth: FrameTruth) -> Detection:
         corruption, rng = self.corruption, self._rng
         count = len(robot.keypoints_px)
-        pixels = np.nan_to_num(robot.keypoints_px, nan=-1.0) + rng.normal(0.0, self.noise_px, (count, 2))
+        pixels = np.nan_to_num(robot.keypoints_px, nan=-1.0) + rng.normal(
+            0.0, self.noise_px, (count, 2)
+        )
         confidence = rng.uniform(*corruption.visible_confidence, count)
         occluded = robot.visibility == OCCLUDED
         confidence[occluded] = rng.uniform(*corruption.occluded_confidence, int(occluded.sum()))
         pixels[occluded] += _random_offsets(rng, int(occluded.sum()), corruption.occluded_offset_px)
-        outliers = (robot.visibility > OCCLUDED) & (rng.uniform(size=count) < corruption.outlier_probability)
+        outliers = (robot.visibility > OCCLUDED) & (
+            rng.uniform(size=count) < corruption.outlier_probability
+        )
         pixels[outliers] += _random_offsets(rng, int(outliers.sum()), corruption.outlier_offset_px)
         confidence[outliers] = rng.uniform(*corruption.outlier_confidence, int(outliers.sum()))
         outside = robot.visibility == OUTSIDE
         confidence[outside] = 0.0
-        pixels[outside] = np.clip(pixels[outside], 0.0, [truth.camera.width - 1, truth.camera.height - 1])
+        pixels[outside] = np.clip(
+            pixels[outside], 0.0, [truth.camera.width - 1, truth.camera.height - 1]
+        )
         x, y, w, h = robot.bbox_xywh
-        return Detection(class_id=robot.class_id, class_name=robot.class_name, score=1.0,
-                         box_xyxy=[float(x), float(y), float(x + w), float(y + h)],
-                         keypoints=np.column_stack([pixels, confidence]).tolist())
+        return Detection(
+            class_id=robot.class_id,
+            class_name=robot.class_name,
+            score=1.0,
+            box_xyxy=[float(x), float(y), float(x + w), float(y + h)],
+            keypoints=np.column_stack([pixels, confidence]).tolist(),
+        )
 
 
-def _random_offsets(rng: np.random.Generator, count: int, magnitude_px: tuple[float, float]) -> np.ndarray:
+def _random_offsets(
+    rng: np.random.Generator, count: int, magnitude_px: tuple[float, float]
+) -> np.ndarray:
     """(count, 2) offsets in random directions with lengths uniform in magnitude_px."""
     angle = rng.uniform(0, 2 * np.pi, count)
     length = rng.uniform(*magnitude_px, count)
@@ -105,8 +124,12 @@ class DetectorKeypointSource:
     name = "detector"
     needs_image = True
 
-    def __init__(self, detect: Callable[[np.ndarray], list[Detection]], minimum_in_view: int = 4,
-                 match_iou: float = 0.5) -> None:
+    def __init__(
+        self,
+        detect: Callable[[np.ndarray], list[Detection]],
+        minimum_in_view: int = 4,
+        match_iou: float = 0.5,
+    ) -> None:
         self._detect = detect
         self.minimum_in_view = minimum_in_view
         self.match_iou = match_iou
@@ -114,10 +137,24 @@ class DetectorKeypointSource:
     def detections(self, image_bgr: np.ndarray | None, truth: FrameTruth) -> list[SourcedDetection]:
         if image_bgr is None:
             raise ValueError("the detector source needs the rendered image")
-        robots = [r for r in truth.in_view() if int(np.sum(r.visibility != OUTSIDE)) >= self.minimum_in_view]
+        robots = [
+            r
+            for r in truth.in_view()
+            if int(np.sum(r.visibility != OUTSIDE)) >= self.minimum_in_view
+        ]
         detections = sorted(self._detect(image_bgr), key=lambda d: -d.score)
-        truth_boxes = np.array([[r.bbox_xywh[0], r.bbox_xywh[1], r.bbox_xywh[0] + r.bbox_xywh[2],
-                                 r.bbox_xywh[1] + r.bbox_xywh[3]] for r in robots], dtype=float).reshape(-1, 4)
+        truth_boxes = np.array(
+            [
+                [
+                    r.bbox_xywh[0],
+                    r.bbox_xywh[1],
+                    r.bbox_xywh[0] + r.bbox_xywh[2],
+                    r.bbox_xywh[1] + r.bbox_xywh[3],
+                ]
+                for r in robots
+            ],
+            dtype=float,
+        ).reshape(-1, 4)
         paired: dict[int, Detection] = {}
         for detection in detections:
             overlap = iou_one_to_many(np.asarray(detection.box_xyxy, dtype=float), truth_boxes)
@@ -125,4 +162,3 @@ class DetectorKeypointSource:
             if len(overlap) and overlap.max() >= self.match_iou:
                 paired[int(overlap.argmax())] = detection
         return [SourcedDetection(paired.get(i), robot) for i, robot in enumerate(robots)]
-

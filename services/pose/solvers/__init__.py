@@ -13,7 +13,16 @@ from .ransac import RansacSolver
 from .registry import SOLVER_NAMES, SolverName, make_solver
 
 __all__ = [
-    "CameraPose", "PnPProblem", "Solver", "reprojection_residuals", "reprojection_rmse",
-    "DltSolver", "OpenCvSolver", "refine_lm", "RansacSolver", "SOLVER_NAMES", "SolverName",
+    "CameraPose",
+    "PnPProblem",
+    "Solver",
+    "reprojection_residuals",
+    "reprojection_rmse",
+    "DltSolver",
+    "OpenCvSolver",
+    "refine_lm",
+    "RansacSolver",
+    "SOLVER_NAMES",
+    "SolverName",
     "make_solver",
 ]

@@ -29,16 +29,22 @@ class PnPProblem:
     def __len__(self) -> int:
         return int(len(self.object_points))
 
-    def subset(self, mask: np.ndarray) -> "PnPProblem":
+    def subset(self, mask: np.ndarray) -> PnPProblem:
         """The same problem restricted to the correspondences where (N,) `mask` (bool or indices) holds."""
-        return PnPProblem(self.object_points[mask], self.image_points[mask], self.camera_matrix, self.distortion)
+        return PnPProblem(
+            self.object_points[mask], self.image_points[mask], self.camera_matrix, self.distortion
+        )
 
     def normalized_image_points(self) -> np.ndarray:
         """(N, 2) undistorted normalised coordinates (x/z, y/z) of the image points."""
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-12)
         return cv2.undistortPoints(
             np.ascontiguousarray(self.image_points, dtype=np.float64).reshape(-1, 1, 2),
-            self.camera_matrix, self.distortion, R=None, P=None, criteria=criteria,
+            self.camera_matrix,
+            self.distortion,
+            R=None,
+            P=None,
+            criteria=criteria,
         ).reshape(-1, 2)
 
 
@@ -50,13 +56,16 @@ class CameraPose:
     translation: np.ndarray
 
     @classmethod
-    def from_rvec(cls, rvec: np.ndarray, tvec: np.ndarray) -> "CameraPose":
+    def from_rvec(cls, rvec: np.ndarray, tvec: np.ndarray) -> CameraPose:
         rotation, _ = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64).reshape(3, 1))
         return cls(rotation, np.asarray(tvec, dtype=np.float64).reshape(3))
 
     @classmethod
-    def from_matrix(cls, matrix: np.ndarray) -> "CameraPose":
-        return cls(np.asarray(matrix[:3, :3], dtype=np.float64), np.asarray(matrix[:3, 3], dtype=np.float64))
+    def from_matrix(cls, matrix: np.ndarray) -> CameraPose:
+        return cls(
+            np.asarray(matrix[:3, :3], dtype=np.float64),
+            np.asarray(matrix[:3, 3], dtype=np.float64),
+        )
 
     @property
     def rvec(self) -> np.ndarray:
@@ -85,7 +94,10 @@ def project(pose: CameraPose, problem: PnPProblem) -> np.ndarray:
     """(N, 2) pixels of the problem's object points at `pose`, distortion included."""
     pixels, _ = cv2.projectPoints(
         np.ascontiguousarray(problem.object_points, dtype=np.float64).reshape(-1, 1, 3),
-        pose.rvec, pose.translation, problem.camera_matrix, problem.distortion,
+        pose.rvec,
+        pose.translation,
+        problem.camera_matrix,
+        problem.distortion,
     )
     return pixels.reshape(-1, 2)
 

@@ -37,10 +37,16 @@ class OpenCvSolver:
     def solve(self, problem: PnPProblem, prior: CameraPose | None = None) -> list[CameraPose]:
         """Candidates best first; ITERATIVE starts from `prior` when one is given."""
         if len(problem) < self.minimum_points:
-            raise SolverFailed(f"{self.name} needs >= {self.minimum_points} points, got {len(problem)}")
+            raise SolverFailed(
+                f"{self.name} needs >= {self.minimum_points} points, got {len(problem)}"
+            )
         if self.name == "ippe" and not is_planar(problem.object_points, 1e-2):
             raise SolverFailed("IPPE needs coplanar object points")
-        if self.name == "iterative" and prior is None and len(problem) < _ITERATIVE_UNSEEDED_MINIMUM:
+        if (
+            self.name == "iterative"
+            and prior is None
+            and len(problem) < _ITERATIVE_UNSEEDED_MINIMUM
+        ):
             prior = OpenCvSolver("epnp").solve(problem)[0]
         if self.name == "ippe":
             return self._ippe_in_plane_frame(problem)
@@ -61,14 +67,18 @@ class OpenCvSolver:
         for plane_axes in (axes, axes * np.array([[1.0], [-1.0], [-1.0]])):
             in_plane = (problem.object_points - centre) @ plane_axes.T
             in_plane[:, 2] = 0.0
-            flat = PnPProblem(in_plane, problem.image_points, problem.camera_matrix, problem.distortion)
+            flat = PnPProblem(
+                in_plane, problem.image_points, problem.camera_matrix, problem.distortion
+            )
             # x_plane = A (x_robot - c)  =>  R_cam_robot = R_cam_plane A, t = t_cam_plane - R_cam_plane A c.
             candidates += [
-                CameraPose(pose.rotation @ plane_axes, pose.translation - pose.rotation @ plane_axes @ centre)
+                CameraPose(
+                    pose.rotation @ plane_axes,
+                    pose.translation - pose.rotation @ plane_axes @ centre,
+                )
                 for pose in self._generic(flat, None)
             ]
         return sorted(candidates, key=lambda c: reprojection_rmse(c, problem))
-
 
     def _generic(self, problem: PnPProblem, prior: CameraPose | None) -> list[CameraPose]:
         seeded = self.name == "iterative" and prior is not None
@@ -78,8 +88,12 @@ class OpenCvSolver:
             count, rvecs, tvecs, _ = cv2.solvePnPGeneric(
                 np.ascontiguousarray(problem.object_points, dtype=np.float64).reshape(-1, 1, 3),
                 np.ascontiguousarray(problem.image_points, dtype=np.float64).reshape(-1, 1, 2),
-                problem.camera_matrix, problem.distortion, flags=self._flag,
-                useExtrinsicGuess=seeded, rvec=rvec, tvec=tvec,
+                problem.camera_matrix,
+                problem.distortion,
+                flags=self._flag,
+                useExtrinsicGuess=seeded,
+                rvec=rvec,
+                tvec=tvec,
             )
         except cv2.error as error:
             raise SolverFailed(f"OpenCV {self.name} failed: {error}") from error
@@ -98,7 +112,11 @@ def refine_lm(pose: CameraPose, problem: PnPProblem) -> CameraPose:
         rvec, tvec = cv2.solvePnPRefineLM(
             np.ascontiguousarray(problem.object_points, dtype=np.float64).reshape(-1, 1, 3),
             np.ascontiguousarray(problem.image_points, dtype=np.float64).reshape(-1, 1, 2),
-            problem.camera_matrix, problem.distortion, rvec, tvec, _LM_CRITERIA,
+            problem.camera_matrix,
+            problem.distortion,
+            rvec,
+            tvec,
+            _LM_CRITERIA,
         )
     except cv2.error as error:
         raise SolverFailed(f"OpenCV LM refinement failed: {error}") from error

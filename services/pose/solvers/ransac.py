@@ -11,10 +11,18 @@ from .base import CameraPose, PnPProblem, Solver, reprojection_residuals
 class RansacSolver:
     """Wraps `inner`; `last_inliers` holds the (N,) bool inlier mask of the latest solve."""
 
-    def __init__(self, inner: Solver, threshold_px: float = 4.0, iterations: int = 60, seed: int = 0,
-                 confidence: float = 0.99) -> None:
+    def __init__(
+        self,
+        inner: Solver,
+        threshold_px: float = 4.0,
+        iterations: int = 60,
+        seed: int = 0,
+        confidence: float = 0.99,
+    ) -> None:
         if threshold_px <= 0 or iterations < 1 or not 0 < confidence < 1:
-            raise ValueError("RANSAC needs threshold_px > 0, iterations >= 1 and 0 < confidence < 1")
+            raise ValueError(
+                "RANSAC needs threshold_px > 0, iterations >= 1 and 0 < confidence < 1"
+            )
         self.confidence = confidence
         self.inner = inner
         self.name = f"ransac_{inner.name}"
@@ -55,7 +63,7 @@ class RansacSolver:
 
     def _iterations_needed(self, inlier_ratio: float, sample_size: int) -> float:
         """Samples after which an all-inlier one was drawn with `confidence` (the classic RANSAC bound)."""
-        all_inliers = inlier_ratio ** sample_size
+        all_inliers = inlier_ratio**sample_size
         if all_inliers <= 0:
             return float("inf")
         if all_inliers >= 1:

@@ -6,7 +6,18 @@ from .settings import NAME, DeepSortSettings, ImageSpaceSettings, WorldSpaceSett
 from .tracker import DeepSortTracker, StepResult, TrackerState
 
 __all__ = [
-    "NAME", "DeepSortSettings", "DeepSortTracker", "FrameClock", "FrameRejected", "ImageSpaceSettings",
-    "InputCounters", "InvalidObservation", "Observation", "StepResult", "TrackIdAllocator",
-    "TrackerState", "WorldSpaceSettings", "build_observations",
+    "NAME",
+    "DeepSortSettings",
+    "DeepSortTracker",
+    "FrameClock",
+    "FrameRejected",
+    "ImageSpaceSettings",
+    "InputCounters",
+    "InvalidObservation",
+    "Observation",
+    "StepResult",
+    "TrackIdAllocator",
+    "TrackerState",
+    "WorldSpaceSettings",
+    "build_observations",
 ]

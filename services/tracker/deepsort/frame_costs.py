@@ -45,8 +45,14 @@ class FrameCosts:
 
 
 def measure_frame(
-    tracks: list[TrackRecord], means: np.ndarray, covariances: np.ndarray, observations: list[Observation],
-    measurements: np.ndarray, space: StateSpace, settings: DeepSortSettings, mahalanobis_gate: float,
+    tracks: list[TrackRecord],
+    means: np.ndarray,
+    covariances: np.ndarray,
+    observations: list[Observation],
+    measurements: np.ndarray,
+    space: StateSpace,
+    settings: DeepSortSettings,
+    mahalanobis_gate: float,
 ) -> FrameCosts:
     """The frame's costs; means (T, 8) and covariances (T, 8, 8) are the tracks' predictions,
     measurements (D, 4) the observations'."""
@@ -59,9 +65,14 @@ def measure_frame(
     raw_proximity = space.proximity_cost(means, measurements)
     near = raw_proximity < space.proximity_threshold
     proximity = np.minimum(np.maximum(raw_proximity, 0.0), 1.0)
-    same_class = np.array([t.class_id for t in tracks])[:, None] == np.array([o.class_id for o in observations])[None, :]
+    same_class = (
+        np.array([t.class_id for t in tracks])[:, None]
+        == np.array([o.class_id for o in observations])[None, :]
+    )
     d2 = appearance_distances(tracks, observations)
-    if d2 is None:  # no embeddings this frame (MOT files, poses): every pair passes b2 on motion alone
+    if (
+        d2 is None
+    ):  # no embeddings this frame (MOT files, poses): every pair passes b2 on motion alone
         appearance_known, appearance_passes = None, True
     else:
         appearance_known = ~np.isnan(d2)
@@ -76,7 +87,9 @@ def measure_frame(
     if same_object is None:
         reclassify = np.full(d1.shape, np.inf)
     else:
-        reclassify = np.where(same_object & near & ~same_class & appearance_passes, proximity, np.inf)
+        reclassify = np.where(
+            same_object & near & ~same_class & appearance_passes, proximity, np.inf
+        )
     return FrameCosts(
         cascade=np.where(cascade_admissible, combined, np.inf),
         combined=np.where(combined_admissible, combined, np.inf),
@@ -85,7 +98,9 @@ def measure_frame(
     )
 
 
-def appearance_distances(tracks: list[TrackRecord], observations: list[Observation]) -> np.ndarray | None:
+def appearance_distances(
+    tracks: list[TrackRecord], observations: list[Observation]
+) -> np.ndarray | None:
     """d2 (tracks, detections): the smallest cosine distance to each track's gallery; NaN where
     either side has no embedding; None when no observation has one."""
     with_embedding = [j for j, o in enumerate(observations) if o.embedding is not None]
@@ -99,12 +114,25 @@ def appearance_distances(tracks: list[TrackRecord], observations: list[Observati
 
 
 def _combined_cost(
-    motion: np.ndarray, d2: np.ndarray | None, appearance_known: np.ndarray | None, proximity: np.ndarray,
+    motion: np.ndarray,
+    d2: np.ndarray | None,
+    appearance_known: np.ndarray | None,
+    proximity: np.ndarray,
     settings: DeepSortSettings,
 ) -> np.ndarray:
     """c = lambda * motion + (1 - lambda) * d2, with d2's substitute where it is unknown (None: everywhere)."""
     weight = settings.motion_weight
-    substitute = weight * motion + (1 - weight) * proximity if settings.missing_appearance == "proximity" else motion
-    if d2 is None or appearance_known is None or not appearance_known.any():  # MOT files and poses: the common case
+    substitute = (
+        weight * motion + (1 - weight) * proximity
+        if settings.missing_appearance == "proximity"
+        else motion
+    )
+    if (
+        d2 is None or appearance_known is None or not appearance_known.any()
+    ):  # MOT files and poses: the common case
         return substitute
-    return np.where(appearance_known, weight * motion + (1 - weight) * np.where(appearance_known, d2, 0.0), substitute)
+    return np.where(
+        appearance_known,
+        weight * motion + (1 - weight) * np.where(appearance_known, d2, 0.0),
+        substitute,
+    )

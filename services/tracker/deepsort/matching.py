@@ -20,8 +20,10 @@ _FORBIDDEN_COST = 1e6
 
 def sliced(costs: np.ndarray) -> CostFunction:
     """The cost function reading a precomputed (all tracks, all detections) matrix."""
+
     def cost_function(track_indices: list[int], detection_indices: list[int]) -> np.ndarray:
         return costs[track_indices][:, detection_indices]
+
     return cost_function
 
 

@@ -56,13 +56,19 @@ class Observation(NamedTuple):
         box = _finite_vector(box_xyxy, 4, "box")
         width, height = box[2] - box[0], box[3] - box[1]
         if width < 0 or height < 0:
-            raise InvalidObservation(f"box {box.tolist()} has a negative size", reason="negative_box")
+            raise InvalidObservation(
+                f"box {box.tolist()} has a negative size", reason="negative_box"
+            )
         if width == 0 or height == 0:
             raise InvalidObservation(f"box {box.tolist()} has zero area", reason="degenerate_box")
         measurement = np.array([box[0] + width / 2, box[1] + height / 2, width / height, height])
         return cls(
-            class_id=_class_id(class_id), class_name=class_name, score=_score(score),
-            measurement=measurement, embedding=_embedding(embedding), box_xyxy=box,
+            class_id=_class_id(class_id),
+            class_name=class_name,
+            score=_score(score),
+            measurement=measurement,
+            embedding=_embedding(embedding),
+            box_xyxy=box,
         )
 
     @classmethod
@@ -70,13 +76,18 @@ class Observation(NamedTuple):
         """A MOTChallenge box [left, top, width, height] in pixels."""
         box = _finite_vector(box_xywh, 4, "box")
         if box[2] < 0 or box[3] < 0:
-            raise InvalidObservation(f"box {box.tolist()} has a negative size", reason="negative_box")
+            raise InvalidObservation(
+                f"box {box.tolist()} has a negative size", reason="negative_box"
+            )
         return cls.from_box_xyxy([box[0], box[1], box[0] + box[2], box[1] + box[3]], **fields)  # type: ignore[arg-type]
 
     @classmethod
     def from_detection(cls, detection: Detection) -> Observation:
         return cls.from_box_xyxy(
-            detection.box_xyxy, detection.class_id, detection.class_name, detection.score,
+            detection.box_xyxy,
+            detection.class_id,
+            detection.class_name,
+            detection.score,
             detection.embedding,
         )
 
@@ -85,14 +96,18 @@ class Observation(NamedTuple):
         """A pose's world transform on the floor; its covariance, where given, sets the noise."""
         if pose.world is None:
             raise InvalidObservation(
-                "pose has no world transform (camera not calibrated to the world)", reason="no_world_pose"
+                "pose has no world transform (camera not calibrated to the world)",
+                reason="no_world_pose",
             )
         translation = _finite_vector(pose.world.translation_m, 3, "translation")
         yaw = yaw_from_quaternion(pose.world.rotation_xyzw)
         measurement = np.array([translation[0], translation[1], yaw, translation[2]])
         return cls(
-            class_id=_class_id(pose.class_id), class_name=pose.class_name, score=_score(pose.score),
-            measurement=_finite_vector(measurement, 4, "pose"), embedding=_embedding(embedding),
+            class_id=_class_id(pose.class_id),
+            class_name=pose.class_name,
+            score=_score(pose.score),
+            measurement=_finite_vector(measurement, 4, "pose"),
+            embedding=_embedding(embedding),
             measurement_std=_pose_std(pose.covariance),
         )
 
@@ -108,9 +123,16 @@ def observations_from_boxes(
         raise ValueError(f"{len(boxes)} boxes but {len(scores)} scores")
     size = boxes[:, 2:] - boxes[:, :2]
     with np.errstate(invalid="ignore"):
-        good = np.isfinite(boxes).all(axis=1) & (size > 0).all(axis=1) & (scores >= 0.0) & (scores <= 1.0)
+        good = (
+            np.isfinite(boxes).all(axis=1)
+            & (size > 0).all(axis=1)
+            & (scores >= 0.0)
+            & (scores <= 1.0)
+        )
     rejected: Counter[str] = Counter()
-    if not good.all():  # the common case, every box fine, skips the per-reason accounting and the indexing
+    if (
+        not good.all()
+    ):  # the common case, every box fine, skips the per-reason accounting and the indexing
         rejected = _refusal_reasons(boxes, size, scores)
         boxes, size, scores = boxes[good], size[good], scores[good]
     measurements = np.empty((len(boxes), 4))
@@ -118,8 +140,10 @@ def observations_from_boxes(
     measurements[:, 2] = size[:, 0] / size[:, 1]
     measurements[:, 3] = size[:, 1]
     class_id = _class_id(class_id)
-    observations = [Observation(class_id, class_name, score, measurement, box_xyxy=box)
-                    for score, measurement, box in zip(scores.tolist(), measurements, boxes)]
+    observations = [
+        Observation(class_id, class_name, score, measurement, box_xyxy=box)
+        for score, measurement, box in zip(scores.tolist(), measurements, boxes)
+    ]
     return observations, rejected
 
 
@@ -161,7 +185,9 @@ def _finite_vector(values: Iterable[float], length: int, what: str) -> np.ndarra
     except (TypeError, ValueError) as error:
         raise InvalidObservation(f"{what} is not numeric: {error}", reason="not_numeric") from error
     if vector.shape != (length,):
-        raise InvalidObservation(f"{what} needs {length} numbers, got {vector.size}", reason="wrong_shape")
+        raise InvalidObservation(
+            f"{what} needs {length} numbers, got {vector.size}", reason="wrong_shape"
+        )
     if not np.all(np.isfinite(vector)):
         raise InvalidObservation(f"{what} {vector.tolist()} is not finite", reason="non_finite")
     return vector
@@ -169,7 +195,9 @@ def _finite_vector(values: Iterable[float], length: int, what: str) -> np.ndarra
 
 def _class_id(class_id: int) -> int:
     if not isinstance(class_id, (int, np.integer)) or class_id < 0:
-        raise InvalidObservation(f"class id {class_id!r} is not a non-negative integer", reason="unknown_class")
+        raise InvalidObservation(
+            f"class id {class_id!r} is not a non-negative integer", reason="unknown_class"
+        )
     return int(class_id)
 
 

@@ -21,7 +21,9 @@ class ImageSpaceSettings(StrictModel):
     acceleration_std_per_height: float = Field(
         0.1, gt=0, description="white acceleration of centre and height, heights per s^1.5"
     )
-    aspect_acceleration_std: float = Field(0.1, gt=0, description="white acceleration of aspect, per s^1.5")
+    aspect_acceleration_std: float = Field(
+        0.1, gt=0, description="white acceleration of aspect, per s^1.5"
+    )
     initial_velocity_std_per_height: float = Field(
         2.0, gt=0, description="std of a new track's unknown velocity, heights per second"
     )
@@ -29,54 +31,88 @@ class ImageSpaceSettings(StrictModel):
         0.7, gt=0, le=1, description="stage-2 pairs are admitted where 1 - IoU is below this"
     )
     camera_motion_compensation: bool = Field(
-        True, description="shift every prediction by the frame's common motion: the median offset between the "
-        "tracks matched last frame and their nearest detections (a moving camera moves everyone)"
+        True,
+        description="shift every prediction by the frame's common motion: the median offset between the "
+        "tracks matched last frame and their nearest detections (a moving camera moves everyone)",
     )
     camera_motion_min_matches: int = Field(
-        3, ge=1, description="fewer such pairs (centres within camera_motion_max_offset): no shift this frame"
+        3,
+        ge=1,
+        description="fewer such pairs (centres within camera_motion_max_offset): no shift this frame",
     )
     camera_motion_max_offset: float = Field(
-        0.5, gt=0, description="a pair measures the shift only if its centres are this many box heights apart or less"
+        0.5,
+        gt=0,
+        description="a pair measures the shift only if its centres are this many box heights apart or less",
     )
     cascade_min_iou: float = Field(
-        0.01, ge=0, lt=1, description="the cascade admits a pair only where the track's predicted box "
+        0.01,
+        ge=0,
+        lt=1,
+        description="the cascade admits a pair only where the track's predicted box "
         "and the detection overlap at least this much (boxes that do not touch are not the same "
-        "object, whatever the Mahalanobis gate says); 0 turns it off"
+        "object, whatever the Mahalanobis gate says); 0 turns it off",
     )
 
 
 class WorldSpaceSettings(StrictModel):
     """Noise on the ground plane (x, y, yaw, z), in metres and radians."""
 
-    position_std_m: float = Field(0.02, gt=0, description="std of a measured x, y without pose covariance")
-    height_std_m: float = Field(0.02, gt=0, description="std of a measured z without pose covariance")
-    yaw_std_rad: float = Field(0.1, gt=0, description="std of a measured yaw without pose covariance")
-    acceleration_std_mps2: float = Field(1.0, gt=0, description="white acceleration on the floor, m/s^1.5")
-    yaw_acceleration_std: float = Field(3.0, gt=0, description="white angular acceleration, rad/s^1.5")
-    height_acceleration_std: float = Field(0.1, gt=0, description="white vertical acceleration, m/s^1.5")
-    initial_velocity_std_mps: float = Field(0.5, gt=0, description="std of a new track's velocity, m/s")
-    initial_yaw_rate_std: float = Field(1.0, gt=0, description="std of a new track's yaw rate, rad/s")
+    position_std_m: float = Field(
+        0.02, gt=0, description="std of a measured x, y without pose covariance"
+    )
+    height_std_m: float = Field(
+        0.02, gt=0, description="std of a measured z without pose covariance"
+    )
+    yaw_std_rad: float = Field(
+        0.1, gt=0, description="std of a measured yaw without pose covariance"
+    )
+    acceleration_std_mps2: float = Field(
+        1.0, gt=0, description="white acceleration on the floor, m/s^1.5"
+    )
+    yaw_acceleration_std: float = Field(
+        3.0, gt=0, description="white angular acceleration, rad/s^1.5"
+    )
+    height_acceleration_std: float = Field(
+        0.1, gt=0, description="white vertical acceleration, m/s^1.5"
+    )
+    initial_velocity_std_mps: float = Field(
+        0.5, gt=0, description="std of a new track's velocity, m/s"
+    )
+    initial_yaw_rate_std: float = Field(
+        1.0, gt=0, description="std of a new track's yaw rate, rad/s"
+    )
     proximity_gate_m: float = Field(
-        0.15, gt=0, description="stage-2 pairs are admitted where their floor distance is below this"
+        0.15,
+        gt=0,
+        description="stage-2 pairs are admitted where their floor distance is below this",
     )
     proximity_yaw_gate_rad: float = Field(
-        0.8, gt=0, description="... and their headings differ by at most this (a robot turning at 2 rad/s "
-        "still passes at 3 fps)"
+        0.8,
+        gt=0,
+        description="... and their headings differ by at most this (a robot turning at 2 rad/s "
+        "still passes at 3 fps)",
     )
     pose_std_floor_fraction: float = Field(
-        0.5, ge=0, description="a pose's own std (from its covariance) is floored at this fraction of the "
-        "defaults above: Jacobian covariances omit model errors and would starve the gate"
+        0.5,
+        ge=0,
+        description="a pose's own std (from its covariance) is floored at this fraction of the "
+        "defaults above: Jacobian covariances omit model errors and would starve the gate",
     )
     duplicate_distance_m: float = Field(
-        0.15, ge=0, description="two poses closer than this on the floor are one robot seen twice: before "
+        0.15,
+        ge=0,
+        description="two poses closer than this on the floor are one robot seen twice: before "
         "matching the lower-scored one is dropped, and after it an unmatched pose this close to a track "
-        "matched in the same frame starts no track; 0 turns this off. Half the smallest robot's length"
+        "matched in the same frame starts no track; 0 turns this off. Half the smallest robot's length",
     )
     reclassify_distance_m: float = Field(
-        0.1, ge=0, description="a track left unmatched by the class-checked stages takes an unmatched pose of "
+        0.1,
+        ge=0,
+        description="a track left unmatched by the class-checked stages takes an unmatched pose of "
         "another class within this floor distance of its prediction (the detector misread the type: no "
         "other robot can stand there); the track's class is the score-weighted vote of its poses. 0 turns "
-        "this off"
+        "this off",
     )
 
 
@@ -96,7 +132,9 @@ class DeepSortSettings(StrictModel):
         description="where d2 is unknown: proximity scores d2 as 1 - IoU (floor distance in world "
         "space); motion scores on d1 alone",
     )
-    appearance_gate: float = Field(0.2, gt=0, le=2, description="largest admitted cosine distance d2")
+    appearance_gate: float = Field(
+        0.2, gt=0, le=2, description="largest admitted cosine distance d2"
+    )
     gallery_size: int = Field(100, ge=1, description="L: embeddings kept per track")
     tentative_motion_matching: bool = Field(
         True,

@@ -24,8 +24,12 @@ _MIN_HEIGHT_PX = 1.0
 
 class StateSpace(Protocol):
     frame_id: str
-    suppresses_duplicates: bool  # False: duplicates() and distinct_observations() never drop anything
-    cascade_max_proximity: float | None  # the cascade admits pairs with proximity cost <= this; None: any
+    suppresses_duplicates: (
+        bool  # False: duplicates() and distinct_observations() never drop anything
+    )
+    cascade_max_proximity: (
+        float | None
+    )  # the cascade admits pairs with proximity cost <= this; None: any
     kalman: ConstantVelocityKalman
     proximity_threshold: float
 
@@ -72,18 +76,28 @@ class ImageSpace:
         self.settings = settings
         self.kalman = ConstantVelocityKalman()
         self.proximity_threshold = settings.max_iou_distance
-        self.cascade_max_proximity = 1.0 - settings.cascade_min_iou if settings.cascade_min_iou else None
+        self.cascade_max_proximity = (
+            1.0 - settings.cascade_min_iou if settings.cascade_min_iou else None
+        )
 
     def measurement_std(self, measurements: np.ndarray) -> np.ndarray:
-        return _height_relative(measurements[:, 3], self.settings.measurement_std_per_height,
-                                self.settings.aspect_measurement_std)
+        return _height_relative(
+            measurements[:, 3],
+            self.settings.measurement_std_per_height,
+            self.settings.aspect_measurement_std,
+        )
 
     def acceleration_std(self, means: np.ndarray) -> np.ndarray:
-        return _height_relative(means[:, 3], self.settings.acceleration_std_per_height,
-                                self.settings.aspect_acceleration_std)
+        return _height_relative(
+            means[:, 3],
+            self.settings.acceleration_std_per_height,
+            self.settings.aspect_acceleration_std,
+        )
 
     def initial_velocity_std(self, measurement: np.ndarray) -> np.ndarray:
-        relative = self.settings.initial_velocity_std_per_height * max(measurement[3], _MIN_HEIGHT_PX)
+        relative = self.settings.initial_velocity_std_per_height * max(
+            measurement[3], _MIN_HEIGHT_PX
+        )
         return np.array([relative, relative, self.settings.aspect_measurement_std, relative])
 
     def proximity_cost(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
@@ -94,13 +108,18 @@ class ImageSpace:
 
     def camera_shift(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
         s = self.settings
-        if not s.camera_motion_compensation or min(len(means), len(measurements)) < s.camera_motion_min_matches:
+        if (
+            not s.camera_motion_compensation
+            or min(len(means), len(measurements)) < s.camera_motion_min_matches
+        ):
             return None
         dx = measurements[None, :, 0] - means[:, 0, None]  # (N, M) px
         dy = measurements[None, :, 1] - means[:, 1, None]
         squared = dx * dx + dy * dy
         rows = np.arange(len(means))
-        nearest = squared.argmin(axis=1)  # each track's nearest detection; the median shrugs off a shared one
+        nearest = squared.argmin(
+            axis=1
+        )  # each track's nearest detection; the median shrugs off a shared one
         close = squared[rows, nearest] < (s.camera_motion_max_offset * means[:, 3]) ** 2
         if np.count_nonzero(close) < s.camera_motion_min_matches:
             return None
@@ -124,7 +143,10 @@ class ImageSpace:
         # Image velocities are pixels per second of the box centre (proto Velocity: the set's
         # frame_id "image" tells a reader these are pixels).
         return [
-            {"box_xyxy": box, "velocity": Velocity(linear_mps=[vx, vy, 0.0], angular_radps=[0.0, 0.0, 0.0])}
+            {
+                "box_xyxy": box,
+                "velocity": Velocity(linear_mps=[vx, vy, 0.0], angular_radps=[0.0, 0.0, 0.0]),
+            }
             for box, (vx, vy) in zip(boxes, rates)
         ]
 
@@ -143,16 +165,26 @@ class WorldSpace:
 
     def measurement_std(self, measurements: np.ndarray) -> np.ndarray:
         s = self.settings
-        return np.tile([s.position_std_m, s.position_std_m, s.yaw_std_rad, s.height_std_m], (len(measurements), 1))
+        return np.tile(
+            [s.position_std_m, s.position_std_m, s.yaw_std_rad, s.height_std_m],
+            (len(measurements), 1),
+        )
 
     def acceleration_std(self, means: np.ndarray) -> np.ndarray:
         s = self.settings
-        row = [s.acceleration_std_mps2, s.acceleration_std_mps2, s.yaw_acceleration_std, s.height_acceleration_std]
+        row = [
+            s.acceleration_std_mps2,
+            s.acceleration_std_mps2,
+            s.yaw_acceleration_std,
+            s.height_acceleration_std,
+        ]
         return np.tile(row, (len(means), 1))
 
     def initial_velocity_std(self, measurement: np.ndarray) -> np.ndarray:
         s = self.settings
-        return np.array([s.initial_velocity_std_mps, s.initial_velocity_std_mps, s.initial_yaw_rate_std, 0.1])
+        return np.array(
+            [s.initial_velocity_std_mps, s.initial_velocity_std_mps, s.initial_yaw_rate_std, 0.1]
+        )
 
     def proximity_cost(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
         cost = _floor_distances(means, measurements) / self.settings.proximity_gate_m
@@ -174,7 +206,9 @@ class WorldSpace:
         # matched this frame is the same robot seen twice (a duplicate detection Soft-NMS kept).
         if not len(means) or not len(measurements):
             return np.zeros(len(measurements), dtype=bool)
-        return _floor_distances(measurements, means).min(axis=1) < self.settings.duplicate_distance_m
+        return (
+            _floor_distances(measurements, means).min(axis=1) < self.settings.duplicate_distance_m
+        )
 
     def distinct_observations(self, measurements: np.ndarray, scores: np.ndarray) -> np.ndarray:
         # Greedy non-maximum suppression on the floor, best score first, whatever the class: the
@@ -203,7 +237,9 @@ class WorldSpace:
         ]
 
 
-def make_space(state_space: str, image: ImageSpaceSettings, world: WorldSpaceSettings) -> StateSpace:
+def make_space(
+    state_space: str, image: ImageSpaceSettings, world: WorldSpaceSettings
+) -> StateSpace:
     if state_space == "image":
         return ImageSpace(image)
     if state_space == "world":
@@ -211,11 +247,17 @@ def make_space(state_space: str, image: ImageSpaceSettings, world: WorldSpaceSet
     raise ValueError(f"unknown state space {state_space!r}: expected 'image' or 'world'")
 
 
-def observation_stds(space: StateSpace, observations: list[Observation], measurements: np.ndarray) -> np.ndarray:
+def observation_stds(
+    space: StateSpace, observations: list[Observation], measurements: np.ndarray
+) -> np.ndarray:
     """Measurement std (K, 4) of K observations with measurements (K, 4): an observation's own noise
     where it carries one (floored by the space), else the default."""
     stds = space.measurement_std(measurements)
-    own = [row for row, observation in enumerate(observations) if observation.measurement_std is not None]
+    own = [
+        row
+        for row, observation in enumerate(observations)
+        if observation.measurement_std is not None
+    ]
     if own:
         floor = space.own_std_floor(measurements[own])
         stds[own] = np.maximum(np.stack([observations[row].measurement_std for row in own]), floor)  # type: ignore[misc]
@@ -242,7 +284,9 @@ def _median(values: np.ndarray) -> float:
     """The median of (K,) values (np.median's machinery costs more than the sort at tracker sizes)."""
     ordered = np.sort(values)
     middle = len(ordered) // 2
-    return float(ordered[middle] if len(ordered) % 2 else (ordered[middle - 1] + ordered[middle]) / 2)
+    return float(
+        ordered[middle] if len(ordered) % 2 else (ordered[middle - 1] + ordered[middle]) / 2
+    )
 
 
 def _height_relative(heights: np.ndarray, per_height: float, aspect: float) -> np.ndarray:
@@ -258,12 +302,20 @@ def _height_relative(heights: np.ndarray, per_height: float, aspect: float) -> n
 
 def box_iou(first: np.ndarray, second: np.ndarray) -> np.ndarray:
     """IoU (N, M) of boxes (N, 4) and (M, 4), [x1, y1, x2, y2]."""
-    overlap_width = np.minimum(first[:, None, 2], second[None, :, 2]) - np.maximum(first[:, None, 0], second[None, :, 0])
-    overlap_height = np.minimum(first[:, None, 3], second[None, :, 3]) - np.maximum(first[:, None, 1], second[None, :, 1])
+    overlap_width = np.minimum(first[:, None, 2], second[None, :, 2]) - np.maximum(
+        first[:, None, 0], second[None, :, 0]
+    )
+    overlap_height = np.minimum(first[:, None, 3], second[None, :, 3]) - np.maximum(
+        first[:, None, 1], second[None, :, 1]
+    )
     # np.maximum rather than np.clip: the same here, and a plain ufunc call (np.clip's wrapper costs
     # more than the arithmetic at tracker sizes).
     intersection = np.maximum(overlap_width, 0.0) * np.maximum(overlap_height, 0.0)
-    area_first = np.maximum(first[:, 2] - first[:, 0], 0.0) * np.maximum(first[:, 3] - first[:, 1], 0.0)
-    area_second = np.maximum(second[:, 2] - second[:, 0], 0.0) * np.maximum(second[:, 3] - second[:, 1], 0.0)
+    area_first = np.maximum(first[:, 2] - first[:, 0], 0.0) * np.maximum(
+        first[:, 3] - first[:, 1], 0.0
+    )
+    area_second = np.maximum(second[:, 2] - second[:, 0], 0.0) * np.maximum(
+        second[:, 3] - second[:, 1], 0.0
+    )
     union = area_first[:, None] + area_second[None, :] - intersection
     return np.where(union > 0, intersection / np.maximum(union, 1e-12), 0.0)

@@ -76,14 +76,20 @@ class DeepSortTracker:
         self.space: StateSpace = make_space(settings.state_space, settings.image, settings.world)
         self.state = state if state is not None else TrackerState()
         self.counters = InputCounters()
-        self._mahalanobis_gate = float(chi2.ppf(settings.mahalanobis_gate_probability, MEASUREMENT_DIM))
-        self._known_classes = None if settings.known_class_ids is None else set(settings.known_class_ids)
+        self._mahalanobis_gate = float(
+            chi2.ppf(settings.mahalanobis_gate_probability, MEASUREMENT_DIM)
+        )
+        self._known_classes = (
+            None if settings.known_class_ids is None else set(settings.known_class_ids)
+        )
 
     @property
     def tracks(self) -> list[TrackRecord]:
         return self.state.tracks
 
-    def step(self, seq: int, time_s: float, observations: list[Observation], messages: bool = True) -> StepResult:
+    def step(
+        self, seq: int, time_s: float, observations: list[Observation], messages: bool = True
+    ) -> StepResult:
         """The stream entry point: checks frame order and classes, counts refusals, then updates.
 
         messages False: StepResult.tracks stays empty (callers that read `tracks` records directly,
@@ -92,7 +98,9 @@ class DeepSortTracker:
             dt_s, notes = self.state.clock.advance(seq, time_s, self.settings.max_frame_interval_s)
         except FrameRejected as refusal:
             self.counters.frames_rejected[refusal.reason] += 1
-            return StepResult(tracks=self._as_messages() if messages else [], frame_rejected=refusal.reason)
+            return StepResult(
+                tracks=self._as_messages() if messages else [], frame_rejected=refusal.reason
+            )
         admitted, rejected = self._admit(observations)
         self.counters.frames_processed += 1
         self.counters.observations_accepted += len(admitted)
@@ -100,16 +108,30 @@ class DeepSortTracker:
         self.counters.notes.update(notes)
         return StepResult(self.update(admitted, dt_s, messages), None, dict(rejected), tuple(notes))
 
-    def update(self, observations: list[Observation], dt_s: float, messages: bool = True) -> list[Track]:
+    def update(
+        self, observations: list[Observation], dt_s: float, messages: bool = True
+    ) -> list[Track]:
         """Algorithm 2 for one frame, dt_s seconds after the previous one."""
         measurements = np.array([o.measurement for o in observations]).reshape(-1, MEASUREMENT_DIM)
         observations, measurements = self._distinct(observations, measurements)
         means, covariances = self._predict(dt_s)
         means = self._follow_the_camera(means, measurements)
-        costs = measure_frame(self.tracks, means, covariances, observations, measurements, self.space,
-                              self.settings, self._mahalanobis_gate)
-        cascade_matches, unmatched_tracks, unmatched_detections = self._match_cascade(costs, len(observations))
-        tentative_matches, unmatched_detections = self._match_tentative_by_motion(costs, unmatched_detections)
+        costs = measure_frame(
+            self.tracks,
+            means,
+            covariances,
+            observations,
+            measurements,
+            self.space,
+            self.settings,
+            self._mahalanobis_gate,
+        )
+        cascade_matches, unmatched_tracks, unmatched_detections = self._match_cascade(
+            costs, len(observations)
+        )
+        tentative_matches, unmatched_detections = self._match_tentative_by_motion(
+            costs, unmatched_detections
+        )
         proximity_matches, unmatched_tracks, unmatched_detections = self._match_proximity(
             costs, tentative_matches, unmatched_tracks, unmatched_detections
         )
@@ -133,11 +155,15 @@ class DeepSortTracker:
                 admitted.append(observation)
         return admitted, rejected
 
-    def _distinct(self, observations: list[Observation], measurements: np.ndarray) -> tuple[list[Observation], np.ndarray]:
+    def _distinct(
+        self, observations: list[Observation], measurements: np.ndarray
+    ) -> tuple[list[Observation], np.ndarray]:
         """The observations (and their measurements (N, 4)) left when one object seen twice counts once."""
         if len(observations) < 2 or not self.space.suppresses_duplicates:
             return observations, measurements
-        keep = self.space.distinct_observations(measurements, np.array([o.score for o in observations]))
+        keep = self.space.distinct_observations(
+            measurements, np.array([o.score for o in observations])
+        )
         if keep.all():
             return observations, measurements
         self.counters.notes["duplicate_suppressed"] += int((~keep).sum())
@@ -153,24 +179,36 @@ class DeepSortTracker:
             means, covariances, self.space.acceleration_std(means), dt_s
         )
         for track, mean, covariance in zip(self.tracks, means, covariances):
-            track.mean, track.covariance = mean, covariance  # views: _follow_the_camera shifts them in place
+            track.mean, track.covariance = (
+                mean,
+                covariance,
+            )  # views: _follow_the_camera shifts them in place
             track.age += 1
             track.time_since_update += 1
         return means, covariances
 
     def _follow_the_camera(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
         """Every prediction moved by the frame's common motion, measured on the tracks matched last frame."""
-        fresh = [i for i, t in enumerate(self.tracks) if t.is_confirmed and t.time_since_update == 1]
+        fresh = [
+            i for i, t in enumerate(self.tracks) if t.is_confirmed and t.time_since_update == 1
+        ]
         shift = self.space.camera_shift(means[fresh], measurements) if fresh else None
         if shift is not None:
-            means[:, :2] += shift  # in place: each track's mean is a row of this array since _predict
+            means[:, :2] += (
+                shift  # in place: each track's mean is a row of this array since _predict
+            )
         return means
 
-    def _match_cascade(self, costs: FrameCosts, detections: int) -> tuple[list[Match], list[int], list[int]]:
+    def _match_cascade(
+        self, costs: FrameCosts, detections: int
+    ) -> tuple[list[Match], list[int], list[int]]:
         confirmed = [i for i, t in enumerate(self.tracks) if t.is_confirmed]
         return matching_cascade(
-            sliced(costs.cascade), confirmed, list(range(detections)),
-            [t.time_since_update for t in self.tracks], self.settings.max_age,
+            sliced(costs.cascade),
+            confirmed,
+            list(range(detections)),
+            [t.time_since_update for t in self.tracks],
+            self.settings.max_age,
         )
 
     def _match_tentative_by_motion(
@@ -180,17 +218,23 @@ class DeepSortTracker:
         if not self.settings.tentative_motion_matching:
             return [], unmatched_detections
         tentative = [i for i, t in enumerate(self.tracks) if not t.is_confirmed]
-        matches, _, unmatched_detections = min_cost_matching(sliced(costs.combined), tentative, unmatched_detections)
+        matches, _, unmatched_detections = min_cost_matching(
+            sliced(costs.combined), tentative, unmatched_detections
+        )
         return matches, unmatched_detections
 
     def _match_proximity(
-        self, costs: FrameCosts, matched: list[Match], unmatched_tracks: list[int], unmatched_detections: list[int]
+        self,
+        costs: FrameCosts,
+        matched: list[Match],
+        unmatched_tracks: list[int],
+        unmatched_detections: list[int],
     ) -> tuple[list[Match], list[int], list[int]]:
         """Stage 2: tentative tracks still free, and confirmed ones matched last frame."""
         already = {i for i, _ in matched}
-        candidates = [i for i, t in enumerate(self.tracks) if not t.is_confirmed and i not in already] + [
-            i for i in unmatched_tracks if self.tracks[i].time_since_update == 1
-        ]
+        candidates = [
+            i for i, t in enumerate(self.tracks) if not t.is_confirmed and i not in already
+        ] + [i for i in unmatched_tracks if self.tracks[i].time_since_update == 1]
         left_out = [i for i in unmatched_tracks if self.tracks[i].time_since_update != 1]
         matches, unmatched, unmatched_detections = min_cost_matching(
             sliced(costs.proximity), candidates, unmatched_detections
@@ -210,15 +254,23 @@ class DeepSortTracker:
             self.counters.notes["reclassified"] += len(matches)
         return matches, still_free + tentative, unmatched_detections
 
-    def _update_matched(self, matches: list[Match], observations: list[Observation], measurements: np.ndarray,
-                        means: np.ndarray, covariances: np.ndarray) -> None:
+    def _update_matched(
+        self,
+        matches: list[Match],
+        observations: list[Observation],
+        measurements: np.ndarray,
+        means: np.ndarray,
+        covariances: np.ndarray,
+    ) -> None:
         """Kalman update of the matched tracks from their predictions means (T, 8), covariances (T, 8, 8)."""
         if not matches:
             return
         rows, columns = [i for i, _ in matches], [j for _, j in matches]
         matched = [observations[j] for j in columns]
         means, covariances = self.space.kalman.update_many(
-            means[rows], covariances[rows], measurements[columns],
+            means[rows],
+            covariances[rows],
+            measurements[columns],
             observation_stds(self.space, matched, measurements[columns]),
         )
         for track_index, observation, mean, covariance in zip(rows, matched, means, covariances):
@@ -233,8 +285,12 @@ class DeepSortTracker:
         for track_index in unmatched_tracks:
             self.tracks[track_index].mark_missed(self.settings.max_age)
 
-    def _start_tracks(self, observations: list[Observation], measurements: np.ndarray,
-                      unmatched_detections: list[int]) -> None:
+    def _start_tracks(
+        self,
+        observations: list[Observation],
+        measurements: np.ndarray,
+        unmatched_detections: list[int],
+    ) -> None:
         unmatched_detections = self._without_duplicates(measurements, unmatched_detections)
         if not unmatched_detections:
             return
@@ -242,28 +298,38 @@ class DeepSortTracker:
         stds = observation_stds(self.space, newcomers, measurements[unmatched_detections])
         for observation, measurement_std in zip(newcomers, stds):
             mean, covariance = self.space.kalman.initiate(
-                observation.measurement, measurement_std,
+                observation.measurement,
+                measurement_std,
                 self.space.initial_velocity_std(observation.measurement),
             )
             gallery = AppearanceGallery(self.settings.gallery_size)
             gallery.add(observation.embedding)
             life = Life.CONFIRMED if self.settings.n_init <= 1 else Life.TENTATIVE
             track = TrackRecord(
-                track_id=self.state.ids(), class_id=observation.class_id,
-                class_name=observation.class_name, mean=mean, covariance=covariance,
-                gallery=gallery, life=life, last_box_xyxy=observation.box_xyxy,
+                track_id=self.state.ids(),
+                class_id=observation.class_id,
+                class_name=observation.class_name,
+                mean=mean,
+                covariance=covariance,
+                gallery=gallery,
+                life=life,
+                last_box_xyxy=observation.box_xyxy,
             )
             track.vote_class(observation.class_id, observation.class_name, observation.score)
             self.tracks.append(track)
 
-    def _without_duplicates(self, measurements: np.ndarray, detection_indices: list[int]) -> list[int]:
+    def _without_duplicates(
+        self, measurements: np.ndarray, detection_indices: list[int]
+    ) -> list[int]:
         """Drop (and count) detections that sit on a track matched this frame, whatever its class."""
         if not self.space.suppresses_duplicates or not detection_indices:
             return detection_indices
         fresh = [t for t in self.tracks if t.time_since_update == 0]
         if not fresh:
             return detection_indices
-        duplicate = self.space.duplicates(np.stack([t.mean for t in fresh]), measurements[detection_indices])
+        duplicate = self.space.duplicates(
+            np.stack([t.mean for t in fresh]), measurements[detection_indices]
+        )
         self.counters.notes["duplicate_not_started"] += int(duplicate.sum())
         return [j for j, is_duplicate in zip(detection_indices, duplicate) if not is_duplicate]
 
@@ -276,9 +342,15 @@ class DeepSortTracker:
         fields = self.space.track_fields(np.stack([t.mean for t in self.tracks]))
         return [
             Track(
-                track_id=t.track_id, class_id=t.class_id, class_name=t.class_name,
-                state=t.wire_state, covariance=t.covariance.tolist(), age=t.age, hits=t.hits,
-                time_since_update=t.time_since_update, **extra,
+                track_id=t.track_id,
+                class_id=t.class_id,
+                class_name=t.class_name,
+                state=t.wire_state,
+                covariance=t.covariance.tolist(),
+                age=t.age,
+                hits=t.hits,
+                time_since_update=t.time_since_update,
+                **extra,
             )
             for t, extra in zip(self.tracks, fields)
         ]

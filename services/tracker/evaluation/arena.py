@@ -39,7 +39,10 @@ def parse_seeds(text: str, tuning: bool = False) -> list[int]:
     from fleetsight.arena.seeds import require_evaluation_seed, require_training_seed
 
     check = require_training_seed if tuning else require_evaluation_seed
-    return [check(seed) for seed in integer_list(text, "--tuning-seeds" if tuning else "--seeds", minimum=None)]
+    return [
+        check(seed)
+        for seed in integer_list(text, "--tuning-seeds" if tuning else "--seeds", minimum=None)
+    ]
 
 
 @dataclass(frozen=True)
@@ -55,9 +58,16 @@ def arena_config(seed: int) -> dict:
     """The benchmark's scene: 5 look-alike robots in a double-column formation whose leader drives a
     figure-eight (the columns pass close to each other where the path crosses), camera 2 m up
     looking down, 30 fps."""
-    return {"seed": seed, "fps": ARENA_FPS, "camera": {"height_m": 2.0},
-            "motion": {"mode": "formation", "robots": 5,
-                       "formation": {"leader_path": "figure_eight", "path_scale": 0.5}}}
+    return {
+        "seed": seed,
+        "fps": ARENA_FPS,
+        "camera": {"height_m": 2.0},
+        "motion": {
+            "mode": "formation",
+            "robots": 5,
+            "formation": {"leader_path": "figure_eight", "path_scale": 0.5},
+        },
+    }
 
 
 class PerceptionChain:
@@ -77,7 +87,10 @@ class PerceptionChain:
 
     def __call__(self, image_bgr: np.ndarray) -> PerceivedFrame:
         detections = self._detector.detect([image_bgr])[0]
-        poses = [self._pose.estimate(d, self._calibration, detection_index=i) for i, d in enumerate(detections)]
+        poses = [
+            self._pose.estimate(d, self._calibration, detection_index=i)
+            for i, d in enumerate(detections)
+        ]
         return PerceivedFrame(
             boxes_xyxy=np.array([d.box_xyxy for d in detections], dtype=float).reshape(-1, 4),
             scores=np.array([d.score for d in detections], dtype=float),
@@ -94,7 +107,9 @@ class PerceivedSequence:
     project_box: Callable[[int, np.ndarray], np.ndarray | None]
 
 
-def perceive(seed: int, frames: int = ARENA_FRAMES, model_path: str | None = None) -> PerceivedSequence:
+def perceive(
+    seed: int, frames: int = ARENA_FRAMES, model_path: str | None = None
+) -> PerceivedSequence:
     """Render and perceive one sequence (the slow part: once per seed); seeds come checked from
     parse_seeds (evaluation seeds, or training seeds for tuning)."""
     from fleetsight.arena.export import mot_lines
@@ -109,16 +124,24 @@ def perceive(seed: int, frames: int = ARENA_FRAMES, model_path: str | None = Non
         perceived.append(frame)
         gt_rows += [[float(v) for v in line.split(",")] for line in mot_lines(truth, index + 1)]
         for box, box_score in zip(frame.boxes_xyxy, frame.scores):
-            detection_rows.append([index + 1, -1, box[0], box[1], box[2] - box[0], box[3] - box[1], box_score])
+            detection_rows.append(
+                [index + 1, -1, box[0], box[1], box[2] - box[0], box[3] - box[1], box_score]
+            )
     sequence = MotSequence(
-        name=f"arena-{seed}", frame_rate=arena.fps, length=frames, width=arena.camera.width,
-        height=arena.camera.height, gt=np.array(gt_rows, dtype=float).reshape(-1, 9),
+        name=f"arena-{seed}",
+        frame_rate=arena.fps,
+        length=frames,
+        width=arena.camera.width,
+        height=arena.camera.height,
+        gt=np.array(gt_rows, dtype=float).reshape(-1, 9),
         detections=np.array(detection_rows, dtype=float).reshape(-1, 7),
     )
     return PerceivedSequence(sequence, perceived, _box_projector(arena))
 
 
-def evaluate_world_gap(perceived: list[PerceivedSequence], gap: int, settings: DeepSortSettings) -> GapResult:
+def evaluate_world_gap(
+    perceived: list[PerceivedSequence], gap: int, settings: DeepSortSettings
+) -> GapResult:
     """DeepSORT on the floor over every n-th frame of each sequence, scored together."""
     world = settings.model_copy(update={"state_space": "world"})
     selected, outputs = [], {}
@@ -128,13 +151,17 @@ def evaluate_world_gap(perceived: list[PerceivedSequence], gap: int, settings: D
         rows = []
         for number, frame in enumerate(item.frames[::gap], start=1):
             observations, _ = build_observations(frame.poses, Observation.from_pose)
-            result = tracker.step(number, (number - 1) * gap / item.sequence.frame_rate, observations)
+            result = tracker.step(
+                number, (number - 1) * gap / item.sequence.frame_rate, observations
+            )
             for track in result.tracks:
                 if track.state != "confirmed" or track.time_since_update != 0 or track.pose is None:
                     continue
                 box = item.project_box(track.class_id, _pose_matrix(track.pose))
                 if box is not None:
-                    rows.append([number, track.track_id, box[0], box[1], box[2] - box[0], box[3] - box[1]])
+                    rows.append(
+                        [number, track.track_id, box[0], box[1], box[2] - box[0], box[3] - box[1]]
+                    )
         selected.append(sequence)
         outputs[sequence.name] = np.array(rows, dtype=float).reshape(-1, 6)
     return GapResult(gap, score(selected, outputs), len(selected), sum(s.length for s in selected))
@@ -172,4 +199,6 @@ def _pose_matrix(transform) -> np.ndarray:
     from fleetsight.common.geometry import rotation_from_quaternion
     from fleetsight.common.geometry import transform as make_transform
 
-    return make_transform(rotation_from_quaternion(transform.rotation_xyzw), transform.translation_m)
+    return make_transform(
+        rotation_from_quaternion(transform.rotation_xyzw), transform.translation_m
+    )

@@ -46,8 +46,12 @@ class DeepSortBoxes:
 
     def update(self, boxes_xyxy: np.ndarray, scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         keep = scores >= self._min_score
-        observations, _ = observations_from_boxes(boxes_xyxy[keep], np.minimum(np.maximum(scores[keep], 0.0), 1.0))
-        self._tracker.step(self._frame, self._frame / self._frame_rate, observations, messages=False)
+        observations, _ = observations_from_boxes(
+            boxes_xyxy[keep], np.minimum(np.maximum(scores[keep], 0.0), 1.0)
+        )
+        self._tracker.step(
+            self._frame, self._frame / self._frame_rate, observations, messages=False
+        )
         self._frame += 1
         # Read the track records directly: boxes and IDs are all the harness needs.
         reported = [t for t in self._tracker.tracks if t.is_confirmed and t.time_since_update == 0]

@@ -29,23 +29,42 @@ def run_eval_tracking(arguments: argparse.Namespace) -> int:
     make_tracker = partial(make_box_tracker, arguments.tracker, settings=settings)
     make_tracker(30.0)  # a missing peer package fails here, before any work
     results = []
-    with tqdm(total=len(gaps) * len(sequences), desc=f"{arguments.tracker}", unit="seq", file=sys.stderr) as bar:
+    with tqdm(
+        total=len(gaps) * len(sequences), desc=f"{arguments.tracker}", unit="seq", file=sys.stderr
+    ) as bar:
         for gap in gaps:
             bar.set_postfix(n=gap)
-            results.append(evaluate_gap(make_tracker, sequences, arguments.split, gap, lambda _: bar.update()))
-    document = as_document(arguments.tracker, str(arguments.data), arguments.det, arguments.split, results)
+            results.append(
+                evaluate_gap(make_tracker, sequences, arguments.split, gap, lambda _: bar.update())
+            )
+    document = as_document(
+        arguments.tracker, str(arguments.data), arguments.det, arguments.split, results
+    )
     _report(arguments, document, f"{arguments.data.name} {arguments.det} {arguments.split}")
     return 0
 
 
 def _run_arena(arguments: argparse.Namespace, gaps: list[int]) -> int:
     """Render evaluation seeds, perceive them once, then track every gap."""
-    from .arena import ARENA_FRAMES, DEFAULT_ARENA_SEEDS, evaluate_box_gap, evaluate_world_gap, parse_seeds, perceive
+    from .arena import (
+        ARENA_FRAMES,
+        DEFAULT_ARENA_SEEDS,
+        evaluate_box_gap,
+        evaluate_world_gap,
+        parse_seeds,
+        perceive,
+    )
 
     if arguments.seeds and arguments.tuning_seeds:
-        raise ConfigError("give --seeds (evaluation) or --tuning-seeds (parameter choice), not both")
+        raise ConfigError(
+            "give --seeds (evaluation) or --tuning-seeds (parameter choice), not both"
+        )
     tuning = arguments.tuning_seeds is not None
-    seeds = parse_seeds(arguments.tuning_seeds or arguments.seeds, tuning) if (tuning or arguments.seeds) else list(DEFAULT_ARENA_SEEDS)
+    seeds = (
+        parse_seeds(arguments.tuning_seeds or arguments.seeds, tuning)
+        if (tuning or arguments.seeds)
+        else list(DEFAULT_ARENA_SEEDS)
+    )
     settings = _benchmark_settings(arguments)
     make_tracker = partial(make_box_tracker, arguments.tracker, settings=settings)
     if arguments.tracker != "deepsort":
@@ -53,7 +72,8 @@ def _run_arena(arguments: argparse.Namespace, gaps: list[int]) -> int:
     frames = arguments.arena_frames or ARENA_FRAMES
     perceived = [perceive(seed, frames, arguments.model) for seed in seeds]
     results = [
-        evaluate_world_gap(perceived, gap, settings.tracker) if arguments.tracker == "deepsort"
+        evaluate_world_gap(perceived, gap, settings.tracker)
+        if arguments.tracker == "deepsort"
         else evaluate_box_gap(perceived, gap, make_tracker)
         for gap in gaps
     ]
@@ -64,11 +84,17 @@ def _run_arena(arguments: argparse.Namespace, gaps: list[int]) -> int:
 
 
 def _report(arguments: argparse.Namespace, document: dict, title: str) -> None:
-    print(title if arguments.arena else f"{arguments.data} det={arguments.det} split={arguments.split}")
+    print(
+        title
+        if arguments.arena
+        else f"{arguments.data} det={arguments.det} split={arguments.split}"
+    )
     print(markdown_table([document]))
     if arguments.json is not None:
         write_json(document, arguments.json)
-    plot = arguments.plot or (arguments.json.with_suffix(".png") if arguments.json is not None else None)
+    plot = arguments.plot or (
+        arguments.json.with_suffix(".png") if arguments.json is not None else None
+    )
     if plot is not None:
         plot_hota([document], plot, title)
 
@@ -85,4 +111,6 @@ def _benchmark_settings(arguments: argparse.Namespace) -> DeepSortBenchmarkSetti
     try:
         return DeepSortBenchmarkSettings(**read_config_file(arguments.config))
     except pydantic.ValidationError as error:
-        raise ConfigError(describe_validation_error(error, f"config file {arguments.config}")) from error
+        raise ConfigError(
+            describe_validation_error(error, f"config file {arguments.config}")
+        ) from error

@@ -37,7 +37,10 @@ def track_sequence(tracker: BoxTracker, sequence: MotSequence) -> np.ndarray:
 
 
 def evaluate_gap(
-    make_tracker: TrackerFactory, sequences: list[MotSequence], split: str, gap: int,
+    make_tracker: TrackerFactory,
+    sequences: list[MotSequence],
+    split: str,
+    gap: int,
     progress: Callable[[str], None] | None = None,
 ) -> GapResult:
     """One gap: every sequence under the protocol, tracked by a fresh tracker, scored together."""

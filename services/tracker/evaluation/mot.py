@@ -52,7 +52,8 @@ class MotSequence:
             return False
         classes, visibility = self.gt[:, 7], self.gt[:, 8]
         return bool(
-            np.all(classes == np.round(classes)) and np.all((classes >= 1) & (classes <= 13))
+            np.all(classes == np.round(classes))
+            and np.all((classes >= 1) & (classes <= 13))
             and np.all((visibility >= 0) & (visibility <= 1))
         )
 
@@ -61,11 +62,15 @@ def read_sequences(data: Path, det_name: str) -> list[MotSequence]:
     """Every sequence under ``data`` (sorted by name) with detections det/<det_name>.txt."""
     if not data.is_dir():
         raise DatasetError(f"--data {data} is not a folder")
-    folders = [data] if (data / "seqinfo.ini").is_file() else sorted(
-        p for p in data.iterdir() if (p / "seqinfo.ini").is_file()
+    folders = (
+        [data]
+        if (data / "seqinfo.ini").is_file()
+        else sorted(p for p in data.iterdir() if (p / "seqinfo.ini").is_file())
     )
     if not folders:
-        raise DatasetError(f"no sequence under {data}: expected <seq>/seqinfo.ini (MOTChallenge layout)")
+        raise DatasetError(
+            f"no sequence under {data}: expected <seq>/seqinfo.ini (MOTChallenge layout)"
+        )
     return [read_sequence(folder, det_name) for folder in folders]
 
 
@@ -74,8 +79,13 @@ def read_sequence(folder: Path, det_name: str) -> MotSequence:
     gt = _read_rows(folder / "gt" / "gt.txt", GT_COLUMNS)
     detections = _read_rows(folder / "det" / f"{det_name}.txt", DET_COLUMNS)
     return MotSequence(
-        name=info["name"], frame_rate=float(info["frameRate"]), length=int(info["seqLength"]),
-        width=int(info["imWidth"]), height=int(info["imHeight"]), gt=gt, detections=detections,
+        name=info["name"],
+        frame_rate=float(info["frameRate"]),
+        length=int(info["seqLength"]),
+        width=int(info["imWidth"]),
+        height=int(info["imHeight"]),
+        gt=gt,
+        detections=detections,
     )
 
 
@@ -86,8 +96,11 @@ def apply_protocol(sequence: MotSequence, split: str, gap: int) -> MotSequence:
     if gap < 1:
         raise DatasetError(f"gap must be a positive integer, got {gap}")
     half = sequence.length // 2
-    first, last = {"all": (1, sequence.length), "val-half": (half + 1, sequence.length),
-                   "train-half": (1, half)}[split]
+    first, last = {
+        "all": (1, sequence.length),
+        "val-half": (half + 1, sequence.length),
+        "train-half": (1, half),
+    }[split]
     kept = np.arange(first, last + 1, gap)
 
     def renumber(rows: np.ndarray) -> np.ndarray:
@@ -98,8 +111,11 @@ def apply_protocol(sequence: MotSequence, split: str, gap: int) -> MotSequence:
         return selected
 
     return replace(
-        sequence, frame_rate=sequence.frame_rate / gap, length=len(kept),
-        gt=renumber(sequence.gt), detections=renumber(sequence.detections),
+        sequence,
+        frame_rate=sequence.frame_rate / gap,
+        length=len(kept),
+        gt=renumber(sequence.gt),
+        detections=renumber(sequence.detections),
     )
 
 
@@ -110,7 +126,9 @@ def _read_seqinfo(path: Path) -> dict[str, str]:
         if not parser.read(path, encoding="utf-8"):
             raise DatasetError(f"missing {path}")
         section = parser["Sequence"]
-        info = {key: section[key] for key in ("name", "frameRate", "seqLength", "imWidth", "imHeight")}
+        info = {
+            key: section[key] for key in ("name", "frameRate", "seqLength", "imWidth", "imHeight")
+        }
         if float(info["frameRate"]) <= 0 or int(info["seqLength"]) <= 0:
             raise DatasetError(f"{path}: frameRate and seqLength must be positive")
         return info
@@ -124,7 +142,9 @@ def _read_rows(path: Path, columns: int) -> np.ndarray:
     try:
         rows = np.loadtxt(path, delimiter=",", ndmin=2, usecols=range(columns))
     except ValueError as error:
-        raise DatasetError(f"{path} has rows that are not {columns} comma-separated numbers: {error}") from error
+        raise DatasetError(
+            f"{path} has rows that are not {columns} comma-separated numbers: {error}"
+        ) from error
     if rows.size == 0:
         return np.zeros((0, columns))
     if not np.all(np.isfinite(rows)):

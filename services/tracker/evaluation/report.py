@@ -10,11 +10,18 @@ from .harness import GapResult
 from .scoring import METRICS
 
 
-def as_document(tracker: str, data: str, det: str, split: str, results: list[GapResult]) -> dict[str, Any]:
+def as_document(
+    tracker: str, data: str, det: str, split: str, results: list[GapResult]
+) -> dict[str, Any]:
     """{"tracker", "data", "det", "split", "gaps": {"1": {HOTA, DetA, AssA, IDF1, MOTA, IDSW}, ...}}."""
     return {
-        "tracker": tracker, "data": data, "det": det, "split": split,
-        "gaps": {str(r.gap): {**r.metrics, "sequences": r.sequences, "frames": r.frames} for r in results},
+        "tracker": tracker,
+        "data": data,
+        "det": det,
+        "split": split,
+        "gaps": {
+            str(r.gap): {**r.metrics, "sequences": r.sequences, "frames": r.frames} for r in results
+        },
     }
 
 
@@ -44,7 +51,12 @@ def plot_hota(documents: list[dict[str, Any]], path: Path, title: str) -> None:
     figure, axes = plt.subplots(figsize=(6, 4))
     for document in documents:
         gaps = sorted(int(g) for g in document["gaps"])
-        axes.plot(gaps, [document["gaps"][str(g)]["HOTA"] for g in gaps], marker="o", label=document["tracker"])
+        axes.plot(
+            gaps,
+            [document["gaps"][str(g)]["HOTA"] for g in gaps],
+            marker="o",
+            label=document["tracker"],
+        )
     axes.set_xscale("log")
     axes.set_xticks(gaps, [str(g) for g in gaps])
     axes.set_xlabel("gap n (every n-th frame kept)")

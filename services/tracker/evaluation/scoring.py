@@ -69,28 +69,48 @@ def _evaluate(root: Path, sequences: list[MotSequence]) -> dict[str, Any]:
     trackeval = _import_trackeval()
     labelled = [s.has_class_labels for s in sequences]
     if any(labelled) and not all(labelled):
-        raise ScoringError("sequences mix MOT15-style gt (class -1) with class-labelled gt; score them apart")
+        raise ScoringError(
+            "sequences mix MOT15-style gt (class -1) with class-labelled gt; score them apart"
+        )
     dataset_config = {
-        "GT_FOLDER": str(root / "gt"), "TRACKERS_FOLDER": str(root / "trackers"),
-        "OUTPUT_FOLDER": str(root / "out"), "TRACKERS_TO_EVAL": [_TRACKER_NAME],
+        "GT_FOLDER": str(root / "gt"),
+        "TRACKERS_FOLDER": str(root / "trackers"),
+        "OUTPUT_FOLDER": str(root / "out"),
+        "TRACKERS_TO_EVAL": [_TRACKER_NAME],
         # MOT15 mode scores every gt row (no classes); MOT17 mode drops distractors (2, 7, 8, 12).
         "BENCHMARK": "MOT17" if all(labelled) else "MOT15",
-        "SKIP_SPLIT_FOL": True, "PRINT_CONFIG": False,
+        "SKIP_SPLIT_FOL": True,
+        "PRINT_CONFIG": False,
         "SEQ_INFO": {s.name: s.length for s in sequences},
     }
     evaluator_config = {
-        "USE_PARALLEL": False, "PRINT_RESULTS": False, "PRINT_ONLY_COMBINED": True, "PRINT_CONFIG": False,
-        "TIME_PROGRESS": False, "DISPLAY_LESS_PROGRESS": True, "OUTPUT_SUMMARY": False,
-        "OUTPUT_DETAILED": False, "PLOT_CURVES": False, "BREAK_ON_ERROR": True, "RETURN_ON_ERROR": False,
+        "USE_PARALLEL": False,
+        "PRINT_RESULTS": False,
+        "PRINT_ONLY_COMBINED": True,
+        "PRINT_CONFIG": False,
+        "TIME_PROGRESS": False,
+        "DISPLAY_LESS_PROGRESS": True,
+        "OUTPUT_SUMMARY": False,
+        "OUTPUT_DETAILED": False,
+        "PLOT_CURVES": False,
+        "BREAK_ON_ERROR": True,
+        "RETURN_ON_ERROR": False,
     }
-    metric_config = {"METRICS": ["HOTA", "CLEAR", "Identity"], "THRESHOLD": 0.5, "PRINT_CONFIG": False}
+    metric_config = {
+        "METRICS": ["HOTA", "CLEAR", "Identity"],
+        "THRESHOLD": 0.5,
+        "PRINT_CONFIG": False,
+    }
     try:
         # TrackEval prints progress to stdout unconditionally; the harness prints its own table.
         with contextlib.redirect_stdout(io.StringIO()):
             evaluator = trackeval.Evaluator(evaluator_config)
             dataset = trackeval.datasets.MotChallenge2DBox(dataset_config)
-            metrics = [trackeval.metrics.HOTA(metric_config), trackeval.metrics.CLEAR(metric_config),
-                       trackeval.metrics.Identity(metric_config)]
+            metrics = [
+                trackeval.metrics.HOTA(metric_config),
+                trackeval.metrics.CLEAR(metric_config),
+                trackeval.metrics.Identity(metric_config),
+            ]
             results, _ = evaluator.evaluate([dataset], metrics)
     except trackeval.utils.TrackEvalException as error:
         raise ScoringError(f"TrackEval refused the data: {error}") from error

@@ -33,7 +33,8 @@ class SupervisionPeer:
 
     def update(self, boxes_xyxy: np.ndarray, scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         detections = self._sv.Detections(
-            xyxy=boxes_xyxy.astype(np.float32).reshape(-1, 4), confidence=scores.astype(np.float32),
+            xyxy=boxes_xyxy.astype(np.float32).reshape(-1, 4),
+            confidence=scores.astype(np.float32),
             class_id=np.zeros(len(scores), dtype=int),
         )
         tracked = self._update(detections)
@@ -57,9 +58,12 @@ def _trackers_peer(class_name: str) -> Callable[[float], SupervisionPeer]:
         try:
             import trackers
         except ImportError as error:
-            raise PeerUnavailable(f"peer {class_name} needs the trackers package: {INSTALL_HINT}") from error
+            raise PeerUnavailable(
+                f"peer {class_name} needs the trackers package: {INSTALL_HINT}"
+            ) from error
         tracker = getattr(trackers, class_name)(frame_rate=frame_rate)
         return SupervisionPeer(tracker.update, supervision)
+
     return build
 
 

@@ -18,9 +18,17 @@ from fleetsight.arena import Arena, require_evaluation_seed
 from fleetsight.common.errors import InvalidMessage
 from fleetsight.detector.backends.detector import Detector
 from fleetsight.detector.backends.torch_backend import TorchBackend
-from fleetsight.detector.model_file import DEFAULT_WEIGHTS_PATH, metadata_for_registry, save_model_file
+from fleetsight.detector.model_file import (
+    DEFAULT_WEIGHTS_PATH,
+    metadata_for_registry,
+    save_model_file,
+)
 from fleetsight.detector.network.model import KeypointNet
-from fleetsight.detector.refiner.model_file import DEFAULT_REFINER_PATH, refiner_metadata, save_refiner_file
+from fleetsight.detector.refiner.model_file import (
+    DEFAULT_REFINER_PATH,
+    refiner_metadata,
+    save_refiner_file,
+)
 from fleetsight.detector.refiner.network import RefinerNet
 from fleetsight.detector.refiner.refine import KeypointRefiner
 from fleetsight.detector.train.validation import score_frame
@@ -38,8 +46,13 @@ MAX_MEAN_KEYPOINT_ERROR_PX = 3.0
 
 @pytest.fixture(scope="module")
 def frames() -> list[tuple[np.ndarray, object]]:
-    arena = Arena.from_config({"seed": require_evaluation_seed(EVALUATION_SEED), "motion": {"robots": 5},
-                               "camera": {"height_m": 1.5}})
+    arena = Arena.from_config(
+        {
+            "seed": require_evaluation_seed(EVALUATION_SEED),
+            "motion": {"robots": 5},
+            "camera": {"height_m": 1.5},
+        }
+    )
     return [arena.render(index)[::2] for index in (0, 60)]
 
 
@@ -59,7 +72,9 @@ def _accuracy(detector: Detector, frames) -> tuple[float, float]:
 def test_shipped_weights_find_the_robots_and_their_keypoints(shipped, frames):
     recall, keypoint_error = _accuracy(shipped, frames)
     assert recall >= MIN_RECALL, f"recall {recall:.2f} < {MIN_RECALL}"
-    assert keypoint_error < MAX_MEAN_KEYPOINT_ERROR_PX, f"mean visible-keypoint error {keypoint_error:.2f} px"
+    assert keypoint_error < MAX_MEAN_KEYPOINT_ERROR_PX, (
+        f"mean visible-keypoint error {keypoint_error:.2f} px"
+    )
 
 
 def _passes(detector: Detector, frames) -> bool:
@@ -72,8 +87,11 @@ def test_the_accuracy_check_fails_for_a_random_keypoint_network(tmp_path, frames
     reference = TorchBackend(WEIGHTS)
     spec = reference.metadata.network
     torch.manual_seed(1)
-    path = save_model_file(tmp_path / "random.pt", KeypointNet(spec),
-                           metadata_for_registry(registry, *reference.input_size, spec))
+    path = save_model_file(
+        tmp_path / "random.pt",
+        KeypointNet(spec),
+        metadata_for_registry(registry, *reference.input_size, spec),
+    )
     assert not _passes(Detector(TorchBackend(path), refiner=KeypointRefiner(REFINER)), frames)
 
 
@@ -81,7 +99,9 @@ def test_the_accuracy_check_fails_for_a_random_refiner(tmp_path, frames):
     registry = load_registry()
     spec = KeypointRefiner(REFINER).spec
     torch.manual_seed(2)
-    path = save_refiner_file(tmp_path / "random_refiner.pt", RefinerNet(spec), refiner_metadata(registry, spec))
+    path = save_refiner_file(
+        tmp_path / "random_refiner.pt", RefinerNet(spec), refiner_metadata(registry, spec)
+    )
     assert not _passes(Detector(TorchBackend(WEIGHTS), refiner=KeypointRefiner(path)), frames)
 
 
@@ -92,15 +112,29 @@ def test_detections_follow_the_wire_contract(shipped, frames):
     names = load_registry().class_names
     for detection in detections[0]:
         assert detection.class_name == names[detection.class_id]
-        assert len(detection.keypoints) == 22 and all(0.0 <= k[2] <= 1.0 for k in detection.keypoints)
-        assert np.linalg.norm(detection.embedding) == pytest.approx(1.0, abs=1e-4) and len(detection.embedding) == 64
+        assert len(detection.keypoints) == 22 and all(
+            0.0 <= k[2] <= 1.0 for k in detection.keypoints
+        )
+        assert (
+            np.linalg.norm(detection.embedding) == pytest.approx(1.0, abs=1e-4)
+            and len(detection.embedding) == 64
+        )
         x1, y1, x2, y2 = detection.box_xyxy
         assert 0 <= x1 <= x2 <= 640 and 0 <= y1 <= y2 <= 480
-    assert [d.score for d in detections[0]] == sorted((d.score for d in detections[0]), reverse=True)
+    assert [d.score for d in detections[0]] == sorted(
+        (d.score for d in detections[0]), reverse=True
+    )
 
 
-@pytest.mark.parametrize("bad", [np.zeros((480, 640), np.uint8), np.zeros((480, 640, 3), np.float32),
-                                 np.zeros((0, 640, 3), np.uint8), "not an image"])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        np.zeros((480, 640), np.uint8),
+        np.zeros((480, 640, 3), np.float32),
+        np.zeros((0, 640, 3), np.uint8),
+        "not an image",
+    ],
+)
 def test_bad_frames_are_rejected_with_a_reason(shipped, bad):
     with pytest.raises(InvalidMessage, match="bad_frame: frame 0: expected"):
         shipped.detect([bad])

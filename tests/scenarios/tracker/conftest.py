@@ -11,13 +11,24 @@ from fleetsight.tracker.deepsort import DeepSortSettings, DeepSortTracker, Obser
 
 
 def box(cx: float, cy: float, width: float = 40.0, height: float = 100.0, **fields) -> Observation:
-    return Observation.from_box_xyxy([cx - width / 2, cy - height / 2, cx + width / 2, cy + height / 2], **fields)
+    return Observation.from_box_xyxy(
+        [cx - width / 2, cy - height / 2, cx + width / 2, cy + height / 2], **fields
+    )
 
 
-def robot(x: float, y: float, yaw: float = 0.0, class_id: int = 0, embedding=None, score: float = 0.9) -> Observation:
+def robot(
+    x: float, y: float, yaw: float = 0.0, class_id: int = 0, embedding=None, score: float = 0.9
+) -> Observation:
     world = Transform(translation_m=[x, y, 0.0], rotation_xyzw=quaternion_from_yaw(yaw))
     camera = Transform(translation_m=[x, y, 2.0], rotation_xyzw=[0.0, 0.0, 0.0, 1.0])
-    pose = Pose(detection_index=0, class_id=class_id, class_name=f"type{class_id}", score=score, camera=camera, world=world)
+    pose = Pose(
+        detection_index=0,
+        class_id=class_id,
+        class_name=f"type{class_id}",
+        score=score,
+        camera=camera,
+        world=world,
+    )
     return Observation.from_pose(pose, embedding=embedding)
 
 
@@ -25,6 +36,7 @@ def robot(x: float, y: float, yaw: float = 0.0, class_id: int = 0, embedding=Non
 def image_tracker():
     def make(**settings) -> DeepSortTracker:
         return DeepSortTracker(DeepSortSettings(state_space="image", **settings))
+
     return make
 
 
@@ -32,10 +44,13 @@ def image_tracker():
 def world_tracker():
     def make(**settings) -> DeepSortTracker:
         return DeepSortTracker(DeepSortSettings(state_space="world", **settings))
+
     return make
 
 
-def run(tracker: DeepSortTracker, frames: list[list[Observation]], fps: float = 30.0, start: int = 0):
+def run(
+    tracker: DeepSortTracker, frames: list[list[Observation]], fps: float = 30.0, start: int = 0
+):
     """Step through frames; returns each frame's StepResult."""
     return [tracker.step(start + i, (start + i) / fps, frame) for i, frame in enumerate(frames)]
 

@@ -4,14 +4,24 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import box, ids_near, robot, run
-from fleetsight.tracker.deepsort import DeepSortSettings, DeepSortTracker, Observation, build_observations
+
+from fleetsight.tracker.deepsort import (
+    DeepSortSettings,
+    DeepSortTracker,
+    Observation,
+    build_observations,
+)
 
 
 def test_a_track_is_tentative_until_n_init_hits_then_confirmed(image_tracker):
     results = run(image_tracker(n_init=3), [[box(100 + 2 * f, 200)] for f in range(4)])
-    assert [r.tracks[0].state for r in results] == ["tentative", "tentative", "confirmed", "confirmed"]
+    assert [r.tracks[0].state for r in results] == [
+        "tentative",
+        "tentative",
+        "confirmed",
+        "confirmed",
+    ]
     assert {r.tracks[0].track_id for r in results} == {1}
 
 
@@ -85,7 +95,9 @@ def test_appearance_gate_decides_the_cascade(world_tracker, embedding, expected_
 def test_classes_never_match_each_other_where_two_robots_fit(world_tracker):
     tracker = world_tracker()
     run(tracker, [[robot(0.0, 0.0, class_id=0)]] * 5)
-    result = tracker.step(5, 5 / 30, [robot(0.12, 0.0, class_id=1)])  # inside every gate, 12 cm away
+    result = tracker.step(
+        5, 5 / 30, [robot(0.12, 0.0, class_id=1)]
+    )  # inside every gate, 12 cm away
     by_id = {t.track_id: t for t in result.tracks}
     assert by_id[1].class_id == 0 and by_id[1].time_since_update == 1
     assert by_id[2].class_id == 1
@@ -97,7 +109,9 @@ def test_a_misread_type_on_the_tracks_spot_keeps_the_id_and_the_voted_class(
 ):
     tracker = world_tracker(world={"reclassify_distance_m": reclassify_distance_m})
     run(tracker, [[robot(0.01 * f, 0.0, class_id=0)] for f in range(10)])
-    results = [tracker.step(f + 1, f / 30, [robot(0.01 * f, 0.0, class_id=1)]) for f in range(10, 13)]
+    results = [
+        tracker.step(f + 1, f / 30, [robot(0.01 * f, 0.0, class_id=1)]) for f in range(10, 13)
+    ]
     assert sorted(t.track_id for t in results[-1].tracks) == expected_ids
     if reclassify_distance_m:
         assert results[-1].tracks[0].class_id == 0, "three misreads outvoted ten right readings"
@@ -144,7 +158,10 @@ def test_bad_frames_are_refused_counted_and_leave_tracks_untouched(image_tracker
     assert result.observations_rejected == {"unknown_class": 1}
     assert [t.track_id for t in result.tracks] == [1] and result.tracks[0].time_since_update == 0
     assert tracker.counters.rejected_by_reason() == {
-        "duplicate": 1, "out_of_order": 1, "time_backwards": 1, "unknown_class": 1
+        "duplicate": 1,
+        "out_of_order": 1,
+        "time_backwards": 1,
+        "unknown_class": 1,
     }
     assert tracker.counters.frames_processed == 6
 
@@ -152,7 +169,9 @@ def test_bad_frames_are_refused_counted_and_leave_tracks_untouched(image_tracker
 def test_low_frame_rate_motion_is_followed_through_time_steps(image_tracker):
     tracker = image_tracker(tentative_motion_matching=True)
     # 3 fps, 45 px per frame (half a box height): IoU alone would lose it, the filter does not.
-    results = run(tracker, [[box(100 + 45 * f, 300), box(900 - 45 * f, 420)] for f in range(12)], fps=3.0)
+    results = run(
+        tracker, [[box(100 + 45 * f, 300), box(900 - 45 * f, 420)] for f in range(12)], fps=3.0
+    )
     assert tracker.state.ids.next_id == 3
     assert all(t.time_since_update == 0 for t in results[-1].tracks)
 
@@ -162,10 +181,14 @@ def test_tracker_accepts_poses_only_in_world_space_settings():
         DeepSortTracker(DeepSortSettings.model_validate({"state_space": "sky"}))
 
 
-def test_without_tentative_motion_matching_new_tracks_at_low_frame_rate_rely_on_overlap(image_tracker):
+def test_without_tentative_motion_matching_new_tracks_at_low_frame_rate_rely_on_overlap(
+    image_tracker,
+):
     tracker = image_tracker(tentative_motion_matching=False)
     run(tracker, [[box(100 + 45 * f, 300)] for f in range(12)], fps=3.0)
-    assert tracker.state.ids.next_id > 3  # the faithful Algorithm 2 restarts the track again and again
+    assert (
+        tracker.state.ids.next_id > 3
+    )  # the faithful Algorithm 2 restarts the track again and again
 
 
 def test_a_duplicate_detection_of_a_robot_starts_no_track_on_the_floor(world_tracker):
@@ -182,7 +205,10 @@ def test_a_duplicate_detection_of_a_robot_starts_no_track_on_the_floor(world_tra
 
 def test_two_poses_of_one_robot_in_a_frame_leave_the_better_scored_one(world_tracker):
     tracker = world_tracker()
-    frames = [[robot(0.02 * f, 0.0, score=0.9), robot(0.02 * f + 0.05, 0.0, class_id=1, score=0.4)] for f in range(8)]
+    frames = [
+        [robot(0.02 * f, 0.0, score=0.9), robot(0.02 * f + 0.05, 0.0, class_id=1, score=0.4)]
+        for f in range(8)
+    ]
     results = run(tracker, frames)
     assert [(t.track_id, t.class_id) for t in results[-1].tracks] == [(1, 0)]
     assert tracker.counters.notes["duplicate_suppressed"] == 8
@@ -201,12 +227,16 @@ def test_overlapping_image_boxes_are_never_suppressed(image_tracker):
 
 
 @pytest.mark.parametrize("compensation, expected_shift", [(True, 12.0), (False, 0.0)])
-def test_a_camera_pan_moves_every_prediction_even_an_occluded_ones_prediction(image_tracker, compensation, expected_shift):
+def test_a_camera_pan_moves_every_prediction_even_an_occluded_ones_prediction(
+    image_tracker, compensation, expected_shift
+):
     tracker = image_tracker(image={"camera_motion_compensation": compensation})
     still = [box(100 + 120 * k, 300) for k in range(4)]
     run(tracker, [still] * 10)
     occluded_x = tracker.tracks[3].mean[0]
-    panned = [box(100 + 120 * k + 12, 300) for k in range(3)]  # the camera turned; robot 4 is hidden
+    panned = [
+        box(100 + 120 * k + 12, 300) for k in range(3)
+    ]  # the camera turned; robot 4 is hidden
     tracker.step(10, 10 / 30, panned)
     assert tracker.tracks[3].time_since_update == 1
     assert tracker.tracks[3].mean[0] - occluded_x == pytest.approx(expected_shift, abs=0.5)

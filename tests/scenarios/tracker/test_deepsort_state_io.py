@@ -4,8 +4,8 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import robot, run
+
 from fleetsight.tracker.deepsort import DeepSortSettings, DeepSortTracker
 from fleetsight.tracker.state_io import TrackerStateError, load_state, save_state, state_to_dict
 
@@ -14,7 +14,10 @@ SETTINGS = DeepSortSettings(state_space="world")
 
 def tracked(frames: int = 10) -> DeepSortTracker:
     tracker = DeepSortTracker(SETTINGS)
-    run(tracker, [[robot(0.01 * f, 0.0, embedding=[1.0, 0.0]), robot(1.0, 0.01 * f)] for f in range(frames)])
+    run(
+        tracker,
+        [[robot(0.01 * f, 0.0, embedding=[1.0, 0.0]), robot(1.0, 0.01 * f)] for f in range(frames)],
+    )
     return tracker
 
 
@@ -31,7 +34,9 @@ def test_restored_tracker_continues_with_the_same_ids_and_state(tmp_path):
     frame = [robot(0.10, 0.0, embedding=[1.0, 0.0]), robot(1.0, 0.10), robot(3.0, 3.0)]
     after_original = original.step(10, 10 / 30, frame)
     after_restored = restored.step(10, 10 / 30, frame)
-    assert [t.model_dump() for t in after_original.tracks] == [t.model_dump() for t in after_restored.tracks]
+    assert [t.model_dump() for t in after_original.tracks] == [
+        t.model_dump() for t in after_restored.tracks
+    ]
     assert sorted(t.track_id for t in after_restored.tracks) == [1, 2, 3]
 
 
@@ -61,8 +66,15 @@ def corrupt(data: dict, change: str) -> dict:
 
 @pytest.mark.parametrize(
     "change, message",
-    [("format", "format"), ("space", "space"), ("next_id", "reissue"), ("nan", "non-finite"),
-     ("shape", "shape"), ("missing", "malformed"), ("vote", "class vote is not finite")],
+    [
+        ("format", "format"),
+        ("space", "space"),
+        ("next_id", "reissue"),
+        ("nan", "non-finite"),
+        ("shape", "shape"),
+        ("missing", "malformed"),
+        ("vote", "class vote is not finite"),
+    ],
 )
 def test_bad_state_files_are_refused_with_the_reason(tmp_path, change, message):
     path = tmp_path / "state.json"
@@ -78,7 +90,10 @@ def test_a_state_saved_before_class_votes_restores_the_saved_class(tmp_path):
     path = tmp_path / "state.json"
     path.write_text(json.dumps(data))
     restored = load_state(path, SETTINGS)
-    assert [(t.class_id, t.class_votes) for t in restored.tracks] == [(0, {0: 10.0}), (0, {0: 10.0})]
+    assert [(t.class_id, t.class_votes) for t in restored.tracks] == [
+        (0, {0: 10.0}),
+        (0, {0: 10.0}),
+    ]
 
 
 @pytest.mark.parametrize("content, message", [("{not json", "not JSON"), ("[1, 2]", "object")])

@@ -39,13 +39,29 @@ def _box_robot_registry(height: float = 0.2):
     top = [{"name": f"top_{k}", "xyz": [x, y, height]} for k, (x, y) in enumerate(grid)]
     bottom = [{"name": f"bottom_{k}", "xyz": [x, y, 0.0]} for k, (x, y) in enumerate(grid)]
     names = [k["name"] for k in top + bottom]
-    return RobotRegistry.model_validate({
-        "materials": {"grey": [128, 128, 128]},
-        "robots": [{"class_id": 0, "name": "cube", "drive": "omni",
-                    "primitives": [{"name": "body", "shape": "box", "size": [0.2, 0.2, height],
-                                    "xyz": [0.0, 0.0, height / 2], "material": "grey"}],
+    return RobotRegistry.model_validate(
+        {
+            "materials": {"grey": [128, 128, 128]},
+            "robots": [
+                {
+                    "class_id": 0,
+                    "name": "cube",
+                    "drive": "omni",
+                    "primitives": [
+                        {
+                            "name": "body",
+                            "shape": "box",
+                            "size": [0.2, 0.2, height],
+                            "xyz": [0.0, 0.0, height / 2],
+                            "material": "grey",
+                        }
+                    ],
                     "keypoints": top + bottom,
-                    "skeleton": [[names[k], names[(k + 1) % 22]] for k in range(22)]}]})
+                    "skeleton": [[names[k], names[(k + 1) % 22]] for k in range(22)],
+                }
+            ],
+        }
+    )
 
 
 def _pose(x: float, y: float, z: float = 0.0, yaw: float = 0.0) -> np.ndarray:

@@ -14,13 +14,22 @@ from fleetsight.arena.camera import Camera, mount_pose
 def test_project_matches_opencv(preset, height, tilt):
     camera = Camera.from_preset(preset, height=height, tilt_deg=tilt, yaw_deg=30.0, x=0.2, y=-0.1)
     rng = np.random.default_rng(1)
-    points = np.column_stack([rng.uniform(-1.5, 1.5, 200), rng.uniform(-1.0, 2.5, 200), rng.uniform(0, 0.3, 200)])
+    points = np.column_stack(
+        [rng.uniform(-1.5, 1.5, 200), rng.uniform(-1.0, 2.5, 200), rng.uniform(0, 0.3, 200)]
+    )
     pixels, depth = camera.project(points)
     # Near the image only: far outside it the distortion polynomial explodes and only relative error means anything.
-    front = (depth > 0.05) & (np.abs(pixels - [camera.width / 2, camera.height / 2]) < [camera.width, camera.height]).all(axis=1)
+    front = (depth > 0.05) & (
+        np.abs(pixels - [camera.width / 2, camera.height / 2]) < [camera.width, camera.height]
+    ).all(axis=1)
     T = camera.T_camera_world
-    expected, _ = cv2.projectPoints(points[front].reshape(-1, 1, 3), cv2.Rodrigues(T[:3, :3])[0], T[:3, 3],
-                                    camera.K, camera.dist)
+    expected, _ = cv2.projectPoints(
+        points[front].reshape(-1, 1, 3),
+        cv2.Rodrigues(T[:3, :3])[0],
+        T[:3, 3],
+        camera.K,
+        camera.dist,
+    )
     assert np.abs(pixels[front] - expected.reshape(-1, 2)).max() < 1e-6
     assert np.any(camera.dist != 0)
 
@@ -34,7 +43,9 @@ def test_presets_look_like_a_d435i():
 
 def test_mount_pose_is_rigid_and_looks_down():
     pose = mount_pose(1.5, tilt_deg=0.0)
-    assert np.allclose(pose[:3, :3] @ pose[:3, :3].T, np.eye(3)) and np.isclose(np.linalg.det(pose[:3, :3]), 1.0)
+    assert np.allclose(pose[:3, :3] @ pose[:3, :3].T, np.eye(3)) and np.isclose(
+        np.linalg.det(pose[:3, :3]), 1.0
+    )
     camera = Camera.from_preset(height=1.5)
     pixels, depth = camera.project(np.zeros((1, 3)))
     assert np.allclose(depth, 1.5) and np.allclose(pixels, [[320, 240]], atol=1e-9)
@@ -48,7 +59,9 @@ def test_mount_pose_is_rigid_and_looks_down():
 def test_world_to_camera_inverts_pose():
     camera = Camera.from_preset(height=2.0, tilt_deg=25.0, yaw_deg=-40.0)
     points = np.random.default_rng(0).normal(size=(10, 3))
-    back = (camera.world_to_camera(points) @ camera.T_world_camera[:3, :3].T) + camera.T_world_camera[:3, 3]
+    back = (
+        camera.world_to_camera(points) @ camera.T_world_camera[:3, :3].T
+    ) + camera.T_world_camera[:3, 3]
     assert np.allclose(back, points)
 
 

@@ -17,15 +17,19 @@ from fleetsight.arena.seeds import SeedSplitError
 @pytest.fixture(scope="module")
 def sequence(tmp_path_factory):
     out = tmp_path_factory.mktemp("export") / "FS-arena-0001"
-    summary = export_sequence(out, robots=4, frames=8, height=1.5, fps=30, seed=11, write_depth=True,
-                              config=None)
+    summary = export_sequence(
+        out, robots=4, frames=8, height=1.5, fps=30, seed=11, write_depth=True, config=None
+    )
     return out, summary
 
 
 def test_layout(sequence):
     out, summary = sequence
     assert summary["frames"] == 8 and summary["annotations"] > 0
-    assert len(list((out / "img1").glob("*.png"))) == 8 and len(list((out / "depth").glob("*.png"))) == 8
+    assert (
+        len(list((out / "img1").glob("*.png"))) == 8
+        and len(list((out / "depth").glob("*.png"))) == 8
+    )
     assert "seqLength=8" in (out / "seqinfo.ini").read_text()
     Camera.from_dict(json.loads((out / "camera.json").read_text()))
 
@@ -39,8 +43,15 @@ def test_coco_loads_and_scores_perfectly_against_itself(sequence):
     with contextlib.redirect_stdout(io.StringIO()):
         truth = COCO(str(out / "annotations_coco.json"))
         annotations = [a for a in truth.dataset["annotations"] if a["num_keypoints"] > 0]
-        results = [{"image_id": a["image_id"], "category_id": a["category_id"], "keypoints": a["keypoints"],
-                    "score": 1.0} for a in annotations]
+        results = [
+            {
+                "image_id": a["image_id"],
+                "category_id": a["category_id"],
+                "keypoints": a["keypoints"],
+                "score": 1.0,
+            }
+            for a in annotations
+        ]
         evaluation = COCOeval(truth, truth.loadRes(results), "keypoints")
         evaluation.params.kpt_oks_sigmas = np.full(22, DEFAULT_OKS_SIGMA)
         evaluation.evaluate()
@@ -60,28 +71,51 @@ def test_mot_scores_perfectly_in_trackeval(sequence, tmp_path, monkeypatch):
     tracker_data = tmp_path / "trackers" / "self" / "data"
     tracker_data.mkdir(parents=True)
     rows = [line.split(",") for line in (out / "gt" / "gt.txt").read_text().splitlines()]
-    (tracker_data / f"{out.name}.txt").write_text("".join(",".join(r[:6] + ["1", "-1", "-1", "-1"]) + "\n" for r in rows))
-    dataset_config = {**trackeval.datasets.MotChallenge2DBox.get_default_dataset_config(),
-                      "GT_FOLDER": str(out.parent), "TRACKERS_FOLDER": str(tmp_path / "trackers"),
-                      "TRACKERS_TO_EVAL": ["self"], "SEQ_INFO": {out.name: None}, "SKIP_SPLIT_FOL": True,
-                      "OUTPUT_FOLDER": str(tmp_path / "results"), "PRINT_CONFIG": False}
-    eval_config = {**trackeval.Evaluator.get_default_eval_config(), "USE_PARALLEL": False, "PRINT_RESULTS": False,
-                   "PRINT_CONFIG": False, "OUTPUT_SUMMARY": False, "OUTPUT_DETAILED": False, "PLOT_CURVES": False,
-                   "TIME_PROGRESS": False, "DISPLAY_LESS_PROGRESS": True}
+    (tracker_data / f"{out.name}.txt").write_text(
+        "".join(",".join(r[:6] + ["1", "-1", "-1", "-1"]) + "\n" for r in rows)
+    )
+    dataset_config = {
+        **trackeval.datasets.MotChallenge2DBox.get_default_dataset_config(),
+        "GT_FOLDER": str(out.parent),
+        "TRACKERS_FOLDER": str(tmp_path / "trackers"),
+        "TRACKERS_TO_EVAL": ["self"],
+        "SEQ_INFO": {out.name: None},
+        "SKIP_SPLIT_FOL": True,
+        "OUTPUT_FOLDER": str(tmp_path / "results"),
+        "PRINT_CONFIG": False,
+    }
+    eval_config = {
+        **trackeval.Evaluator.get_default_eval_config(),
+        "USE_PARALLEL": False,
+        "PRINT_RESULTS": False,
+        "PRINT_CONFIG": False,
+        "OUTPUT_SUMMARY": False,
+        "OUTPUT_DETAILED": False,
+        "PLOT_CURVES": False,
+        "TIME_PROGRESS": False,
+        "DISPLAY_LESS_PROGRESS": True,
+    }
     metrics = [trackeval.metrics.HOTA(), trackeval.metrics.CLEAR(), trackeval.metrics.Identity()]
     with contextlib.redirect_stdout(io.StringIO()):
         results, messages = trackeval.Evaluator(eval_config).evaluate(
-            [trackeval.datasets.MotChallenge2DBox(dataset_config)], metrics)
+            [trackeval.datasets.MotChallenge2DBox(dataset_config)], metrics
+        )
     scores = results["MotChallenge2DBox"]["self"]["COMBINED_SEQ"]["pedestrian"]
     assert np.mean(scores["HOTA"]["HOTA"]) == pytest.approx(1.0)
-    assert scores["CLEAR"]["MOTA"] == pytest.approx(1.0) and scores["Identity"]["IDF1"] == pytest.approx(1.0)
+    assert scores["CLEAR"]["MOTA"] == pytest.approx(1.0) and scores["Identity"][
+        "IDF1"
+    ] == pytest.approx(1.0)
 
 
 def test_pose_file_matches_truth(sequence):
     out, _ = sequence
     poses = json.loads((out / "poses.json").read_text())
-    camera = Camera.from_dict({k: poses["camera"][k] for k in
-                               ("camera_id", "width", "height", "K", "dist", "T_world_camera")})
+    camera = Camera.from_dict(
+        {
+            k: poses["camera"][k]
+            for k in ("camera_id", "width", "height", "K", "dist", "T_world_camera")
+        }
+    )
     record = poses["frames"][0]["objects"][0]
     T_world_robot = np.array(record["T_world_robot"])
     T_camera_robot = camera.T_camera_world @ T_world_robot
@@ -90,8 +124,9 @@ def test_pose_file_matches_truth(sequence):
 
 
 def test_low_frame_rate_and_seed_split(tmp_path):
-    summary = export_sequence(tmp_path / "low", robots=2, frames=3, fps=30, seed=1, keyframe_every=10,
-                              image_format="jpg")
+    summary = export_sequence(
+        tmp_path / "low", robots=2, frames=3, fps=30, seed=1, keyframe_every=10, image_format="jpg"
+    )
     assert summary["fps"] == 3.0 and "frameRate=3" in (tmp_path / "low" / "seqinfo.ini").read_text()
     with pytest.raises(SeedSplitError):
         export_sequence(tmp_path / "leak", frames=1, seed=10_000)

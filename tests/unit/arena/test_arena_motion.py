@@ -5,14 +5,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fleetsight.arena.motion import MotionConfig, MotionSimulator, formation_offsets, resolve_contacts
+from fleetsight.arena.motion import (
+    MotionConfig,
+    MotionSimulator,
+    formation_offsets,
+    resolve_contacts,
+)
 
 REGION = (-1.0, 1.0, -0.8, 0.8)
 
 
 def simulate(config: MotionConfig, frames: int, seed: int = 0, drives=None, chunks: int = 1):
     drives = drives or ["mecanum"] * config.robots
-    sim = MotionSimulator(config, np.zeros(config.robots, int), drives, REGION, 30.0, np.random.default_rng(seed))
+    sim = MotionSimulator(
+        config, np.zeros(config.robots, int), drives, REGION, 30.0, np.random.default_rng(seed)
+    )
     for end in np.linspace(0, frames - 1, chunks + 1)[1:].astype(int):
         sim.advance_to(int(end))
     return sim.trajectory(frames)
@@ -40,7 +47,10 @@ def test_random_motion_respects_limits():
     accel = np.linalg.norm(np.diff(trajectory.velocities[:, :, :2], axis=0), axis=2) * 30.0
     assert speed.max() <= config.random.max_speed_mps * 1.5 + 1e-9
     assert accel.max() <= config.random.max_accel_mps2 + 1e-6
-    assert np.abs(trajectory.velocities[:, :, 2]).max() <= np.deg2rad(config.random.max_yaw_rate_dps) + 1e-6
+    assert (
+        np.abs(trajectory.velocities[:, :, 2]).max()
+        <= np.deg2rad(config.random.max_yaw_rate_dps) + 1e-6
+    )
     stopped = speed < 1e-3
     assert stopped.any() and (~stopped).any()  # stop-and-go happens
 
@@ -50,15 +60,22 @@ def test_followers_hold_their_slots():
     trajectory = simulate(config, 300)
     slots = formation_offsets(config.formation.shape, 4, config.formation.spacing_m)
     leader = trajectory.poses[-1, 0]
-    rotation = np.array([[np.cos(leader[2]), -np.sin(leader[2])], [np.sin(leader[2]), np.cos(leader[2])]])
+    rotation = np.array(
+        [[np.cos(leader[2]), -np.sin(leader[2])], [np.sin(leader[2]), np.cos(leader[2])]]
+    )
     expected = leader[:2] + slots @ rotation.T
     assert np.linalg.norm(trajectory.poses[-1, 1:, :2] - expected, axis=1).max() < 0.1
 
 
 def test_differential_drive_never_slides_sideways():
     trajectory = simulate(MotionConfig(mode="random", robots=3), 300, drives=["differential"] * 3)
-    heading = np.stack([np.cos(trajectory.poses[..., 2]), np.sin(trajectory.poses[..., 2])], axis=-1)
-    sideways = np.abs(heading[..., 0] * trajectory.velocities[..., 1] - heading[..., 1] * trajectory.velocities[..., 0])
+    heading = np.stack(
+        [np.cos(trajectory.poses[..., 2]), np.sin(trajectory.poses[..., 2])], axis=-1
+    )
+    sideways = np.abs(
+        heading[..., 0] * trajectory.velocities[..., 1]
+        - heading[..., 1] * trajectory.velocities[..., 0]
+    )
     assert sideways.max() < 1e-9
 
 
@@ -80,10 +97,16 @@ def test_contacts_are_resolved_by_hand():
 
 @pytest.mark.parametrize("seed", [2, 5])
 def test_formation_robots_never_drive_through_each_other(seed):
-    config = MotionConfig(mode="formation", robots=5, formation={"leader_path": "figure_eight", "path_scale": 0.5})
+    config = MotionConfig(
+        mode="formation", robots=5, formation={"leader_path": "figure_eight", "path_scale": 0.5}
+    )
     poses = simulate(config, 900, seed=seed).poses[:, :, :2]
     distance = np.linalg.norm(poses[:, :, None] - poses[:, None], axis=3) + np.eye(5) * 9
     assert distance.min() >= config.contact_distance_m - 0.01
-    unsolid = simulate(config.model_copy(update={"contact_distance_m": 0.0}), 900, seed=seed).poses[:, :, :2]
+    unsolid = simulate(config.model_copy(update={"contact_distance_m": 0.0}), 900, seed=seed).poses[
+        :, :, :2
+    ]
     distance = np.linalg.norm(unsolid[:, :, None] - unsolid[:, None], axis=3) + np.eye(5) * 9
-    assert distance.min() < 0.2, "the scene no longer needs the contact constraint: the test proves nothing"
+    assert distance.min() < 0.2, (
+        "the scene no longer needs the contact constraint: the test proves nothing"
+    )

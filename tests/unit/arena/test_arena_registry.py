@@ -18,7 +18,12 @@ def test_at_least_three_look_alike_types_with_contiguous_ids(registry):
     assert registry.by_name("mecanum_standard").class_id == 1
     assert registry.by_class_id(2).drive in {"omni", "differential"}
     materials = [{p.material for p in r.primitives} for r in registry.robot_types]
-    assert set.intersection(*materials) >= {"chassis", "plate", "wheel", "bumper"}  # one colour scheme
+    assert set.intersection(*materials) >= {
+        "chassis",
+        "plate",
+        "wheel",
+        "bumper",
+    }  # one colour scheme
 
 
 def test_unknown_lookups_raise_key_error(registry):
@@ -80,7 +85,9 @@ def _raw():
     return yaml.safe_load(DEFAULT_REGISTRY_PATH.read_text())
 
 
-@pytest.mark.parametrize("breakage", ["extra_key", "21_keypoints", "unknown_edge", "bad_material", "duplicate_id"])
+@pytest.mark.parametrize(
+    "breakage", ["extra_key", "21_keypoints", "unknown_edge", "bad_material", "duplicate_id"]
+)
 def test_invalid_entries_are_rejected(breakage):
     data = _raw()
     robot = data["robots"][1]

@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from fleetsight.arena import (EVALUATION_SEED_START, Arena, ArenaConfig, SeedSplitError, require_evaluation_seed,
-                              require_training_seed)
+from fleetsight.arena import (
+    EVALUATION_SEED_START,
+    Arena,
+    ArenaConfig,
+    SeedSplitError,
+    require_evaluation_seed,
+    require_training_seed,
+)
 from fleetsight.arena.benchmark import benchmark_renderer
 from fleetsight.common.errors import FleetSightError
 
@@ -19,7 +25,12 @@ def arena():
 
 def test_defaults():
     config = ArenaConfig()
-    assert (config.motion.robots, config.motion.mode, config.camera.height_m, config.fps) == (5, "formation", 1.5, 30.0)
+    assert (config.motion.robots, config.motion.mode, config.camera.height_m, config.fps) == (
+        5,
+        "formation",
+        1.5,
+        30.0,
+    )
     assert config.camera.preset == "d435i_640x480"
 
 
@@ -44,8 +55,11 @@ def test_same_seed_same_frames_in_any_order(arena):
 
 
 def test_jpeg_and_full_hd():
-    config = {"camera": {"preset": "d435i_1920x1080", "height_m": 2.5, "tilt_deg": 30}, "motion": {"robots": 2},
-              "render": {"effects": {"jpeg_quality": 60}}}
+    config = {
+        "camera": {"preset": "d435i_1920x1080", "height_m": 2.5, "tilt_deg": 30},
+        "motion": {"robots": 2},
+        "render": {"effects": {"jpeg_quality": 60}},
+    }
     image, depth, truth = Arena.from_config(config).render(0)
     assert image.shape == (1080, 1920, 3) and depth is None
 

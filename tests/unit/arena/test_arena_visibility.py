@@ -20,8 +20,12 @@ def camera():
 
 @pytest.fixture(scope="module")
 def depth_renderer(camera):
-    config = RenderConfig.model_validate({"depth": {"enabled": True, "noise": False, "holes": False},
-                                          "effects": {"exposure_ms": [0, 0], "noise_sigma": [0, 0]}})
+    config = RenderConfig.model_validate(
+        {
+            "depth": {"enabled": True, "noise": False, "holes": False},
+            "effects": {"exposure_ms": [0, 0], "noise_sigma": [0, 0]},
+        }
+    )
     return Renderer(camera, config, seed=0)
 
 
@@ -42,7 +46,9 @@ def test_robot_under_another_is_occluded(camera, cube, place):
 def test_keypoint_behind_a_box(camera, cube, place):
     target = SceneRobot(1, cube, place(0.45, 0.0))
     top_centre = np.array([0.45, 0.0, 0.2])
-    midpoint = (camera.centre_world + top_centre) / 2.0  # a floating cube right on the line of sight
+    midpoint = (
+        camera.centre_world + top_centre
+    ) / 2.0  # a floating cube right on the line of sight
     blocker = SceneRobot(2, cube, place(midpoint[0], midpoint[1], z=midpoint[2] - 0.1))
     flags = compute_truth(camera, [target, blocker]).robots[0].visibility
     assert flags[10] == OCCLUDED  # top_10 is the top-face centre
@@ -51,7 +57,9 @@ def test_keypoint_behind_a_box(camera, cube, place):
 
 
 def test_keypoints_outside_the_image(camera, cube, place):
-    truth = compute_truth(camera, [SceneRobot(1, cube, place(0.66, 0.0))])  # straddles the right border
+    truth = compute_truth(
+        camera, [SceneRobot(1, cube, place(0.66, 0.0))]
+    )  # straddles the right border
     flags = truth.robots[0].visibility
     assert (flags == OUTSIDE).any() and (flags == VISIBLE).any()
     far = compute_truth(camera, [SceneRobot(1, cube, place(5.0, 0.0))]).robots[0]
@@ -59,8 +67,11 @@ def test_keypoints_outside_the_image(camera, cube, place):
 
 
 def test_visibility_agrees_with_rendered_depth(camera, cube, depth_renderer, place):
-    robots = [SceneRobot(1, cube, place(0.0, 0.0)), SceneRobot(2, cube, place(0.0, 0.0, z=0.5)),
-              SceneRobot(3, cube, place(0.3, -0.2, yaw=0.7))]
+    robots = [
+        SceneRobot(1, cube, place(0.0, 0.0)),
+        SceneRobot(2, cube, place(0.0, 0.0, z=0.5)),
+        SceneRobot(3, cube, place(0.3, -0.2, yaw=0.7)),
+    ]
     _, depth = depth_renderer.render(robots)
     truth = compute_truth(camera, robots)
     checked = 0
@@ -69,7 +80,7 @@ def test_visibility_agrees_with_rendered_depth(camera, cube, depth_renderer, pla
             if flag == OUTSIDE:
                 continue
             u, v = np.round(point).astype(int)
-            window = depth[max(v - 1, 0):v + 2, max(u - 1, 0):u + 2]
+            window = depth[max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2]
             if flag == VISIBLE:
                 assert np.abs(window - z).min() < 0.01
             else:
@@ -81,5 +92,9 @@ def test_visibility_agrees_with_rendered_depth(camera, cube, depth_renderer, pla
 def test_registry_robots_show_mostly_top_keypoints_from_above(models, place):
     camera = Camera.from_preset(height=1.5)
     for model in models.values():
-        flags = compute_truth(camera, [SceneRobot(1, model, place(0.0, 0.0, yaw=0.3))]).robots[0].visibility
+        flags = (
+            compute_truth(camera, [SceneRobot(1, model, place(0.0, 0.0, yaw=0.3))])
+            .robots[0]
+            .visibility
+        )
         assert (flags == VISIBLE).sum() >= 14, model.name

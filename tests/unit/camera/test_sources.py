@@ -3,16 +3,26 @@
 import cv2
 import numpy as np
 import pytest
+from support import free_port
 
 from fleetsight.arena.scene import camera_from_config
 from fleetsight.camera.config import CameraSettings
 from fleetsight.camera.service import make_source
-from fleetsight.camera.sources.device import DeviceSource, DeviceSourceSettings, RealSenseSource, RealSenseSourceSettings
-from fleetsight.camera.sources.files import ImagesSource, ImagesSourceSettings, VideoSource, VideoSourceSettings
+from fleetsight.camera.sources.device import (
+    DeviceSource,
+    DeviceSourceSettings,
+    RealSenseSource,
+    RealSenseSourceSettings,
+)
+from fleetsight.camera.sources.files import (
+    ImagesSource,
+    ImagesSourceSettings,
+    VideoSource,
+    VideoSourceSettings,
+)
 from fleetsight.camera.sources.sim import SimSourceSettings, calibration_of
 from fleetsight.common.errors import SourceError
 from fleetsight.common.simple_robot import SimpleRobotModel
-from support import free_port
 
 
 def frames_of(source, count):
@@ -63,16 +73,30 @@ def test_images_are_read_in_sorted_order(tmp_path):
     assert round(float(looped[3].image.mean()), -1) == 50
 
 
-@pytest.mark.parametrize("make, message", [
-    (lambda p: VideoSource(VideoSourceSettings(path=str(p / "missing.mp4"))), "no such file"),
-    (lambda p: VideoSource(VideoSourceSettings(path=str(_garbage(p / "broken.mp4")))), "cannot open"),
-    (lambda p: ImagesSource(ImagesSourceSettings(path=str(p / "nowhere"))), "no such folder"),
-    (lambda p: ImagesSource(ImagesSourceSettings(path=str(p))), "no images"),
-    (lambda p: DeviceSource(DeviceSourceSettings(device=97)), "cannot open 97"),
-    (lambda p: DeviceSource(DeviceSourceSettings(device=f"http://127.0.0.1:{free_port()}/stream.mjpg")), "cannot open"),
-    (lambda p: DeviceSource(DeviceSourceSettings(device="webcam please")), "neither a device index nor"),
-    (lambda p: RealSenseSource(RealSenseSourceSettings()), "pyrealsense2"),
-])
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda p: VideoSource(VideoSourceSettings(path=str(p / "missing.mp4"))), "no such file"),
+        (
+            lambda p: VideoSource(VideoSourceSettings(path=str(_garbage(p / "broken.mp4")))),
+            "cannot open",
+        ),
+        (lambda p: ImagesSource(ImagesSourceSettings(path=str(p / "nowhere"))), "no such folder"),
+        (lambda p: ImagesSource(ImagesSourceSettings(path=str(p))), "no images"),
+        (lambda p: DeviceSource(DeviceSourceSettings(device=97)), "cannot open 97"),
+        (
+            lambda p: DeviceSource(
+                DeviceSourceSettings(device=f"http://127.0.0.1:{free_port()}/stream.mjpg")
+            ),
+            "cannot open",
+        ),
+        (
+            lambda p: DeviceSource(DeviceSourceSettings(device="webcam please")),
+            "neither a device index nor",
+        ),
+        (lambda p: RealSenseSource(RealSenseSourceSettings()), "pyrealsense2"),
+    ],
+)
 def test_sources_that_cannot_open_say_why(tmp_path, make, message):
     with pytest.raises(SourceError, match=message):
         make(tmp_path).open()
@@ -87,7 +111,9 @@ def test_an_undecodable_image_is_a_source_error(tmp_path):
 
 
 def test_sim_source_renders_with_truth_and_its_own_calibration():
-    settings = CameraSettings(id="simcam", source=SimSourceSettings(arena={"camera": {"height_m": 2.0}}, frames=2))
+    settings = CameraSettings(
+        id="simcam", source=SimSourceSettings(arena={"camera": {"height_m": 2.0}}, frames=2)
+    )
     frames = frames_of(make_source(settings, SimpleRobotModel()), 3)
     assert frames[0].image.shape == (480, 640, 3) and frames[2] is None
     truth = frames[0].truth

@@ -41,7 +41,11 @@ def _hand_built() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def test_layout_slices_tile_the_channels():
     assert (LAYOUT.box, LAYOUT.classes, LAYOUT.keypoints, LAYOUT.embedding) == (
-        slice(0, 4), slice(4, 6), slice(6, 15), slice(15, 19))
+        slice(0, 4),
+        slice(4, 6),
+        slice(6, 15),
+        slice(15, 19),
+    )
     assert LAYOUT.channels == 19
 
 
@@ -53,7 +57,8 @@ def test_decode_hand_built_tensor():
     assert candidates.scores.tolist() == pytest.approx([0.9], abs=1e-6)
     assert candidates.boxes_xyxy == pytest.approx(np.array([[4.0, 4.0, 44.0, 16.0]]), abs=1e-4)
     assert candidates.keypoints[0] == pytest.approx(
-        np.array([[28.0, 8.0, 0.8], [20.0, 12.0, 0.5], [4.0, 22.0, 0.1]]), abs=1e-4)
+        np.array([[28.0, 8.0, 0.8], [20.0, 12.0, 0.5], [4.0, 22.0, 0.1]]), abs=1e-4
+    )
     assert candidates.embeddings[0].tolist() == pytest.approx([0.6, 0.0, 0.8, 0.0], abs=1e-6)
 
 
@@ -64,11 +69,15 @@ def test_threshold_keeps_everything_at_zero():
 
 def test_torch_twin_matches_numpy():
     raw, anchors, strides = _hand_built()
-    twin = decode_torch(torch.from_numpy(raw)[None], LAYOUT, torch.from_numpy(anchors), torch.from_numpy(strides))
+    twin = decode_torch(
+        torch.from_numpy(raw)[None], LAYOUT, torch.from_numpy(anchors), torch.from_numpy(strides)
+    )
     candidates = decode(raw, LAYOUT, anchors, strides, score_threshold=0.0)
     assert twin.boxes[0].numpy() == pytest.approx(candidates.boxes_xyxy, abs=1e-4)
     assert twin.keypoints[0].numpy() == pytest.approx(candidates.keypoints[..., :2], abs=1e-4)
-    assert torch.sigmoid(twin.visibility_logits[0]).numpy() == pytest.approx(candidates.keypoints[..., 2], abs=1e-5)
+    assert torch.sigmoid(twin.visibility_logits[0]).numpy() == pytest.approx(
+        candidates.keypoints[..., 2], abs=1e-5
+    )
     assert twin.embeddings[0].numpy() == pytest.approx(candidates.embeddings, abs=1e-5)
 
 
@@ -78,8 +87,10 @@ def test_wrong_shape_is_refused():
         decode(raw[:, :-1], LAYOUT, anchors, strides, 0.5)
 
 
-@pytest.mark.parametrize("height, width, count", [(256, 320, 40 * 32 + 20 * 16 + 10 * 8),
-                                                  (288, 384, 48 * 36 + 24 * 18 + 12 * 9)])
+@pytest.mark.parametrize(
+    "height, width, count",
+    [(256, 320, 40 * 32 + 20 * 16 + 10 * 8), (288, 384, 48 * 36 + 24 * 18 + 12 * 9)],
+)
 def test_anchor_points_order_and_count(height, width, count):
     centres, steps = anchor_points(height, width)
     assert centres.shape == (count, 2) and steps.shape == (count,)

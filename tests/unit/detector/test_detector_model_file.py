@@ -46,7 +46,11 @@ def test_missing_file_is_named(tmp_path):
 def test_corrupt_file_is_refused_with_its_name(saved, tmp_path, damage):
     data = saved[0].read_bytes()
     broken = tmp_path / f"{damage}.pt"
-    broken.write_bytes({"truncate": data[: len(data) // 2], "garbage": b"\x00not a model" * 100, "empty": b""}[damage])
+    broken.write_bytes(
+        {"truncate": data[: len(data) // 2], "garbage": b"\x00not a model" * 100, "empty": b""}[
+            damage
+        ]
+    )
     with pytest.raises(ModelError, match=rf"{damage}\.pt: not a readable weights archive"):
         load_model_file(broken, REGISTRY)
 
@@ -69,13 +73,17 @@ def _rewrite(saved_path: Path, tmp_path: Path, name: str, edit) -> Path:
 def test_class_names_differing_from_the_registry_are_refused(saved, tmp_path):
     def rename(archive):
         archive["metadata"]["class_names"] = ["a", "b", "c"]
-    with pytest.raises(ModelError, match=r"classes.pt: trained for robot classes \['a', 'b', 'c'\]"):
+
+    with pytest.raises(
+        ModelError, match=r"classes.pt: trained for robot classes \['a', 'b', 'c'\]"
+    ):
         load_model_file(_rewrite(saved[0], tmp_path, "classes.pt", rename), REGISTRY)
 
 
 def test_keypoint_names_differing_from_the_registry_are_refused(saved, tmp_path):
     def rename(archive):
         archive["metadata"]["keypoint_names"][2][5] = "elsewhere"
+
     with pytest.raises(ModelError, match=r"keypoint names of 'omni_3wheel' differ .* index 5"):
         load_model_file(_rewrite(saved[0], tmp_path, "keypoints.pt", rename), REGISTRY)
 
@@ -83,6 +91,7 @@ def test_keypoint_names_differing_from_the_registry_are_refused(saved, tmp_path)
 def test_tensors_not_fitting_the_spec_are_refused(saved, tmp_path):
     def widen(archive):
         archive["metadata"]["network"]["width"] = 0.5
+
     with pytest.raises(ModelError, match=r"spec.pt: tensors do not match the network spec"):
         load_model_file(_rewrite(saved[0], tmp_path, "spec.pt", widen), REGISTRY)
 
@@ -90,6 +99,7 @@ def test_tensors_not_fitting_the_spec_are_refused(saved, tmp_path):
 def test_newer_format_version_is_refused(saved, tmp_path):
     def bump(archive):
         archive["metadata"]["format_version"] = 99
+
     with pytest.raises(ModelError, match=r"version.pt: format version 99"):
         load_model_file(_rewrite(saved[0], tmp_path, "version.pt", bump), REGISTRY)
 
@@ -97,5 +107,6 @@ def test_newer_format_version_is_refused(saved, tmp_path):
 def test_invalid_metadata_is_refused(saved, tmp_path):
     def drop(archive):
         del archive["metadata"]["input_height"]
+
     with pytest.raises(ModelError, match=r"meta.pt: invalid metadata"):
         load_model_file(_rewrite(saved[0], tmp_path, "meta.pt", drop), REGISTRY)

@@ -39,8 +39,12 @@ def test_complete_iou_table():
 
 def test_pairwise_iou_shape_and_value():
     true = torch.tensor([[[0.0, 0.0, 10.0, 10.0]]])
-    predicted = torch.tensor([[[0.0, 0.0, 10.0, 10.0], [5.0, 0.0, 15.0, 10.0], [50.0, 50.0, 60.0, 60.0]]])
-    assert pairwise_box_iou(true, predicted)[0, 0].tolist() == pytest.approx([1.0, 1 / 3, 0.0], abs=1e-6)
+    predicted = torch.tensor(
+        [[[0.0, 0.0, 10.0, 10.0], [5.0, 0.0, 15.0, 10.0], [50.0, 50.0, 60.0, 60.0]]]
+    )
+    assert pairwise_box_iou(true, predicted)[0, 0].tolist() == pytest.approx(
+        [1.0, 1 / 3, 0.0], abs=1e-6
+    )
 
 
 def test_assigner_takes_top_k_anchors_inside_the_box_only():
@@ -48,8 +52,9 @@ def test_assigner_takes_top_k_anchors_inside_the_box_only():
     true_boxes = torch.tensor([[[0.0, 0.0, 15.0, 8.0]]])  # contains anchors at x < 15: 8 of them
     predicted = torch.tensor([[0.0, 0.0, 15.0, 8.0]]).expand(20, 4)[None].clone()
     scores = torch.full((1, 20, 2), 0.5)
-    assignment = TaskAlignedAssigner(top_k=5).assign(scores, predicted, anchors, true_boxes,
-                                                     torch.tensor([[1]]), torch.tensor([[True]]))
+    assignment = TaskAlignedAssigner(top_k=5).assign(
+        scores, predicted, anchors, true_boxes, torch.tensor([[1]]), torch.tensor([[True]])
+    )
     chosen = assignment.foreground[0].nonzero().flatten().tolist()
     assert len(chosen) == 5 and all(anchors[i, 0] < 15 for i in chosen)
     assert assignment.class_targets[0, chosen, 1].max().item() == pytest.approx(1.0, abs=1e-5)
@@ -60,6 +65,12 @@ def test_an_anchor_claimed_by_two_robots_goes_to_the_one_it_overlaps_most():
     anchors = torch.tensor([[5.0, 5.0]])
     true_boxes = torch.tensor([[[0.0, 0.0, 10.0, 10.0], [0.0, 0.0, 30.0, 30.0]]])
     predicted = torch.tensor([[[0.0, 0.0, 11.0, 11.0]]])
-    assignment = TaskAlignedAssigner().assign(torch.full((1, 1, 1), 0.5), predicted, anchors, true_boxes,
-                                              torch.tensor([[0, 0]]), torch.tensor([[True, True]]))
+    assignment = TaskAlignedAssigner().assign(
+        torch.full((1, 1, 1), 0.5),
+        predicted,
+        anchors,
+        true_boxes,
+        torch.tensor([[0, 0]]),
+        torch.tensor([[True, True]]),
+    )
     assert assignment.foreground.tolist() == [[True]] and assignment.robot_index.tolist() == [[0]]

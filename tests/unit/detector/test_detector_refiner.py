@@ -13,32 +13,50 @@ from fleetsight.detector.backends.detector import Detector, DetectorParams, Fram
 from fleetsight.detector.backends.torch_backend import TorchBackend
 from fleetsight.detector.refiner.crops import crop_window, cut_crop
 from fleetsight.detector.refiner.loss import RefinerLoss, gaussian_targets, keypoint_cells
-from fleetsight.detector.refiner.model_file import load_refiner_file, refiner_metadata, save_refiner_file
+from fleetsight.detector.refiner.model_file import (
+    load_refiner_file,
+    refiner_metadata,
+    save_refiner_file,
+)
 from fleetsight.detector.refiner.network import OUTPUT_STRIDE, RefinerNet, RefinerSpec
-from fleetsight.detector.refiner.refine import KeypointRefiner, RawRefinerOutput, RefinedKeypoints, decode_heatmaps
+from fleetsight.detector.refiner.refine import (
+    KeypointRefiner,
+    RawRefinerOutput,
+    RefinedKeypoints,
+    decode_heatmaps,
+)
 from fleetsight.detector.refiner.targets import frame_crops, mirror_index, mirror_name, stack_crops
 from fleetsight.detector.train.scenes import RenderedFrame
 from fleetsight.robots.registry import load_registry
 
 REGISTRY = load_registry()
-SPEC = RefinerSpec(num_classes=len(REGISTRY), num_keypoints=22, crop_size=64, channels=(8, 16, 16, 32))
+SPEC = RefinerSpec(
+    num_classes=len(REGISTRY), num_keypoints=22, crop_size=64, channels=(8, 16, 16, 32)
+)
 
 
 def _bright_dot(shape: tuple[int, int], x: int, y: int) -> np.ndarray:
     image = np.zeros((*shape, 3), np.uint8)
-    image[y - 1:y + 2, x - 1:x + 2] = 255
+    image[y - 1 : y + 2, x - 1 : x + 2] = 255
     return image
 
 
-@pytest.mark.parametrize("box", [(300.0, 200.0, 340.0, 230.0),      # enlarged: warpAffine path
-                                 (100.0, 50.0, 600.0, 420.0),       # shrunk 4x: INTER_AREA path
-                                 (-80.0, -60.0, 120.0, 100.0)])     # off the frame's corner: padded
+@pytest.mark.parametrize(
+    "box",
+    [
+        (300.0, 200.0, 340.0, 230.0),  # enlarged: warpAffine path
+        (100.0, 50.0, 600.0, 420.0),  # shrunk 4x: INTER_AREA path
+        (-80.0, -60.0, 120.0, 100.0),
+    ],
+)  # off the frame's corner: padded
 def test_crop_puts_a_frame_pixel_where_the_window_says(box):
     window = crop_window(np.array(box), 64)
     x, y = int((box[0] + box[2]) / 2 + 7), int((box[1] + box[3]) / 2 - 5)
     x, y = max(x, 2), max(y, 2)
     background = cut_crop(np.zeros((480, 640, 3), np.uint8), window, 64).astype(float)
-    crop = (cut_crop(_bright_dot((480, 640), x, y), window, 64).astype(float) - background).sum(axis=2)
+    crop = (cut_crop(_bright_dot((480, 640), x, y), window, 64).astype(float) - background).sum(
+        axis=2
+    )
     rows, columns = np.mgrid[:64, :64]
     centroid = np.array([(crop * columns).sum(), (crop * rows).sum()]) / crop.sum()
     assert np.allclose(centroid, window.to_crop([x, y]), atol=0.35)
@@ -59,28 +77,46 @@ def test_every_registry_robot_is_mirror_symmetric_under_the_flip_index():
         xyz = np.array([k.xyz for k in robot.keypoints])
         assert np.allclose(xyz[flip], xyz * [1, -1, 1], atol=1e-9), robot.name
         assert (flip[flip] == np.arange(22)).all()
-        mirrored = sorted((p.material, round(p.xyz[0], 4), round(-p.xyz[1], 4), round(p.xyz[2], 4))
-                          for p in robot.primitives)
-        original = sorted((p.material, round(p.xyz[0], 4), round(p.xyz[1], 4), round(p.xyz[2], 4))
-                          for p in robot.primitives)
+        mirrored = sorted(
+            (p.material, round(p.xyz[0], 4), round(-p.xyz[1], 4), round(p.xyz[2], 4))
+            for p in robot.primitives
+        )
+        original = sorted(
+            (p.material, round(p.xyz[0], 4), round(p.xyz[1], 4), round(p.xyz[2], 4))
+            for p in robot.primitives
+        )
         assert mirrored == original, f"{robot.name}: its mesh is not mirror-symmetric"
-    assert mirror_name("plate_rear_left") == "plate_rear_right" and mirror_name("rear_marker") == "rear_marker"
+    assert (
+        mirror_name("plate_rear_left") == "plate_rear_right"
+        and mirror_name("rear_marker") == "rear_marker"
+    )
 
 
 def _dotted_frame() -> RenderedFrame:
     keypoints = np.array([[200.0 + 4 * k, 150.0 + 3 * (k % 5)] for k in range(22)], np.float32)
     image = np.full((480, 640, 3), 40, np.uint8)
-    image[int(keypoints[0, 1]) - 1:int(keypoints[0, 1]) + 2, int(keypoints[0, 0]) - 1:int(keypoints[0, 0]) + 2] = 255
+    image[
+        int(keypoints[0, 1]) - 1 : int(keypoints[0, 1]) + 2,
+        int(keypoints[0, 0]) - 1 : int(keypoints[0, 0]) + 2,
+    ] = 255
     visibility = np.full(22, 2, np.int8)
-    return RenderedFrame(image, np.array([[190.0, 140.0, 300.0, 170.0]], np.float32), np.array([0]), np.array([3]),
-                         keypoints[None], visibility[None])
+    return RenderedFrame(
+        image,
+        np.array([[190.0, 140.0, 300.0, 170.0]], np.float32),
+        np.array([0]),
+        np.array([3]),
+        keypoints[None],
+        visibility[None],
+    )
 
 
 def test_training_crops_keep_keypoint_labels_on_their_pixels_even_mirrored():
     rng = np.random.default_rng(0)
     flips = mirror_index(REGISTRY)
     for _ in range(8):
-        ((crop, keypoints, visibility, class_id),) = frame_crops(rng, _dotted_frame(), 64, 1.25, flips, 0.0)
+        ((crop, keypoints, visibility, class_id),) = frame_crops(
+            rng, _dotted_frame(), 64, 1.25, flips, 0.0
+        )
         assert class_id == 0 and (visibility == 2).all()
         # Keypoint 0 is the bright dot; mirrored, the dot is labelled as keypoint 0's twin.
         grey = crop.astype(float).sum(axis=2)
@@ -121,14 +157,20 @@ def test_the_peak_neighbours_vote_for_their_own_cell_plus_offset_weighted_by_the
     offsets = np.zeros((1, 1, 2, 8, 8))
     offsets[0, 0, :, 3, 6] = [0.25, 0.5]
     offsets[0, 0, :, 3, 7] = [0.0, 0.5]
-    xy, confidence = decode_heatmaps(RawRefinerOutput(heatmaps, offsets, np.zeros((1, 3)), np.zeros((1, 1))), 0.5)
+    xy, confidence = decode_heatmaps(
+        RawRefinerOutput(heatmaps, offsets, np.zeros((1, 3)), np.zeros((1, 1))), 0.5
+    )
     expected_column = (1.0 * 6.25 + (1 / 3) * 7.0) / (4 / 3)
-    np.testing.assert_allclose(xy[0, 0], [expected_column * OUTPUT_STRIDE, 3.5 * OUTPUT_STRIDE], atol=1e-9)
+    np.testing.assert_allclose(
+        xy[0, 0], [expected_column * OUTPUT_STRIDE, 3.5 * OUTPUT_STRIDE], atol=1e-9
+    )
     assert confidence[0, 0] == pytest.approx(1 / (1 + np.exp(-2.0)))
     # At the border the neighbourhood is cut, not wrapped: a peak in the corner stays in it.
     corner = np.full((1, 1, 8, 8), -50.0)
     corner[0, 0, 0, 0], corner[0, 0, 7, 7] = 3.0, 2.9
-    xy, _ = decode_heatmaps(RawRefinerOutput(corner, np.zeros((1, 1, 2, 8, 8)), np.zeros((1, 3)), np.zeros((1, 1))))
+    xy, _ = decode_heatmaps(
+        RawRefinerOutput(corner, np.zeros((1, 1, 2, 8, 8)), np.zeros((1, 3)), np.zeros((1, 1)))
+    )
     np.testing.assert_allclose(xy[0, 0], [0.0, 0.0], atol=1e-9)
 
 
@@ -185,8 +227,9 @@ def test_the_detector_publishes_the_refiners_keypoints_and_class(refiner_file):
     (expected,) = refiner.refine([image], [np.array([m.box_xyxy for m in messages])])
     assert np.allclose([m.keypoints for m in messages], expected.keypoints, atol=1e-6)
     assert [m.class_id for m in messages] == expected.class_probabilities.argmax(axis=1).tolist()
-    assert [m.class_name for m in messages] == [REGISTRY.class_names[c] for c in
-                                                expected.class_probabilities.argmax(axis=1)]
+    assert [m.class_name for m in messages] == [
+        REGISTRY.class_names[c] for c in expected.class_probabilities.argmax(axis=1)
+    ]
 
 
 def test_a_refiner_for_other_classes_is_refused(refiner_file):
@@ -213,7 +256,9 @@ def test_crops_split_across_threads_read_as_in_one_run(refiner_file, tmp_path):
     from fleetsight.detector.refiner.onnx_refiner import OnnxRefinerRuntime, export_refiner_onnx
 
     export_refiner_onnx(refiner_file, tmp_path / "refiner.onnx")
-    crops = np.random.default_rng(5).random((5, 3, SPEC.crop_size, SPEC.crop_size), dtype=np.float32)
+    crops = np.random.default_rng(5).random(
+        (5, 3, SPEC.crop_size, SPEC.crop_size), dtype=np.float32
+    )
     one = OnnxRefinerRuntime(tmp_path / "refiner.onnx", REGISTRY, threads=1).forward(crops)
     split_runtime = OnnxRefinerRuntime(tmp_path / "refiner.onnx", REGISTRY, threads=3)
     split = split_runtime.forward(crops)  # chunks of 2, 2 and 1 crops
@@ -236,7 +281,10 @@ def test_the_onnx_backend_without_a_refiner_export_beside_it_says_how_to_make_on
     from fleetsight.detector.export_onnx import export_onnx
 
     backend = load_backend(export_onnx(None, tmp_path / "detector.onnx").path, threads=1)
-    with pytest.raises(ModelError, match=r"keypoint_refiner\.onnx: file not found; `fleetsight export detector --onnx`"):
+    with pytest.raises(
+        ModelError,
+        match=r"keypoint_refiner\.onnx: file not found; `fleetsight export detector --onnx`",
+    ):
         detector_for(backend)
     assert detector_for(backend, refiner=False).refiner is None
 
@@ -244,9 +292,16 @@ def test_the_onnx_backend_without_a_refiner_export_beside_it_says_how_to_make_on
 def test_after_refinement_same_class_duplicates_are_one_robot():
     from fleetsight.detector.backends.detector import FrameDetections
 
-    boxes = np.array([[0, 0, 100, 60], [4, 2, 102, 62], [200, 0, 300, 60], [2, 0, 100, 61]], dtype=float)
-    found = FrameDetections(boxes, np.array([0.9, 0.8, 0.7, 0.6]), np.array([1, 1, 1, 2]),
-                            np.zeros((4, 22, 3)), np.zeros((4, 64)))
+    boxes = np.array(
+        [[0, 0, 100, 60], [4, 2, 102, 62], [200, 0, 300, 60], [2, 0, 100, 61]], dtype=float
+    )
+    found = FrameDetections(
+        boxes,
+        np.array([0.9, 0.8, 0.7, 0.6]),
+        np.array([1, 1, 1, 2]),
+        np.zeros((4, 22, 3)),
+        np.zeros((4, 64)),
+    )
     merged = found.without_duplicates(0.7)
     # The second box repeats the first (same refined class); the fourth overlaps too but is another class.
     assert merged.scores.tolist() == [0.9, 0.7, 0.6] and merged.class_ids.tolist() == [1, 1, 2]
@@ -273,7 +328,9 @@ class _DotReader:
 def test_the_flip_test_mirrors_the_second_reading_back_onto_the_right_keypoint(refiner_file):
     image = _bright_dot((240, 320), x=157, y=121) // 2
     image[121, 157] = 255  # one brightest pixel: the crop's argmax is unique, its mirror too
-    box = np.array([[140.0, 105.0, 180.0, 135.0]])  # enlarged into the crop: 1 crop px = 0.78 frame px
+    box = np.array(
+        [[140.0, 105.0, 180.0, 135.0]]
+    )  # enlarged into the crop: 1 crop px = 0.78 frame px
     refiner = KeypointRefiner(refiner_file, flip_test=True)
     refiner._runtime = _DotReader()
     (refined,) = refiner.refine([image], [box])
@@ -283,21 +340,27 @@ def test_the_flip_test_mirrors_the_second_reading_back_onto_the_right_keypoint(r
     # keypoint `twin`, and mirrored back it lands on the dot too.
     np.testing.assert_allclose(refined.keypoints[0, 0, :2], [157.0, 121.0], atol=0.5)
     # Equal up to the other reading's near-zero weight; a mapping off by one crop pixel is 0.78 px away.
-    np.testing.assert_allclose(refined.keypoints[0, twin, :2], refined.keypoints[0, 0, :2], atol=0.01)
+    np.testing.assert_allclose(
+        refined.keypoints[0, twin, :2], refined.keypoints[0, 0, :2], atol=0.01
+    )
     assert refined.keypoints[0, 0, 2] > 0.99 and refined.keypoints[0, twin, 2] > 0.99
     assert refined.class_probabilities[0].argmax() == 1
     plain = KeypointRefiner(refiner_file, flip_test=False)
     plain._runtime = _DotReader()
-    assert plain.refine([image], [box])[0].keypoints[0, twin, 2] < 0.01, "without the flip test only keypoint 0 is seen"
+    assert plain.refine([image], [box])[0].keypoints[0, twin, 2] < 0.01, (
+        "without the flip test only keypoint 0 is seen"
+    )
 
 
 def test_keypoint_rescoring_ranks_by_keypoint_quality_and_drops_boxes_with_none_seen():
     boxes = np.array([[0, 0, 10, 10], [20, 0, 30, 10], [40, 0, 50, 10]], dtype=float)
-    found = FrameDetections(boxes, np.array([0.9, 0.8, 0.7]), np.zeros(3, int), np.zeros((3, 22, 3)), np.zeros((3, 4)))
+    found = FrameDetections(
+        boxes, np.array([0.9, 0.8, 0.7]), np.zeros(3, int), np.zeros((3, 22, 3)), np.zeros((3, 4))
+    )
     keypoints = np.zeros((3, 22, 3))
-    keypoints[0, :2, 2] = [0.5, 0.3]          # two seen: quality 0.4 -> 0.36
-    keypoints[1, :3, 2] = [0.9, 0.9, 0.1]     # 0.1 is not seen: quality 0.9 -> 0.72
-    keypoints[2, :, 2] = 0.15                 # none seen: dropped
+    keypoints[0, :2, 2] = [0.5, 0.3]  # two seen: quality 0.4 -> 0.36
+    keypoints[1, :3, 2] = [0.9, 0.9, 0.1]  # 0.1 is not seen: quality 0.9 -> 0.72
+    keypoints[2, :, 2] = 0.15  # none seen: dropped
     refinement = RefinedKeypoints(keypoints, np.tile([0.1, 0.8, 0.1], (3, 1)))
     rescored = found.refined(refinement, rescore=True)
     np.testing.assert_allclose(rescored.scores, [0.72, 0.36])

@@ -21,7 +21,9 @@ TINY_INPUT = (64, 96)  # height, width: multiples of the largest stride (32)
 def tiny_weights(tmp_path_factory) -> Path:
     registry = load_registry()
     torch.manual_seed(3)
-    spec = NetworkSpec(num_classes=len(registry.class_names), num_keypoints=22, embedding_dim=8, width=0.25)
+    spec = NetworkSpec(
+        num_classes=len(registry.class_names), num_keypoints=22, embedding_dim=8, width=0.25
+    )
     network = KeypointNet(spec).eval()
     path = tmp_path_factory.mktemp("weights") / "tiny.pt"
     return save_model_file(path, network, metadata_for_registry(registry, *TINY_INPUT, spec))
@@ -42,12 +44,21 @@ def tiny_onnx(tiny_weights) -> Path:
 @pytest.fixture(scope="session")
 def tiny_ultralytics(tmp_path_factory) -> Path:
     """1 class, 17 keypoints, with Ultralytics-style metadata_props (names, kpt_shape, imgsz)."""
-    return export_yolo_like_onnx(tmp_path_factory.mktemp("ultra") / "pose.onnx", 64, 64, width=0.25,
-                                 repeats=(1, 1, 1, 1))
+    return export_yolo_like_onnx(
+        tmp_path_factory.mktemp("ultra") / "pose.onnx", 64, 64, width=0.25, repeats=(1, 1, 1, 1)
+    )
 
 
 @pytest.fixture(scope="session")
 def tiny_ultralytics_bare(tmp_path_factory) -> Path:
     """Same layout, 2 classes and 22 keypoints, without metadata: only a map file or the shape can say."""
-    return export_yolo_like_onnx(tmp_path_factory.mktemp("bare") / "bare.onnx", 64, 64, width=0.25,
-                                 repeats=(1, 1, 1, 1), num_classes=2, num_keypoints=22, ultralytics_metadata=False)
+    return export_yolo_like_onnx(
+        tmp_path_factory.mktemp("bare") / "bare.onnx",
+        64,
+        64,
+        width=0.25,
+        repeats=(1, 1, 1, 1),
+        num_classes=2,
+        num_keypoints=22,
+        ultralytics_metadata=False,
+    )

@@ -8,13 +8,13 @@ import numpy as np
 import onnx
 import pytest
 
+from fleetsight.common.codec import encode_message
 from fleetsight.common.errors import FrameDecodeError, InvalidMessage, ModelError
 from fleetsight.common.frames import decode_frame, encode_frame
-from fleetsight.common.codec import encode_message
-from fleetsight.proto.messages import FrameHeader
 from fleetsight.detector.backends.onnx_backend import OnnxBackend
 from fleetsight.detector.backends.ultralytics_onnx import UltralyticsOnnxBackend
 from fleetsight.detector.evaluation.model_loading import detector_for, load_backend
+from fleetsight.proto.messages import FrameHeader
 
 
 def truncated_copy(source, target):
@@ -23,13 +23,26 @@ def truncated_copy(source, target):
     return target
 
 
-@pytest.mark.parametrize("make, problem", [
-    (lambda d, onnx_file: d / "missing.onnx", "file not found"),
-    (lambda d, onnx_file: (d / "corrupt.onnx").write_bytes(b"\x00not a model" * 40) and d / "corrupt.onnx",
-     "not a loadable ONNX model"),
-    (lambda d, onnx_file: truncated_copy(onnx_file, d / "truncated.onnx"), "not a loadable ONNX model"),
-    (lambda d, onnx_file: (d / "model.tflite").write_bytes(b"x") and d / "model.tflite", "unknown backend"),
-])
+@pytest.mark.parametrize(
+    "make, problem",
+    [
+        (lambda d, onnx_file: d / "missing.onnx", "file not found"),
+        (
+            lambda d, onnx_file: (
+                (d / "corrupt.onnx").write_bytes(b"\x00not a model" * 40) and d / "corrupt.onnx"
+            ),
+            "not a loadable ONNX model",
+        ),
+        (
+            lambda d, onnx_file: truncated_copy(onnx_file, d / "truncated.onnx"),
+            "not a loadable ONNX model",
+        ),
+        (
+            lambda d, onnx_file: (d / "model.tflite").write_bytes(b"x") and d / "model.tflite",
+            "unknown backend",
+        ),
+    ],
+)
 def test_bad_model_files_are_refused_naming_file_and_problem(tmp_path, tiny_onnx, make, problem):
     path = make(tmp_path, tiny_onnx)
     with pytest.raises(ModelError, match=problem) as caught:
@@ -65,8 +78,14 @@ def test_onnx_for_other_robots_is_refused(tmp_path, tiny_onnx):
         OnnxBackend(other)
 
 
-@pytest.mark.parametrize("content, problem", [(None, "file not found"), ("{not json", "not a JSON document"),
-                                              ('{"classes": ["a"]}', "invalid map")])
+@pytest.mark.parametrize(
+    "content, problem",
+    [
+        (None, "file not found"),
+        ("{not json", "not a JSON document"),
+        ('{"classes": ["a"]}', "invalid map"),
+    ],
+)
 def test_bad_map_files_are_refused(tmp_path, tiny_ultralytics, content, problem):
     map_path = tmp_path / "map.json"
     if content is not None:
@@ -80,14 +99,18 @@ def test_map_for_a_fleetsight_model_is_refused(tmp_path, tiny_weights):
         load_backend(tiny_weights, map_path=tmp_path / "map.json")
 
 
-@pytest.mark.parametrize("frame", [
-    np.zeros((48, 64), dtype=np.uint8),            # grayscale
-    np.zeros((48, 64, 1), dtype=np.uint8),         # grayscale with a channel axis
-    np.zeros((0, 0, 3), dtype=np.uint8),           # empty
-    np.zeros((48, 64, 3), dtype=np.float32),       # not uint8
-    np.zeros((1, 64, 3), dtype=np.uint8),          # a single row: too small to letterbox
-    b"raw bytes",                                   # not an image at all
-], ids=["grayscale", "one-channel", "empty", "float", "one-row", "bytes"])
+@pytest.mark.parametrize(
+    "frame",
+    [
+        np.zeros((48, 64), dtype=np.uint8),  # grayscale
+        np.zeros((48, 64, 1), dtype=np.uint8),  # grayscale with a channel axis
+        np.zeros((0, 0, 3), dtype=np.uint8),  # empty
+        np.zeros((48, 64, 3), dtype=np.float32),  # not uint8
+        np.zeros((1, 64, 3), dtype=np.uint8),  # a single row: too small to letterbox
+        b"raw bytes",  # not an image at all
+    ],
+    ids=["grayscale", "one-channel", "empty", "float", "one-row", "bytes"],
+)
 def test_bad_frames_are_rejected_with_a_reason(tiny_onnx, frame):
     with pytest.raises(InvalidMessage, match="expected \\(H, W, 3\\) uint8 BGR") as caught:
         detector_for(load_backend(tiny_onnx)).detect([frame])
@@ -95,7 +118,9 @@ def test_bad_frames_are_rejected_with_a_reason(tiny_onnx, frame):
 
 
 def header(encoding: str, width: int = 64, height: int = 48) -> FrameHeader:
-    return FrameHeader(camera_id="cam0", seq=1, capture_ns=0, width=width, height=height, encoding=encoding)
+    return FrameHeader(
+        camera_id="cam0", seq=1, capture_ns=0, width=width, height=height, encoding=encoding
+    )
 
 
 @pytest.mark.parametrize("encoding", ["bgr8", "jpeg"])

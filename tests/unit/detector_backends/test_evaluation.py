@@ -33,8 +33,13 @@ def robot(class_id: int, x: float, y: float, scale: float = 100.0) -> TruthRobot
 def detection_of(truth: TruthRobot, shift_px: float = 0.0, score: float = 0.9) -> Detection:
     x, y, w, h = truth.bbox_xywh
     keypoints = np.concatenate([truth.keypoints_px + [shift_px, 0.0], np.ones((22, 1))], axis=1)
-    return Detection(class_id=truth.class_id, class_name=REGISTRY.class_names[truth.class_id], score=score,
-                     box_xyxy=[x, y, x + w, y + h], keypoints=keypoints.tolist())
+    return Detection(
+        class_id=truth.class_id,
+        class_name=REGISTRY.class_names[truth.class_id],
+        score=score,
+        box_xyxy=[x, y, x + w, y + h],
+        keypoints=keypoints.tolist(),
+    )
 
 
 def test_sigmas_follow_the_keypoint_geometry():
@@ -44,7 +49,9 @@ def test_sigmas_follow_the_keypoint_geometry():
     arm = REGISTRY.robot_types[0]
     sigmas = keypoint_sigmas(arm)
     # Mirror-image keypoints (left/right hubs) have mirror-image neighbourhoods: equal sigmas.
-    assert sigmas[arm.keypoint_index("hub_fl")] == pytest.approx(sigmas[arm.keypoint_index("hub_fr")])
+    assert sigmas[arm.keypoint_index("hub_fl")] == pytest.approx(
+        sigmas[arm.keypoint_index("hub_fr")]
+    )
 
 
 def test_perfect_detections_score_ap_one_and_misses_lower_it():
@@ -56,7 +63,9 @@ def test_perfect_detections_score_ap_one_and_misses_lower_it():
     figures = perfect.figures()
     assert figures.keypoint_ap == pytest.approx(1.0) and figures.box_ap == pytest.approx(1.0)
     worse = shifted.figures()
-    assert worse.keypoint_ap < 0.9 and worse.box_ap > 0.9  # a 4 px keypoint shift; boxes barely change
+    assert (
+        worse.keypoint_ap < 0.9 and worse.box_ap > 0.9
+    )  # a 4 px keypoint shift; boxes barely change
 
 
 def test_robots_with_too_few_keypoints_in_the_image_are_ignore_regions():
@@ -74,10 +83,14 @@ def test_robots_with_too_few_keypoints_in_the_image_are_ignore_regions():
 
 def test_keypoint_error_matches_by_class_and_counts_visible_keypoints_only():
     truth = (robot(0, 100, 100), robot(1, 300, 100))
-    errors = matched_keypoint_errors(truth, [detection_of(truth[0], shift_px=3.0), detection_of(truth[1], 1.0)])
+    errors = matched_keypoint_errors(
+        truth, [detection_of(truth[0], shift_px=3.0), detection_of(truth[1], 1.0)]
+    )
     assert errors.shape == (40,)
     np.testing.assert_allclose(np.sort(errors), [1.0] * 20 + [3.0] * 20)
-    wrong_class = detection_of(truth[0]).model_copy(update={"class_id": 2, "class_name": REGISTRY.class_names[2]})
+    wrong_class = detection_of(truth[0]).model_copy(
+        update={"class_id": 2, "class_name": REGISTRY.class_names[2]}
+    )
     assert matched_keypoint_errors(truth, [wrong_class]).size == 0
 
 
@@ -91,9 +104,13 @@ def test_bench_record_keys_and_timing(tiny_onnx):
     detector = detector_for(load_backend(tiny_onnx, threads=1))
     ticks = iter(np.arange(0.0, 100.0, 0.01))
     frame = np.zeros((48, 64, 3), dtype=np.uint8)
-    timings = time_detector(detector, frame, iterations=3, warmup=1, clock=lambda: float(next(ticks)))
+    timings = time_detector(
+        detector, frame, iterations=3, warmup=1, clock=lambda: float(next(ticks))
+    )
     np.testing.assert_allclose(timings, 10.0)
-    budgeted = time_detector(detector, frame, iterations=50, warmup=0, budget_s=0.05, clock=lambda: float(next(ticks)))
+    budgeted = time_detector(
+        detector, frame, iterations=50, warmup=0, budget_s=0.05, clock=lambda: float(next(ticks))
+    )
     assert len(budgeted) == 10  # the budget is spent after 5 calls, but 10 are the minimum
     record = BenchRun("m", "onnx", "fleetsight", "640x480", "96x64", 2, 10.0, 12.0, 3).to_dict()
     assert {"model", "backend", "frame", "input", "threads", "median_ms", "p90_ms"} <= set(record)
@@ -101,22 +118,61 @@ def test_bench_record_keys_and_timing(tiny_onnx):
 
 def test_export_and_eval_commands_end_to_end(tiny_weights, tmp_path, capsys):
     onnx_path = tmp_path / "cli.onnx"
-    assert main(["export", "detector", "--onnx", "--model", str(tiny_weights), "--out", str(onnx_path)]) == 0
+    assert (
+        main(
+            ["export", "detector", "--onnx", "--model", str(tiny_weights), "--out", str(onnx_path)]
+        )
+        == 0
+    )
     report_path = tmp_path / "eval.json"
-    assert main(["eval", "detector", "--model", str(onnx_path), "--seeds", "10003", "--frames", "1",
-                 "--threads", "1", "--json", str(report_path)]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "detector",
+                "--model",
+                str(onnx_path),
+                "--seeds",
+                "10003",
+                "--frames",
+                "1",
+                "--threads",
+                "1",
+                "--json",
+                str(report_path),
+            ]
+        )
+        == 0
+    )
     report = json.loads(report_path.read_text())
     assert report["model"] == str(onnx_path) and report["seeds"] == [10003]
     assert set(report["by_height"]) == {"0.5", "1.5", "2.5"}
     for row in report["by_height"].values():
-        assert {"keypoint_ap", "keypoint_ap50", "box_ap", "box_ap50", "keypoint_error_px"} <= set(row)
+        assert {"keypoint_ap", "keypoint_ap50", "box_ap", "box_ap50", "keypoint_error_px"} <= set(
+            row
+        )
     assert "| camera height (m) |" in capsys.readouterr().out
-    assert main(["eval", "detector", "--model", str(onnx_path), "--seeds", "5"]) == 2  # a training seed
+    assert (
+        main(["eval", "detector", "--model", str(onnx_path), "--seeds", "5"]) == 2
+    )  # a training seed
 
 
 def test_eval_keeps_detections_down_to_its_score_threshold_and_says_which(tmp_path, capsys):
-    report_path = tmp_path / "eval.json"  # the shipped weights: a random net detects nothing at any threshold
-    common = ["eval", "detector", "--seeds", "10003", "--frames", "1", "--threads", "1", "--json", str(report_path)]
+    report_path = (
+        tmp_path / "eval.json"
+    )  # the shipped weights: a random net detects nothing at any threshold
+    common = [
+        "eval",
+        "detector",
+        "--seeds",
+        "10003",
+        "--frames",
+        "1",
+        "--threads",
+        "1",
+        "--json",
+        str(report_path),
+    ]
     assert main(common) == 0
     report = json.loads(report_path.read_text())
     assert report["score_threshold"] == 0.01  # the whole ranked list, as COCO scores it
@@ -129,17 +185,41 @@ def test_eval_keeps_detections_down_to_its_score_threshold_and_says_which(tmp_pa
     assert "--score-threshold 1.5: must lie in [0, 1]" in capsys.readouterr().err
 
 
-def test_bench_times_a_users_ultralytics_model_with_its_map_beside_ours(tiny_ultralytics_bare, tmp_path):
+def test_bench_times_a_users_ultralytics_model_with_its_map_beside_ours(
+    tiny_ultralytics_bare, tmp_path
+):
     """The map reaches the user's model (a bare export without one is refused: its layout is ambiguous)."""
     map_path = tmp_path / "map.json"
     map_path.write_text(json.dumps({"class_names": ["mecanum_arm", "mecanum_standard"]}))
     out = tmp_path / "bench.json"
-    assert main(["bench", "detector", "--model", str(tiny_ultralytics_bare), "--model-map", str(map_path),
-                 "--no-reference", "--iterations", "1", "--warmup", "0", "--threads", "1", "--json", str(out)]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "detector",
+                "--model",
+                str(tiny_ultralytics_bare),
+                "--model-map",
+                str(map_path),
+                "--no-reference",
+                "--iterations",
+                "1",
+                "--warmup",
+                "0",
+                "--threads",
+                "1",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
     runs = json.loads(out.read_text())["runs"]
     assert {(r["model"], r["format"]) for r in runs} == {
-        ("keypointnet_small.pt", "fleetsight"), ("keypointnet_small.pt (ONNX export)", "fleetsight"),
-        ("bare.onnx", "ultralytics")}
+        ("keypointnet_small.pt", "fleetsight"),
+        ("keypointnet_small.pt (ONNX export)", "fleetsight"),
+        ("bare.onnx", "ultralytics"),
+    }
     assert len(runs) == 6 and not any(r["refiner"] for r in runs if r["format"] == "ultralytics")
 
 
@@ -160,10 +240,13 @@ def test_the_detector_setting_refuses_a_flip_test_without_refiner():
     assert NetworkDetectorSettings(refiner=False, refiner_flip_test=False).refiner is False
 
 
-@pytest.mark.parametrize("arguments, message", [
-    (["--tuning-seeds", "10000"], "reserved for evaluation"),
-    (["--seeds", "10000", "--tuning-seeds", "1"], "not both"),
-])
+@pytest.mark.parametrize(
+    "arguments, message",
+    [
+        (["--tuning-seeds", "10000"], "reserved for evaluation"),
+        (["--seeds", "10000", "--tuning-seeds", "1"], "not both"),
+    ],
+)
 def test_tuning_seeds_are_training_seeds_and_exclusive(arguments, message, capsys):
     assert main(["eval", "detector", *arguments]) == 2
     assert message in capsys.readouterr().err

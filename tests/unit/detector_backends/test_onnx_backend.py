@@ -17,14 +17,21 @@ def test_torch_and_onnx_raw_outputs_agree_within_1e_3(tiny_weights, tiny_onnx):
     onnx_backend = OnnxBackend(tiny_onnx, threads=1)
     batch = np.random.default_rng(0).random((2, 3, *torch_backend.input_size), dtype=np.float32)
     expected, actual = torch_backend.forward(batch), onnx_backend.forward(batch)
-    assert actual.shape == expected.shape == (2, expected.shape[1], torch_backend.metadata.network.layout.channels)
+    assert (
+        actual.shape
+        == expected.shape
+        == (2, expected.shape[1], torch_backend.metadata.network.layout.channels)
+    )
     assert np.abs(actual - expected).max() < 1e-3
 
 
 def test_torch_and_onnx_detections_agree(tiny_weights, tiny_onnx):
     # A low threshold so the random network yields candidates to compare.
-    params = DetectorParams(candidate_score_threshold=0.0, max_candidates=20,
-                            soft_nms=SoftNmsParams(score_threshold=0.0))
+    params = DetectorParams(
+        candidate_score_threshold=0.0,
+        max_candidates=20,
+        soft_nms=SoftNmsParams(score_threshold=0.0),
+    )
     frame = np.random.default_rng(1).integers(0, 255, (120, 160, 3), dtype=np.uint8)
     from_torch = Detector(TorchBackend(tiny_weights, threads=1), params).detect([frame])[0]
     from_onnx = Detector(OnnxBackend(tiny_onnx, threads=1), params).detect([frame])[0]
@@ -48,16 +55,24 @@ def test_wrong_batch_size_is_refused_with_the_shapes(tiny_onnx):
         OnnxBackend(tiny_onnx).forward(np.zeros((1, 3, 32, 32), dtype=np.float32))
 
 
-def test_without_head_keypoints_both_backends_zero_those_channels_and_keep_the_rest(tiny_weights, tiny_onnx):
-    torch_backend, onnx_backend = TorchBackend(tiny_weights, threads=1), OnnxBackend(tiny_onnx, threads=1)
+def test_without_head_keypoints_both_backends_zero_those_channels_and_keep_the_rest(
+    tiny_weights, tiny_onnx
+):
+    torch_backend, onnx_backend = (
+        TorchBackend(tiny_weights, threads=1),
+        OnnxBackend(tiny_onnx, threads=1),
+    )
     layout = torch_backend.metadata.network.layout
     batch = np.random.default_rng(2).random((1, 3, *torch_backend.input_size), dtype=np.float32)
     full = onnx_backend.forward(batch)
-    assert torch_backend.set_head_keypoints(False) is False and onnx_backend.set_head_keypoints(False) is False
+    assert (
+        torch_backend.set_head_keypoints(False) is False
+        and onnx_backend.set_head_keypoints(False) is False
+    )
     for backend in (torch_backend, onnx_backend):
         lean = backend.forward(batch)
         assert np.all(lean[..., layout.keypoints] == 0.0)
-        others = np.r_[0:layout.keypoints.start, layout.keypoints.stop:layout.channels]
+        others = np.r_[0 : layout.keypoints.start, layout.keypoints.stop : layout.channels]
         assert np.abs(lean[..., others] - full[..., others]).max() < 1e-3
     # The lean session holds the graph without the keypoint branch (fewer convolutions), not a masked copy.
     onnx_backend.set_head_keypoints(True)
@@ -65,19 +80,30 @@ def test_without_head_keypoints_both_backends_zero_those_channels_and_keep_the_r
 
 
 def test_the_onnx_backend_runs_only_the_subgraph_of_the_output_it_needs(tiny_onnx):
-    from fleetsight.detector.backends.onnx_backend import LEAN_OUTPUT_NAME, OUTPUT_NAME, single_output_graph
+    from fleetsight.detector.backends.onnx_backend import (
+        LEAN_OUTPUT_NAME,
+        OUTPUT_NAME,
+        single_output_graph,
+    )
 
     exported = onnx.load(str(tiny_onnx))
     assert [o.name for o in exported.graph.output] == [OUTPUT_NAME, LEAN_OUTPUT_NAME]
-    convolutions = {name: sum(node.op_type == "Conv" for node in onnx.load_from_string(
-        single_output_graph(tiny_onnx, name)).graph.node) for name in (OUTPUT_NAME, LEAN_OUTPUT_NAME)}
+    convolutions = {
+        name: sum(
+            node.op_type == "Conv"
+            for node in onnx.load_from_string(single_output_graph(tiny_onnx, name)).graph.node
+        )
+        for name in (OUTPUT_NAME, LEAN_OUTPUT_NAME)
+    }
     total = sum(node.op_type == "Conv" for node in exported.graph.node)
     # The keypoint branch is 3 convolutions on each of the 3 levels; the full export holds both heads.
     assert convolutions[OUTPUT_NAME] - convolutions[LEAN_OUTPUT_NAME] == 9
     assert total > convolutions[OUTPUT_NAME]
 
 
-def test_an_export_without_the_lean_output_still_loads_and_computes_head_keypoints(tiny_onnx, tmp_path):
+def test_an_export_without_the_lean_output_still_loads_and_computes_head_keypoints(
+    tiny_onnx, tmp_path
+):
     from fleetsight.detector.backends.onnx_backend import OUTPUT_NAME, single_output_graph
 
     old_style = tmp_path / "old.onnx"
@@ -85,7 +111,10 @@ def test_an_export_without_the_lean_output_still_loads_and_computes_head_keypoin
     backend = OnnxBackend(old_style, threads=1)
     assert backend.set_head_keypoints(False) is True  # it cannot skip them, and says so
     batch = np.random.default_rng(3).random((1, 3, *backend.input_size), dtype=np.float32)
-    assert np.abs(backend.forward(batch) - OnnxBackend(tiny_onnx, threads=1).forward(batch)).max() == 0.0
+    assert (
+        np.abs(backend.forward(batch) - OnnxBackend(tiny_onnx, threads=1).forward(batch)).max()
+        == 0.0
+    )
 
 
 def test_onnx_sessions_sleep_between_runs_unless_told_to_spin(tiny_onnx):
@@ -93,7 +122,9 @@ def test_onnx_sessions_sleep_between_runs_unless_told_to_spin(tiny_onnx):
 
     def spinning(session) -> str:
         try:
-            return session.get_session_options().get_session_config_entry("session.intra_op.allow_spinning")
+            return session.get_session_options().get_session_config_entry(
+                "session.intra_op.allow_spinning"
+            )
         except RuntimeError:  # no entry: ONNX Runtime's default applies
             return "default (spins)"
 

@@ -8,7 +8,11 @@ import numpy as np
 import pytest
 
 from fleetsight.common.errors import ModelError
-from fleetsight.detector.backends.ultralytics_map import UltralyticsPoseMap, infer_layout, resolve_layout
+from fleetsight.detector.backends.ultralytics_map import (
+    UltralyticsPoseMap,
+    infer_layout,
+    resolve_layout,
+)
 from fleetsight.detector.backends.ultralytics_onnx import UltralyticsOnnxBackend
 from fleetsight.detector.evaluation.model_loading import detector_for
 
@@ -17,14 +21,14 @@ def hand_built_rows(num_keypoints: int = 17) -> np.ndarray:
     """Three anchors in Ultralytics' column layout, transposed to rows (N, 4 + 1 + 3K)."""
     channels = 4 + 1 + 3 * num_keypoints
     output = np.zeros((1, channels, 3), dtype=np.float32)  # [1, channels, N] as the model emits it
-    output[0, 0:4, 0] = [100.0, 50.0, 40.0, 20.0]          # cx, cy, w, h
-    output[0, 4, 0] = 0.9                                   # class score (post-sigmoid)
+    output[0, 0:4, 0] = [100.0, 50.0, 40.0, 20.0]  # cx, cy, w, h
+    output[0, 4, 0] = 0.9  # class score (post-sigmoid)
     keypoints = output[0, 5:, 0].reshape(num_keypoints, 3)
     keypoints[:, 0] = 80.0 + np.arange(num_keypoints)
     keypoints[:, 1] = 40.0 + 0.5 * np.arange(num_keypoints)
     keypoints[:, 2] = 0.75
     output[0, 5:, 0] = keypoints.ravel()
-    output[0, 0:5, 1] = [10.0, 10.0, 4.0, 4.0, 0.05]        # below any sensible threshold
+    output[0, 0:5, 1] = [10.0, 10.0, 4.0, 4.0, 0.05]  # below any sensible threshold
     output[0, 0:5, 2] = [30.0, 60.0, 10.0, 30.0, 0.6]
     return output[0].T.copy()
 
@@ -33,19 +37,23 @@ def test_decoder_reads_boxes_scores_and_keypoints(tiny_ultralytics):
     backend = UltralyticsOnnxBackend(tiny_ultralytics)
     candidates = backend.decode(hand_built_rows(), score_threshold=0.25)
     assert len(candidates) == 2
-    np.testing.assert_allclose(candidates.boxes_xyxy, [[80.0, 40.0, 120.0, 60.0], [25.0, 45.0, 35.0, 75.0]])
+    np.testing.assert_allclose(
+        candidates.boxes_xyxy, [[80.0, 40.0, 120.0, 60.0], [25.0, 45.0, 35.0, 75.0]]
+    )
     np.testing.assert_allclose(candidates.scores, [0.9, 0.6], rtol=1e-6)
     assert candidates.class_ids.tolist() == [0, 0]
     np.testing.assert_allclose(candidates.keypoints[0, :, 0], 80.0 + np.arange(17))
     np.testing.assert_allclose(candidates.keypoints[0, :, 1], 40.0 + 0.5 * np.arange(17))
-    np.testing.assert_allclose(candidates.keypoints[0, :, 2], 0.75)  # in [0, 1]: read as scores, no sigmoid
+    np.testing.assert_allclose(
+        candidates.keypoints[0, :, 2], 0.75
+    )  # in [0, 1]: read as scores, no sigmoid
     assert candidates.embeddings.shape == (2, 0)
 
 
 def test_visibility_logits_are_squashed(tiny_ultralytics):
     rows = hand_built_rows()
-    rows[0, 5 + 2::3] = 2.0   # a logit head: values outside [0, 1]
-    rows[1, 5 + 2::3] = -3.0
+    rows[0, 5 + 2 :: 3] = 2.0  # a logit head: values outside [0, 1]
+    rows[1, 5 + 2 :: 3] = -3.0
     candidates = UltralyticsOnnxBackend(tiny_ultralytics).decode(rows, score_threshold=0.25)
     np.testing.assert_allclose(candidates.keypoints[0, :, 2], 1.0 / (1.0 + np.exp(-2.0)), rtol=1e-6)
 
@@ -55,15 +63,24 @@ def test_class_logits_from_the_map_file(tiny_ultralytics, tmp_path):
     map_path.write_text(json.dumps({"class_scores": "logit"}))
     rows = hand_built_rows()
     rows[:, 4] = [0.0, -5.0, 3.0]  # logits: sigmoid 0.5, 0.0067, 0.953
-    candidates = UltralyticsOnnxBackend(tiny_ultralytics, map_path).decode(rows, score_threshold=0.25)
+    candidates = UltralyticsOnnxBackend(tiny_ultralytics, map_path).decode(
+        rows, score_threshold=0.25
+    )
     np.testing.assert_allclose(candidates.scores, [0.5, 1.0 / (1.0 + np.exp(-3.0))], rtol=1e-6)
 
 
 @pytest.mark.parametrize("channels, classes, keypoints", [(56, 1, 17), (71, 1, 22), (29, 1, 8)])
 def test_shape_alone_is_read_as_one_class(channels, classes, keypoints):
     layout = infer_layout(channels)
-    assert (layout.num_classes, layout.num_keypoints, layout.keypoint_dims) == (classes, keypoints, 3)
-    assert layout.class_names == ("class0",) and layout.keypoint_names[-1] == f"keypoint{keypoints - 1}"
+    assert (layout.num_classes, layout.num_keypoints, layout.keypoint_dims) == (
+        classes,
+        keypoints,
+        3,
+    )
+    assert (
+        layout.class_names == ("class0",)
+        and layout.keypoint_names[-1] == f"keypoint{keypoints - 1}"
+    )
 
 
 @pytest.mark.parametrize("channels", [57, 58, 6])
@@ -72,12 +89,19 @@ def test_shapes_that_do_not_fit_one_class_need_a_map(channels):
         infer_layout(channels)
 
 
-@pytest.mark.parametrize("pose_map, properties, expected", [
-    ({"class_names": ["a", "b"]}, {}, (2, 22, 3)),  # 72 = 4 + 2 + 3 · 22
-    ({}, {"names": {0: "a", 1: "b"}, "kpt_shape": [22, 3]}, (2, 22, 3)),
-    ({"keypoint_names": [f"k{i}" for i in range(22)]}, {}, (2, 22, 3)),
-    ({"keypoint_dims": 2, "class_names": [f"c{i}" for i in range(24)]}, {}, (24, 22, 2)),  # 72 = 4 + 24 + 2 · 22
-])
+@pytest.mark.parametrize(
+    "pose_map, properties, expected",
+    [
+        ({"class_names": ["a", "b"]}, {}, (2, 22, 3)),  # 72 = 4 + 2 + 3 · 22
+        ({}, {"names": {0: "a", 1: "b"}, "kpt_shape": [22, 3]}, (2, 22, 3)),
+        ({"keypoint_names": [f"k{i}" for i in range(22)]}, {}, (2, 22, 3)),
+        (
+            {"keypoint_dims": 2, "class_names": [f"c{i}" for i in range(24)]},
+            {},
+            (24, 22, 2),
+        ),  # 72 = 4 + 24 + 2 · 22
+    ],
+)
 def test_layout_from_map_or_ultralytics_metadata(pose_map, properties, expected):
     layout = resolve_layout(72, UltralyticsPoseMap.model_validate(pose_map), properties)
     assert (layout.num_classes, layout.num_keypoints, layout.keypoint_dims) == expected
@@ -85,8 +109,13 @@ def test_layout_from_map_or_ultralytics_metadata(pose_map, properties, expected)
 
 def test_layout_that_contradicts_the_tensor_is_refused():
     with pytest.raises(ModelError, match="give 73 channels, but the output has 72"):
-        resolve_layout(72, UltralyticsPoseMap(class_names=["a", "b", "c"], keypoint_names=[f"k{i}" for i in range(22)]),
-                       {})
+        resolve_layout(
+            72,
+            UltralyticsPoseMap(
+                class_names=["a", "b", "c"], keypoint_names=[f"k{i}" for i in range(22)]
+            ),
+            {},
+        )
 
 
 def test_metadata_names_and_input_size_are_read_from_the_file(tiny_ultralytics):

@@ -33,8 +33,14 @@ def world_pose():
     return _world_pose
 
 
-def _world_pose(x: float, y: float, yaw_deg: float, roll_deg: float = 0.0, pitch_deg: float = 0.0,
-                z: float = 0.0) -> np.ndarray:
+def _world_pose(
+    x: float,
+    y: float,
+    yaw_deg: float,
+    roll_deg: float = 0.0,
+    pitch_deg: float = 0.0,
+    z: float = 0.0,
+) -> np.ndarray:
     rotation = cv2.Rodrigues(np.array([[0.0], [0.0], [np.radians(yaw_deg)]]))[0]
     tilt = cv2.Rodrigues(np.array([[np.radians(roll_deg)], [np.radians(pitch_deg)], [0.0]]))[0]
     pose = np.eye(4)

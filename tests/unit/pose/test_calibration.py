@@ -11,7 +11,7 @@ import pytest
 from fleetsight.arena.camera import Camera
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.errors import ConfigError
-from fleetsight.common.geometry import invert, rotation_from_quaternion, transform
+from fleetsight.common.geometry import rotation_from_quaternion, transform
 from fleetsight.pose.calibration.boards import BoardSpec
 from fleetsight.pose.calibration.intrinsics import calibrate_intrinsics, detect_board
 from fleetsight.pose.calibration.synthetic import render_board
@@ -33,7 +33,9 @@ def board_views(board: BoardSpec, count: int) -> list[tuple[str, np.ndarray]]:
         tilt = rng.uniform(-0.5, 0.5, 3) * [1.0, 1.0, 0.6]
         rotation = cv2.Rodrigues(tilt.reshape(3, 1))[0]
         centre = np.array([width / 2, height / 2, 0.0])
-        translation = np.array([rng.uniform(-0.04, 0.04), rng.uniform(-0.03, 0.03), rng.uniform(0.45, 0.6)])
+        translation = np.array(
+            [rng.uniform(-0.04, 0.04), rng.uniform(-0.03, 0.03), rng.uniform(0.45, 0.6)]
+        )
         camera_from_board = transform(rotation, translation - rotation @ centre)
         views.append((f"view{index}", render_board(board, K, DIST, camera_from_board, SIZE)))
     return views
@@ -51,8 +53,13 @@ def test_intrinsics_round_trip(board):
     # The distortion's effect, not its coefficients (they trade off): reprojected image corners agree.
     corners = np.array([[0.3, 0.2, 1.0], [-0.3, -0.2, 1.0], [0.3, -0.2, 1.0]])
     expected, _ = cv2.projectPoints(corners, np.zeros(3), np.zeros(3), K, DIST)
-    got, _ = cv2.projectPoints(corners, np.zeros(3), np.zeros(3), calibration.camera_matrix,
-                               np.asarray(calibration.distortion))
+    got, _ = cv2.projectPoints(
+        corners,
+        np.zeros(3),
+        np.zeros(3),
+        calibration.camera_matrix,
+        np.asarray(calibration.distortion),
+    )
     assert np.abs(got - expected).max() < 1.5
 
 
@@ -70,21 +77,28 @@ def test_intrinsics_need_enough_views(board):
 @pytest.mark.parametrize("kind", ["charuco", "aruco_grid"])
 def test_world_pose_from_a_floor_board(kind):
     board = BoardSpec(kind=kind, squares_x=6, squares_y=4, square_m=0.08, marker_m=0.06)
-    camera = Camera.from_preset("d435i_640x480", height=1.2, tilt_deg=15.0, yaw_deg=20.0, x=0.2, y=0.1)
+    camera = Camera.from_preset(
+        "d435i_640x480", height=1.2, tilt_deg=15.0, yaw_deg=20.0, x=0.2, y=0.1
+    )
     board_in_world = world_from_board((0.0, 0.3), yaw_deg=10.0)
     image = render_board(board, camera.K, camera.dist, camera.T_camera_world @ board_in_world, SIZE)
     intrinsics = CameraCalibration.from_dict(camera.to_dict()).model_copy(
-        update={"position_m": [0.0, 0.0, 0.0], "rotation_xyzw": [0.0, 0.0, 0.0, 1.0]})
+        update={"position_m": [0.0, 0.0, 0.0], "rotation_xyzw": [0.0, 0.0, 0.0, 1.0]}
+    )
     solved = calibrate_world(image, board, intrinsics, board_pose=board_in_world)
     np.testing.assert_allclose(solved.position_m, camera.centre_world, atol=0.01)
-    rotation_error = rotation_from_quaternion(solved.rotation_xyzw).T @ camera.T_world_camera[:3, :3]
+    rotation_error = (
+        rotation_from_quaternion(solved.rotation_xyzw).T @ camera.T_world_camera[:3, :3]
+    )
     assert np.degrees(np.arccos(np.clip((np.trace(rotation_error) - 1) / 2, -1, 1))) < 0.5
     assert solved.world_from_camera[2, 2] < 0  # looking down: optical axis has negative world z
 
 
 def test_world_frame_of_the_board_has_z_up():
     board_in_world = world_from_board()
-    np.testing.assert_allclose(board_in_world[:3, :3] @ [0, 0, -1], [0, 0, 1])  # out of the board = up
+    np.testing.assert_allclose(
+        board_in_world[:3, :3] @ [0, 0, -1], [0, 0, 1]
+    )  # out of the board = up
 
 
 def test_charuco_detection_finds_the_rendered_corners():
@@ -92,26 +106,44 @@ def test_charuco_detection_finds_the_rendered_corners():
     camera_from_board = transform(np.eye(3), [-0.14, -0.105, 0.5])
     view = detect_board(render_board(board, K, np.zeros(5), camera_from_board, SIZE), board)
     assert view is not None and len(view.object_points) == 35
-    expected, _ = cv2.projectPoints(view.object_points, np.zeros(3), camera_from_board[:3, 3], K, np.zeros(5))
+    expected, _ = cv2.projectPoints(
+        view.object_points, np.zeros(3), camera_from_board[:3, 3], K, np.zeros(5)
+    )
     assert np.abs(expected.reshape(-1, 2) - view.image_points).max() < 0.3
 
 
 def test_calibration_file_round_trip(tmp_path):
     camera = Camera.from_preset("d435i_640x480", height=2.5, tilt_deg=20.0, yaw_deg=45.0)
-    calibration = CameraCalibration.from_dict({**camera.to_dict(), "rms_px": 0.21, "source": "test"})
+    calibration = CameraCalibration.from_dict(
+        {**camera.to_dict(), "rms_px": 0.21, "source": "test"}
+    )
     path = calibration.to_file(tmp_path / "cam0.json")
     loaded = CameraCalibration.from_file(path)
     assert loaded == calibration
     np.testing.assert_allclose(loaded.world_from_camera, camera.T_world_camera, atol=1e-12)
-    np.testing.assert_allclose(json.loads(path.read_text())["T_world_camera"], camera.T_world_camera, atol=1e-12)
-    assert Camera.from_dict({k: v for k, v in loaded.to_dict().items() if k not in ("rms_px", "source")}).width == 640
+    np.testing.assert_allclose(
+        json.loads(path.read_text())["T_world_camera"], camera.T_world_camera, atol=1e-12
+    )
+    assert (
+        Camera.from_dict(
+            {k: v for k, v in loaded.to_dict().items() if k not in ("rms_px", "source")}
+        ).width
+        == 640
+    )
 
 
-@pytest.mark.parametrize(("change", "message"), [
-    ({"K": [[1, 0], [0, 1]]}, "shape"), ({"T_world_camera": np.eye(4).tolist()[:3]}, "shape"),
-    ({"dist": [0.0] * 4}, "shape"), ({"extra": 1}, "unknown"), ({"K": [[600, 2, 320], [0, 600, 240], [0, 0, 1]]}, "skew"),
-    ({"T_world_camera": (np.eye(4) * 2).tolist()}, "last row"), ({"width": -3}, "invalid calibration"),
-])
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"K": [[1, 0], [0, 1]]}, "shape"),
+        ({"T_world_camera": np.eye(4).tolist()[:3]}, "shape"),
+        ({"dist": [0.0] * 4}, "shape"),
+        ({"extra": 1}, "unknown"),
+        ({"K": [[600, 2, 320], [0, 600, 240], [0, 0, 1]]}, "skew"),
+        ({"T_world_camera": (np.eye(4) * 2).tolist()}, "last row"),
+        ({"width": -3}, "invalid calibration"),
+    ],
+)
 def test_bad_calibration_dicts_are_refused(change, message):
     data = {**Camera.from_preset().to_dict(), **change}
     with pytest.raises(ConfigError, match=message):

@@ -4,28 +4,38 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_pnp_ft import detection_for, with_keypoints
 
 from fleetsight.pose.errors import NoPose
-from fleetsight.pose.floor_solve import FloorSolveSettings, floor_points, rigid_fit_2d, solve_on_floor
+from fleetsight.pose.floor_solve import (
+    FloorSolveSettings,
+    floor_points,
+    rigid_fit_2d,
+    solve_on_floor,
+)
 from fleetsight.pose.pnp_ft import PnPFT, PnPFTSettings
 from fleetsight.pose.solvers.base import PnPProblem
 from fleetsight.proto.messages import Pose, PoseFailure
-
-from test_pnp_ft import detection_for, with_keypoints
 
 
 def problem_for(camera, calibration, robot, world_from_robot, noise_px=0.0, seed=0) -> PnPProblem:
     object_points = robot.keypoints_xyz()
     pixels, _ = camera.project(object_points @ world_from_robot[:3, :3].T + world_from_robot[:3, 3])
     pixels = pixels + np.random.default_rng(seed).normal(0.0, noise_px, pixels.shape)
-    return PnPProblem(object_points, pixels, calibration.camera_matrix, np.asarray(calibration.distortion))
+    return PnPProblem(
+        object_points, pixels, calibration.camera_matrix, np.asarray(calibration.distortion)
+    )
 
 
 def test_rays_meet_their_planes_where_the_points_are(camera, calibration):
     world = np.array([[0.1, -0.2, 0.0], [-0.3, 0.25, 0.08], [0.0, 0.0, 0.2]])
     pixels, _ = camera.project(world)
-    problem = PnPProblem(world, pixels, calibration.camera_matrix, np.asarray(calibration.distortion))
-    found = floor_points(problem.normalized_image_points(), world[:, 2], calibration.world_from_camera)
+    problem = PnPProblem(
+        world, pixels, calibration.camera_matrix, np.asarray(calibration.distortion)
+    )
+    found = floor_points(
+        problem.normalized_image_points(), world[:, 2], calibration.world_from_camera
+    )
     np.testing.assert_allclose(found, world[:, :2], atol=1e-6)
 
 
@@ -45,7 +55,9 @@ def test_the_2d_rigid_fit_recovers_a_hand_made_motion():
 
 def test_two_keypoints_fix_a_level_robot(registry, camera, calibration, world_pose):
     truth = world_pose(0.2, -0.1, 40.0)
-    problem = problem_for(camera, calibration, registry.by_class_id(1), truth).subset(np.array([0, 3]))
+    problem = problem_for(camera, calibration, registry.by_class_id(1), truth).subset(
+        np.array([0, 3])
+    )
     fit = solve_on_floor(problem, calibration.world_from_camera, FloorSolveSettings())
     np.testing.assert_allclose(fit.world_from_robot, truth, atol=1e-6)
     assert fit.inliers.tolist() == [True, True] and fit.rms_m < 1e-6
@@ -62,7 +74,9 @@ def test_a_wrong_keypoint_is_left_out(registry, camera, calibration, world_pose)
 
 
 def test_one_keypoint_is_not_enough(registry, camera, calibration, world_pose):
-    problem = problem_for(camera, calibration, registry.by_class_id(2), world_pose(0.0, 0.0, 0.0)).subset(np.array([5]))
+    problem = problem_for(
+        camera, calibration, registry.by_class_id(2), world_pose(0.0, 0.0, 0.0)
+    ).subset(np.array([5]))
     with pytest.raises(NoPose, match="1 usable keypoints, 2 needed"):
         solve_on_floor(problem, calibration.world_from_camera, FloorSolveSettings())
 
@@ -74,9 +88,13 @@ def only_confident(detection, keep: list[int]):
     return with_keypoints(detection, rows)
 
 
-def test_pnp_ft_falls_back_to_the_floor_when_pnp_lacks_keypoints(registry, camera, calibration, world_pose):
+def test_pnp_ft_falls_back_to_the_floor_when_pnp_lacks_keypoints(
+    registry, camera, calibration, world_pose
+):
     truth = world_pose(0.1, 0.2, 120.0)
-    detection = only_confident(detection_for(camera, registry.by_class_id(1), truth, noise_px=0.3, seed=2), [0, 5, 10])
+    detection = only_confident(
+        detection_for(camera, registry.by_class_id(1), truth, noise_px=0.3, seed=2), [0, 5, 10]
+    )
     estimator = PnPFT(registry=registry)
     pose = estimator.estimate(detection, calibration)
     assert isinstance(pose, Pose), pose
@@ -86,10 +104,13 @@ def test_pnp_ft_falls_back_to_the_floor_when_pnp_lacks_keypoints(registry, camer
     assert estimator.floor_solves == 1 and not estimator.failures
 
 
-@pytest.mark.parametrize("settings", [
-    PnPFTSettings(floor_solve={"enabled": False}),
-    PnPFTSettings(ground_plane={"enabled": False}),
-])
+@pytest.mark.parametrize(
+    "settings",
+    [
+        PnPFTSettings(floor_solve={"enabled": False}),
+        PnPFTSettings(ground_plane={"enabled": False}),
+    ],
+)
 def test_without_the_floor_solve_or_the_ground_prior_too_few_keypoints_give_no_pose(
     registry, camera, calibration, world_pose, settings
 ):
@@ -100,9 +121,14 @@ def test_without_the_floor_solve_or_the_ground_prior_too_few_keypoints_give_no_p
 
 
 def test_a_failed_floor_solve_reports_both_reasons(registry, camera, calibration, world_pose):
-    detection = only_confident(detection_for(camera, registry.by_class_id(1), world_pose(0.0, 0.0, 0.0)), [4])
+    detection = only_confident(
+        detection_for(camera, registry.by_class_id(1), world_pose(0.0, 0.0, 0.0)), [4]
+    )
     estimator = PnPFT(registry=registry)
     result = estimator.estimate(detection, calibration)
     assert isinstance(result, PoseFailure)
-    assert result.reason.startswith("few_keypoints:") and "floor solve: 1 usable keypoints" in result.reason
+    assert (
+        result.reason.startswith("few_keypoints:")
+        and "floor solve: 1 usable keypoints" in result.reason
+    )
     assert estimator.failures == {"few_keypoints": 1} and estimator.floor_solves == 0

@@ -12,13 +12,22 @@ from fleetsight.pose.pnp_ft import PnPFT, PnPFTSettings
 from fleetsight.proto.messages import Detection, Pose, PoseFailure
 
 
-def detection_for(camera, robot, world_from_robot, noise_px=0.0, seed=0, confidence=0.9) -> Detection:
-    pixels, _ = camera.project(robot.keypoints_xyz() @ world_from_robot[:3, :3].T + world_from_robot[:3, 3])
+def detection_for(
+    camera, robot, world_from_robot, noise_px=0.0, seed=0, confidence=0.9
+) -> Detection:
+    pixels, _ = camera.project(
+        robot.keypoints_xyz() @ world_from_robot[:3, :3].T + world_from_robot[:3, 3]
+    )
     pixels = pixels + np.random.default_rng(seed).normal(0.0, noise_px, pixels.shape)
     low, high = pixels.min(axis=0), pixels.max(axis=0)
     rows = np.column_stack([pixels, np.full(len(pixels), confidence)])
-    return Detection(class_id=robot.class_id, class_name=robot.name, score=0.9,
-                     box_xyxy=[*low.tolist(), *high.tolist()], keypoints=rows.tolist())
+    return Detection(
+        class_id=robot.class_id,
+        class_name=robot.name,
+        score=0.9,
+        box_xyxy=[*low.tolist(), *high.tolist()],
+        keypoints=rows.tolist(),
+    )
 
 
 def with_keypoints(detection: Detection, rows: np.ndarray) -> Detection:
@@ -40,8 +49,13 @@ def test_world_frame_conversion_against_a_hand_case(registry):
     camera_points = robot.keypoints_xyz() * [1, -1, -1] + [0.1, 0.2, 1.5]
     pixels = calibration.camera_matrix @ camera_points.T
     rows = np.column_stack([(pixels[:2] / pixels[2]).T, np.full(22, 0.95)])
-    detection = Detection(class_id=1, class_name=robot.name, score=1.0, box_xyxy=[100, 100, 300, 300],
-                          keypoints=rows.tolist())
+    detection = Detection(
+        class_id=1,
+        class_name=robot.name,
+        score=1.0,
+        box_xyxy=[100, 100, 300, 300],
+        keypoints=rows.tolist(),
+    )
     pose = PnPFT(registry=registry).estimate(detection, calibration)
     assert isinstance(pose, Pose), pose
     np.testing.assert_allclose(pose.camera.translation_m, [0.1, 0.2, 1.5], atol=1e-6)
@@ -52,7 +66,9 @@ def test_world_frame_conversion_against_a_hand_case(registry):
 
 
 @pytest.mark.parametrize("outliers", [[3], [2, 9], [5, 12, 16]])
-def test_planted_outliers_are_filtered_by_geometric_consistency(registry, camera, calibration, world_pose, outliers):
+def test_planted_outliers_are_filtered_by_geometric_consistency(
+    registry, camera, calibration, world_pose, outliers
+):
     robot = registry.by_class_id(0)
     truth = world_pose(0.05, 0.2, 30.0)
     detection = detection_for(camera, robot, truth, noise_px=0.5, seed=1)
@@ -101,13 +117,17 @@ def test_covariance_shrinks_as_keypoints_are_added(registry, camera, calibration
     assert traces[0][1] > traces[1][1] > traces[2][1]
 
 
-def test_ground_plane_prior_pulls_the_robot_onto_the_floor(registry, camera, calibration, world_pose):
+def test_ground_plane_prior_pulls_the_robot_onto_the_floor(
+    registry, camera, calibration, world_pose
+):
     robot = registry.by_class_id(1)
     truth = world_pose(-0.2, 0.1, 120.0)
     detection = detection_for(camera, robot, truth, noise_px=1.0, seed=7)
     free_settings = PnPFTSettings.model_validate({"ground_plane": {"enabled": False}})
     free = PnPFT(free_settings, registry=registry).estimate(detection, calibration)
-    grounded = PnPFT(registry=registry).estimate(detection, calibration)  # the prior is on by default
+    grounded = PnPFT(registry=registry).estimate(
+        detection, calibration
+    )  # the prior is on by default
     assert "ground_plane_prior" in grounded.flags and "ground_plane_prior" not in free.flags
     assert abs(grounded.world.translation_m[2]) < abs(free.world.translation_m[2])
     assert abs(grounded.world.translation_m[2]) < 0.005
@@ -121,9 +141,11 @@ def test_depth_refines_the_translation(registry, camera, calibration, world_pose
     pixels, depth = camera.project_camera_points(camera_points)
     depth_image = np.zeros((camera.height, camera.width), np.float32)
     for (u, v), z in zip(np.rint(pixels).astype(int), depth):  # a 9x9 patch per keypoint
-        depth_image[v - 4:v + 5, u - 4:u + 5] = z
+        depth_image[v - 4 : v + 5, u - 4 : u + 5] = z
     # Without the ground-plane prior, so that depth alone has to fix the translation.
-    estimator = PnPFT(PnPFTSettings.model_validate({"ground_plane": {"enabled": False}}), registry=registry)
+    estimator = PnPFT(
+        PnPFTSettings.model_validate({"ground_plane": {"enabled": False}}), registry=registry
+    )
     without = estimator.estimate(detection, calibration)
     with_depth = estimator.estimate(detection, calibration, depth_image=depth_image)
     true_translation = (camera.T_camera_world @ truth)[:3, 3]
@@ -136,20 +158,32 @@ def _bad(detection: Detection, **changes) -> Detection:
     return detection.model_construct(**{**detection.model_dump(), **changes})
 
 
-@pytest.mark.parametrize(("change", "reason"), [
-    (lambda d, rows: _bad(d, keypoints=np.where(np.arange(22)[:, None] == 4, np.nan, rows).tolist()), "non_finite"),
-    (lambda d, rows: _bad(d, box_xyxy=[0.0, 0.0, math.inf, 10.0]), "non_finite"),
-    (lambda d, rows: _bad(d, class_id=7), "unknown_class"),
-    (lambda d, rows: _bad(d, keypoints=rows[:10].tolist()), "keypoint_count"),
-    (lambda d, rows: _bad(d, keypoints=[[1.0, 2.0]] * 22), "invalid_keypoints"),
-    (lambda d, rows: _bad(d, keypoints=(rows + [5000.0, 0.0, 0.0]).tolist()), "few_keypoints"),
-    (lambda d, rows: _bad(d, keypoints=(rows * [1.0, 1.0, 0.1]).tolist()), "few_keypoints"),
-])
-def test_bad_input_gives_a_reason_not_a_pose(registry, camera, calibration, world_pose, change, reason):
+@pytest.mark.parametrize(
+    ("change", "reason"),
+    [
+        (
+            lambda d, rows: _bad(
+                d, keypoints=np.where(np.arange(22)[:, None] == 4, np.nan, rows).tolist()
+            ),
+            "non_finite",
+        ),
+        (lambda d, rows: _bad(d, box_xyxy=[0.0, 0.0, math.inf, 10.0]), "non_finite"),
+        (lambda d, rows: _bad(d, class_id=7), "unknown_class"),
+        (lambda d, rows: _bad(d, keypoints=rows[:10].tolist()), "keypoint_count"),
+        (lambda d, rows: _bad(d, keypoints=[[1.0, 2.0]] * 22), "invalid_keypoints"),
+        (lambda d, rows: _bad(d, keypoints=(rows + [5000.0, 0.0, 0.0]).tolist()), "few_keypoints"),
+        (lambda d, rows: _bad(d, keypoints=(rows * [1.0, 1.0, 0.1]).tolist()), "few_keypoints"),
+    ],
+)
+def test_bad_input_gives_a_reason_not_a_pose(
+    registry, camera, calibration, world_pose, change, reason
+):
     robot = registry.by_class_id(0)
     detection = detection_for(camera, robot, world_pose(0.0, 0.0, 10.0))
     estimator = PnPFT(registry=registry)
-    result = estimator.estimate(change(detection, np.asarray(detection.keypoints)), calibration, detection_index=3)
+    result = estimator.estimate(
+        change(detection, np.asarray(detection.keypoints)), calibration, detection_index=3
+    )
     assert isinstance(result, PoseFailure) and result.detection_index == 3
     assert result.reason.startswith(reason + ":")
     assert estimator.failures == {reason: 1}
@@ -171,11 +205,15 @@ def test_scrambled_keypoints_are_refused_not_posed(registry, camera, calibration
 
 
 @pytest.mark.parametrize("solver", ["dlt", "sqpnp", "iterative", "epnp"])
-def test_every_solver_works_inside_pnp_ft_with_a_prior(registry, camera, calibration, world_pose, solver):
+def test_every_solver_works_inside_pnp_ft_with_a_prior(
+    registry, camera, calibration, world_pose, solver
+):
     robot = registry.by_class_id(2)
     truth = world_pose(0.05, -0.05, 200.0)
     detection = detection_for(camera, robot, truth)
     prior = world_pose(0.07, -0.04, 195.0)
-    pose = PnPFT(PnPFTSettings(solver=solver), registry=registry).estimate(detection, calibration, prior=prior)
+    pose = PnPFT(PnPFTSettings(solver=solver), registry=registry).estimate(
+        detection, calibration, prior=prior
+    )
     assert isinstance(pose, Pose), pose
     assert position_error(pose, truth) < 1e-6

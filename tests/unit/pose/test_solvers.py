@@ -6,14 +6,28 @@ import numpy as np
 import pytest
 
 from fleetsight.pose.errors import SolverFailed
-from fleetsight.pose.solvers import (SOLVER_NAMES, CameraPose, PnPProblem, RansacSolver, make_solver, refine_lm,
-                                     reprojection_rmse)
+from fleetsight.pose.solvers import (
+    SOLVER_NAMES,
+    CameraPose,
+    PnPProblem,
+    RansacSolver,
+    make_solver,
+    refine_lm,
+    reprojection_rmse,
+)
 from fleetsight.pose.solvers.base import project
 
-POSES = [(0.0, 0.0, 0.0), (0.25, -0.1, 37.0), (-0.3, 0.2, 161.0, 4.0, -3.0), (0.1, 0.35, -95.0, -8.0, 6.0)]
+POSES = [
+    (0.0, 0.0, 0.0),
+    (0.25, -0.1, 37.0),
+    (-0.3, 0.2, 161.0, 4.0, -3.0),
+    (0.1, 0.35, -95.0, -8.0, 6.0),
+]
 
 
-def exact_problem(camera, object_points: np.ndarray, world_from_robot: np.ndarray) -> tuple[PnPProblem, CameraPose]:
+def exact_problem(
+    camera, object_points: np.ndarray, world_from_robot: np.ndarray
+) -> tuple[PnPProblem, CameraPose]:
     truth = CameraPose.from_matrix(camera.T_camera_world @ world_from_robot)
     empty = PnPProblem(object_points, np.zeros((len(object_points), 2)), camera.K, camera.dist)
     return PnPProblem(object_points, project(truth, empty), camera.K, camera.dist), truth
@@ -22,13 +36,17 @@ def exact_problem(camera, object_points: np.ndarray, world_from_robot: np.ndarra
 @pytest.mark.parametrize("solver_name", SOLVER_NAMES)
 @pytest.mark.parametrize("pose", POSES)
 @pytest.mark.parametrize("class_id", [0, 1, 2])
-def test_exact_projections_give_the_pose_to_1e_6(registry, camera, solver_name, pose, class_id, world_pose):
+def test_exact_projections_give_the_pose_to_1e_6(
+    registry, camera, solver_name, pose, class_id, world_pose
+):
     robot = registry.by_class_id(class_id)
     points = robot.keypoints_xyz()
     if solver_name == "ippe":  # IPPE is the planar method: the top plate's coplanar corners
         points = points[[i for i, n in enumerate(robot.keypoint_names) if n.startswith("plate")]]
     problem, truth = exact_problem(camera, points, world_pose(*pose))
-    prior = CameraPose(truth.rotation, truth.translation + 0.02) if solver_name == "iterative" else None
+    prior = (
+        CameraPose(truth.rotation, truth.translation + 0.02) if solver_name == "iterative" else None
+    )
     candidates = make_solver(solver_name).solve(problem, prior)
     best = min(candidates, key=lambda c: reprojection_rmse(c, problem))
     if solver_name == "ippe":
@@ -40,7 +58,9 @@ def test_exact_projections_give_the_pose_to_1e_6(registry, camera, solver_name, 
 
 
 def test_lm_refinement_converges_from_a_perturbed_start(registry, camera, world_pose):
-    problem, truth = exact_problem(camera, registry.by_class_id(0).keypoints_xyz(), world_pose(0.1, 0.1, 20.0))
+    problem, truth = exact_problem(
+        camera, registry.by_class_id(0).keypoints_xyz(), world_pose(0.1, 0.1, 20.0)
+    )
     start = CameraPose.from_rvec(truth.rvec + 0.03, truth.translation + [0.01, -0.01, 0.03])
     refined = refine_lm(start, problem)
     assert np.abs(refined.translation - truth.translation).max() < 1e-6
@@ -48,10 +68,14 @@ def test_lm_refinement_converges_from_a_perturbed_start(registry, camera, world_
 
 @pytest.mark.parametrize("solver_name", ["sqpnp", "dlt", "epnp"])
 def test_ransac_rejects_planted_outliers(registry, camera, solver_name, world_pose):
-    problem, truth = exact_problem(camera, registry.by_class_id(0).keypoints_xyz(), world_pose(-0.1, 0.2, 75.0))
+    problem, truth = exact_problem(
+        camera, registry.by_class_id(0).keypoints_xyz(), world_pose(-0.1, 0.2, 75.0)
+    )
     corrupted = problem.image_points.copy()
     corrupted[[2, 9, 17]] += [[30.0, -12.0], [-25.0, 18.0], [15.0, 40.0]]
-    problem = PnPProblem(problem.object_points, corrupted, problem.camera_matrix, problem.distortion)
+    problem = PnPProblem(
+        problem.object_points, corrupted, problem.camera_matrix, problem.distortion
+    )
     ransac = RansacSolver(make_solver(solver_name), threshold_px=2.0, iterations=200, seed=4)
     pose = ransac.solve(problem)[0]
     assert ransac.last_inliers is not None
@@ -59,11 +83,20 @@ def test_ransac_rejects_planted_outliers(registry, camera, solver_name, world_po
     assert np.abs(pose.translation - truth.translation).max() < 1e-6
 
 
-@pytest.mark.parametrize(("solver_name", "points", "message"), [
-    ("dlt", 5, "needs >= 6"), ("sqpnp", 3, "needs >= 4"), ("ippe", 8, "coplanar"),
-])
-def test_solvers_refuse_what_they_cannot_solve(registry, camera, solver_name, points, message, world_pose):
-    problem, _ = exact_problem(camera, registry.by_class_id(0).keypoints_xyz()[:points], world_pose(0, 0, 0))
+@pytest.mark.parametrize(
+    ("solver_name", "points", "message"),
+    [
+        ("dlt", 5, "needs >= 6"),
+        ("sqpnp", 3, "needs >= 4"),
+        ("ippe", 8, "coplanar"),
+    ],
+)
+def test_solvers_refuse_what_they_cannot_solve(
+    registry, camera, solver_name, points, message, world_pose
+):
+    problem, _ = exact_problem(
+        camera, registry.by_class_id(0).keypoints_xyz()[:points], world_pose(0, 0, 0)
+    )
     with pytest.raises(SolverFailed, match=message):
         make_solver(solver_name).solve(problem)
 

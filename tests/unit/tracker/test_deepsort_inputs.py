@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from fleetsight.proto.messages import Pose, Transform
-from fleetsight.tracker.deepsort import FrameClock, FrameRejected, InvalidObservation, Observation, build_observations
+from fleetsight.tracker.deepsort import (
+    FrameClock,
+    FrameRejected,
+    InvalidObservation,
+    Observation,
+    build_observations,
+)
 from fleetsight.tracker.deepsort.gallery import AppearanceGallery
 
 
@@ -29,8 +35,12 @@ def test_bad_boxes_are_refused_with_their_reason(box, reason):
 
 @pytest.mark.parametrize(
     "fields, reason",
-    [({"class_id": -1}, "unknown_class"), ({"score": 1.5}, "bad_score"), ({"embedding": [0.0, 0.0]}, "bad_embedding"),
-     ({"embedding": [math.nan, 1.0]}, "bad_embedding")],
+    [
+        ({"class_id": -1}, "unknown_class"),
+        ({"score": 1.5}, "bad_score"),
+        ({"embedding": [0.0, 0.0]}, "bad_embedding"),
+        ({"embedding": [math.nan, 1.0]}, "bad_embedding"),
+    ],
 )
 def test_bad_fields_are_refused(fields, reason):
     with pytest.raises(InvalidObservation) as refusal:
@@ -52,9 +62,19 @@ def test_box_becomes_centre_aspect_height_and_embedding_is_normalised():
 def test_pose_without_world_transform_is_refused_and_covariance_sets_noise():
     camera = Transform(translation_m=[0, 0, 1], rotation_xyzw=[0, 0, 0, 1])
     with pytest.raises(InvalidObservation, match="world"):
-        Observation.from_pose(Pose(detection_index=0, class_id=0, class_name="a", score=1, camera=camera))
+        Observation.from_pose(
+            Pose(detection_index=0, class_id=0, class_name="a", score=1, camera=camera)
+        )
     covariance = np.diag([0.01, 0.04, 0.09, 1, 1, 0.25]).tolist()
-    pose = Pose(detection_index=0, class_id=0, class_name="a", score=1, camera=camera, world=camera, covariance=covariance)
+    pose = Pose(
+        detection_index=0,
+        class_id=0,
+        class_name="a",
+        score=1,
+        camera=camera,
+        world=camera,
+        covariance=covariance,
+    )
     np.testing.assert_allclose(Observation.from_pose(pose).measurement_std, [0.1, 0.2, 0.5, 0.3])
 
 
@@ -84,7 +104,11 @@ def test_frame_clock_refuses_frames_that_would_corrupt_the_filter(frames, reason
 
 @pytest.mark.parametrize(
     "second, dt, notes",
-    [((2, 1.1), pytest.approx(0.1), []), ((0, 1.2), pytest.approx(0.2), ["resequenced"]), ((3, 100.0), 5.0, ["long_gap"])],
+    [
+        ((2, 1.1), pytest.approx(0.1), []),
+        ((0, 1.2), pytest.approx(0.2), ["resequenced"]),
+        ((3, 100.0), 5.0, ["long_gap"]),
+    ],
 )
 def test_frame_clock_intervals_and_notes(second, dt, notes):
     clock = FrameClock()
@@ -97,7 +121,9 @@ def test_gallery_keeps_the_last_L_and_takes_the_smallest_cosine_distance():
     for vector in ([1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]):
         gallery.add(np.array(vector))
     assert len(gallery) == 2
-    np.testing.assert_allclose(gallery.cosine_distances(np.array([[1.0, 0.0], [0.0, 1.0]])), [1.0, 0.0])
+    np.testing.assert_allclose(
+        gallery.cosine_distances(np.array([[1.0, 0.0], [0.0, 1.0]])), [1.0, 0.0]
+    )
 
 
 def test_gallery_without_embeddings_or_of_another_dimension_knows_nothing():
@@ -109,15 +135,26 @@ def test_gallery_without_embeddings_or_of_another_dimension_knows_nothing():
 def test_boxes_in_bulk_become_the_same_observations_as_one_by_one():
     from fleetsight.tracker.deepsort.observation import observations_from_boxes
 
-    boxes = np.array([[10, 20, 50, 100], [0, 0, 0, 5], [5, 5, 3, 9], [np.nan, 0, 1, 1], [1, 2, 3, 4], [7, 7, 9, 9]],
-                     dtype=float)
+    boxes = np.array(
+        [
+            [10, 20, 50, 100],
+            [0, 0, 0, 5],
+            [5, 5, 3, 9],
+            [np.nan, 0, 1, 1],
+            [1, 2, 3, 4],
+            [7, 7, 9, 9],
+        ],
+        dtype=float,
+    )
     scores = np.array([0.9, 0.5, 0.5, 0.5, 1.5, 0.3])
     observations, rejected = observations_from_boxes(boxes, scores)
     assert rejected == {"degenerate_box": 1, "negative_box": 1, "non_finite": 1, "bad_score": 1}
     expected = [Observation.from_box_xyxy(boxes[k], score=scores[k]) for k in (0, 5)]
     assert len(observations) == 2
     for got, want in zip(observations, expected):
-        assert np.allclose(got.measurement, want.measurement) and np.allclose(got.box_xyxy, want.box_xyxy)
+        assert np.allclose(got.measurement, want.measurement) and np.allclose(
+            got.box_xyxy, want.box_xyxy
+        )
         assert (got.score, got.class_id, got.embedding) == (want.score, want.class_id, None)
 
 
@@ -125,10 +162,18 @@ def test_a_poses_own_noise_is_floored_in_world_space_only():
     from fleetsight.tracker.deepsort.settings import ImageSpaceSettings, WorldSpaceSettings
     from fleetsight.tracker.deepsort.spaces import make_space, observation_stds
 
-    world = make_space("world", ImageSpaceSettings(), WorldSpaceSettings(pose_std_floor_fraction=0.5))
-    confident = Observation(0, "r", 0.9, np.zeros(4), measurement_std=np.array([0.001, 0.001, 0.001, 0.03]))
+    world = make_space(
+        "world", ImageSpaceSettings(), WorldSpaceSettings(pose_std_floor_fraction=0.5)
+    )
+    confident = Observation(
+        0, "r", 0.9, np.zeros(4), measurement_std=np.array([0.001, 0.001, 0.001, 0.03])
+    )
     (stds,) = observation_stds(world, [confident], confident.measurement[None])
-    assert np.allclose(stds, [0.01, 0.01, 0.05, 0.03])  # half the defaults (0.02, 0.02, 0.1, 0.02), or its own
+    assert np.allclose(
+        stds, [0.01, 0.01, 0.05, 0.03]
+    )  # half the defaults (0.02, 0.02, 0.1, 0.02), or its own
     image = make_space("image", ImageSpaceSettings(), WorldSpaceSettings())
-    tight = Observation(0, "r", 0.9, np.array([100.0, 100.0, 0.5, 80.0]), measurement_std=np.full(4, 1e-3))
+    tight = Observation(
+        0, "r", 0.9, np.array([100.0, 100.0, 0.5, 80.0]), measurement_std=np.full(4, 1e-3)
+    )
     assert np.allclose(observation_stds(image, [tight], tight.measurement[None])[0], 1e-3)

@@ -40,14 +40,18 @@ def test_prediction_matches_the_closed_form_whatever_intervals_came_before():
         predicted = kalman.predict_many(means, covariances, acceleration_std, dt)[1][0]
         transition = np.array([[1.0, dt], [0.0, 1.0]])
         block = covariances[0][np.ix_([0, 4], [0, 4])]
-        expected = transition @ block @ transition.T + 4.0 * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+        expected = transition @ block @ transition.T + 4.0 * np.array(
+            [[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]]
+        )
         np.testing.assert_allclose(predicted[np.ix_([0, 4], [0, 4])], expected, rtol=1e-12)
 
 
 def test_update_pulls_the_mean_toward_the_measurement_and_shrinks_covariance():
     kalman = ConstantVelocityKalman()
     means, covariances = started(kalman)
-    updated, updated_cov = kalman.update_many(means, covariances, np.array([[12.0, 20.0, 0.5, 100.0]]), STD[None])
+    updated, updated_cov = kalman.update_many(
+        means, covariances, np.array([[12.0, 20.0, 0.5, 100.0]]), STD[None]
+    )
     assert 10.0 < updated[0, 0] < 12.0
     assert updated_cov[0, 0, 0] < covariances[0, 0, 0]
     np.testing.assert_allclose(updated_cov[0], updated_cov[0].T)
@@ -69,18 +73,25 @@ def test_angular_residual_wraps_across_pi():
     kalman = ConstantVelocityKalman(angular=(2,))
     means, covariances = started(kalman, measurement=(0.0, 0.0, np.pi - 0.05, 0.0))
     projected, innovation = kalman.project_many(means, covariances, STD[None])
-    across = kalman.gating_distances(projected, innovation, np.array([[0.0, 0.0, -np.pi + 0.05, 0.0]]))
+    across = kalman.gating_distances(
+        projected, innovation, np.array([[0.0, 0.0, -np.pi + 0.05, 0.0]])
+    )
     assert across[0, 0] < 1.0  # 0.1 rad apart, not 2 pi - 0.1
 
 
-@pytest.mark.parametrize("angle, wrapped", [(0.0, 0.0), (np.pi + 0.1, -np.pi + 0.1), (-np.pi - 0.1, np.pi - 0.1), (4 * np.pi, 0.0)])
+@pytest.mark.parametrize(
+    "angle, wrapped",
+    [(0.0, 0.0), (np.pi + 0.1, -np.pi + 0.1), (-np.pi - 0.1, np.pi - 0.1), (4 * np.pi, 0.0)],
+)
 def test_wrap_angles(angle, wrapped):
     assert wrap_angles(np.array(angle)) == pytest.approx(wrapped)
 
 
 def test_empty_inputs_give_empty_distance_matrices():
     kalman = ConstantVelocityKalman()
-    assert kalman.gating_distances(np.zeros((0, 4)), np.zeros((0, 4, 4)), np.zeros((3, 4))).shape == (0, 3)
+    assert kalman.gating_distances(
+        np.zeros((0, 4)), np.zeros((0, 4, 4)), np.zeros((3, 4))
+    ).shape == (0, 3)
 
 
 def test_bad_angular_index_is_refused():

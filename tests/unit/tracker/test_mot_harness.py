@@ -8,14 +8,21 @@ import numpy as np
 import pytest
 
 from fleetsight.cli import main
-from fleetsight.tracker.evaluation.mot import DatasetError, apply_protocol, read_sequence, read_sequences
+from fleetsight.tracker.evaluation.mot import (
+    DatasetError,
+    apply_protocol,
+    read_sequence,
+    read_sequences,
+)
 from fleetsight.tracker.evaluation.scoring import score
 
 # One pedestrian walking right for 4 frames (MOT17 columns: flag 1, class 1, visibility 1).
 GT = [[f, 1, 100 + 10 * f, 50, 40, 100, 1, 1, 1.0] for f in range(1, 5)]
 
 
-def write_sequence(root: Path, name: str = "TINY-01", gt=GT, length: int = 4, detections=None) -> Path:
+def write_sequence(
+    root: Path, name: str = "TINY-01", gt=GT, length: int = 4, detections=None
+) -> Path:
     folder = root / name
     (folder / "gt").mkdir(parents=True)
     (folder / "det").mkdir()
@@ -23,7 +30,9 @@ def write_sequence(root: Path, name: str = "TINY-01", gt=GT, length: int = 4, de
         f"[Sequence]\nname={name}\nimDir=img1\nframeRate=10\nseqLength={length}\nimWidth=640\nimHeight=480\nimExt=.jpg\n"
     )
     np.savetxt(folder / "gt" / "gt.txt", np.array(gt), fmt="%g", delimiter=",")
-    rows = detections if detections is not None else [[r[0], -1, *r[2:6], 0.9, -1, -1, -1] for r in gt]
+    rows = (
+        detections if detections is not None else [[r[0], -1, *r[2:6], 0.9, -1, -1, -1] for r in gt]
+    )
     np.savetxt(folder / "det" / "det_noise.txt", np.array(rows), fmt="%g", delimiter=",")
     return folder
 
@@ -71,7 +80,9 @@ def test_val_half_and_gaps_keep_renumber_and_slow_down(tmp_path):
     assert train.length == 5 and train.gt[:, 0].max() == 5
 
 
-@pytest.mark.parametrize("split, gap, message", [("val", 1, "unknown split"), ("all", 0, "positive")])
+@pytest.mark.parametrize(
+    "split, gap, message", [("val", 1, "unknown split"), ("all", 0, "positive")]
+)
 def test_bad_protocol_arguments_are_refused(tmp_path, split, gap, message):
     sequence = read_sequence(write_sequence(tmp_path), "det_noise")
     with pytest.raises(DatasetError, match=message):
@@ -87,10 +98,26 @@ def test_missing_files_are_named(tmp_path):
 
 
 def test_cli_scores_our_tracker_and_writes_the_issue_json(tmp_path, capsys):
-    gt = [[f, i, 50 + 200 * i + 3 * f, 100, 40, 100, 1, 1, 1.0] for f in range(1, 31) for i in (1, 2)]
+    gt = [
+        [f, i, 50 + 200 * i + 3 * f, 100, 40, 100, 1, 1, 1.0] for f in range(1, 31) for i in (1, 2)
+    ]
     write_sequence(tmp_path / "data", gt=gt, length=30)
     out = tmp_path / "out" / "result.json"
-    assert main(["eval", "tracking", "--data", str(tmp_path / "data"), "--gaps", "1,2", "--json", str(out)]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "tracking",
+                "--data",
+                str(tmp_path / "data"),
+                "--gaps",
+                "1,2",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
     document = json.loads(out.read_text())
     assert {"tracker", "data", "det", "gaps"} <= set(document) and document["tracker"] == "deepsort"
     assert set(document["gaps"]) == {"1", "2"}
@@ -104,7 +131,10 @@ def test_cli_scores_our_tracker_and_writes_the_issue_json(tmp_path, capsys):
 @pytest.mark.parametrize(
     "arguments, message",
     [
-        (["--arena", "--seeds", "10000", "--model", "/nonexistent/weights.pt"], "/nonexistent/weights.pt"),
+        (
+            ["--arena", "--seeds", "10000", "--model", "/nonexistent/weights.pt"],
+            "/nonexistent/weights.pt",
+        ),
         (["--arena", "--seeds", "5"], "training seed"),
         (["--arena", "--tuning-seeds", "10100"], "reserved for evaluation"),
         (["--arena", "--seeds", "10100", "--tuning-seeds", "3"], "not both"),
@@ -119,16 +149,41 @@ def test_cli_refusals_say_why(arguments, message, capsys):
 
 @pytest.mark.parametrize(
     "columns, labelled",
-    [([1, 1.0], True), ([7, 0.4], True), ([-1, -1], False), ([4.3463, 22.763], False), ([1, 3.5], False)],
+    [
+        ([1, 1.0], True),
+        ([7, 0.4], True),
+        ([-1, -1], False),
+        ([4.3463, 22.763], False),
+        ([1, 3.5], False),
+    ],
 )
 def test_mot15_style_gt_is_told_apart_from_class_labelled_gt(tmp_path, columns, labelled):
     gt = [[1, 1, 10, 10, 5, 5, 1, *columns]]
-    assert read_sequence(write_sequence(tmp_path, gt=gt, length=1), "det_noise").has_class_labels is labelled
+    assert (
+        read_sequence(write_sequence(tmp_path, gt=gt, length=1), "det_noise").has_class_labels
+        is labelled
+    )
 
 
 def test_bench_tracker_writes_runs(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    assert main(["bench", "tracker", "--objects", "5", "--frames", "3", "--trackers", "deepsort", "--json", str(out)]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "tracker",
+                "--objects",
+                "5",
+                "--frames",
+                "3",
+                "--trackers",
+                "deepsort",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
     runs = json.loads(out.read_text())["runs"]
     assert [(r["tracker"], r["objects"]) for r in runs] == [("deepsort", 5)]
     assert 0 < runs[0]["median_ms"] <= runs[0]["p90_ms"]
