@@ -10,14 +10,14 @@ from typing import Literal
 
 from pydantic import Field, field_validator
 
-from fleetsight.camera.config import CameraSettings
+from fleetsight.camera.settings import CameraSettings
 from fleetsight.common.settings import RootSettings, ZenohSettings
 from fleetsight.common.simple_robot import SimpleRobotModel
-from fleetsight.detector.config import DetectorSettings
-from fleetsight.gateway.config import GatewaySettings
-from fleetsight.pose.config import PoseSettings
-from fleetsight.supervisor.config import RouterSettings, SupervisorSettings
-from fleetsight.tracker.config import TrackerSettings
+from fleetsight.detector.settings import DetectorSettings
+from fleetsight.gateway.settings import GatewaySettings
+from fleetsight.pose.settings import PoseSettings
+from fleetsight.supervisor.settings import RouterSettings, SupervisorSettings
+from fleetsight.tracker.settings import TrackerSettings
 
 
 class FleetSightSettings(RootSettings):

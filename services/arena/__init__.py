@@ -5,14 +5,6 @@ perception services never import the ground truth.
 """
 
 from fleetsight.arena.camera import Camera, invert_pose, mount_pose
-from fleetsight.arena.config import (
-    ArenaConfig,
-    CameraConfig,
-    DepthConfig,
-    EffectsConfig,
-    LightingConfig,
-    RenderConfig,
-)
 from fleetsight.arena.motion import FormationConfig, MotionConfig, RandomMotionConfig, Trajectory
 from fleetsight.arena.render import Renderer
 from fleetsight.arena.scene import Arena
@@ -23,6 +15,14 @@ from fleetsight.arena.seeds import (
     is_evaluation_seed,
     require_evaluation_seed,
     require_training_seed,
+)
+from fleetsight.arena.settings import (
+    ArenaConfig,
+    CameraConfig,
+    DepthConfig,
+    EffectsConfig,
+    LightingConfig,
+    RenderConfig,
 )
 from fleetsight.arena.truth import (
     OCCLUDED,

@@ -13,8 +13,8 @@ from typing import Any
 
 import cv2
 
-from fleetsight.arena.config import ArenaConfig
 from fleetsight.arena.scene import Arena
+from fleetsight.arena.settings import ArenaConfig
 
 _PRESET_BY_FRAME = {"640x480": "d435i_640x480", "1920x1080": "d435i_1920x1080"}
 

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
 
-    from .config import ArenaConfig
+    from .settings import ArenaConfig
 
 
 def register(registry: CommandRegistry) -> None:
@@ -89,7 +89,7 @@ def _render_override(floor: str, light_gain: tuple[float, float] | None) -> Aren
 
     from fleetsight.common.errors import FleetSightError
 
-    from .config import ArenaConfig
+    from .settings import ArenaConfig
 
     render: dict[str, object] = {"floor_style": floor}
     if light_gain is not None:

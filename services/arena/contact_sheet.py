@@ -14,8 +14,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from fleetsight.arena.config import ArenaConfig
 from fleetsight.arena.scene import Arena
+from fleetsight.arena.settings import ArenaConfig
 from fleetsight.arena.truth import OCCLUDED, VISIBLE, FrameTruth
 
 HEIGHTS_M = (0.5, 1.5, 2.5)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from fleetsight.arena.config import EffectsConfig, LightingConfig, Range
+from fleetsight.arena.settings import EffectsConfig, LightingConfig, Range
 
 _NOISE_BANK_SIZE = 4
 

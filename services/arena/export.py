@@ -24,9 +24,9 @@ import cv2
 import numpy as np
 
 from fleetsight.arena.camera import Camera
-from fleetsight.arena.config import ArenaConfig
 from fleetsight.arena.scene import Arena
 from fleetsight.arena.seeds import require_evaluation_seed, require_training_seed
+from fleetsight.arena.settings import ArenaConfig
 from fleetsight.arena.truth import VISIBLE, FrameTruth, RobotTruth
 from fleetsight.robots.registry import RobotRegistry
 

@@ -18,7 +18,6 @@ import cv2
 import numpy as np
 
 from fleetsight.arena.camera import Camera
-from fleetsight.arena.config import RenderConfig
 from fleetsight.arena.effects import (
     DepthSensor,
     Lighting,
@@ -36,6 +35,7 @@ from fleetsight.arena.ordering import (
     drawing_order,
     find_separating_planes,
 )
+from fleetsight.arena.settings import RenderConfig
 from fleetsight.arena.truth import SceneRobot
 
 _NEAR_M = 0.05

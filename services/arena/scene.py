@@ -17,10 +17,10 @@ import numpy as np
 import yaml
 
 from fleetsight.arena.camera import Camera
-from fleetsight.arena.config import ArenaConfig, CameraConfig
 from fleetsight.arena.models import RobotModel, build_robot_models
 from fleetsight.arena.motion import MotionSimulator, Region, Trajectory, planar_poses_to_matrices
 from fleetsight.arena.render import Renderer
+from fleetsight.arena.settings import ArenaConfig, CameraConfig
 from fleetsight.arena.truth import FrameTruth, SceneRobot, compute_truth
 from fleetsight.robots.registry import RobotRegistry, load_registry
 

@@ -10,7 +10,7 @@ from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.proto import keys
 from fleetsight.proto.messages import FrameHeader
 
-from .config import CameraSettings
+from .settings import CameraSettings
 from .sources.base import FrameSource
 
 SERVICE = "camera"

@@ -14,7 +14,7 @@ from fleetsight.proto import keys
 from fleetsight.proto.messages import Detection, DetectionSet
 
 from .colour_blob import ColourBlobDetector, ColourBlobSettings
-from .config import DetectorSettings, NetworkDetectorSettings
+from .settings import DetectorSettings, NetworkDetectorSettings
 
 SERVICE = "detector"
 

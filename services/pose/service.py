@@ -20,8 +20,8 @@ from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.proto import keys
 from fleetsight.proto.messages import Detection, DetectionSet, Pose, PoseFailure, PoseSet, TrackSet
 
-from .config import PoseSettings
 from .planar import PlanarSolver, PlanarSolverSettings
+from .settings import PoseSettings
 
 SERVICE = "pose"
 _PRIOR_MAX_FRAMES_MISSED = 1

@@ -26,7 +26,7 @@ from typing import IO
 from fleetsight.common.settings import SUPERVISOR_PID_ENV
 from fleetsight.settings import FleetSightSettings
 
-from .config import RestartPolicy
+from .settings import RestartPolicy
 
 ROUTER = "router"
 _POLL_S = 0.1

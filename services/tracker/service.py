@@ -20,13 +20,13 @@ from fleetsight.common.runtime import InboundSample, ServiceRuntime
 from fleetsight.proto import keys
 from fleetsight.proto.messages import DetectionSet, Envelope, PoseSet, Track, TrackSet
 
-from .config import TrackerSettings
 from .deepsort.bookkeeping import TrackIdAllocator
 from .deepsort.observation import Observation, build_observations
 from .deepsort.settings import DeepSortSettings
 from .deepsort.tracker import DeepSortTracker, TrackerState
 from .nearest import NearestNeighbourTracker, frame_interval_s
 from .nearest import Observation as FloorObservation
+from .settings import TrackerSettings
 from .state_io import TrackerStateError, state_from_dict, state_to_dict
 
 SERVICE = "tracker"

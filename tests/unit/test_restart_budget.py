@@ -1,5 +1,5 @@
 from fleetsight.settings import FleetSightSettings
-from fleetsight.supervisor.config import RestartPolicy
+from fleetsight.supervisor.settings import RestartPolicy
 from fleetsight.supervisor.supervisor import RestartBudget, _tcp_endpoint, child_specs
 
 

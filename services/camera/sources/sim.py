@@ -13,8 +13,8 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from fleetsight.arena.camera import Camera
-from fleetsight.arena.config import ArenaConfig
 from fleetsight.arena.scene import Arena
+from fleetsight.arena.settings import ArenaConfig
 from fleetsight.arena.truth import FrameTruth
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.geometry import quaternion_from_rotation

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from fleetsight.arena.camera import Camera
-from fleetsight.arena.config import RenderConfig
 from fleetsight.arena.render import Renderer
+from fleetsight.arena.settings import RenderConfig
 from fleetsight.arena.truth import OCCLUDED, OUTSIDE, VISIBLE, SceneRobot, compute_truth
 
 TOP, BOTTOM = slice(0, 11), slice(11, 22)

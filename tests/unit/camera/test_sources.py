@@ -6,8 +6,8 @@ import pytest
 from support import free_port
 
 from fleetsight.arena.scene import camera_from_config
-from fleetsight.camera.config import CameraSettings
 from fleetsight.camera.service import make_source
+from fleetsight.camera.settings import CameraSettings
 from fleetsight.camera.sources.device import (
     DeviceSource,
     DeviceSourceSettings,

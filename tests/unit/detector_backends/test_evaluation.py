@@ -231,7 +231,7 @@ def test_the_flip_test_needs_the_refiner(capsys):
 def test_the_detector_setting_refuses_a_flip_test_without_refiner():
     from pydantic import ValidationError
 
-    from fleetsight.detector.config import NetworkDetectorSettings
+    from fleetsight.detector.settings import NetworkDetectorSettings
 
     with pytest.raises(ValidationError, match="refiner_flip_test is set but refiner is false"):
         NetworkDetectorSettings(refiner=False, refiner_flip_test=True)

@@ -8,8 +8,8 @@ from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.errors import MessageRejected
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.pose.calibration.watcher import CalibrationDirectory
-from fleetsight.pose.config import PoseSettings
 from fleetsight.pose.service import PoseService
+from fleetsight.pose.settings import PoseSettings
 
 
 def test_calibration_files_are_reloaded_on_change(tmp_path):
