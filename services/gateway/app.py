@@ -19,6 +19,7 @@ from fastapi.staticfiles import StaticFiles
 from fleetsight.settings import FleetSightSettings
 
 from .bridge import ZenohBridge
+from .dependencies import GatewayContext
 from .errors import install_error_handlers
 from .routers import health, poses, streams, tracks
 from .state import LiveState
@@ -53,9 +54,9 @@ def create_app(
         description="Tracks and 6D poses of every robot, over REST and WebSocket.",
         lifespan=lifespan,
     )
-    app.state.settings = settings
-    app.state.live = bridge.state if bridge else state
-    app.state.hub = hub
+    app.state.gateway = GatewayContext(
+        settings=settings.gateway, live=bridge.state if bridge else state, hub=hub
+    )
     install_error_handlers(app)
     for module in (health, tracks, poses, streams):
         app.include_router(module.router)

@@ -1,10 +1,12 @@
-"""Zenoh to gateway: subscribes to tracks, poses, status and liveliness, feeds LiveState and the hub."""
+"""Zenoh to gateway: subscribes to tracks, poses, status and liveliness; feeds LiveState and the
+stream hub."""
 
 from __future__ import annotations
 
 import asyncio
 import threading
 import time
+from typing import Protocol
 
 import zenoh
 
@@ -15,9 +17,15 @@ from fleetsight.proto import keys
 from fleetsight.proto.messages import PoseSet, ServiceStatus, TrackSet
 
 from .state import LiveState
-from .streams import StreamHub
+from .streams import Message, StreamHub, StreamKind
 
 SERVICE = "gateway"
+
+
+class _Declared(Protocol):
+    """A declared Zenoh entity, as the bridge uses it (zenoh's stubs leave undeclare untyped)."""
+
+    def undeclare(self) -> None: ...
 
 
 class ZenohBridge:
@@ -29,7 +37,7 @@ class ZenohBridge:
         self.hub = hub
         self._loop: asyncio.AbstractEventLoop | None = None
         self._worker: threading.Thread | None = None
-        self._liveliness: zenoh.Subscriber | None = None
+        self._liveliness: _Declared | None = None
 
     def start(self, loop: asyncio.AbstractEventLoop) -> None:
         self._loop = loop
@@ -61,14 +69,18 @@ class ZenohBridge:
         except ValueError as error:
             raise InvalidMessage(str(error)) from error
         if topic == "tracks":
-            message = decode_message(sample.payload, TrackSet)
-            self.state.put_tracks(message)
+            tracks = decode_message(sample.payload, TrackSet)
+            self.state.put_tracks(tracks)
+            self._fan_out("tracks", tracks, start_ns)
         else:
-            message = decode_message(sample.payload, PoseSet)
-            self.state.put_poses(message)
+            poses = decode_message(sample.payload, PoseSet)
+            self.state.put_poses(poses)
+            self._fan_out("poses", poses, start_ns)
+
+    def _fan_out(self, kind: StreamKind, message: Message, start_ns: int) -> None:
         self.runtime.record_output(message, start_ns)
         if self._loop is not None:
-            self._loop.call_soon_threadsafe(self.hub.publish, topic, message)
+            self._loop.call_soon_threadsafe(self.hub.publish, kind, message)
 
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
         try:

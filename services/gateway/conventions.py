@@ -16,7 +16,7 @@ R' = A R Bᵀ and t' = A t. Angular velocities are pseudo-vectors: ω' = det(A) 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import numpy as np
 
@@ -25,6 +25,11 @@ from fleetsight.common.geometry import quaternion_from_rotation, rotation_from_q
 Frame = Literal["enu", "ned", "unity"]
 QuaternionOrder = Literal["xyzw", "wxyz"]
 Units = Literal["m", "mm"]
+# The accepted values, for the query parsers (params.py) and the API docs; the Literals stay the one
+# definition.
+FRAMES: tuple[Frame, ...] = get_args(Frame)
+QUATERNION_ORDERS: tuple[QuaternionOrder, ...] = get_args(QuaternionOrder)
+UNITS: tuple[Units, ...] = get_args(Units)
 
 _ENU_TO_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 _FLU_TO_FRD = np.diag([1.0, -1.0, -1.0])
@@ -112,7 +117,8 @@ class Convention:
         jacobian = np.zeros((6, 6))
         jacobian[:3, :3] = world * self._scale
         jacobian[3:, 3:] = np.linalg.det(world) * world
-        return (jacobian @ np.asarray(covariance) @ jacobian.T).tolist()
+        converted: list[list[float]] = (jacobian @ np.asarray(covariance) @ jacobian.T).tolist()
+        return converted
 
     @property
     def _scale(self) -> float:

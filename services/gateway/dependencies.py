@@ -2,28 +2,52 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Annotated
 
 from fastapi import Query, Request
+from starlette.requests import HTTPConnection
 
-from .conventions import Convention
-from .params import parse_convention
+from .conventions import FRAMES, QUATERNION_ORDERS, UNITS, Convention
+from .params import describe_choices, parse_convention
+from .settings import GatewaySettings
 from .state import LiveState
 from .streams import StreamHub
 
+_NATIVE = Convention()
+
+
+@dataclass(frozen=True)
+class GatewayContext:
+    """What every route shares, set once by create_app (as ``app.state.gateway``)."""
+
+    settings: GatewaySettings
+    live: LiveState
+    hub: StreamHub
+
+
+def gateway_context(connection: HTTPConnection) -> GatewayContext:
+    """The context of the app serving this request or WebSocket."""
+    context = connection.app.state.gateway
+    if not isinstance(context, GatewayContext):
+        raise TypeError("the gateway app was not built by create_app (no GatewayContext)")
+    return context
+
+
+def gateway_settings(request: Request) -> GatewaySettings:
+    return gateway_context(request).settings
+
 
 def live_state(request: Request) -> LiveState:
-    return request.app.state.live
-
-
-def stream_hub(request: Request) -> StreamHub:
-    return request.app.state.hub
+    return gateway_context(request).live
 
 
 def client_convention(
-    frame: Annotated[str | None, Query(description="enu (default), ned or unity")] = None,
-    quaternion: Annotated[str | None, Query(description="xyzw (default) or wxyz")] = None,
-    units: Annotated[str | None, Query(description="m (default) or mm")] = None,
+    frame: Annotated[str | None, Query(description=describe_choices(FRAMES, _NATIVE.frame))] = None,
+    quaternion: Annotated[
+        str | None, Query(description=describe_choices(QUATERNION_ORDERS, _NATIVE.quaternion))
+    ] = None,
+    units: Annotated[str | None, Query(description=describe_choices(UNITS, _NATIVE.units))] = None,
 ) -> Convention:
     """The client's coordinate convention from the query (see conventions.py)."""
     return parse_convention(frame, quaternion, units)

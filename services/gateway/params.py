@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import re
+from typing import TypeVar
 
 from fleetsight.proto.messages import CAMERA_ID_PATTERN, Track
 
-from .conventions import Convention
+from .conventions import FRAMES, QUATERNION_ORDERS, UNITS, Convention
 from .errors import BadParameter
 
 _CAMERA = re.compile(CAMERA_ID_PATTERN)
@@ -70,13 +71,32 @@ def track_matches(track: Track, class_filter: int | str | None, ids: frozenset[i
     return True
 
 
-_CHOICES = {"frame": ("enu", "ned", "unity"), "quaternion": ("xyzw", "wxyz"), "units": ("m", "mm")}
-
-
 def parse_convention(frame: str | None, quaternion: str | None, units: str | None) -> Convention:
-    """The client's coordinate convention; FleetSight's own (enu, xyzw, m) for absent values."""
-    values = {"frame": frame or "enu", "quaternion": quaternion or "xyzw", "units": units or "m"}
-    for name, value in values.items():
-        if value not in _CHOICES[name]:
-            raise BadParameter(name, f"{value!r} is not one of {', '.join(_CHOICES[name])}")
-    return Convention(**values)
+    """The client's coordinate convention; FleetSight's own (Convention's defaults) for absent
+    values."""
+    native = Convention()
+    return Convention(
+        frame=_choice("frame", frame, FRAMES, native.frame),
+        quaternion=_choice("quaternion", quaternion, QUATERNION_ORDERS, native.quaternion),
+        units=_choice("units", units, UNITS, native.units),
+    )
+
+
+def describe_choices(options: tuple[str, ...], default: str) -> str:
+    """'enu (default), ned or unity': a parameter's values for the API docs."""
+    named = [f"{option} (default)" if option == default else option for option in options]
+    return named[0] if len(named) == 1 else f"{', '.join(named[:-1])} or {named[-1]}"
+
+
+_Option = TypeVar("_Option", bound=str)
+
+
+def _choice(
+    name: str, value: str | None, options: tuple[_Option, ...], default: _Option
+) -> _Option:
+    if value is None or value == "":
+        return default
+    for option in options:
+        if value == option:
+            return option
+    raise BadParameter(name, f"{value!r} is not one of {', '.join(options)}")

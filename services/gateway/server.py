@@ -20,8 +20,7 @@ log = logging.getLogger("fleetsight.gateway")
 
 def serve(settings: FleetSightSettings, *, instance: str) -> int:
     """Serve until SIGINT/SIGTERM (uvicorn handles both); the process exit code."""
-    session = open_session(settings.zenoh)
-    try:
+    with open_session(settings.zenoh) as session:  # closed on the way out, whatever happens
         runtime = ServiceRuntime(
             session, SERVICE, instance, status_period_s=settings.status_period_s
         )
@@ -39,5 +38,3 @@ def serve(settings: FleetSightSettings, *, instance: str) -> int:
         server = uvicorn.Server(config)
         server.run()
         return 0 if server.started else 1
-    finally:
-        session.close()

@@ -10,7 +10,7 @@ import asyncio
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 from fleetsight.proto.messages import PoseSet, TrackSet
 
@@ -24,7 +24,7 @@ Message = TrackSet | PoseSet
 class StreamFilter:
     camera: str | None = None
     ids: frozenset[int] | None = None
-    """Track ids (tracks stream) or detection indices are not filtered for poses."""
+    """Track ids to keep (tracks stream only: poses are not filtered by id)."""
 
     def apply(self, message: Message) -> Message | None:
         """The message narrowed to the filter, or None if it is for another camera."""
@@ -63,7 +63,7 @@ class StreamClient:
         self.pending.move_to_end(narrowed.camera_id)
         self.wake.set()
 
-    async def next_envelope(self) -> dict:
+    async def next_envelope(self) -> dict[str, Any]:
         """Wait for a message and the client's rate limit; the JSON-ready envelope to send."""
         while not self.pending:
             self.wake.clear()
@@ -85,7 +85,8 @@ class StreamClient:
 
 
 class StreamHub:
-    """Owned by the event loop; ``publish`` must run on it (the bridge uses call_soon_threadsafe)."""
+    """Owned by the event loop; ``publish`` must run on it (the bridge uses
+    call_soon_threadsafe)."""
 
     def __init__(self) -> None:
         self._clients: set[StreamClient] = set()

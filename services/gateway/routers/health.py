@@ -3,19 +3,23 @@
 from __future__ import annotations
 
 import time
-from typing import Annotated
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Depends
 
-from ..dependencies import live_state
+from ..dependencies import gateway_settings, live_state
+from ..settings import GatewaySettings
 from ..state import LiveState
 
 router = APIRouter(prefix="/v1", tags=["health"])
 
 
 @router.get("/health", summary="Services alive (from liveliness) with their last status")
-def health(request: Request, state: Annotated[LiveState, Depends(live_state)]) -> dict:
-    timeout_s = request.app.state.settings.gateway.alive_timeout_s
+def health(
+    settings: Annotated[GatewaySettings, Depends(gateway_settings)],
+    state: Annotated[LiveState, Depends(live_state)],
+) -> dict[str, Any]:
+    timeout_s = settings.alive_timeout_s
     services = []
     healthy = True
     for row in state.health():
@@ -36,7 +40,7 @@ def health(request: Request, state: Annotated[LiveState, Depends(live_state)]) -
 
 
 @router.get("/cameras", summary="Cameras seen, with their latest frame and camera status")
-def cameras(state: Annotated[LiveState, Depends(live_state)]) -> dict:
+def cameras(state: Annotated[LiveState, Depends(live_state)]) -> dict[str, Any]:
     now_ns = time.time_ns()
     camera_status = {
         row.status.camera_id: row.status

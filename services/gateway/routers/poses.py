@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query
 
@@ -20,7 +20,7 @@ def list_poses(
     convention: Annotated[Convention, Depends(client_convention)],
     camera: Annotated[str | None, Query(description="only this camera")] = None,
     class_: Annotated[str | None, Query(alias="class", description="class id or name")] = None,
-) -> dict:
+) -> dict[str, Any]:
     camera_id, class_filter = parse_camera(camera), parse_class(class_)
     sets = []
     for pose_set in state.poses().values():

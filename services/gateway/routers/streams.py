@@ -13,6 +13,7 @@ import asyncio
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
+from ..dependencies import gateway_context
 from ..errors import BadParameter
 from ..params import parse_camera, parse_convention, parse_ids, parse_rate
 from ..streams import StreamClient, StreamFilter, StreamKind
@@ -45,7 +46,7 @@ async def _serve(websocket: WebSocket, kind: StreamKind) -> None:
         )
         await websocket.close(code=_POLICY_VIOLATION, reason=error.message[:120])
         return
-    hub = websocket.app.state.hub
+    hub = gateway_context(websocket).hub
     hub.add(client)
     receiver = asyncio.create_task(_drain_incoming(websocket))
     try:
@@ -71,7 +72,7 @@ def _client_from_query(websocket: WebSocket, kind: StreamKind) -> StreamClient:
     unknown = sorted(set(query) - allowed)
     if unknown:
         raise BadParameter(unknown[0], f"unknown parameter; allowed: {', '.join(sorted(allowed))}")
-    maximum_hz = websocket.app.state.settings.gateway.max_stream_rate_hz
+    maximum_hz = gateway_context(websocket).settings.max_stream_rate_hz
     rate_hz = parse_rate(query.get("max_rate_hz"), maximum_hz)
     stream_filter = StreamFilter(
         camera=parse_camera(query.get("camera")), ids=parse_ids(query.get("ids"), "ids")

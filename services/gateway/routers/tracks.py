@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, HTTPException, Path, Query
 
@@ -21,7 +21,7 @@ def list_tracks(
     camera: Annotated[str | None, Query(description="only this camera")] = None,
     class_: Annotated[str | None, Query(alias="class", description="class id or name")] = None,
     id: Annotated[str | None, Query(description="track ids, comma separated")] = None,
-) -> dict:
+) -> dict[str, Any]:
     """One TrackSet per camera (the newest), narrowed to the filters, in the asked convention."""
     camera_id, class_filter, ids = parse_camera(camera), parse_class(class_), parse_ids(id)
     sets = []
@@ -41,7 +41,7 @@ def get_track(
     state: Annotated[LiveState, Depends(live_state)],
     convention: Annotated[Convention, Depends(client_convention)],
     track_id: Annotated[int, Path(ge=0, description="track id")],
-) -> dict:
+) -> dict[str, Any]:
     for track_set in state.tracks().values():
         for track in track_set.tracks:
             if track.track_id == track_id:
