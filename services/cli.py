@@ -1,8 +1,9 @@
 """The `fleetsight` command: thin; each package registers its own sub-commands.
 
 Verbs that several packages share (bench, eval, train, export, sim, calibrate) are named here; a
-package's ``commands.py`` adds its commands with ``register(registry)`` (see CommandRegistry). Command modules
-import nothing heavy at import time: handlers import what they need when they run.
+package's ``commands.py`` adds its commands with ``register(registry)`` (see CommandRegistry).
+Command modules import nothing heavy at import time: handlers import what they need when they run
+(tests/unit/system/test_process_imports.py checks what each service's process loads).
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ import importlib
 import logging
 import os
 import sys
+from collections.abc import Callable
+from typing import TYPE_CHECKING, TypeAlias
 
 from fleetsight.common.errors import FleetSightError
 
@@ -43,8 +46,9 @@ def main(argv: list[str] | None = None) -> int:
         datefmt="%H:%M:%S",
     )
     logging.getLogger("httpx").setLevel(logging.WARNING)
+    handler: Callable[[argparse.Namespace], int] = arguments.handler
     try:
-        return arguments.handler(arguments)
+        return handler(arguments)
     except FleetSightError as error:
         print(f"fleetsight: error: {error}", file=sys.stderr)
         return 2
@@ -52,12 +56,16 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+if TYPE_CHECKING:  # argparse's class is generic only in typeshed
+    _Subcommands: TypeAlias = argparse._SubParsersAction[argparse.ArgumentParser]
+
+
 class CommandRegistry:
     """Where command modules add their commands: top-level ones, or nouns under a shared verb."""
 
-    def __init__(self, top: argparse._SubParsersAction) -> None:
+    def __init__(self, top: _Subcommands) -> None:
         self._top = top
-        self._verbs: dict[str, argparse._SubParsersAction] = {}
+        self._verbs: dict[str, _Subcommands] = {}
 
     def command(self, name: str, help: str) -> argparse.ArgumentParser:
         return self._top.add_parser(name, help=help)

@@ -48,8 +48,7 @@ def run_service(
     except ValueError as error:
         raise FleetSightError(str(error)) from error
     stop_requested = _catch_stop_signals()
-    session = open_session(zenoh_settings)
-    try:
+    with open_session(zenoh_settings) as session:  # closed on the way out, whatever happens
         runtime = ServiceRuntime(
             session,
             service,
@@ -61,8 +60,6 @@ def run_service(
         runtime.start()
         log.info("%s %s started (pid %d)", service, runtime.instance, os.getpid())
         return _run_until_stopped(loop, runtime, stop_requested)
-    finally:
-        session.close()
 
 
 def _service_loop(
@@ -92,7 +89,8 @@ def _service_loop(
 
 
 def _catch_stop_signals() -> list[int]:
-    """From now on SIGINT and SIGTERM only append to the returned list (checked by the main loop)."""
+    """From now on SIGINT and SIGTERM only append to the returned list (the main loop checks
+    it)."""
     stop_requested: list[int] = []
 
     def on_signal(signum: int, _frame: object) -> None:

@@ -1,7 +1,8 @@
 """The system configuration: one file describes every service, `fleetsight up` and `run` alike.
 
 Every section has defaults, so an empty file (or none) is the built-in demo: one simulated arena
-camera, the keypoint network, PnP-FT and DeepSORT, every service on loopback. See deploy/fleetsight.yaml for an annotated example.
+camera, the keypoint network, PnP-FT and DeepSORT, every service on loopback. See
+deploy/fleetsight.yaml for an annotated example.
 """
 
 from __future__ import annotations
@@ -51,6 +52,5 @@ class FleetSightSettings(RootSettings):
         for camera in self.cameras:
             if camera.id == camera_id:
                 return camera
-        raise ValueError(
-            f"no camera {camera_id!r} in the config (cameras: {', '.join(c.id for c in self.cameras)})"
-        )
+        known = ", ".join(c.id for c in self.cameras)
+        raise ValueError(f"no camera {camera_id!r} in the config (cameras: {known})")

@@ -5,6 +5,9 @@ The `fleetsight` import package is assembled from two folders (services/ is `fle
 import-linter's graph builder (grimp) and mypy walk folders and see only one. So this script first
 mirrors the package as it is imported, one symlink per source file, under .lint/fleetsight/, points
 both tools at that mirror, and prints their findings with the real paths.
+
+The clients (clients/) are scripts, not part of the package: a second mypy run checks them, strict,
+as files; they import nothing of FleetSight's (tests/unit/system/test_process_imports.py checks it).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 MIRROR = ROOT / ".lint"
 PACKAGE_FOLDERS = {"services": "fleetsight", "proto": "fleetsight/proto"}
 RUFF_PATHS = ["services", "proto", "clients", "tests", "tools", "setup.py"]
+CLIENT_PATHS = ["clients"]
 
 
 def build_mirror() -> dict[str, str]:
@@ -46,7 +50,7 @@ def run(step: str, command: list[str], real_of: dict[str, str], env: dict[str, s
     output = result.stdout + result.stderr
     for mirrored, real in real_of.items():
         output = output.replace(mirrored, real)
-    if result.returncode != 0 or step == "mypy":
+    if result.returncode != 0 or step.startswith("mypy"):
         print(output.rstrip())
     return result.returncode == 0
 
@@ -60,6 +64,7 @@ def main() -> int:
         ("ruff format", [str(binaries / "ruff"), "format", "--check", *RUFF_PATHS]),
         ("import contracts", [str(binaries / "lint-imports"), "--no-cache"]),
         ("mypy", [str(binaries / "mypy"), "-p", "fleetsight", "-p", "tools"]),
+        ("mypy clients", [str(binaries / "mypy"), "--strict", *CLIENT_PATHS]),
     ]
     failed = [step for step, command in steps if not run(step, command, real_of, env)]
     if failed:

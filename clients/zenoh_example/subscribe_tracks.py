@@ -15,12 +15,16 @@ import json
 import queue
 import sys
 import time
+from collections.abc import Callable
+from typing import Any
 
 import zenoh
 
+Validator = Callable[[dict[str, Any]], None]
+
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="Zenoh router endpoint")
     parser.add_argument("--camera", default="*", help="camera id, or * for all")
     parser.add_argument("--count", type=int, default=0, help="stop after N messages (0: never)")
@@ -56,24 +60,29 @@ def main() -> int:
     return 0
 
 
-def _validator(schema_path: str | None):
+def _validator(schema_path: str | None) -> Validator:
     if schema_path is None:
         return lambda message: None
     import jsonschema
 
     with open(schema_path, encoding="utf-8") as file:
         schema = json.load(file)
-    return lambda message: jsonschema.validate(message, schema)
+
+    def validate(message: dict[str, Any]) -> None:
+        jsonschema.validate(message, schema)
+
+    return validate
 
 
-def _print(message: dict) -> None:
+def _print(message: dict[str, Any]) -> None:
     age_ms = (time.time_ns() - message["capture_ns"]) / 1e6
-    tracks = ", ".join(
-        f"#{t['track_id']} ({t['pose']['translation_m'][0]:+.3f}, {t['pose']['translation_m'][1]:+.3f}) m"
-        for t in message["tracks"]
-        if t["pose"] is not None
-    )
+    tracks = ", ".join(_position(t) for t in message["tracks"] if t["pose"] is not None)
     print(f"{message['camera_id']} frame {message['seq']} age {age_ms:.1f} ms: {tracks}")
+
+
+def _position(track: dict[str, Any]) -> str:
+    x, y = track["pose"]["translation_m"][:2]
+    return f"#{track['track_id']} ({x:+.3f}, {y:+.3f}) m"
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import httpx
 
@@ -22,7 +23,7 @@ from fleetsight.common.errors import FleetSightError
 
 def bench_demo(
     seconds: float = 10.0, json_path: Path | None = None, url: str = "http://127.0.0.1:8000"
-) -> dict:
+) -> dict[str, Any]:
     started = time.monotonic()
     process = subprocess.Popen(
         [sys.executable, "-m", "fleetsight.cli", "demo"],
@@ -38,18 +39,19 @@ def bench_demo(
     finally:
         process.send_signal(signal.SIGINT)
         process.wait(timeout=30)
+    age = {
+        "median": round(statistics.median(ages_ms), 2),
+        "p90": round(statistics.quantiles(ages_ms, n=10)[-1], 2),
+    }
     result = {
         "time_to_first_track_s": round(first_track_s, 2),
         "gateway_fps": round(fps, 2),
-        "track_age_on_receipt_ms": {
-            "median": round(statistics.median(ages_ms), 2),
-            "p90": round(statistics.quantiles(ages_ms, n=10)[-1], 2),
-        },
+        "track_age_on_receipt_ms": age,
         "seconds_sampled": seconds,
     }
     print(
-        f"sustained {fps:.1f} fps at the gateway; age on receipt (capture to WebSocket client) median "
-        f"{result['track_age_on_receipt_ms']['median']:.1f} ms, p90 {result['track_age_on_receipt_ms']['p90']:.1f} ms"
+        f"sustained {fps:.1f} fps at the gateway; age on receipt (capture to WebSocket client) "
+        f"median {age['median']:.1f} ms, p90 {age['p90']:.1f} ms"
     )
     if json_path is not None:
         json_path.write_text(json.dumps(result, indent=2) + "\n")
@@ -57,7 +59,7 @@ def bench_demo(
 
 
 def _wait_for_tracks(
-    process: subprocess.Popen, url: str, started: float, timeout_s: float = 120
+    process: subprocess.Popen[bytes], url: str, started: float, timeout_s: float = 120
 ) -> float:
     while time.monotonic() - started < timeout_s:
         if process.poll() is not None:
@@ -77,14 +79,15 @@ def _sample(url: str, seconds: float) -> tuple[float, list[float]]:
     """TrackSets per second over the WebSocket stream, and each one's age on receipt (ms)."""
     from websockets.sync.client import connect
 
-    ages_ms, seqs = [], []
+    ages_ms: list[float] = []
+    received = 0
     deadline = time.monotonic() + seconds
     with connect(url.replace("http", "ws", 1) + "/v1/stream/tracks", open_timeout=10) as socket:
         first_at = None
         while time.monotonic() < deadline:
             message = json.loads(socket.recv(timeout=5))
             ages_ms.append((time.time_ns() - message["data"]["capture_ns"]) / 1e6)
-            seqs.append(message["data"]["seq"])
+            received += 1
             first_at = first_at or time.monotonic()
-        elapsed = time.monotonic() - first_at
-    return (len(seqs) - 1) / max(elapsed, 1e-9), ages_ms
+        elapsed = time.monotonic() - (first_at or deadline)
+    return (received - 1) / max(elapsed, 1e-9), ages_ms

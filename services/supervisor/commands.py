@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
+    from fleetsight.settings import FleetSightSettings
 
 URL_TEMPLATE = "http://{host}:{port}"
 
@@ -36,7 +37,7 @@ def register(registry: CommandRegistry) -> None:
     schema.set_defaults(handler=_schema)
 
 
-def load(config: str | None):
+def load(config: str | None) -> FleetSightSettings:
     from fleetsight.common.settings import load_settings
     from fleetsight.settings import FleetSightSettings
 

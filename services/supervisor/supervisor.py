@@ -60,7 +60,7 @@ class RestartBudget:
         if ran_for_s >= self.policy.healthy_after_s:
             self._consecutive_failures = 0
         self._consecutive_failures += 1
-        delay = self.policy.backoff_initial_s * 2 ** (self._consecutive_failures - 1)
+        delay = self.policy.backoff_initial_s * 2.0 ** (self._consecutive_failures - 1)
         return min(delay, self.policy.backoff_max_s)
 
 
@@ -187,19 +187,22 @@ class Supervisor:
         return bool(self._stop_signal)
 
     def _stop_all(self) -> None:
-        running = [c for c in reversed(self._children) if c.process and c.process.poll() is None]
-        for child in running:
-            _signal_group(child.process, signal.SIGTERM)
+        running = [
+            (child.spec.name, child.process)
+            for child in reversed(self._children)
+            if child.process is not None and child.process.poll() is None
+        ]
+        for _, process in running:
+            _signal_group(process, signal.SIGTERM)
         deadline = time.monotonic() + self.policy.stop_timeout_s
-        for child in running:
+        for name, process in running:
             try:
-                child.process.wait(timeout=max(0.0, deadline - time.monotonic()))
+                process.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                self.say(
-                    f"{child.spec.name} ignored SIGTERM for {self.policy.stop_timeout_s:g} s; killing it"
-                )
-                _signal_group(child.process, signal.SIGKILL)
-                child.process.wait()
+                timeout_s = self.policy.stop_timeout_s
+                self.say(f"{name} ignored SIGTERM for {timeout_s:g} s; killing it")
+                _signal_group(process, signal.SIGKILL)
+                process.wait()
         for child in self._children:
             if child.log_thread is not None:
                 child.log_thread.join(timeout=2)
@@ -220,7 +223,7 @@ def child_specs(settings: FleetSightSettings, config_path: str | None) -> list[C
     """The router (if enabled) then each configured service; one camera child per camera."""
     base = [sys.executable, "-m", "fleetsight.cli", "run"]
     config = ["--config", str(config_path)] if config_path else []
-    specs = []
+    specs: list[ChildSpec] = []
     if settings.router.enabled:
         specs.append(
             ChildSpec(
