@@ -14,12 +14,15 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from fleetsight.common.errors import FleetSightError
 from fleetsight.common.runtime import ServiceRuntime, default_instance_name
 from fleetsight.common.settings import SUPERVISOR_PID_ENV
 from fleetsight.common.zenoh_session import open_session
-from fleetsight.settings import FleetSightSettings
+
+if TYPE_CHECKING:  # building the parser imports this module (for SERVICES), not the settings
+    from fleetsight.settings import FleetSightSettings
 
 SERVICES = ("router", "camera", "detector", "pose", "tracker", "gateway")
 _PR_SET_PDEATHSIG = 1
@@ -56,15 +59,17 @@ def run_service(
             camera_scope=camera.id if camera else "*",
             status_period_s=settings.status_period_s,
         )
-        loop = _service_loop(service, runtime, settings, camera_id)
+        loop = service_loop(service, runtime, settings, camera_id)
         runtime.start()
         log.info("%s %s started (pid %d)", service, runtime.instance, os.getpid())
         return _run_until_stopped(loop, runtime, stop_requested)
 
 
-def _service_loop(
+def service_loop(
     service: str, runtime: ServiceRuntime, settings: FleetSightSettings, camera_id: str | None
 ) -> Callable[[], None]:
+    """The service built as `fleetsight run` builds it (models loaded, sources opened); its loop,
+    not yet running. Any service but the gateway, which serves HTTP instead (gateway.server)."""
     if service == "router":
         return runtime.wait_until_stopped
     if service == "camera":

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 
 import uvicorn
+import zenoh
 
 from fleetsight.common.runtime import ServiceRuntime
 from fleetsight.common.zenoh_session import open_session
@@ -21,20 +22,24 @@ log = logging.getLogger("fleetsight.gateway")
 def serve(settings: FleetSightSettings, *, instance: str) -> int:
     """Serve until SIGINT/SIGTERM (uvicorn handles both); the process exit code."""
     with open_session(settings.zenoh) as session:  # closed on the way out, whatever happens
-        runtime = ServiceRuntime(
-            session, SERVICE, instance, status_period_s=settings.status_period_s
-        )
-        bridge = ZenohBridge(runtime, LiveState(), StreamHub())
-        app = create_app(settings, bridge=bridge)
-        config = uvicorn.Config(
-            app,
-            host=settings.gateway.host,
-            port=settings.gateway.port,
-            log_level=settings.log_level,
-            access_log=False,
-            ws="websockets-sansio",
-        )
+        server = build_server(settings, session, instance)
         log.info("gateway listening on http://%s:%d", settings.gateway.host, settings.gateway.port)
-        server = uvicorn.Server(config)
         server.run()
         return 0 if server.started else 1
+
+
+def build_server(
+    settings: FleetSightSettings, session: zenoh.Session, instance: str
+) -> uvicorn.Server:
+    """The app, its Zenoh bridge on ``session``, and the uvicorn server for them (not started)."""
+    runtime = ServiceRuntime(session, SERVICE, instance, status_period_s=settings.status_period_s)
+    bridge = ZenohBridge(runtime, LiveState(), StreamHub())
+    config = uvicorn.Config(
+        create_app(settings, bridge=bridge),
+        host=settings.gateway.host,
+        port=settings.gateway.port,
+        log_level=settings.log_level,
+        access_log=False,
+        ws="websockets-sansio",
+    )
+    return uvicorn.Server(config)

@@ -21,12 +21,14 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 from fleetsight.common.settings import SUPERVISOR_PID_ENV
-from fleetsight.settings import FleetSightSettings
 
 from .settings import RestartPolicy
+
+if TYPE_CHECKING:  # the caller loaded them (commands.load)
+    from fleetsight.settings import FleetSightSettings
 
 ROUTER = "router"
 _POLL_S = 0.1
