@@ -22,8 +22,8 @@ def module_systems(tmp_path_factory):
 
 @pytest.fixture(autouse=True, scope="session")
 def single_torch_thread():
-    """One torch thread in the test process: on a 2-core machine, two OpenMP threads competing with
-    the other processes of a test run convolutions 20-100x slower (they spin at barriers)."""
+    """One torch thread in the test process: OpenMP threads competing with the other processes of a
+    test run spin at barriers (tests/README.md, "Conventions", has the figure)."""
     import torch
 
     previous = torch.get_num_threads()

@@ -1,4 +1,5 @@
-"""The dashboard in a real browser (Debian's Chromium driven by Playwright) against a real system."""
+"""The dashboard in a real browser (Debian's Chromium, driven by Playwright) against a real
+system."""
 
 import shutil
 

@@ -1,4 +1,5 @@
-"""`fleetsight run` as a real process: clear errors for bad config and missing routers, clean stops."""
+"""`fleetsight run` as a real process: clear errors for bad config and missing routers, clean
+stops."""
 
 import signal
 import subprocess

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import box, ids_near, robot, run
+from deepsort_builders import box, ids_near, robot, run
 
 from fleetsight.tracker.deepsort import (
     DeepSortSettings,
