@@ -6,11 +6,12 @@
 
 Each builds what the command builds (parser, system settings, the service with its models and
 sources) and stops short of running loops or serving. The last stdout line is JSON:
-``{"modules": [...], "packages": [...], "importers": {module: importer}}``: every module in
-sys.modules, those of them that are packages, and for each module imported after the probe
-started, the module whose code asked for it first (``None`` where no Python frame did), in import
-order. Following importers from, say, ``cv2`` back to ``__main__`` gives the chain that pulled it
-in.
+``{"modules": [...], "packages": [...], "importers": {module: importer}, "requested": {...}}``:
+every module in sys.modules, those of them that are packages, and for each module imported after
+the probe started, the module whose code asked for it first (``None`` where no Python frame did),
+in import order. Following importers from, say, ``cv2`` back to ``__main__`` gives the chain that
+pulled it in. A package imported on the way to one of its submodules also gets, in "requested",
+the submodule its importer asked for (``fleetsight.arena`` for ``fleetsight.arena.commands``).
 """
 
 from __future__ import annotations
@@ -21,8 +22,12 @@ import json
 import sys
 from collections.abc import Sequence
 from types import FrameType, ModuleType
+from typing import TYPE_CHECKING
 
-_IMPORT_MACHINERY = ("importlib", "_frozen_importlib", "<frozen", __name__)
+if TYPE_CHECKING:  # imported by the scenarios themselves, after the log starts
+    import zenoh
+
+_IMPORT_MACHINERY = ("importlib", "_frozen_importlib", "_frozen_importlib_external")
 
 
 class ImporterLog(importlib.abc.MetaPathFinder):
@@ -31,6 +36,7 @@ class ImporterLog(importlib.abc.MetaPathFinder):
 
     def __init__(self) -> None:
         self.importers: dict[str, str | None] = {}
+        self.requested: dict[str, str] = {}
 
     def find_spec(
         self,
@@ -39,20 +45,28 @@ class ImporterLog(importlib.abc.MetaPathFinder):
         target: ModuleType | None = None,
     ) -> importlib.machinery.ModuleSpec | None:
         if fullname not in self.importers:
-            self.importers[fullname] = _importing_module(sys._getframe(1))
+            importer, requested = _importing_module(sys._getframe(1))
+            self.importers[fullname] = importer
+            if requested not in (None, fullname):
+                self.requested[fullname] = requested
         return None
 
 
-def _importing_module(frame: FrameType | None) -> str | None:
+def _importing_module(frame: FrameType | None) -> tuple[str | None, str | None]:
+    """The first module outside the import machinery up the stack, and the module it asked for
+    (the outermost ``_find_and_load``'s name: a parent package is loaded on the way to it)."""
+    requested = None
     while frame is not None:
-        name = frame.f_globals.get("__name__", "")
-        if not name.startswith(_IMPORT_MACHINERY):
-            return str(name)
+        name = str(frame.f_globals.get("__name__", ""))
+        if name.split(".")[0] not in _IMPORT_MACHINERY:
+            return name, requested
+        if frame.f_code.co_name == "_find_and_load":
+            requested = frame.f_locals.get("name", requested)
         frame = frame.f_back
-    return None
+    return None, requested
 
 
-def _isolated_session():  # noqa: ANN202 - zenoh.Session, imported late on purpose
+def _isolated_session() -> zenoh.Session:
     """A Zenoh peer on an ephemeral loopback port: the services' constructors may declare
     subscribers, and nothing must leave this process."""
     from fleetsight.common.settings import ZenohSettings
@@ -118,7 +132,12 @@ def main(argv: list[str]) -> int:
     sys.meta_path.remove(log)
     modules = dict(sys.modules)
     packages = sorted(name for name, module in modules.items() if hasattr(module, "__path__"))
-    report = {"modules": sorted(modules), "packages": packages, "importers": log.importers}
+    report = {
+        "modules": sorted(modules),
+        "packages": packages,
+        "importers": log.importers,
+        "requested": log.requested,
+    }
     print(json.dumps(report))
     return 0
 

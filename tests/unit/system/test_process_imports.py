@@ -113,6 +113,8 @@ class ProcessImports:
     packages: frozenset[str]
     importers: dict[str, str | None]
     """module -> the module whose code first asked for it, in import order."""
+    requested: dict[str, str]
+    """package -> the submodule its importer asked for, where that loaded the package."""
 
     def _counted(self, module: str) -> bool:
         if not module.startswith("fleetsight."):
@@ -141,7 +143,10 @@ class ProcessImports:
         shown = ", ".join(loaded[:6]) + (
             f", ... ({len(loaded)} modules)" if len(loaded) > 6 else ""
         )
-        return f"{group}: {shown}\n      pulled in by {culprit}: {' <- '.join(chain)}"
+        links = [
+            f"{m} (importing {self.requested[m]})" if m in self.requested else m for m in chain
+        ]
+        return f"{group}: {shown}\n      pulled in by {culprit}: {' <- '.join(links)}"
 
 
 def probe(*arguments: str) -> ProcessImports:
@@ -156,7 +161,10 @@ def probe(*arguments: str) -> ProcessImports:
     assert result.returncode == 0, f"the probe failed ({arguments}):\n{result.stderr[-4000:]}"
     report = json.loads(result.stdout.strip().splitlines()[-1])
     return ProcessImports(
-        frozenset(report["modules"]), frozenset(report["packages"]), report["importers"]
+        frozenset(report["modules"]),
+        frozenset(report["packages"]),
+        report["importers"],
+        report["requested"],
     )
 
 
@@ -193,10 +201,13 @@ def test_a_process_loads_only_what_its_allow_list_names(name: str, configs) -> N
         for group, watched in refused.items()
         if (line := imports.offences(group, watched)) is not None
     ]
-    assert not offences, (
-        f"`{name}` loads what its allow-list refuses (allowed here: "
-        f"{', '.join(sorted(scenario.allowed)) or 'none'}):\n    " + "\n    ".join(offences)
-    )
+    if offences:
+        allowed = ", ".join(sorted(scenario.allowed)) or "none"
+        pytest.fail(
+            f"`{name}` loads what its allow-list refuses (allowed here: {allowed}):\n    "
+            + "\n    ".join(offences),
+            pytrace=False,
+        )
 
 
 @pytest.mark.parametrize("script", CLIENT_SCRIPTS, ids=lambda path: path.name)
@@ -215,4 +226,7 @@ def test_a_client_script_imports_no_perception_and_no_torch_cv2_or_scipy(script:
     assert not static, f"{script.relative_to(REPO)} imports {', '.join(static)}"
     imports = probe("script", str(script))
     offences = [line for group, test in watched.items() if (line := imports.offences(group, test))]
-    assert not offences, f"{script.relative_to(REPO)} loads:\n    " + "\n    ".join(offences)
+    if offences:
+        pytest.fail(
+            f"{script.relative_to(REPO)} loads:\n    " + "\n    ".join(offences), pytrace=False
+        )
