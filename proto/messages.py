@@ -15,7 +15,7 @@ This module imports nothing from the rest of FleetSight.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -66,7 +66,7 @@ class Envelope(WireModel):
     capture_ns: Nanoseconds = Field(description="capture time (mid-exposure where known)")
     stages: list[Stage] = Field(default_factory=list)
 
-    def with_stage(self, name: str, start_ns: int, end_ns: int) -> Envelope:
+    def with_stage(self, name: str, start_ns: int, end_ns: int) -> Self:
         """A copy whose stage list has one more entry."""
         return self.model_copy(
             update={"stages": [*self.stages, Stage(name=name, start_ns=start_ns, end_ns=end_ns)]}

@@ -80,9 +80,10 @@ def _service_loop(
 
         return DetectorService(runtime, settings.detector).run
     if service == "pose":
+        from fleetsight.camera.calibration import effective_calibration
         from fleetsight.pose.service import PoseService
 
-        calibrations = {camera.id: camera.effective_calibration() for camera in settings.cameras}
+        calibrations = {camera.id: effective_calibration(camera) for camera in settings.cameras}
         return PoseService(runtime, settings.pose, calibrations, settings.robot).run
     if service == "tracker":
         from fleetsight.tracker.service import TrackerService

@@ -14,16 +14,14 @@ from typing import Any
 import cv2
 
 from fleetsight.arena.scene import Arena
-from fleetsight.arena.settings import ArenaConfig
-
-_PRESET_BY_FRAME = {"640x480": "d435i_640x480", "1920x1080": "d435i_1920x1080"}
+from fleetsight.arena.settings import PRESET_BY_FRAME, ArenaConfig
 
 
 def _bench_config(frame: str, robots: int, seed: int) -> ArenaConfig:
     return ArenaConfig.model_validate(
         {
             "seed": seed,
-            "camera": {"preset": _PRESET_BY_FRAME[frame], "height_m": 1.5 if robots <= 6 else 2.5},
+            "camera": {"preset": PRESET_BY_FRAME[frame], "height_m": 1.5 if robots <= 6 else 2.5},
             "motion": {"mode": "random", "robots": robots, "outside_margin_m": 0.0},
         }
     )

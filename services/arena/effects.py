@@ -54,19 +54,23 @@ class Lighting:
 
     def gain_at(self, time_s: float) -> float:
         """Overall brightness factor at time_s (slow drift, like daylight or dimming lights)."""
-        return self.gain * (
-            1.0
-            + self.flicker_amplitude
-            * np.sin(2 * np.pi * time_s / self.flicker_period_s + self.flicker_phase)
+        return float(
+            self.gain
+            * (
+                1.0
+                + self.flicker_amplitude
+                * np.sin(2 * np.pi * time_s / self.flicker_period_s + self.flicker_phase)
+            )
         )
 
     def shade(self, normals_world: np.ndarray) -> np.ndarray:
         """Lambert factor per face, (F,), from world normals (F, 3)."""
-        return self.ambient + self.diffuse * np.clip(normals_world @ self.direction, 0.0, None)
+        lit: np.ndarray = np.clip(normals_world @ self.direction, 0.0, None)
+        return self.ambient + self.diffuse * lit
 
     def shadow_offset(self, height_m: float) -> np.ndarray:
         """Floor shift (2,) metres of the shadow of something `height_m` tall."""
-        return -self.direction[:2] / max(self.direction[2], 0.2) * height_m
+        return -self.direction[:2] / max(float(self.direction[2]), 0.2) * height_m
 
 
 class SensorNoise:
@@ -101,7 +105,8 @@ def line_kernel(displacement_px: np.ndarray) -> np.ndarray | None:
     start = (int(round(half - direction[0])), int(round(half - direction[1])))
     end = (int(round(half + direction[0])), int(round(half + direction[1])))
     cv2.line(kernel, start, end, 1.0, 1, cv2.LINE_AA)
-    return kernel / kernel.sum()
+    normalised: np.ndarray = kernel / kernel.sum()
+    return normalised
 
 
 def blur_region(
@@ -122,7 +127,10 @@ def jpeg_roundtrip(image: np.ndarray, quality: int) -> np.ndarray:
     ok, encoded = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:
         raise RuntimeError("JPEG encoding failed")
-    return cv2.imdecode(encoded, cv2.IMREAD_COLOR)
+    decoded = cv2.imdecode(encoded, cv2.IMREAD_COLOR)
+    if decoded is None:
+        raise RuntimeError("JPEG decoding failed")
+    return decoded
 
 
 class DepthSensor:

@@ -7,14 +7,13 @@ distortion, through a per-pixel remap) and each frame only copies it and applies
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import cv2
 import numpy as np
 
 from fleetsight.arena.camera import Camera
+from fleetsight.arena.settings import FloorStyle
 
-FloorStyle = Literal["tiles", "concrete", "planks", "checker", "speckle", "stripes"]
 # What floor_style "random" draws from. "stripes" is held out: no training run sees it, so a labelled
 # set rendered on it is a new domain (the fine-tuning test and walk-through use it).
 FLOOR_STYLES: tuple[FloorStyle, ...] = ("tiles", "concrete", "planks", "checker", "speckle")
@@ -73,7 +72,8 @@ def _random_base_colour(rng: np.random.Generator) -> np.ndarray:
         ],
         dtype=np.float32,
     )
-    return palettes[rng.integers(len(palettes))] * rng.uniform(0.8, 1.15)
+    colour: np.ndarray = palettes[rng.integers(len(palettes))] * rng.uniform(0.8, 1.15)
+    return colour
 
 
 def _cell_variation(
@@ -83,7 +83,8 @@ def _cell_variation(
     table = rng.uniform(
         1.0 - spread, 1.0 + spread, size=(index_y.max() + 1, index_x.max() + 1)
     ).astype(np.float32)
-    return table[index_y[:, None], index_x[None, :]]
+    variation: np.ndarray = table[index_y[:, None], index_x[None, :]]
+    return variation
 
 
 def make_floor_texture(
@@ -124,7 +125,7 @@ def make_floor_texture(
             base * (1 - band[..., None]) + base * second * band[..., None]
         )
         texture = texture * (0.94 + 0.12 * fine)[..., None]
-        return cv2.GaussianBlur(np.clip(texture, 0, 255).astype(np.uint8), (3, 3), 0)
+        return np.asarray(cv2.GaussianBlur(np.clip(texture, 0, 255).astype(np.uint8), (3, 3), 0))
     elif style == "speckle":
         specks = rng.random((h, w), dtype=np.float32) > 0.985
         shade = np.where(specks, rng.uniform(0.4, 1.5), shade)
@@ -132,7 +133,7 @@ def make_floor_texture(
         shade = 0.75 + 0.5 * _fractal_noise(rng, (h, w), 6, octaves=5)
     shade = shade * (0.94 + 0.12 * fine)
     texture = np.clip(shade[..., None] * base[None, None, :], 0, 255).astype(np.uint8)
-    return cv2.GaussianBlur(texture, (3, 3), 0)
+    return np.asarray(cv2.GaussianBlur(texture, (3, 3), 0))
 
 
 def _floor_hits(camera: Camera, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -47,7 +47,8 @@ class RobotModel:
 
     @property
     def bounding_centre(self) -> np.ndarray:
-        return self.bounds.mean(axis=0)
+        centre: np.ndarray = self.bounds.mean(axis=0)
+        return centre
 
     @property
     def bounding_radius(self) -> float:
@@ -69,7 +70,12 @@ def _footprint(vertices: np.ndarray) -> np.ndarray:
 
 def build_robot_model(robot: RobotType, registry: RobotRegistry) -> RobotModel:
     mesh = build_robot_mesh(robot, registry)
-    vertices, faces, normals, points, rgb, part_faces = [], [], [], [], [], []
+    vertices: list[np.ndarray] = []
+    faces: list[np.ndarray] = []
+    normals: list[np.ndarray] = []
+    points: list[np.ndarray] = []
+    rgb: list[np.ndarray] = []
+    part_faces: list[np.ndarray] = []
     base = 0
     for part in mesh.parts:
         first_face = len(faces)

@@ -7,56 +7,14 @@ Mecanum and omni robots are holonomic; differential-drive robots only move along
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+
+from fleetsight.arena.settings import MotionConfig
 
 Region = tuple[float, float, float, float]  # xmin, xmax, ymin, ymax in metres
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-
-class FormationConfig(_Strict):
-    leader_path: Literal["circle", "figure_eight", "waypoints"] = "circle"
-    path_scale: float = Field(
-        1.0, gt=0, le=3.0, description="path half-size / smaller half-extent of the view"
-    )
-    leader_speed_mps: float = Field(0.2, gt=0, le=2.0)
-    shape: Literal["double_column", "wedge", "line", "column", "grid"] = "double_column"
-    spacing_m: float = Field(0.44, gt=0.2, le=3.0)
-    gain_per_s: float = Field(2.0, gt=0, description="how hard followers pull towards their slot")
-
-
-class RandomMotionConfig(_Strict):
-    max_speed_mps: float = Field(0.4, gt=0, le=3.0)
-    max_accel_mps2: float = Field(0.8, gt=0)
-    max_yaw_rate_dps: float = Field(120.0, gt=0)
-    max_yaw_accel_dps2: float = Field(360.0, gt=0)
-    spin_probability: float = Field(0.15, ge=0, le=1)
-    stop_probability: float = Field(0.2, ge=0, le=1)
-    stop_seconds: tuple[float, float] = (0.5, 2.0)
-    close_pass_probability: float = Field(0.25, ge=0, le=1)
-
-
-class MotionConfig(_Strict):
-    mode: Literal["formation", "random", "mixed"] = "formation"
-    robots: int = Field(5, ge=1, le=20)
-    min_separation_m: float = Field(0.42, ge=0, description="centre distance the robots keep")
-    contact_distance_m: float = Field(
-        0.3,
-        ge=0,
-        description="robots are solid: after every step, centres closer than this are pushed apart "
-        "(the gentle separation push alone let followers cutting a turn drive through each other); 0 turns it off",
-    )
-    outside_margin_m: float = Field(
-        0.4, ge=0, description="how far beyond the view random robots roam"
-    )
-    formation: FormationConfig = FormationConfig()
-    random: RandomMotionConfig = RandomMotionConfig()
 
 
 @dataclass(frozen=True)
@@ -166,7 +124,7 @@ class MotionSimulator:
         self,
         config: MotionConfig,
         class_ids: np.ndarray,
-        drives: list[str],
+        drives: Sequence[str],
         view_region: Region,
         fps: float,
         rng: np.random.Generator,
@@ -236,7 +194,7 @@ class MotionSimulator:
         """Leader pose (x, y, yaw) on an analytic path at time_s, heading along the path."""
         formation = self.config.formation
         if formation.leader_path == "waypoints":
-            return self.pose[0].copy()
+            return np.array(self.pose[0])
         angular_speed = formation.leader_speed_mps / max(self.half_size, 1e-3)
         phase = self.phase + angular_speed * time_s
         here = _leader_path_point(formation.leader_path, phase, self.centre, self.half_size)
@@ -272,7 +230,7 @@ class MotionSimulator:
         if others and self.rng.uniform() < params.close_pass_probability:
             other = self.pose[self.rng.choice(others), :2]
             away = other - self.pose[i, :2]
-            self.waypoint[i] = other + away / max(np.linalg.norm(away), 1e-6) * 0.6
+            self.waypoint[i] = other + away / max(float(np.linalg.norm(away)), 1e-6) * 0.6
         else:
             self.waypoint[i] = self.rng.uniform(self.roam[[0, 2]], self.roam[[1, 3]])
         self.waypoint[i] = np.clip(self.waypoint[i], self.roam[[0, 2]], self.roam[[1, 3]])
@@ -335,7 +293,8 @@ class MotionSimulator:
         distance = np.linalg.norm(delta, axis=2) + np.eye(len(xy)) * 1e9
         overlap = np.clip(self.config.min_separation_m - distance, 0.0, None)
         direction = delta / np.maximum(distance, 1e-6)[..., None]
-        return (direction * overlap[..., None]).sum(axis=1) * 4.0
+        push: np.ndarray = (direction * overlap[..., None]).sum(axis=1) * 4.0
+        return push
 
     def _limit(self, desired_velocity: np.ndarray, desired_yaw: np.ndarray) -> None:
         params, dt = self.config.random, self.dt

@@ -109,7 +109,7 @@ class Renderer:
                 self._draw_robot(image, item, gain, face_ids, first_face, mask)
             planes.append((first_face, item))
             first_face += len(item.front)
-        depth = self._depth(face_ids, planes, frame_rng) if want_depth else None
+        depth = self._depth(face_ids, planes, frame_rng) if face_ids is not None else None
         image = self.noise.apply(image, frame_rng)
         if self.config.effects.jpeg_quality is not None:
             image = jpeg_roundtrip(image, self.config.effects.jpeg_quality)
@@ -145,7 +145,8 @@ class Renderer:
         )
         centre = model.bounding_centre
         local = np.concatenate([model.vertices, shadow, [centre - blur_shift, centre + blur_shift]])
-        return local @ T_camera_robot[:3, :3].T + T_camera_robot[:3, 3]
+        points: np.ndarray = local @ T_camera_robot[:3, :3].T + T_camera_robot[:3, 3]
+        return points
 
     def _project(
         self,
@@ -244,8 +245,8 @@ class Renderer:
             mask = np.zeros((int(high[1] - low[1]), int(high[0] - low[0])), np.uint8)
             outline = np.round((item.shadow_pixels - low) * (1 << _SHIFT)).astype(np.int32)
             cv2.fillConvexPoly(mask, outline, int(255 * strength), cv2.LINE_8, _SHIFT)
-            mask = cv2.blur(cv2.blur(mask, (blur, blur)), (blur, blur))
-            factor = cv2.cvtColor(255 - mask, cv2.COLOR_GRAY2BGR)
+            soft = cv2.blur(cv2.blur(mask, (blur, blur)), (blur, blur))
+            factor = cv2.cvtColor(255 - soft, cv2.COLOR_GRAY2BGR)
             region = image[low[1] : high[1], low[0] : high[0]]
             cv2.multiply(region, factor, dst=region, scale=1.0 / 255.0)
 

@@ -26,18 +26,8 @@ from fleetsight.robots.registry import RobotRegistry, load_registry
 
 
 def camera_from_config(config: CameraConfig) -> Camera:
-    if config.calibration is not None:
-        return Camera.from_dict(config.calibration)
-    return Camera.from_preset(
-        config.preset,
-        camera_id=config.camera_id,
-        height=config.height_m,
-        tilt_deg=config.tilt_deg,
-        yaw_deg=config.yaw_deg,
-        x=config.x_m,
-        y=config.y_m,
-        distortion=config.distortion,
-    )
+    """The camera the settings place (the same computation as the sim camera's calibration)."""
+    return Camera.placed(config)
 
 
 def floor_view_region(camera: Camera, inset: float = 0.0) -> Region:

@@ -1,24 +1,57 @@
-"""Configuration of a simulated arena (pydantic, unknown keys rejected).
+"""Configuration of a simulated arena (pydantic, unknown keys rejected): a leaf module.
 
 Ranges are (low, high) pairs: each sequence draws one value from its seed, so a fixed value is
 written as (v, v). Defaults: 5 robots in formation, camera 1.5 m up, 640x480, 30 fps.
+
+Only pydantic and the standard library here, so that reading a configuration (the system config,
+the pose process's calibrations) does not load the simulator.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
-from fleetsight.arena.camera import CameraPresetName
-from fleetsight.arena.floor import FloorStyle
-from fleetsight.arena.motion import MotionConfig
+from fleetsight.common.settings import StrictModel
 
 Range = tuple[float, float]
 
+CameraPresetName = Literal["d435i_640x480", "d435i_1920x1080"]
+FloorStyle = Literal["tiles", "concrete", "planks", "checker", "speckle", "stripes"]
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+
+@dataclass(frozen=True)
+class CameraPreset:
+    """A camera model's colour stream: image size (px), intrinsics (px), OpenCV distortion."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    dist: tuple[float, float, float, float, float]
+    """k1, k2, p1, p2, k3."""
+
+    @property
+    def frame(self) -> str:
+        """The frame size as the benches name it, e.g. "640x480"."""
+        return f"{self.width}x{self.height}"
+
+
+# Intel RealSense D435i colour stream, typical factory values; distortion is small and made up
+# (RealSense reports ~zero), enough to exercise the distortion path everywhere downstream.
+_D435I_DISTORTION = (0.05, -0.10, 0.0008, -0.0005, 0.02)
+CAMERA_PRESETS: dict[CameraPresetName, CameraPreset] = {
+    "d435i_640x480": CameraPreset(640, 480, 615.0, 615.0, 320.0, 240.0, _D435I_DISTORTION),
+    "d435i_1920x1080": CameraPreset(1920, 1080, 1380.0, 1380.0, 960.0, 540.0, _D435I_DISTORTION),
+}
+PRESET_BY_FRAME: dict[str, CameraPresetName] = {
+    preset.frame: name for name, preset in CAMERA_PRESETS.items()
+}
+"""The benches' frame sizes ("640x480", "1920x1080") and the preset that renders each."""
 
 
 def _ordered(value: Range) -> Range:
@@ -27,7 +60,7 @@ def _ordered(value: Range) -> Range:
     return value
 
 
-class CameraConfig(_Strict):
+class CameraConfig(StrictModel):
     camera_id: str = "cam0"
     preset: CameraPresetName = "d435i_640x480"
     height_m: float = Field(1.5, ge=0.3, le=4.0)
@@ -41,8 +74,13 @@ class CameraConfig(_Strict):
         description="a full calibration dict (Camera.to_dict format); overrides every other field",
     )
 
+    @property
+    def intrinsics(self) -> CameraPreset:
+        """The preset's image size, intrinsics and distortion."""
+        return CAMERA_PRESETS[self.preset]
 
-class LightingConfig(_Strict):
+
+class LightingConfig(StrictModel):
     elevation_deg: Range = (40.0, 80.0)
     ambient: Range = (0.35, 0.55)
     diffuse: Range = (0.45, 0.7)
@@ -57,7 +95,7 @@ class LightingConfig(_Strict):
         return self
 
 
-class EffectsConfig(_Strict):
+class EffectsConfig(StrictModel):
     noise_sigma: Range = (1.5, 4.0)
     exposure_ms: Range = (4.0, 12.0)
     shadow_strength: Range = (0.3, 0.6)
@@ -65,20 +103,60 @@ class EffectsConfig(_Strict):
     antialias: bool = True
 
 
-class DepthConfig(_Strict):
+class DepthConfig(StrictModel):
     enabled: bool = False
     noise: bool = True
     holes: bool = True
 
 
-class RenderConfig(_Strict):
+class RenderConfig(StrictModel):
     floor_style: FloorStyle | Literal["random"] = "random"
     lighting: LightingConfig = LightingConfig()
     effects: EffectsConfig = EffectsConfig()
     depth: DepthConfig = DepthConfig()
 
 
-class ArenaConfig(_Strict):
+class FormationConfig(StrictModel):
+    leader_path: Literal["circle", "figure_eight", "waypoints"] = "circle"
+    path_scale: float = Field(
+        1.0, gt=0, le=3.0, description="path half-size / smaller half-extent of the view"
+    )
+    leader_speed_mps: float = Field(0.2, gt=0, le=2.0)
+    shape: Literal["double_column", "wedge", "line", "column", "grid"] = "double_column"
+    spacing_m: float = Field(0.44, gt=0.2, le=3.0)
+    gain_per_s: float = Field(2.0, gt=0, description="how hard followers pull towards their slot")
+
+
+class RandomMotionConfig(StrictModel):
+    max_speed_mps: float = Field(0.4, gt=0, le=3.0)
+    max_accel_mps2: float = Field(0.8, gt=0)
+    max_yaw_rate_dps: float = Field(120.0, gt=0)
+    max_yaw_accel_dps2: float = Field(360.0, gt=0)
+    spin_probability: float = Field(0.15, ge=0, le=1)
+    stop_probability: float = Field(0.2, ge=0, le=1)
+    stop_seconds: tuple[float, float] = (0.5, 2.0)
+    close_pass_probability: float = Field(0.25, ge=0, le=1)
+
+
+class MotionConfig(StrictModel):
+    mode: Literal["formation", "random", "mixed"] = "formation"
+    robots: int = Field(5, ge=1, le=20)
+    min_separation_m: float = Field(0.42, ge=0, description="centre distance the robots keep")
+    contact_distance_m: float = Field(
+        0.3,
+        ge=0,
+        description="robots are solid: after every step, centres closer than this are pushed "
+        "apart (the gentle separation push alone let followers cutting a turn drive through "
+        "each other); 0 turns it off",
+    )
+    outside_margin_m: float = Field(
+        0.4, ge=0, description="how far beyond the view random robots roam"
+    )
+    formation: FormationConfig = FormationConfig()
+    random: RandomMotionConfig = RandomMotionConfig()
+
+
+class ArenaConfig(StrictModel):
     seed: int = Field(0, ge=0)
     fps: float = Field(30.0, gt=0.0, le=240.0)
     camera: CameraConfig = CameraConfig()
@@ -86,8 +164,8 @@ class ArenaConfig(_Strict):
     render: RenderConfig = RenderConfig()
     robot_types: list[str] | None = Field(
         None,
-        description="type name per robot; None: robot 0 is the leader type (class 0), the rest cycle "
-        "through the other types",
+        description="type name per robot; None: robot 0 is the leader type (class 0), the rest "
+        "cycle through the other types",
     )
     registry_path: str | None = None
 

@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from .simple_robot import SimpleRobotModel
+
 
 def quaternion_from_yaw(yaw: float) -> list[float]:
     """(x, y, z, w) of a rotation by ``yaw`` radians about +Z."""
@@ -79,3 +81,17 @@ def planar_pose(x: float, y: float, yaw: float) -> np.ndarray:
 def wrap_angle(angle: float) -> float:
     """The same angle in [-pi, pi)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def simple_robot_keypoints(robot: SimpleRobotModel) -> np.ndarray:
+    """(5, 3) keypoints in the robot frame, metres, in SIMPLE_KEYPOINT_NAMES order."""
+    half_length, half_width, top = robot.length_m / 2, robot.width_m / 2, robot.height_m
+    return np.array(
+        [
+            [robot.marker_offset_m, 0.0, top],
+            [half_length, half_width, top],
+            [half_length, -half_width, top],
+            [-half_length, -half_width, top],
+            [-half_length, half_width, top],
+        ]
+    )

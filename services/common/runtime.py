@@ -115,7 +115,7 @@ class ServiceRuntime:
         self._channel: LatestChannel[InboundSample] = LatestChannel(max_pending_keys)
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._publishers_lock = threading.Lock()
-        self._subscribers: list[zenoh.Subscriber] = []
+        self._subscribers: list[zenoh.Subscriber[None]] = []
         self._token: zenoh.LivelinessToken | None = None
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
@@ -142,13 +142,14 @@ class ServiceRuntime:
             if thread is not threading.current_thread():
                 thread.join(timeout=5)
         self._publish_status()
+        # zenoh's stubs leave undeclare() unannotated, hence the ignores.
         for subscriber in self._subscribers:
-            subscriber.undeclare()
+            subscriber.undeclare()  # type: ignore[no-untyped-call]
         if self._token is not None:
-            self._token.undeclare()
+            self._token.undeclare()  # type: ignore[no-untyped-call]
         with self._publishers_lock:
             for publisher in self._publishers.values():
-                publisher.undeclare()
+                publisher.undeclare()  # type: ignore[no-untyped-call]
             self._publishers.clear()
 
     @property

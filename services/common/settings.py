@@ -36,6 +36,13 @@ class StrictModel(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
+class FrozenModel(StrictModel):
+    """A StrictModel whose instances never change: data shared and cached once loaded (the robot
+    registry)."""
+
+    model_config = ConfigDict(frozen=True)
+
+
 def choice_of(*models: type[BaseModel], default: str) -> Any:
     """A config field holding one of ``models``, chosen by its ``type`` key (``default`` when the
     key is absent, so ``tracker: {algorithm: {n_init: 3}}`` tunes the default algorithm)."""
@@ -45,12 +52,12 @@ def choice_of(*models: type[BaseModel], default: str) -> Any:
 
     def tag_of(value: Any) -> str:
         if isinstance(value, dict):
-            return value.get("type", default)
-        return getattr(value, "type", default)
+            return str(value.get("type", default))
+        return str(getattr(value, "type", default))
 
-    members = tuple(Annotated[model, Tag(tag)] for model, tag in zip(models, tags))
+    members = tuple(Annotated[model, Tag(tag)] for model, tag in zip(models, tags, strict=True))
     # A union built at run time: Union[...] over a tuple (the | operator has no tuple form).
-    return Annotated[Union[members], Discriminator(tag_of)]  # type: ignore[valid-type]  # noqa: UP007
+    return Annotated[Union[members], Discriminator(tag_of)]  # noqa: UP007
 
 
 class ZenohSettings(StrictModel):

@@ -1,12 +1,12 @@
 """The robot model of the foundation's simple pipeline: a box with a front marker.
 
 The simple stages (synthetic camera, colour-blob detector, planar pose) agree on this shape and on
-its five keypoints. The robot registry of the full arena replaces it.
+its five keypoints (fleetsight.common.geometry.simple_robot_keypoints). The robot registry of
+the full arena replaces it. A leaf: it sits in the system settings.
 """
 
 from __future__ import annotations
 
-import numpy as np
 from pydantic import Field
 
 from .settings import StrictModel
@@ -30,16 +30,3 @@ class SimpleRobotModel(StrictModel):
     height_m: float = Field(0.12, gt=0, description="height of the top plate above the floor")
     marker_offset_m: float = Field(0.10, description="front marker centre ahead of the middle")
     marker_radius_m: float = Field(0.03, gt=0)
-
-    def keypoints(self) -> np.ndarray:
-        """(5, 3) keypoints in the robot frame, metres, in SIMPLE_KEYPOINT_NAMES order."""
-        half_length, half_width, top = self.length_m / 2, self.width_m / 2, self.height_m
-        return np.array(
-            [
-                [self.marker_offset_m, 0.0, top],
-                [half_length, half_width, top],
-                [half_length, -half_width, top],
-                [-half_length, -half_width, top],
-                [-half_length, half_width, top],
-            ]
-        )

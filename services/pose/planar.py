@@ -17,7 +17,13 @@ import numpy as np
 from pydantic import Field
 
 from fleetsight.common.calibration import CameraCalibration
-from fleetsight.common.geometry import invert, planar_pose, quaternion_from_rotation
+from fleetsight.common.geometry import (
+    invert,
+    planar_pose,
+    quaternion_from_rotation,
+    simple_robot_keypoints,
+)
+from fleetsight.common.pinhole import pixels_to_plane, project, world_from_camera
 from fleetsight.common.settings import StrictModel
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.proto.messages import Detection, Pose, PoseFailure, Transform
@@ -42,8 +48,8 @@ class PlanarSolver:
         self.settings = settings
         self.calibration = calibration
         self.robot = robot
-        self._camera_from_world = invert(calibration.world_from_camera)
-        self._model_keypoints = robot.keypoints()
+        self._camera_from_world = invert(world_from_camera(calibration))
+        self._model_keypoints = simple_robot_keypoints(robot)
 
     def solve(self, index: int, detection: Detection) -> Pose | PoseFailure:
         keypoints = np.asarray(detection.keypoints, dtype=float).reshape(-1, 3)
@@ -84,8 +90,8 @@ class PlanarSolver:
         middle (a 0.3 m lever); the marker only chose which edge is the front.
         """
         centre_pixel = _diagonal_crossing(pixels[1:5])
-        plate = self.calibration.pixels_to_plane(
-            np.vstack([centre_pixel, pixels[1:5]]), self.robot.height_m
+        plate = pixels_to_plane(
+            self.calibration, np.vstack([centre_pixel, pixels[1:5]]), self.robot.height_m
         )
         if np.isnan(plate).any():
             return None
@@ -96,7 +102,7 @@ class PlanarSolver:
 
     def _reprojection_rmse(self, world_from_robot: np.ndarray, pixels: np.ndarray) -> float:
         model = np.column_stack([self._model_keypoints, np.ones(len(self._model_keypoints))])
-        projected = self.calibration.project((model @ world_from_robot.T)[:, :3])
+        projected = project(self.calibration, (model @ world_from_robot.T)[:, :3])
         return float(np.sqrt(np.mean(np.sum((projected - pixels) ** 2, axis=1))))
 
 

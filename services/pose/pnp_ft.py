@@ -37,6 +37,7 @@ from fleetsight.common.geometry import (
     rotation_from_quaternion,
     transform,
 )
+from fleetsight.common.pinhole import camera_matrix, world_from_camera
 from fleetsight.common.settings import StrictModel
 from fleetsight.proto.messages import Detection, Pose, PoseFailure, Transform
 from fleetsight.robots.registry import RobotRegistry, RobotType, load_registry
@@ -206,7 +207,7 @@ class PnPFT:
         problem = PnPProblem(
             robot.keypoints_xyz(),
             keypoints[:, :2],
-            calibration.camera_matrix,
+            camera_matrix(calibration),
             np.asarray(calibration.distortion, dtype=np.float64),
         )
         response = self._detector_response(keypoints, calibration)
@@ -254,12 +255,12 @@ class PnPFT:
         camera_pose, ambiguous = self._resolve_ambiguity(camera_pose, kept_problem)
         world_from_robot = self._apply_priors(camera_pose, kept_problem, calibration, depth_image)
         camera_pose = CameraPose.from_matrix(
-            invert(calibration.world_from_camera) @ world_from_robot
+            invert(world_from_camera(calibration)) @ world_from_robot
         )
         residual = self._checked_residual(camera_pose, kept_problem)
         covariance = world_pose_covariance(
             world_from_robot,
-            calibration.world_from_camera,
+            world_from_camera(calibration),
             kept_problem,
             self.settings.covariance_noise_floor_px,
             self._refiner.ground_information(),
@@ -289,14 +290,14 @@ class PnPFT:
         problem = PnPProblem(
             robot.keypoints_xyz(),
             keypoints[:, :2],
-            calibration.camera_matrix,
+            camera_matrix(calibration),
             np.asarray(calibration.distortion, dtype=np.float64),
         ).subset(confident)
         try:
-            fit = solve_on_floor(problem, calibration.world_from_camera, self.settings.floor_solve)
+            fit = solve_on_floor(problem, world_from_camera(calibration), self.settings.floor_solve)
             used = problem.subset(fit.inliers)
             camera_pose = CameraPose.from_matrix(
-                invert(calibration.world_from_camera) @ fit.world_from_robot
+                invert(world_from_camera(calibration)) @ fit.world_from_robot
             )
             residual = self._checked_residual(camera_pose, used)
         except NoPose as floor_failure:
@@ -377,7 +378,7 @@ class PnPFT:
         matrix = np.asarray(prior, dtype=np.float64)
         if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
             return None
-        pose = CameraPose.from_matrix(invert(calibration.world_from_camera) @ matrix)
+        pose = CameraPose.from_matrix(invert(world_from_camera(calibration)) @ matrix)
         return pose if pose.translation[2] > 0 else None
 
     def _initial_solve(self, problem: PnPProblem, response: np.ndarray) -> CameraPose:
@@ -513,7 +514,7 @@ class PnPFT:
         depth_image: np.ndarray | None,
     ) -> np.ndarray:
         """(4, 4) T_world_robot, refined under the ground-plane and depth priors when they apply."""
-        world_from_robot = calibration.world_from_camera @ pose.matrix
+        world_from_robot = world_from_camera(calibration) @ pose.matrix
         depth = None
         if depth_image is not None and self.settings.depth.enabled:
             predicted = problem.object_points @ pose.rotation[2] + pose.translation[2]
@@ -526,7 +527,9 @@ class PnPFT:
             )
         if depth is None and not self.settings.ground_plane.enabled:
             return world_from_robot
-        return self._refiner.refine(world_from_robot, calibration.world_from_camera, problem, depth)
+        return self._refiner.refine(
+            world_from_robot, world_from_camera(calibration), problem, depth
+        )
 
     # ------------------------------------------------------------------ step 6: check and report
     def _checked_residual(self, pose: CameraPose, problem: PnPProblem) -> float:

@@ -15,6 +15,7 @@ from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.codec import decode_message
 from fleetsight.common.errors import MessageRejected
 from fleetsight.common.geometry import rotation_from_quaternion, transform
+from fleetsight.common.pinhole import project
 from fleetsight.common.runtime import InboundSample, ServiceRuntime
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.proto import keys
@@ -132,7 +133,7 @@ class PoseService:
                 or track.time_since_update > _PRIOR_MAX_FRAMES_MISSED
             ):
                 continue
-            pixel = calibration.project(np.asarray([track.pose.translation_m]))[0]
+            pixel = project(calibration, np.asarray([track.pose.translation_m]))[0]
             inside = x1 <= pixel[0] <= x2 and y1 <= pixel[1] <= y2
             distance = float(np.linalg.norm(pixel - centre))
             if inside and distance < best_distance:

@@ -51,7 +51,8 @@ def rotation_from_rpy_deg(rpy_deg: tuple[float, float, float]) -> np.ndarray:
     rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
     ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
     rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
+    rotation: np.ndarray = rz @ ry @ rx
+    return rotation
 
 
 # Columns: where the cylinder's local x, y, z (z = its axis) go. Local x maps to robot z for
@@ -133,5 +134,6 @@ def distance_to_surface(part: ConvexPart, points: np.ndarray) -> np.ndarray:
     Exact inside the part; outside it is the largest plane distance, a lower bound that is exact
     near faces, which is all the keypoint-on-surface check needs.
     """
-    signed = points @ part.normals.T - part.offsets  # (N, F)
-    return np.abs(signed.max(axis=1))
+    signed: np.ndarray = points @ part.normals.T - part.offsets  # (N, F)
+    distance: np.ndarray = np.abs(signed.max(axis=1))
+    return distance

@@ -13,7 +13,9 @@ from typing import Annotated, Literal
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
+
+from fleetsight.common.settings import FrozenModel
 
 NUM_KEYPOINTS = 22
 DEFAULT_REGISTRY_PATH = Path(__file__).with_name("robots.yaml")
@@ -26,11 +28,7 @@ RGB = tuple[
 ]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class BoxPrimitive(_Strict):
+class BoxPrimitive(FrozenModel):
     """An axis-aligned box in its own frame; `size` is the full extent (x, y, z) in metres."""
 
     shape: Literal["box"]
@@ -43,7 +41,7 @@ class BoxPrimitive(_Strict):
     material: str
 
 
-class CylinderPrimitive(_Strict):
+class CylinderPrimitive(FrozenModel):
     """A cylinder of `radius` and `length` (metres) along robot axis `axis`, then rotated by `rpy_deg`.
 
     Rendered as a prism with `segments` sides whose faces touch the true cylinder, with one
@@ -65,12 +63,12 @@ class CylinderPrimitive(_Strict):
 Primitive = Annotated[BoxPrimitive | CylinderPrimitive, Field(discriminator="shape")]
 
 
-class Keypoint(_Strict):
+class Keypoint(FrozenModel):
     name: str
     xyz: Vec3
 
 
-class RobotType(_Strict):
+class RobotType(FrozenModel):
     """One robot type: identity, mesh, keypoints and skeleton."""
 
     class_id: Annotated[int, Field(ge=0)]
@@ -130,7 +128,7 @@ class RobotType(_Strict):
         return self.keypoint_names.index(name)
 
 
-class RobotRegistry(_Strict):
+class RobotRegistry(FrozenModel):
     """All robot types plus the shared material palette (RGB 0-255)."""
 
     schema_version: Literal[1] = 1

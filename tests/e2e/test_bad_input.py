@@ -9,7 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from fleetsight.camera.sources.synthetic import SyntheticSource, SyntheticSourceSettings
+from fleetsight.camera.sources.settings import SyntheticSourceSettings
+from fleetsight.camera.sources.synthetic import SyntheticSource
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.codec import encode_message
 from fleetsight.common.frames import encode_frame

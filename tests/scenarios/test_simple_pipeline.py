@@ -8,9 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from fleetsight.camera.sources.synthetic import SyntheticSource, SyntheticSourceSettings
+from fleetsight.camera.sources.settings import SyntheticSourceSettings
+from fleetsight.camera.sources.synthetic import SyntheticSource
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.geometry import quaternion_from_rotation, yaw_from_quaternion
+from fleetsight.common.pinhole import world_from_camera
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.detector.colour_blob import ColourBlobDetector, ColourBlobSettings
 from fleetsight.pose.planar import PlanarSolver, PlanarSolverSettings
@@ -108,7 +110,7 @@ def test_camera_frame_pose_agrees_with_world_pose():
             rotation_from_quaternion(pose.world.rotation_xyzw), pose.world.translation_m
         )
         assert np.allclose(
-            calibration.world_from_camera @ camera_from_robot, world_from_robot, atol=1e-6
+            world_from_camera(calibration) @ camera_from_robot, world_from_robot, atol=1e-6
         )
 
 

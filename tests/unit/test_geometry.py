@@ -13,6 +13,7 @@ from fleetsight.common.geometry import (
     wrap_angle,
     yaw_from_quaternion,
 )
+from fleetsight.common.pinhole import pixels_to_plane, project
 
 
 @pytest.mark.parametrize("yaw", [0.0, 0.3, -2.0, math.pi - 1e-6, 3.0])
@@ -42,9 +43,9 @@ def test_wrap_angle():
 
 def test_camera_looking_down_projects_the_origin_to_the_principal_point():
     calibration = CameraCalibration()
-    assert np.allclose(calibration.project(np.zeros((1, 3))), [[320, 240]])
+    assert np.allclose(project(calibration, np.zeros((1, 3))), [[320, 240]])
     # World +x is image right, world +y is image up.
-    right, up = calibration.project(np.array([[0.5, 0, 0], [0, 0.5, 0]]))
+    right, up = project(calibration, np.array([[0.5, 0, 0], [0, 0.5, 0]]))
     assert right[0] > 320 and up[1] < 240
 
 
@@ -60,10 +61,10 @@ def test_pixels_to_plane_inverts_project_with_distortion_and_tilt():
         position_m=[0.2, -0.5, 1.5],
     )
     points = np.array([[0.1, -0.2, 0.12], [0.4, 0.3, 0.12], [-0.3, 0.0, 0.12]])
-    pixels = calibration.project(points)
-    assert np.allclose(calibration.pixels_to_plane(pixels, 0.12), points, atol=1e-6)
+    pixels = project(calibration, points)
+    assert np.allclose(pixels_to_plane(calibration, pixels, 0.12), points, atol=1e-6)
 
 
 def test_ray_above_the_horizon_misses_the_floor():
     sideways = CameraCalibration(rotation_xyzw=[0.0, 0.0, 0.0, 1.0])  # looking up
-    assert np.isnan(sideways.pixels_to_plane(np.array([[320.0, 240.0]]), 0.0)).all()
+    assert np.isnan(pixels_to_plane(sideways, np.array([[320.0, 240.0]]), 0.0)).all()

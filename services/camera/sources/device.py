@@ -2,39 +2,19 @@
 
 from __future__ import annotations
 
+import importlib
 import time
-from typing import Literal
 
 import cv2
 import numpy as np
-from pydantic import Field
 
 from fleetsight.common.errors import SourceError
-from fleetsight.common.settings import StrictModel
 
 from .base import CapturedFrame, FrameSource
 from .files import _as_bgr
+from .settings import DeviceSourceSettings, RealSenseSourceSettings
 
 _OPEN_TIMEOUT_MS = 5000
-
-
-class DeviceSourceSettings(StrictModel):
-    type: Literal["device"] = "device"
-    device: int | str = Field(
-        0, description="V4L2 index (0 is /dev/video0) or an rtsp:// or http:// URL"
-    )
-    width: int | None = Field(None, gt=0, description="request this width from the device")
-    height: int | None = Field(None, gt=0)
-    fps: float = Field(30.0, gt=0, le=240)
-
-
-class RealSenseSourceSettings(StrictModel):
-    type: Literal["realsense"] = "realsense"
-    serial: str | None = Field(None, description="device serial number; None: the first one found")
-    width: int = Field(640, gt=0)
-    height: int = Field(480, gt=0)
-    fps: int = Field(30, gt=0, le=90)
-    depth: bool = Field(True, description="also stream depth aligned to the colour image")
 
 
 class DeviceSource(FrameSource):
@@ -97,7 +77,8 @@ class RealSenseSource(FrameSource):
 
     def open(self) -> None:
         try:
-            import pyrealsense2 as rs  # optional: only labs with a RealSense install it
+            # Optional (only labs with a RealSense install it) and untyped: imported by name.
+            rs = importlib.import_module("pyrealsense2")
         except ImportError as error:
             raise SourceError(
                 "realsense source needs pyrealsense2: pip install 'fleetsight[realsense]'"

@@ -4,32 +4,16 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Literal
 
 import cv2
 import numpy as np
-from pydantic import Field
 
 from fleetsight.common.errors import SourceError
-from fleetsight.common.settings import StrictModel
 
 from .base import CapturedFrame, FrameSource
+from .settings import ImagesSourceSettings, VideoSourceSettings
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
-
-
-class VideoSourceSettings(StrictModel):
-    type: Literal["video"] = "video"
-    path: str = Field(description="a video file OpenCV can read (mp4, avi, mkv...)")
-    fps: float | None = Field(None, gt=0, le=240, description="default: the file's own frame rate")
-    loop: bool = Field(False, description="start again at the end instead of ending")
-
-
-class ImagesSourceSettings(StrictModel):
-    type: Literal["images"] = "images"
-    path: str = Field(description="a folder of images, read in sorted file-name order")
-    fps: float = Field(10.0, gt=0, le=240)
-    loop: bool = False
 
 
 class VideoSource(FrameSource):

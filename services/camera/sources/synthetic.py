@@ -10,18 +10,17 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Literal
 
 import cv2
 import numpy as np
-from pydantic import Field
 
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.geometry import planar_pose
-from fleetsight.common.settings import StrictModel
+from fleetsight.common.pinhole import project
 from fleetsight.common.simple_robot import SimpleRobotModel
 
 from .base import CapturedFrame, FrameSource
+from .settings import SyntheticSourceSettings
 
 BODY_BGR = (40, 110, 235)
 MARKER_BGR = (250, 250, 250)
@@ -29,17 +28,6 @@ WHEEL_BGR = (45, 45, 45)
 _NOISE_BANK_SIZE = 8
 _FLOOR_EXTENT_M = 6.0
 _FLOOR_PIXELS_PER_M = 200
-
-
-class SyntheticSourceSettings(StrictModel):
-    type: Literal["synthetic"] = "synthetic"
-    robots: int = Field(5, ge=0, le=20)
-    seed: int = Field(0, ge=0)
-    fps: float = Field(30.0, gt=0, le=240)
-    formation_radius_m: float = Field(0.5, gt=0)
-    angular_speed_radps: float = Field(0.5, description="formation's speed around the circle")
-    noise_sigma: float = Field(3.0, ge=0, description="Gaussian sensor noise, grey levels")
-    frames: int | None = Field(None, ge=1, description="stop after this many; None runs forever")
 
 
 class SyntheticScene:
@@ -146,7 +134,7 @@ class SyntheticRenderer:
                 for dx, dy in ((1, 1), (1, -1), (-1, -1), (-1, 1))
             ]
         )
-        pixels = self.calibration.project((corners @ world_from_robot.T)[:, :3])
+        pixels = project(self.calibration, (corners @ world_from_robot.T)[:, :3])
         cv2.fillConvexPoly(
             image, np.round(pixels * 16).astype(np.int32), colour, cv2.LINE_AA, shift=4
         )
@@ -168,7 +156,7 @@ class SyntheticRenderer:
                 np.ones(24),
             ]
         )
-        pixels = self.calibration.project((rim @ world_from_robot.T)[:, :3])
+        pixels = project(self.calibration, (rim @ world_from_robot.T)[:, :3])
         cv2.fillConvexPoly(
             image, np.round(pixels * 16).astype(np.int32), MARKER_BGR, cv2.LINE_AA, shift=4
         )
@@ -186,7 +174,7 @@ class SyntheticRenderer:
         world_corners = np.array(
             [[-half, half, 0], [half, half, 0], [half, -half, 0], [-half, -half, 0]]
         )
-        image_corners = self.calibration.project(world_corners).astype(np.float32)
+        image_corners = project(self.calibration, world_corners).astype(np.float32)
         homography = cv2.getPerspectiveTransform(texture_corners, image_corners)
         return cv2.warpPerspective(
             texture,

@@ -18,10 +18,10 @@ import numpy as np
 
 from fleetsight.arena.scene import Arena
 from fleetsight.arena.seeds import require_evaluation_seed
+from fleetsight.arena.settings import PRESET_BY_FRAME
 
 from ..backends.detector import Detector
 
-FRAME_PRESETS: dict[str, str] = {"640x480": "d435i_640x480", "1920x1080": "d435i_1920x1080"}
 BENCH_SEED = 10000
 MIN_ITERATIONS = 10  # fewer makes the p90 meaningless
 
@@ -59,7 +59,7 @@ class BenchRun:
 def bench_frames(seed: int = BENCH_SEED) -> dict[str, np.ndarray]:
     """One rendered BGR frame per camera size name ("640x480", "1920x1080")."""
     frames = {}
-    for name, preset in FRAME_PRESETS.items():
+    for name, preset in PRESET_BY_FRAME.items():
         arena = Arena.from_config(
             {"seed": require_evaluation_seed(seed), "camera": {"preset": preset}}
         )

@@ -46,7 +46,7 @@ def time_forward(spec: NetworkSpec, height: int, width: int, repeats: int) -> fl
 
 def time_detector(repeats: int) -> list[dict[str, object]]:
     """Median and p90 ms of Detector.detect on one rendered frame per camera preset, shipped weights."""
-    from fleetsight.arena import Arena
+    from fleetsight.arena.scene import Arena
 
     from ..backends.detector import Detector
     from ..backends.torch_backend import TorchBackend

@@ -79,7 +79,7 @@ def random_arena_config(
 
 
 def render_sequence(config: dict[str, Any], frame_indices: list[int]) -> RenderedSequence:
-    from fleetsight.arena import Arena  # the arena is only needed inside the renderer process
+    from fleetsight.arena.scene import Arena  # the arena is only needed inside the renderer process
 
     arena = Arena.from_config(config)
     frames = []

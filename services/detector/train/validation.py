@@ -17,7 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fleetsight.arena import VISIBLE, Arena, FrameTruth, require_evaluation_seed
+from fleetsight.arena.scene import Arena
+from fleetsight.arena.seeds import require_evaluation_seed
+from fleetsight.arena.truth import VISIBLE, FrameTruth
 from fleetsight.proto.messages import Detection
 
 from ..backends.detector import Detector

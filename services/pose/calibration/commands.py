@@ -78,6 +78,8 @@ def _board(arguments: argparse.Namespace):
 
 
 def _intrinsics(arguments: argparse.Namespace) -> int:
+    from fleetsight.common.calibration_file import write_calibration
+
     from .intrinsics import calibrate_intrinsics, images_in, video_frames
 
     views = (
@@ -88,7 +90,7 @@ def _intrinsics(arguments: argparse.Namespace) -> int:
     calibration = calibrate_intrinsics(
         views, _board(arguments), arguments.camera_id, arguments.max_rms
     )
-    calibration.to_file(arguments.out)
+    write_calibration(calibration, arguments.out)
     print(
         f"RMS {calibration.rms_px:.3f} px; fx {calibration.fx:.1f} fy {calibration.fy:.1f} "
         f"cx {calibration.cx:.1f} cy {calibration.cy:.1f}; wrote {arguments.out}"
@@ -99,7 +101,7 @@ def _intrinsics(arguments: argparse.Namespace) -> int:
 def _world(arguments: argparse.Namespace) -> int:
     import cv2
 
-    from fleetsight.common.calibration import CameraCalibration
+    from fleetsight.common.calibration_file import read_calibration, write_calibration
 
     from ..errors import CalibrationError
     from .world import calibrate_world, world_from_board
@@ -113,10 +115,10 @@ def _world(arguments: argparse.Namespace) -> int:
     calibration = calibrate_world(
         image,
         _board(arguments),
-        CameraCalibration.from_file(arguments.calibration),
+        read_calibration(arguments.calibration),
         world_from_board(origin, arguments.board_yaw_deg),
     )
-    out = calibration.to_file(arguments.out or arguments.calibration)
+    out = write_calibration(calibration, arguments.out or arguments.calibration)
     print(
         f"camera at {[round(v, 4) for v in calibration.position_m]} m, rotation xyzw "
         f"{[round(v, 4) for v in calibration.rotation_xyzw]}; wrote {out}"

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from fleetsight.common.calibration import CameraCalibration
+from fleetsight.common.calibration_file import read_calibration
 from fleetsight.common.errors import ConfigError
 
 
@@ -49,7 +50,7 @@ class CalibrationWatcher:
             return
         self._signature = signature
         try:
-            self._calibration = CameraCalibration.from_file(self.path)
+            self._calibration = read_calibration(self.path)
             self.error = None
             self.reloads += 1
         except ConfigError as error:

@@ -14,6 +14,7 @@ import numpy as np
 
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.geometry import invert, quaternion_from_rotation, transform
+from fleetsight.common.pinhole import camera_matrix
 
 from ..errors import CalibrationError
 from .boards import BoardSpec
@@ -46,17 +47,17 @@ def calibrate_world(
     ok, rvec, tvec = cv2.solvePnP(
         view.object_points,
         view.image_points,
-        intrinsics.camera_matrix,
+        camera_matrix(intrinsics),
         distortion,
         flags=cv2.SOLVEPNP_SQPNP,
     )
     if not ok:
         raise CalibrationError("PnP on the board failed")
     rvec, tvec = cv2.solvePnPRefineLM(
-        view.object_points, view.image_points, intrinsics.camera_matrix, distortion, rvec, tvec
+        view.object_points, view.image_points, camera_matrix(intrinsics), distortion, rvec, tvec
     )
     projected, _ = cv2.projectPoints(
-        view.object_points, rvec, tvec, intrinsics.camera_matrix, distortion
+        view.object_points, rvec, tvec, camera_matrix(intrinsics), distortion
     )
     rms = float(
         np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - view.image_points) ** 2, axis=1)))

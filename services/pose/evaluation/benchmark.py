@@ -12,9 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from fleetsight.arena import Arena
+from fleetsight.arena.scene import Arena
 from fleetsight.arena.seeds import require_training_seed
 from fleetsight.common.calibration import CameraCalibration
+from fleetsight.common.calibration_file import calibration_from_dict
 from fleetsight.pose.pnp_ft import PnPFT, PnPFTSettings
 from fleetsight.pose.solvers import SOLVER_NAMES
 from fleetsight.proto.messages import Pose
@@ -63,7 +64,7 @@ def _cases(
         source = source_for_seed(seed)
         for scenario in scenarios():
             arena = Arena.from_config(scenario.arena_config(seed, depth=False))
-            calibration = CameraCalibration.from_dict(arena.camera.to_dict())
+            calibration = calibration_from_dict(arena.camera.to_dict())
             for frame_index in range(0, frames, stride):
                 image, _, truth = (
                     arena.render(frame_index)

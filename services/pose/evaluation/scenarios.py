@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from fleetsight.arena import Arena
-from fleetsight.common.calibration import CameraCalibration
+from fleetsight.arena.scene import Arena
+from fleetsight.common.calibration_file import calibration_from_dict
 from fleetsight.pose.pnp_ft import PnPFT
 from fleetsight.proto.messages import Pose
 
@@ -75,7 +75,7 @@ def run_sequence(
 ) -> Iterator[PoseRecord]:
     """Score `estimator` on the keypoints `source` gives for frames 0, stride, ... < frames."""
     arena = Arena.from_config(scenario.arena_config(seed, use_depth))
-    calibration = CameraCalibration.from_dict(
+    calibration = calibration_from_dict(
         arena.camera.to_dict()
     )  # the sim writes its own calibration
     render = use_depth or source.needs_image

@@ -74,7 +74,7 @@ class PerceptionChain:
     """Pixels -> keypoint network -> PnP-FT, as the detector and pose services run them."""
 
     def __init__(self, arena, model_path: str | None = None) -> None:
-        from fleetsight.camera.sources.sim import calibration_of
+        from fleetsight.common.pinhole import calibration_of
         from fleetsight.detector.backends.torch_backend import TorchBackend
         from fleetsight.detector.evaluation.model_loading import detector_for
         from fleetsight.pose.pnp_ft import PnPFT

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 import torch
 
-from fleetsight.arena import Arena, require_evaluation_seed
+from fleetsight.arena.scene import Arena
+from fleetsight.arena.seeds import require_evaluation_seed
 from fleetsight.common.errors import InvalidMessage
 from fleetsight.detector.backends.detector import Detector
 from fleetsight.detector.backends.torch_backend import TorchBackend

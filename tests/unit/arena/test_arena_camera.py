@@ -6,7 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from fleetsight.arena.camera import Camera, mount_pose
+from fleetsight.arena.camera import Camera
+from fleetsight.common.pinhole import mount_pose
 
 
 @pytest.mark.parametrize("preset", ["d435i_640x480", "d435i_1920x1080"])

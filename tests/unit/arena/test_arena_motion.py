@@ -5,12 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fleetsight.arena.motion import (
-    MotionConfig,
-    MotionSimulator,
-    formation_offsets,
-    resolve_contacts,
-)
+from fleetsight.arena.motion import MotionSimulator, formation_offsets, resolve_contacts
+from fleetsight.arena.settings import MotionConfig
 
 REGION = (-1.0, 1.0, -0.8, 0.8)
 

@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
+import json
+
+import cv2
 import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from fleetsight.arena import (
+from fleetsight.arena.benchmark import benchmark_renderer
+from fleetsight.arena.scene import Arena
+from fleetsight.arena.seeds import (
     EVALUATION_SEED_START,
-    Arena,
-    ArenaConfig,
     SeedSplitError,
     require_evaluation_seed,
     require_training_seed,
 )
-from fleetsight.arena.benchmark import benchmark_renderer
+from fleetsight.arena.settings import ArenaConfig
 from fleetsight.common.errors import FleetSightError
 
 
@@ -54,14 +57,34 @@ def test_same_seed_same_frames_in_any_order(arena):
     assert not np.array_equal(image, other)
 
 
-def test_jpeg_and_full_hd():
+def test_full_hd_preset_without_depth():
     config = {
         "camera": {"preset": "d435i_1920x1080", "height_m": 2.5, "tilt_deg": 30},
         "motion": {"robots": 2},
-        "render": {"effects": {"jpeg_quality": 60}},
     }
     image, depth, truth = Arena.from_config(config).render(0)
     assert image.shape == (1080, 1920, 3) and depth is None
+    assert truth.camera.width == 1920 and truth.camera.K[0, 0] == 1380.0
+
+
+def _frame_at_jpeg_quality(quality: int | None) -> np.ndarray:
+    config = {"seed": 3, "motion": {"robots": 3}, "render": {"effects": {"jpeg_quality": quality}}}
+    return Arena.from_config(config).render(4)[0]
+
+
+def test_jpeg_quality_sets_how_much_of_the_frame_survives():
+    """Lower quality: further from the raw frame, and less detail left (a lossless PNG of the
+    result shrinks), in order."""
+    raw = _frame_at_jpeg_quality(None)
+    errors, detail = [], []
+    for quality in (95, 60, 25, 10):
+        image = _frame_at_jpeg_quality(quality)
+        assert image.shape == raw.shape and image.dtype == np.uint8
+        errors.append(float(np.abs(image.astype(np.int16) - raw).mean()))
+        detail.append(len(cv2.imencode(".png", image)[1]))
+    assert 0 < errors[0] < errors[1] < errors[2] < errors[3]
+    assert len(cv2.imencode(".png", raw)[1]) > detail[0] > detail[1] > detail[2] > detail[3]
+    assert np.array_equal(_frame_at_jpeg_quality(None), raw)  # no JPEG: the raw frame, exactly
 
 
 def test_unknown_config_keys_are_rejected():
@@ -82,12 +105,27 @@ def test_seed_split():
 
 
 def test_truth_is_json_ready(arena):
-    import json
-
-    data = arena.truth(2).to_dict()
-    assert json.loads(json.dumps(data))["robots"][0]["robot_id"] == 1
+    truth = arena.truth(2)
+    data = json.loads(json.dumps(truth.to_dict()))
+    assert (data["frame_index"], data["time_s"]) == (2, pytest.approx(2 / 30))
+    assert data["camera"] == truth.camera.to_dict()
+    assert [r["robot_id"] for r in data["robots"]] == [1, 2, 3, 4, 5]
+    for sent, robot in zip(data["robots"], truth.robots, strict=True):
+        assert (sent["class_id"], sent["class_name"]) == (robot.class_id, robot.class_name)
+        np.testing.assert_allclose(sent["T_world_robot"], robot.T_world_robot)
+        np.testing.assert_allclose(sent["T_camera_robot"], robot.T_camera_robot)
+        np.testing.assert_allclose(
+            sent["keypoints_px"], np.nan_to_num(robot.keypoints_px, nan=-1.0)
+        )
+        assert sent["visibility"] == robot.visibility.tolist() and len(sent["visibility"]) == 22
 
 
 def test_benchmark_reports_runs():
     runs = benchmark_renderer(frames=("640x480",), robots=(2,), seconds=0.05)
-    assert runs[0]["frame"] == "640x480" and runs[0]["robots"] == 2 and runs[0]["fps"] > 0
+    assert len(runs) == 1
+    run = runs[0]
+    assert set(run) == {"frame", "robots", "fps", "render_only_fps", "frames"}
+    assert (run["frame"], run["robots"]) == ("640x480", 2)
+    assert run["frames"] >= 5  # the bench's minimum, whatever the time budget
+    # The image alone is part of each frame's work: never slower than the whole frame.
+    assert 0 < run["fps"] <= run["render_only_fps"]

@@ -6,22 +6,20 @@ import pytest
 from support import free_port
 
 from fleetsight.arena.scene import camera_from_config
+from fleetsight.camera.calibration import effective_calibration
 from fleetsight.camera.service import make_source
 from fleetsight.camera.settings import CameraSettings
-from fleetsight.camera.sources.device import (
-    DeviceSource,
+from fleetsight.camera.sources.device import DeviceSource, RealSenseSource
+from fleetsight.camera.sources.files import ImagesSource, VideoSource
+from fleetsight.camera.sources.settings import (
     DeviceSourceSettings,
-    RealSenseSource,
-    RealSenseSourceSettings,
-)
-from fleetsight.camera.sources.files import (
-    ImagesSource,
     ImagesSourceSettings,
-    VideoSource,
+    RealSenseSourceSettings,
+    SimSourceSettings,
     VideoSourceSettings,
 )
-from fleetsight.camera.sources.sim import SimSourceSettings, calibration_of
 from fleetsight.common.errors import SourceError
+from fleetsight.common.pinhole import project
 from fleetsight.common.simple_robot import SimpleRobotModel
 
 
@@ -118,11 +116,11 @@ def test_sim_source_renders_with_truth_and_its_own_calibration():
     assert frames[0].image.shape == (480, 640, 3) and frames[2] is None
     truth = frames[0].truth
     assert truth.camera_id == "simcam" and len(truth.robots) == 5
-    calibration = settings.effective_calibration()
+    calibration = effective_calibration(settings)
     arena_camera = camera_from_config(settings.source.arena.camera)
     points = np.array([[0.1, 0.2, 0.0], [-0.3, 0.1, 0.15]])
-    assert np.allclose(calibration.project(points), arena_camera.project(points)[0], atol=1e-6)
-    assert calibration_of(arena_camera).position_m == pytest.approx([0, 0, 2.0])
+    assert np.allclose(project(calibration, points), arena_camera.project(points)[0], atol=1e-6)
+    assert calibration.position_m == pytest.approx([0, 0, 2.0])
 
 
 def _garbage(path):

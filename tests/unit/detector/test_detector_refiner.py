@@ -216,7 +216,7 @@ def test_refiner_file_round_trip_and_refusals(refiner_file, tmp_path):
 
 
 def test_the_detector_publishes_the_refiners_keypoints_and_class(refiner_file):
-    from fleetsight.arena import Arena
+    from fleetsight.arena.scene import Arena
 
     image, _, _ = Arena.from_config({"seed": 3, "motion": {"robots": 4}}).render(0)
     refiner = KeypointRefiner(refiner_file)

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from fleetsight.arena import ArenaConfig, SeedSplitError
+from fleetsight.arena.seeds import SeedSplitError
+from fleetsight.arena.settings import ArenaConfig
 from fleetsight.detector.network.layout import anchor_points
 from fleetsight.detector.network.model import KeypointNet, NetworkSpec
 from fleetsight.detector.train.batches import build_batch

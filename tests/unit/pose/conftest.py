@@ -8,6 +8,7 @@ import pytest
 
 from fleetsight.arena.camera import Camera
 from fleetsight.common.calibration import CameraCalibration
+from fleetsight.common.calibration_file import calibration_from_dict
 from fleetsight.robots.registry import load_registry
 
 
@@ -24,7 +25,7 @@ def camera() -> Camera:
 
 @pytest.fixture(scope="session")
 def calibration(camera) -> CameraCalibration:
-    return CameraCalibration.from_dict(camera.to_dict())
+    return calibration_from_dict(camera.to_dict())
 
 
 @pytest.fixture(scope="session")

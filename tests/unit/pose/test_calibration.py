@@ -10,8 +10,15 @@ import pytest
 
 from fleetsight.arena.camera import Camera
 from fleetsight.common.calibration import CameraCalibration
+from fleetsight.common.calibration_file import (
+    calibration_from_dict,
+    calibration_to_dict,
+    read_calibration,
+    write_calibration,
+)
 from fleetsight.common.errors import ConfigError
 from fleetsight.common.geometry import rotation_from_quaternion, transform
+from fleetsight.common.pinhole import camera_matrix, world_from_camera
 from fleetsight.pose.calibration.boards import BoardSpec
 from fleetsight.pose.calibration.intrinsics import calibrate_intrinsics, detect_board
 from fleetsight.pose.calibration.synthetic import render_board
@@ -49,7 +56,7 @@ def board(request) -> BoardSpec:
 def test_intrinsics_round_trip(board):
     calibration = calibrate_intrinsics(board_views(board, 8), board, "cam7", max_rms_px=0.5)
     assert calibration.rms_px < 0.5
-    np.testing.assert_allclose(calibration.camera_matrix, K, rtol=0.01, atol=1.5)
+    np.testing.assert_allclose(camera_matrix(calibration), K, rtol=0.01, atol=1.5)
     # The distortion's effect, not its coefficients (they trade off): reprojected image corners agree.
     corners = np.array([[0.3, 0.2, 1.0], [-0.3, -0.2, 1.0], [0.3, -0.2, 1.0]])
     expected, _ = cv2.projectPoints(corners, np.zeros(3), np.zeros(3), K, DIST)
@@ -57,7 +64,7 @@ def test_intrinsics_round_trip(board):
         corners,
         np.zeros(3),
         np.zeros(3),
-        calibration.camera_matrix,
+        camera_matrix(calibration),
         np.asarray(calibration.distortion),
     )
     assert np.abs(got - expected).max() < 1.5
@@ -82,7 +89,7 @@ def test_world_pose_from_a_floor_board(kind):
     )
     board_in_world = world_from_board((0.0, 0.3), yaw_deg=10.0)
     image = render_board(board, camera.K, camera.dist, camera.T_camera_world @ board_in_world, SIZE)
-    intrinsics = CameraCalibration.from_dict(camera.to_dict()).model_copy(
+    intrinsics = calibration_from_dict(camera.to_dict()).model_copy(
         update={"position_m": [0.0, 0.0, 0.0], "rotation_xyzw": [0.0, 0.0, 0.0, 1.0]}
     )
     solved = calibrate_world(image, board, intrinsics, board_pose=board_in_world)
@@ -91,7 +98,7 @@ def test_world_pose_from_a_floor_board(kind):
         rotation_from_quaternion(solved.rotation_xyzw).T @ camera.T_world_camera[:3, :3]
     )
     assert np.degrees(np.arccos(np.clip((np.trace(rotation_error) - 1) / 2, -1, 1))) < 0.5
-    assert solved.world_from_camera[2, 2] < 0  # looking down: optical axis has negative world z
+    assert world_from_camera(solved)[2, 2] < 0  # looking down: optical axis has negative world z
 
 
 def test_world_frame_of_the_board_has_z_up():
@@ -114,19 +121,17 @@ def test_charuco_detection_finds_the_rendered_corners():
 
 def test_calibration_file_round_trip(tmp_path):
     camera = Camera.from_preset("d435i_640x480", height=2.5, tilt_deg=20.0, yaw_deg=45.0)
-    calibration = CameraCalibration.from_dict(
-        {**camera.to_dict(), "rms_px": 0.21, "source": "test"}
-    )
-    path = calibration.to_file(tmp_path / "cam0.json")
-    loaded = CameraCalibration.from_file(path)
+    calibration = calibration_from_dict({**camera.to_dict(), "rms_px": 0.21, "source": "test"})
+    path = write_calibration(calibration, tmp_path / "cam0.json")
+    loaded = read_calibration(path)
     assert loaded == calibration
-    np.testing.assert_allclose(loaded.world_from_camera, camera.T_world_camera, atol=1e-12)
+    np.testing.assert_allclose(world_from_camera(loaded), camera.T_world_camera, atol=1e-12)
     np.testing.assert_allclose(
         json.loads(path.read_text())["T_world_camera"], camera.T_world_camera, atol=1e-12
     )
     assert (
         Camera.from_dict(
-            {k: v for k, v in loaded.to_dict().items() if k not in ("rms_px", "source")}
+            {k: v for k, v in calibration_to_dict(loaded).items() if k not in ("rms_px", "source")}
         ).width
         == 640
     )
@@ -147,7 +152,7 @@ def test_calibration_file_round_trip(tmp_path):
 def test_bad_calibration_dicts_are_refused(change, message):
     data = {**Camera.from_preset().to_dict(), **change}
     with pytest.raises(ConfigError, match=message):
-        CameraCalibration.from_dict(data)
+        calibration_from_dict(data)
 
 
 def test_the_watcher_reloads_a_changed_file(tmp_path):
@@ -155,12 +160,12 @@ def test_the_watcher_reloads_a_changed_file(tmp_path):
     path = tmp_path / "cam0.json"
     watcher = CalibrationWatcher(path, poll_interval_s=1.0, clock=lambda: now[0])
     assert watcher.current() is None and "missing" in watcher.error
-    first = CameraCalibration.from_dict(Camera.from_preset(height=1.5).to_dict())
-    first.to_file(path)
+    first = calibration_from_dict(Camera.from_preset(height=1.5).to_dict())
+    write_calibration(first, path)
     now[0] = 1.0
     assert watcher.current() == first
     second = first.model_copy(update={"position_m": [0.0, 0.0, 2.0]})
-    second.to_file(path)
+    write_calibration(second, path)
     assert watcher.current() == first  # not polled again yet
     now[0] = 2.0
     assert watcher.current() == second and watcher.reloads == 2
@@ -171,4 +176,4 @@ def test_the_watcher_reloads_a_changed_file(tmp_path):
 
 def test_a_calibration_file_needs_a_camera_id(tmp_path):
     with pytest.raises(ConfigError, match="camera_id"):
-        CameraCalibration().to_file(tmp_path / "x.json")
+        write_calibration(CameraCalibration(), tmp_path / "x.json")

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from test_pnp_ft import detection_for, with_keypoints
 
+from fleetsight.common.pinhole import camera_matrix, world_from_camera
 from fleetsight.pose.errors import NoPose
 from fleetsight.pose.floor_solve import (
     FloorSolveSettings,
@@ -23,7 +24,7 @@ def problem_for(camera, calibration, robot, world_from_robot, noise_px=0.0, seed
     pixels, _ = camera.project(object_points @ world_from_robot[:3, :3].T + world_from_robot[:3, 3])
     pixels = pixels + np.random.default_rng(seed).normal(0.0, noise_px, pixels.shape)
     return PnPProblem(
-        object_points, pixels, calibration.camera_matrix, np.asarray(calibration.distortion)
+        object_points, pixels, camera_matrix(calibration), np.asarray(calibration.distortion)
     )
 
 
@@ -31,16 +32,16 @@ def test_rays_meet_their_planes_where_the_points_are(camera, calibration):
     world = np.array([[0.1, -0.2, 0.0], [-0.3, 0.25, 0.08], [0.0, 0.0, 0.2]])
     pixels, _ = camera.project(world)
     problem = PnPProblem(
-        world, pixels, calibration.camera_matrix, np.asarray(calibration.distortion)
+        world, pixels, camera_matrix(calibration), np.asarray(calibration.distortion)
     )
     found = floor_points(
-        problem.normalized_image_points(), world[:, 2], calibration.world_from_camera
+        problem.normalized_image_points(), world[:, 2], world_from_camera(calibration)
     )
     np.testing.assert_allclose(found, world[:, :2], atol=1e-6)
 
 
 def test_a_plane_above_the_camera_gives_no_point(calibration):
-    found = floor_points(np.zeros((1, 2)), np.array([5.0]), calibration.world_from_camera)
+    found = floor_points(np.zeros((1, 2)), np.array([5.0]), world_from_camera(calibration))
     assert np.isnan(found).all()
 
 
@@ -58,7 +59,7 @@ def test_two_keypoints_fix_a_level_robot(registry, camera, calibration, world_po
     problem = problem_for(camera, calibration, registry.by_class_id(1), truth).subset(
         np.array([0, 3])
     )
-    fit = solve_on_floor(problem, calibration.world_from_camera, FloorSolveSettings())
+    fit = solve_on_floor(problem, world_from_camera(calibration), FloorSolveSettings())
     np.testing.assert_allclose(fit.world_from_robot, truth, atol=1e-6)
     assert fit.inliers.tolist() == [True, True] and fit.rms_m < 1e-6
 
@@ -68,7 +69,7 @@ def test_a_wrong_keypoint_is_left_out(registry, camera, calibration, world_pose)
     problem = problem_for(camera, calibration, registry.by_class_id(0), truth, noise_px=0.3, seed=4)
     problem = problem.subset(np.array([0, 2, 8, 11, 18]))
     problem.image_points[2] += [30.0, -12.0]
-    fit = solve_on_floor(problem, calibration.world_from_camera, FloorSolveSettings())
+    fit = solve_on_floor(problem, world_from_camera(calibration), FloorSolveSettings())
     assert fit.inliers.tolist() == [True, True, False, True, True]
     assert np.linalg.norm(fit.world_from_robot[:2, 3] - truth[:2, 3]) < 0.005
 
@@ -78,7 +79,7 @@ def test_one_keypoint_is_not_enough(registry, camera, calibration, world_pose):
         camera, calibration, registry.by_class_id(2), world_pose(0.0, 0.0, 0.0)
     ).subset(np.array([5]))
     with pytest.raises(NoPose, match="1 usable keypoints, 2 needed"):
-        solve_on_floor(problem, calibration.world_from_camera, FloorSolveSettings())
+        solve_on_floor(problem, world_from_camera(calibration), FloorSolveSettings())
 
 
 def only_confident(detection, keep: list[int]):

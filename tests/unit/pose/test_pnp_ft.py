@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from fleetsight.common.calibration import CameraCalibration
+from fleetsight.common.pinhole import camera_matrix
 from fleetsight.pose.pnp_ft import PnPFT, PnPFTSettings
 from fleetsight.proto.messages import Detection, Pose, PoseFailure
 
@@ -47,7 +48,7 @@ def test_world_frame_conversion_against_a_hand_case(registry):
     calibration = CameraCalibration(position_m=[0.0, 0.0, 1.5], rotation_xyzw=[1.0, 0.0, 0.0, 0.0])
     robot = registry.by_class_id(1)
     camera_points = robot.keypoints_xyz() * [1, -1, -1] + [0.1, 0.2, 1.5]
-    pixels = calibration.camera_matrix @ camera_points.T
+    pixels = camera_matrix(calibration) @ camera_points.T
     rows = np.column_stack([(pixels[:2] / pixels[2]).T, np.full(22, 0.95)])
     detection = Detection(
         class_id=1,

@@ -5,6 +5,7 @@ import os
 import pytest
 
 from fleetsight.common.calibration import CameraCalibration
+from fleetsight.common.calibration_file import write_calibration
 from fleetsight.common.errors import MessageRejected
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.pose.calibration.watcher import CalibrationDirectory
@@ -19,9 +20,9 @@ def test_calibration_files_are_reloaded_on_change(tmp_path):
         service._calibration("cam0")
     assert missing.value.reason == "no_calibration" and "cam0.json" in str(missing.value)
     path = tmp_path / "cam0.json"
-    CameraCalibration(camera_id="cam0", fx=600.0).to_file(path)
+    write_calibration(CameraCalibration(camera_id="cam0", fx=600.0), path)
     assert service._calibration("cam0").fx == 600.0
-    CameraCalibration(camera_id="cam0", fx=610.0).to_file(path)
+    write_calibration(CameraCalibration(camera_id="cam0", fx=610.0), path)
     os.utime(path, ns=(1, 10**18))  # a different mtime, whatever the file system's resolution
     assert service._calibration("cam0").fx == 610.0
 
