@@ -301,7 +301,8 @@ class RobotTruth(WireModel):
     world: Transform
     camera: Transform
     keypoints: list[list[float]] = Field(
-        description="K rows of [x_px, y_px, visibility]: 2 visible, 1 occluded, 0 outside the image "
+        description="K rows of [x_px, y_px, visibility]: 2 visible, 1 occluded, "
+        "0 outside the image "
         "(x, y are -1 when the point is behind the camera)"
     )
     box_xyxy: list[float] | None = Field(None, description="null when the robot is out of view")

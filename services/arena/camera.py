@@ -87,7 +87,8 @@ class Camera(Pinhole):
         return pixels, depth
 
     def project(self, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World points (N, 3) metres -> (pixels (N, 2), depth (N,) metres along the optical axis)."""
+        """World points (N, 3) metres -> (pixels (N, 2), depth (N,) metres along the optical
+        axis)."""
         return self.project_camera_points(self.world_to_camera(points_world))
 
     def in_image(self, pixels: np.ndarray) -> np.ndarray:

@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from .settings import ExportSettings  # a leaf: the flags' defaults, without the renderer
+
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
 
@@ -17,28 +19,44 @@ def register(registry: CommandRegistry) -> None:
     export = registry.noun(
         "sim", "export", help="render a sequence with COCO, MOT and pose ground truth"
     )
-    export.add_argument("--robots", type=int, default=5, help="1-20 robots (default 5)")
-    export.add_argument("--frames", type=int, default=600, help="frames to write (default 600)")
+    default = ExportSettings()
     export.add_argument(
-        "--height", type=float, default=1.5, help="camera height, metres (default 1.5)"
+        "--robots", type=int, default=default.robots, help=f"1-20 robots (default {default.robots})"
     )
     export.add_argument(
-        "--fps", type=float, default=30.0, help="simulation frame rate (default 30)"
+        "--frames",
+        type=int,
+        default=default.frames,
+        help=f"frames to write (default {default.frames})",
+    )
+    export.add_argument(
+        "--height",
+        type=float,
+        default=default.height_m,
+        help=f"camera height, metres (default {default.height_m:g})",
+    )
+    export.add_argument(
+        "--fps",
+        type=float,
+        default=default.fps,
+        help=f"simulation frame rate (default {default.fps:g})",
     )
     export.add_argument(
         "--seed",
         type=int,
-        default=0,
+        default=default.seed,
         help="below 10000: a training sequence; 10000 and up: an evaluation one",
     )
     export.add_argument("--out", type=Path, required=True, help="output folder")
     export.add_argument(
         "--keyframe-every",
         type=int,
-        default=1,
+        default=default.keyframe_every,
         help="keep every n-th frame: a low-frame-rate sequence at fps / n",
     )
-    export.add_argument("--format", choices=("png", "jpg"), default="png", help="image files")
+    export.add_argument(
+        "--format", choices=("png", "jpg"), default=default.image_format, help="image files"
+    )
     export.add_argument(
         "--depth", action="store_true", help="also write aligned depth (16-bit PNG, mm)"
     )
@@ -110,23 +128,27 @@ def _export(arguments: argparse.Namespace) -> int:
         raise FleetSightError(f"--robots must be 1..20, got {arguments.robots}")
     if arguments.frames < 1 or arguments.keyframe_every < 1:
         raise FleetSightError("--frames and --keyframe-every must be at least 1")
-    summary = export_sequence(
-        arguments.out,
+    sequence = ExportSettings(
         robots=arguments.robots,
         frames=arguments.frames,
-        height=arguments.height,
+        height_m=arguments.height,
         fps=arguments.fps,
         seed=arguments.seed,
         purpose="evaluation" if is_evaluation_seed(arguments.seed) else "training",
         image_format=arguments.format,
         keyframe_every=arguments.keyframe_every,
         write_depth=arguments.depth,
-        progress=True,
+    )
+    summary = export_sequence(
+        arguments.out,
+        sequence,
         config=_render_override(arguments.floor, arguments.light_gain),
+        progress=True,
     )
     print(
-        f"wrote {summary['frames']} frames at {summary['fps']:g} fps, {summary['annotations']} COCO "
-        f"annotations, {summary['mot_rows']} MOT rows to {summary['out_dir']}"
+        f"wrote {summary['frames']} frames at {summary['fps']:g} fps, "
+        f"{summary['annotations']} COCO annotations, {summary['mot_rows']} MOT rows to "
+        f"{summary['out_dir']}"
     )
     return 0
 

@@ -39,7 +39,7 @@ def draw_truth(image: np.ndarray, truth: FrameTruth, arena: Arena) -> np.ndarray
                     1,
                     cv2.LINE_AA,
                 )
-        for point, flag in zip(points, robot.visibility):
+        for point, flag in zip(points, robot.visibility, strict=True):
             centre = tuple(np.round(point).astype(int))
             if flag == VISIBLE:
                 cv2.circle(canvas, centre, 3, (40, 220, 40), -1, cv2.LINE_AA)

@@ -22,7 +22,8 @@ def _draw(rng: np.random.Generator, value: Range) -> float:
 
 @dataclass(frozen=True)
 class Lighting:
-    """One sequence's light: direction towards the light (world, unit), ambient/diffuse, gain drift."""
+    """One sequence's light: direction towards the light (world, unit), ambient/diffuse, gain
+    drift."""
 
     direction: np.ndarray  # (3,)
     ambient: float
@@ -77,7 +78,8 @@ class SensorNoise:
     """Additive Gaussian pixel noise from a small bank of precomputed frames."""
 
     def __init__(self, shape: tuple[int, int], sigma: float, rng: np.random.Generator):
-        # Split into positive and negative uint8 parts: two saturating uint8 ops beat one mixed-type add.
+        # Split into positive and negative uint8 parts: two saturating uint8 ops beat one
+        # mixed-type add.
         self.frames: list[tuple[np.ndarray, np.ndarray]] = []
         for _ in range(_NOISE_BANK_SIZE if sigma > 0 else 0):
             noise = np.round(rng.normal(0.0, sigma, size=shape + (3,))).clip(-255, 255)
@@ -112,7 +114,8 @@ def line_kernel(displacement_px: np.ndarray) -> np.ndarray | None:
 def blur_region(
     image: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int], kernel: np.ndarray
 ) -> None:
-    """Motion-blur the robot drawn in `mask` (uint8, full frame) inside `box` (x0, y0, x1, y1), in place."""
+    """Motion-blur the robot drawn in `mask` (uint8, full frame) inside `box` (x0, y0, x1, y1),
+    in place."""
     x0, y0, x1, y1 = box
     region, region_mask = image[y0:y1, x0:x1], mask[y0:y1, x0:x1]
     blurred = cv2.filter2D(region, -1, kernel, borderType=cv2.BORDER_REPLICATE)

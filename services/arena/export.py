@@ -3,22 +3,24 @@
 A sequence folder written by `export_sequence` is laid out as MOTChallenge expects, with the
 other formats beside it:
 
-    <out_dir>/img1/000001.png ...        images (MOT frame numbers start at 1)
-    <out_dir>/depth/000001.png ...       optional, uint16 millimetres (RealSense convention, 0 = hole)
-    <out_dir>/gt/gt.txt                  frame,id,x,y,w,h,1,1,visibility  (class 1: TrackEval's target class)
-    <out_dir>/gt/robot_types.json        MOT id -> robot type and class id (MOT has no column for it)
+    <out_dir>/img1/000001.png ...    images (MOT frame numbers start at 1)
+    <out_dir>/depth/000001.png ...   optional, uint16 mm (RealSense convention, 0 = hole)
+    <out_dir>/gt/gt.txt              frame,id,x,y,w,h,1,1,visibility (class 1: TrackEval's target)
+    <out_dir>/gt/robot_types.json    MOT id -> robot type and class id (MOT has no column for it)
     <out_dir>/seqinfo.ini
-    <out_dir>/annotations_coco.json      COCO keypoints; category_id = class_id + 1 (COCO ids start at 1)
-    <out_dir>/poses.json                 BOP-like poses: cam_R_m2c (row-major 9), cam_t_m2c (mm), world poses
-    <out_dir>/camera.json                calibration dict (Camera.to_dict)
-    <out_dir>/sequence.json              the ArenaConfig used, seed, purpose
+    <out_dir>/annotations_coco.json  COCO keypoints; category_id = class_id + 1 (COCO ids from 1)
+    <out_dir>/poses.json             BOP-like: cam_R_m2c (row-major 9), cam_t_m2c (mm), world poses
+    <out_dir>/camera.json            calibration dict (Camera.to_dict)
+    <out_dir>/sequence.json          the ArenaConfig used, seed, purpose
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import cv2
 import numpy as np
@@ -26,7 +28,7 @@ import numpy as np
 from fleetsight.arena.camera import Camera
 from fleetsight.arena.scene import Arena
 from fleetsight.arena.seeds import require_evaluation_seed, require_training_seed
-from fleetsight.arena.settings import ArenaConfig
+from fleetsight.arena.settings import ArenaConfig, ExportSettings
 from fleetsight.arena.truth import VISIBLE, FrameTruth, RobotTruth
 from fleetsight.robots.registry import RobotRegistry
 
@@ -51,7 +53,8 @@ def coco_categories(registry: RobotRegistry) -> list[dict[str, Any]]:
 
 
 def coco_annotation(robot: RobotTruth, annotation_id: int, image_id: int) -> dict[str, Any]:
-    """COCO keypoint annotation: [x, y, v] * 22 with v 2 visible, 1 occluded in image, 0 outside (x = y = 0)."""
+    """COCO keypoint annotation: [x, y, v] * 22; v is 2 visible, 1 occluded in the image, 0 outside
+    (x = y = 0)."""
     assert robot.bbox_xywh is not None
     flags = robot.visibility.astype(int)
     xy = np.where(flags[:, None] > 0, np.nan_to_num(robot.keypoints_px), 0.0)
@@ -126,7 +129,8 @@ def seqinfo_text(name: str, fps: float, length: int, camera: Camera, image_ext: 
 
 
 def pose_record(robot: RobotTruth) -> dict[str, Any]:
-    """BOP-like object record: model-to-camera rotation (row-major 9) and translation (mm), plus world pose."""
+    """BOP-like object record: model-to-camera rotation (row-major 9) and translation (mm), plus
+    the world pose."""
     T_cam, T_world = robot.T_camera_robot, robot.T_world_robot
     return {
         "obj_id": robot.class_id + COCO_CATEGORY_OFFSET,
@@ -157,15 +161,13 @@ def poses_document(camera: Camera, fps: float, frames: list[dict[str, Any]]) -> 
     }
 
 
-def _sequence_config(
-    base: ArenaConfig | None, robots: int, height: float, fps: float, seed: int, write_depth: bool
-) -> ArenaConfig:
+def _sequence_config(base: ArenaConfig | None, sequence: ExportSettings) -> ArenaConfig:
     data = (base or ArenaConfig()).model_dump()
-    data["seed"], data["fps"] = seed, fps
-    data["motion"]["robots"] = robots
-    data["camera"]["height_m"] = height
-    data["render"]["depth"]["enabled"] = write_depth or data["render"]["depth"]["enabled"]
-    if data["robot_types"] is not None and len(data["robot_types"]) != robots:
+    data["seed"], data["fps"] = sequence.seed, sequence.fps
+    data["motion"]["robots"] = sequence.robots
+    data["camera"]["height_m"] = sequence.height_m
+    data["render"]["depth"]["enabled"] = sequence.write_depth or data["render"]["depth"]["enabled"]
+    if data["robot_types"] is not None and len(data["robot_types"]) != sequence.robots:
         data["robot_types"] = None
     return ArenaConfig.model_validate(data)
 
@@ -182,56 +184,75 @@ def _write_image(path: Path, image: np.ndarray, image_format: str) -> None:
 
 def export_sequence(
     out_dir: str | Path,
-    robots: int = 5,
-    frames: int = 600,
-    height: float = 1.5,
-    fps: float = 30.0,
-    seed: int = 0,
+    sequence: ExportSettings | None = None,
     *,
     config: ArenaConfig | None = None,
-    purpose: Literal["training", "evaluation"] = "training",
-    image_format: Literal["png", "jpg"] = "png",
-    keyframe_every: int = 1,
-    write_depth: bool = False,
     registry: RobotRegistry | None = None,
     progress: bool = False,
 ) -> dict[str, Any]:
     """Render a sequence and write images plus COCO, MOT and pose ground truth; returns a summary.
 
-    `purpose` enforces the seed split (training: seed < 10,000; evaluation: seed >= 10,000).
-    `keyframe_every` = n keeps every n-th frame of the full-rate simulation (a low-frame-rate
-    sequence at fps / n); written frames are numbered 1, 2, ... either way.
+    `sequence` (default: ExportSettings()) sets the robots, camera height, fps and seed over the
+    base `config`; its `purpose` enforces the seed split (training: seed < 10,000; evaluation:
+    seed >= 10,000). `keyframe_every` = n keeps every n-th frame of the full-rate simulation (a
+    low-frame-rate sequence at fps / n); written frames are numbered 1, 2, ... either way.
     """
-    (require_training_seed if purpose == "training" else require_evaluation_seed)(seed)
-    arena = Arena(_sequence_config(config, robots, height, fps, seed, write_depth), registry)
+    sequence = sequence or ExportSettings()
+    seed = sequence.seed
+    (require_training_seed if sequence.purpose == "training" else require_evaluation_seed)(seed)
+    arena = Arena(_sequence_config(config, sequence), registry)
     out = Path(out_dir)
-    for folder in ("img1", "gt") + (("depth",) if write_depth else ()):
-        (out / folder).mkdir(parents=True, exist_ok=True)
-    coco, mot_rows, pose_frames = (
-        CocoWriter(arena.registry, f"FleetSight arena seed {seed}"),
-        [],
-        [],
+    frame_indices = list(
+        range(0, sequence.frames * sequence.keyframe_every, sequence.keyframe_every)
     )
-    frame_indices = list(range(0, frames * keyframe_every, keyframe_every))
-    numbered = enumerate(frame_indices, start=1)
+    records = _render_frames(arena, out, frame_indices, sequence, progress)
+    sequence_fps = sequence.fps / sequence.keyframe_every
+    _write_ground_truth(arena, out, records, sequence_fps, len(frame_indices), sequence)
+    return {
+        "out_dir": str(out),
+        "frames": len(frame_indices),
+        "fps": sequence_fps,
+        "annotations": len(records.coco.annotations),
+        "mot_rows": len(records.mot_rows),
+    }
+
+
+@dataclass
+class _Records:
+    """What the frames of a sequence add up to, written once they are all rendered."""
+
+    coco: CocoWriter
+    mot_rows: list[str] = field(default_factory=list)
+    pose_frames: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _render_frames(
+    arena: Arena, out: Path, frame_indices: list[int], sequence: ExportSettings, progress: bool
+) -> _Records:
+    """Writes each frame's image (and depth) and collects its ground truth."""
+    for folder in ("img1", "gt") + (("depth",) if sequence.write_depth else ()):
+        (out / folder).mkdir(parents=True, exist_ok=True)
+    records = _Records(CocoWriter(arena.registry, f"FleetSight arena seed {sequence.seed}"))
+    numbered: Iterable[tuple[int, int]] = enumerate(frame_indices, start=1)
     if progress:
         from tqdm import tqdm
 
         numbered = tqdm(
             numbered, total=len(frame_indices), desc=f"rendering {out.name}", unit="frame"
         )
+    image_format = sequence.image_format
     for number, frame_index in numbered:
         image, depth, truth = arena.render(frame_index)
         name = f"img1/{number:06d}.{image_format}"
         _write_image(out / name, image, image_format)
-        if write_depth and depth is not None:
+        if sequence.write_depth and depth is not None:
             cv2.imwrite(
                 str(out / f"depth/{number:06d}.png"),
                 np.round(depth * 1000.0).clip(0, 65535).astype(np.uint16),
             )
-        coco.add(truth, number, name)
-        mot_rows += mot_lines(truth, number)
-        pose_frames.append(
+        records.coco.add(truth, number, name)
+        records.mot_rows += mot_lines(truth, number)
+        records.pose_frames.append(
             {
                 "frame": number,
                 "frame_index": frame_index,
@@ -240,45 +261,48 @@ def export_sequence(
                 "objects": [pose_record(r) for r in truth.robots],
             }
         )
-    sequence_fps = fps / keyframe_every
+    return records
+
+
+def _write_ground_truth(
+    arena: Arena,
+    out: Path,
+    records: _Records,
+    sequence_fps: float,
+    length: int,
+    sequence: ExportSettings,
+) -> None:
+    mot_rows = records.mot_rows
     (out / "gt" / "gt.txt").write_text(
         "\n".join(mot_rows) + ("\n" if mot_rows else ""), encoding="utf-8"
     )
+    types = zip(arena.robot_ids, arena.class_ids, arena.robot_type_names, strict=True)
     (out / "gt" / "robot_types.json").write_text(
         json.dumps(
-            {
-                str(i): {"class_id": int(c), "class_name": n}
-                for i, c, n in zip(arena.robot_ids, arena.class_ids, arena.robot_type_names)
-            },
+            {str(i): {"class_id": int(c), "class_name": n} for i, c, n in types},
             indent=1,
         ),
         encoding="utf-8",
     )
+    image_ext = f".{sequence.image_format}"
     (out / "seqinfo.ini").write_text(
-        seqinfo_text(out.name, sequence_fps, len(frame_indices), arena.camera, f".{image_format}"),
-        encoding="utf-8",
+        seqinfo_text(out.name, sequence_fps, length, arena.camera, image_ext), encoding="utf-8"
     )
-    (out / "annotations_coco.json").write_text(json.dumps(coco.to_dict()), encoding="utf-8")
+    (out / "annotations_coco.json").write_text(json.dumps(records.coco.to_dict()), encoding="utf-8")
     (out / "poses.json").write_text(
-        json.dumps(poses_document(arena.camera, sequence_fps, pose_frames)), encoding="utf-8"
+        json.dumps(poses_document(arena.camera, sequence_fps, records.pose_frames)),
+        encoding="utf-8",
     )
     (out / "camera.json").write_text(json.dumps(arena.camera.to_dict(), indent=1), encoding="utf-8")
     (out / "sequence.json").write_text(
         json.dumps(
             {
-                "purpose": purpose,
-                "seed": seed,
-                "keyframe_every": keyframe_every,
+                "purpose": sequence.purpose,
+                "seed": sequence.seed,
+                "keyframe_every": sequence.keyframe_every,
                 "config": arena.config.model_dump(),
             },
             indent=1,
         ),
         encoding="utf-8",
     )
-    return {
-        "out_dir": str(out),
-        "frames": len(frame_indices),
-        "fps": sequence_fps,
-        "annotations": len(coco.annotations),
-        "mot_rows": len(mot_rows),
-    }

@@ -14,8 +14,8 @@ import numpy as np
 from fleetsight.arena.camera import Camera
 from fleetsight.arena.settings import FloorStyle
 
-# What floor_style "random" draws from. "stripes" is held out: no training run sees it, so a labelled
-# set rendered on it is a new domain (the fine-tuning test and walk-through use it).
+# What floor_style "random" draws from. "stripes" is held out: no training run sees it, so a
+# labelled set rendered on it is a new domain (the fine-tuning test and walk-through use it).
 FLOOR_STYLES: tuple[FloorStyle, ...] = ("tiles", "concrete", "planks", "checker", "speckle")
 HELD_OUT_FLOOR_STYLES: tuple[FloorStyle, ...] = ("stripes",)
 _MAX_TEXTURE_PX = 2048

@@ -63,7 +63,8 @@ class RobotModel:
 
 
 def _footprint(vertices: np.ndarray) -> np.ndarray:
-    """Convex hull of the mesh seen from above, as floor points (K, 3): the outline of its contact shadow."""
+    """Convex hull of the mesh seen from above, as floor points (K, 3): the outline of its contact
+    shadow."""
     hull = cv2.convexHull(vertices[:, :2].astype(np.float32)).reshape(-1, 2).astype(np.float64)
     return np.column_stack([hull, np.zeros(len(hull))])
 
@@ -79,7 +80,7 @@ def build_robot_model(robot: RobotType, registry: RobotRegistry) -> RobotModel:
     base = 0
     for part in mesh.parts:
         first_face = len(faces)
-        for face, normal in zip(part.faces, part.normals):
+        for face, normal in zip(part.faces, part.normals, strict=True):
             faces.append(face + base)
             normals.append(normal)
             points.append(part.vertices[face[0]])

@@ -211,7 +211,8 @@ class MotionSimulator:
         return np.array([slot[0], slot[1], leader[2]])
 
     def _next_action(self, i: int) -> None:
-        """Pick what a random robot does next: stop, spin, or drive to a (possibly crossing) waypoint."""
+        """Pick what a random robot does next: stop, spin, or drive to a (possibly crossing)
+        waypoint."""
         params = self.config.random
         roll = self.rng.uniform()
         self.spinning[i] = False
@@ -276,7 +277,8 @@ class MotionSimulator:
             elif role == "F":
                 slot = self._slot_pose(self.pose[0], i)
                 lever = slot[:2] - self.pose[0, :2]
-                # Slot velocity = leader velocity + yaw rate x lever arm, plus a pull towards the slot.
+                # Slot velocity = leader velocity + yaw rate x lever arm, plus a pull towards the
+                # slot.
                 slot_velocity = self.velocity[0, :2] + self.velocity[0, 2] * np.array(
                     [-lever[1], lever[0]]
                 )

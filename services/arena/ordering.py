@@ -18,7 +18,8 @@ _TOUCH_TOLERANCE = 1e-6  # metres: parts that share a face still count as separa
 
 @dataclass(frozen=True)
 class SeparatingPlanes:
-    """For pairs (first[k], second[k]): a plane normals[k] @ x = offsets[k] with `second` on its positive side."""
+    """For pairs (first[k], second[k]): a plane normals[k] @ x = offsets[k] with `second` on its
+    positive side."""
 
     first: np.ndarray  # (P,) int64
     second: np.ndarray  # (P,) int64
@@ -52,7 +53,8 @@ def find_separating_planes(
     first: np.ndarray,
     second: np.ndarray,
 ) -> SeparatingPlanes:
-    """Separating face planes for the given pairs of padded convex sets; pairs without one are dropped.
+    """Separating face planes for the given pairs of padded convex sets; pairs without one are
+    dropped.
 
     vertices (M, V, 3), normals (M, F, 3), offsets (M, F); first/second (P,) indices into M.
     """

@@ -91,7 +91,8 @@ class Renderer:
     def render(
         self, robots: Sequence[SceneRobot], frame_index: int = 0, time_s: float = 0.0
     ) -> tuple[np.ndarray, np.ndarray | None]:
-        """(image (H, W, 3) uint8 BGR, depth (H, W) float32 metres or None) for robots at these poses."""
+        """(image (H, W, 3) uint8 BGR, depth (H, W) float32 metres or None) for robots at these
+        poses."""
         frame_rng = np.random.default_rng([self.seed, 0x5EED, 2, frame_index])
         gain = self.lighting.gain_at(time_s)
         image = cv2.LUT(
@@ -117,20 +118,21 @@ class Renderer:
 
     # ------------------------------------------------------------------ geometry
     def _project_all(self, robots: Sequence[SceneRobot]) -> list[_Projected]:
-        """Project every robot's vertices plus its shadow corners and blur end points in one call."""
+        """Project every robot's vertices, shadow corners and blur end points in one call."""
         if not robots:
             return []
         transforms = [self.camera.T_camera_world @ r.T_world_robot for r in robots]
-        points = [self._robot_frame_points(r, T) for r, T in zip(robots, transforms)]
+        points = [self._robot_frame_points(r, T) for r, T in zip(robots, transforms, strict=True)]
         pixels, depth = self.camera.project_camera_points(np.concatenate(points))
         bounds = np.cumsum([0] + [len(p) for p in points])
         return [
             self._project(r, T, pixels[a:b], depth[a:b])
-            for r, T, a, b in zip(robots, transforms, bounds[:-1], bounds[1:])
+            for r, T, a, b in zip(robots, transforms, bounds[:-1], bounds[1:], strict=True)
         ]
 
     def _robot_frame_points(self, robot: SceneRobot, T_camera_robot: np.ndarray) -> np.ndarray:
-        """Camera-frame (V + K + 2, 3): mesh vertices, K shadow-outline points, 2 motion-blur end points."""
+        """Camera-frame (V + K + 2, 3): mesh vertices, K shadow-outline points, 2 motion-blur end
+        points."""
         model, rotation_world = robot.model, robot.T_world_robot[:3, :3]
         shadow_shift = rotation_world.T @ np.append(
             self.lighting.shadow_offset(model.bounds[1, 2] * 0.3), 0.0
@@ -227,7 +229,8 @@ class Renderer:
 
     # ------------------------------------------------------------------ drawing
     def _draw_shadows(self, image: np.ndarray, projected: list[_Projected]) -> None:
-        """A dark, blurred footprint under each robot (box blur twice: nearly Gaussian, much cheaper)."""
+        """A dark, blurred footprint under each robot (box blur twice: nearly Gaussian, much
+        cheaper)."""
         strength = self.effects["shadow_strength"]
         if strength <= 0:
             return
@@ -293,8 +296,9 @@ class Renderer:
         key = (model.name, np.packbits(sides).tobytes())
         order = self._part_orders.get(key)
         if order is None:
-            # Tie-break on a fixed priority (lower parts first), not on the eye distance, so the order
-            # is a function of `key` alone and the cache cannot make frames depend on render history.
+            # Tie-break on a fixed priority (lower parts first), not on the eye distance, so the
+            # order is a function of `key` alone and the cache cannot make frames depend on render
+            # history.
             order = drawing_order(
                 model.separating, len(model.part_faces), eye_robot, -model.part_centres[:, 2]
             )

@@ -31,7 +31,8 @@ def camera_from_config(config: CameraConfig) -> Camera:
 
 
 def floor_view_region(camera: Camera, inset: float = 0.0) -> Region:
-    """Bounding box (xmin, xmax, ymin, ymax) of the floor the image sees, shrunk by `inset` metres."""
+    """Bounding box (xmin, xmax, ymin, ymax) of the floor the image sees, shrunk by `inset`
+    metres."""
     w, h = camera.width, camera.height
     border = np.array(
         [[u, v] for u in np.linspace(0, w - 1, 9) for v in (0, h - 1)]
@@ -97,7 +98,8 @@ class Arena:
 
     @property
     def renderer(self) -> Renderer:
-        """Built on first use: truth-only users (trackers' tests) skip the floor and noise tables."""
+        """Built on first use: truth-only users (the trackers' tests) skip the floor and noise
+        tables."""
         if self._renderer is None:
             self._renderer = Renderer(self.camera, self.config.render, self.config.seed)
         return self._renderer
@@ -120,7 +122,8 @@ class Arena:
         )
 
     def render(self, frame_index: int) -> tuple[np.ndarray, np.ndarray | None, FrameTruth]:
-        """(image (H, W, 3) uint8 BGR, depth (H, W) float32 metres or None, FrameTruth) for a frame."""
+        """(image (H, W, 3) uint8 BGR, depth (H, W) float32 metres or None, FrameTruth) for a
+        frame."""
         if frame_index < 0:
             raise IndexError("frame_index must be >= 0")
         robots = self.scene_robots(frame_index)

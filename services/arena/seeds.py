@@ -28,7 +28,8 @@ def require_training_seed(seed: int) -> int:
     if int(seed) < 0 or is_evaluation_seed(seed):
         raise SeedSplitError(
             f"seed {seed} is not a training seed: training data must use seeds in "
-            f"[0, {EVALUATION_SEED_START}); seeds >= {EVALUATION_SEED_START} are reserved for evaluation"
+            f"[0, {EVALUATION_SEED_START}); seeds >= {EVALUATION_SEED_START} are reserved for "
+            "evaluation"
         )
     return int(seed)
 
@@ -37,6 +38,7 @@ def require_evaluation_seed(seed: int) -> int:
     """Return `seed` if it belongs to the evaluation range, else raise SeedSplitError."""
     if not is_evaluation_seed(seed):
         raise SeedSplitError(
-            f"seed {seed} is a training seed; evaluation sequences use seeds >= {EVALUATION_SEED_START}"
+            f"seed {seed} is a training seed; evaluation sequences use seeds >= "
+            f"{EVALUATION_SEED_START}"
         )
     return int(seed)

@@ -176,3 +176,21 @@ class ArenaConfig(StrictModel):
                 f"robot_types has {len(self.robot_types)} names for {self.motion.robots} robots"
             )
         return self
+
+
+class ExportSettings(StrictModel):
+    """One sequence `fleetsight sim export` writes (its flags' defaults are these)."""
+
+    robots: int = 5
+    frames: int = 600
+    height_m: float = Field(1.5, description="camera height, metres")
+    fps: float = Field(30.0, description="simulation frame rate")
+    seed: int = Field(0, description="below 10000: a training sequence; 10000 and up: evaluation")
+    purpose: Literal["training", "evaluation"] = Field(
+        "training", description="checked against the seed's side of the split"
+    )
+    image_format: Literal["png", "jpg"] = "png"
+    keyframe_every: int = Field(
+        1, description="keep every n-th frame of the full-rate simulation (fps / n)"
+    )
+    write_depth: bool = Field(False, description="aligned depth, 16-bit PNG in millimetres")

@@ -23,7 +23,8 @@ _PART_SHRINK_M = 0.0005  # grazing rays along a face that touches the keypoint d
 
 @dataclass(frozen=True)
 class SceneRobot:
-    """A robot placed in the world: T_world_robot (4, 4); velocity (3,) vx, vy m/s and yaw rate rad/s."""
+    """A robot placed in the world: T_world_robot (4, 4); velocity (3,) vx, vy m/s and yaw rate
+    rad/s."""
 
     robot_id: int
     model: RobotModel
@@ -142,7 +143,8 @@ def segments_blocked(
 
 
 def _bbox(pixels: np.ndarray, depth: np.ndarray, camera: Camera) -> np.ndarray | None:
-    """Box (x, y, w, h) of projected mesh vertices (V, 2), clipped to the image; None if under a pixel."""
+    """Box (x, y, w, h) of projected mesh vertices (V, 2), clipped to the image; None if under a
+    pixel."""
     pixels = pixels[depth > 0]
     if len(pixels) == 0:
         return None

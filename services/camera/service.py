@@ -1,4 +1,4 @@
-"""Camera service: reads a source at its frame rate and publishes frames on fleetsight/<id>/frame."""
+"""Camera service: reads a source at its frame rate, publishes frames on fleetsight/<id>/frame."""
 
 from __future__ import annotations
 

@@ -26,7 +26,8 @@ def encode_message(message: Envelope) -> bytes:
 
 
 def zenoh_encoding_of(message_type: type[Envelope]) -> str:
-    """The Zenoh encoding string a message travels with, e.g. 'application/json;fleetsight.trackset.v1'."""
+    """The Zenoh encoding string a message travels with, e.g.
+    'application/json;fleetsight.trackset.v1'."""
     return f"{JSON_ENCODING};{message_type.model_fields['schema_'].default}"
 
 

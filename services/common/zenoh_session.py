@@ -14,7 +14,8 @@ from .settings import ZenohSettings
 
 
 def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
-    """A zenoh.Config with explicit endpoints and multicast scouting as configured (off by default)."""
+    """A zenoh.Config with explicit endpoints and multicast scouting as configured (off by
+    default)."""
     config = zenoh.Config()
     entries: dict[str, object] = {
         "mode": settings.mode,

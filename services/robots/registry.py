@@ -42,7 +42,8 @@ class BoxPrimitive(FrozenModel):
 
 
 class CylinderPrimitive(FrozenModel):
-    """A cylinder of `radius` and `length` (metres) along robot axis `axis`, then rotated by `rpy_deg`.
+    """A cylinder of `radius` and `length` (metres) along robot axis `axis`, then rotated by
+    `rpy_deg`.
 
     Rendered as a prism with `segments` sides whose faces touch the true cylinder, with one
     face centred on each of the four directions perpendicular to the axis (so a wheel has a

@@ -23,7 +23,7 @@ class CapturedFrame:
     depth_m: np.ndarray | None = None
     """(H, W) float32 metres aligned with the image, where the source has depth (0: no reading)."""
     truth: GroundTruthSet | None = None
-    """Simulated sources only: the frame's ground truth, published for benchmarks and the dashboard."""
+    """Simulated sources only: the frame's ground truth, for the benchmarks and the dashboard."""
 
 
 class FrameSource(ABC):

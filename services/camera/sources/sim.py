@@ -55,7 +55,10 @@ def ground_truth_message(truth: FrameTruth, camera_id: str, capture_ns: int) -> 
     robots = []
     for robot in truth.robots:
         pixels = np.nan_to_num(robot.keypoints_px, nan=-1.0)
-        keypoints = [[float(x), float(y), float(v)] for (x, y), v in zip(pixels, robot.visibility)]
+        keypoints = [
+            [float(x), float(y), float(v)]
+            for (x, y), v in zip(pixels, robot.visibility, strict=True)
+        ]
         box = None
         if robot.bbox_xywh is not None:
             x, y, w, h = (float(v) for v in robot.bbox_xywh)

@@ -21,7 +21,8 @@ def models(registry):
 
 @pytest.fixture(scope="session")
 def cube():
-    """A cube robot model (0.2 m): keypoints 0-10 on its top face (10 = centre), 11-21 on its bottom."""
+    """A cube robot model (0.2 m): keypoints 0-10 on its top face (10 = centre), 11-21 on its
+    bottom."""
     return build_robot_models(_box_robot_registry())["cube"]
 
 
@@ -32,7 +33,7 @@ def place():
 
 
 def _box_robot_registry(height: float = 0.2):
-    """A test-only registry: one cube robot, 11 keypoints on its top face and 11 on its bottom face."""
+    """A test-only registry: one cube robot, 11 keypoints on its top face, 11 on its bottom."""
     from fleetsight.robots.registry import RobotRegistry
 
     grid = [(x, y) for x in (-0.08, -0.04, 0.0, 0.04, 0.08) for y in (-0.06, 0.06)] + [(0.0, 0.0)]

@@ -19,7 +19,8 @@ def test_project_matches_opencv(preset, height, tilt):
         [rng.uniform(-1.5, 1.5, 200), rng.uniform(-1.0, 2.5, 200), rng.uniform(0, 0.3, 200)]
     )
     pixels, depth = camera.project(points)
-    # Near the image only: far outside it the distortion polynomial explodes and only relative error means anything.
+    # Near the image only: far outside it the distortion polynomial explodes and only relative
+    # error means anything.
     front = (depth > 0.05) & (
         np.abs(pixels - [camera.width / 2, camera.height / 2]) < [camera.width, camera.height]
     ).all(axis=1)

@@ -1,4 +1,5 @@
-"""Exporters: COCO loads in pycocotools (AP 1.0 on itself), MOT scores perfectly in TrackEval, poses."""
+"""Exporters: COCO loads in pycocotools (AP 1.0 on itself), MOT scores perfectly in TrackEval,
+poses."""
 
 from __future__ import annotations
 
@@ -12,26 +13,43 @@ import pytest
 from fleetsight.arena.camera import Camera
 from fleetsight.arena.export import DEFAULT_OKS_SIGMA, export_sequence
 from fleetsight.arena.seeds import SeedSplitError
+from fleetsight.arena.settings import ExportSettings
 
 
 @pytest.fixture(scope="module")
 def sequence(tmp_path_factory):
     out = tmp_path_factory.mktemp("export") / "FS-arena-0001"
     summary = export_sequence(
-        out, robots=4, frames=8, height=1.5, fps=30, seed=11, write_depth=True, config=None
+        out, ExportSettings(robots=4, frames=8, height_m=1.5, fps=30, seed=11, write_depth=True)
     )
     return out, summary
 
 
 def test_layout(sequence):
     out, summary = sequence
-    assert summary["frames"] == 8 and summary["annotations"] > 0
+    coco = json.loads((out / "annotations_coco.json").read_text())
+    gt_rows = (out / "gt" / "gt.txt").read_text().splitlines()
+    assert summary == {
+        "out_dir": str(out),
+        "frames": 8,
+        "fps": 30.0,
+        "annotations": len(coco["annotations"]),
+        "mot_rows": len(gt_rows),
+    }
+    assert summary["annotations"] > 0 and len(coco["images"]) == 8
     assert (
         len(list((out / "img1").glob("*.png"))) == 8
         and len(list((out / "depth").glob("*.png"))) == 8
     )
     assert "seqLength=8" in (out / "seqinfo.ini").read_text()
-    Camera.from_dict(json.loads((out / "camera.json").read_text()))
+    camera = Camera.from_dict(json.loads((out / "camera.json").read_text()))
+    assert (camera.width, camera.height) == (640, 480)
+    np.testing.assert_allclose(camera.centre_world, [0.0, 0.0, 1.5])
+    record = json.loads((out / "sequence.json").read_text())
+    assert (record["purpose"], record["seed"], record["keyframe_every"]) == ("training", 11, 1)
+    assert (
+        record["config"]["motion"]["robots"] == 4 and record["config"]["render"]["depth"]["enabled"]
+    )
 
 
 def test_coco_loads_and_scores_perfectly_against_itself(sequence):
@@ -124,11 +142,10 @@ def test_pose_file_matches_truth(sequence):
 
 
 def test_low_frame_rate_and_seed_split(tmp_path):
-    summary = export_sequence(
-        tmp_path / "low", robots=2, frames=3, fps=30, seed=1, keyframe_every=10, image_format="jpg"
-    )
+    low = ExportSettings(robots=2, frames=3, fps=30, seed=1, keyframe_every=10, image_format="jpg")
+    summary = export_sequence(tmp_path / "low", low)
     assert summary["fps"] == 3.0 and "frameRate=3" in (tmp_path / "low" / "seqinfo.ini").read_text()
     with pytest.raises(SeedSplitError):
-        export_sequence(tmp_path / "leak", frames=1, seed=10_000)
+        export_sequence(tmp_path / "leak", ExportSettings(frames=1, seed=10_000))
     with pytest.raises(SeedSplitError):
-        export_sequence(tmp_path / "wrong", frames=1, seed=5, purpose="evaluation")
+        export_sequence(tmp_path / "wrong", ExportSettings(frames=1, seed=5, purpose="evaluation"))

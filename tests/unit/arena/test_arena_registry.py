@@ -1,4 +1,5 @@
-"""The robot registry: every entry loads, 22 unique keypoints, a sound skeleton, a renderable mesh."""
+"""The robot registry: every entry loads, 22 unique keypoints, a sound skeleton, renderable
+meshes."""
 
 from __future__ import annotations
 
@@ -58,7 +59,7 @@ def test_keypoints_lie_on_the_mesh_surface(registry, class_id):
     mesh = build_robot_mesh(robot, registry)
     points = robot.keypoints_xyz()
     distance = np.min([distance_to_surface(part, points) for part in mesh.parts], axis=0)
-    assert distance.max() < 1e-3, dict(zip(robot.keypoint_names, distance.round(4)))
+    assert distance.max() < 1e-3, dict(zip(robot.keypoint_names, distance.round(4), strict=True))
 
 
 @pytest.mark.parametrize("class_id", [0, 1, 2])

@@ -76,7 +76,9 @@ def test_visibility_agrees_with_rendered_depth(camera, cube, depth_renderer, pla
     truth = compute_truth(camera, robots)
     checked = 0
     for robot in truth.robots:
-        for point, z, flag in zip(robot.keypoints_px, robot.keypoints_depth, robot.visibility):
+        for point, z, flag in zip(
+            robot.keypoints_px, robot.keypoints_depth, robot.visibility, strict=True
+        ):
             if flag == OUTSIDE:
                 continue
             u, v = np.round(point).astype(int)
