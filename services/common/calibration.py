@@ -4,8 +4,8 @@ The camera service renders or captures with it and the pose service solves with 
 learns anything from the other at run time. World frame: Z up, floor z = 0, metres. Camera frame:
 OpenCV's (x right, y down, z forward).
 
-A leaf (pydantic only: it sits inside the camera settings). Its matrices, projections and the
-calibration file are functions in fleetsight.common.pinhole and fleetsight.common.calibration_file.
+A leaf (pydantic only: it sits inside the camera settings). Its matrices, projection and file are
+functions: fleetsight.common.pinhole, .projection and .calibration_file.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Pinhole camera math: a camera's matrices from how it is built and mounted, and its projection.
+"""Pinhole camera math (numpy only): a camera's matrices from how it is built and mounted.
 
 World frame: right-handed, Z up, floor z = 0, metres. Camera frame: OpenCV (x right, y down,
 z forward). `T_world_camera` maps camera-frame points into the world (its translation is the
@@ -7,7 +7,8 @@ camera centre). Pixel coordinates follow OpenCV: the centre of the top-left pixe
 The arena's Camera is a `Pinhole`, and a sim camera's calibration (what the pose service solves
 with) is `calibration_of(Pinhole.placed(arena camera settings))`: one computation for both, without
 the simulator. Common sits below the arena, so the arena's camera settings are described here
-by the attributes read (the `Placement` protocol), not imported.
+by the attributes read (the `Placement` protocol), not imported. Projecting through a calibration
+(OpenCV's distortion model) is fleetsight.common.projection.
 """
 
 from __future__ import annotations
@@ -16,7 +17,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol, Self
 
-import cv2
 import numpy as np
 
 from .calibration import CameraCalibration
@@ -204,40 +204,3 @@ def camera_matrix(calibration: CameraCalibration) -> np.ndarray:
 def world_from_camera(calibration: CameraCalibration) -> np.ndarray:
     """(4, 4) T_world_camera of a calibration."""
     return transform(rotation_from_quaternion(calibration.rotation_xyzw), calibration.position_m)
-
-
-def project(calibration: CameraCalibration, points_world: np.ndarray) -> np.ndarray:
-    """(N, 2) pixels of (N, 3) world points (metres), distortion included."""
-    pose = world_from_camera(calibration)
-    rotation = pose[:3, :3].T
-    translation = -rotation @ pose[:3, 3]
-    pixels, _ = cv2.projectPoints(
-        np.asarray(points_world, dtype=np.float64).reshape(-1, 1, 3),
-        cv2.Rodrigues(rotation)[0],
-        translation,
-        camera_matrix(calibration),
-        np.asarray(calibration.distortion, dtype=np.float64),
-    )
-    return np.asarray(pixels).reshape(-1, 2)
-
-
-def pixels_to_plane(
-    calibration: CameraCalibration, pixels: np.ndarray, plane_z_m: float
-) -> np.ndarray:
-    """(N, 3) world points where the rays through (N, 2) pixels meet the plane z = plane_z_m.
-
-    Rays parallel to the plane or meeting it behind the camera give NaN rows.
-    """
-    undistorted = cv2.undistortPoints(
-        np.asarray(pixels, dtype=np.float64).reshape(-1, 1, 2),
-        camera_matrix(calibration),
-        np.asarray(calibration.distortion, dtype=np.float64),
-    ).reshape(-1, 2)
-    rays_camera = np.column_stack([undistorted, np.ones(len(undistorted))])
-    pose = world_from_camera(calibration)
-    rays_world = rays_camera @ pose[:3, :3].T
-    origin = pose[:3, 3]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        distance = (plane_z_m - origin[2]) / rays_world[:, 2]
-    distance[~(distance > 0)] = np.nan
-    return np.asarray(origin + rays_world * distance[:, None])

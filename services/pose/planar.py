@@ -23,7 +23,8 @@ from fleetsight.common.geometry import (
     quaternion_from_rotation,
     simple_robot_keypoints,
 )
-from fleetsight.common.pinhole import pixels_to_plane, project, world_from_camera
+from fleetsight.common.pinhole import world_from_camera
+from fleetsight.common.projection import pixels_to_plane, project
 from fleetsight.common.settings import StrictModel
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.proto.messages import Detection, Pose, PoseFailure, Transform

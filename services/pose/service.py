@@ -15,7 +15,7 @@ from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.codec import decode_message
 from fleetsight.common.errors import MessageRejected
 from fleetsight.common.geometry import rotation_from_quaternion, transform
-from fleetsight.common.pinhole import project
+from fleetsight.common.projection import project
 from fleetsight.common.runtime import InboundSample, ServiceRuntime
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.proto import keys

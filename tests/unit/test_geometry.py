@@ -13,7 +13,7 @@ from fleetsight.common.geometry import (
     wrap_angle,
     yaw_from_quaternion,
 )
-from fleetsight.common.pinhole import pixels_to_plane, project
+from fleetsight.common.projection import pixels_to_plane, project
 
 
 @pytest.mark.parametrize("yaw", [0.0, 0.3, -2.0, math.pi - 1e-6, 3.0])

@@ -16,7 +16,7 @@ import numpy as np
 
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.geometry import planar_pose
-from fleetsight.common.pinhole import project
+from fleetsight.common.projection import project
 from fleetsight.common.simple_robot import SimpleRobotModel
 
 from .base import CapturedFrame, FrameSource

@@ -70,13 +70,15 @@ def test_other_sources_use_the_configured_calibration():
 
 
 def test_the_sim_calibration_loads_no_simulator():
-    """What the pose process does (runner.py): settings in, calibrations out, no arena renderer."""
+    """What the pose process does (runner.py): settings in, calibrations out; of the arena only its
+    settings, and neither OpenCV nor SciPy."""
     code = (
         "import sys, json\n"
         "from fleetsight.camera.calibration import effective_calibration\n"
         "from fleetsight.camera.settings import CameraSettings\n"
         "effective_calibration(CameraSettings())\n"
-        "print(json.dumps(sorted(m for m in sys.modules if m.startswith('fleetsight.arena'))))\n"
+        "heavy = ('fleetsight.arena', 'cv2', 'scipy')\n"
+        "print(json.dumps(sorted(m for m in sys.modules if m.startswith(heavy))))\n"
     )
     result = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True

@@ -19,7 +19,7 @@ from fleetsight.camera.sources.settings import (
     VideoSourceSettings,
 )
 from fleetsight.common.errors import SourceError
-from fleetsight.common.pinhole import project
+from fleetsight.common.projection import project
 from fleetsight.common.simple_robot import SimpleRobotModel
 
 
