@@ -15,7 +15,7 @@ This module imports nothing from the rest of FleetSight.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -66,7 +66,7 @@ class Envelope(WireModel):
     capture_ns: Nanoseconds = Field(description="capture time (mid-exposure where known)")
     stages: list[Stage] = Field(default_factory=list)
 
-    def with_stage(self, name: str, start_ns: int, end_ns: int) -> Envelope:
+    def with_stage(self, name: str, start_ns: int, end_ns: int) -> Self:
         """A copy whose stage list has one more entry."""
         return self.model_copy(
             update={"stages": [*self.stages, Stage(name=name, start_ns=start_ns, end_ns=end_ns)]}
@@ -301,7 +301,8 @@ class RobotTruth(WireModel):
     world: Transform
     camera: Transform
     keypoints: list[list[float]] = Field(
-        description="K rows of [x_px, y_px, visibility]: 2 visible, 1 occluded, 0 outside the image "
+        description="K rows of [x_px, y_px, visibility]: 2 visible, 1 occluded, "
+        "0 outside the image "
         "(x, y are -1 when the point is behind the camera)"
     )
     box_xyxy: list[float] | None = Field(None, description="null when the robot is out of view")

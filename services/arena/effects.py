@@ -22,7 +22,8 @@ def _draw(rng: np.random.Generator, value: Range) -> float:
 
 @dataclass(frozen=True)
 class Lighting:
-    """One sequence's light: direction towards the light (world, unit), ambient/diffuse, gain drift."""
+    """One sequence's light: direction towards the light (world, unit), ambient/diffuse, gain
+    drift."""
 
     direction: np.ndarray  # (3,)
     ambient: float
@@ -54,26 +55,31 @@ class Lighting:
 
     def gain_at(self, time_s: float) -> float:
         """Overall brightness factor at time_s (slow drift, like daylight or dimming lights)."""
-        return self.gain * (
-            1.0
-            + self.flicker_amplitude
-            * np.sin(2 * np.pi * time_s / self.flicker_period_s + self.flicker_phase)
+        return float(
+            self.gain
+            * (
+                1.0
+                + self.flicker_amplitude
+                * np.sin(2 * np.pi * time_s / self.flicker_period_s + self.flicker_phase)
+            )
         )
 
     def shade(self, normals_world: np.ndarray) -> np.ndarray:
         """Lambert factor per face, (F,), from world normals (F, 3)."""
-        return self.ambient + self.diffuse * np.clip(normals_world @ self.direction, 0.0, None)
+        lit: np.ndarray = np.clip(normals_world @ self.direction, 0.0, None)
+        return self.ambient + self.diffuse * lit
 
     def shadow_offset(self, height_m: float) -> np.ndarray:
         """Floor shift (2,) metres of the shadow of something `height_m` tall."""
-        return -self.direction[:2] / max(self.direction[2], 0.2) * height_m
+        return -self.direction[:2] / max(float(self.direction[2]), 0.2) * height_m
 
 
 class SensorNoise:
     """Additive Gaussian pixel noise from a small bank of precomputed frames."""
 
     def __init__(self, shape: tuple[int, int], sigma: float, rng: np.random.Generator):
-        # Split into positive and negative uint8 parts: two saturating uint8 ops beat one mixed-type add.
+        # Split into positive and negative uint8 parts: two saturating uint8 ops beat one
+        # mixed-type add.
         self.frames: list[tuple[np.ndarray, np.ndarray]] = []
         for _ in range(_NOISE_BANK_SIZE if sigma > 0 else 0):
             noise = np.round(rng.normal(0.0, sigma, size=shape + (3,))).clip(-255, 255)
@@ -101,13 +107,15 @@ def line_kernel(displacement_px: np.ndarray) -> np.ndarray | None:
     start = (int(round(half - direction[0])), int(round(half - direction[1])))
     end = (int(round(half + direction[0])), int(round(half + direction[1])))
     cv2.line(kernel, start, end, 1.0, 1, cv2.LINE_AA)
-    return kernel / kernel.sum()
+    normalised: np.ndarray = kernel / kernel.sum()
+    return normalised
 
 
 def blur_region(
     image: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int], kernel: np.ndarray
 ) -> None:
-    """Motion-blur the robot drawn in `mask` (uint8, full frame) inside `box` (x0, y0, x1, y1), in place."""
+    """Motion-blur the robot drawn in `mask` (uint8, full frame) inside `box` (x0, y0, x1, y1),
+    in place."""
     x0, y0, x1, y1 = box
     region, region_mask = image[y0:y1, x0:x1], mask[y0:y1, x0:x1]
     blurred = cv2.filter2D(region, -1, kernel, borderType=cv2.BORDER_REPLICATE)
@@ -122,7 +130,10 @@ def jpeg_roundtrip(image: np.ndarray, quality: int) -> np.ndarray:
     ok, encoded = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:
         raise RuntimeError("JPEG encoding failed")
-    return cv2.imdecode(encoded, cv2.IMREAD_COLOR)
+    decoded = cv2.imdecode(encoded, cv2.IMREAD_COLOR)
+    if decoded is None:
+        raise RuntimeError("JPEG decoding failed")
+    return decoded
 
 
 class DepthSensor:

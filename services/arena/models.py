@@ -47,7 +47,8 @@ class RobotModel:
 
     @property
     def bounding_centre(self) -> np.ndarray:
-        return self.bounds.mean(axis=0)
+        centre: np.ndarray = self.bounds.mean(axis=0)
+        return centre
 
     @property
     def bounding_radius(self) -> float:
@@ -62,18 +63,24 @@ class RobotModel:
 
 
 def _footprint(vertices: np.ndarray) -> np.ndarray:
-    """Convex hull of the mesh seen from above, as floor points (K, 3): the outline of its contact shadow."""
+    """Convex hull of the mesh seen from above, as floor points (K, 3): the outline of its contact
+    shadow."""
     hull = cv2.convexHull(vertices[:, :2].astype(np.float32)).reshape(-1, 2).astype(np.float64)
     return np.column_stack([hull, np.zeros(len(hull))])
 
 
 def build_robot_model(robot: RobotType, registry: RobotRegistry) -> RobotModel:
     mesh = build_robot_mesh(robot, registry)
-    vertices, faces, normals, points, rgb, part_faces = [], [], [], [], [], []
+    vertices: list[np.ndarray] = []
+    faces: list[np.ndarray] = []
+    normals: list[np.ndarray] = []
+    points: list[np.ndarray] = []
+    rgb: list[np.ndarray] = []
+    part_faces: list[np.ndarray] = []
     base = 0
     for part in mesh.parts:
         first_face = len(faces)
-        for face, normal in zip(part.faces, part.normals):
+        for face, normal in zip(part.faces, part.normals, strict=True):
             faces.append(face + base)
             normals.append(normal)
             points.append(part.vertices[face[0]])

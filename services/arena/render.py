@@ -91,7 +91,8 @@ class Renderer:
     def render(
         self, robots: Sequence[SceneRobot], frame_index: int = 0, time_s: float = 0.0
     ) -> tuple[np.ndarray, np.ndarray | None]:
-        """(image (H, W, 3) uint8 BGR, depth (H, W) float32 metres or None) for robots at these poses."""
+        """(image (H, W, 3) uint8 BGR, depth (H, W) float32 metres or None) for robots at these
+        poses."""
         frame_rng = np.random.default_rng([self.seed, 0x5EED, 2, frame_index])
         gain = self.lighting.gain_at(time_s)
         image = cv2.LUT(
@@ -109,7 +110,7 @@ class Renderer:
                 self._draw_robot(image, item, gain, face_ids, first_face, mask)
             planes.append((first_face, item))
             first_face += len(item.front)
-        depth = self._depth(face_ids, planes, frame_rng) if want_depth else None
+        depth = self._depth(face_ids, planes, frame_rng) if face_ids is not None else None
         image = self.noise.apply(image, frame_rng)
         if self.config.effects.jpeg_quality is not None:
             image = jpeg_roundtrip(image, self.config.effects.jpeg_quality)
@@ -117,20 +118,21 @@ class Renderer:
 
     # ------------------------------------------------------------------ geometry
     def _project_all(self, robots: Sequence[SceneRobot]) -> list[_Projected]:
-        """Project every robot's vertices plus its shadow corners and blur end points in one call."""
+        """Project every robot's vertices, shadow corners and blur end points in one call."""
         if not robots:
             return []
         transforms = [self.camera.T_camera_world @ r.T_world_robot for r in robots]
-        points = [self._robot_frame_points(r, T) for r, T in zip(robots, transforms)]
+        points = [self._robot_frame_points(r, T) for r, T in zip(robots, transforms, strict=True)]
         pixels, depth = self.camera.project_camera_points(np.concatenate(points))
         bounds = np.cumsum([0] + [len(p) for p in points])
         return [
             self._project(r, T, pixels[a:b], depth[a:b])
-            for r, T, a, b in zip(robots, transforms, bounds[:-1], bounds[1:])
+            for r, T, a, b in zip(robots, transforms, bounds[:-1], bounds[1:], strict=True)
         ]
 
     def _robot_frame_points(self, robot: SceneRobot, T_camera_robot: np.ndarray) -> np.ndarray:
-        """Camera-frame (V + K + 2, 3): mesh vertices, K shadow-outline points, 2 motion-blur end points."""
+        """Camera-frame (V + K + 2, 3): mesh vertices, K shadow-outline points, 2 motion-blur end
+        points."""
         model, rotation_world = robot.model, robot.T_world_robot[:3, :3]
         shadow_shift = rotation_world.T @ np.append(
             self.lighting.shadow_offset(model.bounds[1, 2] * 0.3), 0.0
@@ -145,7 +147,8 @@ class Renderer:
         )
         centre = model.bounding_centre
         local = np.concatenate([model.vertices, shadow, [centre - blur_shift, centre + blur_shift]])
-        return local @ T_camera_robot[:3, :3].T + T_camera_robot[:3, 3]
+        points: np.ndarray = local @ T_camera_robot[:3, :3].T + T_camera_robot[:3, 3]
+        return points
 
     def _project(
         self,
@@ -226,7 +229,8 @@ class Renderer:
 
     # ------------------------------------------------------------------ drawing
     def _draw_shadows(self, image: np.ndarray, projected: list[_Projected]) -> None:
-        """A dark, blurred footprint under each robot (box blur twice: nearly Gaussian, much cheaper)."""
+        """A dark, blurred footprint under each robot (box blur twice: nearly Gaussian, much
+        cheaper)."""
         strength = self.effects["shadow_strength"]
         if strength <= 0:
             return
@@ -244,8 +248,8 @@ class Renderer:
             mask = np.zeros((int(high[1] - low[1]), int(high[0] - low[0])), np.uint8)
             outline = np.round((item.shadow_pixels - low) * (1 << _SHIFT)).astype(np.int32)
             cv2.fillConvexPoly(mask, outline, int(255 * strength), cv2.LINE_8, _SHIFT)
-            mask = cv2.blur(cv2.blur(mask, (blur, blur)), (blur, blur))
-            factor = cv2.cvtColor(255 - mask, cv2.COLOR_GRAY2BGR)
+            soft = cv2.blur(cv2.blur(mask, (blur, blur)), (blur, blur))
+            factor = cv2.cvtColor(255 - soft, cv2.COLOR_GRAY2BGR)
             region = image[low[1] : high[1], low[0] : high[0]]
             cv2.multiply(region, factor, dst=region, scale=1.0 / 255.0)
 
@@ -292,8 +296,9 @@ class Renderer:
         key = (model.name, np.packbits(sides).tobytes())
         order = self._part_orders.get(key)
         if order is None:
-            # Tie-break on a fixed priority (lower parts first), not on the eye distance, so the order
-            # is a function of `key` alone and the cache cannot make frames depend on render history.
+            # Tie-break on a fixed priority (lower parts first), not on the eye distance, so the
+            # order is a function of `key` alone and the cache cannot make frames depend on render
+            # history.
             order = drawing_order(
                 model.separating, len(model.part_faces), eye_robot, -model.part_centres[:, 2]
             )

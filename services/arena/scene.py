@@ -26,22 +26,13 @@ from fleetsight.robots.registry import RobotRegistry, load_registry
 
 
 def camera_from_config(config: CameraConfig) -> Camera:
-    if config.calibration is not None:
-        return Camera.from_dict(config.calibration)
-    return Camera.from_preset(
-        config.preset,
-        camera_id=config.camera_id,
-        height=config.height_m,
-        tilt_deg=config.tilt_deg,
-        yaw_deg=config.yaw_deg,
-        x=config.x_m,
-        y=config.y_m,
-        distortion=config.distortion,
-    )
+    """The camera the settings place (the same computation as the sim camera's calibration)."""
+    return Camera.placed(config)
 
 
 def floor_view_region(camera: Camera, inset: float = 0.0) -> Region:
-    """Bounding box (xmin, xmax, ymin, ymax) of the floor the image sees, shrunk by `inset` metres."""
+    """Bounding box (xmin, xmax, ymin, ymax) of the floor the image sees, shrunk by `inset`
+    metres."""
     w, h = camera.width, camera.height
     border = np.array(
         [[u, v] for u in np.linspace(0, w - 1, 9) for v in (0, h - 1)]
@@ -107,7 +98,8 @@ class Arena:
 
     @property
     def renderer(self) -> Renderer:
-        """Built on first use: truth-only users (trackers' tests) skip the floor and noise tables."""
+        """Built on first use: truth-only users (the trackers' tests) skip the floor and noise
+        tables."""
         if self._renderer is None:
             self._renderer = Renderer(self.camera, self.config.render, self.config.seed)
         return self._renderer
@@ -130,7 +122,8 @@ class Arena:
         )
 
     def render(self, frame_index: int) -> tuple[np.ndarray, np.ndarray | None, FrameTruth]:
-        """(image (H, W, 3) uint8 BGR, depth (H, W) float32 metres or None, FrameTruth) for a frame."""
+        """(image (H, W, 3) uint8 BGR, depth (H, W) float32 metres or None, FrameTruth) for a
+        frame."""
         if frame_index < 0:
             raise IndexError("frame_index must be >= 0")
         robots = self.scene_robots(frame_index)
