@@ -1,4 +1,5 @@
-"""Pose commands: `eval pose`, `bench pose`, `bench pnp-ft`, `calibrate intrinsics`, `calibrate world`."""
+"""Pose commands: `eval pose`, `bench pose`, `bench pnp-ft`, `calibrate intrinsics`,
+`calibrate world`."""
 
 from __future__ import annotations
 

@@ -15,7 +15,8 @@ class PoseError(FleetSightError):
 
 
 class SolverFailed(PoseError):
-    """A PnP solver found no usable solution (degenerate points, OpenCV refused, behind the camera)."""
+    """A PnP solver found no usable solution (degenerate points, OpenCV refused, behind the
+    camera)."""
 
 
 class CalibrationError(PoseError):

@@ -17,40 +17,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import Field
-
-from fleetsight.common.settings import StrictModel
 
 from .errors import NoPose
+from .settings import FloorSolveSettings
 from .solvers.base import PnPProblem
-
-
-class FloorSolveSettings(StrictModel):
-    enabled: bool = Field(
-        True,
-        description="solve (x, y, yaw) on the floor when too few keypoints for PnP "
-        "survive (needs the ground-plane prior switched on)",
-    )
-    keypoint_confidence: float = Field(
-        0.3, ge=0, le=1, description="detector confidence S a keypoint needs"
-    )
-    minimum_keypoints: int = Field(2, ge=2, description="fewer usable keypoints: no pose")
-    minimum_inliers: int = Field(
-        2, ge=2, description="fewer keypoints agreeing with the best fit: no pose"
-    )
-    minimum_inlier_fraction: float = Field(
-        0.5,
-        gt=0,
-        le=1,
-        description="... or fewer than this share of the "
-        "usable keypoints: two points always fit, so the others must vouch",
-    )
-    inlier_distance_m: float = Field(
-        0.02, gt=0, description="a keypoint agrees within this floor distance"
-    )
-    position_std_floor_m: float = Field(
-        0.02, gt=0, description="smallest position std the pose claims"
-    )
 
 
 @dataclass(frozen=True)
@@ -79,7 +49,8 @@ def floor_points(
 
 
 def rigid_fit_2d(model_xy: np.ndarray, world_xy: np.ndarray) -> tuple[float, np.ndarray]:
-    """(yaw rad, translation (2,) m) minimising sum |R(yaw) model_k + t - world_k|^2 over (K, 2) pairs."""
+    """(yaw rad, translation (2,) m) minimising sum |R(yaw) model_k + t - world_k|^2 over (K, 2)
+    pairs."""
     model_centre, world_centre = model_xy.mean(axis=0), world_xy.mean(axis=0)
     a, b = model_xy - model_centre, world_xy - world_centre
     yaw = float(

@@ -2,34 +2,24 @@
 
 This is the foundation's stand-in for PnP-FT. A robot's top plate lies at a known height, so the
 ray through the plate's centre (where its image diagonals cross) meets that plane at the robot's
-position, and the plate's front and rear edges, found on the same plane, give its heading. Roll and pitch are zero by
-assumption (flag `ground_plane_prior`). The model's keypoints are then projected back at the
-solved pose and compared with the detected ones: that reprojection RMSE is checked here, never
-taken on trust.
+position, and the plate's front and rear edges, found on the same plane, give its heading. Roll
+and pitch are zero by assumption (flag `ground_plane_prior`). The model's keypoints are then
+projected back at the solved pose and compared with the detected ones: that reprojection RMSE is
+checked here, never taken on trust.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Literal
 
 import numpy as np
-from pydantic import Field
 
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.geometry import invert, planar_pose, quaternion_from_rotation
-from fleetsight.common.settings import StrictModel
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.proto.messages import Detection, Pose, PoseFailure, Transform
 
-NAME = "planar"
-
-
-class PlanarSolverSettings(StrictModel):
-    type: Literal["planar"] = NAME
-    keypoint_confidence_threshold: float = Field(0.3, ge=0, le=1)
-    high_residual_px: float = Field(3.0, gt=0, description="flag poses whose RMSE exceeds this")
-    max_residual_px: float = Field(15.0, gt=0, description="refuse poses whose RMSE exceeds this")
+from .settings import PlanarSolverSettings
 
 
 class PlanarSolver:

@@ -6,8 +6,9 @@ Residuals, each divided by its standard deviation so they add up in one least-sq
   * depth (optional): the camera-frame z of each visible keypoint against the aligned depth image
     sampled at its pixel, RealSense-like noise sigma = a + b z^2; samples with no depth (0, holes)
     or farther than a gate from the PnP prediction (background seen past an edge) are dropped.
-Parameters are the world-frame perturbation of covariance.py. scipy's least_squares (trust region,
-analytic-free) does the work: a few milliseconds for 22 keypoints.
+Parameters are the world-frame perturbation of covariance.py. scipy's least_squares (Levenberg-
+Marquardt, numerical Jacobian) does the work; its cost is part of `estimate`'s (docs/pose.md,
+"Evaluation and benchmarks").
 """
 
 from __future__ import annotations
@@ -15,36 +16,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import Field
 from scipy.optimize import least_squares
 
 from fleetsight.common.geometry import invert
-from fleetsight.common.settings import StrictModel
 
 from .covariance import perturbed
+from .settings import DepthSettings, GroundPlaneSettings
 from .solvers.base import CameraPose, PnPProblem, reprojection_residuals
-
-
-class GroundPlaneSettings(StrictModel):
-    enabled: bool = Field(
-        True,
-        description="robots drive on the floor: z ~ 0, roll ~ pitch ~ 0 (on by default: "
-        "measured 3-5x smaller errors with detector keypoints, docs/pose.md)",
-    )
-    height_sigma_m: float = Field(0.005, gt=0, description="how far off the floor a robot may sit")
-    tilt_sigma_deg: float = Field(
-        1.0, gt=0, description="how much floor unevenness may tilt a robot"
-    )
-
-
-class DepthSettings(StrictModel):
-    enabled: bool = Field(True, description="use aligned depth when the frame has it")
-    sigma_constant_m: float = Field(
-        0.001, gt=0, description="depth noise a in a + b z^2 (RealSense-like)"
-    )
-    sigma_quadratic_per_m: float = Field(0.0015, ge=0, description="depth noise b in a + b z^2")
-    gate_m: float = Field(0.03, gt=0, description="drop samples this far from the PnP prediction")
-    minimum_samples: int = Field(3, ge=1, description="fewer usable samples: depth is ignored")
 
 
 @dataclass(frozen=True)
@@ -91,11 +69,36 @@ class PoseRefiner:
         self.depth = depth
 
     def ground_information(self) -> np.ndarray | None:
-        """(6, 6) information the ground prior adds on (tz, rx, ry) (small-angle, near-level robot)."""
+        """(6, 6) information the ground prior adds on (tz, rx, ry) (small angles: a near-level
+        robot)."""
         if not self.ground.enabled:
             return None
         tilt = np.deg2rad(self.ground.tilt_sigma_deg)
         return np.diag([0.0, 0.0, self.ground.height_sigma_m**-2, tilt**-2, tilt**-2, 0.0])
+
+    def with_priors(
+        self,
+        pose: CameraPose,
+        problem: PnPProblem,
+        world_from_camera: np.ndarray,
+        depth_image: np.ndarray | None,
+    ) -> np.ndarray:
+        """(4, 4) T_world_robot of the camera-frame `pose`, refined under the ground-plane and
+        depth priors when they apply; depth_image: (H, W) metres aligned with the colour image."""
+        world_from_robot = world_from_camera @ pose.matrix
+        depth = None
+        if depth_image is not None and self.depth.enabled:
+            predicted = problem.object_points @ pose.rotation[2] + pose.translation[2]
+            depth = sample_depth(
+                np.asarray(depth_image),
+                problem.image_points,
+                problem.object_points,
+                predicted,
+                self.depth,
+            )
+        if depth is None and not self.ground.enabled:
+            return world_from_robot
+        return self.refine(world_from_robot, world_from_camera, problem, depth)
 
     def refine(
         self,

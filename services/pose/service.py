@@ -20,8 +20,8 @@ from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.proto import keys
 from fleetsight.proto.messages import Detection, DetectionSet, Pose, PoseFailure, PoseSet, TrackSet
 
-from .planar import PlanarSolver, PlanarSolverSettings
-from .settings import PoseSettings
+from .planar import PlanarSolver
+from .settings import PlanarSolverSettings, PoseSettings
 
 SERVICE = "pose"
 _PRIOR_MAX_FRAMES_MISSED = 1
@@ -116,8 +116,8 @@ class PoseService:
     def _prior(
         self, detection: Detection, camera_id: str, calibration: CameraCalibration
     ) -> np.ndarray | None:
-        """T_world_robot (4, 4) of the fresh confirmed track of this class whose floor point projects
-        inside the detection's box nearest its centre; None when no track qualifies."""
+        """T_world_robot (4, 4) of the fresh confirmed track of this class whose floor point
+        projects inside the detection's box nearest its centre; None when no track qualifies."""
         tracks = self._tracks.get(camera_id)
         if tracks is None or tracks.frame_id != "world":
             return None

@@ -32,7 +32,8 @@ def detections_from_truth(truth) -> list[Detection]:
                 score=0.9,
                 box_xyxy=[x, y, x + w, y + h],
                 keypoints=[
-                    [float(px), float(py), float(c)] for (px, py), c in zip(pixels, confidence)
+                    [float(px), float(py), float(c)]
+                    for (px, py), c in zip(pixels, confidence, strict=True)
                 ],
             )
         )

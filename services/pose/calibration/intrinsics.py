@@ -26,7 +26,8 @@ _SUBPIX = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
 
 @dataclass(frozen=True)
 class BoardView:
-    """One detected view: object points (N, 3) metres in the board frame, image points (N, 2) pixels."""
+    """One detected view: object points (N, 3) metres in the board frame, image points (N, 2)
+    pixels."""
 
     object_points: np.ndarray
     image_points: np.ndarray
@@ -106,7 +107,7 @@ def calibrate_intrinsics(
 ) -> CameraCalibration:
     """A calibration (T_world_camera = identity until `calibrate world`), or CalibrationError."""
     detected, size = [], None
-    for name, image in views:
+    for _name, image in views:
         size = (image.shape[1], image.shape[0])
         view = detect_board(image, board)
         if view is not None:
@@ -139,6 +140,9 @@ def calibrate_intrinsics(
         position_m=[0.0, 0.0, 0.0],
         rotation_xyzw=[0.0, 0.0, 0.0, 1.0],
         rms_px=float(rms),
-        source=f"{board.kind} {board.squares_x}x{board.squares_y} {board.square_m} m, {len(detected)} views",
+        source=(
+            f"{board.kind} {board.squares_x}x{board.squares_y} {board.square_m} m, "
+            f"{len(detected)} views"
+        ),
         created=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     )

@@ -25,7 +25,8 @@ WORLD_FROM_BOARD_AXES = np.diag([1.0, -1.0, -1.0])
 def world_from_board(
     origin_xy_m: tuple[float, float] = (0.0, 0.0), yaw_deg: float = 0.0
 ) -> np.ndarray:
-    """(4, 4) T_world_board for a board whose top-left corner lies at origin_xy_m, x axis at yaw_deg."""
+    """(4, 4) T_world_board for a board whose top-left corner lies at origin_xy_m, its x axis at
+    yaw_deg."""
     c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
     yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     return transform(yaw @ WORLD_FROM_BOARD_AXES, [origin_xy_m[0], origin_xy_m[1], 0.0])

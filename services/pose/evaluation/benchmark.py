@@ -15,7 +15,8 @@ from tqdm import tqdm
 from fleetsight.arena import Arena
 from fleetsight.arena.seeds import require_training_seed
 from fleetsight.common.calibration import CameraCalibration
-from fleetsight.pose.pnp_ft import PnPFT, PnPFTSettings
+from fleetsight.pose.pnp_ft import PnPFT
+from fleetsight.pose.settings import PnPFTSettings
 from fleetsight.pose.solvers import SOLVER_NAMES
 from fleetsight.proto.messages import Pose
 
@@ -86,7 +87,7 @@ def score(settings: PnPFTSettings, cases: list[Case]) -> dict[str, float]:
     start = time.perf_counter()
     results = [estimator.estimate(c.detection.detection, c.calibration) for c in cases]
     elapsed_ms = (time.perf_counter() - start) * 1000 / max(len(cases), 1)
-    for result, case in zip(results, cases):
+    for result, case in zip(results, cases, strict=True):
         if isinstance(result, Pose):
             errors.append(pose_errors(result, case.detection.truth.T_world_robot))
         else:

@@ -1,8 +1,8 @@
 """`fleetsight eval pose`: PnP-FT on arena sequences at three camera heights, per keypoint source.
 
 Variants (keypoint source x estimator settings):
-  true_keypoints_1px          true keypoints + N(0, 1 px), default PnPFTSettings (the solver's limit;
-                              the ground-plane prior is on by default)
+  true_keypoints_1px          true keypoints + N(0, 1 px), default PnPFTSettings (the solver's
+                              limit; the ground-plane prior is on by default)
   true_keypoints_1px_free     the same with the ground-plane prior off
   true_keypoints_1px_depth    the defaults plus aligned depth (renders every frame: slower)
   detector                    the shipped detector's keypoints from the rendered pixels (the real
@@ -19,7 +19,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from fleetsight.arena.seeds import require_evaluation_seed
-from fleetsight.pose.pnp_ft import PnPFT, PnPFTSettings
+from fleetsight.pose.pnp_ft import PnPFT
+from fleetsight.pose.settings import PnPFTSettings
 
 from .report import failure_reasons, markdown_tables, plot_errors_over_time, summarize
 from .scenarios import HEIGHTS_M, PoseRecord, run_sequence, scenarios
@@ -56,7 +57,8 @@ def evaluate_pose(
     heights: tuple[float, ...] = HEIGHTS_M,
     detector_source: KeypointSource | None = None,
 ) -> tuple[dict, dict[str, list[PoseRecord]]]:
-    """(the issue's JSON document, the per-pose records by variant); detector variants need detector_source."""
+    """(the issue's JSON document, the per-pose records by variant); detector variants need
+    detector_source."""
     seeds = [require_evaluation_seed(seed) for seed in seeds]
     plan = [(variant, *_variant_settings(variant)) for variant in variants]
     if any(v.startswith("detector") for v, _, _ in plan) and detector_source is None:

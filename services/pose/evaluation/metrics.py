@@ -14,7 +14,7 @@ AXES = ("x_m", "y_m", "z_m", "roll_deg", "pitch_deg", "yaw_deg")
 
 
 def pose_errors(pose: Pose, world_from_robot_true: np.ndarray) -> np.ndarray:
-    """(6,) absolute errors: world position x, y, z (m), roll, pitch, yaw (deg, wrapped to [0, 180]).
+    """(6,) absolute errors: world position x, y, z (m), roll, pitch, yaw (deg, in [0, 180]).
 
     Angles are world-frame roll-pitch-yaw (extrinsic x-y-z), compared axis by axis as the seed does.
     """
@@ -45,8 +45,8 @@ class ErrorSummary:
         table = np.array(self.errors) if self.errors else np.full((1, 6), np.nan)
         mean, worst = table.mean(axis=0), table.max(axis=0)
         return {
-            "mean_abs_error": {axis: _number(v) for axis, v in zip(AXES, mean)},
-            "max_abs_error": {axis: _number(v) for axis, v in zip(AXES, worst)},
+            "mean_abs_error": {axis: _number(v) for axis, v in zip(AXES, mean, strict=True)},
+            "max_abs_error": {axis: _number(v) for axis, v in zip(AXES, worst, strict=True)},
             "poses": len(self.errors),
             "missed": self.missed,
         }

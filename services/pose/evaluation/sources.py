@@ -26,7 +26,8 @@ from fleetsight.proto.messages import Detection
 
 @dataclass(frozen=True)
 class SourcedDetection:
-    """A detection and the truth it should be compared with; detection None: the robot was missed."""
+    """A detection and the truth it should be compared with; detection None: the robot was
+    missed."""
 
     detection: Detection | None
     truth: RobotTruth

@@ -30,7 +30,8 @@ class PnPProblem:
         return int(len(self.object_points))
 
     def subset(self, mask: np.ndarray) -> PnPProblem:
-        """The same problem restricted to the correspondences where (N,) `mask` (bool or indices) holds."""
+        """The same problem restricted to the correspondences where (N,) `mask` (bool or
+        indices) holds."""
         return PnPProblem(
             self.object_points[mask], self.image_points[mask], self.camera_matrix, self.distortion
         )
@@ -82,7 +83,8 @@ class CameraPose:
 
 
 class Solver(Protocol):
-    """A PnP method: candidates for T_camera_robot, best first; raises SolverFailed when it has none."""
+    """A PnP method: candidates for T_camera_robot, best first; raises SolverFailed when it has
+    none."""
 
     name: str
     minimum_points: int
@@ -108,7 +110,8 @@ def reprojection_residuals(pose: CameraPose, problem: PnPProblem) -> np.ndarray:
 
 
 def reprojection_rmse(pose: CameraPose, problem: PnPProblem) -> float:
-    """Root mean square of the per-point pixel distances; inf for a pose with points behind the camera."""
+    """Root mean square of the per-point pixel distances; inf for a pose with points behind the
+    camera."""
     if not pose.is_finite():
         return float("inf")
     depth = problem.object_points @ pose.rotation[2] + pose.translation[2]

@@ -36,7 +36,8 @@ class DltSolver:
 
 
 def _hartley(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Similarity T ((D+1, D+1)) moving (N, D) points to zero mean, mean distance sqrt(D); and T·points."""
+    """Similarity T ((D+1, D+1)) moving (N, D) points to zero mean, mean distance sqrt(D); and
+    T·points."""
     dimension = points.shape[1]
     centre = points.mean(axis=0)
     mean_distance = float(np.mean(np.linalg.norm(points - centre, axis=1)))

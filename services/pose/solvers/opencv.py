@@ -70,7 +70,8 @@ class OpenCvSolver:
             flat = PnPProblem(
                 in_plane, problem.image_points, problem.camera_matrix, problem.distortion
             )
-            # x_plane = A (x_robot - c)  =>  R_cam_robot = R_cam_plane A, t = t_cam_plane - R_cam_plane A c.
+            # x_plane = A (x_robot - c)  =>  R_cam_robot = R_cam_plane A,
+            # t = t_cam_plane - R_cam_plane A c.
             candidates += [
                 CameraPose(
                     pose.rotation @ plane_axes,
@@ -97,7 +98,9 @@ class OpenCvSolver:
             )
         except cv2.error as error:
             raise SolverFailed(f"OpenCV {self.name} failed: {error}") from error
-        candidates = [CameraPose.from_rvec(r, t) for r, t in zip(rvecs[:count], tvecs[:count])]
+        candidates = [
+            CameraPose.from_rvec(r, t) for r, t in zip(rvecs[:count], tvecs[:count], strict=True)
+        ]
         candidates = [c for c in candidates if c.is_finite()]
         if not candidates:
             raise SolverFailed(f"OpenCV {self.name} returned no solution")

@@ -9,13 +9,16 @@ from .base import CameraPose, PnPProblem, Solver, reprojection_residuals
 
 
 class RansacSolver:
-    """Wraps `inner`; `last_inliers` holds the (N,) bool inlier mask of the latest solve."""
+    """Wraps `inner`; `last_inliers` holds the (N,) bool inlier mask of the latest solve.
+
+    threshold_px and iterations have no defaults here: PnP-FT passes its settings'
+    (`ransac_threshold_px`, `ransac_iterations`)."""
 
     def __init__(
         self,
         inner: Solver,
-        threshold_px: float = 4.0,
-        iterations: int = 60,
+        threshold_px: float,
+        iterations: int,
         seed: int = 0,
         confidence: float = 0.99,
     ) -> None:
@@ -62,7 +65,8 @@ class RansacSolver:
         return best
 
     def _iterations_needed(self, inlier_ratio: float, sample_size: int) -> float:
-        """Samples after which an all-inlier one was drawn with `confidence` (the classic RANSAC bound)."""
+        """Samples after which an all-inlier one was drawn with `confidence` (the classic RANSAC
+        bound)."""
         all_inliers = inlier_ratio**sample_size
         if all_inliers <= 0:
             return float("inf")

@@ -1,15 +1,13 @@
-"""Solvers by name."""
+"""Solvers by name (the names are the settings' `SolverName`)."""
 
 from __future__ import annotations
 
-from typing import Literal, get_args
-
+from ..settings import SOLVER_NAMES, SolverName
 from .base import Solver
 from .dlt import DltSolver
 from .opencv import OpenCvSolver
 
-SolverName = Literal["dlt", "sqpnp", "iterative", "epnp", "ippe"]
-SOLVER_NAMES: tuple[str, ...] = get_args(SolverName)
+__all__ = ["SOLVER_NAMES", "SolverName", "make_solver"]
 
 
 def make_solver(name: str) -> Solver:

@@ -6,7 +6,8 @@ import numpy as np
 
 from fleetsight.pose.evaluation.scenarios import Scenario, run_sequence
 from fleetsight.pose.evaluation.sources import Corruption, TrueKeypointSource
-from fleetsight.pose.pnp_ft import PnPFT, PnPFTSettings
+from fleetsight.pose.pnp_ft import PnPFT
+from fleetsight.pose.settings import PnPFTSettings
 
 TRAINING_SEED = 7
 

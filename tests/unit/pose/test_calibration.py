@@ -50,7 +50,8 @@ def test_intrinsics_round_trip(board):
     calibration = calibrate_intrinsics(board_views(board, 8), board, "cam7", max_rms_px=0.5)
     assert calibration.rms_px < 0.5
     np.testing.assert_allclose(calibration.camera_matrix, K, rtol=0.01, atol=1.5)
-    # The distortion's effect, not its coefficients (they trade off): reprojected image corners agree.
+    # The distortion's effect, not its coefficients (they trade off): reprojected image corners
+    # agree.
     corners = np.array([[0.3, 0.2, 1.0], [-0.3, -0.2, 1.0], [0.3, -0.2, 1.0]])
     expected, _ = cv2.projectPoints(corners, np.zeros(3), np.zeros(3), K, DIST)
     got, _ = cv2.projectPoints(

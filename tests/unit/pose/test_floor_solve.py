@@ -1,19 +1,16 @@
-"""The floor solve: (x, y, yaw) of a level robot from two or more keypoints, and PnP-FT's use of it."""
+"""The floor solve: (x, y, yaw) of a level robot from two or more keypoints, and PnP-FT's use of
+it."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_pnp_ft import detection_for, with_keypoints
+from pose_builders import detection_for, with_keypoints
 
 from fleetsight.pose.errors import NoPose
-from fleetsight.pose.floor_solve import (
-    FloorSolveSettings,
-    floor_points,
-    rigid_fit_2d,
-    solve_on_floor,
-)
-from fleetsight.pose.pnp_ft import PnPFT, PnPFTSettings
+from fleetsight.pose.floor_solve import floor_points, rigid_fit_2d, solve_on_floor
+from fleetsight.pose.pnp_ft import PnPFT
+from fleetsight.pose.settings import FloorSolveSettings, PnPFTSettings
 from fleetsight.pose.solvers.base import PnPProblem
 from fleetsight.proto.messages import Pose, PoseFailure
 

@@ -6,32 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from pose_builders import detection_for, with_keypoints
 
 from fleetsight.common.calibration import CameraCalibration
-from fleetsight.pose.pnp_ft import PnPFT, PnPFTSettings
+from fleetsight.pose.pnp_ft import PnPFT
+from fleetsight.pose.settings import PnPFTSettings
 from fleetsight.proto.messages import Detection, Pose, PoseFailure
-
-
-def detection_for(
-    camera, robot, world_from_robot, noise_px=0.0, seed=0, confidence=0.9
-) -> Detection:
-    pixels, _ = camera.project(
-        robot.keypoints_xyz() @ world_from_robot[:3, :3].T + world_from_robot[:3, 3]
-    )
-    pixels = pixels + np.random.default_rng(seed).normal(0.0, noise_px, pixels.shape)
-    low, high = pixels.min(axis=0), pixels.max(axis=0)
-    rows = np.column_stack([pixels, np.full(len(pixels), confidence)])
-    return Detection(
-        class_id=robot.class_id,
-        class_name=robot.name,
-        score=0.9,
-        box_xyxy=[*low.tolist(), *high.tolist()],
-        keypoints=rows.tolist(),
-    )
-
-
-def with_keypoints(detection: Detection, rows: np.ndarray) -> Detection:
-    return detection.model_copy(update={"keypoints": np.asarray(rows).tolist()})
 
 
 def position_error(pose: Pose, world_from_robot: np.ndarray) -> float:
@@ -140,7 +120,9 @@ def test_depth_refines_the_translation(registry, camera, calibration, world_pose
     camera_points = camera.world_to_camera(robot.keypoints_xyz() @ truth[:3, :3].T + truth[:3, 3])
     pixels, depth = camera.project_camera_points(camera_points)
     depth_image = np.zeros((camera.height, camera.width), np.float32)
-    for (u, v), z in zip(np.rint(pixels).astype(int), depth):  # a 9x9 patch per keypoint
+    for (u, v), z in zip(
+        np.rint(pixels).astype(int), depth, strict=True
+    ):  # a 9x9 patch per keypoint
         depth_image[v - 4 : v + 5, u - 4 : u + 5] = z
     # Without the ground-plane prior, so that depth alone has to fix the translation.
     estimator = PnPFT(

@@ -51,7 +51,8 @@ def test_exact_projections_give_the_pose_to_1e_6(
     best = min(candidates, key=lambda c: reprojection_rmse(c, problem))
     if solver_name == "ippe":
         # Four corners seen nearly face-on fix the tilt only weakly: IPPE's closed form is already
-        # within 1e-6 px but ~0.06 off in rotation there, and the LM step PnP-FT always runs closes it.
+        # within 1e-6 px but ~0.06 off in rotation there, and the LM step PnP-FT always runs closes
+        # it.
         best = refine_lm(best, problem)
     assert np.abs(best.rotation - truth.rotation).max() < 1e-6
     assert np.abs(best.translation - truth.translation).max() < 1e-6

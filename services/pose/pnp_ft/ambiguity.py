@@ -1,0 +1,59 @@
+"""Step 5 of PnP-FT, the ambiguity test: a nearly flat robot seen from afar has a second pose.
+
+Its keypoints project almost the same when its up axis is mirrored about the viewing ray; the
+flip is refined and compared with the solve, the better one kept, and the pose flagged
+`ambiguous` when the other is a distinct pose that explains the keypoints nearly as well.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ..settings import PnPFTSettings
+from ..solvers import CameraPose, PnPProblem, refine_lm
+from ..solvers.base import reprojection_rmse
+
+
+def resolve_ambiguity(
+    pose: CameraPose, problem: PnPProblem, settings: PnPFTSettings
+) -> tuple[CameraPose, bool]:
+    """(better of pose and its planar flip, whether the other explains the keypoints nearly as
+    well)."""
+    flipped = planar_flip(pose, problem.object_points)
+    if flipped is None:
+        return pose, False
+    flipped = refine_lm(flipped, problem)
+    errors = reprojection_rmse(pose, problem), reprojection_rmse(flipped, problem)
+    best, other = (pose, flipped) if errors[0] <= errors[1] else (flipped, pose)
+    best_error, other_error = min(errors), max(errors)
+    apart = rotation_angle_deg(best.rotation.T @ other.rotation) > settings.ambiguity_min_angle_deg
+    near = other_error <= settings.ambiguity_ratio * max(
+        best_error, settings.covariance_noise_floor_px
+    )
+    return best, bool(apart and near)
+
+
+def planar_flip(pose: CameraPose, object_points: np.ndarray) -> CameraPose | None:
+    """The pose with the robot's up axis mirrored about the viewing ray (the flat-object ambiguity).
+
+    Rotating about the (N, 3) keypoints' centroid keeps the robot's image centre in place. None
+    when the normal already lies along the ray (no distinct flip).
+    """
+    centroid = object_points.mean(axis=0)
+    centre_camera = pose.rotation @ centroid + pose.translation
+    ray = centre_camera / np.linalg.norm(centre_camera)
+    normal = pose.rotation[:, 2]
+    mirrored = 2 * float(normal @ ray) * ray - normal
+    axis = np.cross(normal, mirrored)
+    if np.linalg.norm(axis) < 1e-6:
+        return None
+    angle = float(np.arccos(np.clip(normal @ mirrored, -1.0, 1.0)))
+    turn = cv2.Rodrigues((axis / np.linalg.norm(axis) * angle).reshape(3, 1))[0]
+    rotation = turn @ pose.rotation
+    return CameraPose(rotation, centre_camera - rotation @ centroid)
+
+
+def rotation_angle_deg(rotation: np.ndarray) -> float:
+    """The angle of a (3, 3) rotation, degrees."""
+    return float(np.degrees(np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0))))

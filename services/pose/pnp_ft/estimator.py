@@ -1,0 +1,182 @@
+"""PnPFT, the estimator: the steps of Algorithm 1 (see the package docstring) in order, and the
+floor solve where they end without a pose."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+
+from fleetsight.common.calibration import CameraCalibration
+from fleetsight.common.geometry import invert
+from fleetsight.proto.messages import Detection, Pose, PoseFailure, Transform
+from fleetsight.robots.registry import RobotRegistry, load_registry
+
+from ..covariance import world_pose_covariance
+from ..errors import NoPose
+from ..floor_solve import floor_covariance, solve_on_floor
+from ..refinement import PoseRefiner
+from ..settings import PnPFTSettings
+from ..solvers import CameraPose
+from .ambiguity import resolve_ambiguity
+from .consistency import KeypointScores, kept_keypoints, prior_from_track, score_keypoints
+from .keypoints import DetectedKeypoints, read_keypoints, require_calibration
+from .report import SolvedPose, as_pose, checked_residual
+from .solve import PoseSolvers
+
+# Failures the floor solve may rescue: PnP lacked keypoints or found no acceptable solution. Bad
+# input (unknown class, wrong keypoint count, NaN) stays a failure.
+_FLOOR_SOLVE_RESCUES = frozenset({"few_keypoints", "no_solution", "high_residual"})
+
+
+class PnPFT:
+    """One estimator per process; `failures` counts the reasons detections got no pose."""
+
+    def __init__(
+        self,
+        settings: PnPFTSettings | None = None,
+        registry: RobotRegistry | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.settings = settings or PnPFTSettings()
+        self.registry = registry or load_registry()
+        self.failures: Counter[str] = Counter()
+        self.floor_solves = 0
+        self._solvers = PoseSolvers(self.settings, seed)
+        self._refiner = PoseRefiner(
+            self.settings.keypoint_sigma_px, self.settings.ground_plane, self.settings.depth
+        )
+
+    @property
+    def minimum_keypoints(self) -> int:
+        return self.settings.minimum_keypoints_for_solver
+
+    def estimate(
+        self,
+        detection: Detection,
+        calibration: CameraCalibration | None,
+        prior: Transform | np.ndarray | None = None,
+        depth_image: np.ndarray | None = None,
+        detection_index: int = 0,
+    ) -> Pose | PoseFailure:
+        """The pose of one detected robot, or the reason it has none (also counted in `failures`).
+
+        prior: the track's last T_world_robot ((4, 4) or a Transform), if any.
+        depth_image: (H, W) metres aligned with the colour image, 0 where unknown, if any.
+        """
+        try:
+            calibration = require_calibration(calibration)
+            keypoints = read_keypoints(detection, calibration, self.registry)
+            solved = self._solve(keypoints, detection, calibration, prior, depth_image)
+        except NoPose as no_pose:
+            self.failures[no_pose.reason] += 1
+            return PoseFailure(detection_index=detection_index, reason=str(no_pose))
+        return as_pose(solved, detection, detection_index, self.settings)
+
+    def keypoint_scores(
+        self,
+        detection: Detection,
+        calibration: CameraCalibration,
+        prior: Transform | np.ndarray | None = None,
+    ) -> KeypointScores:
+        """Steps 1-3 alone, for diagnostics and tuning: S, G, C and the kept mask; raises NoPose."""
+        keypoints = read_keypoints(detection, calibration, self.registry)
+        return self._scores(keypoints, detection, calibration, prior)[1]
+
+    def _solve(
+        self,
+        keypoints: DetectedKeypoints,
+        detection: Detection,
+        calibration: CameraCalibration,
+        prior: Transform | np.ndarray | None,
+        depth_image: np.ndarray | None,
+    ) -> SolvedPose:
+        """PnP; the floor solve where PnP fails for want of keypoints or of a good solution."""
+        try:
+            return self._solve_pnp(keypoints, detection, calibration, prior, depth_image)
+        except NoPose as no_pose:
+            floor = self.settings.floor_solve
+            if no_pose.reason not in _FLOOR_SOLVE_RESCUES or not (
+                floor.enabled and self.settings.ground_plane.enabled
+            ):
+                raise
+            solved = self._solve_on_floor(keypoints, calibration, no_pose)
+            self.floor_solves += 1
+            return solved
+
+    def _solve_pnp(
+        self,
+        keypoints: DetectedKeypoints,
+        detection: Detection,
+        calibration: CameraCalibration,
+        prior: Transform | np.ndarray | None,
+        depth_image: np.ndarray | None,
+    ) -> SolvedPose:
+        """Steps 2-6 of Algorithm 1 on the keypoints step 1 read."""
+        prior_pose, scores = self._scores(keypoints, detection, calibration, prior)
+        kept = keypoints.problem.subset(kept_keypoints(scores, self.settings))
+        camera_pose = self._solvers.final(kept, prior_pose)
+        camera_pose, ambiguous = resolve_ambiguity(camera_pose, kept, self.settings)
+        world_from_camera = calibration.world_from_camera
+        world_from_robot = self._refiner.with_priors(
+            camera_pose, kept, world_from_camera, depth_image
+        )
+        camera_pose = CameraPose.from_matrix(invert(world_from_camera) @ world_from_robot)
+        residual = checked_residual(camera_pose, kept, self.settings)
+        covariance = world_pose_covariance(
+            world_from_robot,
+            world_from_camera,
+            kept,
+            self.settings.covariance_noise_floor_px,
+            self._refiner.ground_information(),
+        )
+        return SolvedPose(
+            camera_pose=camera_pose,
+            world_from_robot=world_from_robot,
+            residual_px=residual,
+            keypoints_used=len(kept),
+            covariance=covariance,
+            ambiguous=ambiguous,
+        )
+
+    def _scores(
+        self,
+        keypoints: DetectedKeypoints,
+        detection: Detection,
+        calibration: CameraCalibration,
+        prior: Transform | np.ndarray | None,
+    ) -> tuple[CameraPose, KeypointScores]:
+        """Step 2: the prior pose G is measured against, and S, G, C."""
+        prior_pose = prior_from_track(prior, calibration) or self._solvers.initial(
+            keypoints.problem, keypoints.response
+        )
+        return prior_pose, score_keypoints(keypoints, prior_pose, detection.box_xyxy, self.settings)
+
+    def _solve_on_floor(
+        self, keypoints: DetectedKeypoints, calibration: CameraCalibration, pnp_failure: NoPose
+    ) -> SolvedPose:
+        """The floor solve on the keypoints the detector is confident about; NoPose naming both
+        failures when it too finds nothing acceptable."""
+        settings = self.settings.floor_solve
+        problem = keypoints.problem.subset(keypoints.response >= settings.keypoint_confidence)
+        try:
+            fit = solve_on_floor(problem, calibration.world_from_camera, settings)
+            used = problem.subset(fit.inliers)
+            camera_pose = CameraPose.from_matrix(
+                invert(calibration.world_from_camera) @ fit.world_from_robot
+            )
+            residual = checked_residual(camera_pose, used, self.settings)
+        except NoPose as floor_failure:
+            raise NoPose(pnp_failure.reason, f"{pnp_failure.detail}; {floor_failure}") from None
+        ground = self.settings.ground_plane
+        covariance = floor_covariance(
+            fit, settings, ground.height_sigma_m, np.deg2rad(ground.tilt_sigma_deg)
+        )
+        return SolvedPose(
+            camera_pose=camera_pose,
+            world_from_robot=fit.world_from_robot,
+            residual_px=residual,
+            keypoints_used=len(used),
+            covariance=covariance,
+            floor_solve=True,
+        )

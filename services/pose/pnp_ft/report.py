@@ -1,0 +1,88 @@
+"""Step 6 of PnP-FT: our own reprojection check, then the quality flags and the wire Pose.
+
+A solver's own error report is never trusted: the residual is recomputed from the final pose and
+a pose above `max_residual_px` is refused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fleetsight.common.geometry import quaternion_from_rotation
+from fleetsight.proto.messages import Detection, Pose, Transform
+
+from ..errors import NoPose
+from ..settings import PnPFTSettings
+from ..solvers import CameraPose, PnPProblem
+from ..solvers.base import reprojection_rmse
+
+
+@dataclass(frozen=True, kw_only=True)
+class SolvedPose:
+    """What PnP (or the floor solve) found for one detection, before it becomes a wire Pose.
+
+    camera_pose: T_camera_robot; world_from_robot: (4, 4) T_world_robot; residual_px: our
+    reprojection RMSE over the keypoints used; covariance: (6, 6) world-frame (tx, ty, tz [m],
+    rx, ry, rz [rad]); ambiguous: the planar flip explains the keypoints nearly as well;
+    floor_solve: posed by the floor solve, not PnP.
+    """
+
+    camera_pose: CameraPose
+    world_from_robot: np.ndarray
+    residual_px: float
+    keypoints_used: int
+    covariance: np.ndarray
+    ambiguous: bool = False
+    floor_solve: bool = False
+
+
+def checked_residual(pose: CameraPose, problem: PnPProblem, settings: PnPFTSettings) -> float:
+    """Our reprojection RMSE of `pose` over `problem`, pixels; NoPose above max_residual_px."""
+    residual = reprojection_rmse(pose, problem)
+    if not residual <= settings.max_residual_px:
+        raise NoPose(
+            "high_residual",
+            f"reprojection RMSE {residual:.1f} px > {settings.max_residual_px} px",
+        )
+    return residual
+
+
+def quality_flags(solved: SolvedPose, settings: PnPFTSettings) -> list[str]:
+    """The wire Pose's flags, in their documented order."""
+    flags: list[str] = ["floor_solve"] if solved.floor_solve else []
+    if solved.ambiguous:
+        flags.append("ambiguous")
+    if solved.keypoints_used < settings.few_keypoints_below:
+        flags.append("few_keypoints")
+    if solved.residual_px > settings.high_residual_px:
+        flags.append("high_residual")
+    if settings.ground_plane.enabled:
+        flags.append("ground_plane_prior")
+    return flags
+
+
+def as_pose(solved: SolvedPose, detection: Detection, index: int, settings: PnPFTSettings) -> Pose:
+    """The wire Pose of detection number `index`; a non-finite covariance is left out."""
+    covariance = solved.covariance
+    return Pose(
+        detection_index=index,
+        class_id=detection.class_id,
+        class_name=detection.class_name,
+        score=detection.score,
+        camera=as_transform(solved.camera_pose.matrix),
+        world=as_transform(solved.world_from_robot),
+        reprojection_error_px=solved.residual_px,
+        keypoints_used=solved.keypoints_used,
+        covariance=covariance.tolist() if np.all(np.isfinite(covariance)) else None,
+        flags=quality_flags(solved, settings),
+    )
+
+
+def as_transform(matrix: np.ndarray) -> Transform:
+    """Wire Transform of a (4, 4) rigid transform."""
+    return Transform(
+        translation_m=[float(v) for v in matrix[:3, 3]],
+        rotation_xyzw=quaternion_from_rotation(matrix[:3, :3]),
+    )
