@@ -8,14 +8,14 @@ refinement.py, floor_solve.py) import these models, never the reverse.
 
 from __future__ import annotations
 
-from typing import Literal, get_args
+from typing import TYPE_CHECKING, Final, Literal, get_args
 
 from pydantic import Field
 
 from fleetsight.common.settings import StrictModel, choice_of
 
-PLANAR = "planar"
-PNP_FT = "pnp_ft"
+PLANAR: Final = "planar"
+PNP_FT: Final = "pnp_ft"
 
 # The PnP methods of fleetsight.pose.solvers, by name.
 SolverName = Literal["dlt", "sqpnp", "iterative", "epnp", "ippe"]
@@ -138,7 +138,10 @@ class PnPFTSettings(StrictModel):
 
 # The solver its `type` names: the foundation's planar one (for the synthetic box robots and
 # their 5 keypoints) or PnP-FT (the registry's robots and their 22 keypoints).
-SolverSettings = choice_of(PlanarSolverSettings, PnPFTSettings, default=PNP_FT)
+if TYPE_CHECKING:  # what the validated field holds
+    SolverSettings = PlanarSolverSettings | PnPFTSettings
+else:  # chosen by its `type` key, pnp_ft when absent
+    SolverSettings = choice_of(PlanarSolverSettings, PnPFTSettings, default=PNP_FT)
 
 
 class PoseSettings(StrictModel):

@@ -110,7 +110,8 @@ class ConstantVelocityKalman:
         """
         if projected.shape[0] == 0 or measurements.shape[0] == 0:
             return np.zeros((projected.shape[0], measurements.shape[0]))
-        # Laid out (N, 4, M) so one batched (4, 4) @ (4, M) product per track whitens all M residuals.
+        # Laid out (N, 4, M) so one batched (4, 4) @ (4, M) product per track whitens all M
+        # residuals.
         residuals = measurements.T[None, :, :] - projected[:, :, None]
         if self._angular.size:
             residuals[:, self._angular, :] = wrap_angles(residuals[:, self._angular, :])
@@ -128,8 +129,9 @@ class ConstantVelocityKalman:
         """The transition F (8, 8) and the process-noise templates (4, 64) for an interval of dt_s,
         rebuilt only when the interval changes (a stream's frames mostly come at one rate).
 
-        Q is linear in the per-component acceleration variances: one (8, 8) template per component,
-        weighted by each track's variances in one matrix product (cheaper than filling N matrices)."""
+        Q is linear in the per-component acceleration variances: one (8, 8) template per
+        component, weighted by each track's variances in one matrix product (cheaper than filling
+        N matrices)."""
         if dt_s != self._motion_dt_s:
             index = np.arange(MEASUREMENT_DIM)
             transition = np.eye(STATE_DIM)

@@ -15,27 +15,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
-from pydantic import Field
 from scipy.optimize import linear_sum_assignment
 
 from fleetsight.common.geometry import quaternion_from_yaw, wrap_angle, yaw_from_quaternion
-from fleetsight.common.settings import StrictModel
 from fleetsight.proto.messages import Pose, Track, Transform, Velocity
 
-NAME = "nearest_neighbour"
+from .settings import NearestNeighbourSettings
+
 _UNASSIGNABLE = 1e9
-
-
-class NearestNeighbourSettings(StrictModel):
-    type: Literal["nearest_neighbour"] = NAME
-    gate_m: float = Field(0.25, gt=0, description="largest distance a robot moves between matches")
-    n_init: int = Field(3, ge=1, description="hits before a track is confirmed")
-    max_age: int = Field(15, ge=1, description="missed frames before a lost track is deleted")
-    position_gain: float = Field(0.7, gt=0, le=1, description="alpha: weight of the new position")
-    velocity_gain: float = Field(0.3, gt=0, le=1, description="beta: weight of the new velocity")
 
 
 @dataclass
@@ -110,7 +99,7 @@ class NearestNeighbourTracker:
         )
         cost[(cost > self.settings.gate_m) | ~same_class] = _UNASSIGNABLE
         rows, cols = linear_sum_assignment(cost)
-        matches = [(r, c) for r, c in zip(rows, cols) if cost[r, c] < _UNASSIGNABLE]
+        matches = [(r, c) for r, c in zip(rows, cols, strict=True) if cost[r, c] < _UNASSIGNABLE]
         matched_tracks = {r for r, _ in matches}
         matched_observations = {c for _, c in matches}
         return (

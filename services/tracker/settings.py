@@ -1,19 +1,39 @@
-"""Tracker service configuration."""
+"""Tracker service configuration: the algorithm (DeepSORT, deepsort/settings.py, or the
+foundation's nearest-neighbour tracker) and the service's own state file and time step.
+
+Every default is written here or in deepsort/settings.py once; docs/tracker.md says why. The
+implementations (nearest.py, deepsort/) import these models, never the reverse.
+"""
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import TYPE_CHECKING, Final, Literal
 
 from pydantic import Field
 
 from fleetsight.common.settings import StrictModel, choice_of
 
+from .deepsort.settings import NAME as DEEPSORT
 from .deepsort.settings import DeepSortSettings
-from .nearest import NearestNeighbourSettings
+
+NEAREST_NEIGHBOUR: Final = "nearest_neighbour"
+
+
+class NearestNeighbourSettings(StrictModel):
+    type: Literal["nearest_neighbour"] = NEAREST_NEIGHBOUR
+    gate_m: float = Field(0.25, gt=0, description="largest distance a robot moves between matches")
+    n_init: int = Field(3, ge=1, description="hits before a track is confirmed")
+    max_age: int = Field(15, ge=1, description="missed frames before a lost track is deleted")
+    position_gain: float = Field(0.7, gt=0, le=1, description="alpha: weight of the new position")
+    velocity_gain: float = Field(0.3, gt=0, le=1, description="beta: weight of the new velocity")
+
 
 # The algorithm its `type` names: the adapted DeepSORT (default) or the foundation's simple
 # nearest-neighbour tracker.
-AlgorithmSettings = choice_of(DeepSortSettings, NearestNeighbourSettings, default="deepsort")
+if TYPE_CHECKING:  # what the validated field holds
+    AlgorithmSettings = DeepSortSettings | NearestNeighbourSettings
+else:  # chosen by its `type` key, deepsort when absent
+    AlgorithmSettings = choice_of(DeepSortSettings, NearestNeighbourSettings, default=DEEPSORT)
 
 
 class TrackerSettings(StrictModel):

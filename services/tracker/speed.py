@@ -64,7 +64,8 @@ def run_bench(arguments: argparse.Namespace) -> int:
     unknown = [n for n in names if n not in TRACKER_NAMES]
     if unknown or not names or arguments.frames < 1:
         raise ConfigError(
-            f"--trackers takes names from {', '.join(TRACKER_NAMES)} and --frames >= 1 (got {unknown or names})"
+            f"--trackers takes names from {', '.join(TRACKER_NAMES)} and --frames >= 1 "
+            f"(got {unknown or names})"
         )
     runs = []
     for count in counts:
@@ -86,7 +87,8 @@ def run_bench(arguments: argparse.Namespace) -> int:
     print("| tracker | objects | median ms | p90 ms |\n|---|---|---|---|")
     for run in runs:
         print(
-            f"| {run['tracker']} | {run['objects']} | {run['median_ms']:.3f} | {run['p90_ms']:.3f} |"
+            f"| {run['tracker']} | {run['objects']} | {run['median_ms']:.3f} "
+            f"| {run['p90_ms']:.3f} |"
         )
     if arguments.json is not None:
         write_json({"runs": runs}, arguments.json)

@@ -52,7 +52,8 @@ def state_from_dict(data: dict[str, Any], settings: DeepSortSettings) -> Tracker
             raise TrackerStateError(f"state format {data.get('format')!r} is not {FORMAT!r}")
         if data["state_space"] != settings.state_space:
             raise TrackerStateError(
-                f"state was saved in the {data['state_space']!r} space, tracker runs in {settings.state_space!r}"
+                f"state was saved in the {data['state_space']!r} space, tracker runs in "
+                f"{settings.state_space!r}"
             )
         tracks = [_track_from_dict(item, settings.gallery_size) for item in data["tracks"]]
         next_id = int(data["next_id"])

@@ -2,12 +2,8 @@
 
 import numpy as np
 
-from fleetsight.tracker.nearest import (
-    NearestNeighbourSettings,
-    NearestNeighbourTracker,
-    Observation,
-    frame_interval_s,
-)
+from fleetsight.tracker.nearest import NearestNeighbourTracker, Observation, frame_interval_s
+from fleetsight.tracker.settings import NearestNeighbourSettings
 
 
 def obs(x, y, class_id=0):

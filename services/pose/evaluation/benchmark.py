@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from fleetsight.arena import Arena
+from fleetsight.arena.scene import Arena
 from fleetsight.arena.seeds import require_training_seed
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.pose.pnp_ft import PnPFT

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from fleetsight.arena import Arena
+from fleetsight.arena.scene import Arena
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.pose.pnp_ft import PnPFT
 from fleetsight.proto.messages import Pose

@@ -1,4 +1,5 @@
-"""Adapted DeepSORT (YolPnP-FT, Algorithm 2): Kalman + Mahalanobis/cosine cascade + proximity stage."""
+"""Adapted DeepSORT (YolPnP-FT, Algorithm 2): Kalman filter, Mahalanobis/cosine cascade, proximity
+stage."""
 
 from .bookkeeping import FrameClock, FrameRejected, InputCounters, TrackIdAllocator
 from .observation import InvalidObservation, Observation, build_observations

@@ -56,7 +56,8 @@ class FrameClock:
         elif time_s < self.last_time_s:
             reason = "out_of_order" if seq < self.last_seq else "time_backwards"
             raise FrameRejected(
-                f"frame {seq} at {time_s} s is older than frame {self.last_seq} at {self.last_time_s} s",
+                f"frame {seq} at {time_s} s is older than frame {self.last_seq} at "
+                f"{self.last_time_s} s",
                 reason=reason,
             )
         else:
@@ -81,7 +82,8 @@ class InputCounters:
     notes: Counter[str] = field(default_factory=Counter)
 
     def rejected_by_reason(self) -> dict[str, int]:
-        """Frame and observation refusals together, the shape ServiceStatus.rejected_by_reason takes."""
+        """Frame and observation refusals together, the shape ServiceStatus.rejected_by_reason
+        takes."""
         return dict(self.frames_rejected + self.observations_rejected)
 
     def as_dict(self) -> dict[str, object]:

@@ -120,7 +120,8 @@ def _combined_cost(
     proximity: np.ndarray,
     settings: DeepSortSettings,
 ) -> np.ndarray:
-    """c = lambda * motion + (1 - lambda) * d2, with d2's substitute where it is unknown (None: everywhere)."""
+    """c = lambda * motion + (1 - lambda) * d2, with d2's substitute where it is unknown (None:
+    everywhere)."""
     weight = settings.motion_weight
     substitute = (
         weight * motion + (1 - weight) * proximity

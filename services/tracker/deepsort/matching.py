@@ -14,7 +14,8 @@ Match = tuple[int, int]
 CostFunction = Callable[[list[int], list[int]], np.ndarray]
 """(track indices, detection indices) -> cost (len tracks, len detections), +inf = forbidden."""
 
-# linear_sum_assignment refuses +inf rows it cannot satisfy; forbidden pairs get a large finite cost.
+# linear_sum_assignment refuses +inf rows it cannot satisfy; forbidden pairs get a large finite
+# cost.
 _FORBIDDEN_COST = 1e6
 
 
@@ -30,7 +31,8 @@ def sliced(costs: np.ndarray) -> CostFunction:
 def min_cost_matching(
     cost_function: CostFunction, track_indices: list[int], detection_indices: list[int]
 ) -> tuple[list[Match], list[int], list[int]]:
-    """Hungarian assignment over the admissible pairs: matches, unmatched tracks, unmatched detections."""
+    """Hungarian assignment over the admissible pairs: matches, unmatched tracks, unmatched
+    detections."""
     if not track_indices or not detection_indices:
         return [], list(track_indices), list(detection_indices)
     cost = cost_function(track_indices, detection_indices)
@@ -39,7 +41,9 @@ def min_cost_matching(
         return [], list(track_indices), list(detection_indices)
     rows, cols = linear_sum_assignment(np.where(admissible, cost, _FORBIDDEN_COST))
     matches = [
-        (track_indices[r], detection_indices[c]) for r, c in zip(rows, cols) if admissible[r, c]
+        (track_indices[r], detection_indices[c])
+        for r, c in zip(rows, cols, strict=True)
+        if admissible[r, c]
     ]
     matched_tracks = {t for t, _ in matches}
     matched_detections = {d for _, d in matches}

@@ -142,7 +142,7 @@ def observations_from_boxes(
     class_id = _class_id(class_id)
     observations = [
         Observation(class_id, class_name, score, measurement, box_xyxy=box)
-        for score, measurement, box in zip(scores.tolist(), measurements, boxes)
+        for score, measurement, box in zip(scores.tolist(), measurements, boxes, strict=True)
     ]
     return observations, rejected
 

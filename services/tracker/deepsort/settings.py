@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Final, Literal
 
 from pydantic import Field
 
 from fleetsight.common.settings import StrictModel
 
-NAME = "deepsort"
+NAME: Final = "deepsort"
 
 
 class ImageSpaceSettings(StrictModel):
@@ -32,18 +32,21 @@ class ImageSpaceSettings(StrictModel):
     )
     camera_motion_compensation: bool = Field(
         True,
-        description="shift every prediction by the frame's common motion: the median offset between the "
-        "tracks matched last frame and their nearest detections (a moving camera moves everyone)",
+        description="shift every prediction by the frame's common motion: the median offset "
+        "between the tracks matched last frame and their nearest detections (a moving camera "
+        "moves everyone)",
     )
     camera_motion_min_matches: int = Field(
         3,
         ge=1,
-        description="fewer such pairs (centres within camera_motion_max_offset): no shift this frame",
+        description="fewer such pairs (centres within camera_motion_max_offset): no shift this "
+        "frame",
     )
     camera_motion_max_offset: float = Field(
         0.5,
         gt=0,
-        description="a pair measures the shift only if its centres are this many box heights apart or less",
+        description="a pair measures the shift only if its centres are this many box heights "
+        "apart or less",
     )
     cascade_min_iou: float = Field(
         0.01,
@@ -103,16 +106,17 @@ class WorldSpaceSettings(StrictModel):
         0.15,
         ge=0,
         description="two poses closer than this on the floor are one robot seen twice: before "
-        "matching the lower-scored one is dropped, and after it an unmatched pose this close to a track "
-        "matched in the same frame starts no track; 0 turns this off. Half the smallest robot's length",
+        "matching the lower-scored one is dropped, and after it an unmatched pose this close to a "
+        "track matched in the same frame starts no track; 0 turns this off. Half the smallest "
+        "robot's length",
     )
     reclassify_distance_m: float = Field(
         0.1,
         ge=0,
         description="a track left unmatched by the class-checked stages takes an unmatched pose of "
-        "another class within this floor distance of its prediction (the detector misread the type: no "
-        "other robot can stand there); the track's class is the score-weighted vote of its poses. 0 turns "
-        "this off",
+        "another class within this floor distance of its prediction (the detector misread the "
+        "type: no other robot can stand there); the track's class is the score-weighted vote of "
+        "its poses. 0 turns this off",
     )
 
 

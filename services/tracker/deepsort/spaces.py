@@ -62,8 +62,9 @@ class StateSpace(Protocol):
         """(M, 4): the smallest std an observation's own noise estimate may claim."""
 
     def camera_shift(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
-        """(2,) the frame's common motion of the measurements (M, 4) from the tracks (N, 8) matched last
-        frame, to add to every prediction; None when there is none to measure (or nothing moves)."""
+        """(2,) the frame's common motion of the measurements (M, 4) from the tracks (N, 8) matched
+        last frame, to add to every prediction; None when there is none to measure (or nothing
+        moves)."""
 
 
 class ImageSpace:
@@ -128,7 +129,8 @@ class ImageSpace:
         return np.array([_median(dx[rows, nearest]), _median(dy[rows, nearest])])
 
     def duplicates(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
-        # Image boxes may overlap legitimately (people in crowds, robots seen at an angle): no suppression.
+        # Image boxes may overlap legitimately (people in crowds, robots seen at an angle): no
+        # suppression.
         return np.zeros(len(measurements), dtype=bool)
 
     def distinct_observations(self, measurements: np.ndarray, scores: np.ndarray) -> np.ndarray:
@@ -147,7 +149,7 @@ class ImageSpace:
                 "box_xyxy": box,
                 "velocity": Velocity(linear_mps=[vx, vy, 0.0], angular_radps=[0.0, 0.0, 0.0]),
             }
-            for box, (vx, vy) in zip(boxes, rates)
+            for box, (vx, vy) in zip(boxes, rates, strict=True)
         ]
 
 
@@ -194,8 +196,9 @@ class WorldSpace:
         return np.where(turn <= self.settings.proximity_yaw_gate_rad, cost, np.inf)
 
     def own_std_floor(self, measurements: np.ndarray) -> np.ndarray:
-        # A pose's covariance comes from its Jacobian and residuals: it misses the model's own errors
-        # (keypoint bias, a wrong class), so alone it can be overconfident by 10x and starve the gate.
+        # A pose's covariance comes from its Jacobian and residuals: it misses the model's own
+        # errors (keypoint bias, a wrong class), so alone it can be overconfident and starve the
+        # gate (docs/tracker.md, "Configuration": pose_std_floor_fraction).
         return self.settings.pose_std_floor_fraction * self.measurement_std(measurements)
 
     def camera_shift(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
@@ -212,7 +215,8 @@ class WorldSpace:
 
     def distinct_observations(self, measurements: np.ndarray, scores: np.ndarray) -> np.ndarray:
         # Greedy non-maximum suppression on the floor, best score first, whatever the class: the
-        # detector keeps decayed duplicates (Soft-NMS) and sometimes two readings of one robot's type.
+        # detector keeps decayed duplicates (Soft-NMS) and sometimes two readings of one robot's
+        # type.
         keep = np.ones(len(measurements), dtype=bool)
         if len(measurements) < 2 or self.settings.duplicate_distance_m == 0:
             return keep
@@ -276,12 +280,14 @@ def boxes_xyxy(measurements: np.ndarray) -> np.ndarray:
 
 
 def _floor_distances(first: np.ndarray, second: np.ndarray) -> np.ndarray:
-    """(N, M) metres on the floor between states or measurements (N, >=2) and (M, >=2), x and y first."""
+    """(N, M) metres on the floor between states or measurements (N, >=2) and (M, >=2), x and y
+    first."""
     return np.linalg.norm(first[:, None, :2] - second[None, :, :2], axis=2)
 
 
 def _median(values: np.ndarray) -> float:
-    """The median of (K,) values (np.median's machinery costs more than the sort at tracker sizes)."""
+    """The median of (K,) values (np.median's machinery costs more than the sort at tracker
+    sizes)."""
     ordered = np.sort(values)
     middle = len(ordered) // 2
     return float(
@@ -290,7 +296,8 @@ def _median(values: np.ndarray) -> float:
 
 
 def _height_relative(heights: np.ndarray, per_height: float, aspect: float) -> np.ndarray:
-    """(N, 4) std of (cx, cy, aspect, h): per_height x the box height (at least 1 px), and aspect."""
+    """(N, 4) std of (cx, cy, aspect, h): per_height x the box height (at least 1 px), and
+    aspect."""
     relative = per_height * np.maximum(heights, _MIN_HEIGHT_PX)
     stds = np.empty((len(heights), 4))
     stds[:, 0] = relative

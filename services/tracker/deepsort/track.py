@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 
 from .gallery import AppearanceGallery
 
 
-class Life(str, Enum):
+class Life(StrEnum):
     TENTATIVE = "tentative"
     CONFIRMED = "confirmed"
     DELETED = "deleted"

@@ -158,7 +158,8 @@ class DeepSortTracker:
     def _distinct(
         self, observations: list[Observation], measurements: np.ndarray
     ) -> tuple[list[Observation], np.ndarray]:
-        """The observations (and their measurements (N, 4)) left when one object seen twice counts once."""
+        """The observations (and their measurements (N, 4)) left when one object seen twice counts
+        once."""
         if len(observations) < 2 or not self.space.suppresses_duplicates:
             return observations, measurements
         keep = self.space.distinct_observations(
@@ -167,10 +168,11 @@ class DeepSortTracker:
         if keep.all():
             return observations, measurements
         self.counters.notes["duplicate_suppressed"] += int((~keep).sum())
-        return [o for o, kept in zip(observations, keep) if kept], measurements[keep]
+        return [o for o, kept in zip(observations, keep, strict=True) if kept], measurements[keep]
 
     def _predict(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Every track moved on by dt_s; returns the predicted means (T, 8) and covariances (T, 8, 8)."""
+        """Every track moved on by dt_s; returns the predicted means (T, 8) and covariances
+        (T, 8, 8)."""
         if not self.tracks:
             return np.zeros((0, STATE_DIM)), np.zeros((0, STATE_DIM, STATE_DIM))
         means = np.stack([t.mean for t in self.tracks])
@@ -178,7 +180,7 @@ class DeepSortTracker:
         means, covariances = self.space.kalman.predict_many(
             means, covariances, self.space.acceleration_std(means), dt_s
         )
-        for track, mean, covariance in zip(self.tracks, means, covariances):
+        for track, mean, covariance in zip(self.tracks, means, covariances, strict=True):
             track.mean, track.covariance = (
                 mean,
                 covariance,
@@ -188,7 +190,8 @@ class DeepSortTracker:
         return means, covariances
 
     def _follow_the_camera(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
-        """Every prediction moved by the frame's common motion, measured on the tracks matched last frame."""
+        """Every prediction moved by the frame's common motion, measured on the tracks matched
+        last frame."""
         fresh = [
             i for i, t in enumerate(self.tracks) if t.is_confirmed and t.time_since_update == 1
         ]
@@ -262,7 +265,8 @@ class DeepSortTracker:
         means: np.ndarray,
         covariances: np.ndarray,
     ) -> None:
-        """Kalman update of the matched tracks from their predictions means (T, 8), covariances (T, 8, 8)."""
+        """Kalman update of the matched tracks from their predictions means (T, 8), covariances
+        (T, 8, 8)."""
         if not matches:
             return
         rows, columns = [i for i, _ in matches], [j for _, j in matches]
@@ -273,7 +277,9 @@ class DeepSortTracker:
             measurements[columns],
             observation_stds(self.space, matched, measurements[columns]),
         )
-        for track_index, observation, mean, covariance in zip(rows, matched, means, covariances):
+        for track_index, observation, mean, covariance in zip(
+            rows, matched, means, covariances, strict=True
+        ):
             track = self.tracks[track_index]
             track.mean, track.covariance = mean, covariance
             track.gallery.add(observation.embedding)
@@ -296,7 +302,7 @@ class DeepSortTracker:
             return
         newcomers = [observations[j] for j in unmatched_detections]
         stds = observation_stds(self.space, newcomers, measurements[unmatched_detections])
-        for observation, measurement_std in zip(newcomers, stds):
+        for observation, measurement_std in zip(newcomers, stds, strict=True):
             mean, covariance = self.space.kalman.initiate(
                 observation.measurement,
                 measurement_std,
@@ -321,7 +327,8 @@ class DeepSortTracker:
     def _without_duplicates(
         self, measurements: np.ndarray, detection_indices: list[int]
     ) -> list[int]:
-        """Drop (and count) detections that sit on a track matched this frame, whatever its class."""
+        """Drop (and count) detections that sit on a track matched this frame, whatever its
+        class."""
         if not self.space.suppresses_duplicates or not detection_indices:
             return detection_indices
         fresh = [t for t in self.tracks if t.time_since_update == 0]
@@ -331,7 +338,11 @@ class DeepSortTracker:
             np.stack([t.mean for t in fresh]), measurements[detection_indices]
         )
         self.counters.notes["duplicate_not_started"] += int(duplicate.sum())
-        return [j for j, is_duplicate in zip(detection_indices, duplicate) if not is_duplicate]
+        return [
+            j
+            for j, is_duplicate in zip(detection_indices, duplicate, strict=True)
+            if not is_duplicate
+        ]
 
     def _remove_deleted(self) -> None:
         self.state.tracks = [t for t in self.tracks if t.life is not Life.DELETED]
@@ -352,5 +363,5 @@ class DeepSortTracker:
                 time_since_update=t.time_since_update,
                 **extra,
             )
-            for t, extra in zip(self.tracks, fields)
+            for t, extra in zip(self.tracks, fields, strict=True)
         ]

@@ -35,7 +35,8 @@ DEFAULT_ARENA_SEEDS = (10100, 10101)
 
 
 def parse_seeds(text: str, tuning: bool = False) -> list[int]:
-    """'10100,10101' -> [10100, 10101]; evaluation seeds (>= 10000), or with tuning training seeds."""
+    """'10100,10101' -> [10100, 10101]; evaluation seeds (>= 10000), or with tuning training
+    seeds."""
     from fleetsight.arena.seeds import require_evaluation_seed, require_training_seed
 
     check = require_training_seed if tuning else require_evaluation_seed
@@ -79,8 +80,8 @@ class PerceptionChain:
         from fleetsight.detector.evaluation.model_loading import detector_for
         from fleetsight.pose.pnp_ft import PnPFT
 
-        # One thread: two contend with the rendering on a 2-core machine (measured 40 ms against
-        # 0.8-2.7 s per frame while another process was busy).
+        # One thread: two contend with the rendering on a small machine (docs/tracker.md,
+        # "fleetsight eval tracking", --arena).
         self._detector = detector_for(TorchBackend(model_path, threads=1))
         self._pose = PnPFT()
         self._calibration = calibration_of(arena.camera)
@@ -100,7 +101,8 @@ class PerceptionChain:
 
 @dataclass(frozen=True)
 class PerceivedSequence:
-    """A rendered sequence: its MOT ground truth and detections (full rate) and every frame's poses."""
+    """A rendered sequence: its MOT ground truth and detections (full rate) and every frame's
+    poses."""
 
     sequence: MotSequence
     frames: list[PerceivedFrame]
@@ -123,7 +125,7 @@ def perceive(
         frame = chain(image)
         perceived.append(frame)
         gt_rows += [[float(v) for v in line.split(",")] for line in mot_lines(truth, index + 1)]
-        for box, box_score in zip(frame.boxes_xyxy, frame.scores):
+        for box, box_score in zip(frame.boxes_xyxy, frame.scores, strict=True):
             detection_rows.append(
                 [index + 1, -1, box[0], box[1], box[2] - box[0], box[3] - box[1], box_score]
             )
@@ -173,7 +175,8 @@ def evaluate_box_gap(perceived: list[PerceivedSequence], gap: int, make_tracker)
 
 
 def _box_projector(arena) -> Callable[[int, np.ndarray], np.ndarray | None]:
-    """(class id, T_world_robot (4, 4)) -> the mesh's image box [x1, y1, x2, y2] clipped, or None."""
+    """(class id, T_world_robot (4, 4)) -> the mesh's image box [x1, y1, x2, y2] clipped, or
+    None."""
     from fleetsight.arena.models import build_robot_models
 
     models = {model.class_id: model for model in build_robot_models(arena.registry).values()}

@@ -1,19 +1,19 @@
-"""Every tracker the harness can run, behind one interface: boxes and scores in, boxes and IDs out."""
+"""Every tracker the harness can run, behind one interface: boxes and scores in, boxes and IDs
+out."""
 
 from __future__ import annotations
 
-from typing import Literal, Protocol
+from typing import Protocol
 
 import numpy as np
-from pydantic import Field
 
 from fleetsight.common.errors import ConfigError
-from fleetsight.common.settings import StrictModel
 
-from ..deepsort import DeepSortSettings, DeepSortTracker
+from ..deepsort import DeepSortTracker
 from ..deepsort.observation import observations_from_boxes
 from ..deepsort.spaces import boxes_xyxy as boxes_xyxy_of
 from ..peers import PEERS, make_peer
+from .settings import DeepSortBenchmarkSettings
 
 OURS = ("deepsort",)
 TRACKER_NAMES = OURS + tuple(PEERS)
@@ -21,17 +21,8 @@ TRACKER_NAMES = OURS + tuple(PEERS)
 
 class BoxTracker(Protocol):
     def update(self, boxes_xyxy: np.ndarray, scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """boxes (N, 4) pixels and scores (N,) of one frame -> reported boxes (K, 4) and IDs (K,)."""
-
-
-class DeepSortBenchmarkSettings(StrictModel):
-    """How our tracker runs on MOT data (chosen on the MOT17 training half, see docs/tracker.md)."""
-
-    min_score: float = Field(0.5, ge=0, le=1, description="detections scored below are dropped")
-    reported_box: Literal["filtered", "detection"] = Field(
-        "filtered", description="filtered: the Kalman box; detection: the matched detection's box"
-    )
-    tracker: DeepSortSettings = Field(default_factory=DeepSortSettings)
+        """boxes (N, 4) pixels and scores (N,) of one frame -> reported boxes (K, 4) and IDs
+        (K,)."""
 
 
 class DeepSortBoxes:

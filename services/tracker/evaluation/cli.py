@@ -12,10 +12,11 @@ from fleetsight.common.arguments import integer_list
 from fleetsight.common.errors import ConfigError
 from fleetsight.common.settings import describe_validation_error, read_config_file
 
-from .box_trackers import DeepSortBenchmarkSettings, make_box_tracker
+from .box_trackers import make_box_tracker
 from .harness import evaluate_gap
 from .mot import read_sequences
 from .report import as_document, markdown_table, plot_hota, write_json
+from .settings import DeepSortBenchmarkSettings
 
 
 def run_eval_tracking(arguments: argparse.Namespace) -> int:

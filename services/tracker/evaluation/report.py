@@ -13,7 +13,8 @@ from .scoring import METRICS
 def as_document(
     tracker: str, data: str, det: str, split: str, results: list[GapResult]
 ) -> dict[str, Any]:
-    """{"tracker", "data", "det", "split", "gaps": {"1": {HOTA, DetA, AssA, IDF1, MOTA, IDSW}, ...}}."""
+    """{"tracker", "data", "det", "split",
+    "gaps": {"1": {HOTA, DetA, AssA, IDF1, MOTA, IDSW}, ...}}."""
     return {
         "tracker": tracker,
         "data": data,

@@ -71,7 +71,8 @@ def _supervision_bytetrack(frame_rate: float) -> SupervisionPeer:
     supervision = _supervision()
     if not hasattr(supervision, "ByteTrack"):
         raise PeerUnavailable(
-            f"supervision {supervision.__version__} has no ByteTrack (dropped in 0.31): {INSTALL_HINT}"
+            f"supervision {supervision.__version__} has no ByteTrack (dropped in 0.31): "
+            f"{INSTALL_HINT}"
         )
     # supervision takes an integer frame rate; a 7 fps sequence at gap 2 becomes 3.5 -> rounded.
     tracker = supervision.ByteTrack(frame_rate=max(1, round(frame_rate)))

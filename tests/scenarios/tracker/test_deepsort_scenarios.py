@@ -1,4 +1,5 @@
-"""DeepSORT frame by frame: crossings, occlusion, false positives, look-alikes, classes, bad input."""
+"""DeepSORT frame by frame: crossings, occlusion, false positives, look-alikes, classes, bad
+input."""
 
 import math
 

@@ -25,7 +25,7 @@ def test_restored_tracker_continues_with_the_same_ids_and_state(tmp_path):
     original = tracked()
     save_state(original, tmp_path / "state.json")
     restored = load_state(tmp_path / "state.json", SETTINGS)
-    for a, b in zip(original.tracks, restored.tracks):
+    for a, b in zip(original.tracks, restored.tracks, strict=True):
         assert (a.track_id, a.life, a.hits, a.age) == (b.track_id, b.life, b.hits, b.age)
         assert (a.class_id, a.class_votes) == (b.class_id, b.class_votes)
         np.testing.assert_allclose(a.mean, b.mean)

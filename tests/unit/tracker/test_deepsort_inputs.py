@@ -151,7 +151,7 @@ def test_boxes_in_bulk_become_the_same_observations_as_one_by_one():
     assert rejected == {"degenerate_box": 1, "negative_box": 1, "non_finite": 1, "bad_score": 1}
     expected = [Observation.from_box_xyxy(boxes[k], score=scores[k]) for k in (0, 5)]
     assert len(observations) == 2
-    for got, want in zip(observations, expected):
+    for got, want in zip(observations, expected, strict=True):
         assert np.allclose(got.measurement, want.measurement) and np.allclose(
             got.box_xyxy, want.box_xyxy
         )

@@ -38,7 +38,9 @@ def write_sequence(
 
 
 def output_with_ids(ids):
-    return np.array([[r[0], track_id, *r[2:6]] for r, track_id in zip(GT, ids)], dtype=float)
+    return np.array(
+        [[r[0], track_id, *r[2:6]] for r, track_id in zip(GT, ids, strict=True)], dtype=float
+    )
 
 
 def test_perfect_tracks_score_100(tmp_path):
@@ -122,7 +124,8 @@ def test_cli_scores_our_tracker_and_writes_the_issue_json(tmp_path, capsys):
     assert {"tracker", "data", "det", "gaps"} <= set(document) and document["tracker"] == "deepsort"
     assert set(document["gaps"]) == {"1", "2"}
     assert {"HOTA", "DetA", "AssA", "IDF1", "MOTA", "IDSW"} <= set(document["gaps"]["1"])
-    # Perfect detections of two well-separated walkers: no switch; only the n_init frames are missed.
+    # Perfect detections of two well-separated walkers: no switch; only the n_init frames are
+    # missed.
     assert document["gaps"]["1"]["IDSW"] == 0 and document["gaps"]["1"]["MOTA"] > 85
     assert out.with_suffix(".png").stat().st_size > 0
     assert "| deepsort | 1 |" in capsys.readouterr().out
