@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
@@ -92,7 +92,7 @@ def _eval_pose(arguments: argparse.Namespace) -> int:
     )
 
 
-def _print_rows(rows: list[dict], json_path: Path | None) -> None:
+def _print_rows(rows: list[dict[str, Any]], json_path: Path | None) -> None:
     from tabulate import tabulate
 
     print(tabulate(rows, headers="keys", floatfmt=".3f", tablefmt="github"))

@@ -145,7 +145,8 @@ def _best_hypothesis_inliers(
     # Ties go to the hypothesis with the smaller total residual among its inliers.
     residual = np.where(agree, distance, 0.0).sum(axis=1)
     best = np.lexsort((residual, -agree.sum(axis=1)))[0]
-    return agree[best]
+    inliers: np.ndarray = agree[best]
+    return inliers
 
 
 def _rotation(yaw: float) -> np.ndarray:

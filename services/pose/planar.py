@@ -90,6 +90,25 @@ class PlanarSolver:
         return float(np.sqrt(np.mean(np.sum((projected - pixels) ** 2, axis=1))))
 
 
+class PlanarSolvers:
+    """One PlanarSolver per camera, rebuilt when its calibration changes (a reloaded calibration
+    file is a new object)."""
+
+    def __init__(self, settings: PlanarSolverSettings, robot: SimpleRobotModel) -> None:
+        self.settings = settings
+        self.robot = robot
+        self._by_camera: dict[str, PlanarSolver] = {}
+
+    def solve(
+        self, index: int, detection: Detection, camera_id: str, calibration: CameraCalibration
+    ) -> Pose | PoseFailure:
+        solver = self._by_camera.get(camera_id)
+        if solver is None or solver.calibration is not calibration:
+            solver = PlanarSolver(self.settings, calibration, self.robot)
+            self._by_camera[camera_id] = solver
+        return solver.solve(index, detection)
+
+
 def _diagonal_crossing(corners: np.ndarray) -> np.ndarray:
     """(2,) image point where the diagonals of a quadrilateral's (4, 2) corners cross.
 
@@ -97,9 +116,10 @@ def _diagonal_crossing(corners: np.ndarray) -> np.ndarray:
     """
     a, b, c, d = np.column_stack([corners, np.ones(4)])
     crossing = np.cross(np.cross(a, c), np.cross(b, d))
-    if abs(crossing[2]) < 1e-12:
-        return corners.mean(axis=0)
-    return crossing[:2] / crossing[2]
+    centre: np.ndarray = (
+        corners.mean(axis=0) if abs(crossing[2]) < 1e-12 else crossing[:2] / crossing[2]
+    )
+    return centre
 
 
 def _as_transform(matrix: np.ndarray) -> Transform:

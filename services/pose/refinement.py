@@ -85,7 +85,7 @@ class PoseRefiner:
     ) -> np.ndarray:
         """(4, 4) T_world_robot of the camera-frame `pose`, refined under the ground-plane and
         depth priors when they apply; depth_image: (H, W) metres aligned with the colour image."""
-        world_from_robot = world_from_camera @ pose.matrix
+        world_from_robot: np.ndarray = world_from_camera @ pose.matrix
         depth = None
         if depth_image is not None and self.depth.enabled:
             predicted = problem.object_points @ pose.rotation[2] + pose.translation[2]
@@ -141,4 +141,5 @@ class PoseRefiner:
     def _depth_residuals(self, camera_pose: CameraPose, depth: DepthSamples) -> np.ndarray:
         predicted = depth.object_points @ camera_pose.rotation[2] + camera_pose.translation[2]
         sigma = self.depth.sigma_constant_m + self.depth.sigma_quadratic_per_m * depth.depth_m**2
-        return (predicted - depth.depth_m) / sigma
+        residuals: np.ndarray = (predicted - depth.depth_m) / sigma
+        return residuals

@@ -8,6 +8,7 @@ config, or from per-camera files reloaded when they change.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,10 +19,21 @@ from fleetsight.common.geometry import rotation_from_quaternion, transform
 from fleetsight.common.runtime import InboundSample, ServiceRuntime
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.proto import keys
-from fleetsight.proto.messages import Detection, DetectionSet, Pose, PoseFailure, PoseSet, TrackSet
+from fleetsight.proto.messages import (
+    Detection,
+    DetectionSet,
+    Pose,
+    PoseFailure,
+    PoseSet,
+    TrackSet,
+    Transform,
+)
 
-from .planar import PlanarSolver
+from .planar import PlanarSolvers
 from .settings import PlanarSolverSettings, PoseSettings
+
+if TYPE_CHECKING:
+    from .pnp_ft import PnPFT
 
 SERVICE = "pose"
 _PRIOR_MAX_FRAMES_MISSED = 1
@@ -38,22 +50,23 @@ class PoseService:
         self.runtime = runtime
         self.settings = settings
         self._calibrations = calibrations
-        self._robot = robot
         self._directory = None
         if settings.calibration_dir is not None:
             from .calibration.watcher import CalibrationDirectory
 
             self._directory = CalibrationDirectory(settings.calibration_dir)
-        self._planar: dict[str, tuple[CameraCalibration, PlanarSolver]] = {}
-        self._pnp_ft = None
-        if not isinstance(settings.solver, PlanarSolverSettings):
+        # The planar solver for the synthetic box robots, else PnP-FT (imported only then).
+        self._solver: PlanarSolvers | PnPFT
+        if isinstance(settings.solver, PlanarSolverSettings):
+            self._solver = PlanarSolvers(settings.solver, robot)
+        else:
             from .pnp_ft import PnPFT
 
-            self._pnp_ft = PnPFT(settings.solver)
+            self._solver = PnPFT(settings.solver)
         self._tracks: dict[str, TrackSet] = {}
 
     def run(self) -> None:
-        if self.settings.track_priors and self._pnp_ft is not None:
+        if self.settings.track_priors and not isinstance(self._solver, PlanarSolvers):
             self.runtime.subscribe_topic("tracks", self.settings.cameras)
         self.runtime.consume("detections", self.settings.cameras, self.handle)
 
@@ -65,10 +78,14 @@ class PoseService:
         start_ns = time.time_ns()
         detections = decode_message(sample.payload, DetectionSet)
         calibration = self._calibration(detections.camera_id)
-        poses, failures = [], []
+        poses: list[Pose] = []
+        failures: list[PoseFailure] = []
         for index, detection in enumerate(detections.detections):
             result = self._solve(index, detection, detections.camera_id, calibration)
-            (poses if isinstance(result, Pose) else failures).append(result)
+            if isinstance(result, Pose):
+                poses.append(result)
+            else:
+                failures.append(result)
         message = PoseSet(
             camera_id=detections.camera_id,
             seq=detections.seq,
@@ -98,20 +115,12 @@ class PoseService:
     def _solve(
         self, index: int, detection: Detection, camera_id: str, calibration: CameraCalibration
     ) -> Pose | PoseFailure:
-        if self._pnp_ft is None:
-            return self._planar_solver(camera_id, calibration).solve(index, detection)
+        if isinstance(self._solver, PlanarSolvers):
+            return self._solver.solve(index, detection, camera_id, calibration)
         prior = (
             self._prior(detection, camera_id, calibration) if self.settings.track_priors else None
         )
-        return self._pnp_ft.estimate(detection, calibration, prior=prior, detection_index=index)
-
-    def _planar_solver(self, camera_id: str, calibration: CameraCalibration) -> PlanarSolver:
-        cached = self._planar.get(camera_id)
-        if cached is None or cached[0] is not calibration:
-            # A reloaded calibration file is a new object: rebuild the solver once for it.
-            cached = (calibration, PlanarSolver(self.settings.solver, calibration, self._robot))
-            self._planar[camera_id] = cached
-        return cached[1]
+        return self._solver.estimate(detection, calibration, prior=prior, detection_index=index)
 
     def _prior(
         self, detection: Detection, camera_id: str, calibration: CameraCalibration
@@ -123,20 +132,22 @@ class PoseService:
             return None
         x1, y1, x2, y2 = detection.box_xyxy
         centre = np.array([(x1 + x2) / 2, (y1 + y2) / 2])
-        best, best_distance = None, np.inf
+        best: Transform | None = None
+        best_distance = np.inf
         for track in tracks.tracks:
+            pose = track.pose
             if (
-                track.pose is None
+                pose is None
                 or track.state != "confirmed"
                 or track.class_id != detection.class_id
                 or track.time_since_update > _PRIOR_MAX_FRAMES_MISSED
             ):
                 continue
-            pixel = calibration.project(np.asarray([track.pose.translation_m]))[0]
+            pixel = calibration.project(np.asarray([pose.translation_m]))[0]
             inside = x1 <= pixel[0] <= x2 and y1 <= pixel[1] <= y2
             distance = float(np.linalg.norm(pixel - centre))
             if inside and distance < best_distance:
-                best, best_distance = track, distance
+                best, best_distance = pose, distance
         if best is None:
             return None
-        return transform(rotation_from_quaternion(best.pose.rotation_xyzw), best.pose.translation_m)
+        return transform(rotation_from_quaternion(best.rotation_xyzw), best.translation_m)

@@ -116,11 +116,12 @@ class ConstantVelocityKalman:
         if self._angular.size:
             residuals[:, self._angular, :] = wrap_angles(residuals[:, self._angular, :])
         # One 4x4 inverse per track serves all M detections; S is well conditioned by R.
-        return np.sum((np.linalg.inv(innovation) @ residuals) * residuals, axis=1)
+        distances: np.ndarray = np.sum((np.linalg.inv(innovation) @ residuals) * residuals, axis=1)
+        return distances
 
     def residuals(self, measurements: np.ndarray, predicted: np.ndarray) -> np.ndarray:
         """measurement - predicted, broadcast, with angular components wrapped."""
-        difference = measurements - predicted
+        difference: np.ndarray = measurements - predicted
         if self._angular.size:
             difference[..., self._angular] = wrap_angles(difference[..., self._angular])
         return difference

@@ -18,7 +18,7 @@ from fleetsight.common.codec import decode_message
 from fleetsight.common.errors import MessageRejected
 from fleetsight.common.runtime import InboundSample, ServiceRuntime
 from fleetsight.proto import keys
-from fleetsight.proto.messages import DetectionSet, Envelope, PoseSet, Track, TrackSet
+from fleetsight.proto.messages import DetectionSet, PoseSet, Track, TrackSet
 
 from .deepsort.bookkeeping import TrackIdAllocator
 from .deepsort.observation import Observation, build_observations
@@ -26,7 +26,7 @@ from .deepsort.settings import DeepSortSettings
 from .deepsort.tracker import DeepSortTracker, TrackerState
 from .nearest import NearestNeighbourTracker, frame_interval_s
 from .nearest import Observation as FloorObservation
-from .settings import TrackerSettings
+from .settings import NearestNeighbourSettings, TrackerSettings
 from .state_io import TrackerStateError, state_from_dict, state_to_dict
 
 SERVICE = "tracker"
@@ -38,18 +38,19 @@ class TrackerService:
     def __init__(self, runtime: ServiceRuntime, settings: TrackerSettings) -> None:
         self.runtime = runtime
         self.settings = settings
-        self._input_type = PoseSet if settings.input == "poses" else DetectionSet
+        self._input_type: type[PoseSet] | type[DetectionSet] = (
+            PoseSet if settings.input == "poses" else DetectionSet
+        )
         self._frame_id = "world" if settings.input == "poses" else "image"
         self._streams: dict[str, _DeepSortStream | _NearestStream] = {}
         self._ids = TrackIdAllocator()
         self._next_save = time.monotonic() + settings.state_save_period_s
+        self._deepsort: DeepSortSettings | None = None
         if isinstance(settings.algorithm, DeepSortSettings):
             self._deepsort = settings.algorithm.model_copy(
                 update={"state_space": "world" if settings.input == "poses" else "image"}
             )
-            self._restore()
-        else:
-            self._deepsort = None
+            self._restore(self._deepsort)
 
     def run(self) -> None:
         try:
@@ -59,7 +60,7 @@ class TrackerService:
 
     def handle(self, sample: InboundSample) -> None:
         start_ns = time.time_ns()
-        message = decode_message(sample.payload, self._input_type)
+        message: PoseSet | DetectionSet = decode_message(sample.payload, self._input_type)
         tracks = self._stream(message.camera_id).step(message, self.runtime)
         out = TrackSet(
             camera_id=message.camera_id,
@@ -78,11 +79,15 @@ class TrackerService:
 
     def _stream(self, camera_id: str) -> _DeepSortStream | _NearestStream:
         if camera_id not in self._streams:
+            algorithm = self.settings.algorithm
             if self._deepsort is not None:
                 state = TrackerState(ids=self._ids)
                 self._streams[camera_id] = _DeepSortStream(DeepSortTracker(self._deepsort, state))
-            else:
-                self._streams[camera_id] = _NearestStream(self.settings, self._ids)
+            elif isinstance(algorithm, NearestNeighbourSettings):  # the settings' other choice
+                self._streams[camera_id] = _NearestStream(
+                    NearestNeighbourTracker(algorithm, self._ids),
+                    self.settings.default_frame_interval_s,
+                )
         return self._streams[camera_id]
 
     # -- state file -------------------------------------------------------------------------
@@ -93,7 +98,9 @@ class TrackerService:
         document = {
             "format": STATE_FORMAT,
             "cameras": {
-                camera: state_to_dict(stream.tracker) for camera, stream in self._streams.items()
+                camera: state_to_dict(stream.tracker)
+                for camera, stream in self._streams.items()
+                if isinstance(stream, _DeepSortStream)  # all of them, with DeepSORT settings
             },
         }
         path = Path(self.settings.state_file)
@@ -106,7 +113,7 @@ class TrackerService:
         except OSError as error:
             log.warning("cannot save tracker state to %s: %s", path, error)
 
-    def _restore(self) -> None:
+    def _restore(self, deepsort: DeepSortSettings) -> None:
         if self.settings.state_file is None or not Path(self.settings.state_file).exists():
             return
         path = Path(self.settings.state_file)
@@ -117,7 +124,7 @@ class TrackerService:
                     f"format {document.get('format')!r} is not {STATE_FORMAT!r}"
                 )
             states = {
-                camera: state_from_dict(data, self._deepsort)
+                camera: state_from_dict(data, deepsort)
                 for camera, data in document["cameras"].items()
             }
         except (OSError, ValueError, KeyError, AttributeError, TrackerStateError) as error:
@@ -127,7 +134,7 @@ class TrackerService:
         self._ids.next_id = max([state.ids.next_id for state in states.values()], default=1)
         for camera, state in states.items():
             state.ids = self._ids
-            self._streams[camera] = _DeepSortStream(DeepSortTracker(self._deepsort, state))
+            self._streams[camera] = _DeepSortStream(DeepSortTracker(deepsort, state))
         log.info(
             "restored %d tracks of %d cameras from %s",
             sum(len(s.tracks) for s in states.values()),
@@ -140,12 +147,13 @@ class _DeepSortStream:
     def __init__(self, tracker: DeepSortTracker) -> None:
         self.tracker = tracker
 
-    def step(self, message: Envelope, runtime: ServiceRuntime) -> list[Track]:
-        items = message.poses if isinstance(message, PoseSet) else message.detections
-        build = (
-            Observation.from_pose if isinstance(message, PoseSet) else Observation.from_detection
-        )
-        observations, refused = build_observations(items, build)
+    def step(self, message: PoseSet | DetectionSet, runtime: ServiceRuntime) -> list[Track]:
+        if isinstance(message, PoseSet):
+            observations, refused = build_observations(message.poses, Observation.from_pose)
+        else:
+            observations, refused = build_observations(
+                message.detections, Observation.from_detection
+            )
         result = self.tracker.step(message.seq, message.capture_ns / 1e9, observations)
         if result.frame_rejected is not None:
             raise MessageRejected(
@@ -159,19 +167,19 @@ class _DeepSortStream:
 class _NearestStream:
     """The foundation's tracker, for poses on the floor."""
 
-    def __init__(self, settings: TrackerSettings, ids: TrackIdAllocator) -> None:
-        self.settings = settings
-        self.tracker = NearestNeighbourTracker(settings.algorithm, ids)
+    def __init__(self, tracker: NearestNeighbourTracker, default_frame_interval_s: float) -> None:
+        self.tracker = tracker
+        self.default_frame_interval_s = default_frame_interval_s
         self.last_seq: int | None = None
         self.last_capture_ns: int | None = None
 
-    def step(self, message: Envelope, runtime: ServiceRuntime) -> list[Track]:
+    def step(self, message: PoseSet | DetectionSet, runtime: ServiceRuntime) -> list[Track]:
         if not isinstance(message, PoseSet):
             raise MessageRejected("nearest_neighbour tracks poses only", reason="unsupported_input")
         self._check_order(message)
         frame = "world" if all(p.world is not None for p in message.poses) else "camera"
         dt_s = frame_interval_s(
-            self.last_capture_ns, message.capture_ns, self.settings.default_frame_interval_s
+            self.last_capture_ns, message.capture_ns, self.default_frame_interval_s
         )
         tracks = self.tracker.update(
             [FloorObservation.from_pose(p, frame) for p in message.poses], dt_s

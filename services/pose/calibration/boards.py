@@ -49,14 +49,17 @@ class BoardSpec(StrictModel):
     def aruco_dictionary(self) -> cv2.aruco.Dictionary:
         return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
 
+    def charuco_board(self) -> cv2.aruco.CharucoBoard:
+        return cv2.aruco.CharucoBoard(
+            (self.squares_x, self.squares_y),
+            self.square_m,
+            self.marker_m,
+            self.aruco_dictionary(),
+        )
+
     def opencv_board(self) -> cv2.aruco.Board:
         if self.kind == "charuco":
-            return cv2.aruco.CharucoBoard(
-                (self.squares_x, self.squares_y),
-                self.square_m,
-                self.marker_m,
-                self.aruco_dictionary(),
-            )
+            return self.charuco_board()
         if self.kind == "aruco_grid":
             return cv2.aruco.GridBoard(
                 (self.squares_x, self.squares_y),

@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
 
+    from .boards import BoardSpec
+
 
 def _board_arguments(parser: argparse.ArgumentParser, default_kind: str) -> None:
     parser.add_argument(
@@ -58,7 +60,7 @@ def register_calibration(registry: CommandRegistry) -> None:
     world.set_defaults(handler=_world)
 
 
-def _board(arguments: argparse.Namespace):
+def _board(arguments: argparse.Namespace) -> BoardSpec:
     from fleetsight.common.errors import ConfigError
 
     from .boards import BoardSpec

@@ -35,30 +35,43 @@ class BoardView:
 
 def detect_board(image: np.ndarray, board: BoardSpec, minimum_corners: int = 6) -> BoardView | None:
     """The board's corners in a (H, W[, 3]) image, or None when it is not (fully enough) seen."""
-    gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    gray: np.ndarray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     if board.kind == "chessboard":
-        found, corners = cv2.findChessboardCorners(
-            gray, board.inner_corners, cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
-        )
-        if not found:
-            return None
-        corners = cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1), _SUBPIX)
-        return BoardView(board.chessboard_points(), corners.reshape(-1, 2).astype(np.float64))
+        return _chessboard_view(gray, board)
     if board.kind == "charuco":
-        detector = cv2.aruco.CharucoDetector(board.opencv_board())
-        corners, ids, _, _ = detector.detectBoard(gray)
-        if ids is None or len(ids) < minimum_corners:
-            return None
-        object_points = board.opencv_board().getChessboardCorners()[ids.ravel()]
-        return BoardView(
-            np.asarray(object_points, np.float64), corners.reshape(-1, 2).astype(np.float64)
-        )
+        return _charuco_view(gray, board, minimum_corners)
+    return _aruco_grid_view(gray, board, minimum_corners)
+
+
+def _chessboard_view(gray: np.ndarray, board: BoardSpec) -> BoardView | None:
+    found, corners = cv2.findChessboardCorners(
+        gray,
+        board.inner_corners,
+        flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE,
+    )
+    if not found:
+        return None
+    corners = cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1), _SUBPIX)
+    return BoardView(board.chessboard_points(), corners.reshape(-1, 2).astype(np.float64))
+
+
+def _charuco_view(gray: np.ndarray, board: BoardSpec, minimum_corners: int) -> BoardView | None:
+    charuco = board.charuco_board()
+    corners, ids, _, _ = cv2.aruco.CharucoDetector(charuco).detectBoard(gray)
+    if ids is None or len(ids) < minimum_corners:
+        return None
+    object_points = np.asarray(charuco.getChessboardCorners())[ids.ravel()]
+    return BoardView(
+        np.asarray(object_points, np.float64), corners.reshape(-1, 2).astype(np.float64)
+    )
+
+
+def _aruco_grid_view(gray: np.ndarray, board: BoardSpec, minimum_corners: int) -> BoardView | None:
     parameters = cv2.aruco.DetectorParameters()
-    parameters.cornerRefinementMethod = (
-        cv2.aruco.CORNER_REFINE_SUBPIX
-    )  # default NONE: ~0.5 px corners
-    detector = cv2.aruco.ArucoDetector(board.aruco_dictionary(), parameters)
-    corners, ids, _ = detector.detectMarkers(gray)
+    # Sub-pixel corners: the default (no refinement) leaves them about half a pixel off.
+    parameters.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    aruco = cv2.aruco.ArucoDetector(board.aruco_dictionary(), parameters)
+    corners, ids, _ = aruco.detectMarkers(gray)
     if ids is None or len(ids) == 0:
         return None
     object_points, image_points = board.opencv_board().matchImagePoints(corners, ids)

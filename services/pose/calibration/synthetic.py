@@ -41,9 +41,9 @@ def render_board(
     ).reshape(-1, 2)
     # normalised image point ~ [r1 r2 t] (X, Y, 1) for board points (X, Y, 0)
     plane_to_rays = camera_from_board[:3, [0, 1, 3]]
-    board_xy = np.column_stack([rays, np.ones(len(rays))]) @ np.linalg.inv(plane_to_rays).T
-    in_front = board_xy[:, 2] > 0
-    board_xy = board_xy[:, :2] / board_xy[:, 2:3]
+    homogeneous = np.column_stack([rays, np.ones(len(rays))]) @ np.linalg.inv(plane_to_rays).T
+    in_front = homogeneous[:, 2] > 0
+    board_xy = homogeneous[:, :2] / homogeneous[:, 2:3]
     map_x = (board_xy[:, 0] * pixels_per_m + margin - 0.5).astype(np.float32)
     map_y = (board_xy[:, 1] * pixels_per_m + margin - 0.5).astype(np.float32)
     map_x[~in_front] = -1e6

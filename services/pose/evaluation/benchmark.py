@@ -8,21 +8,23 @@ import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
 from fleetsight.arena.scene import Arena
 from fleetsight.arena.seeds import require_training_seed
+from fleetsight.arena.truth import RobotTruth
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.pose.pnp_ft import PnPFT
 from fleetsight.pose.settings import PnPFTSettings
 from fleetsight.pose.solvers import SOLVER_NAMES
-from fleetsight.proto.messages import Pose
+from fleetsight.proto.messages import Detection, Pose
 
 from .metrics import pose_errors
 from .scenarios import scenarios
-from .sources import Corruption, KeypointSource, SourcedDetection, TrueKeypointSource
+from .sources import Corruption, KeypointSource, TrueKeypointSource
 
 DEFAULT_TRAINING_SEEDS = (1, 2)
 DETECTOR_LIKE = Corruption(outlier_probability=0.08, occluded_offset_px=(3.0, 15.0))
@@ -30,7 +32,10 @@ DETECTOR_LIKE = Corruption(outlier_probability=0.08, occluded_offset_px=(3.0, 15
 
 @dataclass(frozen=True)
 class Case:
-    detection: SourcedDetection
+    """One detection PnP-FT is scored on, the robot it shows, and the camera that saw it."""
+
+    detection: Detection
+    truth: RobotTruth
     calibration: CameraCalibration
 
 
@@ -72,7 +77,7 @@ def _cases(
                     else (None, None, arena.truth(frame_index))
                 )
                 cases += [
-                    Case(d, calibration)
+                    Case(d.detection, d.truth, calibration)
                     for d in source.detections(image, truth)
                     if d.detection is not None
                 ]
@@ -85,11 +90,11 @@ def score(settings: PnPFTSettings, cases: list[Case]) -> dict[str, float]:
     estimator = PnPFT(settings)
     errors, missed = [], 0
     start = time.perf_counter()
-    results = [estimator.estimate(c.detection.detection, c.calibration) for c in cases]
+    results = [estimator.estimate(c.detection, c.calibration) for c in cases]
     elapsed_ms = (time.perf_counter() - start) * 1000 / max(len(cases), 1)
     for result, case in zip(results, cases, strict=True):
         if isinstance(result, Pose):
-            errors.append(pose_errors(result, case.detection.truth.T_world_robot))
+            errors.append(pose_errors(result, case.truth.T_world_robot))
         else:
             missed += 1
     table = np.array(errors).reshape(-1, 6)
@@ -103,7 +108,7 @@ def score(settings: PnPFTSettings, cases: list[Case]) -> dict[str, float]:
     }
 
 
-def bench_solvers(seeds: tuple[int, ...], frames: int, stride: int) -> list[dict]:
+def bench_solvers(seeds: tuple[int, ...], frames: int, stride: int) -> list[dict[str, Any]]:
     """Each solver, with and without RANSAC, on clean and on detector-like keypoints."""
     suites = {
         "clean": benchmark_cases(seeds, frames, stride, Corruption()),
@@ -125,7 +130,7 @@ def bench_solvers(seeds: tuple[int, ...], frames: int, stride: int) -> list[dict
 
 def tune_pnp_ft(
     seeds: tuple[int, ...], frames: int, stride: int, keypoints: str = "detector_like"
-) -> list[dict]:
+) -> list[dict[str, Any]]:
     """Grid over alpha (beta = 1 - alpha), sigma_fraction and tau, plus the S-only control, on
     detector-like true keypoints or (keypoints="detector") the shipped detector's."""
     cases = (

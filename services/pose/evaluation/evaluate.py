@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
@@ -56,7 +57,7 @@ def evaluate_pose(
     stride: int = 3,
     heights: tuple[float, ...] = HEIGHTS_M,
     detector_source: KeypointSource | None = None,
-) -> tuple[dict, dict[str, list[PoseRecord]]]:
+) -> tuple[dict[str, Any], dict[str, list[PoseRecord]]]:
     """(the issue's JSON document, the per-pose records by variant); detector variants need
     detector_source."""
     seeds = [require_evaluation_seed(seed) for seed in seeds]
@@ -71,11 +72,7 @@ def evaluate_pose(
         for seed in seeds
     ]
     for variant, settings, depth, scenario, seed in tqdm(jobs, desc="eval pose", unit="sequence"):
-        source = (
-            detector_source
-            if variant.startswith("detector")
-            else TrueKeypointSource(1.0, seed=seed)
-        )
+        source = _keypoint_source(variant, seed, detector_source)
         estimator = PnPFT(settings, seed=seed)
         records[variant].extend(
             run_sequence(scenario, seed, source, estimator, frames, stride, depth)
@@ -88,6 +85,17 @@ def evaluate_pose(
         "failures": {variant: failure_reasons(rows) for variant, rows in records.items()},
     }
     return document, records
+
+
+def _keypoint_source(
+    variant: str, seed: int, detector_source: KeypointSource | None
+) -> KeypointSource:
+    """The detector's keypoints for the detector variants, else true keypoints + N(0, 1 px)."""
+    if not variant.startswith("detector"):
+        return TrueKeypointSource(1.0, seed=seed)
+    if detector_source is None:
+        raise ValueError("detector variants need a detector source")
+    return detector_source
 
 
 def shipped_detector_source(model: Path | None = None) -> DetectorKeypointSource:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -18,6 +19,8 @@ def pose_errors(pose: Pose, world_from_robot_true: np.ndarray) -> np.ndarray:
 
     Angles are world-frame roll-pitch-yaw (extrinsic x-y-z), compared axis by axis as the seed does.
     """
+    if pose.world is None:
+        raise ValueError("the pose has no world transform (its calibration has no extrinsics)")
     estimated = np.asarray(pose.world.translation_m)
     position = np.abs(estimated - world_from_robot_true[:3, 3])
     estimated_angles = Rotation.from_matrix(
@@ -41,7 +44,7 @@ class ErrorSummary:
         else:
             self.errors.append(errors)
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         table = np.array(self.errors) if self.errors else np.full((1, 6), np.nan)
         mean, worst = table.mean(axis=0), table.max(axis=0)
         return {

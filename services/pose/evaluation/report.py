@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -14,9 +15,11 @@ from .scenarios import PoseRecord
 _POSITION_AXES, _ANGLE_AXES = AXES[:3], AXES[3:]
 
 
-def summarize(records_by_variant: dict[str, list[PoseRecord]]) -> dict[str, dict[str, dict]]:
+def summarize(
+    records_by_variant: dict[str, list[PoseRecord]],
+) -> dict[str, dict[str, dict[str, Any]]]:
     """{height "1.5": {variant: {mean_abs_error, max_abs_error, poses, missed}}}."""
-    by_height: dict[str, dict[str, dict]] = defaultdict(dict)
+    by_height: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
     for variant, records in records_by_variant.items():
         summaries: dict[str, ErrorSummary] = defaultdict(ErrorSummary)
         for record in records:
@@ -26,7 +29,7 @@ def summarize(records_by_variant: dict[str, list[PoseRecord]]) -> dict[str, dict
     return dict(sorted(by_height.items(), key=lambda item: float(item[0])))
 
 
-def markdown_tables(by_height: dict[str, dict[str, dict]], variant: str) -> str:
+def markdown_tables(by_height: dict[str, dict[str, dict[str, Any]]], variant: str) -> str:
     """The seed's Table 2 (position, m) and Table 3 (angle, deg) for one variant, plus counts."""
     lines = [
         f"**{variant}** — position error (m)",
@@ -54,7 +57,9 @@ def markdown_tables(by_height: dict[str, dict[str, dict]], variant: str) -> str:
     return "\n".join(lines)
 
 
-def _row(height: str, summary: dict, axes: tuple[str, ...], pattern: str, counts: bool) -> str:
+def _row(
+    height: str, summary: dict[str, Any], axes: tuple[str, ...], pattern: str, counts: bool
+) -> str:
     cells = []
     for axis in axes:
         for key in ("mean_abs_error", "max_abs_error"):

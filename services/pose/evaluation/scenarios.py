@@ -18,7 +18,7 @@ from fleetsight.pose.pnp_ft import PnPFT
 from fleetsight.proto.messages import Pose
 
 from .metrics import pose_errors
-from .sources import KeypointSource
+from .sources import KeypointSource, SourcedDetection
 
 HEIGHTS_M = (0.5, 1.5, 2.5)
 
@@ -84,32 +84,35 @@ def run_sequence(
             arena.render(frame_index) if render else (None, None, arena.truth(frame_index))
         )
         for index, sourced in enumerate(source.detections(image, truth)):
-            if sourced.detection is None:
-                yield PoseRecord(
-                    scenario.name,
-                    scenario.height_m,
-                    seed,
-                    frame_index,
-                    truth.time_s,
-                    sourced.truth.robot_id,
-                    None,
-                    "not_detected",
-                )
-                continue
-            result = estimator.estimate(
-                sourced.detection, calibration, depth_image=depth, detection_index=index
-            )
-            is_pose = isinstance(result, Pose)
+            errors, reason = _errors_or_reason(estimator, sourced, calibration, depth, index)
             yield PoseRecord(
-                scenario.name,
-                scenario.height_m,
-                seed,
-                frame_index,
-                truth.time_s,
-                sourced.truth.robot_id,
-                pose_errors(result, sourced.truth.T_world_robot) if is_pose else None,
-                None if is_pose else result.reason,
+                scenario=scenario.name,
+                height_m=scenario.height_m,
+                seed=seed,
+                frame_index=frame_index,
+                time_s=truth.time_s,
+                robot_id=sourced.truth.robot_id,
+                errors=errors,
+                reason=reason,
             )
+
+
+def _errors_or_reason(
+    estimator: PnPFT,
+    sourced: SourcedDetection,
+    calibration: CameraCalibration,
+    depth: np.ndarray | None,
+    index: int,
+) -> tuple[np.ndarray | None, str | None]:
+    """(6,) errors of the robot's pose, or why it has none ("not_detected": no detection)."""
+    if sourced.detection is None:
+        return None, "not_detected"
+    result = estimator.estimate(
+        sourced.detection, calibration, depth_image=depth, detection_index=index
+    )
+    if isinstance(result, Pose):
+        return pose_errors(result, sourced.truth.T_world_robot), None
+    return None, result.reason
 
 
 SourceFactory = Callable[[int], KeypointSource]

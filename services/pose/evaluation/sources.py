@@ -100,14 +100,21 @@ class TrueKeypointSource:
         pixels[outside] = np.clip(
             pixels[outside], 0.0, [truth.camera.width - 1, truth.camera.height - 1]
         )
-        x, y, w, h = robot.bbox_xywh
         return Detection(
             class_id=robot.class_id,
             class_name=robot.class_name,
             score=1.0,
-            box_xyxy=[float(x), float(y), float(x + w), float(y + h)],
+            box_xyxy=_box_xyxy(robot),
             keypoints=np.column_stack([pixels, confidence]).tolist(),
         )
+
+
+def _box_xyxy(robot: RobotTruth) -> list[float]:
+    """[x1, y1, x2, y2] pixels of a robot in view (`FrameTruth.in_view` yields only those)."""
+    if robot.bbox_xywh is None:
+        raise ValueError(f"robot {robot.robot_id} is not in view: it has no box")
+    x, y, w, h = robot.bbox_xywh
+    return [float(x), float(y), float(x + w), float(y + h)]
 
 
 def _random_offsets(
@@ -144,18 +151,7 @@ class DetectorKeypointSource:
             if int(np.sum(r.visibility != OUTSIDE)) >= self.minimum_in_view
         ]
         detections = sorted(self._detect(image_bgr), key=lambda d: -d.score)
-        truth_boxes = np.array(
-            [
-                [
-                    r.bbox_xywh[0],
-                    r.bbox_xywh[1],
-                    r.bbox_xywh[0] + r.bbox_xywh[2],
-                    r.bbox_xywh[1] + r.bbox_xywh[3],
-                ]
-                for r in robots
-            ],
-            dtype=float,
-        ).reshape(-1, 4)
+        truth_boxes = np.array([_box_xyxy(r) for r in robots], dtype=np.float64).reshape(-1, 4)
         paired: dict[int, Detection] = {}
         for detection in detections:
             overlap = iou_one_to_many(np.asarray(detection.box_xyxy, dtype=float), truth_boxes)

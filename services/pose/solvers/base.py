@@ -106,7 +106,8 @@ def project(pose: CameraPose, problem: PnPProblem) -> np.ndarray:
 
 def reprojection_residuals(pose: CameraPose, problem: PnPProblem) -> np.ndarray:
     """(N, 2) projected minus detected pixels."""
-    return project(pose, problem) - problem.image_points
+    residuals: np.ndarray = project(pose, problem) - problem.image_points
+    return residuals
 
 
 def reprojection_rmse(pose: CameraPose, problem: PnPProblem) -> float:

@@ -62,7 +62,8 @@ def _projection_matrix(image: np.ndarray, world: np.ndarray) -> np.ndarray:
     _, singular_values, vt = np.linalg.svd(design)
     if singular_values[-2] < 1e-10 * singular_values[0]:
         raise SolverFailed("DLT system is rank-deficient (degenerate point configuration)")
-    return vt[-1].reshape(3, 4)
+    projection: np.ndarray = vt[-1].reshape(3, 4)
+    return projection
 
 
 def _rigid_from_projection(projection: np.ndarray) -> CameraPose:

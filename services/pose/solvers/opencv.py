@@ -82,9 +82,9 @@ class OpenCvSolver:
         return sorted(candidates, key=lambda c: reprojection_rmse(c, problem))
 
     def _generic(self, problem: PnPProblem, prior: CameraPose | None) -> list[CameraPose]:
-        seeded = self.name == "iterative" and prior is not None
-        rvec = prior.rvec.reshape(3, 1).copy() if seeded else None
-        tvec = prior.translation.reshape(3, 1).copy() if seeded else None
+        seeded = prior if self.name == "iterative" else None
+        rvec = seeded.rvec.reshape(3, 1).copy() if seeded is not None else None
+        tvec = seeded.translation.reshape(3, 1).copy() if seeded is not None else None
         try:
             count, rvecs, tvecs, _ = cv2.solvePnPGeneric(
                 np.ascontiguousarray(problem.object_points, dtype=np.float64).reshape(-1, 1, 3),
@@ -92,7 +92,7 @@ class OpenCvSolver:
                 problem.camera_matrix,
                 problem.distortion,
                 flags=self._flag,
-                useExtrinsicGuess=seeded,
+                useExtrinsicGuess=seeded is not None,
                 rvec=rvec,
                 tvec=tvec,
             )

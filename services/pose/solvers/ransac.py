@@ -79,4 +79,5 @@ class RansacSolver:
         if np.any(depth <= 0):
             return np.zeros(len(problem), dtype=bool)
         distance = np.linalg.norm(reprojection_residuals(pose, problem), axis=1)
-        return distance < self.threshold_px
+        inliers: np.ndarray = distance < self.threshold_px
+        return inliers

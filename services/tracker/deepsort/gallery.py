@@ -34,4 +34,5 @@ class AppearanceGallery:
         gallery = np.stack(self._embeddings)
         if gallery.shape[1] != embeddings.shape[1]:
             return np.full(embeddings.shape[0], np.nan)
-        return np.min(1.0 - embeddings @ gallery.T, axis=1)
+        distances: np.ndarray = np.min(1.0 - embeddings @ gallery.T, axis=1)
+        return distances

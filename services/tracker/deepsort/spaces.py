@@ -24,12 +24,10 @@ _MIN_HEIGHT_PX = 1.0
 
 class StateSpace(Protocol):
     frame_id: str
-    suppresses_duplicates: (
-        bool  # False: duplicates() and distinct_observations() never drop anything
-    )
-    cascade_max_proximity: (
-        float | None
-    )  # the cascade admits pairs with proximity cost <= this; None: any
+    # False: duplicates() and distinct_observations() never drop anything.
+    suppresses_duplicates: bool
+    # The cascade admits pairs with proximity cost <= this; None: any.
+    cascade_max_proximity: float | None
     kalman: ConstantVelocityKalman
     proximity_threshold: float
 
@@ -163,7 +161,7 @@ class WorldSpace:
         self.settings = settings
         self.kalman = ConstantVelocityKalman(angular=(2,))
         self.proximity_threshold = 1.0
-        self.cascade_max_proximity = None
+        self.cascade_max_proximity: float | None = None
 
     def measurement_std(self, measurements: np.ndarray) -> np.ndarray:
         s = self.settings
@@ -209,9 +207,9 @@ class WorldSpace:
         # matched this frame is the same robot seen twice (a duplicate detection Soft-NMS kept).
         if not len(means) or not len(measurements):
             return np.zeros(len(measurements), dtype=bool)
-        return (
-            _floor_distances(measurements, means).min(axis=1) < self.settings.duplicate_distance_m
-        )
+        nearest_m = _floor_distances(measurements, means).min(axis=1)
+        duplicate: np.ndarray = nearest_m < self.settings.duplicate_distance_m
+        return duplicate
 
     def distinct_observations(self, measurements: np.ndarray, scores: np.ndarray) -> np.ndarray:
         # Greedy non-maximum suppression on the floor, best score first, whatever the class: the
@@ -282,7 +280,8 @@ def boxes_xyxy(measurements: np.ndarray) -> np.ndarray:
 def _floor_distances(first: np.ndarray, second: np.ndarray) -> np.ndarray:
     """(N, M) metres on the floor between states or measurements (N, >=2) and (M, >=2), x and y
     first."""
-    return np.linalg.norm(first[:, None, :2] - second[None, :, :2], axis=2)
+    distances: np.ndarray = np.linalg.norm(first[:, None, :2] - second[None, :, :2], axis=2)
+    return distances
 
 
 def _median(values: np.ndarray) -> float:

@@ -15,19 +15,23 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm import tqdm
 
 from fleetsight.common.arguments import integer_list
-from fleetsight.proto.messages import Pose
+from fleetsight.proto.messages import Pose, Transform
 
 from ..deepsort.observation import Observation, build_observations
 from ..deepsort.settings import DeepSortSettings
 from ..deepsort.tracker import DeepSortTracker
-from .harness import GapResult, evaluate_gap
+from .harness import GapResult, TrackerFactory, evaluate_gap
 from .mot import MotSequence, apply_protocol
 from .scoring import score
+
+if TYPE_CHECKING:
+    from fleetsight.arena.scene import Arena
 
 ARENA_FRAMES = 1000
 ARENA_FPS = 30.0
@@ -55,7 +59,7 @@ class PerceivedFrame:
     poses: list[Pose]
 
 
-def arena_config(seed: int) -> dict:
+def arena_config(seed: int) -> dict[str, Any]:
     """The benchmark's scene: 5 look-alike robots in a double-column formation whose leader drives a
     figure-eight (the columns pass close to each other where the path crosses), camera 2 m up
     looking down, 30 fps."""
@@ -74,7 +78,7 @@ def arena_config(seed: int) -> dict:
 class PerceptionChain:
     """Pixels -> keypoint network -> PnP-FT, as the detector and pose services run them."""
 
-    def __init__(self, arena, model_path: str | None = None) -> None:
+    def __init__(self, arena: Arena, model_path: str | None = None) -> None:
         from fleetsight.camera.sources.sim import calibration_of
         from fleetsight.detector.backends.torch_backend import TorchBackend
         from fleetsight.detector.evaluation.model_loading import detector_for
@@ -169,12 +173,14 @@ def evaluate_world_gap(
     return GapResult(gap, score(selected, outputs), len(selected), sum(s.length for s in selected))
 
 
-def evaluate_box_gap(perceived: list[PerceivedSequence], gap: int, make_tracker) -> GapResult:
+def evaluate_box_gap(
+    perceived: list[PerceivedSequence], gap: int, make_tracker: TrackerFactory
+) -> GapResult:
     """A box tracker (a peer, or DeepSORT on image boxes) on the detector's boxes."""
     return evaluate_gap(make_tracker, [item.sequence for item in perceived], "all", gap)
 
 
-def _box_projector(arena) -> Callable[[int, np.ndarray], np.ndarray | None]:
+def _box_projector(arena: Arena) -> Callable[[int, np.ndarray], np.ndarray | None]:
     """(class id, T_world_robot (4, 4)) -> the mesh's image box [x1, y1, x2, y2] clipped, or
     None."""
     from fleetsight.arena.models import build_robot_models
@@ -198,7 +204,7 @@ def _box_projector(arena) -> Callable[[int, np.ndarray], np.ndarray | None]:
     return project
 
 
-def _pose_matrix(transform) -> np.ndarray:
+def _pose_matrix(transform: Transform) -> np.ndarray:
     from fleetsight.common.geometry import rotation_from_quaternion
     from fleetsight.common.geometry import transform as make_transform
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from functools import partial
+from typing import Any
 
 from tqdm import tqdm
 
@@ -84,7 +85,7 @@ def _run_arena(arguments: argparse.Namespace, gaps: list[int]) -> int:
     return 0
 
 
-def _report(arguments: argparse.Namespace, document: dict, title: str) -> None:
+def _report(arguments: argparse.Namespace, document: dict[str, Any], title: str) -> None:
     print(
         title
         if arguments.arena

@@ -40,7 +40,8 @@ class MotSequence:
 
     def detections_in(self, frame: int) -> np.ndarray:
         """Rows (d, 7) of one frame."""
-        return self.detections[self.detections[:, 0] == frame]
+        rows: np.ndarray = self.detections[self.detections[:, 0] == frame]
+        return rows
 
     @property
     def has_class_labels(self) -> bool:
@@ -106,7 +107,7 @@ def apply_protocol(sequence: MotSequence, split: str, gap: int) -> MotSequence:
     def renumber(rows: np.ndarray) -> np.ndarray:
         frames = rows[:, 0].astype(int)
         keep = (frames >= first) & (frames <= last) & ((frames - first) % gap == 0)
-        selected = rows[keep].copy()
+        selected: np.ndarray = rows[keep].copy()
         selected[:, 0] = (frames[keep] - first) // gap + 1
         return selected
 
@@ -121,7 +122,7 @@ def apply_protocol(sequence: MotSequence, split: str, gap: int) -> MotSequence:
 
 def _read_seqinfo(path: Path) -> dict[str, str]:
     parser = configparser.ConfigParser()
-    parser.optionxform = str  # keys are camelCase (frameRate, seqLength)
+    parser.optionxform = str  # type: ignore[assignment,method-assign]  # keys are camelCase
     try:
         if not parser.read(path, encoding="utf-8"):
             raise DatasetError(f"missing {path}")

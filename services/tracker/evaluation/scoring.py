@@ -116,7 +116,8 @@ def _evaluate(root: Path, sequences: list[MotSequence]) -> dict[str, Any]:
         raise ScoringError(f"TrackEval refused the data: {error}") from error
     if _TRACKER_NAME not in results.get("MotChallenge2DBox", {}):
         raise ScoringError("TrackEval returned no result for the tracker output")
-    return results
+    scored: dict[str, Any] = results
+    return scored
 
 
 def _import_trackeval() -> Any:
