@@ -4,8 +4,9 @@ input."""
 import math
 
 import numpy as np
+import pydantic
 import pytest
-from conftest import box, ids_near, robot, run
+from deepsort_builders import box, ids_near, robot, run
 
 from fleetsight.tracker.deepsort import (
     DeepSortSettings,
@@ -177,9 +178,13 @@ def test_low_frame_rate_motion_is_followed_through_time_steps(image_tracker):
     assert all(t.time_since_update == 0 for t in results[-1].tracks)
 
 
-def test_tracker_accepts_poses_only_in_world_space_settings():
-    with pytest.raises(ValueError):
-        DeepSortTracker(DeepSortSettings.model_validate({"state_space": "sky"}))
+def test_an_unknown_state_space_is_refused_by_the_config_and_by_the_tracker():
+    with pytest.raises(pydantic.ValidationError, match="state_space"):
+        DeepSortSettings.model_validate({"state_space": "sky"})
+    # Settings that skipped validation (model_copy does not validate) meet the tracker's own check.
+    unchecked = DeepSortSettings().model_copy(update={"state_space": "sky"})
+    with pytest.raises(ValueError, match="unknown state space 'sky': expected 'image' or 'world'"):
+        DeepSortTracker(unchecked)
 
 
 def test_without_tentative_motion_matching_new_tracks_at_low_frame_rate_rely_on_overlap(

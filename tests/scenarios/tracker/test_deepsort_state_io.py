@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import robot, run
+from deepsort_builders import robot, run
 
 from fleetsight.tracker.deepsort import DeepSortSettings, DeepSortTracker
 from fleetsight.tracker.state_io import TrackerStateError, load_state, save_state, state_to_dict

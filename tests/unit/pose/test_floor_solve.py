@@ -95,7 +95,9 @@ def test_pnp_ft_falls_back_to_the_floor_when_pnp_lacks_keypoints(
     estimator = PnPFT(registry=registry)
     pose = estimator.estimate(detection, calibration)
     assert isinstance(pose, Pose), pose
-    assert "floor_solve" in pose.flags and pose.keypoints_used == 3
+    # Three keypoints are fewer than few_keypoints_below; a level robot: the ground-plane prior.
+    assert pose.flags == ["floor_solve", "few_keypoints", "ground_plane_prior"]
+    assert pose.keypoints_used == 3 and pose.reprojection_error_px < 1.0
     assert np.linalg.norm(np.array(pose.world.translation_m) - truth[:3, 3]) < 0.01
     assert np.sqrt(pose.covariance[0][0]) >= FloorSolveSettings().position_std_floor_m
     assert estimator.floor_solves == 1 and not estimator.failures

@@ -81,7 +81,8 @@ def test_pose_without_world_transform_is_refused_and_covariance_sets_noise():
 def test_build_observations_counts_refusals_and_keeps_the_rest():
     boxes = [[0, 0, 10, 10], [math.nan, 0, 1, 1], [5, 5, 1, 1]]
     observations, rejected = build_observations(boxes, Observation.from_box_xyxy)
-    assert len(observations) == 1 and rejected == {"non_finite": 1, "negative_box": 1}
+    assert rejected == {"non_finite": 1, "negative_box": 1}
+    assert [o.measurement.tolist() for o in observations] == [[5.0, 5.0, 1.0, 10.0]]
 
 
 @pytest.mark.parametrize(

@@ -52,9 +52,13 @@ def test_update_pulls_the_mean_toward_the_measurement_and_shrinks_covariance():
     updated, updated_cov = kalman.update_many(
         means, covariances, np.array([[12.0, 20.0, 0.5, 100.0]]), STD[None]
     )
-    assert 10.0 < updated[0, 0] < 12.0
-    assert updated_cov[0, 0, 0] < covariances[0, 0, 0]
-    np.testing.assert_allclose(updated_cov[0], updated_cov[0].T)
+    # A new track: P = diag(STD^2, 5^2) with no position-velocity correlation, and R = STD^2, so
+    # each measured component takes gain P / (P + R) = 1/2 and keeps variance P R / (P + R) =
+    # STD^2 / 2; the rates, uncorrelated with the positions, stay at rest and as uncertain.
+    np.testing.assert_allclose(updated[0], [11.0, 20.0, 0.5, 100.0, 0.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(
+        updated_cov[0], np.diag(np.concatenate([STD**2 / 2, np.full(4, 25.0)])), atol=1e-12
+    )
 
 
 def test_gating_distance_equals_the_explicit_mahalanobis_form():

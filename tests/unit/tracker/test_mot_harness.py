@@ -121,14 +121,39 @@ def test_cli_scores_our_tracker_and_writes_the_issue_json(tmp_path, capsys):
         == 0
     )
     document = json.loads(out.read_text())
-    assert {"tracker", "data", "det", "gaps"} <= set(document) and document["tracker"] == "deepsort"
+    assert {key: document[key] for key in ("tracker", "data", "det", "split")} == {
+        "tracker": "deepsort",
+        "data": str(tmp_path / "data"),
+        "det": "det_noise",
+        "split": "all",
+    }
+    assert set(document) == {"tracker", "data", "det", "split", "gaps"}
+    # Perfect detections of two well-separated walkers at constant speed: no ID switch, no false
+    # positive, and only each track's first frame (tentative until n_init = 2 hits) is missed.
+    # Gap 1: 30 frames x 2 walkers, 58 of 60 found: MOTA = 58/60, IDF1 = 2*58 / (2*58 + 2),
+    # DetA = 58/60, AssA = 29/30 (each track misses its walker once), HOTA = sqrt(DetA * AssA).
+    # Gap 2: 15 frames, 28 of 30 found, likewise.
+    for gap, frames, found in (("1", 30, 58), ("2", 15, 28)):
+        scores, total = document["gaps"][gap], 2 * frames
+        assert set(scores) == {
+            "HOTA",
+            "DetA",
+            "AssA",
+            "IDF1",
+            "MOTA",
+            "IDSW",
+            "sequences",
+            "frames",
+        }
+        assert (scores["IDSW"], scores["sequences"], scores["frames"]) == (0, 1, frames)
+        assert scores["MOTA"] == pytest.approx(100 * found / total)
+        assert scores["IDF1"] == pytest.approx(100 * 2 * found / (2 * found + total - found))
+        assert scores["DetA"] == pytest.approx(100 * found / total)
+        assert scores["AssA"] == pytest.approx(100 * (frames - 1) / frames)
+        assert scores["HOTA"] == pytest.approx(math.sqrt(scores["DetA"] * scores["AssA"]))
     assert set(document["gaps"]) == {"1", "2"}
-    assert {"HOTA", "DetA", "AssA", "IDF1", "MOTA", "IDSW"} <= set(document["gaps"]["1"])
-    # Perfect detections of two well-separated walkers: no switch; only the n_init frames are
-    # missed.
-    assert document["gaps"]["1"]["IDSW"] == 0 and document["gaps"]["1"]["MOTA"] > 85
-    assert out.with_suffix(".png").stat().st_size > 0
-    assert "| deepsort | 1 |" in capsys.readouterr().out
+    assert out.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "| deepsort | 1 | 96.7 | 96.7 | 96.7 | 98.3 | 96.7 | 0 |" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize(
