@@ -137,9 +137,8 @@ def _best_hypothesis_inliers(
     model_mid = (model_xy[first] + model_xy[second]) / 2
     world_mid = (world_xy[first] + world_xy[second]) / 2
     translations = world_mid - np.einsum("hij,hj->hi", rotations, model_mid)
-    predicted = (
-        np.einsum("hij,kj->hki", rotations, model_xy) + translations[:, None, :]
-    )  # (H, K, 2)
+    # (H, K, 2): every keypoint placed by every hypothesis.
+    predicted = np.einsum("hij,kj->hki", rotations, model_xy) + translations[:, None, :]
     distance = np.linalg.norm(predicted - world_xy[None], axis=2)  # (H, K) m
     agree = distance < inlier_distance_m
     # Ties go to the hypothesis with the smaller total residual among its inliers.

@@ -39,9 +39,8 @@ class ConstantVelocityKalman:
                 f"angular components must lie in 0..{MEASUREMENT_DIM - 1}, got {angular}"
             )
         self._angular = np.array(angular, dtype=int)
-        self._motion_dt_s: float | None = (
-            None  # the interval the cached motion matrices below are for
-        )
+        # The interval the cached motion matrices below are for.
+        self._motion_dt_s: float | None = None
         self._transition = np.eye(STATE_DIM)
         self._noise_templates = np.zeros((MEASUREMENT_DIM, STATE_DIM * STATE_DIM))
 

@@ -75,7 +75,7 @@ def evaluate_pose(
         source = _keypoint_source(variant, seed, detector_source)
         estimator = PnPFT(settings, seed=seed)
         records[variant].extend(
-            run_sequence(scenario, seed, source, estimator, frames, stride, depth)
+            run_sequence(scenario, seed, source, estimator, frames, stride, use_depth=depth)
         )
     document = {
         "seeds": seeds,

@@ -71,13 +71,13 @@ def run_sequence(
     estimator: PnPFT,
     frames: int,
     stride: int = 1,
+    *,
     use_depth: bool = False,
 ) -> Iterator[PoseRecord]:
     """Score `estimator` on the keypoints `source` gives for frames 0, stride, ... < frames."""
     arena = Arena.from_config(scenario.arena_config(seed, use_depth))
-    calibration = CameraCalibration.from_dict(
-        arena.camera.to_dict()
-    )  # the sim writes its own calibration
+    # The sim writes its own calibration.
+    calibration = CameraCalibration.from_dict(arena.camera.to_dict())
     render = use_depth or source.needs_image
     for frame_index in range(0, frames, stride):
         image, depth, truth = (

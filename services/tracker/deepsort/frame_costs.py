@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.stats import chi2
 
 from ..kalman import MEASUREMENT_DIM
 from .observation import Observation
@@ -44,58 +45,68 @@ class FrameCosts:
         return cls(blocked, blocked, blocked, blocked)
 
 
-def measure_frame(
-    tracks: list[TrackRecord],
-    means: np.ndarray,
-    covariances: np.ndarray,
-    observations: list[Observation],
-    measurements: np.ndarray,
-    space: StateSpace,
-    settings: DeepSortSettings,
-    mahalanobis_gate: float,
-) -> FrameCosts:
-    """The frame's costs; means (T, 8) and covariances (T, 8, 8) are the tracks' predictions,
-    measurements (D, 4) the observations'."""
-    if not tracks or not observations:
-        return FrameCosts.empty(len(tracks), len(observations))
-    projected, innovation = space.kalman.project_many(
-        means, covariances, space.measurement_std(means[:, :MEASUREMENT_DIM])
-    )
-    d1 = space.kalman.gating_distances(projected, innovation, measurements)
-    raw_proximity = space.proximity_cost(means, measurements)
-    near = raw_proximity < space.proximity_threshold
-    proximity = np.minimum(np.maximum(raw_proximity, 0.0), 1.0)
-    same_class = (
-        np.array([t.class_id for t in tracks])[:, None]
-        == np.array([o.class_id for o in observations])[None, :]
-    )
-    d2 = appearance_distances(tracks, observations)
-    if (
-        d2 is None
-    ):  # no embeddings this frame (MOT files, poses): every pair passes b2 on motion alone
-        appearance_known, appearance_passes = None, True
-    else:
-        appearance_known = ~np.isnan(d2)
-        appearance_passes = ~appearance_known | (d2 <= settings.appearance_gate)
+class FrameCostModel:
+    """The cost matrices of every frame of one tracker: its state space and settings, and t1,
+    the chi-square gate of d1."""
 
-    combined = _combined_cost(d1 / mahalanobis_gate, d2, appearance_known, proximity, settings)
-    combined_admissible = (d1 <= mahalanobis_gate) & appearance_passes & same_class
-    cascade_admissible = combined_admissible
-    if space.cascade_max_proximity is not None:
-        cascade_admissible = combined_admissible & (raw_proximity <= space.cascade_max_proximity)
-    same_object = space.same_object(means, measurements)
-    if same_object is None:
-        reclassify = np.full(d1.shape, np.inf)
-    else:
-        reclassify = np.where(
-            same_object & near & ~same_class & appearance_passes, proximity, np.inf
+    def __init__(self, space: StateSpace, settings: DeepSortSettings) -> None:
+        self.space = space
+        self.settings = settings
+        self.mahalanobis_gate = float(
+            chi2.ppf(settings.mahalanobis_gate_probability, MEASUREMENT_DIM)
         )
-    return FrameCosts(
-        cascade=np.where(cascade_admissible, combined, np.inf),
-        combined=np.where(combined_admissible, combined, np.inf),
-        proximity=np.where(near & same_class, proximity, np.inf),
-        reclassify=reclassify,
-    )
+
+    def measure(
+        self,
+        tracks: list[TrackRecord],
+        means: np.ndarray,
+        covariances: np.ndarray,
+        observations: list[Observation],
+        measurements: np.ndarray,
+    ) -> FrameCosts:
+        """The frame's costs; means (T, 8) and covariances (T, 8, 8) are the tracks' predictions,
+        measurements (D, 4) the observations'."""
+        if not tracks or not observations:
+            return FrameCosts.empty(len(tracks), len(observations))
+        space, settings, gate = self.space, self.settings, self.mahalanobis_gate
+        projected, innovation = space.kalman.project_many(
+            means, covariances, space.measurement_std(means[:, :MEASUREMENT_DIM])
+        )
+        d1 = space.kalman.gating_distances(projected, innovation, measurements)
+        raw_proximity = space.proximity_cost(means, measurements)
+        near = raw_proximity < space.proximity_threshold
+        proximity = np.minimum(np.maximum(raw_proximity, 0.0), 1.0)
+        same_class = (
+            np.array([t.class_id for t in tracks])[:, None]
+            == np.array([o.class_id for o in observations])[None, :]
+        )
+        d2 = appearance_distances(tracks, observations)
+        if d2 is None:  # no embeddings this frame (MOT files, poses): b2 passes on motion alone
+            appearance_known, appearance_passes = None, True
+        else:
+            appearance_known = ~np.isnan(d2)
+            appearance_passes = ~appearance_known | (d2 <= settings.appearance_gate)
+
+        combined = _combined_cost(d1 / gate, d2, appearance_known, proximity, settings)
+        combined_admissible = (d1 <= gate) & appearance_passes & same_class
+        cascade_admissible = combined_admissible
+        if space.cascade_max_proximity is not None:
+            cascade_admissible = combined_admissible & (
+                raw_proximity <= space.cascade_max_proximity
+            )
+        same_object = space.same_object(means, measurements)
+        if same_object is None:
+            reclassify = np.full(d1.shape, np.inf)
+        else:
+            reclassify = np.where(
+                same_object & near & ~same_class & appearance_passes, proximity, np.inf
+            )
+        return FrameCosts(
+            cascade=np.where(cascade_admissible, combined, np.inf),
+            combined=np.where(combined_admissible, combined, np.inf),
+            proximity=np.where(near & same_class, proximity, np.inf),
+            reclassify=reclassify,
+        )
 
 
 def appearance_distances(
@@ -128,9 +139,8 @@ def _combined_cost(
         if settings.missing_appearance == "proximity"
         else motion
     )
-    if (
-        d2 is None or appearance_known is None or not appearance_known.any()
-    ):  # MOT files and poses: the common case
+    # No appearance known anywhere: MOT files and poses, the common case.
+    if d2 is None or appearance_known is None or not appearance_known.any():
         return substitute
     return np.where(
         appearance_known,

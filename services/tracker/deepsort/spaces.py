@@ -116,9 +116,8 @@ class ImageSpace:
         dy = measurements[None, :, 1] - means[:, 1, None]
         squared = dx * dx + dy * dy
         rows = np.arange(len(means))
-        nearest = squared.argmin(
-            axis=1
-        )  # each track's nearest detection; the median shrugs off a shared one
+        # Each track's nearest detection; the median shrugs off a shared one.
+        nearest = squared.argmin(axis=1)
         close = squared[rows, nearest] < (s.camera_motion_max_offset * means[:, 3]) ** 2
         if np.count_nonzero(close) < s.camera_motion_min_matches:
             return None

@@ -34,13 +34,12 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import chi2
 
 from fleetsight.proto.messages import Track
 
 from ..kalman import MEASUREMENT_DIM, STATE_DIM
 from .bookkeeping import FrameClock, FrameRejected, InputCounters, TrackIdAllocator
-from .frame_costs import FrameCosts, measure_frame
+from .frame_costs import FrameCostModel, FrameCosts
 from .gallery import AppearanceGallery
 from .matching import Match, matching_cascade, min_cost_matching, sliced
 from .observation import Observation
@@ -76,9 +75,7 @@ class DeepSortTracker:
         self.space: StateSpace = make_space(settings.state_space, settings.image, settings.world)
         self.state = state if state is not None else TrackerState()
         self.counters = InputCounters()
-        self._mahalanobis_gate = float(
-            chi2.ppf(settings.mahalanobis_gate_probability, MEASUREMENT_DIM)
-        )
+        self._costs = FrameCostModel(self.space, settings)
         self._known_classes = (
             None if settings.known_class_ids is None else set(settings.known_class_ids)
         )
@@ -116,16 +113,7 @@ class DeepSortTracker:
         observations, measurements = self._distinct(observations, measurements)
         means, covariances = self._predict(dt_s)
         means = self._follow_the_camera(means, measurements)
-        costs = measure_frame(
-            self.tracks,
-            means,
-            covariances,
-            observations,
-            measurements,
-            self.space,
-            self.settings,
-            self._mahalanobis_gate,
-        )
+        costs = self._costs.measure(self.tracks, means, covariances, observations, measurements)
         cascade_matches, unmatched_tracks, unmatched_detections = self._match_cascade(
             costs, len(observations)
         )
@@ -181,10 +169,8 @@ class DeepSortTracker:
             means, covariances, self.space.acceleration_std(means), dt_s
         )
         for track, mean, covariance in zip(self.tracks, means, covariances, strict=True):
-            track.mean, track.covariance = (
-                mean,
-                covariance,
-            )  # views: _follow_the_camera shifts them in place
+            # Views of the stacked arrays: _follow_the_camera shifts them in place.
+            track.mean, track.covariance = mean, covariance
             track.age += 1
             track.time_since_update += 1
         return means, covariances
@@ -197,9 +183,8 @@ class DeepSortTracker:
         ]
         shift = self.space.camera_shift(means[fresh], measurements) if fresh else None
         if shift is not None:
-            means[:, :2] += (
-                shift  # in place: each track's mean is a row of this array since _predict
-            )
+            # In place: each track's mean is a row of this array since _predict.
+            means[:, :2] += shift
         return means
 
     def _match_cascade(

@@ -192,9 +192,9 @@ def test_without_tentative_motion_matching_new_tracks_at_low_frame_rate_rely_on_
 ):
     tracker = image_tracker(tentative_motion_matching=False)
     run(tracker, [[box(100 + 45 * f, 300)] for f in range(12)], fps=3.0)
-    assert (
-        tracker.state.ids.next_id > 3
-    )  # the faithful Algorithm 2 restarts the track again and again
+    # The faithful Algorithm 2: a 40 px wide box that moves 45 px never overlaps its last
+    # position, so each frame's tentative track dies unmatched and the next frame starts another.
+    assert tracker.state.ids.next_id == 13
 
 
 def test_a_duplicate_detection_of_a_robot_starts_no_track_on_the_floor(world_tracker):

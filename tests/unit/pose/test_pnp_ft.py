@@ -105,9 +105,7 @@ def test_ground_plane_prior_pulls_the_robot_onto_the_floor(
     detection = detection_for(camera, robot, truth, noise_px=1.0, seed=7)
     free_settings = PnPFTSettings.model_validate({"ground_plane": {"enabled": False}})
     free = PnPFT(free_settings, registry=registry).estimate(detection, calibration)
-    grounded = PnPFT(registry=registry).estimate(
-        detection, calibration
-    )  # the prior is on by default
+    grounded = PnPFT(registry=registry).estimate(detection, calibration)  # the prior's default
     assert "ground_plane_prior" in grounded.flags and "ground_plane_prior" not in free.flags
     assert abs(grounded.world.translation_m[2]) < abs(free.world.translation_m[2])
     assert abs(grounded.world.translation_m[2]) < 0.005
