@@ -1,24 +1,8 @@
 """Adapted DeepSORT (YolPnP-FT, Algorithm 2): Kalman filter, Mahalanobis/cosine cascade, proximity
-stage."""
+stage.
 
-from .bookkeeping import FrameClock, FrameRejected, InputCounters, TrackIdAllocator
-from .observation import InvalidObservation, Observation, build_observations
-from .settings import NAME, DeepSortSettings, ImageSpaceSettings, WorldSpaceSettings
-from .tracker import DeepSortTracker, StepResult, TrackerState
-
-__all__ = [
-    "NAME",
-    "DeepSortSettings",
-    "DeepSortTracker",
-    "FrameClock",
-    "FrameRejected",
-    "ImageSpaceSettings",
-    "InputCounters",
-    "InvalidObservation",
-    "Observation",
-    "StepResult",
-    "TrackIdAllocator",
-    "TrackerState",
-    "WorldSpaceSettings",
-    "build_observations",
-]
+The package imports nothing itself, so that reading its settings (settings.py, a leaf the system
+config imports) does not load the tracker: import from the modules, tracker.py (DeepSortTracker,
+TrackerState, StepResult), observation.py (Observation, build_observations), bookkeeping.py
+(FrameClock, TrackIdAllocator, ...) and settings.py (DeepSortSettings).
+"""

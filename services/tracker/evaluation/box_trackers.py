@@ -9,9 +9,9 @@ import numpy as np
 
 from fleetsight.common.errors import ConfigError
 
-from ..deepsort import DeepSortTracker
 from ..deepsort.observation import observations_from_boxes
 from ..deepsort.spaces import boxes_xyxy as boxes_xyxy_of
+from ..deepsort.tracker import DeepSortTracker
 from ..peers import PEERS, make_peer
 from .settings import DeepSortBenchmarkSettings
 

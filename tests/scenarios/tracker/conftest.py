@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from fleetsight.tracker.deepsort import DeepSortSettings, DeepSortTracker
+from fleetsight.tracker.deepsort.settings import DeepSortSettings
+from fleetsight.tracker.deepsort.tracker import DeepSortTracker
 
 
 @pytest.fixture

@@ -7,7 +7,8 @@ import numpy as np
 
 from fleetsight.common.geometry import quaternion_from_yaw
 from fleetsight.proto.messages import Pose, Transform
-from fleetsight.tracker.deepsort import DeepSortTracker, Observation
+from fleetsight.tracker.deepsort.observation import Observation
+from fleetsight.tracker.deepsort.tracker import DeepSortTracker
 
 
 def box(cx: float, cy: float, width: float = 40.0, height: float = 100.0, **fields) -> Observation:

@@ -8,12 +8,9 @@ import pydantic
 import pytest
 from deepsort_builders import box, ids_near, robot, run
 
-from fleetsight.tracker.deepsort import (
-    DeepSortSettings,
-    DeepSortTracker,
-    Observation,
-    build_observations,
-)
+from fleetsight.tracker.deepsort.observation import Observation, build_observations
+from fleetsight.tracker.deepsort.settings import DeepSortSettings
+from fleetsight.tracker.deepsort.tracker import DeepSortTracker
 
 
 def test_a_track_is_tentative_until_n_init_hits_then_confirmed(image_tracker):

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from deepsort_builders import robot, run
 
-from fleetsight.tracker.deepsort import DeepSortSettings, DeepSortTracker
+from fleetsight.tracker.deepsort.settings import DeepSortSettings
+from fleetsight.tracker.deepsort.tracker import DeepSortTracker
 from fleetsight.tracker.state_io import TrackerStateError, load_state, save_state, state_to_dict
 
 SETTINGS = DeepSortSettings(state_space="world")

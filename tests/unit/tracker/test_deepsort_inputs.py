@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 
 from fleetsight.proto.messages import Pose, Transform
-from fleetsight.tracker.deepsort import (
-    FrameClock,
-    FrameRejected,
+from fleetsight.tracker.deepsort.bookkeeping import FrameClock, FrameRejected
+from fleetsight.tracker.deepsort.gallery import AppearanceGallery
+from fleetsight.tracker.deepsort.observation import (
     InvalidObservation,
     Observation,
     build_observations,
 )
-from fleetsight.tracker.deepsort.gallery import AppearanceGallery
 
 
 @pytest.mark.parametrize(
