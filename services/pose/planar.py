@@ -2,19 +2,17 @@
 
 This is the foundation's stand-in for PnP-FT. A robot's top plate lies at a known height, so the
 ray through the plate's centre (where its image diagonals cross) meets that plane at the robot's
-position, and the plate's front and rear edges, found on the same plane, give its heading. Roll and pitch are zero by
-assumption (flag `ground_plane_prior`). The model's keypoints are then projected back at the
-solved pose and compared with the detected ones: that reprojection RMSE is checked here, never
-taken on trust.
+position, and the plate's front and rear edges, found on the same plane, give its heading. Roll
+and pitch are zero by assumption (flag `ground_plane_prior`). The model's keypoints are then
+projected back at the solved pose and compared with the detected ones: that reprojection RMSE is
+checked here, never taken on trust.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Literal
 
 import numpy as np
-from pydantic import Field
 
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.geometry import (
@@ -25,18 +23,10 @@ from fleetsight.common.geometry import (
 )
 from fleetsight.common.pinhole import world_from_camera
 from fleetsight.common.projection import pixels_to_plane, project
-from fleetsight.common.settings import StrictModel
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.proto.messages import Detection, Pose, PoseFailure, Transform
 
-NAME = "planar"
-
-
-class PlanarSolverSettings(StrictModel):
-    type: Literal["planar"] = NAME
-    keypoint_confidence_threshold: float = Field(0.3, ge=0, le=1)
-    high_residual_px: float = Field(3.0, gt=0, description="flag poses whose RMSE exceeds this")
-    max_residual_px: float = Field(15.0, gt=0, description="refuse poses whose RMSE exceeds this")
+from .settings import PlanarSolverSettings
 
 
 class PlanarSolver:
@@ -107,6 +97,25 @@ class PlanarSolver:
         return float(np.sqrt(np.mean(np.sum((projected - pixels) ** 2, axis=1))))
 
 
+class PlanarSolvers:
+    """One PlanarSolver per camera, rebuilt when its calibration changes (a reloaded calibration
+    file is a new object)."""
+
+    def __init__(self, settings: PlanarSolverSettings, robot: SimpleRobotModel) -> None:
+        self.settings = settings
+        self.robot = robot
+        self._by_camera: dict[str, PlanarSolver] = {}
+
+    def solve(
+        self, index: int, detection: Detection, camera_id: str, calibration: CameraCalibration
+    ) -> Pose | PoseFailure:
+        solver = self._by_camera.get(camera_id)
+        if solver is None or solver.calibration is not calibration:
+            solver = PlanarSolver(self.settings, calibration, self.robot)
+            self._by_camera[camera_id] = solver
+        return solver.solve(index, detection)
+
+
 def _diagonal_crossing(corners: np.ndarray) -> np.ndarray:
     """(2,) image point where the diagonals of a quadrilateral's (4, 2) corners cross.
 
@@ -114,9 +123,10 @@ def _diagonal_crossing(corners: np.ndarray) -> np.ndarray:
     """
     a, b, c, d = np.column_stack([corners, np.ones(4)])
     crossing = np.cross(np.cross(a, c), np.cross(b, d))
-    if abs(crossing[2]) < 1e-12:
-        return corners.mean(axis=0)
-    return crossing[:2] / crossing[2]
+    centre: np.ndarray = (
+        corners.mean(axis=0) if abs(crossing[2]) < 1e-12 else crossing[:2] / crossing[2]
+    )
+    return centre
 
 
 def _as_transform(matrix: np.ndarray) -> Transform:

@@ -39,9 +39,8 @@ class ConstantVelocityKalman:
                 f"angular components must lie in 0..{MEASUREMENT_DIM - 1}, got {angular}"
             )
         self._angular = np.array(angular, dtype=int)
-        self._motion_dt_s: float | None = (
-            None  # the interval the cached motion matrices below are for
-        )
+        # The interval the cached motion matrices below are for.
+        self._motion_dt_s: float | None = None
         self._transition = np.eye(STATE_DIM)
         self._noise_templates = np.zeros((MEASUREMENT_DIM, STATE_DIM * STATE_DIM))
 
@@ -110,16 +109,18 @@ class ConstantVelocityKalman:
         """
         if projected.shape[0] == 0 or measurements.shape[0] == 0:
             return np.zeros((projected.shape[0], measurements.shape[0]))
-        # Laid out (N, 4, M) so one batched (4, 4) @ (4, M) product per track whitens all M residuals.
+        # Laid out (N, 4, M) so one batched (4, 4) @ (4, M) product per track whitens all M
+        # residuals.
         residuals = measurements.T[None, :, :] - projected[:, :, None]
         if self._angular.size:
             residuals[:, self._angular, :] = wrap_angles(residuals[:, self._angular, :])
         # One 4x4 inverse per track serves all M detections; S is well conditioned by R.
-        return np.sum((np.linalg.inv(innovation) @ residuals) * residuals, axis=1)
+        distances: np.ndarray = np.sum((np.linalg.inv(innovation) @ residuals) * residuals, axis=1)
+        return distances
 
     def residuals(self, measurements: np.ndarray, predicted: np.ndarray) -> np.ndarray:
         """measurement - predicted, broadcast, with angular components wrapped."""
-        difference = measurements - predicted
+        difference: np.ndarray = measurements - predicted
         if self._angular.size:
             difference[..., self._angular] = wrap_angles(difference[..., self._angular])
         return difference
@@ -128,8 +129,9 @@ class ConstantVelocityKalman:
         """The transition F (8, 8) and the process-noise templates (4, 64) for an interval of dt_s,
         rebuilt only when the interval changes (a stream's frames mostly come at one rate).
 
-        Q is linear in the per-component acceleration variances: one (8, 8) template per component,
-        weighted by each track's variances in one matrix product (cheaper than filling N matrices)."""
+        Q is linear in the per-component acceleration variances: one (8, 8) template per
+        component, weighted by each track's variances in one matrix product (cheaper than filling
+        N matrices)."""
         if dt_s != self._motion_dt_s:
             index = np.arange(MEASUREMENT_DIM)
             transition = np.eye(STATE_DIM)

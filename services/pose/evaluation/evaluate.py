@@ -1,8 +1,8 @@
 """`fleetsight eval pose`: PnP-FT on arena sequences at three camera heights, per keypoint source.
 
 Variants (keypoint source x estimator settings):
-  true_keypoints_1px          true keypoints + N(0, 1 px), default PnPFTSettings (the solver's limit;
-                              the ground-plane prior is on by default)
+  true_keypoints_1px          true keypoints + N(0, 1 px), default PnPFTSettings (the solver's
+                              limit; the ground-plane prior is on by default)
   true_keypoints_1px_free     the same with the ground-plane prior off
   true_keypoints_1px_depth    the defaults plus aligned depth (renders every frame: slower)
   detector                    the shipped detector's keypoints from the rendered pixels (the real
@@ -15,11 +15,13 @@ from __future__ import annotations
 import json
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
 from fleetsight.arena.seeds import require_evaluation_seed
-from fleetsight.pose.pnp_ft import PnPFT, PnPFTSettings
+from fleetsight.pose.pnp_ft import PnPFT
+from fleetsight.pose.settings import PnPFTSettings
 
 from .report import failure_reasons, markdown_tables, plot_errors_over_time, summarize
 from .scenarios import HEIGHTS_M, PoseRecord, run_sequence, scenarios
@@ -55,8 +57,9 @@ def evaluate_pose(
     stride: int = 3,
     heights: tuple[float, ...] = HEIGHTS_M,
     detector_source: KeypointSource | None = None,
-) -> tuple[dict, dict[str, list[PoseRecord]]]:
-    """(the issue's JSON document, the per-pose records by variant); detector variants need detector_source."""
+) -> tuple[dict[str, Any], dict[str, list[PoseRecord]]]:
+    """(the issue's JSON document, the per-pose records by variant); detector variants need
+    detector_source."""
     seeds = [require_evaluation_seed(seed) for seed in seeds]
     plan = [(variant, *_variant_settings(variant)) for variant in variants]
     if any(v.startswith("detector") for v, _, _ in plan) and detector_source is None:
@@ -69,14 +72,10 @@ def evaluate_pose(
         for seed in seeds
     ]
     for variant, settings, depth, scenario, seed in tqdm(jobs, desc="eval pose", unit="sequence"):
-        source = (
-            detector_source
-            if variant.startswith("detector")
-            else TrueKeypointSource(1.0, seed=seed)
-        )
+        source = _keypoint_source(variant, seed, detector_source)
         estimator = PnPFT(settings, seed=seed)
         records[variant].extend(
-            run_sequence(scenario, seed, source, estimator, frames, stride, depth)
+            run_sequence(scenario, seed, source, estimator, frames, stride, use_depth=depth)
         )
     document = {
         "seeds": seeds,
@@ -86,6 +85,17 @@ def evaluate_pose(
         "failures": {variant: failure_reasons(rows) for variant, rows in records.items()},
     }
     return document, records
+
+
+def _keypoint_source(
+    variant: str, seed: int, detector_source: KeypointSource | None
+) -> KeypointSource:
+    """The detector's keypoints for the detector variants, else true keypoints + N(0, 1 px)."""
+    if not variant.startswith("detector"):
+        return TrueKeypointSource(1.0, seed=seed)
+    if detector_source is None:
+        raise ValueError("detector variants need a detector source")
+    return detector_source
 
 
 def shipped_detector_source(model: Path | None = None) -> DetectorKeypointSource:

@@ -36,7 +36,8 @@ class DltSolver:
 
 
 def _hartley(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Similarity T ((D+1, D+1)) moving (N, D) points to zero mean, mean distance sqrt(D); and T·points."""
+    """Similarity T ((D+1, D+1)) moving (N, D) points to zero mean, mean distance sqrt(D); and
+    T·points."""
     dimension = points.shape[1]
     centre = points.mean(axis=0)
     mean_distance = float(np.mean(np.linalg.norm(points - centre, axis=1)))
@@ -61,7 +62,8 @@ def _projection_matrix(image: np.ndarray, world: np.ndarray) -> np.ndarray:
     _, singular_values, vt = np.linalg.svd(design)
     if singular_values[-2] < 1e-10 * singular_values[0]:
         raise SolverFailed("DLT system is rank-deficient (degenerate point configuration)")
-    return vt[-1].reshape(3, 4)
+    projection: np.ndarray = vt[-1].reshape(3, 4)
+    return projection
 
 
 def _rigid_from_projection(projection: np.ndarray) -> CameraPose:

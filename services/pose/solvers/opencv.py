@@ -70,7 +70,8 @@ class OpenCvSolver:
             flat = PnPProblem(
                 in_plane, problem.image_points, problem.camera_matrix, problem.distortion
             )
-            # x_plane = A (x_robot - c)  =>  R_cam_robot = R_cam_plane A, t = t_cam_plane - R_cam_plane A c.
+            # x_plane = A (x_robot - c)  =>  R_cam_robot = R_cam_plane A,
+            # t = t_cam_plane - R_cam_plane A c.
             candidates += [
                 CameraPose(
                     pose.rotation @ plane_axes,
@@ -81,9 +82,9 @@ class OpenCvSolver:
         return sorted(candidates, key=lambda c: reprojection_rmse(c, problem))
 
     def _generic(self, problem: PnPProblem, prior: CameraPose | None) -> list[CameraPose]:
-        seeded = self.name == "iterative" and prior is not None
-        rvec = prior.rvec.reshape(3, 1).copy() if seeded else None
-        tvec = prior.translation.reshape(3, 1).copy() if seeded else None
+        seeded = prior if self.name == "iterative" else None
+        rvec = seeded.rvec.reshape(3, 1).copy() if seeded is not None else None
+        tvec = seeded.translation.reshape(3, 1).copy() if seeded is not None else None
         try:
             count, rvecs, tvecs, _ = cv2.solvePnPGeneric(
                 np.ascontiguousarray(problem.object_points, dtype=np.float64).reshape(-1, 1, 3),
@@ -91,13 +92,15 @@ class OpenCvSolver:
                 problem.camera_matrix,
                 problem.distortion,
                 flags=self._flag,
-                useExtrinsicGuess=seeded,
+                useExtrinsicGuess=seeded is not None,
                 rvec=rvec,
                 tvec=tvec,
             )
         except cv2.error as error:
             raise SolverFailed(f"OpenCV {self.name} failed: {error}") from error
-        candidates = [CameraPose.from_rvec(r, t) for r, t in zip(rvecs[:count], tvecs[:count])]
+        candidates = [
+            CameraPose.from_rvec(r, t) for r, t in zip(rvecs[:count], tvecs[:count], strict=True)
+        ]
         candidates = [c for c in candidates if c.is_finite()]
         if not candidates:
             raise SolverFailed(f"OpenCV {self.name} returned no solution")

@@ -24,12 +24,10 @@ _MIN_HEIGHT_PX = 1.0
 
 class StateSpace(Protocol):
     frame_id: str
-    suppresses_duplicates: (
-        bool  # False: duplicates() and distinct_observations() never drop anything
-    )
-    cascade_max_proximity: (
-        float | None
-    )  # the cascade admits pairs with proximity cost <= this; None: any
+    # False: duplicates() and distinct_observations() never drop anything.
+    suppresses_duplicates: bool
+    # The cascade admits pairs with proximity cost <= this; None: any.
+    cascade_max_proximity: float | None
     kalman: ConstantVelocityKalman
     proximity_threshold: float
 
@@ -62,8 +60,9 @@ class StateSpace(Protocol):
         """(M, 4): the smallest std an observation's own noise estimate may claim."""
 
     def camera_shift(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
-        """(2,) the frame's common motion of the measurements (M, 4) from the tracks (N, 8) matched last
-        frame, to add to every prediction; None when there is none to measure (or nothing moves)."""
+        """(2,) the frame's common motion of the measurements (M, 4) from the tracks (N, 8) matched
+        last frame, to add to every prediction; None when there is none to measure (or nothing
+        moves)."""
 
 
 class ImageSpace:
@@ -117,9 +116,8 @@ class ImageSpace:
         dy = measurements[None, :, 1] - means[:, 1, None]
         squared = dx * dx + dy * dy
         rows = np.arange(len(means))
-        nearest = squared.argmin(
-            axis=1
-        )  # each track's nearest detection; the median shrugs off a shared one
+        # Each track's nearest detection; the median shrugs off a shared one.
+        nearest = squared.argmin(axis=1)
         close = squared[rows, nearest] < (s.camera_motion_max_offset * means[:, 3]) ** 2
         if np.count_nonzero(close) < s.camera_motion_min_matches:
             return None
@@ -128,7 +126,8 @@ class ImageSpace:
         return np.array([_median(dx[rows, nearest]), _median(dy[rows, nearest])])
 
     def duplicates(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
-        # Image boxes may overlap legitimately (people in crowds, robots seen at an angle): no suppression.
+        # Image boxes may overlap legitimately (people in crowds, robots seen at an angle): no
+        # suppression.
         return np.zeros(len(measurements), dtype=bool)
 
     def distinct_observations(self, measurements: np.ndarray, scores: np.ndarray) -> np.ndarray:
@@ -147,7 +146,7 @@ class ImageSpace:
                 "box_xyxy": box,
                 "velocity": Velocity(linear_mps=[vx, vy, 0.0], angular_radps=[0.0, 0.0, 0.0]),
             }
-            for box, (vx, vy) in zip(boxes, rates)
+            for box, (vx, vy) in zip(boxes, rates, strict=True)
         ]
 
 
@@ -161,7 +160,7 @@ class WorldSpace:
         self.settings = settings
         self.kalman = ConstantVelocityKalman(angular=(2,))
         self.proximity_threshold = 1.0
-        self.cascade_max_proximity = None
+        self.cascade_max_proximity: float | None = None
 
     def measurement_std(self, measurements: np.ndarray) -> np.ndarray:
         s = self.settings
@@ -194,8 +193,9 @@ class WorldSpace:
         return np.where(turn <= self.settings.proximity_yaw_gate_rad, cost, np.inf)
 
     def own_std_floor(self, measurements: np.ndarray) -> np.ndarray:
-        # A pose's covariance comes from its Jacobian and residuals: it misses the model's own errors
-        # (keypoint bias, a wrong class), so alone it can be overconfident by 10x and starve the gate.
+        # A pose's covariance comes from its Jacobian and residuals: it misses the model's own
+        # errors (keypoint bias, a wrong class), so alone it can be overconfident and starve the
+        # gate (docs/tracker.md, "Configuration": pose_std_floor_fraction).
         return self.settings.pose_std_floor_fraction * self.measurement_std(measurements)
 
     def camera_shift(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
@@ -206,13 +206,14 @@ class WorldSpace:
         # matched this frame is the same robot seen twice (a duplicate detection Soft-NMS kept).
         if not len(means) or not len(measurements):
             return np.zeros(len(measurements), dtype=bool)
-        return (
-            _floor_distances(measurements, means).min(axis=1) < self.settings.duplicate_distance_m
-        )
+        nearest_m = _floor_distances(measurements, means).min(axis=1)
+        duplicate: np.ndarray = nearest_m < self.settings.duplicate_distance_m
+        return duplicate
 
     def distinct_observations(self, measurements: np.ndarray, scores: np.ndarray) -> np.ndarray:
         # Greedy non-maximum suppression on the floor, best score first, whatever the class: the
-        # detector keeps decayed duplicates (Soft-NMS) and sometimes two readings of one robot's type.
+        # detector keeps decayed duplicates (Soft-NMS) and sometimes two readings of one robot's
+        # type.
         keep = np.ones(len(measurements), dtype=bool)
         if len(measurements) < 2 or self.settings.duplicate_distance_m == 0:
             return keep
@@ -276,12 +277,15 @@ def boxes_xyxy(measurements: np.ndarray) -> np.ndarray:
 
 
 def _floor_distances(first: np.ndarray, second: np.ndarray) -> np.ndarray:
-    """(N, M) metres on the floor between states or measurements (N, >=2) and (M, >=2), x and y first."""
-    return np.linalg.norm(first[:, None, :2] - second[None, :, :2], axis=2)
+    """(N, M) metres on the floor between states or measurements (N, >=2) and (M, >=2), x and y
+    first."""
+    distances: np.ndarray = np.linalg.norm(first[:, None, :2] - second[None, :, :2], axis=2)
+    return distances
 
 
 def _median(values: np.ndarray) -> float:
-    """The median of (K,) values (np.median's machinery costs more than the sort at tracker sizes)."""
+    """The median of (K,) values (np.median's machinery costs more than the sort at tracker
+    sizes)."""
     ordered = np.sort(values)
     middle = len(ordered) // 2
     return float(
@@ -290,7 +294,8 @@ def _median(values: np.ndarray) -> float:
 
 
 def _height_relative(heights: np.ndarray, per_height: float, aspect: float) -> np.ndarray:
-    """(N, 4) std of (cx, cy, aspect, h): per_height x the box height (at least 1 px), and aspect."""
+    """(N, 4) std of (cx, cy, aspect, h): per_height x the box height (at least 1 px), and
+    aspect."""
     relative = per_height * np.maximum(heights, _MIN_HEIGHT_PX)
     stds = np.empty((len(heights), 4))
     stds[:, 0] = relative

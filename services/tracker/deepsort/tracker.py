@@ -34,13 +34,12 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import chi2
 
 from fleetsight.proto.messages import Track
 
 from ..kalman import MEASUREMENT_DIM, STATE_DIM
 from .bookkeeping import FrameClock, FrameRejected, InputCounters, TrackIdAllocator
-from .frame_costs import FrameCosts, measure_frame
+from .frame_costs import FrameCostModel, FrameCosts
 from .gallery import AppearanceGallery
 from .matching import Match, matching_cascade, min_cost_matching, sliced
 from .observation import Observation
@@ -76,9 +75,7 @@ class DeepSortTracker:
         self.space: StateSpace = make_space(settings.state_space, settings.image, settings.world)
         self.state = state if state is not None else TrackerState()
         self.counters = InputCounters()
-        self._mahalanobis_gate = float(
-            chi2.ppf(settings.mahalanobis_gate_probability, MEASUREMENT_DIM)
-        )
+        self._costs = FrameCostModel(self.space, settings)
         self._known_classes = (
             None if settings.known_class_ids is None else set(settings.known_class_ids)
         )
@@ -116,16 +113,7 @@ class DeepSortTracker:
         observations, measurements = self._distinct(observations, measurements)
         means, covariances = self._predict(dt_s)
         means = self._follow_the_camera(means, measurements)
-        costs = measure_frame(
-            self.tracks,
-            means,
-            covariances,
-            observations,
-            measurements,
-            self.space,
-            self.settings,
-            self._mahalanobis_gate,
-        )
+        costs = self._costs.measure(self.tracks, means, covariances, observations, measurements)
         cascade_matches, unmatched_tracks, unmatched_detections = self._match_cascade(
             costs, len(observations)
         )
@@ -158,7 +146,8 @@ class DeepSortTracker:
     def _distinct(
         self, observations: list[Observation], measurements: np.ndarray
     ) -> tuple[list[Observation], np.ndarray]:
-        """The observations (and their measurements (N, 4)) left when one object seen twice counts once."""
+        """The observations (and their measurements (N, 4)) left when one object seen twice counts
+        once."""
         if len(observations) < 2 or not self.space.suppresses_duplicates:
             return observations, measurements
         keep = self.space.distinct_observations(
@@ -167,10 +156,11 @@ class DeepSortTracker:
         if keep.all():
             return observations, measurements
         self.counters.notes["duplicate_suppressed"] += int((~keep).sum())
-        return [o for o, kept in zip(observations, keep) if kept], measurements[keep]
+        return [o for o, kept in zip(observations, keep, strict=True) if kept], measurements[keep]
 
     def _predict(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Every track moved on by dt_s; returns the predicted means (T, 8) and covariances (T, 8, 8)."""
+        """Every track moved on by dt_s; returns the predicted means (T, 8) and covariances
+        (T, 8, 8)."""
         if not self.tracks:
             return np.zeros((0, STATE_DIM)), np.zeros((0, STATE_DIM, STATE_DIM))
         means = np.stack([t.mean for t in self.tracks])
@@ -178,25 +168,23 @@ class DeepSortTracker:
         means, covariances = self.space.kalman.predict_many(
             means, covariances, self.space.acceleration_std(means), dt_s
         )
-        for track, mean, covariance in zip(self.tracks, means, covariances):
-            track.mean, track.covariance = (
-                mean,
-                covariance,
-            )  # views: _follow_the_camera shifts them in place
+        for track, mean, covariance in zip(self.tracks, means, covariances, strict=True):
+            # Views of the stacked arrays: _follow_the_camera shifts them in place.
+            track.mean, track.covariance = mean, covariance
             track.age += 1
             track.time_since_update += 1
         return means, covariances
 
     def _follow_the_camera(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
-        """Every prediction moved by the frame's common motion, measured on the tracks matched last frame."""
+        """Every prediction moved by the frame's common motion, measured on the tracks matched
+        last frame."""
         fresh = [
             i for i, t in enumerate(self.tracks) if t.is_confirmed and t.time_since_update == 1
         ]
         shift = self.space.camera_shift(means[fresh], measurements) if fresh else None
         if shift is not None:
-            means[:, :2] += (
-                shift  # in place: each track's mean is a row of this array since _predict
-            )
+            # In place: each track's mean is a row of this array since _predict.
+            means[:, :2] += shift
         return means
 
     def _match_cascade(
@@ -262,7 +250,8 @@ class DeepSortTracker:
         means: np.ndarray,
         covariances: np.ndarray,
     ) -> None:
-        """Kalman update of the matched tracks from their predictions means (T, 8), covariances (T, 8, 8)."""
+        """Kalman update of the matched tracks from their predictions means (T, 8), covariances
+        (T, 8, 8)."""
         if not matches:
             return
         rows, columns = [i for i, _ in matches], [j for _, j in matches]
@@ -273,7 +262,9 @@ class DeepSortTracker:
             measurements[columns],
             observation_stds(self.space, matched, measurements[columns]),
         )
-        for track_index, observation, mean, covariance in zip(rows, matched, means, covariances):
+        for track_index, observation, mean, covariance in zip(
+            rows, matched, means, covariances, strict=True
+        ):
             track = self.tracks[track_index]
             track.mean, track.covariance = mean, covariance
             track.gallery.add(observation.embedding)
@@ -296,7 +287,7 @@ class DeepSortTracker:
             return
         newcomers = [observations[j] for j in unmatched_detections]
         stds = observation_stds(self.space, newcomers, measurements[unmatched_detections])
-        for observation, measurement_std in zip(newcomers, stds):
+        for observation, measurement_std in zip(newcomers, stds, strict=True):
             mean, covariance = self.space.kalman.initiate(
                 observation.measurement,
                 measurement_std,
@@ -321,7 +312,8 @@ class DeepSortTracker:
     def _without_duplicates(
         self, measurements: np.ndarray, detection_indices: list[int]
     ) -> list[int]:
-        """Drop (and count) detections that sit on a track matched this frame, whatever its class."""
+        """Drop (and count) detections that sit on a track matched this frame, whatever its
+        class."""
         if not self.space.suppresses_duplicates or not detection_indices:
             return detection_indices
         fresh = [t for t in self.tracks if t.time_since_update == 0]
@@ -331,7 +323,11 @@ class DeepSortTracker:
             np.stack([t.mean for t in fresh]), measurements[detection_indices]
         )
         self.counters.notes["duplicate_not_started"] += int(duplicate.sum())
-        return [j for j, is_duplicate in zip(detection_indices, duplicate) if not is_duplicate]
+        return [
+            j
+            for j, is_duplicate in zip(detection_indices, duplicate, strict=True)
+            if not is_duplicate
+        ]
 
     def _remove_deleted(self) -> None:
         self.state.tracks = [t for t in self.tracks if t.life is not Life.DELETED]
@@ -352,5 +348,5 @@ class DeepSortTracker:
                 time_since_update=t.time_since_update,
                 **extra,
             )
-            for t, extra in zip(self.tracks, fields)
+            for t, extra in zip(self.tracks, fields, strict=True)
         ]

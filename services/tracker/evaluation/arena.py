@@ -15,19 +15,23 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm import tqdm
 
 from fleetsight.common.arguments import integer_list
-from fleetsight.proto.messages import Pose
+from fleetsight.proto.messages import Pose, Transform
 
 from ..deepsort.observation import Observation, build_observations
 from ..deepsort.settings import DeepSortSettings
 from ..deepsort.tracker import DeepSortTracker
-from .harness import GapResult, evaluate_gap
+from .harness import GapResult, TrackerFactory, evaluate_gap
 from .mot import MotSequence, apply_protocol
 from .scoring import score
+
+if TYPE_CHECKING:
+    from fleetsight.arena.scene import Arena
 
 ARENA_FRAMES = 1000
 ARENA_FPS = 30.0
@@ -35,7 +39,8 @@ DEFAULT_ARENA_SEEDS = (10100, 10101)
 
 
 def parse_seeds(text: str, tuning: bool = False) -> list[int]:
-    """'10100,10101' -> [10100, 10101]; evaluation seeds (>= 10000), or with tuning training seeds."""
+    """'10100,10101' -> [10100, 10101]; evaluation seeds (>= 10000), or with tuning training
+    seeds."""
     from fleetsight.arena.seeds import require_evaluation_seed, require_training_seed
 
     check = require_training_seed if tuning else require_evaluation_seed
@@ -54,7 +59,7 @@ class PerceivedFrame:
     poses: list[Pose]
 
 
-def arena_config(seed: int) -> dict:
+def arena_config(seed: int) -> dict[str, Any]:
     """The benchmark's scene: 5 look-alike robots in a double-column formation whose leader drives a
     figure-eight (the columns pass close to each other where the path crosses), camera 2 m up
     looking down, 30 fps."""
@@ -73,14 +78,14 @@ def arena_config(seed: int) -> dict:
 class PerceptionChain:
     """Pixels -> keypoint network -> PnP-FT, as the detector and pose services run them."""
 
-    def __init__(self, arena, model_path: str | None = None) -> None:
+    def __init__(self, arena: Arena, model_path: str | None = None) -> None:
         from fleetsight.common.pinhole import calibration_of
         from fleetsight.detector.backends.torch_backend import TorchBackend
         from fleetsight.detector.evaluation.model_loading import detector_for
         from fleetsight.pose.pnp_ft import PnPFT
 
-        # One thread: two contend with the rendering on a 2-core machine (measured 40 ms against
-        # 0.8-2.7 s per frame while another process was busy).
+        # One thread: two contend with the rendering on a small machine (docs/tracker.md,
+        # "fleetsight eval tracking", --arena).
         self._detector = detector_for(TorchBackend(model_path, threads=1))
         self._pose = PnPFT()
         self._calibration = calibration_of(arena.camera)
@@ -100,7 +105,8 @@ class PerceptionChain:
 
 @dataclass(frozen=True)
 class PerceivedSequence:
-    """A rendered sequence: its MOT ground truth and detections (full rate) and every frame's poses."""
+    """A rendered sequence: its MOT ground truth and detections (full rate) and every frame's
+    poses."""
 
     sequence: MotSequence
     frames: list[PerceivedFrame]
@@ -123,7 +129,7 @@ def perceive(
         frame = chain(image)
         perceived.append(frame)
         gt_rows += [[float(v) for v in line.split(",")] for line in mot_lines(truth, index + 1)]
-        for box, box_score in zip(frame.boxes_xyxy, frame.scores):
+        for box, box_score in zip(frame.boxes_xyxy, frame.scores, strict=True):
             detection_rows.append(
                 [index + 1, -1, box[0], box[1], box[2] - box[0], box[3] - box[1], box_score]
             )
@@ -167,13 +173,16 @@ def evaluate_world_gap(
     return GapResult(gap, score(selected, outputs), len(selected), sum(s.length for s in selected))
 
 
-def evaluate_box_gap(perceived: list[PerceivedSequence], gap: int, make_tracker) -> GapResult:
+def evaluate_box_gap(
+    perceived: list[PerceivedSequence], gap: int, make_tracker: TrackerFactory
+) -> GapResult:
     """A box tracker (a peer, or DeepSORT on image boxes) on the detector's boxes."""
     return evaluate_gap(make_tracker, [item.sequence for item in perceived], "all", gap)
 
 
-def _box_projector(arena) -> Callable[[int, np.ndarray], np.ndarray | None]:
-    """(class id, T_world_robot (4, 4)) -> the mesh's image box [x1, y1, x2, y2] clipped, or None."""
+def _box_projector(arena: Arena) -> Callable[[int, np.ndarray], np.ndarray | None]:
+    """(class id, T_world_robot (4, 4)) -> the mesh's image box [x1, y1, x2, y2] clipped, or
+    None."""
     from fleetsight.arena.models import build_robot_models
 
     models = {model.class_id: model for model in build_robot_models(arena.registry).values()}
@@ -195,7 +204,7 @@ def _box_projector(arena) -> Callable[[int, np.ndarray], np.ndarray | None]:
     return project
 
 
-def _pose_matrix(transform) -> np.ndarray:
+def _pose_matrix(transform: Transform) -> np.ndarray:
     from fleetsight.common.geometry import rotation_from_quaternion
     from fleetsight.common.geometry import transform as make_transform
 

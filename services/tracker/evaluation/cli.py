@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from functools import partial
+from typing import Any
 
 from tqdm import tqdm
 
@@ -12,10 +13,11 @@ from fleetsight.common.arguments import integer_list
 from fleetsight.common.errors import ConfigError
 from fleetsight.common.settings import describe_validation_error, read_config_file
 
-from .box_trackers import DeepSortBenchmarkSettings, make_box_tracker
+from .box_trackers import make_box_tracker
 from .harness import evaluate_gap
 from .mot import read_sequences
 from .report import as_document, markdown_table, plot_hota, write_json
+from .settings import DeepSortBenchmarkSettings
 
 
 def run_eval_tracking(arguments: argparse.Namespace) -> int:
@@ -83,7 +85,7 @@ def _run_arena(arguments: argparse.Namespace, gaps: list[int]) -> int:
     return 0
 
 
-def _report(arguments: argparse.Namespace, document: dict, title: str) -> None:
+def _report(arguments: argparse.Namespace, document: dict[str, Any], title: str) -> None:
     print(
         title
         if arguments.arena

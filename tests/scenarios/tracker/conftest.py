@@ -1,10 +1,12 @@
-"""Fixtures shared by the DeepSORT scenario tests (the builders are in deepsort_builders.py)."""
+"""Fixtures of the DeepSORT scenario tests: trackers in image and world space (the builders they
+step with live in deepsort_builders.py)."""
 
 from __future__ import annotations
 
 import pytest
 
-from fleetsight.tracker.deepsort import DeepSortSettings, DeepSortTracker
+from fleetsight.tracker.deepsort.settings import DeepSortSettings
+from fleetsight.tracker.deepsort.tracker import DeepSortTracker
 
 
 @pytest.fixture

@@ -1,6 +1,5 @@
-"""Builders shared by the DeepSORT scenario tests: observations, and stepping a tracker through
-frames. (A module of its own, not conftest.py, so that tests import it by a name no other folder
-uses; the fixtures stay in conftest.py.)"""
+"""Builders shared by the DeepSORT scenario tests (a module, not conftest.py, so the tests import
+it by a name no other test folder uses)."""
 
 from __future__ import annotations
 
@@ -8,10 +7,12 @@ import numpy as np
 
 from fleetsight.common.geometry import quaternion_from_yaw
 from fleetsight.proto.messages import Pose, Transform
-from fleetsight.tracker.deepsort import DeepSortTracker, Observation
+from fleetsight.tracker.deepsort.observation import Observation
+from fleetsight.tracker.deepsort.tracker import DeepSortTracker
 
 
 def box(cx: float, cy: float, width: float = 40.0, height: float = 100.0, **fields) -> Observation:
+    """An image box centred at (cx, cy) pixels."""
     return Observation.from_box_xyxy(
         [cx - width / 2, cy - height / 2, cx + width / 2, cy + height / 2], **fields
     )
@@ -20,6 +21,7 @@ def box(cx: float, cy: float, width: float = 40.0, height: float = 100.0, **fiel
 def robot(
     x: float, y: float, yaw: float = 0.0, class_id: int = 0, embedding=None, score: float = 0.9
 ) -> Observation:
+    """A robot's pose on the floor at (x, y) metres heading yaw radians, seen 2 m away."""
     world = Transform(translation_m=[x, y, 0.0], rotation_xyzw=quaternion_from_yaw(yaw))
     camera = Transform(translation_m=[x, y, 2.0], rotation_xyzw=[0.0, 0.0, 0.0, 1.0])
     pose = Pose(

@@ -1,17 +1,16 @@
-"""DeepSORT frame by frame: crossings, occlusion, false positives, look-alikes, classes, bad input."""
+"""DeepSORT frame by frame: crossings, occlusion, false positives, look-alikes, classes, bad
+input."""
 
 import math
 
 import numpy as np
+import pydantic
 import pytest
 from deepsort_builders import box, ids_near, robot, run
 
-from fleetsight.tracker.deepsort import (
-    DeepSortSettings,
-    DeepSortTracker,
-    Observation,
-    build_observations,
-)
+from fleetsight.tracker.deepsort.observation import Observation, build_observations
+from fleetsight.tracker.deepsort.settings import DeepSortSettings
+from fleetsight.tracker.deepsort.tracker import DeepSortTracker
 
 
 def test_a_track_is_tentative_until_n_init_hits_then_confirmed(image_tracker):
@@ -176,9 +175,13 @@ def test_low_frame_rate_motion_is_followed_through_time_steps(image_tracker):
     assert all(t.time_since_update == 0 for t in results[-1].tracks)
 
 
-def test_tracker_accepts_poses_only_in_world_space_settings():
-    with pytest.raises(ValueError):
-        DeepSortTracker(DeepSortSettings.model_validate({"state_space": "sky"}))
+def test_an_unknown_state_space_is_refused_by_the_config_and_by_the_tracker():
+    with pytest.raises(pydantic.ValidationError, match="state_space"):
+        DeepSortSettings.model_validate({"state_space": "sky"})
+    # Settings that skipped validation (model_copy does not validate) meet the tracker's own check.
+    unchecked = DeepSortSettings().model_copy(update={"state_space": "sky"})
+    with pytest.raises(ValueError, match="unknown state space 'sky': expected 'image' or 'world'"):
+        DeepSortTracker(unchecked)
 
 
 def test_without_tentative_motion_matching_new_tracks_at_low_frame_rate_rely_on_overlap(
@@ -186,9 +189,9 @@ def test_without_tentative_motion_matching_new_tracks_at_low_frame_rate_rely_on_
 ):
     tracker = image_tracker(tentative_motion_matching=False)
     run(tracker, [[box(100 + 45 * f, 300)] for f in range(12)], fps=3.0)
-    assert (
-        tracker.state.ids.next_id > 3
-    )  # the faithful Algorithm 2 restarts the track again and again
+    # The faithful Algorithm 2: a 40 px wide box that moves 45 px never overlaps its last
+    # position, so each frame's tentative track dies unmatched and the next frame starts another.
+    assert tracker.state.ids.next_id == 13
 
 
 def test_a_duplicate_detection_of_a_robot_starts_no_track_on_the_floor(world_tracker):

@@ -1,20 +1,17 @@
-"""The floor solve: (x, y, yaw) of a level robot from two or more keypoints, and PnP-FT's use of it."""
+"""The floor solve: (x, y, yaw) of a level robot from two or more keypoints, and PnP-FT's use of
+it."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_pnp_ft import detection_for, with_keypoints
+from pose_builders import detection_for, with_keypoints
 
 from fleetsight.common.pinhole import camera_matrix, world_from_camera
 from fleetsight.pose.errors import NoPose
-from fleetsight.pose.floor_solve import (
-    FloorSolveSettings,
-    floor_points,
-    rigid_fit_2d,
-    solve_on_floor,
-)
-from fleetsight.pose.pnp_ft import PnPFT, PnPFTSettings
+from fleetsight.pose.floor_solve import floor_points, rigid_fit_2d, solve_on_floor
+from fleetsight.pose.pnp_ft import PnPFT
+from fleetsight.pose.settings import FloorSolveSettings, PnPFTSettings
 from fleetsight.pose.solvers.base import PnPProblem
 from fleetsight.proto.messages import Pose, PoseFailure
 
@@ -99,7 +96,9 @@ def test_pnp_ft_falls_back_to_the_floor_when_pnp_lacks_keypoints(
     estimator = PnPFT(registry=registry)
     pose = estimator.estimate(detection, calibration)
     assert isinstance(pose, Pose), pose
-    assert "floor_solve" in pose.flags and pose.keypoints_used == 3
+    # Three keypoints are fewer than few_keypoints_below; a level robot: the ground-plane prior.
+    assert pose.flags == ["floor_solve", "few_keypoints", "ground_plane_prior"]
+    assert pose.keypoints_used == 3 and pose.reprojection_error_px < 1.0
     assert np.linalg.norm(np.array(pose.world.translation_m) - truth[:3, 3]) < 0.01
     assert np.sqrt(pose.covariance[0][0]) >= FloorSolveSettings().position_std_floor_m
     assert estimator.floor_solves == 1 and not estimator.failures

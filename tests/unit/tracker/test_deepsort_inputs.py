@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 
 from fleetsight.proto.messages import Pose, Transform
-from fleetsight.tracker.deepsort import (
-    FrameClock,
-    FrameRejected,
+from fleetsight.tracker.deepsort.bookkeeping import FrameClock, FrameRejected
+from fleetsight.tracker.deepsort.gallery import AppearanceGallery
+from fleetsight.tracker.deepsort.observation import (
     InvalidObservation,
     Observation,
     build_observations,
 )
-from fleetsight.tracker.deepsort.gallery import AppearanceGallery
 
 
 @pytest.mark.parametrize(
@@ -81,7 +80,8 @@ def test_pose_without_world_transform_is_refused_and_covariance_sets_noise():
 def test_build_observations_counts_refusals_and_keeps_the_rest():
     boxes = [[0, 0, 10, 10], [math.nan, 0, 1, 1], [5, 5, 1, 1]]
     observations, rejected = build_observations(boxes, Observation.from_box_xyxy)
-    assert len(observations) == 1 and rejected == {"non_finite": 1, "negative_box": 1}
+    assert rejected == {"non_finite": 1, "negative_box": 1}
+    assert [o.measurement.tolist() for o in observations] == [[5.0, 5.0, 1.0, 10.0]]
 
 
 @pytest.mark.parametrize(
@@ -151,7 +151,7 @@ def test_boxes_in_bulk_become_the_same_observations_as_one_by_one():
     assert rejected == {"degenerate_box": 1, "negative_box": 1, "non_finite": 1, "bad_score": 1}
     expected = [Observation.from_box_xyxy(boxes[k], score=scores[k]) for k in (0, 5)]
     assert len(observations) == 2
-    for got, want in zip(observations, expected):
+    for got, want in zip(observations, expected, strict=True):
         assert np.allclose(got.measurement, want.measurement) and np.allclose(
             got.box_xyxy, want.box_xyxy
         )
