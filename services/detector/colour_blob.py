@@ -8,29 +8,12 @@ network replaces this.
 
 from __future__ import annotations
 
-from typing import Literal
-
 import cv2
 import numpy as np
-from pydantic import Field
 
-from fleetsight.common.settings import StrictModel
 from fleetsight.proto.messages import Detection
 
-NAME = "colour_blob"
-
-
-class ColourBlobSettings(StrictModel):
-    type: Literal["colour_blob"] = NAME
-    hue_range: tuple[int, int] = Field((3, 25), description="OpenCV hue, 0..179")
-    min_saturation: int = Field(110, ge=0, le=255)
-    min_value: int = Field(90, ge=0, le=255)
-    marker_max_saturation: int = Field(60, ge=0, le=255)
-    marker_min_value: int = Field(200, ge=0, le=255)
-    min_area_px: int = Field(300, ge=1, description="smaller blobs are noise")
-    score_threshold: float = Field(0.5, ge=0, le=1)
-    class_id: int = 0
-    class_name: str = "robot"
+from .settings import ColourBlobSettings
 
 
 class ColourBlobDetector:

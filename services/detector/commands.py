@@ -1,5 +1,6 @@
 """`fleetsight train detector` / `train refiner`: train KeypointNet and the keypoint refiner on arena
-renders (seeds < 10,000 only)."""
+renders (seeds < 10,000 only); `train detector --coco LABELS.json --images DIR` fine-tunes both on a
+lab's own labels instead."""
 
 from __future__ import annotations
 
@@ -11,6 +12,12 @@ if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
 
     from .train.loop import TrainConfig
+
+
+# `train detector --coco`: fine-tuning's step budget and output files (beside the labels).
+DEFAULT_STEPS = 300
+DEFAULT_OUT_NAME = "keypointnet_finetuned.pt"
+DEFAULT_REFINER_OUT_NAME = "keypoint_refiner_finetuned.pt"
 
 
 def _input_size(text: str) -> tuple[int, int]:
@@ -85,9 +92,7 @@ def register(registry: CommandRegistry) -> None:
     train.add_argument(
         "--size", choices=["small", "large"], default="small", help="network width preset"
     )
-    from .finetune.cli import add_arguments as add_finetune_arguments
-
-    add_finetune_arguments(train)
+    _add_finetune_arguments(train)
     train.set_defaults(handler=_train_detector)
     _register_refiner(registry)
 
@@ -108,9 +113,9 @@ def _register_refiner(registry: CommandRegistry) -> None:
 
 
 def _train_refiner(arguments: argparse.Namespace) -> int:
-    from .refiner.model_file import DEFAULT_REFINER_PATH
-    from .refiner.train import RefinerTrainer
+    from .refiner.metadata import DEFAULT_REFINER_PATH
     from .train.loop import TrainConfig
+    from .train.refiner import RefinerTrainer
 
     out = arguments.out or DEFAULT_REFINER_PATH
     config = TrainConfig(
@@ -140,13 +145,101 @@ def _check_export_only(arguments: argparse.Namespace, config: TrainConfig) -> No
         config.steps = 1  # the budget is irrelevant when nothing is trained
 
 
+def _add_finetune_arguments(parser: argparse.ArgumentParser) -> None:
+    """The fine-tuning flags of `train detector --coco LABELS.json --images DIR`."""
+    parser.add_argument(
+        "--coco",
+        type=Path,
+        metavar="LABELS.json",
+        help="fine-tune on these COCO-keypoint labels (registry robot and keypoint names)",
+    )
+    parser.add_argument(
+        "--images", type=Path, metavar="DIR", help="folder the labels' file_name entries are in"
+    )
+    parser.add_argument(
+        "--from",
+        dest="finetune_from",
+        type=Path,
+        help="with --coco: weights to start from (default: the shipped weights)",
+    )
+    parser.add_argument(
+        "--arena-share",
+        type=float,
+        default=0.5,
+        help="with --coco: fraction of each batch rendered by the arena (default 0.5)",
+    )
+    parser.add_argument(
+        "--finetune-lr",
+        type=float,
+        default=3e-4,
+        help="with --coco: peak learning rate (default 3e-4: the weights start good)",
+    )
+    parser.add_argument(
+        "--refiner-from",
+        type=Path,
+        help="with --coco: refiner weights to fine-tune next (default: the shipped refiner)",
+    )
+    parser.add_argument(
+        "--refiner-out",
+        type=Path,
+        help=f"with --coco: the fine-tuned refiner (default: {DEFAULT_REFINER_OUT_NAME} beside the labels)",
+    )
+    parser.add_argument(
+        "--skip-refiner", action="store_true", help="with --coco: fine-tune the detector only"
+    )
+
+
+def _fine_tune(arguments: argparse.Namespace) -> int:
+    """`train detector --coco`: the detector first, then the keypoint refiner on crops of the same
+    labels (unless --skip-refiner), with the train command's own --steps, --batch, --out, --seed
+    and --threads."""
+    from fleetsight.common.errors import ConfigError
+
+    from .finetune.loop import FinetuneConfig, FineTuner
+    from .model_metadata import DEFAULT_WEIGHTS_PATH
+
+    if arguments.images is None:
+        raise ConfigError("--coco LABELS.json needs --images DIR")
+    weights = arguments.finetune_from or DEFAULT_WEIGHTS_PATH
+    out = arguments.out or arguments.coco.parent / DEFAULT_OUT_NAME
+    config = FinetuneConfig(
+        weights=weights,
+        labels=arguments.coco,
+        images=arguments.images,
+        out=out,
+        steps=arguments.steps or DEFAULT_STEPS,
+        batch=arguments.batch,
+        arena_share=arguments.arena_share,
+        learning_rate=arguments.finetune_lr,
+        seed=arguments.seed,
+        threads=arguments.threads,
+    )
+    print(f"wrote {FineTuner(config).run()}")
+    if not arguments.skip_refiner:
+        from .finetune.refiner import RefinerFineTuner
+        from .refiner.metadata import DEFAULT_REFINER_PATH
+
+        refiner_config = FinetuneConfig(
+            weights=arguments.refiner_from or DEFAULT_REFINER_PATH,
+            labels=arguments.coco,
+            images=arguments.images,
+            out=arguments.refiner_out or arguments.coco.parent / DEFAULT_REFINER_OUT_NAME,
+            steps=config.steps,
+            batch=config.batch,
+            arena_share=config.arena_share,
+            learning_rate=config.learning_rate,
+            seed=config.seed,
+            threads=config.threads,
+        )
+        print(f"wrote {RefinerFineTuner(refiner_config).run()}")
+    return 0
+
+
 def _train_detector(arguments: argparse.Namespace) -> int:
     if arguments.coco is not None:
-        from .finetune.cli import run as fine_tune
+        return _fine_tune(arguments)
 
-        return fine_tune(arguments)
-
-    from .model_file import DEFAULT_WEIGHTS_PATH
+    from .model_metadata import DEFAULT_WEIGHTS_PATH
     from .train.loop import TrainConfig, Trainer
 
     config = TrainConfig(

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
 
-    from .evaluation.model_loading import RefinerOption
+    from .backends.loading import RefinerOption
 
 
 def _seed_list(text: str) -> tuple[int, ...]:
@@ -155,7 +155,7 @@ def _add_refiner_arguments(parser: argparse.ArgumentParser) -> None:
 def _refiner_option(arguments: argparse.Namespace) -> RefinerOption:
     from fleetsight.common.errors import ConfigError
 
-    from .evaluation.model_loading import RefinerOption
+    from .backends.loading import RefinerOption
 
     if arguments.no_refiner and arguments.refiner is not None:
         raise ConfigError("--refiner FILE and --no-refiner contradict each other")
@@ -177,8 +177,9 @@ def _export(arguments: argparse.Namespace) -> int:
         f"{report.max_abs_difference:.2e}"
     )
     if not arguments.no_refiner:
-        from .refiner.model_file import DEFAULT_REFINER_PATH
-        from .refiner.onnx_refiner import ONNX_REFINER_NAME, export_refiner_onnx
+        from .export_onnx import export_refiner_onnx
+        from .refiner.metadata import DEFAULT_REFINER_PATH
+        from .refiner.onnx_refiner import ONNX_REFINER_NAME
 
         source = arguments.refiner or DEFAULT_REFINER_PATH
         target = arguments.refiner_out or report.path.parent / ONNX_REFINER_NAME
@@ -193,7 +194,7 @@ def _export(arguments: argparse.Namespace) -> int:
 def _evaluate(arguments: argparse.Namespace) -> int:
     from fleetsight.common.errors import ConfigError
 
-    from .evaluation.run import run_evaluation, run_labelled_evaluation
+    from .evaluation.run import EvaluatedModel, run_evaluation, run_labelled_evaluation
 
     if not 0.0 <= arguments.score_threshold <= 1.0:
         raise ConfigError(f"--score-threshold {arguments.score_threshold}: must lie in [0, 1]")
@@ -203,46 +204,41 @@ def _evaluate(arguments: argparse.Namespace) -> int:
         raise ConfigError(
             "give --seeds (evaluation) or --tuning-seeds (choosing settings), not both"
         )
-    if arguments.coco is not None:
-        if arguments.seeds or arguments.tuning_seeds or arguments.frames:
-            raise ConfigError(
-                "--seeds, --tuning-seeds and --frames apply to arena sequences, not to a --coco set"
-            )
-        return run_labelled_evaluation(
-            arguments.model,
-            arguments.model_map,
-            arguments.coco,
-            arguments.images,
-            arguments.threads,
-            arguments.json,
-            _refiner_option(arguments),
-            arguments.score_threshold,
+    if arguments.coco is not None and (
+        arguments.seeds or arguments.tuning_seeds or arguments.frames
+    ):
+        raise ConfigError(
+            "--seeds, --tuning-seeds and --frames apply to arena sequences, not to a --coco set"
         )
-    return run_evaluation(
+    model = EvaluatedModel(
         arguments.model,
         arguments.model_map,
+        arguments.threads,
+        _refiner_option(arguments),
+        arguments.score_threshold,
+    )
+    if arguments.coco is not None:
+        return run_labelled_evaluation(model, arguments.coco, arguments.images, arguments.json)
+    return run_evaluation(
+        model,
         arguments.tuning_seeds or arguments.seeds,
         arguments.frames,
-        arguments.threads,
         arguments.json,
-        _refiner_option(arguments),
         tuning=arguments.tuning_seeds is not None,
-        score_threshold=arguments.score_threshold,
     )
 
 
 def _bench(arguments: argparse.Namespace) -> int:
-    from .evaluation.run import run_bench
+    from .evaluation.bench import BenchTiming
+    from .evaluation.run import BenchedModels, run_bench
 
-    return run_bench(
+    benched = BenchedModels(
         arguments.weights,
-        arguments.model or [],
+        tuple(arguments.model or ()),
         arguments.model_map,
         arguments.threads,
-        arguments.iterations,
-        arguments.warmup,
-        arguments.seconds,
-        not arguments.no_reference,
-        arguments.json,
         _refiner_option(arguments),
+        reference=not arguments.no_reference,
     )
+    timing = BenchTiming(arguments.iterations, arguments.warmup, arguments.seconds)
+    return run_bench(benched, timing, arguments.json)

@@ -1,13 +1,16 @@
-"""Export a KeypointNet weights file to ONNX, with its metadata inside the ONNX file.
+"""Export the detector's weights files to ONNX, with their metadata inside the ONNX files (torch).
 
-The graph maps images (B, 3, H, W) float32 RGB [0, 1] to the raw head tensor (B, N, D) exactly as
-the torch network does (batch dimension dynamic, input size fixed by the weights' metadata), so
-`OnnxBackend` shares `Backend.decode` with the torch backend. It has two outputs over one backbone
-and neck: `raw`, and `raw_without_keypoints` (the keypoint channels zero, as
-`KeypointNet(images, head_keypoints=False)` gives them); the backend keeps the subgraph of the one it
-needs (behind the keypoint refiner the lean one, a quarter faster). The ModelMetadata JSON goes into the
-ONNX metadata_props (keys in onnx_backend.py): the file alone says which robots, keypoints and
-input size it was trained for.
+KeypointNet: the graph maps images (B, 3, H, W) float32 RGB [0, 1] to the raw head tensor (B, N, D)
+exactly as the torch network does (batch dimension dynamic, input size fixed by the weights'
+metadata), so `OnnxBackend` shares `Backend.decode` with the torch backend. It has two outputs over
+one backbone and neck: `raw`, and `raw_without_keypoints` (the keypoint channels zero, as
+`KeypointNet(images, head_keypoints=False)` gives them); the backend keeps the subgraph of the one
+it needs (behind the keypoint refiner the lean one). The ModelMetadata JSON goes into the ONNX
+metadata_props (keys in onnx_backend.py): the file alone says which robots, keypoints and input
+size it was trained for.
+
+The keypoint refiner: crops (B, 3, S, S) to the four outputs named as RawRefinerOutput's fields,
+its RefinerMetadata in the metadata_props (keys in refiner/onnx_refiner.py).
 """
 
 from __future__ import annotations
@@ -30,7 +33,14 @@ from .backends.onnx_backend import (
     ONNX_FORMAT,
     OUTPUT_NAME,
 )
-from .model_file import DEFAULT_WEIGHTS_PATH, load_model_file
+from .model_file import load_model_file
+from .model_metadata import DEFAULT_WEIGHTS_PATH
+from .refiner.metadata import REFINER_FORMAT
+from .refiner.model_file import load_refiner_file
+from .refiner.network import RefinerNet
+from .refiner.onnx_refiner import METADATA_KEY as REFINER_METADATA_KEY
+from .refiner.onnx_refiner import OUTPUT_NAMES as REFINER_OUTPUT_NAMES
+from .refiner.onnx_refiner import OnnxRefinerRuntime
 
 if TYPE_CHECKING:
     import onnx
@@ -51,6 +61,18 @@ class _BothOutputs(torch.nn.Module):
         return self.network.head(levels), self.network.head(levels, keypoints=False)
 
 
+class _TupleOutputs(torch.nn.Module):
+    """The refiner's RefinerOutput as a tuple, which the exporter can name."""
+
+    def __init__(self, network: RefinerNet) -> None:
+        super().__init__()
+        self.network = network
+
+    def forward(self, crops: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        output = self.network(crops)
+        return output.heatmaps, output.offsets, output.class_logits, output.visibility_logits
+
+
 @dataclass(frozen=True)
 class ExportReport:
     """Where the export went and how far ONNX Runtime's output is from torch's on a random batch."""
@@ -58,6 +80,16 @@ class ExportReport:
     path: Path
     max_abs_difference: float
     size_bytes: int
+
+
+@dataclass(frozen=True)
+class _Graph:
+    """One export: the module, an example input, the graph's input and output names."""
+
+    module: torch.nn.Module
+    example: torch.Tensor
+    input_name: str
+    output_names: tuple[str, ...]
 
 
 def default_onnx_path(weights_path: Path) -> Path:
@@ -70,50 +102,70 @@ def export_onnx(
     registry: RobotRegistry | None = None,
 ) -> ExportReport:
     """Write the ONNX twin of a weights file and check it against torch; returns the report."""
-    import onnx
-
     source = Path(weights_path) if weights_path is not None else DEFAULT_WEIGHTS_PATH
     target = Path(out_path) if out_path is not None else default_onnx_path(source)
     network, metadata = load_model_file(source, registry or load_registry())
-    example = torch.rand(
-        1,
-        3,
-        metadata.input_height,
-        metadata.input_width,
-        generator=torch.Generator().manual_seed(0),
-    )
-    target.parent.mkdir(parents=True, exist_ok=True)
-    temporary = target.with_suffix(target.suffix + ".partial")
-    with warnings.catch_warnings():
-        warnings.simplefilter(
-            "ignore"
-        )  # the TorchScript exporter's deprecation notice, not actionable here
-        torch.onnx.export(
-            _BothOutputs(network).eval(),
-            (example,),
-            str(temporary),
-            dynamo=False,
-            opset_version=OPSET,
-            input_names=[INPUT_NAME],
-            output_names=[OUTPUT_NAME, LEAN_OUTPUT_NAME],
-            dynamic_axes={
-                name: {0: "batch"} for name in (INPUT_NAME, OUTPUT_NAME, LEAN_OUTPUT_NAME)
-            },
-        )
-    model = onnx.load(str(temporary))
-    set_metadata(
-        model,
-        {
-            FORMAT_KEY: ONNX_FORMAT,
-            METADATA_KEY: json.dumps(metadata.model_dump(mode="json")),
-            "fleetsight.source_weights": source.name,
-        },
-    )
-    onnx.save(model, str(temporary))
-    temporary.replace(target)  # atomic: a reader never sees half a file
+    size = (metadata.input_height, metadata.input_width)
+    example = torch.rand(1, 3, *size, generator=torch.Generator().manual_seed(0))
+    graph = _Graph(_BothOutputs(network), example, INPUT_NAME, (OUTPUT_NAME, LEAN_OUTPUT_NAME))
+    properties = {
+        FORMAT_KEY: ONNX_FORMAT,
+        METADATA_KEY: json.dumps(metadata.model_dump(mode="json")),
+        "fleetsight.source_weights": source.name,
+    }
+    _write(graph, target, properties)
     return ExportReport(
         target, _max_difference(network, example, target, registry), target.stat().st_size
     )
+
+
+def export_refiner_onnx(
+    weights_path: Path, out_path: Path, registry: RobotRegistry | None = None
+) -> float:
+    """Write the ONNX twin of a refiner weights file; returns max |ONNX − torch| on a random batch."""
+    registry = registry or load_registry()
+    network, metadata = load_refiner_file(weights_path, registry)
+    size = metadata.network.crop_size
+    example = torch.rand(2, 3, size, size, generator=torch.Generator().manual_seed(0))
+    with torch.inference_mode():
+        expected = network(example).heatmaps.numpy()
+    properties = {
+        FORMAT_KEY: REFINER_FORMAT,
+        REFINER_METADATA_KEY: json.dumps(metadata.model_dump(mode="json")),
+    }
+    _write(
+        _Graph(_TupleOutputs(network), example, "crops", REFINER_OUTPUT_NAMES), out_path, properties
+    )
+    actual = OnnxRefinerRuntime(out_path, registry).forward(example.numpy()).heatmaps
+    return float(np.abs(actual - expected).max())
+
+
+def _write(graph: _Graph, target: Path, properties: dict[str, str]) -> None:
+    """Export `graph` (batch dimension dynamic) with `properties` in its metadata_props to
+    `target`, atomically: a reader never sees half a file."""
+    import onnx
+
+    target.parent.mkdir(parents=True, exist_ok=True)
+    temporary = target.with_suffix(target.suffix + ".partial")
+    names = (graph.input_name, *graph.output_names)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
+        # eval(): the exporter restores the wrapper's mode afterwards, and a new Module starts in
+        # train mode.
+        torch.onnx.export(
+            graph.module.eval(),
+            (graph.example,),
+            str(temporary),
+            dynamo=False,
+            opset_version=OPSET,
+            input_names=[graph.input_name],
+            output_names=list(graph.output_names),
+            dynamic_axes={name: {0: "batch"} for name in names},
+        )
+    model = onnx.load(str(temporary))
+    set_metadata(model, properties)
+    onnx.save(model, str(temporary))
+    temporary.replace(target)
 
 
 def set_metadata(model: onnx.ModelProto, properties: dict[str, str]) -> None:

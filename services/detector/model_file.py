@@ -1,10 +1,11 @@
-"""The detector's weights file: fp16 tensors plus the metadata needed to use them safely.
+"""The detector's weights file: fp16 tensors plus the metadata needed to use them safely (torch).
 
 One `torch.save` archive (loaded with weights_only=True, so it cannot run code) holding
 {"format": FORMAT, "metadata": ModelMetadata as a dict, "state_dict": {name: fp16 tensor}}.
 `load_model_file` refuses, with a ModelError naming the file and the problem, a file that is
 missing, not such an archive (corrupt or truncated), of another format version, whose class or
 keypoint names differ from the robot registry, or whose tensors do not fit the network spec.
+The metadata itself (model_metadata.py) needs no torch.
 """
 
 from __future__ import annotations
@@ -18,54 +19,13 @@ from typing import Any
 
 import pydantic
 import torch
-from pydantic import Field
 
 from fleetsight.common.errors import ModelError
 from fleetsight.common.settings import StrictModel
 from fleetsight.robots.registry import RobotRegistry
 
-from .network.model import KeypointNet, NetworkSpec
-
-FORMAT = "fleetsight.detector.keypointnet"
-FORMAT_VERSION = 1
-DEFAULT_WEIGHTS_PATH = Path(__file__).with_name("weights") / "keypointnet_small.pt"
-
-
-class TrainingRecord(StrictModel):
-    command: str = ""
-    seed: int = 0
-    steps: int = 0
-    wall_s: float = 0.0
-    final_losses: dict[str, float] = Field(default_factory=dict)
-
-
-class ModelMetadata(StrictModel):
-    format_version: int = FORMAT_VERSION
-    class_names: list[str] = Field(min_length=1, description="robot type names indexed by class id")
-    keypoint_names: list[list[str]] = Field(
-        description="per class, the registry's keypoint names in order"
-    )
-    input_height: int = Field(gt=0)
-    input_width: int = Field(gt=0)
-    network: NetworkSpec
-    training: TrainingRecord = Field(default_factory=TrainingRecord)
-
-
-def metadata_for_registry(
-    registry: RobotRegistry,
-    input_height: int,
-    input_width: int,
-    spec: NetworkSpec,
-    training: TrainingRecord | None = None,
-) -> ModelMetadata:
-    return ModelMetadata(
-        class_names=registry.class_names,
-        keypoint_names=[r.keypoint_names for r in registry.robot_types],
-        input_height=input_height,
-        input_width=input_width,
-        network=spec,
-        training=training or TrainingRecord(),
-    )
+from .model_metadata import FORMAT, FORMAT_VERSION, ModelMetadata, check_registry
+from .network.model import KeypointNet
 
 
 def save_model_file(
@@ -110,27 +70,6 @@ def read_archive(
         found = archive.get("format") if isinstance(archive, dict) else type(archive).__name__
         raise ModelError(f"{what} {path}: format {found!r}, expected {expected_format!r}")
     return archive
-
-
-def check_registry(
-    path: Path, metadata: Any, registry: RobotRegistry, what: str = "detector weights"
-) -> None:
-    """Refuse a file whose class or keypoint names (metadata.class_names, .keypoint_names) differ from the
-    registry's."""
-    if metadata.class_names != registry.class_names:
-        raise ModelError(
-            f"{what} {path}: trained for robot classes {metadata.class_names}, but the "
-            f"registry has {registry.class_names}"
-        )
-    for robot, names in zip(registry.robot_types, metadata.keypoint_names):
-        if names != robot.keypoint_names:
-            first = next(
-                i for i, (a, b) in enumerate(zip(names + [""], robot.keypoint_names)) if a != b
-            )
-            raise ModelError(
-                f"{what} {path}: keypoint names of {robot.name!r} differ from the "
-                f"registry's (first difference at index {first})"
-            )
 
 
 @dataclass(frozen=True)

@@ -13,8 +13,8 @@ from fleetsight.common.runtime import InboundSample, ServiceRuntime
 from fleetsight.proto import keys
 from fleetsight.proto.messages import Detection, DetectionSet
 
-from .colour_blob import ColourBlobDetector, ColourBlobSettings
-from .settings import DetectorSettings, NetworkDetectorSettings
+from .colour_blob import ColourBlobDetector
+from .settings import ColourBlobSettings, DetectorSettings, NetworkDetectorSettings
 
 SERVICE = "detector"
 
@@ -28,45 +28,16 @@ class FrameDetector:
 
 
 def make_detector(settings: ColourBlobSettings | NetworkDetectorSettings) -> FrameDetector:
-    """The detector the model settings name; a missing or mismatched model file fails here, at start."""
+    """The detector the model settings name; a missing or mismatched model file fails here, at
+    start. Only the serving modules load: backends/loading.py imports torch only for a torch
+    backend or refiner."""
     if isinstance(settings, ColourBlobSettings):
         return FrameDetector("colour_blob", ColourBlobDetector(settings).detect)
-    from .backends.detector import DetectorParams
-    from .evaluation.model_loading import detector_for, load_backend
-    from .model_file import DEFAULT_WEIGHTS_PATH
-    from .softnms import SoftNmsParams
+    from .backends.loading import detector_from_settings
 
-    if settings.backend == "torch":
-        from .backends.torch_backend import TorchBackend
-
-        backend = TorchBackend(settings.weights, device=settings.device, threads=settings.threads)
-    else:
-        weights = settings.weights or str(DEFAULT_WEIGHTS_PATH.with_suffix(".onnx"))
-        backend = load_backend(weights, settings.backend, settings.model_map, settings.threads)
-    params = DetectorParams(
-        candidate_score_threshold=settings.candidate_score_threshold,
-        max_candidates=settings.max_candidates,
-        soft_nms=SoftNmsParams(
-            method=settings.soft_nms_method,
-            sigma=settings.soft_nms_sigma,
-            iou_threshold=settings.soft_nms_iou_threshold,
-            score_threshold=settings.score_threshold,
-        ),
-        embeddings=settings.embeddings,
-        refined_duplicate_iou=settings.refined_duplicate_iou,
-        keypoint_rescoring=settings.keypoint_rescoring,
-    )
-    network = detector_for(
-        backend,
-        params,
-        refiner=settings.refiner,
-        refiner_path=settings.refiner_weights,
-        device=settings.device,
-        threads=settings.threads,
-        refiner_flip_test=settings.refiner_flip_test is not False,
-    )
+    network = detector_from_settings(settings)
     return FrameDetector(
-        f"network:{backend.weights_path.name}", lambda image: network.detect([image])[0]
+        f"network:{network.backend.weights_path.name}", lambda image: network.detect([image])[0]
     )
 
 
@@ -93,6 +64,6 @@ class DetectorService:
             detector=self.detector.name,
             detections=detections,
         )
-        message = message.with_stage(SERVICE, start_ns, time.time_ns())
-        self.runtime.publish_message(keys.data_key(header.camera_id, "detections"), message)
-        self.runtime.record_output(message, start_ns)
+        stamped = message.with_stage(SERVICE, start_ns, time.time_ns())
+        self.runtime.publish_message(keys.data_key(header.camera_id, "detections"), stamped)
+        self.runtime.record_output(stamped, start_ns)

@@ -1,14 +1,36 @@
-"""Detector service configuration."""
+"""Detector service configuration: the one place each detector default is written.
+
+Runtime parameter objects are built from these models (DetectorParams.from_settings,
+SoftNmsParams.from_settings, backends/loading.py::detector_from_settings); evaluation and the
+bench build theirs the same way. Measured reasons for the defaults: docs/detector.md.
+"""
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from pydantic import Field, model_validator
 
 from fleetsight.common.settings import StrictModel, choice_of
 
-from .colour_blob import ColourBlobSettings
+COLOUR_BLOB = "colour_blob"
+SoftNmsMethod = Literal["gaussian", "linear", "hard"]
+BackendName = Literal["torch", "onnx", "ultralytics_onnx"]
+
+
+class ColourBlobSettings(StrictModel):
+    """The simple detector (colour_blob.py): thresholds in OpenCV's HSV, areas in pixels."""
+
+    type: Literal["colour_blob"] = COLOUR_BLOB
+    hue_range: tuple[int, int] = Field((3, 25), description="OpenCV hue, 0..179")
+    min_saturation: int = Field(110, ge=0, le=255)
+    min_value: int = Field(90, ge=0, le=255)
+    marker_max_saturation: int = Field(60, ge=0, le=255)
+    marker_min_value: int = Field(200, ge=0, le=255)
+    min_area_px: int = Field(300, ge=1, description="smaller blobs are noise")
+    score_threshold: float = Field(0.5, ge=0, le=1)
+    class_id: int = 0
+    class_name: str = "robot"
 
 
 class NetworkDetectorSettings(StrictModel):
@@ -17,9 +39,10 @@ class NetworkDetectorSettings(StrictModel):
     type: Literal["network"] = "network"
     weights: str | None = Field(
         None,
-        description="model file; None: the shipped weights (torch) or their ONNX export beside them (onnx)",
+        description="model file; None: the shipped weights (torch) or their ONNX export beside "
+        "them (onnx)",
     )
-    backend: Literal["torch", "onnx", "ultralytics_onnx"] = Field(
+    backend: BackendName = Field(
         "torch",
         description="torch: our .pt file; onnx: our ONNX export; ultralytics_onnx: a YOLOv8/YOLO11 "
         "pose ONNX trained elsewhere",
@@ -32,14 +55,16 @@ class NetworkDetectorSettings(StrictModel):
         1,
         ge=1,
         description="torch intra-op threads (process-wide); 1 by default because on a 2-core "
-        "machine shared with the camera and pose services two threads contend (measured 40 ms per frame "
-        "with one thread against 0.8-2.7 s with two while another process was busy)",
+        "machine shared with the camera and pose services two threads contend (docs/detector.md, "
+        "'Network')",
     )
     candidate_score_threshold: float = Field(
         0.1, ge=0, le=1, description="decode keeps anchors above this"
     )
-    max_candidates: int = Field(300, ge=1, description="best candidates handed to Soft-NMS")
-    soft_nms_method: Literal["gaussian", "linear", "hard"] = "gaussian"
+    max_candidates: int = Field(
+        300, ge=1, description="best candidates handed to Soft-NMS (its cost is quadratic in them)"
+    )
+    soft_nms_method: SoftNmsMethod = "gaussian"
     soft_nms_sigma: float = Field(0.5, gt=0, description="Gaussian: s <- s * exp(-IoU^2 / sigma)")
     soft_nms_iou_threshold: float = Field(
         0.5, ge=0, le=1, description="linear and hard: overlap that decays"
@@ -50,22 +75,22 @@ class NetworkDetectorSettings(StrictModel):
     embeddings: bool = Field(True, description="publish the 64-d appearance embedding")
     refiner: bool | None = Field(
         None,
-        description="run the top-down keypoint refiner on each detected box (precise keypoints and class); "
-        "None: on behind our own models (torch, onnx), off behind ultralytics_onnx (a lab's own classes)",
+        description="run the top-down keypoint refiner on each detected box (precise keypoints "
+        "and class); None: on behind our own models (torch, onnx), off behind ultralytics_onnx "
+        "(a lab's own classes)",
     )
     refiner_weights: str | None = Field(
         None, description="refiner weights file; None: the shipped one"
     )
     keypoint_rescoring: bool = Field(
         True,
-        description="after the refiner, score = box score x mean confidence of the keypoints it sees (> 0.2): "
-        "keypoint AP +0.008 at 1.5 m and +0.047 at 0.5 m on tuning seeds 1-3 (docs/detector.md)",
+        description="after the refiner, score = box score x mean confidence of the keypoints it "
+        "sees (> 0.2): a robot whose keypoints are found ranks first (gain in docs/detector.md)",
     )
     refiner_flip_test: bool | None = Field(
         None,
-        description="the refiner also reads each crop mirrored and averages the two: keypoint AP at 1.5 m "
-        "0.831 -> 0.850 on the evaluation seeds (the service's 0.25 cut) for twice the refiner's time "
-        "(docs/detector.md); None: on wherever the refiner runs",
+        description="the refiner also reads each crop mirrored and averages the two, for twice "
+        "the refiner's time (gain in docs/detector.md); None: on wherever the refiner runs",
     )
     refined_duplicate_iou: float = Field(
         0.7,
@@ -88,7 +113,10 @@ class NetworkDetectorSettings(StrictModel):
         return self
 
 
-ModelSettings = choice_of(NetworkDetectorSettings, ColourBlobSettings, default="network")
+if TYPE_CHECKING:  # what the validated field holds
+    ModelSettings = NetworkDetectorSettings | ColourBlobSettings
+else:  # chosen by its `type` key, "network" when absent
+    ModelSettings = choice_of(NetworkDetectorSettings, ColourBlobSettings, default="network")
 
 
 class DetectorSettings(StrictModel):

@@ -9,22 +9,26 @@ of its class at once (vectorised over the candidates); boxes of different classe
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import get_args
 
 import numpy as np
 
-SoftNmsMethod = Literal["gaussian", "linear", "hard"]
+from .settings import NetworkDetectorSettings, SoftNmsMethod
+
+_DEFAULTS = NetworkDetectorSettings()  # the settings write each default once
 
 
 @dataclass(frozen=True)
 class SoftNmsParams:
-    method: SoftNmsMethod = "gaussian"
-    sigma: float = 0.5
-    iou_threshold: float = 0.5
-    score_threshold: float = 0.25
+    """Defaults: the detector settings' soft_nms_* and score_threshold (settings.py)."""
+
+    method: SoftNmsMethod = _DEFAULTS.soft_nms_method
+    sigma: float = _DEFAULTS.soft_nms_sigma
+    iou_threshold: float = _DEFAULTS.soft_nms_iou_threshold
+    score_threshold: float = _DEFAULTS.score_threshold
 
     def __post_init__(self) -> None:
-        if self.method not in ("gaussian", "linear", "hard"):
+        if self.method not in get_args(SoftNmsMethod):
             raise ValueError(
                 f"unknown Soft-NMS method {self.method!r}; use gaussian, linear or hard"
             )
@@ -32,6 +36,15 @@ class SoftNmsParams:
             raise ValueError(f"sigma must be > 0, got {self.sigma}")
         if not 0.0 <= self.iou_threshold <= 1.0:
             raise ValueError(f"iou_threshold must lie in [0, 1], got {self.iou_threshold}")
+
+    @classmethod
+    def from_settings(cls, settings: NetworkDetectorSettings) -> SoftNmsParams:
+        return cls(
+            method=settings.soft_nms_method,
+            sigma=settings.soft_nms_sigma,
+            iou_threshold=settings.soft_nms_iou_threshold,
+            score_threshold=settings.score_threshold,
+        )
 
 
 def iou_one_to_many(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
@@ -41,7 +54,8 @@ def iou_one_to_many(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     intersection = np.prod(np.clip(bottom_right - top_left, 0.0, None), axis=1)
     area = np.prod(box[2:] - box[:2])
     areas = np.prod(boxes[:, 2:] - boxes[:, :2], axis=1)
-    return intersection / np.maximum(area + areas - intersection, 1e-12)
+    iou: np.ndarray = intersection / np.maximum(area + areas - intersection, 1e-12)
+    return iou
 
 
 def _decay(iou: np.ndarray, params: SoftNmsParams) -> np.ndarray:
@@ -57,9 +71,11 @@ def soft_nms(
     boxes_xyxy: np.ndarray,
     scores: np.ndarray,
     class_ids: np.ndarray,
-    params: SoftNmsParams = SoftNmsParams(),
+    params: SoftNmsParams | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """boxes (M, 4) px, scores (M,), class ids (M,) -> (kept indices (P,) best first, their decayed scores (P,))."""
+    """boxes (M, 4) px, scores (M,), class ids (M,) -> (kept indices (P,) best first, their
+    decayed scores (P,)); params None: the defaults."""
+    params = params or SoftNmsParams()
     boxes = np.asarray(boxes_xyxy, dtype=np.float64).reshape(-1, 4)
     current = np.asarray(scores, dtype=np.float64).copy()
     classes = np.asarray(class_ids)

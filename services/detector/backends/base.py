@@ -10,18 +10,21 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from functools import cached_property
+from pathlib import Path
 
 import numpy as np
 
-from ..model_file import ModelMetadata
+from ..model_metadata import ModelMetadata
 from ..network.decode import Candidates, decode
 from ..network.layout import anchor_points
 
 
 class Backend(ABC):
-    """One loaded model. Subclasses set `metadata` (class and keypoint names, input size, network spec)."""
+    """One loaded model. Subclasses set `weights_path` (the model file) and `metadata` (class and
+    keypoint names, input size, network spec)."""
 
     name: str = "backend"
+    weights_path: Path
     metadata: ModelMetadata
     head_keypoints: bool = True
     """False after set_head_keypoints(False) took: the raw keypoint channels are zeros."""

@@ -1,7 +1,8 @@
 """Detector: frames in, proto Detections out.
 
 letterbox → backend forward → decode → Soft-NMS → inverse letterbox → (optionally) the keypoint
-refiner on each surviving box; only the forward pass (and reading its raw output) differs between backends.
+refiner on each surviving box; only the forward pass (and reading its raw output) differs between
+backends.
 """
 
 from __future__ import annotations
@@ -16,27 +17,45 @@ from fleetsight.proto.messages import Detection
 
 from ..network.decode import Candidates
 from ..network.letterbox import LetterboxTransform, letterbox, to_network_batch
+from ..settings import NetworkDetectorSettings
 from ..softnms import SoftNmsParams, soft_nms
 from .base import Backend
 
-if TYPE_CHECKING:  # the refiner needs torch; an ONNX-only detector does not import it
+if TYPE_CHECKING:  # annotations only: a detector without the refiner does not load it
     from ..refiner.refine import KeypointRefiner, RefinedKeypoints
+
+
+_DEFAULTS = NetworkDetectorSettings()  # the settings write each default once
 
 
 @dataclass(frozen=True)
 class DetectorParams:
     """candidate_score_threshold: decode keeps anchors scoring at least this (before Soft-NMS);
-    max_candidates: best-scoring candidates handed to Soft-NMS (its cost is quadratic in them)."""
+    max_candidates: best-scoring candidates handed to Soft-NMS (its cost is quadratic in them).
+    Defaults: the detector settings' (settings.py)."""
 
-    candidate_score_threshold: float = 0.1
-    max_candidates: int = 300
+    candidate_score_threshold: float = _DEFAULTS.candidate_score_threshold
+    max_candidates: int = _DEFAULTS.max_candidates
     soft_nms: SoftNmsParams = field(default_factory=SoftNmsParams)
-    embeddings: bool = True
-    refined_duplicate_iou: float = 0.7
-    """After the refiner: boxes of the same refined class overlapping this much are one robot (Soft-NMS
-    is class-aware on the one-stage classes, so a robot seen as two classes kept two boxes)."""
-    keypoint_rescoring: bool = True
-    """After the refiner: score = box score x mean confidence of the keypoints it sees (FrameDetections.refined)."""
+    embeddings: bool = _DEFAULTS.embeddings
+    refined_duplicate_iou: float = _DEFAULTS.refined_duplicate_iou
+    """After the refiner: boxes of the same refined class overlapping this much are one robot
+    (Soft-NMS is class-aware on the one-stage classes, so a robot seen as two classes kept two
+    boxes)."""
+    keypoint_rescoring: bool = _DEFAULTS.keypoint_rescoring
+    """After the refiner: score = box score x mean confidence of the keypoints it sees
+    (FrameDetections.refined)."""
+
+    @classmethod
+    def from_settings(cls, settings: NetworkDetectorSettings) -> DetectorParams:
+        return cls(
+            candidate_score_threshold=settings.candidate_score_threshold,
+            max_candidates=settings.max_candidates,
+            soft_nms=SoftNmsParams.from_settings(settings),
+            embeddings=settings.embeddings,
+            refined_duplicate_iou=settings.refined_duplicate_iou,
+            keypoint_rescoring=settings.keypoint_rescoring,
+        )
 
 
 class Detector:
@@ -72,7 +91,7 @@ class Detector:
                 f.refined(r, self.params.keypoint_rescoring).without_duplicates(
                     self.params.refined_duplicate_iou
                 )
-                for f, r in zip(found, refined)
+                for f, r in zip(found, refined, strict=True)
             ]
         return [self._to_messages(f) for f in found]
 
@@ -143,15 +162,14 @@ class Detector:
         ]
 
 
-SEEN_KEYPOINT_CONFIDENCE = (
-    0.2  # a refined keypoint above this counts towards its detection's keypoint quality
-)
+SEEN_KEYPOINT_CONFIDENCE = 0.2
+"""A refined keypoint above this counts towards its detection's keypoint quality."""
 
 
 @dataclass(frozen=True)
 class FrameDetections:
-    """One frame's survivors in frame pixels: boxes (M, 4), scores (M,), class_ids (M,), keypoints (M, K, 3)
-    x, y, confidence; embeddings (M, E)."""
+    """One frame's survivors in frame pixels: boxes (M, 4), scores (M,), class_ids (M,), keypoints
+    (M, K, 3) x, y, confidence; embeddings (M, E)."""
 
     boxes_xyxy: np.ndarray
     scores: np.ndarray

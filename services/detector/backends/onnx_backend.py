@@ -20,7 +20,7 @@ from fleetsight.common.errors import ModelError
 from fleetsight.common.settings import StrictModel
 from fleetsight.robots.registry import RobotRegistry, load_registry
 
-from ..model_file import FORMAT_VERSION, ModelMetadata, check_registry
+from ..model_metadata import FORMAT_VERSION, ModelMetadata, check_registry
 from .base import Backend
 
 M = TypeVar("M", bound=StrictModel)

@@ -10,7 +10,8 @@ import torch
 from fleetsight.common.errors import ModelError
 from fleetsight.robots.registry import RobotRegistry, load_registry
 
-from ..model_file import DEFAULT_WEIGHTS_PATH, load_model_file
+from ..model_file import load_model_file
+from ..model_metadata import DEFAULT_WEIGHTS_PATH
 from .base import Backend
 
 

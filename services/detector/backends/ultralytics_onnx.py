@@ -16,9 +16,9 @@ from pydantic import Field
 
 from fleetsight.common.errors import ModelError
 
-from ..model_file import ModelMetadata
+from ..model_metadata import ModelMetadata
 from ..network.decode import Candidates
-from ..network.model import NetworkSpec
+from ..network.spec import NetworkSpec
 from .base import Backend
 from .onnx_backend import open_onnx_session, run_session, session_input_shape
 from .ultralytics_map import (

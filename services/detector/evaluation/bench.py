@@ -1,11 +1,10 @@
 """`fleetsight bench detector`: milliseconds per camera frame, pre- and post-processing included.
 
-A run times `Detector.detect([frame])` (letterbox, forward, decode, Soft-NMS, inverse mapping, and the
-keypoint refiner on every detected robot where it runs)
-on one arena frame per camera size (640×480 and 1920×1080, evaluation seed 10000, 5 robots), after
-warm-up, and reports the median and 90th percentile over the timed calls (at most --iterations,
-stopping early once --seconds of timed calls have passed, so a slow model on a loaded host does
-not hold the bench for minutes).
+A run times `Detector.detect([frame])` (letterbox, forward, decode, Soft-NMS, inverse mapping, and
+the keypoint refiner on every detected robot where it runs) on one arena frame per camera size
+(640×480 and 1920×1080, evaluation seed 10000, 5 robots), after warm-up, and reports the median and
+90th percentile over the timed calls (at most --iterations, stopping early once --seconds of timed
+calls have passed, so a slow model on a loaded host does not hold the bench for minutes).
 """
 
 from __future__ import annotations
@@ -56,6 +55,16 @@ class BenchRun:
         }
 
 
+@dataclass(frozen=True)
+class BenchTiming:
+    """Per run: at most `iterations` timed calls after `warmup` untimed ones, stopping early (after
+    at least MIN_ITERATIONS) once `budget_s` seconds of timed calls have passed."""
+
+    iterations: int
+    warmup: int
+    budget_s: float = float("inf")
+
+
 def bench_frames(seed: int = BENCH_SEED) -> dict[str, np.ndarray]:
     """One rendered BGR frame per camera size name ("640x480", "1920x1080")."""
     frames = {}
@@ -100,15 +109,13 @@ def bench_run(
     frame_name: str,
     frame_bgr: np.ndarray,
     threads: int,
-    iterations: int,
-    warmup: int,
-    budget_s: float,
+    timing: BenchTiming,
 ) -> BenchRun:
-    timings = time_detector(detector, frame_bgr, iterations, warmup, budget_s)
+    """One row of the bench: `detector` timed on one frame (`threads` is reported, not set)."""
+    timings = time_detector(detector, frame_bgr, timing.iterations, timing.warmup, timing.budget_s)
     height, width = detector.backend.input_size
-    runtime = (
-        "torch" if detector.backend.name == "torch" else "onnx"
-    )  # Ultralytics files run on ONNX Runtime too
+    # Ultralytics files run on ONNX Runtime too.
+    runtime = "torch" if detector.backend.name == "torch" else "onnx"
     model_format = "ultralytics" if detector.backend.name == "ultralytics_onnx" else "fleetsight"
     detections = len(detector.detect([frame_bgr])[0])  # how many robots the refiner's time covers
     return BenchRun(
@@ -128,7 +135,8 @@ def bench_run(
 
 def markdown_table(runs: list[BenchRun]) -> str:
     lines = [
-        "| model | backend | format | frame | input (W×H) | threads | refiner (robots) | median ms | p90 ms |",
+        "| model | backend | format | frame | input (W×H) | threads | refiner (robots) | median ms "
+        "| p90 ms |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     lines += [

@@ -17,7 +17,8 @@ import torch
 from torch import nn
 
 from ..network.layout import anchor_points
-from ..network.model import KeypointNet, NetworkSpec
+from ..network.model import KeypointNet
+from ..network.spec import NetworkSpec
 from ..train.losses import decode_torch
 
 LABEL = "yolo-n-pose-like architecture, random weights"

@@ -23,7 +23,8 @@ from tqdm import tqdm
 from fleetsight.common.errors import ConfigError
 from fleetsight.robots.registry import load_registry
 
-from ..model_file import ModelMetadata, TrainingRecord, load_model_file, save_model_file
+from ..model_file import load_model_file, save_model_file
+from ..model_metadata import ModelMetadata, TrainingRecord
 from ..network.layout import anchor_points, check_input_size
 from ..train.batches import SequencePool, build_batch
 from ..train.loop import fill_pool, optimise, set_warmup_cosine_rate

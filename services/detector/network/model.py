@@ -10,40 +10,11 @@ from __future__ import annotations
 import math
 
 import torch
-from pydantic import Field
 from torch import nn
 
-from fleetsight.common.settings import StrictModel
-
 from .blocks import SPPF, C2f, ConvBnAct
-from .layout import STRIDES, HeadLayout
-
-NANO_CHANNELS = (16, 32, 64, 128, 256)
-
-
-class NetworkSpec(StrictModel):
-    """Everything needed to rebuild the network; stored in the weights file."""
-
-    num_classes: int = Field(ge=1)
-    num_keypoints: int = Field(ge=1)
-    embedding_dim: int = Field(64, ge=1)
-    width: float = Field(0.5, gt=0.0, le=4.0, description="channel multiplier over YOLOv8-nano")
-    repeats: tuple[int, int, int, int] = Field(
-        (1, 1, 1, 1), description="C2f repeats at strides 4, 8, 16, 32"
-    )
-
-    @property
-    def layout(self) -> HeadLayout:
-        return HeadLayout(self.num_classes, self.num_keypoints, self.embedding_dim)
-
-    def channels(self) -> tuple[int, ...]:
-        return tuple(max(8, int(round(c * self.width / 8)) * 8) for c in NANO_CHANNELS)
-
-
-PRESETS: dict[str, dict[str, object]] = {
-    "small": {"width": 0.5, "repeats": (1, 1, 1, 1)},
-    "large": {"width": 1.0, "repeats": (1, 2, 2, 1)},
-}
+from .layout import STRIDES
+from .spec import NetworkSpec
 
 
 class Backbone(nn.Module):

@@ -15,30 +15,10 @@ from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
-from pydantic import Field
 from torch import nn
 
-from fleetsight.common.settings import StrictModel
-
 from ..network.blocks import C2f, ConvBnAct
-
-OUTPUT_STRIDE = 4
-
-
-class RefinerSpec(StrictModel):
-    """Everything needed to rebuild the refiner; stored in its weights file."""
-
-    num_classes: int = Field(ge=1)
-    num_keypoints: int = Field(ge=1)
-    crop_size: int = Field(96, ge=32, description="crop side in pixels (a multiple of 16)")
-    expand: float = Field(1.25, gt=1.0, description="crop side / the box's longer side")
-    channels: tuple[int, int, int, int] = Field(
-        (16, 32, 64, 128), description="encoder widths, strides 2-16"
-    )
-
-    @property
-    def heatmap_size(self) -> int:
-        return self.crop_size // OUTPUT_STRIDE
+from .spec import RefinerSpec
 
 
 @dataclass(frozen=True)

@@ -1,94 +1,40 @@
-"""The refiner under ONNX Runtime: export from the .pt weights, and the runtime reading the export.
+"""The refiner under ONNX Runtime: the runtime reading its export (no torch).
 
-The export's graph maps crops (B, 3, S, S) to four outputs named as RawRefinerOutput's fields; the
-RefinerMetadata JSON sits in the ONNX metadata_props, so the file alone says what it was trained for.
+The export (export_onnx.py::export_refiner_onnx) maps crops (B, 3, S, S) to four outputs named as
+RawRefinerOutput's fields; the RefinerMetadata JSON sits in the ONNX metadata_props, so the file
+alone says what it was trained for.
 """
 
 from __future__ import annotations
 
-import json
-import warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from fleetsight.common.errors import ModelError
-from fleetsight.robots.registry import RobotRegistry, load_registry
+from fleetsight.robots.registry import RobotRegistry
 
 from ..backends.onnx_backend import FORMAT_KEY, metadata_from_properties, open_onnx_session
-from ..export_onnx import OPSET, set_metadata
-from ..model_file import check_registry
-from .model_file import REFINER_FORMAT, REFINER_FORMAT_VERSION, RefinerMetadata, load_refiner_file
-from .network import RefinerNet
-from .refine import RawRefinerOutput
+from ..model_metadata import check_registry
+from .metadata import REFINER_FORMAT, REFINER_FORMAT_VERSION, RefinerMetadata
+from .spec import RawRefinerOutput
 
 if TYPE_CHECKING:
     from onnxruntime import InferenceSession
 
 METADATA_KEY = "fleetsight.refiner_metadata"
-ONNX_REFINER_NAME = (
-    "keypoint_refiner.onnx"  # beside the detector's ONNX export, where the onnx backend looks
-)
+ONNX_REFINER_NAME = "keypoint_refiner.onnx"
+"""Its file name beside the detector's ONNX export, where the onnx backend looks for it."""
 OUTPUT_NAMES = ("heatmaps", "offsets", "class_logits", "visibility_logits")
-
-
-class _TupleOutputs(torch.nn.Module):
-    def __init__(self, network: RefinerNet) -> None:
-        super().__init__()
-        self.network = network
-
-    def forward(self, crops: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        output = self.network(crops)
-        return output.heatmaps, output.offsets, output.class_logits, output.visibility_logits
-
-
-def export_refiner_onnx(
-    weights_path: Path, out_path: Path, registry: RobotRegistry | None = None
-) -> float:
-    """Write the ONNX twin of a refiner weights file; returns max |ONNX − torch| on a random batch."""
-    import onnx
-
-    registry = registry or load_registry()
-    network, metadata = load_refiner_file(weights_path, registry)
-    size = metadata.network.crop_size
-    example = torch.rand(2, 3, size, size, generator=torch.Generator().manual_seed(0))
-    with torch.inference_mode():
-        expected = network(example).heatmaps.numpy()
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = out_path.with_suffix(out_path.suffix + ".partial")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
-        # eval(): the exporter restores the wrapper's mode afterwards, and a new Module starts in train mode.
-        torch.onnx.export(
-            _TupleOutputs(network).eval(),
-            (example,),
-            str(temporary),
-            dynamo=False,
-            opset_version=OPSET,
-            input_names=["crops"],
-            output_names=list(OUTPUT_NAMES),
-            dynamic_axes={name: {0: "batch"} for name in ("crops", *OUTPUT_NAMES)},
-        )
-    model = onnx.load(str(temporary))
-    set_metadata(
-        model,
-        {FORMAT_KEY: REFINER_FORMAT, METADATA_KEY: json.dumps(metadata.model_dump(mode="json"))},
-    )
-    onnx.save(model, str(temporary))
-    temporary.replace(out_path)
-    actual = OnnxRefinerRuntime(out_path, registry).forward(example.numpy()).heatmaps
-    return float(np.abs(actual - expected).max())
 
 
 class OnnxRefinerRuntime:
     """threads > 1: a batch of several crops is split across that many threads, each running whole
     crops on one core. The crops are independent, and ONNX Runtime's intra-op threads share each
-    small convolution only ~80 % efficiently: measured here, 6 crops 8.9 ms on 2 intra-op threads,
-    7.2 ms as two 3-crop runs side by side (docs/detector.md). A single crop still uses the
-    intra-op threads."""
+    small convolution less efficiently than whole crops share the cores (docs/detector.md, "Speed").
+    A single crop still uses the intra-op threads."""
 
     def __init__(self, path: Path, registry: RobotRegistry, threads: int | None = None) -> None:
         self.path = path
@@ -99,7 +45,7 @@ class OnnxRefinerRuntime:
                 f"refiner model {path}: not a FleetSight refiner export (metadata {FORMAT_KEY!r} is "
                 f"{properties.get(FORMAT_KEY)!r})"
             )
-        self.metadata = metadata_from_properties(
+        self.metadata: RefinerMetadata = metadata_from_properties(
             path, properties, METADATA_KEY, RefinerMetadata, REFINER_FORMAT_VERSION, "refiner model"
         )
         check_registry(path, self.metadata, registry, "refiner model")

@@ -1,9 +1,9 @@
 """KeypointRefiner: detection boxes in, precise keypoints and class probabilities out (frame pixels).
 
-Per box: cut the crop (crops.py), run RefinerNet (torch, from the .pt weights, or ONNX Runtime,
-from their export: the file's suffix decides), read each keypoint from its heatmap peak and the
-peak's neighbours, each voting for its cell plus the sub-cell offset there (decode_heatmaps), map
-back through the crop window. A keypoint's confidence is its heatmap peak probability: high where
+Per box: cut the crop (crops.py), run the refiner network through its runtime (runtime.py: torch
+from the .pt weights, or ONNX Runtime from their export; the file's suffix decides), read each
+keypoint from its heatmap peak and the peak's neighbours, each voting for its cell plus the
+sub-cell offset there (decode_heatmaps), map back through the crop window. A keypoint's confidence is its heatmap peak probability: high where
 the network sees the keypoint, low where it only guesses (occluded).
 
 With flip_test the mirrored crop is read too (test-time augmentation): its keypoints are mirrored
@@ -19,13 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
+from fleetsight.robots.mirror import mirror_index
 from fleetsight.robots.registry import RobotRegistry, load_registry
 
 from ..network.letterbox import to_network_batch
 from .crops import crop_window, cut_crop
-from .model_file import DEFAULT_REFINER_PATH
-from .network import OUTPUT_STRIDE
-from .targets import mirror_index
+from .metadata import DEFAULT_REFINER_PATH
+from .runtime import RefinerRuntime, open_refiner_runtime
+from .spec import OUTPUT_STRIDE, RawRefinerOutput
 
 
 @dataclass(frozen=True)
@@ -36,25 +37,13 @@ class RefinedKeypoints:
     class_probabilities: np.ndarray
 
 
-@dataclass(frozen=True)
-class RawRefinerOutput:
-    """numpy twin of RefinerOutput: heatmaps (B, K, H, W), offsets (B, K, 2, H, W), class logits (B, C),
-    visibility logits (B, K)."""
-
-    heatmaps: np.ndarray
-    offsets: np.ndarray
-    class_logits: np.ndarray
-    visibility_logits: np.ndarray
-
-
 def _sigmoid(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + np.tanh(0.5 * x))
 
 
 PEAK_TEMPERATURE = 0.75
 """Logit temperature of the peak-neighbourhood vote (decode_heatmaps); chosen on tuning seeds
-(docs/detector.md): keypoint AP at 1.5 m on seeds 1-3 0.817 -> 0.831 with the flip test, 0.795 ->
-0.819 without; seeds 4-6 and 2.5 m alike."""
+(docs/detector.md, the table of temperatures)."""
 
 
 def decode_heatmaps(
@@ -102,32 +91,36 @@ def _softmax(logits: np.ndarray) -> np.ndarray:
 
 
 class KeypointRefiner:
-    """Loads the refiner (the shipped .pt by default; an .onnx export runs under ONNX Runtime) and
-    refuses a missing or mismatched file at construction. flip_test (on, as in the service): also
-    read each crop mirrored (module doc)."""
+    """Reads keypoints through an injected runtime (runtime.py); `from_file` opens one from a model
+    file. flip_test (on, as in the service): also read each crop mirrored (module doc)."""
 
     def __init__(
         self,
+        runtime: RefinerRuntime,
+        registry: RobotRegistry | None = None,
+        flip_test: bool = True,
+    ) -> None:
+        self._runtime = runtime
+        self.weights_path = runtime.path
+        self.flip_test = flip_test
+        self._mirror = mirror_index(registry or load_registry())  # (C, K)
+        self.metadata = runtime.metadata
+        self.spec = self.metadata.network
+
+    @classmethod
+    def from_file(
+        cls,
         weights_path: str | Path | None = None,
         registry: RobotRegistry | None = None,
         device: str = "cpu",
         threads: int | None = None,
         flip_test: bool = True,
-    ) -> None:
-        self.weights_path = Path(weights_path) if weights_path is not None else DEFAULT_REFINER_PATH
+    ) -> KeypointRefiner:
+        """The refiner in `weights_path` (None: the shipped .pt; an .onnx export runs under ONNX
+        Runtime); a missing or mismatched file is refused here."""
+        path = Path(weights_path) if weights_path is not None else DEFAULT_REFINER_PATH
         registry = registry or load_registry()
-        self.flip_test = flip_test
-        self._mirror = mirror_index(registry)  # (C, K)
-        if self.weights_path.suffix == ".onnx":
-            from .onnx_refiner import OnnxRefinerRuntime
-
-            self._runtime = OnnxRefinerRuntime(self.weights_path, registry, threads)
-        else:
-            from .torch_refiner import TorchRefinerRuntime
-
-            self._runtime = TorchRefinerRuntime(self.weights_path, registry, device)
-        self.metadata = self._runtime.metadata
-        self.spec = self.metadata.network
+        return cls(open_refiner_runtime(path, registry, device, threads), registry, flip_test)
 
     @property
     def class_names(self) -> list[str]:
@@ -138,7 +131,7 @@ class KeypointRefiner:
     ) -> list[RefinedKeypoints]:
         """Per image, its boxes (M, 4) frame px -> their refined keypoints; one forward for all boxes."""
         windows, crops, owners = [], [], []
-        for index, (image, boxes) in enumerate(zip(images_bgr, boxes_xyxy)):
+        for index, (image, boxes) in enumerate(zip(images_bgr, boxes_xyxy, strict=True)):
             for box in np.asarray(boxes, dtype=np.float64).reshape(-1, 4):
                 window = crop_window(box, self.spec.crop_size, self.spec.expand)
                 windows.append(window)
@@ -155,7 +148,7 @@ class KeypointRefiner:
         crop_xy, confidence, classes = self._read(to_network_batch(readings))
         if self.flip_test:
             crop_xy, confidence, classes = self._merge_mirror_reading(crop_xy, confidence, classes)
-        frame_xy = np.stack([w.to_frame(xy) for w, xy in zip(windows, crop_xy)])
+        frame_xy = np.stack([w.to_frame(xy) for w, xy in zip(windows, crop_xy, strict=True)])
         keypoints = np.concatenate([frame_xy, confidence[..., None]], axis=2)
         owner = np.array(owners)
         return [

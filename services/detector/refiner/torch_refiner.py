@@ -11,7 +11,7 @@ from fleetsight.common.errors import ModelError
 from fleetsight.robots.registry import RobotRegistry
 
 from .model_file import load_refiner_file
-from .refine import RawRefinerOutput
+from .spec import RawRefinerOutput
 
 
 class TorchRefinerRuntime:
@@ -20,6 +20,7 @@ class TorchRefinerRuntime:
             raise ModelError(
                 f"device {device!r} asked for, but this torch build sees no CUDA device"
             )
+        self.path = path
         self.network, self.metadata = load_refiner_file(path, registry)
         self.device = torch.device(device)
         self.network.to(self.device)

@@ -22,9 +22,11 @@ from tqdm import tqdm
 from fleetsight.common.errors import ConfigError
 from fleetsight.robots.registry import load_registry
 
-from ..model_file import TrainingRecord, metadata_for_registry, save_model_file
+from ..model_file import save_model_file
+from ..model_metadata import TrainingRecord, metadata_for_registry
 from ..network.layout import anchor_points, check_input_size
-from ..network.model import PRESETS, KeypointNet, NetworkSpec
+from ..network.model import KeypointNet
+from ..network.spec import PRESETS, NetworkSpec
 from .batches import SequencePool, build_batch
 from .losses import DetectionLoss
 from .scenes import BackgroundRenderer

@@ -123,13 +123,12 @@ def main(argv: list[str] | None = None) -> int:
         "--threads", type=int, default=1, help="torch threads (1 is fastest on a busy 2-core host)"
     )
     arguments = parser.parse_args(argv)
+    from ..backends.loading import RefinerOption, detector_for
     from ..backends.torch_backend import TorchBackend
-    from ..evaluation.model_loading import detector_for
 
+    refiner = RefinerOption(False if arguments.no_refiner else None, arguments.refiner)
     detector = detector_for(
-        TorchBackend(arguments.weights, threads=arguments.threads),
-        refiner=False if arguments.no_refiner else None,
-        refiner_path=arguments.refiner,
+        TorchBackend(arguments.weights, threads=arguments.threads), None, refiner
     )
     report = evaluate(
         detector,

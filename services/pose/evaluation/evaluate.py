@@ -91,7 +91,7 @@ def evaluate_pose(
 def shipped_detector_source(model: Path | None = None) -> DetectorKeypointSource:
     """The detector as the detector service runs it by default (torch, one thread, refiner on)."""
     from fleetsight.detector.backends.torch_backend import TorchBackend
-    from fleetsight.detector.evaluation.model_loading import detector_for
+    from fleetsight.detector.backends.loading import detector_for
 
     detector = detector_for(TorchBackend(model, threads=1))
     return DetectorKeypointSource(lambda image: detector.detect([image])[0])

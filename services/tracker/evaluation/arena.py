@@ -76,7 +76,7 @@ class PerceptionChain:
     def __init__(self, arena, model_path: str | None = None) -> None:
         from fleetsight.camera.sources.sim import calibration_of
         from fleetsight.detector.backends.torch_backend import TorchBackend
-        from fleetsight.detector.evaluation.model_loading import detector_for
+        from fleetsight.detector.backends.loading import detector_for
         from fleetsight.pose.pnp_ft import PnPFT
 
         # One thread: two contend with the rendering on a 2-core machine (measured 40 ms against

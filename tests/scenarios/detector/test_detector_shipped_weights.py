@@ -18,17 +18,11 @@ from fleetsight.arena import Arena, require_evaluation_seed
 from fleetsight.common.errors import InvalidMessage
 from fleetsight.detector.backends.detector import Detector
 from fleetsight.detector.backends.torch_backend import TorchBackend
-from fleetsight.detector.model_file import (
-    DEFAULT_WEIGHTS_PATH,
-    metadata_for_registry,
-    save_model_file,
-)
+from fleetsight.detector.model_file import save_model_file
+from fleetsight.detector.model_metadata import DEFAULT_WEIGHTS_PATH, metadata_for_registry
 from fleetsight.detector.network.model import KeypointNet
-from fleetsight.detector.refiner.model_file import (
-    DEFAULT_REFINER_PATH,
-    refiner_metadata,
-    save_refiner_file,
-)
+from fleetsight.detector.refiner.metadata import DEFAULT_REFINER_PATH, refiner_metadata
+from fleetsight.detector.refiner.model_file import save_refiner_file
 from fleetsight.detector.refiner.network import RefinerNet
 from fleetsight.detector.refiner.refine import KeypointRefiner
 from fleetsight.detector.train.validation import score_frame
@@ -59,7 +53,7 @@ def frames() -> list[tuple[np.ndarray, object]]:
 @pytest.fixture(scope="module")
 def shipped() -> Detector:
     assert WEIGHTS.is_file() and REFINER.is_file(), f"shipped weights missing: {WEIGHTS}, {REFINER}"
-    return Detector(TorchBackend(WEIGHTS), refiner=KeypointRefiner(REFINER))
+    return Detector(TorchBackend(WEIGHTS), refiner=KeypointRefiner.from_file(REFINER))
 
 
 def _accuracy(detector: Detector, frames) -> tuple[float, float]:
@@ -92,17 +86,17 @@ def test_the_accuracy_check_fails_for_a_random_keypoint_network(tmp_path, frames
         KeypointNet(spec),
         metadata_for_registry(registry, *reference.input_size, spec),
     )
-    assert not _passes(Detector(TorchBackend(path), refiner=KeypointRefiner(REFINER)), frames)
+    assert not _passes(Detector(TorchBackend(path), refiner=KeypointRefiner.from_file(REFINER)), frames)
 
 
 def test_the_accuracy_check_fails_for_a_random_refiner(tmp_path, frames):
     registry = load_registry()
-    spec = KeypointRefiner(REFINER).spec
+    spec = KeypointRefiner.from_file(REFINER).spec
     torch.manual_seed(2)
     path = save_refiner_file(
         tmp_path / "random_refiner.pt", RefinerNet(spec), refiner_metadata(registry, spec)
     )
-    assert not _passes(Detector(TorchBackend(WEIGHTS), refiner=KeypointRefiner(path)), frames)
+    assert not _passes(Detector(TorchBackend(WEIGHTS), refiner=KeypointRefiner.from_file(path)), frames)
 
 
 def test_detections_follow_the_wire_contract(shipped, frames):

@@ -8,8 +8,10 @@ import pytest
 import torch
 
 from fleetsight.common.errors import ModelError
-from fleetsight.detector.model_file import load_model_file, metadata_for_registry, save_model_file
-from fleetsight.detector.network.model import KeypointNet, NetworkSpec
+from fleetsight.detector.model_file import load_model_file, save_model_file
+from fleetsight.detector.model_metadata import metadata_for_registry
+from fleetsight.detector.network.model import KeypointNet
+from fleetsight.detector.network.spec import NetworkSpec
 from fleetsight.robots.registry import load_registry
 
 REGISTRY = load_registry()

@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from fleetsight.detector.network.layout import anchor_points
-from fleetsight.detector.network.model import PRESETS, KeypointNet, NetworkSpec
+from fleetsight.detector.network.model import KeypointNet
+from fleetsight.detector.network.spec import PRESETS, NetworkSpec
 from fleetsight.detector.train.assign import TaskAlignedAssigner
 from fleetsight.detector.train.geometry import complete_iou, pairwise_box_iou
 

@@ -4,29 +4,25 @@ and the Detector hands its boxes to the refiner."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
 
 from fleetsight.common.errors import ModelError
-from fleetsight.detector.backends.detector import Detector, DetectorParams, FrameDetections
+from fleetsight.detector.backends.detector import Detector, FrameDetections
 from fleetsight.detector.backends.torch_backend import TorchBackend
 from fleetsight.detector.refiner.crops import crop_window, cut_crop
-from fleetsight.detector.refiner.loss import RefinerLoss, gaussian_targets, keypoint_cells
-from fleetsight.detector.refiner.model_file import (
-    load_refiner_file,
-    refiner_metadata,
-    save_refiner_file,
-)
-from fleetsight.detector.refiner.network import OUTPUT_STRIDE, RefinerNet, RefinerSpec
-from fleetsight.detector.refiner.refine import (
-    KeypointRefiner,
-    RawRefinerOutput,
-    RefinedKeypoints,
-    decode_heatmaps,
-)
-from fleetsight.detector.refiner.targets import frame_crops, mirror_index, mirror_name, stack_crops
+from fleetsight.detector.refiner.metadata import refiner_metadata
+from fleetsight.detector.refiner.model_file import load_refiner_file, save_refiner_file
+from fleetsight.detector.refiner.network import RefinerNet
+from fleetsight.detector.refiner.refine import KeypointRefiner, RefinedKeypoints, decode_heatmaps
+from fleetsight.detector.refiner.spec import OUTPUT_STRIDE, RawRefinerOutput, RefinerSpec
+from fleetsight.detector.train.refiner_crops import frame_crops, stack_crops
+from fleetsight.detector.train.refiner_loss import RefinerLoss, gaussian_targets, keypoint_cells
 from fleetsight.detector.train.scenes import RenderedFrame
+from fleetsight.robots.mirror import mirror_index, mirror_name
 from fleetsight.robots.registry import load_registry
 
 REGISTRY = load_registry()
@@ -205,7 +201,7 @@ def test_refiner_file_round_trip_and_refusals(refiner_file, tmp_path):
     with pytest.raises(ModelError, match="file not found"):
         load_refiner_file(tmp_path / "none.pt", REGISTRY)
     with pytest.raises(ModelError, match="format 'fleetsight.detector.keypointnet'"):
-        from fleetsight.detector.model_file import DEFAULT_WEIGHTS_PATH
+        from fleetsight.detector.model_metadata import DEFAULT_WEIGHTS_PATH
 
         load_refiner_file(DEFAULT_WEIGHTS_PATH, REGISTRY)
     archive = torch.load(refiner_file, weights_only=True)
@@ -215,45 +211,66 @@ def test_refiner_file_round_trip_and_refusals(refiner_file, tmp_path):
         load_refiner_file(tmp_path / "renamed.pt", REGISTRY)
 
 
-def test_the_detector_publishes_the_refiners_keypoints_and_class(refiner_file):
+class _FixedReader:
+    """A stand-in refiner runtime: every keypoint at crop pixel FIXED_CROP_XY, sure of it, class 2."""
+
+    path = Path("fixed-reader")
+    metadata = refiner_metadata(REGISTRY, SPEC)
+    FIXED_CROP_XY = (38.0, 21.0)  # cell (9, 5) + offset (0.5, 0.25), times the stride 4
+
+    def forward(self, crops: np.ndarray) -> RawRefinerOutput:
+        batch, cells = len(crops), SPEC.heatmap_size
+        heatmaps = np.full((batch, 22, cells, cells), -10.0)
+        heatmaps[:, :, 5, 9] = 10.0
+        offsets = np.zeros((batch, 22, 2, cells, cells))
+        offsets[:, :, :, 5, 9] = [0.5, 0.25]
+        class_logits = np.tile([0.0, 0.0, 10.0], (batch, 1))
+        return RawRefinerOutput(heatmaps, offsets, class_logits, np.zeros((batch, 22)))
+
+
+def test_the_detector_publishes_the_refiners_keypoints_and_class():
     from fleetsight.arena import Arena
 
     image, _, _ = Arena.from_config({"seed": 3, "motion": {"robots": 4}}).render(0)
-    refiner = KeypointRefiner(refiner_file)
-    # A random refiner sees no keypoint: rescoring would drop every box (tested below).
-    params = DetectorParams(keypoint_rescoring=False)
-    messages = Detector(TorchBackend(threads=1), params, refiner=refiner).detect([image])[0]
+    refiner = KeypointRefiner(_FixedReader(), REGISTRY, flip_test=False)
+    messages = Detector(TorchBackend(threads=1), refiner=refiner).detect([image])[0]
     assert messages, "the shipped detector found no robot to refine"
-    (expected,) = refiner.refine([image], [np.array([m.box_xyxy for m in messages])])
-    assert np.allclose([m.keypoints for m in messages], expected.keypoints, atol=1e-6)
-    assert [m.class_id for m in messages] == expected.class_probabilities.argmax(axis=1).tolist()
-    assert [m.class_name for m in messages] == [
-        REGISTRY.class_names[c] for c in expected.class_probabilities.argmax(axis=1)
-    ]
+    for message in messages:
+        # The crop is the box's centre, side 1.25 x its longer side, resampled to 64 px (SPEC).
+        x1, y1, x2, y2 = message.box_xyxy
+        side = 1.25 * max(x2 - x1, y2 - y1)
+        origin = np.array([(x1 + x2 - side) / 2, (y1 + y2 - side) / 2])
+        expected_xy = origin + np.array(_FixedReader.FIXED_CROP_XY) * side / 64
+        keypoints = np.array(message.keypoints)
+        assert keypoints.shape == (22, 3)
+        np.testing.assert_allclose(keypoints[:, :2], np.tile(expected_xy, (22, 1)), atol=0.01)
+        np.testing.assert_allclose(keypoints[:, 2], 1 / (1 + np.exp(-10.0)), rtol=1e-6)
+        assert (message.class_id, message.class_name) == (2, REGISTRY.class_names[2])
 
 
 def test_a_refiner_for_other_classes_is_refused(refiner_file):
-    refiner = KeypointRefiner(refiner_file)
+    refiner = KeypointRefiner.from_file(refiner_file)
     refiner.metadata = refiner.metadata.model_copy(update={"class_names": ["x", "y", "z"]})
     with pytest.raises(ModelError, match="must match"):
         Detector(TorchBackend(threads=1), refiner=refiner)
 
 
 def test_the_onnx_export_refines_like_torch(refiner_file, tmp_path):
-    from fleetsight.detector.refiner.onnx_refiner import export_refiner_onnx
+    from fleetsight.detector.export_onnx import export_refiner_onnx
 
     difference = export_refiner_onnx(refiner_file, tmp_path / "refiner.onnx")
     assert difference < 1e-3
     image = np.random.default_rng(4).integers(0, 255, (480, 640, 3), dtype=np.uint8)
     boxes = np.array([[100.0, 80.0, 260.0, 200.0], [400.0, 300.0, 470.0, 350.0]])
-    (torch_result,) = KeypointRefiner(refiner_file).refine([image], [boxes])
-    (onnx_result,) = KeypointRefiner(tmp_path / "refiner.onnx", threads=1).refine([image], [boxes])
+    (torch_result,) = KeypointRefiner.from_file(refiner_file).refine([image], [boxes])
+    (onnx_result,) = KeypointRefiner.from_file(tmp_path / "refiner.onnx", threads=1).refine([image], [boxes])
     assert np.allclose(torch_result.keypoints, onnx_result.keypoints, atol=1e-3)
     assert np.allclose(torch_result.class_probabilities, onnx_result.class_probabilities, atol=1e-4)
 
 
 def test_crops_split_across_threads_read_as_in_one_run(refiner_file, tmp_path):
-    from fleetsight.detector.refiner.onnx_refiner import OnnxRefinerRuntime, export_refiner_onnx
+    from fleetsight.detector.export_onnx import export_refiner_onnx
+    from fleetsight.detector.refiner.onnx_refiner import OnnxRefinerRuntime
 
     export_refiner_onnx(refiner_file, tmp_path / "refiner.onnx")
     crops = np.random.default_rng(5).random(
@@ -273,11 +290,11 @@ def test_a_foreign_onnx_file_is_not_taken_for_a_refiner(tmp_path, refiner_file):
 
     detector_onnx = export_onnx(None, tmp_path / "detector.onnx").path
     with pytest.raises(ModelError, match="not a FleetSight refiner export"):
-        KeypointRefiner(detector_onnx)
+        KeypointRefiner.from_file(detector_onnx)
 
 
 def test_the_onnx_backend_without_a_refiner_export_beside_it_says_how_to_make_one(tmp_path):
-    from fleetsight.detector.evaluation.model_loading import detector_for, load_backend
+    from fleetsight.detector.backends.loading import RefinerOption, detector_for, load_backend
     from fleetsight.detector.export_onnx import export_onnx
 
     backend = load_backend(export_onnx(None, tmp_path / "detector.onnx").path, threads=1)
@@ -286,7 +303,7 @@ def test_the_onnx_backend_without_a_refiner_export_beside_it_says_how_to_make_on
         match=r"keypoint_refiner\.onnx: file not found; `fleetsight export detector --onnx`",
     ):
         detector_for(backend)
-    assert detector_for(backend, refiner=False).refiner is None
+    assert detector_for(backend, refiner=RefinerOption(enabled=False)).refiner is None
 
 
 def test_after_refinement_same_class_duplicates_are_one_robot():
@@ -309,7 +326,11 @@ def test_after_refinement_same_class_duplicates_are_one_robot():
 
 
 class _DotReader:
-    """A stand-in refiner runtime that 'sees' keypoint 0 at the brightest crop pixel and says class 1."""
+    """A stand-in refiner runtime that 'sees' keypoint 0 at the brightest crop pixel and says
+    class 1."""
+
+    path = Path("dot-reader")
+    metadata = refiner_metadata(REGISTRY, SPEC)
 
     def forward(self, crops: np.ndarray) -> RawRefinerOutput:
         batch, _, size, _ = crops.shape
@@ -325,14 +346,13 @@ class _DotReader:
         return RawRefinerOutput(heatmaps, offsets, class_logits, np.zeros((batch, 22)))
 
 
-def test_the_flip_test_mirrors_the_second_reading_back_onto_the_right_keypoint(refiner_file):
+def test_the_flip_test_mirrors_the_second_reading_back_onto_the_right_keypoint():
     image = _bright_dot((240, 320), x=157, y=121) // 2
     image[121, 157] = 255  # one brightest pixel: the crop's argmax is unique, its mirror too
     box = np.array(
         [[140.0, 105.0, 180.0, 135.0]]
     )  # enlarged into the crop: 1 crop px = 0.78 frame px
-    refiner = KeypointRefiner(refiner_file, flip_test=True)
-    refiner._runtime = _DotReader()
+    refiner = KeypointRefiner(_DotReader(), REGISTRY, flip_test=True)
     (refined,) = refiner.refine([image], [box])
     twin = mirror_index(REGISTRY)[1, 0]  # what keypoint 0 is called in the mirror image
     assert twin != 0
@@ -345,8 +365,7 @@ def test_the_flip_test_mirrors_the_second_reading_back_onto_the_right_keypoint(r
     )
     assert refined.keypoints[0, 0, 2] > 0.99 and refined.keypoints[0, twin, 2] > 0.99
     assert refined.class_probabilities[0].argmax() == 1
-    plain = KeypointRefiner(refiner_file, flip_test=False)
-    plain._runtime = _DotReader()
+    plain = KeypointRefiner(_DotReader(), REGISTRY, flip_test=False)
     assert plain.refine([image], [box])[0].keypoints[0, twin, 2] < 0.01, (
         "without the flip test only keypoint 0 is seen"
     )

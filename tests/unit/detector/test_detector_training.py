@@ -9,7 +9,8 @@ import torch
 
 from fleetsight.arena import ArenaConfig, SeedSplitError
 from fleetsight.detector.network.layout import anchor_points
-from fleetsight.detector.network.model import KeypointNet, NetworkSpec
+from fleetsight.detector.network.model import KeypointNet
+from fleetsight.detector.network.spec import NetworkSpec
 from fleetsight.detector.train.batches import build_batch
 from fleetsight.detector.train.loop import TrainConfig, Trainer
 from fleetsight.detector.train.losses import DetectionLoss

@@ -9,9 +9,11 @@ import pytest
 import torch
 
 from fleetsight.detector.evaluation.yolo_like import export_yolo_like_onnx
-from fleetsight.detector.export_onnx import export_onnx
-from fleetsight.detector.model_file import metadata_for_registry, save_model_file
-from fleetsight.detector.network.model import KeypointNet, NetworkSpec
+from fleetsight.detector.export_onnx import export_onnx, export_refiner_onnx
+from fleetsight.detector.model_file import save_model_file
+from fleetsight.detector.model_metadata import metadata_for_registry
+from fleetsight.detector.network.model import KeypointNet
+from fleetsight.detector.network.spec import NetworkSpec
 from fleetsight.robots.registry import load_registry
 
 TINY_INPUT = (64, 96)  # height, width: multiples of the largest stride (32)
@@ -33,8 +35,8 @@ def tiny_weights(tmp_path_factory) -> Path:
 def tiny_onnx(tiny_weights) -> Path:
     """The tiny net's ONNX export with the shipped refiner's export beside it, as `export detector --onnx`
     leaves them (the onnx backend looks for the refiner there)."""
-    from fleetsight.detector.refiner.model_file import DEFAULT_REFINER_PATH
-    from fleetsight.detector.refiner.onnx_refiner import ONNX_REFINER_NAME, export_refiner_onnx
+    from fleetsight.detector.refiner.metadata import DEFAULT_REFINER_PATH
+    from fleetsight.detector.refiner.onnx_refiner import ONNX_REFINER_NAME
 
     path = export_onnx(tiny_weights, tiny_weights.with_suffix(".onnx")).path
     export_refiner_onnx(DEFAULT_REFINER_PATH, path.parent / ONNX_REFINER_NAME)

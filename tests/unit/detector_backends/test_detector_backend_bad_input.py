@@ -13,7 +13,7 @@ from fleetsight.common.errors import FrameDecodeError, InvalidMessage, ModelErro
 from fleetsight.common.frames import decode_frame, encode_frame
 from fleetsight.detector.backends.onnx_backend import OnnxBackend
 from fleetsight.detector.backends.ultralytics_onnx import UltralyticsOnnxBackend
-from fleetsight.detector.evaluation.model_loading import detector_for, load_backend
+from fleetsight.detector.backends.loading import detector_for, load_backend
 from fleetsight.proto.messages import FrameHeader
 
 

@@ -13,7 +13,7 @@ from fleetsight.detector.evaluation.bench import BenchRun, time_detector
 from fleetsight.detector.evaluation.coco_metrics import CocoAccumulator, keypoint_sigmas
 from fleetsight.detector.evaluation.detector_eval import EvaluationPlan
 from fleetsight.detector.evaluation.keypoint_error import matched_keypoint_errors
-from fleetsight.detector.evaluation.model_loading import detector_for, load_backend
+from fleetsight.detector.backends.loading import detector_for, load_backend
 from fleetsight.detector.evaluation.sequences import TruthRobot
 from fleetsight.proto.messages import Detection
 from fleetsight.robots.registry import load_registry

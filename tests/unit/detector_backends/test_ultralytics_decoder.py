@@ -14,7 +14,7 @@ from fleetsight.detector.backends.ultralytics_map import (
     resolve_layout,
 )
 from fleetsight.detector.backends.ultralytics_onnx import UltralyticsOnnxBackend
-from fleetsight.detector.evaluation.model_loading import detector_for
+from fleetsight.detector.backends.loading import detector_for
 
 
 def hand_built_rows(num_keypoints: int = 17) -> np.ndarray:

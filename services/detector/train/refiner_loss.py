@@ -8,8 +8,9 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from .network import OUTPUT_STRIDE, RefinerOutput
-from .targets import CropBatch
+from ..refiner.network import RefinerOutput
+from ..refiner.spec import OUTPUT_STRIDE
+from .refiner_crops import CropBatch
 
 
 @dataclass(frozen=True)

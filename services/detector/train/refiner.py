@@ -5,13 +5,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..model_file import TrainingRecord
-from ..train.batches import SequencePool
-from ..train.loop import TrainConfig, Trainer
-from .loss import RefinerLoss
-from .model_file import refiner_metadata, save_refiner_file
-from .network import RefinerNet, RefinerSpec
-from .targets import CropSample, frame_crops, mirror_index, stack_crops
+from fleetsight.robots.mirror import mirror_index
+
+from ..model_metadata import TrainingRecord
+from ..refiner.metadata import refiner_metadata
+from ..refiner.model_file import save_refiner_file
+from ..refiner.network import RefinerNet
+from ..refiner.spec import RefinerSpec
+from .batches import SequencePool
+from .loop import TrainConfig, Trainer
+from .refiner_crops import CropSample, frame_crops, stack_crops
+from .refiner_loss import RefinerLoss
 
 
 class RefinerTrainer(Trainer):

@@ -11,11 +11,14 @@ from pathlib import Path
 
 import torch
 
-from ..finetune.loop import FineTuner
+from fleetsight.robots.mirror import mirror_index
+
+from ..refiner.metadata import RefinerMetadata
+from ..refiner.model_file import load_refiner_file, save_refiner_file
+from ..train.refiner_crops import CropSample, frame_crops, stack_crops
+from ..train.refiner_loss import RefinerLoss
 from ..train.scenes import RenderedFrame
-from .loss import RefinerLoss
-from .model_file import RefinerMetadata, load_refiner_file, save_refiner_file
-from .targets import CropSample, frame_crops, mirror_index, stack_crops
+from .loop import FineTuner
 
 CROPS_PER_FRAME_LIMIT = 16
 

@@ -1,7 +1,7 @@
 """Forward-pass time of candidate network widths and input sizes (torch eager, CPU), for choosing the default.
 
-    python -m fleetsight.detector.network.sizing --threads 2 --json /tmp/detector_sizing.json
-    python -m fleetsight.detector.network.sizing --threads 2 --frames   # + the shipped Detector per frame
+    python -m fleetsight.detector.evaluation.sizing --threads 2 --json /tmp/detector_sizing.json
+    python -m fleetsight.detector.evaluation.sizing --threads 2 --frames   # + the shipped Detector per frame
 
 Prints the median over `--repeats` timed forward passes of one image per (width, input) pair; with
 `--frames`, also the whole `Detector.detect` (letterbox, forward, decode, Soft-NMS, inverse mapping)
@@ -19,7 +19,8 @@ from pathlib import Path
 
 import torch
 
-from .model import PRESETS, KeypointNet, NetworkSpec
+from ..network.model import KeypointNet
+from ..network.spec import PRESETS, NetworkSpec
 
 CANDIDATE_INPUTS = ((256, 320), (288, 384), (320, 416), (480, 640))
 CANDIDATE_WIDTHS = (

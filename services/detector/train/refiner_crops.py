@@ -1,8 +1,9 @@
-"""Training crops from rendered frames: jittered boxes (as a detector would give), mirror, colour.
+"""The keypoint refiner's training crops from rendered frames: jittered boxes (as a detector would
+give), mirror, colour.
 
 Mirroring is label-preserving because every registry robot is mirror-symmetric about its forward
 axis: a mirrored robot looks like the robot itself with its left and right keypoints swapped
-(`mirror_index`; a unit test checks the symmetry on the registry's keypoint coordinates).
+(fleetsight.robots.mirror.mirror_index; a unit test checks the symmetry on the registry).
 """
 
 from __future__ import annotations
@@ -12,46 +13,14 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from fleetsight.robots.registry import RobotRegistry
+from ..refiner.crops import crop_window, cut_crop
+from .batches import colour_jitter
+from .scenes import RenderedFrame
 
-from ..train.batches import colour_jitter
-from ..train.scenes import RenderedFrame
-from .crops import crop_window, cut_crop
-
-_SIDE_PAIRS = (
-    ("_fl", "_fr"),
-    ("_rl", "_rr"),
-    ("_left", "_right"),
-    ("_front_left", "_front_right"),
-    ("_rear_left", "_rear_right"),
-)
 MIN_BOX_SIDE_PX = 6.0
 CropSample = tuple[np.ndarray, np.ndarray, np.ndarray, int]
 """crop (S, S, 3) uint8 BGR, keypoints (K, 2) crop px, visibility (K,) COCO v, class id."""
 MIN_LABELLED_KEYPOINTS = 4
-
-
-def mirror_name(name: str) -> str:
-    for left, right in sorted(_SIDE_PAIRS, key=lambda pair: -len(pair[0])):  # longest suffix first
-        if name.endswith(left):
-            return name[: -len(left)] + right
-        if name.endswith(right):
-            return name[: -len(right)] + left
-    return name
-
-
-def mirror_index(registry: RobotRegistry) -> np.ndarray:
-    """(C, K) int: per class, the keypoint each keypoint becomes in a mirror image."""
-    indices = []
-    for robot in registry.robot_types:
-        names = robot.keypoint_names
-        try:
-            indices.append([names.index(mirror_name(n)) for n in names])
-        except ValueError as error:
-            raise ValueError(
-                f"robot type {robot.name!r}: a keypoint's mirror twin is missing ({error})"
-            ) from None
-    return np.array(indices, dtype=np.int64)
 
 
 @dataclass
