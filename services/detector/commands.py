@@ -1,6 +1,6 @@
-"""`fleetsight train detector` / `train refiner`: train KeypointNet and the keypoint refiner on arena
-renders (seeds < 10,000 only); `train detector --coco LABELS.json --images DIR` fine-tunes both on a
-lab's own labels instead."""
+"""`fleetsight train detector` / `train refiner`: train KeypointNet and the keypoint refiner on
+arena renders (seeds < 10,000 only); `train detector --coco LABELS.json --images DIR` fine-tunes
+both on a lab's own labels instead."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ def _input_size(text: str) -> tuple[int, int]:
 def _add_budget_arguments(
     train: argparse.ArgumentParser, weights_name: str, checkpoint_folder: str
 ) -> None:
-    """The flags every training command shares: budget, output, checkpoints, schedule, seed, threads."""
+    """The flags of every training command: budget, output, checkpoints, schedule, seed, threads."""
     train.add_argument("--minutes", type=float, help="time budget (the schedule ends with it)")
     train.add_argument(
         "--steps", type=int, help="step budget (with --minutes: whichever ends first)"
@@ -182,7 +182,8 @@ def _add_finetune_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--refiner-out",
         type=Path,
-        help=f"with --coco: the fine-tuned refiner (default: {DEFAULT_REFINER_OUT_NAME} beside the labels)",
+        help=f"with --coco: the fine-tuned refiner (default: {DEFAULT_REFINER_OUT_NAME} beside "
+        "the labels)",
     )
     parser.add_argument(
         "--skip-refiner", action="store_true", help="with --coco: fine-tune the detector only"

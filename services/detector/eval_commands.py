@@ -58,7 +58,8 @@ def register(registry: CommandRegistry) -> None:
     evaluate.add_argument(
         "--tuning-seeds",
         type=_seed_list,
-        help="training-range seeds (< 10000) instead, for choosing settings (not evaluation figures)",
+        help="training-range seeds (< 10000) instead, for choosing settings (not evaluation "
+        "figures)",
     )
     evaluate.add_argument(
         "--model", type=Path, help="any supported model file (default: the shipped weights)"
@@ -73,8 +74,8 @@ def register(registry: CommandRegistry) -> None:
         "--threads",
         type=int,
         default=1,
-        help="inference threads (default 1: accuracy does not need speed, and one thread leaves a core "
-        "for rendering)",
+        help="inference threads (default 1: accuracy does not need speed, and one thread leaves a "
+        "core for rendering)",
     )
     evaluate.add_argument(
         "--coco",
@@ -104,7 +105,8 @@ def register(registry: CommandRegistry) -> None:
         "--model",
         type=Path,
         action="append",
-        help="a model file to time beside ours (repeatable; .pt, our .onnx, Ultralytics pose .onnx)",
+        help="a model file to time beside ours (repeatable; .pt, our .onnx, Ultralytics pose "
+        ".onnx)",
     )
     bench.add_argument(
         "--model-map", type=Path, help="JSON map for the Ultralytics pose ONNX model(s)"
@@ -173,8 +175,8 @@ def _export(arguments: argparse.Namespace) -> int:
 
     report = export_onnx(arguments.model, arguments.out)
     print(
-        f"wrote {report.path} ({report.size_bytes / 1e6:.1f} MB); ONNX Runtime vs torch max |difference| "
-        f"{report.max_abs_difference:.2e}"
+        f"wrote {report.path} ({report.size_bytes / 1e6:.1f} MB); ONNX Runtime vs torch max "
+        f"|difference| {report.max_abs_difference:.2e}"
     )
     if not arguments.no_refiner:
         from .export_onnx import export_refiner_onnx
@@ -185,8 +187,8 @@ def _export(arguments: argparse.Namespace) -> int:
         target = arguments.refiner_out or report.path.parent / ONNX_REFINER_NAME
         difference = export_refiner_onnx(source, target)
         print(
-            f"wrote {target} ({target.stat().st_size / 1e6:.1f} MB); ONNX Runtime vs torch max |difference| "
-            f"{difference:.2e}"
+            f"wrote {target} ({target.stat().st_size / 1e6:.1f} MB); ONNX Runtime vs torch max "
+            f"|difference| {difference:.2e}"
         )
     return 0
 

@@ -35,6 +35,7 @@ from .backends.onnx_backend import (
 )
 from .model_file import load_model_file
 from .model_metadata import DEFAULT_WEIGHTS_PATH
+from .network.model import KeypointNet
 from .refiner.metadata import REFINER_FORMAT
 from .refiner.model_file import load_refiner_file
 from .refiner.network import RefinerNet
@@ -50,9 +51,9 @@ INPUT_NAME = "images"
 
 
 class _BothOutputs(torch.nn.Module):
-    """The network's raw output with and without the head's keypoints, over one backbone and neck."""
+    """The network's raw output with and without the head's keypoints, over one backbone + neck."""
 
-    def __init__(self, network: torch.nn.Module) -> None:
+    def __init__(self, network: KeypointNet) -> None:
         super().__init__()
         self.network = network
 
@@ -122,7 +123,7 @@ def export_onnx(
 def export_refiner_onnx(
     weights_path: Path, out_path: Path, registry: RobotRegistry | None = None
 ) -> float:
-    """Write the ONNX twin of a refiner weights file; returns max |ONNX − torch| on a random batch."""
+    """Write the ONNX twin of a refiner weights file; returns max |ONNX − torch| on random crops."""
     registry = registry or load_registry()
     network, metadata = load_refiner_file(weights_path, registry)
     size = metadata.network.crop_size
@@ -178,7 +179,7 @@ def set_metadata(model: onnx.ModelProto, properties: dict[str, str]) -> None:
 
 
 def _max_difference(
-    network: torch.nn.Module, example: torch.Tensor, onnx_path: Path, registry: RobotRegistry | None
+    network: KeypointNet, example: torch.Tensor, onnx_path: Path, registry: RobotRegistry | None
 ) -> float:
     from .backends.onnx_backend import OnnxBackend
 

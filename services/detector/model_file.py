@@ -24,7 +24,7 @@ from fleetsight.common.errors import ModelError
 from fleetsight.common.settings import StrictModel
 from fleetsight.robots.registry import RobotRegistry
 
-from .model_metadata import FORMAT, FORMAT_VERSION, ModelMetadata, check_registry
+from .model_metadata import FORMAT, FORMAT_VERSION, FileMetadata, ModelMetadata, check_registry
 from .network.model import KeypointNet
 
 
@@ -50,7 +50,7 @@ def save_model_file(
 def read_archive(
     path: Path, expected_format: str = FORMAT, what: str = "detector weights"
 ) -> dict[str, Any]:
-    """The torch archive at `path` if it is of `expected_format`, else a ModelError saying why not."""
+    """The torch archive at `path` if of `expected_format`, else a ModelError saying why not."""
     if not path.is_file():
         raise ModelError(f"{what} {path}: file not found")
     try:
@@ -74,23 +74,24 @@ def read_archive(
 
 @dataclass(frozen=True)
 class WeightsKind:
-    """One kind of weights archive: how errors name it, its format tag and version, its metadata model
-    (with `format_version`, `class_names`, `keypoint_names` and a `network` spec), and the network a
-    spec builds."""
+    """One kind of weights archive: how errors name it, its format tag and version, its metadata
+    model (with `format_version`, `class_names`, `keypoint_names` and a `network` spec), and the
+    network a spec builds."""
 
     what: str
     file_format: str
     format_version: int
-    metadata_type: type[StrictModel]
+    metadata_type: type[FileMetadata]
     build: Callable[[Any], torch.nn.Module]
 
 
 def load_weights(path: str | Path, kind: WeightsKind, registry: RobotRegistry) -> tuple[Any, Any]:
-    """Read, check and build: (network in eval mode, float32, its metadata); ModelError naming the file."""
+    """Read, check, build: (network in eval mode, float32, metadata); ModelError naming the file."""
     path = Path(path)
     archive = read_archive(path, kind.file_format, kind.what)
     try:
-        metadata = kind.metadata_type.model_validate(archive.get("metadata"))
+        # Any: each kind's metadata model has its own `network` spec.
+        metadata: Any = kind.metadata_type.model_validate(archive.get("metadata"))
     except pydantic.ValidationError as error:
         raise ModelError(f"{kind.what} {path}: invalid metadata: {error}") from error
     if metadata.format_version != kind.format_version:

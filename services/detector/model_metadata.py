@@ -31,7 +31,13 @@ class TrainingRecord(StrictModel):
     final_losses: dict[str, float] = Field(default_factory=dict)
 
 
-class ModelMetadata(StrictModel):
+class FileMetadata(StrictModel):
+    """What the metadata of every model file begins with: the version of its format."""
+
+    format_version: int
+
+
+class ModelMetadata(FileMetadata):
     format_version: int = FORMAT_VERSION
     class_names: list[str] = Field(min_length=1, description="robot type names indexed by class id")
     keypoint_names: list[list[str]] = Field(

@@ -1,4 +1,5 @@
-"""Detector service: newest frame per camera in, DetectionSet out on fleetsight/<camera>/detections."""
+"""Detector service: newest frame per camera in, DetectionSet out on
+fleetsight/<camera>/detections."""
 
 from __future__ import annotations
 

@@ -13,7 +13,6 @@ from pydantic import Field, model_validator
 
 from fleetsight.common.settings import StrictModel, choice_of
 
-COLOUR_BLOB = "colour_blob"
 SoftNmsMethod = Literal["gaussian", "linear", "hard"]
 BackendName = Literal["torch", "onnx", "ultralytics_onnx"]
 
@@ -21,7 +20,7 @@ BackendName = Literal["torch", "onnx", "ultralytics_onnx"]
 class ColourBlobSettings(StrictModel):
     """The simple detector (colour_blob.py): thresholds in OpenCV's HSV, areas in pixels."""
 
-    type: Literal["colour_blob"] = COLOUR_BLOB
+    type: Literal["colour_blob"] = "colour_blob"
     hue_range: tuple[int, int] = Field((3, 25), description="OpenCV hue, 0..179")
     min_saturation: int = Field(110, ge=0, le=255)
     min_value: int = Field(90, ge=0, le=255)

@@ -40,8 +40,9 @@ class Backend(ABC):
 
     def set_head_keypoints(self, needed: bool) -> bool:
         """needed False: stop computing the one-stage head's keypoints (their raw channels become
-        zeros) where the model allows it; returns whether they are computed now. The Detector sets it
-        (False when the keypoint refiner replaces them), so a backend serves one Detector at a time."""
+        zeros) where the model allows it; returns whether they are computed now. The Detector sets
+        it (False when the keypoint refiner replaces them), so a backend serves one Detector at a
+        time."""
         return True
 
     def decode(self, raw: np.ndarray, score_threshold: float) -> Candidates:

@@ -178,10 +178,11 @@ class FrameDetections:
     embeddings: np.ndarray
 
     def refined(self, refinement: RefinedKeypoints, rescore: bool = False) -> FrameDetections:
-        """The refiner's keypoints and class replace the one-stage head's. rescore: the score becomes
-        the box score x the mean confidence of the keypoints the refiner sees (the usual top-down
-        pose scoring: a robot whose keypoints are found ranks before one whose box alone is sure),
-        a box in which it sees none is dropped, and the detections are re-ordered best first."""
+        """The refiner's keypoints and class replace the one-stage head's. rescore: the score
+        becomes the box score x the mean confidence of the keypoints the refiner sees (the usual
+        top-down pose scoring: a robot whose keypoints are found ranks before one whose box alone
+        is sure), a box in which it sees none is dropped, and the detections are re-ordered best
+        first."""
         scores = self.scores
         order = np.arange(len(scores))
         if rescore and len(scores):
@@ -199,7 +200,7 @@ class FrameDetections:
         )
 
     def without_duplicates(self, iou_threshold: float) -> FrameDetections:
-        """Hard NMS per class (best score kept): boxes overlapping >= iou_threshold are one robot."""
+        """Hard NMS per class, best score kept: boxes overlapping >= iou_threshold are one robot."""
         if len(self.scores) < 2 or iou_threshold >= 1.0:
             return self
         kept, _ = soft_nms(

@@ -17,20 +17,20 @@ import numpy as np
 import pydantic
 
 from fleetsight.common.errors import ModelError
-from fleetsight.common.settings import StrictModel
 from fleetsight.robots.registry import RobotRegistry, load_registry
 
-from ..model_metadata import FORMAT_VERSION, ModelMetadata, check_registry
+from ..model_metadata import FORMAT_VERSION, FileMetadata, ModelMetadata, check_registry
 from .base import Backend
 
-M = TypeVar("M", bound=StrictModel)
+M = TypeVar("M", bound=FileMetadata)
 
 if TYPE_CHECKING:
     from onnxruntime import InferenceSession
 
 ONNX_FORMAT = "fleetsight.detector.keypointnet.onnx"
 OUTPUT_NAME = "raw"
-LEAN_OUTPUT_NAME = "raw_without_keypoints"  # export_onnx.py: the head's keypoint channels zero, their branch absent
+LEAN_OUTPUT_NAME = "raw_without_keypoints"
+"""export_onnx.py: the head's keypoint channels zero, their branch absent."""
 FORMAT_KEY = "fleetsight.format"
 METADATA_KEY = "fleetsight.metadata"
 
@@ -44,8 +44,8 @@ def open_onnx_session(
     thread_spinning False (the default): the intra-op threads sleep when a run ends instead of
     spinning for the next one. Spinning helps a lone session a little, but a spinning pool steals
     the cores from the next session in the pipeline (the refiner after the detector) and from the
-    other services on the host: measured on this 2-core machine, detector + refiner 33.2 ms per frame
-    with spinning, 18.4 ms without (docs/detector.md)."""
+    other services on the host: measured on this 2-core machine, detector + refiner 33.2 ms per
+    frame with spinning, 18.4 ms without (docs/detector.md)."""
     import onnxruntime
     from onnxruntime.capi import onnxruntime_pybind11_state as runtime_errors
 
@@ -84,8 +84,8 @@ def open_onnx_session(
 
 
 def single_output_graph(path: Path, output_name: str) -> bytes:
-    """The model at `path` cut down to the nodes `output_name` needs (ONNX Runtime runs every node of
-    a graph whichever outputs are fetched), metadata kept; serialized."""
+    """The model at `path` cut down to the nodes `output_name` needs (ONNX Runtime runs every node
+    of a graph whichever outputs are fetched), metadata kept; serialized."""
     import onnx
     from onnx.utils import Extractor
 
@@ -94,7 +94,8 @@ def single_output_graph(path: Path, output_name: str) -> bytes:
     pruned = Extractor(model).extract_model(inputs, [output_name])
     pruned.metadata_props.extend(model.metadata_props)
     pruned.ir_version = model.ir_version
-    return pruned.SerializeToString()
+    serialized: bytes = pruned.SerializeToString()
+    return serialized
 
 
 def session_input_shape(path: Path, session: InferenceSession) -> list[int | str | None]:
@@ -117,7 +118,8 @@ def run_session(
     expected = (3, *input_size)
     if batch.ndim != 4 or tuple(batch.shape[1:]) != expected:
         raise ValueError(
-            f"batch shape {batch.shape} does not match (B, {expected[0]}, {expected[1]}, {expected[2]})"
+            f"batch shape {batch.shape} does not match "
+            f"(B, {expected[0]}, {expected[1]}, {expected[2]})"
         )
     name = session.get_inputs()[0].name
     return np.asarray(
@@ -148,7 +150,7 @@ def metadata_from_properties(
     format_version: int,
     what: str,
 ) -> M:
-    """The metadata JSON an export wrote under metadata_props[key], validated and of `format_version`."""
+    """The metadata JSON an export wrote in metadata_props[key], validated, of `format_version`."""
     try:
         metadata = metadata_type.model_validate(json.loads(properties.get(key, "")))
     except (json.JSONDecodeError, pydantic.ValidationError) as error:
@@ -185,7 +187,8 @@ class OnnxBackend(Backend):
 
     def set_head_keypoints(self, needed: bool) -> bool:
         if LEAN_OUTPUT_NAME not in self._output_names:
-            return True  # an export without the lean output (written before 2026-12-13) always computes them
+            # An export without the lean output (written before 2026-12-13) always computes them.
+            return True
         if needed != self.head_keypoints:
             self._open_for(OUTPUT_NAME if needed else LEAN_OUTPUT_NAME)
             self.head_keypoints = needed
@@ -203,8 +206,8 @@ class OnnxBackend(Backend):
             isinstance(width, int) and width != self.metadata.input_width
         ):
             raise ModelError(
-                f"detector model {self.weights_path}: graph input {height}x{width} differs from the "
-                f"metadata's {self.metadata.input_height}x{self.metadata.input_width}"
+                f"detector model {self.weights_path}: graph input {height}x{width} differs from "
+                f"the metadata's {self.metadata.input_height}x{self.metadata.input_width}"
             )
 
     def forward(self, batch: np.ndarray) -> np.ndarray:

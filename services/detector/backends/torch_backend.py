@@ -16,7 +16,7 @@ from .base import Backend
 
 
 class TorchBackend(Backend):
-    """`threads` sets torch's intra-op thread count, which is process-wide (None: leave it alone)."""
+    """`threads` sets torch's intra-op thread count, process-wide (None: leave it alone)."""
 
     name = "torch"
 
@@ -56,4 +56,5 @@ class TorchBackend(Backend):
         with torch.inference_mode():
             images = torch.from_numpy(np.ascontiguousarray(batch, dtype=np.float32)).to(self.device)
             raw = self.network(images, head_keypoints=self.head_keypoints)
-        return raw.float().cpu().numpy()
+        output: np.ndarray = raw.float().cpu().numpy()
+        return output

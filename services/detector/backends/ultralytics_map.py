@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ast
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -59,7 +60,7 @@ def load_pose_map(path: str | Path) -> UltralyticsPoseMap:
 
 @dataclass(frozen=True)
 class PoseLayout:
-    """Rows of the [4 + C + K·dims, N] output: cx, cy, w, h, C class scores, K × (x, y[, visibility])."""
+    """Rows of the [4 + C + K·dims, N] output: cx, cy, w, h, C class scores, K × (x, y[, vis])."""
 
     class_names: tuple[str, ...]
     keypoint_names: tuple[str, ...]
@@ -89,14 +90,14 @@ def infer_layout(channels: int) -> PoseLayout:
     keypoint_rows = channels - 5
     if keypoint_rows < 3 or keypoint_rows % 3:
         raise ModelError(
-            f"output has {channels} channels, which is not 4 + 1 class + 3K; give a map file naming "
-            "the classes and keypoints"
+            f"output has {channels} channels, which is not 4 + 1 class + 3K; give a map file "
+            "naming the classes and keypoints"
         )
     return PoseLayout(("class0",), generic_names("keypoint", keypoint_rows // 3), 3)
 
 
 def ultralytics_properties(properties: dict[str, str]) -> dict[str, object]:
-    """Ultralytics' metadata_props (Python literals as text) -> names, kpt_shape, imgsz when readable."""
+    """Ultralytics' metadata_props (Python literals) -> names, kpt_shape, imgsz where readable."""
     parsed: dict[str, object] = {}
     for key in ("names", "kpt_shape", "imgsz"):
         try:
@@ -109,8 +110,8 @@ def ultralytics_properties(properties: dict[str, str]) -> dict[str, object]:
 def resolve_layout(
     channels: int, pose_map: UltralyticsPoseMap, properties: dict[str, object]
 ) -> PoseLayout:
-    """The layout from map file, then Ultralytics metadata, then the shape; it must fit `channels`."""
-    class_names = pose_map.class_names or _names_from_properties(properties)
+    """The layout from the map file, Ultralytics metadata or the shape; it must fit `channels`."""
+    class_names: Sequence[str] | None = pose_map.class_names or _names_from_properties(properties)
     kpt_shape = properties.get("kpt_shape")
     dims = pose_map.keypoint_dims or (
         int(kpt_shape[1]) if isinstance(kpt_shape, (list, tuple)) else 3
@@ -122,17 +123,17 @@ def resolve_layout(
     )
     if class_names is None and keypoint_count is None:
         layout = infer_layout(channels)
-    else:
+    else:  # one of the two is known: the channels give the other
+        if keypoint_count is None:
+            keypoint_count = (channels - 4 - len(class_names or ())) // dims
         if class_names is None:
             class_names = generic_names("class", channels - 4 - keypoint_count * dims)
-        if keypoint_count is None:
-            keypoint_count = (channels - 4 - len(class_names)) // dims
         keypoint_names = pose_map.keypoint_names or generic_names("keypoint", keypoint_count)
         layout = PoseLayout(tuple(class_names), tuple(keypoint_names), dims)
     if layout.num_classes < 1 or layout.num_keypoints < 1 or layout.channels != channels:
         raise ModelError(
-            f"{layout.num_classes} classes and {layout.num_keypoints} keypoints × {layout.keypoint_dims} "
-            f"give {layout.channels} channels, but the output has {channels}"
+            f"{layout.num_classes} classes and {layout.num_keypoints} keypoints × "
+            f"{layout.keypoint_dims} give {layout.channels} channels, but the output has {channels}"
         )
     return layout
 

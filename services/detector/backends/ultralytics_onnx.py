@@ -82,8 +82,8 @@ class UltralyticsOnnxBackend(Backend):
         if isinstance(imgsz, (list, tuple)) and len(imgsz) == 2:
             return int(imgsz[0]), int(imgsz[1])
         raise ModelError(
-            f"detector model {self.weights_path}: input size is dynamic ({shape}); give input_height "
-            "and input_width in the map file"
+            f"detector model {self.weights_path}: input size is dynamic ({shape}); give "
+            "input_height and input_width in the map file"
         )
 
     def _layout(self, properties: dict[str, object]) -> PoseLayout:
@@ -91,8 +91,9 @@ class UltralyticsOnnxBackend(Backend):
         shape = list(outputs[0].shape)
         if len(outputs) != 1 or len(shape) != 3 or not isinstance(shape[1], int):
             raise ModelError(
-                f"detector model {self.weights_path}: expected one output [1, 4 + classes + 3K, N], "
-                f"found {[list(o.shape) for o in outputs]} (an end-to-end/NMS export is not supported)"
+                f"detector model {self.weights_path}: expected one output "
+                f"[1, 4 + classes + 3K, N], found {[list(o.shape) for o in outputs]} "
+                "(an end-to-end/NMS export is not supported)"
             )
         try:
             return resolve_layout(shape[1], self.pose_map, properties)
@@ -122,7 +123,7 @@ class UltralyticsOnnxBackend(Backend):
         return np.ascontiguousarray(raw.transpose(0, 2, 1))
 
     def decode(self, raw: np.ndarray, score_threshold: float) -> Candidates:
-        """One image's rows (N, 4 + C + K·dims) -> candidates (input pixels) scoring >= score_threshold."""
+        """One image's rows (N, 4 + C + K·dims) -> candidates (input px) at >= score_threshold."""
         layout = self.layout
         if raw.ndim != 2 or raw.shape[1] != layout.channels:
             raise ValueError(

@@ -1,1 +1,1 @@
-"""Detector evaluation (`fleetsight eval detector`) and speed benchmark (`fleetsight bench detector`)."""
+"""Detector accuracy (`fleetsight eval detector`) and speed (`fleetsight bench detector`)."""

@@ -35,13 +35,14 @@ MIN_SCORED_KEYPOINTS = 4
 
 
 def keypoint_sigmas(robot: RobotType) -> np.ndarray:
-    """Per-keypoint OKS sigmas (22,) of one robot type, from its keypoint geometry (see module doc)."""
+    """Per-keypoint OKS sigmas (22,) of one robot type, from its keypoint geometry (module doc)."""
     points = robot.keypoints_xyz()
     distances = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
     np.fill_diagonal(distances, np.inf)
     extent = points[:, :2].max(axis=0) - points[:, :2].min(axis=0)
     size = float(np.sqrt(extent[0] * extent[1]))
-    return distances.min(axis=1) / 2.0 / size / np.sqrt(8.0 * np.log(2.0))
+    sigmas: np.ndarray = distances.min(axis=1) / 2.0 / size / np.sqrt(8.0 * np.log(2.0))
+    return sigmas
 
 
 @dataclass(frozen=True)
@@ -102,7 +103,7 @@ class CocoAccumulator:
     @property
     def ignored(self) -> int:
         """Truth robots scored as ignore regions (too few keypoints in the image)."""
-        return sum(t["iscrowd"] for t in self.truths)
+        return sum(t["iscrowd"] == 1 for t in self.truths)
 
     def figures(self) -> ApFigures:
         box = self._evaluate("bbox", None, None)

@@ -1,4 +1,5 @@
-"""`fleetsight eval detector`: COCO keypoint and box AP, and keypoint pixel error, per camera height.
+"""`fleetsight eval detector`: COCO keypoint and box AP, and keypoint pixel error, per camera
+height.
 
 For each camera height (0.5, 1.5, 2.5 m) and each evaluation seed: render one arena sequence of
 5 robots, run the detector on every evaluation frame, and score all frames of that height
@@ -112,14 +113,15 @@ def score_frames(
 def markdown_table(report: dict[str, Any]) -> str:
     """The report's figures as a Markdown table, one row per camera height."""
     lines = [
-        "| camera height (m) | keypoint AP | keypoint AP50 | box AP | box AP50 | keypoint error (px) | "
-        "robots in view (ignored) |",
+        "| camera height (m) | keypoint AP | keypoint AP50 | box AP | box AP50 "
+        "| keypoint error (px) | robots in view (ignored) |",
         "|---|---|---|---|---|---|---|",
     ]
     for height, row in report["by_height"].items():
         error = "–" if row["keypoint_error_px"] is None else f"{row['keypoint_error_px']:.2f}"
         lines.append(
-            f"| {height} | {row['keypoint_ap']:.3f} | {row['keypoint_ap50']:.3f} | {row['box_ap']:.3f} | "
-            f"{row['box_ap50']:.3f} | {error} | {row['robots_in_view']} ({row.get('robots_ignored', 0)}) |"
+            f"| {height} | {row['keypoint_ap']:.3f} | {row['keypoint_ap50']:.3f} "
+            f"| {row['box_ap']:.3f} | {row['box_ap50']:.3f} | {error} "
+            f"| {row['robots_in_view']} ({row.get('robots_ignored', 0)}) |"
         )
     return "\n".join(lines)

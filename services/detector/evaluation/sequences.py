@@ -20,7 +20,8 @@ FRAME_STRIDE = 15  # every 0.5 s at 30 fps: consecutive frames are near duplicat
 
 @dataclass(frozen=True)
 class TruthRobot:
-    """One robot in view: class id, box (4,) x, y, w, h px, keypoints (22, 2) px, visibility (22,) COCO v."""
+    """One robot in view: class id, box (4,) x, y, w, h px, keypoints (22, 2) px, visibility (22,)
+    COCO v."""
 
     class_id: int
     bbox_xywh: np.ndarray
@@ -38,8 +39,8 @@ class EvaluationFrame:
 
 
 def arena_config(seed: int, height_m: float, robots: int = ROBOTS) -> dict[str, object]:
-    """The arena of one evaluation sequence: the default camera and scene at the given height.
-    The seed comes checked from EvaluationPlan (an evaluation seed, or a training seed for tuning)."""
+    """The arena of one evaluation sequence: the default camera and scene at the given height. The
+    seed comes checked from EvaluationPlan (an evaluation seed, or a training seed for tuning)."""
     return {"seed": int(seed), "camera": {"height_m": height_m}, "motion": {"robots": robots}}
 
 

@@ -1,7 +1,7 @@
-"""Forward-pass time of candidate network widths and input sizes (torch eager, CPU), for choosing the default.
+"""Forward-pass time of candidate network widths and input sizes (torch eager, CPU).
 
     python -m fleetsight.detector.evaluation.sizing --threads 2 --json /tmp/detector_sizing.json
-    python -m fleetsight.detector.evaluation.sizing --threads 2 --frames   # + the shipped Detector per frame
+    python -m fleetsight.detector.evaluation.sizing --threads 2 --frames   # + Detector per frame
 
 Prints the median over `--repeats` timed forward passes of one image per (width, input) pair; with
 `--frames`, also the whole `Detector.detect` (letterbox, forward, decode, Soft-NMS, inverse mapping)
@@ -27,7 +27,7 @@ CANDIDATE_WIDTHS = (
     (0.25, (1, 1, 1, 1)),
     (0.5, (1, 1, 1, 1)),
     (0.75, (1, 1, 1, 1)),
-    tuple(PRESETS["large"].values()),
+    (PRESETS["large"]["width"], PRESETS["large"]["repeats"]),
 )
 
 
@@ -46,8 +46,8 @@ def time_forward(spec: NetworkSpec, height: int, width: int, repeats: int) -> fl
 
 
 def time_detector(repeats: int) -> list[dict[str, object]]:
-    """Median and p90 ms of Detector.detect on one rendered frame per camera preset, shipped weights."""
-    from fleetsight.arena import Arena
+    """Median and p90 ms of Detector.detect (shipped weights), one rendered frame per preset."""
+    from fleetsight.arena.scene import Arena
 
     from ..backends.detector import Detector
     from ..backends.torch_backend import TorchBackend
@@ -103,8 +103,8 @@ def main(argv: list[str] | None = None) -> int:
                 }
             )
             print(
-                f"width {width:<5} repeats {repeats} {parameters / 1e6:.2f} M params  input {height}x{input_width}: "
-                f"{milliseconds:6.1f} ms"
+                f"width {width:<5} repeats {repeats} {parameters / 1e6:.2f} M params  "
+                f"input {height}x{input_width}: {milliseconds:6.1f} ms"
             )
     frames = time_detector(arguments.repeats) if arguments.frames else []
     for row in frames:

@@ -27,6 +27,9 @@ LABEL = "yolo-n-pose-like architecture, random weights"
 class UltralyticsLayoutNet(nn.Module):
     """KeypointNet whose output is rearranged into Ultralytics' pose layout (B, 4 + C + 3K, N)."""
 
+    anchors: torch.Tensor  # buffers: (N, 2) px and (N,) px
+    strides: torch.Tensor
+
     def __init__(self, spec: NetworkSpec, input_height: int, input_width: int) -> None:
         super().__init__()
         self.network = KeypointNet(spec)
@@ -60,7 +63,7 @@ def export_yolo_like_onnx(
     seed: int = 0,
     ultralytics_metadata: bool = True,
 ) -> Path:
-    """Write the stand-in ONNX (fixed batch 1, like a default Ultralytics export); returns the path."""
+    """Write the stand-in ONNX (fixed batch 1, as Ultralytics exports by default); returns it."""
     import onnx
 
     torch.manual_seed(seed)

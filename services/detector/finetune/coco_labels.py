@@ -79,7 +79,7 @@ def _entries(path: Path, document: dict[str, Any], key: str) -> Iterator[dict[st
 def _category_orders(
     path: Path, document: dict[str, Any], registry: RobotRegistry
 ) -> dict[int, tuple[int, np.ndarray]]:
-    """category id -> (class id, index into the category's keypoint list for each registry keypoint)."""
+    """category id -> (class id, per registry keypoint its index in the category's keypoints)."""
     orders = {}
     for category in _entries(path, document, "categories"):
         name = str(category.get("name"))

@@ -27,7 +27,7 @@ from ..model_file import load_model_file, save_model_file
 from ..model_metadata import ModelMetadata, TrainingRecord
 from ..network.layout import anchor_points, check_input_size
 from ..train.batches import SequencePool, build_batch
-from ..train.loop import fill_pool, optimise, set_warmup_cosine_rate
+from ..train.loop import Objective, fill_pool, optimise, set_warmup_cosine_rate
 from ..train.losses import DetectionLoss
 from ..train.scenes import BackgroundRenderer, RenderedFrame
 from .coco_labels import LabelledImage, load_coco_keypoints
@@ -74,7 +74,7 @@ class FinetuneConfig:
 
 
 def labelled_frame(item: LabelledImage) -> RenderedFrame:
-    """A labelled image in the trainer's frame form (boxes xyxy, robot ids 1..M within the image)."""
+    """A labelled image in the trainer's frame form (boxes xyxy, robot ids 1..M in the image)."""
     robots = item.robots
     boxes = np.array(
         [[*r.bbox_xywh[:2], *(r.bbox_xywh[:2] + r.bbox_xywh[2:])] for r in robots]
@@ -91,6 +91,10 @@ def labelled_frame(item: LabelledImage) -> RenderedFrame:
 
 class FineTuner:
     progress_label = "fine-tune detector"
+    # Set by _load; the refiner's fine-tuner narrows them.
+    network: torch.nn.Module
+    metadata: ModelMetadata
+    loss: Objective
 
     def __init__(self, config: FinetuneConfig) -> None:
         config.validate()
@@ -109,10 +113,11 @@ class FineTuner:
         self.optimizer = torch.optim.AdamW(
             self.network.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
         )
-        self.step, self.losses = 0, {}
+        self.step = 0
+        self.losses: dict[str, float] = {}
 
     def _load(self) -> None:
-        """Set self.network, self.metadata and self.loss (the refiner's fine-tuner loads its own)."""
+        """Set self.network, self.metadata and self.loss (the refiner's fine-tuner sets its own)."""
         self.network, self.metadata = load_model_file(self.config.weights, self.registry)
         anchors, strides = anchor_points(self.config.crop_height, self.config.crop_width)
         self.loss = DetectionLoss(
@@ -168,7 +173,8 @@ class FineTuner:
         chosen = self.rng.choice(
             len(self.labelled), size=labelled_count, replace=len(self.labelled) < labelled_count
         )
-        # Distinct slots: two labelled images share no robot identities, so no identity positives between them.
+        # Distinct slots: two labelled images share no robot identities, so no identity positives
+        # between them.
         picked = [(slot, self.labelled[int(i)]) for slot, i in enumerate(chosen)]
         if len(pool):
             picked += [

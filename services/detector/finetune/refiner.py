@@ -15,6 +15,7 @@ from fleetsight.robots.mirror import mirror_index
 
 from ..refiner.metadata import RefinerMetadata
 from ..refiner.model_file import load_refiner_file, save_refiner_file
+from ..refiner.network import RefinerNet
 from ..train.refiner_crops import CropSample, frame_crops, stack_crops
 from ..train.refiner_loss import RefinerLoss
 from ..train.scenes import RenderedFrame
@@ -27,6 +28,9 @@ class RefinerFineTuner(FineTuner):
     """`config.batch` counts frames per step (their crops, up to 16 each, make the batch)."""
 
     progress_label = "fine-tune refiner"
+    network: RefinerNet
+    metadata: RefinerMetadata  # type: ignore[assignment]  # its own file's metadata
+    loss: RefinerLoss
 
     def _load(self) -> None:
         self.network, self.metadata = load_refiner_file(self.config.weights, self.registry)
@@ -43,7 +47,8 @@ class RefinerFineTuner(FineTuner):
                 self.rng, frame, spec.crop_size, spec.expand, self.flip, self.config.augment
             )[:CROPS_PER_FRAME_LIMIT]
         if not samples:
-            zero = sum(p.sum() for p in self.network.parameters()) * 0.0
+            # A zero loss still tied to the weights, so the optimiser step runs as usual.
+            zero = torch.stack([p.sum() for p in self.network.parameters()]).sum() * 0.0
             return zero, {"heatmap": 0.0}
         batch = stack_crops(samples)
         return self.loss(self.network(batch.crops), batch)

@@ -18,7 +18,8 @@ class ConvBnAct(nn.Module):
         self.act = nn.SiLU(inplace=True)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.act(self.bn(self.conv(x)))
+        y: torch.Tensor = self.act(self.bn(self.conv(x)))
+        return y
 
 
 class Bottleneck(nn.Module):
@@ -31,12 +32,12 @@ class Bottleneck(nn.Module):
         self.shortcut = shortcut
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        y = self.second(self.first(x))
+        y: torch.Tensor = self.second(self.first(x))
         return x + y if self.shortcut else y
 
 
 class C2f(nn.Module):
-    """Cross-stage partial block with two convolutions (YOLOv8): split, chain bottlenecks, concat all."""
+    """Cross-stage partial block, 2 convolutions (YOLOv8): split, chain bottlenecks, concat all."""
 
     def __init__(
         self, in_channels: int, out_channels: int, repeats: int = 1, shortcut: bool = True
@@ -51,11 +52,12 @@ class C2f(nn.Module):
         parts = list(self.stem(x).chunk(2, dim=1))
         for block in self.blocks:
             parts.append(block(parts[-1]))
-        return self.fuse(torch.cat(parts, dim=1))
+        fused: torch.Tensor = self.fuse(torch.cat(parts, dim=1))
+        return fused
 
 
 class SPPF(nn.Module):
-    """Spatial pyramid pooling, fast: three chained 5×5 max-pools concatenated (receptive field grows)."""
+    """Spatial pyramid pooling, fast: three chained 5×5 max-pools concatenated (growing field)."""
 
     def __init__(self, in_channels: int, out_channels: int) -> None:
         super().__init__()
@@ -68,4 +70,5 @@ class SPPF(nn.Module):
         x = self.reduce(x)
         first = self.pool(x)
         second = self.pool(first)
-        return self.fuse(torch.cat([x, first, second, self.pool(second)], dim=1))
+        fused: torch.Tensor = self.fuse(torch.cat([x, first, second, self.pool(second)], dim=1))
+        return fused

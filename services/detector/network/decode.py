@@ -1,4 +1,5 @@
-"""Head decoding in numpy: raw head output (N, D) of one image -> candidate detections in input pixels.
+"""Head decoding in numpy: raw head output (N, D) of one image -> candidate detections in input
+pixels.
 
 The same formulas exist in torch for training (train/losses.py: `decode_torch`); a unit test
 keeps the two equal.
@@ -45,7 +46,8 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
 
 
 def _softplus(x: np.ndarray) -> np.ndarray:
-    return np.logaddexp(0.0, x)
+    softplus: np.ndarray = np.logaddexp(0.0, x)
+    return softplus
 
 
 def decode(
@@ -55,7 +57,8 @@ def decode(
     strides: np.ndarray,
     score_threshold: float,
 ) -> Candidates:
-    """raw (N, D) float, anchors_xy (N, 2) px, strides (N,) px -> candidates scoring >= score_threshold.
+    """raw (N, D) float, anchors_xy (N, 2) px, strides (N,) px -> candidates scoring >=
+    score_threshold.
 
     Each anchor gives one candidate of its best class; its score is that class's sigmoid.
     """

@@ -5,7 +5,7 @@ The network outputs one tensor (B, N, D) per batch. Along N, anchors run over th
 
     [0:4]                 box distances left, top, right, bottom (raw; softplus × stride = pixels)
     [4:4+C]               class logits
-    [4+C:4+C+3K]          per keypoint: dx, dy (raw; × stride = pixels from the anchor), visibility logit
+    [4+C:4+C+3K]          per keypoint: dx, dy (raw; × stride = px off the anchor), visibility logit
     [4+C+3K:4+C+3K+E]     appearance embedding (raw; L2-normalised when decoded)
 """
 

@@ -1,9 +1,9 @@
 """Letterbox: scale a frame to fit the network input keeping its aspect ratio, pad the rest.
 
-Padding is split evenly (to whole pixels) on both sides (grey 114, as YOLO trains), so the inverse mapping of a
-point is (x - pad_x) / scale, (y - pad_y) / scale. The frame is resampled by network/resample.py:
-bilinear with warpAffine's pixel convention, exactly as training warps its frames (area-averaged
-below half size).
+Padding is split evenly (to whole pixels) on both sides (grey 114, as YOLO trains), so the inverse
+mapping of a point is (x - pad_x) / scale, (y - pad_y) / scale. The frame is resampled by
+network/resample.py: bilinear with warpAffine's pixel convention, exactly as training warps its
+frames (area-averaged below half size).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class LetterboxTransform:
-    """How a (source_height, source_width) frame was placed in the input: x_in = x * scale + pad_x."""
+    """How a (source_height, source_width) frame sits in the input: x_in = x * scale + pad_x."""
 
     scale: float
     pad_x: float
@@ -72,8 +72,9 @@ def letterbox_transform(
 def letterbox(
     image_bgr: np.ndarray, input_height: int, input_width: int
 ) -> tuple[np.ndarray, LetterboxTransform]:
-    """BGR frame (H, W, 3) uint8 -> (input image (input_height, input_width, 3) uint8 BGR, transform);
-    the input image is the frame itself (not a copy) when the frame already has the input size."""
+    """BGR frame (H, W, 3) uint8 -> (input image (input_height, input_width, 3) uint8 BGR,
+    transform); the input image is the frame itself (not a copy) when the frame already has the
+    input size."""
     if (
         image_bgr.ndim != 3
         or image_bgr.shape[2] != 3
@@ -94,5 +95,6 @@ def letterbox(
 
 def to_network_batch(images_bgr: list[np.ndarray]) -> np.ndarray:
     """BGR uint8 images (H, W, 3) of one size -> float32 batch (B, 3, H, W), RGB, values in [0, 1].
-    (OpenCV's blob builder does it in one pass: half the time of numpy's stack, flip, transpose, scale.)"""
+    (OpenCV's blob builder does it in one pass: half the time of numpy's stack, flip, transpose,
+    scale.)"""
     return cv2.dnn.blobFromImages(images_bgr, 1.0 / 255.0, swapRB=True)

@@ -70,8 +70,15 @@ def _branch(in_channels: int, hidden: int, out_channels: int, depth: int = 2) ->
     return nn.Sequential(*layers)
 
 
+def _output_bias(branch: nn.Module) -> torch.Tensor:
+    """The bias of a branch's final 1x1 convolution (_branch gives it one)."""
+    final = list(branch.children())[-1]
+    assert isinstance(final, nn.Conv2d) and final.bias is not None
+    return final.bias
+
+
 class Head(nn.Module):
-    """Decoupled anchor-free head: separate box, class, keypoint and embedding branches per level."""
+    """Decoupled anchor-free head: box, class, keypoint and embedding branches per level."""
 
     def __init__(self, spec: NetworkSpec) -> None:
         super().__init__()
@@ -96,15 +103,15 @@ class Head(nn.Module):
     def _initialise_biases(self) -> None:
         # Start with ~1 % class probability so the class loss does not swamp early training.
         for branch in self.classes:
-            nn.init.constant_(branch[-1].bias, -math.log(99.0))
+            nn.init.constant_(_output_bias(branch), -math.log(99.0))
         for branch in self.keypoints:
-            nn.init.zeros_(branch[-1].bias)
+            nn.init.zeros_(_output_bias(branch))
         for branch in self.box:
-            nn.init.constant_(branch[-1].bias, 1.0)
+            nn.init.constant_(_output_bias(branch), 1.0)
 
     def forward(self, levels: tuple[torch.Tensor, ...], keypoints: bool = True) -> torch.Tensor:
-        """keypoints False: the keypoint channels are zeros and their branch does not run (behind the
-        keypoint refiner, which replaces them, it is a quarter of the network's time)."""
+        """keypoints False: the keypoint channels are zeros and their branch does not run (behind
+        the keypoint refiner, which replaces them, it is a quarter of the network's time)."""
         outputs = []
         for index, features in enumerate(levels):
             if keypoints:
@@ -138,4 +145,5 @@ class KeypointNet(nn.Module):
 
     def forward(self, images: torch.Tensor, head_keypoints: bool = True) -> torch.Tensor:
         """head_keypoints False: keypoint channels zero, their branch skipped (Head.forward)."""
-        return self.head(self.neck(*self.backbone(images)), keypoints=head_keypoints)
+        raw: torch.Tensor = self.head(self.neck(*self.backbone(images)), keypoints=head_keypoints)
+        return raw

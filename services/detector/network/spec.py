@@ -6,6 +6,8 @@ only network/model.py, which builds the torch modules from it, needs torch.
 
 from __future__ import annotations
 
+from typing import TypedDict
+
 from pydantic import Field
 
 from fleetsight.common.settings import StrictModel
@@ -35,7 +37,12 @@ class NetworkSpec(StrictModel):
         return tuple(max(8, int(round(c * self.width / 8)) * 8) for c in NANO_CHANNELS)
 
 
-PRESETS: dict[str, dict[str, object]] = {
+class Preset(TypedDict):
+    width: float
+    repeats: tuple[int, int, int, int]
+
+
+PRESETS: dict[str, Preset] = {
     "small": {"width": 0.5, "repeats": (1, 1, 1, 1)},
     "large": {"width": 1.0, "repeats": (1, 2, 2, 1)},
 }

@@ -1,1 +1,1 @@
-"""Top-down keypoint refiner: precise keypoints and class from a scale-normalised crop of each detection."""
+"""Top-down keypoint refiner: precise keypoints and class from a scale-normalised crop per box."""

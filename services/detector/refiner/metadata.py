@@ -10,10 +10,9 @@ from pathlib import Path
 
 from pydantic import Field
 
-from fleetsight.common.settings import StrictModel
 from fleetsight.robots.registry import RobotRegistry
 
-from ..model_metadata import TrainingRecord
+from ..model_metadata import FileMetadata, TrainingRecord
 from .spec import RefinerSpec
 
 REFINER_FORMAT = "fleetsight.detector.refiner"
@@ -21,7 +20,7 @@ REFINER_FORMAT_VERSION = 1
 DEFAULT_REFINER_PATH = Path(__file__).parent.parent / "weights" / "keypoint_refiner.pt"
 
 
-class RefinerMetadata(StrictModel):
+class RefinerMetadata(FileMetadata):
     format_version: int = REFINER_FORMAT_VERSION
     class_names: list[str] = Field(min_length=1)
     keypoint_names: list[list[str]]

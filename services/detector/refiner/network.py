@@ -52,9 +52,10 @@ class RefinerNet(nn.Module):
         self.heatmap = nn.Conv2d(c4, k, 1)
         self.offset = nn.Conv2d(c4, 2 * k, 1)
         self.global_head = nn.Linear(c16, spec.num_classes + k)
+        assert self.heatmap.bias is not None  # Conv2d has one unless bias=False
         nn.init.constant_(
             self.heatmap.bias, -math.log(99.0)
-        )  # ~1 % at the start: focal loss stays calm
+        )  # ~1 % at the start: a calm focal loss
 
     def forward(self, crops: torch.Tensor) -> RefinerOutput:
         s2 = self.stem(crops)

@@ -42,8 +42,8 @@ class OnnxRefinerRuntime:
         properties = self.session.get_modelmeta().custom_metadata_map
         if properties.get(FORMAT_KEY) != REFINER_FORMAT:
             raise ModelError(
-                f"refiner model {path}: not a FleetSight refiner export (metadata {FORMAT_KEY!r} is "
-                f"{properties.get(FORMAT_KEY)!r})"
+                f"refiner model {path}: not a FleetSight refiner export (metadata {FORMAT_KEY!r} "
+                f"is {properties.get(FORMAT_KEY)!r})"
             )
         self.metadata: RefinerMetadata = metadata_from_properties(
             path, properties, METADATA_KEY, RefinerMetadata, REFINER_FORMAT_VERSION, "refiner model"

@@ -1,10 +1,12 @@
-"""KeypointRefiner: detection boxes in, precise keypoints and class probabilities out (frame pixels).
+"""KeypointRefiner: detection boxes in, precise keypoints and class probabilities out (frame
+pixels).
 
 Per box: cut the crop (crops.py), run the refiner network through its runtime (runtime.py: torch
 from the .pt weights, or ONNX Runtime from their export; the file's suffix decides), read each
-keypoint from its heatmap peak and the peak's neighbours, each voting for its cell plus the
-sub-cell offset there (decode_heatmaps), map back through the crop window. A keypoint's confidence is its heatmap peak probability: high where
-the network sees the keypoint, low where it only guesses (occluded).
+keypoint from its heatmap peak and the peak's neighbours, each voting for its cell plus the sub-cell
+offset there (decode_heatmaps), map back through the crop window. A keypoint's confidence is its
+heatmap peak probability: high where the network sees the keypoint, low where it only guesses
+(occluded).
 
 With flip_test the mirrored crop is read too (test-time augmentation): its keypoints are mirrored
 back (x -> S - 1 - x, pixel centres), renamed by the class's mirror index (its left wheel is our
@@ -52,9 +54,10 @@ def decode_heatmaps(
 ) -> tuple[np.ndarray, np.ndarray]:
     """-> (keypoints (B, K, 2) crop px, peak probability (B, K)).
 
-    Each keypoint's best cell and its 3×3 neighbours vote for their own cell + offset, weighted by
-    exp((logit − peak logit) / temperature): a keypoint between two cells is read from both, where
-    the peak cell's offset alone snaps it towards one. temperature None: the best cell's vote only."""
+    Each keypoint's best cell and its 3×3 neighbours vote for their own cell + offset, weighted
+    by exp((logit − peak logit) / temperature): a keypoint between two cells is read from both,
+    where the peak cell's offset alone snaps it towards one. temperature None: the best cell's
+    vote only."""
     batch, keypoints, height, width = output.heatmaps.shape
     flat = output.heatmaps.reshape(batch, keypoints, height * width)
     peak = flat.argmax(axis=2)
@@ -87,7 +90,8 @@ def decode_heatmaps(
 
 def _softmax(logits: np.ndarray) -> np.ndarray:
     shifted = np.exp(logits - logits.max(axis=1, keepdims=True))
-    return shifted / shifted.sum(axis=1, keepdims=True)
+    probabilities: np.ndarray = shifted / shifted.sum(axis=1, keepdims=True)
+    return probabilities
 
 
 class KeypointRefiner:
@@ -129,7 +133,7 @@ class KeypointRefiner:
     def refine(
         self, images_bgr: list[np.ndarray], boxes_xyxy: list[np.ndarray]
     ) -> list[RefinedKeypoints]:
-        """Per image, its boxes (M, 4) frame px -> their refined keypoints; one forward for all boxes."""
+        """Per image, its boxes (M, 4) frame px -> their refined keypoints; one forward for all."""
         windows, crops, owners = [], [], []
         for index, (image, boxes) in enumerate(zip(images_bgr, boxes_xyxy, strict=True)):
             for box in np.asarray(boxes, dtype=np.float64).reshape(-1, 4):
@@ -157,7 +161,8 @@ class KeypointRefiner:
         ]
 
     def _read(self, batch: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """crops (B, 3, S, S) -> keypoints (B, K, 2) crop px, confidence (B, K), class probabilities (B, C)."""
+        """crops (B, 3, S, S) -> keypoints (B, K, 2) crop px, confidence (B, K), class probabilities
+        (B, C)."""
         output = self._runtime.forward(batch)
         crop_xy, confidence = decode_heatmaps(output)
         return crop_xy, confidence, _softmax(output.class_logits.astype(np.float64))

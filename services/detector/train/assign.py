@@ -41,7 +41,8 @@ class TaskAlignedAssigner:
         true_classes: torch.Tensor,
         valid: torch.Tensor,
     ) -> Assignment:
-        """scores (B, N, C) probabilities; boxes (B, N, 4) px; anchors (N, 2) px; true_* (B, M, ...); valid (B, M)."""
+        """scores (B, N, C) probabilities; boxes (B, N, 4) px; anchors (N, 2) px; true_* (B, M,
+        ...); valid (B, M)."""
         batch, anchors_count, classes = scores.shape
         if true_boxes.shape[1] == 0 or not valid.any():
             return Assignment(
@@ -78,7 +79,8 @@ class TaskAlignedAssigner:
 
     def _top_k(self, alignment: torch.Tensor, inside: torch.Tensor) -> torch.Tensor:
         k = min(self.top_k, alignment.shape[2])
-        # A tiny centre-inside bonus, so robots with all-zero alignment (start of training) still get anchors.
+        # A tiny centre-inside bonus, so robots with all-zero alignment (start of training) still
+        # get anchors.
         ranked = alignment + inside * 1e-9
         top = ranked.topk(k, dim=2).indices
         chosen = torch.zeros_like(inside)

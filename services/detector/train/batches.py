@@ -1,4 +1,5 @@
-"""Training batches from a pool of rendered sequences: random affine + colour jitter, padded targets.
+"""Training batches from a pool of rendered sequences: random affine + colour jitter, padded
+targets.
 
 Rendering (~20–70 ms a frame plus ~0.5 s a sequence) is slower than a training step, so recent
 sequences are kept in a pool and each frame is reused a few times under a fresh augmentation.
@@ -24,9 +25,9 @@ _MIN_BOX_SIDE_PX = 3.0
 
 @dataclass
 class Batch:
-    """images (B, 3, H, W) float [0, 1] RGB; targets padded to M per image: boxes (B, M, 4) xyxy input px,
-    classes (B, M) int, keypoints (B, M, K, 2) px, visibility (B, M, K) int (2/1/0), instance (B, M) int
-    (unique per robot and sequence within the batch), valid (B, M) bool."""
+    """images (B, 3, H, W) float [0, 1] RGB; targets padded to M per image: boxes (B, M, 4) xyxy
+    input px, classes (B, M) int, keypoints (B, M, K, 2) px, visibility (B, M, K) int (2/1/0),
+    instance (B, M) int (unique per robot and sequence within the batch), valid (B, M) bool."""
 
     images: torch.Tensor
     boxes: torch.Tensor
@@ -50,7 +51,8 @@ class SequencePool:
     def sample(
         self, rng: np.random.Generator, sequences: int, frames: int
     ) -> list[tuple[int, RenderedFrame]]:
-        """(sequence slot in this batch, frame) pairs: `sequences` distinct sequences × `frames` frames each."""
+        """(sequence slot in this batch, frame) pairs: `sequences` distinct sequences × `frames`
+        frames each."""
         chosen = rng.choice(
             len(self._sequences), size=min(sequences, len(self._sequences)), replace=False
         )
@@ -69,9 +71,9 @@ def _augmentation_matrix(
     strength: float,
     crop_hw: tuple[int, int],
 ) -> np.ndarray:
-    """2×3 affine: letterbox into input_hw, a random zoom and shift (no rotation, so boxes stay tight),
-    then a random crop_hw window of that (the network is fully convolutional: a crop keeps the pixel
-    scale the network sees at inference and costs proportionally less to train on)."""
+    """2×3 affine: letterbox into input_hw, a random zoom and shift (no rotation, so boxes stay
+    tight), then a random crop_hw window of that (the network is fully convolutional: a crop keeps
+    the pixel scale the network sees at inference and costs proportionally less to train on)."""
     base = letterbox_transform(*source_hw, *input_hw)
     zoom = float(np.exp(rng.uniform(-0.3, 0.3) * strength))
     shift = rng.uniform(-0.15, 0.15, size=2) * np.array(input_hw[::-1]) * strength
@@ -94,7 +96,8 @@ def colour_jitter(rng: np.random.Generator, image: np.ndarray, strength: float) 
     brightness = rng.uniform(-25, 25) * strength
     mean = image.mean()
     out = (image.astype(np.float32) - mean) * contrast + mean + brightness
-    return np.clip(out * gain, 0, 255).astype(np.uint8)
+    jittered: np.ndarray = np.clip(out * gain, 0, 255).astype(np.uint8)
+    return jittered
 
 
 def _augment_frame(
@@ -106,7 +109,8 @@ def _augment_frame(
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     matrix = _augmentation_matrix(rng, frame.image_bgr.shape[:2], input_hw, strength, crop_hw)
     input_hw = crop_hw
-    # Bilinear (warpAffine has no area mode: the INTER_AREA these weights were trained with was bilinear).
+    # Bilinear (warpAffine has no area mode: the INTER_AREA these weights were trained with was
+    # bilinear).
     image = cv2.warpAffine(
         frame.image_bgr,
         matrix,

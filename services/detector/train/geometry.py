@@ -20,7 +20,7 @@ def pairwise_box_iou(true_boxes: torch.Tensor, boxes: torch.Tensor) -> torch.Ten
 
 
 def complete_iou(predicted: torch.Tensor, target: torch.Tensor, eps: float = 1e-7) -> torch.Tensor:
-    """CIoU (Zheng et al. 2020) of matched boxes (P, 4) xyxy -> (P,): IoU - centre distance - aspect terms."""
+    """CIoU (Zheng et al. 2020) of matched boxes (P, 4) xyxy -> (P,): IoU - centre, aspect terms."""
     top_left = torch.maximum(predicted[:, :2], target[:, :2])
     bottom_right = torch.minimum(predicted[:, 2:], target[:, 2:])
     intersection = (bottom_right - top_left).clamp(min=0).prod(-1)

@@ -1,4 +1,5 @@
-"""The training loop: AdamW, linear warm-up then cosine decay, time or step budget, checkpoints, resume.
+"""The training loop: AdamW, linear warm-up then cosine decay, time or step budget, checkpoints,
+resume.
 
 The schedule runs on `progress` in [0, 1] — the larger of steps done / --steps and time spent /
 --minutes — so a time-budgeted run still ends its cosine at the end of its budget.
@@ -12,14 +13,17 @@ import random
 import shlex
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
 from fleetsight.common.errors import ConfigError
+from fleetsight.common.settings import StrictModel
 from fleetsight.robots.registry import load_registry
 
 from ..model_file import save_model_file
@@ -85,7 +89,7 @@ def optimise(
 ) -> dict[str, float]:
     """One step on `total` with gradients clipped at norm 10; returns `terms` plus "total"."""
     optimizer.zero_grad(set_to_none=True)
-    total.backward()
+    torch.autograd.backward(total)
     torch.nn.utils.clip_grad_norm_(network.parameters(), 10.0)
     optimizer.step()
     terms["total"] = float(total.detach())
@@ -95,7 +99,8 @@ def optimise(
 def set_warmup_cosine_rate(
     optimizer: torch.optim.Optimizer, peak: float, step: int, warmup_steps: int, progress: float
 ) -> None:
-    """Linear warm-up over `warmup_steps`, then cosine from `peak` to 5 % of it as progress goes 0 -> 1."""
+    """Linear warm-up over `warmup_steps`, then cosine from `peak` to 5 % of it as progress goes 0
+    -> 1."""
     warmup = min(1.0, (step + 1) / warmup_steps)
     cosine = 0.5 * (1.0 + math.cos(math.pi * min(progress, 1.0)))
     for group in optimizer.param_groups:
@@ -105,13 +110,23 @@ def set_warmup_cosine_rate(
 def fill_pool(renderer: BackgroundRenderer, pool: SequencePool, minimum: int) -> None:
     """Block until the pool holds `minimum` sequences, then take whatever else is ready."""
     while len(pool) < minimum:
-        pool.add(renderer.get(block=True))
+        sequence = renderer.get(block=True)
+        if sequence is not None:  # a blocking get raises instead
+            pool.add(sequence)
     while (sequence := renderer.get(block=False)) is not None:
         pool.add(sequence)
 
 
+Objective = Callable[[Any, Any], tuple[torch.Tensor, dict[str, float]]]
+"""A training loss: (network output, batch) -> (total, its terms as floats)."""
+
+
 class Trainer:
     progress_label = "train detector"
+    # Set by _build; a subclass training another network narrows them.
+    spec: StrictModel
+    network: torch.nn.Module
+    loss: Objective
 
     def __init__(self, config: TrainConfig) -> None:
         config.validate()
@@ -123,7 +138,8 @@ class Trainer:
         self.optimizer = torch.optim.AdamW(
             self.network.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
         )
-        self.step, self.elapsed_s, self.losses = 0, 0.0, {}
+        self.step, self.elapsed_s = 0, 0.0
+        self.losses: dict[str, float] = {}
         self.checkpoint_dir = config.checkpoint_dir or config.out.parent / "checkpoints"
         if config.resume is not None:
             self._load_checkpoint(config.resume)
@@ -131,14 +147,12 @@ class Trainer:
 
     def _build(self) -> None:
         """Set self.spec, self.network and self.loss (subclasses train other networks)."""
-        self.spec = NetworkSpec(
+        spec = NetworkSpec(
             num_classes=len(self.registry), num_keypoints=22, **PRESETS[self.config.size]
         )
-        self.network = KeypointNet(self.spec)
+        self.spec, self.network = spec, KeypointNet(spec)
         anchors, strides = anchor_points(self.config.crop_height, self.config.crop_width)
-        self.loss = DetectionLoss(
-            self.spec.layout, torch.from_numpy(anchors), torch.from_numpy(strides)
-        )
+        self.loss = DetectionLoss(spec.layout, torch.from_numpy(anchors), torch.from_numpy(strides))
 
     def run(self) -> Path:
         """Train until the budget is spent; write the weights file; return its path."""
@@ -276,6 +290,7 @@ class Trainer:
             wall_s=round(self.elapsed_s, 1),
             final_losses={k: round(v, 4) for k, v in self.losses.items()},
         )
+        assert isinstance(self.spec, NetworkSpec)  # a trainer of another network has its _export
         metadata = metadata_for_registry(
             self.registry, self.config.input_height, self.config.input_width, self.spec, record
         )

@@ -1,10 +1,11 @@
-"""Training losses: class BCE, CIoU box loss, OKS keypoint loss, keypoint-visibility BCE, identity loss.
+"""Training losses: class BCE, CIoU box loss, OKS keypoint loss, keypoint-visibility BCE, identity
+loss.
 
-Weights follow YOLOv8-pose (box 7.5, class 0.5, pose 12, keypoint objectness 1); an L1 keypoint term (scaled by
-the box size) sharpens keypoints below what OKS resolves; the identity
-loss is a supervised contrastive loss (Khosla et al. 2020) over foreground-anchor embeddings:
-anchors of the same robot of the same sequence (across the batch's frames) are positives, every
-other robot is a negative — look-alike robots must be told apart by what the image shows.
+Weights follow YOLOv8-pose (box 7.5, class 0.5, pose 12, keypoint objectness 1); an L1 keypoint term
+(scaled by the box size) sharpens keypoints below what OKS resolves; the identity loss is a
+supervised contrastive loss (Khosla et al. 2020) over foreground-anchor embeddings: anchors of the
+same robot of the same sequence (across the batch's frames) are positives, every other robot is a
+negative — look-alike robots must be told apart by what the image shows.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ from .geometry import complete_iou
 
 @dataclass(frozen=True)
 class DecodedTorch:
-    """boxes (B, N, 4) px, class logits (B, N, C), keypoints (B, N, K, 2) px, visibility logits (B, N, K),
-    embeddings (B, N, E) unit length."""
+    """boxes (B, N, 4) px, class logits (B, N, C), keypoints (B, N, K, 2) px, visibility logits (B,
+    N, K), embeddings (B, N, E) unit length."""
 
     boxes: torch.Tensor
     class_logits: torch.Tensor
@@ -40,7 +41,7 @@ def decode_torch(
     distances = F.softplus(raw[..., layout.box]) * steps
     centres = anchors[None]
     boxes = torch.cat([centres - distances[..., :2], centres + distances[..., 2:]], dim=-1)
-    keypoint_raw = raw[..., layout.keypoints].unflatten(-1, (layout.num_keypoints, 3))
+    keypoint_raw = raw[..., layout.keypoints].reshape(*raw.shape[:-1], layout.num_keypoints, 3)
     keypoints = centres[:, :, None, :] + keypoint_raw[..., :2] * steps[..., None]
     embeddings = F.normalize(raw[..., layout.embedding], dim=-1)
     return DecodedTorch(
@@ -72,9 +73,10 @@ class DetectionLoss:
         identity_max_anchors: int = 512,
     ) -> None:
         self.layout, self.anchors, self.strides, self.weights = layout, anchors, strides, weights
-        # One sigma for every keypoint (as Ultralytics does for non-COCO skeletons), but wider than its 1/K:
-        # with 1/K the OKS gradient vanishes for keypoints a few pixels off, which a CPU-hour of training
-        # cannot afford; the L1 term below keeps a constant pull for sub-pixel precision.
+        # One sigma for every keypoint (as Ultralytics does for non-COCO skeletons), but wider than
+        # its 1/K: with 1/K the OKS gradient vanishes for keypoints a few pixels off, which a
+        # CPU-hour of training cannot afford; the L1 term below keeps a constant pull for sub-pixel
+        # precision.
         self.keypoint_sigma = keypoint_sigma if keypoint_sigma is not None else 0.08
         self.identity_temperature = identity_temperature
         self.identity_max_anchors = identity_max_anchors
@@ -163,7 +165,7 @@ class DetectionLoss:
     def _scaled_l1(
         predicted: torch.Tensor, target: torch.Tensor, visibility: torch.Tensor, boxes: torch.Tensor
     ) -> torch.Tensor:
-        """Mean |dx| + |dy| of labelled keypoints, in units of the robot's box size (sqrt of its area)."""
+        """Mean |dx| + |dy| of labelled keypoints in units of the box size (sqrt of its area)."""
         labelled = (visibility > 0).float()
         scale = (boxes[:, 2:] - boxes[:, :2]).prod(-1).clamp(min=1.0).sqrt()[:, None]
         error = (predicted - target).abs().sum(-1) / scale

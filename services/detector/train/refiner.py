@@ -22,6 +22,9 @@ class RefinerTrainer(Trainer):
     """`config.batch` counts crops per step; `crop_size` is the refiner's input side."""
 
     progress_label = "train refiner"
+    spec: RefinerSpec
+    network: RefinerNet
+    loss: RefinerLoss
 
     def __init__(self, config: TrainConfig, crop_size: int = 96) -> None:
         self.crop_size = crop_size

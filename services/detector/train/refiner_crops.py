@@ -25,8 +25,9 @@ MIN_LABELLED_KEYPOINTS = 4
 
 @dataclass
 class CropBatch:
-    """crops (B, 3, S, S) float RGB [0, 1]; keypoints (B, K, 2) crop px; labelled (B, K) bool (in the image
-    and inside the crop); visible (B, K) bool (COCO v = 2 and inside the crop); classes (B,) int."""
+    """crops (B, 3, S, S) float RGB [0, 1]; keypoints (B, K, 2) crop px; labelled (B, K) bool (in
+    the image and inside the crop); visible (B, K) bool (COCO v = 2 and inside the crop); classes
+    (B,) int."""
 
     crops: torch.Tensor
     keypoints: torch.Tensor
@@ -52,8 +53,8 @@ def frame_crops(
     flip: np.ndarray,
     strength: float,
 ) -> list[CropSample]:
-    """Per usable robot: (crop (S, S, 3) uint8 BGR, keypoints (K, 2) crop px, visibility (K,) 0/1/2, class id).
-    flip (C, K): mirror_index."""
+    """Per usable robot: (crop (S, S, 3) uint8 BGR, keypoints (K, 2) crop px, visibility (K,) 0/1/2,
+    class id). flip (C, K): mirror_index."""
     out = []
     for index in range(len(frame.class_ids)):
         box = frame.boxes_xyxy[index].astype(np.float64)

@@ -22,7 +22,8 @@ class RefinerLossWeights:
 
 
 def keypoint_cells(keypoints_px: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """keypoints (B, K, 2) crop px -> (cell (B, K, 2) long, clamped to the map; offset (B, K, 2) in [0, 1))."""
+    """keypoints (B, K, 2) crop px -> (cell (B, K, 2) long, clamped to the map; offset (B, K, 2) in
+    [0, 1))."""
     scaled = keypoints_px / OUTPUT_STRIDE
     cell = scaled.floor().clamp(0, size - 1)
     return cell.long(), scaled - cell

@@ -11,19 +11,24 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import queue
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from fleetsight.arena.seeds import EVALUATION_SEED_START, require_training_seed
 from fleetsight.robots.registry import NUM_KEYPOINTS
 
+if TYPE_CHECKING:
+    from fleetsight.arena.truth import RobotTruth
+
 
 @dataclass(frozen=True)
 class RenderedFrame:
-    """One frame: image (H, W, 3) uint8 BGR and per in-view robot: boxes (M, 4) xyxy px, class ids (M,),
-    robot ids (M,), keypoints (M, K, 2) px (NaN-free; 0 where outside), visibility (M, K) int8 (2/1/0)."""
+    """One frame: image (H, W, 3) uint8 BGR and per in-view robot: boxes (M, 4) xyxy px, class ids
+    (M,), robot ids (M,), keypoints (M, K, 2) px (NaN-free; 0 where outside), visibility (M, K) int8
+    (2/1/0)."""
 
     image_bgr: np.ndarray
     boxes_xyxy: np.ndarray
@@ -37,6 +42,17 @@ class RenderedFrame:
 class RenderedSequence:
     arena_seed: int
     frames: list[RenderedFrame]
+
+
+def boxes_xyxy(robots: Sequence[RobotTruth], dtype: type[np.floating[Any]]) -> np.ndarray:
+    """(M, 4) x1, y1, x2, y2 px of robots in view (their bbox_xywh is set)."""
+    boxes = np.zeros((len(robots), 4), dtype)
+    for row, robot in enumerate(robots):
+        if robot.bbox_xywh is None:
+            raise ValueError(f"robot {robot.robot_id} is not in view: it has no box")
+        x, y, w, h = robot.bbox_xywh
+        boxes[row] = (x, y, x + w, y + h)
+    return boxes
 
 
 def random_arena_config(
@@ -79,25 +95,14 @@ def random_arena_config(
 
 
 def render_sequence(config: dict[str, Any], frame_indices: list[int]) -> RenderedSequence:
-    from fleetsight.arena import Arena  # the arena is only needed inside the renderer process
+    from fleetsight.arena.scene import Arena  # the arena is only needed inside the renderer process
 
     arena = Arena.from_config(config)
     frames = []
     for index in frame_indices:
         image, _, truth = arena.render(index)
         robots = truth.in_view()
-        boxes = np.array(
-            [
-                [
-                    r.bbox_xywh[0],
-                    r.bbox_xywh[1],
-                    r.bbox_xywh[0] + r.bbox_xywh[2],
-                    r.bbox_xywh[1] + r.bbox_xywh[3],
-                ]
-                for r in robots
-            ],
-            dtype=np.float32,
-        ).reshape(-1, 4)
+        boxes = boxes_xyxy(robots, np.float32)
         keypoints = np.array(
             [np.nan_to_num(r.keypoints_px, nan=0.0) for r in robots], dtype=np.float32
         )
@@ -121,7 +126,7 @@ def _render_forever(
     first_sequence: int,
     frames_per_sequence: int,
     class_names: list[str],
-    output: mp.Queue,
+    output: mp.Queue[RenderedSequence],
     parent_pid: int,
 ) -> None:
     os.nice(9)  # frames are reused from a pool: the training step should win the CPU
@@ -153,7 +158,7 @@ class BackgroundRenderer:
         queue_size: int = 6,
     ) -> None:
         context = mp.get_context("spawn")
-        self._queue: mp.Queue = context.Queue(maxsize=queue_size)
+        self._queue: mp.Queue[RenderedSequence] = context.Queue(maxsize=queue_size)
         self._process = context.Process(
             target=_render_forever,
             args=(seed, first_sequence, frames_per_sequence, class_names, self._queue, os.getpid()),

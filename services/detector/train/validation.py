@@ -1,4 +1,5 @@
-"""Quick accuracy check of a weights file on freshly rendered evaluation-seed frames (seeds >= 10,000).
+"""Quick accuracy check of a weights file on freshly rendered evaluation-seed frames (seeds >=
+10,000).
 
 Matches detections to the true robots (same class, box IoU >= 0.5, best score first) and reports
 recall and the mean pixel error of visible keypoints. This reads the simulator's ground truth, so it
@@ -17,12 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-from fleetsight.arena import VISIBLE, Arena, FrameTruth, require_evaluation_seed
+from fleetsight.arena.scene import Arena
+from fleetsight.arena.seeds import require_evaluation_seed
+from fleetsight.arena.truth import VISIBLE, FrameTruth
 from fleetsight.proto.messages import Detection
 
 from ..backends.detector import Detector
 from ..evaluation.coco_metrics import MIN_SCORED_KEYPOINTS
 from ..softnms import iou_one_to_many
+from .scenes import boxes_xyxy
 
 MATCH_IOU = 0.5
 
@@ -36,24 +40,14 @@ class FrameScore:
 
 
 def score_frame(detections: list[Detection], truth: FrameTruth) -> FrameScore:
-    """Greedy matching by score; keypoint errors (px) of matched robots' visible keypoints. Robots with
-    fewer than MIN_SCORED_KEYPOINTS keypoints in the image (slivers at the border) are ignore
+    """Greedy matching by score; keypoint errors (px) of matched robots' visible keypoints. Robots
+    with fewer than MIN_SCORED_KEYPOINTS keypoints in the image (slivers at the border) are ignore
     regions, as in `eval detector`: not required, and a detection on one is no false positive."""
     robots = list(truth.in_view())
     required = np.array(
         [(np.asarray(r.visibility) > 0).sum() >= MIN_SCORED_KEYPOINTS for r in robots], bool
     )
-    true_boxes = np.array(
-        [
-            [
-                r.bbox_xywh[0],
-                r.bbox_xywh[1],
-                r.bbox_xywh[0] + r.bbox_xywh[2],
-                r.bbox_xywh[1] + r.bbox_xywh[3],
-            ]
-            for r in robots
-        ]
-    ).reshape(-1, 4)
+    true_boxes = boxes_xyxy(robots, np.float64)
     taken = np.zeros(len(robots), bool)
     errors: list[float] = []
     false_positives = 0
@@ -85,7 +79,7 @@ def evaluate(
     robots: int = 5,
     frames: tuple[int, ...] = (0, 45, 90),
 ) -> dict[str, object]:
-    """Recall, false positives and mean visible-keypoint error (px) per camera height, over seeds × frames."""
+    """Recall, false positives, mean visible-keypoint error (px) per camera height, all seeds."""
     by_height: dict[str, dict[str, float | None]] = {}
     for height in heights:
         scores = []

@@ -86,7 +86,9 @@ def test_the_accuracy_check_fails_for_a_random_keypoint_network(tmp_path, frames
         KeypointNet(spec),
         metadata_for_registry(registry, *reference.input_size, spec),
     )
-    assert not _passes(Detector(TorchBackend(path), refiner=KeypointRefiner.from_file(REFINER)), frames)
+    assert not _passes(
+        Detector(TorchBackend(path), refiner=KeypointRefiner.from_file(REFINER)), frames
+    )
 
 
 def test_the_accuracy_check_fails_for_a_random_refiner(tmp_path, frames):
@@ -96,7 +98,9 @@ def test_the_accuracy_check_fails_for_a_random_refiner(tmp_path, frames):
     path = save_refiner_file(
         tmp_path / "random_refiner.pt", RefinerNet(spec), refiner_metadata(registry, spec)
     )
-    assert not _passes(Detector(TorchBackend(WEIGHTS), refiner=KeypointRefiner.from_file(path)), frames)
+    assert not _passes(
+        Detector(TorchBackend(WEIGHTS), refiner=KeypointRefiner.from_file(path)), frames
+    )
 
 
 def test_detections_follow_the_wire_contract(shipped, frames):

@@ -24,7 +24,7 @@ def _logit(p: float) -> float:
 
 
 def _hand_built() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """3 anchors; anchor 1 (centre (20, 12), stride 8) holds a class-1 robot, the others score ~0."""
+    """3 anchors; anchor 1 (centre (20, 12), stride 8) holds a class-1 robot; the others ~0."""
     anchors = np.array([[4.0, 4.0], [20.0, 12.0], [16.0, 16.0]], np.float32)
     strides = np.array([8.0, 8.0, 32.0], np.float32)
     raw = np.full((3, LAYOUT.channels), 0.0, np.float32)

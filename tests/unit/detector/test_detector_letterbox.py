@@ -59,7 +59,8 @@ def test_a_marked_pixel_maps_back_to_where_it_was():
     boxed, transform = letterbox(image, 256, 320)
     ys, xs = np.nonzero(boxed[..., 0] > 127)
     centre_in_input = np.array([(xs.min() + xs.max()) / 2 + 0.5, (ys.min() + ys.max()) / 2 + 0.5])
-    # Pixel centres: input pixel edges (0..) map to frame edges, so compare square centres in edge coordinates.
+    # Pixel centres: input pixel edges (0..) map to frame edges, so compare square centres in edge
+    # coordinates.
     assert transform.to_source(centre_in_input) == pytest.approx([305.0, 205.0], abs=1.0)
 
 
@@ -74,9 +75,10 @@ def test_a_marked_pixel_maps_back_to_where_it_was():
 def test_a_blob_lands_where_the_transform_says_pixel_centres_at_integers(
     source_hw, input_hw, sigma
 ):
-    """The convention training warps its frames with (x_in = x * scale + pad, pixel centres at integer
-    coordinates): a smooth blob's centroid maps back onto its centre. (cv2.resize's convention, pixel
-    edges at integers, would be 0.5 (1 - scale) input px off: 0.33 frame px at scale 0.6.)"""
+    """The convention training warps its frames with (x_in = x * scale + pad, pixel centres at
+    integer coordinates): a smooth blob's centroid maps back onto its centre. (cv2.resize's
+    convention, pixel edges at integers, would be 0.5 (1 - scale) input px off: 0.33 frame px at
+    scale 0.6.)"""
     centre = np.array([300.3, 200.6])
     ys, xs = np.mgrid[: source_hw[0], : source_hw[1]]
     blob = np.exp(-((xs - centre[0]) ** 2 + (ys - centre[1]) ** 2) / (2 * sigma**2))

@@ -69,7 +69,8 @@ def test_crop_is_square_around_the_box_and_padded_grey():
 
 def test_every_registry_robot_is_mirror_symmetric_under_the_flip_index():
     flips = mirror_index(REGISTRY)
-    for robot, flip in zip(REGISTRY.robot_types, flips):
+    assert len(flips) == len(REGISTRY.robot_types)
+    for robot, flip in zip(REGISTRY.robot_types, flips, strict=True):
         xyz = np.array([k.xyz for k in robot.keypoints])
         assert np.allclose(xyz[flip], xyz * [1, -1, 1], atol=1e-9), robot.name
         assert (flip[flip] == np.arange(22)).all()
@@ -212,7 +213,7 @@ def test_refiner_file_round_trip_and_refusals(refiner_file, tmp_path):
 
 
 class _FixedReader:
-    """A stand-in refiner runtime: every keypoint at crop pixel FIXED_CROP_XY, sure of it, class 2."""
+    """A stand-in refiner runtime: every keypoint at crop pixel FIXED_CROP_XY, surely, class 2."""
 
     path = Path("fixed-reader")
     metadata = refiner_metadata(REGISTRY, SPEC)
@@ -263,7 +264,9 @@ def test_the_onnx_export_refines_like_torch(refiner_file, tmp_path):
     image = np.random.default_rng(4).integers(0, 255, (480, 640, 3), dtype=np.uint8)
     boxes = np.array([[100.0, 80.0, 260.0, 200.0], [400.0, 300.0, 470.0, 350.0]])
     (torch_result,) = KeypointRefiner.from_file(refiner_file).refine([image], [boxes])
-    (onnx_result,) = KeypointRefiner.from_file(tmp_path / "refiner.onnx", threads=1).refine([image], [boxes])
+    (onnx_result,) = KeypointRefiner.from_file(tmp_path / "refiner.onnx", threads=1).refine(
+        [image], [boxes]
+    )
     assert np.allclose(torch_result.keypoints, onnx_result.keypoints, atol=1e-3)
     assert np.allclose(torch_result.class_probabilities, onnx_result.class_probabilities, atol=1e-4)
 
@@ -320,7 +323,8 @@ def test_after_refinement_same_class_duplicates_are_one_robot():
         np.zeros((4, 64)),
     )
     merged = found.without_duplicates(0.7)
-    # The second box repeats the first (same refined class); the fourth overlaps too but is another class.
+    # The second box repeats the first (same refined class); the fourth overlaps too but is another
+    # class.
     assert merged.scores.tolist() == [0.9, 0.7, 0.6] and merged.class_ids.tolist() == [1, 1, 2]
     assert found.without_duplicates(1.0) is found
 
@@ -359,7 +363,8 @@ def test_the_flip_test_mirrors_the_second_reading_back_onto_the_right_keypoint()
     # The direct reading puts keypoint 0 on the dot; the mirrored crop's keypoint 0 is the robot's
     # keypoint `twin`, and mirrored back it lands on the dot too.
     np.testing.assert_allclose(refined.keypoints[0, 0, :2], [157.0, 121.0], atol=0.5)
-    # Equal up to the other reading's near-zero weight; a mapping off by one crop pixel is 0.78 px away.
+    # Equal up to the other reading's near-zero weight; a mapping off by one crop pixel is 0.78 px
+    # away.
     np.testing.assert_allclose(
         refined.keypoints[0, twin, :2], refined.keypoints[0, 0, :2], atol=0.01
     )

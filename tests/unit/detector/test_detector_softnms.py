@@ -1,4 +1,4 @@
-"""Soft-NMS on hand-computed cases: boxes A=[0,0,10,10], B=[5,0,15,10] overlap with IoU 50/150 = 1/3."""
+"""Soft-NMS on hand-computed cases: A=[0,0,10,10], B=[5,0,15,10] overlap by IoU 50/150 = 1/3."""
 
 from __future__ import annotations
 
@@ -78,7 +78,8 @@ def test_decayed_below_threshold_is_discarded_and_order_follows_decayed_scores()
 
 
 def test_decay_accumulates_over_rounds():
-    # B is decayed by A, then (being under C) it is C's rival too: C=[10,0,20,10] overlaps B by 1/3, A not at all.
+    # B is decayed by A, then (being under C) it is C's rival too: C=[10,0,20,10] overlaps B by 1/3,
+    # A not at all.
     C = [10.0, 0.0, 20.0, 10.0]
     kept, scores = soft_nms(
         np.array([A, B, C]),

@@ -36,7 +36,7 @@ def test_evaluation_seeds_are_refused_for_training(seed):
 
 
 def _dotted_frame() -> RenderedFrame:
-    """A 480x640 dark frame with one robot: box (100, 100)-(300, 260), keypoints drawn as bright dots."""
+    """A 480x640 dark frame, one robot: box (100, 100)-(300, 260), keypoints as bright dots."""
     image = np.full((480, 640, 3), 30, np.uint8)
     keypoints = np.array(
         [[120.0, 110.0], [280.0, 250.0], [200.0, 180.0]] + [[150.0, 150.0]] * 19, np.float32
@@ -74,7 +74,8 @@ def test_augmented_keypoints_stay_on_their_pixels(seed, crop_hw):
         crop_hw=crop_hw,
     )
     image = batch.images[0].mean(0).numpy()
-    for (x, y), v in zip(batch.keypoints[0, 0, :3].tolist(), batch.visibility[0, 0, :3].tolist()):
+    points, visibility = batch.keypoints[0, 0, :3].tolist(), batch.visibility[0, 0, :3].tolist()
+    for (x, y), v in zip(points, visibility, strict=True):
         if v:
             assert image[int(y), int(x)] > 0.5, "an augmented keypoint no longer lies on its dot"
     assert batch.instance[0, 0].item() == 1007  # sequence slot 1, robot 7

@@ -33,8 +33,8 @@ def tiny_weights(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def tiny_onnx(tiny_weights) -> Path:
-    """The tiny net's ONNX export with the shipped refiner's export beside it, as `export detector --onnx`
-    leaves them (the onnx backend looks for the refiner there)."""
+    """The tiny net's ONNX export with the shipped refiner's export beside it, as `export detector
+    --onnx` leaves them (the onnx backend looks for the refiner there)."""
     from fleetsight.detector.refiner.metadata import DEFAULT_REFINER_PATH
     from fleetsight.detector.refiner.onnx_refiner import ONNX_REFINER_NAME
 
@@ -53,7 +53,7 @@ def tiny_ultralytics(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def tiny_ultralytics_bare(tmp_path_factory) -> Path:
-    """Same layout, 2 classes and 22 keypoints, without metadata: only a map file or the shape can say."""
+    """Same layout, 2 classes and 22 keypoints, no metadata: only a map file or the shape says."""
     return export_yolo_like_onnx(
         tmp_path_factory.mktemp("bare") / "bare.onnx",
         64,

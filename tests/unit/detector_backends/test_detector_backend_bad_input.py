@@ -11,9 +11,9 @@ import pytest
 from fleetsight.common.codec import encode_message
 from fleetsight.common.errors import FrameDecodeError, InvalidMessage, ModelError
 from fleetsight.common.frames import decode_frame, encode_frame
+from fleetsight.detector.backends.loading import detector_for, load_backend
 from fleetsight.detector.backends.onnx_backend import OnnxBackend
 from fleetsight.detector.backends.ultralytics_onnx import UltralyticsOnnxBackend
-from fleetsight.detector.backends.loading import detector_for, load_backend
 from fleetsight.proto.messages import FrameHeader
 
 

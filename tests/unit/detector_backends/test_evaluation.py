@@ -1,4 +1,4 @@
-"""Evaluation metrics (OKS sigmas, COCO AP, keypoint error), the eval plan, bench records, the CLI."""
+"""Evaluation metrics (OKS sigmas, COCO AP, keypoint error), the eval plan, bench records, CLI."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import pytest
 
 from fleetsight.arena.seeds import SeedSplitError
 from fleetsight.cli import main
-from fleetsight.detector.evaluation.bench import BenchRun, time_detector
+from fleetsight.detector.backends.loading import detector_for, load_backend
+from fleetsight.detector.evaluation.bench import BenchTiming, bench_run, time_detector
 from fleetsight.detector.evaluation.coco_metrics import CocoAccumulator, keypoint_sigmas
 from fleetsight.detector.evaluation.detector_eval import EvaluationPlan
 from fleetsight.detector.evaluation.keypoint_error import matched_keypoint_errors
-from fleetsight.detector.backends.loading import detector_for, load_backend
 from fleetsight.detector.evaluation.sequences import TruthRobot
 from fleetsight.proto.messages import Detection
 from fleetsight.robots.registry import load_registry
@@ -22,7 +22,7 @@ REGISTRY = load_registry()
 
 
 def robot(class_id: int, x: float, y: float, scale: float = 100.0) -> TruthRobot:
-    """A robot whose 22 keypoints are its registry layout seen from above, scale px per metre-ish."""
+    """A robot whose 22 keypoints are its registry layout seen from above, ~`scale` px per metre."""
     points = REGISTRY.robot_types[class_id].keypoints_xyz()[:, :2] * scale * 3 + [x, y]
     low, high = points.min(axis=0), points.max(axis=0)
     visibility = np.full(22, 2)
@@ -94,26 +94,62 @@ def test_keypoint_error_matches_by_class_and_counts_visible_keypoints_only():
     assert matched_keypoint_errors(truth, [wrong_class]).size == 0
 
 
-def test_plan_refuses_training_seeds():
+def test_plan_refuses_the_other_seed_range_and_counts_its_frames():
     with pytest.raises(SeedSplitError):
-        EvaluationPlan(seeds=(10000, 42))
-    assert EvaluationPlan(seeds=(10000, 10001), frames_per_sequence=4).total_frames == 24
+        EvaluationPlan(seeds=(10000, 42))  # 42 is a training seed
+    with pytest.raises(SeedSplitError):
+        EvaluationPlan(seeds=(10000,), tuning=True)  # tuning takes training seeds only
+    with pytest.raises(ValueError, match="frames per sequence must be >= 1"):
+        EvaluationPlan(frames_per_sequence=0)
+    plan = EvaluationPlan(seeds=(10000, 10001), frames_per_sequence=4)
+    assert plan.heights_m == (0.5, 1.5, 2.5)
+    assert plan.total_frames == 2 * 3 * 4  # seeds x heights x frames
+    assert EvaluationPlan(seeds=(1, 2, 3), tuning=True).total_frames == 3 * 3 * 12
 
 
-def test_bench_record_keys_and_timing(tiny_onnx):
+def test_bench_timing_stops_at_its_budget_but_not_before_ten_calls(tiny_onnx):
     detector = detector_for(load_backend(tiny_onnx, threads=1))
-    ticks = iter(np.arange(0.0, 100.0, 0.01))
+    calls = 0
+    detect = detector.detect
+
+    def counted(images):
+        nonlocal calls
+        calls += 1
+        return detect(images)
+
+    detector.detect = counted  # type: ignore[method-assign]
+    ticks = iter(np.arange(0.0, 100.0, 0.01))  # every clock read advances 10 ms
     frame = np.zeros((48, 64, 3), dtype=np.uint8)
     timings = time_detector(
         detector, frame, iterations=3, warmup=1, clock=lambda: float(next(ticks))
     )
-    np.testing.assert_allclose(timings, 10.0)
+    np.testing.assert_allclose(timings, [10.0, 10.0, 10.0])
+    assert calls == 1 + 3  # the warm-up call is not timed
     budgeted = time_detector(
         detector, frame, iterations=50, warmup=0, budget_s=0.05, clock=lambda: float(next(ticks))
     )
     assert len(budgeted) == 10  # the budget is spent after 5 calls, but 10 are the minimum
-    record = BenchRun("m", "onnx", "fleetsight", "640x480", "96x64", 2, 10.0, 12.0, 3).to_dict()
-    assert {"model", "backend", "frame", "input", "threads", "median_ms", "p90_ms"} <= set(record)
+
+
+def test_a_bench_run_reports_what_ran(tiny_onnx):
+    detector = detector_for(load_backend(tiny_onnx, threads=1))
+    frame = np.zeros((48, 64, 3), dtype=np.uint8)
+    run = bench_run("tiny", detector, "64x48", frame, 2, BenchTiming(iterations=3, warmup=0))
+    assert run.iterations == 3 and 0.0 < run.median_ms <= run.p90_ms
+    record = run.to_dict()
+    timed = {key: record.pop(key) for key in ("median_ms", "p90_ms")}
+    assert timed == {"median_ms": run.median_ms, "p90_ms": run.p90_ms}
+    assert record == {
+        "model": "tiny",
+        "backend": "onnx",
+        "format": "fleetsight",
+        "frame": "64x48",
+        "input": "96x64",  # W x H of the tiny net's 64x96 input
+        "threads": 2,
+        "iterations": 3,
+        "refiner": True,  # behind our own ONNX export, its refiner export beside it
+        "detections": len(detector.detect([frame])[0]),
+    }
 
 
 def test_export_and_eval_commands_end_to_end(tiny_weights, tmp_path, capsys):
@@ -188,7 +224,7 @@ def test_eval_keeps_detections_down_to_its_score_threshold_and_says_which(tmp_pa
 def test_bench_times_a_users_ultralytics_model_with_its_map_beside_ours(
     tiny_ultralytics_bare, tmp_path
 ):
-    """The map reaches the user's model (a bare export without one is refused: its layout is ambiguous)."""
+    """The map reaches the user's model (a bare export without one is refused: ambiguous layout)."""
     map_path = tmp_path / "map.json"
     map_path.write_text(json.dumps({"class_names": ["mecanum_arm", "mecanum_standard"]}))
     out = tmp_path / "bench.json"

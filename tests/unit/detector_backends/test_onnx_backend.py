@@ -36,7 +36,7 @@ def test_torch_and_onnx_detections_agree(tiny_weights, tiny_onnx):
     from_torch = Detector(TorchBackend(tiny_weights, threads=1), params).detect([frame])[0]
     from_onnx = Detector(OnnxBackend(tiny_onnx, threads=1), params).detect([frame])[0]
     assert len(from_torch) == len(from_onnx) > 0
-    for a, b in zip(from_torch, from_onnx):
+    for a, b in zip(from_torch, from_onnx, strict=True):
         assert a.class_id == b.class_id
         assert np.allclose(a.box_xyxy, b.box_xyxy, atol=1e-2)
         assert np.allclose(a.keypoints, b.keypoints, atol=1e-2)
@@ -74,7 +74,8 @@ def test_without_head_keypoints_both_backends_zero_those_channels_and_keep_the_r
         assert np.all(lean[..., layout.keypoints] == 0.0)
         others = np.r_[0 : layout.keypoints.start, layout.keypoints.stop : layout.channels]
         assert np.abs(lean[..., others] - full[..., others]).max() < 1e-3
-    # The lean session holds the graph without the keypoint branch (fewer convolutions), not a masked copy.
+    # The lean session holds the graph without the keypoint branch (fewer convolutions), not a
+    # masked copy.
     onnx_backend.set_head_keypoints(True)
     assert np.abs(onnx_backend.forward(batch) - full).max() == 0.0
 
@@ -96,7 +97,8 @@ def test_the_onnx_backend_runs_only_the_subgraph_of_the_output_it_needs(tiny_onn
         for name in (OUTPUT_NAME, LEAN_OUTPUT_NAME)
     }
     total = sum(node.op_type == "Conv" for node in exported.graph.node)
-    # The keypoint branch is 3 convolutions on each of the 3 levels; the full export holds both heads.
+    # The keypoint branch is 3 convolutions on each of the 3 levels; the full export holds both
+    # heads.
     assert convolutions[OUTPUT_NAME] - convolutions[LEAN_OUTPUT_NAME] == 9
     assert total > convolutions[OUTPUT_NAME]
 

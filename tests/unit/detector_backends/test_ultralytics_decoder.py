@@ -1,4 +1,4 @@
-"""The Ultralytics pose layout [1, 4 + C + 3K, N]: hand-built tensors, layout resolution, end to end."""
+"""The Ultralytics pose layout [1, 4 + C + 3K, N]: hand-built tensors, layout resolution, e2e."""
 
 from __future__ import annotations
 
@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from fleetsight.common.errors import ModelError
+from fleetsight.detector.backends.loading import detector_for
 from fleetsight.detector.backends.ultralytics_map import (
     UltralyticsPoseMap,
     infer_layout,
     resolve_layout,
 )
 from fleetsight.detector.backends.ultralytics_onnx import UltralyticsOnnxBackend
-from fleetsight.detector.backends.loading import detector_for
 
 
 def hand_built_rows(num_keypoints: int = 17) -> np.ndarray:
