@@ -87,7 +87,7 @@ def register(registry: CommandRegistry) -> None:
         default=(192, 256),
         metavar="HxW",
         help="train on random windows of this size cut from the letterboxed input, at the same "
-        "pixel scale (default 192x256: ~2.2x cheaper steps than whole 288x384 inputs)",
+        "pixel scale (default 192x256: cheaper steps than whole 288x384 inputs; docs/detector.md)",
     )
     train.add_argument(
         "--size", choices=["small", "large"], default="small", help="network width preset"

@@ -21,6 +21,8 @@ from ..settings import BackendName, NetworkDetectorSettings
 from .base import Backend
 from .detector import Detector, DetectorParams
 
+_DEFAULTS = NetworkDetectorSettings()  # the settings write each default once
+
 
 def backend_for_file(path: Path) -> BackendName:
     """Which backend reads `path` (its suffix, and for .onnx its metadata)."""
@@ -98,8 +100,8 @@ def detector_for(
     backend: Backend,
     params: DetectorParams | None = None,
     refiner: RefinerOption | None = None,
-    device: str = "cpu",
-    threads: int | None = 1,
+    device: str = _DEFAULTS.device,
+    threads: int | None = _DEFAULTS.threads,
 ) -> Detector:
     """A Detector over `backend` (params None: the settings' defaults), with the refiner `refiner`
     says (None: RefinerOption()) on `device` with `threads`; embeddings are switched off for

@@ -44,8 +44,7 @@ def open_onnx_session(
     thread_spinning False (the default): the intra-op threads sleep when a run ends instead of
     spinning for the next one. Spinning helps a lone session a little, but a spinning pool steals
     the cores from the next session in the pipeline (the refiner after the detector) and from the
-    other services on the host: measured on this 2-core machine, detector + refiner 33.2 ms per
-    frame with spinning, 18.4 ms without (docs/detector.md)."""
+    other services on the host (docs/detector.md, "Speed")."""
     import onnxruntime
     from onnxruntime.capi import onnxruntime_pybind11_state as runtime_errors
 

@@ -11,6 +11,7 @@ meaningless. Label it "yolo-n-pose-like architecture, random weights" wherever i
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -18,7 +19,7 @@ from torch import nn
 
 from ..network.layout import anchor_points
 from ..network.model import KeypointNet
-from ..network.spec import NetworkSpec
+from ..network.spec import PRESETS, NetworkSpec
 from ..train.losses import decode_torch
 
 LABEL = "yolo-n-pose-like architecture, random weights"
@@ -52,29 +53,45 @@ class UltralyticsLayoutNet(nn.Module):
         return rows.transpose(1, 2)
 
 
+@dataclass(frozen=True)
+class YoloLikeShape:
+    """The stand-in's input (pixels) and network: by default YOLOv8n-pose's, our `large` preset
+    with 1 class and 17 keypoints at 480x640."""
+
+    input_height: int = 480
+    input_width: int = 640
+    width: float = PRESETS["large"]["width"]
+    repeats: tuple[int, int, int, int] = PRESETS["large"]["repeats"]
+    num_classes: int = 1
+    num_keypoints: int = 17
+
+    @property
+    def spec(self) -> NetworkSpec:
+        return NetworkSpec(
+            num_classes=self.num_classes,
+            num_keypoints=self.num_keypoints,
+            embedding_dim=1,
+            width=self.width,
+            repeats=self.repeats,
+        )
+
+
 def export_yolo_like_onnx(
     path: str | Path,
-    input_height: int = 480,
-    input_width: int = 640,
-    width: float = 1.0,
-    repeats: tuple[int, int, int, int] = (1, 2, 2, 1),
-    num_classes: int = 1,
-    num_keypoints: int = 17,
+    shape: YoloLikeShape | None = None,
+    *,
     seed: int = 0,
     ultralytics_metadata: bool = True,
 ) -> Path:
-    """Write the stand-in ONNX (fixed batch 1, as Ultralytics exports by default); returns it."""
+    """Write the stand-in ONNX (fixed batch 1, as Ultralytics exports by default); returns it.
+    ultralytics_metadata False: no metadata_props say its classes and keypoints."""
     import onnx
 
+    shape = shape or YoloLikeShape()
+    input_height, input_width = shape.input_height, shape.input_width
+    num_classes, num_keypoints = shape.num_classes, shape.num_keypoints
     torch.manual_seed(seed)
-    spec = NetworkSpec(
-        num_classes=num_classes,
-        num_keypoints=num_keypoints,
-        embedding_dim=1,
-        width=width,
-        repeats=repeats,
-    )
-    model = UltralyticsLayoutNet(spec, input_height, input_width).eval()
+    model = UltralyticsLayoutNet(shape.spec, input_height, input_width).eval()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with warnings.catch_warnings():
@@ -106,10 +123,6 @@ def export_yolo_like_onnx(
     return path
 
 
-def parameter_count(
-    width: float = 1.0, repeats: tuple[int, int, int, int] = (1, 2, 2, 1), num_keypoints: int = 17
-) -> int:
-    spec = NetworkSpec(
-        num_classes=1, num_keypoints=num_keypoints, embedding_dim=1, width=width, repeats=repeats
-    )
-    return sum(p.numel() for p in KeypointNet(spec).parameters())
+def parameter_count(shape: YoloLikeShape | None = None) -> int:
+    """Parameters of the stand-in's network (default: YOLOv8n-pose-sized)."""
+    return sum(p.numel() for p in KeypointNet((shape or YoloLikeShape()).spec).parameters())

@@ -95,6 +95,6 @@ def letterbox(
 
 def to_network_batch(images_bgr: list[np.ndarray]) -> np.ndarray:
     """BGR uint8 images (H, W, 3) of one size -> float32 batch (B, 3, H, W), RGB, values in [0, 1].
-    (OpenCV's blob builder does it in one pass: half the time of numpy's stack, flip, transpose,
-    scale.)"""
+    (OpenCV's blob builder does it in one pass, faster than numpy's stack, flip, transpose and
+    scale: docs/detector.md, "Speed".)"""
     return cv2.dnn.blobFromImages(images_bgr, 1.0 / 255.0, swapRB=True)

@@ -111,7 +111,7 @@ class Head(nn.Module):
 
     def forward(self, levels: tuple[torch.Tensor, ...], keypoints: bool = True) -> torch.Tensor:
         """keypoints False: the keypoint channels are zeros and their branch does not run (behind
-        the keypoint refiner, which replaces them, it is a quarter of the network's time)."""
+        the keypoint refiner, which replaces them; its cost: docs/detector.md, "Speed")."""
         outputs = []
         for index, features in enumerate(levels):
             if keypoints:

@@ -1,7 +1,7 @@
 """Training batches from a pool of rendered sequences: random affine + colour jitter, padded
 targets.
 
-Rendering (~20–70 ms a frame plus ~0.5 s a sequence) is slower than a training step, so recent
+Rendering is slower than a training step (docs/detector.md, "Training"), so recent
 sequences are kept in a pool and each frame is reused a few times under a fresh augmentation.
 A batch takes `frames_per_sequence` frames from each of a few sequences, so the same robots appear
 in several images of the batch (positives for the identity loss).

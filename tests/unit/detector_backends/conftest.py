@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from fleetsight.detector.evaluation.yolo_like import export_yolo_like_onnx
+from fleetsight.detector.evaluation.yolo_like import YoloLikeShape, export_yolo_like_onnx
 from fleetsight.detector.export_onnx import export_onnx, export_refiner_onnx
 from fleetsight.detector.model_file import save_model_file
 from fleetsight.detector.model_metadata import metadata_for_registry
@@ -46,21 +46,13 @@ def tiny_onnx(tiny_weights) -> Path:
 @pytest.fixture(scope="session")
 def tiny_ultralytics(tmp_path_factory) -> Path:
     """1 class, 17 keypoints, with Ultralytics-style metadata_props (names, kpt_shape, imgsz)."""
-    return export_yolo_like_onnx(
-        tmp_path_factory.mktemp("ultra") / "pose.onnx", 64, 64, width=0.25, repeats=(1, 1, 1, 1)
-    )
+    shape = YoloLikeShape(64, 64, width=0.25, repeats=(1, 1, 1, 1))
+    return export_yolo_like_onnx(tmp_path_factory.mktemp("ultra") / "pose.onnx", shape)
 
 
 @pytest.fixture(scope="session")
 def tiny_ultralytics_bare(tmp_path_factory) -> Path:
     """Same layout, 2 classes and 22 keypoints, no metadata: only a map file or the shape says."""
-    return export_yolo_like_onnx(
-        tmp_path_factory.mktemp("bare") / "bare.onnx",
-        64,
-        64,
-        width=0.25,
-        repeats=(1, 1, 1, 1),
-        num_classes=2,
-        num_keypoints=22,
-        ultralytics_metadata=False,
-    )
+    shape = YoloLikeShape(64, 64, 0.25, (1, 1, 1, 1), num_classes=2, num_keypoints=22)
+    path = tmp_path_factory.mktemp("bare") / "bare.onnx"
+    return export_yolo_like_onnx(path, shape, ultralytics_metadata=False)
