@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
 
-    from .evaluation.model_loading import RefinerOption
+    from .backends.loading import RefinerOption
 
 
 def _seed_list(text: str) -> tuple[int, ...]:
@@ -58,7 +58,8 @@ def register(registry: CommandRegistry) -> None:
     evaluate.add_argument(
         "--tuning-seeds",
         type=_seed_list,
-        help="training-range seeds (< 10000) instead, for choosing settings (not evaluation figures)",
+        help="training-range seeds (< 10000) instead, for choosing settings (not evaluation "
+        "figures)",
     )
     evaluate.add_argument(
         "--model", type=Path, help="any supported model file (default: the shipped weights)"
@@ -73,8 +74,8 @@ def register(registry: CommandRegistry) -> None:
         "--threads",
         type=int,
         default=1,
-        help="inference threads (default 1: accuracy does not need speed, and one thread leaves a core "
-        "for rendering)",
+        help="inference threads (default 1: accuracy does not need speed, and one thread leaves a "
+        "core for rendering)",
     )
     evaluate.add_argument(
         "--coco",
@@ -104,7 +105,8 @@ def register(registry: CommandRegistry) -> None:
         "--model",
         type=Path,
         action="append",
-        help="a model file to time beside ours (repeatable; .pt, our .onnx, Ultralytics pose .onnx)",
+        help="a model file to time beside ours (repeatable; .pt, our .onnx, Ultralytics pose "
+        ".onnx)",
     )
     bench.add_argument(
         "--model-map", type=Path, help="JSON map for the Ultralytics pose ONNX model(s)"
@@ -155,7 +157,7 @@ def _add_refiner_arguments(parser: argparse.ArgumentParser) -> None:
 def _refiner_option(arguments: argparse.Namespace) -> RefinerOption:
     from fleetsight.common.errors import ConfigError
 
-    from .evaluation.model_loading import RefinerOption
+    from .backends.loading import RefinerOption
 
     if arguments.no_refiner and arguments.refiner is not None:
         raise ConfigError("--refiner FILE and --no-refiner contradict each other")
@@ -173,19 +175,20 @@ def _export(arguments: argparse.Namespace) -> int:
 
     report = export_onnx(arguments.model, arguments.out)
     print(
-        f"wrote {report.path} ({report.size_bytes / 1e6:.1f} MB); ONNX Runtime vs torch max |difference| "
-        f"{report.max_abs_difference:.2e}"
+        f"wrote {report.path} ({report.size_bytes / 1e6:.1f} MB); ONNX Runtime vs torch max "
+        f"|difference| {report.max_abs_difference:.2e}"
     )
     if not arguments.no_refiner:
-        from .refiner.model_file import DEFAULT_REFINER_PATH
-        from .refiner.onnx_refiner import ONNX_REFINER_NAME, export_refiner_onnx
+        from .export_onnx import export_refiner_onnx
+        from .refiner.metadata import DEFAULT_REFINER_PATH
+        from .refiner.onnx_refiner import ONNX_REFINER_NAME
 
         source = arguments.refiner or DEFAULT_REFINER_PATH
         target = arguments.refiner_out or report.path.parent / ONNX_REFINER_NAME
         difference = export_refiner_onnx(source, target)
         print(
-            f"wrote {target} ({target.stat().st_size / 1e6:.1f} MB); ONNX Runtime vs torch max |difference| "
-            f"{difference:.2e}"
+            f"wrote {target} ({target.stat().st_size / 1e6:.1f} MB); ONNX Runtime vs torch max "
+            f"|difference| {difference:.2e}"
         )
     return 0
 
@@ -193,7 +196,7 @@ def _export(arguments: argparse.Namespace) -> int:
 def _evaluate(arguments: argparse.Namespace) -> int:
     from fleetsight.common.errors import ConfigError
 
-    from .evaluation.run import run_evaluation, run_labelled_evaluation
+    from .evaluation.run import EvaluatedModel, run_evaluation, run_labelled_evaluation
 
     if not 0.0 <= arguments.score_threshold <= 1.0:
         raise ConfigError(f"--score-threshold {arguments.score_threshold}: must lie in [0, 1]")
@@ -203,46 +206,41 @@ def _evaluate(arguments: argparse.Namespace) -> int:
         raise ConfigError(
             "give --seeds (evaluation) or --tuning-seeds (choosing settings), not both"
         )
-    if arguments.coco is not None:
-        if arguments.seeds or arguments.tuning_seeds or arguments.frames:
-            raise ConfigError(
-                "--seeds, --tuning-seeds and --frames apply to arena sequences, not to a --coco set"
-            )
-        return run_labelled_evaluation(
-            arguments.model,
-            arguments.model_map,
-            arguments.coco,
-            arguments.images,
-            arguments.threads,
-            arguments.json,
-            _refiner_option(arguments),
-            arguments.score_threshold,
+    if arguments.coco is not None and (
+        arguments.seeds or arguments.tuning_seeds or arguments.frames
+    ):
+        raise ConfigError(
+            "--seeds, --tuning-seeds and --frames apply to arena sequences, not to a --coco set"
         )
-    return run_evaluation(
+    model = EvaluatedModel(
         arguments.model,
         arguments.model_map,
+        arguments.threads,
+        _refiner_option(arguments),
+        arguments.score_threshold,
+    )
+    if arguments.coco is not None:
+        return run_labelled_evaluation(model, arguments.coco, arguments.images, arguments.json)
+    return run_evaluation(
+        model,
         arguments.tuning_seeds or arguments.seeds,
         arguments.frames,
-        arguments.threads,
         arguments.json,
-        _refiner_option(arguments),
         tuning=arguments.tuning_seeds is not None,
-        score_threshold=arguments.score_threshold,
     )
 
 
 def _bench(arguments: argparse.Namespace) -> int:
-    from .evaluation.run import run_bench
+    from .evaluation.bench import BenchTiming
+    from .evaluation.run import BenchedModels, run_bench
 
-    return run_bench(
+    benched = BenchedModels(
         arguments.weights,
-        arguments.model or [],
+        tuple(arguments.model or ()),
         arguments.model_map,
         arguments.threads,
-        arguments.iterations,
-        arguments.warmup,
-        arguments.seconds,
-        not arguments.no_reference,
-        arguments.json,
         _refiner_option(arguments),
+        reference=not arguments.no_reference,
     )
+    timing = BenchTiming(arguments.iterations, arguments.warmup, arguments.seconds)
+    return run_bench(benched, timing, arguments.json)

@@ -1,10 +1,11 @@
-"""The detector's weights file: fp16 tensors plus the metadata needed to use them safely.
+"""The detector's weights file: fp16 tensors plus the metadata needed to use them safely (torch).
 
 One `torch.save` archive (loaded with weights_only=True, so it cannot run code) holding
 {"format": FORMAT, "metadata": ModelMetadata as a dict, "state_dict": {name: fp16 tensor}}.
 `load_model_file` refuses, with a ModelError naming the file and the problem, a file that is
 missing, not such an archive (corrupt or truncated), of another format version, whose class or
 keypoint names differ from the robot registry, or whose tensors do not fit the network spec.
+The metadata itself (model_metadata.py) needs no torch.
 """
 
 from __future__ import annotations
@@ -18,54 +19,13 @@ from typing import Any
 
 import pydantic
 import torch
-from pydantic import Field
 
 from fleetsight.common.errors import ModelError
 from fleetsight.common.settings import StrictModel
 from fleetsight.robots.registry import RobotRegistry
 
-from .network.model import KeypointNet, NetworkSpec
-
-FORMAT = "fleetsight.detector.keypointnet"
-FORMAT_VERSION = 1
-DEFAULT_WEIGHTS_PATH = Path(__file__).with_name("weights") / "keypointnet_small.pt"
-
-
-class TrainingRecord(StrictModel):
-    command: str = ""
-    seed: int = 0
-    steps: int = 0
-    wall_s: float = 0.0
-    final_losses: dict[str, float] = Field(default_factory=dict)
-
-
-class ModelMetadata(StrictModel):
-    format_version: int = FORMAT_VERSION
-    class_names: list[str] = Field(min_length=1, description="robot type names indexed by class id")
-    keypoint_names: list[list[str]] = Field(
-        description="per class, the registry's keypoint names in order"
-    )
-    input_height: int = Field(gt=0)
-    input_width: int = Field(gt=0)
-    network: NetworkSpec
-    training: TrainingRecord = Field(default_factory=TrainingRecord)
-
-
-def metadata_for_registry(
-    registry: RobotRegistry,
-    input_height: int,
-    input_width: int,
-    spec: NetworkSpec,
-    training: TrainingRecord | None = None,
-) -> ModelMetadata:
-    return ModelMetadata(
-        class_names=registry.class_names,
-        keypoint_names=[r.keypoint_names for r in registry.robot_types],
-        input_height=input_height,
-        input_width=input_width,
-        network=spec,
-        training=training or TrainingRecord(),
-    )
+from .model_metadata import FORMAT, FORMAT_VERSION, FileMetadata, ModelMetadata, check_registry
+from .network.model import KeypointNet
 
 
 def save_model_file(
@@ -90,7 +50,7 @@ def save_model_file(
 def read_archive(
     path: Path, expected_format: str = FORMAT, what: str = "detector weights"
 ) -> dict[str, Any]:
-    """The torch archive at `path` if it is of `expected_format`, else a ModelError saying why not."""
+    """The torch archive at `path` if of `expected_format`, else a ModelError saying why not."""
     if not path.is_file():
         raise ModelError(f"{what} {path}: file not found")
     try:
@@ -112,46 +72,26 @@ def read_archive(
     return archive
 
 
-def check_registry(
-    path: Path, metadata: Any, registry: RobotRegistry, what: str = "detector weights"
-) -> None:
-    """Refuse a file whose class or keypoint names (metadata.class_names, .keypoint_names) differ from the
-    registry's."""
-    if metadata.class_names != registry.class_names:
-        raise ModelError(
-            f"{what} {path}: trained for robot classes {metadata.class_names}, but the "
-            f"registry has {registry.class_names}"
-        )
-    for robot, names in zip(registry.robot_types, metadata.keypoint_names):
-        if names != robot.keypoint_names:
-            first = next(
-                i for i, (a, b) in enumerate(zip(names + [""], robot.keypoint_names)) if a != b
-            )
-            raise ModelError(
-                f"{what} {path}: keypoint names of {robot.name!r} differ from the "
-                f"registry's (first difference at index {first})"
-            )
-
-
 @dataclass(frozen=True)
 class WeightsKind:
-    """One kind of weights archive: how errors name it, its format tag and version, its metadata model
-    (with `format_version`, `class_names`, `keypoint_names` and a `network` spec), and the network a
-    spec builds."""
+    """One kind of weights archive: how errors name it, its format tag and version, its metadata
+    model (with `format_version`, `class_names`, `keypoint_names` and a `network` spec), and the
+    network a spec builds."""
 
     what: str
     file_format: str
     format_version: int
-    metadata_type: type[StrictModel]
+    metadata_type: type[FileMetadata]
     build: Callable[[Any], torch.nn.Module]
 
 
 def load_weights(path: str | Path, kind: WeightsKind, registry: RobotRegistry) -> tuple[Any, Any]:
-    """Read, check and build: (network in eval mode, float32, its metadata); ModelError naming the file."""
+    """Read, check, build: (network in eval mode, float32, metadata); ModelError naming the file."""
     path = Path(path)
     archive = read_archive(path, kind.file_format, kind.what)
     try:
-        metadata = kind.metadata_type.model_validate(archive.get("metadata"))
+        # Any: each kind's metadata model has its own `network` spec.
+        metadata: Any = kind.metadata_type.model_validate(archive.get("metadata"))
     except pydantic.ValidationError as error:
         raise ModelError(f"{kind.what} {path}: invalid metadata: {error}") from error
     if metadata.format_version != kind.format_version:

@@ -1,4 +1,4 @@
-"""Frame by frame: synthetic pixels -> colour blobs -> planar poses -> tracks, checked against truth.
+"""Frame by frame: synthetic pixels -> colour blobs -> planar poses -> tracks, against the truth.
 
 Only this test reads the synthetic scene's true poses; the stages see pixels and calibration.
 """
@@ -14,14 +14,13 @@ from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.geometry import quaternion_from_rotation, yaw_from_quaternion
 from fleetsight.common.pinhole import world_from_camera
 from fleetsight.common.simple_robot import SimpleRobotModel
-from fleetsight.detector.colour_blob import ColourBlobDetector, ColourBlobSettings
-from fleetsight.pose.planar import PlanarSolver, PlanarSolverSettings
+from fleetsight.detector.colour_blob import ColourBlobDetector
+from fleetsight.detector.settings import ColourBlobSettings
+from fleetsight.pose.planar import PlanarSolver
+from fleetsight.pose.settings import PlanarSolverSettings
 from fleetsight.proto.messages import Pose
-from fleetsight.tracker.nearest import (
-    NearestNeighbourSettings,
-    NearestNeighbourTracker,
-    Observation,
-)
+from fleetsight.tracker.nearest import NearestNeighbourTracker, Observation
+from fleetsight.tracker.settings import NearestNeighbourSettings
 
 
 def tilted_calibration(degrees: float) -> CameraCalibration:

@@ -10,12 +10,13 @@ import torch
 from fleetsight.common.errors import ModelError
 from fleetsight.robots.registry import RobotRegistry, load_registry
 
-from ..model_file import DEFAULT_WEIGHTS_PATH, load_model_file
+from ..model_file import load_model_file
+from ..model_metadata import DEFAULT_WEIGHTS_PATH
 from .base import Backend
 
 
 class TorchBackend(Backend):
-    """`threads` sets torch's intra-op thread count, which is process-wide (None: leave it alone)."""
+    """`threads` sets torch's intra-op thread count, process-wide (None: leave it alone)."""
 
     name = "torch"
 
@@ -55,4 +56,5 @@ class TorchBackend(Backend):
         with torch.inference_mode():
             images = torch.from_numpy(np.ascontiguousarray(batch, dtype=np.float32)).to(self.device)
             raw = self.network(images, head_keypoints=self.head_keypoints)
-        return raw.float().cpu().numpy()
+        output: np.ndarray = raw.float().cpu().numpy()
+        return output

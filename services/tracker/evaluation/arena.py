@@ -80,8 +80,8 @@ class PerceptionChain:
 
     def __init__(self, arena: Arena, model_path: str | None = None) -> None:
         from fleetsight.common.pinhole import calibration_of
+        from fleetsight.detector.backends.loading import detector_for
         from fleetsight.detector.backends.torch_backend import TorchBackend
-        from fleetsight.detector.evaluation.model_loading import detector_for
         from fleetsight.pose.pnp_ft import PnPFT
 
         # One thread: two contend with the rendering on a small machine (docs/tracker.md,

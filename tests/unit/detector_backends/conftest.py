@@ -8,10 +8,12 @@ from pathlib import Path
 import pytest
 import torch
 
-from fleetsight.detector.evaluation.yolo_like import export_yolo_like_onnx
-from fleetsight.detector.export_onnx import export_onnx
-from fleetsight.detector.model_file import metadata_for_registry, save_model_file
-from fleetsight.detector.network.model import KeypointNet, NetworkSpec
+from fleetsight.detector.evaluation.yolo_like import YoloLikeShape, export_yolo_like_onnx
+from fleetsight.detector.export_onnx import export_onnx, export_refiner_onnx
+from fleetsight.detector.model_file import save_model_file
+from fleetsight.detector.model_metadata import metadata_for_registry
+from fleetsight.detector.network.model import KeypointNet
+from fleetsight.detector.network.spec import NetworkSpec
 from fleetsight.robots.registry import load_registry
 
 TINY_INPUT = (64, 96)  # height, width: multiples of the largest stride (32)
@@ -31,10 +33,10 @@ def tiny_weights(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def tiny_onnx(tiny_weights) -> Path:
-    """The tiny net's ONNX export with the shipped refiner's export beside it, as `export detector --onnx`
-    leaves them (the onnx backend looks for the refiner there)."""
-    from fleetsight.detector.refiner.model_file import DEFAULT_REFINER_PATH
-    from fleetsight.detector.refiner.onnx_refiner import ONNX_REFINER_NAME, export_refiner_onnx
+    """The tiny net's ONNX export with the shipped refiner's export beside it, as `export detector
+    --onnx` leaves them (the onnx backend looks for the refiner there)."""
+    from fleetsight.detector.refiner.metadata import DEFAULT_REFINER_PATH
+    from fleetsight.detector.refiner.onnx_refiner import ONNX_REFINER_NAME
 
     path = export_onnx(tiny_weights, tiny_weights.with_suffix(".onnx")).path
     export_refiner_onnx(DEFAULT_REFINER_PATH, path.parent / ONNX_REFINER_NAME)
@@ -44,21 +46,13 @@ def tiny_onnx(tiny_weights) -> Path:
 @pytest.fixture(scope="session")
 def tiny_ultralytics(tmp_path_factory) -> Path:
     """1 class, 17 keypoints, with Ultralytics-style metadata_props (names, kpt_shape, imgsz)."""
-    return export_yolo_like_onnx(
-        tmp_path_factory.mktemp("ultra") / "pose.onnx", 64, 64, width=0.25, repeats=(1, 1, 1, 1)
-    )
+    shape = YoloLikeShape(64, 64, width=0.25, repeats=(1, 1, 1, 1))
+    return export_yolo_like_onnx(tmp_path_factory.mktemp("ultra") / "pose.onnx", shape)
 
 
 @pytest.fixture(scope="session")
 def tiny_ultralytics_bare(tmp_path_factory) -> Path:
-    """Same layout, 2 classes and 22 keypoints, without metadata: only a map file or the shape can say."""
-    return export_yolo_like_onnx(
-        tmp_path_factory.mktemp("bare") / "bare.onnx",
-        64,
-        64,
-        width=0.25,
-        repeats=(1, 1, 1, 1),
-        num_classes=2,
-        num_keypoints=22,
-        ultralytics_metadata=False,
-    )
+    """Same layout, 2 classes and 22 keypoints, no metadata: only a map file or the shape says."""
+    shape = YoloLikeShape(64, 64, 0.25, (1, 1, 1, 1), num_classes=2, num_keypoints=22)
+    path = tmp_path_factory.mktemp("bare") / "bare.onnx"
+    return export_yolo_like_onnx(path, shape, ultralytics_metadata=False)
