@@ -1,6 +1,6 @@
 # FleetSight: two commands on a fresh machine.
 #   make demo   create .venv if missing, install the pinned dependencies, run `fleetsight demo`
-#   make test   the same install, then the whole test suite
+#   make test   the same install, then `make lint` and the whole test suite
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV ?= .venv
 PIP_VERSION = 26.3
@@ -12,7 +12,7 @@ STAMP = $(VENV)/.installed
 demo: install
 	$(VENV)/bin/fleetsight demo
 
-test: install browser
+test: install browser lint
 	$(VENV)/bin/python -m pytest
 
 # ruff (style), import-linter (the import contracts in pyproject.toml) and mypy; see tools/lint.py.
