@@ -16,6 +16,11 @@ if TYPE_CHECKING:
 
 
 def register(registry: CommandRegistry) -> None:
+    _register_export(registry)
+    _register_contact_sheet_and_bench(registry)
+
+
+def _register_export(registry: CommandRegistry) -> None:
     export = registry.noun(
         "sim", "export", help="render a sequence with COCO, MOT and pose ground truth"
     )
@@ -74,6 +79,8 @@ def register(registry: CommandRegistry) -> None:
     )
     export.set_defaults(handler=_export)
 
+
+def _register_contact_sheet_and_bench(registry: CommandRegistry) -> None:
     sheet = registry.noun(
         "sim", "contact-sheet", help="frames at 0.5, 1.5 and 2.5 m with truth drawn"
     )

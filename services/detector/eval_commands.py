@@ -25,6 +25,12 @@ def _seed_list(text: str) -> tuple[int, ...]:
 
 
 def register(registry: CommandRegistry) -> None:
+    _register_export(registry)
+    _register_eval(registry)
+    _register_bench(registry)
+
+
+def _register_export(registry: CommandRegistry) -> None:
     export = registry.noun(
         "export", "detector", help="export detector weights to ONNX (metadata inside)"
     )
@@ -49,6 +55,8 @@ def register(registry: CommandRegistry) -> None:
     export.add_argument("--no-refiner", action="store_true", help="export the detector only")
     export.set_defaults(handler=_export)
 
+
+def _register_eval(registry: CommandRegistry) -> None:
     evaluate = registry.noun(
         "eval", "detector", help="keypoint/box AP and keypoint error on arena sequences"
     )
@@ -98,6 +106,8 @@ def register(registry: CommandRegistry) -> None:
     _add_refiner_arguments(evaluate)
     evaluate.set_defaults(handler=_evaluate)
 
+
+def _register_bench(registry: CommandRegistry) -> None:
     bench = registry.noun(
         "bench", "detector", help="ms per frame at 640x480 and 1920x1080, torch and ONNX Runtime"
     )
