@@ -50,6 +50,8 @@ def get_track(
                     "seq": track_set.seq,
                     "capture_ns": track_set.capture_ns,
                     "frame_id": track_set.frame_id,
-                    "track": convention.apply_track(track.model_dump(mode="json")),
+                    "track": convention.apply_track(
+                        track.model_dump(mode="json"), track_set.frame_id
+                    ),
                 }
     raise HTTPException(status_code=404, detail=f"no track with id {track_id} in the latest tracks")
