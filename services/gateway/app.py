@@ -16,11 +16,12 @@ from fastapi import FastAPI
 from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
+from fleetsight.common.runtime import StatusCounters
 from fleetsight.settings import FleetSightSettings
 
 from .bridge import ZenohBridge
 from .dependencies import GatewayContext
-from .errors import install_error_handlers
+from .errors import FailuresAsJson, RequestFailures, install_error_handlers
 from .routers import health, poses, streams, tracks
 from .state import LiveState
 from .streams import StreamHub
@@ -54,10 +55,16 @@ def create_app(
         description="Tracks and 6D poses of every robot, over REST and WebSocket.",
         lifespan=lifespan,
     )
+    # Request failures count with the bridge's errors in the gateway's ServiceStatus.
+    counters = bridge.runtime.counters if bridge else StatusCounters()
     app.state.gateway = GatewayContext(
-        settings=settings.gateway, live=bridge.state if bridge else state, hub=hub
+        settings=settings.gateway,
+        live=bridge.state if bridge else state,
+        hub=hub,
+        counters=counters,
     )
     install_error_handlers(app)
+    app.add_middleware(FailuresAsJson, failures=RequestFailures(counters))
     for module in (health, tracks, poses, streams):
         app.include_router(module.router)
 

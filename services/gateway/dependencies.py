@@ -8,6 +8,8 @@ from typing import Annotated
 from fastapi import Query, Request
 from starlette.requests import HTTPConnection
 
+from fleetsight.common.runtime import StatusCounters
+
 from .conventions import FRAMES, QUATERNION_ORDERS, UNITS, Convention
 from .params import describe_choices, parse_convention
 from .settings import GatewaySettings
@@ -24,6 +26,9 @@ class GatewayContext:
     settings: GatewaySettings
     live: LiveState
     hub: StreamHub
+    counters: StatusCounters
+    """The gateway's status counters (its ServiceStatus with a bridge); errors counts the
+    requests and WebSockets that failed inside the gateway."""
 
 
 def gateway_context(connection: HTTPConnection) -> GatewayContext:

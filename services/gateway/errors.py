@@ -1,11 +1,23 @@
-"""JSON errors for HTTP clients: every 4xx says what was wrong and where."""
+"""JSON errors for HTTP and WebSocket clients: every 4xx says what was wrong and where; a failure
+inside the gateway is a JSON 500 (or close code 1011) with its reason, counted and logged."""
 
 from __future__ import annotations
+
+import json
+import logging
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+from starlette.websockets import WebSocketDisconnect, WebSocketDisconnected
+
+from fleetsight.common.errors import FleetSightError
+from fleetsight.common.ratelimit import RateLimitedLog
+from fleetsight.common.runtime import StatusCounters
+
+from .conventions import UnconvertibleMessage
 
 
 class BadParameter(Exception):
@@ -56,3 +68,91 @@ def install_error_handlers(app: FastAPI) -> None:
                 "message": str(error.detail),
             },
         )
+
+
+class RequestFailures:
+    """What the gateway does with a failure inside a request or a WebSocket: count it (the
+    gateway's ServiceStatus.errors), log it at a limited rate, and give the client a JSON body."""
+
+    def __init__(self, counters: StatusCounters, log: logging.Logger | None = None) -> None:
+        self.counters = counters
+        self._log = RateLimitedLog(log or logging.getLogger("fleetsight.gateway"))
+
+    def record(self, where: str, error: Exception) -> dict[str, str]:
+        """Call inside the ``except`` block (the log keeps the traceback)."""
+        self.counters.record_error()
+        self._log.exception(f"request:{type(error).__name__}", "%s failed: %r", where, error)
+        # Our own errors say what went wrong in words; anything else is named by its type.
+        own = isinstance(error, FleetSightError)
+        reason = str(error) if own else f"{type(error).__name__}: {error}"
+        code = (
+            "unconvertible_message" if isinstance(error, UnconvertibleMessage) else "internal_error"
+        )
+        return {
+            "error": code,
+            "message": f"{where} failed inside the gateway: {reason[:_MAX_REASON]}",
+        }
+
+
+_MAX_REASON = 300
+_INTERNAL_ERROR_CLOSE = 1011  # RFC 6455: the server met a condition that kept it from serving
+_MAX_CLOSE_REASON = 120  # a close frame's reason is at most 123 bytes
+
+
+class FailuresAsJson:
+    """ASGI middleware (inside FastAPI's exception handlers' reach: errors with a handler never get
+    here): an unhandled exception in a route becomes a JSON 500, in a WebSocket an
+    ``{"type": "error", ...}`` message and close code 1011, instead of Starlette's plain-text 500
+    and a dropped socket."""
+
+    def __init__(self, app: ASGIApp, failures: RequestFailures) -> None:
+        self.app = app
+        self.failures = failures
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] not in ("http", "websocket"):
+            await self.app(scope, receive, send)
+            return
+        started = closed = False
+
+        async def watched_send(message: Message) -> None:
+            nonlocal started, closed
+            if message["type"] in ("http.response.start", "websocket.accept"):
+                started = True
+            elif message["type"] in ("websocket.close", "websocket.http.response.start"):
+                closed = True
+            await send(message)
+
+        try:
+            await self.app(scope, receive, watched_send)
+        except (WebSocketDisconnect, WebSocketDisconnected):
+            return  # the client left: not a failure
+        except Exception as error:
+            where = f"{scope.get('method', 'WS')} {scope.get('path', '')}"
+            body = self.failures.record(where, error)
+            if scope["type"] == "http":
+                if started:
+                    raise  # the headers are out: all that is left is to drop the connection
+                await JSONResponse(status_code=500, content=body)(scope, receive, send)
+            elif not closed:
+                await _close_socket(send, body, accepted=started)
+
+
+async def _close_socket(send: Send, body: dict[str, str], *, accepted: bool) -> None:
+    try:
+        if not accepted:
+            await send({"type": "websocket.accept"})
+        await send({"type": "websocket.send", "text": json.dumps({"type": "error", **body})})
+        await send(
+            {
+                "type": "websocket.close",
+                "code": _INTERNAL_ERROR_CLOSE,
+                "reason": _clip_utf8(body["message"], _MAX_CLOSE_REASON),
+            }
+        )
+    except OSError:
+        pass  # the client is gone already: nothing to tell it
+
+
+def _clip_utf8(text: str, limit: int) -> str:
+    return text.encode()[:limit].decode(errors="ignore")

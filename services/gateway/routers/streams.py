@@ -4,7 +4,9 @@ Query parameters: camera, ids (tracks only, comma separated), max_rate_hz, and t
 convention (frame, quaternion, units: see conventions.py). Each message is
 ``{"type": "tracks"|"poses", "dropped": n, "dropped_total": n, "data": <TrackSet|PoseSet>}``,
 where ``dropped`` counts messages replaced by newer ones for this client since the previous one.
-A bad parameter gets one ``{"type": "error", ...}`` message and close code 1008.
+A bad parameter gets one ``{"type": "error", ...}`` message and close code 1008; a failure inside
+the gateway (e.g. a message it cannot convert) one error message and close code 1011
+(errors.FailuresAsJson, which also counts and logs it).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import asyncio
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+from starlette.websockets import WebSocketDisconnected
 
 from ..dependencies import gateway_context
 from ..errors import BadParameter
@@ -57,8 +60,8 @@ async def _serve(websocket: WebSocket, kind: StreamKind) -> None:
                 sender.cancel()
                 break
             await websocket.send_json(sender.result())
-    except (WebSocketDisconnect, RuntimeError):
-        pass
+    except (WebSocketDisconnect, WebSocketDisconnected):
+        pass  # the client left mid-send; any other failure goes on to FailuresAsJson
     finally:
         hub.remove(client)
         receiver.cancel()
