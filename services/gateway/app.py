@@ -20,6 +20,7 @@ from fleetsight.common.runtime import StatusCounters
 from fleetsight.settings import FleetSightSettings
 
 from .bridge import ZenohBridge
+from .classes import RobotClasses, configured_classes
 from .dependencies import GatewayContext
 from .errors import FailuresAsJson, RequestFailures, install_error_handlers
 from .routers import health, poses, streams, tracks
@@ -61,6 +62,7 @@ def create_app(
         settings=settings.gateway,
         live=bridge.state if bridge else state,
         hub=hub,
+        classes=RobotClasses(configured_classes(settings)),
         counters=counters,
     )
     install_error_handlers(app)

@@ -10,8 +10,9 @@ from starlette.requests import HTTPConnection
 
 from fleetsight.common.runtime import StatusCounters
 
+from .classes import RobotClasses
 from .conventions import FRAMES, QUATERNION_ORDERS, UNITS, Convention
-from .params import describe_choices, parse_convention
+from .params import describe_choices, parse_class, parse_convention
 from .settings import GatewaySettings
 from .state import LiveState
 from .streams import StreamHub
@@ -26,6 +27,7 @@ class GatewayContext:
     settings: GatewaySettings
     live: LiveState
     hub: StreamHub
+    classes: RobotClasses
     counters: StatusCounters
     """The gateway's status counters (its ServiceStatus with a bridge); errors counts the
     requests and WebSockets that failed inside the gateway."""
@@ -45,6 +47,21 @@ def gateway_settings(request: Request) -> GatewaySettings:
 
 def live_state(request: Request) -> LiveState:
     return gateway_context(request).live
+
+
+def class_filter(
+    request: Request,
+    class_: Annotated[
+        str | None,
+        Query(
+            alias="class",
+            description="class id or name; an unknown one is a 400 naming the known classes",
+        ),
+    ] = None,
+) -> int | str | None:
+    """The ``class`` query parameter, checked against the known robot classes (classes.py)."""
+    context = gateway_context(request)
+    return context.classes.check(parse_class(class_), context.live.classes_seen())
 
 
 def client_convention(

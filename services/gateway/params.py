@@ -61,14 +61,19 @@ def parse_rate(value: str | None, maximum_hz: float) -> float:
     return rate
 
 
+def class_matches(class_id: int, class_name: str, class_filter: int | str | None) -> bool:
+    """An id filter matches the class id, a name filter the class name, None anything."""
+    if isinstance(class_filter, int):
+        return class_id == class_filter
+    if isinstance(class_filter, str):
+        return class_name == class_filter
+    return True
+
+
 def track_matches(track: Track, class_filter: int | str | None, ids: frozenset[int] | None) -> bool:
     if ids is not None and track.track_id not in ids:
         return False
-    if isinstance(class_filter, int):
-        return track.class_id == class_filter
-    if isinstance(class_filter, str):
-        return track.class_name == class_filter
-    return True
+    return class_matches(track.class_id, track.class_name, class_filter)
 
 
 def parse_convention(frame: str | None, quaternion: str | None, units: str | None) -> Convention:

@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 from fleetsight.proto.messages import PoseSet, ServiceStatus, TrackSet
+
+MAX_CLASSES_SEEN = 256
 
 
 @dataclass(frozen=True)
@@ -29,14 +32,19 @@ class LiveState:
         self._poses: dict[str, PoseSet] = {}
         self._statuses: dict[tuple[str, str], tuple[ServiceStatus, float]] = {}
         self._alive: set[tuple[str, str]] = set()
+        # Every class id -> name in a track or pose so far: the class filter's choices where the
+        # config cannot name them (gateway/classes.py).
+        self._classes_seen: dict[int, str] = {}
 
     def put_tracks(self, tracks: TrackSet) -> None:
         with self._lock:
             self._tracks[tracks.camera_id] = tracks
+            self._see_classes((t.class_id, t.class_name) for t in tracks.tracks)
 
     def put_poses(self, poses: PoseSet) -> None:
         with self._lock:
             self._poses[poses.camera_id] = poses
+            self._see_classes((p.class_id, p.class_name) for p in poses.poses)
 
     def put_status(self, status: ServiceStatus) -> None:
         with self._lock:
@@ -48,6 +56,16 @@ class LiveState:
                 self._alive.add((service, instance))
             else:
                 self._alive.discard((service, instance))
+
+    def _see_classes(self, classes: Iterable[tuple[int, str]]) -> None:
+        for class_id, name in classes:
+            # Bounded: a publisher inventing classes cannot grow the gateway without limit.
+            if class_id in self._classes_seen or len(self._classes_seen) < MAX_CLASSES_SEEN:
+                self._classes_seen[class_id] = name
+
+    def classes_seen(self) -> dict[int, str]:
+        with self._lock:
+            return dict(self._classes_seen)
 
     def tracks(self) -> dict[str, TrackSet]:
         with self._lock:

@@ -15,6 +15,7 @@ from typing import Any, Literal
 from fleetsight.proto.messages import PoseSet, TrackSet
 
 from .conventions import Convention
+from .params import class_matches, track_matches
 
 StreamKind = Literal["tracks", "poses"]
 Message = TrackSet | PoseSet
@@ -25,15 +26,25 @@ class StreamFilter:
     camera: str | None = None
     ids: frozenset[int] | None = None
     """Track ids to keep (tracks stream only: poses are not filtered by id)."""
+    class_filter: int | str | None = None
+    """A class id or name to keep (checked against the known classes before it gets here)."""
 
     def apply(self, message: Message) -> Message | None:
         """The message narrowed to the filter, or None if it is for another camera."""
         if self.camera is not None and message.camera_id != self.camera:
             return None
-        if self.ids is not None and isinstance(message, TrackSet):
-            return message.model_copy(
-                update={"tracks": [t for t in message.tracks if t.track_id in self.ids]}
-            )
+        if isinstance(message, TrackSet) and (
+            self.ids is not None or self.class_filter is not None
+        ):
+            kept = [t for t in message.tracks if track_matches(t, self.class_filter, self.ids)]
+            return message.model_copy(update={"tracks": kept})
+        if isinstance(message, PoseSet) and self.class_filter is not None:
+            poses = [
+                p
+                for p in message.poses
+                if class_matches(p.class_id, p.class_name, self.class_filter)
+            ]
+            return message.model_copy(update={"poses": poses})
         return message
 
 

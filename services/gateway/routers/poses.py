@@ -7,8 +7,8 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Query
 
 from ..conventions import Convention
-from ..dependencies import client_convention, live_state
-from ..params import parse_camera, parse_class
+from ..dependencies import class_filter, client_convention, live_state
+from ..params import class_matches, parse_camera
 from ..state import LiveState
 
 router = APIRouter(prefix="/v1/poses", tags=["poses"])
@@ -18,19 +18,15 @@ router = APIRouter(prefix="/v1/poses", tags=["poses"])
 def list_poses(
     state: Annotated[LiveState, Depends(live_state)],
     convention: Annotated[Convention, Depends(client_convention)],
+    classes: Annotated[int | str | None, Depends(class_filter)],
     camera: Annotated[str | None, Query(description="only this camera")] = None,
-    class_: Annotated[str | None, Query(alias="class", description="class id or name")] = None,
 ) -> dict[str, Any]:
-    camera_id, class_filter = parse_camera(camera), parse_class(class_)
+    camera_id = parse_camera(camera)
     sets = []
     for pose_set in state.poses().values():
         if camera_id is not None and pose_set.camera_id != camera_id:
             continue
-        kept = [
-            p
-            for p in pose_set.poses
-            if class_filter is None or class_filter in (p.class_id, p.class_name)
-        ]
+        kept = [p for p in pose_set.poses if class_matches(p.class_id, p.class_name, classes)]
         narrowed = pose_set.model_copy(update={"poses": kept}).model_dump(
             mode="json", by_alias=True
         )

@@ -1,8 +1,8 @@
 """WebSocket /v1/stream/tracks and /v1/stream/poses.
 
-Query parameters: camera, ids (tracks only, comma separated), max_rate_hz, and the coordinate
-convention (frame, quaternion, units: see conventions.py). Each message is
-``{"type": "tracks"|"poses", "dropped": n, "dropped_total": n, "data": <TrackSet|PoseSet>}``,
+Query parameters: camera, class (a known class id or name), ids (tracks only, comma separated),
+max_rate_hz, and the coordinate convention (frame, quaternion, units: see conventions.py). Each
+message is ``{"type": "tracks"|"poses", "dropped": n, "dropped_total": n, "data": <the set>}``,
 where ``dropped`` counts messages replaced by newer ones for this client since the previous one.
 A bad parameter gets one ``{"type": "error", ...}`` message and close code 1008; a failure inside
 the gateway (e.g. a message it cannot convert) one error message and close code 1011
@@ -18,7 +18,7 @@ from starlette.websockets import WebSocketDisconnected
 
 from ..dependencies import gateway_context
 from ..errors import BadParameter
-from ..params import parse_camera, parse_convention, parse_ids, parse_rate
+from ..params import parse_camera, parse_class, parse_convention, parse_ids, parse_rate
 from ..streams import StreamClient, StreamFilter, StreamKind
 
 router = APIRouter(prefix="/v1/stream", tags=["streams"])
@@ -69,16 +69,20 @@ async def _serve(websocket: WebSocket, kind: StreamKind) -> None:
 
 def _client_from_query(websocket: WebSocket, kind: StreamKind) -> StreamClient:
     query = websocket.query_params
-    allowed = {"camera", "max_rate_hz", "frame", "quaternion", "units"} | (
+    allowed = {"camera", "class", "max_rate_hz", "frame", "quaternion", "units"} | (
         {"ids"} if kind == "tracks" else set()
     )
     unknown = sorted(set(query) - allowed)
     if unknown:
         raise BadParameter(unknown[0], f"unknown parameter; allowed: {', '.join(sorted(allowed))}")
-    maximum_hz = gateway_context(websocket).settings.max_stream_rate_hz
-    rate_hz = parse_rate(query.get("max_rate_hz"), maximum_hz)
+    context = gateway_context(websocket)
+    rate_hz = parse_rate(query.get("max_rate_hz"), context.settings.max_stream_rate_hz)
     stream_filter = StreamFilter(
-        camera=parse_camera(query.get("camera")), ids=parse_ids(query.get("ids"), "ids")
+        camera=parse_camera(query.get("camera")),
+        ids=parse_ids(query.get("ids"), "ids"),
+        class_filter=context.classes.check(
+            parse_class(query.get("class")), context.live.classes_seen()
+        ),
     )
     convention = parse_convention(query.get("frame"), query.get("quaternion"), query.get("units"))
     return StreamClient(

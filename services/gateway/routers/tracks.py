@@ -7,8 +7,8 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Path, Query
 
 from ..conventions import Convention
-from ..dependencies import client_convention, live_state
-from ..params import parse_camera, parse_class, parse_ids, track_matches
+from ..dependencies import class_filter, client_convention, live_state
+from ..params import parse_camera, parse_ids, track_matches
 from ..state import LiveState
 
 router = APIRouter(prefix="/v1/tracks", tags=["tracks"])
@@ -18,17 +18,17 @@ router = APIRouter(prefix="/v1/tracks", tags=["tracks"])
 def list_tracks(
     state: Annotated[LiveState, Depends(live_state)],
     convention: Annotated[Convention, Depends(client_convention)],
+    classes: Annotated[int | str | None, Depends(class_filter)],
     camera: Annotated[str | None, Query(description="only this camera")] = None,
-    class_: Annotated[str | None, Query(alias="class", description="class id or name")] = None,
     id: Annotated[str | None, Query(description="track ids, comma separated")] = None,
 ) -> dict[str, Any]:
     """One TrackSet per camera (the newest), narrowed to the filters, in the asked convention."""
-    camera_id, class_filter, ids = parse_camera(camera), parse_class(class_), parse_ids(id)
+    camera_id, ids = parse_camera(camera), parse_ids(id)
     sets = []
     for track_set in state.tracks().values():
         if camera_id is not None and track_set.camera_id != camera_id:
             continue
-        kept = [t for t in track_set.tracks if track_matches(t, class_filter, ids)]
+        kept = [t for t in track_set.tracks if track_matches(t, classes, ids)]
         narrowed = track_set.model_copy(update={"tracks": kept}).model_dump(
             mode="json", by_alias=True
         )

@@ -1,0 +1,81 @@
+"""The robot classes a ``class`` filter may name: an unknown one is a bad parameter (400 / close
+1008), like an unknown frame, never an empty answer.
+
+The classes come from what the configured detector can publish: the colour-blob detector's one
+class, or the robot registry's for our own network (its model files must match the registry, a
+check the detector makes at load). A model trained elsewhere (backend ultralytics_onnx) names its
+classes inside the model file, which the gateway does not open: there the classes are the ones seen
+so far in tracks and poses. Classes seen in the data always count, so a gateway started with
+another config than the detector's still answers for what the pipeline sends.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from collections.abc import Mapping
+from pathlib import Path
+
+import yaml
+
+from fleetsight.common.errors import ConfigError
+from fleetsight.settings import FleetSightSettings
+
+from .errors import BadParameter
+
+REGISTRY_FILE = "robots.yaml"
+
+
+def configured_classes(settings: FleetSightSettings) -> dict[int, str] | None:
+    """class id -> name the configured detector publishes; None when only its model file knows."""
+    model = settings.detector.model
+    if model.type == "colour_blob":
+        return {model.class_id: model.class_name}
+    if model.backend == "ultralytics_onnx":
+        return None
+    return registry_classes()
+
+
+def registry_classes() -> dict[int, str]:
+    """The robot registry's class ids and names, read from its robots.yaml as data.
+
+    Not through fleetsight.robots: that package is the registry's code (meshes, numpy models),
+    which the gateway contract keeps out of the gateway process; find_spec locates the package
+    without importing it."""
+    spec = importlib.util.find_spec("fleetsight.robots")
+    if spec is None or not spec.submodule_search_locations:
+        raise ConfigError("the robot registry (fleetsight.robots) is not installed")
+    path = Path(next(iter(spec.submodule_search_locations))) / REGISTRY_FILE
+    try:
+        document = yaml.safe_load(path.read_text(encoding="utf-8"))
+        return {int(robot["class_id"]): str(robot["name"]) for robot in document["robots"]}
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as error:
+        raise ConfigError(f"cannot read the robot classes from {path}: {error}") from error
+
+
+class RobotClasses:
+    """Checks a parsed ``class`` value (an id or a name) against the known classes."""
+
+    def __init__(self, configured: Mapping[int, str] | None) -> None:
+        self.configured = dict(configured) if configured is not None else None
+
+    def check(self, value: int | str | None, seen: Mapping[int, str]) -> int | str | None:
+        """``value`` when it names a known class (``seen``: the classes in the data so far)."""
+        if value is None:
+            return None
+        known = {**(self.configured or {}), **seen}
+        if isinstance(value, int):
+            if value in known:
+                return value
+            what = f"{value} is not a robot class id"
+        else:
+            if value in known.values():
+                return value
+            what = f"{value!r} is not a robot class"
+        choices = ", ".join(f"{i} {name}" for i, name in sorted(known.items())) or "none yet"
+        if self.configured is None:
+            raise BadParameter(
+                "class",
+                f"{what} seen in any track or pose (the detector's model names its own classes); "
+                f"seen so far: {choices}",
+            )
+        raise BadParameter("class", f"{what}; classes: {choices}")
