@@ -22,6 +22,7 @@ from fleetsight.settings import FleetSightSettings
 from .bridge import ZenohBridge
 from .classes import RobotClasses, configured_classes
 from .dependencies import GatewayContext
+from .docs import install_offline_docs
 from .errors import FailuresAsJson, RequestFailures, install_error_handlers
 from .routers import health, poses, streams, tracks
 from .state import LiveState
@@ -55,6 +56,9 @@ def create_app(
         version=version("fleetsight"),
         description="Tracks and 6D poses of every robot, over REST and WebSocket.",
         lifespan=lifespan,
+        # Served by install_offline_docs from the package, not from a CDN.
+        docs_url=None,
+        redoc_url=None,
     )
     # Request failures count with the bridge's errors in the gateway's ServiceStatus.
     counters = bridge.runtime.counters if bridge else StatusCounters()
@@ -67,6 +71,7 @@ def create_app(
     )
     install_error_handlers(app)
     app.add_middleware(FailuresAsJson, failures=RequestFailures(counters))
+    install_offline_docs(app)
     for module in (health, tracks, poses, streams):
         app.include_router(module.router)
 
