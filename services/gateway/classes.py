@@ -11,18 +11,11 @@ another config than the detector's still answers for what the pipeline sends.
 
 from __future__ import annotations
 
-import importlib.util
 from collections.abc import Mapping
-from pathlib import Path
 
-import yaml
-
-from fleetsight.common.errors import ConfigError
 from fleetsight.settings import FleetSightSettings
 
 from .errors import BadParameter
-
-REGISTRY_FILE = "robots.yaml"
 
 
 def configured_classes(settings: FleetSightSettings) -> dict[int, str] | None:
@@ -36,20 +29,12 @@ def configured_classes(settings: FleetSightSettings) -> dict[int, str] | None:
 
 
 def registry_classes() -> dict[int, str]:
-    """The robot registry's class ids and names, read from its robots.yaml as data.
+    """The robot registry's class ids and names (fleetsight.robots.registry: pydantic models and
+    their YAML file; the gateway contract lets the gateway read the registry and nothing else of
+    the robots package)."""
+    from fleetsight.robots.registry import load_registry
 
-    Not through fleetsight.robots: that package is the registry's code (meshes, numpy models),
-    which the gateway contract keeps out of the gateway process; find_spec locates the package
-    without importing it."""
-    spec = importlib.util.find_spec("fleetsight.robots")
-    if spec is None or not spec.submodule_search_locations:
-        raise ConfigError("the robot registry (fleetsight.robots) is not installed")
-    path = Path(next(iter(spec.submodule_search_locations))) / REGISTRY_FILE
-    try:
-        document = yaml.safe_load(path.read_text(encoding="utf-8"))
-        return {int(robot["class_id"]): str(robot["name"]) for robot in document["robots"]}
-    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as error:
-        raise ConfigError(f"cannot read the robot classes from {path}: {error}") from error
+    return {robot.class_id: robot.name for robot in load_registry().robot_types}
 
 
 class RobotClasses:

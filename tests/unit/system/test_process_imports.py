@@ -25,6 +25,9 @@ from support import REPO, clean_environment
 
 PROBE = Path(__file__).with_name("import_probe.py")
 _PERCEPTION = ("camera", "detector", "pose", "tracker", "robots")  # the arena: its own group
+# The robot registry's models and YAML: data every process may read (the gateway names the classes
+# a `class` filter may take from it); the rest of fleetsight.robots (meshes, mirror) is perception's.
+_REGISTRY = "fleetsight.robots.registry"
 
 
 def _package(root: str) -> Callable[[str], bool]:
@@ -59,6 +62,7 @@ def _perception_implementation(module: str) -> bool:
         and parts[0] == "fleetsight"
         and parts[1] in _PERCEPTION
         and not _settings_leaf(module)
+        and module != _REGISTRY
     )
 
 
