@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
-from fleetsight.camera.settings import CameraSettings
+from fleetsight.camera.settings import CameraSettings, require_calibrations
 from fleetsight.common.settings import RootSettings, ZenohSettings
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.detector.settings import DetectorSettings
@@ -42,6 +42,13 @@ class FleetSightSettings(RootSettings):
         if duplicates:
             raise ValueError(f"camera ids must be unique; repeated: {', '.join(duplicates)}")
         return cameras
+
+    @model_validator(mode="after")
+    def _real_cameras_are_calibrated(self) -> FleetSightSettings:
+        # Raises ConfigError, which pydantic lets through as it is: one line with the way out,
+        # where a ValueError here would be reported against the whole config, echoed back.
+        require_calibrations(self.cameras, self.pose.calibration_dir)
+        return self
 
     def camera(self, camera_id: str | None) -> CameraSettings:
         """The camera entry with this id (the first one when None)."""

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import time
 
+from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.frames import encode_frame
 from fleetsight.common.runtime import ServiceRuntime
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.proto import keys
 from fleetsight.proto.messages import FrameHeader
 
+from .calibration import effective_calibration
 from .settings import CameraSettings
 from .sources.base import FrameSource
 
@@ -22,7 +24,7 @@ def make_source(settings: CameraSettings, robot: SimpleRobotModel) -> FrameSourc
     if source.type == "synthetic":
         from .sources.synthetic import SyntheticSource
 
-        return SyntheticSource(source, settings.calibration, robot)
+        return SyntheticSource(source, settings.calibration or CameraCalibration(), robot)
     if source.type == "sim":
         from .sources.sim import SimSource
 
@@ -56,6 +58,12 @@ class CameraService:
         self._key = keys.data_key(settings.id, "frame")
         self._truth_key = keys.data_key(settings.id, "groundtruth")
         self._seq = 0
+        calibration = effective_calibration(settings)
+        self._calibrated_size = (
+            None if calibration is None else (calibration.width, calibration.height)
+        )
+        self.size_mismatch: str | None = None
+        """Why frames are refused: their size is not the calibration's (None while they agree)."""
 
     def run(self) -> None:
         self.source.open()
@@ -78,7 +86,8 @@ class CameraService:
                     self.runtime.detail = f"cannot hold {fps:g} fps"
                     next_due = time.monotonic()
                 else:
-                    self.runtime.state, self.runtime.detail = "running", ""
+                    if self.size_mismatch is None:
+                        self.runtime.state, self.runtime.detail = "running", ""
                     self.runtime.wait(max(0.0, -lag_s))
         finally:
             self.source.close()
@@ -89,6 +98,8 @@ class CameraService:
         if frame is None:
             return False
         height, width = frame.image.shape[:2]
+        if not self._size_agrees(width, height):
+            return True
         header = FrameHeader(
             camera_id=self.settings.id,
             seq=self._seq,
@@ -108,3 +119,25 @@ class CameraService:
         self.runtime.record_output(header, start_ns)
         self._seq += 1
         return True
+
+    def _size_agrees(self, width: int, height: int) -> bool:
+        """Frames of another size than the calibration's would be posed through the wrong
+        camera: refuse each (counted), stay up and say why in the status, rather than publish
+        them or exit into a restart loop that cannot fix a config."""
+        if self._calibrated_size is None or self._calibrated_size == (width, height):
+            if self.size_mismatch is not None:
+                self.size_mismatch = None
+                self.runtime.log.info("frames are %dx%d again, as calibrated", width, height)
+            return True
+        self.runtime.counters.record_rejected("calibration_size")
+        if self.size_mismatch is None:
+            calibrated = "{}x{}".format(*self._calibrated_size)
+            self.size_mismatch = (
+                f"frames are {width}x{height} but the calibration of camera "
+                f"{self.settings.id!r} is {calibrated}: set the source's width/height to "
+                f"{calibrated}, or calibrate at {width}x{height} "
+                "(`fleetsight calibrate intrinsics`, then `calibrate world`)"
+            )
+            self.runtime.log.error("refusing frames: %s", self.size_mismatch)
+        self.runtime.state, self.runtime.detail = "degraded", self.size_mismatch
+        return False

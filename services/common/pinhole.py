@@ -19,10 +19,10 @@ from typing import Any, Protocol, Self
 
 import numpy as np
 
-from .calibration import CameraCalibration
+from .calibration import FILE_KEYS, CameraCalibration
 from .geometry import quaternion_from_rotation, rotation_from_quaternion, transform
 
-CALIBRATION_KEYS = frozenset({"camera_id", "width", "height", "K", "dist", "T_world_camera"})
+CALIBRATION_KEYS = FILE_KEYS
 """The calibration dict's keys (Pinhole.to_dict; calibration files add optional ones)."""
 
 

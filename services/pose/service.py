@@ -8,6 +8,7 @@ config, or from per-camera files reloaded when they change.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -45,7 +46,7 @@ class PoseService:
         self,
         runtime: ServiceRuntime,
         settings: PoseSettings,
-        calibrations: dict[str, CameraCalibration],
+        calibrations: Mapping[str, CameraCalibration | None],
         robot: SimpleRobotModel,
     ) -> None:
         self.runtime = runtime
@@ -79,6 +80,7 @@ class PoseService:
         start_ns = time.time_ns()
         detections = decode_message(sample.payload, DetectionSet)
         calibration = self._calibration(detections.camera_id)
+        _require_the_frames_size(calibration, detections)
         poses: list[Pose] = []
         failures: list[PoseFailure] = []
         for index, detection in enumerate(detections.detections):
@@ -106,10 +108,14 @@ class PoseService:
                 reason = self._directory.watcher(camera_id).error or "no calibration file"
                 raise MessageRejected(reason, reason="no_calibration")
             return calibration
-        calibration = self._calibrations.get(camera_id)
-        if calibration is None:
+        if camera_id not in self._calibrations:
             raise MessageRejected(
                 f"no calibration for camera {camera_id!r}", reason="unknown_camera"
+            )
+        calibration = self._calibrations[camera_id]
+        if calibration is None:  # the config allows it only with a calibration_dir
+            raise MessageRejected(
+                f"camera {camera_id!r} has no calibration in the config", reason="no_calibration"
             )
         return calibration
 
@@ -152,3 +158,15 @@ class PoseService:
         if best is None:
             return None
         return transform(rotation_from_quaternion(best.rotation_xyzw), best.translation_m)
+
+
+def _require_the_frames_size(calibration: CameraCalibration, detections: DetectionSet) -> None:
+    """A calibration made at another image size gives every pose through the wrong camera: no
+    pose, the reason counted (a reloaded calibration file can fix it without a restart)."""
+    frame = (detections.image_width, detections.image_height)
+    if frame != (calibration.width, calibration.height):
+        raise MessageRejected(
+            f"camera {detections.camera_id!r}: frames are {frame[0]}x{frame[1]} but its "
+            f"calibration is {calibration.width}x{calibration.height}",
+            reason="calibration_size",
+        )

@@ -166,7 +166,13 @@ def test_children_die_with_a_killed_supervisor(system_factory):
 
 def test_a_crash_looping_service_is_left_down_after_its_budget(system_factory):
     system = system_factory(
-        cameras=[{"id": "cam0", "source": {"type": "video", "path": "/nonexistent/clip.mp4"}}],
+        cameras=[
+            {
+                "id": "cam0",
+                "source": {"type": "video", "path": "/nonexistent/clip.mp4"},
+                "calibration": {"camera_id": "cam0"},  # a real camera needs one to start at all
+            }
+        ],
         supervisor={"restart": {"max_restarts": 2, "window_s": 60, "backoff_initial_s": 0.1}},
     )
     system.wait_for(

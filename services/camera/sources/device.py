@@ -67,7 +67,8 @@ class DeviceSource(FrameSource):
 
 
 class RealSenseSource(FrameSource):
-    """Colour plus depth aligned to it, via pyrealsense2 (the optional `realsense` extra)."""
+    """Colour plus depth aligned to it, via pyrealsense2 (optional: Intel's package, not among
+    FleetSight's dependencies; `pip install pyrealsense2` into the same environment)."""
 
     def __init__(self, settings: RealSenseSourceSettings) -> None:
         self.settings = settings
@@ -81,7 +82,9 @@ class RealSenseSource(FrameSource):
             rs = importlib.import_module("pyrealsense2")
         except ImportError as error:
             raise SourceError(
-                "realsense source needs pyrealsense2: pip install 'fleetsight[realsense]'"
+                "realsense source needs Intel's pyrealsense2 package, which is not installed: "
+                "`pip install pyrealsense2` in the environment FleetSight runs in (make's: "
+                "`.venv/bin/pip install pyrealsense2`)"
             ) from error
         config = rs.config()
         if self.settings.serial:
