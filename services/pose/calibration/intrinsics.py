@@ -43,6 +43,38 @@ def detect_board(image: np.ndarray, board: BoardSpec, minimum_corners: int = 6) 
     return _aruco_grid_view(gray, board, minimum_corners)
 
 
+def markers_seen(image: np.ndarray, board: BoardSpec) -> set[int]:
+    """Ids of the markers of `board`'s dictionary in the image, whatever board they belong to:
+    what a failed search reports, so a wrong --squares or --dictionary shows as such."""
+    gray: np.ndarray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    _, ids, _ = cv2.aruco.ArucoDetector(board.aruco_dictionary()).detectMarkers(gray)
+    return set() if ids is None else {int(i) for i in ids.ravel()}
+
+
+def not_found(board: BoardSpec, where: str, marker_ids: set[int]) -> str:
+    """'no 6x4 ChArUco board (...) found in floor.png (what was seen): what to do'."""
+    seen = ""
+    if marker_ids:
+        ids = f"ids {min(marker_ids)}-{max(marker_ids)}"
+        if board.kind == "chessboard":
+            seen = f" ({len(marker_ids)} {board.dictionary} markers seen: pass --board charuco)"
+        else:
+            seen = (
+                f" ({len(marker_ids)} {board.dictionary} markers seen, {ids}; this board has "
+                f"{board.marker_count}, ids 0-{board.marker_count - 1}: check --squares)"
+            )
+    elif board.kind != "chessboard":
+        seen = (
+            f" (no {board.dictionary} markers seen either: is the board in view, sharp and large "
+            "enough, about 20 px a square? A chessboard needs --board chessboard, other markers "
+            "--dictionary)"
+        )
+    return (
+        f"no {board.describe()} found in {where}{seen}: print `fleetsight calibrate board`, "
+        "or pass --board/--squares/--square-m/--marker-m/--dictionary to match yours"
+    )
+
+
 def _chessboard_view(gray: np.ndarray, board: BoardSpec) -> BoardView | None:
     found, corners = cv2.findChessboardCorners(
         gray,
@@ -119,15 +151,27 @@ def calibrate_intrinsics(
     minimum_views: int = 5,
 ) -> CameraCalibration:
     """A calibration (T_world_camera = identity until `calibrate world`), or CalibrationError."""
-    detected, size = [], None
+    detected, size, total, sizes = [], None, 0, set()
+    marker_ids: set[int] = set()
     for _name, image in views:
         size = (image.shape[1], image.shape[0])
+        sizes.add(size)
+        total += 1
         view = detect_board(image, board)
         if view is not None:
             detected.append(view)
-    if size is None or len(detected) < minimum_views:
+        elif not detected:  # only what a "not found" message needs
+            marker_ids |= markers_seen(image, board)
+    if len(sizes) > 1:
         raise CalibrationError(
-            f"board found in {len(detected)} views; at least {minimum_views} are needed"
+            f"the views have different sizes {sorted(sizes)}: calibrate one camera mode at a time"
+        )
+    if size is None or not detected:
+        raise CalibrationError(not_found(board, f"any of {total} views", marker_ids))
+    if len(detected) < minimum_views:
+        raise CalibrationError(
+            f"{board.describe()} found in {len(detected)} of {total} views; at least "
+            f"{minimum_views} are needed: take more views, the board at different angles"
         )
     rms, camera_matrix, distortion, _, _ = cv2.calibrateCamera(
         [v.object_points.astype(np.float32) for v in detected],

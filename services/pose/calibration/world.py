@@ -18,7 +18,7 @@ from fleetsight.common.pinhole import camera_matrix
 
 from ..errors import CalibrationError
 from .boards import BoardSpec
-from .intrinsics import detect_board
+from .intrinsics import detect_board, markers_seen, not_found
 
 WORLD_FROM_BOARD_AXES = np.diag([1.0, -1.0, -1.0])
 
@@ -39,11 +39,19 @@ def calibrate_world(
     intrinsics: CameraCalibration,
     board_pose: np.ndarray | None = None,
     max_rms_px: float = 2.0,
+    name: str = "the image",
 ) -> CameraCalibration:
-    """`intrinsics` with T_world_camera solved from one image of the floor board."""
+    """`intrinsics` with T_world_camera solved from one image of the floor board (`name` is what
+    errors call the image)."""
+    if (image.shape[1], image.shape[0]) != (intrinsics.width, intrinsics.height):
+        raise CalibrationError(
+            f"{name} is {image.shape[1]}x{image.shape[0]} but the intrinsics are "
+            f"{intrinsics.width}x{intrinsics.height}: take it with the camera at the size it "
+            "was calibrated at"
+        )
     view = detect_board(image, board)
     if view is None:
-        raise CalibrationError("board not found in the image")
+        raise CalibrationError(not_found(board, name, markers_seen(image, board)))
     distortion = np.asarray(intrinsics.distortion, np.float64)
     ok, rvec, tvec = cv2.solvePnP(
         view.object_points,
@@ -64,7 +72,10 @@ def calibrate_world(
         np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - view.image_points) ** 2, axis=1)))
     )
     if rms > max_rms_px:
-        raise CalibrationError(f"board pose RMS {rms:.2f} px exceeds {max_rms_px} px")
+        raise CalibrationError(
+            f"board pose RMS {rms:.2f} px exceeds {max_rms_px} px in {name}: is the board flat, "
+            "and are the intrinsics this camera's?"
+        )
     camera_from_board = transform(cv2.Rodrigues(rvec)[0], tvec.ravel())
     world_from_camera = (world_from_board() if board_pose is None else board_pose) @ invert(
         camera_from_board

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import cv2
 import numpy as np
@@ -78,8 +79,18 @@ def test_intrinsics_refuse_above_the_rms_threshold(board):
 
 def test_intrinsics_need_enough_views(board):
     blank = [("blank", np.full((480, 640), 128, np.uint8))] * 6
-    with pytest.raises(CalibrationError, match="board found in 0 views"):
+    with pytest.raises(
+        CalibrationError, match=re.escape(f"no {board.describe()} found in any of 6 views")
+    ):
         calibrate_intrinsics(blank, board, "cam7")
+    with pytest.raises(CalibrationError, match="found in 3 of 5 views; at least 5 are needed"):
+        calibrate_intrinsics(board_views(board, 3) + blank[:2], board, "cam7")
+
+
+def test_views_of_different_sizes_are_refused(board):
+    small = [("small", np.full((240, 320), 128, np.uint8))]
+    with pytest.raises(CalibrationError, match="different sizes"):
+        calibrate_intrinsics(board_views(board, 5) + small, board, "cam7")
 
 
 @pytest.mark.parametrize("kind", ["charuco", "aruco_grid"])
@@ -100,6 +111,14 @@ def test_world_pose_from_a_floor_board(kind):
     )
     assert np.degrees(np.arccos(np.clip((np.trace(rotation_error) - 1) / 2, -1, 1))) < 0.5
     assert world_from_camera(solved)[2, 2] < 0  # looking down: optical axis has negative world z
+
+
+def test_world_needs_the_image_at_the_calibrated_size():
+    intrinsics = CameraCalibration(camera_id="cam0", width=1280, height=720)
+    with pytest.raises(
+        CalibrationError, match="floor.png is 640x480 but the intrinsics are 1280x720"
+    ):
+        calibrate_world(np.zeros((480, 640), np.uint8), BoardSpec(), intrinsics, name="floor.png")
 
 
 def test_world_frame_of_the_board_has_z_up():
