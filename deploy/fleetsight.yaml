@@ -19,8 +19,12 @@ cameras:
       type: sim             # the simulated arena (the demo's lab); video, images, device, realsense for real cameras
       arena:                # merged over the demo arena: 5 look-alike robots in formation, seen from 2 m at 15 fps
         seed: 0
-    # A sim camera brings its own exact calibration; a real one needs `calibration:` here
-    # (see `fleetsight calibrate intrinsics` and `fleetsight calibrate world`).
+    # A sim camera brings its own exact calibration. A real one (video, images, device,
+    # realsense) is refused without `calibration:` here: the path of the file `fleetsight
+    # calibrate` writes (or its content inline), e.g.
+    #   source: {type: device, device: 0, width: 1280, height: 720}
+    #   calibration: cam0.json
+    # (`fleetsight calibrate board`, `... intrinsics`, `... world`: README, Real camera quick start).
 
 detector:
   model:
