@@ -26,7 +26,8 @@ from support import REPO, clean_environment
 PROBE = Path(__file__).with_name("import_probe.py")
 _PERCEPTION = ("camera", "detector", "pose", "tracker", "robots")  # the arena: its own group
 # The robot registry's models and YAML: data every process may read (the gateway names the classes
-# a `class` filter may take from it); the rest of fleetsight.robots (meshes, mirror) is perception's.
+# a `class` filter may take from it); the rest of fleetsight.robots (meshes, mirror) is
+# perception's.
 _REGISTRY = "fleetsight.robots.registry"
 
 
