@@ -4,6 +4,16 @@ Verbs that several packages share (bench, eval, train, export, sim, calibrate) a
 package's ``commands.py`` adds its commands with ``register(registry)`` (see CommandRegistry).
 Command modules import nothing heavy at import time: handlers import what they need when they run
 (tests/unit/system/test_process_imports.py checks what each service's process loads).
+
+Exit codes, which `fleetsight up` acts on (a child's code decides whether it is restarted):
+
+* 0: done, or stopped on request (SIGINT, SIGTERM);
+* 1: failed while running, where trying again may help: a crash, a device that stopped, a Zenoh
+  router that cannot be reached (TransportError);
+* 2: cannot run as invoked or configured, so trying again cannot help until a person fixes it: a
+  bad argument, config key or value, a missing or corrupt model or calibration file (every other
+  FleetSightError: ConfigError, ModelError, ...). One line on stderr, no traceback;
+* 130: interrupted by Ctrl-C before a handler took over the signal.
 """
 
 from __future__ import annotations
@@ -16,7 +26,7 @@ import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING, TypeAlias
 
-from fleetsight.common.errors import FleetSightError
+from fleetsight.common.errors import FleetSightError, TransportError
 
 SHARED_VERBS = {
     "bench": "benchmarks: print figures, optionally write JSON",
@@ -25,7 +35,11 @@ SHARED_VERBS = {
     "export": "export a model to another format",
     "sim": "the simulated arena: export sequences with ground truth",
     "calibrate": "camera calibration",
+    "config": "the system configuration",
 }
+EXIT_FAILED = 1
+EXIT_CONFIG = 2
+"""The exit code of a usage or configuration error (see the module's docstring)."""
 COMMAND_MODULES = (
     "fleetsight.supervisor.commands",
     "fleetsight.bench.commands",
@@ -49,11 +63,24 @@ def main(argv: list[str] | None = None) -> int:
     handler: Callable[[argparse.Namespace], int] = arguments.handler
     try:
         return handler(arguments)
+    except TransportError as error:
+        print(f"fleetsight: error: {error}", file=sys.stderr)
+        return EXIT_FAILED
     except FleetSightError as error:
         print(f"fleetsight: error: {error}", file=sys.stderr)
-        return 2
+        return EXIT_CONFIG
     except KeyboardInterrupt:
         return 130
+
+
+def package_version() -> str:
+    """The installed distribution's version (pyproject.toml's, as pip installed it)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("fleetsight")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
 
 
 if TYPE_CHECKING:  # argparse's class is generic only in typeshed
@@ -83,6 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="fleetsight", description="FleetSight: camera-based motion capture for robot fleets."
     )
+    parser.add_argument("--version", action="version", version=f"fleetsight {package_version()}")
     registry = CommandRegistry(parser.add_subparsers(dest="verb", required=True, metavar="COMMAND"))
     for module in COMMAND_MODULES:
         importlib.import_module(module).register(registry)

@@ -17,7 +17,12 @@ from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.detector.settings import DetectorSettings
 from fleetsight.gateway.settings import GatewaySettings
 from fleetsight.pose.settings import PoseSettings
-from fleetsight.supervisor.settings import RouterSettings, SupervisorSettings
+from fleetsight.supervisor.settings import (
+    PIPELINE_ORDER,
+    RouterSettings,
+    ServiceName,
+    SupervisorSettings,
+)
 from fleetsight.tracker.settings import TrackerSettings
 
 
@@ -54,3 +59,27 @@ class FleetSightSettings(RootSettings):
                 return camera
         known = ", ".join(c.id for c in self.cameras)
         raise ValueError(f"no camera {camera_id!r} in the config (cameras: {known})")
+
+    def frame_stages(self) -> list[ServiceName]:
+        """The services a camera's frames pass through on their way to tracks, in order."""
+        if self.tracker.input == "poses":
+            return ["detector", "pose", "tracker"]
+        return ["detector", "tracker"]
+
+    def expected_services(self) -> dict[ServiceName, str | None]:
+        """Every service this config needs running, in pipeline order: each one
+        `supervisor.services` lists (None), and each stage a listed one reads from that it does
+        not list (why it is needed): a tracker on poses needs a pose service, and so on up."""
+        expected: dict[ServiceName, str | None] = dict.fromkeys(self.supervisor.services)
+        tracker_source: ServiceName = "pose" if self.tracker.input == "poses" else "detector"
+        reads_from: dict[ServiceName, tuple[ServiceName, str]] = {
+            "tracker": (tracker_source, f"the tracker's input is {self.tracker.input}"),
+            "pose": ("detector", "the pose service solves the detector's detections"),
+            "detector": ("camera", "the detector reads the cameras' frames"),
+        }
+        # Stages read only from earlier ones: one pass from the end of the pipeline closes it.
+        for service in reversed(PIPELINE_ORDER):
+            if service in expected and service in reads_from:
+                source, why = reads_from[service]
+                expected.setdefault(source, why)
+        return {service: expected[service] for service in PIPELINE_ORDER if service in expected}

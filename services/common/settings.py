@@ -10,13 +10,21 @@ from __future__ import annotations
 import json
 import os
 import tomllib
+import types
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal, TypeVar, Union
+from typing import Annotated, Any, Literal, TypeVar, Union, get_args, get_origin
 
 import pydantic
 import yaml
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
-from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, SettingsConfigDict
+from pydantic.fields import FieldInfo
+from pydantic_settings import (
+    BaseSettings,
+    PydanticBaseSettingsSource,
+    SettingsConfigDict,
+    SettingsError,
+)
 
 from .errors import ConfigError
 
@@ -24,8 +32,17 @@ ENV_PREFIX = "FLEETSIGHT_"
 ENV_NESTED_DELIMITER = "__"
 SUPERVISOR_PID_ENV = "FLEETSIGHT_SUPERVISOR_PID"
 """Set by `fleetsight up` in each child's environment: the supervisor's pid."""
+SUPERVISOR_REPORT_ENV = "FLEETSIGHT_SUPERVISOR_REPORT"
+"""Set by `fleetsight up` in each child's environment: the file where it keeps each child's state
+(fleetsight.common.supervision), which the gateway's /v1/health reads."""
 # Variables with the prefix that configure the process itself rather than a settings field.
-_ENV_NOT_SETTINGS = frozenset({SUPERVISOR_PID_ENV, "FLEETSIGHT_LOG_LEVEL"})
+_ENV_NOT_SETTINGS = frozenset({SUPERVISOR_PID_ENV, SUPERVISOR_REPORT_ENV, "FLEETSIGHT_LOG_LEVEL"})
+CHOICE_ERROR = "unknown_type"
+"""The error type of a `type` that names none of a choice's members (see choice_of)."""
+# Prefix of the tags choice_of gives its members. Pydantic puts a member's tag in the location of
+# every error inside it (`tracker.algorithm.<tag>.gate_metres`); the prefix lets
+# describe_validation_error drop it, so the key it prints is the key a user writes.
+_TAG_PREFIX = "type="
 
 S = TypeVar("S", bound=BaseSettings)
 
@@ -52,12 +69,21 @@ def choice_of(*models: type[BaseModel], default: str) -> Any:
 
     def tag_of(value: Any) -> str:
         if isinstance(value, dict):
-            return str(value.get("type", default))
-        return str(getattr(value, "type", default))
+            return _TAG_PREFIX + str(value.get("type", default))
+        return _TAG_PREFIX + str(getattr(value, "type", default))
 
-    members = tuple(Annotated[model, Tag(tag)] for model, tag in zip(models, tags, strict=True))
+    members = tuple(
+        Annotated[model, Tag(_TAG_PREFIX + tag)] for model, tag in zip(models, tags, strict=True)
+    )
+    # An unknown `type` gets a message of ours: pydantic's own names the discriminator function.
+    discriminator = Discriminator(
+        tag_of,
+        custom_error_type=CHOICE_ERROR,
+        custom_error_message=f"unknown type; the types are {', '.join(tags)}",
+        custom_error_context={"types": ", ".join(tags)},
+    )
     # A union built at run time: Union[...] over a tuple (the | operator has no tuple form).
-    return Annotated[Union[members], Discriminator(tag_of)]  # noqa: UP007
+    return Annotated[Union[members], discriminator]  # noqa: UP007
 
 
 class ZenohSettings(StrictModel):
@@ -136,23 +162,42 @@ def load_settings(
     """Settings from an optional file plus FLEETSIGHT_* variables; ConfigError names bad keys."""
     data = read_config_file(path) if path is not None else {}
     _refuse_unknown_environment(settings_type, os.environ)
+    _refuse_non_json_environment(settings_type, os.environ)
     source = f"config file {path} with FLEETSIGHT_* overrides" if path else "configuration"
     try:
         return settings_type(**data)
     except pydantic.ValidationError as error:
         raise ConfigError(describe_validation_error(error, source)) from error
+    except SettingsError as error:
+        # pydantic-settings could not decode a variable the walk above did not reach (inside a
+        # choice): its message names the section, its cause what was wrong.
+        raise ConfigError(
+            f"cannot read the FLEETSIGHT_* environment: {error} ({error.__cause__})"
+        ) from error
 
 
 def describe_validation_error(error: pydantic.ValidationError, source: str) -> str:
     """One line per problem: the dotted key, what is wrong, and (for typos) the allowed keys."""
     lines = [f"invalid {source}:"]
     for problem in error.errors(include_url=False):
-        key = ".".join(str(part) for part in problem["loc"])
+        key = config_key(problem["loc"])
         if problem["type"] == "extra_forbidden":
             lines.append(f"  {key}: unknown key")
+        elif problem["type"] == CHOICE_ERROR:
+            given = problem.get("input")
+            kind = given.get("type") if isinstance(given, dict) else given
+            types_ = problem.get("ctx", {}).get("types", "")
+            lines.append(f"  {key}.type: unknown type {kind!r}; the types are {types_}")
         else:
             lines.append(f"  {key}: {problem['msg']} (got {problem.get('input')!r})")
     return "\n".join(lines)
+
+
+def config_key(loc: tuple[int | str, ...]) -> str:
+    """An error location as the dotted key a user writes (choice_of's member tags left out)."""
+    return ".".join(
+        str(part) for part in loc if not (isinstance(part, str) and part.startswith(_TAG_PREFIX))
+    )
 
 
 def _refuse_unknown_environment(
@@ -169,3 +214,74 @@ def _refuse_unknown_environment(
                 f"unknown environment variable {name}: {section!r} is not a settings section "
                 f"(sections: {', '.join(sorted(sections))})"
             )
+
+
+def _refuse_non_json_environment(
+    settings_type: type[BaseSettings], environ: Mapping[str, str]
+) -> None:
+    """A variable for a list, mapping or section must hold JSON; say which one does not.
+
+    pydantic-settings would raise its SettingsError naming only the top-level section.
+    """
+    for name, value in environ.items():
+        upper = name.upper()
+        if not upper.startswith(ENV_PREFIX) or upper in _ENV_NOT_SETTINGS:
+            continue
+        path = upper[len(ENV_PREFIX) :].lower().split(ENV_NESTED_DELIMITER)
+        field = _field_at(settings_type, path)
+        if field is None:
+            continue
+        kind = _json_kind(field.annotation)
+        if kind is None:
+            continue
+        try:
+            json.loads(value)
+        except ValueError:
+            example = _json_example(field)
+            raise ConfigError(
+                f"environment variable {name} ({'.'.join(path)}) takes JSON ({kind}"
+                f"{f', e.g. {name}={example}' if example else ''}); got {value!r}"
+            ) from None
+
+
+def _field_at(model: type[BaseModel], path: list[str]) -> FieldInfo | None:
+    """The field a variable's path names, through nested sections; None where the path leaves
+    plain sections (a choice's members, a typo: validation names those)."""
+    field = None
+    for depth, part in enumerate(path):
+        field = model.model_fields.get(part)
+        if field is None:
+            return None
+        if depth == len(path) - 1:
+            return field
+        inner = field.annotation
+        if not (isinstance(inner, type) and issubclass(inner, BaseModel)):
+            return None
+        model = inner
+    return field
+
+
+def _json_kind(annotation: Any) -> str | None:
+    """'a list' / 'a mapping' for annotations pydantic-settings decodes as JSON; else None."""
+    origin = get_origin(annotation)
+    if origin is Annotated:
+        return _json_kind(get_args(annotation)[0])
+    if origin is Union or origin is types.UnionType:
+        kinds = [_json_kind(member) for member in get_args(annotation)]
+        return next((kind for kind in kinds if kind), None)
+    if origin in (list, tuple, set, frozenset):
+        return "a list"
+    if origin is dict or (isinstance(annotation, type) and issubclass(annotation, BaseModel)):
+        return "a mapping"
+    return None
+
+
+def _json_example(field: FieldInfo) -> str | None:
+    """The field's default as the JSON a variable would hold, quoted for a shell; None when it
+    is empty or too long to read in one line (a whole section)."""
+    default = field.get_default(call_default_factory=True)
+    try:
+        text = json.dumps(default)
+    except TypeError:  # a section's model: its JSON is a page, not an example
+        return None
+    return f"'{text}'" if default and len(text) <= 60 else None

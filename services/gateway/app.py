@@ -1,7 +1,8 @@
 """The gateway's FastAPI application, built by a factory with its dependencies injected.
 
 ``create_app(settings)`` alone gives an app with an empty state (what the unit tests use);
-``fleetsight run gateway`` passes a bridge that fills the state from Zenoh.
+``fleetsight run gateway`` passes a bridge that fills the state from Zenoh and, under
+`fleetsight up`, the supervisor's report for /v1/health.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from fleetsight.settings import FleetSightSettings
 from .bridge import ZenohBridge
 from .dependencies import GatewayContext
 from .errors import install_error_handlers
+from .health import HealthSources
 from .routers import health, poses, streams, tracks
 from .state import LiveState
 from .streams import StreamHub
@@ -34,6 +36,7 @@ def create_app(
     state: LiveState | None = None,
     hub: StreamHub | None = None,
     bridge: ZenohBridge | None = None,
+    supervisor_report: Path | None = None,
 ) -> FastAPI:
     state = state or LiveState()
     hub = hub or (bridge.hub if bridge else StreamHub())
@@ -55,7 +58,10 @@ def create_app(
         lifespan=lifespan,
     )
     app.state.gateway = GatewayContext(
-        settings=settings.gateway, live=bridge.state if bridge else state, hub=hub
+        settings=settings.gateway,
+        live=bridge.state if bridge else state,
+        hub=hub,
+        health=HealthSources.from_settings(settings, supervisor_report),
     )
     install_error_handlers(app)
     for module in (health, tracks, poses, streams):

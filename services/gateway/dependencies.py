@@ -9,6 +9,7 @@ from fastapi import Query, Request
 from starlette.requests import HTTPConnection
 
 from .conventions import FRAMES, QUATERNION_ORDERS, UNITS, Convention
+from .health import HealthSources
 from .params import describe_choices, parse_convention
 from .settings import GatewaySettings
 from .state import LiveState
@@ -24,6 +25,7 @@ class GatewayContext:
     settings: GatewaySettings
     live: LiveState
     hub: StreamHub
+    health: HealthSources = HealthSources()
 
 
 def gateway_context(connection: HTTPConnection) -> GatewayContext:
@@ -40,6 +42,10 @@ def gateway_settings(request: Request) -> GatewaySettings:
 
 def live_state(request: Request) -> LiveState:
     return gateway_context(request).live
+
+
+def health_sources(request: Request) -> HealthSources:
+    return gateway_context(request).health
 
 
 def client_convention(

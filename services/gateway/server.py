@@ -8,6 +8,7 @@ import uvicorn
 import zenoh
 
 from fleetsight.common.runtime import ServiceRuntime
+from fleetsight.common.supervision import report_path_from_environment
 from fleetsight.common.zenoh_session import open_session
 from fleetsight.settings import FleetSightSettings
 
@@ -35,7 +36,7 @@ def build_server(
     runtime = ServiceRuntime(session, SERVICE, instance, status_period_s=settings.status_period_s)
     bridge = ZenohBridge(runtime, LiveState(), StreamHub())
     config = uvicorn.Config(
-        create_app(settings, bridge=bridge),
+        create_app(settings, bridge=bridge, supervisor_report=report_path_from_environment()),
         host=settings.gateway.host,
         port=settings.gateway.port,
         log_level=settings.log_level,

@@ -1,4 +1,4 @@
-"""`fleetsight run | up | demo | schema`."""
+"""`fleetsight run | up | demo | schema | config check`."""
 
 from __future__ import annotations
 
@@ -36,6 +36,15 @@ def register(registry: CommandRegistry) -> None:
     schema.add_argument("--check", action="store_true", help="fail if the files are stale")
     schema.set_defaults(handler=_schema)
 
+    check = registry.noun(
+        "config",
+        "check",
+        help="validate a config file (with the FLEETSIGHT_* variables) and find the files it "
+        "names, starting nothing",
+    )
+    check.add_argument("file", help="YAML, TOML or JSON system config")
+    check.set_defaults(handler=_config_check)
+
 
 def load(config: str | None) -> FleetSightSettings:
     from fleetsight.common.settings import load_settings
@@ -55,6 +64,8 @@ def _run(arguments: argparse.Namespace) -> int:
 
 
 def _up(arguments: argparse.Namespace, *, demo: bool = False) -> int:
+    import tempfile
+
     from .supervisor import Supervisor, child_specs
 
     settings = load(arguments.config)
@@ -64,15 +75,27 @@ def _up(arguments: argparse.Namespace, *, demo: bool = False) -> int:
         banner = f"FleetSight is up: dashboard and gateway at {url} (API docs at {url}/docs)"
         if demo:
             banner += f"; try: curl {url}/v1/tracks"
-    supervisor = Supervisor(
-        child_specs(settings, arguments.config), settings.supervisor.restart, banner=banner
-    )
-    return supervisor.run()
+    # The children's states, for the gateway's health; gone with the supervisor.
+    with tempfile.TemporaryDirectory(prefix="fleetsight-up-") as folder:
+        supervisor = Supervisor(
+            child_specs(settings, arguments.config),
+            settings.supervisor.restart,
+            banner=banner,
+            report_path=Path(folder) / "children.json",
+        )
+        return supervisor.run()
 
 
 def _demo(arguments: argparse.Namespace) -> int:
     arguments.config = None
     return _up(arguments, demo=True)
+
+
+def _config_check(arguments: argparse.Namespace) -> int:
+    from .config_check import check_config
+
+    print(check_config(arguments.file))
+    return 0
 
 
 def _schema(arguments: argparse.Namespace) -> int:

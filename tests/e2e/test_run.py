@@ -28,7 +28,7 @@ def test_unknown_config_key_is_named(tmp_path):
     config.write_text("detector:\n  model:\n    score_treshold: 0.4\n")
     result = fleetsight("run", "detector", "--config", str(config))
     assert result.returncode == 2
-    assert "detector.model.network.score_treshold: unknown key" in result.stderr
+    assert "detector.model.score_treshold: unknown key" in result.stderr
 
 
 def test_unknown_environment_variable_is_named():
@@ -43,7 +43,7 @@ def test_missing_router_is_a_clear_error():
         "tracker",
         env=dict(clean_environment(), FLEETSIGHT_ZENOH__CONNECT=f'["tcp/127.0.0.1:{port}"]'),
     )
-    assert result.returncode == 2
+    assert result.returncode == 1  # not a config mistake: a router may come (fleetsight.cli)
     assert (
         f"cannot open a Zenoh client session (endpoints ['tcp/127.0.0.1:{port}'])" in result.stderr
     )

@@ -1,4 +1,5 @@
-"""GET /v1/health and /v1/cameras: who is alive, and what each camera last delivered."""
+"""GET /v1/health and /v1/cameras: what runs against what should, and what each camera last
+delivered."""
 
 from __future__ import annotations
 
@@ -7,36 +8,25 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends
 
-from ..dependencies import gateway_settings, live_state
+from ..dependencies import gateway_settings, health_sources, live_state
+from ..health import HealthSources, assess
 from ..settings import GatewaySettings
 from ..state import LiveState
 
 router = APIRouter(prefix="/v1", tags=["health"])
 
 
-@router.get("/health", summary="Services alive (from liveliness) with their last status")
+@router.get(
+    "/health",
+    summary="Every service the config expects and every instance seen: ok, degraded or down, "
+    "with the reasons",
+)
 def health(
     settings: Annotated[GatewaySettings, Depends(gateway_settings)],
     state: Annotated[LiveState, Depends(live_state)],
+    sources: Annotated[HealthSources, Depends(health_sources)],
 ) -> dict[str, Any]:
-    timeout_s = settings.alive_timeout_s
-    services = []
-    healthy = True
-    for row in state.health():
-        stale = row.status_age_s is None or row.status_age_s > timeout_s
-        running = row.status is not None and row.status.state == "running"
-        healthy &= row.alive and not stale and running
-        services.append(
-            {
-                "service": row.service,
-                "instance": row.instance,
-                "alive": row.alive,
-                "stale": stale,
-                "status_age_s": row.status_age_s,
-                "status": row.status.model_dump(mode="json", by_alias=True) if row.status else None,
-            }
-        )
-    return {"status": "ok" if healthy and services else "degraded", "services": services}
+    return assess(state.health(), sources, settings.alive_timeout_s)
 
 
 @router.get("/cameras", summary="Cameras seen, with their latest frame and camera status")

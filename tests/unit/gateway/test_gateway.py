@@ -119,9 +119,16 @@ def test_poses(app_parts):
     ]
 
 
-def test_health_and_cameras(app_parts):
-    client, state, _ = app_parts
-    assert client.get("/v1/health").json() == {"status": "degraded", "services": []}
+def test_health_and_cameras():
+    # A config that runs the camera alone: its one instance decides health (the comparison of
+    # the whole pipeline with what runs is tests/unit/gateway/test_health.py).
+    state = LiveState()
+    app = create_app(FleetSightSettings(supervisor={"services": ["camera"]}), state=state)
+    client = TestClient(app)
+    health = client.get("/v1/health").json()
+    assert health["status"] == "degraded" and health["reasons"] == [
+        "camera-cam0: never started (not seen on Zenoh)"
+    ]
     state.set_alive("camera", "cam0", True)
     state.put_status(status())
     state.put_tracks(tracks("cam0", seq=4))

@@ -35,8 +35,14 @@ def test_yaml_and_toml_files(tmp_path):
 def test_unknown_key_is_named(tmp_path):
     path = tmp_path / "bad.yaml"
     path.write_text("tracker:\n  algorithm:\n    gate_metres: 0.3\n")
+    # The key as a user writes it: no member tag of the algorithm choice inside it.
+    with pytest.raises(ConfigError, match=r"\n  tracker\.algorithm\.gate_metres: unknown key$"):
+        load_settings(FleetSightSettings, path)
+    path.write_text(
+        "tracker:\n  algorithm:\n    type: nearest_neighbour\n    max_iou_distance: 1\n"
+    )
     with pytest.raises(
-        ConfigError, match=r"tracker\.algorithm\.deepsort\.gate_metres: unknown key"
+        ConfigError, match=r"\n  tracker\.algorithm\.max_iou_distance: unknown key$"
     ):
         load_settings(FleetSightSettings, path)
 
@@ -108,8 +114,50 @@ def test_a_choice_without_type_tunes_the_default(tmp_path):
     path.write_text("tracker:\n  algorithm:\n    n_init: 4\n")
     assert load_settings(FleetSightSettings, path).tracker.algorithm.n_init == 4
     path.write_text("tracker:\n  algorithm:\n    type: kalman\n")
-    with pytest.raises(ConfigError, match="'kalman' .* does not match any of the expected tags"):
+    with pytest.raises(ConfigError) as refused:
         load_settings(FleetSightSettings, path)
+    assert str(refused.value).splitlines()[1:] == [
+        "  tracker.algorithm.type: unknown type 'kalman'; the types are deepsort, nearest_neighbour"
+    ]
+
+
+@pytest.mark.parametrize(
+    "yaml_text, key, types",
+    [
+        ("cameras:\n  - source: {type: webcam}\n", "cameras.0.source.type", "synthetic, sim,"),
+        ("detector:\n  model: {type: yolo}\n", "detector.model.type", "network, colour_blob"),
+        ("pose:\n  solver: {type: epnp}\n", "pose.solver.type", "planar, pnp_ft"),
+    ],
+)
+def test_every_choice_names_its_types(tmp_path, yaml_text, key, types):
+    path = tmp_path / "a.yaml"
+    path.write_text(yaml_text)
+    with pytest.raises(ConfigError) as refused:
+        load_settings(FleetSightSettings, path)
+    message = str(refused.value)
+    assert f"{key}: unknown type" in message and f"the types are {types}" in message
+    assert "tag" not in message  # pydantic's discriminator wording stays inside
+
+
+def test_a_list_variable_must_be_json(monkeypatch):
+    monkeypatch.setenv("FLEETSIGHT_ZENOH__CONNECT", "tcp/10.0.0.2:7447")
+    with pytest.raises(ConfigError) as refused:
+        load_settings(FleetSightSettings)
+    assert str(refused.value) == (
+        "environment variable FLEETSIGHT_ZENOH__CONNECT (zenoh.connect) takes JSON (a list, e.g. "
+        """FLEETSIGHT_ZENOH__CONNECT='["tcp/127.0.0.1:7447"]'); got 'tcp/10.0.0.2:7447'"""
+    )
+    monkeypatch.delenv("FLEETSIGHT_ZENOH__CONNECT")
+    monkeypatch.setenv("FLEETSIGHT_ROUTER", "on")
+    with pytest.raises(ConfigError, match=r"FLEETSIGHT_ROUTER \(router\) takes JSON \(a mapping\)"):
+        load_settings(FleetSightSettings)
+
+
+def test_scalar_variables_need_no_json(monkeypatch):
+    monkeypatch.setenv("FLEETSIGHT_ZENOH__MODE", "peer")
+    monkeypatch.setenv("FLEETSIGHT_GATEWAY__HOST", "0.0.0.0")
+    settings = load_settings(FleetSightSettings)
+    assert settings.zenoh.mode == "peer" and settings.gateway.host == "0.0.0.0"
 
 
 def test_detector_backend_options_must_fit(tmp_path):

@@ -1,0 +1,221 @@
+"""`fleetsight config check FILE`: the config validated, and the files it names found, without
+starting anything.
+
+Validation is the one every process runs at start (load_settings: the file plus FLEETSIGHT_*
+variables). The files are found by walking the validated settings: a string field named `path`,
+`weights`, `model_map`, `calibration`, `*_weights`, `*_path`, `*_file` names a file, `*_dir` a
+folder (an `images` source's `path` too); a file a service writes (`tracker.state_file`) needs
+only its folder. So a field added later with one of these names is checked without a change here.
+"""
+
+from __future__ import annotations
+
+import os
+import types
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal, Union, get_args, get_origin
+
+from pydantic import BaseModel
+
+from fleetsight.common.errors import ConfigError
+
+if TYPE_CHECKING:
+    from fleetsight.camera.settings import CameraSettings
+    from fleetsight.settings import FleetSightSettings
+
+PathKind = Literal["file", "folder", "parent"]
+_FILE_NAMES = frozenset({"path", "weights", "model_map", "calibration"})
+_FILE_SUFFIXES = ("_weights", "_path", "_file")
+_WRITTEN = frozenset({"state_file"})
+"""Files a service writes, not reads: their folder must exist, the file need not."""
+_FOLDER_MODELS = frozenset({"ImagesSourceSettings"})
+"""Models whose `path` is a folder."""
+
+
+@dataclass(frozen=True)
+class NamedPath:
+    key: str
+    """Dotted config key, e.g. cameras.0.source.path."""
+    path: Path
+    kind: PathKind
+    implicit: bool = False
+    """Not written in the config: the file a service reads when the key is left out."""
+
+
+def check_config(path: str) -> str:
+    """The summary of a valid config whose files exist; ConfigError with every problem
+    otherwise."""
+    from fleetsight.common.settings import load_settings
+    from fleetsight.settings import FleetSightSettings
+
+    settings = load_settings(FleetSightSettings, path)
+    missing = [describe_missing(named) for named in missing_paths(settings)]
+    if missing:
+        raise ConfigError(
+            f"config file {path} names files that do not exist:\n" + "\n".join(missing)
+        )
+    return summary(settings, path)
+
+
+def named_paths(model: BaseModel, prefix: str = "") -> list[NamedPath]:
+    """Every file or folder the settings name (see the module's docstring for how)."""
+    found: list[NamedPath] = []
+    for name, field in type(model).model_fields.items():
+        value = getattr(model, name)
+        if isinstance(value, str) and not _takes_any_string(field.annotation):
+            continue  # a Literal choice (`leader_path: figure_eight`), not a path
+        found += _paths_in(value, f"{prefix}{name}", name, type(model).__name__)
+    return found
+
+
+def _takes_any_string(annotation: Any) -> bool:
+    if annotation is str:
+        return True
+    return get_origin(annotation) in (Union, types.UnionType) and str in get_args(annotation)
+
+
+def _paths_in(value: Any, key: str, name: str, owner: str) -> list[NamedPath]:
+    if isinstance(value, BaseModel):
+        return named_paths(value, f"{key}.")
+    if isinstance(value, list | tuple):
+        found: list[NamedPath] = []
+        for index, item in enumerate(value):
+            if isinstance(item, BaseModel):
+                found += named_paths(item, f"{key}.{index}.")
+        return found
+    if not isinstance(value, str | os.PathLike) or not str(value):
+        return []
+    if name in _WRITTEN:
+        return [NamedPath(key, Path(value), "parent")]
+    if name.endswith("_dir") or (name == "path" and owner in _FOLDER_MODELS):
+        return [NamedPath(key, Path(value), "folder")]
+    if name in _FILE_NAMES or name.endswith(_FILE_SUFFIXES):
+        return [NamedPath(key, Path(value), "file")]
+    return []
+
+
+def missing_paths(settings: FleetSightSettings) -> list[NamedPath]:
+    """The named files and folders that are not there, and the detector's implicit ones."""
+    missing = [named for named in named_paths(settings) if not _exists(named)]
+    return missing + _missing_implicit_models(settings)
+
+
+def _exists(named: NamedPath) -> bool:
+    if named.kind == "folder":
+        return named.path.is_dir()
+    if named.kind == "parent":
+        return named.path.parent.is_dir()
+    return named.path.is_file()
+
+
+def _missing_implicit_models(settings: FleetSightSettings) -> list[NamedPath]:
+    """`backend: onnx` without `weights` reads the shipped model's ONNX export, and its refiner
+    beside it: files only `fleetsight export detector --onnx` writes."""
+    from fleetsight.detector.settings import NetworkDetectorSettings
+
+    model = settings.detector.model
+    if not isinstance(model, NetworkDetectorSettings) or model.backend != "onnx":
+        return []
+    from fleetsight.detector.model_metadata import DEFAULT_WEIGHTS_PATH
+    from fleetsight.detector.refiner.onnx_refiner import ONNX_REFINER_NAME
+
+    weights = Path(model.weights) if model.weights else DEFAULT_WEIGHTS_PATH.with_suffix(".onnx")
+    missing: list[NamedPath] = []
+    if model.weights is None and not weights.is_file():
+        missing.append(NamedPath("detector.model.weights", weights, "file", implicit=True))
+    refiner = weights.parent / ONNX_REFINER_NAME
+    if model.refiner is not False and model.refiner_weights is None and not refiner.is_file():
+        missing.append(NamedPath("detector.model.refiner_weights", refiner, "file", True))
+    return missing
+
+
+def describe_missing(named: NamedPath) -> str:
+    where = "" if named.path.is_absolute() else f" (relative to {Path.cwd()})"
+    if named.kind == "parent":
+        what = f"no folder {named.path.parent} to write {named.path.name} in"
+    elif named.implicit:
+        what = f"not set, so the detector reads {named.path}, which does not exist"
+    else:
+        what = f"no such {named.kind} {named.path}"
+    line = f"  {named.key}: {what}{where}"
+    if named.path.suffix == ".onnx" and named.key.startswith("detector.model."):
+        line += "; `fleetsight export detector --onnx` writes it"
+    return line
+
+
+def summary(settings: FleetSightSettings, path: str) -> str:
+    """One paragraph: what runs, on what, where to look."""
+    overrides = sorted(
+        name[len("FLEETSIGHT_") :]
+        for name in os.environ
+        if name.upper().startswith("FLEETSIGHT_") and name.upper() != "FLEETSIGHT_LOG_LEVEL"
+    )
+    source = f"config file {path}" + (
+        f" with FLEETSIGHT_ overrides {', '.join(overrides)}" if overrides else ""
+    )
+    cameras = "; ".join(_describe_camera(camera) for camera in settings.cameras)
+    count = len(settings.cameras)
+    gateway = settings.gateway
+    services = ", ".join(settings.supervisor.services) or "nothing"
+    router = (
+        f"a Zenoh router on {', '.join(settings.router.listen)}, then "
+        if settings.router.enabled
+        else ""
+    )
+    sentences = [
+        f"{source} is valid.",
+        f"{count} camera{'s' if count != 1 else ''}: {cameras}.",
+        f"Detector: {_describe_detector(settings)}.",
+        f"Pose solver: {settings.pose.solver.type}{_calibrations(settings)}.",
+        f"Tracker: {settings.tracker.algorithm.type} on {settings.tracker.input}.",
+        f"Gateway: http://{gateway.host}:{gateway.port}.",
+        f"`fleetsight up` runs {router}{services}; log level {settings.log_level}.",
+    ]
+    notes = [
+        f"Note: {service} is not in supervisor.services but is needed ({why}): `fleetsight up` "
+        "will not start it, so it must run elsewhere."
+        for service, why in settings.expected_services().items()
+        if why is not None
+    ]
+    return " ".join(sentences + notes)
+
+
+def _calibrations(settings: FleetSightSettings) -> str:
+    folder = settings.pose.calibration_dir
+    return f", calibrations from {folder}" if folder else ""
+
+
+def _describe_camera(camera: CameraSettings) -> str:
+    from fleetsight.camera.sources.settings import (
+        DeviceSourceSettings,
+        ImagesSourceSettings,
+        RealSenseSourceSettings,
+        VideoSourceSettings,
+    )
+
+    source = camera.source
+    if isinstance(source, VideoSourceSettings | ImagesSourceSettings):
+        what = f"{source.type} {source.path}"
+        what += f" at {source.fps:g} fps" if source.fps is not None else " at the file's fps"
+    elif isinstance(source, DeviceSourceSettings):
+        what = f"device {source.device} at {source.fps:g} fps"
+    elif isinstance(source, RealSenseSourceSettings):
+        what = f"realsense {source.serial or '(the first found)'} {source.width}x{source.height}"
+    else:
+        what = f"{source.type} at {source.fps:g} fps"
+    return f"{camera.id} ({what})"
+
+
+def _describe_detector(settings: FleetSightSettings) -> str:
+    from fleetsight.detector.settings import NetworkDetectorSettings
+
+    model = settings.detector.model
+    if not isinstance(model, NetworkDetectorSettings):
+        return model.type
+    weights = model.weights or "the shipped weights"
+    refiner = model.refiner if model.refiner is not None else model.backend != "ultralytics_onnx"
+    return (
+        f"network, {model.backend} backend, {weights} on {model.device}, "
+        f"refiner {'on' if refiner else 'off'}"
+    )
