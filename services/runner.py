@@ -22,6 +22,8 @@ from fleetsight.common.settings import SUPERVISOR_PID_ENV
 from fleetsight.common.zenoh_session import open_session
 
 if TYPE_CHECKING:  # building the parser imports this module (for SERVICES), not the settings
+    from fleetsight.camera.service import StartCondition
+    from fleetsight.camera.settings import CameraSettings
     from fleetsight.settings import FleetSightSettings
 
 SERVICES = ("router", "camera", "detector", "pose", "tracker", "gateway")
@@ -76,7 +78,10 @@ def service_loop(
         from fleetsight.camera.service import CameraService, make_source
 
         camera = settings.camera(camera_id)
-        return CameraService(runtime, camera, make_source(camera, settings.robot)).run
+        source = make_source(camera, settings.robot)
+        return CameraService(
+            runtime, camera, source, start=_file_source_start(settings, camera)
+        ).run
     if service == "detector":
         from fleetsight.detector.service import DetectorService
 
@@ -92,6 +97,21 @@ def service_loop(
 
         return TrackerService(runtime, settings.tracker).run
     raise FleetSightError(f"unknown service {service!r}; services: {', '.join(SERVICES)}")
+
+
+def _file_source_start(
+    settings: FleetSightSettings, camera: CameraSettings
+) -> StartCondition | None:
+    """What a file source waits for before its first frame (a live source waits for nothing:
+    its frames are now or never); None wait_for means the stages the config runs."""
+    from fleetsight.camera.service import StartCondition
+    from fleetsight.camera.sources.settings import FileStartSettings
+
+    source = camera.source
+    if not isinstance(source, FileStartSettings):
+        return None
+    wait_for = source.wait_for if source.wait_for is not None else settings.frame_stages()
+    return StartCondition(tuple(wait_for), source.start_timeout_s)
 
 
 def _catch_stop_signals() -> list[int]:

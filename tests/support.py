@@ -89,7 +89,14 @@ def alive(pid: int) -> bool:
 class RunningSystem:
     """`fleetsight up --config PATH` as a real process tree, its output in a log file."""
 
-    def __init__(self, config: Path, log_path: Path, gateway_port: int, router_port: int) -> None:
+    def __init__(
+        self,
+        config: Path,
+        log_path: Path,
+        gateway_port: int,
+        router_port: int,
+        extra_env: dict[str, str] | None = None,
+    ) -> None:
         self.config = config
         self.log_path = log_path
         self.url = f"http://127.0.0.1:{gateway_port}"
@@ -99,7 +106,7 @@ class RunningSystem:
             [sys.executable, "-m", "fleetsight.cli", "up", "--config", str(config)],
             stdout=self._log,
             stderr=subprocess.STDOUT,
-            env=clean_environment(),
+            env=dict(clean_environment(), **(extra_env or {})),
             cwd=REPO,
         )
         self.started = time.monotonic()
@@ -151,12 +158,14 @@ class SystemFactory:
         self.directory = directory
         self.systems: list[RunningSystem] = []
 
-    def start(self, **sections) -> RunningSystem:
+    def start(self, extra_env: dict[str, str] | None = None, **sections) -> RunningSystem:
+        """A system with `sections` over the simple pipeline's config; ``extra_env``: variables
+        added to the supervisor's (so its children's) environment."""
         router_port, gateway_port = free_port(), free_port()
         folder = self.directory / f"system-{len(self.systems)}"
         folder.mkdir()
         config = write_config(folder, router_port, gateway_port, **sections)
-        system = RunningSystem(config, folder / "up.log", gateway_port, router_port)
+        system = RunningSystem(config, folder / "up.log", gateway_port, router_port, extra_env)
         self.systems.append(system)
         return system
 

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import threading
 import time
+from dataclasses import dataclass
+
+import zenoh
 
 from fleetsight.common.frames import encode_frame
 from fleetsight.common.runtime import ServiceRuntime
@@ -44,25 +48,49 @@ def make_source(settings: CameraSettings, robot: SimpleRobotModel) -> FrameSourc
     return RealSenseSource(source)
 
 
+@dataclass(frozen=True)
+class StartCondition:
+    """What must be alive on Zenoh before the first frame (a file source's FileStartSettings,
+    resolved by fleetsight.runner), waited for at most timeout_s."""
+
+    wait_for: tuple[str, ...]
+    timeout_s: float
+
+
+def _has_subscribers(publisher: zenoh.Publisher) -> bool:
+    # zenoh's stub says matching_status is a bool; it is a MatchingStatus with `.matching`.
+    status: object = publisher.matching_status
+    return bool(getattr(status, "matching", status))
+
+
 class CameraService:
-    """Paces a FrameSource to its frame rate; reports when it cannot keep up."""
+    """Paces a FrameSource to its frame rate; reports when it cannot keep up. With a start
+    condition, the first frame waits for it."""
 
     def __init__(
-        self, runtime: ServiceRuntime, settings: CameraSettings, source: FrameSource
+        self,
+        runtime: ServiceRuntime,
+        settings: CameraSettings,
+        source: FrameSource,
+        *,
+        start: StartCondition | None = None,
     ) -> None:
         self.runtime = runtime
         self.settings = settings
         self.source = source
+        self.start = start
         self._key = keys.data_key(settings.id, "frame")
         self._truth_key = keys.data_key(settings.id, "groundtruth")
         self._seq = 0
 
     def run(self) -> None:
-        self.source.open()
-        fps = self.source.fps
-        period_s = 1.0 / fps
-        next_due = time.monotonic()
+        self.source.open()  # first: a missing file fails now, not after the wait
         try:
+            if self.start is not None and self.start.wait_for:
+                self._wait_for(self.start)
+            fps = self.source.fps
+            period_s = 1.0 / fps
+            next_due = time.monotonic()
             while not self.runtime.stopping:
                 if not self._publish_next():
                     # Stay alive and reporting: a finished file is not a crash to restart.
@@ -82,6 +110,61 @@ class CameraService:
                     self.runtime.wait(max(0.0, -lag_s))
         finally:
             self.source.close()
+
+    def _wait_for(self, start: StartCondition) -> None:
+        """Until every service in ``start.wait_for`` has a liveliness token and, when the
+        detector is waited for, someone subscribes to this camera's frames: a service declares
+        its token just before its subscription, and a frame sent in between would be lost."""
+        names = ", ".join(start.wait_for)
+        camera = self.settings.id
+        log = self.runtime.log
+        log.info(
+            "camera %s: waiting up to %g s for %s to be alive before the first frame",
+            camera,
+            start.timeout_s,
+            names,
+        )
+        self.runtime.state, self.runtime.detail = "starting", f"waiting for {names}"
+        alive: set[tuple[str, str]] = set()
+        lock = threading.Lock()
+
+        def on_token(sample: zenoh.Sample) -> None:
+            try:
+                token = keys.parse_service_key(str(sample.key_expr))
+            except ValueError:
+                return
+            with lock:
+                if sample.kind == zenoh.SampleKind.PUT:
+                    alive.add(token)
+                else:
+                    alive.discard(token)
+
+        tokens = self.runtime.session.liveliness().declare_subscriber(
+            keys.ALL_ALIVE, on_token, history=True
+        )
+        frames = self.runtime.publisher(self._key)
+        deadline = time.monotonic() + start.timeout_s
+        try:
+            while not self.runtime.stopping:
+                with lock:
+                    up = {service for service, _ in alive}
+                missing = [service for service in start.wait_for if service not in up]
+                if not missing and ("detector" not in start.wait_for or _has_subscribers(frames)):
+                    log.info("camera %s: %s alive; starting", camera, names)
+                    return
+                if time.monotonic() >= deadline:
+                    waiting = ", ".join(missing) or "a subscriber to its frames"
+                    log.warning(
+                        "camera %s: still no %s after %g s; starting anyway (frames they miss "
+                        "are lost)",
+                        camera,
+                        waiting,
+                        start.timeout_s,
+                    )
+                    return
+                self.runtime.wait(0.05)
+        finally:
+            tokens.undeclare()
 
     def _publish_next(self) -> bool:
         start_ns = time.time_ns()

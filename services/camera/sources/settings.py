@@ -74,14 +74,32 @@ def _deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any
     return merged
 
 
-class VideoSourceSettings(StrictModel):
+PipelineService = Literal["detector", "pose", "tracker", "gateway"]
+
+
+class FileStartSettings(StrictModel):
+    """When a file source plays its first frame. A live camera's frames are now or never; a
+    recording's are not, and one played while the detector still loads its model is lost."""
+
+    wait_for: list[PipelineService] | None = Field(
+        None,
+        description="services that must be alive on Zenoh before the first frame; None: the "
+        "stages the frames go through (detector, pose unless the tracker tracks detections, "
+        "tracker); []: start at once",
+    )
+    start_timeout_s: float = Field(
+        60.0, gt=0, description="start anyway (with a warning) after waiting this long"
+    )
+
+
+class VideoSourceSettings(FileStartSettings):
     type: Literal["video"] = "video"
     path: str = Field(description="a video file OpenCV can read (mp4, avi, mkv...)")
     fps: float | None = Field(None, gt=0, le=240, description="default: the file's own frame rate")
     loop: bool = Field(False, description="start again at the end instead of ending")
 
 
-class ImagesSourceSettings(StrictModel):
+class ImagesSourceSettings(FileStartSettings):
     type: Literal["images"] = "images"
     path: str = Field(description="a folder of images, read in sorted file-name order")
     fps: float = Field(10.0, gt=0, le=240)
