@@ -1,7 +1,8 @@
 """The gateway's FastAPI application, built by a factory with its dependencies injected.
 
 ``create_app(settings)`` alone gives an app with an empty state (what the unit tests use);
-``fleetsight run gateway`` passes a bridge that fills the state from Zenoh.
+``fleetsight run gateway`` passes a bridge that fills the state from Zenoh and, under
+`fleetsight up`, the supervisor's report for /v1/health.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from .classes import RobotClasses, configured_classes
 from .dependencies import GatewayContext
 from .docs import install_offline_docs
 from .errors import FailuresAsJson, RequestFailures, install_error_handlers
+from .health import HealthSources
 from .routers import health, poses, streams, tracks
 from .state import LiveState
 from .streams import StreamHub
@@ -37,6 +39,7 @@ def create_app(
     state: LiveState | None = None,
     hub: StreamHub | None = None,
     bridge: ZenohBridge | None = None,
+    supervisor_report: Path | None = None,
 ) -> FastAPI:
     state = state or LiveState()
     hub = hub or (bridge.hub if bridge else StreamHub())
@@ -68,6 +71,7 @@ def create_app(
         hub=hub,
         classes=RobotClasses(configured_classes(settings)),
         counters=counters,
+        health=HealthSources.from_settings(settings, supervisor_report),
     )
     install_error_handlers(app)
     app.add_middleware(FailuresAsJson, failures=RequestFailures(counters))

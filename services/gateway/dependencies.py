@@ -12,6 +12,7 @@ from fleetsight.common.runtime import StatusCounters
 
 from .classes import RobotClasses
 from .conventions import FRAMES, QUATERNION_ORDERS, UNITS, Convention
+from .health import HealthSources
 from .params import describe_choices, parse_class, parse_convention
 from .settings import GatewaySettings
 from .state import LiveState
@@ -31,6 +32,7 @@ class GatewayContext:
     counters: StatusCounters
     """The gateway's status counters (its ServiceStatus with a bridge); errors counts the
     requests and WebSockets that failed inside the gateway."""
+    health: HealthSources = HealthSources()
 
 
 def gateway_context(connection: HTTPConnection) -> GatewayContext:
@@ -62,6 +64,10 @@ def class_filter(
     """The ``class`` query parameter, checked against the known robot classes (classes.py)."""
     context = gateway_context(request)
     return context.classes.check(parse_class(class_), context.live.classes_seen())
+
+
+def health_sources(request: Request) -> HealthSources:
+    return gateway_context(request).health
 
 
 def client_convention(
