@@ -100,7 +100,15 @@ def test_a_short_recording_waits_for_the_pipeline(system_factory, recording, tmp
     (site / "sitecustomize.py").write_text(SLOW_DETECTOR)
     system = system_factory(
         extra_env={"PYTHONPATH": str(site)},
-        cameras=[{"id": "cam0", "source": {"type": "images", "path": str(recording), "fps": 5}}],
+        # Recorded through the default calibration, which the camera entry names (a real camera
+        # must name one).
+        cameras=[
+            {
+                "id": "cam0",
+                "source": {"type": "images", "path": str(recording), "fps": 5},
+                "calibration": {"camera_id": "cam0"},
+            }
+        ],
     )
     received: list[TrackSet] = []
     session = subscribe_tracks(system.router_endpoint, received)

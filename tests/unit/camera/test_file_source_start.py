@@ -22,7 +22,8 @@ pytestmark = pytest.mark.timeout(60)
 
 
 class CountedFrames(FrameSource):
-    """Five small frames at 50 fps; counts how many were read."""
+    """Five black frames at 50 fps, of the default calibration's size (the camera service refuses
+    frames of another size); counts how many were read."""
 
     def __init__(self) -> None:
         self.reads = 0
@@ -38,7 +39,7 @@ class CountedFrames(FrameSource):
         if self.reads >= 5:
             return None
         self.reads += 1
-        return CapturedFrame(np.zeros((8, 8, 3), np.uint8), time.time_ns())
+        return CapturedFrame(np.zeros((480, 640, 3), np.uint8), time.time_ns())
 
 
 @pytest.fixture
@@ -118,7 +119,9 @@ def test_it_stops_waiting_when_asked_to_stop(network):
 
 
 def settings_with(source, **sections) -> FleetSightSettings:
-    return FleetSightSettings(cameras=[{"id": "cam0", "source": source}], **sections)
+    # A real camera needs a calibration (the default one's numbers will do here).
+    camera = {"id": "cam0", "source": source, "calibration": {"camera_id": "cam0"}}
+    return FleetSightSettings(cameras=[camera], **sections)
 
 
 def test_what_each_source_waits_for():

@@ -1,6 +1,7 @@
 """/v1/health: what the config says should run against what runs (liveliness, statuses and, under
 `fleetsight up`, the supervisor's report), through the app the gateway serves."""
 
+import re
 import time
 
 import pytest
@@ -233,5 +234,6 @@ def test_a_live_instance_that_stopped_reporting_is_stale():
     time.sleep(0.1)
     body = health(FleetSightSettings(gateway={"alive_timeout_s": 0.05}), state)
     assert body["status"] == "degraded" and len(body["reasons"]) == 5
-    assert body["reasons"][0].startswith("camera-cam0: alive, but no status for 0.1")
+    # How long exactly depends on the machine's load: only that it says so, in seconds.
+    assert re.fullmatch(r"camera-cam0: alive, but no status for \d+\.\d s.*", body["reasons"][0])
     assert all(row["stale"] and row["state"] == "stale" for row in body["services"])

@@ -66,8 +66,16 @@ def test_config_check_summarises_a_valid_config(tmp_path):
         yaml.safe_dump(
             {
                 "cameras": [
-                    {"id": "cam0", "source": {"type": "images", "path": str(images), "fps": 5}},
-                    {"id": "cam1", "source": {"type": "device", "device": 2}},
+                    {
+                        "id": "cam0",
+                        "source": {"type": "images", "path": str(images), "fps": 5},
+                        "calibration": {"camera_id": "cam0"},
+                    },
+                    {
+                        "id": "cam1",
+                        "source": {"type": "device", "device": 2},
+                        "calibration": {"camera_id": "cam1"},
+                    },
                 ],
                 "pose": {"solver": {"type": "planar"}},
                 "gateway": {"port": 9100},
