@@ -43,6 +43,11 @@ def run_service(
         from fleetsight.gateway.server import serve  # imported here: only the gateway needs it
 
         return serve(settings, instance=instance or default_instance_name())
+    if service == "pose":
+        from fleetsight.camera.settings import require_calibrations
+
+        # A pose from a guessed camera would be silently wrong.
+        require_calibrations(settings.cameras, settings.pose.calibration_dir)
     zenoh_settings = settings.zenoh
     if service == "router":
         zenoh_settings = zenoh_settings.model_copy(

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, field_validator
 
 from fleetsight.camera.settings import CameraSettings, require_calibrations
 from fleetsight.common.settings import RootSettings, ZenohSettings
@@ -48,12 +48,13 @@ class FleetSightSettings(RootSettings):
             raise ValueError(f"camera ids must be unique; repeated: {', '.join(duplicates)}")
         return cameras
 
-    @model_validator(mode="after")
-    def _real_cameras_are_calibrated(self) -> FleetSightSettings:
-        # Raises ConfigError, which pydantic lets through as it is: one line with the way out,
-        # where a ValueError here would be reported against the whole config, echoed back.
-        require_calibrations(self.cameras, self.pose.calibration_dir)
-        return self
+    def require_calibrations(self) -> None:
+        """ConfigError naming the first real camera without a calibration, where this config
+        solves poses (a pose service expected). Checked by the processes that need them (`run
+        pose`, `up`, `config check`), not on every load: a camera alone, recording frames for
+        fine-tuning, needs none."""
+        if "pose" in self.expected_services():
+            require_calibrations(self.cameras, self.pose.calibration_dir)
 
     def camera(self, camera_id: str | None) -> CameraSettings:
         """The camera entry with this id (the first one when None)."""

@@ -69,6 +69,7 @@ def _up(arguments: argparse.Namespace, *, demo: bool = False) -> int:
     from .supervisor import Supervisor, child_specs
 
     settings = load(arguments.config)
+    settings.require_calibrations()  # refused before any child starts
     url = URL_TEMPLATE.format(host=settings.gateway.host, port=settings.gateway.port)
     banner = None
     if "gateway" in settings.supervisor.services:

@@ -50,6 +50,7 @@ def check_config(path: str) -> str:
     from fleetsight.settings import FleetSightSettings
 
     settings = load_settings(FleetSightSettings, path)
+    settings.require_calibrations()
     missing = [describe_missing(named) for named in missing_paths(settings)]
     if missing:
         raise ConfigError(

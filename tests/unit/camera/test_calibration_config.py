@@ -51,8 +51,11 @@ def calibration_file(tmp_path):
 
 @pytest.mark.parametrize("source", REAL_SOURCES, ids=lambda s: s["type"])
 def test_a_real_camera_without_a_calibration_is_refused(source):
+    settings = FleetSightSettings(
+        cameras=[{"id": "sim", "source": {"type": "sim"}}, {"source": source}]
+    )
     with pytest.raises(ConfigError) as refused:
-        FleetSightSettings(cameras=[{"id": "sim", "source": {"type": "sim"}}, {"source": source}])
+        settings.require_calibrations()
     message = str(refused.value)
     assert message.startswith(f"cameras.1.calibration: camera 'cam0' ({source['type']} source)")
     assert "fleetsight calibrate board" in message and "fleetsight calibrate intrinsics" in message
@@ -133,11 +136,25 @@ def test_a_bad_calibration_entry_names_the_key(tmp_path, monkeypatch, calibratio
     assert message in str(refused.value)
 
 
-def test_the_cli_refuses_an_uncalibrated_camera_in_one_line(tmp_path):
+def test_a_camera_alone_needs_no_calibration():
+    """Recording frames (for fine-tuning, say) solves no pose: nothing to refuse."""
+    settings = FleetSightSettings(
+        cameras=[{"source": {"type": "device"}}], supervisor={"services": ["camera"]}
+    )
+    settings.require_calibrations()
+
+
+@pytest.mark.parametrize(
+    "command", [["run", "pose"], ["up"], ["config", "check"]], ids=lambda c: " ".join(c)
+)
+def test_the_cli_refuses_an_uncalibrated_camera_in_one_line(tmp_path, command):
     config = tmp_path / "cam.yaml"
     config.write_text("cameras:\n  - id: lab\n    source: {type: device, device: 0}\n")
+    arguments = (
+        [*command, str(config)] if command[0] == "config" else [*command, "--config", str(config)]
+    )
     result = subprocess.run(
-        [sys.executable, "-m", "fleetsight.cli", "run", "camera", "--config", str(config)],
+        [sys.executable, "-m", "fleetsight.cli", *arguments],
         capture_output=True,
         text=True,
         env=clean_environment(),
