@@ -11,6 +11,7 @@ The metadata itself (model_metadata.py) needs no torch.
 from __future__ import annotations
 
 import pickle
+import warnings
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -48,13 +49,21 @@ def save_model_file(
 
 
 def read_archive(
-    path: Path, expected_format: str = FORMAT, what: str = "detector weights"
+    path: Path,
+    expected_format: str = FORMAT,
+    what: str = "detector weights",
+    writer: str = "fleetsight train detector",
 ) -> dict[str, Any]:
-    """The torch archive at `path` if of `expected_format`, else a ModelError saying why not."""
+    """The torch archive at `path` if of `expected_format`, else a ModelError saying why not.
+
+    `writer`: the command that writes such files, named in the refusal of an unreadable one."""
     if not path.is_file():
         raise ModelError(f"{what} {path}: file not found")
     try:
-        archive = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():
+            # torch warns on stderr about a foreign pickle protocol before refusing the file.
+            warnings.simplefilter("ignore")
+            archive = torch.load(path, map_location="cpu", weights_only=True)
     except (
         RuntimeError,
         EOFError,
@@ -64,7 +73,9 @@ def read_archive(
         pickle.UnpicklingError,
     ) as error:
         raise ModelError(
-            f"{what} {path}: not a readable weights archive (corrupt or truncated?): {error}"
+            f"{what} {path}: not a FleetSight {what} file, or corrupt or truncated (expected a "
+            f"torch archive of format {expected_format!r}, as `{writer}` writes; "
+            f"{unreadable_reason(error)})"
         ) from error
     if not isinstance(archive, dict) or archive.get("format") != expected_format:
         found = archive.get("format") if isinstance(archive, dict) else type(archive).__name__
@@ -72,13 +83,33 @@ def read_archive(
     return archive
 
 
+def unreadable_reason(error: BaseException) -> str:
+    """One line on why torch could not read a file, without torch's advice to load it with
+    weights_only=False: that would let the file run code, and a weights file is only tensors."""
+    if isinstance(error, EOFError):
+        return "the file is empty or ends early"
+    text = str(error)
+    if isinstance(error, pickle.UnpicklingError):
+        # torch's own detail follows this marker ("Unsupported operand 201", "Unsupported global:
+        # GLOBAL module.Name was not an allowed global by default"); everything around its first
+        # sentence is advice to loosen the loader.
+        detail = text.split("WeightsUnpickler error:", 1)[1] if "WeightsUnpickler" in text else ""
+        line = next((ln.strip() for ln in detail.splitlines() if ln.strip()), "").split(". ")[0]
+        content = f": {line}" if line and "weights_only" not in line else ""
+        return f"torch's tensors-only loader refused it{content}"
+    first = " ".join(text.split(". ")[0].split())
+    return first if first and "weights_only" not in first else type(error).__name__
+
+
 @dataclass(frozen=True)
 class WeightsKind:
-    """One kind of weights archive: how errors name it, its format tag and version, its metadata
+    """One kind of weights archive: how errors name it, the command that writes it, its format tag
+    and version, its metadata
     model (with `format_version`, `class_names`, `keypoint_names` and a `network` spec), and the
     network a spec builds."""
 
     what: str
+    writer: str
     file_format: str
     format_version: int
     metadata_type: type[FileMetadata]
@@ -88,7 +119,7 @@ class WeightsKind:
 def load_weights(path: str | Path, kind: WeightsKind, registry: RobotRegistry) -> tuple[Any, Any]:
     """Read, check, build: (network in eval mode, float32, metadata); ModelError naming the file."""
     path = Path(path)
-    archive = read_archive(path, kind.file_format, kind.what)
+    archive = read_archive(path, kind.file_format, kind.what, kind.writer)
     try:
         # Any: each kind's metadata model has its own `network` spec.
         metadata: Any = kind.metadata_type.model_validate(archive.get("metadata"))
@@ -117,7 +148,12 @@ def load_weights(path: str | Path, kind: WeightsKind, registry: RobotRegistry) -
 
 
 KEYPOINTNET_WEIGHTS = WeightsKind(
-    "detector weights", FORMAT, FORMAT_VERSION, ModelMetadata, KeypointNet
+    "detector weights",
+    "fleetsight train detector",
+    FORMAT,
+    FORMAT_VERSION,
+    ModelMetadata,
+    KeypointNet,
 )
 
 

@@ -139,7 +139,20 @@ def detector_from_settings(settings: NetworkDetectorSettings) -> Detector:
             settings.weights, device=settings.device, threads=settings.threads
         )
     else:
-        weights = settings.weights or str(DEFAULT_WEIGHTS_PATH.with_suffix(".onnx"))
+        weights = Path(settings.weights or DEFAULT_WEIGHTS_PATH.with_suffix(".onnx"))
+        if settings.backend == "onnx" and not weights.is_file():
+            # The shipped weights are .pt only: backend onnx needs an export first.
+            from ..refiner.onnx_refiner import ONNX_REFINER_NAME
+
+            export = "fleetsight export detector --onnx"
+            if settings.weights is None:
+                what, command = "the ONNX export of the shipped weights", export
+            else:
+                what, command = "an ONNX export", f"{export} --out {weights}"
+            raise ModelError(
+                f"detector model {weights}: file not found; backend onnx reads {what}: run "
+                f"`{command}` (it writes this file and {ONNX_REFINER_NAME} beside it)"
+            )
         backend = load_backend(weights, settings.backend, settings.model_map, settings.threads)
     return detector_for(
         backend,

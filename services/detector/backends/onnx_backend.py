@@ -10,6 +10,7 @@ ModelError.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
@@ -35,11 +36,23 @@ FORMAT_KEY = "fleetsight.format"
 METADATA_KEY = "fleetsight.metadata"
 
 
+DETECTOR_ONNX_FILES = (
+    "an ONNX model: FleetSight's export (`fleetsight export detector --onnx`) or an Ultralytics "
+    "pose export"
+)
+
+
 def open_onnx_session(
-    path: Path, threads: int | None, thread_spinning: bool = False, graph: bytes | None = None
+    path: Path,
+    threads: int | None,
+    thread_spinning: bool = False,
+    graph: bytes | None = None,
+    what: str = "detector model",
+    expected: str = DETECTOR_ONNX_FILES,
 ) -> InferenceSession:
     """An onnxruntime CPU session for `path` (or for `graph`, a serialized model derived from it);
-    missing or unreadable files raise ModelError naming it.
+    missing or unreadable files raise ModelError naming it as `what`, and saying what was
+    `expected` there.
 
     thread_spinning False (the default): the intra-op threads sleep when a run ends instead of
     spinning for the next one. Spinning helps a lone session a little, but a spinning pool steals
@@ -61,7 +74,7 @@ def open_onnx_session(
         OSError,
     )
     if not path.is_file():
-        raise ModelError(f"detector model {path}: file not found")
+        raise ModelError(f"{what} {path}: file not found")
     options = onnxruntime.SessionOptions()
     if threads is not None:
         options.intra_op_num_threads = int(threads)
@@ -78,8 +91,18 @@ def open_onnx_session(
         )
     except loading_errors as error:
         raise ModelError(
-            f"detector model {path}: not a loadable ONNX model (corrupt or truncated?): {error}"
+            f"{what} {path}: not an ONNX model FleetSight can load, or corrupt or truncated "
+            f"(expected {expected}; ONNX Runtime: {_runtime_reason(error)})"
         ) from error
+
+
+def _runtime_reason(error: Exception) -> str:
+    """ONNX Runtime's reason without its frame ("[ONNXRuntimeError] : 7 : INVALID_PROTOBUF : Load
+    model from PATH failed:"), which repeats the path: "Protobuf parsing failed"."""
+    text = " ".join(str(error).split())
+    text = re.sub(r"^\[ONNXRuntimeError\] : \d+ : \w+ : ", "", text)
+    text = re.sub(r"^Load model from .*? failed:", "", text).strip().rstrip(".")
+    return text or type(error).__name__
 
 
 def single_output_graph(path: Path, output_name: str) -> bytes:

@@ -21,7 +21,12 @@ def save_refiner_file(path: str | Path, network: RefinerNet, metadata: RefinerMe
 
 
 REFINER_WEIGHTS = WeightsKind(
-    "refiner weights", REFINER_FORMAT, REFINER_FORMAT_VERSION, RefinerMetadata, RefinerNet
+    "refiner weights",
+    "fleetsight train refiner",
+    REFINER_FORMAT,
+    REFINER_FORMAT_VERSION,
+    RefinerMetadata,
+    RefinerNet,
 )
 
 

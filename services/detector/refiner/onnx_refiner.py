@@ -28,6 +28,10 @@ METADATA_KEY = "fleetsight.refiner_metadata"
 ONNX_REFINER_NAME = "keypoint_refiner.onnx"
 """Its file name beside the detector's ONNX export, where the onnx backend looks for it."""
 OUTPUT_NAMES = ("heatmaps", "offsets", "class_logits", "visibility_logits")
+REFINER_ONNX_FILES = (
+    f"the keypoint refiner's ONNX export ({ONNX_REFINER_NAME}, which `fleetsight export detector "
+    "--onnx` writes beside the detector's)"
+)
 
 
 class OnnxRefinerRuntime:
@@ -38,7 +42,9 @@ class OnnxRefinerRuntime:
 
     def __init__(self, path: Path, registry: RobotRegistry, threads: int | None = None) -> None:
         self.path = path
-        self.session = open_onnx_session(path, threads)
+        self.session = open_onnx_session(
+            path, threads, what="refiner model", expected=REFINER_ONNX_FILES
+        )
         properties = self.session.get_modelmeta().custom_metadata_map
         if properties.get(FORMAT_KEY) != REFINER_FORMAT:
             raise ModelError(
@@ -51,7 +57,9 @@ class OnnxRefinerRuntime:
         check_registry(path, self.metadata, registry, "refiner model")
         self._workers = max(int(threads or 1), 1)
         if self._workers > 1:
-            self._crop_session = open_onnx_session(path, 1)
+            self._crop_session = open_onnx_session(
+                path, 1, what="refiner model", expected=REFINER_ONNX_FILES
+            )
             self._pool = ThreadPoolExecutor(self._workers - 1, thread_name_prefix="refiner")
 
     def forward(self, crops: np.ndarray) -> RawRefinerOutput:

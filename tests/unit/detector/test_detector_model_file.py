@@ -53,7 +53,9 @@ def test_corrupt_file_is_refused_with_its_name(saved, tmp_path, damage):
             damage
         ]
     )
-    with pytest.raises(ModelError, match=rf"{damage}\.pt: not a readable weights archive"):
+    with pytest.raises(
+        ModelError, match=rf"{damage}\.pt: not a FleetSight detector weights file, or corrupt"
+    ):
         load_model_file(broken, REGISTRY)
 
 

@@ -31,11 +31,11 @@ def truncated_copy(source, target):
             lambda d, onnx_file: (
                 (d / "corrupt.onnx").write_bytes(b"\x00not a model" * 40) and d / "corrupt.onnx"
             ),
-            "not a loadable ONNX model",
+            "not an ONNX model FleetSight can load",
         ),
         (
             lambda d, onnx_file: truncated_copy(onnx_file, d / "truncated.onnx"),
-            "not a loadable ONNX model",
+            "not an ONNX model FleetSight can load",
         ),
         (
             lambda d, onnx_file: (d / "model.tflite").write_bytes(b"x") and d / "model.tflite",
