@@ -30,10 +30,14 @@ from fleetsight.arena.scene import Arena
 from fleetsight.arena.seeds import require_evaluation_seed, require_training_seed
 from fleetsight.arena.settings import ArenaConfig, ExportSettings
 from fleetsight.arena.truth import VISIBLE, FrameTruth, RobotTruth
-from fleetsight.robots.registry import RobotRegistry
+from fleetsight.robots.registry import NUM_KEYPOINTS, RobotRegistry
 
-# OKS falloff per keypoint for COCOeval (pycocotools' default sigmas are the 17 human joints).
-DEFAULT_OKS_SIGMA = 0.025
+# OKS falloff per keypoint for pycocotools' COCOeval, which takes one sigma per keypoint
+# (`params.kpt_oks_sigmas`, as long as each category's keypoint list; its defaults are the 17 human
+# joints'): 0.025 for each of the robots' 22. `fleetsight eval detector` derives its own per robot
+# type (detector/evaluation/coco_metrics.py::keypoint_sigmas). Read-only: one array shared by all.
+DEFAULT_OKS_SIGMA: np.ndarray = np.full(NUM_KEYPOINTS, 0.025)
+DEFAULT_OKS_SIGMA.setflags(write=False)
 COCO_CATEGORY_OFFSET = 1
 
 

@@ -71,13 +71,17 @@ def test_coco_loads_and_scores_perfectly_against_itself(sequence):
             for a in annotations
         ]
         evaluation = COCOeval(truth, truth.loadRes(results), "keypoints")
-        evaluation.params.kpt_oks_sigmas = np.full(22, DEFAULT_OKS_SIGMA)
+        # As the README says to: the constant itself is what pycocotools takes.
+        evaluation.params.kpt_oks_sigmas = DEFAULT_OKS_SIGMA
         evaluation.evaluate()
         evaluation.accumulate()
         evaluation.summarize()
     assert evaluation.stats[0] == pytest.approx(1.0)
     category = truth.loadCats(truth.getCatIds())[0]
     assert len(category["keypoints"]) == 22 and min(min(e) for e in category["skeleton"]) >= 1
+    for category in truth.loadCats(truth.getCatIds()):
+        assert DEFAULT_OKS_SIGMA.shape == (len(category["keypoints"]),)
+    assert not DEFAULT_OKS_SIGMA.flags.writeable  # shared: a caller cannot change it for others
 
 
 def test_mot_scores_perfectly_in_trackeval(sequence, tmp_path, monkeypatch):
