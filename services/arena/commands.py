@@ -52,7 +52,13 @@ def _register_export(registry: CommandRegistry) -> None:
         default=default.seed,
         help="below 10000: a training sequence; 10000 and up: an evaluation one",
     )
-    export.add_argument("--out", type=Path, required=True, help="output folder")
+    export.add_argument("--out", type=Path, required=True, help="output folder, new or empty")
+    export.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="--out holds a previous export: remove the files an export writes there first "
+        "(frames, ground truth; nothing else)",
+    )
     export.add_argument(
         "--keyframe-every",
         type=int,
@@ -151,6 +157,7 @@ def _export(arguments: argparse.Namespace) -> int:
         sequence,
         config=_render_override(arguments.floor, arguments.light_gain),
         progress=True,
+        overwrite=arguments.overwrite,
     )
     print(
         f"wrote {summary['frames']} frames at {summary['fps']:g} fps, "

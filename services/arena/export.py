@@ -17,6 +17,7 @@ other formats beside it:
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +28,7 @@ import numpy as np
 
 from fleetsight.arena.camera import Camera
 from fleetsight.arena.scene import Arena
-from fleetsight.arena.seeds import require_evaluation_seed, require_training_seed
+from fleetsight.arena.seeds import ArenaError, require_evaluation_seed, require_training_seed
 from fleetsight.arena.settings import ArenaConfig, ExportSettings
 from fleetsight.arena.truth import VISIBLE, FrameTruth, RobotTruth
 from fleetsight.robots.registry import NUM_KEYPOINTS, RobotRegistry
@@ -39,6 +40,53 @@ from fleetsight.robots.registry import NUM_KEYPOINTS, RobotRegistry
 DEFAULT_OKS_SIGMA: np.ndarray = np.full(NUM_KEYPOINTS, 0.025)
 DEFAULT_OKS_SIGMA.setflags(write=False)
 COCO_CATEGORY_OFFSET = 1
+
+# What an export writes, and all that `overwrite` removes: frames by their numbered names, and the
+# ground-truth files by name (anything else in the folder is left alone).
+EXPORT_FILES = (
+    "gt/gt.txt",
+    "gt/robot_types.json",
+    "seqinfo.ini",
+    "annotations_coco.json",
+    "poses.json",
+    "camera.json",
+    "sequence.json",
+)
+FRAME_FILES = {"img1": re.compile(r"\d{6}\.(png|jpg)"), "depth": re.compile(r"\d{6}\.png")}
+
+
+class ExportFolderError(ArenaError):
+    """The export's folder holds files already (a previous export's frames would stay beside a
+    shorter sequence's, and its seqinfo.ini would not count them)."""
+
+
+def prepare_export_folder(out: Path, overwrite: bool) -> None:
+    """Refuse a non-empty `out`; with `overwrite`, first remove what a previous export wrote there
+    (EXPORT_FILES, the numbered frames, then the folders they leave empty), nothing else."""
+    if out.exists() and not out.is_dir():
+        raise ExportFolderError(f"{out}: not a folder")
+    entries = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
+    if not entries:
+        return
+    if not overwrite:
+        shown = ", ".join(entries[:3]) + (
+            f" and {len(entries) - 3} more" if len(entries) > 3 else ""
+        )
+        raise ExportFolderError(
+            f"{out} is not empty ({shown}): export into a new or empty folder, or pass "
+            "--overwrite to replace a previous export there (only the files an export writes "
+            "are removed)"
+        )
+    for name in EXPORT_FILES:
+        (out / name).unlink(missing_ok=True)
+    for folder, pattern in FRAME_FILES.items():
+        if (out / folder).is_dir():
+            for frame in (out / folder).iterdir():
+                if frame.is_file() and pattern.fullmatch(frame.name):
+                    frame.unlink()
+    for folder in (*FRAME_FILES, "gt"):
+        if (out / folder).is_dir() and not any((out / folder).iterdir()):
+            (out / folder).rmdir()
 
 
 def coco_categories(registry: RobotRegistry) -> list[dict[str, Any]]:
@@ -193,6 +241,7 @@ def export_sequence(
     config: ArenaConfig | None = None,
     registry: RobotRegistry | None = None,
     progress: bool = False,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Render a sequence and write images plus COCO, MOT and pose ground truth; returns a summary.
 
@@ -200,10 +249,13 @@ def export_sequence(
     base `config`; its `purpose` enforces the seed split (training: seed < 10,000; evaluation:
     seed >= 10,000). `keyframe_every` = n keeps every n-th frame of the full-rate simulation (a
     low-frame-rate sequence at fps / n); written frames are numbered 1, 2, ... either way.
+    `out_dir` must be new or empty; `overwrite`: a previous export's files there are removed first
+    (prepare_export_folder).
     """
     sequence = sequence or ExportSettings()
     seed = sequence.seed
     (require_training_seed if sequence.purpose == "training" else require_evaluation_seed)(seed)
+    prepare_export_folder(Path(out_dir), overwrite)
     arena = Arena(_sequence_config(config, sequence), registry)
     out = Path(out_dir)
     frame_indices = list(

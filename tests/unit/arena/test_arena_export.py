@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from fleetsight.arena.camera import Camera
-from fleetsight.arena.export import DEFAULT_OKS_SIGMA, export_sequence
+from fleetsight.arena.export import DEFAULT_OKS_SIGMA, ExportFolderError, export_sequence
 from fleetsight.arena.seeds import SeedSplitError
 from fleetsight.arena.settings import ExportSettings
 
@@ -153,3 +153,40 @@ def test_low_frame_rate_and_seed_split(tmp_path):
         export_sequence(tmp_path / "leak", ExportSettings(frames=1, seed=10_000))
     with pytest.raises(SeedSplitError):
         export_sequence(tmp_path / "wrong", ExportSettings(frames=1, seed=5, purpose="evaluation"))
+
+
+def test_a_used_folder_is_refused_and_overwrite_replaces_only_the_previous_export(tmp_path):
+    out = tmp_path / "seq"
+    export_sequence(out, ExportSettings(robots=2, frames=4, seed=3, write_depth=True))
+    (out / "notes.txt").write_text("the lab's own file")
+    (out / "img1" / "README").write_text("kept: not a numbered frame")
+    shorter = ExportSettings(robots=2, frames=2, seed=4)
+    with pytest.raises(ExportFolderError, match=r"seq is not empty \(.*\): .*--overwrite"):
+        export_sequence(out, shorter)
+    assert len(list((out / "img1").glob("*.png"))) == 4  # refused before touching anything
+    export_sequence(out, shorter, overwrite=True)
+    assert sorted(p.name for p in (out / "img1").iterdir()) == [
+        "000001.png",
+        "000002.png",
+        "README",
+    ]
+    assert "seqLength=2" in (out / "seqinfo.ini").read_text()
+    assert not (out / "depth").exists()  # the previous export's depth frames, and their folder
+    assert (out / "notes.txt").read_text() == "the lab's own file"
+    assert json.loads((out / "sequence.json").read_text())["seed"] == 4
+
+
+def test_sim_export_into_a_used_folder_is_one_line_and_exit_2(tmp_path, capsys):
+    from fleetsight.cli import main
+
+    out = tmp_path / "seq"
+    out.mkdir()
+    (out / "000001.png").write_bytes(b"")
+    arguments = ["sim", "export", "--frames", "1", "--robots", "1", "--out", str(out)]
+    assert main(arguments) == 2
+    error = capsys.readouterr().err
+    assert error.startswith(f"fleetsight: error: {out} is not empty (000001.png)")
+    assert "--overwrite" in error and error.count("\n") == 1
+    assert main([*arguments, "--overwrite"]) == 0
+    assert (out / "000001.png").exists()  # outside img1/: not a file an export writes
+    assert (out / "img1" / "000001.png").exists()
