@@ -176,6 +176,18 @@ CONFIG_SNIPPETS = _config_snippets()
 
 
 @pytest.fixture(autouse=True)
+def _files_the_docs_name(tmp_path, monkeypatch):
+    """The docs' configs name files relative to where `fleetsight` runs (the quick start's
+    cam0.json, written by `fleetsight calibrate`): the snippets are read from a folder that has
+    them."""
+    from fleetsight.common.calibration import CameraCalibration
+    from fleetsight.common.calibration_file import write_calibration
+
+    write_calibration(CameraCalibration(camera_id="cam0"), tmp_path / "cam0.json")
+    monkeypatch.chdir(tmp_path)
+
+
+@pytest.fixture(autouse=True)
 def _no_environment_overrides(monkeypatch):
     import os
 
