@@ -5,12 +5,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
@@ -32,6 +34,54 @@ SIMPLE_PIPELINE = {
 }
 """The foundation's simple stages: exact and fast, so system tests of the plumbing are
 deterministic whatever the demo's default models are."""
+
+
+@contextlib.contextmanager
+def loopback_zenoh(clients: int = 2) -> Iterator[list]:
+    """A Zenoh router on a free loopback port (no scouting) and `clients` client sessions
+    connected to it; all closed afterwards."""
+    from fleetsight.common.settings import ZenohSettings
+    from fleetsight.common.zenoh_session import open_session
+
+    port = free_port()
+    router = open_session(
+        ZenohSettings(mode="router", listen=[f"tcp/127.0.0.1:{port}"], connect=[])
+    )
+    sessions = [
+        open_session(ZenohSettings(connect=[f"tcp/127.0.0.1:{port}"])) for _ in range(clients)
+    ]
+    try:
+        yield sessions
+    finally:
+        for session in sessions + [router]:
+            session.close()
+
+
+def service_status(
+    service: str,
+    instance: str,
+    *,
+    camera: str = "*",
+    state: str = "running",
+    detail: str = "",
+    fps: float = 10.0,
+):
+    """A ServiceStatus as a service publishes it, with this state."""
+    from fleetsight.proto.messages import ServiceStatus
+
+    return ServiceStatus(
+        camera_id=camera,
+        seq=1,
+        capture_ns=time.time_ns(),
+        service=service,
+        instance=instance,
+        pid=1,
+        host="h",
+        started_ns=1,
+        fps=fps,
+        state=state,
+        detail=detail,
+    )
 
 
 def write_config(directory: Path, router_port: int, gateway_port: int, **sections) -> Path:

@@ -7,14 +7,12 @@ import time
 
 import numpy as np
 import pytest
-from support import free_port
+from support import loopback_zenoh
 
 from fleetsight.camera.service import CameraService, StartCondition
 from fleetsight.camera.settings import CameraSettings
 from fleetsight.camera.sources.base import CapturedFrame, FrameSource
 from fleetsight.common.runtime import ServiceRuntime
-from fleetsight.common.settings import ZenohSettings
-from fleetsight.common.zenoh_session import open_session
 from fleetsight.runner import _file_source_start
 from fleetsight.settings import FleetSightSettings
 
@@ -44,14 +42,8 @@ class CountedFrames(FrameSource):
 
 @pytest.fixture
 def network():
-    port = free_port()
-    router = open_session(
-        ZenohSettings(mode="router", listen=[f"tcp/127.0.0.1:{port}"], connect=[])
-    )
-    clients = [open_session(ZenohSettings(connect=[f"tcp/127.0.0.1:{port}"])) for _ in range(2)]
-    yield clients
-    for session in clients + [router]:
-        session.close()
+    with loopback_zenoh(2) as clients:
+        yield clients
 
 
 def start_camera(session, start):

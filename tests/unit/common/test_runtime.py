@@ -6,7 +6,7 @@ import time
 
 import pytest
 import zenoh
-from support import free_port
+from support import loopback_zenoh
 
 from fleetsight.common.codec import decode_message, encode_message
 from fleetsight.common.errors import MessageRejected, TransportError
@@ -21,14 +21,8 @@ pytestmark = pytest.mark.timeout(60)
 
 @pytest.fixture(scope="module")
 def network():
-    port = free_port()
-    router = open_session(
-        ZenohSettings(mode="router", listen=[f"tcp/127.0.0.1:{port}"], connect=[])
-    )
-    clients = [open_session(ZenohSettings(connect=[f"tcp/127.0.0.1:{port}"])) for _ in range(2)]
-    yield clients
-    for session in clients + [router]:
-        session.close()
+    with loopback_zenoh(2) as clients:
+        yield clients
 
 
 def wait_until(predicate, timeout_s=5.0):

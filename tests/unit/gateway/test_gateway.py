@@ -5,6 +5,7 @@ import time
 import pytest
 from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
+from support import service_status
 
 from fleetsight.gateway.app import create_app
 from fleetsight.gateway.state import LiveState
@@ -39,18 +40,7 @@ def tracks(camera="cam0", seq=1, ids=(1, 2), class_names=("leader", "follower"))
 
 
 def status(service="camera", instance="cam0", camera="cam0", state="running") -> ServiceStatus:
-    return ServiceStatus(
-        camera_id=camera,
-        seq=1,
-        capture_ns=time.time_ns(),
-        service=service,
-        instance=instance,
-        pid=1,
-        host="h",
-        started_ns=1,
-        fps=30.0,
-        state=state,
-    )
+    return service_status(service, instance, camera=camera, state=state, fps=30.0)
 
 
 @pytest.fixture

@@ -6,6 +6,7 @@ import time
 
 import pytest
 from fastapi.testclient import TestClient
+from support import service_status
 
 from fleetsight.common.supervision import ChildReport, SupervisorReport, write_report
 from fleetsight.gateway.app import create_app
@@ -18,19 +19,7 @@ PIPELINE += [("gateway", "gateway")]
 
 
 def status(service, instance, state="running", detail="", camera="*") -> ServiceStatus:
-    return ServiceStatus(
-        camera_id=camera,
-        seq=1,
-        capture_ns=time.time_ns(),
-        service=service,
-        instance=instance,
-        pid=1,
-        host="h",
-        started_ns=1,
-        fps=10.0,
-        state=state,
-        detail=detail,
-    )
+    return service_status(service, instance, camera=camera, state=state, detail=detail)
 
 
 def announce(live: LiveState, service, instance, **fields) -> None:
