@@ -193,6 +193,8 @@ def test_track_ids_survive_a_tracker_restart(system_factory, tmp_path):
         "five confirmed tracks",
     )
     before = {t["track_id"] for t in system.tracks()}
+    # Tracks can come before the tracker's first status (about 1 Hz) reaches the gateway.
+    system.wait_for(lambda: "tracker" in system.health_pids(), 10, "the tracker's status")
     tracker_pid = system.health_pids()["tracker"]
     os.kill(tracker_pid, signal.SIGTERM)  # a clean stop saves the state; the supervisor restarts it
     system.wait_for(
