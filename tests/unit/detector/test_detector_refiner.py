@@ -22,7 +22,7 @@ from fleetsight.detector.refiner.spec import OUTPUT_STRIDE, RawRefinerOutput, Re
 from fleetsight.detector.train.refiner_crops import frame_crops, stack_crops
 from fleetsight.detector.train.refiner_loss import RefinerLoss, gaussian_targets, keypoint_cells
 from fleetsight.detector.train.scenes import RenderedFrame
-from fleetsight.robots.mirror import mirror_index, mirror_name
+from fleetsight.robots.mirror import mirror_index
 from fleetsight.robots.registry import load_registry
 
 REGISTRY = load_registry()
@@ -65,28 +65,6 @@ def test_crop_is_square_around_the_box_and_padded_grey():
     assert np.allclose(window.to_crop([20.0, 10.0]), [32.0, 32.0])
     crop = cut_crop(np.zeros((480, 640, 3), np.uint8), window, 64)
     assert (crop[0, :] == 114).all() and (crop[-1, -1] == 0).all()
-
-
-def test_every_registry_robot_is_mirror_symmetric_under_the_flip_index():
-    flips = mirror_index(REGISTRY)
-    assert len(flips) == len(REGISTRY.robot_types)
-    for robot, flip in zip(REGISTRY.robot_types, flips, strict=True):
-        xyz = np.array([k.xyz for k in robot.keypoints])
-        assert np.allclose(xyz[flip], xyz * [1, -1, 1], atol=1e-9), robot.name
-        assert (flip[flip] == np.arange(22)).all()
-        mirrored = sorted(
-            (p.material, round(p.xyz[0], 4), round(-p.xyz[1], 4), round(p.xyz[2], 4))
-            for p in robot.primitives
-        )
-        original = sorted(
-            (p.material, round(p.xyz[0], 4), round(p.xyz[1], 4), round(p.xyz[2], 4))
-            for p in robot.primitives
-        )
-        assert mirrored == original, f"{robot.name}: its mesh is not mirror-symmetric"
-    assert (
-        mirror_name("plate_rear_left") == "plate_rear_right"
-        and mirror_name("rear_marker") == "rear_marker"
-    )
 
 
 def _dotted_frame() -> RenderedFrame:

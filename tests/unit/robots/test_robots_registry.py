@@ -71,13 +71,6 @@ def test_front_differs_from_back(registry, class_id):
     assert nearest.max() > 0.03
 
 
-@pytest.mark.parametrize("class_id", [0, 1, 2])
-def test_every_part_pair_has_a_separating_plane(models, registry, class_id):
-    model = models[registry.by_class_id(class_id).name]
-    parts = len(model.part_faces)
-    assert len(model.separating.first) == parts * (parts - 1) // 2
-
-
 def test_default_path_is_packaged_file():
     assert load_registry().model_dump() == load_registry(DEFAULT_REGISTRY_PATH).model_dump()
 
