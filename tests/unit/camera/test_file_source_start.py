@@ -17,11 +17,17 @@ from fleetsight.runner import _file_source_start
 from fleetsight.settings import FleetSightSettings
 
 pytestmark = pytest.mark.timeout(60)
+# Small frames, so that five at 50 fps cross loopback Zenoh without a drop.
+SMALL = CameraSettings(
+    id="cam0",
+    source={"type": "images", "path": "unused"},  # the tests hand the service their own source
+    calibration={"camera_id": "cam0", "width": 8, "height": 8, "fx": 8, "fy": 8, "cx": 4, "cy": 4},
+)
 
 
 class CountedFrames(FrameSource):
-    """Five black frames at 50 fps, of the default calibration's size (the camera service refuses
-    frames of another size); counts how many were read."""
+    """Five small black frames at 50 fps (of SMALL's size: the camera service refuses frames of
+    another size than its calibration's); counts how many were read."""
 
     def __init__(self) -> None:
         self.reads = 0
@@ -37,7 +43,7 @@ class CountedFrames(FrameSource):
         if self.reads >= 5:
             return None
         self.reads += 1
-        return CapturedFrame(np.zeros((480, 640, 3), np.uint8), time.time_ns())
+        return CapturedFrame(np.zeros((8, 8, 3), np.uint8), time.time_ns())
 
 
 @pytest.fixture
@@ -49,7 +55,7 @@ def network():
 def start_camera(session, start):
     runtime = ServiceRuntime(session, "camera", "cam0", camera_scope="cam0")
     source = CountedFrames()
-    service = CameraService(runtime, CameraSettings(id="cam0"), source, start=start)
+    service = CameraService(runtime, SMALL, source, start=start)
     runtime.start()
     thread = threading.Thread(target=service.run, daemon=True)
     thread.start()
