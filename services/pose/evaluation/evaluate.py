@@ -23,7 +23,14 @@ from fleetsight.arena.seeds import require_evaluation_seed
 from fleetsight.pose.pnp_ft import PnPFT
 from fleetsight.pose.settings import PnPFTSettings
 
-from .report import failure_reasons, markdown_tables, plot_errors_over_time, summarize
+from .report import (
+    failure_reasons,
+    markdown_tables,
+    plot_error_distribution,
+    plot_errors_over_time,
+    summarize,
+    summarize_by_seed,
+)
 from .scenarios import HEIGHTS_M, PoseRecord, run_sequence, scenarios
 from .sources import DetectorKeypointSource, KeypointSource, TrueKeypointSource
 
@@ -82,6 +89,7 @@ def evaluate_pose(
         "frames": frames,
         "stride": stride,
         "by_height": summarize(records),
+        "by_seed": summarize_by_seed(records),
         "failures": {variant: failure_reasons(rows) for variant, rows in records.items()},
     }
     return document, records
@@ -120,11 +128,13 @@ def run_eval_command(
     source = shipped_detector_source(model) if needs_detector else None
     document, records = evaluate_pose(seeds, variants, frames, stride, detector_source=source)
     for variant in records:
-        print(markdown_tables(document["by_height"], variant), end="\n\n")
+        print(markdown_tables(document["by_height"], variant, document["by_seed"]), end="\n\n")
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)
         json_path.write_text(json.dumps(document, indent=2) + "\n")
         print(f"wrote {json_path}")
     if plot_path is not None:
-        print(f"wrote {plot_errors_over_time(records, plot_path)}")
+        print(f"wrote {plot_error_distribution(records, plot_path)}")
+        over_time = plot_path.with_name(f"{plot_path.stem}_over_time{plot_path.suffix}")
+        print(f"wrote {plot_errors_over_time(records, over_time)}")
     return 0

@@ -12,6 +12,11 @@ from fleetsight.common.geometry import rotation_from_quaternion
 from fleetsight.proto.messages import Pose
 
 AXES = ("x_m", "y_m", "z_m", "roll_deg", "pitch_deg", "yaw_deg")
+GROSS_POSITION_M = 0.05
+"""A pose is a gross error when its position is off by more than this (euclidean, m) ..."""
+GROSS_ANGLE_DEG = 10.0
+"""... or any of its roll, pitch, yaw is off by more than this (deg)."""
+PERCENTILES = (("median_abs_error", 50.0), ("p95_abs_error", 95.0), ("p99_abs_error", 99.0))
 
 
 def pose_errors(pose: Pose, world_from_robot_true: np.ndarray) -> np.ndarray:
@@ -45,14 +50,32 @@ class ErrorSummary:
             self.errors.append(errors)
 
     def as_dict(self) -> dict[str, Any]:
+        """mean, median, p95, p99 and max |error| per axis (None without poses), the gross-error
+        count, poses and missed."""
         table = np.array(self.errors) if self.errors else np.full((1, 6), np.nan)
-        mean, worst = table.mean(axis=0), table.max(axis=0)
-        return {
-            "mean_abs_error": {axis: _number(v) for axis, v in zip(AXES, mean, strict=True)},
-            "max_abs_error": {axis: _number(v) for axis, v in zip(AXES, worst, strict=True)},
-            "poses": len(self.errors),
-            "missed": self.missed,
-        }
+        document: dict[str, Any] = {"mean_abs_error": _per_axis(table.mean(axis=0))}
+        for key, percentile in PERCENTILES:
+            document[key] = _per_axis(np.percentile(table, percentile, axis=0))
+        document["max_abs_error"] = _per_axis(table.max(axis=0))
+        document["gross_errors"] = gross_error_count(self.errors)
+        document["poses"] = len(self.errors)
+        document["missed"] = self.missed
+        return document
+
+
+def is_gross_error(errors: np.ndarray) -> bool:
+    """Position error > 5 cm (euclidean) or any angle error > 10 deg."""
+    return bool(
+        np.linalg.norm(errors[:3]) > GROSS_POSITION_M or np.any(errors[3:] > GROSS_ANGLE_DEG)
+    )
+
+
+def gross_error_count(errors: list[np.ndarray]) -> int:
+    return sum(is_gross_error(row) for row in errors)
+
+
+def _per_axis(values: np.ndarray) -> dict[str, float | None]:
+    return {axis: _number(v) for axis, v in zip(AXES, values, strict=True)}
 
 
 def _number(value: float) -> float | None:

@@ -12,13 +12,13 @@ import numpy as np
 from .metrics import AXES, ErrorSummary
 from .scenarios import PoseRecord
 
-_POSITION_AXES, _ANGLE_AXES = AXES[:3], AXES[3:]
+_POSITION_AXES = AXES[:3]
 
 
 def summarize(
     records_by_variant: dict[str, list[PoseRecord]],
 ) -> dict[str, dict[str, dict[str, Any]]]:
-    """{height "1.5": {variant: {mean_abs_error, max_abs_error, poses, missed}}}."""
+    """{height "1.5": {variant: ErrorSummary.as_dict()}} over all records (all seeds pooled)."""
     by_height: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
     for variant, records in records_by_variant.items():
         summaries: dict[str, ErrorSummary] = defaultdict(ErrorSummary)
@@ -29,45 +29,76 @@ def summarize(
     return dict(sorted(by_height.items(), key=lambda item: float(item[0])))
 
 
-def markdown_tables(by_height: dict[str, dict[str, dict[str, Any]]], variant: str) -> str:
-    """The seed's Table 2 (position, m) and Table 3 (angle, deg) for one variant, plus counts."""
-    lines = [
-        f"**{variant}** — position error (m)",
-        "",
-        "| camera height (m) | "
-        + " | ".join(f"mean {a[0]} | max {a[0]}" for a in _POSITION_AXES)
-        + " | poses | missed |",
-        "|" + "---|" * 9,
-    ]
-    for height, variants in by_height.items():
-        if variant in variants:
-            lines.append(_row(height, variants[variant], _POSITION_AXES, "{:.4f}", counts=True))
-    lines += [
-        "",
-        f"**{variant}** — angle error (°)",
-        "",
-        "| camera height (m) | "
-        + " | ".join(f"mean {a.split('_')[0]} | max {a.split('_')[0]}" for a in _ANGLE_AXES)
-        + " |",
-        "|" + "---|" * 7,
-    ]
-    for height, variants in by_height.items():
-        if variant in variants:
-            lines.append(_row(height, variants[variant], _ANGLE_AXES, "{:.2f}", counts=False))
-    return "\n".join(lines)
+def summarize_by_seed(
+    records_by_variant: dict[str, list[PoseRecord]],
+) -> dict[str, dict[str, dict[str, dict[str, Any]]]]:
+    """{seed "10000": {height "1.5": {variant: ErrorSummary.as_dict()}}}: `summarize` per seed."""
+    seeds = sorted({r.seed for records in records_by_variant.values() for r in records})
+    return {
+        str(seed): summarize(
+            {
+                variant: [r for r in records if r.seed == seed]
+                for variant, records in records_by_variant.items()
+            }
+        )
+        for seed in seeds
+    }
 
 
-def _row(
-    height: str, summary: dict[str, Any], axes: tuple[str, ...], pattern: str, counts: bool
+_STATISTICS = (
+    ("mean_abs_error", "mean"),
+    ("median_abs_error", "median"),
+    ("p95_abs_error", "p95"),
+    ("max_abs_error", "max"),
+)
+
+
+def markdown_tables(
+    by_height: dict[str, dict[str, dict[str, Any]]],
+    variant: str,
+    by_seed: dict[str, dict[str, dict[str, dict[str, Any]]]] | None = None,
 ) -> str:
+    """Position (mm) and angle (deg) |error| per axis as mean / median / p95 / max, with the
+    gross-error count, pooled per height and, given by_seed, per seed and height."""
+    rows = [
+        (height, variants[variant]) for height, variants in by_height.items() if variant in variants
+    ]
+    seed_rows = [
+        (f"{seed} | {height}", variants[variant])
+        for seed, heights in (by_seed or {}).items()
+        for height, variants in heights.items()
+        if variant in variants
+    ]
+    statistics = " / ".join(label for _, label in _STATISTICS)
+    lines = []
+    for title, label_header, chosen in (
+        ("all seeds", "camera height (m)", rows),
+        ("per seed", "seed | camera height (m)", seed_rows),
+    ):
+        if not chosen:
+            continue
+        separators = label_header.count("|") + 1
+        lines += [
+            f"**{variant}** ({title}) — |error| {statistics}: position (mm), angle (°)",
+            "",
+            f"| {label_header} | "
+            + " | ".join(a.split("_")[0] for a in AXES)
+            + " | gross errors | poses | missed |",
+            "|" + "---|" * (separators + len(AXES) + 3),
+        ]
+        lines += [_row(label, summary) for label, summary in chosen]
+        lines.append("")
+    return "\n".join(lines).rstrip("\n")
+
+
+def _row(label: str, summary: dict[str, Any]) -> str:
     cells = []
-    for axis in axes:
-        for key in ("mean_abs_error", "max_abs_error"):
-            value = summary[key][axis]
-            cells.append("—" if value is None else pattern.format(value))
-    if counts:
-        cells += [str(summary["poses"]), str(summary["missed"])]
-    return f"| {height} | " + " | ".join(cells) + " |"
+    for axis in AXES:
+        scale, pattern = (1000.0, "{:.1f}") if axis in _POSITION_AXES else (1.0, "{:.2f}")
+        values = [summary[key][axis] for key, _ in _STATISTICS]
+        cells.append(" / ".join("—" if v is None else pattern.format(v * scale) for v in values))
+    cells += [str(summary["gross_errors"]), str(summary["poses"]), str(summary["missed"])]
+    return f"| {label} | " + " | ".join(cells) + " |"
 
 
 def plot_errors_over_time(records_by_variant: dict[str, list[PoseRecord]], path: Path) -> Path:
@@ -98,6 +129,49 @@ def plot_errors_over_time(records_by_variant: dict[str, list[PoseRecord]], path:
     figure.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
+
+
+def plot_error_distribution(records_by_variant: dict[str, list[PoseRecord]], path: Path) -> Path:
+    """PNG: per height (rows) and axis (columns), the fraction of poses whose |error| exceeds x
+    (complementary CDF, log-log: the tails are the right end), one line per variant."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
+
+    heights = sorted({r.height_m for records in records_by_variant.values() for r in records})
+    rows = max(len(heights), 1)
+    figure, axes = plt.subplots(
+        rows, len(AXES), figsize=(3.2 * len(AXES), 2.8 * rows), squeeze=False
+    )
+    for row, height in enumerate(heights):
+        for variant, records in records_by_variant.items():
+            chosen = [r.errors for r in records if r.height_m == height and r.errors is not None]
+            if not chosen:
+                continue
+            errors = np.array(chosen).reshape(-1, 6)
+            fraction = 1.0 - np.arange(len(errors)) / len(errors)
+            for column, axis in enumerate(AXES):
+                scale = 1000.0 if axis in _POSITION_AXES else 1.0
+                values = np.maximum(np.sort(errors[:, column]) * scale, 1e-4)
+                axes[row, column].step(values, fraction, where="post", label=variant, lw=1)
+        for column, axis in enumerate(AXES):
+            plot = axes[row, column]
+            plot.set_xscale("log")
+            plot.set_yscale("log")
+            plot.xaxis.set_minor_formatter(NullFormatter())
+            plot.yaxis.set_minor_formatter(NullFormatter())
+            unit = "mm" if axis in _POSITION_AXES else "deg"
+            plot.set_title(f"{height:g} m: |{axis.split('_')[0]}| ({unit})", fontsize=9)
+            if column == 0:
+                plot.set_ylabel("fraction of poses ≥ x")
+        axes[row, 0].legend(fontsize=6)
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=100)
     plt.close(figure)
     return path
 
