@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -10,9 +11,14 @@ import pytest
 from fleetsight.arena.seeds import SeedSplitError
 from fleetsight.cli import main
 from fleetsight.detector.backends.loading import detector_for, load_backend
+from fleetsight.detector.evaluation import detector_eval
 from fleetsight.detector.evaluation.bench import BenchTiming, bench_run, time_detector
 from fleetsight.detector.evaluation.coco_metrics import CocoAccumulator, keypoint_sigmas
-from fleetsight.detector.evaluation.detector_eval import EvaluationPlan
+from fleetsight.detector.evaluation.detector_eval import (
+    DetectorEvaluation,
+    EvaluationPlan,
+    markdown_table,
+)
 from fleetsight.detector.evaluation.keypoint_error import matched_keypoint_errors
 from fleetsight.detector.evaluation.sequences import TruthRobot
 from fleetsight.proto.messages import Detection
@@ -107,6 +113,44 @@ def test_plan_refuses_the_other_seed_range_and_counts_its_frames():
     assert EvaluationPlan(seeds=(1, 2, 3), tuning=True).total_frames == 3 * 3 * 12
 
 
+class _SeedMarkedDetector:
+    """Perfect detections on frames whose first pixel is 0 (seed 10000's), shifted ones else."""
+
+    def __init__(self, truths: dict[int, tuple[TruthRobot, ...]]) -> None:
+        self.truths = truths
+
+    def detect(self, images: list[np.ndarray]) -> list[list[Detection]]:
+        mark = int(images[0][0, 0, 0])
+        shift = 0.0 if mark == 0 else 6.0
+        return [[detection_of(r, shift_px=shift) for r in self.truths[mark]]]
+
+
+def test_the_report_scores_each_seed_on_its_own_and_all_seeds_together(monkeypatch):
+    truths = {0: (robot(0, 100, 100), robot(1, 300, 120)), 1: (robot(2, 200, 200),)}
+
+    def frames(seed: int, height_m: float, count: int):
+        mark = seed - 10000
+        image = np.full((480, 640, 3), mark, dtype=np.uint8)
+        for _ in range(count):
+            yield SimpleNamespace(image_bgr=image, robots=truths[mark])
+
+    monkeypatch.setattr(detector_eval, "evaluation_frames", frames)
+    plan = EvaluationPlan(seeds=(10000, 10001), heights_m=(1.5,), frames_per_sequence=2)
+    report = DetectorEvaluation(_SeedMarkedDetector(truths), plan, REGISTRY).run("stub")
+    assert list(report["by_seed"]) == ["10000", "10001"]
+    good, shifted = report["by_seed"]["10000"]["1.5"], report["by_seed"]["10001"]["1.5"]
+    pooled = report["by_height"]["1.5"]
+    assert good["keypoint_ap"] == pytest.approx(1.0) and shifted["keypoint_ap"] < 0.9
+    assert shifted["keypoint_ap"] < pooled["keypoint_ap"] < good["keypoint_ap"]
+    assert (good["robots_in_view"], shifted["robots_in_view"], pooled["robots_in_view"]) == (
+        4,
+        2,
+        6,
+    )
+    table = markdown_table(report)
+    assert "Per seed:" in table and "| 10001 | 1.5 |" in table
+
+
 def test_bench_timing_stops_at_its_budget_but_not_before_ten_calls(tiny_onnx):
     detector = detector_for(load_backend(tiny_onnx, threads=1))
     calls = 0
@@ -183,6 +227,7 @@ def test_export_and_eval_commands_end_to_end(tiny_weights, tmp_path, capsys):
     report = json.loads(report_path.read_text())
     assert report["model"] == str(onnx_path) and report["seeds"] == [10003]
     assert set(report["by_height"]) == {"0.5", "1.5", "2.5"}
+    assert report["by_seed"] == {"10003": report["by_height"]}  # one seed: its figures are all
     for row in report["by_height"].values():
         assert {"keypoint_ap", "keypoint_ap50", "box_ap", "box_ap50", "keypoint_error_px"} <= set(
             row
