@@ -61,7 +61,7 @@ def _register_eval(registry: CommandRegistry) -> None:
         "eval", "detector", help="keypoint/box AP and keypoint error on arena sequences"
     )
     evaluate.add_argument(
-        "--seeds", type=_seed_list, help="evaluation seeds, >= 10000 (default 10000,10001,10002)"
+        "--seeds", type=_seed_list, help="evaluation seeds, >= 10000 (default 10000-10004)"
     )
     evaluate.add_argument(
         "--tuning-seeds",

@@ -30,7 +30,10 @@ def register(registry: CommandRegistry) -> None:
         "eval", "pose", help="pose errors per axis on arena sequences at 0.5/1.5/2.5 m"
     )
     evaluate.add_argument(
-        "--seeds", type=_int_list, default=[10_000, 10_001], help="evaluation seeds (>= 10000)"
+        "--seeds",
+        type=_int_list,
+        default=[10_000, 10_001, 10_002, 10_003, 10_004],
+        help="evaluation seeds (>= 10000; default 10000-10004)",
     )
     evaluate.add_argument(
         "--variants",

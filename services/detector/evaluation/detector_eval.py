@@ -26,7 +26,7 @@ from .coco_metrics import CocoAccumulator
 from .keypoint_error import KeypointErrorAccumulator
 from .sequences import CAMERA_HEIGHTS_M, FRAMES_PER_SEQUENCE, ROBOTS, TruthRobot, evaluation_frames
 
-DEFAULT_SEEDS: tuple[int, ...] = (10000, 10001, 10002)
+DEFAULT_SEEDS: tuple[int, ...] = (10000, 10001, 10002, 10003, 10004)
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from .report import (
 from .scenarios import HEIGHTS_M, PoseRecord, run_sequence, scenarios
 from .sources import DetectorKeypointSource, KeypointSource, TrueKeypointSource
 
-DEFAULT_SEEDS = (10_000, 10_001)
+DEFAULT_SEEDS = (10_000, 10_001, 10_002, 10_003, 10_004)
 VARIANTS = (
     "true_keypoints_1px",
     "true_keypoints_1px_free",
