@@ -32,6 +32,14 @@ def register(registry: CommandRegistry) -> None:
         "--gaps", default="1,2,5,10", help="keep every n-th frame, for each n listed"
     )
     tracking.add_argument(
+        "--speedup",
+        type=int,
+        default=1,
+        metavar="K",
+        help="play the data K times faster: every K-th frame, renumbered, at the original frame "
+        "rate (before --gaps)",
+    )
+    tracking.add_argument(
         "--tracker", default="deepsort", choices=TRACKER_CHOICES, help="ours or a peer"
     )
     tracking.add_argument(
@@ -56,6 +64,13 @@ def register(registry: CommandRegistry) -> None:
     )
     tracking.add_argument(
         "--arena-frames", type=int, help="frames per arena sequence at 30 fps (default 1000)"
+    )
+    tracking.add_argument(
+        "--scenario",
+        default="default",
+        choices=("default", "fast"),
+        help="arena: default (a formation on a figure eight) or fast (erratic robots up to 2 m/s, "
+        "3 rad/s turns, stops and reversals)",
     )
     tracking.add_argument("--model", help="arena: detector weights (default: the shipped ones)")
     tracking.set_defaults(handler=_eval_tracking)

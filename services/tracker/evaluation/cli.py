@@ -22,10 +22,14 @@ from .settings import DeepSortBenchmarkSettings
 
 def run_eval_tracking(arguments: argparse.Namespace) -> int:
     gaps = parse_gaps(arguments.gaps)
+    if arguments.speedup < 1:
+        raise ConfigError(f"--speedup must be an integer >= 1, got {arguments.speedup}")
     if arguments.arena:
         return _run_arena(arguments, gaps)
     if arguments.data is None:
         raise ConfigError("eval tracking needs --data DIR (or --arena --seeds S1,...)")
+    if arguments.scenario != "default":
+        raise ConfigError("--scenario picks an arena scenario: give it with --arena")
     settings = _benchmark_settings(arguments)
     sequences = read_sequences(arguments.data, arguments.det)
     make_tracker = partial(make_box_tracker, arguments.tracker, settings=settings)
@@ -37,12 +41,25 @@ def run_eval_tracking(arguments: argparse.Namespace) -> int:
         for gap in gaps:
             bar.set_postfix(n=gap)
             results.append(
-                evaluate_gap(make_tracker, sequences, arguments.split, gap, lambda _: bar.update())
+                evaluate_gap(
+                    make_tracker,
+                    sequences,
+                    arguments.split,
+                    gap,
+                    lambda _: bar.update(),
+                    arguments.speedup,
+                )
             )
     document = as_document(
-        arguments.tracker, str(arguments.data), arguments.det, arguments.split, results
+        arguments.tracker,
+        str(arguments.data),
+        arguments.det,
+        arguments.split,
+        results,
+        speedup=arguments.speedup,
     )
-    _report(arguments, document, f"{arguments.data.name} {arguments.det} {arguments.split}")
+    pace = f" speedup {arguments.speedup}" if arguments.speedup != 1 else ""
+    _report(arguments, document, f"{arguments.data.name} {arguments.det} {arguments.split}{pace}")
     return 0
 
 
@@ -57,6 +74,12 @@ def _run_arena(arguments: argparse.Namespace, gaps: list[int]) -> int:
         perceive,
     )
 
+    if arguments.speedup != 1:
+        raise ConfigError(
+            "--speedup plays MOT data faster; with --arena use --scenario fast for fast robots"
+        )
+    if arguments.scenario != "default":  # the fast scenario's motion comes next
+        raise ConfigError(f"arena scenario {arguments.scenario!r} is not built yet")
     if arguments.seeds and arguments.tuning_seeds:
         raise ConfigError(
             "give --seeds (evaluation) or --tuning-seeds (parameter choice), not both"
@@ -90,6 +113,7 @@ def _report(arguments: argparse.Namespace, document: dict[str, Any], title: str)
         title
         if arguments.arena
         else f"{arguments.data} det={arguments.det} split={arguments.split}"
+        + (f" speedup {arguments.speedup}" if arguments.speedup != 1 else "")
     )
     print(markdown_table([document]))
     if arguments.json is not None:

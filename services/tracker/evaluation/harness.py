@@ -42,9 +42,11 @@ def evaluate_gap(
     split: str,
     gap: int,
     progress: Callable[[str], None] | None = None,
+    speedup: int = 1,
 ) -> GapResult:
-    """One gap: every sequence under the protocol, tracked by a fresh tracker, scored together."""
-    selected = [apply_protocol(sequence, split, gap) for sequence in sequences]
+    """One gap: every sequence under the protocol (played ``speedup`` times faster), tracked by a
+    fresh tracker, scored together."""
+    selected = [apply_protocol(sequence, split, gap, speedup) for sequence in sequences]
     outputs = {}
     for sequence in selected:
         outputs[sequence.name] = track_sequence(make_tracker(sequence.frame_rate), sequence)

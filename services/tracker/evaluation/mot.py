@@ -3,7 +3,9 @@
 A folder is either one sequence (it holds seqinfo.ini) or a folder of sequences. Protocols:
 ``split`` picks frames (all; val-half = frames > seqLength // 2; train-half = the rest) and
 ``gap`` n keeps frames with (f - first) mod n == 0, renumbered 1..M, frame rate divided by n,
-as the shared data README describes.
+as the shared data README describes. ``speedup`` K plays the split K times faster first: every
+K-th frame, renumbered consecutively, at the original frame rate (the tracker sees K times the
+motion per frame); the gap then applies to that faster sequence.
 """
 
 from __future__ import annotations
@@ -90,25 +92,29 @@ def read_sequence(folder: Path, det_name: str) -> MotSequence:
     )
 
 
-def apply_protocol(sequence: MotSequence, split: str, gap: int) -> MotSequence:
-    """The frames of ``split`` kept every ``gap``-th and renumbered 1..M; frame rate / gap."""
+def apply_protocol(sequence: MotSequence, split: str, gap: int, speedup: int = 1) -> MotSequence:
+    """The frames of ``split`` kept every ``speedup``-th (frame rate unchanged), then every
+    ``gap``-th of those (frame rate / gap), renumbered 1..M."""
     if split not in SPLITS:
         raise DatasetError(f"unknown split {split!r}: expected one of {', '.join(SPLITS)}")
     if gap < 1:
         raise DatasetError(f"gap must be a positive integer, got {gap}")
+    if speedup < 1:
+        raise DatasetError(f"speedup must be a positive integer, got {speedup}")
     half = sequence.length // 2
     first, last = {
         "all": (1, sequence.length),
         "val-half": (half + 1, sequence.length),
         "train-half": (1, half),
     }[split]
-    kept = np.arange(first, last + 1, gap)
+    step = speedup * gap  # every K-th frame, then every n-th of those
+    kept = np.arange(first, last + 1, step)
 
     def renumber(rows: np.ndarray) -> np.ndarray:
         frames = rows[:, 0].astype(int)
-        keep = (frames >= first) & (frames <= last) & ((frames - first) % gap == 0)
+        keep = (frames >= first) & (frames <= last) & ((frames - first) % step == 0)
         selected: np.ndarray = rows[keep].copy()
-        selected[:, 0] = (frames[keep] - first) // gap + 1
+        selected[:, 0] = (frames[keep] - first) // step + 1
         return selected
 
     return replace(

@@ -11,15 +11,24 @@ from .scoring import METRICS
 
 
 def as_document(
-    tracker: str, data: str, det: str, split: str, results: list[GapResult]
+    tracker: str,
+    data: str,
+    det: str,
+    split: str,
+    results: list[GapResult],
+    speedup: int = 1,
+    scenario: str | None = None,
 ) -> dict[str, Any]:
-    """{"tracker", "data", "det", "split",
+    """{"tracker", "data", "det", "split", "speedup", ["scenario" (arena),]
     "gaps": {"1": {HOTA, DetA, AssA, IDF1, MOTA, IDSW}, ...}}."""
+    extra = {} if scenario is None else {"scenario": scenario}
     return {
         "tracker": tracker,
         "data": data,
         "det": det,
         "split": split,
+        "speedup": speedup,
+        **extra,
         "gaps": {
             str(r.gap): {**r.metrics, "sequences": r.sequences, "frames": r.frames} for r in results
         },

@@ -82,13 +82,47 @@ def test_val_half_and_gaps_keep_renumber_and_slow_down(tmp_path):
     assert train.length == 5 and train.gt[:, 0].max() == 5
 
 
+def test_speedup_keeps_every_kth_frame_renumbered_at_the_original_frame_rate(tmp_path):
+    gt = [[f, 1, 10 * f, 0, 10, 10, 1, 1, 1.0] for f in range(1, 13)]
+    detections = [[f, -1, 10 * f + 1, 0, 10, 10, 0.9] for f in range(1, 13)]
+    sequence = read_sequence(
+        write_sequence(tmp_path, gt=gt, length=12, detections=detections), "det_noise"
+    )
+    fast = apply_protocol(sequence, "all", 1, speedup=3)  # frames 1, 4, 7, 10 -> 1..4
+    assert fast.length == 4 and fast.frame_rate == 10.0  # 4 frames, still 10 fps
+    np.testing.assert_array_equal(fast.gt[:, 0], [1, 2, 3, 4])
+    np.testing.assert_array_equal(fast.gt[:, 2], [10, 40, 70, 100])
+    np.testing.assert_array_equal(fast.detections[:, 0], [1, 2, 3, 4])
+    np.testing.assert_array_equal(fast.detections[:, 2], [11, 41, 71, 101])
+    # The gap applies after the speed-up: every 2nd of 1, 4, 7, 10 -> 1, 7, at 10 / 2 fps.
+    gapped = apply_protocol(sequence, "all", 2, speedup=3)
+    assert gapped.length == 2 and gapped.frame_rate == 5.0
+    np.testing.assert_array_equal(gapped.gt[:, 0], [1, 2])
+    np.testing.assert_array_equal(gapped.gt[:, 2], [10, 70])
+    np.testing.assert_array_equal(gapped.detections[:, 2], [11, 71])
+    # Within a split: val-half is frames 7..12, sped up by 2 -> 7, 9, 11.
+    half = apply_protocol(sequence, "val-half", 1, speedup=2)
+    assert half.length == 3 and half.frame_rate == 10.0
+    np.testing.assert_array_equal(half.gt[:, 2], [70, 90, 110])
+    np.testing.assert_array_equal(half.detections[:, 0], [1, 2, 3])
+    # Speed-up 1 is today's protocol.
+    np.testing.assert_array_equal(
+        apply_protocol(sequence, "all", 2, speedup=1).gt, apply_protocol(sequence, "all", 2).gt
+    )
+
+
 @pytest.mark.parametrize(
-    "split, gap, message", [("val", 1, "unknown split"), ("all", 0, "positive")]
+    "split, gap, speedup, message",
+    [
+        ("val", 1, 1, "unknown split"),
+        ("all", 0, 1, "gap must be a positive"),
+        ("all", 1, 0, "speedup must be a positive"),
+    ],
 )
-def test_bad_protocol_arguments_are_refused(tmp_path, split, gap, message):
+def test_bad_protocol_arguments_are_refused(tmp_path, split, gap, speedup, message):
     sequence = read_sequence(write_sequence(tmp_path), "det_noise")
     with pytest.raises(DatasetError, match=message):
-        apply_protocol(sequence, split, gap)
+        apply_protocol(sequence, split, gap, speedup)
 
 
 def test_missing_files_are_named(tmp_path):
@@ -127,7 +161,8 @@ def test_cli_scores_our_tracker_and_writes_the_issue_json(tmp_path, capsys):
         "det": "det_noise",
         "split": "all",
     }
-    assert set(document) == {"tracker", "data", "det", "split", "gaps"}
+    assert set(document) == {"tracker", "data", "det", "split", "speedup", "gaps"}
+    assert document["speedup"] == 1
     # Perfect detections of two well-separated walkers at constant speed: no ID switch, no false
     # positive, and only each track's first frame (tentative until n_init = 2 hits) is missed.
     # Gap 1: 30 frames x 2 walkers, 58 of 60 found: MOTA = 58/60, IDF1 = 2*58 / (2*58 + 2),
@@ -156,9 +191,27 @@ def test_cli_scores_our_tracker_and_writes_the_issue_json(tmp_path, capsys):
     assert "| deepsort | 1 | 96.7 | 96.7 | 96.7 | 98.3 | 96.7 | 0 |" in capsys.readouterr().out
 
 
+def test_cli_speedup_is_recorded_and_combines_with_gaps(tmp_path, capsys):
+    gt = [
+        [f, i, 50 + 200 * i + 3 * f, 100, 40, 100, 1, 1, 1.0] for f in range(1, 31) for i in (1, 2)
+    ]
+    write_sequence(tmp_path / "data", gt=gt, length=30)
+    out = tmp_path / "fast.json"
+    arguments = ["--data", str(tmp_path / "data"), "--gaps", "1,5", "--speedup", "2"]
+    assert main(["eval", "tracking", *arguments, "--json", str(out)]) == 0
+    document = json.loads(out.read_text())
+    assert document["speedup"] == 2 and "scenario" not in document
+    # 30 frames played twice as fast: 15 frames at n = 1, then every 5th of those: 3.
+    assert (document["gaps"]["1"]["frames"], document["gaps"]["5"]["frames"]) == (15, 3)
+    assert "speedup 2" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize(
     "arguments, message",
     [
+        (["--speedup", "0"], "--speedup must be an integer >= 1"),
+        (["--arena", "--speedup", "2"], "--scenario fast"),
+        (["--data", ".", "--scenario", "fast"], "give it with --arena"),
         (
             ["--arena", "--seeds", "10000", "--model", "/nonexistent/weights.pt"],
             "/nonexistent/weights.pt",
