@@ -253,6 +253,10 @@ class MotionSimulator:
             ):
                 self._next_action(i)
             return np.zeros(2), self.target_yaw[i]
+        if params.interrupt_rate_per_s > 0:
+            self._maybe_interrupt(i)
+            if self.stop_left[i] > 0:
+                return np.zeros(2), self.pose[i, 2]
         to_goal = self.waypoint[i] - self.pose[i, :2]
         distance = float(np.linalg.norm(to_goal))
         if distance < 0.05:
@@ -263,6 +267,26 @@ class MotionSimulator:
         return to_goal / distance * speed, (
             travel_yaw if self.face_travel[i] else self.target_yaw[i]
         )
+
+    def _maybe_interrupt(self, i: int) -> None:
+        """Erratic driving: a robot going faster than half its top speed breaks off, at
+        interrupt_rate_per_s, to stop dead or to reverse (drive back the way it came)."""
+        params = self.config.random
+        velocity = self.velocity[i, :2]
+        speed = float(np.linalg.norm(velocity))
+        if speed < 0.5 * params.max_speed_mps:
+            return
+        if self.rng.uniform() >= params.interrupt_rate_per_s * self.dt:
+            return
+        if self.rng.uniform() >= params.interrupt_reverse_share:
+            self.stop_left[i] = self.rng.uniform(*params.stop_seconds)
+            self.waypoint[i] = self.pose[i, :2]
+            return
+        back = self.pose[i, :2] - velocity / speed * self.rng.uniform(*params.reverse_distance_m)
+        self.waypoint[i] = np.clip(back, self.roam[[0, 2]], self.roam[[1, 3]])
+        # Holonomic robots keep their heading and drive backwards; differential ones turn round.
+        self.face_travel[i] = bool(self.differential[i])
+        self.target_yaw[i] = self.pose[i, 2]
 
     # ------------------------------------------------------------------ stepping
     def _commands(self, time_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -310,7 +334,7 @@ class MotionSimulator:
             is_leader_on_path[:, None], desired_velocity, self.velocity[:, :2] + limited
         )
         speed = np.linalg.norm(velocity, axis=1, keepdims=True)
-        top = params.max_speed_mps * 1.5
+        top = params.max_speed_mps * params.overspeed_factor
         velocity = np.where(speed > top, velocity / np.maximum(speed, 1e-9) * top, velocity)
         yaw_rate_max, yaw_accel = (
             np.deg2rad(params.max_yaw_rate_dps),

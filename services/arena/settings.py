@@ -9,6 +9,7 @@ the pose process's calibrations) does not load the simulator.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -136,6 +137,21 @@ class RandomMotionConfig(StrictModel):
     stop_probability: float = Field(0.2, ge=0, le=1)
     stop_seconds: tuple[float, float] = (0.5, 2.0)
     close_pass_probability: float = Field(0.25, ge=0, le=1)
+    overspeed_factor: float = Field(
+        1.5, ge=1.0, description="the separation push may take a robot up to this x max_speed_mps"
+    )
+    interrupt_rate_per_s: float = Field(
+        0.0,
+        ge=0,
+        description="erratic driving: while faster than half max_speed_mps, how often per second "
+        "a robot breaks off its drive to stop dead or reverse (0: never, no random draws)",
+    )
+    interrupt_reverse_share: float = Field(
+        0.5, ge=0, le=1, description="of those interruptions, the share that reverse (else stop)"
+    )
+    reverse_distance_m: tuple[float, float] = Field(
+        (0.8, 1.5), description="how far back a reversing robot drives (before the roam clip)"
+    )
 
 
 class MotionConfig(StrictModel):
@@ -154,6 +170,31 @@ class MotionConfig(StrictModel):
     )
     formation: FormationConfig = FormationConfig()
     random: RandomMotionConfig = RandomMotionConfig()
+
+
+FAST_YAW_RATE_DPS = math.degrees(3.0)
+"""3 rad/s: a racing robot's turn, faster than anything MOT17's pedestrians do."""
+
+FAST_ERRATIC_MOTION = MotionConfig(
+    mode="random",
+    robots=5,
+    random=RandomMotionConfig(
+        max_speed_mps=2.0,
+        max_accel_mps2=6.0,  # at 2 m/s, a path curving as hard as that is a 3 rad/s turn
+        max_yaw_rate_dps=FAST_YAW_RATE_DPS,
+        max_yaw_accel_dps2=1080.0,
+        spin_probability=0.15,
+        stop_probability=0.25,
+        stop_seconds=(0.3, 1.2),
+        close_pass_probability=0.35,
+        overspeed_factor=1.0,  # 2 m/s is the top speed, separation push included
+        interrupt_rate_per_s=0.6,
+        interrupt_reverse_share=0.6,
+    ),
+)
+"""Fast, erratic robots (issue 13; `eval tracking --arena --scenario fast`): 5 robots driving on
+their own at up to 2 m/s, turning at up to 3 rad/s, stopping dead and reversing mid-drive; solid
+as every arena robot is (contact_distance_m)."""
 
 
 class ArenaConfig(StrictModel):

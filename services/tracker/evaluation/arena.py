@@ -59,20 +59,31 @@ class PerceivedFrame:
     poses: list[Pose]
 
 
-def arena_config(seed: int) -> dict[str, Any]:
-    """The benchmark's scene: 5 look-alike robots in a double-column formation whose leader drives a
-    figure-eight (the columns pass close to each other where the path crosses), camera 2 m up
-    looking down, 30 fps."""
-    return {
-        "seed": seed,
-        "fps": ARENA_FPS,
-        "camera": {"height_m": 2.0},
-        "motion": {
+ARENA_SCENARIOS = ("default", "fast")
+
+
+def arena_config(seed: int, scenario: str = "default") -> dict[str, Any]:
+    """The benchmark's scene, camera 2 m up looking down, 30 fps. default: 5 look-alike robots in a
+    double-column formation whose leader drives a figure-eight (the columns pass close to each
+    other where the path crosses); fast: 5 robots driving on their own, fast and erratically
+    (fleetsight.arena.settings.FAST_ERRATIC_MOTION: up to 2 m/s, 3 rad/s turns, stops and
+    reversals)."""
+    from fleetsight.arena.settings import FAST_ERRATIC_MOTION
+
+    if scenario not in ARENA_SCENARIOS:
+        raise ValueError(
+            f"unknown arena scenario {scenario!r}: one of {', '.join(ARENA_SCENARIOS)}"
+        )
+    motion: dict[str, Any] = (
+        FAST_ERRATIC_MOTION.model_dump()
+        if scenario == "fast"
+        else {
             "mode": "formation",
             "robots": 5,
             "formation": {"leader_path": "figure_eight", "path_scale": 0.5},
-        },
-    }
+        }
+    )
+    return {"seed": seed, "fps": ARENA_FPS, "camera": {"height_m": 2.0}, "motion": motion}
 
 
 class PerceptionChain:
@@ -114,14 +125,17 @@ class PerceivedSequence:
 
 
 def perceive(
-    seed: int, frames: int = ARENA_FRAMES, model_path: str | None = None
+    seed: int,
+    frames: int = ARENA_FRAMES,
+    model_path: str | None = None,
+    scenario: str = "default",
 ) -> PerceivedSequence:
     """Render and perceive one sequence (the slow part: once per seed); seeds come checked from
     parse_seeds (evaluation seeds, or training seeds for tuning)."""
     from fleetsight.arena.export import mot_lines
     from fleetsight.arena.scene import Arena
 
-    arena = Arena.from_config(arena_config(seed))
+    arena = Arena.from_config(arena_config(seed, scenario))
     chain = PerceptionChain(arena, model_path)
     gt_rows, detection_rows, perceived = [], [], []
     for index in tqdm(range(frames), desc=f"arena seed {seed}", unit="frame", file=sys.stderr):

@@ -78,8 +78,6 @@ def _run_arena(arguments: argparse.Namespace, gaps: list[int]) -> int:
         raise ConfigError(
             "--speedup plays MOT data faster; with --arena use --scenario fast for fast robots"
         )
-    if arguments.scenario != "default":  # the fast scenario's motion comes next
-        raise ConfigError(f"arena scenario {arguments.scenario!r} is not built yet")
     if arguments.seeds and arguments.tuning_seeds:
         raise ConfigError(
             "give --seeds (evaluation) or --tuning-seeds (parameter choice), not both"
@@ -95,7 +93,7 @@ def _run_arena(arguments: argparse.Namespace, gaps: list[int]) -> int:
     if arguments.tracker != "deepsort":
         make_tracker(30.0)  # a missing peer package fails here, before any rendering
     frames = arguments.arena_frames or ARENA_FRAMES
-    perceived = [perceive(seed, frames, arguments.model) for seed in seeds]
+    perceived = [perceive(seed, frames, arguments.model, arguments.scenario) for seed in seeds]
     results = [
         evaluate_world_gap(perceived, gap, settings.tracker)
         if arguments.tracker == "deepsort"
@@ -103,7 +101,11 @@ def _run_arena(arguments: argparse.Namespace, gaps: list[int]) -> int:
         for gap in gaps
     ]
     data = f"arena {'tuning ' if tuning else ''}seeds {','.join(map(str, seeds))} ({frames} frames)"
-    document = as_document(arguments.tracker, data, "network", "all", results)
+    if arguments.scenario != "default":
+        data += f", scenario {arguments.scenario}"
+    document = as_document(
+        arguments.tracker, data, "network", "all", results, scenario=arguments.scenario
+    )
     _report(arguments, document, data)
     return 0
 

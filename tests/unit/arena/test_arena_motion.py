@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from fleetsight.arena.motion import MotionSimulator, formation_offsets, resolve_contacts
-from fleetsight.arena.settings import MotionConfig
+from fleetsight.arena.motion import wrap_angle as motion_wrap
+from fleetsight.arena.settings import FAST_ERRATIC_MOTION, MotionConfig
 
 REGION = (-1.0, 1.0, -0.8, 0.8)
 
@@ -105,4 +106,88 @@ def test_formation_robots_never_drive_through_each_other(seed):
     distance = np.linalg.norm(unsolid[:, :, None] - unsolid[:, None], axis=3) + np.eye(5) * 9
     assert distance.min() < 0.2, (
         "the scene no longer needs the contact constraint: the test proves nothing"
+    )
+
+
+# The fast, erratic scenario (issue 13: `eval tracking --arena --scenario fast`), in the region the
+# benchmark's camera (2 m up) sees.
+FAST_REGION = (-0.885, 0.884, -0.623, 0.628)
+FAST_SECONDS = 60
+
+
+def simulate_fast(seed: int, config: MotionConfig = FAST_ERRATIC_MOTION):
+    sim = MotionSimulator(
+        config,
+        np.zeros(config.robots, int),
+        ["mecanum"] * config.robots,
+        FAST_REGION,
+        30.0,
+        np.random.default_rng(seed),
+    )
+    return sim.trajectory(FAST_SECONDS * 30)
+
+
+@pytest.mark.parametrize("seed", [0, 10100])
+def test_fast_robots_reach_2_mps_and_3_radps_and_no_more(seed):
+    trajectory = simulate_fast(seed)
+    speed = np.linalg.norm(trajectory.velocities[:, :, :2], axis=2)
+    turn = np.abs(trajectory.velocities[:, :, 2])
+    assert 1.95 <= speed.max() <= 2.0 + 1e-9
+    assert 2.95 <= turn.max() <= 3.0 + 1e-9
+    assert (speed.max(axis=0) >= 1.9).all() and (turn.max(axis=0) >= 2.9).all()  # every robot
+    # The stored yaw rate is what moves the heading (no turn hides between frames).
+    step = np.abs(motion_wrap(np.diff(trajectory.poses[:, :, 2], axis=0))) * 30.0
+    assert step.max() <= 3.0 + 1e-6
+
+
+@pytest.mark.parametrize("seed", [0, 10100])
+def test_every_fast_robot_stops_and_reverses(seed):
+    velocity = simulate_fast(seed).velocities[:, :, :2]
+    speed = np.linalg.norm(velocity, axis=2)
+    # A stop: at rest (< 1 mm/s) for a third of a second running.
+    rest = speed < 1e-3
+    run = np.zeros(rest.shape[1], int)
+    longest = np.zeros(rest.shape[1], int)
+    for row in rest:
+        run = np.where(row, run + 1, 0)
+        longest = np.maximum(longest, run)
+    assert (longest >= 10).all(), longest
+    # A reversal: moving at > 0.5 m/s, and 2/3 s later at > 0.5 m/s the opposite way.
+    lag = 20
+    before, after = velocity[:-lag], velocity[lag:]
+    cosine = (before * after).sum(axis=2) / np.maximum(speed[:-lag] * speed[lag:], 1e-9)
+    reversed_ = (cosine < -0.9) & (speed[:-lag] > 0.5) & (speed[lag:] > 0.5)
+    assert reversed_.any(axis=0).all(), reversed_.sum(axis=0)
+
+
+@pytest.mark.parametrize("seed", [0, 10100])
+def test_fast_robots_never_overlap(seed):
+    poses = simulate_fast(seed).poses[:, :, :2]
+    robots = poses.shape[1]
+    distance = np.linalg.norm(poses[:, :, None] - poses[:, None], axis=3) + np.eye(robots) * 9
+    assert distance.min() >= FAST_ERRATIC_MOTION.contact_distance_m - 0.01
+
+
+def test_fast_motion_is_deterministic_per_seed_and_differs_between_seeds():
+    one, again, other = simulate_fast(3), simulate_fast(3), simulate_fast(4)
+    assert np.array_equal(one.poses, again.poses)
+    assert np.array_equal(one.velocities, again.velocities)
+    assert not np.array_equal(one.poses, other.poses)
+
+
+def test_fast_motion_is_a_plain_config_whose_erratic_part_can_be_turned_off():
+    # The scenario is plain settings (a MotionConfig that round-trips), and its mid-drive stops and
+    # reversals are one of them: turned off, the motion changes but keeps its limits.
+    calm = FAST_ERRATIC_MOTION.model_copy(
+        update={
+            "random": FAST_ERRATIC_MOTION.random.model_copy(update={"interrupt_rate_per_s": 0.0})
+        }
+    )
+    assert MotionConfig(**FAST_ERRATIC_MOTION.model_dump()) == FAST_ERRATIC_MOTION
+    assert FAST_ERRATIC_MOTION.random.max_speed_mps == 2.0
+    assert np.deg2rad(FAST_ERRATIC_MOTION.random.max_yaw_rate_dps) == pytest.approx(3.0)
+    calm_speed = np.linalg.norm(simulate_fast(0, calm).velocities[:, :, :2], axis=2)
+    assert calm_speed.max() <= 2.0 + 1e-9
+    assert not np.array_equal(
+        calm_speed, np.linalg.norm(simulate_fast(0).velocities[:, :, :2], axis=2)
     )

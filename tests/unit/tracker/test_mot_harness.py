@@ -269,3 +269,26 @@ def test_bench_tracker_writes_runs(tmp_path, capsys):
     assert [(r["tracker"], r["objects"]) for r in runs] == [("deepsort", 5)]
     assert 0 < runs[0]["median_ms"] <= runs[0]["p90_ms"]
     assert main(["bench", "tracker", "--trackers", "nobody"]) == 2
+
+
+def test_arena_scenarios_default_is_todays_scene_and_fast_is_the_erratic_motion():
+    from fleetsight.arena.settings import FAST_ERRATIC_MOTION, ArenaConfig
+    from fleetsight.tracker.evaluation.arena import arena_config
+    from fleetsight.tracker.evaluation.report import as_document
+
+    assert arena_config(10100) == {
+        "seed": 10100,
+        "fps": 30.0,
+        "camera": {"height_m": 2.0},
+        "motion": {
+            "mode": "formation",
+            "robots": 5,
+            "formation": {"leader_path": "figure_eight", "path_scale": 0.5},
+        },
+    }
+    fast = ArenaConfig(**arena_config(10100, "fast"))
+    assert fast.motion == FAST_ERRATIC_MOTION and fast.camera.height_m == 2.0
+    with pytest.raises(ValueError, match="unknown arena scenario"):
+        arena_config(10100, "slow")
+    document = as_document("deepsort", "arena", "network", "all", [], scenario="fast")
+    assert (document["scenario"], document["speedup"]) == ("fast", 1)
