@@ -191,8 +191,8 @@ FAST_ERRATIC_MOTION = MotionConfig(
         interrupt_rate_per_s=0.6,
         interrupt_reverse_share=0.6,
     ),
-    # Waypoints inside the view: with the random mode's 0.4 m beyond it, robots were out of sight
-    # half the time (about 50 exits per 1000-frame sequence), which measures re-entries, not pace.
+    # Waypoints inside the view: with the random mode's 0.4 m beyond it, robot centres were outside
+    # the view half the time (about 50 exits per 1000-frame sequence): re-entries, not pace.
     outside_margin_m=0.0,
 )
 """Fast, erratic robots (issue 13; `eval tracking --arena --scenario fast`): 5 robots driving on
