@@ -35,6 +35,14 @@ SIMPLE_PIPELINE = {
 """The foundation's simple stages: exact and fast, so system tests of the plumbing are
 deterministic whatever the demo's default models are."""
 
+FULL_PIPELINE = {
+    "cameras": [{"id": "cam0", "source": {"type": "sim"}}],
+    "detector": {"model": {"type": "network"}},
+    "pose": {"solver": {"type": "pnp_ft"}},
+}
+"""The demo's default stages, named: the arena camera, the keypoint network, PnP-FT (DeepSORT is
+the tracker's default)."""
+
 
 @contextlib.contextmanager
 def loopback_zenoh(clients: int = 2) -> Iterator[list]:

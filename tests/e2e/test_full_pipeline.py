@@ -5,16 +5,11 @@ learns from pixels."""
 import time
 
 import pytest
+from support import FULL_PIPELINE
 
 from fleetsight.settings import FleetSightSettings
 
 pytestmark = pytest.mark.timeout(240)
-
-FULL_PIPELINE = {
-    "cameras": [{"id": "cam0", "source": {"type": "sim"}}],
-    "detector": {"model": {"type": "network"}},
-    "pose": {"solver": {"type": "pnp_ft"}},
-}
 
 
 def test_the_full_pipeline_is_the_default():

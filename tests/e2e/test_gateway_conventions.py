@@ -9,7 +9,7 @@ import time
 import httpx
 import numpy as np
 import pytest
-from test_full_pipeline import FULL_PIPELINE
+from support import FULL_PIPELINE
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 

@@ -282,14 +282,18 @@ class Trainer:
         """Write the weights file from the current (e.g. just resumed) state without training."""
         return self._export()
 
-    def _export(self) -> Path:
-        record = TrainingRecord(
+    def _record(self) -> TrainingRecord:
+        """How the weights being written were made: the file's training record."""
+        return TrainingRecord(
             command=self.config.command,
             seed=self.config.seed,
             steps=self.step,
             wall_s=round(self.elapsed_s, 1),
             final_losses={k: round(v, 4) for k, v in self.losses.items()},
         )
+
+    def _export(self) -> Path:
+        record = self._record()
         assert isinstance(self.spec, NetworkSpec)  # a trainer of another network has its _export
         metadata = metadata_for_registry(
             self.registry, self.config.input_height, self.config.input_width, self.spec, record

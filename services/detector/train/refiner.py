@@ -7,7 +7,6 @@ from pathlib import Path
 
 from fleetsight.robots.mirror import mirror_index
 
-from ..model_metadata import TrainingRecord
 from ..refiner.metadata import refiner_metadata
 from ..refiner.model_file import save_refiner_file
 from ..refiner.network import RefinerNet
@@ -57,13 +56,7 @@ class RefinerTrainer(Trainer):
         return self._optimise(total, terms)
 
     def _export(self) -> Path:
-        record = TrainingRecord(
-            command=self.config.command,
-            seed=self.config.seed,
-            steps=self.step,
-            wall_s=round(self.elapsed_s, 1),
-            final_losses={k: round(v, 4) for k, v in self.losses.items()},
-        )
+        record = self._record()
         return save_refiner_file(
             self.config.out, self.network.eval(), refiner_metadata(self.registry, self.spec, record)
         )
