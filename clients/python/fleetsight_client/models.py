@@ -1,0 +1,275 @@
+"""Typed models of what the gateway sends: the wire contract (proto/schema/*.json) plus the REST
+and WebSocket envelopes around it.
+
+Field names, types and which fields are required follow the JSON Schemas exactly (the FleetSight
+test suite checks it, tests/unit/clients/test_sdk_models.py). Two deliberate differences, because
+this is a client and the server may be newer than it:
+
+* unknown fields are kept, not refused (``extra="allow"``): a newer gateway may add fields (for
+  example ``age_ms``) and an older SDK must still read its messages;
+* a client may ask the gateway for another convention (``Convention``: ``units=mm`` renames
+  ``translation_m`` to ``translation_mm`` and ``linear_mps`` to ``linear_mmps``;
+  ``quaternion=wxyz`` renames ``rotation_xyzw`` to ``rotation_wxyz``). Each pair is one required
+  field spelled one of two ways: exactly one of them must be present, and the properties
+  ``translation``, ``rotation`` and ``quaternion_xyzw`` read whichever came.
+
+Units: metres (or millimetres with ``units=mm``), seconds, radians; times are integer nanoseconds
+of the Unix epoch; quaternions are unit quaternions, (x, y, z, w) unless ``quaternion=wxyz``.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class WireModel(BaseModel):
+    """Base of every SDK model: extra fields kept (forward compatible), names or aliases."""
+
+    model_config = ConfigDict(extra="allow", populate_by_name=True, serialize_by_alias=True)
+
+
+def _one_of(data: Any, first: str, second: str, where: str) -> Any:
+    if isinstance(data, dict):
+        present = [key for key in (first, second) if data.get(key) is not None]
+        if len(present) != 1:
+            raise ValueError(
+                f"{where} needs exactly one of {first} or {second} (the client's convention "
+                f"picks which), got {present or 'neither'}"
+            )
+    return data
+
+
+class Stage(WireModel):
+    name: str
+    start_ns: int
+    end_ns: int
+
+
+class Transform(WireModel):
+    """A rigid transform (a body's pose in a parent frame)."""
+
+    translation_m: list[float] | None = None
+    translation_mm: list[float] | None = None
+    rotation_xyzw: list[float] | None = None
+    rotation_wxyz: list[float] | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _one_spelling_each(cls, data: Any) -> Any:
+        _one_of(data, "translation_m", "translation_mm", "a transform")
+        return _one_of(data, "rotation_xyzw", "rotation_wxyz", "a transform")
+
+    @property
+    def translation(self) -> list[float]:
+        """(x, y, z) in the units the client asked for."""
+        value = self.translation_m if self.translation_m is not None else self.translation_mm
+        assert value is not None  # the validator guarantees one
+        return value
+
+    @property
+    def translation_metres(self) -> list[float]:
+        """(x, y, z) in metres, whichever units came."""
+        if self.translation_m is not None:
+            return self.translation_m
+        return [v / 1000.0 for v in self.translation]
+
+    @property
+    def rotation(self) -> list[float]:
+        """The quaternion in the order the client asked for."""
+        value = self.rotation_xyzw if self.rotation_xyzw is not None else self.rotation_wxyz
+        assert value is not None
+        return value
+
+    @property
+    def quaternion_xyzw(self) -> list[float]:
+        """(x, y, z, w), whichever order came."""
+        if self.rotation_xyzw is not None:
+            return self.rotation_xyzw
+        w, x, y, z = self.rotation
+        return [x, y, z, w]
+
+
+class Velocity(WireModel):
+    linear_mps: list[float] | None = None
+    linear_mmps: list[float] | None = None
+    angular_radps: list[float]
+
+    @model_validator(mode="before")
+    @classmethod
+    def _one_spelling(cls, data: Any) -> Any:
+        return _one_of(data, "linear_mps", "linear_mmps", "a velocity")
+
+
+class Track(WireModel):
+    track_id: int
+    class_id: int
+    class_name: str
+    state: str
+    """tentative, confirmed or lost (a string: a newer server may add states)."""
+    pose: Transform | None = None
+    box_xyxy: list[float] | None = None
+    velocity: Velocity | None = None
+    covariance: list[list[float]] | None = None
+    age: int
+    hits: int
+    time_since_update: int
+
+
+class ConventionInfo(WireModel):
+    """Present on a set the gateway converted (any convention but the native one)."""
+
+    frame: str
+    quaternion: str
+    units: str
+
+
+class MessageSet(WireModel):
+    """Fields every message carries."""
+
+    schema_: str = Field("", alias="schema")
+    camera_id: str
+    seq: int
+    capture_ns: int
+    stages: list[Stage] = Field(default_factory=list)
+    convention: ConventionInfo | None = None
+
+    def age_ms(self, now_ns: int | None = None) -> float:
+        """Capture to now on this host's wall clock, milliseconds (hosts should run NTP)."""
+        return ((now_ns if now_ns is not None else time.time_ns()) - self.capture_ns) / 1e6
+
+
+class TrackSet(MessageSet):
+    schema_: str = Field("fleetsight.trackset.v1", alias="schema")
+    tracker: str
+    frame_id: str
+    """world, camera or image: the frame of the tracks' poses."""
+    tracks: list[Track] = Field(default_factory=list)
+
+
+class Pose(WireModel):
+    detection_index: int
+    class_id: int
+    class_name: str
+    score: float
+    camera: Transform
+    world: Transform | None = None
+    reprojection_error_px: float | None = None
+    keypoints_used: int = 0
+    covariance: list[list[float]] | None = None
+    flags: list[str] = Field(default_factory=list)
+
+
+class PoseFailure(WireModel):
+    detection_index: int
+    reason: str
+
+
+class PoseSet(MessageSet):
+    schema_: str = Field("fleetsight.poseset.v1", alias="schema")
+    solver: str
+    poses: list[Pose] = Field(default_factory=list)
+    failures: list[PoseFailure] = Field(default_factory=list)
+
+
+class ServiceStatus(MessageSet):
+    schema_: str = Field("fleetsight.servicestatus.v1", alias="schema")
+    service: str
+    instance: str
+    pid: int
+    host: str
+    started_ns: int
+    state: str = "running"
+    fps: float
+    processed: int = 0
+    dropped: int = 0
+    rejected: int = 0
+    rejected_by_reason: dict[str, int] = Field(default_factory=dict)
+    errors: int = 0
+    last_stage_ms: float | None = None
+    last_age_ms: float | None = None
+    detail: str = ""
+
+
+# -- REST answers ------------------------------------------------------------------------------
+
+
+class ServiceHealth(WireModel):
+    service: str
+    instance: str | None = None
+    alive: bool
+    stale: bool
+    status_age_s: float | None = None
+    status: ServiceStatus | None = None
+    expected: bool
+    state: str
+    reason: str | None = None
+    supervisor: dict[str, Any] | None = None
+
+
+class Health(WireModel):
+    """GET /v1/health."""
+
+    status: str
+    """ok, degraded or down."""
+    reasons: list[str] = Field(default_factory=list)
+    supervised: bool = False
+    services: list[ServiceHealth] = Field(default_factory=list)
+
+
+class CameraSummary(WireModel):
+    """One row of GET /v1/cameras."""
+
+    camera_id: str
+    last_seq: int | None = None
+    last_capture_ns: int | None = None
+    age_ms: float | None = None
+    fps: float | None = None
+    camera_state: str | None = None
+    tracks: int = 0
+
+
+class Tracks(WireModel):
+    """GET /v1/tracks: the newest TrackSet per camera."""
+
+    count: int
+    sets: list[TrackSet]
+
+
+class Poses(WireModel):
+    """GET /v1/poses: the newest PoseSet per camera."""
+
+    count: int
+    sets: list[PoseSet]
+
+
+class TrackLookup(WireModel):
+    """GET /v1/tracks/{id}."""
+
+    camera_id: str
+    seq: int
+    capture_ns: int
+    frame_id: str
+    track: Track
+
+
+# -- WebSocket messages ------------------------------------------------------------------------
+
+
+class StreamMessage(WireModel):
+    type: str
+    dropped: int = 0
+    """Messages for this client replaced by newer ones since the previous one (latest-only)."""
+    dropped_total: int = 0
+    age_ms: float | None = None
+    """Capture to send, where the gateway states it (newer gateways do)."""
+
+
+class TracksMessage(StreamMessage):
+    data: TrackSet
+
+
+class PosesMessage(StreamMessage):
+    data: PoseSet
