@@ -1,6 +1,7 @@
 """The SDK's stream machinery against a real local WebSocket server (websockets) scripted per
 connection: the bearer token it sends, what it retries and what it refuses, its backoff, and the
-REST client's token header and error mapping (a real uvicorn-free httpx transport)."""
+REST client's token header and 401 mapping (httpx's MockTransport answers there: today's gateway
+has no auth to refuse with)."""
 
 import asyncio
 import json
