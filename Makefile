@@ -26,10 +26,13 @@ browser:
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml setup.py
+$(STAMP): pyproject.toml setup.py clients/python/pyproject.toml clients/coppeliasim/pyproject.toml
 	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet pip==$(PIP_VERSION)
 	$(VENV)/bin/python -m pip install --quiet -e '.[test]'
+	# The clients: the Python SDK, then the CoppeliaSim bridge that uses it (clients/*/README.md).
+	$(VENV)/bin/python -m pip install --quiet -e ./clients/python
+	$(VENV)/bin/python -m pip install --quiet -e ./clients/coppeliasim
 	# TrackEval declares opencv-python, which would replace opencv-python-headless's cv2; its
 	# real needs are pinned in pyproject.toml, so it goes in without its declared dependencies.
 	$(VENV)/bin/python -m pip install --quiet --no-deps trackeval==$(TRACKEVAL_VERSION)

@@ -1,0 +1,164 @@
+"""FleetSight tracks to CoppeliaSim object poses, through the ZMQ Remote API.
+
+Tracks come from the gateway's WebSocket (fleetsight_client's reconnecting stream). Each TrackSet
+in the world frame moves the mapped scene objects with ``sim.setObjectPose(handle, pose,
+relativeTo)`` (CoppeliaSim 4.6 and later: pose ``[x y z qx qy qz qw]``, see frames.py); in stepping
+mode one ``sim.step()`` follows each set. Every call to CoppeliaSim runs on one worker thread (the
+Remote API client's ZMQ socket is not thread-safe, and a blocking call must not stall the stream's
+keep-alive on the event loop).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+from coppeliasim_zmqremoteapi_client import RemoteAPIClient
+from fleetsight_client import AsyncFleetSightClient, Convention, Track, TrackSet
+
+from fleetsight_coppeliasim.frames import scene_pose
+from fleetsight_coppeliasim.settings import BridgeSettings, ObjectMapping
+
+log = logging.getLogger("fleetsight_coppeliasim")
+
+
+class BridgeError(Exception):
+    """The scene or the configuration cannot be bridged (e.g. a mapped object is not in it)."""
+
+
+@dataclass(frozen=True)
+class Placement:
+    path: str
+    mapping: ObjectMapping
+    track: Track
+
+
+class ObjectAssigner:
+    """Which scene object each track moves: a track id's own object, else a free object of its
+    class (kept while the track lasts, freed when it leaves the camera's sets)."""
+
+    def __init__(self, mappings: list[ObjectMapping]) -> None:
+        self._by_id = {m.track_id: m for m in mappings if m.track_id is not None}
+        self._by_class = {m.class_name: m for m in mappings if m.class_name is not None}
+        self._held: dict[tuple[str, int], str] = {}
+        """(camera, track id) -> the class object it holds."""
+
+    def assign(self, track_set: TrackSet, tracks: list[Track]) -> list[Placement]:
+        present = {(track_set.camera_id, t.track_id) for t in tracks}
+        for key in [k for k in self._held if k[0] == track_set.camera_id and k not in present]:
+            del self._held[key]
+        placements = []
+        for track in tracks:
+            own = self._by_id.get(track.track_id)
+            if own is not None:
+                placements.append(Placement(own.objects[0], own, track))
+                continue
+            shared = self._by_class.get(track.class_name)
+            path = self._class_object(track_set.camera_id, track, shared) if shared else None
+            if shared is not None and path is not None:
+                placements.append(Placement(path, shared, track))
+        return placements
+
+    def _class_object(self, camera: str, track: Track, mapping: ObjectMapping) -> str | None:
+        key = (camera, track.track_id)
+        if key not in self._held:
+            taken = set(self._held.values())
+            free = [path for path in mapping.objects if path not in taken]
+            if not free:
+                return None
+            self._held[key] = free[0]
+        return self._held[key]
+
+
+class CoppeliaSimBridge:
+    def __init__(self, settings: BridgeSettings) -> None:
+        self.settings = settings
+        self.counts: Counter[str] = Counter()
+        """poses_set, sets_applied, steps, and what was skipped: not_world_frame, no_pose,
+        state_<state>, unmapped."""
+        self._assigner = ObjectAssigner(settings.mappings)
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="coppeliasim")
+        self._client: Any = None
+        self._sim: Any = None
+        self._handles: dict[str, int] = {}
+        self._relative_to = -1
+
+    # -- CoppeliaSim side (worker thread) --------------------------------------------------
+
+    def connect(self) -> None:
+        """Connect, find every mapped object (BridgeError naming a missing one), set stepping."""
+        endpoint = self.settings.coppeliasim
+        self._client = RemoteAPIClient(endpoint.host, endpoint.port)
+        self._sim = self._client.require("sim")
+        paths = [path for mapping in self.settings.mappings for path in mapping.objects]
+        parent = self.settings.world.parent
+        for path in paths + ([parent] if parent else []):
+            try:
+                self._handles[path] = int(self._sim.getObject(path))
+            except Exception as error:  # the client raises bare Exception with the server's text
+                raise BridgeError(f"scene object {path!r}: {error}") from error
+        self._relative_to = self._handles[parent] if parent else int(self._sim.handle_world)
+        if endpoint.stepping:
+            self._sim.setStepping(True)
+        if endpoint.start_simulation:
+            self._sim.startSimulation()
+
+    def apply(self, track_set: TrackSet) -> int:
+        """Move the objects of one TrackSet; returns how many poses were set."""
+        if track_set.frame_id != "world":
+            self.counts["not_world_frame"] += 1
+            return 0
+        tracks = []
+        for track in track_set.tracks:
+            if track.state not in self.settings.states:
+                self.counts[f"state_{track.state}"] += 1
+            elif track.pose is None:
+                self.counts["no_pose"] += 1
+            else:
+                tracks.append(track)
+        placements = self._assigner.assign(track_set, tracks)
+        self.counts["unmapped"] += len(tracks) - len(placements)
+        world = self.settings.world
+        for placement in placements:
+            pose = placement.track.pose
+            assert pose is not None
+            target = scene_pose(
+                world.position_m,
+                world.rotation_xyzw,
+                pose.translation_metres,
+                pose.quaternion_xyzw,
+                placement.mapping.body_rotation_xyzw,
+            )
+            self._sim.setObjectPose(self._handles[placement.path], target, self._relative_to)
+        self.counts["poses_set"] += len(placements)
+        self.counts["sets_applied"] += 1
+        if self.settings.coppeliasim.stepping:
+            self._sim.step()
+            self.counts["steps"] += 1
+        return len(placements)
+
+    # -- FleetSight side (event loop) ------------------------------------------------------
+
+    async def run(self, count: int | None = None) -> None:
+        """Connect to CoppeliaSim, then apply tracks as they stream (``count`` sets, or for
+        ever); the stream reconnects through gateway restarts by itself."""
+        loop = asyncio.get_running_loop()
+        await loop.run_in_executor(self._worker, self.connect)
+        source = self.settings.gateway
+        async with AsyncFleetSightClient(
+            source.url, token=source.token, convention=Convention()
+        ) as client:
+            stream = client.stream_tracks(camera=source.camera, max_rate_hz=source.max_rate_hz)
+            async with stream:
+                async for message in stream:
+                    await loop.run_in_executor(self._worker, self.apply, message.data)
+                    if count is not None and self.counts["sets_applied"] >= count:
+                        break
+        log.info("bridge stopped: %s", dict(self.counts))
+
+    def close(self) -> None:
+        self._worker.shutdown(wait=True)
