@@ -48,6 +48,7 @@ COMMAND_MODULES = (
     "fleetsight.detector.eval_commands",
     "fleetsight.tracker.commands",
     "fleetsight.pose.commands",
+    "fleetsight.doctor.commands",
 )
 
 

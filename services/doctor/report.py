@@ -1,0 +1,59 @@
+"""The doctor's report: probe the router, listen, judge; one JSON-ready dict."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+from fleetsight.common.errors import TransportError
+from fleetsight.settings import FleetSightSettings
+
+from .checks import (
+    Finding,
+    Thresholds,
+    as_json,
+    calibration_findings,
+    router_findings,
+    service_findings,
+    service_rows,
+)
+from .probe import check_endpoint, observe
+
+
+def examine(
+    settings: FleetSightSettings, thresholds: Thresholds, window_s: float
+) -> dict[str, Any]:
+    """``{"ok", "router": [...], "window_s", "services": [...], "problems": [...]}``; "ok" is
+    False as soon as there is one problem."""
+    endpoints = settings.zenoh.connect
+    checks = [check_endpoint(endpoint) for endpoint in endpoints]
+    problems: list[Finding] = router_findings(checks)
+    if not endpoints:
+        problems.append(Finding("router", "zenoh.connect", "zenoh.connect lists no endpoint"))
+    usable = [c.endpoint for c in checks if c.reachable is not False]
+    rows: list[dict[str, Any]] = []
+    if usable:
+        try:
+            observation = observe(usable, window_s)
+        except TransportError as error:
+            problems.append(Finding("router", ", ".join(usable), str(error)))
+        else:
+            rows = service_rows(observation)
+            problems += service_findings(observation, settings, thresholds)
+            if observation.undecodable:
+                problems.append(
+                    Finding(
+                        "status",
+                        "@status",
+                        f"{observation.undecodable} status messages "
+                        "could not be decoded (a service of another version?)",
+                    )
+                )
+    problems += calibration_findings(settings, thresholds)
+    return {
+        "ok": not problems,
+        "router": [asdict(check) for check in checks],
+        "window_s": window_s,
+        "services": rows,
+        "problems": [as_json(p) for p in problems],
+    }
