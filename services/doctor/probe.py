@@ -113,8 +113,8 @@ def observe(endpoints: list[str], window_s: float) -> Observation:
                     alive.add(keys.parse_service_key(str(reply.ok.key_expr)))
                 except ValueError:
                     continue
-        subscriber.undeclare()  # type: ignore[no-untyped-call]
+        subscriber.undeclare()
     finally:
-        session.close()  # type: ignore[no-untyped-call]
+        session.close()
     with listener.lock:
         return Observation(window_s, dict(listener.heard), alive, listener.undecodable)

@@ -9,7 +9,6 @@ import time
 
 import pytest
 from fleet_publisher import FleetPublisher, robot_transform
-
 from fleetsight_client import (
     AsyncFleetSightClient,
     Convention,
