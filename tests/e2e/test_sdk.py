@@ -5,6 +5,8 @@ lives through the gateway being killed and restarted by its supervisor."""
 import asyncio
 import os
 import signal
+import subprocess
+import sys
 import time
 
 import pytest
@@ -17,6 +19,7 @@ from fleetsight_client import (
     StreamOptions,
     StreamRefused,
 )
+from support import REPO
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -153,3 +156,20 @@ def test_the_stream_survives_a_gateway_restart(gateway):
     new_pid = system.wait_for(lambda: system.health_pids().get("gateway"), 20, "gateway back")
     assert new_pid != old_pid
     assert time.monotonic() - started < 60
+
+
+def test_the_readme_example_runs(gateway):
+    """clients/python/examples/follow_tracks.py, as the README runs it."""
+    system, _ = gateway
+    example = REPO / "clients" / "python" / "examples" / "follow_tracks.py"
+    result = subprocess.run(
+        [sys.executable, str(example), "--url", system.url, "--count", "3", "--units", "mm"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    lines = result.stdout.splitlines()
+    assert lines[0].startswith(f"gateway {system.url}: ")
+    assert sum(line.startswith("cam0 #") for line in lines) == 3
+    assert "#1 drone +1000.000" in lines[1] and lines[-1] == "3 messages, 0 reconnects"
