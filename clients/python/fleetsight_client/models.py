@@ -265,6 +265,8 @@ class StreamMessage(WireModel):
     dropped_total: int = 0
     age_ms: float | None = None
     """Capture to send, where the gateway states it (newer gateways do)."""
+    stale: bool = False
+    """The gateway's flag for data older than its staleness bound (newer gateways send it)."""
 
 
 class TracksMessage(StreamMessage):

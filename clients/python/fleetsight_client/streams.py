@@ -8,6 +8,10 @@ iterator reconnects by itself, waiting ``initial_backoff_s`` x ``multiplier``^n 
 after the n-th consecutive failure; a received message resets n. The gateway's queues are
 latest-only, so nothing is replayed: a reconnected stream continues with the newest data.
 
+Only data messages are yielded. Notices a gateway may send between them (``{"type": "stale",
+"camera_id": ...}`` for a camera silent past its bound, ``{"type": "live", ...}`` when it speaks
+again, and any type newer than this SDK) update ``stale_cameras`` and ``notices`` instead.
+
 Retrying cannot fix everything: a close with code 1008 (a bad parameter, a refused token), 1003,
 1007 or 4400-4499 (except 4429), or a handshake answered 401, 403 or 404, raises StreamRefused
 with the gateway's reason. ``max_retries`` consecutive failures raise GatewayUnreachable (None:
@@ -94,6 +98,13 @@ class Stream(Generic[Message]):
         self._connected_once = False
         self._closed = False
         self._refusal: str | None = None
+        self._kind = kind
+        self.stale_cameras: set[str] = set()
+        """Cameras the gateway said were silent (a ``{"type": "stale"}`` notice) and that have
+        not spoken since (``{"type": "live"}`` or a message of theirs)."""
+        self.notices = 0
+        """Messages that were not data (stale and live notices, and types newer than this SDK),
+        which the iterator does not yield."""
 
     def __aiter__(self) -> Stream[Message]:
         return self
@@ -108,13 +119,27 @@ class Stream(Generic[Message]):
                 self._on_closed(closed)
                 continue
             message = json.loads(raw)
-            if isinstance(message, dict) and message.get("type") == "error":
+            kind = message.get("type") if isinstance(message, dict) else None
+            if kind == "error":
                 # The gateway explains, then closes: keep the reason for the close.
                 self._refusal = f"{message.get('error')}: {message.get('message')}"
                 continue
             self.failures = 0
-            return self.model.model_validate(message)
+            if kind != self._kind:
+                self._notice(message)
+                continue
+            parsed = self.model.model_validate(message)
+            self.stale_cameras.discard(str(message.get("data", {}).get("camera_id")))
+            return parsed
         raise StopAsyncIteration
+
+    def _notice(self, message: object) -> None:
+        self.notices += 1
+        if isinstance(message, dict) and isinstance(message.get("camera_id"), str):
+            if message.get("type") == "stale":
+                self.stale_cameras.add(message["camera_id"])
+            elif message.get("type") == "live":
+                self.stale_cameras.discard(message["camera_id"])
 
     def _on_closed(self, closed: ConnectionClosed) -> None:
         if self._closed:

@@ -178,3 +178,20 @@ def test_rest_sends_the_token_and_maps_401_to_authentication_error():
     assert all(r.headers["Authorization"] == "Bearer t0k" for r in seen)
     assert refused.value.status_code == 401 and refused.value.message == "bad token"
     assert seen[1].url.params["class"] == "rover"
+
+
+def test_notices_between_messages_are_not_yielded_but_kept():
+    """A newer gateway's stale/live notices and a type this SDK does not know."""
+
+    async def script(_n, websocket):
+        await websocket.send(json.dumps({"type": "stale", "camera_id": "cam0", "silent_s": 3}))
+        await websocket.send(json.dumps({"type": "stale", "camera_id": "cam1", "silent_s": 3}))
+        await websocket.send(json.dumps({"type": "something_new", "x": 1}))
+        await websocket.send(envelope(0))
+        await websocket.send(json.dumps({"type": "live", "camera_id": "cam1"}))
+        await websocket.send(envelope(1))
+        await asyncio.sleep(1)
+
+    messages, stream, _ = asyncio.run(run_against(script, take=2))
+    assert [m.data.seq for m in messages] == [0, 1]
+    assert stream.notices == 4 and stream.stale_cameras == set()
