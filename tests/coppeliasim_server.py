@@ -65,6 +65,8 @@ class FakeCoppeliaSim:
         self._clients: set[str] = set()
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        self.hung = threading.Event()
+        """Set: requests are no longer read (CoppeliaSim frozen, or its add-on stopped)."""
         self._context = zmq.Context()
         self._socket = self._context.socket(zmq.REP)
         self._socket.bind(f"tcp://127.0.0.1:{self.port}")
@@ -92,7 +94,8 @@ class FakeCoppeliaSim:
         poller = zmq.Poller()
         poller.register(self._socket, zmq.POLLIN)
         while not self._stop.is_set():
-            if not poller.poll(50):
+            if self.hung.is_set() or not poller.poll(50):
+                self._stop.wait(0.05)
                 continue
             raw = self._socket.recv()
             with self._lock:

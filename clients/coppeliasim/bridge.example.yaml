@@ -9,6 +9,7 @@ coppeliasim:
   port: 23000           # the ZMQ Remote API add-on's default
   stepping: false       # true: one sim.step() after each TrackSet
   start_simulation: false
+  timeout_s: 5.0         # no answer within this: stop with an error
 world:                  # FleetSight's world origin in the scene (identity: same frame)
   parent: null
   position_m: [0.0, 0.0, 0.0]

@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
+import zmq
 from coppeliasim_zmqremoteapi_client import RemoteAPIClient
 from fleetsight_client import AsyncFleetSightClient, Convention, Track, TrackSet
 
@@ -79,7 +81,7 @@ class CoppeliaSimBridge:
         self.settings = settings
         self.counts: Counter[str] = Counter()
         """poses_set, sets_applied, steps, and what was skipped: not_world_frame, no_pose,
-        state_<state>, unmapped."""
+        state_<state>, unmapped, bad_pose, refused_by_coppeliasim."""
         self._assigner = ObjectAssigner(settings.mappings)
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="coppeliasim")
         self._client: Any = None
@@ -93,12 +95,20 @@ class CoppeliaSimBridge:
         """Connect, find every mapped object (BridgeError naming a missing one), set stepping."""
         endpoint = self.settings.coppeliasim
         self._client = RemoteAPIClient(endpoint.host, endpoint.port)
-        self._sim = self._client.require("sim")
+        # The library waits for ever; a bound turns a gone or hung CoppeliaSim into an error.
+        self._client.socket.setsockopt(zmq.RCVTIMEO, int(endpoint.timeout_s * 1000))
+        self._client.socket.setsockopt(zmq.LINGER, 0)
+        try:
+            self._sim = self._client.require("sim")
+        except zmq.Again:
+            raise BridgeError(self._no_answer()) from None
         paths = [path for mapping in self.settings.mappings for path in mapping.objects]
         parent = self.settings.world.parent
         for path in paths + ([parent] if parent else []):
             try:
                 self._handles[path] = int(self._sim.getObject(path))
+            except zmq.Again:
+                raise BridgeError(self._no_answer()) from None
             except Exception as error:  # the client raises bare Exception with the server's text
                 raise BridgeError(f"scene object {path!r}: {error}") from error
         self._relative_to = self._handles[parent] if parent else int(self._sim.handle_world)
@@ -123,23 +133,57 @@ class CoppeliaSimBridge:
         placements = self._assigner.assign(track_set, tracks)
         self.counts["unmapped"] += len(tracks) - len(placements)
         world = self.settings.world
+        applied = 0
         for placement in placements:
             pose = placement.track.pose
             assert pose is not None
-            target = scene_pose(
-                world.position_m,
-                world.rotation_xyzw,
-                pose.translation_metres,
-                pose.quaternion_xyzw,
-                placement.mapping.body_rotation_xyzw,
-            )
-            self._sim.setObjectPose(self._handles[placement.path], target, self._relative_to)
-        self.counts["poses_set"] += len(placements)
+            try:
+                target = scene_pose(
+                    world.position_m,
+                    world.rotation_xyzw,
+                    pose.translation_metres,
+                    pose.quaternion_xyzw,
+                    placement.mapping.body_rotation_xyzw,
+                )
+            except ValueError as error:
+                self._skip("bad_pose", f"track {placement.track.track_id}: {error}")
+                continue
+            if not all(math.isfinite(v) for v in target):
+                self._skip("bad_pose", f"track {placement.track.track_id}: non-finite {target}")
+                continue
+            if self._call(
+                "setObjectPose", self._handles[placement.path], target, self._relative_to
+            ):
+                applied += 1
+        self.counts["poses_set"] += applied
         self.counts["sets_applied"] += 1
-        if self.settings.coppeliasim.stepping:
-            self._sim.step()
+        if self.settings.coppeliasim.stepping and self._call("step"):
             self.counts["steps"] += 1
-        return len(placements)
+        return applied
+
+    def _call(self, function: str, *args: Any) -> bool:
+        """One sim call; False (counted, logged) if CoppeliaSim refused it; BridgeError if it
+        did not answer."""
+        try:
+            getattr(self._sim, function)(*args)
+        except zmq.Again:
+            raise BridgeError(self._no_answer()) from None
+        except Exception as error:  # the client raises bare Exception with CoppeliaSim's text
+            self._skip("refused_by_coppeliasim", f"sim.{function}: {error}")
+            return False
+        return True
+
+    def _skip(self, reason: str, detail: str) -> None:
+        if self.counts[reason] == 0:  # once per reason: a scene that refuses does so each frame
+            log.warning("%s: %s (counted under %s from now on)", reason, detail, reason)
+        self.counts[reason] += 1
+
+    def _no_answer(self) -> str:
+        endpoint = self.settings.coppeliasim
+        return (
+            f"CoppeliaSim at {endpoint.host}:{endpoint.port} did not answer within "
+            f"{endpoint.timeout_s:g} s (is it running, with the ZMQ Remote API add-on?)"
+        )
 
     # -- FleetSight side (event loop) ------------------------------------------------------
 

@@ -31,6 +31,9 @@ class CoppeliaSimEndpoint(Strict):
         "TrackSet is applied, so the scene moves in lock-step with the tracks",
     )
     start_simulation: bool = Field(False, description="call sim.startSimulation on connect")
+    timeout_s: float = Field(
+        5.0, gt=0, description="an answer slower than this is an error (CoppeliaSim gone or hung)"
+    )
 
 
 class WorldPlacement(Strict):

@@ -4,6 +4,7 @@ server refuses malformed requests as CoppeliaSim does; the bridge's frame conver
 id and by class, stepping, and its config's refusals."""
 
 import math
+import time
 
 import cbor2
 import pytest
@@ -223,3 +224,21 @@ def test_frame_helpers():
         [0, 0, 0], [0, 0, 0, 1], [1, 2, 3], [0, 0, 0, 1], [0, 0, 0.7071068, 0.7071068]
     )
     assert pose == pytest.approx([1, 2, 3, 0, 0, 0.7071068, 0.7071068], abs=1e-6)
+
+
+def test_a_refused_call_is_counted_and_a_silent_coppeliasim_is_an_error(coppeliasim):
+    """An object deleted from the scene mid-run: counted, the others still move. A CoppeliaSim
+    that stops answering: BridgeError within timeout_s, not a hang."""
+    endpoint = {"port": coppeliasim.port, "timeout_s": 0.5}
+    bridge = CoppeliaSimBridge(settings(coppeliasim.port, coppeliasim=endpoint))
+    bridge.connect()
+    del coppeliasim.handles["/Robot1"]
+    assert bridge.apply(track_set(track(1, "d", (1, 0, 0)), track(7, "rover", (2, 0, 0)))) == 1
+    assert bridge.counts["refused_by_coppeliasim"] == 1
+    assert coppeliasim.pose_of("/RoverA")[:3] == pytest.approx([2, 0, 0])
+    coppeliasim.hung.set()
+    started = time.monotonic()
+    with pytest.raises(BridgeError, match="did not answer within 0.5 s"):
+        bridge.apply(track_set(track(7, "rover", (3, 0, 0))))
+    assert time.monotonic() - started < 3
+    bridge.close()
