@@ -242,3 +242,16 @@ def test_a_refused_call_is_counted_and_a_silent_coppeliasim_is_an_error(coppelia
         bridge.apply(track_set(track(7, "rover", (3, 0, 0))))
     assert time.monotonic() - started < 3
     bridge.close()
+
+
+def test_the_example_config_loads_and_a_bad_one_exits_2(tmp_path, capsys):
+    from fleetsight_coppeliasim.__main__ import main
+    from fleetsight_coppeliasim.settings import load_settings
+    from support import REPO
+
+    example = load_settings(REPO / "clients" / "coppeliasim" / "bridge.example.yaml")
+    assert [m.objects for m in example.mappings] == [["/Robot1"], ["/RoverA", "/RoverB"]]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("mappings: [{track_id: 1, objects: [/A]}]\ncoppeliasim: {prot: 1}\n")
+    assert main(["--config", str(bad)]) == 2
+    assert "coppeliasim.prot" in capsys.readouterr().err
