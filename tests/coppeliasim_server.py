@@ -94,7 +94,11 @@ class FakeCoppeliaSim:
         poller = zmq.Poller()
         poller.register(self._socket, zmq.POLLIN)
         while not self._stop.is_set():
-            if self.hung.is_set() or not poller.poll(50):
+            if not poller.poll(50):
+                continue
+            if self.hung.is_set():
+                # The request stays unread (checked after the poll, so one that arrived during
+                # it is not served either).
                 self._stop.wait(0.05)
                 continue
             raw = self._socket.recv()
