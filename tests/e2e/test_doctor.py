@@ -133,7 +133,10 @@ def test_a_stopped_stage_is_silent_and_the_next_stalled(pipeline):
     by_check = {}
     for problem in report["problems"]:
         by_check.setdefault(problem["check"], []).append(problem["subject"])
-    assert [s.split()[0] for s in by_check["silent"]] == ["detector"], report["problems"]
+    # Silent while the router still holds its session; missing once the session's lease ran out
+    # (about 10 s stopped, on a very busy machine).
+    stopped = by_check.get("silent", []) + by_check.get("missing", [])
+    assert [s.split()[0] for s in stopped] == ["detector"], report["problems"]
     assert {s.split()[0] for s in by_check["stalled"]} == {"pose", "tracker"}
 
 

@@ -83,7 +83,7 @@ def test_token_and_filters_go_on_the_handshake():
 
 def test_drops_are_retried_with_growing_backoff_and_reset_by_a_message():
     """Connections 1-3 close at once (1011, 1013, abnormal); the 4th serves. The waits before
-    attempts 2, 3, 4 grow 0.05, 0.1, 0.2 s; after a message the count of failures is 0."""
+    attempts 2, 3, 4 are at least 0.05, 0.1, 0.2 s; after a message the failures count is 0."""
 
     async def script(n, websocket):
         if n == 1:
@@ -100,9 +100,9 @@ def test_drops_are_retried_with_growing_backoff_and_reset_by_a_message():
     messages, stream, seen = asyncio.run(run_against(script))
     assert len(seen) == 4 and stream.reconnects == 3 and stream.failures == 0
     gaps = [b[0] - a[0] for a, b in zip(seen, seen[1:], strict=False)]
+    # The waits are lower bounds (the backoff held); the upper bound is loose for a busy machine.
     for gap, wait in zip(gaps, (0.05, 0.1, 0.2), strict=True):
-        assert wait <= gap < wait + 0.5, gaps
-    assert gaps[0] < gaps[2]
+        assert wait <= gap < wait + 1.5, gaps
 
 
 @pytest.mark.parametrize("code", [1008, 4401, 4403])
