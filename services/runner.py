@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 from fleetsight.common.errors import FleetSightError
 from fleetsight.common.runtime import ServiceRuntime, default_instance_name
 from fleetsight.common.settings import SUPERVISOR_PID_ENV
-from fleetsight.common.zenoh_session import open_session
+from fleetsight.common.zenoh_session import exposure_warning, open_session
 
 if TYPE_CHECKING:  # building the parser imports this module (for SERVICES), not the settings
     from fleetsight.camera.service import StartCondition
@@ -48,11 +48,12 @@ def run_service(
 
         # A pose from a guessed camera would be silently wrong.
         require_calibrations(settings.cameras, settings.pose.calibration_dir)
-    zenoh_settings = settings.zenoh
+    zenoh_settings = settings.zenoh.for_service(service)
     if service == "router":
-        zenoh_settings = zenoh_settings.model_copy(
-            update={"mode": "router", "listen": settings.router.listen, "connect": []}
-        )
+        zenoh_settings = settings.router.zenoh_settings(settings.zenoh)
+        warning = exposure_warning(zenoh_settings)
+        if warning:
+            log.warning("%s\n%s\n%s", "!" * 78, warning, "!" * 78)
     try:
         camera = settings.camera(camera_id) if service == "camera" else None
     except ValueError as error:

@@ -17,7 +17,7 @@ from typing import Annotated, Any, Literal, TypeVar, Union, get_args, get_origin
 
 import pydantic
 import yaml
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, SecretStr, Tag, model_validator
 from pydantic.fields import FieldInfo
 from pydantic_settings import (
     BaseSettings,
@@ -36,6 +36,9 @@ SUPERVISOR_REPORT_ENV = "FLEETSIGHT_SUPERVISOR_REPORT"
 """Set by `fleetsight up` in each child's environment: the file where it keeps each child's state
 (fleetsight.common.supervision), which the gateway's /v1/health reads."""
 # Variables with the prefix that configure the process itself rather than a settings field.
+SERVICE_PLACEHOLDER = "{service}"
+"""Replaced by the service's name in zenoh.auth.user, .password_file, zenoh.tls.certificate and
+.private_key (ZenohSettings.for_service)."""
 _ENV_NOT_SETTINGS = frozenset({SUPERVISOR_PID_ENV, SUPERVISOR_REPORT_ENV, "FLEETSIGHT_LOG_LEVEL"})
 CHOICE_ERROR = "unknown_type"
 """The error type of a `type` that names none of a choice's members (see choice_of)."""
@@ -86,22 +89,161 @@ def choice_of(*models: type[BaseModel], default: str) -> Any:
     return Annotated[Union[members], discriminator]  # noqa: UP007
 
 
+AclMessage = Literal[
+    "put",
+    "delete",
+    "declare_subscriber",
+    "query",
+    "reply",
+    "declare_queryable",
+    "liveliness_token",
+    "declare_liveliness_subscriber",
+    "liveliness_query",
+]
+
+
+class TlsSettings(StrictModel):
+    """TLS on `tls/HOST:PORT` endpoints (Zenoh's transport.link.tls). Paths are PEM files.
+
+    A client needs ``root_ca_certificate`` (the CA that signed the router's certificate); a router
+    needs ``certificate`` and ``private_key``. With ``mtls`` both sides present a certificate
+    signed by the CA, and the router's access control can name clients by their common name."""
+
+    root_ca_certificate: str | None = Field(
+        None, description="PEM file of the CA that signed the other side's certificate"
+    )
+    certificate: str | None = Field(None, description="PEM file of this side's certificate")
+    private_key: str | None = Field(None, description="PEM file of this side's private key")
+    mtls: bool = Field(False, description="both sides present certificates (mutual TLS)")
+    verify_name_on_connect: bool = Field(
+        True, description="a client checks the router's certificate names the host it dialled"
+    )
+
+    @property
+    def enabled(self) -> bool:
+        return any((self.root_ca_certificate, self.certificate, self.private_key, self.mtls))
+
+
+class UserPasswordSettings(StrictModel):
+    """Zenoh's user/password authentication (transport.auth.usrpwd).
+
+    A client (or a router that connects to another router) gives ``user`` and ``password`` (or
+    ``password_file``, so the secret stays out of the config: a mounted secret, a file readable by
+    the service only). A router checks its clients against ``dictionary_file``: one
+    ``user:password`` line each."""
+
+    user: str | None = None
+    password: SecretStr | None = Field(
+        None, description="prefer password_file or FLEETSIGHT_ZENOH__AUTH__PASSWORD"
+    )
+    password_file: str | None = Field(None, description="file whose first line is the password")
+    dictionary_file: str | None = Field(
+        None, description="router: file of user:password lines it accepts"
+    )
+
+    @model_validator(mode="after")
+    def _one_password(self) -> UserPasswordSettings:
+        if self.password is not None and self.password_file is not None:
+            raise ValueError("give password or password_file, not both")
+        if (self.password is not None or self.password_file is not None) and not self.user:
+            raise ValueError("a password needs a user")
+        if self.user and self.password is None and self.password_file is None:
+            raise ValueError(f"user {self.user!r} needs a password or password_file")
+        return self
+
+
+class AclRule(StrictModel):
+    """Which messages on which keys one rule allows or denies (access_control.rules)."""
+
+    id: str
+    messages: list[AclMessage] = Field(min_length=1)
+    flows: list[Literal["ingress", "egress"]] = Field(
+        default_factory=lambda: ["ingress", "egress"],
+        description="ingress: messages from the subject; egress: messages to it",
+    )
+    permission: Literal["allow", "deny"]
+    key_exprs: list[str] = Field(min_length=1)
+
+
+class AclSubject(StrictModel):
+    """Who a policy applies to (access_control.subjects); a subject matches a remote when every
+    field given matches (an empty subject matches everyone)."""
+
+    id: str
+    usernames: list[str] | None = Field(None, description="user/password user names")
+    cert_common_names: list[str] | None = Field(None, description="mTLS certificate CNs")
+    interfaces: list[str] | None = Field(None, description="network interfaces, e.g. wlan0")
+    link_protocols: list[str] | None = Field(None, description="tcp, tls, quic, ...")
+    zids: list[str] | None = None
+
+
+class AclPolicy(StrictModel):
+    id: str
+    rules: list[str] = Field(min_length=1)
+    subjects: list[str] = Field(min_length=1)
+
+
+class AccessControlSettings(StrictModel):
+    """Zenoh's access control (the access_control section): enforced by the router on what each
+    remote sends (ingress) and is sent (egress). See deploy/fleetsight-secure.yaml for the
+    example policy."""
+
+    enabled: bool = False
+    default_permission: Literal["allow", "deny"] = "deny"
+    rules: list[AclRule] = Field(default_factory=list)
+    subjects: list[AclSubject] = Field(default_factory=list)
+    policies: list[AclPolicy] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _references_exist(self) -> AccessControlSettings:
+        rules = {rule.id for rule in self.rules}
+        subjects = {subject.id for subject in self.subjects}
+        for policy in self.policies:
+            missing = [r for r in policy.rules if r not in rules]
+            missing += [s for s in policy.subjects if s not in subjects]
+            if missing:
+                raise ValueError(f"policy {policy.id!r} names unknown ids: {', '.join(missing)}")
+        return self
+
+
 class ZenohSettings(StrictModel):
     """How this process joins the Zenoh network (one session for the process's whole life)."""
 
     mode: Literal["client", "peer", "router"] = "client"
     connect: list[str] = Field(
         default_factory=lambda: ["tcp/127.0.0.1:7447"],
-        description="endpoints to connect to, e.g. tcp/127.0.0.1:7447",
+        description="endpoints to connect to, e.g. tcp/127.0.0.1:7447 or tls/router:7447",
     )
     listen: list[str] = Field(default_factory=list, description="endpoints to listen on")
     multicast_scouting: bool = Field(
         False, description="discover peers by UDP multicast; off so nothing leaves loopback"
     )
+    tls: TlsSettings = Field(default_factory=TlsSettings)
+    auth: UserPasswordSettings = Field(default_factory=UserPasswordSettings)
+    access_control: AccessControlSettings = Field(
+        default_factory=AccessControlSettings,
+        description="enforced where this session routes (a router); see RouterSettings",
+    )
     extra_config: dict[str, Any] = Field(
         default_factory=dict,
         description="raw Zenoh config entries (JSON5 paths to values) for anything not above",
     )
+
+    def for_service(self, service: str) -> ZenohSettings:
+        """These settings with ``{service}`` in the credential paths and user name replaced by
+        the service's name: one config gives every service its own identity (user ``{service}``,
+        certificate ``certs/{service}.pem``), under `fleetsight up` and in every container."""
+
+        def fill(value: str | None) -> str | None:
+            return value.replace(SERVICE_PLACEHOLDER, service) if value else value
+
+        tls = self.tls.model_copy(
+            update={"certificate": fill(self.tls.certificate), "private_key": fill(self.tls.private_key)}
+        )
+        auth = self.auth.model_copy(
+            update={"user": fill(self.auth.user), "password_file": fill(self.auth.password_file)}
+        )
+        return self.model_copy(update={"tls": tls, "auth": auth})
 
 
 class RootSettings(BaseSettings):

@@ -45,6 +45,15 @@ def register(registry: CommandRegistry) -> None:
     check.add_argument("file", help="YAML, TOML or JSON system config")
     check.set_defaults(handler=_config_check)
 
+    router = registry.noun(
+        "config",
+        "zenoh-router",
+        help="print the Zenoh router config (JSON5) of a system config's `router` section: what "
+        "the eclipse/zenoh image runs under docker-compose",
+    )
+    router.add_argument("file", help="YAML, TOML or JSON system config")
+    router.set_defaults(handler=_config_zenoh_router)
+
 
 def load(config: str | None) -> FleetSightSettings:
     from fleetsight.common.settings import load_settings
@@ -96,6 +105,14 @@ def _config_check(arguments: argparse.Namespace) -> int:
     from .config_check import check_config
 
     print(check_config(arguments.file))
+    return 0
+
+
+def _config_zenoh_router(arguments: argparse.Namespace) -> int:
+    from fleetsight.common.zenoh_session import router_config_document
+
+    settings = load(arguments.file)
+    print(router_config_document(settings.router.zenoh_settings(settings.zenoh)))
     return 0
 
 

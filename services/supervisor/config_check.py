@@ -3,7 +3,8 @@ starting anything.
 
 Validation is the one every process runs at start (load_settings: the file plus FLEETSIGHT_*
 variables). The files are found by walking the validated settings: a string field named `path`,
-`weights`, `model_map`, `calibration`, `*_weights`, `*_path`, `*_file` names a file, `*_dir` a
+`weights`, `model_map`, `calibration`, the TLS `certificate`, `private_key` and
+`root_ca_certificate`, `*_weights`, `*_path`, `*_file` names a file, `*_dir` a
 folder (an `images` source's `path` too); a file a service writes (`tracker.state_file`) needs
 only its folder. So a field added later with one of these names is checked without a change here.
 """
@@ -25,7 +26,10 @@ if TYPE_CHECKING:
     from fleetsight.settings import FleetSightSettings
 
 PathKind = Literal["file", "folder", "parent"]
-_FILE_NAMES = frozenset({"path", "weights", "model_map", "calibration"})
+_FILE_NAMES = frozenset(
+    {"path", "weights", "model_map", "calibration", "root_ca_certificate", "certificate"}
+    | {"private_key"}  # TLS files (zenoh.tls, router.tls)
+)
 _FILE_SUFFIXES = ("_weights", "_path", "_file")
 _WRITTEN = frozenset({"state_file"})
 """Files a service writes, not reads: their folder must exist, the file need not."""
@@ -98,8 +102,23 @@ def _paths_in(value: Any, key: str, name: str, owner: str) -> list[NamedPath]:
 
 def missing_paths(settings: FleetSightSettings) -> list[NamedPath]:
     """The named files and folders that are not there, and the detector's implicit ones."""
-    missing = [named for named in named_paths(settings) if not _exists(named)]
+    missing = [named for named in _expanded(settings) if not _exists(named)]
     return missing + _missing_implicit_models(settings)
+
+
+def _expanded(settings: FleetSightSettings) -> list[NamedPath]:
+    """The named paths with `{service}` (zenoh.auth, zenoh.tls) made each service's name."""
+    from fleetsight.common.settings import SERVICE_PLACEHOLDER
+
+    found: list[NamedPath] = []
+    for named in named_paths(settings):
+        if SERVICE_PLACEHOLDER not in str(named.path):
+            found.append(named)
+            continue
+        for service in settings.expected_services():
+            path = Path(str(named.path).replace(SERVICE_PLACEHOLDER, service))
+            found.append(NamedPath(f"{named.key} ({service})", path, named.kind))
+    return found
 
 
 def _exists(named: NamedPath) -> bool:
@@ -179,6 +198,11 @@ def summary(settings: FleetSightSettings, path: str) -> str:
         for service, why in settings.expected_services().items()
         if why is not None
     ]
+    if settings.router.enabled:
+        from fleetsight.common.zenoh_session import exposure_warning
+
+        warning = exposure_warning(settings.router.zenoh_settings(settings.zenoh))
+        notes += [warning] if warning else []
     return " ".join(sentences + notes)
 
 

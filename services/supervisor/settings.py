@@ -6,15 +6,50 @@ from typing import Literal
 
 from pydantic import Field
 
-from fleetsight.common.settings import StrictModel
+from fleetsight.common.settings import (
+    AccessControlSettings,
+    StrictModel,
+    TlsSettings,
+    UserPasswordSettings,
+    ZenohSettings,
+)
 
 ServiceName = Literal["camera", "detector", "pose", "tracker", "gateway"]
 PIPELINE_ORDER: tuple[ServiceName, ...] = ("camera", "detector", "pose", "tracker", "gateway")
 
 
 class RouterSettings(StrictModel):
+    """The Zenoh router `fleetsight up` (or `fleetsight run router`) starts; docker-compose runs
+    the official image with the config `fleetsight config zenoh-router` writes from this."""
+
     enabled: bool = Field(True, description="run a Zenoh router as the first child")
     listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    connect: list[str] = Field(
+        default_factory=list,
+        description="other routers to peer with (several hosts: one router each, one network)",
+    )
+    tls: TlsSettings = Field(
+        default_factory=TlsSettings, description="certificate and key for tls/ listen endpoints"
+    )
+    auth: UserPasswordSettings = Field(
+        default_factory=UserPasswordSettings,
+        description="dictionary_file: the clients it accepts; user/password: to peer routers",
+    )
+    access_control: AccessControlSettings = Field(default_factory=AccessControlSettings)
+
+    def zenoh_settings(self, base: ZenohSettings) -> ZenohSettings:
+        """The session settings of this router: ``base``'s scouting and raw entries, the rest
+        from here."""
+        return base.model_copy(
+            update={
+                "mode": "router",
+                "listen": self.listen,
+                "connect": self.connect,
+                "tls": self.tls,
+                "auth": self.auth,
+                "access_control": self.access_control,
+            }
+        )
 
 
 class RestartPolicy(StrictModel):
