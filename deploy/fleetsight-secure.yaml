@@ -31,21 +31,31 @@ router:
                    liveliness_query, query, reply, declare_queryable]
         permission: allow
         key_exprs: ["fleetsight/@alive/**", "fleetsight/@status/**", "fleetsight/@clock/**"]
+      # Publishing is a put coming in (ingress). Subscribing is two rules: the declaration
+      # comes in, the samples go out (egress); one rule for both flows would let a reader publish.
       - {id: publish-frames, messages: [put], flows: [ingress], permission: allow,
          key_exprs: ["fleetsight/*/frame", "fleetsight/*/groundtruth"]}
-      - {id: read-frames, messages: [declare_subscriber, put], flows: [ingress, egress],
-         permission: allow, key_exprs: ["fleetsight/*/frame"]}
       - {id: publish-detections, messages: [put], flows: [ingress], permission: allow,
          key_exprs: ["fleetsight/*/detections"]}
-      - {id: read-detections, messages: [declare_subscriber, put], flows: [ingress, egress],
-         permission: allow, key_exprs: ["fleetsight/*/detections"]}
       - {id: publish-poses, messages: [put], flows: [ingress], permission: allow,
          key_exprs: ["fleetsight/*/poses"]}
       - {id: publish-tracks, messages: [put], flows: [ingress], permission: allow,
          key_exprs: ["fleetsight/*/tracks"]}
-      # Subscribing: the declaration comes in, the samples go out.
-      - {id: read-poses-tracks, messages: [declare_subscriber, put], flows: [ingress, egress],
+      # A publisher sends only where a subscriber was declared: it must learn of them (egress).
+      - {id: learn-subscribers, messages: [declare_subscriber], flows: [egress], permission: allow,
+         key_exprs: ["fleetsight/*/*"]}
+      - {id: subscribe-frames, messages: [declare_subscriber], flows: [ingress],
+         permission: allow, key_exprs: ["fleetsight/*/frame"]}
+      - {id: receive-frames, messages: [put], flows: [egress], permission: allow,
+         key_exprs: ["fleetsight/*/frame"]}
+      - {id: subscribe-detections, messages: [declare_subscriber], flows: [ingress],
+         permission: allow, key_exprs: ["fleetsight/*/detections"]}
+      - {id: receive-detections, messages: [put], flows: [egress], permission: allow,
+         key_exprs: ["fleetsight/*/detections"]}
+      - {id: subscribe-poses-tracks, messages: [declare_subscriber], flows: [ingress],
          permission: allow, key_exprs: ["fleetsight/*/poses", "fleetsight/*/tracks"]}
+      - {id: receive-poses-tracks, messages: [put], flows: [egress], permission: allow,
+         key_exprs: ["fleetsight/*/poses", "fleetsight/*/tracks"]}
     subjects:
       - {id: camera, usernames: [camera]}
       - {id: detector, usernames: [detector]}
@@ -54,10 +64,17 @@ router:
       - {id: gateway, usernames: [gateway]}
       - {id: robot, usernames: [robot]}   # a client on the robots' network
     policies:
-      - {id: camera, subjects: [camera], rules: [housekeeping, publish-frames]}
-      - {id: detector, subjects: [detector], rules: [housekeeping, read-frames, publish-detections]}
-      - {id: pose, subjects: [pose], rules: [housekeeping, read-detections, publish-poses]}
+      - {id: camera, subjects: [camera], rules: [housekeeping, learn-subscribers, publish-frames]}
+      - {id: detector, subjects: [detector],
+         rules: [housekeeping, learn-subscribers, subscribe-frames, receive-frames,
+                 publish-detections]}
+      - {id: pose, subjects: [pose],
+         rules: [housekeeping, learn-subscribers, subscribe-detections, receive-detections,
+                 publish-poses]}
       - {id: tracker, subjects: [tracker],
-         rules: [housekeeping, read-detections, read-poses-tracks, publish-tracks]}
-      - {id: gateway, subjects: [gateway], rules: [housekeeping, read-poses-tracks]}
-      - {id: robot, subjects: [robot], rules: [read-poses-tracks]}
+         rules: [housekeeping, learn-subscribers, subscribe-detections, receive-detections,
+                 subscribe-poses-tracks,
+                 receive-poses-tracks, publish-tracks]}
+      - {id: gateway, subjects: [gateway],
+         rules: [housekeeping, subscribe-poses-tracks, receive-poses-tracks]}
+      - {id: robot, subjects: [robot], rules: [subscribe-poses-tracks, receive-poses-tracks]}

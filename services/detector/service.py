@@ -49,7 +49,10 @@ class DetectorService:
         self.detector = make_detector(settings.model)
 
     def run(self) -> None:
-        self.runtime.consume("frame", self.settings.cameras, self.handle)
+        cameras = self.settings.cameras
+        for camera in [cameras] if isinstance(cameras, str) else cameras:
+            self.runtime.subscribe_topic("frame", camera)
+        self.runtime.run_worker(self.handle)
 
     def handle(self, sample: InboundSample) -> None:
         start_ns = time.time_ns()

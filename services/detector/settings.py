@@ -119,5 +119,9 @@ else:  # chosen by its `type` key, "network" when absent
 
 
 class DetectorSettings(StrictModel):
-    cameras: str = Field("*", description="camera id to serve, or * for every camera")
+    cameras: str | list[str] = Field(
+        "*",
+        description="camera id to serve, * for every camera, or a list of ids: several detector "
+        "instances share the cameras, each subscribing to its own (fleetsight/<id>/frame)",
+    )
     model: ModelSettings = Field(default_factory=NetworkDetectorSettings)

@@ -2,13 +2,16 @@
 TLS, user/password authentication and the example access-control policy, a real detector process,
 and test-only credentials made by deploy/certs/make-test-ca.sh into tmp_path."""
 
+import contextlib
+import os
 import shutil
+import signal
 import subprocess
 import time
 
 import pytest
 import yaml
-from support import REPO, free_port
+from support import REPO, SIMPLE_PIPELINE, RunningSystem, descendants, free_port
 
 from fleetsight.common.errors import TransportError
 from fleetsight.common.settings import ZenohSettings
@@ -103,7 +106,9 @@ def test_subscribe_only_client_cannot_publish_frames(secure):
         assert statuses["detector"].processed == 0
         # The control: the same frame from the camera's identity is processed.
         payload, _, attachment = synthetic_frame("cam0", 7)
-        camera.put(keys.data_key("cam0", "frame"), payload, attachment=attachment)
+        # (through a declared publisher, as the camera service sends)
+        publisher = camera.declare_publisher(keys.data_key("cam0", "frame"))
+        publisher.put(payload, attachment=attachment)
         wait_until(lambda: statuses["detector"].processed >= 1, 10, "the camera's frame processed")
         # And the robot may not publish tracks either (only subscribe to them).
         robot.put(keys.data_key("cam0", "tracks"), b"{}")
@@ -112,3 +117,26 @@ def test_subscribe_only_client_cannot_publish_frames(secure):
     finally:
         for session in (gateway, robot, camera):
             session.close()
+
+
+def test_the_whole_pipeline_runs_under_the_policy(secure, tmp_path):
+    """`fleetsight up` with the secure config: every service, each as its own user, gets the
+    tracks through (the policy lets the pipeline work, not only refuses)."""
+    folder, _, _ = secure
+    port, gateway_port = free_port(), free_port()
+    text = (REPO / "deploy/fleetsight-secure.yaml").read_text()
+    config = yaml.safe_load(text.replace("certs/test/", f"{folder}/certs/test/"))
+    config["router"]["listen"] = [f"tls/127.0.0.1:{port}"]
+    config["zenoh"]["connect"] = [f"tls/127.0.0.1:{port}"]
+    config.update(SIMPLE_PIPELINE, gateway={"port": gateway_port}, status_period_s=0.25)
+    path = tmp_path / "secure.yaml"
+    path.write_text(yaml.safe_dump(config))
+    system = RunningSystem(path, tmp_path / "up.log", gateway_port, port)
+    try:
+        system.wait_for(lambda: system.tracks(), 60, "tracks through the secure pipeline")
+    finally:
+        pids = descendants(system.process.pid)
+        system.stop()
+        for pid in pids:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)

@@ -1,0 +1,113 @@
+"""Scale-out on loopback, every service its own `fleetsight run` process: two routers peered with
+each other (one per "host"), and two cameras shared by two detector processes."""
+
+import json
+
+import httpx
+import pytest
+import yaml
+from service_processes import ServiceProcesses, wait_until
+from support import SIMPLE_PIPELINE, free_port
+
+pytestmark = pytest.mark.timeout(150)
+
+
+def _tracks_by_camera(url: str) -> dict[str, int]:
+    try:
+        sets = httpx.get(f"{url}/v1/tracks", timeout=2).json()["sets"]
+    except httpx.HTTPError:
+        return {}
+    return {s["camera_id"]: len(s["tracks"]) for s in sets if s["tracks"]}
+
+
+def _health(url: str) -> dict[tuple[str, str], dict]:
+    rows = httpx.get(f"{url}/v1/health", timeout=2).json()["services"]
+    return {(r["service"], r["instance"]): r["status"] for r in rows if r["status"]}
+
+
+def _write(folder, **sections):
+    config = {**SIMPLE_PIPELINE, "status_period_s": 0.25, **sections}
+    (folder / "fleetsight.yaml").write_text(yaml.safe_dump(config))
+
+
+def test_services_on_two_peered_routers_form_one_pipeline(tmp_path):
+    """Host A: a router, the camera and the detector. Host B: its own router, peered with A's,
+    and pose, tracker and gateway. Tracks reach B's gateway: one pipeline across the routers."""
+    port_a, port_b, http = free_port(), free_port(), free_port()
+    _write(tmp_path, gateway={"port": http})
+    on_a = {"FLEETSIGHT_ZENOH__CONNECT": json.dumps([f"tcp/127.0.0.1:{port_a}"])}
+    on_b = {"FLEETSIGHT_ZENOH__CONNECT": json.dumps([f"tcp/127.0.0.1:{port_b}"])}
+    processes = ServiceProcesses(tmp_path)
+    try:
+        processes.start(
+            "router",
+            name="router-a",
+            port=port_a,
+            env={"FLEETSIGHT_ROUTER__LISTEN": json.dumps([f"tcp/127.0.0.1:{port_a}"])},
+        )
+        processes.start(
+            "router",
+            name="router-b",
+            port=port_b,
+            env={
+                "FLEETSIGHT_ROUTER__LISTEN": json.dumps([f"tcp/127.0.0.1:{port_b}"]),
+                "FLEETSIGHT_ROUTER__CONNECT": json.dumps([f"tcp/127.0.0.1:{port_a}"]),
+            },
+        )
+        for service in ("pose", "tracker", "gateway"):
+            processes.start(service, "--instance", service, env=on_b)
+        processes.start("detector", "--instance", "detector", env=on_a)
+        processes.start("camera", "--camera", "cam0", env=on_a)
+        url = f"http://127.0.0.1:{http}"
+        wait_until(lambda: _tracks_by_camera(url).get("cam0"), 60, "cam0 tracks on B", processes.logs)
+    finally:
+        processes.close()
+
+
+def test_two_detectors_share_two_cameras(tmp_path):
+    """cam0 at 4 fps goes to det-a, cam1 at 16 fps to det-b (each configured with its own
+    camera); the rates each detector reports show it took only its own camera, and the tracks
+    keep both camera ids."""
+    port, http = free_port(), free_port()
+    cameras = [
+        {"id": "cam0", "source": {"type": "synthetic", "fps": 4, "seed": 1}},
+        {"id": "cam1", "source": {"type": "synthetic", "fps": 16, "seed": 2}},
+    ]
+    _write(
+        tmp_path,
+        cameras=cameras,
+        router={"listen": [f"tcp/127.0.0.1:{port}"]},
+        zenoh={"connect": [f"tcp/127.0.0.1:{port}"]},
+        gateway={"port": http},
+    )
+    processes = ServiceProcesses(tmp_path)
+    try:
+        processes.start("router", port=port)
+        for instance, camera in (("det-a", "cam0"), ("det-b", "cam1")):
+            only = {"FLEETSIGHT_DETECTOR__CAMERAS": json.dumps([camera])}
+            processes.start("detector", "--instance", instance, name=instance, env=only)
+        for service in ("pose", "tracker", "gateway"):
+            processes.start(service, "--instance", service)
+        for camera in ("cam0", "cam1"):
+            processes.start("camera", "--camera", camera, name=camera)
+        url = f"http://127.0.0.1:{http}"
+        wait_until(
+            lambda: {"cam0", "cam1"} <= set(_tracks_by_camera(url)),
+            60,
+            "tracks of both cameras",
+            processes.logs,
+        )
+
+        def rates() -> dict[str, float]:
+            health = _health(url)
+            return {i: health[("detector", i)]["fps"] for i in ("det-a", "det-b")}
+
+        # A detector serving both cameras would run at about 20 fps.
+        wait_until(
+            lambda: 2 <= rates()["det-a"] <= 7 and 10 <= rates()["det-b"] <= 19,
+            20,
+            "each detector at its own camera's rate",
+            lambda: f"rates {rates()}\n{processes.logs()}",
+        )
+    finally:
+        processes.close()
