@@ -52,14 +52,20 @@ def status_key(service: str, instance: str) -> str:
     return f"{PREFIX}/@status/{_chunk(service)}/{_chunk(instance)}"
 
 
+def clock_key(service: str, instance: str) -> str:
+    """The queryable that answers with the instance's wall clock (fleetsight.common.clock)."""
+    return f"{PREFIX}/@clock/{_chunk(service)}/{_chunk(instance)}"
+
+
 ALL_ALIVE = f"{PREFIX}/@alive/*/*"
+ALL_CLOCKS = f"{PREFIX}/@clock/*/*"
 ALL_STATUS = f"{PREFIX}/@status/*/*"
 
 
 def parse_service_key(key: str) -> tuple[str, str]:
     """(service, instance) of an ``@alive`` or ``@status`` key."""
     parts = key.split("/")
-    if len(parts) != 4 or parts[0] != PREFIX or parts[1] not in ("@alive", "@status"):
+    if len(parts) != 4 or parts[0] != PREFIX or parts[1] not in ("@alive", "@status", "@clock"):
         raise ValueError(f"not a FleetSight service key: {key!r}")
     return parts[2], parts[3]
 

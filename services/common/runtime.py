@@ -29,6 +29,7 @@ from fleetsight.proto import keys
 from fleetsight.proto.messages import Envelope, ServiceStatus
 
 from .channel import ChannelClosed, LatestChannel
+from .clock import serve_clock
 from .codec import encode_message, zenoh_encoding_of
 from .errors import MessageRejected
 from .ratelimit import RateLimitedLog
@@ -117,6 +118,7 @@ class ServiceRuntime:
         self._publishers_lock = threading.Lock()
         self._subscribers: list[zenoh.Subscriber[None]] = []
         self._token: zenoh.LivelinessToken | None = None
+        self._clock: zenoh.Queryable[None] | None = None
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._status_seq = 0
@@ -130,6 +132,8 @@ class ServiceRuntime:
         self._token = self.session.liveliness().declare_token(
             keys.alive_key(self.service, self.instance)
         )
+        # Answers clock pings, so a querier on another host can measure this host's offset.
+        self._clock = serve_clock(self.session, self.service, self.instance)
         self._spawn("status", self._status_loop)
         self.state = "running"
 
@@ -147,6 +151,8 @@ class ServiceRuntime:
             subscriber.undeclare()  # type: ignore[no-untyped-call]
         if self._token is not None:
             self._token.undeclare()  # type: ignore[no-untyped-call]
+        if self._clock is not None:
+            self._clock.undeclare()  # type: ignore[no-untyped-call]
         with self._publishers_lock:
             for publisher in self._publishers.values():
                 publisher.undeclare()  # type: ignore[no-untyped-call]

@@ -1,4 +1,4 @@
-"""`fleetsight run | up | demo | schema | config check`."""
+"""`fleetsight run | up | demo | clocks | schema | config check | config zenoh-router`."""
 
 from __future__ import annotations
 
@@ -30,6 +30,18 @@ def register(registry: CommandRegistry) -> None:
 
     demo = registry.command("demo", help="`up` with the built-in demo config; prints the URL")
     demo.set_defaults(handler=_demo)
+
+    clocks = registry.command(
+        "clocks",
+        help="measure every running instance's clock offset from this host's (Zenoh ping)",
+    )
+    clocks.add_argument("--config", help="YAML/TOML system config: how to join the network")
+    clocks.add_argument("--pings", type=int, default=5, help="pings per instance (best kept)")
+    clocks.add_argument("--json", action="store_true", help="one JSON object per instance")
+    clocks.add_argument(
+        "--max-offset-ms", type=float, default=5.0, help="exit 1 if any offset is larger"
+    )
+    clocks.set_defaults(handler=_clocks)
 
     schema = registry.command("schema", help="write the JSON Schemas of every message")
     schema.add_argument("--out", type=Path, help="directory (default: proto/schema)")
@@ -113,6 +125,37 @@ def _config_zenoh_router(arguments: argparse.Namespace) -> int:
 
     settings = load(arguments.file)
     print(router_config_document(settings.router.zenoh_settings(settings.zenoh)))
+    return 0
+
+
+def _clocks(arguments: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+
+    from fleetsight.common.clock import measure_offsets
+    from fleetsight.common.zenoh_session import open_session
+
+    settings = load(arguments.config)
+    with open_session(settings.zenoh.for_service("clocks")) as session:
+        offsets = measure_offsets(session, pings=arguments.pings)
+    if not offsets:
+        print("no FleetSight instance answered a clock ping")
+        return 1
+    worst = max(abs(o.offset_ms) for o in offsets)
+    for offset in offsets:
+        if arguments.json:
+            print(json.dumps(dataclasses.asdict(offset)))
+        else:
+            print(
+                f"{offset.service:<9} {offset.instance:<16} offset {offset.offset_ms:+9.2f} ms "
+                f"(± {offset.rtt_ms / 2:.2f} ms)"
+            )
+    if worst > arguments.max_offset_ms:
+        print(
+            f"clocks disagree by up to {worst:.1f} ms (> {arguments.max_offset_ms} ms): capture "
+            "stamps from these hosts do not compare; synchronise them (README, 'Several hosts')"
+        )
+        return 1
     return 0
 
 

@@ -2,12 +2,14 @@
 each other (one per "host"), and two cameras shared by two detector processes."""
 
 import json
+import subprocess
+import sys
 
 import httpx
 import pytest
 import yaml
 from service_processes import ServiceProcesses, wait_until
-from support import SIMPLE_PIPELINE, free_port
+from support import SIMPLE_PIPELINE, clean_environment, free_port
 
 pytestmark = pytest.mark.timeout(150)
 
@@ -60,6 +62,18 @@ def test_services_on_two_peered_routers_form_one_pipeline(tmp_path):
         processes.start("camera", "--camera", "cam0", env=on_a)
         url = f"http://127.0.0.1:{http}"
         wait_until(lambda: _tracks_by_camera(url).get("cam0"), 60, "cam0 tracks on B", processes.logs)
+        # From host B, the clock of every instance on A and B: one network for pings too.
+        clocks = subprocess.run(
+            [sys.executable, "-m", "fleetsight.cli", "clocks", "--config", "fleetsight.yaml", "--json"],
+            cwd=tmp_path,
+            env=dict(clean_environment(), **on_b),
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
+        answered = {json.loads(line)["service"] for line in clocks.stdout.splitlines()}
+        assert {"camera", "detector", "pose", "gateway"} <= answered, clocks.stdout + clocks.stderr
+        assert clocks.returncode == 0, clocks.stdout  # one machine: no offset beyond 5 ms
     finally:
         processes.close()
 
