@@ -63,9 +63,7 @@ def _auth_entries(auth: UserPasswordSettings) -> dict[str, object]:
     if auth.user:
         entries[f"{_USRPWD}/user"] = auth.user
         entries[f"{_USRPWD}/password"] = _password(auth)
-    if auth.dictionary_file:
-        if not Path(auth.dictionary_file).is_file():
-            raise ConfigError(f"zenoh auth dictionary_file {auth.dictionary_file} does not exist")
+    if auth.dictionary_file:  # read by Zenoh when the router opens (`config check` finds it)
         entries[f"{_USRPWD}/dictionary_file"] = auth.dictionary_file
     return entries
 

@@ -1,4 +1,4 @@
-"""`fleetsight run | up | demo | clocks | schema | config check | config zenoh-router`."""
+"""`fleetsight run | up | demo | clocks | healthcheck | schema | config check | config zenoh-router`."""
 
 from __future__ import annotations
 
@@ -42,6 +42,15 @@ def register(registry: CommandRegistry) -> None:
         "--max-offset-ms", type=float, default=5.0, help="exit 1 if any offset is larger"
     )
     clocks.set_defaults(handler=_clocks)
+
+    health = registry.command(
+        "healthcheck",
+        help="exit 0 when the `fleetsight run` process PID runs (its own status over Zenoh): "
+        "the containers' healthcheck",
+    )
+    health.add_argument("--pid", type=int, default=1, help="the process (default 1: a container)")
+    health.add_argument("--timeout-s", type=float, default=5.0)
+    health.set_defaults(handler=_healthcheck)
 
     schema = registry.command("schema", help="write the JSON Schemas of every message")
     schema.add_argument("--out", type=Path, help="directory (default: proto/schema)")
@@ -157,6 +166,15 @@ def _clocks(arguments: argparse.Namespace) -> int:
         )
         return 1
     return 0
+
+
+def _healthcheck(arguments: argparse.Namespace) -> int:
+    from .healthcheck import check, read_cmdline, target_of
+
+    target = target_of(read_cmdline(arguments.pid))
+    problem = check(target, arguments.timeout_s)
+    print(problem or f"{target.service} {target.instance} is running")
+    return 1 if problem else 0
 
 
 def _schema(arguments: argparse.Namespace) -> int:
