@@ -123,5 +123,16 @@ def test_two_detectors_share_two_cameras(tmp_path):
             "each detector at its own camera's rate",
             lambda: f"rates {rates()}\n{processes.logs()}",
         )
+        # The containers' healthcheck, on det-a's process: it reads what runs from the command line.
+        (_, det_a, _) = next(p for p in processes.running if p[0] == "det-a")
+        health = subprocess.run(
+            [sys.executable, "-m", "fleetsight.cli", "healthcheck", "--pid", str(det_a.pid)],
+            cwd=tmp_path,
+            env=clean_environment(),
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
+        assert health.returncode == 0 and "detector det-a is running" in health.stdout, health
     finally:
         processes.close()

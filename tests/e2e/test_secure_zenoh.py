@@ -140,3 +140,17 @@ def test_the_whole_pipeline_runs_under_the_policy(secure, tmp_path):
         for pid in pids:
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
+
+
+def test_a_router_open_to_anyone_beyond_loopback_warns_loudly_at_start(tmp_path):
+    port = free_port()
+    (tmp_path / "fleetsight.yaml").write_text(
+        yaml.safe_dump({"router": {"listen": [f"tcp/0.0.0.0:{port}"]}})
+    )
+    processes = ServiceProcesses(tmp_path)
+    try:
+        processes.start("router", "--instance", "router", port=port)
+        wait_until(lambda: "INSECURE" in processes.logs(), 10, "the warning", processes.logs)
+    finally:
+        processes.close()
+    assert "no authentication" in processes.logs()
