@@ -25,7 +25,9 @@ Clock = Callable[[], int]
 """Wall clock in integer nanoseconds since the epoch (time.time_ns)."""
 
 
-def serve_clock(session: zenoh.Session, service: str, instance: str, clock: Clock = time.time_ns):
+def serve_clock(
+    session: zenoh.Session, service: str, instance: str, clock: Clock = time.time_ns
+) -> zenoh.Queryable[None]:
     """Declare the queryable that answers with this process's clock; undeclare it (or close the
     session) to stop."""
 

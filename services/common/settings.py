@@ -89,6 +89,7 @@ def choice_of(*models: type[BaseModel], default: str) -> Any:
     return Annotated[Union[members], discriminator]  # noqa: UP007
 
 
+AclFlow = Literal["ingress", "egress"]
 AclMessage = Literal[
     "put",
     "delete",
@@ -157,8 +158,8 @@ class AclRule(StrictModel):
 
     id: str
     messages: list[AclMessage] = Field(min_length=1)
-    flows: list[Literal["ingress", "egress"]] = Field(
-        default_factory=lambda: ["ingress", "egress"],
+    flows: list[AclFlow] = Field(
+        default_factory=lambda: list(get_args(AclFlow)),
         description="ingress: messages from the subject; egress: messages to it",
     )
     permission: Literal["allow", "deny"]
@@ -238,7 +239,10 @@ class ZenohSettings(StrictModel):
             return value.replace(SERVICE_PLACEHOLDER, service) if value else value
 
         tls = self.tls.model_copy(
-            update={"certificate": fill(self.tls.certificate), "private_key": fill(self.tls.private_key)}
+            update={
+                "certificate": fill(self.tls.certificate),
+                "private_key": fill(self.tls.private_key),
+            }
         )
         auth = self.auth.model_copy(
             update={"user": fill(self.auth.user), "password_file": fill(self.auth.password_file)}

@@ -12,6 +12,7 @@ from __future__ import annotations
 import ipaddress
 import json
 from pathlib import Path
+from typing import Any
 
 import zenoh
 
@@ -76,8 +77,7 @@ def _password(auth: UserPasswordSettings) -> str:
         lines = Path(auth.password_file).read_text(encoding="utf-8").splitlines()
     except OSError as error:
         raise ConfigError(
-            f"cannot read zenoh auth password_file {auth.password_file}: "
-            f"{error.strerror or error}"
+            f"cannot read zenoh auth password_file {auth.password_file}: {error.strerror or error}"
         ) from error
     if not lines or not lines[0]:
         raise ConfigError(f"zenoh auth password_file {auth.password_file} is empty")
@@ -142,11 +142,11 @@ def router_config_document(settings: ZenohSettings) -> str:
     """These settings as a Zenoh config file (JSON, which is JSON5): the nested form of
     zenoh_entries, for a router run from the official image (`zenohd --config`). Secrets stay
     out: a password is written as the path of its file only when given as password_file."""
-    document: dict[str, object] = {}
+    document: dict[str, Any] = {}
     for path, value in zenoh_entries(settings).items():
         *parents, leaf = path.split("/")
         node = document
         for parent in parents:
-            node = node.setdefault(parent, {})  # type: ignore[assignment]
-        node[leaf] = value  # type: ignore[index]
+            node = node.setdefault(parent, {})
+        node[leaf] = value
     return json.dumps(document, indent=2)

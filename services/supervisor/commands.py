@@ -1,4 +1,5 @@
-"""`fleetsight run | up | demo | clocks | healthcheck | schema | config check | config zenoh-router`."""
+"""`fleetsight run | up | demo | clocks | healthcheck | schema | config check | config
+zenoh-router`."""
 
 from __future__ import annotations
 

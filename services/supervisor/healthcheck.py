@@ -13,8 +13,14 @@ import argparse
 import threading
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from fleetsight.common.errors import FleetSightError
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from fleetsight.settings import FleetSightSettings
 
 
 @dataclass(frozen=True)
@@ -37,7 +43,7 @@ def target_of(cmdline: list[str]) -> Target:
     instance = known.instance or (known.camera if known.service == "camera" else None)
     if instance is None:
         raise FleetSightError(
-            f"{known.service} runs without --instance (its name is host-pid): nothing to check by name"
+            f"{known.service} runs without --instance (its name is host-pid): no name to check"
         )
     return Target(known.service, instance, known.config)
 
@@ -65,7 +71,7 @@ def check(target: Target, timeout_s: float) -> str | None:
     seen: list[ServiceStatus] = []
     running = threading.Event()
 
-    def on_status(sample) -> None:  # type: ignore[no-untyped-def]
+    def on_status(sample: zenoh.Sample) -> None:
         status = ServiceStatus.model_validate_json(sample.payload.to_bytes())
         seen.append(status)
         if status.state == "running":
@@ -80,7 +86,7 @@ def check(target: Target, timeout_s: float) -> str | None:
     return f"{target.service} {target.instance} is {seen[-1].state}: {seen[-1].detail}"
 
 
-def _local(settings) -> str:  # type: ignore[no-untyped-def]
+def _local(settings: FleetSightSettings) -> str:
     """The router's own first listen endpoint, dialled on this machine."""
     endpoint = settings.router.listen[0]
     protocol, _, address = endpoint.partition("/")

@@ -40,7 +40,16 @@ class ServiceProcesses:
         name = name or service
         log = self.folder / f"{name}.log"
         process = subprocess.Popen(
-            [sys.executable, "-m", "fleetsight.cli", "run", service, "--config", self.config, *args],
+            [
+                sys.executable,
+                "-m",
+                "fleetsight.cli",
+                "run",
+                service,
+                "--config",
+                self.config,
+                *args,
+            ],
             cwd=self.folder,
             stdout=log.open("wb"),
             stderr=subprocess.STDOUT,
@@ -53,7 +62,9 @@ class ServiceProcesses:
             assert process.poll() is None, f"{name} exited:\n{self.logs()}"
 
     def logs(self) -> str:
-        return "\n".join(f"--- {n}\n{log.read_text(errors='replace')[-3000:]}" for n, _, log in self.running)
+        return "\n".join(
+            f"--- {n}\n{log.read_text(errors='replace')[-3000:]}" for n, _, log in self.running
+        )
 
     def close(self) -> None:
         for _, process, _ in reversed(self.running):

@@ -61,10 +61,20 @@ def test_services_on_two_peered_routers_form_one_pipeline(tmp_path):
         processes.start("detector", "--instance", "detector", env=on_a)
         processes.start("camera", "--camera", "cam0", env=on_a)
         url = f"http://127.0.0.1:{http}"
-        wait_until(lambda: _tracks_by_camera(url).get("cam0"), 60, "cam0 tracks on B", processes.logs)
+        wait_until(
+            lambda: _tracks_by_camera(url).get("cam0"), 60, "cam0 tracks on B", processes.logs
+        )
         # From host B, the clock of every instance on A and B: one network for pings too.
         clocks = subprocess.run(
-            [sys.executable, "-m", "fleetsight.cli", "clocks", "--config", "fleetsight.yaml", "--json"],
+            [
+                sys.executable,
+                "-m",
+                "fleetsight.cli",
+                "clocks",
+                "--config",
+                "fleetsight.yaml",
+                "--json",
+            ],
             cwd=tmp_path,
             env=dict(clean_environment(), **on_b),
             capture_output=True,

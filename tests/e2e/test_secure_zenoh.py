@@ -11,6 +11,7 @@ import time
 
 import pytest
 import yaml
+from service_processes import ServiceProcesses, synthetic_frame, wait_until
 from support import REPO, SIMPLE_PIPELINE, RunningSystem, descendants, free_port
 
 from fleetsight.common.errors import TransportError
@@ -18,7 +19,6 @@ from fleetsight.common.settings import ZenohSettings
 from fleetsight.common.zenoh_session import open_session
 from fleetsight.proto import keys
 from fleetsight.proto.messages import ServiceStatus
-from service_processes import ServiceProcesses, synthetic_frame, wait_until
 
 pytestmark = [
     pytest.mark.timeout(120),
@@ -60,7 +60,10 @@ def client(folder, port, user=None, ca=True, **extra) -> ZenohSettings:
         **extra,
     }
     if user:
-        settings["auth"] = {"user": user, "password_file": str(folder / f"certs/test/{user}.password")}
+        settings["auth"] = {
+            "user": user,
+            "password_file": str(folder / f"certs/test/{user}.password"),
+        }
     return ZenohSettings.model_validate(settings)
 
 

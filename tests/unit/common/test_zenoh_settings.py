@@ -20,13 +20,23 @@ def test_tls_auth_and_acl_land_on_zenoh_s_own_config_paths(tmp_path):
     settings = ZenohSettings.model_validate(
         {
             "connect": ["tls/127.0.0.1:7447"],
-            "tls": {"root_ca_certificate": "ca.pem", "certificate": "c.pem", "private_key": "c.key",
-                    "mtls": True},
+            "tls": {
+                "root_ca_certificate": "ca.pem",
+                "certificate": "c.pem",
+                "private_key": "c.key",
+                "mtls": True,
+            },
             "auth": {"user": "camera", "password_file": str(secret)},
             "access_control": {
                 "enabled": True,
-                "rules": [{"id": "r", "messages": ["put"], "permission": "allow",
-                           "key_exprs": ["fleetsight/*/frame"]}],
+                "rules": [
+                    {
+                        "id": "r",
+                        "messages": ["put"],
+                        "permission": "allow",
+                        "key_exprs": ["fleetsight/*/frame"],
+                    }
+                ],
                 "subjects": [{"id": "s", "usernames": ["camera"]}],
                 "policies": [{"id": "p", "rules": ["r"], "subjects": ["s"]}],
             },
@@ -45,8 +55,12 @@ def test_tls_auth_and_acl_land_on_zenoh_s_own_config_paths(tmp_path):
 
 def test_defaults_leave_zenoh_s_security_untouched():
     entries = zenoh_entries(ZenohSettings())
-    assert set(entries) == {"mode", "connect/endpoints", "listen/endpoints",
-                            "scouting/multicast/enabled"}
+    assert set(entries) == {
+        "mode",
+        "connect/endpoints",
+        "listen/endpoints",
+        "scouting/multicast/enabled",
+    }
 
 
 @pytest.mark.parametrize(
@@ -65,8 +79,12 @@ def test_credentials_that_cannot_work_are_refused(auth, reason):
 def test_a_policy_naming_an_unknown_rule_is_refused():
     with pytest.raises(ValidationError, match="unknown ids: nope"):
         ZenohSettings.model_validate(
-            {"access_control": {"subjects": [{"id": "s"}],
-                                "policies": [{"id": "p", "rules": ["nope"], "subjects": ["s"]}]}}
+            {
+                "access_control": {
+                    "subjects": [{"id": "s"}],
+                    "policies": [{"id": "p", "rules": ["nope"], "subjects": ["s"]}],
+                }
+            }
         )
 
 
@@ -85,8 +103,10 @@ def test_the_password_never_shows_in_dumps():
 
 def test_each_service_gets_its_own_identity_from_one_config():
     settings = ZenohSettings.model_validate(
-        {"auth": {"user": "{service}", "password_file": "certs/{service}.password"},
-         "tls": {"certificate": "certs/{service}.pem", "private_key": "certs/{service}.key"}}
+        {
+            "auth": {"user": "{service}", "password_file": "certs/{service}.password"},
+            "tls": {"certificate": "certs/{service}.pem", "private_key": "certs/{service}.key"},
+        }
     )
     detector = settings.for_service("detector")
     assert detector.auth.user == "detector"
