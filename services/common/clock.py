@@ -13,6 +13,7 @@ does not correct: chrony or PTP keep the clocks together (README, 'Several hosts
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -78,3 +79,37 @@ def measure_offsets(
             if known is None or offset.rtt_ms < known.rtt_ms:
                 best[(service, instance)] = offset
     return [best[k] for k in sorted(best)]
+
+
+class ClockWatch:
+    """Measures every instance's offset every ``period_s`` on a thread of its own; ``latest``
+    is the last measurement (and when it was taken), for /v1/health."""
+
+    def __init__(self, session: zenoh.Session, period_s: float = 10.0, pings: int = 3) -> None:
+        self._session, self._period_s, self._pings = session, period_s, pings
+        self._latest: tuple[int, list[ClockOffset]] | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="clock-watch", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5)
+
+    @property
+    def latest(self) -> tuple[int, list[ClockOffset]] | None:
+        """(wall clock of the measurement in ns, the offsets); None before the first one."""
+        return self._latest
+
+    def _loop(self) -> None:
+        wait_s = 1.0  # soon after start (while services come up), then every period_s
+        while not self._stop.wait(wait_s):
+            try:
+                offsets = measure_offsets(self._session, pings=self._pings, timeout_s=1.0)
+            except zenoh.ZError:  # the session closing under us: the watch ends with it
+                return
+            self._latest = (time.time_ns(), offsets)
+            wait_s = min(2 * wait_s, self._period_s)

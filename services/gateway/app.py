@@ -72,6 +72,7 @@ def create_app(
         classes=RobotClasses(configured_classes(settings)),
         counters=counters,
         health=HealthSources.from_settings(settings, supervisor_report),
+        clocks=bridge.clocks if bridge else None,
     )
     install_error_handlers(app)
     app.add_middleware(FailuresAsJson, failures=RequestFailures(counters))

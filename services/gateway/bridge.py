@@ -10,6 +10,7 @@ from typing import Protocol
 
 import zenoh
 
+from fleetsight.common.clock import ClockWatch
 from fleetsight.common.codec import decode_message
 from fleetsight.common.errors import InvalidMessage
 from fleetsight.common.runtime import InboundSample, ServiceRuntime
@@ -38,6 +39,8 @@ class ZenohBridge:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._worker: threading.Thread | None = None
         self._liveliness: _Declared | None = None
+        # Every instance's clock offset from this host's, for /v1/health (common.clock).
+        self.clocks = ClockWatch(runtime.session)
 
     def start(self, loop: asyncio.AbstractEventLoop) -> None:
         self._loop = loop
@@ -51,8 +54,10 @@ class ZenohBridge:
             target=self.runtime.run_worker, args=(self.handle,), name="gateway-bridge", daemon=True
         )
         self._worker.start()
+        self.clocks.start()
 
     def stop(self) -> None:
+        self.clocks.stop()
         if self._liveliness is not None:
             self._liveliness.undeclare()
         self.runtime.close()

@@ -8,6 +8,7 @@ from typing import Annotated
 from fastapi import Query, Request
 from starlette.requests import HTTPConnection
 
+from fleetsight.common.clock import ClockWatch
 from fleetsight.common.runtime import StatusCounters
 
 from .classes import RobotClasses
@@ -33,6 +34,8 @@ class GatewayContext:
     """The gateway's status counters (its ServiceStatus with a bridge); errors counts the
     requests and WebSockets that failed inside the gateway."""
     health: HealthSources = HealthSources()
+    clocks: ClockWatch | None = None
+    """Clock offsets of every instance (with a bridge)."""
 
 
 def gateway_context(connection: HTTPConnection) -> GatewayContext:
@@ -68,6 +71,10 @@ def class_filter(
 
 def health_sources(request: Request) -> HealthSources:
     return gateway_context(request).health
+
+
+def clock_watch(request: Request) -> ClockWatch | None:
+    return gateway_context(request).clocks
 
 
 def client_convention(

@@ -22,9 +22,8 @@ log = logging.getLogger("fleetsight.gateway")
 
 def serve(settings: FleetSightSettings, *, instance: str) -> int:
     """Serve until SIGINT/SIGTERM (uvicorn handles both); the process exit code."""
-    with open_session(
-        settings.zenoh.for_service("gateway")
-    ) as session:  # closed on the way out, whatever happens
+    zenoh_settings = settings.zenoh.for_service("gateway")
+    with open_session(zenoh_settings) as session:  # closed on the way out, whatever happens
         server = build_server(settings, session, instance)
         log.info("gateway listening on http://%s:%d", settings.gateway.host, settings.gateway.port)
         server.run()

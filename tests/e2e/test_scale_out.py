@@ -84,6 +84,13 @@ def test_services_on_two_peered_routers_form_one_pipeline(tmp_path):
         answered = {json.loads(line)["service"] for line in clocks.stdout.splitlines()}
         assert {"camera", "detector", "pose", "gateway"} <= answered, clocks.stdout + clocks.stderr
         assert clocks.returncode == 0, clocks.stdout  # one machine: no offset beyond 5 ms
+
+        def health_clocks() -> set[str]:
+            clocks = httpx.get(f"{url}/v1/health", timeout=2).json()["clocks"]
+            return {o["service"] for o in clocks["offsets"]} if clocks else set()
+
+        # The gateway's /v1/health: the same offsets, measured from B.
+        wait_until(lambda: {"camera", "detector"} <= health_clocks(), 20, "clocks in /v1/health")
     finally:
         processes.close()
 
