@@ -40,7 +40,17 @@ def register(registry: CommandRegistry) -> None:
     clocks.add_argument("--pings", type=int, default=5, help="pings per instance (best kept)")
     clocks.add_argument("--json", action="store_true", help="one JSON object per instance")
     clocks.add_argument(
-        "--max-offset-ms", type=float, default=5.0, help="exit 1 if any offset is larger"
+        "--as",
+        dest="identity",
+        default="gateway",
+        help="the service whose Zenoh identity to use where `{service}` names the credentials "
+        "(default gateway: the policy lets it read every instance's housekeeping)",
+    )
+    clocks.add_argument(
+        "--max-offset-ms",
+        type=float,
+        default=5.0,
+        help="exit 1 if an offset is larger for certain (beyond half its round trip)",
     )
     clocks.set_defaults(handler=_clocks)
 
@@ -146,12 +156,14 @@ def _clocks(arguments: argparse.Namespace) -> int:
     from fleetsight.common.zenoh_session import open_session
 
     settings = load(arguments.config)
-    with open_session(settings.zenoh.for_service("clocks")) as session:
+    with open_session(settings.zenoh.for_service(arguments.identity)) as session:
         offsets = measure_offsets(session, pings=arguments.pings)
     if not offsets:
         print("no FleetSight instance answered a clock ping")
         return 1
-    worst = max(abs(o.offset_ms) for o in offsets)
+    # Beyond the limit for certain: the offset less its uncertainty (half the round trip), so a
+    # busy machine's slow pings do not read as a clock error.
+    worst = max(abs(o.offset_ms) - o.rtt_ms / 2 for o in offsets)
     for offset in offsets:
         if arguments.json:
             print(json.dumps(dataclasses.asdict(offset)))
@@ -162,7 +174,7 @@ def _clocks(arguments: argparse.Namespace) -> int:
             )
     if worst > arguments.max_offset_ms:
         print(
-            f"clocks disagree by up to {worst:.1f} ms (> {arguments.max_offset_ms} ms): capture "
+            f"clocks disagree by at least {worst:.1f} ms (> {arguments.max_offset_ms} ms): capture "
             "stamps from these hosts do not compare; synchronise them (README, 'Several hosts')"
         )
         return 1
