@@ -1,4 +1,5 @@
-"""`fleetsight run | up | demo | schema | config check`."""
+"""`fleetsight run | up | demo | clocks | healthcheck | schema | config check | config
+zenoh-router`."""
 
 from __future__ import annotations
 
@@ -31,6 +32,37 @@ def register(registry: CommandRegistry) -> None:
     demo = registry.command("demo", help="`up` with the built-in demo config; prints the URL")
     demo.set_defaults(handler=_demo)
 
+    clocks = registry.command(
+        "clocks",
+        help="measure every running instance's clock offset from this host's (Zenoh ping)",
+    )
+    clocks.add_argument("--config", help="YAML/TOML system config: how to join the network")
+    clocks.add_argument("--pings", type=int, default=5, help="pings per instance (best kept)")
+    clocks.add_argument("--json", action="store_true", help="one JSON object per instance")
+    clocks.add_argument(
+        "--as",
+        dest="identity",
+        default="gateway",
+        help="the service whose Zenoh identity to use where `{service}` names the credentials "
+        "(default gateway: the policy lets it read every instance's housekeeping)",
+    )
+    clocks.add_argument(
+        "--max-offset-ms",
+        type=float,
+        default=5.0,
+        help="exit 1 if an offset is larger for certain (beyond half its round trip)",
+    )
+    clocks.set_defaults(handler=_clocks)
+
+    health = registry.command(
+        "healthcheck",
+        help="exit 0 when the `fleetsight run` process PID runs (its own status over Zenoh): "
+        "the containers' healthcheck",
+    )
+    health.add_argument("--pid", type=int, default=1, help="the process (default 1: a container)")
+    health.add_argument("--timeout-s", type=float, default=5.0)
+    health.set_defaults(handler=_healthcheck)
+
     schema = registry.command("schema", help="write the JSON Schemas of every message")
     schema.add_argument("--out", type=Path, help="directory (default: proto/schema)")
     schema.add_argument("--check", action="store_true", help="fail if the files are stale")
@@ -44,6 +76,15 @@ def register(registry: CommandRegistry) -> None:
     )
     check.add_argument("file", help="YAML, TOML or JSON system config")
     check.set_defaults(handler=_config_check)
+
+    router = registry.noun(
+        "config",
+        "zenoh-router",
+        help="print the Zenoh router config (JSON5) of a system config's `router` section: what "
+        "the eclipse/zenoh image runs under docker-compose",
+    )
+    router.add_argument("file", help="YAML, TOML or JSON system config")
+    router.set_defaults(handler=_config_zenoh_router)
 
 
 def load(config: str | None) -> FleetSightSettings:
@@ -97,6 +138,56 @@ def _config_check(arguments: argparse.Namespace) -> int:
 
     print(check_config(arguments.file))
     return 0
+
+
+def _config_zenoh_router(arguments: argparse.Namespace) -> int:
+    from fleetsight.common.zenoh_session import router_config_document
+
+    settings = load(arguments.file)
+    print(router_config_document(settings.router.zenoh_settings(settings.zenoh)))
+    return 0
+
+
+def _clocks(arguments: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+
+    from fleetsight.common.clock import measure_offsets
+    from fleetsight.common.zenoh_session import open_session
+
+    settings = load(arguments.config)
+    with open_session(settings.zenoh.for_service(arguments.identity)) as session:
+        offsets = measure_offsets(session, pings=arguments.pings)
+    if not offsets:
+        print("no FleetSight instance answered a clock ping")
+        return 1
+    # Beyond the limit for certain: the offset less its uncertainty (half the round trip), so a
+    # busy machine's slow pings do not read as a clock error.
+    worst = max(abs(o.offset_ms) - o.rtt_ms / 2 for o in offsets)
+    for offset in offsets:
+        if arguments.json:
+            print(json.dumps(dataclasses.asdict(offset)))
+        else:
+            print(
+                f"{offset.service:<9} {offset.instance:<16} offset {offset.offset_ms:+9.2f} ms "
+                f"(± {offset.rtt_ms / 2:.2f} ms)"
+            )
+    if worst > arguments.max_offset_ms:
+        print(
+            f"clocks disagree by at least {worst:.1f} ms (> {arguments.max_offset_ms} ms): capture "
+            "stamps from these hosts do not compare; synchronise them (README, 'Several hosts')"
+        )
+        return 1
+    return 0
+
+
+def _healthcheck(arguments: argparse.Namespace) -> int:
+    from .healthcheck import check, read_cmdline, target_of
+
+    target = target_of(read_cmdline(arguments.pid))
+    problem = check(target, arguments.timeout_s)
+    print(problem or f"{target.service} {target.instance} is running")
+    return 1 if problem else 0
 
 
 def _schema(arguments: argparse.Namespace) -> int:
