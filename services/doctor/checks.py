@@ -11,6 +11,8 @@ Every finding names its check, what it is about, and why, in one line a person c
 * ``data_age``: its last output was older than ``max_age_ms`` when published;
 * ``clock_skew``: its host's clock differs from this host's by more than ``max_skew_ms`` (status
   time against local receive time, the median over the window; transport delay included);
+* ``exposure``: the config's router (or this client's own session) listens beyond loopback
+  with no authentication (common.zenoh_session.exposure_warning says which endpoints);
 * ``calibration``: a camera's calibration (``created``, else the file's modification time for
   ``pose.calibration_dir``) is older than ``max_calibration_age_days``.
 """
@@ -191,6 +193,21 @@ def calibration_findings(settings: FleetSightSettings, thresholds: Thresholds) -
                     "): recalibrate (`fleetsight calibrate`)",
                 )
             )
+    return findings
+
+
+def exposure_findings(settings: FleetSightSettings) -> list[Finding]:
+    """The router `fleetsight up` starts, and the services' own sessions, open to anyone."""
+    from fleetsight.common.zenoh_session import exposure_warning
+
+    sessions = {"zenoh": settings.zenoh}
+    if settings.router.enabled:
+        sessions["router"] = settings.router.zenoh_settings(settings.zenoh)
+    findings = []
+    for subject, zenoh_settings in sessions.items():
+        warning = exposure_warning(zenoh_settings)
+        if warning:
+            findings.append(Finding("exposure", subject, warning))
     return findings
 
 

@@ -13,6 +13,7 @@ from .checks import (
     Thresholds,
     as_json,
     calibration_findings,
+    exposure_findings,
     router_findings,
     service_findings,
     service_rows,
@@ -50,6 +51,7 @@ def examine(
                     )
                 )
     problems += calibration_findings(settings, thresholds)
+    problems += exposure_findings(settings)
     return {
         "ok": not problems,
         "router": [asdict(check) for check in checks],

@@ -89,3 +89,13 @@ def test_endpoint_probe_reasons():
     assert check_endpoint("tcp/localhost").error == "not host:port"
     assert check_endpoint("udp/127.0.0.1:7447").reachable is None
     assert "not resolved" in check_endpoint("tcp/no-such-host.invalid:7447").error
+
+
+def test_a_router_open_to_anyone_beyond_loopback_is_a_problem():
+    from fleetsight.doctor.checks import exposure_findings
+
+    open_router = FleetSightSettings.model_validate({"router": {"listen": ["tcp/0.0.0.0:7447"]}})
+    [finding] = exposure_findings(open_router)
+    assert (finding.check, finding.subject) == ("exposure", "router")
+    assert "INSECURE" in finding.message and "0.0.0.0:7447" in finding.message
+    assert exposure_findings(FleetSightSettings()) == []
