@@ -26,7 +26,9 @@ from .dependencies import GatewayContext
 from .docs import install_offline_docs
 from .errors import FailuresAsJson, RequestFailures, install_error_handlers
 from .health import HealthSources
-from .routers import health, poses, streams, tracks
+from .metrics import GatewayMetrics
+from .registry_store import RegistryStore
+from .routers import cameras, health, metrics, poses, robots, streams, tracks
 from .state import LiveState
 from .streams import StreamHub
 
@@ -41,16 +43,22 @@ def create_app(
     bridge: ZenohBridge | None = None,
     supervisor_report: Path | None = None,
 ) -> FastAPI:
-    state = state or LiveState()
+    live = bridge.state if bridge else (state or LiveState())
     hub = hub or (bridge.hub if bridge else StreamHub())
+    gauges = hub.metrics or GatewayMetrics()
+    hub.metrics = gauges
+    live.observe = gauges.observe
+    gauges.watch(live, settings.gateway.stale_camera_s)
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
         if bridge is not None:
             bridge.start(asyncio.get_running_loop())
+        watcher = asyncio.create_task(_watch_stale(hub, settings.gateway.stale_camera_s))
         try:
             yield
         finally:
+            watcher.cancel()
             if bridge is not None:
                 bridge.stop()
 
@@ -67,16 +75,19 @@ def create_app(
     counters = bridge.runtime.counters if bridge else StatusCounters()
     app.state.gateway = GatewayContext(
         settings=settings.gateway,
-        live=bridge.state if bridge else state,
+        live=live,
         hub=hub,
         classes=RobotClasses(configured_classes(settings)),
         counters=counters,
         health=HealthSources.from_settings(settings, supervisor_report),
+        system=settings,
+        metrics=gauges,
+        registry=RegistryStore(settings.pose.registry_file),
     )
     install_error_handlers(app)
     app.add_middleware(FailuresAsJson, failures=RequestFailures(counters))
     install_offline_docs(app)
-    for module in (health, tracks, poses, streams):
+    for module in (health, cameras, tracks, poses, robots, streams, metrics):
         app.include_router(module.router)
 
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
@@ -86,3 +97,11 @@ def create_app(
         return FileResponse(STATIC_DIR / "index.html")
 
     return app
+
+
+async def _watch_stale(hub: StreamHub, stale_after_s: float) -> None:
+    """Tell WebSocket clients when a camera falls silent (StreamHub.check_stale), checking a few
+    times per timeout."""
+    while True:
+        await asyncio.sleep(min(0.25, stale_after_s / 4))
+        hub.check_stale(stale_after_s)

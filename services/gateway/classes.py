@@ -13,28 +13,36 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from typing import TYPE_CHECKING
+
 from fleetsight.settings import FleetSightSettings
 
 from .errors import BadParameter
 
+if TYPE_CHECKING:
+    from fleetsight.robots.registry import RobotRegistry
 
-def configured_classes(settings: FleetSightSettings) -> dict[int, str] | None:
-    """class id -> name the configured detector publishes; None when only its model file knows."""
+
+def configured_classes(
+    settings: FleetSightSettings, registry: RobotRegistry | None = None
+) -> dict[int, str] | None:
+    """class id -> name the configured detector publishes; None when only its model file knows.
+    ``registry``: the packaged one (what our model files were trained on) when None."""
     model = settings.detector.model
     if model.type == "colour_blob":
         return {model.class_id: model.class_name}
     if model.backend == "ultralytics_onnx":
         return None
-    return registry_classes()
+    return registry_classes(registry)
 
 
-def registry_classes() -> dict[int, str]:
+def registry_classes(registry: RobotRegistry | None = None) -> dict[int, str]:
     """The robot registry's class ids and names (fleetsight.robots.registry: pydantic models and
     their YAML file; the gateway contract lets the gateway read the registry and nothing else of
     the robots package)."""
     from fleetsight.robots.registry import load_registry
 
-    return {robot.class_id: robot.name for robot in load_registry().robot_types}
+    return {robot.class_id: robot.name for robot in (registry or load_registry()).robot_types}
 
 
 class RobotClasses:

@@ -2,17 +2,20 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Annotated
 
 from fastapi import Query, Request
 from starlette.requests import HTTPConnection
 
 from fleetsight.common.runtime import StatusCounters
+from fleetsight.settings import FleetSightSettings
 
 from .classes import RobotClasses
 from .conventions import FRAMES, QUATERNION_ORDERS, UNITS, Convention
 from .health import HealthSources
+from .metrics import GatewayMetrics
+from .registry_store import RegistryStore
 from .params import describe_choices, parse_class, parse_convention
 from .settings import GatewaySettings
 from .state import LiveState
@@ -33,6 +36,10 @@ class GatewayContext:
     """The gateway's status counters (its ServiceStatus with a bridge); errors counts the
     requests and WebSockets that failed inside the gateway."""
     health: HealthSources = HealthSources()
+    system: FleetSightSettings | None = None
+    """The whole config (cameras, robot registry file); None only in tests that need neither."""
+    metrics: GatewayMetrics = field(default_factory=GatewayMetrics)
+    registry: RegistryStore = field(default_factory=lambda: RegistryStore(None))
 
 
 def gateway_context(connection: HTTPConnection) -> GatewayContext:
@@ -64,6 +71,17 @@ def class_filter(
     """The ``class`` query parameter, checked against the known robot classes (classes.py)."""
     context = gateway_context(request)
     return context.classes.check(parse_class(class_), context.live.classes_seen())
+
+
+def gateway_metrics(request: Request) -> GatewayMetrics:
+    return gateway_context(request).metrics
+
+
+def system_settings(request: Request) -> FleetSightSettings:
+    system = gateway_context(request).system
+    if system is None:
+        raise TypeError("the gateway app was built without the system settings")
+    return system
 
 
 def health_sources(request: Request) -> HealthSources:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 from typing import TypeVar
 
-from fleetsight.proto.messages import CAMERA_ID_PATTERN, Track
+from fleetsight.proto.messages import CAMERA_ID_PATTERN, Pose, Track
 
 from .conventions import FRAMES, QUATERNION_ORDERS, UNITS, Convention
 from .errors import BadParameter
@@ -35,6 +35,27 @@ def parse_ids(value: str | None, name: str = "id") -> frozenset[int] | None:
             raise BadParameter(name, f"{part!r} is not a non-negative integer track id")
         ids.add(int(part))
     return frozenset(ids)
+
+
+ITEM_FIELDS = {
+    # The keys a track or a pose has on the wire; the rotation's key follows the quaternion order.
+    "tracks": frozenset(Track.model_fields),
+    "poses": frozenset(Pose.model_fields),
+}
+
+
+def parse_fields(value: str | None, kind: str) -> frozenset[str] | None:
+    """'track_id,pose' -> the keys of each track (or pose) a stream client wants; None: all."""
+    if value is None or value == "":
+        return None
+    known = ITEM_FIELDS[kind]
+    wanted = {part.strip() for part in value.split(",")}
+    unknown = sorted(wanted - known)
+    if unknown:
+        raise BadParameter(
+            "fields", f"{unknown[0]!r} is not a field of a {kind[:-1]}; fields: {', '.join(sorted(known))}"
+        )
+    return frozenset(wanted)
 
 
 def parse_class(value: str | None) -> int | str | None:

@@ -14,6 +14,7 @@ from fleetsight.settings import FleetSightSettings
 
 from .app import create_app
 from .bridge import SERVICE, ZenohBridge
+from .history import TrackHistory
 from .state import LiveState
 from .streams import StreamHub
 
@@ -34,7 +35,9 @@ def build_server(
 ) -> uvicorn.Server:
     """The app, its Zenoh bridge on ``session``, and the uvicorn server for them (not started)."""
     runtime = ServiceRuntime(session, SERVICE, instance, status_period_s=settings.status_period_s)
-    bridge = ZenohBridge(runtime, LiveState(), StreamHub())
+    gateway = settings.gateway
+    history = TrackHistory(gateway.history_s, gateway.history_max_samples)
+    bridge = ZenohBridge(runtime, LiveState(history), StreamHub())
     config = uvicorn.Config(
         create_app(settings, bridge=bridge, supervisor_report=report_path_from_environment()),
         host=settings.gateway.host,

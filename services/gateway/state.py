@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from fleetsight.proto.messages import PoseSet, ServiceStatus, TrackSet
+
+from .history import TrackHistory
 
 MAX_CLASSES_SEEN = 256
 
@@ -25,9 +27,29 @@ class InstanceHealth:
     status_age_s: float | None
 
 
+@dataclass(frozen=True)
+class Freshness:
+    """How recent a camera's newest data is: ``age_ms`` from its capture time, ``silent_s``
+    since the gateway last received anything for it (what makes it stale)."""
+
+    capture_ns: int
+    age_ms: float
+    silent_s: float
+    stale: bool
+
+
 class LiveState:
-    def __init__(self) -> None:
+    def __init__(
+        self,
+        history: TrackHistory | None = None,
+        observe: Callable[[str, TrackSet | PoseSet, int], None] | None = None,
+    ) -> None:
+        """observe(topic, message, receipt time ns): called for every message put (metrics)."""
+        self.history = history or TrackHistory()
+        self.observe = observe
         self._lock = threading.Lock()
+        self._received: dict[str, tuple[int, float]] = {}
+        """camera id -> (newest capture_ns, monotonic receipt time) over tracks and poses."""
         self._tracks: dict[str, TrackSet] = {}
         self._poses: dict[str, PoseSet] = {}
         self._statuses: dict[tuple[str, str], tuple[ServiceStatus, float]] = {}
@@ -40,11 +62,43 @@ class LiveState:
         with self._lock:
             self._tracks[tracks.camera_id] = tracks
             self._see_classes((t.class_id, t.class_name) for t in tracks.tracks)
+            self._receive(tracks.camera_id, tracks.capture_ns)
+        now_ns = time.time_ns()
+        self.history.put(tracks, now_ns)
+        if self.observe is not None:
+            self.observe("tracks", tracks, now_ns)
 
     def put_poses(self, poses: PoseSet) -> None:
         with self._lock:
             self._poses[poses.camera_id] = poses
             self._see_classes((p.class_id, p.class_name) for p in poses.poses)
+            self._receive(poses.camera_id, poses.capture_ns)
+        if self.observe is not None:
+            self.observe("poses", poses, time.time_ns())
+
+    def _receive(self, camera_id: str, capture_ns: int) -> None:
+        newest = max(capture_ns, self._received.get(camera_id, (0, 0.0))[0])
+        self._received[camera_id] = (newest, time.monotonic())
+
+    def latest_capture_ns(self) -> dict[str, int]:
+        with self._lock:
+            return {camera: capture for camera, (capture, _) in self._received.items()}
+
+    def freshness(self, stale_after_s: float) -> dict[str, Freshness]:
+        """Every camera that sent tracks or poses: its newest capture's age and whether it has
+        been silent for longer than ``stale_after_s``."""
+        now_ns, now = time.time_ns(), time.monotonic()
+        with self._lock:
+            received = dict(self._received)
+        return {
+            camera: Freshness(
+                capture_ns=capture,
+                age_ms=(now_ns - capture) / 1e6,
+                silent_s=now - at,
+                stale=now - at > stale_after_s,
+            )
+            for camera, (capture, at) in received.items()
+        }
 
     def put_status(self, status: ServiceStatus) -> None:
         with self._lock:

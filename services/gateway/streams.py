@@ -2,6 +2,9 @@
 
 A slow client never slows the gateway or another client: while it is busy, a newer message for the
 same camera replaces the pending one, and the next message it receives says how many it lost.
+Every message states its ``age_ms`` (send time - capture time) and ``stale`` (older than the
+stale_camera_s bound); a camera that falls silent for that long gets one ``{"type": "stale"}``
+notice (``StreamHub.check_stale``), and one ``{"type": "live"}`` when it speaks again.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from typing import Any, Literal
 from fleetsight.proto.messages import PoseSet, TrackSet
 
 from .conventions import Convention
+from .metrics import GatewayMetrics
 from .params import class_matches, track_matches
 
 StreamKind = Literal["tracks", "poses"]
@@ -56,7 +60,13 @@ class StreamClient:
     filter: StreamFilter
     min_interval_s: float
     convention: Convention = field(default_factory=Convention)
+    fields: frozenset[str] | None = None
+    """Keys of each track or pose to send (None: all of them)."""
+    stale_after_s: float = 2.0
+    metrics: GatewayMetrics | None = None
     pending: OrderedDict[str, Message] = field(default_factory=OrderedDict)
+    notices: list[dict[str, Any]] = field(default_factory=list)
+    """Stale and live notices, sent before any data (at most one per camera change)."""
     dropped_since_sent: int = 0
     dropped_total: int = 0
     sent: int = 0
@@ -70,48 +80,109 @@ class StreamClient:
         if narrowed.camera_id in self.pending:
             self.dropped_since_sent += 1
             self.dropped_total += 1
+            if self.metrics is not None:
+                self.metrics.ws_dropped.labels(self.kind).inc()
         self.pending[narrowed.camera_id] = narrowed
         self.pending.move_to_end(narrowed.camera_id)
         self.wake.set()
 
     async def next_envelope(self) -> dict[str, Any]:
         """Wait for a message and the client's rate limit; the JSON-ready envelope to send."""
-        while not self.pending:
+        while not self.pending and not self.notices:
             self.wake.clear()
             await self.wake.wait()
+        if self.notices:
+            return self.notices.pop(0)
         wait_s = self.last_sent_monotonic + self.min_interval_s - time.monotonic()
         if wait_s > 0:
             await asyncio.sleep(wait_s)
+        if not self.pending:  # only a notice came in while waiting
+            return self.notices.pop(0)
         _, message = self.pending.popitem(last=False)
+        data = self.convention.apply(message.model_dump(mode="json", by_alias=True))
+        if self.fields is not None:
+            items = "tracks" if self.kind == "tracks" else "poses"
+            data[items] = [{k: v for k, v in item.items() if k in self.fields} for item in data[items]]
+        age_s = max(0, time.time_ns() - message.capture_ns) / 1e9
         envelope = {
             "type": self.kind,
             "dropped": self.dropped_since_sent,
             "dropped_total": self.dropped_total,
-            "data": self.convention.apply(message.model_dump(mode="json", by_alias=True)),
+            "age_ms": round(age_s * 1e3, 3),
+            "stale": age_s > self.stale_after_s,
+            "data": data,
         }
         self.dropped_since_sent = 0
         self.sent += 1
         self.last_sent_monotonic = time.monotonic()
+        if self.metrics is not None:
+            self.metrics.ws_sent.labels(self.kind).inc()
+            self.metrics.ws_send_age.labels(self.kind).observe(age_s)
         return envelope
+
+    def notify(self, notice: dict[str, Any]) -> None:
+        camera = notice.get("camera_id")
+        if self.filter.camera is not None and camera != self.filter.camera:
+            return
+        self.notices.append(notice)
+        self.wake.set()
 
 
 class StreamHub:
-    """Owned by the event loop; ``publish`` must run on it (the bridge uses
+    """Owned by the event loop; ``publish`` and ``check_stale`` must run on it (the bridge uses
     call_soon_threadsafe)."""
 
-    def __init__(self) -> None:
+    def __init__(self, metrics: GatewayMetrics | None = None) -> None:
         self._clients: set[StreamClient] = set()
+        self.metrics = metrics
+        self._last_heard: dict[tuple[StreamKind, str], tuple[float, int]] = {}
+        """(kind, camera) -> (monotonic receipt time, capture_ns) of its newest message."""
+        self._stale: set[tuple[StreamKind, str]] = set()
 
     def add(self, client: StreamClient) -> None:
         self._clients.add(client)
+        self._count_clients()
 
     def remove(self, client: StreamClient) -> None:
         self._clients.discard(client)
+        self._count_clients()
+
+    def _count_clients(self) -> None:
+        if self.metrics is not None:
+            for kind in ("tracks", "poses"):
+                count = sum(1 for c in self._clients if c.kind == kind)
+                self.metrics.ws_clients.labels(kind).set(count)
 
     def publish(self, kind: StreamKind, message: Message) -> None:
+        key = (kind, message.camera_id)
+        self._last_heard[key] = (time.monotonic(), message.capture_ns)
+        if key in self._stale:
+            self._stale.discard(key)
+            self._notify(kind, {"type": "live", "camera_id": message.camera_id})
         for client in self._clients:
             if client.kind == kind:
                 client.offer(message)
+
+    def check_stale(self, stale_after_s: float) -> None:
+        """Tell the clients of every camera silent for longer than ``stale_after_s`` (once)."""
+        now, now_ns = time.monotonic(), time.time_ns()
+        for key, (heard, capture_ns) in self._last_heard.items():
+            if key in self._stale or now - heard <= stale_after_s:
+                continue
+            self._stale.add(key)
+            kind, camera_id = key
+            notice = {
+                "type": "stale",
+                "camera_id": camera_id,
+                "silent_s": round(now - heard, 3),
+                "age_ms": round((now_ns - capture_ns) / 1e6, 3),
+            }
+            self._notify(kind, notice)
+
+    def _notify(self, kind: StreamKind, notice: dict[str, Any]) -> None:
+        for client in self._clients:
+            if client.kind == kind:
+                client.notify(notice)
 
     @property
     def client_count(self) -> int:

@@ -57,6 +57,11 @@ class PoseService:
             from .calibration.watcher import CalibrationDirectory
 
             self._directory = CalibrationDirectory(settings.calibration_dir)
+        self._registry = None
+        if settings.registry_file is not None:
+            from .registry_watcher import RegistryWatcher
+
+            self._registry = RegistryWatcher(settings.registry_file)
         # The planar solver for the synthetic box robots, else PnP-FT (imported only then).
         self._solver: PlanarSolvers | PnPFT
         if isinstance(settings.solver, PlanarSolverSettings):
@@ -124,6 +129,8 @@ class PoseService:
     ) -> Pose | PoseFailure:
         if isinstance(self._solver, PlanarSolvers):
             return self._solver.solve(index, detection, camera_id, calibration)
+        if self._registry is not None:  # an edited registry file applies from the next detection
+            self._solver.registry = self._registry.current()
         prior = (
             self._prior(detection, camera_id, calibration) if self.settings.track_priors else None
         )

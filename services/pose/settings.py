@@ -152,6 +152,11 @@ class PoseSettings(StrictModel):
         description="folder of <camera_id>.json calibration files, reloaded on change; "
         "overrides the config's calibrations",
     )
+    registry_file: str | None = Field(
+        None,
+        description="robot registry YAML/JSON file PnP-FT solves with, reloaded on change (the "
+        "gateway's PUT /v1/robots/{name} writes it); absent or unset: the packaged robots.yaml",
+    )
     track_priors: bool = Field(
         True,
         description="use each robot's last tracked pose as the prior of PnP-FT's consistency test",

@@ -1,9 +1,7 @@
-"""GET /v1/health and /v1/cameras: what runs against what should, and what each camera last
-delivered."""
+"""GET /v1/health: what runs against what should."""
 
 from __future__ import annotations
 
-import time
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends
@@ -27,30 +25,3 @@ def health(
     sources: Annotated[HealthSources, Depends(health_sources)],
 ) -> dict[str, Any]:
     return assess(state.health(), sources, settings.alive_timeout_s)
-
-
-@router.get("/cameras", summary="Cameras seen, with their latest frame and camera status")
-def cameras(state: Annotated[LiveState, Depends(live_state)]) -> dict[str, Any]:
-    now_ns = time.time_ns()
-    camera_status = {
-        row.status.camera_id: row.status
-        for row in state.health()
-        if row.status is not None and row.service == "camera"
-    }
-    tracks, poses = state.tracks(), state.poses()
-    rows = []
-    for camera_id in sorted(set(tracks) | set(poses) | set(camera_status)):
-        latest = tracks.get(camera_id) or poses.get(camera_id)
-        status = camera_status.get(camera_id)
-        rows.append(
-            {
-                "camera_id": camera_id,
-                "last_seq": latest.seq if latest else None,
-                "last_capture_ns": latest.capture_ns if latest else None,
-                "age_ms": (now_ns - latest.capture_ns) / 1e6 if latest else None,
-                "fps": status.fps if status else None,
-                "camera_state": status.state if status else None,
-                "tracks": len(tracks[camera_id].tracks) if camera_id in tracks else 0,
-            }
-        )
-    return {"cameras": rows}

@@ -1,12 +1,17 @@
 """WebSocket /v1/stream/tracks and /v1/stream/poses.
 
 Query parameters: camera, class (a known class id or name), ids (tracks only, comma separated),
-max_rate_hz, and the coordinate convention (frame, quaternion, units: see conventions.py). Each
-message is ``{"type": "tracks"|"poses", "dropped": n, "dropped_total": n, "data": <the set>}``,
-where ``dropped`` counts messages replaced by newer ones for this client since the previous one.
-A bad parameter gets one ``{"type": "error", ...}`` message and close code 1008; a failure inside
-the gateway (e.g. a message it cannot convert) one error message and close code 1011
-(errors.FailuresAsJson, which also counts and logs it).
+fields (keys of each track or pose to send, comma separated), max_rate_hz, and the coordinate
+convention (frame, quaternion, units: see conventions.py). Each message is
+``{"type": "tracks"|"poses", "dropped": n, "dropped_total": n, "age_ms": ms, "stale": bool,
+"data": <the set>}``, where ``dropped`` counts messages replaced by newer ones for this client
+since the previous one and ``age_ms`` is send time - capture time; a camera silent past
+stale_camera_s gets ``{"type": "stale", "camera_id", "silent_s", "age_ms"}`` (and
+``{"type": "live", "camera_id"}`` when it is back). A bad parameter gets one
+``{"type": "error", ...}`` message and close code 1008; a client beyond max_stream_clients one
+error message and close code 1013 (try again later); a failure inside the gateway (e.g. a message
+it cannot convert) one error message and close code 1011 (errors.FailuresAsJson, which also counts
+and logs it).
 """
 
 from __future__ import annotations
@@ -18,11 +23,19 @@ from starlette.websockets import WebSocketDisconnected
 
 from ..dependencies import gateway_context
 from ..errors import BadParameter
-from ..params import parse_camera, parse_class, parse_convention, parse_ids, parse_rate
+from ..params import (
+    parse_camera,
+    parse_class,
+    parse_convention,
+    parse_fields,
+    parse_ids,
+    parse_rate,
+)
 from ..streams import StreamClient, StreamFilter, StreamKind
 
 router = APIRouter(prefix="/v1/stream", tags=["streams"])
 _POLICY_VIOLATION = 1008
+_TRY_AGAIN_LATER = 1013
 
 
 @router.websocket("/tracks")
@@ -36,20 +49,27 @@ async def stream_poses(websocket: WebSocket) -> None:
 
 
 async def _serve(websocket: WebSocket, kind: StreamKind) -> None:
+    context = gateway_context(websocket)
     await websocket.accept()
     try:
         client = _client_from_query(websocket, kind)
     except BadParameter as error:
-        await websocket.send_json(
-            {
-                "type": "error",
-                "error": "invalid_parameter",
-                "message": f"{error.parameter}: {error.message}",
-            }
+        context.metrics.ws_refused.labels("invalid_parameter").inc()
+        await _refuse(
+            websocket, "invalid_parameter", f"{error.parameter}: {error.message}", _POLICY_VIOLATION
         )
-        await websocket.close(code=_POLICY_VIOLATION, reason=error.message[:120])
         return
-    hub = gateway_context(websocket).hub
+    hub = context.hub
+    limit = context.settings.max_stream_clients
+    if hub.client_count >= limit:
+        context.metrics.ws_refused.labels("too_many_clients").inc()
+        await _refuse(
+            websocket,
+            "too_many_clients",
+            f"the gateway serves at most {limit} WebSocket clients (gateway.max_stream_clients)",
+            _TRY_AGAIN_LATER,
+        )
+        return
     hub.add(client)
     receiver = asyncio.create_task(_drain_incoming(websocket))
     try:
@@ -67,9 +87,14 @@ async def _serve(websocket: WebSocket, kind: StreamKind) -> None:
         receiver.cancel()
 
 
+async def _refuse(websocket: WebSocket, error: str, message: str, code: int) -> None:
+    await websocket.send_json({"type": "error", "error": error, "message": message})
+    await websocket.close(code=code, reason=message[:120])
+
+
 def _client_from_query(websocket: WebSocket, kind: StreamKind) -> StreamClient:
     query = websocket.query_params
-    allowed = {"camera", "class", "max_rate_hz", "frame", "quaternion", "units"} | (
+    allowed = {"camera", "class", "fields", "max_rate_hz", "frame", "quaternion", "units"} | (
         {"ids"} if kind == "tracks" else set()
     )
     unknown = sorted(set(query) - allowed)
@@ -86,7 +111,13 @@ def _client_from_query(websocket: WebSocket, kind: StreamKind) -> StreamClient:
     )
     convention = parse_convention(query.get("frame"), query.get("quaternion"), query.get("units"))
     return StreamClient(
-        kind=kind, filter=stream_filter, min_interval_s=1.0 / rate_hz, convention=convention
+        kind=kind,
+        filter=stream_filter,
+        min_interval_s=1.0 / rate_hz,
+        convention=convention,
+        fields=parse_fields(query.get("fields"), kind),
+        stale_after_s=context.settings.stale_camera_s,
+        metrics=context.metrics,
     )
 
 

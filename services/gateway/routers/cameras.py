@@ -1,0 +1,91 @@
+"""GET /v1/cameras and /v1/cameras/{id}: what each camera is (its calibration) and what it last
+delivered (fps, data age, stale when silent past stale_camera_s)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, HTTPException, Path
+
+from fleetsight.proto.messages import CAMERA_ID_PATTERN, ServiceStatus
+
+from ..cameras import calibration_json, camera_calibration
+from ..dependencies import gateway_settings, live_state, system_settings
+from ..docs_examples import CAMERA_EXAMPLE, ERRORS, example
+from ..settings import GatewaySettings
+from ..state import LiveState
+from fleetsight.settings import FleetSightSettings
+
+router = APIRouter(prefix="/v1/cameras", tags=["cameras"], responses=ERRORS)
+
+
+def _camera_status(state: LiveState) -> dict[str, ServiceStatus]:
+    return {
+        row.status.camera_id: row.status
+        for row in state.health()
+        if row.status is not None and row.service == "camera"
+    }
+
+
+def _delivery(state: LiveState, settings: GatewaySettings, camera_id: str) -> dict[str, Any]:
+    """What the camera last delivered, as the gateway saw it."""
+    tracks, poses = state.tracks(), state.poses()
+    latest = tracks.get(camera_id) or poses.get(camera_id)
+    fresh = state.freshness(settings.stale_camera_s).get(camera_id)
+    status = _camera_status(state).get(camera_id)
+    return {
+        "last_seq": latest.seq if latest else None,
+        "last_capture_ns": fresh.capture_ns if fresh else None,
+        "age_ms": round(fresh.age_ms, 3) if fresh else None,
+        "stale": fresh.stale if fresh else None,
+        "fps": status.fps if status else None,
+        "camera_state": status.state if status else None,
+        "tracks": len(tracks[camera_id].tracks) if camera_id in tracks else 0,
+    }
+
+
+@router.get("", summary="Cameras seen or configured, with their latest data and camera status")
+def cameras(
+    state: Annotated[LiveState, Depends(live_state)],
+    settings: Annotated[GatewaySettings, Depends(gateway_settings)],
+    system: Annotated[FleetSightSettings, Depends(system_settings)],
+) -> dict[str, Any]:
+    """``stale`` is true for a camera silent past stale_camera_s, null for one never heard."""
+    seen = set(state.tracks()) | set(state.poses()) | set(_camera_status(state))
+    configured = {c.id for c in system.cameras}
+    rows = [
+        {"camera_id": camera_id, "configured": camera_id in configured,
+         **_delivery(state, settings, camera_id)}
+        for camera_id in sorted(seen | configured)
+    ]
+    return {"cameras": rows}
+
+
+@router.get(
+    "/{camera_id}",
+    summary="One camera: intrinsics, distortion, world pose, fps and data age",
+    responses={200: example(CAMERA_EXAMPLE)},
+)
+def camera(
+    state: Annotated[LiveState, Depends(live_state)],
+    settings: Annotated[GatewaySettings, Depends(gateway_settings)],
+    system: Annotated[FleetSightSettings, Depends(system_settings)],
+    camera_id: Annotated[str, Path(pattern=CAMERA_ID_PATTERN, description="camera id")],
+) -> dict[str, Any]:
+    """The calibration the pose service solves with (K in pixels, distortion in OpenCV order
+    k1 k2 p1 p2 k3, the camera's pose in the world: ENU metres, quaternion xyzw, camera axes
+    OpenCV's) and what the camera last delivered."""
+    if camera_id not in {c.id for c in system.cameras}:
+        known = ", ".join(c.id for c in system.cameras)
+        raise HTTPException(
+            status_code=404, detail=f"camera {camera_id!r} is not configured; cameras: {known}"
+        )
+    calibration, origin = camera_calibration(system, camera_id)
+    source = next(c for c in system.cameras if c.id == camera_id).source.type
+    return {
+        "camera_id": camera_id,
+        "source": source,
+        **(calibration_json(calibration) if calibration is not None else {"calibration": None}),
+        "calibration_source": origin,
+        **_delivery(state, settings, camera_id),
+    }
