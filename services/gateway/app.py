@@ -12,6 +12,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from importlib.metadata import version
 from pathlib import Path
+from typing import Any
 
 from fastapi import FastAPI
 from fastapi.responses import FileResponse
@@ -90,6 +91,7 @@ def create_app(
     for module in (health, cameras, tracks, poses, robots, streams, metrics):
         app.include_router(module.router)
 
+    _declare_classes(app, configured_classes(settings))
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
 
     @app.get("/", include_in_schema=False)
@@ -105,3 +107,26 @@ async def _watch_stale(hub: StreamHub, stale_after_s: float) -> None:
     while True:
         await asyncio.sleep(min(0.25, stale_after_s / 4))
         hub.check_stale(stale_after_s)
+
+
+def _declare_classes(app: FastAPI, classes: dict[int, str] | None) -> None:
+    """List the configured robot classes (ids and names) as the ``class`` parameter's values in
+    the OpenAPI document, so what it admits is what the filter accepts. A detector whose model
+    names its classes (None) leaves the pattern alone: the classes come with the data."""
+    if classes is None:
+        return
+    build = app.openapi
+    values = ["", *(str(i) for i in sorted(classes)), *sorted(classes.values())]
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            schema = build()
+            for path in schema.get("paths", {}).values():
+                for operation in path.values():
+                    for parameter in operation.get("parameters", []):
+                        if parameter.get("name") == "class" and parameter.get("in") == "query":
+                            parameter["schema"] = {"type": "string", "enum": values}
+            app.openapi_schema = schema
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]

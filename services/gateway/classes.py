@@ -12,7 +12,6 @@ another config than the detector's still answers for what the pipeline sends.
 from __future__ import annotations
 
 from collections.abc import Mapping
-
 from typing import TYPE_CHECKING
 
 from fleetsight.settings import FleetSightSettings

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import Query, Request
 from starlette.requests import HTTPConnection
@@ -15,8 +15,15 @@ from .classes import RobotClasses
 from .conventions import FRAMES, QUATERNION_ORDERS, UNITS, Convention
 from .health import HealthSources
 from .metrics import GatewayMetrics
+from .params import (
+    CAMERA_PATTERN_OR_EMPTY,
+    CLASS_PATTERN,
+    IDS_PATTERN,
+    describe_choices,
+    parse_class,
+    parse_convention,
+)
 from .registry_store import RegistryStore
-from .params import describe_choices, parse_class, parse_convention
 from .settings import GatewaySettings
 from .state import LiveState
 from .streams import StreamHub
@@ -65,6 +72,7 @@ def class_filter(
         Query(
             alias="class",
             description="class id or name; an unknown one is a 400 naming the known classes",
+            json_schema_extra={"pattern": CLASS_PATTERN},
         ),
     ] = None,
 ) -> int | str | None:
@@ -88,12 +96,27 @@ def health_sources(request: Request) -> HealthSources:
     return gateway_context(request).health
 
 
+def _choices(options: tuple[str, ...], default: str) -> Any:
+    """A query parameter whose schema lists its values, "" (the default) among them (the handler
+    still parses it, so a wrong value is a 400 naming the choices, like the WebSocket's close
+    reason)."""
+    return Query(
+        description=describe_choices(options, default), json_schema_extra={"enum": ["", *options]}
+    )
+
+
 def client_convention(
-    frame: Annotated[str | None, Query(description=describe_choices(FRAMES, _NATIVE.frame))] = None,
-    quaternion: Annotated[
-        str | None, Query(description=describe_choices(QUATERNION_ORDERS, _NATIVE.quaternion))
-    ] = None,
-    units: Annotated[str | None, Query(description=describe_choices(UNITS, _NATIVE.units))] = None,
+    frame: Annotated[str | None, _choices(FRAMES, _NATIVE.frame)] = None,
+    quaternion: Annotated[str | None, _choices(QUATERNION_ORDERS, _NATIVE.quaternion)] = None,
+    units: Annotated[str | None, _choices(UNITS, _NATIVE.units)] = None,
 ) -> Convention:
     """The client's coordinate convention from the query (see conventions.py)."""
     return parse_convention(frame, quaternion, units)
+
+
+CameraQuery = Query(
+    description="only this camera", json_schema_extra={"pattern": CAMERA_PATTERN_OR_EMPTY}
+)
+IdsQuery = Query(
+    description="track ids, comma separated", json_schema_extra={"pattern": IDS_PATTERN}
+)

@@ -24,6 +24,25 @@ class ErrorBody(BaseModel):
     problems: list[Problem] | None = None
 
 
+def inline_refs(schema: dict[str, Any]) -> dict[str, Any]:
+    """A pydantic JSON Schema with its ``$defs`` substituted where they are referenced: inside an
+    OpenAPI document a local ``#/$defs/...`` would point at the document's root (none recurse)."""
+    definitions = schema.get("$defs", {})
+
+    def resolve(node: Any) -> Any:
+        if isinstance(node, dict):
+            reference = node.get("$ref")
+            if isinstance(reference, str) and reference.startswith("#/$defs/"):
+                return resolve(definitions[reference.removeprefix("#/$defs/")])
+            return {k: resolve(v) for k, v in node.items() if k != "$defs"}
+        if isinstance(node, list):
+            return [resolve(v) for v in node]
+        return node
+
+    resolved: dict[str, Any] = resolve(schema)
+    return resolved
+
+
 def _error(description: str) -> dict[str, Any]:
     return {"model": ErrorBody, "description": description}
 
@@ -74,8 +93,14 @@ TRACKS_EXAMPLE = {
         }
     ],
     "age_ms": {"cam0": 41.7},
-    "stale": [{"camera_id": "cam1", "last_capture_ns": 1765949990000000000, "age_ms": 10250.0,
-               "silent_s": 10.2}],
+    "stale": [
+        {
+            "camera_id": "cam1",
+            "last_capture_ns": 1765949990000000000,
+            "age_ms": 10250.0,
+            "silent_s": 10.2,
+        }
+    ],
 }
 TRACK_HISTORY_EXAMPLE = {
     "track_id": 3,

@@ -10,6 +10,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException
+from starlette.routing import Route
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from starlette.websockets import WebSocketDisconnect, WebSocketDisconnected
 
@@ -29,9 +30,18 @@ class BadParameter(Exception):
         self.message = message
 
 
+def _count_rejected(request: Request, status_code: int) -> None:
+    """fleetsight_http_rejected_total{code} (the app's GatewayMetrics, when it has one)."""
+    context = getattr(request.app.state, "gateway", None)
+    metrics = getattr(context, "metrics", None)
+    if metrics is not None:
+        metrics.http_rejected.labels(str(status_code)).inc()
+
+
 def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(RequestValidationError)
     async def _invalid_request(_request: Request, error: RequestValidationError) -> JSONResponse:
+        _count_rejected(_request, 422)
         problems = [
             {
                 "parameter": ".".join(str(p) for p in e["loc"][1:]) or str(e["loc"][0]),
@@ -48,6 +58,7 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(BadParameter)
     async def _bad_parameter(_request: Request, error: BadParameter) -> JSONResponse:
+        _count_rejected(_request, 400)
         return JSONResponse(
             status_code=400,
             content={
@@ -61,13 +72,41 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(HTTPException)
     async def _http_error(_request: Request, error: HTTPException) -> JSONResponse:
+        _count_rejected(_request, error.status_code)
+        # The headers travel on: Allow on a 405 (RFC 9110), WWW-Authenticate on a 401.
+        headers = dict(error.headers or {})
+        if error.status_code == 405:
+            headers["Allow"] = ", ".join(_allowed_methods(_request))
         return JSONResponse(
             status_code=error.status_code,
             content={
-                "error": "not_found" if error.status_code == 404 else "http_error",
+                "error": _HTTP_ERROR_CODES.get(error.status_code, "http_error"),
                 "message": str(error.detail),
             },
+            headers=headers,
         )
+
+
+def _allowed_methods(request: Request) -> list[str]:
+    """Every method some route serves at this path: Starlette's 405 names only the first
+    matching route's (GET /v1/robots/{name} and PUT /v1/robots/{name} are two routes)."""
+    methods: set[str] = set()
+    for route in request.app.routes:
+        if isinstance(route, Route) and route.methods and route.path_regex.match(
+            request.url.path
+        ):
+            methods |= route.methods
+    return sorted(methods)
+
+
+_HTTP_ERROR_CODES = {
+    401: "unauthorized",
+    403: "forbidden",
+    404: "not_found",
+    405: "method_not_allowed",
+    409: "conflict",
+    413: "too_large",
+}
 
 
 class RequestFailures:

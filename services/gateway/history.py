@@ -129,9 +129,7 @@ class TrackHistory:
         """Every track with a pose on both sides of ``t_ns`` (or exactly at it), interpolated."""
         with self._lock:
             brackets = [_bracket(samples, t_ns) for samples in self._tracks.values()]
-        return [
-            _interpolate(before, after, t_ns) for before, after in filter(None, brackets)
-        ]
+        return [_interpolate(before, after, t_ns) for before, after in filter(None, brackets)]
 
 
 def _sample(tracks: TrackSet, track: Any) -> TrackSample:
@@ -155,9 +153,7 @@ def _between(samples: deque[TrackSample], since_ns: int, until_ns: int) -> list[
     return [s for s in samples if since_ns <= s.capture_ns <= until_ns]
 
 
-def _bracket(
-    samples: deque[TrackSample], t_ns: int
-) -> tuple[TrackSample, TrackSample] | None:
+def _bracket(samples: deque[TrackSample], t_ns: int) -> tuple[TrackSample, TrackSample] | None:
     """The samples with a pose just before (or at) and just after ``t_ns``."""
     posed = [s for s in samples if s.translation_m is not None]
     times = [s.capture_ns for s in posed]
@@ -177,7 +173,9 @@ def _interpolate(before: TrackSample, after: TrackSample, t_ns: int) -> PoseAt:
     assert before.rotation_xyzw is not None and after.rotation_xyzw is not None
     span = after.capture_ns - before.capture_ns
     u = 0.0 if span == 0 else (t_ns - before.capture_ns) / span
-    translation = [a + u * (b - a) for a, b in zip(before.translation_m, after.translation_m)]
+    translation = [
+        a + u * (b - a) for a, b in zip(before.translation_m, after.translation_m, strict=True)
+    ]
     return PoseAt(before, after, translation, slerp(before.rotation_xyzw, after.rotation_xyzw, u))
 
 
@@ -186,15 +184,15 @@ def slerp(q0: tuple[float, ...], q1: tuple[float, ...], u: float) -> list[float]
     shorter arc (q and -q are the same rotation)."""
     a = _normalised(q0)
     b = _normalised(q1)
-    dot = sum(x * y for x, y in zip(a, b))
+    dot = sum(x * y for x, y in zip(a, b, strict=True))
     if dot < 0.0:
         b, dot = [-x for x in b], -dot
     if dot > 0.9995:  # nearly the same rotation: the lerp is exact to 1e-7 and never divides by 0
-        return _normalised([x + u * (y - x) for x, y in zip(a, b)])
+        return _normalised([x + u * (y - x) for x, y in zip(a, b, strict=True)])
     theta = math.acos(min(dot, 1.0))
     s0 = math.sin((1.0 - u) * theta) / math.sin(theta)
     s1 = math.sin(u * theta) / math.sin(theta)
-    return [s0 * x + s1 * y for x, y in zip(a, b)]
+    return [s0 * x + s1 * y for x, y in zip(a, b, strict=True)]
 
 
 def _normalised(q: tuple[float, ...] | list[float]) -> list[float]:

@@ -111,21 +111,37 @@ class _StatusCollector(Collector):
 
     def collect(self) -> Iterator[Metric]:
         labels = ["service", "instance", "camera"]
-        fps = GaugeMetricFamily("fleetsight_service_fps", "Messages per second a service processed "
-                                "over its last status period", labels=labels)
-        up = GaugeMetricFamily("fleetsight_service_alive", "1 while the instance's liveliness "
-                               "token is present", labels=labels)
-        processed = CounterMetricFamily("fleetsight_service_processed", "Inputs processed",
-                                        labels=labels)
-        dropped = CounterMetricFamily("fleetsight_service_dropped",
-                                      "Inputs replaced by a newer one before use", labels=labels)
-        errors = CounterMetricFamily("fleetsight_service_errors",
-                                     "Inputs whose processing raised unexpectedly", labels=labels)
-        rejected = CounterMetricFamily("fleetsight_service_rejected",
-                                       "Inputs refused as invalid, by reason",
-                                       labels=[*labels, "reason"])
-        stage = GaugeMetricFamily("fleetsight_service_last_stage_seconds",
-                                  "Duration of the service's last stage", labels=labels)
+        fps = GaugeMetricFamily(
+            "fleetsight_service_fps",
+            "Messages per second a service processed over its last status period",
+            labels=labels,
+        )
+        up = GaugeMetricFamily(
+            "fleetsight_service_alive",
+            "1 while the instance's liveliness token is present",
+            labels=labels,
+        )
+        processed = CounterMetricFamily(
+            "fleetsight_service_processed", "Inputs processed", labels=labels
+        )
+        dropped = CounterMetricFamily(
+            "fleetsight_service_dropped", "Inputs replaced by a newer one before use", labels=labels
+        )
+        errors = CounterMetricFamily(
+            "fleetsight_service_errors",
+            "Inputs whose processing raised unexpectedly",
+            labels=labels,
+        )
+        rejected = CounterMetricFamily(
+            "fleetsight_service_rejected",
+            "Inputs refused as invalid, by reason",
+            labels=[*labels, "reason"],
+        )
+        stage = GaugeMetricFamily(
+            "fleetsight_service_last_stage_seconds",
+            "Duration of the service's last stage",
+            labels=labels,
+        )
         for row in self._state.health():
             status = row.status
             camera = status.camera_id if status is not None else "*"
@@ -145,18 +161,23 @@ class _StatusCollector(Collector):
         yield from self._cameras()
 
     def _cameras(self) -> Iterator[Metric]:
-        age = GaugeMetricFamily("fleetsight_camera_data_age_seconds",
-                                "Age of the newest tracks or poses of each camera (now - capture)",
-                                labels=["camera"])
-        stale = GaugeMetricFamily("fleetsight_camera_stale",
-                                  "1 when the camera has been silent past stale_camera_s",
-                                  labels=["camera"])
+        age = GaugeMetricFamily(
+            "fleetsight_camera_data_age_seconds",
+            "Age of the newest tracks or poses of each camera (now - capture)",
+            labels=["camera"],
+        )
+        stale = GaugeMetricFamily(
+            "fleetsight_camera_stale",
+            "1 when the camera has been silent past stale_camera_s",
+            labels=["camera"],
+        )
         now_ns = self._clock()
         for camera_id, capture_ns in sorted(self._state.latest_capture_ns().items()):
             seconds = max(0, now_ns - capture_ns) / 1e9
             age.add_metric([camera_id], seconds)
             stale.add_metric([camera_id], 1.0 if seconds > self._stale_after_s else 0.0)
-        history = GaugeMetricFamily("fleetsight_history_samples",
-                                    "Track samples held for history and /v1/poses/at")
+        history = GaugeMetricFamily(
+            "fleetsight_history_samples", "Track samples held for history and /v1/poses/at"
+        )
         history.add_metric([], len(self._state.history))
         yield from (age, stale, history)

@@ -12,6 +12,12 @@ from .errors import BadParameter
 
 _CAMERA = re.compile(CAMERA_ID_PATTERN)
 MAX_IDS = 1000
+# The patterns the OpenAPI document declares for these parameters: what parses is exactly what the
+# schema admits (schemathesis checks both ways). ASCII digits only: str.isdigit() admits '²'.
+IDS_PATTERN = r"^( *[0-9]{1,19} *(, *[0-9]{1,19} *)*)?$"
+CLASS_PATTERN = r"^([0-9]{1,9}|[A-Za-z0-9_.-]{1,64})?$"
+CAMERA_PATTERN_OR_EMPTY = f"^({CAMERA_ID_PATTERN[1:-1]})?$"
+_DIGITS = re.compile(r"[0-9]{1,19}")
 
 
 def parse_camera(value: str | None) -> str | None:
@@ -26,12 +32,12 @@ def parse_ids(value: str | None, name: str = "id") -> frozenset[int] | None:
     """'3' or '3,7,12' -> {3, 7, 12}."""
     if value is None or value == "":
         return None
-    parts = [p.strip() for p in value.split(",")]
+    parts = [p.strip(" ") for p in value.split(",")]
     if len(parts) > MAX_IDS:
         raise BadParameter(name, f"at most {MAX_IDS} ids")
     ids = set()
     for part in parts:
-        if not part.isdigit():
+        if not _DIGITS.fullmatch(part):
             raise BadParameter(name, f"{part!r} is not a non-negative integer track id")
         ids.add(int(part))
     return frozenset(ids)
@@ -53,7 +59,8 @@ def parse_fields(value: str | None, kind: str) -> frozenset[str] | None:
     unknown = sorted(wanted - known)
     if unknown:
         raise BadParameter(
-            "fields", f"{unknown[0]!r} is not a field of a {kind[:-1]}; fields: {', '.join(sorted(known))}"
+            "fields",
+            f"{unknown[0]!r} is not a field of a {kind[:-1]}; fields: {', '.join(sorted(known))}",
         )
     return frozenset(wanted)
 
@@ -62,7 +69,7 @@ def parse_class(value: str | None) -> int | str | None:
     """A class id (digits) or a class name."""
     if value is None or value == "":
         return None
-    if value.isdigit():
+    if re.fullmatch(r"[0-9]{1,9}", value):
         return int(value)
     if not re.fullmatch(r"[A-Za-z0-9_.-]{1,64}", value):
         raise BadParameter("class", f"{value!r} is neither a class id nor a class name")

@@ -72,8 +72,10 @@ class RegistryStore:
                 )
             others = [r for r in registry.robots if r.name != robot.name]
             data = registry.model_dump(mode="json")
-            data["robots"] = [r.model_dump(mode="json") for r in sorted(
-                [*others, robot], key=lambda r: r.class_id)]
+            data["robots"] = [
+                r.model_dump(mode="json")
+                for r in sorted([*others, robot], key=lambda r: r.class_id)
+            ]
             try:
                 updated = RobotRegistry.model_validate(data)
             except ValidationError as error:

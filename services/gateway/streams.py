@@ -102,7 +102,9 @@ class StreamClient:
         data = self.convention.apply(message.model_dump(mode="json", by_alias=True))
         if self.fields is not None:
             items = "tracks" if self.kind == "tracks" else "poses"
-            data[items] = [{k: v for k, v in item.items() if k in self.fields} for item in data[items]]
+            data[items] = [
+                {k: v for k, v in item.items() if k in self.fields} for item in data[items]
+            ]
         age_s = max(0, time.time_ns() - message.capture_ns) / 1e9
         envelope = {
             "type": self.kind,

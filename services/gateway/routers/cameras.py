@@ -8,13 +8,13 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Path
 
 from fleetsight.proto.messages import CAMERA_ID_PATTERN, ServiceStatus
+from fleetsight.settings import FleetSightSettings
 
 from ..cameras import calibration_json, camera_calibration
 from ..dependencies import gateway_settings, live_state, system_settings
 from ..docs_examples import CAMERA_EXAMPLE, ERRORS, example
 from ..settings import GatewaySettings
 from ..state import LiveState
-from fleetsight.settings import FleetSightSettings
 
 router = APIRouter(prefix="/v1/cameras", tags=["cameras"], responses=ERRORS)
 
@@ -54,8 +54,11 @@ def cameras(
     seen = set(state.tracks()) | set(state.poses()) | set(_camera_status(state))
     configured = {c.id for c in system.cameras}
     rows = [
-        {"camera_id": camera_id, "configured": camera_id in configured,
-         **_delivery(state, settings, camera_id)}
+        {
+            "camera_id": camera_id,
+            "configured": camera_id in configured,
+            **_delivery(state, settings, camera_id),
+        }
         for camera_id in sorted(seen | configured)
     ]
     return {"cameras": rows}

@@ -11,6 +11,7 @@ from ..dependencies import gateway_metrics
 from ..metrics import CONTENT_TYPE, GatewayMetrics
 
 router = APIRouter(tags=["metrics"])
+_EXAMPLE = 'fleetsight_ws_clients{stream="tracks"} 3.0\n'
 
 
 @router.get(
@@ -18,7 +19,7 @@ router = APIRouter(tags=["metrics"])
     summary="Prometheus metrics: service and stage fps, latency histograms, drops, rejects by "
     "reason, WebSocket clients and their drops (names prefixed fleetsight_)",
     response_class=Response,
-    responses={200: {"content": {"text/plain": {"example": "fleetsight_ws_clients{stream=\"tracks\"} 3.0\n"}}}},
+    responses={200: {"content": {"text/plain": {"example": _EXAMPLE}}}},
 )
 def metrics(registry: Annotated[GatewayMetrics, Depends(gateway_metrics)]) -> Response:
     return Response(content=registry.render(), media_type=CONTENT_TYPE)

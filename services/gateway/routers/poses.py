@@ -9,7 +9,13 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Query
 
 from ..conventions import Convention
-from ..dependencies import class_filter, client_convention, gateway_settings, live_state
+from ..dependencies import (
+    CameraQuery,
+    class_filter,
+    client_convention,
+    gateway_settings,
+    live_state,
+)
 from ..docs_examples import ERRORS, POSES_AT_EXAMPLE, example
 from ..params import class_matches, parse_camera
 from ..settings import GatewaySettings
@@ -26,7 +32,7 @@ def list_poses(
     settings: Annotated[GatewaySettings, Depends(gateway_settings)],
     convention: Annotated[Convention, Depends(client_convention)],
     classes: Annotated[int | str | None, Depends(class_filter)],
-    camera: Annotated[str | None, Query(description="only this camera")] = None,
+    camera: Annotated[str | None, CameraQuery] = None,
 ) -> dict[str, Any]:
     """One PoseSet per live camera; ``age_ms`` maps each camera to now - capture of its set;
     silent cameras are listed in ``stale`` instead."""
@@ -45,8 +51,12 @@ def list_poses(
         )
         sets.append(convention.apply(narrowed))
         ages[pose_set.camera_id] = round((now_ns - pose_set.capture_ns) / 1e6, 3)
-    return {"count": sum(len(s["poses"]) for s in sets), "sets": sets, "age_ms": ages,
-            "stale": stale}
+    return {
+        "count": sum(len(s["poses"]) for s in sets),
+        "sets": sets,
+        "age_ms": ages,
+        "stale": stale,
+    }
 
 
 @router.get(
@@ -58,10 +68,8 @@ def poses_at(
     state: Annotated[LiveState, Depends(live_state)],
     convention: Annotated[Convention, Depends(client_convention)],
     classes: Annotated[int | str | None, Depends(class_filter)],
-    t: Annotated[
-        float, Query(ge=-MAX_LOOKBACK_S, le=MAX_EPOCH_S, description=TIME_DESCRIPTION)
-    ],
-    camera: Annotated[str | None, Query(description="only this camera")] = None,
+    t: Annotated[float, Query(ge=-MAX_LOOKBACK_S, le=MAX_EPOCH_S, description=TIME_DESCRIPTION)],
+    camera: Annotated[str | None, CameraQuery] = None,
 ) -> dict[str, Any]:
     """Each track with a pose sample on both sides of ``t`` (within the history,
     gateway.history_s): translation interpolated linearly, rotation by quaternion slerp.

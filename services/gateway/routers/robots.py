@@ -20,7 +20,7 @@ from fleetsight.settings import FleetSightSettings
 
 from ..classes import configured_classes
 from ..dependencies import gateway_context, system_settings
-from ..docs_examples import ERRORS, _error
+from ..docs_examples import ERRORS, _error, inline_refs
 from ..errors import BadParameter
 from ..registry_store import RegistryConflict, RegistryNotEditable, RegistryStore
 
@@ -43,9 +43,9 @@ def _detector(settings: FleetSightSettings, store: RegistryStore, name: str | No
         "detected before a model trained on it is deployed"
     )
     return {
-        "classes": None if classes is None else [
-            {"class_id": i, "name": n} for i, n in sorted(classes.items())
-        ],
+        "classes": None
+        if classes is None
+        else [{"class_id": i, "name": n} for i, n in sorted(classes.items())],
         "model": settings.detector.model.type,
         **({"knows_this_type": knows} if name is not None else {}),
         "note": note if classes is not None else note + " (this model names its classes itself)",
@@ -119,7 +119,7 @@ _PUT_RESPONSES: dict[int | str, dict[str, Any]] = {
     openapi_extra={
         "requestBody": {
             "required": True,
-            "content": {"application/json": {"schema": RobotType.model_json_schema()}},
+            "content": {"application/json": {"schema": inline_refs(RobotType.model_json_schema())}},
         }
     },
 )
@@ -176,5 +176,3 @@ def _robot_from(body: bytes) -> RobotType:
         raise RequestValidationError(
             [{**e, "loc": ("body", *e["loc"])} for e in error.errors()]
         ) from None
-
-

@@ -12,8 +12,14 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Path, Query
 
 from ..conventions import Convention
-from ..dependencies import class_filter, client_convention, gateway_settings, live_state
-from ..errors import BadParameter
+from ..dependencies import (
+    CameraQuery,
+    IdsQuery,
+    class_filter,
+    client_convention,
+    gateway_settings,
+    live_state,
+)
 from ..docs_examples import ERRORS, TRACK_HISTORY_EXAMPLE, TRACKS_EXAMPLE, example
 from ..params import parse_camera, parse_ids, track_matches
 from ..settings import GatewaySettings
@@ -39,24 +45,20 @@ def stale_rows(state: LiveState, settings: GatewaySettings, cameras: set[str]) -
     ]
 
 
-@router.get(
-    "", summary="Latest tracks per camera", responses={200: example(TRACKS_EXAMPLE)}
-)
+@router.get("", summary="Latest tracks per camera", responses={200: example(TRACKS_EXAMPLE)})
 def list_tracks(
     state: Annotated[LiveState, Depends(live_state)],
     settings: Annotated[GatewaySettings, Depends(gateway_settings)],
     convention: Annotated[Convention, Depends(client_convention)],
     classes: Annotated[int | str | None, Depends(class_filter)],
-    camera: Annotated[str | None, Query(description="only this camera")] = None,
-    id: Annotated[str | None, Query(description="track ids, comma separated")] = None,
+    camera: Annotated[str | None, CameraQuery] = None,
+    id: Annotated[str | None, IdsQuery] = None,
 ) -> dict[str, Any]:
     """One TrackSet per live camera (the newest), narrowed to the filters, in the asked
     convention; ``age_ms`` maps each camera to now - capture of its set; silent cameras are listed
     in ``stale`` instead."""
     camera_id, ids = parse_camera(camera), parse_ids(id)
-    all_sets = {
-        c: s for c, s in state.tracks().items() if camera_id is None or c == camera_id
-    }
+    all_sets = {c: s for c, s in state.tracks().items() if camera_id is None or c == camera_id}
     stale = stale_rows(state, settings, set(all_sets))
     stale_ids = {row["camera_id"] for row in stale}
     now_ns = time.time_ns()
@@ -70,8 +72,12 @@ def list_tracks(
         )
         sets.append(convention.apply(narrowed))
         ages[track_set.camera_id] = round((now_ns - track_set.capture_ns) / 1e6, 3)
-    return {"count": sum(len(s["tracks"]) for s in sets), "sets": sets, "age_ms": ages,
-            "stale": stale}
+    return {
+        "count": sum(len(s["tracks"]) for s in sets),
+        "sets": sets,
+        "age_ms": ages,
+        "stale": stale,
+    }
 
 
 TrackId = Annotated[int, Path(ge=0, le=MAX_TRACK_ID, description="track id")]
@@ -122,12 +128,11 @@ def track_history(
 ) -> dict[str, Any]:
     """Samples (pose, box, state, velocity; no covariance) from the in-memory history, which
     keeps gateway.history_s seconds. ``since`` defaults to the start of the history, ``until`` to
-    now; poses are in FleetSight's native convention (world ENU, metres, xyzw)."""
+    now (since after until: no samples); poses are in FleetSight's native convention (world ENU,
+    metres, xyzw)."""
     now_ns = time.time_ns()
     since_ns = instant_ns(since, now_ns) if since is not None else 0
     until_ns = instant_ns(until, now_ns) if until is not None else now_ns
-    if since_ns > until_ns:
-        raise BadParameter("since", f"since ({since_ns} ns) is after until ({until_ns} ns)")
     samples = state.history.samples(track_id, since_ns, until_ns)
     return {
         "track_id": track_id,
