@@ -10,6 +10,7 @@ notice (``StreamHub.check_stale``), and one ``{"type": "live"}`` when it speaks 
 from __future__ import annotations
 
 import asyncio
+import json
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -53,6 +54,26 @@ class StreamFilter:
 
 
 @dataclass(eq=False)
+class Published:
+    """A message as the hub hands it out, with its JSON text per (convention, fields) made once:
+    a hundred clients asking for the same thing share one serialisation."""
+
+    message: Message
+    _texts: dict[tuple[Convention, frozenset[str] | None], str] = field(default_factory=dict)
+
+    def data_text(self, convention: Convention, fields: frozenset[str] | None) -> str:
+        key = (convention, fields)
+        text = self._texts.get(key)
+        if text is None:
+            data = convention.apply(self.message.model_dump(mode="json", by_alias=True))
+            if fields is not None:
+                items = "tracks" if isinstance(self.message, TrackSet) else "poses"
+                data[items] = [{k: v for k, v in i.items() if k in fields} for i in data[items]]
+            text = self._texts[key] = json.dumps(data, separators=(",", ":"))
+        return text
+
+
+@dataclass(eq=False)
 class StreamClient:
     """One WebSocket's queue: at most one pending message per camera."""
 
@@ -64,7 +85,7 @@ class StreamClient:
     """Keys of each track or pose to send (None: all of them)."""
     stale_after_s: float = 2.0
     metrics: GatewayMetrics | None = None
-    pending: OrderedDict[str, Message] = field(default_factory=OrderedDict)
+    pending: OrderedDict[str, Published] = field(default_factory=OrderedDict)
     notices: list[dict[str, Any]] = field(default_factory=list)
     """Stale and live notices, sent before any data (at most one per camera change)."""
     dropped_since_sent: int = 0
@@ -73,54 +94,51 @@ class StreamClient:
     last_sent_monotonic: float = 0.0
     wake: asyncio.Event = field(default_factory=asyncio.Event)
 
-    def offer(self, message: Message) -> None:
+    def offer(self, published: Published) -> None:
+        message = published.message
         narrowed = self.filter.apply(message)
         if narrowed is None:
             return
+        if narrowed is not message:  # a narrowed copy: its own serialisation
+            published = Published(narrowed)
         if narrowed.camera_id in self.pending:
             self.dropped_since_sent += 1
             self.dropped_total += 1
             if self.metrics is not None:
                 self.metrics.ws_dropped.labels(self.kind).inc()
-        self.pending[narrowed.camera_id] = narrowed
+        self.pending[narrowed.camera_id] = published
         self.pending.move_to_end(narrowed.camera_id)
         self.wake.set()
 
-    async def next_envelope(self) -> dict[str, Any]:
-        """Wait for a message and the client's rate limit; the JSON-ready envelope to send."""
+    async def next_text(self) -> str:
+        """Wait for a message and the client's rate limit; the JSON text to send."""
         while not self.pending and not self.notices:
             self.wake.clear()
             await self.wake.wait()
         if self.notices:
-            return self.notices.pop(0)
+            return json.dumps(self.notices.pop(0))
         wait_s = self.last_sent_monotonic + self.min_interval_s - time.monotonic()
         if wait_s > 0:
             await asyncio.sleep(wait_s)
         if not self.pending:  # only a notice came in while waiting
-            return self.notices.pop(0)
-        _, message = self.pending.popitem(last=False)
-        data = self.convention.apply(message.model_dump(mode="json", by_alias=True))
-        if self.fields is not None:
-            items = "tracks" if self.kind == "tracks" else "poses"
-            data[items] = [
-                {k: v for k, v in item.items() if k in self.fields} for item in data[items]
-            ]
-        age_s = max(0, time.time_ns() - message.capture_ns) / 1e9
-        envelope = {
-            "type": self.kind,
-            "dropped": self.dropped_since_sent,
-            "dropped_total": self.dropped_total,
-            "age_ms": round(age_s * 1e3, 3),
-            "stale": age_s > self.stale_after_s,
-            "data": data,
-        }
+            return json.dumps(self.notices.pop(0))
+        _, published = self.pending.popitem(last=False)
+        data = published.data_text(self.convention, self.fields)
+        age_s = max(0, time.time_ns() - published.message.capture_ns) / 1e9
+        # The envelope around the shared text: {"type", "dropped", "dropped_total", "age_ms",
+        # "stale", "data"}.
+        text = (
+            f'{{"type":"{self.kind}","dropped":{self.dropped_since_sent},'
+            f'"dropped_total":{self.dropped_total},"age_ms":{age_s * 1e3:.3f},'
+            f'"stale":{"true" if age_s > self.stale_after_s else "false"},"data":{data}}}'
+        )
         self.dropped_since_sent = 0
         self.sent += 1
         self.last_sent_monotonic = time.monotonic()
         if self.metrics is not None:
             self.metrics.ws_sent.labels(self.kind).inc()
             self.metrics.ws_send_age.labels(self.kind).observe(age_s)
-        return envelope
+        return text
 
     def notify(self, notice: dict[str, Any]) -> None:
         camera = notice.get("camera_id")
@@ -161,9 +179,10 @@ class StreamHub:
         if key in self._stale:
             self._stale.discard(key)
             self._notify(kind, {"type": "live", "camera_id": message.camera_id})
+        published = Published(message)
         for client in self._clients:
             if client.kind == kind:
-                client.offer(message)
+                client.offer(published)
 
     def check_stale(self, stale_after_s: float) -> None:
         """Tell the clients of every camera silent for longer than ``stale_after_s`` (once)."""

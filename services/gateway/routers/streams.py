@@ -74,12 +74,12 @@ async def _serve(websocket: WebSocket, kind: StreamKind) -> None:
     receiver = asyncio.create_task(_drain_incoming(websocket))
     try:
         while not receiver.done():
-            sender = asyncio.create_task(client.next_envelope())
+            sender = asyncio.create_task(client.next_text())
             done, _ = await asyncio.wait({sender, receiver}, return_when=asyncio.FIRST_COMPLETED)
             if sender not in done:
                 sender.cancel()
                 break
-            await websocket.send_json(sender.result())
+            await websocket.send_text(sender.result())
     except (WebSocketDisconnect, WebSocketDisconnected):
         pass  # the client left mid-send; any other failure goes on to FailuresAsJson
     finally:

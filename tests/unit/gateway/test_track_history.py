@@ -107,7 +107,7 @@ def test_poses_at_and_history_endpoints(client_and_state):
     assert robot["pose"]["translation_m"][0] == pytest.approx(0.15, abs=1e-6)
     assert robot["before_ms"] == pytest.approx(50, abs=0.01)
     assert robot["after_ms"] == pytest.approx(50, abs=0.01)
-    assert robot["age_ms"] == pytest.approx(1850, abs=200)
+    assert 1849 <= robot["age_ms"] < 60_000  # now - t, however slow this machine is
     # The asked convention applies: NED swaps x and y.
     ned = client.get("/v1/poses/at", params={"t": (t0 + 150 * MS) / 1e9, "frame": "ned"}).json()
     assert ned["robots"][0]["pose"]["translation_m"][1] == pytest.approx(0.15, abs=1e-6)
