@@ -1,4 +1,4 @@
-"""`fleetsight bench demo`."""
+"""`fleetsight bench demo` and `fleetsight bench gateway`."""
 
 from __future__ import annotations
 
@@ -15,10 +15,36 @@ def register(registry: CommandRegistry) -> None:
     demo.add_argument("--seconds", type=float, default=10.0, help="sampling window")
     demo.add_argument("--json", type=Path, help="write the figures to this file")
     demo.set_defaults(handler=_bench_demo)
+    gateway = registry.noun(
+        "bench",
+        "gateway",
+        help="WebSocket fan-out: delivery, latency and memory with stalled clients",
+    )
+    gateway.add_argument("--clients", type=int, default=100, help="live WebSocket clients")
+    gateway.add_argument("--stalled", type=int, default=10, help="clients that never read")
+    gateway.add_argument("--rate-hz", type=float, default=30.0, help="TrackSets per second")
+    gateway.add_argument("--robots", type=int, default=10, help="tracks in each TrackSet")
+    gateway.add_argument("--seconds", type=float, default=10.0, help="length of each phase")
+    gateway.add_argument("--json", type=Path, help="write the figures to this file")
+    gateway.set_defaults(handler=_bench_gateway)
 
 
 def _bench_demo(arguments: argparse.Namespace) -> int:
     from .demo import bench_demo
 
     bench_demo(arguments.seconds, arguments.json)
+    return 0
+
+
+def _bench_gateway(arguments: argparse.Namespace) -> int:
+    from .gateway import bench_gateway
+
+    bench_gateway(
+        arguments.clients,
+        arguments.stalled,
+        arguments.rate_hz,
+        arguments.robots,
+        arguments.seconds,
+        arguments.json,
+    )
     return 0

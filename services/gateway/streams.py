@@ -93,6 +93,12 @@ class StreamClient:
     sent: int = 0
     last_sent_monotonic: float = 0.0
     wake: asyncio.Event = field(default_factory=asyncio.Event)
+    closed: bool = False
+
+    def close(self) -> None:
+        """The socket is gone: next_text returns None from now on."""
+        self.closed = True
+        self.wake.set()
 
     def offer(self, published: Published) -> None:
         message = published.message
@@ -110,16 +116,21 @@ class StreamClient:
         self.pending.move_to_end(narrowed.camera_id)
         self.wake.set()
 
-    async def next_text(self) -> str:
-        """Wait for a message and the client's rate limit; the JSON text to send."""
-        while not self.pending and not self.notices:
+    async def next_text(self) -> str | None:
+        """Wait for a message and the client's rate limit; the JSON text to send, None once the
+        client is closed."""
+        while not self.pending and not self.notices and not self.closed:
             self.wake.clear()
             await self.wake.wait()
+        if self.closed:
+            return None
         if self.notices:
             return json.dumps(self.notices.pop(0))
         wait_s = self.last_sent_monotonic + self.min_interval_s - time.monotonic()
         if wait_s > 0:
             await asyncio.sleep(wait_s)
+        if self.closed:
+            return None
         if not self.pending:  # only a notice came in while waiting
             return json.dumps(self.notices.pop(0))
         _, published = self.pending.popitem(last=False)

@@ -72,14 +72,11 @@ async def _serve(websocket: WebSocket, kind: StreamKind) -> None:
         return
     hub.add(client)
     receiver = asyncio.create_task(_drain_incoming(websocket))
+    # No task per message: the receiver's end (the client left) wakes the queue with nothing.
+    receiver.add_done_callback(lambda _: client.close())
     try:
-        while not receiver.done():
-            sender = asyncio.create_task(client.next_text())
-            done, _ = await asyncio.wait({sender, receiver}, return_when=asyncio.FIRST_COMPLETED)
-            if sender not in done:
-                sender.cancel()
-                break
-            await websocket.send_text(sender.result())
+        while (text := await client.next_text()) is not None:
+            await websocket.send_text(text)
     except (WebSocketDisconnect, WebSocketDisconnected):
         pass  # the client left mid-send; any other failure goes on to FailuresAsJson
     finally:

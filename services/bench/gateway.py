@@ -1,0 +1,328 @@
+"""`fleetsight bench gateway`: the gateway's WebSocket fan-out under load.
+
+A Zenoh router and a publisher run here; the gateway runs as its own process (`fleetsight run
+gateway`, the production path) on private loopback ports. The publisher sends one camera's
+TrackSet of ``robots`` tracks at ``rate_hz``, stamped with capture_ns = the publish time;
+``clients`` live WebSocket clients read every message and note when it arrived. Two phases of
+``seconds``
+each: the live clients alone, then with ``stalled`` more clients that connect and never read (the
+gateway's latest-only queues must keep them from slowing the others or growing its memory).
+
+Figures: ``live_delivered_fraction`` (distinct messages each live client received / messages
+published while it listened, both phases), ``added_latency_p99_ms`` (p99 of receipt - publish over
+both phases: the Zenoh hop on loopback, the gateway and the WebSocket together, so an upper bound
+of what the gateway adds), the p99 of each phase, and the gateway process's resident memory
+before the clients connect and at the end.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import httpx
+import websockets
+import yaml
+
+from fleetsight.common.codec import encode_message, zenoh_encoding_of
+from fleetsight.common.errors import FleetSightError
+from fleetsight.common.settings import ZenohSettings
+from fleetsight.common.zenoh_session import open_session
+from fleetsight.proto import keys
+from fleetsight.proto.messages import Track, TrackSet, Transform
+
+_GRACE_S = 0.5
+"""Time after a phase's last publication for its messages to arrive before counting."""
+
+
+@dataclass
+class _Client:
+    received: dict[int, int] = field(default_factory=dict)
+    """seq -> receipt time (ns)."""
+    capture: dict[int, int] = field(default_factory=dict)
+
+
+def bench_gateway(
+    clients: int = 100,
+    stalled: int = 10,
+    rate_hz: float = 30.0,
+    robots: int = 10,
+    seconds: float = 10.0,
+    json_path: Path | None = None,
+) -> dict[str, Any]:
+    router_port, gateway_port = _free_port(), _free_port()
+    router = open_session(
+        ZenohSettings(mode="router", listen=[f"tcp/127.0.0.1:{router_port}"], connect=[])
+    )
+    publisher_session = open_session(ZenohSettings(connect=[f"tcp/127.0.0.1:{router_port}"]))
+    with tempfile.TemporaryDirectory() as directory:
+        config = Path(directory) / "fleetsight.yaml"
+        config.write_text(yaml.safe_dump(_config(router_port, gateway_port, clients + stalled)))
+        gateway = subprocess.Popen(
+            [sys.executable, "-m", "fleetsight.cli", "run", "gateway", "--config", str(config)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.STDOUT,
+            env={k: v for k, v in os.environ.items() if not k.startswith("FLEETSIGHT_")},
+        )
+        try:
+            _wait_for_gateway(gateway, gateway_port)
+            rss_start = _rss_mb(gateway.pid)
+            result = asyncio.run(
+                _phases(
+                    publisher_session,
+                    gateway,
+                    gateway_port,
+                    clients,
+                    stalled,
+                    rate_hz,
+                    robots,
+                    seconds,
+                )
+            )
+            result["rss_mb_start"] = rss_start
+            result["rss_mb_end"] = _rss_mb(gateway.pid)
+        finally:
+            gateway.terminate()
+            gateway.wait(timeout=30)
+            publisher_session.close()
+            router.close()
+    result = {
+        "clients": clients,
+        "stalled": stalled,
+        "rate_hz": rate_hz,
+        "robots": robots,
+        "seconds_per_phase": seconds,
+        **result,
+        "cpu_count": os.cpu_count(),
+        "load_average_1m": round(os.getloadavg()[0], 2),
+    }
+    _report(result)
+    if json_path is not None:
+        json_path.write_text(json.dumps(result, indent=2) + "\n")
+    return result
+
+
+def _config(router_port: int, gateway_port: int, max_clients: int) -> dict[str, Any]:
+    return {
+        "zenoh": {"connect": [f"tcp/127.0.0.1:{router_port}"]},
+        "gateway": {"port": gateway_port, "max_stream_clients": max_clients + 10},
+        "cameras": [{"id": "cam0", "source": {"type": "synthetic"}}],
+        "detector": {"model": {"type": "colour_blob"}},
+        "pose": {"solver": {"type": "planar"}},
+    }
+
+
+async def _phases(
+    session: Any,
+    gateway: subprocess.Popen[bytes],
+    port: int,
+    clients: int,
+    stalled: int,
+    rate_hz: float,
+    robots: int,
+    seconds: float,
+) -> dict[str, Any]:
+    url = f"ws://127.0.0.1:{port}/v1/stream/tracks"
+    live = [_Client() for _ in range(clients)]
+    readers = [asyncio.create_task(_read(url, c)) for c in live]
+    await asyncio.sleep(1.0)  # every client connected before the first phase counts
+    publisher = _Publisher(session, rate_hz, robots)
+    publisher.start()
+    try:
+        cpu_0 = _cpu_s(gateway.pid)
+        first = await _phase(publisher, seconds)
+        cpu_1 = _cpu_s(gateway.pid)
+        sockets = [
+            await websockets.connect(url, max_queue=1, max_size=None) for _ in range(stalled)
+        ]
+        cpu_2 = _cpu_s(gateway.pid)
+        second = await _phase(publisher, seconds)
+        cpu_3 = _cpu_s(gateway.pid)
+    finally:
+        publisher.stop()
+    await asyncio.sleep(_GRACE_S)
+    for task in readers:
+        task.cancel()
+    for socket in sockets:
+        socket.transport.abort()
+    without = _latencies(live, *first)
+    with_stalled = _latencies(live, *second)
+    published = (first[1] - first[0] + 1) + (second[1] - second[0] + 1)
+    delivered = sum(_count(c, *first) + _count(c, *second) for c in live)
+    return {
+        "messages_published": published,
+        "live_delivered_fraction": round(delivered / (published * clients), 5),
+        "added_latency_p99_ms": _p99(without + with_stalled),
+        "live_p50_ms_without_stalled": round(statistics.median(without), 3),
+        "live_p99_ms_without_stalled": _p99(without),
+        "live_p50_ms_with_stalled": round(statistics.median(with_stalled), 3),
+        "live_p99_ms_with_stalled": _p99(with_stalled),
+        # CPU seconds the gateway process used per second of each phase: a figure a busy
+        # machine moves far less than the latencies.
+        "gateway_cpu_per_s_without_stalled": round((cpu_1 - cpu_0) / seconds, 3),
+        "gateway_cpu_per_s_with_stalled": round((cpu_3 - cpu_2) / seconds, 3),
+    }
+
+
+async def _phase(publisher: _Publisher, seconds: float) -> tuple[int, int]:
+    """The first and last seq published during the phase."""
+    first = publisher.seq + 1
+    await asyncio.sleep(seconds)
+    return first, publisher.seq
+
+
+# seq and capture_ns of a tracks message, read without decoding the whole of it: the bench's own
+# CPU is taken from the gateway's on a shared machine.
+_STAMPS = re.compile(
+    r'"data":\{"schema":"[^"]*","camera_id":"[^"]*","seq":(\d+),"capture_ns":(\d+)'
+)
+
+
+async def _read(url: str, client: _Client) -> None:
+    async with websockets.connect(url, max_size=None) as socket:
+        async for text in socket:
+            at = time.time_ns()
+            found = _STAMPS.search(text if isinstance(text, str) else text.decode())
+            if found is not None:
+                seq = int(found.group(1))
+                client.received[seq] = at
+                client.capture[seq] = int(found.group(2))
+
+
+def _latencies(clients: list[_Client], first: int, last: int) -> list[float]:
+    return [
+        (at - c.capture[seq]) / 1e6
+        for c in clients
+        for seq, at in c.received.items()
+        if first <= seq <= last
+    ]
+
+
+def _count(client: _Client, first: int, last: int) -> int:
+    return sum(1 for seq in client.received if first <= seq <= last)
+
+
+def _p99(values: list[float]) -> float:
+    if len(values) < 2:
+        raise FleetSightError("the live clients received (almost) nothing: is the gateway up?")
+    return round(statistics.quantiles(values, n=100)[-1], 3)
+
+
+class _Publisher:
+    """One camera's TrackSet of ``robots`` tracks at ``rate_hz``, on its own thread."""
+
+    def __init__(self, session: Any, rate_hz: float, robots: int) -> None:
+        self.seq = 0
+        self._period = 1.0 / rate_hz
+        self._robots = robots
+        self._key = keys.data_key("cam0", "tracks")
+        self._publisher = session.declare_publisher(self._key)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="bench-publisher", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+
+    def _run(self) -> None:
+        next_at = time.monotonic()
+        encoding = zenoh_encoding_of(TrackSet)
+        while not self._stop.is_set():
+            seq = self.seq + 1
+            message = _tracks(seq, self._robots)
+            self._publisher.put(encode_message(message), encoding=encoding)
+            self.seq = seq
+            next_at += self._period
+            self._stop.wait(max(0.0, next_at - time.monotonic()))
+
+
+def _tracks(seq: int, robots: int) -> TrackSet:
+    return TrackSet(
+        camera_id="cam0",
+        seq=seq,
+        capture_ns=time.time_ns(),
+        tracker="bench",
+        frame_id="world",
+        tracks=[
+            Track(
+                track_id=i,
+                class_id=0,
+                class_name="robot",
+                state="confirmed",
+                pose=Transform(
+                    translation_m=[0.01 * seq, float(i), 0.0], rotation_xyzw=[0.0, 0.0, 0.0, 1.0]
+                ),
+                box_xyxy=[10.0 * i, 20.0, 10.0 * i + 30.0, 60.0],
+                age=seq,
+                hits=seq,
+                time_since_update=0,
+            )
+            for i in range(robots)
+        ],
+    )
+
+
+def _wait_for_gateway(process: subprocess.Popen[bytes], port: int) -> None:
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            raise FleetSightError(f"the gateway exited with code {process.returncode}")
+        try:
+            httpx.get(f"http://127.0.0.1:{port}/v1/health", timeout=1.0)
+            return
+        except httpx.TransportError:
+            time.sleep(0.2)
+    raise FleetSightError("the gateway did not answer within 60 s")
+
+
+def _rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return round(int(line.split()[1]) / 1024, 1)
+    raise FleetSightError(f"no VmRSS for process {pid}")
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of the process so far (/proc/<pid>/stat, clock ticks)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port: int = probe.getsockname()[1]
+        return port
+
+
+def _report(result: dict[str, Any]) -> None:
+    print(
+        f"{result['clients']} live WebSocket clients at {result['rate_hz']:g} Hz, "
+        f"{result['robots']} robots; then {result['stalled']} stalled clients beside them\n"
+        f"  delivered to live clients: {100 * result['live_delivered_fraction']:.2f} % "
+        f"(target >= 99 %)\n"
+        f"  receipt - publish p99: {result['added_latency_p99_ms']:.1f} ms (target <= 10 ms); "
+        f"without stalled {result['live_p99_ms_without_stalled']:.1f} ms, with "
+        f"{result['live_p99_ms_with_stalled']:.1f} ms (target: within 10 %)\n"
+        f"  gateway RSS {result['rss_mb_start']:.0f} MB -> {result['rss_mb_end']:.0f} MB; CPU "
+        f"{result['gateway_cpu_per_s_without_stalled']:.2f} s/s without stalled clients, "
+        f"{result['gateway_cpu_per_s_with_stalled']:.2f} s/s with\n"
+        f"  {result['cpu_count']} CPUs, load average {result['load_average_1m']} (a contended "
+        "machine inflates every latency)"
+    )
