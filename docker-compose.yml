@@ -44,5 +44,8 @@ services:
     environment:
       <<: *environment
       FLEETSIGHT_GATEWAY__HOST: 0.0.0.0
+      # Every interface of the container, published on the host's loopback only (ports below);
+      # set FLEETSIGHT_GATEWAY__READ_TOKENS before publishing it further (README: Gateway).
+      FLEETSIGHT_GATEWAY__ALLOW_ANONYMOUS: "true"
     ports:
       - "127.0.0.1:8000:8000"

@@ -15,12 +15,14 @@ from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
 from fleetsight.common.runtime import StatusCounters
 from fleetsight.settings import FleetSightSettings
 
+from .auth import PUBLIC_PATHS, Access, AccessGuard
 from .bridge import ZenohBridge
 from .classes import RobotClasses, configured_classes
 from .dependencies import GatewayContext
@@ -87,11 +89,22 @@ def create_app(
     )
     install_error_handlers(app)
     app.add_middleware(FailuresAsJson, failures=RequestFailures(counters))
+    # Outside FailuresAsJson: a refused request never reaches a route. CORS outermost, so a
+    # browser's preflight (no token in it) is answered before the guard (auth.py).
+    access = Access(settings.gateway)
+    app.add_middleware(AccessGuard, access=access)
+    if settings.gateway.allowed_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=sorted(access.origins),
+            allow_methods=["GET", "PUT"],
+            allow_headers=["Authorization", "Content-Type"],
+        )
     install_offline_docs(app)
     for module in (health, cameras, tracks, poses, robots, streams, metrics):
         app.include_router(module.router)
 
-    _declare_classes(app, configured_classes(settings))
+    _declare_classes(app, configured_classes(settings), bearer=access.enabled)
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
 
     @app.get("/", include_in_schema=False)
@@ -109,23 +122,29 @@ async def _watch_stale(hub: StreamHub, stale_after_s: float) -> None:
         hub.check_stale(stale_after_s)
 
 
-def _declare_classes(app: FastAPI, classes: dict[int, str] | None) -> None:
-    """List the configured robot classes (ids and names) as the ``class`` parameter's values in
-    the OpenAPI document, so what it admits is what the filter accepts. A detector whose model
-    names its classes (None) leaves the pattern alone: the classes come with the data."""
-    if classes is None:
-        return
+def _declare_classes(app: FastAPI, classes: dict[int, str] | None, *, bearer: bool) -> None:
+    """What the OpenAPI document says beyond the routes' signatures: the configured robot
+    classes (ids and names) as the ``class`` parameter's values, so what it admits is what the
+    filter accepts (a detector whose model names its classes, None, keeps the pattern: the classes
+    come with the data); with tokens, the bearer scheme on every operation but /v1/health."""
     build = app.openapi
-    values = ["", *(str(i) for i in sorted(classes)), *sorted(classes.values())]
+    values = None
+    if classes is not None:
+        values = ["", *(str(i) for i in sorted(classes)), *sorted(classes.values())]
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
             schema = build()
-            for path in schema.get("paths", {}).values():
+            for route, path in schema.get("paths", {}).items():
                 for operation in path.values():
                     for parameter in operation.get("parameters", []):
-                        if parameter.get("name") == "class" and parameter.get("in") == "query":
+                        if parameter.get("name") == "class" and values is not None:
                             parameter["schema"] = {"type": "string", "enum": values}
+                    if bearer:
+                        operation["security"] = [] if route in PUBLIC_PATHS else [{"bearer": []}]
+            if bearer:
+                schemes = schema.setdefault("components", {}).setdefault("securitySchemes", {})
+                schemes["bearer"] = {"type": "http", "scheme": "bearer"}
             app.openapi_schema = schema
         return app.openapi_schema
 

@@ -51,10 +51,9 @@ ERRORS: dict[int | str, dict[str, Any]] = {
     400: _error("a parameter that parsed but makes no sense (unknown class, bad id list, ...)"),
     404: _error("no such resource"),
     422: _error("a parameter or body that does not match its schema"),
-}
-AUTH_ERRORS: dict[int | str, dict[str, Any]] = {
-    401: _error("a bearer token is required and was missing or wrong"),
-    403: _error("the token lacks the scope this operation needs"),
+    # With gateway tokens set (auth.py); never without.
+    401: _error("a bearer token is required and was missing or unknown"),
+    403: _error("the token lacks the scope this operation needs (admin for changes)"),
 }
 
 

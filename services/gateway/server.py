@@ -13,6 +13,7 @@ from fleetsight.common.zenoh_session import open_session
 from fleetsight.settings import FleetSightSettings
 
 from .app import create_app
+from .auth import check_exposure
 from .bridge import SERVICE, ZenohBridge
 from .history import TrackHistory
 from .state import LiveState
@@ -25,7 +26,10 @@ def serve(settings: FleetSightSettings, *, instance: str) -> int:
     """Serve until SIGINT/SIGTERM (uvicorn handles both); the process exit code."""
     with open_session(settings.zenoh) as session:  # closed on the way out, whatever happens
         server = build_server(settings, session, instance)
-        log.info("gateway listening on http://%s:%d", settings.gateway.host, settings.gateway.port)
+        scheme = "https" if settings.gateway.ssl_certfile else "http"
+        log.info(
+            "gateway listening on %s://%s:%d", scheme, settings.gateway.host, settings.gateway.port
+        )
         server.run()
         return 0 if server.started else 1
 
@@ -33,7 +37,9 @@ def serve(settings: FleetSightSettings, *, instance: str) -> int:
 def build_server(
     settings: FleetSightSettings, session: zenoh.Session, instance: str
 ) -> uvicorn.Server:
-    """The app, its Zenoh bridge on ``session``, and the uvicorn server for them (not started)."""
+    """The app, its Zenoh bridge on ``session``, and the uvicorn server for them (not started).
+    ConfigError for a non-loopback host without tokens (auth.check_exposure)."""
+    check_exposure(settings.gateway)
     runtime = ServiceRuntime(session, SERVICE, instance, status_period_s=settings.status_period_s)
     gateway = settings.gateway
     history = TrackHistory(gateway.history_s, gateway.history_max_samples)
@@ -45,5 +51,7 @@ def build_server(
         log_level=settings.log_level,
         access_log=False,
         ws="websockets-sansio",
+        ssl_certfile=settings.gateway.ssl_certfile,
+        ssl_keyfile=settings.gateway.ssl_keyfile,
     )
     return uvicorn.Server(config)

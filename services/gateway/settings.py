@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from pydantic import Field
+from typing import Self
+
+from pydantic import Field, SecretStr, model_validator
 
 from fleetsight.common.settings import StrictModel
 
@@ -46,3 +48,34 @@ class GatewaySettings(StrictModel):
     registry_max_bytes: int = Field(
         65_536, ge=1024, description="largest robot type a PUT /v1/robots/{name} accepts"
     )
+    read_tokens: list[SecretStr] = Field(
+        default_factory=list,
+        description="bearer tokens that may read every endpoint and stream (env: "
+        "FLEETSIGHT_GATEWAY__READ_TOKENS='[\"...\"]'); with any token set, every endpoint but "
+        "/v1/health and the package's own pages needs one",
+    )
+    admin_tokens: list[SecretStr] = Field(
+        default_factory=list,
+        description="bearer tokens that may also change things (PUT /v1/robots/{name}); env: "
+        "FLEETSIGHT_GATEWAY__ADMIN_TOKENS",
+    )
+    allowed_origins: list[str] = Field(
+        default_factory=list,
+        description="web origins (scheme://host:port) whose pages may open the WebSocket streams "
+        "and call the API (CORS); the gateway's own origin (its dashboard) always may, a client "
+        "sending no Origin (not a browser) is not concerned",
+    )
+    allow_anonymous: bool = Field(
+        False,
+        description="serve a non-loopback host without tokens (refused otherwise; logged loudly)",
+    )
+    ssl_certfile: str | None = Field(
+        None, description="PEM certificate: serve HTTPS and WSS (tools/make_self_signed_cert.sh)"
+    )
+    ssl_keyfile: str | None = Field(None, description="PEM private key of ssl_certfile")
+
+    @model_validator(mode="after")
+    def _certificate_and_key_together(self) -> Self:
+        if (self.ssl_certfile is None) != (self.ssl_keyfile is None):
+            raise ValueError("ssl_certfile and ssl_keyfile go together: set both or neither")
+        return self

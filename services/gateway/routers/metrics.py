@@ -8,9 +8,10 @@ from fastapi import APIRouter, Depends
 from fastapi.responses import Response
 
 from ..dependencies import gateway_metrics
+from ..docs_examples import ERRORS
 from ..metrics import CONTENT_TYPE, GatewayMetrics
 
-router = APIRouter(tags=["metrics"])
+router = APIRouter(tags=["metrics"], responses={k: ERRORS[k] for k in (401, 403)})
 _EXAMPLE = 'fleetsight_ws_clients{stream="tracks"} 3.0\n'
 
 

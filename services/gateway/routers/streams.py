@@ -91,9 +91,16 @@ async def _refuse(websocket: WebSocket, error: str, message: str, code: int) -> 
 
 def _client_from_query(websocket: WebSocket, kind: StreamKind) -> StreamClient:
     query = websocket.query_params
-    allowed = {"camera", "class", "fields", "max_rate_hz", "frame", "quaternion", "units"} | (
-        {"ids"} if kind == "tracks" else set()
-    )
+    allowed = {
+        "camera",
+        "class",
+        "fields",
+        "max_rate_hz",
+        "frame",
+        "quaternion",
+        "units",
+        "token",
+    } | ({"ids"} if kind == "tracks" else set())
     unknown = sorted(set(query) - allowed)
     if unknown:
         raise BadParameter(unknown[0], f"unknown parameter; allowed: {', '.join(sorted(allowed))}")

@@ -5,6 +5,15 @@ const state = { camera: "", latest: null, received: [], dropped: 0, socket: null
 const COLOURS = ["#4cc9f0", "#f72585", "#b5e48c", "#ffb703", "#9d4edd", "#fb8500", "#06d6a0", "#ef476f"];
 const GRID_M = 0.5;
 
+// With gateway tokens set, open the dashboard as /#token=<token>: the fragment never leaves the
+// browser; REST calls send it as a bearer token, the WebSocket as ?token= (browsers cannot set
+// headers on a WebSocket).
+const TOKEN = new URLSearchParams(location.hash.slice(1)).get("token");
+
+function api(path) {
+  return fetch(path, TOKEN ? { headers: { Authorization: `Bearer ${TOKEN}` } } : {});
+}
+
 function colourOf(trackId) { return COLOURS[trackId % COLOURS.length]; }
 
 function yawOf(q) {
@@ -13,7 +22,10 @@ function yawOf(q) {
 }
 
 function connect() {
-  const query = state.camera ? `?camera=${encodeURIComponent(state.camera)}&max_rate_hz=30` : "?max_rate_hz=30";
+  const params = new URLSearchParams({ max_rate_hz: "30" });
+  if (state.camera) params.set("camera", state.camera);
+  if (TOKEN) params.set("token", TOKEN);
+  const query = `?${params}`;
   const scheme = location.protocol === "https:" ? "wss" : "ws";
   const socket = new WebSocket(`${scheme}://${location.host}/v1/stream/tracks${query}`);
   state.socket = socket;
@@ -22,6 +34,12 @@ function connect() {
   socket.onmessage = (event) => {
     const message = JSON.parse(event.data);
     if (message.type === "error") { setConnection(message.message, "down"); return; }
+    if (message.type === "stale") {
+      setConnection(`camera ${message.camera_id} silent for ${message.silent_s.toFixed(1)} s`, "down");
+      return;
+    }
+    if (message.type === "live") { setConnection("live", "live"); return; }
+    if (message.type !== "tracks") return;
     state.latest = message.data;
     state.dropped = message.dropped_total;
     state.received.push(performance.now());
@@ -127,7 +145,7 @@ function fillTable(tracks) {
 
 async function refreshHealth() {
   try {
-    const health = await (await fetch("/v1/health")).json();
+    const health = await (await api("/v1/health")).json();
     const list = document.getElementById("services");
     list.replaceChildren(...health.services.map((row) => {
       const item = document.createElement("li");
@@ -145,7 +163,7 @@ async function refreshHealth() {
 
 async function refreshCameras() {
   try {
-    const cameras = (await (await fetch("/v1/cameras")).json()).cameras;
+    const cameras = (await (await api("/v1/cameras")).json()).cameras;
     const select = document.getElementById("camera");
     const known = new Set([...select.options].map((o) => o.value));
     for (const camera of cameras) {

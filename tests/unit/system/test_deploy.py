@@ -10,6 +10,7 @@ import zenoh
 from support import REPO
 
 from fleetsight.common.settings import load_settings
+from fleetsight.gateway.auth import check_exposure
 from fleetsight.runner import SERVICES
 from fleetsight.settings import FleetSightSettings
 
@@ -52,6 +53,7 @@ def test_service_containers_run_their_service_with_a_valid_config(service, monke
     assert settings.zenoh.connect == ["tcp/router:7447"]
     if service == "gateway":
         assert settings.gateway.host == "0.0.0.0"
+        check_exposure(settings.gateway)  # open beyond loopback: said so (allow_anonymous)
         assert container["ports"] == [f"127.0.0.1:{settings.gateway.port}:{settings.gateway.port}"]
     if service == "camera":
         settings.camera(command[command.index("--camera") + 1])
