@@ -30,6 +30,7 @@ from .docs import install_offline_docs
 from .errors import FailuresAsJson, RequestFailures, install_error_handlers
 from .health import HealthSources
 from .metrics import GatewayMetrics
+from .preview import PreviewFrames, zenoh_subscriber
 from .registry_store import RegistryStore
 from .routers import cameras, health, metrics, poses, robots, streams, tracks
 from .state import LiveState
@@ -45,6 +46,7 @@ def create_app(
     hub: StreamHub | None = None,
     bridge: ZenohBridge | None = None,
     supervisor_report: Path | None = None,
+    preview: PreviewFrames | None = None,
 ) -> FastAPI:
     live = bridge.state if bridge else (state or LiveState())
     hub = hub or (bridge.hub if bridge else StreamHub())
@@ -86,6 +88,8 @@ def create_app(
         system=settings,
         metrics=gauges,
         registry=RegistryStore(settings.pose.registry_file),
+        preview=preview
+        or PreviewFrames(zenoh_subscriber(bridge.runtime.session) if bridge is not None else None),
     )
     install_error_handlers(app)
     app.add_middleware(FailuresAsJson, failures=RequestFailures(counters))

@@ -4,9 +4,9 @@ rule that a gateway open beyond loopback has tokens.
 * With no token configured the gateway is open (on loopback only, unless allow_anonymous).
 * With any token configured, every request needs one, except /v1/health and the package's own
   files (the dashboard page, its scripts, the API docs and the OpenAPI document: they hold no
-  data). HTTP: ``Authorization: Bearer <token>``; WebSocket: that header or ``?token=<token>``
-  (a browser cannot set headers on a WebSocket). A read token reads; an admin token also
-  changes (any method but GET, HEAD and OPTIONS).
+  data). HTTP: ``Authorization: Bearer <token>``; WebSocket and the camera preview: that header
+  or ``?token=<token>`` (a browser cannot set headers on a WebSocket or an ``<img>``). A read
+  token reads; an admin token also changes (any method but GET, HEAD and OPTIONS).
 * A WebSocket whose handshake carries an ``Origin`` (a browser page) is served only when that
   origin is the gateway's own (its dashboard) or in ``allowed_origins``: otherwise any page open
   in the lab's browser could read the streams (cross-site WebSocket hijacking). CORS for the REST
@@ -39,6 +39,7 @@ PUBLIC_PATHS = frozenset(
     {"/v1/health", "/", "/docs", "/redoc", "/docs/oauth2-redirect", "/openapi.json"}
 )
 PUBLIC_PREFIXES = ("/static/", "/docs-assets/")
+QUERY_TOKEN_SUFFIX = "/preview.mjpg"
 READ_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 WS_UNAUTHORIZED = 4401
 WS_FORBIDDEN = 4403
@@ -121,10 +122,13 @@ class AccessGuard:
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
         token = _bearer(headers.get("authorization"))
         refusal = None
+        # A WebSocket or an <img> (the preview) cannot send headers: they may pass ?token=.
+        if token is None and (
+            scope["type"] == "websocket" or scope["path"].endswith(QUERY_TOKEN_SUFFIX)
+        ):
+            query = parse_qs(scope.get("query_string", b"").decode("latin-1"))
+            token = (query.get("token") or [None])[0]
         if scope["type"] == "websocket":
-            if token is None:
-                query = parse_qs(scope.get("query_string", b"").decode("latin-1"))
-                token = (query.get("token") or [None])[0]
             refusal = self.access.check_origin(headers.get("origin"), headers.get("host"))
         refusal = refusal or self.access.check_token(
             token, scope.get("method", "GET"), scope["path"]

@@ -23,6 +23,7 @@ from .params import (
     parse_class,
     parse_convention,
 )
+from .preview import PreviewFrames
 from .registry_store import RegistryStore
 from .settings import GatewaySettings
 from .state import LiveState
@@ -47,6 +48,7 @@ class GatewayContext:
     """The whole config (cameras, robot registry file); None only in tests that need neither."""
     metrics: GatewayMetrics = field(default_factory=GatewayMetrics)
     registry: RegistryStore = field(default_factory=lambda: RegistryStore(None))
+    preview: PreviewFrames = field(default_factory=PreviewFrames)
 
 
 def gateway_context(connection: HTTPConnection) -> GatewayContext:

@@ -1,18 +1,23 @@
 """GET /v1/cameras and /v1/cameras/{id}: what each camera is (its calibration) and what it last
-delivered (fps, data age, stale when silent past stale_camera_s)."""
+delivered (fps, data age, stale when silent past stale_camera_s); /v1/cameras/{id}/preview.mjpg:
+its frames with the pipeline's overlays (preview.py, preview_render.py)."""
 
 from __future__ import annotations
 
+import asyncio
+from collections.abc import AsyncIterator
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, HTTPException, Path
+from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request
+from fastapi.responses import StreamingResponse
 
 from fleetsight.proto.messages import CAMERA_ID_PATTERN, ServiceStatus
 from fleetsight.settings import FleetSightSettings
 
 from ..cameras import calibration_json, camera_calibration
-from ..dependencies import gateway_settings, live_state, system_settings
+from ..dependencies import gateway_context, gateway_settings, live_state, system_settings
 from ..docs_examples import CAMERA_EXAMPLE, ERRORS, example
+from ..preview import PreviewFrames
 from ..settings import GatewaySettings
 from ..state import LiveState
 
@@ -92,3 +97,72 @@ def camera(
         "calibration_source": origin,
         **_delivery(state, settings, camera_id),
     }
+
+
+BOUNDARY = "fleetsight-frame"
+CameraId = Annotated[str, Path(pattern=CAMERA_ID_PATTERN, description="camera id")]
+
+
+@router.get(
+    "/{camera_id}/preview.mjpg",
+    summary="The camera's frames with the pipeline's overlays, as an MJPEG stream",
+    response_class=StreamingResponse,
+    responses={200: {"content": {f"multipart/x-mixed-replace; boundary={BOUNDARY}": {}}}},
+)
+async def preview(
+    request: Request,
+    system: Annotated[FleetSightSettings, Depends(system_settings)],
+    camera_id: CameraId,
+    fps: Annotated[float, Query(gt=0, le=30, description="most frames per second sent")] = 10.0,
+    frames: Annotated[
+        int | None, Query(ge=1, le=100_000, description="stop after this many frames")
+    ] = None,
+) -> StreamingResponse:
+    """Boxes and keypoints of the detections, pose axes (x red, y green, z blue), track ids.
+    The gateway subscribes to the camera's frames only while someone watches, and encodes a JPEG
+    only for a new frame (at most ``fps`` a second). An ``<img src=...>`` cannot send headers: with
+    tokens set, pass ``?token=``."""
+    if camera_id not in {c.id for c in system.cameras}:
+        raise HTTPException(status_code=404, detail=f"camera {camera_id!r} is not configured")
+    calibration, _ = camera_calibration(system, camera_id)
+    context = gateway_context(request)
+    return StreamingResponse(
+        _mjpeg(context.preview, context.live, camera_id, calibration, fps, frames),
+        media_type=f"multipart/x-mixed-replace; boundary={BOUNDARY}",
+        headers={"Cache-Control": "no-store"},
+    )
+
+
+async def _mjpeg(
+    source: PreviewFrames,
+    state: LiveState,
+    camera_id: str,
+    calibration: Any,
+    fps: float,
+    limit: int | None,
+) -> AsyncIterator[bytes]:
+    from ..preview_render import render  # Pillow, only once someone watches
+
+    sent, last_seq = 0, -1
+    with source.watching(camera_id):
+        while limit is None or sent < limit:
+            frame, detections = source.latest(camera_id)
+            if frame is None or frame.header.seq == last_seq:
+                await asyncio.sleep(min(0.05, 1.0 / fps))
+                continue
+            last_seq = frame.header.seq
+            jpeg = await asyncio.to_thread(
+                render,
+                frame.header,
+                frame.payload,
+                calibration,
+                detections=detections,
+                poses=state.poses().get(camera_id),
+                tracks=state.tracks().get(camera_id),
+            )
+            part = (
+                f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpeg)}\r\n\r\n"
+            )
+            yield part.encode() + jpeg + b"\r\n"
+            sent += 1
+            await asyncio.sleep(1.0 / fps)

@@ -103,4 +103,5 @@ def test_every_operation_conforms_to_the_openapi_document(served):
         timeout=110,
     )
     assert result.returncode == 0, result.stdout[-6000:] + result.stderr[-2000:]
-    assert f"Tested: {operations}" in result.stdout  # none skipped
+    # Every operation but the endless preview stream (schemathesis.toml).
+    assert f"Tested: {operations - 1}" in result.stdout
