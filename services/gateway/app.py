@@ -78,11 +78,12 @@ def create_app(
     )
     # Request failures count with the bridge's errors in the gateway's ServiceStatus.
     counters = bridge.runtime.counters if bridge else StatusCounters()
+    classes = configured_classes(settings)  # once: reading the registry's YAML takes a while
     app.state.gateway = GatewayContext(
         settings=settings.gateway,
         live=live,
         hub=hub,
-        classes=RobotClasses(configured_classes(settings)),
+        classes=RobotClasses(classes),
         counters=counters,
         health=HealthSources.from_settings(settings, supervisor_report),
         system=settings,
@@ -108,7 +109,7 @@ def create_app(
     for module in (health, cameras, tracks, poses, robots, streams, metrics):
         app.include_router(module.router)
 
-    _declare_classes(app, configured_classes(settings), bearer=access.enabled)
+    _declare_classes(app, classes, bearer=access.enabled)
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
 
     @app.get("/", include_in_schema=False)

@@ -13,6 +13,7 @@ import json
 import os
 import tempfile
 import threading
+from functools import cached_property
 from pathlib import Path
 
 from pydantic import ValidationError
@@ -32,20 +33,30 @@ class RegistryConflict(FleetSightError):
 class RegistryStore:
     def __init__(self, path: str | Path | None) -> None:
         self.path = Path(path) if path is not None else None
-        self._packaged = load_registry()
         self._lock = threading.Lock()
+        self._cached: tuple[tuple[int, int], RobotRegistry] | None = None
+        """The file's (mtime_ns, size) and what it held: YAML parsing is slow, files rarely
+        change."""
 
-    @property
+    @cached_property
     def packaged(self) -> RobotRegistry:
-        """The registry installed with FleetSight: the types our detector's model files hold."""
-        return self._packaged
+        """The registry installed with FleetSight: the types our detector's model files hold
+        (read on first use: an app that never serves /v1/robots never parses it)."""
+        return load_registry()
 
     def current(self) -> RobotRegistry:
         """What the pose service solves with now; a file that does not load (the pose service
         keeps its last good registry then) raises ValidationError or OSError."""
-        if self.path is not None and self.path.exists():
-            return load_registry(self.path)
-        return self._packaged
+        if self.path is None:
+            return self.packaged
+        try:
+            status = self.path.stat()
+        except FileNotFoundError:
+            return self.packaged
+        signature = (status.st_mtime_ns, status.st_size)
+        if self._cached is None or self._cached[0] != signature:
+            self._cached = (signature, load_registry(self.path))
+        return self._cached[1]
 
     def put(self, robot: RobotType) -> tuple[RobotRegistry, bool]:
         """The registry with ``robot`` added or replaced, written to the file; whether it was

@@ -52,6 +52,19 @@ def test_dashboard_shows_live_tracks_and_health(system_factory, tmp_path):
             "#tracks tbody tr td:nth-child(3)", "cells => cells.map(c => c.textContent)"
         )
         assert states == ["confirmed"] * 5
+        qualities = page.eval_on_selector_all(
+            "#tracks tbody tr td:nth-child(9)", "cells => cells.map(c => c.textContent)"
+        )
+        assert len(qualities) == 5 and all(q for q in qualities), qualities
+        # Trails: the robots move, so each has points from the last 5 s behind it.
+        page.wait_for_function(
+            "Number(document.getElementById('floor').dataset.trailPoints) > 10", timeout=10_000
+        )
+        # The camera preview: an MJPEG stream the browser decodes (the synthetic camera's size).
+        page.wait_for_function(
+            "document.getElementById('preview').naturalWidth > 0", timeout=20_000
+        )
+        assert page.eval_on_selector("#preview", "i => i.naturalWidth") == 640
         page.screenshot(path=str(tmp_path / "dashboard.png"))
         browser.close()
     assert not errors, errors

@@ -1,7 +1,11 @@
 // FleetSight dashboard: tracks from the WebSocket stream drawn from above, plus service health.
 "use strict";
 
-const state = { camera: "", latest: null, received: [], dropped: 0, socket: null };
+const state = {
+  camera: "", latest: null, received: [], dropped: 0, socket: null, stale: false,
+  trails: new Map(),  // track id -> [[x, y, time ms], ...] of the last TRAIL_MS
+};
+const TRAIL_MS = 5000;
 const COLOURS = ["#4cc9f0", "#f72585", "#b5e48c", "#ffb703", "#9d4edd", "#fb8500", "#06d6a0", "#ef476f"];
 const GRID_M = 0.5;
 
@@ -35,12 +39,16 @@ function connect() {
     const message = JSON.parse(event.data);
     if (message.type === "error") { setConnection(message.message, "down"); return; }
     if (message.type === "stale") {
+      state.stale = true;
       setConnection(`camera ${message.camera_id} silent for ${message.silent_s.toFixed(1)} s`, "down");
+      if (state.latest) render();
       return;
     }
-    if (message.type === "live") { setConnection("live", "live"); return; }
+    if (message.type === "live") { state.stale = false; setConnection("live", "live"); return; }
     if (message.type !== "tracks") return;
+    state.stale = message.stale;
     state.latest = message.data;
+    remember(message.data);
     state.dropped = message.dropped_total;
     state.received.push(performance.now());
     render();
@@ -50,6 +58,30 @@ function connect() {
     setConnection("disconnected, retrying", "down");
     setTimeout(connect, 1000);
   };
+}
+
+function remember(set) {
+  const now = performance.now();
+  for (const track of set.tracks) {
+    if (!track.pose || set.frame_id !== "world") continue;
+    const trail = state.trails.get(track.track_id) || [];
+    trail.push([track.pose.translation_m[0], track.pose.translation_m[1], now]);
+    state.trails.set(track.track_id, trail);
+  }
+  for (const [id, trail] of state.trails) {
+    while (trail.length && now - trail[0][2] > TRAIL_MS) trail.shift();
+    if (!trail.length) state.trails.delete(id);
+  }
+}
+
+function showPreview() {
+  const image = document.getElementById("preview");
+  const on = document.getElementById("preview-on").checked;
+  if (!on || !state.camera) { image.removeAttribute("src"); image.dataset.loaded = ""; return; }
+  const params = new URLSearchParams({ fps: "10" });
+  if (TOKEN) params.set("token", TOKEN);
+  // Closing the old stream (a new src) is what lets the gateway stop encoding it.
+  image.src = `/v1/cameras/${encodeURIComponent(state.camera)}/preview.mjpg?${params}`;
 }
 
 function setConnection(text, kind) {
@@ -93,6 +125,22 @@ function drawFloor(tracks) {
     context.beginPath(); context.moveTo(gx, 0); context.lineTo(gx, canvas.height); context.stroke();
     context.beginPath(); context.moveTo(0, gy); context.lineTo(canvas.width, gy); context.stroke();
   }
+  let trailPoints = 0;
+  for (const [id, trail] of state.trails) {
+    if (trail.length < 2) continue;
+    context.beginPath();
+    trail.forEach(([x, y], i) => {
+      const [px, py] = toPixel(x, y);
+      if (i === 0) context.moveTo(px, py); else context.lineTo(px, py);
+    });
+    context.strokeStyle = colourOf(id);
+    context.globalAlpha = 0.7;
+    context.lineWidth = 3;
+    context.stroke();
+    context.globalAlpha = 1;
+    trailPoints += trail.length;
+  }
+  canvas.dataset.trailPoints = String(trailPoints);
   let drawn = 0;
   for (const track of tracks) {
     if (!track.pose) continue;
@@ -130,7 +178,7 @@ function fillTable(tracks) {
       track.track_id, track.class_name, track.state,
       pose ? pose.translation_m[0].toFixed(3) : "–", pose ? pose.translation_m[1].toFixed(3) : "–",
       pose ? (yawOf(pose.rotation_xyzw) * 180 / Math.PI).toFixed(1) : "–",
-      Math.hypot(velocity[0], velocity[1]).toFixed(2), track.hits,
+      Math.hypot(velocity[0], velocity[1]).toFixed(2), track.hits, quality(track),
     ];
     for (const value of cells) {
       const cell = document.createElement("td");
@@ -141,6 +189,17 @@ function fillTable(tracks) {
     return row;
   }));
   document.getElementById("track-count").textContent = `(${tracks.length})`;
+}
+
+// What a reader should trust of a row: stale data, a coasting track (predicted, not seen), and
+// the position's standard deviation where the tracker publishes a covariance (x, y first).
+function quality(track) {
+  const flags = [];
+  if (state.stale) flags.push("stale");
+  if (track.time_since_update > 0) flags.push(`coasting ${track.time_since_update}`);
+  const c = track.covariance;
+  if (c && c.length >= 2 && state.latest && state.latest.frame_id === "world") flags.push(`σ ${Math.sqrt(Math.max(0, c[0][0] + c[1][1])).toFixed(2)} m`);
+  return flags.length ? flags.join(" · ") : "ok";
 }
 
 async function refreshHealth() {
@@ -173,14 +232,22 @@ async function refreshCameras() {
       state.camera = select.value;
       if (state.socket) { const old = state.socket; state.socket = null; old.close(); }
       connect();
+      showPreview();
     }
   } catch (error) {
     console.warn("camera refresh failed", error);
   }
 }
 
+document.getElementById("preview-on").addEventListener("change", showPreview);
+document.getElementById("preview").addEventListener("load", (event) => {
+  event.target.dataset.loaded = String(event.target.naturalWidth);
+});
+
 document.getElementById("camera").addEventListener("change", (event) => {
   state.camera = event.target.value;
+  state.trails.clear();
+  showPreview();
   const old = state.socket;
   state.socket = null;
   if (old) old.close();
