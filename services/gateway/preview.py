@@ -1,9 +1,10 @@
 """Camera previews: the gateway takes a camera's frames (and detections, for their keypoints) off
-Zenoh only while someone watches its /v1/cameras/{id}/preview.mjpg, and keeps the newest of
-each; preview_render.py draws the overlays and encodes the JPEG, at the edge, per watched frame.
+Zenoh only while someone watches its /v1/cameras/{id}/preview.mjpg (and, from a sim camera, its
+ground truth: the gateway may read it, perception may not), and keeps the newest of each;
+preview_render.py draws the overlays and encodes the JPEG, at the edge, per watched frame.
 
 Frames are large (a 640x480 bgr8 frame is 900 kB): without a watcher the gateway subscribes to
-none, and the first watcher of a camera declares its two subscribers, the last one undeclares them.
+none, and the first watcher of a camera declares its subscribers, the last one undeclares them.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from typing import Any
 from fleetsight.common.codec import decode_message
 from fleetsight.common.errors import MessageRejected
 from fleetsight.proto import keys
-from fleetsight.proto.messages import DetectionSet, FrameHeader
+from fleetsight.proto.messages import DetectionSet, FrameHeader, GroundTruthSet
 
 Unsubscribe = Callable[[], None]
 Subscribe = Callable[[str, "PreviewFrames"], Unsubscribe]
@@ -39,6 +40,7 @@ class PreviewFrames:
         self._lock = threading.Lock()
         self._frames: dict[str, Frame] = {}
         self._detections: dict[str, DetectionSet] = {}
+        self._truth: dict[str, GroundTruthSet] = {}
         self._watchers: Counter[str] = Counter()
         self._unsubscribe: dict[str, Unsubscribe] = {}
         self.rejected = 0
@@ -61,6 +63,7 @@ class PreviewFrames:
                     del self._watchers[camera_id]
                     self._frames.pop(camera_id, None)
                     self._detections.pop(camera_id, None)
+                    self._truth.pop(camera_id, None)
             undo = self._unsubscribe.pop(camera_id, None) if last else None
             if undo is not None:
                 undo()
@@ -79,9 +82,18 @@ class PreviewFrames:
             if detections.camera_id in self._watchers:
                 self._detections[detections.camera_id] = detections
 
+    def put_truth(self, truth: GroundTruthSet) -> None:
+        with self._lock:
+            if truth.camera_id in self._watchers:
+                self._truth[truth.camera_id] = truth
+
     def latest(self, camera_id: str) -> tuple[Frame | None, DetectionSet | None]:
         with self._lock:
             return self._frames.get(camera_id), self._detections.get(camera_id)
+
+    def truth(self, camera_id: str) -> GroundTruthSet | None:
+        with self._lock:
+            return self._truth.get(camera_id)
 
 
 def zenoh_subscriber(session: Any) -> Subscribe:
@@ -106,9 +118,16 @@ def zenoh_subscriber(session: Any) -> Subscribe:
             except MessageRejected:
                 frames.rejected += 1
 
+        def on_truth(sample: Any) -> None:
+            try:
+                frames.put_truth(decode_message(bytes(sample.payload.to_bytes()), GroundTruthSet))
+            except MessageRejected:
+                frames.rejected += 1
+
         declared = [
             session.declare_subscriber(keys.data_key(camera_id, "frame"), on_frame),
             session.declare_subscriber(keys.data_key(camera_id, "detections"), on_detections),
+            session.declare_subscriber(keys.data_key(camera_id, "groundtruth"), on_truth),
         ]
 
         def unsubscribe() -> None:

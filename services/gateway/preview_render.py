@@ -1,6 +1,7 @@
 """One preview image: the camera's frame with the pipeline's view of it drawn on top, as a JPEG.
 
-Drawn: each detection's box and keypoints (confidence above 0.3), each pose's axes (x red, y green,
+Drawn: the simulator's ground truth when asked (magenta boxes and keypoints), each detection's
+box and keypoints (confidence above 0.3), each pose's axes (x red, y green,
 z blue, 0.15 m, from its camera-frame transform), and each track's id at its box or, for world
 tracks, at its projected floor point. Pillow decodes, draws and encodes (the gateway loads no
 OpenCV); projection is the pinhole with OpenCV's distortion model (k1 k2 p1 p2 k3), written out
@@ -17,13 +18,14 @@ from PIL import Image, ImageDraw
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.errors import FrameDecodeError
 from fleetsight.common.geometry import rotation_from_quaternion
-from fleetsight.proto.messages import DetectionSet, FrameHeader, PoseSet, TrackSet
+from fleetsight.proto.messages import DetectionSet, FrameHeader, GroundTruthSet, PoseSet, TrackSet
 
 AXIS_M = 0.15
 _AXES = (((255, 60, 60), 0), ((60, 220, 60), 1), ((70, 130, 255), 2))
 _BOX = (255, 210, 0)
 _KEYPOINT = (0, 255, 255)
 _TEXT = (255, 255, 255)
+_TRUTH = (255, 0, 255)
 MIN_KEYPOINT_CONFIDENCE = 0.3
 
 
@@ -74,10 +76,13 @@ def render(
     detections: DetectionSet | None = None,
     poses: PoseSet | None = None,
     tracks: TrackSet | None = None,
+    truth: GroundTruthSet | None = None,
     quality: int = 80,
 ) -> bytes:
     image = decode(header, payload)
     draw = ImageDraw.Draw(image)
+    if truth is not None:
+        _draw_truth(draw, truth)
     if detections is not None:
         _draw_detections(draw, detections)
     if poses is not None and calibration is not None:
@@ -87,6 +92,16 @@ def render(
     out = io.BytesIO()
     image.save(out, format="JPEG", quality=quality)
     return out.getvalue()
+
+
+def _draw_truth(draw: ImageDraw.ImageDraw, truth: GroundTruthSet) -> None:
+    """The simulator's own boxes and keypoints (magenta), under the pipeline's."""
+    for robot in truth.robots:
+        if robot.box_xyxy is not None:
+            draw.rectangle(robot.box_xyxy, outline=_TRUTH, width=2)
+        for x, y, visibility in robot.keypoints:
+            if visibility >= 1:  # 0: outside the image (or behind the camera)
+                draw.ellipse((x - 1, y - 1, x + 1, y + 1), outline=_TRUTH)
 
 
 def _draw_detections(draw: ImageDraw.ImageDraw, detections: DetectionSet) -> None:

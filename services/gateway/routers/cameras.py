@@ -117,6 +117,9 @@ async def preview(
     frames: Annotated[
         int | None, Query(ge=1, le=100_000, description="stop after this many frames")
     ] = None,
+    truth: Annotated[
+        bool, Query(description="also draw the simulator's ground truth (sim cameras)")
+    ] = False,
 ) -> StreamingResponse:
     """Boxes and keypoints of the detections, pose axes (x red, y green, z blue), track ids.
     The gateway subscribes to the camera's frames only while someone watches, and encodes a JPEG
@@ -127,7 +130,7 @@ async def preview(
     calibration, _ = camera_calibration(system, camera_id)
     context = gateway_context(request)
     return StreamingResponse(
-        _mjpeg(context.preview, context.live, camera_id, calibration, fps, frames),
+        _mjpeg(context.preview, context.live, camera_id, calibration, fps, frames, truth),
         media_type=f"multipart/x-mixed-replace; boundary={BOUNDARY}",
         headers={"Cache-Control": "no-store"},
     )
@@ -140,6 +143,7 @@ async def _mjpeg(
     calibration: Any,
     fps: float,
     limit: int | None,
+    truth: bool,
 ) -> AsyncIterator[bytes]:
     from ..preview_render import render  # Pillow, only once someone watches
 
@@ -159,6 +163,7 @@ async def _mjpeg(
                 detections=detections,
                 poses=state.poses().get(camera_id),
                 tracks=state.tracks().get(camera_id),
+                truth=source.truth(camera_id) if truth else None,
             )
             part = (
                 f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpeg)}\r\n\r\n"

@@ -74,12 +74,25 @@ function remember(set) {
   }
 }
 
+async function offerTruth() {
+  // Only a sim camera has a ground truth to overlay (GET /v1/cameras/{id} names its source).
+  const toggle = document.getElementById("truth-toggle");
+  try {
+    const camera = await (await api(`/v1/cameras/${encodeURIComponent(state.camera)}`)).json();
+    toggle.hidden = camera.source !== "sim";
+  } catch (error) {
+    toggle.hidden = true;
+  }
+}
+
 function showPreview() {
+  offerTruth();
   const image = document.getElementById("preview");
   const on = document.getElementById("preview-on").checked;
   if (!on || !state.camera) { image.removeAttribute("src"); image.dataset.loaded = ""; return; }
   const params = new URLSearchParams({ fps: "10" });
   if (TOKEN) params.set("token", TOKEN);
+  if (document.getElementById("truth-on").checked) params.set("truth", "true");
   // Closing the old stream (a new src) is what lets the gateway stop encoding it.
   image.src = `/v1/cameras/${encodeURIComponent(state.camera)}/preview.mjpg?${params}`;
 }
@@ -240,6 +253,7 @@ async function refreshCameras() {
 }
 
 document.getElementById("preview-on").addEventListener("change", showPreview);
+document.getElementById("truth-on").addEventListener("change", showPreview);
 document.getElementById("preview").addEventListener("load", (event) => {
   event.target.dataset.loaded = String(event.target.naturalWidth);
 });

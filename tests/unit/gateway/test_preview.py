@@ -138,3 +138,32 @@ def test_the_mjpeg_stream(served):
         assert Image.open(io.BytesIO(jpeg[:length])).size == (W, H)
     assert frames.watchers("cam0") == 0
     assert httpx.get(f"{url}/v1/cameras/cam7/preview.mjpg").status_code == 404
+
+
+def test_the_ground_truth_is_drawn_only_when_asked():
+    from fleetsight.proto.messages import GroundTruthSet, RobotTruth
+
+    origin = Transform(translation_m=[0, 0, 0], rotation_xyzw=[0, 0, 0, 1])
+    truth = GroundTruthSet(
+        camera_id="cam0",
+        seq=1,
+        capture_ns=1,
+        robots=[
+            RobotTruth(
+                robot_id=0,
+                class_id=0,
+                class_name="r",
+                world=origin,
+                camera=origin,
+                keypoints=[[100.0, 100.0, 2.0]],
+                box_xyxy=[200, 150, 300, 220],
+            )
+        ],
+    )
+    plain = np.asarray(Image.open(io.BytesIO(render(header(), grey(), None))).convert("RGB"))
+    drawn = np.asarray(
+        Image.open(io.BytesIO(render(header(), grey(), None, truth=truth))).convert("RGB")
+    ).astype(int)
+    edge = drawn[150, 250]
+    assert edge[0] > 180 and edge[2] > 180 and edge[1] < 100  # magenta
+    assert abs(plain[150, 250].astype(int) - 40).max() < 12
