@@ -65,7 +65,8 @@ def project_camera(calibration: CameraCalibration, points: np.ndarray) -> np.nda
 def world_to_camera(calibration: CameraCalibration, points: np.ndarray) -> np.ndarray:
     """(N, 3) world points -> the camera frame."""
     rotation = rotation_from_quaternion(calibration.rotation_xyzw)  # camera axes in the world
-    return (points - np.asarray(calibration.position_m)) @ rotation
+    camera: np.ndarray = (points - np.asarray(calibration.position_m)) @ rotation
+    return camera
 
 
 def render(
