@@ -47,10 +47,16 @@ def _tracks(seq: int, capture_ns: int) -> TrackSet:
     )
 
 
-@pytest.fixture
-def served(tmp_path):
+ADMIN = "conformance-admin-token"
+
+
+@pytest.fixture(params=["open", "tokens"])
+def served(request, tmp_path):
+    """The gateway open (no tokens), or with tokens set: schemathesis then sends an admin token,
+    and the OpenAPI document declares the bearer scheme."""
+    gateway = {"admin_tokens": [ADMIN]} if request.param == "tokens" else {}
     settings = FleetSightSettings.model_validate(
-        {"pose": {"registry_file": str(tmp_path / "robots.json")}}
+        {"pose": {"registry_file": str(tmp_path / "robots.json")}, "gateway": gateway}
     )
     state = LiveState()
     now = time.time_ns()
@@ -72,14 +78,18 @@ def served(tmp_path):
     while not server.started and time.monotonic() < deadline:
         time.sleep(0.05)
     assert server.started, "the gateway did not start"
-    yield f"http://127.0.0.1:{port}"
+    yield f"http://127.0.0.1:{port}", gateway
     server.should_exit = True
     thread.join(timeout=10)
 
 
 @pytest.mark.timeout(120)
 def test_every_operation_conforms_to_the_openapi_document(served):
-    assert httpx.get(f"{served}/v1/tracks").json()["count"] == 3  # the data is there
+    served, gateway = served
+    headers = {"Authorization": f"Bearer {ADMIN}"} if gateway else {}
+    assert (
+        httpx.get(f"{served}/v1/tracks", headers=headers).json()["count"] == 3
+    )  # the data is there
     paths = httpx.get(f"{served}/openapi.json").json()["paths"]
     operations = sum(len(methods) for methods in paths.values())
     st = Path(sys.executable).with_name("st")
@@ -97,6 +107,7 @@ def test_every_operation_conforms_to_the_openapi_document(served):
             str(MAX_EXAMPLES),
             "--seed",
             str(SEED),
+            *(["--header", f"Authorization: Bearer {ADMIN}"] if gateway else []),
         ],
         capture_output=True,
         text=True,
