@@ -40,6 +40,11 @@ spec:
           value: '["tcp/fleetsight-router:7447"]'
         - name: FLEETSIGHT_GATEWAY__HOST
           value: 0.0.0.0
+        # The Service below is ClusterIP (inside the cluster only). Before an Ingress or a
+        # LoadBalancer publishes it, set FLEETSIGHT_GATEWAY__READ_TOKENS from a Secret and drop
+        # this (README: Gateway, auth).
+        - name: FLEETSIGHT_GATEWAY__ALLOW_ANONYMOUS
+          value: 'true'
         volumeMounts:
         - name: config
           mountPath: /etc/fleetsight/fleetsight.yaml

@@ -26,6 +26,7 @@ from support import REPO
 from fleetsight.cli import build_parser
 from fleetsight.common.settings import load_settings
 from fleetsight.common.zenoh_session import router_config_document
+from fleetsight.gateway.auth import check_exposure
 from fleetsight.runner import SERVICES
 from fleetsight.settings import FleetSightSettings
 
@@ -128,6 +129,7 @@ def test_containers_run_real_subcommands_in_client_mode_with_a_valid_config(name
         settings.camera(arguments.camera)
     if arguments.service == "gateway":
         assert settings.gateway.host == "0.0.0.0"
+        check_exposure(settings.gateway)  # open beyond loopback: said so (allow_anonymous)
         assert container["ports"] == [f"127.0.0.1:{settings.gateway.port}:{settings.gateway.port}"]
     healthcheck = container["healthcheck"]["test"]
     assert build_parser().parse_args(healthcheck[2:]).verb == "healthcheck"
