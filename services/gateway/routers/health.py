@@ -45,4 +45,3 @@ def _clocks(watch: ClockWatch | None) -> dict[str, Any] | None:
         "max_abs_offset_ms": max((abs(o.offset_ms) for o in offsets), default=None),
         "offsets": [dataclasses.asdict(o) for o in offsets],
     }
-
