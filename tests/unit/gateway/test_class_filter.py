@@ -19,10 +19,11 @@ REGISTRY_CHOICES = ", ".join(f"{r.class_id} {r.name}" for r in load_registry().r
 
 def gateway(settings: FleetSightSettings, *, with_messages: bool = True):
     state, hub = LiveState(), StreamHub()
-    if with_messages:
+    client = TestClient(create_app(settings, state=state, hub=hub))
+    if with_messages:  # after the app is built, so the camera is not already stale
         state.put_tracks(pipeline_messages().world_tracks)
         state.put_poses(pipeline_messages().poses)
-    return TestClient(create_app(settings, state=state, hub=hub)), state, hub
+    return client, state, hub
 
 
 @pytest.fixture

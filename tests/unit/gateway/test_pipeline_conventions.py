@@ -129,9 +129,11 @@ def native_tracks():
 def gateway():
     state, hub = LiveState(), StreamHub()
     messages = pipeline_messages()
-    state.put_tracks(messages.world_tracks)
-    state.put_poses(messages.poses)
     with TestClient(create_app(FleetSightSettings(), state=state, hub=hub)) as client:
+        # Filled once the app is up: a camera silent past stale_camera_s is not served as live,
+        # and building the app can take seconds on a loaded machine.
+        state.put_tracks(messages.world_tracks)
+        state.put_poses(messages.poses)
         yield client, state, hub
 
 

@@ -20,10 +20,10 @@ from fleetsight.settings import FleetSightSettings
 @pytest.fixture
 def gateway():
     state, hub = LiveState(), StreamHub()
-    state.put_tracks(pipeline_messages().world_tracks)
     app = create_app(FleetSightSettings(), state=state, hub=hub)
     # raise_server_exceptions stays on: an exception that escaped the gateway would fail the test.
     with TestClient(app) as client:
+        state.put_tracks(pipeline_messages().world_tracks)  # once up: not stale on a slow start
         yield client, state, hub, app.state.gateway.counters
 
 
