@@ -160,8 +160,10 @@ class Transform(WireModel):
         return q
 
 
+# "unreliable": the estimator doubts the pose's orientation (a solve that turns or jumps away from
+# its track, docs/pose.md): consumers must not take its orientation (the tracker does not).
 PoseFlag = Literal[
-    "ambiguous", "few_keypoints", "high_residual", "ground_plane_prior", "floor_solve"
+    "ambiguous", "few_keypoints", "high_residual", "ground_plane_prior", "floor_solve", "unreliable"
 ]
 
 

@@ -36,6 +36,11 @@ def register(registry: CommandRegistry) -> None:
         help="evaluation seeds (>= 10000; default 10000-10004)",
     )
     evaluate.add_argument(
+        "--tuning-seeds",
+        type=_int_list,
+        help="training-range seeds (< 10000) instead, for choosing settings and diagnosing",
+    )
+    evaluate.add_argument(
         "--variants",
         type=_name_list,
         default=["true_keypoints_1px", "true_keypoints_1px_free", "detector", "detector_free"],
@@ -84,14 +89,16 @@ def _eval_pose(arguments: argparse.Namespace) -> int:
     unknown = sorted(set(arguments.variants) - set(VARIANTS))
     if unknown:
         raise ConfigError(f"unknown variants {unknown}; known: {list(VARIANTS)}")
+    tuning = arguments.tuning_seeds is not None
     return run_eval_command(
-        arguments.seeds,
+        arguments.tuning_seeds if tuning else arguments.seeds,
         arguments.variants,
         arguments.frames,
         arguments.stride,
         arguments.json,
         arguments.plot,
         arguments.model,
+        tuning=tuning,
     )
 
 

@@ -4,7 +4,9 @@ Parameters are a small perturbation of T_world_robot in the world frame, in the 
 contract gives (tx, ty, tz [m], rx, ry, rz [rad]): translation added, rotation applied on the left
 (R' = exp([r]x) R). Covariance = (J^T J / s^2 + I_prior)^-1, with s^2 the residuals' variance per
 coordinate (sum r^2 / (2N - 6)) but never below `noise_floor_px`^2: a handful of keypoints fitted
-exactly would otherwise claim an impossibly certain pose.
+exactly would otherwise claim an impossibly certain pose. J is jacobian.py's analytic one in
+undistorted pixels (`reprojection_jacobian`, central differences through the lens model, is kept
+to check it against).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 
 from fleetsight.common.geometry import invert
 
+from .jacobian import UndistortedProblem, residuals_and_jacobian
 from .solvers.base import CameraPose, PnPProblem, reprojection_residuals
 
 _STEP = 1e-6  # metres / radians: central differences, well above float64 round-off for pixels ~1e2
@@ -79,8 +82,10 @@ def world_pose_covariance(
     noise_floor_px: float,
     prior_information: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(6, 6) world-frame covariance of T_world_robot fitted to `problem`."""
-    camera_pose = CameraPose.from_matrix(invert(world_from_camera) @ world_from_robot)
-    jacobian = reprojection_jacobian(world_from_robot, world_from_camera, problem)
-    residuals = reprojection_residuals(camera_pose, problem)
+    """(6, 6) world-frame covariance of T_world_robot fitted to `problem`: the analytic Jacobian
+    and residuals in undistorted pixels (jacobian.py; `reprojection_jacobian` is the distorted
+    central-difference one, within the lens's few per cent of it)."""
+    residuals, jacobian, _ = residuals_and_jacobian(
+        world_from_robot, invert(world_from_camera), UndistortedProblem.of(problem)
+    )
     return pose_covariance(jacobian, residuals, noise_floor_px, prior_information)

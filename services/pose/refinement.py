@@ -6,9 +6,11 @@ Residuals, each divided by its standard deviation so they add up in one least-sq
   * depth (optional): the camera-frame z of each visible keypoint against the aligned depth image
     sampled at its pixel, RealSense-like noise sigma = a + b z^2; samples with no depth (0, holes)
     or farther than a gate from the PnP prediction (background seen past an edge) are dropped.
-Parameters are the world-frame perturbation of covariance.py. scipy's least_squares (Levenberg-
-Marquardt, numerical Jacobian) does the work; its cost is part of `estimate`'s (docs/pose.md,
-"Evaluation and benchmarks").
+Parameters are the world-frame perturbation of covariance.py. Levenberg-Marquardt on the analytic
+Jacobian of jacobian.py (undistorted pixels) does the work in a few 6x6 solves; with
+`robust_scale_px` set the keypoint residuals are Huber-weighted (iteratively reweighted least
+squares), so one keypoint the detector put on the wrong part cannot out-vote the ground prior and
+tilt the robot (docs/pose.md, "Flipped and turned solves").
 """
 
 from __future__ import annotations
@@ -16,13 +18,27 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from fleetsight.common.geometry import invert
 
 from .covariance import perturbed
+from .jacobian import UndistortedProblem, camera_points, residuals_and_jacobian, skew
 from .settings import DepthSettings, GroundPlaneSettings
-from .solvers.base import CameraPose, PnPProblem, reprojection_residuals
+from .solvers.base import CameraPose, PnPProblem
+
+_MAX_ITERATIONS = 30
+_STEP_TOLERANCE = 1e-9  # metres / radians: far below any pose error that matters
+
+
+def huber(distances: np.ndarray, scale: float | None) -> tuple[float, np.ndarray]:
+    """(cost, (N,) IRLS weights) of (N,) residual norms in sigmas: 0.5 d^2 inside `scale`,
+    scale (d - scale / 2) outside; None: plain least squares (weights 1)."""
+    if scale is None:
+        return 0.5 * float(distances @ distances), np.ones(len(distances))
+    inside = distances <= scale
+    cost = np.where(inside, 0.5 * distances**2, scale * (distances - 0.5 * scale))
+    weights = np.where(inside, 1.0, scale / np.maximum(distances, 1e-12))
+    return float(cost.sum()), weights
 
 
 @dataclass(frozen=True)
@@ -62,9 +78,14 @@ class PoseRefiner:
     """Least-squares polish of T_world_robot under the priors that are switched on."""
 
     def __init__(
-        self, keypoint_sigma_px: float, ground: GroundPlaneSettings, depth: DepthSettings
+        self,
+        keypoint_sigma_px: float,
+        ground: GroundPlaneSettings,
+        depth: DepthSettings,
+        robust_scale_px: float | None = None,
     ) -> None:
         self.keypoint_sigma_px = keypoint_sigma_px
+        self.robust_scale_px = robust_scale_px
         self.ground = ground
         self.depth = depth
 
@@ -104,28 +125,107 @@ class PoseRefiner:
         self,
         world_from_robot: np.ndarray,
         world_from_camera: np.ndarray,
-        problem: PnPProblem,
+        problem: PnPProblem | UndistortedProblem,
         depth: DepthSamples | None,
     ) -> np.ndarray:
-        """(4, 4) refined T_world_robot."""
-        camera_from_world = invert(world_from_camera)
-
-        def residuals(delta: np.ndarray) -> np.ndarray:
-            candidate = perturbed(world_from_robot, delta)
-            camera_pose = CameraPose.from_matrix(camera_from_world @ candidate)
-            parts = [
-                reprojection_residuals(camera_pose, problem).reshape(-1) / self.keypoint_sigma_px
-            ]
-            if self.ground.enabled:
-                parts.append(self._ground_residuals(candidate))
-            if depth is not None:
-                parts.append(self._depth_residuals(camera_pose, depth))
-            return np.concatenate(parts)
-
-        solution = least_squares(
-            residuals, np.zeros(6), method="lm", x_scale=[0.01] * 3 + [0.02] * 3
+        """(4, 4) refined T_world_robot: Levenberg-Marquardt on the analytic Jacobian
+        (jacobian.py), keypoint residuals under a Huber loss (iteratively reweighted) when
+        `robust_scale_px` is set."""
+        undistorted = (
+            problem if isinstance(problem, UndistortedProblem) else UndistortedProblem.of(problem)
         )
-        return perturbed(world_from_robot, solution.x)
+        camera_from_world = invert(world_from_camera)
+        current = world_from_robot
+        cost, system = self._system(current, camera_from_world, undistorted, depth)
+        damping = 1e-3
+        for _ in range(_MAX_ITERATIONS):
+            information, gradient = system
+            scale = np.diag(information).copy()
+            step = -np.linalg.solve(
+                information + damping * np.diag(np.maximum(scale, 1e-9)), gradient
+            )
+            candidate = perturbed(current, step)
+            candidate_cost, candidate_system = self._system(
+                candidate, camera_from_world, undistorted, depth
+            )
+            if candidate_cost < cost:
+                converged = cost - candidate_cost < 1e-10 * max(cost, 1.0)
+                current, cost, system = candidate, candidate_cost, candidate_system
+                damping = max(damping / 10, 1e-7)
+                if converged or np.max(np.abs(step)) < _STEP_TOLERANCE:
+                    break
+            else:
+                damping *= 10
+                if damping > 1e8:
+                    break
+        return current
+
+    def _system(
+        self,
+        world_from_robot: np.ndarray,
+        camera_from_world: np.ndarray,
+        problem: UndistortedProblem,
+        depth: DepthSamples | None,
+    ) -> tuple[float, tuple[np.ndarray, np.ndarray]]:
+        """(robust cost, (J^T W J (6, 6), J^T W r (6,))) of the stacked, sigma-divided residuals."""
+        residuals_px, jacobian, depths = residuals_and_jacobian(
+            world_from_robot, camera_from_world, problem
+        )
+        if np.any(depths <= 0):
+            return float("inf"), (np.eye(6), np.zeros(6))
+        sigma = self.keypoint_sigma_px
+        distances = np.sqrt(np.sum(residuals_px * residuals_px, axis=1)) / sigma
+        cost, weights = huber(
+            distances, self.robust_scale_px / sigma if self.robust_scale_px else None
+        )
+        rows = residuals_px.reshape(-1) / sigma
+        jacobian = jacobian / sigma
+        row_weights = np.repeat(weights, 2)
+        information = (jacobian * row_weights[:, None]).T @ jacobian
+        gradient = jacobian.T @ (row_weights * rows)
+        for part_rows, part_jacobian in self._prior_parts(
+            world_from_robot, camera_from_world, depth
+        ):
+            cost += 0.5 * float(part_rows @ part_rows)
+            information += part_jacobian.T @ part_jacobian
+            gradient += part_jacobian.T @ part_rows
+        return cost, (information, gradient)
+
+    def _prior_parts(
+        self,
+        world_from_robot: np.ndarray,
+        camera_from_world: np.ndarray,
+        depth: DepthSamples | None,
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The ground and depth priors' sigma-divided residuals and Jacobians."""
+        parts = []
+        if self.ground.enabled:
+            parts.append(
+                (self._ground_residuals(world_from_robot), self._ground_jacobian(world_from_robot))
+            )
+        if depth is not None:
+            parts.append(self._depth_part(world_from_robot, camera_from_world, depth))
+        return parts
+
+    def _ground_jacobian(self, world_from_robot: np.ndarray) -> np.ndarray:
+        """(3, 6): z moves with tz; the up axis u with the rotation as du = -[u]x dr."""
+        up = world_from_robot[:3, 2]
+        tilt_sigma = np.deg2rad(self.ground.tilt_sigma_deg)
+        jacobian = np.zeros((3, 6))
+        jacobian[0, 2] = 1.0 / self.ground.height_sigma_m
+        jacobian[1:, 3:] = -skew(up[None])[0][:2] / tilt_sigma
+        return jacobian
+
+    def _depth_part(
+        self, world_from_robot: np.ndarray, camera_from_world: np.ndarray, depth: DepthSamples
+    ) -> tuple[np.ndarray, np.ndarray]:
+        points, rotated = camera_points(world_from_robot, camera_from_world, depth.object_points)
+        sigma = self.depth.sigma_constant_m + self.depth.sigma_quadratic_per_m * depth.depth_m**2
+        row = camera_from_world[2, :3]
+        jacobian = np.concatenate(
+            [np.tile(row, (len(points), 1)), -np.einsum("j,njk->nk", row, skew(rotated))], axis=1
+        )
+        return (points[:, 2] - depth.depth_m) / sigma, jacobian / sigma[:, None]
 
     def _ground_residuals(self, world_from_robot: np.ndarray) -> np.ndarray:
         up = world_from_robot[:3, 2]  # robot z axis in the world; level robot: (0, 0, 1)
@@ -137,9 +237,3 @@ class PoseRefiner:
                 up[1] / tilt_sigma,
             ]
         )
-
-    def _depth_residuals(self, camera_pose: CameraPose, depth: DepthSamples) -> np.ndarray:
-        predicted = depth.object_points @ camera_pose.rotation[2] + camera_pose.translation[2]
-        sigma = self.depth.sigma_constant_m + self.depth.sigma_quadratic_per_m * depth.depth_m**2
-        residuals: np.ndarray = (predicted - depth.depth_m) / sigma
-        return residuals

@@ -39,6 +39,12 @@ class GroundPlaneSettings(StrictModel):
     tilt_sigma_deg: float = Field(
         1.0, gt=0, description="how much floor unevenness may tilt a robot"
     )
+    max_tilt_deg: float = Field(
+        8.0,
+        gt=0,
+        description="a refined pose tilted more than this contradicts the prior: it is re-solved "
+        "from upright and with the keypoints' left and right swapped, else refused (not_upright)",
+    )
 
 
 class DepthSettings(StrictModel):
@@ -123,8 +129,23 @@ class PnPFTSettings(StrictModel):
     keypoint_sigma_px: float = Field(
         1.0, gt=0, description="keypoint noise assumed by the prior refinement"
     )
+    robust_scale_px: float | None = Field(
+        3.0,
+        gt=0,
+        description="Huber scale of the prior refinement's keypoint residuals (None: plain least "
+        "squares): a keypoint off by more counts linearly, so it cannot out-vote the ground prior",
+    )
     covariance_noise_floor_px: float = Field(
         0.5, gt=0, description="smallest pixel sigma the covariance assumes"
+    )
+    prior_max_turn_deg: float = Field(
+        45.0,
+        gt=0,
+        description="a pose whose yaw differs from the track prior's by more is flagged "
+        "`unreliable` (a robot read back to front)",
+    )
+    prior_max_jump_m: float = Field(
+        0.25, gt=0, description="... or whose position is farther than this from the prior's"
     )
     ground_plane: GroundPlaneSettings = Field(default_factory=GroundPlaneSettings)
     depth: DepthSettings = Field(default_factory=DepthSettings)

@@ -19,7 +19,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from fleetsight.arena.seeds import require_evaluation_seed
+from fleetsight.arena.seeds import require_evaluation_seed, require_training_seed
 from fleetsight.pose.pnp_ft import PnPFT
 from fleetsight.pose.settings import PnPFTSettings
 
@@ -64,10 +64,13 @@ def evaluate_pose(
     stride: int = 3,
     heights: tuple[float, ...] = HEIGHTS_M,
     detector_source: KeypointSource | None = None,
+    tuning: bool = False,
 ) -> tuple[dict[str, Any], dict[str, list[PoseRecord]]]:
     """(the issue's JSON document, the per-pose records by variant); detector variants need
-    detector_source."""
-    seeds = [require_evaluation_seed(seed) for seed in seeds]
+    detector_source. tuning: the seeds are training-range ones (< 10,000), for choosing settings
+    and diagnosing; otherwise evaluation seeds only."""
+    check = require_training_seed if tuning else require_evaluation_seed
+    seeds = [check(seed) for seed in seeds]
     plan = [(variant, *_variant_settings(variant)) for variant in variants]
     if any(v.startswith("detector") for v, _, _ in plan) and detector_source is None:
         raise ValueError("detector variants need a detector source")
@@ -123,10 +126,13 @@ def run_eval_command(
     json_path: Path | None,
     plot_path: Path | None,
     model: Path | None = None,
+    tuning: bool = False,
 ) -> int:
     needs_detector = any(v.startswith("detector") for v in variants)
     source = shipped_detector_source(model) if needs_detector else None
-    document, records = evaluate_pose(seeds, variants, frames, stride, detector_source=source)
+    document, records = evaluate_pose(
+        seeds, variants, frames, stride, detector_source=source, tuning=tuning
+    )
     for variant in records:
         print(markdown_tables(document["by_height"], variant, document["by_seed"]), end="\n\n")
     if json_path is not None:

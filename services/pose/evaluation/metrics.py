@@ -38,26 +38,34 @@ def pose_errors(pose: Pose, world_from_robot_true: np.ndarray) -> np.ndarray:
 
 @dataclass
 class ErrorSummary:
-    """Accumulates (6,) error rows and misses; `as_dict` gives the issue's JSON layout."""
+    """Accumulates (6,) error rows, whether each pose was flagged `unreliable`, and misses;
+    `as_dict` gives the issue's JSON layout."""
 
     errors: list[np.ndarray] = field(default_factory=list)
+    unreliable: list[bool] = field(default_factory=list)
     missed: int = 0
 
-    def add(self, errors: np.ndarray | None) -> None:
+    def add(self, errors: np.ndarray | None, unreliable: bool = False) -> None:
         if errors is None:
             self.missed += 1
         else:
             self.errors.append(errors)
+            self.unreliable.append(unreliable)
 
     def as_dict(self) -> dict[str, Any]:
         """mean, median, p95, p99 and max |error| per axis (None without poses), the gross-error
-        count, poses and missed."""
+        count, the gross errors published without the `unreliable` flag, the flagged poses,
+        poses and missed."""
         table = np.array(self.errors) if self.errors else np.full((1, 6), np.nan)
         document: dict[str, Any] = {"mean_abs_error": _per_axis(table.mean(axis=0))}
         for key, percentile in PERCENTILES:
             document[key] = _per_axis(np.percentile(table, percentile, axis=0))
         document["max_abs_error"] = _per_axis(table.max(axis=0))
         document["gross_errors"] = gross_error_count(self.errors)
+        document["gross_errors_unflagged"] = gross_error_count(
+            [row for row, flagged in zip(self.errors, self.unreliable, strict=True) if not flagged]
+        )
+        document["unreliable"] = sum(self.unreliable)
         document["poses"] = len(self.errors)
         document["missed"] = self.missed
         return document

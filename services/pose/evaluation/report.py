@@ -23,7 +23,7 @@ def summarize(
     for variant, records in records_by_variant.items():
         summaries: dict[str, ErrorSummary] = defaultdict(ErrorSummary)
         for record in records:
-            summaries[f"{record.height_m:g}"].add(record.errors)
+            summaries[f"{record.height_m:g}"].add(record.errors, record.unreliable)
         for height, summary in summaries.items():
             by_height[height][variant] = summary.as_dict()
     return dict(sorted(by_height.items(), key=lambda item: float(item[0])))
@@ -83,8 +83,8 @@ def markdown_tables(
             "",
             f"| {label_header} | "
             + " | ".join(a.split("_")[0] for a in AXES)
-            + " | gross errors | poses | missed |",
-            "|" + "---|" * (separators + len(AXES) + 3),
+            + " | gross errors | unflagged | unreliable | poses | missed |",
+            "|" + "---|" * (separators + len(AXES) + 5),
         ]
         lines += [_row(label, summary) for label, summary in chosen]
         lines.append("")
@@ -97,7 +97,10 @@ def _row(label: str, summary: dict[str, Any]) -> str:
         scale, pattern = (1000.0, "{:.1f}") if axis in _POSITION_AXES else (1.0, "{:.2f}")
         values = [summary[key][axis] for key, _ in _STATISTICS]
         cells.append(" / ".join("—" if v is None else pattern.format(v * scale) for v in values))
-    cells += [str(summary["gross_errors"]), str(summary["poses"]), str(summary["missed"])]
+    cells += [
+        str(summary[key])
+        for key in ("gross_errors", "gross_errors_unflagged", "unreliable", "poses", "missed")
+    ]
     return f"| {label} | " + " | ".join(cells) + " |"
 
 

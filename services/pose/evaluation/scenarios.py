@@ -53,7 +53,8 @@ def scenarios(heights: tuple[float, ...] = HEIGHTS_M) -> list[Scenario]:
 
 @dataclass(frozen=True)
 class PoseRecord:
-    """One robot in one frame: its (6,) errors (None when it got no pose) and the failure reason."""
+    """One robot in one frame: its (6,) errors (None when it got no pose), the failure reason, and
+    whether its pose was flagged `unreliable`."""
 
     scenario: str
     height_m: float
@@ -63,6 +64,7 @@ class PoseRecord:
     robot_id: int
     errors: np.ndarray | None
     reason: str | None
+    unreliable: bool = False
 
 
 def run_sequence(
@@ -85,7 +87,9 @@ def run_sequence(
             arena.render(frame_index) if render else (None, None, arena.truth(frame_index))
         )
         for index, sourced in enumerate(source.detections(image, truth)):
-            errors, reason = _errors_or_reason(estimator, sourced, calibration, depth, index)
+            errors, reason, unreliable = _errors_or_reason(
+                estimator, sourced, calibration, depth, index
+            )
             yield PoseRecord(
                 scenario=scenario.name,
                 height_m=scenario.height_m,
@@ -95,6 +99,7 @@ def run_sequence(
                 robot_id=sourced.truth.robot_id,
                 errors=errors,
                 reason=reason,
+                unreliable=unreliable,
             )
 
 
@@ -104,16 +109,18 @@ def _errors_or_reason(
     calibration: CameraCalibration,
     depth: np.ndarray | None,
     index: int,
-) -> tuple[np.ndarray | None, str | None]:
-    """(6,) errors of the robot's pose, or why it has none ("not_detected": no detection)."""
+) -> tuple[np.ndarray | None, str | None, bool]:
+    """((6,) errors of the robot's pose, or why it has none ("not_detected": no detection), and
+    whether the pose is flagged unreliable)."""
     if sourced.detection is None:
-        return None, "not_detected"
+        return None, "not_detected", False
     result = estimator.estimate(
         sourced.detection, calibration, depth_image=depth, detection_index=index
     )
     if isinstance(result, Pose):
-        return pose_errors(result, sourced.truth.T_world_robot), None
-    return None, result.reason
+        errors = pose_errors(result, sourced.truth.T_world_robot)
+        return errors, None, "unreliable" in result.flags
+    return None, result.reason, False
 
 
 SourceFactory = Callable[[int], KeypointSource]

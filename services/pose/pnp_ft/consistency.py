@@ -42,6 +42,15 @@ def prior_from_track(
 ) -> CameraPose | None:
     """The camera-frame pose of a track's last T_world_robot ((4, 4) or a Transform); None when
     there is none, or it is not finite, or it lies behind the camera."""
+    matrix = prior_world_matrix(prior)
+    if matrix is None:
+        return None
+    pose = CameraPose.from_matrix(invert(world_from_camera(calibration)) @ matrix)
+    return pose if pose.translation[2] > 0 else None
+
+
+def prior_world_matrix(prior: Transform | np.ndarray | None) -> np.ndarray | None:
+    """(4, 4) T_world_robot of a track prior, None when there is none or it is not finite."""
     if prior is None:
         return None
     if isinstance(prior, Transform):
@@ -49,8 +58,7 @@ def prior_from_track(
     matrix = np.asarray(prior, dtype=np.float64)
     if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
         return None
-    pose = CameraPose.from_matrix(invert(world_from_camera(calibration)) @ matrix)
-    return pose if pose.translation[2] > 0 else None
+    return matrix
 
 
 def score_keypoints(

@@ -4,6 +4,7 @@ floor solve where they end without a pose."""
 from __future__ import annotations
 
 from collections import Counter
+from dataclasses import replace
 
 import numpy as np
 
@@ -11,6 +12,7 @@ from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.geometry import invert
 from fleetsight.common.pinhole import world_from_camera
 from fleetsight.proto.messages import Detection, Pose, PoseFailure, Transform
+from fleetsight.robots.mirror import mirror_index
 from fleetsight.robots.registry import RobotRegistry, load_registry
 
 from ..covariance import world_pose_covariance
@@ -18,20 +20,29 @@ from ..errors import NoPose
 from ..floor_solve import floor_covariance, solve_on_floor
 from ..refinement import PoseRefiner
 from ..settings import PnPFTSettings
-from ..solvers import CameraPose
+from ..solvers import CameraPose, PnPProblem
+from ..solvers.base import reprojection_rmse
 from .ambiguity import resolve_ambiguity
-from .consistency import KeypointScores, kept_keypoints, prior_from_track, score_keypoints
+from .consistency import (
+    KeypointScores,
+    kept_keypoints,
+    prior_from_track,
+    prior_world_matrix,
+    score_keypoints,
+)
 from .keypoints import DetectedKeypoints, read_keypoints, require_calibration
 from .report import SolvedPose, as_pose, checked_residual
 from .solve import PoseSolvers
+from .upright import disagrees_with_prior, mirrored, tilt_deg, upright
 
 # Failures the floor solve may rescue: PnP lacked keypoints or found no acceptable solution. Bad
 # input (unknown class, wrong keypoint count, NaN) stays a failure.
-_FLOOR_SOLVE_RESCUES = frozenset({"few_keypoints", "no_solution", "high_residual"})
+_FLOOR_SOLVE_RESCUES = frozenset({"few_keypoints", "no_solution", "high_residual", "not_upright"})
 
 
 class PnPFT:
-    """One estimator per process; `failures` counts the reasons detections got no pose."""
+    """One estimator per process; `failures` counts the reasons detections got no pose,
+    `floor_solves` the floor solves and `unreliable` the poses flagged so."""
 
     def __init__(
         self,
@@ -43,9 +54,21 @@ class PnPFT:
         self.registry = registry or load_registry()
         self.failures: Counter[str] = Counter()
         self.floor_solves = 0
+        self.unreliable = 0
+        # Per class id, the keypoint each keypoint becomes in a mirror image (upright.py).
+        self._mirror = dict(
+            zip(
+                (robot.class_id for robot in self.registry.robot_types),
+                mirror_index(self.registry),
+                strict=True,
+            )
+        )
         self._solvers = PoseSolvers(self.settings, seed)
         self._refiner = PoseRefiner(
-            self.settings.keypoint_sigma_px, self.settings.ground_plane, self.settings.depth
+            self.settings.keypoint_sigma_px,
+            self.settings.ground_plane,
+            self.settings.depth,
+            self.settings.robust_scale_px,
         )
 
     @property
@@ -92,9 +115,10 @@ class PnPFT:
         prior: Transform | np.ndarray | None,
         depth_image: np.ndarray | None,
     ) -> SolvedPose:
-        """PnP; the floor solve where PnP fails for want of keypoints or of a good solution."""
+        """PnP; the floor solve where PnP fails for want of keypoints or of a good solution;
+        flagged unreliable where it turns or jumps away from the track's prior."""
         try:
-            return self._solve_pnp(keypoints, detection, calibration, prior, depth_image)
+            solved = self._solve_pnp(keypoints, detection, calibration, prior, depth_image)
         except NoPose as no_pose:
             floor = self.settings.floor_solve
             if no_pose.reason not in _FLOOR_SOLVE_RESCUES or not (
@@ -103,7 +127,10 @@ class PnPFT:
                 raise
             solved = self._solve_on_floor(keypoints, calibration, no_pose)
             self.floor_solves += 1
-            return solved
+        if disagrees_with_prior(solved.world_from_robot, prior_world_matrix(prior), self.settings):
+            solved = replace(solved, unreliable=True)
+            self.unreliable += 1
+        return solved
 
     def _solve_pnp(
         self,
@@ -113,15 +140,16 @@ class PnPFT:
         prior: Transform | np.ndarray | None,
         depth_image: np.ndarray | None,
     ) -> SolvedPose:
-        """Steps 2-6 of Algorithm 1 on the keypoints step 1 read."""
-        prior_pose, scores = self._scores(keypoints, detection, calibration, prior)
-        kept = keypoints.problem.subset(kept_keypoints(scores, self.settings))
-        camera_pose = self._solvers.final(kept, prior_pose)
-        camera_pose, ambiguous = resolve_ambiguity(camera_pose, kept, self.settings)
+        """Steps 2-6 of Algorithm 1 on the keypoints step 1 read, with the uprightness and track
+        checks of upright.py."""
         camera_in_world = world_from_camera(calibration)
-        world_from_robot = self._refiner.with_priors(
-            camera_pose, kept, camera_in_world, depth_image
+        kept, world_from_robot, ambiguous = self._refined(
+            keypoints, detection, calibration, prior, depth_image
         )
+        if self.settings.ground_plane.enabled and not self._is_upright(world_from_robot):
+            kept, world_from_robot = self._upright_alternative(
+                keypoints, detection, calibration, depth_image, kept, world_from_robot
+            )
         camera_pose = CameraPose.from_matrix(invert(camera_in_world) @ world_from_robot)
         residual = checked_residual(camera_pose, kept, self.settings)
         covariance = world_pose_covariance(
@@ -139,6 +167,71 @@ class PnPFT:
             covariance=covariance,
             ambiguous=ambiguous,
         )
+
+    def _refined(
+        self,
+        keypoints: DetectedKeypoints,
+        detection: Detection,
+        calibration: CameraCalibration,
+        prior: Transform | np.ndarray | None,
+        depth_image: np.ndarray | None,
+    ) -> tuple[PnPProblem, np.ndarray, bool]:
+        """Steps 2-5: (the kept keypoints' problem, T_world_robot under the priors, ambiguous)."""
+        prior_pose, scores = self._scores(keypoints, detection, calibration, prior)
+        kept = keypoints.problem.subset(kept_keypoints(scores, self.settings))
+        camera_pose = self._solvers.final(kept, prior_pose)
+        camera_pose, ambiguous = resolve_ambiguity(camera_pose, kept, self.settings)
+        world_from_robot = self._refiner.with_priors(
+            camera_pose, kept, world_from_camera(calibration), depth_image
+        )
+        return kept, world_from_robot, ambiguous
+
+    def _is_upright(self, world_from_robot: np.ndarray) -> bool:
+        return tilt_deg(world_from_robot) <= self.settings.ground_plane.max_tilt_deg
+
+    def _upright_alternative(
+        self,
+        keypoints: DetectedKeypoints,
+        detection: Detection,
+        calibration: CameraCalibration,
+        depth_image: np.ndarray | None,
+        kept: PnPProblem,
+        world_from_robot: np.ndarray,
+    ) -> tuple[PnPProblem, np.ndarray]:
+        """A tilted solve under the ground prior, re-solved: refined from the same floor position
+        and heading stood upright, and solved anew with left and right swapped (a mirrored
+        reading); the upright one that explains its keypoints best, else NoPose(not_upright)."""
+        camera_in_world = world_from_camera(calibration)
+        candidates = [
+            (kept, self._refiner.refine(upright(world_from_robot), camera_in_world, kept, None))
+        ]
+        try:
+            mirror = self._mirror[keypoints.robot.class_id]
+            candidates.append(
+                self._refined(
+                    mirrored(keypoints, mirror), detection, calibration, None, depth_image
+                )[:2]
+            )
+        except NoPose:
+            pass
+        scored = [
+            (
+                reprojection_rmse(CameraPose.from_matrix(invert(camera_in_world) @ pose), problem),
+                problem,
+                pose,
+            )
+            for problem, pose in candidates
+            if self._is_upright(pose)
+        ]
+        if not scored:
+            raise NoPose(
+                "not_upright",
+                f"tilted {tilt_deg(world_from_robot):.0f} deg under the ground-plane prior "
+                f"(> {self.settings.ground_plane.max_tilt_deg:g}), also when re-solved upright "
+                "and with left and right swapped",
+            )
+        _, problem, pose = min(scored, key=lambda item: item[0])
+        return problem, pose
 
     def _scores(
         self,

@@ -26,7 +26,8 @@ class SolvedPose:
     camera_pose: T_camera_robot; world_from_robot: (4, 4) T_world_robot; residual_px: our
     reprojection RMSE over the keypoints used; covariance: (6, 6) world-frame (tx, ty, tz [m],
     rx, ry, rz [rad]); ambiguous: the planar flip explains the keypoints nearly as well;
-    floor_solve: posed by the floor solve, not PnP.
+    floor_solve: posed by the floor solve, not PnP; unreliable: the pose turns or jumps away
+    from the track's prior (upright.py): its orientation must not be trusted.
     """
 
     camera_pose: CameraPose
@@ -36,6 +37,7 @@ class SolvedPose:
     covariance: np.ndarray
     ambiguous: bool = False
     floor_solve: bool = False
+    unreliable: bool = False
 
 
 def checked_residual(pose: CameraPose, problem: PnPProblem, settings: PnPFTSettings) -> float:
@@ -60,6 +62,8 @@ def quality_flags(solved: SolvedPose, settings: PnPFTSettings) -> list[str]:
         flags.append("high_residual")
     if settings.ground_plane.enabled:
         flags.append("ground_plane_prior")
+    if solved.unreliable:
+        flags.append("unreliable")
     return flags
 
 

@@ -19,6 +19,10 @@ from fleetsight.proto.messages import Detection, Pose
 
 T = TypeVar("T")
 
+UNRELIABLE_YAW_STD_RAD = 1.0e3
+"""Yaw std of a pose flagged unreliable: its innovation variance (1e6 rad^2) leaves a Kalman gain
+~1e-6 on the heading and nothing of the yaw in the gate; finite, so the 4x4 inverse stays exact."""
+
 
 class InvalidObservation(MessageRejected):
     """One detection or pose refused by the tracker; the rest of its frame still counts."""
@@ -93,7 +97,13 @@ class Observation(NamedTuple):
 
     @classmethod
     def from_pose(cls, pose: Pose, embedding: Iterable[float] | None = None) -> Observation:
-        """A pose's world transform on the floor; its covariance, where given, sets the noise."""
+        """A pose's world transform on the floor; its covariance, where given, sets the noise.
+
+        A pose flagged `unreliable` (a solve its estimator doubts: turned or flipped, proto Pose)
+        gives its position only: its yaw std is UNRELIABLE_YAW_STD_RAD, so the Kalman update
+        leaves the track's heading where it was and the Mahalanobis gate ignores the yaw. Without
+        a covariance nothing bounds such a pose's position either: refused (`unreliable_pose`).
+        """
         if pose.world is None:
             raise InvalidObservation(
                 "pose has no world transform (camera not calibrated to the world)",
@@ -102,13 +112,21 @@ class Observation(NamedTuple):
         translation = _finite_vector(pose.world.translation_m, 3, "translation")
         yaw = yaw_from_quaternion(pose.world.rotation_xyzw)
         measurement = np.array([translation[0], translation[1], yaw, translation[2]])
+        measurement_std = _pose_std(pose.covariance)
+        if "unreliable" in pose.flags:
+            if measurement_std is None:
+                raise InvalidObservation(
+                    "pose flagged unreliable carries no covariance", reason="unreliable_pose"
+                )
+            measurement_std = measurement_std.copy()
+            measurement_std[2] = UNRELIABLE_YAW_STD_RAD
         return cls(
             class_id=_class_id(pose.class_id),
             class_name=pose.class_name,
             score=_score(pose.score),
             measurement=_finite_vector(measurement, 4, "pose"),
             embedding=_embedding(embedding),
-            measurement_std=_pose_std(pose.covariance),
+            measurement_std=measurement_std,
         )
 
 

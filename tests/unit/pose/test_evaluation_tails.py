@@ -45,6 +45,18 @@ def test_hand_made_errors_give_their_median_p95_max_and_gross_count():
     assert set(document["p99_abs_error"]) == set(AXES)
 
 
+def test_gross_errors_published_without_the_unreliable_flag_are_counted_apart():
+    summary = ErrorSummary()
+    summary.add(_row(0.001, 0.5))
+    summary.add(_row(0.001, 178.0), unreliable=True)  # a flip the estimator flagged
+    summary.add(_row(0.080, 0.5))  # a gross error published as a plain pose
+    summary.add(_row(0.001, 0.4), unreliable=True)  # flagged, but right
+    document = summary.as_dict()
+    assert document["gross_errors"] == 2
+    assert document["gross_errors_unflagged"] == 1
+    assert document["unreliable"] == 2
+
+
 def test_gross_error_is_over_5_cm_of_position_or_over_10_degrees_on_any_axis():
     assert not is_gross_error(np.array([0.03, 0.03, 0.02, 9.9, 9.9, 9.9]))  # 4.7 cm, < 10 deg
     assert is_gross_error(np.array([0.03, 0.03, 0.03, 0.0, 0.0, 0.0]))  # 5.2 cm euclidean
@@ -101,6 +113,14 @@ def test_a_tiny_run_reports_the_tails_of_its_own_per_pose_errors():
         assert summary["max_abs_error"][axis] == pytest.approx(float(values[-1]), abs=1e-6)
     gross = sum(np.linalg.norm(row[:3]) > 0.05 or bool((row[3:] > 10.0).any()) for row in errors)
     assert summary["gross_errors"] == gross
+    flagged = [r for r in records["true_keypoints_1px"] if r.errors is not None and r.unreliable]
+    assert summary["unreliable"] == len(flagged)
+    unflagged = [
+        r.errors for r in records["true_keypoints_1px"] if r.errors is not None and not r.unreliable
+    ]
+    assert summary["gross_errors_unflagged"] == sum(
+        np.linalg.norm(row[:3]) > 0.05 or bool((row[3:] > 10.0).any()) for row in unflagged
+    )
     assert document["by_seed"]["10000"]["1.5"]["true_keypoints_1px"] == summary
 
 
@@ -113,8 +133,24 @@ def test_eval_pose_cli_writes_the_json_tails_and_the_distribution_png(tmp_path, 
     row = document["by_seed"]["10000"]["1.5"]["true_keypoints_1px"]
     for key in ("median_abs_error", "p95_abs_error", "p99_abs_error", "max_abs_error"):
         assert set(row[key]) == set(AXES)
-    assert {"gross_errors", "poses", "missed", "mean_abs_error"} <= set(row)
+    assert {"gross_errors", "gross_errors_unflagged", "unreliable", "poses", "missed"} <= set(row)
+    assert "mean_abs_error" in row
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (tmp_path / "pose_over_time.png").read_bytes()[:4] == b"\x89PNG"
     output = capsys.readouterr().out
-    assert "(per seed)" in output and "gross errors" in output
+    assert "(per seed)" in output and "gross errors" in output and "unflagged" in output
+
+
+def test_eval_pose_takes_tuning_seeds_and_keeps_evaluation_seeds_apart(tmp_path):
+    from fleetsight.arena.seeds import SeedSplitError
+
+    report = tmp_path / "tuning.json"
+    arguments = ["eval", "pose", "--tuning-seeds", "7", "--variants", "true_keypoints_1px"]
+    assert main([*arguments, "--frames", "3", "--stride", "3", "--json", str(report)]) == 0
+    assert json.loads(report.read_text())["seeds"] == [7]
+    with pytest.raises(SeedSplitError):
+        evaluate_pose(seeds=[7], variants=["true_keypoints_1px"], frames=3, heights=(1.5,))
+    with pytest.raises(SeedSplitError):
+        evaluate_pose(
+            seeds=[10000], variants=["true_keypoints_1px"], frames=3, heights=(1.5,), tuning=True
+        )

@@ -1,0 +1,84 @@
+"""Reprojection residuals of T_world_robot and their analytic Jacobian, in undistorted pixels.
+
+The keypoints are undistorted once per detection (`UndistortedProblem.of`); afterwards a pose's
+residuals are f_x (x/z - u), f_y (y/z - v) in the normalised image plane: pixels of an ideal
+camera with the same focal lengths, which differ from the distorted image's pixels by the lens's
+local magnification (under 3 % across a D435i-like image). What that buys: the Jacobian with
+respect to the world-frame perturbation of covariance.py is closed-form, so a refinement step
+costs a few small numpy products instead of 13 OpenCV projections (central differences).
+
+Perturbation (tx, ty, tz, rx, ry, rz): t' = t + dt, R' = exp([dr]x) R (applied on the left, in the
+world frame), so a robot point p moves by dX_world = dt - [R p]x dr.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .solvers.base import PnPProblem
+
+
+@dataclass(frozen=True)
+class UndistortedProblem:
+    """object_points (N, 3) robot frame, m; normalised (N, 2) undistorted x/z, y/z of the detected
+    pixels; focal (2,) f_x, f_y in pixels (the residuals' scale)."""
+
+    object_points: np.ndarray
+    normalised: np.ndarray
+    focal: np.ndarray
+
+    @classmethod
+    def of(cls, problem: PnPProblem) -> UndistortedProblem:
+        focal = np.array([problem.camera_matrix[0, 0], problem.camera_matrix[1, 1]])
+        return cls(problem.object_points, problem.normalized_image_points(), focal)
+
+    def __len__(self) -> int:
+        return len(self.object_points)
+
+
+def skew(vectors: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) cross-product matrices [v]x of (N, 3) vectors."""
+    x, y, z = vectors[:, 0], vectors[:, 1], vectors[:, 2]
+    zero = np.zeros_like(x)
+    return np.stack(
+        [
+            np.stack([zero, -z, y], axis=1),
+            np.stack([z, zero, -x], axis=1),
+            np.stack([-y, x, zero], axis=1),
+        ],
+        axis=1,
+    )
+
+
+def camera_points(
+    world_from_robot: np.ndarray, camera_from_world: np.ndarray, object_points: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """((N, 3) the robot points in the camera frame, (N, 3) R p: the points rotated into the world
+    frame about the robot origin, which the rotation Jacobian needs)."""
+    rotated = object_points @ world_from_robot[:3, :3].T
+    world = rotated + world_from_robot[:3, 3]
+    return world @ camera_from_world[:3, :3].T + camera_from_world[:3, 3], rotated
+
+
+def residuals_and_jacobian(
+    world_from_robot: np.ndarray, camera_from_world: np.ndarray, problem: UndistortedProblem
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(N, 2) residuals (projected minus detected, undistorted pixels), (2N, 6) their Jacobian with
+    respect to the world perturbation, (N,) camera-frame depths (m; <= 0: behind the camera)."""
+    points, rotated = camera_points(world_from_robot, camera_from_world, problem.object_points)
+    depth = points[:, 2]
+    safe = np.where(np.abs(depth) > 1e-9, depth, 1e-9)
+    inverse = 1.0 / safe
+    projected = points[:, :2] * inverse[:, None]
+    residuals = (projected - problem.normalised) * problem.focal
+    # d(x/z, y/z)/dX_camera: (N, 2, 3)
+    projection = np.zeros((len(points), 2, 3))
+    projection[:, 0, 0] = inverse
+    projection[:, 1, 1] = inverse
+    projection[:, :, 2] = -projected * inverse[:, None]
+    projection *= problem.focal[None, :, None]
+    to_camera = projection @ camera_from_world[:3, :3]  # (N, 2, 3): d/dX_world
+    jacobian = np.concatenate([to_camera, -to_camera @ skew(rotated)], axis=2)
+    return residuals, jacobian.reshape(-1, 6), depth
