@@ -130,7 +130,7 @@ class PnPFTSettings(StrictModel):
         1.0, gt=0, description="keypoint noise assumed by the prior refinement"
     )
     robust_scale_px: float | None = Field(
-        3.0,
+        2.0,
         gt=0,
         description="Huber scale of the prior refinement's keypoint residuals (None: plain least "
         "squares): a keypoint off by more counts linearly, so it cannot out-vote the ground prior",
