@@ -113,7 +113,8 @@ def test_poses_at_and_history_endpoints(client_and_state):
     assert ned["robots"][0]["pose"]["translation_m"][1] == pytest.approx(0.15, abs=1e-6)
     # Relative time: -1.0 is a second ago, after the last sample: nothing to interpolate.
     assert client.get("/v1/poses/at", params={"t": -1.0}).json()["count"] == 0
-    history = client.get("/v1/tracks/3/history", params={"since": (t0 + 100 * MS) / 1e9}).json()
+    # since between two samples: seconds as a float are only good to a few hundred ns here.
+    history = client.get("/v1/tracks/3/history", params={"since": (t0 + 50 * MS) / 1e9}).json()
     assert [s["pose"]["translation_m"][0] for s in history["samples"]] == pytest.approx(
         [0.1, 0.2, 0.3, 0.4]
     )

@@ -259,7 +259,15 @@ def test_every_environment_example_sets_its_key(where, name, value, monkeypatch)
     for part in name.removeprefix("FLEETSIGHT_").lower().split("__"):
         node = node[int(part)] if isinstance(node, list) else getattr(node, part)
     expected = yaml.safe_load(value)
+    node = _revealed(node)
     assert node == expected or str(node) == str(expected), f"{where}: {name} gave {node!r}"
+
+
+def _revealed(node: Any) -> Any:
+    """Secrets (tokens, passwords) compared by their value, not by their masked text."""
+    if isinstance(node, list):
+        return [_revealed(item) for item in node]
+    return node.get_secret_value() if isinstance(node, pydantic.SecretStr) else node
 
 
 def _key_exists(parts: list[str]) -> bool:
