@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from . import system_commands
+
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
 
@@ -15,6 +17,7 @@ def register(registry: CommandRegistry) -> None:
     demo.add_argument("--seconds", type=float, default=10.0, help="sampling window")
     demo.add_argument("--json", type=Path, help="write the figures to this file")
     demo.set_defaults(handler=_bench_demo)
+    system_commands.register(registry)  # e2e, scaling, faults, soak
 
 
 def _bench_demo(arguments: argparse.Namespace) -> int:
