@@ -72,6 +72,14 @@ class Observations:
     processes: list[tuple[float, dict[str, ProcessSample]]] = field(default_factory=list)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
+    def forget_before(self, start_s: float) -> None:
+        """Drop what was received before ``start_s`` (a long run keeps only what it needs)."""
+        with self.lock:
+            self.messages = [m for m in self.messages if m.received_s >= start_s]
+            self.ages_ms = [a for a in self.ages_ms if a[0] >= start_s]
+            self.statuses = [s for s in self.statuses if s[0] >= start_s]
+            self.processes = [p for p in self.processes if p[0] >= start_s]
+
 
 def system_config(router_port: int, gateway_port: int, **sections: Any) -> dict[str, Any]:
     """A system config on private loopback ports; ``sections`` replace the defaults' sections."""

@@ -72,7 +72,7 @@ def test_a_sigkilled_service_is_restarted_and_tracks_resume(system, service):
 
 def test_a_sigkilled_router_is_restarted_and_every_service_reconnects(system):
     pids = system.wait_for(
-        lambda: (p := system.health_pids()) if len(p) == 6 else None, 20, "six services"
+        lambda: p if len(p := system.health_pids()) == 6 else None, 20, "six services"
     )
     killed_ns = time.time_ns()
     os.kill(pids["router"], signal.SIGKILL)
@@ -84,7 +84,7 @@ def test_a_sigkilled_router_is_restarted_and_every_service_reconnects(system):
     assert degraded["reasons"], degraded
     _tracks_flow_after(system, killed_ns)
     after = system.wait_for(
-        lambda: (p := system.health_pids()) if len(p) == 6 else None, 30, "six services again"
+        lambda: p if len(p := system.health_pids()) == 6 else None, 30, "six services again"
     )
     # Only the router was restarted: the others reconnected by themselves, same processes.
     assert after["router"] != pids["router"]
