@@ -79,11 +79,19 @@ def camera_entries(config: E2EConfig, say: Callable[[str], None]) -> list[dict[s
 
 
 def run_config(
-    config: E2EConfig, seconds: float, warmup_s: float, say: Callable[[str], None] = print
+    config: E2EConfig,
+    seconds: float,
+    warmup_s: float,
+    say: Callable[[str], None] = print,
+    overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """One configuration's figures (the JSON's `configs` entry)."""
-    cameras = camera_entries(config, say)
-    sections: dict[str, Any] = {"cameras": cameras, "tracker": {"algorithm": {"type": TRACKER}}}
+    """One configuration's figures (the JSON's `configs` entry). ``overrides``: config sections
+    over the configuration's (the tests run the simple stages on a synthetic camera)."""
+    overrides = overrides or {}
+    sections: dict[str, Any] = {"tracker": {"algorithm": {"type": TRACKER}}}
+    if "cameras" not in overrides:
+        sections["cameras"] = camera_entries(config, say)
+    sections.update(overrides)
     with BenchSystem(sections) as system:
         system.watch()
         say(f"{config.name}: starting the system, waiting for its first tracks…")
@@ -103,7 +111,10 @@ def run_config(
         "frame": config.frame,
         "robots": config.robots,
         "cameras": config.cameras,
-        "camera": config.camera,
+        # What played the frames: the configuration's, or the overriding camera's source type.
+        "camera": overrides["cameras"][0]["source"]["type"]
+        if "cameras" in overrides
+        else config.camera,
         "camera_fps": config.fps / config.keyframe_every,
         "tracker": TRACKER,
         "fps": stages["tracker"]["fps"] if "tracker" in stages else 0.0,
@@ -178,10 +189,11 @@ def bench_e2e(
     warmup_s: float = 5.0,
     json_path: Path | None = None,
     plot_path: Path | None = None,
+    overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     results = []
     for config in select(only):
-        results.append(run_config(config, seconds, warmup_s))
+        results.append(run_config(config, seconds, warmup_s, overrides=overrides))
         print(markdown_table(results[-1:]).splitlines()[-1], flush=True)
     print()
     print(markdown_table(results))
