@@ -168,10 +168,14 @@ def plot_histogram(results: Sequence[dict[str, Any]], path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     figure, axes = plt.subplots(figsize=(8, 4.5))
+    everything = [age for result in results for age in result["latency_samples_ms"]]
+    # One set of bins for every configuration, so their shapes compare.
+    low, high = (min(everything), max(everything)) if everything else (0.0, 1.0)
+    bins = [low + (high - low) * i / 60 for i in range(61)]
     for result in results:
         samples = result["latency_samples_ms"]
         if samples:
-            axes.hist(samples, bins=40, histtype="step", linewidth=1.5, label=result["name"])
+            axes.hist(samples, bins=bins, histtype="step", linewidth=1.5, label=result["name"])
     axes.set_xlabel("capture → WebSocket receipt (ms)")
     axes.set_ylabel("TrackSets")
     axes.set_title("fleetsight bench e2e: end-to-end latency")

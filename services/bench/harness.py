@@ -120,7 +120,6 @@ class BenchSystem:
 
     def __enter__(self) -> BenchSystem:
         environment = {k: v for k, v in os.environ.items() if not k.startswith("FLEETSIGHT_")}
-        environment["OMP_NUM_THREADS"] = environment.get("OMP_NUM_THREADS", "1")
         self._log = open(self.log_path, "wb")  # noqa: SIM115 (closed in __exit__)
         self.process = subprocess.Popen(
             [sys.executable, "-m", "fleetsight.cli", "up", "--config", str(self.config_path)],
