@@ -11,6 +11,7 @@ is measured beside it.
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -98,9 +99,9 @@ def run_config(
         first_track_s = system.wait_for_tracks(config.cameras)
         # A frame still queued from the detector's start is not what it sustains.
         time.sleep(warmup_s)
-        start = time.monotonic()
+        start, load_before = time.monotonic(), os.getloadavg()[0]
         time.sleep(seconds)
-        end = time.monotonic()
+        end, load_after = time.monotonic(), os.getloadavg()[0]
         window = in_window(system.observed, start, end)
         tracked = len(system.tracks())
     ages = [age for _, age in window.ages_ms]
@@ -126,6 +127,9 @@ def run_config(
         "tracks_at_end": tracked,
         "seconds": round(end - start, 2),
         "first_track_s": round(first_track_s, 1),
+        # The machine's 1-minute load average at the window's start and end: how contended it was.
+        "load_average": [round(load_before, 1), round(load_after, 1)],
+        "cpu_cores": os.cpu_count(),
         "latency_samples_ms": [round(age, 2) for age in ages],
     }
 

@@ -1,7 +1,10 @@
 """`fleetsight bench faults`: how long the system takes to recover from each fault.
 
-One `fleetsight up` of the default models (640×480 recording, 5 robots, DeepSORT with a state
-file) takes the faults in turn, each after the system is back to `ok` with tracks flowing:
+One `fleetsight up` of the demo (its live `sim` camera: 5 robots in formation at 15 fps, the
+default models, DeepSORT with a state file) takes the faults in turn, each after the system is
+back to `ok` with tracks flowing. The live camera and not a recording: a recording's loop moves
+every robot at once, and DeepSORT rightly gives them new IDs, which would hide whether a fault
+cost any.
 
 * ``kill-<service>``: SIGKILL of the camera, detector, pose, tracker or gateway process. Measured:
   until a new process reports on Zenoh (``restarted_s``), until a TrackSet of a frame captured
@@ -28,7 +31,6 @@ from typing import Any
 from fleetsight.common.errors import ConfigError
 
 from .harness import BenchSystem
-from .recordings import Recording, camera_entry, ensure_recording
 
 KILLED = ("camera", "detector", "pose", "tracker", "gateway", "router")
 FAULTS = (*(f"kill-{s}" for s in KILLED), "stop-detector", "stall-camera")
@@ -70,6 +72,17 @@ def _healthy(system: BenchSystem, timeout_s: float = _RECOVERY_TIMEOUT_S) -> Non
     system.wait_for(lambda: system.get("/v1/health")["status"] == "ok", timeout_s, "health ok")
 
 
+def _ids_return(system: BenchSystem, before: set[int], timeout_s: float = 10.0) -> bool:
+    """Whether the confirmed track IDs are the ones before the fault within `timeout_s` (a
+    track restored or re-found needs a few frames to be confirmed again)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if confirmed_ids(system) == before:
+            return True
+        time.sleep(0.2)
+    return False
+
+
 def _kill(system: BenchSystem, service: str) -> dict[str, Any]:
     before_pids = system.wait_for(
         lambda: p if service in (p := health_pids(system)) else None, 30, f"{service}'s status"
@@ -93,8 +106,7 @@ def _kill(system: BenchSystem, service: str) -> dict[str, Any]:
     result["tracks_resumed_s"] = round(resumed - started, 2)
     _healthy(system)
     result["healthy_s"] = _since(started)
-    time.sleep(2.0)  # tracks of a few frames, confirmed again
-    result["ids_kept"] = confirmed_ids(system) == before_ids
+    result["ids_kept"] = _ids_return(system, before_ids)
     if service == "router":
         after = health_pids(system)
         result["reconnected"] = all(
@@ -105,6 +117,7 @@ def _kill(system: BenchSystem, service: str) -> dict[str, Any]:
 
 def _stop(system: BenchSystem, service: str, fault: str, hold_s: float | None) -> dict[str, Any]:
     pid = system.wait_for(lambda: health_pids(system).get(service), 30, f"{service}'s status")
+    before_ids = confirmed_ids(system)
     started = time.monotonic()
     os.kill(pid, signal.SIGSTOP)
     result: dict[str, Any] = {"fault": fault}
@@ -128,6 +141,7 @@ def _stop(system: BenchSystem, service: str, fault: str, hold_s: float | None) -
     _healthy(system)
     result["healthy_s"] = round(time.monotonic() - resumed_at, 2)
     result["restarted"] = health_pids(system).get(service) != pid
+    result["ids_kept"] = _ids_return(system, before_ids)
     return result
 
 
@@ -152,12 +166,10 @@ def bench_faults(
     say: Callable[[str], None] = print,
 ) -> dict[str, Any]:
     faults = select(only)
-    recording = Recording("640x480", 5)
-    folder = ensure_recording(recording, say=say)
     results = []
     with tempfile.TemporaryDirectory(prefix="fleetsight-faults-") as scratch:
         sections = {
-            "cameras": [camera_entry(recording, folder)],
+            "cameras": [{"id": "cam0", "source": {"type": "sim"}}],
             "tracker": {"state_file": f"{scratch}/tracker.json", "state_save_period_s": 1.0},
         }
         with BenchSystem(sections) as system:
