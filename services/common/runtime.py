@@ -102,6 +102,7 @@ class ServiceRuntime:
         status_period_s: float = 1.0,
         max_pending_keys: int = 64,
         logger: logging.Logger | None = None,
+        stall_after_s: float = 10.0,
     ) -> None:
         self.session = session
         self.service = service
@@ -120,6 +121,10 @@ class ServiceRuntime:
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._status_seq = 0
+        # A handler that has held one input longer than this is hung (a deadlock, a blocked
+        # call): the status thread still runs, so the status says so (stalled) for /v1/health.
+        self.stall_after_s = stall_after_s
+        self._handling_since: float | None = None
         self._started_ns = time.time_ns()
         self._rate_limited = RateLimitedLog(self.log)
 
@@ -206,6 +211,7 @@ class ServiceRuntime:
 
     def handle_safely(self, handler: Handler, sample: InboundSample) -> None:
         """Call the handler; count rejections and errors instead of letting them escape."""
+        self._handling_since = time.monotonic()
         try:
             handler(sample)
         except MessageRejected as rejection:
@@ -218,6 +224,8 @@ class ServiceRuntime:
             self._rate_limited.exception(
                 f"error:{type(error).__name__}", "error handling %s: %r", sample.key, error
             )
+        finally:
+            self._handling_since = None
 
     @property
     def dropped(self) -> int:
@@ -256,6 +264,12 @@ class ServiceRuntime:
         counters = self.counters
         self._status_seq += 1
         now = time.time_ns()
+        state, detail = self.state, self.detail
+        since = self._handling_since
+        if since is not None and state == "running":
+            busy_s = time.monotonic() - since
+            if busy_s > self.stall_after_s:
+                state, detail = "degraded", f"stalled: one input in hand for {busy_s:.0f} s"
         return ServiceStatus(
             camera_id=self.camera_scope,
             seq=self._status_seq,
@@ -265,7 +279,7 @@ class ServiceRuntime:
             pid=os.getpid(),
             host=socket.gethostname(),
             started_ns=self._started_ns,
-            state=self.state,
+            state=state,
             fps=counters.take_fps(),
             processed=counters.processed,
             dropped=self._channel.dropped,
@@ -274,7 +288,7 @@ class ServiceRuntime:
             errors=counters.errors,
             last_stage_ms=counters.last_stage_ms,
             last_age_ms=counters.last_age_ms,
-            detail=self.detail,
+            detail=detail,
         )
 
     def _publish_status(self) -> None:

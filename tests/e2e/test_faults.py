@@ -96,6 +96,7 @@ def test_a_sigkilled_router_is_restarted_and_every_service_reconnects(system):
 def test_a_stopped_process_is_named_in_health_and_recovers(system, service, label):
     """SIGSTOP: the process lives (no restart) but does nothing, as a hung one would."""
     pid = system.wait_for(lambda: system.health_pids().get(service), 20, f"{service}'s status")
+    before_ids = _confirmed(system)
     os.kill(pid, signal.SIGSTOP)
     stopped_at = time.monotonic()
     try:
@@ -115,6 +116,9 @@ def test_a_stopped_process_is_named_in_health_and_recovers(system, service, labe
     assert system.health_pids()[service] == pid, "a stopped process is not restarted"
     system.wait_for(lambda: system.get("/v1/health")["status"] == "ok", 20, "health ok again")
     system.wait_for(lambda: len(_confirmed(system)) == 5, 20, "five confirmed tracks again")
+    if service == "camera":
+        # Its next frame continues where it stopped: the same robots, the same IDs.
+        assert _confirmed(system) == before_ids
 
 
 def test_the_gateway_answers_while_a_stage_is_stopped(system):

@@ -146,3 +146,33 @@ def test_publishers_drop_rather_than_block(network):
     assert publisher.congestion_control == zenoh.CongestionControl.DROP
     assert runtime.publisher("fleetsight/cam0/tracks") is publisher
     runtime.close()
+
+
+def test_a_handler_hung_on_one_input_makes_the_status_say_stalled(network):
+    service_session, test_session = network
+    runtime = ServiceRuntime(service_session, "probe", "e", stall_after_s=0.4)
+    gate = threading.Event()
+    handled: list[int] = []
+
+    def hangs(sample):
+        gate.wait(5)
+        handled.append(1)
+
+    runtime.subscribe("fleetsight/hung/poses")
+    runtime.start()
+    worker = threading.Thread(target=runtime.run_worker, args=(hangs,), daemon=True)
+    worker.start()
+    assert runtime.status().state == "running"  # idle, no input: not stalled
+    time.sleep(0.3)
+    test_session.put(
+        "fleetsight/hung/poses",
+        encode_message(PoseSet(camera_id="hung", seq=1, capture_ns=1, solver="s")),
+    )
+    assert wait_until(lambda: runtime.status().state == "degraded")
+    status = runtime.status()
+    assert status.detail.startswith("stalled: one input in hand for"), status.detail
+    assert runtime.state == "running"  # the service's own state is left alone
+    gate.set()
+    assert wait_until(lambda: handled == [1])
+    assert runtime.status().state == "running" and runtime.status().detail == ""
+    runtime.close()
