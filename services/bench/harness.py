@@ -100,10 +100,10 @@ def system_config(router_port: int, gateway_port: int, **sections: Any) -> dict[
 class BenchSystem:
     """`fleetsight up` with a config, watched; use as a context manager (stops it on exit)."""
 
-    def __init__(self, sections: dict[str, Any], folder: Path | None = None) -> None:
+    def __init__(self, sections: dict[str, Any]) -> None:
         self.router_port, self.gateway_port = free_port(), free_port()
         self._own_folder = tempfile.TemporaryDirectory(prefix="fleetsight-bench-")
-        self.folder = folder or Path(self._own_folder.name)
+        self.folder = Path(self._own_folder.name)
         self.config_path = self.folder / "fleetsight.yaml"
         config = system_config(self.router_port, self.gateway_port, **sections)
         self.config_path.write_text(yaml.safe_dump(config))

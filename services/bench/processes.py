@@ -85,11 +85,3 @@ def sample_services(supervisor_pid: int) -> dict[str, ProcessSample]:
         if name is not None and (reading := sample(pid, name)) is not None:
             found[name] = reading
     return found
-
-
-def stop_signal_state(pid: int) -> str | None:
-    """The process's state letter (R, S, T for stopped, Z); None once it has gone."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return None

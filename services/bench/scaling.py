@@ -46,6 +46,7 @@ def _row(result: dict[str, Any]) -> dict[str, Any]:
         "fps_per_camera": result["fps"],
         "latency_ms": result["latency_ms"],
         "cpu_percent": result["cpu_percent"],
+        "load_average": result["load_average"],
     }
 
 

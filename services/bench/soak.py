@@ -14,6 +14,7 @@ After the warm-up (default 10 % of the run) it reports:
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -33,6 +34,7 @@ def _interval(window: Observations, start: float, seconds: float, origin: float)
         "latency_p50_ms": _round(quantile(ages, 0.5)),
         "latency_p99_ms": _round(quantile(ages, 0.99)),
         "rss_mb": {name: round(reading.rss_mb, 1) for name, reading in rss.items()},
+        "load_average": round(os.getloadavg()[0], 1),
     }
 
 
