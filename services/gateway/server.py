@@ -13,7 +13,9 @@ from fleetsight.common.zenoh_session import open_session
 from fleetsight.settings import FleetSightSettings
 
 from .app import create_app
+from .auth import check_exposure
 from .bridge import SERVICE, ZenohBridge
+from .history import TrackHistory
 from .state import LiveState
 from .streams import StreamHub
 
@@ -22,9 +24,13 @@ log = logging.getLogger("fleetsight.gateway")
 
 def serve(settings: FleetSightSettings, *, instance: str) -> int:
     """Serve until SIGINT/SIGTERM (uvicorn handles both); the process exit code."""
-    with open_session(settings.zenoh) as session:  # closed on the way out, whatever happens
+    zenoh_settings = settings.zenoh.for_service("gateway")
+    with open_session(zenoh_settings) as session:  # closed on the way out, whatever happens
         server = build_server(settings, session, instance)
-        log.info("gateway listening on http://%s:%d", settings.gateway.host, settings.gateway.port)
+        scheme = "https" if settings.gateway.ssl_certfile else "http"
+        log.info(
+            "gateway listening on %s://%s:%d", scheme, settings.gateway.host, settings.gateway.port
+        )
         server.run()
         return 0 if server.started else 1
 
@@ -32,9 +38,13 @@ def serve(settings: FleetSightSettings, *, instance: str) -> int:
 def build_server(
     settings: FleetSightSettings, session: zenoh.Session, instance: str
 ) -> uvicorn.Server:
-    """The app, its Zenoh bridge on ``session``, and the uvicorn server for them (not started)."""
+    """The app, its Zenoh bridge on ``session``, and the uvicorn server for them (not started).
+    ConfigError for a non-loopback host without tokens (auth.check_exposure)."""
+    check_exposure(settings.gateway)
     runtime = ServiceRuntime(session, SERVICE, instance, status_period_s=settings.status_period_s)
-    bridge = ZenohBridge(runtime, LiveState(), StreamHub())
+    gateway = settings.gateway
+    history = TrackHistory(gateway.history_s, gateway.history_max_samples)
+    bridge = ZenohBridge(runtime, LiveState(history), StreamHub())
     config = uvicorn.Config(
         create_app(settings, bridge=bridge, supervisor_report=report_path_from_environment()),
         host=settings.gateway.host,
@@ -42,5 +52,7 @@ def build_server(
         log_level=settings.log_level,
         access_log=False,
         ws="websockets-sansio",
+        ssl_certfile=settings.gateway.ssl_certfile,
+        ssl_keyfile=settings.gateway.ssl_keyfile,
     )
     return uvicorn.Server(config)

@@ -1,9 +1,22 @@
 // FleetSight dashboard: tracks from the WebSocket stream drawn from above, plus service health.
 "use strict";
 
-const state = { camera: "", latest: null, received: [], dropped: 0, socket: null };
+const state = {
+  camera: "", latest: null, received: [], dropped: 0, socket: null, stale: false,
+  trails: new Map(),  // track id -> [[x, y, time ms], ...] of the last TRAIL_MS
+};
+const TRAIL_MS = 5000;
 const COLOURS = ["#4cc9f0", "#f72585", "#b5e48c", "#ffb703", "#9d4edd", "#fb8500", "#06d6a0", "#ef476f"];
 const GRID_M = 0.5;
+
+// With gateway tokens set, open the dashboard as /#token=<token>: the fragment never leaves the
+// browser; REST calls send it as a bearer token, the WebSocket as ?token= (browsers cannot set
+// headers on a WebSocket).
+const TOKEN = new URLSearchParams(location.hash.slice(1)).get("token");
+
+function api(path) {
+  return fetch(path, TOKEN ? { headers: { Authorization: `Bearer ${TOKEN}` } } : {});
+}
 
 function colourOf(trackId) { return COLOURS[trackId % COLOURS.length]; }
 
@@ -13,7 +26,10 @@ function yawOf(q) {
 }
 
 function connect() {
-  const query = state.camera ? `?camera=${encodeURIComponent(state.camera)}&max_rate_hz=30` : "?max_rate_hz=30";
+  const params = new URLSearchParams({ max_rate_hz: "30" });
+  if (state.camera) params.set("camera", state.camera);
+  if (TOKEN) params.set("token", TOKEN);
+  const query = `?${params}`;
   const scheme = location.protocol === "https:" ? "wss" : "ws";
   const socket = new WebSocket(`${scheme}://${location.host}/v1/stream/tracks${query}`);
   state.socket = socket;
@@ -22,7 +38,17 @@ function connect() {
   socket.onmessage = (event) => {
     const message = JSON.parse(event.data);
     if (message.type === "error") { setConnection(message.message, "down"); return; }
+    if (message.type === "stale") {
+      state.stale = true;
+      setConnection(`camera ${message.camera_id} silent for ${message.silent_s.toFixed(1)} s`, "down");
+      if (state.latest) render();
+      return;
+    }
+    if (message.type === "live") { state.stale = false; setConnection("live", "live"); return; }
+    if (message.type !== "tracks") return;
+    state.stale = message.stale;
     state.latest = message.data;
+    remember(message.data);
     state.dropped = message.dropped_total;
     state.received.push(performance.now());
     render();
@@ -32,6 +58,43 @@ function connect() {
     setConnection("disconnected, retrying", "down");
     setTimeout(connect, 1000);
   };
+}
+
+function remember(set) {
+  const now = performance.now();
+  for (const track of set.tracks) {
+    if (!track.pose || set.frame_id !== "world") continue;
+    const trail = state.trails.get(track.track_id) || [];
+    trail.push([track.pose.translation_m[0], track.pose.translation_m[1], now]);
+    state.trails.set(track.track_id, trail);
+  }
+  for (const [id, trail] of state.trails) {
+    while (trail.length && now - trail[0][2] > TRAIL_MS) trail.shift();
+    if (!trail.length) state.trails.delete(id);
+  }
+}
+
+async function offerTruth() {
+  // Only a sim camera has a ground truth to overlay (GET /v1/cameras/{id} names its source).
+  const toggle = document.getElementById("truth-toggle");
+  try {
+    const camera = await (await api(`/v1/cameras/${encodeURIComponent(state.camera)}`)).json();
+    toggle.hidden = camera.source !== "sim";
+  } catch (error) {
+    toggle.hidden = true;
+  }
+}
+
+function showPreview() {
+  offerTruth();
+  const image = document.getElementById("preview");
+  const on = document.getElementById("preview-on").checked;
+  if (!on || !state.camera) { image.removeAttribute("src"); image.dataset.loaded = ""; return; }
+  const params = new URLSearchParams({ fps: "10" });
+  if (TOKEN) params.set("token", TOKEN);
+  if (document.getElementById("truth-on").checked) params.set("truth", "true");
+  // Closing the old stream (a new src) is what lets the gateway stop encoding it.
+  image.src = `/v1/cameras/${encodeURIComponent(state.camera)}/preview.mjpg?${params}`;
 }
 
 function setConnection(text, kind) {
@@ -75,6 +138,22 @@ function drawFloor(tracks) {
     context.beginPath(); context.moveTo(gx, 0); context.lineTo(gx, canvas.height); context.stroke();
     context.beginPath(); context.moveTo(0, gy); context.lineTo(canvas.width, gy); context.stroke();
   }
+  let trailPoints = 0;
+  for (const [id, trail] of state.trails) {
+    if (trail.length < 2) continue;
+    context.beginPath();
+    trail.forEach(([x, y], i) => {
+      const [px, py] = toPixel(x, y);
+      if (i === 0) context.moveTo(px, py); else context.lineTo(px, py);
+    });
+    context.strokeStyle = colourOf(id);
+    context.globalAlpha = 0.7;
+    context.lineWidth = 3;
+    context.stroke();
+    context.globalAlpha = 1;
+    trailPoints += trail.length;
+  }
+  canvas.dataset.trailPoints = String(trailPoints);
   let drawn = 0;
   for (const track of tracks) {
     if (!track.pose) continue;
@@ -112,7 +191,7 @@ function fillTable(tracks) {
       track.track_id, track.class_name, track.state,
       pose ? pose.translation_m[0].toFixed(3) : "–", pose ? pose.translation_m[1].toFixed(3) : "–",
       pose ? (yawOf(pose.rotation_xyzw) * 180 / Math.PI).toFixed(1) : "–",
-      Math.hypot(velocity[0], velocity[1]).toFixed(2), track.hits,
+      Math.hypot(velocity[0], velocity[1]).toFixed(2), track.hits, quality(track),
     ];
     for (const value of cells) {
       const cell = document.createElement("td");
@@ -125,9 +204,20 @@ function fillTable(tracks) {
   document.getElementById("track-count").textContent = `(${tracks.length})`;
 }
 
+// What a reader should trust of a row: stale data, a coasting track (predicted, not seen), and
+// the position's standard deviation where the tracker publishes a covariance (x, y first).
+function quality(track) {
+  const flags = [];
+  if (state.stale) flags.push("stale");
+  if (track.time_since_update > 0) flags.push(`coasting ${track.time_since_update}`);
+  const c = track.covariance;
+  if (c && c.length >= 2 && state.latest && state.latest.frame_id === "world") flags.push(`σ ${Math.sqrt(Math.max(0, c[0][0] + c[1][1])).toFixed(2)} m`);
+  return flags.length ? flags.join(" · ") : "ok";
+}
+
 async function refreshHealth() {
   try {
-    const health = await (await fetch("/v1/health")).json();
+    const health = await (await api("/v1/health")).json();
     const list = document.getElementById("services");
     list.replaceChildren(...health.services.map((row) => {
       const item = document.createElement("li");
@@ -145,7 +235,7 @@ async function refreshHealth() {
 
 async function refreshCameras() {
   try {
-    const cameras = (await (await fetch("/v1/cameras")).json()).cameras;
+    const cameras = (await (await api("/v1/cameras")).json()).cameras;
     const select = document.getElementById("camera");
     const known = new Set([...select.options].map((o) => o.value));
     for (const camera of cameras) {
@@ -155,14 +245,23 @@ async function refreshCameras() {
       state.camera = select.value;
       if (state.socket) { const old = state.socket; state.socket = null; old.close(); }
       connect();
+      showPreview();
     }
   } catch (error) {
     console.warn("camera refresh failed", error);
   }
 }
 
+document.getElementById("preview-on").addEventListener("change", showPreview);
+document.getElementById("truth-on").addEventListener("change", showPreview);
+document.getElementById("preview").addEventListener("load", (event) => {
+  event.target.dataset.loaded = String(event.target.naturalWidth);
+});
+
 document.getElementById("camera").addEventListener("change", (event) => {
   state.camera = event.target.value;
+  state.trails.clear();
+  showPreview();
   const old = state.socket;
   state.socket = null;
   if (old) old.close();
