@@ -35,12 +35,19 @@ def _confirmed(system) -> set[int]:
     return {t["track_id"] for t in system.tracks() if t["state"] == "confirmed"}
 
 
+def _latest(system, field: str) -> int:
+    """The camera's latest TrackSet's `field`; -1 while the gateway serves none (it stops
+    serving a set as live once it is stale)."""
+    sets = system.get("/v1/tracks")["sets"]
+    return sets[0][field] if sets else -1
+
+
 def _seq(system) -> int:
-    return system.get("/v1/tracks")["sets"][0]["seq"]
+    return _latest(system, "seq")
 
 
 def _capture_ns(system) -> int:
-    return system.get("/v1/tracks")["sets"][0]["capture_ns"]
+    return _latest(system, "capture_ns")
 
 
 def _tracks_flow_after(system, since_ns: int, frames: int = 10) -> None:
