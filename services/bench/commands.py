@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from . import system_commands
+
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
 
@@ -27,6 +29,7 @@ def register(registry: CommandRegistry) -> None:
     gateway.add_argument("--seconds", type=float, default=10.0, help="length of each phase")
     gateway.add_argument("--json", type=Path, help="write the figures to this file")
     gateway.set_defaults(handler=_bench_gateway)
+    system_commands.register(registry)  # e2e, scaling, faults, soak
 
 
 def _bench_demo(arguments: argparse.Namespace) -> int:
