@@ -30,6 +30,19 @@ QuaternionXYZW = Annotated[
     list[float], Field(min_length=4, max_length=4, description="unit quaternion (x, y, z, w)")
 ]
 
+# Length caps: every list and string on the wire is bounded, so a message's size and the work it
+# costs stay bounded whatever a publisher sends (the byte limits per key bound it first).
+MAX_ITEMS = 1024
+"""Detections, poses, failures, tracks or robots in one message."""
+MAX_KEYPOINTS = 256
+MAX_STAGES = 32
+MAX_EMBEDDING = 1024
+MAX_NAME = 64
+"""Class, stage, solver, tracker and service names."""
+ClassName = Annotated[str, Field(min_length=1, max_length=MAX_NAME)]
+KeypointRow = Annotated[list[float], Field(max_length=3)]
+MatrixRow = Annotated[list[float], Field(max_length=16)]
+
 
 class WireModel(BaseModel):
     """Base of every wire model: unknown fields and non-finite numbers are refused."""
@@ -46,7 +59,7 @@ class WireModel(BaseModel):
 class Stage(WireModel):
     """One processing stage a message went through, stamped on the wall clock."""
 
-    name: str = Field(min_length=1, max_length=64, examples=["detector"])
+    name: str = Field(min_length=1, max_length=MAX_NAME, examples=["detector"])
     start_ns: Nanoseconds
     end_ns: Nanoseconds
 
@@ -64,7 +77,7 @@ class Envelope(WireModel):
     camera_id: CameraId
     seq: NonNegativeInt = Field(description="frame number at the camera")
     capture_ns: Nanoseconds = Field(description="capture time (mid-exposure where known)")
-    stages: list[Stage] = Field(default_factory=list)
+    stages: list[Stage] = Field(default_factory=list, max_length=MAX_STAGES)
 
     def with_stage(self, name: str, start_ns: int, end_ns: int) -> Self:
         """A copy whose stage list has one more entry."""
@@ -100,18 +113,21 @@ class Detection(WireModel):
     """One robot found in one image."""
 
     class_id: NonNegativeInt
-    class_name: str = Field(min_length=1)
+    class_name: ClassName
     score: float = Field(ge=0.0, le=1.0)
     box_xyxy: list[float] = Field(
         min_length=4, max_length=4, description="[x1, y1, x2, y2] in pixels"
     )
-    keypoints: list[list[float]] = Field(
+    keypoints: list[KeypointRow] = Field(
         default_factory=list,
+        max_length=MAX_KEYPOINTS,
         description="K rows of [x_px, y_px, confidence 0..1], in the order of the robot type's "
         "keypoint names",
     )
     embedding: list[float] | None = Field(
-        default=None, description="optional L2-normalised appearance embedding"
+        default=None,
+        max_length=MAX_EMBEDDING,
+        description="optional L2-normalised appearance embedding",
     )
 
     @field_validator("box_xyxy")
@@ -141,8 +157,10 @@ class DetectionSet(Envelope):
 
     image_width: int = Field(gt=0)
     image_height: int = Field(gt=0)
-    detector: str = Field(description="which detector produced this, e.g. 'colour_blob'")
-    detections: list[Detection] = Field(default_factory=list)
+    detector: str = Field(
+        max_length=128, description="which detector produced this, e.g. 'colour_blob'"
+    )
+    detections: list[Detection] = Field(default_factory=list, max_length=MAX_ITEMS)
 
 
 class Transform(WireModel):
@@ -170,7 +188,7 @@ class Pose(WireModel):
 
     detection_index: NonNegativeInt = Field(description="index into the DetectionSet it came from")
     class_id: NonNegativeInt
-    class_name: str = Field(min_length=1)
+    class_name: ClassName
     score: float = Field(ge=0.0, le=1.0)
     camera: Transform = Field(description="robot frame in the camera frame (OpenCV axes)")
     world: Transform | None = Field(
@@ -178,11 +196,12 @@ class Pose(WireModel):
     )
     reprojection_error_px: float | None = Field(default=None, ge=0.0, description="RMSE, pixels")
     keypoints_used: NonNegativeInt = 0
-    covariance: list[list[float]] | None = Field(
+    covariance: list[MatrixRow] | None = Field(
         default=None,
+        max_length=6,
         description="6x6 covariance of (tx, ty, tz [m], rx, ry, rz [rad]) in the world frame",
     )
-    flags: list[PoseFlag] = Field(default_factory=list)
+    flags: list[PoseFlag] = Field(default_factory=list, max_length=16)
 
     @field_validator("covariance")
     @classmethod
@@ -196,7 +215,7 @@ class PoseFailure(WireModel):
     """A detection for which no pose was produced, and why."""
 
     detection_index: NonNegativeInt
-    reason: str
+    reason: str = Field(max_length=256)
 
 
 class PoseSet(Envelope):
@@ -206,9 +225,11 @@ class PoseSet(Envelope):
     # another type's key is refused by name, and a newer version is refused explicitly.
     schema_: Literal["fleetsight.poseset.v1"] = Field("fleetsight.poseset.v1", alias="schema")
 
-    solver: str = Field(description="which solver produced this, e.g. 'planar'")
-    poses: list[Pose] = Field(default_factory=list)
-    failures: list[PoseFailure] = Field(default_factory=list)
+    solver: str = Field(
+        max_length=MAX_NAME, description="which solver produced this, e.g. 'planar'"
+    )
+    poses: list[Pose] = Field(default_factory=list, max_length=MAX_ITEMS)
+    failures: list[PoseFailure] = Field(default_factory=list, max_length=MAX_ITEMS)
 
 
 class Velocity(WireModel):
@@ -227,13 +248,16 @@ class Track(WireModel):
 
     track_id: NonNegativeInt = Field(description="unique within the tracker instance")
     class_id: NonNegativeInt
-    class_name: str = Field(min_length=1)
+    class_name: ClassName
     state: TrackState
     pose: Transform | None = Field(default=None, description="smoothed pose in the set's frame")
-    box_xyxy: list[float] | None = Field(default=None, description="image box, pixels")
+    box_xyxy: list[float] | None = Field(
+        default=None, min_length=4, max_length=4, description="image box, pixels"
+    )
     velocity: Velocity | None = None
-    covariance: list[list[float]] | None = Field(
+    covariance: list[MatrixRow] | None = Field(
         None,
+        max_length=16,
         description="the tracker's state covariance (DeepSORT: 8x8, its state order in the docs)",
     )
     age: NonNegativeInt = Field(description="frames since the track was born")
@@ -248,12 +272,14 @@ class TrackSet(Envelope):
     # another type's key is refused by name, and a newer version is refused explicitly.
     schema_: Literal["fleetsight.trackset.v1"] = Field("fleetsight.trackset.v1", alias="schema")
 
-    tracker: str = Field(description="which tracker produced this, e.g. 'nearest_neighbour'")
+    tracker: str = Field(
+        max_length=MAX_NAME, description="which tracker produced this, e.g. 'nearest_neighbour'"
+    )
     frame_id: Literal["world", "camera", "image"] = Field(
         description="frame of the tracks' poses: world when calibrated, else camera; image when "
         "only boxes are tracked"
     )
-    tracks: list[Track] = Field(default_factory=list)
+    tracks: list[Track] = Field(default_factory=list, max_length=MAX_ITEMS)
 
 
 class ServiceStatus(Envelope):
@@ -270,23 +296,25 @@ class ServiceStatus(Envelope):
     )
 
     camera_id: str = Field(pattern=r"^(\*|[A-Za-z0-9][A-Za-z0-9_.-]{0,63})$")
-    service: str = Field(min_length=1)
-    instance: str = Field(min_length=1)
+    service: str = Field(min_length=1, max_length=MAX_NAME)
+    instance: str = Field(min_length=1, max_length=128)
     pid: NonNegativeInt
-    host: str
+    host: str = Field(max_length=255)
     started_ns: Nanoseconds
     state: Literal["starting", "running", "degraded", "stopping"] = "running"
     fps: float = Field(ge=0.0, description="messages processed per second over the last period")
     processed: NonNegativeInt = 0
     dropped: NonNegativeInt = Field(0, description="inputs replaced by a newer one before use")
     rejected: NonNegativeInt = Field(0, description="inputs refused as invalid")
-    rejected_by_reason: dict[str, NonNegativeInt] = Field(default_factory=dict)
+    rejected_by_reason: dict[Annotated[str, Field(max_length=MAX_NAME)], NonNegativeInt] = Field(
+        default_factory=dict, max_length=64
+    )
     errors: NonNegativeInt = Field(0, description="inputs whose processing raised unexpectedly")
     last_stage_ms: float | None = Field(None, ge=0.0, description="duration of the last stage")
     last_age_ms: float | None = Field(
         None, description="capture to publish of the last output, milliseconds"
     )
-    detail: str = ""
+    detail: str = Field("", max_length=2000)
 
 
 SCHEMA_TAGS: dict[str, type[Envelope]] = {}
@@ -297,15 +325,18 @@ class RobotTruth(WireModel):
 
     robot_id: NonNegativeInt
     class_id: NonNegativeInt
-    class_name: str = Field(min_length=1)
+    class_name: ClassName
     world: Transform
     camera: Transform
-    keypoints: list[list[float]] = Field(
+    keypoints: list[KeypointRow] = Field(
+        max_length=MAX_KEYPOINTS,
         description="K rows of [x_px, y_px, visibility]: 2 visible, 1 occluded, "
         "0 outside the image "
-        "(x, y are -1 when the point is behind the camera)"
+        "(x, y are -1 when the point is behind the camera)",
     )
-    box_xyxy: list[float] | None = Field(None, description="null when the robot is out of view")
+    box_xyxy: list[float] | None = Field(
+        None, min_length=4, max_length=4, description="null when the robot is out of view"
+    )
 
 
 class GroundTruthSet(Envelope):
@@ -315,7 +346,7 @@ class GroundTruthSet(Envelope):
     schema_: Literal["fleetsight.groundtruthset.v1"] = Field(
         "fleetsight.groundtruthset.v1", alias="schema"
     )
-    robots: list[RobotTruth] = Field(default_factory=list)
+    robots: list[RobotTruth] = Field(default_factory=list, max_length=MAX_ITEMS)
 
 
 ALL_MESSAGES: tuple[type[Envelope], ...] = (

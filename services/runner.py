@@ -65,6 +65,7 @@ def run_service(
             instance or (camera.id if camera else default_instance_name()),
             camera_scope=camera.id if camera else "*",
             status_period_s=settings.status_period_s,
+            ingress=settings.ingress,
         )
         loop = service_loop(service, runtime, settings, camera_id)
         runtime.start()
@@ -90,17 +91,19 @@ def service_loop(
     if service == "detector":
         from fleetsight.detector.service import DetectorService
 
-        return DetectorService(runtime, settings.detector).run
+        return DetectorService(runtime, settings.detector, settings.ingress).run
     if service == "pose":
         from fleetsight.camera.calibration import effective_calibration
         from fleetsight.pose.service import PoseService
 
         calibrations = {camera.id: effective_calibration(camera) for camera in settings.cameras}
-        return PoseService(runtime, settings.pose, calibrations, settings.robot).run
+        return PoseService(
+            runtime, settings.pose, calibrations, settings.robot, settings.ingress
+        ).run
     if service == "tracker":
         from fleetsight.tracker.service import TrackerService
 
-        return TrackerService(runtime, settings.tracker).run
+        return TrackerService(runtime, settings.tracker, settings.ingress).run
     raise FleetSightError(f"unknown service {service!r}; services: {', '.join(SERVICES)}")
 
 

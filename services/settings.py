@@ -12,7 +12,7 @@ from typing import Literal
 from pydantic import Field, field_validator
 
 from fleetsight.camera.settings import CameraSettings, require_calibrations
-from fleetsight.common.settings import RootSettings, ZenohSettings
+from fleetsight.common.settings import IngressSettings, RootSettings, ZenohSettings
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.detector.settings import DetectorSettings
 from fleetsight.gateway.settings import GatewaySettings
@@ -35,6 +35,11 @@ class FleetSightSettings(RootSettings):
     pose: PoseSettings = Field(default_factory=PoseSettings)
     tracker: TrackerSettings = Field(default_factory=TrackerSettings)
     gateway: GatewaySettings = Field(default_factory=GatewaySettings)
+    ingress: IngressSettings = Field(
+        default_factory=IngressSettings,
+        description="bounds on every service's input: bytes per key, frame size, clock skew, "
+        "cameras kept",
+    )
     supervisor: SupervisorSettings = Field(default_factory=SupervisorSettings)
     status_period_s: float = Field(1.0, gt=0, description="how often services publish status")
     log_level: Literal["debug", "info", "warning", "error"] = "info"

@@ -64,3 +64,33 @@ class NonFiniteValue(MessageRejected):
 
 class FrameDecodeError(MessageRejected):
     reason = "undecodable_frame"
+
+
+class TooLarge(MessageRejected):
+    """A sample bigger than its key's byte limit, refused before it is copied or decoded."""
+
+    reason = "too_large"
+
+
+class FrameTooLarge(MessageRejected):
+    """A frame whose width or height (FrameHeader, or a JPEG's own header) exceeds the limit."""
+
+    reason = "frame_too_large"
+
+
+class KeyMismatch(MessageRejected):
+    """The key a message arrived on names another camera (or service) than its payload."""
+
+    reason = "key_mismatch"
+
+
+class FutureTime(MessageRejected):
+    """A capture stamp further ahead of the receiver's clock than the allowed skew."""
+
+    reason = "future_time"
+
+
+class TooManyCameras(MessageRejected):
+    """A new camera while the service already keeps state for its maximum of active cameras."""
+
+    reason = "too_many_cameras"

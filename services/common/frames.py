@@ -15,7 +15,8 @@ import numpy as np
 from fleetsight.proto.messages import FrameHeader
 
 from .codec import decode_message, encode_message
-from .errors import FrameDecodeError
+from .errors import FrameDecodeError, FrameTooLarge
+from .jpeg_header import jpeg_size
 
 FrameEncoding = Literal["bgr8", "jpeg"]
 ZENOH_ENCODINGS: dict[str, str] = {"bgr8": "application/octet-stream;bgr8", "jpeg": "image/jpeg"}
@@ -47,16 +48,36 @@ def decode_frame(payload: bytes, attachment: bytes | None) -> tuple[np.ndarray, 
     if attachment is None:
         raise FrameDecodeError("frame sample has no FrameHeader attachment")
     header = decode_message(attachment, FrameHeader)
+    return decode_pixels(payload, header), header
+
+
+def decode_pixels(
+    payload: bytes, header: FrameHeader, max_width: int = 16384, max_height: int = 16384
+) -> np.ndarray:
+    """The (H, W, 3) uint8 BGR image ``header`` describes; FrameDecodeError if the payload is
+    not that image. A JPEG's own size is read from its header first: one larger than
+    ``max_width`` x ``max_height`` is refused (FrameTooLarge) and one of another size than the
+    FrameHeader's (FrameDecodeError), both without decoding it."""
     shape = (header.height, header.width, 3)
     if header.encoding == "bgr8":
         if len(payload) != shape[0] * shape[1] * 3:
             raise FrameDecodeError(
                 f"bgr8 payload has {len(payload)} bytes, header says {shape[1]}x{shape[0]}x3"
             )
-        return np.frombuffer(payload, dtype=np.uint8).reshape(shape), header
+        return np.frombuffer(payload, dtype=np.uint8).reshape(shape)
+    width, height = jpeg_size(payload)
+    if width > max_width or height > max_height:
+        raise FrameTooLarge(
+            f"JPEG header gives {width}x{height} pixels; the limit is {max_width}x{max_height}"
+        )
+    if (width, height) != (header.width, header.height):
+        raise FrameDecodeError(
+            f"JPEG header gives {width}x{height} pixels, FrameHeader says "
+            f"{header.width}x{header.height}"
+        )
     image = cv2.imdecode(np.frombuffer(payload, dtype=np.uint8), cv2.IMREAD_COLOR)
     if image is None:
         raise FrameDecodeError(f"JPEG payload of {len(payload)} bytes does not decode")
     if image.shape != shape:
         raise FrameDecodeError(f"JPEG decodes to {image.shape}, header says {shape}")
-    return image, header
+    return image

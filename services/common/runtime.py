@@ -8,7 +8,9 @@ A service gives the runtime its input selectors and a handler; the runtime owns 
 * a liveliness token announces the instance for as long as the session lives.
 
 A handler rejects bad input by raising MessageRejected (counted under its reason); any other
-exception is counted as an error and logged at a limited rate. Neither stops the loop.
+exception is counted as an error and logged at a limited rate. Neither stops the loop. A sample
+over its key's byte limit (IngressSettings.max_bytes) is refused in the callback, before it is
+copied, as ``too_large``.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import os
 import socket
 import threading
 import time
-from collections import Counter
+from collections import Counter, OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
@@ -30,8 +32,10 @@ from fleetsight.proto.messages import Envelope, ServiceStatus
 
 from .channel import ChannelClosed, LatestChannel
 from .codec import encode_message, zenoh_encoding_of
-from .errors import MessageRejected
+from .errors import MessageRejected, TooLarge
+from .ingress import check_size
 from .ratelimit import RateLimitedLog
+from .settings import IngressSettings
 
 ServiceState = Literal["starting", "running", "degraded", "stopping"]
 
@@ -101,6 +105,7 @@ class ServiceRuntime:
         camera_scope: str = "*",
         status_period_s: float = 1.0,
         max_pending_keys: int = 64,
+        ingress: IngressSettings | None = None,
         logger: logging.Logger | None = None,
     ) -> None:
         self.session = session
@@ -109,11 +114,14 @@ class ServiceRuntime:
         self.camera_scope = camera_scope
         self.status_period_s = status_period_s
         self.log = logger or logging.getLogger(f"fleetsight.{service}")
+        self.ingress = ingress if ingress is not None else IngressSettings()
         self.counters = StatusCounters()
         self.state: ServiceState = "starting"
         self.detail = ""
         self._channel: LatestChannel[InboundSample] = LatestChannel(max_pending_keys)
-        self._publishers: dict[str, zenoh.Publisher] = {}
+        # Most recently used last; bounded, since every camera id seen adds an output key.
+        self._publishers: OrderedDict[str, zenoh.Publisher] = OrderedDict()
+        self._max_publishers = self.ingress.max_cameras + 4
         self._publishers_lock = threading.Lock()
         self._subscribers: list[zenoh.Subscriber[None]] = []
         self._token: zenoh.LivelinessToken | None = None
@@ -172,10 +180,22 @@ class ServiceRuntime:
         def on_sample(sample: zenoh.Sample) -> None:
             # Runs on a Zenoh thread: copy out and return; no parsing, no Zenoh calls.
             attachment = sample.attachment
+            key = str(sample.key_expr)
+            try:
+                check_size(
+                    self.ingress.max_bytes,
+                    key,
+                    len(sample.payload),
+                    0 if attachment is None else len(attachment),
+                )
+            except TooLarge as refusal:  # refused before the copy: it never reaches the worker
+                self.counters.record_rejected(refusal.reason)
+                self._rate_limited.warning("rejected:too_large", "rejected %s: %s", key, refusal)
+                return
             self._channel.put(
-                str(sample.key_expr),
+                key,
                 InboundSample(
-                    key=str(sample.key_expr),
+                    key=key,
                     payload=sample.payload.to_bytes(),
                     encoding=str(sample.encoding),
                     attachment=attachment.to_bytes() if attachment is not None else None,
@@ -234,6 +254,11 @@ class ServiceRuntime:
                     key, congestion_control=zenoh.CongestionControl.DROP, express=True
                 )
                 self._publishers[key] = publisher
+                if len(self._publishers) > self._max_publishers:
+                    _, oldest = self._publishers.popitem(last=False)
+                    oldest.undeclare()  # type: ignore[no-untyped-call]
+            else:
+                self._publishers.move_to_end(key)
             return publisher
 
     def publish_message(self, key: str, message: Envelope) -> None:

@@ -104,6 +104,61 @@ class ZenohSettings(StrictModel):
     )
 
 
+MIB = 1024 * 1024
+
+
+class IngressByteLimits(StrictModel):
+    """The largest sample accepted on each key, in bytes, checked in the Zenoh callback before the
+    payload is copied or decoded (Zenoh's own limit is 1 GiB). A larger one is refused as
+    ``too_large``."""
+
+    frame: int = Field(
+        32 * MIB, ge=1024, description="a frame's pixels: 32 MiB holds a 3840x2160 bgr8 frame"
+    )
+    frame_header: int = Field(
+        64 * 1024, ge=256, description="a frame's FrameHeader attachment (JSON)"
+    )
+    detections: int = Field(4 * MIB, ge=1024, description="a DetectionSet (JSON)")
+    poses: int = Field(4 * MIB, ge=1024, description="a PoseSet (JSON)")
+    tracks: int = Field(4 * MIB, ge=1024, description="a TrackSet (JSON)")
+    groundtruth: int = Field(4 * MIB, ge=1024, description="a GroundTruthSet (JSON)")
+    status: int = Field(256 * 1024, ge=1024, description="a ServiceStatus (JSON)")
+
+
+class IngressSettings(StrictModel):
+    """Bounds on what a service takes in from the network (services/common/ingress.py); every
+    refusal is counted under its reason in the service's status."""
+
+    max_bytes: IngressByteLimits = Field(default_factory=IngressByteLimits)
+    max_image_width: int = Field(
+        7680,
+        ge=16,
+        le=16384,
+        description="widest frame decoded (FrameHeader and, for JPEG, the file's own header, "
+        "read before decoding); wider: frame_too_large",
+    )
+    max_image_height: int = Field(
+        4320, ge=16, le=16384, description="tallest frame decoded; taller: frame_too_large"
+    )
+    max_future_skew_s: float = Field(
+        2.0,
+        gt=0,
+        description="a capture stamp further than this ahead of the receiver's clock is refused "
+        "as future_time (hosts' clocks must agree within it)",
+    )
+    max_cameras: int = Field(
+        64,
+        ge=1,
+        description="cameras a service keeps state for (tracker, pose priors, gateway); a new "
+        "camera beyond it, with none idle to evict, is refused as too_many_cameras",
+    )
+    camera_idle_timeout_s: float = Field(
+        300.0,
+        gt=0,
+        description="a camera silent this long has its state evicted (its tracks are forgotten)",
+    )
+
+
 class RootSettings(BaseSettings):
     """Base of the top-level settings: file values as init data, environment on top."""
 

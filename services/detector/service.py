@@ -9,8 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleetsight.common.frames import decode_frame
+from fleetsight.common.frames import decode_pixels
+from fleetsight.common.ingress import Ingress
 from fleetsight.common.runtime import InboundSample, ServiceRuntime
+from fleetsight.common.settings import IngressSettings
 from fleetsight.proto import keys
 from fleetsight.proto.messages import Detection, DetectionSet
 
@@ -43,9 +45,15 @@ def make_detector(settings: ColourBlobSettings | NetworkDetectorSettings) -> Fra
 
 
 class DetectorService:
-    def __init__(self, runtime: ServiceRuntime, settings: DetectorSettings) -> None:
+    def __init__(
+        self,
+        runtime: ServiceRuntime,
+        settings: DetectorSettings,
+        ingress: IngressSettings | None = None,
+    ) -> None:
         self.runtime = runtime
         self.settings = settings
+        self.ingress = Ingress(ingress if ingress is not None else IngressSettings())
         self.detector = make_detector(settings.model)
 
     def run(self) -> None:
@@ -53,7 +61,12 @@ class DetectorService:
 
     def handle(self, sample: InboundSample) -> None:
         start_ns = time.time_ns()
-        image, header = decode_frame(sample.payload, sample.attachment)
+        # Header, key, stamp and size first: no pixel is decoded for a frame refused on those.
+        header = self.ingress.frame_header(sample)
+        limits = self.ingress.settings
+        image = decode_pixels(
+            sample.payload, header, limits.max_image_width, limits.max_image_height
+        )
         detections = self.detector.detect(image)
         message = DetectionSet(
             camera_id=header.camera_id,

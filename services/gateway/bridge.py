@@ -10,11 +10,11 @@ from typing import Protocol
 
 import zenoh
 
-from fleetsight.common.codec import decode_message
 from fleetsight.common.errors import InvalidMessage
+from fleetsight.common.ingress import Ingress
 from fleetsight.common.runtime import InboundSample, ServiceRuntime
 from fleetsight.proto import keys
-from fleetsight.proto.messages import PoseSet, ServiceStatus, TrackSet
+from fleetsight.proto.messages import PoseSet, TrackSet
 
 from .state import LiveState
 from .streams import Message, StreamHub, StreamKind
@@ -35,6 +35,8 @@ class ZenohBridge:
         self.runtime = runtime
         self.state = state
         self.hub = hub
+        # The runtime's limits (gateway.server passes the config's ingress section to it).
+        self.ingress = Ingress(runtime.ingress)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._worker: threading.Thread | None = None
         self._liveliness: _Declared | None = None
@@ -62,18 +64,18 @@ class ZenohBridge:
     def handle(self, sample: InboundSample) -> None:
         start_ns = time.time_ns()
         if sample.key.startswith(f"{keys.PREFIX}/@status/"):
-            self.state.put_status(decode_message(sample.payload, ServiceStatus))
+            self.state.put_status(self.ingress.status(sample))
             return
         try:
             _, topic = keys.parse_data_key(sample.key)
         except ValueError as error:
             raise InvalidMessage(str(error)) from error
         if topic == "tracks":
-            tracks = decode_message(sample.payload, TrackSet)
+            tracks = self.ingress.message(sample, TrackSet)
             self.state.put_tracks(tracks)
             self._fan_out("tracks", tracks, start_ns)
         else:
-            poses = decode_message(sample.payload, PoseSet)
+            poses = self.ingress.message(sample, PoseSet)
             self.state.put_poses(poses)
             self._fan_out("poses", poses, start_ns)
 

@@ -33,8 +33,14 @@ def build_server(
     settings: FleetSightSettings, session: zenoh.Session, instance: str
 ) -> uvicorn.Server:
     """The app, its Zenoh bridge on ``session``, and the uvicorn server for them (not started)."""
-    runtime = ServiceRuntime(session, SERVICE, instance, status_period_s=settings.status_period_s)
-    bridge = ZenohBridge(runtime, LiveState(), StreamHub())
+    runtime = ServiceRuntime(
+        session,
+        SERVICE,
+        instance,
+        status_period_s=settings.status_period_s,
+        ingress=settings.ingress,
+    )
+    bridge = ZenohBridge(runtime, LiveState(settings.ingress), StreamHub())
     config = uvicorn.Config(
         create_app(settings, bridge=bridge, supervisor_report=report_path_from_environment()),
         host=settings.gateway.host,

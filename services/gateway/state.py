@@ -11,9 +11,14 @@ import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 
+from fleetsight.common.errors import MessageRejected
+from fleetsight.common.ingress import CameraTable
+from fleetsight.common.settings import IngressSettings
 from fleetsight.proto.messages import PoseSet, ServiceStatus, TrackSet
 
 MAX_CLASSES_SEEN = 256
+MAX_INSTANCES = 1024
+"""Service instances whose status is kept: a publisher inventing instances is refused past it."""
 
 
 @dataclass(frozen=True)
@@ -26,10 +31,12 @@ class InstanceHealth:
 
 
 class LiveState:
-    def __init__(self) -> None:
+    def __init__(self, ingress: IngressSettings | None = None) -> None:
         self._lock = threading.Lock()
-        self._tracks: dict[str, TrackSet] = {}
-        self._poses: dict[str, PoseSet] = {}
+        # Bounded per camera; a camera silent for the idle timeout is forgotten (ingress.py).
+        limits = ingress if ingress is not None else IngressSettings()
+        self._tracks: CameraTable[TrackSet] = CameraTable.from_settings(limits)
+        self._poses: CameraTable[PoseSet] = CameraTable.from_settings(limits)
         self._statuses: dict[tuple[str, str], tuple[ServiceStatus, float]] = {}
         self._alive: set[tuple[str, str]] = set()
         # Every class id -> name in a track or pose so far: the class filter's choices where the
@@ -38,17 +45,23 @@ class LiveState:
 
     def put_tracks(self, tracks: TrackSet) -> None:
         with self._lock:
-            self._tracks[tracks.camera_id] = tracks
+            self._tracks.put(tracks.camera_id, tracks)
             self._see_classes((t.class_id, t.class_name) for t in tracks.tracks)
 
     def put_poses(self, poses: PoseSet) -> None:
         with self._lock:
-            self._poses[poses.camera_id] = poses
+            self._poses.put(poses.camera_id, poses)
             self._see_classes((p.class_id, p.class_name) for p in poses.poses)
 
     def put_status(self, status: ServiceStatus) -> None:
         with self._lock:
-            self._statuses[(status.service, status.instance)] = (status, time.monotonic())
+            name = (status.service, status.instance)
+            if name not in self._statuses and len(self._statuses) >= MAX_INSTANCES:
+                raise MessageRejected(
+                    f"status of {name[0]}/{name[1]} refused: {MAX_INSTANCES} instances known",
+                    reason="too_many_instances",
+                )
+            self._statuses[name] = (status, time.monotonic())
 
     def set_alive(self, service: str, instance: str, alive: bool) -> None:
         with self._lock:
@@ -69,11 +82,11 @@ class LiveState:
 
     def tracks(self) -> dict[str, TrackSet]:
         with self._lock:
-            return dict(self._tracks)
+            return self._tracks.snapshot()
 
     def poses(self) -> dict[str, PoseSet]:
         with self._lock:
-            return dict(self._poses)
+            return self._poses.snapshot()
 
     def health(self) -> list[InstanceHealth]:
         """Every instance seen alive or reporting, sorted by service then instance."""

@@ -14,11 +14,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from fleetsight.common.calibration import CameraCalibration
-from fleetsight.common.codec import decode_message
 from fleetsight.common.errors import MessageRejected
 from fleetsight.common.geometry import rotation_from_quaternion, transform
+from fleetsight.common.ingress import CameraTable, Ingress
 from fleetsight.common.projection import project
 from fleetsight.common.runtime import InboundSample, ServiceRuntime
+from fleetsight.common.settings import IngressSettings
 from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.proto import keys
 from fleetsight.proto.messages import (
@@ -48,9 +49,11 @@ class PoseService:
         settings: PoseSettings,
         calibrations: Mapping[str, CameraCalibration | None],
         robot: SimpleRobotModel,
+        ingress: IngressSettings | None = None,
     ) -> None:
         self.runtime = runtime
         self.settings = settings
+        self.ingress = Ingress(ingress if ingress is not None else IngressSettings())
         self._calibrations = calibrations
         self._directory = None
         if settings.calibration_dir is not None:
@@ -65,7 +68,10 @@ class PoseService:
             from .pnp_ft import PnPFT
 
             self._solver = PnPFT(settings.solver)
-        self._tracks: dict[str, TrackSet] = {}
+        # Per camera served: its newest TrackSet (None before one arrives), bounded and evicted.
+        self._cameras: CameraTable[TrackSet | None] = CameraTable.from_settings(
+            self.ingress.settings, on_evict=self._forget
+        )
 
     def run(self) -> None:
         if self.settings.track_priors and not isinstance(self._solver, PlanarSolvers):
@@ -74,12 +80,18 @@ class PoseService:
 
     def handle(self, sample: InboundSample) -> None:
         if sample.key.endswith("/tracks"):
-            tracks = decode_message(sample.payload, TrackSet)
-            self._tracks[tracks.camera_id] = tracks
+            tracks = self.ingress.message(sample, TrackSet)
+            # Priors only for cameras whose detections this service solves: tracks of other
+            # cameras take no room.
+            if tracks.camera_id in self._cameras:
+                self._cameras.put(tracks.camera_id, tracks)
             return
         start_ns = time.time_ns()
-        detections = decode_message(sample.payload, DetectionSet)
+        detections = self.ingress.message(sample, DetectionSet)
+        if self._directory is not None:  # any id makes a watcher: admit the camera first
+            self._cameras.use(detections.camera_id, lambda: None)
         calibration = self._calibration(detections.camera_id)
+        self._cameras.use(detections.camera_id, lambda: None)
         _require_the_frames_size(calibration, detections)
         poses: list[Pose] = []
         failures: list[PoseFailure] = []
@@ -100,6 +112,10 @@ class PoseService:
         ).with_stage(SERVICE, start_ns, time.time_ns())
         self.runtime.publish_message(keys.data_key(detections.camera_id, "poses"), message)
         self.runtime.record_output(message, start_ns)
+
+    def _forget(self, camera_id: str) -> None:
+        if self._directory is not None:
+            self._directory.forget(camera_id)
 
     def _calibration(self, camera_id: str) -> CameraCalibration:
         if self._directory is not None:
@@ -134,7 +150,7 @@ class PoseService:
     ) -> np.ndarray | None:
         """T_world_robot (4, 4) of the fresh confirmed track of this class whose floor point
         projects inside the detection's box nearest its centre; None when no track qualifies."""
-        tracks = self._tracks.get(camera_id)
+        tracks = self._cameras.get(camera_id)
         if tracks is None or tracks.frame_id != "world":
             return None
         x1, y1, x2, y2 = detection.box_xyxy

@@ -14,13 +14,14 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from fleetsight.common.codec import decode_message
 from fleetsight.common.errors import MessageRejected
+from fleetsight.common.ingress import CameraTable, Ingress
 from fleetsight.common.runtime import InboundSample, ServiceRuntime
+from fleetsight.common.settings import IngressSettings
 from fleetsight.proto import keys
 from fleetsight.proto.messages import DetectionSet, PoseSet, Track, TrackSet
 
-from .deepsort.bookkeeping import TrackIdAllocator
+from .deepsort.bookkeeping import FrameClock, TrackIdAllocator
 from .deepsort.observation import Observation, build_observations
 from .deepsort.settings import DeepSortSettings
 from .deepsort.tracker import DeepSortTracker, TrackerState
@@ -35,14 +36,23 @@ log = logging.getLogger("fleetsight.tracker")
 
 
 class TrackerService:
-    def __init__(self, runtime: ServiceRuntime, settings: TrackerSettings) -> None:
+    def __init__(
+        self,
+        runtime: ServiceRuntime,
+        settings: TrackerSettings,
+        ingress: IngressSettings | None = None,
+    ) -> None:
         self.runtime = runtime
         self.settings = settings
+        self.ingress = Ingress(ingress if ingress is not None else IngressSettings())
         self._input_type: type[PoseSet] | type[DetectionSet] = (
             PoseSet if settings.input == "poses" else DetectionSet
         )
         self._frame_id = "world" if settings.input == "poses" else "image"
-        self._streams: dict[str, _DeepSortStream | _NearestStream] = {}
+        # One stream per camera, bounded; a camera silent for the idle timeout is forgotten.
+        self._streams: CameraTable[_DeepSortStream | _NearestStream] = CameraTable.from_settings(
+            self.ingress.settings
+        )
         self._ids = TrackIdAllocator()
         self._next_save = time.monotonic() + settings.state_save_period_s
         self._deepsort: DeepSortSettings | None = None
@@ -60,7 +70,7 @@ class TrackerService:
 
     def handle(self, sample: InboundSample) -> None:
         start_ns = time.time_ns()
-        message: PoseSet | DetectionSet = decode_message(sample.payload, self._input_type)
+        message: PoseSet | DetectionSet = self.ingress.message(sample, self._input_type)
         tracks = self._stream(message.camera_id).step(message, self.runtime)
         out = TrackSet(
             camera_id=message.camera_id,
@@ -78,17 +88,20 @@ class TrackerService:
             self._save()
 
     def _stream(self, camera_id: str) -> _DeepSortStream | _NearestStream:
-        if camera_id not in self._streams:
-            algorithm = self.settings.algorithm
-            if self._deepsort is not None:
-                state = TrackerState(ids=self._ids)
-                self._streams[camera_id] = _DeepSortStream(DeepSortTracker(self._deepsort, state))
-            elif isinstance(algorithm, NearestNeighbourSettings):  # the settings' other choice
-                self._streams[camera_id] = _NearestStream(
-                    NearestNeighbourTracker(algorithm, self._ids),
-                    self.settings.default_frame_interval_s,
-                )
-        return self._streams[camera_id]
+        return self._streams.use(camera_id, self._new_stream)
+
+    def _new_stream(self) -> _DeepSortStream | _NearestStream:
+        clock = FrameClock(resync_after_frames=self.settings.clock_resync_frames)
+        algorithm = self.settings.algorithm
+        if self._deepsort is not None:
+            state = TrackerState(ids=self._ids, clock=clock)
+            return _DeepSortStream(DeepSortTracker(self._deepsort, state))
+        assert isinstance(algorithm, NearestNeighbourSettings)  # the settings' other choice
+        return _NearestStream(
+            NearestNeighbourTracker(algorithm, self._ids),
+            self.settings.default_frame_interval_s,
+            clock,
+        )
 
     # -- state file -------------------------------------------------------------------------
 
@@ -99,7 +112,7 @@ class TrackerService:
             "format": STATE_FORMAT,
             "cameras": {
                 camera: state_to_dict(stream.tracker)
-                for camera, stream in self._streams.items()
+                for camera, stream in self._streams.snapshot().items()
                 if isinstance(stream, _DeepSortStream)  # all of them, with DeepSORT settings
             },
         }
@@ -134,13 +147,28 @@ class TrackerService:
         self._ids.next_id = max([state.ids.next_id for state in states.values()], default=1)
         for camera, state in states.items():
             state.ids = self._ids
-            self._streams[camera] = _DeepSortStream(DeepSortTracker(deepsort, state))
+            self._restore_clock(camera, state.clock)
+            self._streams.restore(camera, _DeepSortStream(DeepSortTracker(deepsort, state)))
         log.info(
             "restored %d tracks of %d cameras from %s",
             sum(len(s.tracks) for s in states.values()),
             len(states),
             path,
         )
+
+    def _restore_clock(self, camera: str, clock: FrameClock) -> None:
+        """A saved stamp further ahead than the allowed skew cannot be a real capture time (a
+        bad message got in before): forget it, or every frame would be refused until the
+        clock resynchronises."""
+        clock.resync_after_frames = self.settings.clock_resync_frames
+        limit_s = time.time() + self.ingress.settings.max_future_skew_s
+        if clock.last_time_s is not None and clock.last_time_s > limit_s:
+            log.warning(
+                "camera %s: restored capture stamp %.3f s is in the future; ignoring it",
+                camera,
+                clock.last_time_s,
+            )
+            clock.last_seq, clock.last_time_s = None, None
 
 
 class _DeepSortStream:
@@ -167,16 +195,26 @@ class _DeepSortStream:
 class _NearestStream:
     """The foundation's tracker, for poses on the floor."""
 
-    def __init__(self, tracker: NearestNeighbourTracker, default_frame_interval_s: float) -> None:
+    # Order is checked in seconds like DeepSORT's (FrameClock); this is its largest step.
+    _MAX_INTERVAL_S = 10.0
+
+    def __init__(
+        self,
+        tracker: NearestNeighbourTracker,
+        default_frame_interval_s: float,
+        clock: FrameClock,
+    ) -> None:
         self.tracker = tracker
         self.default_frame_interval_s = default_frame_interval_s
-        self.last_seq: int | None = None
+        self.clock = clock
         self.last_capture_ns: int | None = None
 
     def step(self, message: PoseSet | DetectionSet, runtime: ServiceRuntime) -> list[Track]:
         if not isinstance(message, PoseSet):
             raise MessageRejected("nearest_neighbour tracks poses only", reason="unsupported_input")
-        self._check_order(message)
+        # Repeats and stale frames refused; a lower seq captured later is a restarted camera, a
+        # run of frames behind the clock a clock stepped back (then dt falls back to the default).
+        self.clock.advance(message.seq, message.capture_ns / 1e9, self._MAX_INTERVAL_S)
         frame = "world" if all(p.world is not None for p in message.poses) else "camera"
         dt_s = frame_interval_s(
             self.last_capture_ns, message.capture_ns, self.default_frame_interval_s
@@ -184,16 +222,5 @@ class _NearestStream:
         tracks = self.tracker.update(
             [FloorObservation.from_pose(p, frame) for p in message.poses], dt_s
         )
-        self.last_seq, self.last_capture_ns = message.seq, message.capture_ns
+        self.last_capture_ns = message.capture_ns
         return tracks
-
-    def _check_order(self, poses: PoseSet) -> None:
-        """Refuse repeats and stale frames; a lower seq captured later is a restarted camera."""
-        if self.last_seq is None or self.last_capture_ns is None:
-            return
-        if poses.seq == self.last_seq and poses.capture_ns == self.last_capture_ns:
-            raise MessageRejected(f"frame {poses.seq} seen already", reason="duplicate")
-        if poses.capture_ns <= self.last_capture_ns:
-            raise MessageRejected(
-                f"frame {poses.seq} captured before frame {self.last_seq}", reason="out_of_order"
-            )

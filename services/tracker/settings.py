@@ -53,3 +53,11 @@ class TrackerSettings(StrictModel):
     default_frame_interval_s: float = Field(
         1 / 30, gt=0, description="nearest_neighbour: assumed time step for a stream's first frame"
     )
+    clock_resync_frames: int = Field(
+        30,
+        ge=2,
+        description="frames in a row, each captured before the camera's last accepted frame but "
+        "in order among themselves, after which the tracker follows the camera's clock (a clock "
+        "stepped back, a stamp restored from the state file); the ones before are refused as "
+        "time_backwards or out_of_order",
+    )

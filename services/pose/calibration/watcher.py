@@ -77,3 +77,7 @@ class CalibrationDirectory:
 
     def current(self, camera_id: str) -> CameraCalibration | None:
         return self.watcher(camera_id).current()
+
+    def forget(self, camera_id: str) -> None:
+        """Drop the camera's watcher (an idle camera evicted by the pose service)."""
+        self._watchers.pop(camera_id, None)

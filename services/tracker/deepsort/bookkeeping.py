@@ -35,15 +35,27 @@ class TrackIdAllocator:
 
 @dataclass
 class FrameClock:
-    """The last accepted frame (seq, capture time in seconds)."""
+    """The last accepted frame (seq, capture time in seconds).
+
+    resync_after_frames: a camera whose clock stepped back sends frames that are all older than
+    the last accepted one; after this many in a row, each later than the one before by at most
+    the frame interval limit, the clock follows them (noted ``clock_resync``) instead of refusing
+    the camera for good. None: never (the algorithm alone, as the benchmarks run it).
+    """
 
     last_seq: int | None = None
     last_time_s: float | None = None
+    resync_after_frames: int | None = None
+    # The current run of consistent frames behind the clock: first and last capture time, length.
+    _run_first_s: float = field(default=0.0, repr=False)
+    _run_last_s: float = field(default=0.0, repr=False)
+    _run_length: int = field(default=0, repr=False)
 
     def advance(self, seq: int, time_s: float, max_interval_s: float) -> tuple[float, list[str]]:
         """Seconds since the last accepted frame (0 for the first) and notes to count.
 
-        Raises FrameRejected for a non-finite time, a repeat, or a frame older than the last.
+        Raises FrameRejected for a non-finite time, a repeat, or a frame older than the last
+        (until resync_after_frames of them in a row resynchronise the clock).
         A lower seq captured later is a camera that restarted its counter: re-sequenced, kept.
         """
         if not math.isfinite(time_s):
@@ -54,12 +66,8 @@ class FrameClock:
         elif time_s == self.last_time_s:
             raise FrameRejected(f"frame {seq} at {time_s} s seen already", reason="duplicate")
         elif time_s < self.last_time_s:
-            reason = "out_of_order" if seq < self.last_seq else "time_backwards"
-            raise FrameRejected(
-                f"frame {seq} at {time_s} s is older than frame {self.last_seq} at "
-                f"{self.last_time_s} s",
-                reason=reason,
-            )
+            dt_s = self._behind_the_clock(seq, time_s, max_interval_s)
+            notes.append("clock_resync")
         else:
             dt_s = time_s - self.last_time_s
             if seq <= self.last_seq:
@@ -67,8 +75,27 @@ class FrameClock:
             if dt_s > max_interval_s:
                 notes.append("long_gap")
                 dt_s = max_interval_s
+        self._run_length = 0
         self.last_seq, self.last_time_s = seq, time_s
         return dt_s, notes
+
+    def _behind_the_clock(self, seq: int, time_s: float, max_interval_s: float) -> float:
+        """The time step of the frame that resynchronises the clock (the run's span, at most
+        max_interval_s); FrameRejected for every frame before it."""
+        if self._run_length and time_s == self._run_last_s:
+            raise FrameRejected(f"frame {seq} at {time_s} s seen already", reason="duplicate")
+        if self._run_length and 0 < time_s - self._run_last_s <= max_interval_s:
+            self._run_length += 1
+        else:  # a new run starts here
+            self._run_first_s, self._run_length = time_s, 1
+        self._run_last_s = time_s
+        if self.resync_after_frames is None or self._run_length < self.resync_after_frames:
+            raise FrameRejected(
+                f"frame {seq} at {time_s} s is older than frame {self.last_seq} at "
+                f"{self.last_time_s} s",
+                reason="out_of_order" if seq < (self.last_seq or 0) else "time_backwards",
+            )
+        return min(time_s - self._run_first_s, max_interval_s)
 
 
 @dataclass

@@ -41,11 +41,11 @@ def test_bad_frames_are_rejected():
     with pytest.raises(NotJson):
         decode_frame(payload, b"garbage")
     _, _, jpeg_attachment = encode_frame(image(), header("jpeg"))
-    with pytest.raises(FrameDecodeError, match="does not decode"):
+    with pytest.raises(FrameDecodeError, match="JPEG marker expected"):
         decode_frame(b"\xff\xd8 not a jpeg", jpeg_attachment)
     _, _, wrong_size = encode_frame(np.zeros((10, 10, 3), np.uint8), header("jpeg", 10, 10))
     jpeg_payload, _, _ = encode_frame(image(), header("jpeg"))
-    with pytest.raises(FrameDecodeError, match="header says"):
+    with pytest.raises(FrameDecodeError, match="FrameHeader says 10x10"):
         decode_frame(jpeg_payload, wrong_size)
 
 
