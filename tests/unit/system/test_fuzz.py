@@ -7,6 +7,7 @@ import threading
 import time
 
 import pytest
+import zenoh
 from support import loopback_zenoh
 
 from fleetsight.bench import fuzz
@@ -93,11 +94,14 @@ def test_hostile_samples_over_zenoh_are_counted_and_the_gateway_keeps_serving():
         worker.start()
         try:
             time.sleep(0.3)
+            # BLOCK: Zenoh's default for a put drops a sample under congestion (a 4 MiB one, say),
+            # and the count below needs every sample delivered.
+            block = zenoh.CongestionControl.BLOCK
             for sample in drawn:
-                test_session.put(sample.key, sample.payload)
+                test_session.put(sample.key, sample.payload, congestion_control=block)
                 time.sleep(0.01)
             good = cases.good_json("tracks")
-            test_session.put(good.key, good.payload)
+            test_session.put(good.key, good.payload, congestion_control=block)
             deadline = time.monotonic() + 10
             while time.monotonic() < deadline:
                 status = runtime.status()
