@@ -216,7 +216,7 @@ def _crash(report: KeyReport, what: str) -> None:
 
 # -- the gateway's REST and WebSocket inputs ----------------------------------------------------
 
-_PATHS = ("/v1/tracks", "/v1/poses", "/v1/cameras", "/v1/health", "/v1/tracks/{}")
+_PATHS = ("/v1/tracks", "/v1/poses", "/v1/cameras", "/v1/health", "/v1/tracks/7")
 _PARAMETERS = ("camera", "id", "ids", "class", "frame", "quaternion", "units", "max_rate_hz")
 _values = st.one_of(
     st.text(max_size=40),
@@ -264,8 +264,8 @@ def fuzz_rest(examples: int, seed_value: int = 0) -> KeyReport:
     report = KeyReport("gateway:rest", "GET /v1/...")
     outcomes: Counter[str] = Counter()
     started, report.rss_mb["before"] = time.monotonic(), round(rss_mb(), 1)
-    paths = st.sampled_from(_PATHS).flatmap(
-        lambda p: st.just(p) if "{}" not in p else st.text(max_size=30).map(_segment).map(p.format)
+    paths = st.one_of(
+        st.sampled_from(_PATHS), st.text(max_size=30).map(_segment).map("/v1/tracks/{}".format)
     )
     with _client() as client:
 

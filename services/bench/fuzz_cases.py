@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from typing import Any
 
 import cv2
@@ -64,6 +65,21 @@ _CAMERA_IDS = st.one_of(
     st.just("cam1"),
     st.from_regex(r"\A[A-Za-z0-9][A-Za-z0-9_.-]{0,20}\Z"),
 )
+_OTHER_CAMERAS = _CAMERA_IDS.filter(lambda camera: camera != CAMERA)
+# Strategies are built once, here: one built inside a draw is analysed anew by hypothesis at every
+# case, which costs more than the case. Choices among a case's own values are index draws.
+_INDEX = st.integers(0, 2**16 - 1)
+_SEQ = st.integers(0, 2**40)
+_FEW = st.integers(0, 4)
+_HUGE = st.integers(2000, 20000)
+_BOOL = st.booleans()
+_TRACK_STATES = st.sampled_from(["tentative", "confirmed", "lost"])
+_FRAME_IDS = st.sampled_from(["world", "camera", "image"])
+_SERVICE_NAMES = st.from_regex(r"\A[a-z][a-z0-9-]{0,12}\Z")
+_BYTES = st.binary(max_size=2048)
+_DEPTHS = st.integers(1, 100_000)
+_AHEAD_NS = st.integers(_SKEW_NS + 500_000_000, 2**62)  # beyond the skew by 0.5 s at least
+_SIDES = st.integers(1, 65535)
 
 
 def _sample(key: str, payload: bytes, attachment: bytes | None = None) -> InboundSample:
@@ -104,20 +120,21 @@ def _replaced(document: JsonValue, path: tuple[Any, ...], value: JsonValue) -> J
     return copy
 
 
-@st.composite
-def _mutated(draw: st.DrawFn, documents: st.SearchStrategy[JsonValue]) -> JsonValue:
-    """A valid document with one value somewhere replaced by a hostile one."""
-    document = draw(documents)
+def _pick(draw: st.DrawFn, items: list[Any]) -> Any:
+    return items[draw(_INDEX) % len(items)]
+
+
+def _mutated(draw: st.DrawFn, document: JsonValue) -> JsonValue:
+    """The document with one value somewhere replaced by a hostile one."""
     paths = _paths(document)
     if not paths:
         return document
-    return _replaced(document, draw(st.sampled_from(paths)), draw(_HOSTILE_VALUES))
+    return _replaced(document, _pick(draw, paths), draw(_HOSTILE_VALUES))
 
 
-@st.composite
-def _truncated(draw: st.DrawFn, payloads: st.SearchStrategy[bytes]) -> bytes:
-    payload = draw(payloads)
-    return payload[: draw(st.integers(0, max(len(payload) - 1, 0)))]
+def _truncated(draw: st.DrawFn, payload: bytes) -> bytes:
+    """The payload cut short (never empty-handed: a cut anywhere before its end)."""
+    return payload[: draw(_INDEX) * len(payload) // 2**16]
 
 
 def _deep(depth: int) -> bytes:
@@ -130,48 +147,42 @@ def json_samples(
     """Hostile and valid samples of one JSON topic; ``documents`` draws valid messages as
     JSON-ready dicts of camera CAMERA."""
     key = keys.data_key(CAMERA, topic)
+    oversize = b" " * (byte_limit + 1)
 
-    @st.composite
-    def on_key(draw: st.DrawFn, payloads: st.SearchStrategy[bytes]) -> InboundSample:
-        return _sample(key, draw(payloads))
-
-    valid = documents.map(_dumps)
-    stamped = st.builds(
-        lambda document, ahead_ns: _dumps(
-            dict(document, capture_ns=document["capture_ns"] + ahead_ns)
-        ),
-        documents,
-        # Beyond the skew by half a second at least: the case is handled a little later.
-        st.integers(_SKEW_NS + 500_000_000, 2**62),
-    )
-
-    @st.composite
-    def mismatched(draw: st.DrawFn) -> InboundSample:
-        camera = draw(_CAMERA_IDS.filter(lambda c: c != CAMERA))
-        return _sample(keys.data_key(camera, topic), draw(valid))
-
-    @st.composite
-    def huge_array(draw: st.DrawFn) -> bytes:
-        document = draw(documents)
+    def huge_array(draw: st.DrawFn, document: JsonValue) -> bytes:
         lists = [p for p in _paths(document) if isinstance(_at(document, p), list)]
         if not lists:
             return _dumps(document)
-        path = draw(st.sampled_from(lists))
+        path = _pick(draw, lists)
         items = _at(document, path) or [0]
-        return _dumps(_replaced(document, path, items[:1] * draw(st.integers(2000, 20000))))
+        return _dumps(_replaced(document, path, items[:1] * draw(_HUGE)))
 
-    return st.one_of(
-        on_key(st.binary(max_size=2048)),
-        on_key(_truncated(valid)),
-        on_key(_mutated(documents).map(_dumps)),
-        on_key(st.integers(1, 100_000).map(_deep)),
-        on_key(huge_array()),
-        on_key(documents.map(lambda d: _dumps(dict(d, schema=d["schema"][:-1] + "9")))),
-        on_key(stamped),
-        mismatched(),
-        on_key(st.just(b" " * (byte_limit + 1))),
-        on_key(valid),
-    )
+    def newer_schema(draw: st.DrawFn, document: JsonValue) -> bytes:
+        return _dumps(dict(document, schema=document["schema"][:-1] + "9"))
+
+    def future(draw: st.DrawFn, document: JsonValue) -> bytes:
+        return _dumps(dict(document, capture_ns=document["capture_ns"] + draw(_AHEAD_NS)))
+
+    variants: list[Callable[[st.DrawFn, JsonValue], bytes]] = [
+        lambda draw, _: draw(_BYTES),
+        lambda draw, document: _truncated(draw, _dumps(document)),
+        lambda draw, document: _dumps(_mutated(draw, document)),
+        lambda draw, _: _deep(draw(_DEPTHS)),
+        huge_array,
+        newer_schema,
+        future,
+        lambda draw, _: oversize,
+        lambda draw, document: _dumps(document),
+    ]
+
+    @st.composite
+    def one(draw: st.DrawFn) -> InboundSample:
+        document = draw(documents)
+        if draw(_INDEX) % (len(variants) + 1) == 0:  # a valid message on another camera's key
+            return _sample(keys.data_key(draw(_OTHER_CAMERAS), topic), _dumps(document))
+        return _sample(key, _pick(draw, variants)(draw, document))
+
+    return one()
 
 
 def _at(document: JsonValue, path: tuple[Any, ...]) -> JsonValue:
@@ -217,12 +228,12 @@ def detection_sets(draw: st.DrawFn) -> JsonValue:
     rng = draw(_rngs)
     return DetectionSet(
         camera_id=CAMERA,
-        seq=draw(st.integers(0, 2**40)),
+        seq=draw(_SEQ),
         capture_ns=time.time_ns(),
         image_width=640,
         image_height=480,
         detector="fuzz",
-        detections=[_detection(rng) for _ in range(draw(st.integers(0, 3)))],
+        detections=[_detection(rng) for _ in range(draw(_FEW) % 4)],
     ).model_dump(mode="json", by_alias=True)
 
 
@@ -236,14 +247,14 @@ def pose_sets(draw: st.DrawFn) -> JsonValue:
             class_name=str(rng.choice(CLASS_NAMES)),
             score=float(rng.uniform()),
             camera=_transform(rng),
-            world=_transform(rng) if draw(st.booleans()) else None,
+            world=_transform(rng) if draw(_BOOL) else None,
             keypoints_used=int(rng.integers(0, KEYPOINTS + 1)),
         )
-        for index in range(draw(st.integers(0, 4)))
+        for index in range(draw(_FEW))
     ]
     return PoseSet(
         camera_id=CAMERA,
-        seq=draw(st.integers(0, 2**40)),
+        seq=draw(_SEQ),
         capture_ns=time.time_ns(),
         solver="fuzz",
         poses=poses,
@@ -258,20 +269,20 @@ def track_sets(draw: st.DrawFn) -> JsonValue:
             track_id=int(rng.integers(0, 2**31)),
             class_id=int(rng.integers(0, 6)),
             class_name=str(rng.choice(CLASS_NAMES)),
-            state=draw(st.sampled_from(["tentative", "confirmed", "lost"])),
-            pose=_transform(rng) if draw(st.booleans()) else None,
+            state=draw(_TRACK_STATES),
+            pose=_transform(rng) if draw(_BOOL) else None,
             age=int(rng.integers(0, 1000)),
             hits=int(rng.integers(0, 1000)),
             time_since_update=int(rng.integers(0, 4)),
         )
-        for _ in range(draw(st.integers(0, 4)))
+        for _ in range(draw(_FEW))
     ]
     return TrackSet(
         camera_id=CAMERA,
-        seq=draw(st.integers(0, 2**40)),
+        seq=draw(_SEQ),
         capture_ns=time.time_ns(),
         tracker="fuzz",
-        frame_id=draw(st.sampled_from(["world", "camera", "image"])),
+        frame_id=draw(_FRAME_IDS),
         tracks=tracks,
     ).model_dump(mode="json", by_alias=True)
 
@@ -296,23 +307,23 @@ _OVERSIZE_STATUS = b" " * (_LIMITS.max_bytes.status + 1)
 
 def status_samples() -> Sample:
     """Statuses on ``fleetsight/@status/<service>/<instance>``, some naming another instance."""
-    names = st.from_regex(r"\A[a-z][a-z0-9-]{0,12}\Z")
 
     @st.composite
     def one(draw: st.DrawFn) -> InboundSample:
-        service, instance = draw(names), draw(names)
+        service, instance = draw(_SERVICE_NAMES), draw(_SERVICE_NAMES)
         document = status_message(service, instance).model_dump(mode="json", by_alias=True)
-        key_service = draw(st.just(service) | names)
+        key_service = service if draw(_BOOL) else draw(_SERVICE_NAMES)
         key = keys.status_key(key_service, instance)
-        payload = draw(
-            st.one_of(
-                st.just(_dumps(document)),
-                _mutated(st.just(document)).map(_dumps),
-                _truncated(st.just(_dumps(document))),
-                st.binary(max_size=512),
-                st.just(_OVERSIZE_STATUS),
-            )
-        )
+        payload = _pick(
+            draw,
+            [
+                lambda: _dumps(document),
+                lambda: _dumps(_mutated(draw, document)),
+                lambda: _truncated(draw, _dumps(document)),
+                lambda: draw(_BYTES),
+                lambda: _OVERSIZE_STATUS,
+            ],
+        )()
         return _sample(key, payload)
 
     return one()
@@ -370,38 +381,39 @@ _OVERSIZE_HEADER = b" " * (_LIMITS.max_bytes.frame_header + 1)
 @st.composite
 def frame_samples(draw: st.DrawFn) -> InboundSample:
     """A frame sample: valid or forged pixels under a valid, forged or missing header."""
-    image = _pixels(draw(st.integers(0, 2**16)))
+    image = _pixels(draw(_INDEX))
     jpeg = _jpeg(image)
-    encoding = draw(st.sampled_from(["bgr8", "jpeg"]))
+    encoding = "jpeg" if draw(_BOOL) else "bgr8"
     valid = image.tobytes() if encoding == "bgr8" else jpeg
-    payload = draw(
-        st.one_of(
-            st.just(valid),
-            _truncated(st.just(valid)),
-            st.binary(max_size=4096),
-            st.builds(forge_jpeg_size, st.just(jpeg), st.integers(1, 65535), st.integers(1, 65535)),
-            st.just(b"\xff\xd8" + b"\xff\xc0\x00\x02" * 4),
-            st.just(image.tobytes() + b"\x00"),
-            st.just(_OVERSIZE_FRAME),
-        )
-    )
+    payload = _pick(
+        draw,
+        [
+            lambda: valid,
+            lambda: _truncated(draw, valid),
+            lambda: draw(_BYTES),
+            lambda: forge_jpeg_size(jpeg, draw(_SIDES), draw(_SIDES)),
+            lambda: b"\xff\xd8" + b"\xff\xc0\x00\x02" * 4,
+            lambda: image.tobytes() + b"\x00",
+            lambda: _OVERSIZE_FRAME,
+        ],
+    )()
     header = frame_header(CAMERA, encoding)
-    big = {"width": 16384, "height": 16384}
-    attachment = draw(
-        st.one_of(
-            st.just(_dumps(header)),
-            st.just(_dumps(header)),
-            _mutated(st.just(header)).map(_dumps),
-            _truncated(st.just(_dumps(header))),
-            st.just(None),
-            st.binary(max_size=256),
-            st.just(_dumps({**header, **big})),
-            st.just(_dumps({**header, "schema": "fleetsight.frameheader.v2"})),
-            st.just(_dumps({**header, "capture_ns": header["capture_ns"] + 10 * _SKEW_NS})),
-            st.just(_OVERSIZE_HEADER),
-        )
-    )
-    camera = draw(st.just(CAMERA) | _CAMERA_IDS)
+    attachment = _pick(
+        draw,
+        [
+            lambda: _dumps(header),
+            lambda: _dumps(header),
+            lambda: _dumps(_mutated(draw, header)),
+            lambda: _truncated(draw, _dumps(header)),
+            lambda: None,
+            lambda: draw(_BYTES),
+            lambda: _dumps({**header, "width": 16384, "height": 16384}),
+            lambda: _dumps({**header, "schema": "fleetsight.frameheader.v2"}),
+            lambda: _dumps({**header, "capture_ns": header["capture_ns"] + 10 * _SKEW_NS}),
+            lambda: _OVERSIZE_HEADER,
+        ],
+    )()
+    camera = CAMERA if draw(_BOOL) else draw(_CAMERA_IDS)
     return InboundSample(
         key=keys.data_key(camera, "frame"),
         payload=payload,
