@@ -158,7 +158,7 @@ class DetectionSet(Envelope):
     image_width: int = Field(gt=0)
     image_height: int = Field(gt=0)
     detector: str = Field(
-        max_length=128, description="which detector produced this, e.g. 'colour_blob'"
+        max_length=256, description="which detector produced this, e.g. 'colour_blob'"
     )
     detections: list[Detection] = Field(default_factory=list, max_length=MAX_ITEMS)
 
@@ -297,7 +297,8 @@ class ServiceStatus(Envelope):
 
     camera_id: str = Field(pattern=r"^(\*|[A-Za-z0-9][A-Za-z0-9_.-]{0,63})$")
     service: str = Field(min_length=1, max_length=MAX_NAME)
-    instance: str = Field(min_length=1, max_length=128)
+    # host-pid by default: room for a fully qualified host name.
+    instance: str = Field(min_length=1, max_length=300)
     pid: NonNegativeInt
     host: str = Field(max_length=255)
     started_ns: Nanoseconds

@@ -307,6 +307,8 @@ class ServiceRuntime:
             self.publish_message(keys.status_key(self.service, self.instance), self.status())
         except zenoh.ZError as error:
             self._rate_limited.warning("status", "cannot publish status: %s", error)
+        except ValueError as error:  # a field past the wire caps (e.g. a detail too long)
+            self._rate_limited.warning("status", "status does not validate: %s", error)
 
     def _status_loop(self) -> None:
         while not self._stop.wait(self.status_period_s):
