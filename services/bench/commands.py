@@ -22,6 +22,11 @@ def register(registry: CommandRegistry) -> None:
     fuzz.add_argument("--only", help="regular expression: the keys to fuzz, e.g. 'gateway:'")
     fuzz.add_argument("--seed", type=int, default=0, help="hypothesis seed")
     fuzz.add_argument("--json", type=Path, help="write the figures to this file")
+    fuzz.add_argument(
+        "--generation-only",
+        action="store_true",
+        help="draw the service keys' cases but hand them to no handler: the RSS baseline",
+    )
     fuzz.set_defaults(handler=_bench_fuzz)
 
 
@@ -35,4 +40,10 @@ def _bench_demo(arguments: argparse.Namespace) -> int:
 def _bench_fuzz(arguments: argparse.Namespace) -> int:
     from .fuzz import bench_fuzz
 
-    return bench_fuzz(arguments.examples, arguments.only, arguments.seed, arguments.json)
+    return bench_fuzz(
+        arguments.examples,
+        arguments.only,
+        arguments.seed,
+        arguments.json,
+        arguments.generation_only,
+    )

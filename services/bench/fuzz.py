@@ -180,16 +180,21 @@ def _run_cases(
     run()
 
 
-def fuzz_target(target: FuzzTarget, examples: int, seed_value: int = 0) -> KeyReport:
-    """Feed ``examples`` cases to the target's handler; what became of them."""
+def fuzz_target(
+    target: FuzzTarget, examples: int, seed_value: int = 0, generation_only: bool = False
+) -> KeyReport:
+    """Feed ``examples`` cases to the target's handler; what became of them. generation_only:
+    the same cases drawn and handed to no handler, the baseline of the RSS figures (hypothesis
+    itself grows with the cases it has drawn)."""
     report = KeyReport(target.name, target.key)
+    handler: Handler = (lambda _: None) if generation_only else target.handler
     outcomes: Counter[str] = Counter()
     started, report.rss_mb["before"] = time.monotonic(), round(rss_mb(), 1)
 
     def case(sample: InboundSample) -> None:
         report.cases += 1
         try:
-            target.handler(sample)
+            handler(sample)
             report.accepted += 1
         except MessageRejected as refusal:
             outcomes[refusal.reason] += 1
@@ -349,14 +354,19 @@ TARGET_NAMES = (
 )
 
 
-def run_fuzz(examples: int, only: str | None = None, seed_value: int = 0) -> list[KeyReport]:
-    """Every target (or those whose name matches the regular expression ``only``)."""
+def run_fuzz(
+    examples: int, only: str | None = None, seed_value: int = 0, generation_only: bool = False
+) -> list[KeyReport]:
+    """Every target (or those whose name matches the regular expression ``only``); with
+    generation_only, the service keys' cases are drawn and handed to no handler."""
     chosen = [n for n in TARGET_NAMES if only is None or re.search(only, n)]
     reports = []
     with isolated_session() as session:
         for target in service_targets(session):
             if target.name in chosen:
-                reports.append(fuzz_target(target, examples, seed_value))
+                reports.append(fuzz_target(target, examples, seed_value, generation_only))
+    if generation_only:
+        return reports
     if "gateway:rest" in chosen:
         reports.append(fuzz_rest(examples, seed_value))
     if "gateway:ws" in chosen:
@@ -364,11 +374,17 @@ def run_fuzz(examples: int, only: str | None = None, seed_value: int = 0) -> lis
     return reports
 
 
-def bench_fuzz(examples: int, only: str | None, seed_value: int, json_path: Path | None) -> int:
+def bench_fuzz(
+    examples: int,
+    only: str | None,
+    seed_value: int,
+    json_path: Path | None,
+    generation_only: bool = False,
+) -> int:
     """Print a table, write the JSON; exit code 1 when any case crashed a handler."""
     from tabulate import tabulate
 
-    reports = run_fuzz(examples, only, seed_value)
+    reports = run_fuzz(examples, only, seed_value, generation_only)
     rows = [
         [
             r.name,
@@ -400,6 +416,7 @@ def bench_fuzz(examples: int, only: str | None, seed_value: int, json_path: Path
         document = {
             "examples_per_key": examples,
             "seed": seed_value,
+            "generation_only": generation_only,
             "keys": {report.name: asdict(report) for report in reports},
             "crashes": sum(r.crashes for r in reports),
         }
