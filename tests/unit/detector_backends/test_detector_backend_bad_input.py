@@ -135,5 +135,6 @@ def test_truncated_frame_payload_is_rejected(encoding):
 def test_frame_of_the_wrong_size_is_rejected(encoding):
     image = np.zeros((24, 32, 3), dtype=np.uint8)
     payload, _, _ = encode_frame(image, header(encoding, 32, 24))
-    with pytest.raises(FrameDecodeError, match="header says"):
+    # bgr8: "header says 64x48x3"; jpeg: the JPEG's own header, read before decoding.
+    with pytest.raises(FrameDecodeError, match="header says|FrameHeader says 64x48"):
         decode_frame(payload, encode_message(header(encoding)))
