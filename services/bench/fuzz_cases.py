@@ -54,6 +54,7 @@ _HOSTILE_VALUES: st.SearchStrategy[JsonValue] = st.one_of(
     st.booleans(),
     st.integers(min_value=-(2**70), max_value=2**70),
     st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([float("nan"), float("inf"), float("-inf")]),
     st.text(max_size=80),
     st.just("x" * 100_000),
     st.lists(st.integers(), max_size=20),
