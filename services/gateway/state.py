@@ -57,11 +57,24 @@ class LiveState:
         with self._lock:
             name = (status.service, status.instance)
             if name not in self._statuses and len(self._statuses) >= MAX_INSTANCES:
-                raise MessageRejected(
-                    f"status of {name[0]}/{name[1]} refused: {MAX_INSTANCES} instances known",
-                    reason="too_many_instances",
-                )
+                self._make_room_for(name)
             self._statuses[name] = (status, time.monotonic())
+
+    def _make_room_for(self, name: tuple[str, str]) -> None:
+        """Forget the instance that reported longest ago without a liveliness token; refuse the
+        new one when every instance is alive. Found by `bench fuzz`: statuses of invented
+        instances would otherwise lock out every instance that starts later."""
+        silent = [
+            (received, key)
+            for key, (_, received) in self._statuses.items()
+            if key not in self._alive
+        ]
+        if not silent:
+            raise MessageRejected(
+                f"status of {name[0]}/{name[1]} refused: {MAX_INSTANCES} instances alive",
+                reason="too_many_instances",
+            )
+        del self._statuses[min(silent)[1]]
 
     def set_alive(self, service: str, instance: str, alive: bool) -> None:
         with self._lock:

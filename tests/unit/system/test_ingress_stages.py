@@ -18,7 +18,7 @@ from fleetsight.common.simple_robot import SimpleRobotModel
 from fleetsight.detector.service import DetectorService
 from fleetsight.detector.settings import ColourBlobSettings, DetectorSettings
 from fleetsight.gateway.bridge import ZenohBridge
-from fleetsight.gateway.state import LiveState
+from fleetsight.gateway.state import MAX_INSTANCES, LiveState
 from fleetsight.gateway.streams import StreamHub
 from fleetsight.pose.service import PoseService
 from fleetsight.pose.settings import PoseSettings
@@ -163,3 +163,21 @@ def test_poses_of_a_stamp_within_the_skew_are_served(session):
     bridge = ZenohBridge(runtime, LiveState(), StreamHub())
     ahead = PoseSet(camera_id="cam0", seq=1, capture_ns=time.time_ns() + 10**9, solver="t")
     assert counted(runtime, bridge.handle, [json_sample("poses", ahead)]) == {}
+
+
+def test_statuses_of_invented_instances_do_not_lock_out_real_ones():
+    state = LiveState()
+    state.set_alive("tracker", "real", True)
+    state.put_status(cases.status_message("tracker", "real"))
+    for index in range(MAX_INSTANCES + 10):  # a flood of instances with no liveliness token
+        state.put_status(cases.status_message("forged", f"i{index}"))
+    state.put_status(cases.status_message("detector", "late"))  # starts after the flood
+    names = {(row.service, row.instance) for row in state.health()}
+    assert ("tracker", "real") in names and ("detector", "late") in names
+    assert len(names) == MAX_INSTANCES
+    for index in range(MAX_INSTANCES - 1):  # with tracker/real: every slot alive
+        state.set_alive("alive", f"a{index}", True)
+        state.put_status(cases.status_message("alive", f"a{index}"))
+    with pytest.raises(MessageRejected) as refused:  # every slot held by a live instance
+        state.put_status(cases.status_message("detector", "one-more"))
+    assert refused.value.reason == "too_many_instances"
