@@ -1,4 +1,4 @@
-"""`fleetsight bench demo` and `fleetsight bench gateway`."""
+"""`fleetsight bench demo`, `bench gateway` and `bench fuzz`; system_commands: the rest."""
 
 from __future__ import annotations
 
@@ -30,6 +30,19 @@ def register(registry: CommandRegistry) -> None:
     gateway.add_argument("--json", type=Path, help="write the figures to this file")
     gateway.set_defaults(handler=_bench_gateway)
     system_commands.register(registry)  # e2e, scaling, faults, soak
+    fuzz = registry.noun(
+        "bench", "fuzz", help="hostile input on every subscribed key and the gateway's REST/WS"
+    )
+    fuzz.add_argument("--examples", type=int, default=10_000, help="cases per key")
+    fuzz.add_argument("--only", help="regular expression: the keys to fuzz, e.g. 'gateway:'")
+    fuzz.add_argument("--seed", type=int, default=0, help="hypothesis seed")
+    fuzz.add_argument("--json", type=Path, help="write the figures to this file")
+    fuzz.add_argument(
+        "--generation-only",
+        action="store_true",
+        help="draw the service keys' cases but hand them to no handler: the RSS baseline",
+    )
+    fuzz.set_defaults(handler=_bench_fuzz)
 
 
 def _bench_demo(arguments: argparse.Namespace) -> int:
@@ -51,3 +64,15 @@ def _bench_gateway(arguments: argparse.Namespace) -> int:
         arguments.json,
     )
     return 0
+
+
+def _bench_fuzz(arguments: argparse.Namespace) -> int:
+    from .fuzz import bench_fuzz
+
+    return bench_fuzz(
+        arguments.examples,
+        arguments.only,
+        arguments.seed,
+        arguments.json,
+        arguments.generation_only,
+    )

@@ -41,10 +41,16 @@ def build_server(
     """The app, its Zenoh bridge on ``session``, and the uvicorn server for them (not started).
     ConfigError for a non-loopback host without tokens (auth.check_exposure)."""
     check_exposure(settings.gateway)
-    runtime = ServiceRuntime(session, SERVICE, instance, status_period_s=settings.status_period_s)
+    runtime = ServiceRuntime(
+        session,
+        SERVICE,
+        instance,
+        status_period_s=settings.status_period_s,
+        ingress=settings.ingress,
+    )
     gateway = settings.gateway
     history = TrackHistory(gateway.history_s, gateway.history_max_samples)
-    bridge = ZenohBridge(runtime, LiveState(history), StreamHub())
+    bridge = ZenohBridge(runtime, LiveState(history, ingress=settings.ingress), StreamHub())
     config = uvicorn.Config(
         create_app(settings, bridge=bridge, supervisor_report=report_path_from_environment()),
         host=settings.gateway.host,

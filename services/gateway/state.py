@@ -11,11 +11,16 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+from fleetsight.common.errors import MessageRejected
+from fleetsight.common.ingress import CameraTable
+from fleetsight.common.settings import IngressSettings
 from fleetsight.proto.messages import PoseSet, ServiceStatus, TrackSet
 
 from .history import TrackHistory
 
 MAX_CLASSES_SEEN = 256
+MAX_INSTANCES = 1024
+"""Service instances whose status is kept: a publisher inventing instances is refused past it."""
 
 
 @dataclass(frozen=True)
@@ -43,15 +48,18 @@ class LiveState:
         self,
         history: TrackHistory | None = None,
         observe: Callable[[str, TrackSet | PoseSet, int], None] | None = None,
+        ingress: IngressSettings | None = None,
     ) -> None:
         """observe(topic, message, receipt time ns): called for every message put (metrics)."""
         self.history = history or TrackHistory()
         self.observe = observe
         self._lock = threading.Lock()
-        self._received: dict[str, tuple[int, float]] = {}
+        # Bounded per camera; a camera silent for the idle timeout is forgotten (ingress.py).
+        limits = ingress if ingress is not None else IngressSettings()
+        self._received: CameraTable[tuple[int, float]] = CameraTable.from_settings(limits)
         """camera id -> (newest capture_ns, monotonic receipt time) over tracks and poses."""
-        self._tracks: dict[str, TrackSet] = {}
-        self._poses: dict[str, PoseSet] = {}
+        self._tracks: CameraTable[TrackSet] = CameraTable.from_settings(limits)
+        self._poses: CameraTable[PoseSet] = CameraTable.from_settings(limits)
         self._statuses: dict[tuple[str, str], tuple[ServiceStatus, float]] = {}
         self._alive: set[tuple[str, str]] = set()
         # Every class id -> name in a track or pose so far: the class filter's choices where the
@@ -60,7 +68,7 @@ class LiveState:
 
     def put_tracks(self, tracks: TrackSet) -> None:
         with self._lock:
-            self._tracks[tracks.camera_id] = tracks
+            self._tracks.put(tracks.camera_id, tracks)
             self._see_classes((t.class_id, t.class_name) for t in tracks.tracks)
             self._receive(tracks.camera_id, tracks.capture_ns)
         now_ns = time.time_ns()
@@ -70,26 +78,26 @@ class LiveState:
 
     def put_poses(self, poses: PoseSet) -> None:
         with self._lock:
-            self._poses[poses.camera_id] = poses
+            self._poses.put(poses.camera_id, poses)
             self._see_classes((p.class_id, p.class_name) for p in poses.poses)
             self._receive(poses.camera_id, poses.capture_ns)
         if self.observe is not None:
             self.observe("poses", poses, time.time_ns())
 
     def _receive(self, camera_id: str, capture_ns: int) -> None:
-        newest = max(capture_ns, self._received.get(camera_id, (0, 0.0))[0])
-        self._received[camera_id] = (newest, time.monotonic())
+        newest = max(capture_ns, (self._received.get(camera_id) or (0, 0.0))[0])
+        self._received.put(camera_id, (newest, time.monotonic()))
 
     def latest_capture_ns(self) -> dict[str, int]:
         with self._lock:
-            return {camera: capture for camera, (capture, _) in self._received.items()}
+            return {camera: capture for camera, (capture, _) in self._received.snapshot().items()}
 
     def freshness(self, stale_after_s: float) -> dict[str, Freshness]:
         """Every camera that sent tracks or poses: its newest capture's age and whether it has
         been silent for longer than ``stale_after_s``."""
         now_ns, now = time.time_ns(), time.monotonic()
         with self._lock:
-            received = dict(self._received)
+            received = self._received.snapshot()
         return {
             camera: Freshness(
                 capture_ns=capture,
@@ -102,7 +110,26 @@ class LiveState:
 
     def put_status(self, status: ServiceStatus) -> None:
         with self._lock:
-            self._statuses[(status.service, status.instance)] = (status, time.monotonic())
+            name = (status.service, status.instance)
+            if name not in self._statuses and len(self._statuses) >= MAX_INSTANCES:
+                self._make_room_for(name)
+            self._statuses[name] = (status, time.monotonic())
+
+    def _make_room_for(self, name: tuple[str, str]) -> None:
+        """Forget the instance that reported longest ago without a liveliness token; refuse the
+        new one when every instance is alive. Found by `bench fuzz`: statuses of invented
+        instances would otherwise lock out every instance that starts later."""
+        silent = [
+            (received, key)
+            for key, (_, received) in self._statuses.items()
+            if key not in self._alive
+        ]
+        if not silent:
+            raise MessageRejected(
+                f"status of {name[0]}/{name[1]} refused: {MAX_INSTANCES} instances alive",
+                reason="too_many_instances",
+            )
+        del self._statuses[min(silent)[1]]
 
     def set_alive(self, service: str, instance: str, alive: bool) -> None:
         with self._lock:
@@ -123,11 +150,11 @@ class LiveState:
 
     def tracks(self) -> dict[str, TrackSet]:
         with self._lock:
-            return dict(self._tracks)
+            return self._tracks.snapshot()
 
     def poses(self) -> dict[str, PoseSet]:
         with self._lock:
-            return dict(self._poses)
+            return self._poses.snapshot()
 
     def health(self) -> list[InstanceHealth]:
         """Every instance seen alive or reporting, sorted by service then instance."""
