@@ -22,6 +22,24 @@ MEASUREMENT_DIM = 4
 STATE_DIM = 2 * MEASUREMENT_DIM
 
 
+def adapt_noise_scales(
+    scales: np.ndarray,
+    surprise: np.ndarray,
+    rate: float,
+    max_surprise: float,
+    max_scale: float,
+) -> np.ndarray:
+    """New process-noise scales (K, 4) from scales (K, 4) and normalised squared residuals
+    surprise (K, 4) (``normalised_squared_residuals``): m * (1 + rate * (min(u, max_surprise) - 1)),
+    kept in [1, max_scale]. The planar position components 0 and 1 share their mean u (one
+    motion, and half the noise of either estimate), taken before the cap."""
+    u = surprise.copy()
+    u[:, :2] = u[:, :2].mean(axis=1, keepdims=True)
+    u = np.minimum(u, max_surprise)
+    adapted: np.ndarray = np.clip(scales * (1.0 + rate * (u - 1.0)), 1.0, max_scale)
+    return adapted
+
+
 def wrap_angles(values: np.ndarray) -> np.ndarray:
     """Angles (any shape, radians) wrapped to [-pi, pi)."""
     return (values + np.pi) % (2.0 * np.pi) - np.pi
@@ -99,6 +117,44 @@ class ConstantVelocityKalman:
         new_covariances = covariances - gain @ np.swapaxes(cross, 1, 2)  # K S K^T = K (P H^T)^T
         # Keep it symmetric: round-off accumulates over thousands of frames otherwise.
         return new_means, 0.5 * (new_covariances + np.swapaxes(new_covariances, 1, 2))
+
+    def normalised_squared_residuals(
+        self,
+        means: np.ndarray,
+        covariances: np.ndarray,
+        measurements: np.ndarray,
+        measurement_std: np.ndarray,
+    ) -> np.ndarray:
+        """(K, 4) r^2 / S per component of K predicted tracks (K, 8), (K, 8, 8) and their
+        measurements (K, 4) with std (K, 4): 1 on average where the filter's noise is right."""
+        diagonal = np.diagonal(covariances, axis1=1, axis2=2)[:, :MEASUREMENT_DIM]
+        residual = self.residuals(measurements, means[:, :MEASUREMENT_DIM])
+        normalised: np.ndarray = residual**2 / (diagonal + measurement_std**2)
+        return normalised
+
+    def with_surprise_noise(
+        self,
+        covariances: np.ndarray,
+        residuals: np.ndarray,
+        measurement_std: np.ndarray,
+        dt_s: float,
+        threshold: float,
+    ) -> np.ndarray:
+        """Predicted covariances (K, 8, 8) plus the white-acceleration noise of this step that
+        explains each surprising residual (K, 4) (measurement std (K, 4)): where r^2 / S exceeds
+        threshold, q^2 with q^2 dt^3 / 3 = r^2 - S is added (Q's template for dt), so S matches
+        r^2 and the update takes the jump into the velocity as a Bayesian update under that
+        acceleration would (innovation-based estimate of this step's process noise)."""
+        diagonal = np.diagonal(covariances, axis1=1, axis2=2)[:, :MEASUREMENT_DIM]
+        innovation = diagonal + measurement_std**2
+        squared = residuals**2
+        excess = np.where(squared > threshold * innovation, squared - innovation, 0.0)
+        if not excess.any():
+            return covariances
+        _, templates = self._motion_matrices(dt_s)
+        acceleration_variance = 3.0 * excess / dt_s**3
+        noise = (acceleration_variance @ templates).reshape(-1, STATE_DIM, STATE_DIM)
+        return covariances + noise
 
     def gating_distances(
         self, projected: np.ndarray, innovation: np.ndarray, measurements: np.ndarray

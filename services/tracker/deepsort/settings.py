@@ -11,6 +11,34 @@ from fleetsight.common.settings import StrictModel
 NAME: Final = "deepsort"
 
 
+class AdaptiveNoiseSettings(StrictModel):
+    """Innovation-based process noise per track (docs/tracker.md, "Pace"): each component's
+    white-acceleration variance is the space's default times a scale m >= 1 of the track's own.
+    After every update m is multiplied by 1 + rate * (u - 1), u the component's normalised squared
+    residual r^2 / S (the two planar position components share their mean): a filter whose noise is
+    right sees u average 1 and m stays put, a surprising measurement (u >> 1) grows m, and calm
+    motion (u < 1) shrinks it back towards 1. The default scale keeps the motion model tuned at
+    MOT17's pace; only tracks that keep surprising it loosen."""
+
+    enabled: bool = Field(True, description="False: every track keeps the default noise")
+    rate: float = Field(
+        0.3, gt=0, le=1, description="how much of one update's surprise u - 1 goes into m"
+    )
+    max_surprise: float = Field(
+        10.0, ge=1, description="u is capped at this (one wild measurement grows m a bounded step)"
+    )
+    max_scale: float = Field(
+        1e4, ge=1, description="largest scale m of the acceleration variance"
+    )
+    jump_threshold: float = Field(
+        4.0,
+        gt=0,
+        description="a component's r^2 / S above this is a jump this very step: the step's "
+        "process noise is re-estimated so that S = r^2 before the update (the velocity follows "
+        "at once instead of over many frames); inf would turn it off",
+    )
+
+
 class ImageSpaceSettings(StrictModel):
     """Noise of image boxes (cx, cy, aspect, height), relative to the box height."""
 
@@ -36,6 +64,12 @@ class ImageSpaceSettings(StrictModel):
         "between the tracks matched last frame and their nearest detections (a moving camera "
         "moves everyone)",
     )
+    camera_motion_prior: bool = Field(
+        True,
+        description="search for the frame's common motion around the last frame's first (a pan "
+        "faster than camera_motion_max_offset per frame is then still found), around no motion "
+        "when that finds too few pairs",
+    )
     camera_motion_min_matches: int = Field(
         3,
         ge=1,
@@ -47,6 +81,18 @@ class ImageSpaceSettings(StrictModel):
         gt=0,
         description="a pair measures the shift only if its centres are this many box heights "
         "apart or less",
+    )
+    adaptive_noise: AdaptiveNoiseSettings = Field(default_factory=AdaptiveNoiseSettings)
+    rescue_distance_per_height: float = Field(
+        0.0,
+        ge=0,
+        description="stage 3c: a confirmed track still free takes a free detection whose centre "
+        "lies within this many box heights of its prediction and whose height is within "
+        "rescue_height_ratio of it, whatever the Mahalanobis gate said (motion faster than the "
+        "filter's noise allows; the surprise then grows the track's noise); 0 turns it off",
+    )
+    rescue_height_ratio: float = Field(
+        1.5, ge=1, description="largest ratio of the taller to the shorter box in stage 3c"
     )
     cascade_min_iou: float = Field(
         0.01,
@@ -84,6 +130,14 @@ class WorldSpaceSettings(StrictModel):
     )
     initial_yaw_rate_std: float = Field(
         1.0, gt=0, description="std of a new track's yaw rate, rad/s"
+    )
+    adaptive_noise: AdaptiveNoiseSettings = Field(default_factory=AdaptiveNoiseSettings)
+    rescue_distance_m: float = Field(
+        0.0,
+        ge=0,
+        description="stage 3c: a confirmed track still free takes a free pose of its class within "
+        "this floor distance of its prediction whatever the Mahalanobis gate said (the yaw gate "
+        "still applies); 0 turns it off",
     )
     proximity_gate_m: float = Field(
         0.15,
@@ -144,6 +198,11 @@ class DeepSortSettings(StrictModel):
         True,
         description="also match tentative tracks on the gated combined cost, after the cascade: "
         "at low frame rates a new track's box rarely overlaps its next detection",
+    )
+    rescue_max_misses: int = Field(
+        1,
+        ge=0,
+        description="stage 3c takes tracks missed at most this many frames before this one",
     )
     n_init: int = Field(2, ge=1, description="hits before a tentative track is confirmed")
     max_age: int = Field(30, ge=1, description="missed frames before a confirmed track is deleted")

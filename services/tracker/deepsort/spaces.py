@@ -17,7 +17,7 @@ from fleetsight.proto.messages import Transform, Velocity
 
 from ..kalman import ConstantVelocityKalman, wrap_angles
 from .observation import Observation
-from .settings import ImageSpaceSettings, WorldSpaceSettings
+from .settings import AdaptiveNoiseSettings, ImageSpaceSettings, WorldSpaceSettings
 
 _MIN_HEIGHT_PX = 1.0
 
@@ -30,6 +30,7 @@ class StateSpace(Protocol):
     cascade_max_proximity: float | None
     kalman: ConstantVelocityKalman
     proximity_threshold: float
+    adaptive_noise: AdaptiveNoiseSettings
 
     def measurement_std(self, measurements: np.ndarray) -> np.ndarray:
         """Default measurement std (N, 4) at measurements or predicted measurements (N, 4)."""
@@ -59,10 +60,16 @@ class StateSpace(Protocol):
     def own_std_floor(self, measurements: np.ndarray) -> np.ndarray:
         """(M, 4): the smallest std an observation's own noise estimate may claim."""
 
-    def camera_shift(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
+    def rescue_cost(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
+        """Stage-3c cost (N, M), admissible where <= 1 (+inf never); None: the stage is off."""
+
+    def camera_shift(
+        self, means: np.ndarray, measurements: np.ndarray, prior: np.ndarray | None = None
+    ) -> np.ndarray | None:
         """(2,) the frame's common motion of the measurements (M, 4) from the tracks (N, 8) matched
         last frame, to add to every prediction; None when there is none to measure (or nothing
-        moves)."""
+        moves). prior (2,): the last frame's shift, searched around first (a camera's motion is
+        smooth; a fast pan moves everyone further than the search radius)."""
 
 
 class ImageSpace:
@@ -74,6 +81,7 @@ class ImageSpace:
     def __init__(self, settings: ImageSpaceSettings) -> None:
         self.settings = settings
         self.kalman = ConstantVelocityKalman()
+        self.adaptive_noise = settings.adaptive_noise
         self.proximity_threshold = settings.max_iou_distance
         self.cascade_max_proximity = (
             1.0 - settings.cascade_min_iou if settings.cascade_min_iou else None
@@ -105,15 +113,42 @@ class ImageSpace:
     def own_std_floor(self, measurements: np.ndarray) -> np.ndarray:
         return np.zeros((len(measurements), 4))
 
-    def camera_shift(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
+    def rescue_cost(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
+        s = self.settings
+        if not s.rescue_distance_per_height:
+            return None
+        heights = np.maximum(means[:, None, 3], _MIN_HEIGHT_PX)
+        distance = np.hypot(
+            measurements[None, :, 0] - means[:, None, 0], measurements[None, :, 1] - means[:, None, 1]
+        )
+        ratio = measurements[None, :, 3] / heights
+        similar = (ratio <= s.rescue_height_ratio) & (ratio * s.rescue_height_ratio >= 1.0)
+        cost = distance / (s.rescue_distance_per_height * heights)
+        return np.where(similar & (cost <= 1.0), cost, np.inf)
+
+    def camera_shift(
+        self, means: np.ndarray, measurements: np.ndarray, prior: np.ndarray | None = None
+    ) -> np.ndarray | None:
         s = self.settings
         if (
             not s.camera_motion_compensation
             or min(len(means), len(measurements)) < s.camera_motion_min_matches
         ):
             return None
-        dx = measurements[None, :, 0] - means[:, 0, None]  # (N, M) px
-        dy = measurements[None, :, 1] - means[:, 1, None]
+        if prior is not None and s.camera_motion_prior:
+            shift = self._residual_shift(means, measurements, prior)
+            if shift is not None:
+                return shift
+        return self._residual_shift(means, measurements, np.zeros(2))
+
+    def _residual_shift(
+        self, means: np.ndarray, measurements: np.ndarray, guess: np.ndarray
+    ) -> np.ndarray | None:
+        """guess (2,) plus the median offset of the tracks' (N, 8) nearest measurements (M, 4)
+        around means + guess; None when too few lie within camera_motion_max_offset."""
+        s = self.settings
+        dx = measurements[None, :, 0] - (means[:, 0, None] + guess[0])  # (N, M) px
+        dy = measurements[None, :, 1] - (means[:, 1, None] + guess[1])
         squared = dx * dx + dy * dy
         rows = np.arange(len(means))
         # Each track's nearest detection; the median shrugs off a shared one.
@@ -123,7 +158,7 @@ class ImageSpace:
             return None
         # The median: pedestrians walking their own ways are outliers to the camera's motion.
         rows, nearest = rows[close], nearest[close]
-        return np.array([_median(dx[rows, nearest]), _median(dy[rows, nearest])])
+        return guess + np.array([_median(dx[rows, nearest]), _median(dy[rows, nearest])])
 
     def duplicates(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
         # Image boxes may overlap legitimately (people in crowds, robots seen at an angle): no
@@ -159,6 +194,7 @@ class WorldSpace:
     def __init__(self, settings: WorldSpaceSettings) -> None:
         self.settings = settings
         self.kalman = ConstantVelocityKalman(angular=(2,))
+        self.adaptive_noise = settings.adaptive_noise
         self.proximity_threshold = 1.0
         self.cascade_max_proximity: float | None = None
 
@@ -198,7 +234,16 @@ class WorldSpace:
         # gate (docs/tracker.md, "Configuration": pose_std_floor_fraction).
         return self.settings.pose_std_floor_fraction * self.measurement_std(measurements)
 
-    def camera_shift(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
+    def rescue_cost(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
+        if not self.settings.rescue_distance_m:
+            return None
+        cost = _floor_distances(means, measurements) / self.settings.rescue_distance_m
+        turn = np.abs(wrap_angles(measurements[None, :, 2] - means[:, None, 2]))
+        return np.where((turn <= self.settings.proximity_yaw_gate_rad) & (cost <= 1.0), cost, np.inf)
+
+    def camera_shift(
+        self, means: np.ndarray, measurements: np.ndarray, prior: np.ndarray | None = None
+    ) -> np.ndarray | None:
         return None  # the world frame does not move with the camera
 
     def duplicates(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:

@@ -20,6 +20,8 @@ class Life(StrEnum):
 class TrackRecord:
     """mean (8,) and covariance (8, 8) in the tracker's state space.
 
+    noise_scale (4,) multiplies the space's acceleration variance for this track (grown by
+    surprising measurements, shrunk back by calm ones).
     age counts frames since birth, hits the frames with a match, time_since_update the frames
     since the last match (1 right after a prediction of a track matched last frame).
     """
@@ -37,6 +39,8 @@ class TrackRecord:
     last_box_xyxy: np.ndarray | None = field(default=None, repr=False)
     class_votes: dict[int, float] = field(default_factory=dict)
     class_names: dict[int, str] = field(default_factory=dict, repr=False)
+    # Per-component scale (4,) of the acceleration variance, >= 1 (settings.AdaptiveNoiseSettings).
+    noise_scale: np.ndarray = field(default_factory=lambda: np.ones(4), repr=False)
 
     def vote_class(self, class_id: int, class_name: str, weight: float) -> None:
         """Add an observation's class, weighted by its score; the track's class is the leader.

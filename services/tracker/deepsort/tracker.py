@@ -12,6 +12,9 @@ Per frame:
    on the same gated cost: at 3 fps a new track's box rarely overlaps its next detection;
 3. proximity matching (1 - IoU for boxes, floor distance for poses) for tentative tracks still
    free and for confirmed tracks matched in the previous frame but not in this one's cascade;
+   3c. (issue 13) a confirmed track still free, missed at most rescue_max_misses frames before,
+   takes a free detection of its class near its prediction whatever the Mahalanobis gate said
+   (motion faster than the filter's noise allows; off by default in world space);
    3b. (world space) a track still free takes a pose of another class lying within
    reclassify_distance_m of it: no other robot can stand there, the detector misread the type;
 4. Kalman update of the matched tracks, each voting for its pose's class; 5. misses: a tentative
@@ -37,7 +40,7 @@ import numpy as np
 
 from fleetsight.proto.messages import Track
 
-from ..kalman import MEASUREMENT_DIM, STATE_DIM
+from ..kalman import MEASUREMENT_DIM, STATE_DIM, adapt_noise_scales
 from .bookkeeping import FrameClock, FrameRejected, InputCounters, TrackIdAllocator
 from .frame_costs import FrameCostModel, FrameCosts
 from .gallery import AppearanceGallery
@@ -55,6 +58,9 @@ class TrackerState:
     tracks: list[TrackRecord] = field(default_factory=list)
     ids: TrackIdAllocator = field(default_factory=TrackIdAllocator)
     clock: FrameClock = field(default_factory=FrameClock)
+    # The last frame's common image motion (2,) px, where one was measured: the next search starts
+    # there. Not saved: after a restart the search starts from no motion.
+    camera_shift: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -123,11 +129,16 @@ class DeepSortTracker:
         proximity_matches, unmatched_tracks, unmatched_detections = self._match_proximity(
             costs, tentative_matches, unmatched_tracks, unmatched_detections
         )
+        rescued, unmatched_tracks, unmatched_detections = self._match_rescued(
+            costs, unmatched_tracks, unmatched_detections
+        )
         reclassified, unmatched_tracks, unmatched_detections = self._match_reclassified(
             costs, unmatched_tracks, unmatched_detections
         )
-        matches = cascade_matches + tentative_matches + proximity_matches + reclassified
-        self._update_matched(matches, observations, measurements, means, covariances)
+        matches = (
+            cascade_matches + tentative_matches + proximity_matches + rescued + reclassified
+        )
+        self._update_matched(matches, observations, measurements, means, covariances, dt_s)
         self._mark_missed(unmatched_tracks)
         self._start_tracks(observations, measurements, unmatched_detections)
         self._remove_deleted()
@@ -165,8 +176,11 @@ class DeepSortTracker:
             return np.zeros((0, STATE_DIM)), np.zeros((0, STATE_DIM, STATE_DIM))
         means = np.stack([t.mean for t in self.tracks])
         covariances = np.stack([t.covariance for t in self.tracks])
+        acceleration_std = self.space.acceleration_std(means)
+        if self.space.adaptive_noise.enabled:
+            acceleration_std *= np.sqrt(np.stack([t.noise_scale for t in self.tracks]))
         means, covariances = self.space.kalman.predict_many(
-            means, covariances, self.space.acceleration_std(means), dt_s
+            means, covariances, acceleration_std, dt_s
         )
         for track, mean, covariance in zip(self.tracks, means, covariances, strict=True):
             # Views of the stacked arrays: _follow_the_camera shifts them in place.
@@ -181,7 +195,12 @@ class DeepSortTracker:
         fresh = [
             i for i, t in enumerate(self.tracks) if t.is_confirmed and t.time_since_update == 1
         ]
-        shift = self.space.camera_shift(means[fresh], measurements) if fresh else None
+        shift = (
+            self.space.camera_shift(means[fresh], measurements, self.state.camera_shift)
+            if fresh
+            else None
+        )
+        self.state.camera_shift = shift
         if shift is not None:
             # In place: each track's mean is a row of this array since _predict.
             means[:, :2] += shift
@@ -229,6 +248,27 @@ class DeepSortTracker:
         )
         return matches, left_out + unmatched, unmatched_detections
 
+    def _match_rescued(
+        self, costs: FrameCosts, unmatched_tracks: list[int], unmatched_detections: list[int]
+    ) -> tuple[list[Match], list[int], list[int]]:
+        """Stage 3c: confirmed tracks still free (missed at most rescue_max_misses frames before)
+        and free detections near their predictions, whatever the gate said."""
+        limit = self.settings.rescue_max_misses + 1  # time_since_update counts this frame
+        candidates = [
+            i
+            for i in unmatched_tracks
+            if self.tracks[i].is_confirmed and self.tracks[i].time_since_update <= limit
+        ]
+        if not candidates or not unmatched_detections:
+            return [], unmatched_tracks, unmatched_detections
+        matches, _, unmatched_detections = min_cost_matching(
+            sliced(costs.rescue), candidates, unmatched_detections
+        )
+        if matches:
+            self.counters.notes["rescued"] += len(matches)
+        taken = {i for i, _ in matches}
+        return matches, [i for i in unmatched_tracks if i not in taken], unmatched_detections
+
     def _match_reclassified(
         self, costs: FrameCosts, unmatched_tracks: list[int], unmatched_detections: list[int]
     ) -> tuple[list[Match], list[int], list[int]]:
@@ -249,28 +289,57 @@ class DeepSortTracker:
         measurements: np.ndarray,
         means: np.ndarray,
         covariances: np.ndarray,
+        dt_s: float,
     ) -> None:
         """Kalman update of the matched tracks from their predictions means (T, 8), covariances
-        (T, 8, 8)."""
+        (T, 8, 8), dt_s after the last frame; with adaptive noise, a surprising measurement first
+        adds the process noise that explains it (kalman.with_surprise_noise)."""
         if not matches:
             return
         rows, columns = [i for i, _ in matches], [j for _, j in matches]
         matched = [observations[j] for j in columns]
+        stds = observation_stds(self.space, matched, measurements[columns])
+        means, covariances = means[rows], covariances[rows]
+        scales = self._adapted_noise_scales(rows, means, covariances, measurements[columns], stds)
+        adaptive = self.space.adaptive_noise
+        if adaptive.enabled and dt_s > 0:
+            residuals = self.space.kalman.residuals(measurements[columns], means[:, :MEASUREMENT_DIM])
+            covariances = self.space.kalman.with_surprise_noise(
+                covariances, residuals, stds, dt_s, adaptive.jump_threshold
+            )
         means, covariances = self.space.kalman.update_many(
-            means[rows],
-            covariances[rows],
-            measurements[columns],
-            observation_stds(self.space, matched, measurements[columns]),
+            means, covariances, measurements[columns], stds
         )
-        for track_index, observation, mean, covariance in zip(
-            rows, matched, means, covariances, strict=True
+        for track_index, observation, mean, covariance, scale in zip(
+            rows, matched, means, covariances, scales, strict=True
         ):
             track = self.tracks[track_index]
-            track.mean, track.covariance = mean, covariance
+            track.mean, track.covariance, track.noise_scale = mean, covariance, scale
             track.gallery.add(observation.embedding)
             track.last_box_xyxy = observation.box_xyxy
             track.vote_class(observation.class_id, observation.class_name, observation.score)
             track.mark_hit(self.settings.n_init)
+
+    def _adapted_noise_scales(
+        self,
+        rows: list[int],
+        means: np.ndarray,
+        covariances: np.ndarray,
+        measurements: np.ndarray,
+        stds: np.ndarray,
+    ) -> np.ndarray:
+        """The matched tracks' (rows) new process-noise scales (K, 4), from the surprise of their
+        measurements (K, 4) against their predictions (K, 8), (K, 8, 8)."""
+        current = np.stack([self.tracks[i].noise_scale for i in rows])
+        adaptive = self.space.adaptive_noise
+        if not adaptive.enabled:
+            return current
+        surprise = self.space.kalman.normalised_squared_residuals(
+            means, covariances, measurements, stds
+        )
+        return adapt_noise_scales(
+            current, surprise, adaptive.rate, adaptive.max_surprise, adaptive.max_scale
+        )
 
     def _mark_missed(self, unmatched_tracks: list[int]) -> None:
         for track_index in unmatched_tracks:
