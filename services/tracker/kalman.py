@@ -132,28 +132,42 @@ class ConstantVelocityKalman:
         normalised: np.ndarray = residual**2 / (diagonal + measurement_std**2)
         return normalised
 
-    def with_surprise_noise(
+    def with_manoeuvre_noise(
         self,
         covariances: np.ndarray,
         residuals: np.ndarray,
         measurement_std: np.ndarray,
         dt_s: float,
-        threshold: float,
+        prior: float,
+        components: tuple[int, ...] = (0, 1, 2, 3),
     ) -> np.ndarray:
-        """Predicted covariances (K, 8, 8) plus the white-acceleration noise of this step that
-        explains each surprising residual (K, 4) (measurement std (K, 4)): where r^2 / S exceeds
-        threshold, q^2 with q^2 dt^3 / 3 = r^2 - S is added (Q's template for dt), so S matches
-        r^2 and the update takes the jump into the velocity as a Bayesian update under that
-        acceleration would (innovation-based estimate of this step's process noise)."""
+        """Predicted covariances (K, 8, 8) plus the white-acceleration noise of a manoeuvre in
+        this step, weighted by how likely one is given the residuals (K, 4) (measurement std
+        (K, 4)): per component, the acceleration that explains the residual, q^2 dt^3 / 3 =
+        r^2 - S (its maximum-likelihood value), is added with weight p, the posterior of
+        "manoeuvre" (residual ~ N(0, r^2)) against "constant velocity" (N(0, S)) under the prior
+        probability ``prior`` of a manoeuvre per step. A residual the filter expected leaves the
+        covariance all but untouched (u = r^2 / S = 4: p = 0.02 at prior 0.01); a jump far
+        outside it (u = 25: p = 1) is believed, and the update takes it into the velocity at once.
+        Only the listed measurement components can manoeuvre.
+        """
         diagonal = np.diagonal(covariances, axis1=1, axis2=2)[:, :MEASUREMENT_DIM]
         innovation = diagonal + measurement_std**2
-        squared = residuals**2
-        excess = np.where(squared > threshold * innovation, squared - innovation, 0.0)
-        if not excess.any():
+        u = residuals**2 / innovation
+        surprising = u > 1.0
+        surprising[:, [i for i in range(MEASUREMENT_DIM) if i not in components]] = False
+        if not surprising.any():
             return covariances
+        safe = np.where(surprising, u, 1.0)
+        # log of N(r; 0, r^2) / N(r; 0, S) = (u - 1) / 2 - log(u) / 2; clipped before exp.
+        log_ratio = np.minimum(0.5 * (safe - 1.0) - 0.5 * np.log(safe), 50.0)
+        odds = prior / (1.0 - prior) * np.exp(log_ratio)
+        weight = np.where(surprising, odds / (1.0 + odds), 0.0)
+        excess = weight * (residuals**2 - innovation)
         _, templates = self._motion_matrices(dt_s)
-        acceleration_variance = 3.0 * excess / dt_s**3
-        noise = (acceleration_variance @ templates).reshape(-1, STATE_DIM, STATE_DIM)
+        noise = ((3.0 * np.maximum(excess, 0.0) / dt_s**3) @ templates).reshape(
+            -1, STATE_DIM, STATE_DIM
+        )
         return covariances + noise
 
     def gating_distances(

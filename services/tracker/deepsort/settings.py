@@ -30,12 +30,19 @@ class AdaptiveNoiseSettings(StrictModel):
     max_scale: float = Field(
         1e4, ge=1, description="largest scale m of the acceleration variance"
     )
-    jump_threshold: float = Field(
-        4.0,
-        gt=0,
-        description="a component's r^2 / S above this is a jump this very step: the step's "
-        "process noise is re-estimated so that S = r^2 before the update (the velocity follows "
-        "at once instead of over many frames); inf would turn it off",
+    newborn_scale: Literal["default", "scene"] = Field(
+        "scene",
+        description="the scale a new track starts with: default 1, or scene: the median of the "
+        "confirmed tracks' scales (a fast scene, a panning camera, is fast for newcomers too)",
+    )
+    manoeuvre_prior: float = Field(
+        0.01,
+        ge=0,
+        lt=1,
+        description="prior probability per step of a manoeuvre (a jump the motion model cannot "
+        "explain): a matched measurement's residual then adds, weighted by the posterior of a "
+        "manoeuvre, the acceleration noise that explains it before the update, so the velocity "
+        "follows a reversal at once (kalman.with_manoeuvre_noise); 0 turns it off",
     )
 
 

@@ -31,6 +31,8 @@ class StateSpace(Protocol):
     kalman: ConstantVelocityKalman
     proximity_threshold: float
     adaptive_noise: AdaptiveNoiseSettings
+    # Measurement components whose jumps can be manoeuvres (kalman.with_manoeuvre_noise).
+    manoeuvre_components: tuple[int, ...]
 
     def measurement_std(self, measurements: np.ndarray) -> np.ndarray:
         """Default measurement std (N, 4) at measurements or predicted measurements (N, 4)."""
@@ -82,6 +84,9 @@ class ImageSpace:
         self.settings = settings
         self.kalman = ConstantVelocityKalman()
         self.adaptive_noise = settings.adaptive_noise
+        # The centre moves; a box's size and shape jump with occlusion and the detector, not with
+        # motion.
+        self.manoeuvre_components = (0, 1)
         self.proximity_threshold = settings.max_iou_distance
         self.cascade_max_proximity = (
             1.0 - settings.cascade_min_iou if settings.cascade_min_iou else None
@@ -195,6 +200,7 @@ class WorldSpace:
         self.settings = settings
         self.kalman = ConstantVelocityKalman(angular=(2,))
         self.adaptive_noise = settings.adaptive_noise
+        self.manoeuvre_components = (0, 1, 2)  # x, y and the heading (a turn); not the height
         self.proximity_threshold = 1.0
         self.cascade_max_proximity: float | None = None
 

@@ -302,10 +302,17 @@ class DeepSortTracker:
         means, covariances = means[rows], covariances[rows]
         scales = self._adapted_noise_scales(rows, means, covariances, measurements[columns], stds)
         adaptive = self.space.adaptive_noise
-        if adaptive.enabled and dt_s > 0:
-            residuals = self.space.kalman.residuals(measurements[columns], means[:, :MEASUREMENT_DIM])
-            covariances = self.space.kalman.with_surprise_noise(
-                covariances, residuals, stds, dt_s, adaptive.jump_threshold
+        if adaptive.enabled and adaptive.manoeuvre_prior > 0 and dt_s > 0:
+            residuals = self.space.kalman.residuals(
+                measurements[columns], means[:, :MEASUREMENT_DIM]
+            )
+            covariances = self.space.kalman.with_manoeuvre_noise(
+                covariances,
+                residuals,
+                stds,
+                dt_s,
+                adaptive.manoeuvre_prior,
+                self.space.manoeuvre_components,
             )
         means, covariances = self.space.kalman.update_many(
             means, covariances, measurements[columns], stds
@@ -356,6 +363,7 @@ class DeepSortTracker:
             return
         newcomers = [observations[j] for j in unmatched_detections]
         stds = observation_stds(self.space, newcomers, measurements[unmatched_detections])
+        newborn_scale = self._newborn_noise_scale()
         for observation, measurement_std in zip(newcomers, stds, strict=True):
             mean, covariance = self.space.kalman.initiate(
                 observation.measurement,
@@ -374,9 +382,18 @@ class DeepSortTracker:
                 gallery=gallery,
                 life=life,
                 last_box_xyxy=observation.box_xyxy,
+                noise_scale=newborn_scale.copy(),
             )
             track.vote_class(observation.class_id, observation.class_name, observation.score)
             self.tracks.append(track)
+
+    def _newborn_noise_scale(self) -> np.ndarray:
+        """(4,) the process-noise scale a new track starts with (AdaptiveNoiseSettings)."""
+        adaptive = self.space.adaptive_noise
+        confirmed = [t.noise_scale for t in self.tracks if t.is_confirmed]
+        if not adaptive.enabled or adaptive.newborn_scale == "default" or not confirmed:
+            return np.ones(MEASUREMENT_DIM)
+        return np.median(np.stack(confirmed), axis=0)
 
     def _without_duplicates(
         self, measurements: np.ndarray, detection_indices: list[int]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fleetsight.tracker.kalman import ConstantVelocityKalman, wrap_angles
+from fleetsight.tracker.kalman import ConstantVelocityKalman, adapt_noise_scales, wrap_angles
 
 STD = np.array([1.0, 1.0, 0.1, 1.0])
 
@@ -101,3 +101,65 @@ def test_empty_inputs_give_empty_distance_matrices():
 def test_bad_angular_index_is_refused():
     with pytest.raises(ValueError, match="angular"):
         ConstantVelocityKalman(angular=(4,))
+
+
+def test_noise_scales_grow_after_surprising_residuals_and_shrink_back():
+    scales = np.ones((1, 4))
+    grown = []
+    for _ in range(3):  # three measurements far outside the filter's expectation
+        scales = adapt_noise_scales(scales, np.full((1, 4), 20.0), 0.3, 10.0, 1e4)
+        grown.append(scales[0, 0])
+    assert grown[0] > 1.0 and grown[1] > grown[0] and grown[2] > grown[1]
+    for _ in range(60):  # then calm: residuals well inside the expectation
+        scales = adapt_noise_scales(scales, np.full((1, 4), 0.1), 0.3, 10.0, 1e4)
+    np.testing.assert_allclose(scales, 1.0)
+
+
+def test_noise_scales_stay_put_where_the_filter_is_right_and_within_bounds():
+    steady = adapt_noise_scales(np.full((1, 4), 3.0), np.ones((1, 4)), 0.3, 10.0, 1e4)
+    np.testing.assert_allclose(steady, 3.0)
+    capped = adapt_noise_scales(np.full((1, 4), 9e3), np.full((1, 4), 1e6), 0.3, 10.0, 1e4)
+    np.testing.assert_allclose(capped, 1e4)
+
+
+def test_the_planar_position_components_share_their_surprise():
+    scales = adapt_noise_scales(np.ones((1, 4)), np.array([[9.0, 1.0, 1.0, 1.0]]), 0.5, 10.0, 1e4)
+    np.testing.assert_allclose(scales[0], [3.0, 3.0, 1.0, 1.0])  # x, y: 1 + 0.5 * (5 - 1)
+
+
+def manoeuvre_case(residual_x: float):
+    kalman = ConstantVelocityKalman()
+    means, covariances = started(kalman, velocity=(30.0, 0.0, 0.0, 0.0))
+    means, covariances = kalman.predict_many(means, covariances, np.ones((1, 4)), 1 / 30)
+    residuals = np.array([[residual_x, 0.1, 0.0, 0.0]])
+    inflated = kalman.with_manoeuvre_noise(covariances, residuals, STD[None], 1 / 30, 0.01)
+    return kalman, means, covariances, residuals, inflated
+
+
+def test_a_jump_far_outside_the_filters_expectation_is_believed_at_once():
+    """u = r^2 / S of 400: the manoeuvre's posterior is 1, the innovation variance becomes r^2 and
+    the update takes the jump into the velocity; the calm components are untouched."""
+    kalman, means, covariances, residuals, inflated = manoeuvre_case(-20.0 * np.sqrt(1.2))
+    innovation = covariances[0, 0, 0] + STD[0] ** 2
+    np.testing.assert_allclose(inflated[0, 0, 0] + STD[0] ** 2, residuals[0, 0] ** 2, rtol=1e-6)
+    assert residuals[0, 0] ** 2 / innovation > 100
+    np.testing.assert_allclose(inflated[0, 1:4, 1:4], covariances[0, 1:4, 1:4])
+    measurement = means[:, :4] + residuals
+    plain = kalman.update_many(means, covariances, measurement, STD[None])[0]
+    believed = kalman.update_many(means, inflated, measurement, STD[None])[0]
+    assert believed[0, 4] < plain[0, 4] - 100  # px/s: the velocity follows the jump at once
+    assert abs(believed[0, 0] - measurement[0, 0]) < abs(plain[0, 0] - measurement[0, 0])
+
+
+def test_an_expected_residual_leaves_the_covariance_all_but_untouched():
+    kalman, means, covariances, residuals, inflated = manoeuvre_case(0.0)
+    innovation = covariances[0, 0, 0] + STD[0] ** 2
+    _, _, _, _, modest = manoeuvre_case(2.0 * np.sqrt(innovation))  # u = 4
+    np.testing.assert_allclose(inflated, covariances)
+    assert modest[0, 0, 0] - covariances[0, 0, 0] < 0.1 * innovation
+
+
+def test_only_the_listed_components_can_manoeuvre():
+    kalman, means, covariances, residuals, _ = manoeuvre_case(-50.0)
+    kept = kalman.with_manoeuvre_noise(covariances, residuals, STD[None], 1 / 30, 0.01, (1, 2, 3))
+    np.testing.assert_allclose(kept, covariances)
