@@ -138,8 +138,9 @@ class ConstantVelocityKalman:
         residuals: np.ndarray,
         measurement_std: np.ndarray,
         dt_s: float,
-        prior: float,
+        prior: float | np.ndarray,
         components: tuple[int, ...] = (0, 1, 2, 3),
+        eligible: np.ndarray | None = None,
     ) -> np.ndarray:
         """Predicted covariances (K, 8, 8) plus the white-acceleration noise of a manoeuvre in
         this step, weighted by how likely one is given the residuals (K, 4) (measurement std
@@ -149,19 +150,23 @@ class ConstantVelocityKalman:
         probability ``prior`` of a manoeuvre per step. A residual the filter expected leaves the
         covariance all but untouched (u = r^2 / S = 4: p = 0.02 at prior 0.01); a jump far
         outside it (u = 25: p = 1) is believed, and the update takes it into the velocity at once.
-        Only the listed measurement components can manoeuvre.
+        prior: one for all, or one per track (K,). Only the listed measurement components can
+        manoeuvre, and where eligible (K, 4) is given only the components it marks.
         """
         diagonal = np.diagonal(covariances, axis1=1, axis2=2)[:, :MEASUREMENT_DIM]
         innovation = diagonal + measurement_std**2
         u = residuals**2 / innovation
         surprising = u > 1.0
         surprising[:, [i for i in range(MEASUREMENT_DIM) if i not in components]] = False
+        if eligible is not None:
+            surprising &= eligible
         if not surprising.any():
             return covariances
         safe = np.where(surprising, u, 1.0)
         # log of N(r; 0, r^2) / N(r; 0, S) = (u - 1) / 2 - log(u) / 2; clipped before exp.
         log_ratio = np.minimum(0.5 * (safe - 1.0) - 0.5 * np.log(safe), 50.0)
-        odds = prior / (1.0 - prior) * np.exp(log_ratio)
+        prior_odds = np.reshape(np.asarray(prior) / (1.0 - np.asarray(prior)), (-1, 1))
+        odds = prior_odds * np.exp(log_ratio)
         weight = np.where(surprising, odds / (1.0 + odds), 0.0)
         excess = weight * (residuals**2 - innovation)
         _, templates = self._motion_matrices(dt_s)

@@ -44,6 +44,18 @@ class AdaptiveNoiseSettings(StrictModel):
         "manoeuvre, the acceleration noise that explains it before the update, so the velocity "
         "follows a reversal at once (kalman.with_manoeuvre_noise); 0 turns it off",
     )
+    manoeuvre_needs_persistence: bool = Field(
+        True,
+        description="a component can manoeuvre only where the last update's residual pointed the "
+        "same way by a std or more (a turn or a reversal pushes the residuals the same way frame "
+        "after frame; a box that jumps once with an occlusion or the detector's noise does not)",
+    )
+    manoeuvre_prior_follows_scale: bool = Field(
+        True,
+        description="the prior is manoeuvre_prior times the track's planar noise scale (at most "
+        "0.5): a track whose motion keeps surprising its filter is likelier to manoeuvre, a calm "
+        "one keeps a prior too small to be moved by the detector's noise",
+    )
 
 
 class ImageSpaceSettings(StrictModel):

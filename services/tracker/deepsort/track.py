@@ -41,6 +41,9 @@ class TrackRecord:
     class_names: dict[int, str] = field(default_factory=dict, repr=False)
     # Per-component scale (4,) of the acceleration variance, >= 1 (settings.AdaptiveNoiseSettings).
     noise_scale: np.ndarray = field(default_factory=lambda: np.ones(4), repr=False)
+    # The last update's residual per component in units of its std (4,): a manoeuvre pushes the
+    # residuals the same way twice running, a detector's glitch does not.
+    last_innovation: np.ndarray = field(default_factory=lambda: np.zeros(4), repr=False)
 
     def vote_class(self, class_id: int, class_name: str, weight: float) -> None:
         """Add an observation's class, weighted by its score; the track's class is the leader.

@@ -51,6 +51,10 @@ from .spaces import StateSpace, make_space, observation_stds
 from .track import Life, TrackRecord
 
 
+# However often a track has surprised its filter, a constant velocity stays as likely as not.
+_MAX_MANOEUVRE_PRIOR = 0.5
+
+
 @dataclass
 class TrackerState:
     """Everything that must survive a restart for IDs to stay stable (see state_io.py)."""
@@ -293,7 +297,7 @@ class DeepSortTracker:
     ) -> None:
         """Kalman update of the matched tracks from their predictions means (T, 8), covariances
         (T, 8, 8), dt_s after the last frame; with adaptive noise, a surprising measurement first
-        adds the process noise that explains it (kalman.with_surprise_noise)."""
+        adds the process noise of a manoeuvre that explains it (kalman.with_manoeuvre_noise)."""
         if not matches:
             return
         rows, columns = [i for i, _ in matches], [j for _, j in matches]
@@ -302,30 +306,54 @@ class DeepSortTracker:
         means, covariances = means[rows], covariances[rows]
         scales = self._adapted_noise_scales(rows, means, covariances, measurements[columns], stds)
         adaptive = self.space.adaptive_noise
+        residuals = self.space.kalman.residuals(measurements[columns], means[:, :MEASUREMENT_DIM])
+        innovations = residuals / np.sqrt(
+            np.diagonal(covariances, axis1=1, axis2=2)[:, :MEASUREMENT_DIM] + stds**2
+        )
         if adaptive.enabled and adaptive.manoeuvre_prior > 0 and dt_s > 0:
-            residuals = self.space.kalman.residuals(
-                measurements[columns], means[:, :MEASUREMENT_DIM]
-            )
-            covariances = self.space.kalman.with_manoeuvre_noise(
-                covariances,
-                residuals,
-                stds,
-                dt_s,
-                adaptive.manoeuvre_prior,
-                self.space.manoeuvre_components,
+            covariances = self._with_manoeuvre_noise(
+                rows, covariances, residuals, innovations, stds, dt_s
             )
         means, covariances = self.space.kalman.update_many(
             means, covariances, measurements[columns], stds
         )
-        for track_index, observation, mean, covariance, scale in zip(
-            rows, matched, means, covariances, scales, strict=True
+        for track_index, observation, mean, covariance, scale, innovation in zip(
+            rows, matched, means, covariances, scales, innovations, strict=True
         ):
             track = self.tracks[track_index]
             track.mean, track.covariance, track.noise_scale = mean, covariance, scale
+            track.last_innovation = innovation
             track.gallery.add(observation.embedding)
             track.last_box_xyxy = observation.box_xyxy
             track.vote_class(observation.class_id, observation.class_name, observation.score)
             track.mark_hit(self.settings.n_init)
+
+    def _with_manoeuvre_noise(
+        self,
+        rows: list[int],
+        covariances: np.ndarray,
+        residuals: np.ndarray,
+        innovations: np.ndarray,
+        stds: np.ndarray,
+        dt_s: float,
+    ) -> np.ndarray:
+        """The matched tracks' (rows) predicted covariances (K, 8, 8) with the noise of a likely
+        manoeuvre added (kalman.with_manoeuvre_noise); residuals, innovations (in stds) and
+        measurement stds are (K, 4)."""
+        adaptive = self.space.adaptive_noise
+        # A track that has surprised its filter before (noise scale > 1) is likelier to manoeuvre
+        # again: its prior grows with its planar scale.
+        prior: float | np.ndarray = adaptive.manoeuvre_prior
+        if adaptive.manoeuvre_prior_follows_scale:
+            previous = np.array([self.tracks[i].noise_scale[0] for i in rows])
+            prior = np.minimum(prior * previous, _MAX_MANOEUVRE_PRIOR)
+        eligible = None
+        if adaptive.manoeuvre_needs_persistence:
+            last = np.stack([self.tracks[i].last_innovation for i in rows])
+            eligible = (last * innovations > 0) & (np.abs(last) >= 1.0)
+        return self.space.kalman.with_manoeuvre_noise(
+            covariances, residuals, stds, dt_s, prior, self.space.manoeuvre_components, eligible
+        )
 
     def _adapted_noise_scales(
         self,
