@@ -30,13 +30,15 @@ def adapt_noise_scales(
     max_scale: float,
 ) -> np.ndarray:
     """New process-noise scales (K, 4) from scales (K, 4) and normalised squared residuals
-    surprise (K, 4) (``normalised_squared_residuals``): m * (1 + rate * (min(u, max_surprise) - 1)),
-    kept in [1, max_scale]. The planar position components 0 and 1 share their mean u (one
-    motion, and half the noise of either estimate), taken before the cap."""
+    surprise u = r^2 / S (K, 4), S the predicted innovation variance: each scale becomes
+    m * (1 + rate * (min(u, max_surprise) - 1)), kept in [1, max_scale]. The planar position
+    components 0 and 1 share their mean u (one motion, and half the noise of either estimate),
+    taken before the cap."""
     u = surprise.copy()
-    u[:, :2] = u[:, :2].mean(axis=1, keepdims=True)
-    u = np.minimum(u, max_surprise)
-    adapted: np.ndarray = np.clip(scales * (1.0 + rate * (u - 1.0)), 1.0, max_scale)
+    u[:, 0] = u[:, 1] = 0.5 * (surprise[:, 0] + surprise[:, 1])
+    # np.minimum / np.maximum rather than np.clip: plain ufunc calls, cheaper at tracker sizes.
+    step = 1.0 + rate * (np.minimum(u, max_surprise) - 1.0)
+    adapted: np.ndarray = np.minimum(np.maximum(scales * step, 1.0), max_scale)
     return adapted
 
 
@@ -118,33 +120,19 @@ class ConstantVelocityKalman:
         # Keep it symmetric: round-off accumulates over thousands of frames otherwise.
         return new_means, 0.5 * (new_covariances + np.swapaxes(new_covariances, 1, 2))
 
-    def normalised_squared_residuals(
-        self,
-        means: np.ndarray,
-        covariances: np.ndarray,
-        measurements: np.ndarray,
-        measurement_std: np.ndarray,
-    ) -> np.ndarray:
-        """(K, 4) r^2 / S per component of K predicted tracks (K, 8), (K, 8, 8) and their
-        measurements (K, 4) with std (K, 4): 1 on average where the filter's noise is right."""
-        diagonal = np.diagonal(covariances, axis1=1, axis2=2)[:, :MEASUREMENT_DIM]
-        residual = self.residuals(measurements, means[:, :MEASUREMENT_DIM])
-        normalised: np.ndarray = residual**2 / (diagonal + measurement_std**2)
-        return normalised
-
     def with_manoeuvre_noise(
         self,
         covariances: np.ndarray,
         residuals: np.ndarray,
-        measurement_std: np.ndarray,
+        innovation_variances: np.ndarray,
         dt_s: float,
         prior: float | np.ndarray,
         components: tuple[int, ...] = (0, 1, 2, 3),
         eligible: np.ndarray | None = None,
     ) -> np.ndarray:
         """Predicted covariances (K, 8, 8) plus the white-acceleration noise of a manoeuvre in
-        this step, weighted by how likely one is given the residuals (K, 4) (measurement std
-        (K, 4)): per component, the acceleration that explains the residual, q^2 dt^3 / 3 =
+        this step, weighted by how likely one is given the residuals (K, 4) and their predicted
+        variances S (K, 4) (the innovation covariance's diagonal): per component, the acceleration that explains the residual, q^2 dt^3 / 3 =
         r^2 - S (its maximum-likelihood value), is added with weight p, the posterior of
         "manoeuvre" (residual ~ N(0, r^2)) against "constant velocity" (N(0, S)) under the prior
         probability ``prior`` of a manoeuvre per step. A residual the filter expected leaves the
@@ -153,8 +141,7 @@ class ConstantVelocityKalman:
         prior: one for all, or one per track (K,). Only the listed measurement components can
         manoeuvre, and where eligible (K, 4) is given only the components it marks.
         """
-        diagonal = np.diagonal(covariances, axis1=1, axis2=2)[:, :MEASUREMENT_DIM]
-        innovation = diagonal + measurement_std**2
+        innovation = innovation_variances
         u = residuals**2 / innovation
         surprising = u > 1.0
         surprising[:, [i for i in range(MEASUREMENT_DIM) if i not in components]] = False

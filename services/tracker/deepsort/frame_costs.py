@@ -12,8 +12,6 @@ the stage matrices below restricted to its candidates (+inf = the pair may never
   least ``image.cascade_min_iou`` (confirmed tracks know their velocity; a new track's prediction
   stands still, so its next box may not overlap at low frame rates);
 * ``proximity``: the space's proximity cost where it passes the space's threshold and classes match;
-* ``rescue``: the space's rescue cost (a wide centre-distance test, blind to the Mahalanobis
-  gate) where classes match and appearance, where known, passes;
 * ``reclassify``: the proximity cost where the detection, of another class, stands on the track
   (the space's same-object test) and its appearance, where known, passes the gate.
 """
@@ -40,12 +38,11 @@ class FrameCosts:
     combined: np.ndarray
     proximity: np.ndarray
     reclassify: np.ndarray
-    rescue: np.ndarray
 
     @classmethod
     def empty(cls, tracks: int, detections: int) -> FrameCosts:
         blocked = np.full((tracks, detections), np.inf)
-        return cls(blocked, blocked, blocked, blocked, blocked)
+        return cls(blocked, blocked, blocked, blocked)
 
 
 class FrameCostModel:
@@ -104,11 +101,7 @@ class FrameCostModel:
             reclassify = np.where(
                 same_object & near & ~same_class & appearance_passes, proximity, np.inf
             )
-        rescue = space.rescue_cost(means, measurements)
         return FrameCosts(
-            rescue=np.full(d1.shape, np.inf)
-            if rescue is None
-            else np.where(same_class & appearance_passes, rescue, np.inf),
             cascade=np.where(cascade_admissible, combined, np.inf),
             combined=np.where(combined_admissible, combined, np.inf),
             proximity=np.where(near & same_class, proximity, np.inf),

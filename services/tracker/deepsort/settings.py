@@ -102,17 +102,6 @@ class ImageSpaceSettings(StrictModel):
         "apart or less",
     )
     adaptive_noise: AdaptiveNoiseSettings = Field(default_factory=AdaptiveNoiseSettings)
-    rescue_distance_per_height: float = Field(
-        0.0,
-        ge=0,
-        description="stage 3c: a confirmed track still free takes a free detection whose centre "
-        "lies within this many box heights of its prediction and whose height is within "
-        "rescue_height_ratio of it, whatever the Mahalanobis gate said (motion faster than the "
-        "filter's noise allows; the surprise then grows the track's noise); 0 turns it off",
-    )
-    rescue_height_ratio: float = Field(
-        1.5, ge=1, description="largest ratio of the taller to the shorter box in stage 3c"
-    )
     cascade_min_iou: float = Field(
         0.01,
         ge=0,
@@ -150,13 +139,10 @@ class WorldSpaceSettings(StrictModel):
     initial_yaw_rate_std: float = Field(
         1.0, gt=0, description="std of a new track's yaw rate, rad/s"
     )
-    adaptive_noise: AdaptiveNoiseSettings = Field(default_factory=AdaptiveNoiseSettings)
-    rescue_distance_m: float = Field(
-        0.0,
-        ge=0,
-        description="stage 3c: a confirmed track still free takes a free pose of its class within "
-        "this floor distance of its prediction whatever the Mahalanobis gate said (the yaw gate "
-        "still applies); 0 turns it off",
+    # Poses are precise (2 cm): a jump of many stds is a manoeuvre at once, no second frame needed
+    # (a robot reversing at 2 m/s is out of the gate by then).
+    adaptive_noise: AdaptiveNoiseSettings = Field(
+        default_factory=lambda: AdaptiveNoiseSettings(manoeuvre_needs_persistence=False)
     )
     proximity_gate_m: float = Field(
         0.15,
@@ -217,11 +203,6 @@ class DeepSortSettings(StrictModel):
         True,
         description="also match tentative tracks on the gated combined cost, after the cascade: "
         "at low frame rates a new track's box rarely overlaps its next detection",
-    )
-    rescue_max_misses: int = Field(
-        1,
-        ge=0,
-        description="stage 3c takes tracks missed at most this many frames before this one",
     )
     n_init: int = Field(2, ge=1, description="hits before a tentative track is confirmed")
     max_age: int = Field(30, ge=1, description="missed frames before a confirmed track is deleted")

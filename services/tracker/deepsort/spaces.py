@@ -62,9 +62,6 @@ class StateSpace(Protocol):
     def own_std_floor(self, measurements: np.ndarray) -> np.ndarray:
         """(M, 4): the smallest std an observation's own noise estimate may claim."""
 
-    def rescue_cost(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
-        """Stage-3c cost (N, M), admissible where <= 1 (+inf never); None: the stage is off."""
-
     def camera_shift(
         self, means: np.ndarray, measurements: np.ndarray, prior: np.ndarray | None = None
     ) -> np.ndarray | None:
@@ -117,19 +114,6 @@ class ImageSpace:
 
     def own_std_floor(self, measurements: np.ndarray) -> np.ndarray:
         return np.zeros((len(measurements), 4))
-
-    def rescue_cost(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
-        s = self.settings
-        if not s.rescue_distance_per_height:
-            return None
-        heights = np.maximum(means[:, None, 3], _MIN_HEIGHT_PX)
-        distance = np.hypot(
-            measurements[None, :, 0] - means[:, None, 0], measurements[None, :, 1] - means[:, None, 1]
-        )
-        ratio = measurements[None, :, 3] / heights
-        similar = (ratio <= s.rescue_height_ratio) & (ratio * s.rescue_height_ratio >= 1.0)
-        cost = distance / (s.rescue_distance_per_height * heights)
-        return np.where(similar & (cost <= 1.0), cost, np.inf)
 
     def camera_shift(
         self, means: np.ndarray, measurements: np.ndarray, prior: np.ndarray | None = None
@@ -239,13 +223,6 @@ class WorldSpace:
         # errors (keypoint bias, a wrong class), so alone it can be overconfident and starve the
         # gate (docs/tracker.md, "Configuration": pose_std_floor_fraction).
         return self.settings.pose_std_floor_fraction * self.measurement_std(measurements)
-
-    def rescue_cost(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray | None:
-        if not self.settings.rescue_distance_m:
-            return None
-        cost = _floor_distances(means, measurements) / self.settings.rescue_distance_m
-        turn = np.abs(wrap_angles(measurements[None, :, 2] - means[:, None, 2]))
-        return np.where((turn <= self.settings.proximity_yaw_gate_rad) & (cost <= 1.0), cost, np.inf)
 
     def camera_shift(
         self, means: np.ndarray, measurements: np.ndarray, prior: np.ndarray | None = None

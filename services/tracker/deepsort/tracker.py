@@ -12,9 +12,6 @@ Per frame:
    on the same gated cost: at 3 fps a new track's box rarely overlaps its next detection;
 3. proximity matching (1 - IoU for boxes, floor distance for poses) for tentative tracks still
    free and for confirmed tracks matched in the previous frame but not in this one's cascade;
-   3c. (issue 13) a confirmed track still free, missed at most rescue_max_misses frames before,
-   takes a free detection of its class near its prediction whatever the Mahalanobis gate said
-   (motion faster than the filter's noise allows; off by default in world space);
    3b. (world space) a track still free takes a pose of another class lying within
    reclassify_distance_m of it: no other robot can stand there, the detector misread the type;
 4. Kalman update of the matched tracks, each voting for its pose's class; 5. misses: a tentative
@@ -133,15 +130,10 @@ class DeepSortTracker:
         proximity_matches, unmatched_tracks, unmatched_detections = self._match_proximity(
             costs, tentative_matches, unmatched_tracks, unmatched_detections
         )
-        rescued, unmatched_tracks, unmatched_detections = self._match_rescued(
-            costs, unmatched_tracks, unmatched_detections
-        )
         reclassified, unmatched_tracks, unmatched_detections = self._match_reclassified(
             costs, unmatched_tracks, unmatched_detections
         )
-        matches = (
-            cascade_matches + tentative_matches + proximity_matches + rescued + reclassified
-        )
+        matches = cascade_matches + tentative_matches + proximity_matches + reclassified
         self._update_matched(matches, observations, measurements, means, covariances, dt_s)
         self._mark_missed(unmatched_tracks)
         self._start_tracks(observations, measurements, unmatched_detections)
@@ -252,27 +244,6 @@ class DeepSortTracker:
         )
         return matches, left_out + unmatched, unmatched_detections
 
-    def _match_rescued(
-        self, costs: FrameCosts, unmatched_tracks: list[int], unmatched_detections: list[int]
-    ) -> tuple[list[Match], list[int], list[int]]:
-        """Stage 3c: confirmed tracks still free (missed at most rescue_max_misses frames before)
-        and free detections near their predictions, whatever the gate said."""
-        limit = self.settings.rescue_max_misses + 1  # time_since_update counts this frame
-        candidates = [
-            i
-            for i in unmatched_tracks
-            if self.tracks[i].is_confirmed and self.tracks[i].time_since_update <= limit
-        ]
-        if not candidates or not unmatched_detections:
-            return [], unmatched_tracks, unmatched_detections
-        matches, _, unmatched_detections = min_cost_matching(
-            sliced(costs.rescue), candidates, unmatched_detections
-        )
-        if matches:
-            self.counters.notes["rescued"] += len(matches)
-        taken = {i for i, _ in matches}
-        return matches, [i for i in unmatched_tracks if i not in taken], unmatched_detections
-
     def _match_reclassified(
         self, costs: FrameCosts, unmatched_tracks: list[int], unmatched_detections: list[int]
     ) -> tuple[list[Match], list[int], list[int]]:
@@ -297,84 +268,73 @@ class DeepSortTracker:
     ) -> None:
         """Kalman update of the matched tracks from their predictions means (T, 8), covariances
         (T, 8, 8), dt_s after the last frame; with adaptive noise, a surprising measurement first
-        adds the process noise of a manoeuvre that explains it (kalman.with_manoeuvre_noise)."""
+        adds the process noise of a manoeuvre that explains it (``_adapt``)."""
         if not matches:
             return
         rows, columns = [i for i, _ in matches], [j for _, j in matches]
         matched = [observations[j] for j in columns]
         stds = observation_stds(self.space, matched, measurements[columns])
         means, covariances = means[rows], covariances[rows]
-        scales = self._adapted_noise_scales(rows, means, covariances, measurements[columns], stds)
-        adaptive = self.space.adaptive_noise
-        residuals = self.space.kalman.residuals(measurements[columns], means[:, :MEASUREMENT_DIM])
-        innovations = residuals / np.sqrt(
-            np.diagonal(covariances, axis1=1, axis2=2)[:, :MEASUREMENT_DIM] + stds**2
-        )
-        if adaptive.enabled and adaptive.manoeuvre_prior > 0 and dt_s > 0:
-            covariances = self._with_manoeuvre_noise(
-                rows, covariances, residuals, innovations, stds, dt_s
+        adaptive = self.space.adaptive_noise.enabled
+        if adaptive:
+            covariances, scales, innovations = self._adapt(
+                rows, means, covariances, measurements[columns], stds, dt_s
             )
         means, covariances = self.space.kalman.update_many(
             means, covariances, measurements[columns], stds
         )
-        for track_index, observation, mean, covariance, scale, innovation in zip(
-            rows, matched, means, covariances, scales, innovations, strict=True
-        ):
+        for k, (track_index, observation) in enumerate(zip(rows, matched, strict=True)):
             track = self.tracks[track_index]
-            track.mean, track.covariance, track.noise_scale = mean, covariance, scale
-            track.last_innovation = innovation
+            track.mean, track.covariance = means[k], covariances[k]
+            if adaptive:
+                track.noise_scale, track.last_innovation = scales[k], innovations[k]
             track.gallery.add(observation.embedding)
             track.last_box_xyxy = observation.box_xyxy
             track.vote_class(observation.class_id, observation.class_name, observation.score)
             track.mark_hit(self.settings.n_init)
 
-    def _with_manoeuvre_noise(
-        self,
-        rows: list[int],
-        covariances: np.ndarray,
-        residuals: np.ndarray,
-        innovations: np.ndarray,
-        stds: np.ndarray,
-        dt_s: float,
-    ) -> np.ndarray:
-        """The matched tracks' (rows) predicted covariances (K, 8, 8) with the noise of a likely
-        manoeuvre added (kalman.with_manoeuvre_noise); residuals, innovations (in stds) and
-        measurement stds are (K, 4)."""
-        adaptive = self.space.adaptive_noise
-        # A track that has surprised its filter before (noise scale > 1) is likelier to manoeuvre
-        # again: its prior grows with its planar scale.
-        prior: float | np.ndarray = adaptive.manoeuvre_prior
-        if adaptive.manoeuvre_prior_follows_scale:
-            previous = np.array([self.tracks[i].noise_scale[0] for i in rows])
-            prior = np.minimum(prior * previous, _MAX_MANOEUVRE_PRIOR)
-        eligible = None
-        if adaptive.manoeuvre_needs_persistence:
-            last = np.stack([self.tracks[i].last_innovation for i in rows])
-            eligible = (last * innovations > 0) & (np.abs(last) >= 1.0)
-        return self.space.kalman.with_manoeuvre_noise(
-            covariances, residuals, stds, dt_s, prior, self.space.manoeuvre_components, eligible
-        )
-
-    def _adapted_noise_scales(
+    def _adapt(
         self,
         rows: list[int],
         means: np.ndarray,
         covariances: np.ndarray,
         measurements: np.ndarray,
         stds: np.ndarray,
-    ) -> np.ndarray:
-        """The matched tracks' (rows) new process-noise scales (K, 4), from the surprise of their
-        measurements (K, 4) against their predictions (K, 8), (K, 8, 8)."""
+        dt_s: float,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The adaptive noise of the matched tracks (rows), from their predictions (K, 8),
+        (K, 8, 8) and measurements (K, 4) with stds (K, 4): the covariances with the noise of a
+        likely manoeuvre added (kalman.with_manoeuvre_noise), the new noise scales (K, 4)
+        (kalman.adapt_noise_scales) and the residuals in stds (K, 4)."""
+        settings = self.space.adaptive_noise
+        kalman = self.space.kalman
+        residuals = kalman.residuals(measurements, means[:, :MEASUREMENT_DIM])
+        variances = np.diagonal(covariances, axis1=1, axis2=2)[:, :MEASUREMENT_DIM] + stds**2
+        innovations = residuals / np.sqrt(variances)
         current = np.stack([self.tracks[i].noise_scale for i in rows])
-        adaptive = self.space.adaptive_noise
-        if not adaptive.enabled:
-            return current
-        surprise = self.space.kalman.normalised_squared_residuals(
-            means, covariances, measurements, stds
+        if settings.manoeuvre_prior > 0 and dt_s > 0:
+            # A track that has surprised its filter before (noise scale > 1) is likelier to
+            # manoeuvre again: its prior grows with its planar scale.
+            prior: float | np.ndarray = settings.manoeuvre_prior
+            if settings.manoeuvre_prior_follows_scale:
+                prior = np.minimum(prior * current[:, 0], _MAX_MANOEUVRE_PRIOR)
+            eligible = None
+            if settings.manoeuvre_needs_persistence:
+                last = np.stack([self.tracks[i].last_innovation for i in rows])
+                eligible = (last * innovations > 0) & (np.abs(last) >= 1.0)
+            covariances = kalman.with_manoeuvre_noise(
+                covariances,
+                residuals,
+                variances,
+                dt_s,
+                prior,
+                self.space.manoeuvre_components,
+                eligible,
+            )
+        scales = adapt_noise_scales(
+            current, innovations**2, settings.rate, settings.max_surprise, settings.max_scale
         )
-        return adapt_noise_scales(
-            current, surprise, adaptive.rate, adaptive.max_surprise, adaptive.max_scale
-        )
+        return covariances, scales, innovations
 
     def _mark_missed(self, unmatched_tracks: list[int]) -> None:
         for track_index in unmatched_tracks:
@@ -418,10 +378,14 @@ class DeepSortTracker:
     def _newborn_noise_scale(self) -> np.ndarray:
         """(4,) the process-noise scale a new track starts with (AdaptiveNoiseSettings)."""
         adaptive = self.space.adaptive_noise
-        confirmed = [t.noise_scale for t in self.tracks if t.is_confirmed]
-        if not adaptive.enabled or adaptive.newborn_scale == "default" or not confirmed:
+        if not adaptive.enabled or adaptive.newborn_scale == "default":
             return np.ones(MEASUREMENT_DIM)
-        return np.median(np.stack(confirmed), axis=0)
+        confirmed = [t.noise_scale for t in self.tracks if t.is_confirmed]
+        if not confirmed:
+            return np.ones(MEASUREMENT_DIM)
+        # The (upper) median by a sort: np.median's machinery costs more at tracker sizes.
+        ordered: np.ndarray = np.sort(np.stack(confirmed), axis=0)[len(confirmed) // 2]
+        return ordered
 
     def _without_duplicates(
         self, measurements: np.ndarray, detection_indices: list[int]

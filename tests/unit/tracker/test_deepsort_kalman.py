@@ -132,7 +132,8 @@ def manoeuvre_case(residual_x: float):
     means, covariances = started(kalman, velocity=(30.0, 0.0, 0.0, 0.0))
     means, covariances = kalman.predict_many(means, covariances, np.ones((1, 4)), 1 / 30)
     residuals = np.array([[residual_x, 0.1, 0.0, 0.0]])
-    inflated = kalman.with_manoeuvre_noise(covariances, residuals, STD[None], 1 / 30, 0.01)
+    variances = np.diagonal(covariances[0])[None, :4] + STD[None] ** 2
+    inflated = kalman.with_manoeuvre_noise(covariances, residuals, variances, 1 / 30, 0.01)
     return kalman, means, covariances, residuals, inflated
 
 
@@ -161,5 +162,11 @@ def test_an_expected_residual_leaves_the_covariance_all_but_untouched():
 
 def test_only_the_listed_components_can_manoeuvre():
     kalman, means, covariances, residuals, _ = manoeuvre_case(-50.0)
-    kept = kalman.with_manoeuvre_noise(covariances, residuals, STD[None], 1 / 30, 0.01, (1, 2, 3))
+    variances = np.diagonal(covariances[0])[None, :4] + STD[None] ** 2
+    kept = kalman.with_manoeuvre_noise(covariances, residuals, variances, 1 / 30, 0.01, (1, 2, 3))
+    np.testing.assert_allclose(kept, covariances)
+    eligible = np.array([[False, True, True, True]])
+    kept = kalman.with_manoeuvre_noise(
+        covariances, residuals, variances, 1 / 30, 0.01, (0, 1, 2, 3), eligible
+    )
     np.testing.assert_allclose(kept, covariances)
