@@ -84,7 +84,7 @@ class ImageSpaceSettings(StrictModel):
         "moves everyone)",
     )
     camera_motion_prior: bool = Field(
-        True,
+        False,
         description="search for the frame's common motion around the last frame's first (a pan "
         "faster than camera_motion_max_offset per frame is then still found), around no motion "
         "when that finds too few pairs",
@@ -101,7 +101,12 @@ class ImageSpaceSettings(StrictModel):
         description="a pair measures the shift only if its centres are this many box heights "
         "apart or less",
     )
-    adaptive_noise: AdaptiveNoiseSettings = Field(default_factory=AdaptiveNoiseSettings)
+    # Off by default in image space: on MOT17 it gains 1-5 HOTA at 2-4x the pace but costs 1.2 at
+    # the pace the filter was tuned for (docs/tracker.md, "Pace"); docs/tracker_pace.yaml turns it
+    # on.
+    adaptive_noise: AdaptiveNoiseSettings = Field(
+        default_factory=lambda: AdaptiveNoiseSettings(enabled=False)
+    )
     cascade_min_iou: float = Field(
         0.01,
         ge=0,

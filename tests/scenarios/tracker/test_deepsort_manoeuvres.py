@@ -8,6 +8,9 @@ from deepsort_builders import box, robot, run
 from fleetsight.tracker.deepsort.settings import AdaptiveNoiseSettings
 
 FIXED_NOISE = {"adaptive_noise": AdaptiveNoiseSettings(enabled=False)}
+# Image space runs with fixed noise by default (docs/tracker.md, "Pace"); docs/tracker_pace.yaml
+# turns the adaptive noise on, as here.
+ADAPTIVE_NOISE = {"adaptive_noise": AdaptiveNoiseSettings()}
 
 
 def confirmed_ids(results) -> set[int]:
@@ -49,8 +52,8 @@ def robot_path(speed_mps: float, manoeuvre: str, fps: float, frames: int = 60):
 def test_a_box_that_reverses_or_turns_between_frames_keeps_its_id(image_tracker, manoeuvre):
     # 5 px per frame on a 40 x 100 px box: 150 px/s, a brisk walk seen from close by.
     frames = [[box(cx, cy)] for cx, cy in box_path(5.0, manoeuvre)]
-    assert confirmed_ids(run(image_tracker(), frames)) == {1}
-    assert len(confirmed_ids(run(image_tracker(image=FIXED_NOISE), frames))) > 1
+    assert confirmed_ids(run(image_tracker(image=ADAPTIVE_NOISE), frames)) == {1}
+    assert len(confirmed_ids(run(image_tracker(), frames))) > 1
 
 
 @pytest.mark.parametrize("manoeuvre", ["reverse", "turn"])
@@ -65,7 +68,7 @@ def test_a_robot_reversing_at_2_mps_needs_the_adaptive_noise(world_tracker):
 
 
 def test_the_noise_scale_grows_through_a_manoeuvre_and_shrinks_back(image_tracker):
-    tracker = image_tracker()
+    tracker = image_tracker(image=ADAPTIVE_NOISE)
     scales = []
     for frame in box_path(5.0, "reverse", frames=140):
         run(tracker, [[box(*frame)]], start=len(scales))
