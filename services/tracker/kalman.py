@@ -132,8 +132,9 @@ class ConstantVelocityKalman:
     ) -> np.ndarray:
         """Predicted covariances (K, 8, 8) plus the white-acceleration noise of a manoeuvre in
         this step, weighted by how likely one is given the residuals (K, 4) and their predicted
-        variances S (K, 4) (the innovation covariance's diagonal): per component, the acceleration that explains the residual, q^2 dt^3 / 3 =
-        r^2 - S (its maximum-likelihood value), is added with weight p, the posterior of
+        variances S (K, 4) (the innovation covariance's diagonal): per component, the
+        acceleration that explains the residual, q^2 dt^3 / 3 = r^2 - S (its maximum-likelihood
+        value), is added with weight p, the posterior of
         "manoeuvre" (residual ~ N(0, r^2)) against "constant velocity" (N(0, S)) under the prior
         probability ``prior`` of a manoeuvre per step. A residual the filter expected leaves the
         covariance all but untouched (u = r^2 / S = 4: p = 0.02 at prior 0.01); a jump far

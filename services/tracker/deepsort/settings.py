@@ -27,9 +27,7 @@ class AdaptiveNoiseSettings(StrictModel):
     max_surprise: float = Field(
         10.0, ge=1, description="u is capped at this (one wild measurement grows m a bounded step)"
     )
-    max_scale: float = Field(
-        1e4, ge=1, description="largest scale m of the acceleration variance"
-    )
+    max_scale: float = Field(1e4, ge=1, description="largest scale m of the acceleration variance")
     newborn_scale: Literal["default", "scene"] = Field(
         "scene",
         description="the scale a new track starts with: default 1, or scene: the median of the "

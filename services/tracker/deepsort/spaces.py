@@ -83,7 +83,7 @@ class ImageSpace:
         self.adaptive_noise = settings.adaptive_noise
         # The centre moves; a box's size and shape jump with occlusion and the detector, not with
         # motion.
-        self.manoeuvre_components = (0, 1)
+        self.manoeuvre_components: tuple[int, ...] = (0, 1)
         self.proximity_threshold = settings.max_iou_distance
         self.cascade_max_proximity = (
             1.0 - settings.cascade_min_iou if settings.cascade_min_iou else None
@@ -184,7 +184,8 @@ class WorldSpace:
         self.settings = settings
         self.kalman = ConstantVelocityKalman(angular=(2,))
         self.adaptive_noise = settings.adaptive_noise
-        self.manoeuvre_components = (0, 1, 2)  # x, y and the heading (a turn); not the height
+        # x, y and the heading (a turn); not the height.
+        self.manoeuvre_components: tuple[int, ...] = (0, 1, 2)
         self.proximity_threshold = 1.0
         self.cascade_max_proximity: float | None = None
 

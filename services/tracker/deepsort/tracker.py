@@ -47,7 +47,6 @@ from .settings import DeepSortSettings
 from .spaces import StateSpace, make_space, observation_stds
 from .track import Life, TrackRecord
 
-
 # However often a track has surprised its filter, a constant velocity stays as likely as not.
 _MAX_MANOEUVRE_PRIOR = 0.5
 

@@ -11,7 +11,9 @@ took nothing. The reported box's lag is the IoU with the gt box of the filtered 
 IoU of the detection it was corrected by.
 
 This is the measuring stick of issue 13 (docs/tracker.md, "Pace"); it reads the ground truth, so
-it lives with the benchmark, never in the tracker.
+it lives with the benchmark, never in the tracker. Run it as
+``python -m fleetsight.tracker.evaluation.diagnostics --data DIR [--split train-half]
+[--speedup K] [--gap N] [--config FILE] [--json OUT]``.
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.stats import chi2
+
+from fleetsight.common.settings import read_config_file
 
 from ..deepsort.frame_costs import FrameCostModel, FrameCosts
 from ..deepsort.observation import Observation, observations_from_boxes
@@ -47,9 +51,7 @@ class PairLog:
     gated_out: int = 0
     cascade_blocked: int = 0
     iou_admits_gated: int = 0
-    outcome: dict[str, int] = field(
-        default_factory=lambda: {"true": 0, "wrong": 0, "none": 0}
-    )
+    outcome: dict[str, int] = field(default_factory=lambda: {"true": 0, "wrong": 0, "none": 0})
     gated_outcome: dict[str, int] = field(
         default_factory=lambda: {"true": 0, "wrong": 0, "none": 0}
     )
@@ -166,9 +168,9 @@ def diagnose_sequence(
                 log.filtered_iou.append(float(box_iou(filtered, truth)[0, 0]))
                 log.detection_iou.append(float(box_iou(boxes[j][None], truth)[0, 0]))
         for track in tracker.tracks:
-            j = taken_index(track, boxes) if track.time_since_update == 0 else None
-            if j is not None and det_ids[j] >= 0:
-                identity[track.track_id] = int(det_ids[j])
+            took = taken_index(track, boxes) if track.time_since_update == 0 else None
+            if took is not None and det_ids[took] >= 0:
+                identity[track.track_id] = int(det_ids[took])
 
 
 def _log_pair(
@@ -244,8 +246,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path)
     arguments = parser.parse_args(argv)
     settings = DeepSortBenchmarkSettings()
-    if arguments.config is not None:
-        settings = DeepSortBenchmarkSettings(**json.loads(arguments.config.read_text()))
+    if arguments.config is not None:  # the --config file of `eval tracking` (YAML or JSON)
+        settings = DeepSortBenchmarkSettings(**read_config_file(arguments.config))
     result = diagnose(
         arguments.data, arguments.det, arguments.split, arguments.speedup, arguments.gap, settings
     )
