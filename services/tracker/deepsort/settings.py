@@ -143,9 +143,13 @@ class WorldSpaceSettings(StrictModel):
         1.0, gt=0, description="std of a new track's yaw rate, rad/s"
     )
     # Poses are precise (2 cm): a jump of many stds is a manoeuvre at once, no second frame needed
-    # (a robot reversing at 2 m/s is out of the gate by then).
+    # (a robot reversing at 2 m/s is out of the gate by then). Off by default: on the fast arena
+    # scenario it gains at 3 fps but costs at 30 fps over 1000 frames (docs/tracker.md, "Pace");
+    # docs/tracker_pace.yaml turns it on.
     adaptive_noise: AdaptiveNoiseSettings = Field(
-        default_factory=lambda: AdaptiveNoiseSettings(manoeuvre_needs_persistence=False)
+        default_factory=lambda: AdaptiveNoiseSettings(
+            enabled=False, manoeuvre_needs_persistence=False
+        )
     )
     proximity_gate_m: float = Field(
         0.15,

@@ -18,8 +18,8 @@ Per frame:
    track dies at once, a confirmed one after max_age; 6. a tentative track for every unmatched
    detection, except (world space) one sitting on a track matched this frame.
 
-With adaptive noise (settings.AdaptiveNoiseSettings; on by default in world space, off in image
-space) step 1 scales each track's process noise by its own factor, grown by surprising
+With adaptive noise (settings.AdaptiveNoiseSettings; off by default, on in
+docs/tracker_pace.yaml) step 1 scales each track's process noise by its own factor, grown by surprising
 measurements and shrunk back by calm ones, and step 4 first adds the noise of a likely manoeuvre
 (kalman.with_manoeuvre_noise), so the velocity follows a reversal at once (issue 13).
 

@@ -7,10 +7,10 @@ from deepsort_builders import box, robot, run
 
 from fleetsight.tracker.deepsort.settings import AdaptiveNoiseSettings
 
-FIXED_NOISE = {"adaptive_noise": AdaptiveNoiseSettings(enabled=False)}
-# Image space runs with fixed noise by default (docs/tracker.md, "Pace"); docs/tracker_pace.yaml
+# Both spaces run with fixed noise by default (docs/tracker.md, "Pace"); docs/tracker_pace.yaml
 # turns the adaptive noise on, as here.
 ADAPTIVE_NOISE = {"adaptive_noise": AdaptiveNoiseSettings()}
+ADAPTIVE_FLOOR_NOISE = {"adaptive_noise": AdaptiveNoiseSettings(manoeuvre_needs_persistence=False)}
 
 
 def confirmed_ids(results) -> set[int]:
@@ -59,12 +59,12 @@ def test_a_box_that_reverses_or_turns_between_frames_keeps_its_id(image_tracker,
 @pytest.mark.parametrize("manoeuvre", ["reverse", "turn"])
 def test_a_robot_that_reverses_or_turns_at_speed_keeps_its_id(world_tracker, manoeuvre):
     frames = [[robot(x, y, yaw)] for x, y, yaw in robot_path(2.0, manoeuvre, fps=30.0)]
-    assert confirmed_ids(run(world_tracker(), frames)) == {1}
+    assert confirmed_ids(run(world_tracker(world=ADAPTIVE_FLOOR_NOISE), frames)) == {1}
 
 
 def test_a_robot_reversing_at_2_mps_needs_the_adaptive_noise(world_tracker):
     frames = [[robot(x, y, yaw)] for x, y, yaw in robot_path(2.0, "reverse", fps=30.0)]
-    assert len(confirmed_ids(run(world_tracker(world=FIXED_NOISE), frames))) > 1
+    assert len(confirmed_ids(run(world_tracker(), frames))) > 1
 
 
 def test_the_noise_scale_grows_through_a_manoeuvre_and_shrinks_back(image_tracker):
