@@ -22,6 +22,26 @@ MEASUREMENT_DIM = 4
 STATE_DIM = 2 * MEASUREMENT_DIM
 
 
+def adapt_noise_scales(
+    scales: np.ndarray,
+    surprise: np.ndarray,
+    rate: float,
+    max_surprise: float,
+    max_scale: float,
+) -> np.ndarray:
+    """New process-noise scales (K, 4) from scales (K, 4) and normalised squared residuals
+    surprise u = r^2 / S (K, 4), S the predicted innovation variance: each scale becomes
+    m * (1 + rate * (min(u, max_surprise) - 1)), kept in [1, max_scale]. The planar position
+    components 0 and 1 share their mean u (one motion, and half the noise of either estimate),
+    taken before the cap."""
+    u = surprise.copy()
+    u[:, 0] = u[:, 1] = 0.5 * (surprise[:, 0] + surprise[:, 1])
+    # np.minimum / np.maximum rather than np.clip: plain ufunc calls, cheaper at tracker sizes.
+    step = 1.0 + rate * (np.minimum(u, max_surprise) - 1.0)
+    adapted: np.ndarray = np.minimum(np.maximum(scales * step, 1.0), max_scale)
+    return adapted
+
+
 def wrap_angles(values: np.ndarray) -> np.ndarray:
     """Angles (any shape, radians) wrapped to [-pi, pi)."""
     return (values + np.pi) % (2.0 * np.pi) - np.pi
@@ -99,6 +119,49 @@ class ConstantVelocityKalman:
         new_covariances = covariances - gain @ np.swapaxes(cross, 1, 2)  # K S K^T = K (P H^T)^T
         # Keep it symmetric: round-off accumulates over thousands of frames otherwise.
         return new_means, 0.5 * (new_covariances + np.swapaxes(new_covariances, 1, 2))
+
+    def with_manoeuvre_noise(
+        self,
+        covariances: np.ndarray,
+        residuals: np.ndarray,
+        innovation_variances: np.ndarray,
+        dt_s: float,
+        prior: float | np.ndarray,
+        components: tuple[int, ...] = (0, 1, 2, 3),
+        eligible: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Predicted covariances (K, 8, 8) plus the white-acceleration noise of a manoeuvre in
+        this step, weighted by how likely one is given the residuals (K, 4) and their predicted
+        variances S (K, 4) (the innovation covariance's diagonal): per component, the
+        acceleration that explains the residual, q^2 dt^3 / 3 = r^2 - S (its maximum-likelihood
+        value), is added with weight p, the posterior of
+        "manoeuvre" (residual ~ N(0, r^2)) against "constant velocity" (N(0, S)) under the prior
+        probability ``prior`` of a manoeuvre per step. A residual the filter expected leaves the
+        covariance all but untouched (u = r^2 / S = 4: p = 0.02 at prior 0.01); a jump far
+        outside it (u = 25: p = 1) is believed, and the update takes it into the velocity at once.
+        prior: one for all, or one per track (K,). Only the listed measurement components can
+        manoeuvre, and where eligible (K, 4) is given only the components it marks.
+        """
+        innovation = innovation_variances
+        u = residuals**2 / innovation
+        surprising = u > 1.0
+        surprising[:, [i for i in range(MEASUREMENT_DIM) if i not in components]] = False
+        if eligible is not None:
+            surprising &= eligible
+        if not surprising.any():
+            return covariances
+        safe = np.where(surprising, u, 1.0)
+        # log of N(r; 0, r^2) / N(r; 0, S) = (u - 1) / 2 - log(u) / 2; clipped before exp.
+        log_ratio = np.minimum(0.5 * (safe - 1.0) - 0.5 * np.log(safe), 50.0)
+        prior_odds = np.reshape(np.asarray(prior) / (1.0 - np.asarray(prior)), (-1, 1))
+        odds = prior_odds * np.exp(log_ratio)
+        weight = np.where(surprising, odds / (1.0 + odds), 0.0)
+        excess = weight * (residuals**2 - innovation)
+        _, templates = self._motion_matrices(dt_s)
+        noise = ((3.0 * np.maximum(excess, 0.0) / dt_s**3) @ templates).reshape(
+            -1, STATE_DIM, STATE_DIM
+        )
+        return covariances + noise
 
     def gating_distances(
         self, projected: np.ndarray, innovation: np.ndarray, measurements: np.ndarray

@@ -11,6 +11,51 @@ from fleetsight.common.settings import StrictModel
 NAME: Final = "deepsort"
 
 
+class AdaptiveNoiseSettings(StrictModel):
+    """Innovation-based process noise per track (docs/tracker.md, "Pace"): each component's
+    white-acceleration variance is the space's default times a scale m >= 1 of the track's own.
+    After every update m is multiplied by 1 + rate * (u - 1), u the component's normalised squared
+    residual r^2 / S (the two planar position components share their mean): a filter whose noise is
+    right sees u average 1 and m stays put, a surprising measurement (u >> 1) grows m, and calm
+    motion (u < 1) shrinks it back towards 1. The default scale keeps the motion model tuned at
+    MOT17's pace; only tracks that keep surprising it loosen."""
+
+    enabled: bool = Field(True, description="False: every track keeps the default noise")
+    rate: float = Field(
+        0.3, gt=0, le=1, description="how much of one update's surprise u - 1 goes into m"
+    )
+    max_surprise: float = Field(
+        10.0, ge=1, description="u is capped at this (one wild measurement grows m a bounded step)"
+    )
+    max_scale: float = Field(1e4, ge=1, description="largest scale m of the acceleration variance")
+    newborn_scale: Literal["default", "scene"] = Field(
+        "scene",
+        description="the scale a new track starts with: default 1, or scene: the median of the "
+        "confirmed tracks' scales (a fast scene, a panning camera, is fast for newcomers too)",
+    )
+    manoeuvre_prior: float = Field(
+        0.01,
+        ge=0,
+        lt=1,
+        description="prior probability per step of a manoeuvre (a jump the motion model cannot "
+        "explain): a matched measurement's residual then adds, weighted by the posterior of a "
+        "manoeuvre, the acceleration noise that explains it before the update, so the velocity "
+        "follows a reversal at once (kalman.with_manoeuvre_noise); 0 turns it off",
+    )
+    manoeuvre_needs_persistence: bool = Field(
+        True,
+        description="a component can manoeuvre only where the last update's residual pointed the "
+        "same way by a std or more (a turn or a reversal pushes the residuals the same way frame "
+        "after frame; a box that jumps once with an occlusion or the detector's noise does not)",
+    )
+    manoeuvre_prior_follows_scale: bool = Field(
+        True,
+        description="the prior is manoeuvre_prior times the track's planar noise scale (at most "
+        "0.5): a track whose motion keeps surprising its filter is likelier to manoeuvre, a calm "
+        "one keeps a prior too small to be moved by the detector's noise",
+    )
+
+
 class ImageSpaceSettings(StrictModel):
     """Noise of image boxes (cx, cy, aspect, height), relative to the box height."""
 
@@ -36,6 +81,12 @@ class ImageSpaceSettings(StrictModel):
         "between the tracks matched last frame and their nearest detections (a moving camera "
         "moves everyone)",
     )
+    camera_motion_prior: bool = Field(
+        False,
+        description="search for the frame's common motion around the last frame's first (a pan "
+        "faster than camera_motion_max_offset per frame is then still found), around no motion "
+        "when that finds too few pairs",
+    )
     camera_motion_min_matches: int = Field(
         3,
         ge=1,
@@ -47,6 +98,12 @@ class ImageSpaceSettings(StrictModel):
         gt=0,
         description="a pair measures the shift only if its centres are this many box heights "
         "apart or less",
+    )
+    # Off by default in image space: on MOT17 it gains 1-5 HOTA at 2-4x the pace but costs 1.2 at
+    # the pace the filter was tuned for (docs/tracker.md, "Pace"); docs/tracker_pace.yaml turns it
+    # on.
+    adaptive_noise: AdaptiveNoiseSettings = Field(
+        default_factory=lambda: AdaptiveNoiseSettings(enabled=False)
     )
     cascade_min_iou: float = Field(
         0.01,
@@ -84,6 +141,15 @@ class WorldSpaceSettings(StrictModel):
     )
     initial_yaw_rate_std: float = Field(
         1.0, gt=0, description="std of a new track's yaw rate, rad/s"
+    )
+    # Poses are precise (2 cm): a jump of many stds is a manoeuvre at once, no second frame needed
+    # (a robot reversing at 2 m/s is out of the gate by then). Off by default: on the fast arena
+    # scenario it gains at 3 fps but costs at 30 fps over 1000 frames (docs/tracker.md, "Pace");
+    # docs/tracker_pace.yaml turns it on.
+    adaptive_noise: AdaptiveNoiseSettings = Field(
+        default_factory=lambda: AdaptiveNoiseSettings(
+            enabled=False, manoeuvre_needs_persistence=False
+        )
     )
     proximity_gate_m: float = Field(
         0.15,

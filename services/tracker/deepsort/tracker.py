@@ -18,6 +18,11 @@ Per frame:
    track dies at once, a confirmed one after max_age; 6. a tentative track for every unmatched
    detection, except (world space) one sitting on a track matched this frame.
 
+With adaptive noise (settings.AdaptiveNoiseSettings; off by default, on in
+docs/tracker_pace.yaml) step 1 scales each track's process noise by its own factor, grown by
+surprising measurements and shrunk back by calm ones, and step 4 first adds the noise of a likely
+manoeuvre (kalman.with_manoeuvre_noise), so the velocity follows a reversal at once (issue 13).
+
 In world space two poses closer than duplicate_distance_m are one robot seen twice: before step
 1 the lower-scored one is dropped (counted as note `duplicate_suppressed`).
 
@@ -37,7 +42,7 @@ import numpy as np
 
 from fleetsight.proto.messages import Track
 
-from ..kalman import MEASUREMENT_DIM, STATE_DIM
+from ..kalman import MEASUREMENT_DIM, STATE_DIM, adapt_noise_scales
 from .bookkeeping import FrameClock, FrameRejected, InputCounters, TrackIdAllocator
 from .frame_costs import FrameCostModel, FrameCosts
 from .gallery import AppearanceGallery
@@ -47,6 +52,9 @@ from .settings import DeepSortSettings
 from .spaces import StateSpace, make_space, observation_stds
 from .track import Life, TrackRecord
 
+# However often a track has surprised its filter, a constant velocity stays as likely as not.
+_MAX_MANOEUVRE_PRIOR = 0.5
+
 
 @dataclass
 class TrackerState:
@@ -55,6 +63,9 @@ class TrackerState:
     tracks: list[TrackRecord] = field(default_factory=list)
     ids: TrackIdAllocator = field(default_factory=TrackIdAllocator)
     clock: FrameClock = field(default_factory=FrameClock)
+    # The last frame's common image motion (2,) px, where one was measured: the next search starts
+    # there. Not saved: after a restart the search starts from no motion.
+    camera_shift: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -127,7 +138,7 @@ class DeepSortTracker:
             costs, unmatched_tracks, unmatched_detections
         )
         matches = cascade_matches + tentative_matches + proximity_matches + reclassified
-        self._update_matched(matches, observations, measurements, means, covariances)
+        self._update_matched(matches, observations, measurements, means, covariances, dt_s)
         self._mark_missed(unmatched_tracks)
         self._start_tracks(observations, measurements, unmatched_detections)
         self._remove_deleted()
@@ -165,8 +176,11 @@ class DeepSortTracker:
             return np.zeros((0, STATE_DIM)), np.zeros((0, STATE_DIM, STATE_DIM))
         means = np.stack([t.mean for t in self.tracks])
         covariances = np.stack([t.covariance for t in self.tracks])
+        acceleration_std = self.space.acceleration_std(means)
+        if self.space.adaptive_noise.enabled:
+            acceleration_std *= np.sqrt(np.stack([t.noise_scale for t in self.tracks]))
         means, covariances = self.space.kalman.predict_many(
-            means, covariances, self.space.acceleration_std(means), dt_s
+            means, covariances, acceleration_std, dt_s
         )
         for track, mean, covariance in zip(self.tracks, means, covariances, strict=True):
             # Views of the stacked arrays: _follow_the_camera shifts them in place.
@@ -181,7 +195,12 @@ class DeepSortTracker:
         fresh = [
             i for i, t in enumerate(self.tracks) if t.is_confirmed and t.time_since_update == 1
         ]
-        shift = self.space.camera_shift(means[fresh], measurements) if fresh else None
+        shift = (
+            self.space.camera_shift(means[fresh], measurements, self.state.camera_shift)
+            if fresh
+            else None
+        )
+        self.state.camera_shift = shift
         if shift is not None:
             # In place: each track's mean is a row of this array since _predict.
             means[:, :2] += shift
@@ -249,28 +268,77 @@ class DeepSortTracker:
         measurements: np.ndarray,
         means: np.ndarray,
         covariances: np.ndarray,
+        dt_s: float,
     ) -> None:
         """Kalman update of the matched tracks from their predictions means (T, 8), covariances
-        (T, 8, 8)."""
+        (T, 8, 8), dt_s after the last frame; with adaptive noise, a surprising measurement first
+        adds the process noise of a manoeuvre that explains it (``_adapt``)."""
         if not matches:
             return
         rows, columns = [i for i, _ in matches], [j for _, j in matches]
         matched = [observations[j] for j in columns]
+        stds = observation_stds(self.space, matched, measurements[columns])
+        means, covariances = means[rows], covariances[rows]
+        adaptive = self.space.adaptive_noise.enabled
+        if adaptive:
+            covariances, scales, innovations = self._adapt(
+                rows, means, covariances, measurements[columns], stds, dt_s
+            )
         means, covariances = self.space.kalman.update_many(
-            means[rows],
-            covariances[rows],
-            measurements[columns],
-            observation_stds(self.space, matched, measurements[columns]),
+            means, covariances, measurements[columns], stds
         )
-        for track_index, observation, mean, covariance in zip(
-            rows, matched, means, covariances, strict=True
-        ):
+        for k, (track_index, observation) in enumerate(zip(rows, matched, strict=True)):
             track = self.tracks[track_index]
-            track.mean, track.covariance = mean, covariance
+            track.mean, track.covariance = means[k], covariances[k]
+            if adaptive:
+                track.noise_scale, track.last_innovation = scales[k], innovations[k]
             track.gallery.add(observation.embedding)
             track.last_box_xyxy = observation.box_xyxy
             track.vote_class(observation.class_id, observation.class_name, observation.score)
             track.mark_hit(self.settings.n_init)
+
+    def _adapt(
+        self,
+        rows: list[int],
+        means: np.ndarray,
+        covariances: np.ndarray,
+        measurements: np.ndarray,
+        stds: np.ndarray,
+        dt_s: float,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The adaptive noise of the matched tracks (rows), from their predictions (K, 8),
+        (K, 8, 8) and measurements (K, 4) with stds (K, 4): the covariances with the noise of a
+        likely manoeuvre added (kalman.with_manoeuvre_noise), the new noise scales (K, 4)
+        (kalman.adapt_noise_scales) and the residuals in stds (K, 4)."""
+        settings = self.space.adaptive_noise
+        kalman = self.space.kalman
+        residuals = kalman.residuals(measurements, means[:, :MEASUREMENT_DIM])
+        variances = np.diagonal(covariances, axis1=1, axis2=2)[:, :MEASUREMENT_DIM] + stds**2
+        innovations = residuals / np.sqrt(variances)
+        current = np.stack([self.tracks[i].noise_scale for i in rows])
+        if settings.manoeuvre_prior > 0 and dt_s > 0:
+            # A track that has surprised its filter before (noise scale > 1) is likelier to
+            # manoeuvre again: its prior grows with its planar scale.
+            prior: float | np.ndarray = settings.manoeuvre_prior
+            if settings.manoeuvre_prior_follows_scale:
+                prior = np.minimum(prior * current[:, 0], _MAX_MANOEUVRE_PRIOR)
+            eligible = None
+            if settings.manoeuvre_needs_persistence:
+                last = np.stack([self.tracks[i].last_innovation for i in rows])
+                eligible = (last * innovations > 0) & (np.abs(last) >= 1.0)
+            covariances = kalman.with_manoeuvre_noise(
+                covariances,
+                residuals,
+                variances,
+                dt_s,
+                prior,
+                self.space.manoeuvre_components,
+                eligible,
+            )
+        scales = adapt_noise_scales(
+            current, innovations**2, settings.rate, settings.max_surprise, settings.max_scale
+        )
+        return covariances, scales, innovations
 
     def _mark_missed(self, unmatched_tracks: list[int]) -> None:
         for track_index in unmatched_tracks:
@@ -287,6 +355,7 @@ class DeepSortTracker:
             return
         newcomers = [observations[j] for j in unmatched_detections]
         stds = observation_stds(self.space, newcomers, measurements[unmatched_detections])
+        newborn_scale = self._newborn_noise_scale()
         for observation, measurement_std in zip(newcomers, stds, strict=True):
             mean, covariance = self.space.kalman.initiate(
                 observation.measurement,
@@ -305,9 +374,22 @@ class DeepSortTracker:
                 gallery=gallery,
                 life=life,
                 last_box_xyxy=observation.box_xyxy,
+                noise_scale=newborn_scale.copy(),
             )
             track.vote_class(observation.class_id, observation.class_name, observation.score)
             self.tracks.append(track)
+
+    def _newborn_noise_scale(self) -> np.ndarray:
+        """(4,) the process-noise scale a new track starts with (AdaptiveNoiseSettings)."""
+        adaptive = self.space.adaptive_noise
+        if not adaptive.enabled or adaptive.newborn_scale == "default":
+            return np.ones(MEASUREMENT_DIM)
+        confirmed = [t.noise_scale for t in self.tracks if t.is_confirmed]
+        if not confirmed:
+            return np.ones(MEASUREMENT_DIM)
+        # The (upper) median by a sort: np.median's machinery costs more at tracker sizes.
+        ordered: np.ndarray = np.sort(np.stack(confirmed), axis=0)[len(confirmed) // 2]
+        return ordered
 
     def _without_duplicates(
         self, measurements: np.ndarray, detection_indices: list[int]
