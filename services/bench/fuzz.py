@@ -34,7 +34,7 @@ from fleetsight.detector.settings import ColourBlobSettings, DetectorSettings
 from fleetsight.gateway.app import create_app
 from fleetsight.gateway.bridge import ZenohBridge
 from fleetsight.gateway.state import LiveState
-from fleetsight.gateway.streams import StreamClient, StreamHub
+from fleetsight.gateway.streams import Published, StreamClient, StreamHub
 from fleetsight.pose.service import PoseService
 from fleetsight.pose.settings import PoseSettings
 from fleetsight.proto.messages import PoseSet, TrackSet
@@ -241,9 +241,9 @@ class _GreetingHub(StreamHub):
         super().add(client)
         common = {"camera_id": client.filter.camera or cases.CAMERA, "seq": 1, "capture_ns": 1}
         if client.kind == "tracks":
-            client.offer(TrackSet(**common, tracker="fuzz", frame_id="world"))
+            client.offer(Published(TrackSet(**common, tracker="fuzz", frame_id="world")))
         else:
-            client.offer(PoseSet(**common, solver="fuzz"))
+            client.offer(Published(PoseSet(**common, solver="fuzz")))
 
 
 def _client() -> Any:
