@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
 
-TRACKER_CHOICES = ("deepsort", "sort", "bytetrack", "ocsort", "sv-bytetrack")
+TRACKER_CHOICES = ("deepsort", "glomot", "sort", "bytetrack", "ocsort", "sv-bytetrack")
 
 
 def register(registry: CommandRegistry) -> None:
@@ -87,6 +87,53 @@ def register(registry: CommandRegistry) -> None:
         "--json", type=Path, help='write {"runs": [{tracker, objects, median_ms, p90_ms}]}'
     )
     bench.set_defaults(handler=_bench_tracker)
+    _register_train_glomot(registry)
+
+
+def _register_train_glomot(registry: CommandRegistry) -> None:
+    train = registry.noun(
+        "train", "glomot", help="train GLoMOT's SMPNet on the MOT17 training halves (torch, CPU)"
+    )
+    train.add_argument(
+        "--data",
+        type=Path,
+        default=Path("../shared/data/mot/MOT17-train"),
+        help="MOT17 training sequences; only frames <= seqLength // 2 are read",
+    )
+    train.add_argument("--out", type=Path, help="weight file (default: the shipped one)")
+    train.add_argument("--steps", type=int, default=6000, help="optimiser steps")
+    train.add_argument("--minutes", type=float, help="stop after this long (checkpointed)")
+    train.add_argument("--batch", type=int, default=16, help="graphs per step")
+    train.add_argument("--lr", type=float, default=1.5e-4, help="AdamW learning rate")
+    train.add_argument("--seed", type=int, default=0, help="seeds torch and the graph sampler")
+    train.add_argument("--threads", type=int, default=1, help="torch threads")
+    train.add_argument("--checkpoint-every", type=int, default=250, help="steps per checkpoint")
+    train.add_argument(
+        "--checkpoint-dir", type=Path, default=Path("glomot_checkpoints"), help="checkpoints here"
+    )
+    train.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
+    train.set_defaults(handler=_train_glomot)
+
+
+def _train_glomot(arguments: argparse.Namespace) -> int:
+    from .glomot.network import SHIPPED_WEIGHTS
+    from .glomot.train.loop import GlomotTrainConfig, GlomotTrainer
+
+    config = GlomotTrainConfig(
+        data=arguments.data,
+        out=arguments.out or SHIPPED_WEIGHTS,
+        steps=arguments.steps,
+        minutes=arguments.minutes,
+        batch=arguments.batch,
+        learning_rate=arguments.lr,
+        seed=arguments.seed,
+        checkpoint_every=arguments.checkpoint_every,
+        checkpoint_dir=arguments.checkpoint_dir,
+        resume=arguments.resume,
+        threads=arguments.threads,
+    )
+    print(f"wrote {GlomotTrainer(config).run()}")
+    return 0
 
 
 def _eval_tracking(arguments: argparse.Namespace) -> int:

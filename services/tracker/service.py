@@ -24,6 +24,10 @@ from .deepsort.bookkeeping import TrackIdAllocator
 from .deepsort.observation import Observation, build_observations
 from .deepsort.settings import DeepSortSettings
 from .deepsort.tracker import DeepSortTracker, TrackerState
+from .glomot import state as glomot_state
+from .glomot.network import SMPNet, load_weights
+from .glomot.settings import GlomotSettings
+from .glomot.tracker import GlomotState, GlomotTracker
 from .nearest import NearestNeighbourTracker, frame_interval_s
 from .nearest import Observation as FloorObservation
 from .settings import NearestNeighbourSettings, TrackerSettings
@@ -42,7 +46,7 @@ class TrackerService:
             PoseSet if settings.input == "poses" else DetectionSet
         )
         self._frame_id = "world" if settings.input == "poses" else "image"
-        self._streams: dict[str, _DeepSortStream | _NearestStream] = {}
+        self._streams: dict[str, _DeepSortStream | _NearestStream | _GlomotStream] = {}
         self._ids = TrackIdAllocator()
         self._next_save = time.monotonic() + settings.state_save_period_s
         self._deepsort: DeepSortSettings | None = None
@@ -51,6 +55,16 @@ class TrackerService:
                 update={"state_space": "world" if settings.input == "poses" else "image"}
             )
             self._restore(self._deepsort)
+        self._glomot: GlomotSettings | None = None
+        self._glomot_model: SMPNet | None = None
+        if isinstance(settings.algorithm, GlomotSettings):
+            self._glomot = settings.algorithm.model_copy(
+                update={"state_space": "world" if settings.input == "poses" else "image"}
+            )
+            # A weight file that does not fit the feature layout stops the service here, with
+            # the reason (GlomotWeightsError), not at its first frame.
+            self._glomot_model = load_weights(self._glomot.weights)
+            self._restore_glomot()
 
     def run(self) -> None:
         try:
@@ -77,10 +91,14 @@ class TrackerService:
             self._next_save = time.monotonic() + self.settings.state_save_period_s
             self._save()
 
-    def _stream(self, camera_id: str) -> _DeepSortStream | _NearestStream:
+    def _stream(self, camera_id: str) -> _DeepSortStream | _NearestStream | _GlomotStream:
         if camera_id not in self._streams:
             algorithm = self.settings.algorithm
-            if self._deepsort is not None:
+            if self._glomot is not None:
+                self._streams[camera_id] = _GlomotStream(
+                    self._new_glomot(GlomotState(ids=self._ids))
+                )
+            elif self._deepsort is not None:
                 state = TrackerState(ids=self._ids)
                 self._streams[camera_id] = _DeepSortStream(DeepSortTracker(self._deepsort, state))
             elif isinstance(algorithm, NearestNeighbourSettings):  # the settings' other choice
@@ -92,17 +110,20 @@ class TrackerService:
 
     # -- state file -------------------------------------------------------------------------
 
+    def _new_glomot(self, state: GlomotState) -> GlomotTracker:
+        assert self._glomot is not None and self._glomot_model is not None
+        return GlomotTracker(self._glomot, state, self._glomot_model)
+
     def _save(self) -> None:
-        if self.settings.state_file is None or self._deepsort is None:
+        if self.settings.state_file is None or (self._deepsort is None and self._glomot is None):
             return
-        document = {
-            "format": STATE_FORMAT,
-            "cameras": {
-                camera: state_to_dict(stream.tracker)
-                for camera, stream in self._streams.items()
-                if isinstance(stream, _DeepSortStream)  # all of them, with DeepSORT settings
-            },
-        }
+        cameras: dict[str, object] = {}
+        for camera, running in self._streams.items():
+            if isinstance(running, _DeepSortStream):
+                cameras[camera] = state_to_dict(running.tracker)
+            elif isinstance(running, _GlomotStream):
+                cameras[camera] = glomot_state.state_to_dict(running.tracker)
+        document = {"format": STATE_FORMAT, "cameras": cameras}
         path = Path(self.settings.state_file)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -141,6 +162,61 @@ class TrackerService:
             len(states),
             path,
         )
+
+    def _restore_glomot(self) -> None:
+        assert self._glomot is not None
+        if self.settings.state_file is None or not Path(self.settings.state_file).exists():
+            return
+        path = Path(self.settings.state_file)
+        try:
+            document = json.loads(path.read_text(encoding="utf-8"))
+            if document.get("format") != STATE_FORMAT:
+                raise TrackerStateError(
+                    f"format {document.get('format')!r} is not {STATE_FORMAT!r}"
+                )
+            states = {
+                camera: glomot_state.state_from_dict(data, self._glomot.state_space)
+                for camera, data in document["cameras"].items()
+            }
+        except (
+            OSError,
+            ValueError,
+            KeyError,
+            AttributeError,
+            glomot_state.GlomotStateError,
+        ) as error:
+            log.warning("ignoring tracker state %s: %s", path, error)
+            return
+        self._ids.next_id = max([state.ids.next_id for state in states.values()], default=1)
+        for camera, state in states.items():
+            state.ids = self._ids
+            self._streams[camera] = _GlomotStream(self._new_glomot(state))
+        log.info("restored GLoMOT tracks of %d cameras from %s", len(states), path)
+
+
+class _GlomotStream:
+    def __init__(self, tracker: GlomotTracker) -> None:
+        self.tracker = tracker
+
+    def step(self, message: PoseSet | DetectionSet, runtime: ServiceRuntime) -> list[Track]:
+        height: float | None = None
+        if isinstance(message, PoseSet):
+            observations, refused = build_observations(message.poses, Observation.from_pose)
+        else:
+            observations, refused = build_observations(
+                message.detections, Observation.from_detection
+            )
+            height = float(message.image_height)
+        result = self.tracker.step(
+            message.seq, message.capture_ns / 1e9, observations, image_height=height
+        )
+        if result.frame_rejected is not None:
+            raise MessageRejected(
+                f"frame {message.seq} of {message.camera_id}", reason=result.frame_rejected
+            )
+        for reason, count in (refused + Counter(result.observations_rejected)).items():
+            runtime.counters.record_rejected(reason, count)
+        return result.tracks
 
 
 class _DeepSortStream:

@@ -15,6 +15,7 @@ from fleetsight.common.settings import StrictModel, choice_of
 
 from .deepsort.settings import NAME as DEEPSORT
 from .deepsort.settings import DeepSortSettings
+from .glomot.settings import GlomotSettings
 
 NEAREST_NEIGHBOUR: Final = "nearest_neighbour"
 
@@ -28,12 +29,14 @@ class NearestNeighbourSettings(StrictModel):
     velocity_gain: float = Field(0.3, gt=0, le=1, description="beta: weight of the new velocity")
 
 
-# The algorithm its `type` names: the adapted DeepSORT (default) or the foundation's simple
-# nearest-neighbour tracker.
+# The algorithm its `type` names: the adapted DeepSORT (default), the foundation's simple
+# nearest-neighbour tracker, or GLoMOT (glomot/settings.py) for low keyframe rates.
 if TYPE_CHECKING:  # what the validated field holds
-    AlgorithmSettings = DeepSortSettings | NearestNeighbourSettings
+    AlgorithmSettings = DeepSortSettings | NearestNeighbourSettings | GlomotSettings
 else:  # chosen by its `type` key, deepsort when absent
-    AlgorithmSettings = choice_of(DeepSortSettings, NearestNeighbourSettings, default=DEEPSORT)
+    AlgorithmSettings = choice_of(
+        DeepSortSettings, NearestNeighbourSettings, GlomotSettings, default=DEEPSORT
+    )
 
 
 class TrackerSettings(StrictModel):
@@ -46,8 +49,8 @@ class TrackerSettings(StrictModel):
     algorithm: AlgorithmSettings = Field(default_factory=DeepSortSettings)
     state_file: str | None = Field(
         None,
-        description="DeepSORT: save the tracks here (on stop and every state_save_period_s) and "
-        "restore them at start, so IDs survive a restart",
+        description="DeepSORT and GLoMOT: save the tracks here (on stop and every "
+        "state_save_period_s) and restore them at start, so IDs survive a restart",
     )
     state_save_period_s: float = Field(5.0, gt=0)
     default_frame_interval_s: float = Field(

@@ -12,10 +12,12 @@ from fleetsight.common.errors import ConfigError
 from ..deepsort.observation import observations_from_boxes
 from ..deepsort.spaces import boxes_xyxy as boxes_xyxy_of
 from ..deepsort.tracker import DeepSortTracker
+from ..glomot.network import load_weights
+from ..glomot.tracker import GlomotTracker
 from ..peers import PEERS, make_peer
 from .settings import DeepSortBenchmarkSettings
 
-OURS = ("deepsort",)
+OURS = ("deepsort", "glomot")
 TRACKER_NAMES = OURS + tuple(PEERS)
 
 
@@ -55,11 +57,46 @@ class DeepSortBoxes:
         return boxes, np.array([t.track_id for t in reported], dtype=int)
 
 
+class GlomotBoxes:
+    """GLoMOT on image boxes, class-agnostic; reports confirmed tracks matched this frame (the
+    detection's box: GLoMOT keeps no filtered one)."""
+
+    def __init__(self, frame_rate: float, settings: DeepSortBenchmarkSettings) -> None:
+        self._tracker = GlomotTracker(settings.glomot, model=load_weights(settings.glomot.weights))
+        self._frame_rate = frame_rate
+        self._min_score = settings.min_score
+        self._image_height: float | None = None
+        self._frame = 0
+
+    def set_image_size(self, width: int, height: int) -> None:
+        """The harness tells the sequence's image size (pseudo-depth's D_pos needs the height)."""
+        self._image_height = float(height)
+
+    def update(self, boxes_xyxy: np.ndarray, scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        keep = scores >= self._min_score
+        observations, _ = observations_from_boxes(
+            boxes_xyxy[keep], np.minimum(np.maximum(scores[keep], 0.0), 1.0)
+        )
+        self._tracker.step(
+            self._frame,
+            self._frame / self._frame_rate,
+            observations,
+            image_height=self._image_height,
+            messages=False,
+        )
+        self._frame += 1
+        reported = [t for t in self._tracker.tracks if t.confirmed and t.time_since_update == 0]
+        boxes = np.array([t.box_xyxy for t in reported], dtype=float).reshape(-1, 4)
+        return boxes, np.array([t.track_id for t in reported], dtype=int)
+
+
 def make_box_tracker(
     name: str, frame_rate: float, settings: DeepSortBenchmarkSettings | None = None
 ) -> BoxTracker:
     if name == "deepsort":
         return DeepSortBoxes(frame_rate, settings or DeepSortBenchmarkSettings())
+    if name == "glomot":
+        return GlomotBoxes(frame_rate, settings or DeepSortBenchmarkSettings())
     if name in PEERS:
         return make_peer(name, frame_rate)
     raise ConfigError(f"unknown tracker {name!r}: expected one of {', '.join(TRACKER_NAMES)}")

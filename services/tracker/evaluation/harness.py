@@ -49,7 +49,12 @@ def evaluate_gap(
     selected = [apply_protocol(sequence, split, gap, speedup) for sequence in sequences]
     outputs = {}
     for sequence in selected:
-        outputs[sequence.name] = track_sequence(make_tracker(sequence.frame_rate), sequence)
+        tracker = make_tracker(sequence.frame_rate)
+        # Trackers that read the image size (GLoMOT's pseudo-depth) are told it.
+        set_image_size = getattr(tracker, "set_image_size", None)
+        if set_image_size is not None:
+            set_image_size(sequence.width, sequence.height)
+        outputs[sequence.name] = track_sequence(tracker, sequence)
         if progress is not None:
             progress(sequence.name)
     return GapResult(gap, score(selected, outputs), len(selected), sum(s.length for s in selected))

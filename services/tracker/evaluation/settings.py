@@ -9,6 +9,7 @@ from pydantic import Field
 from fleetsight.common.settings import StrictModel
 
 from ..deepsort.settings import DeepSortSettings
+from ..glomot.settings import GlomotSettings
 
 
 class DeepSortBenchmarkSettings(StrictModel):
@@ -19,3 +20,6 @@ class DeepSortBenchmarkSettings(StrictModel):
         "filtered", description="filtered: the Kalman box; detection: the matched detection's box"
     )
     tracker: DeepSortSettings = Field(default_factory=DeepSortSettings)
+    glomot: GlomotSettings = Field(
+        default_factory=GlomotSettings, description="GLoMOT's settings (--tracker glomot)"
+    )

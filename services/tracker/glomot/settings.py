@@ -1,0 +1,90 @@
+"""Configuration of GLoMOT; docs/tracker.md ("GLoMOT") explains every default."""
+
+from __future__ import annotations
+
+from typing import Final, Literal
+
+from pydantic import Field
+
+from fleetsight.common.settings import StrictModel
+
+NAME: Final = "glomot"
+
+
+class PruningSettings(StrictModel):
+    """Which source-detection edges the graph keeps (the paper's pre-pruned graph G'_t)."""
+
+    mode: Literal["distance", "knn", "both", "either"] = Field(
+        "distance",
+        description="distance: centre distance within the gate; knn: mutual k nearest "
+        "neighbours; both: both tests; either: one of them",
+    )
+    max_distance: float = Field(
+        3.0,
+        gt=0,
+        description="image: largest centre distance in source box heights (from the source's "
+        "predicted centre); world: in units of object_size_m",
+    )
+    distance_per_second: float = Field(
+        2.0,
+        ge=0,
+        description="the gate grows by this many heights per second since the source was last "
+        "seen (a lost object may have walked further)",
+    )
+    k: int = Field(5, ge=1, description="mutual kNN: each side's k nearest")
+
+
+class WorldFeatureSettings(StrictModel):
+    """World floor: poses in metres stand in for boxes."""
+
+    object_size_m: float = Field(
+        0.3,
+        gt=0,
+        description="the length that plays a box height's part (normalises floor displacements)",
+    )
+    covariance_sigmas: float = Field(
+        3.0, ge=0, description="the pruning gate widens by this many pose std (from covariance)"
+    )
+
+
+class GlomotSettings(StrictModel):
+    type: Literal["glomot"] = NAME
+    state_space: Literal["image", "world"] = Field(
+        "image", description="image: boxes in pixels; world: poses on the floor in metres"
+    )
+    weights: str | None = Field(
+        None, description="SMPNet weights (.npz with its metadata); None: the shipped file"
+    )
+    match_threshold: float = Field(
+        0.3, gt=0, lt=1, description="edges scored below this are never matched"
+    )
+    new_track_min_score: float = Field(
+        0.5, ge=0, le=1, description="an unmatched detection starts a track at this score or more"
+    )
+    n_init: int = Field(2, ge=1, description="hits before a new track is confirmed")
+    max_age_s: float = Field(
+        3.0, gt=0, description="seconds a lost track waits in the buffer pool before it leaves"
+    )
+    velocity_decay_s: float = Field(
+        2.0,
+        gt=0,
+        description="the node motion status update damps a buffered node's velocity with this "
+        "time constant (a lost object's straight line grows less sure)",
+    )
+    embedding_momentum: float = Field(
+        0.9, ge=0, lt=1, description="a track's embedding: this much old, the rest new"
+    )
+    pseudo_depth: tuple[float, float, float] = Field(
+        (0.4, 0.2, 0.4), description="weights (size, position, occlusion) of the pseudo-depth"
+    )
+    motion_update: bool = Field(
+        True, description="NM: advance buffered nodes by their velocity (off: they stand still)"
+    )
+    pruning: PruningSettings = Field(default_factory=PruningSettings)
+    world: WorldFeatureSettings = Field(default_factory=WorldFeatureSettings)
+    max_frame_interval_s: float = Field(
+        5.0, gt=0, description="longest time step taken in one go; longer gaps are clamped"
+    )
+    known_class_ids: list[int] | None = Field(
+        None, description="class ids accepted; None accepts any non-negative id"
+    )

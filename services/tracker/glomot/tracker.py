@@ -1,0 +1,317 @@
+"""GlomotTracker: one camera stream's online GNN tracking (the paper's Figure 3).
+
+Per keyframe: expire the pool's old nodes; source nodes = the tracks matched at the last keyframe
+plus the pool's virtual nodes (advanced by the node motion status update); prune the bipartite
+graph to the new detections (same class only); SMPNet scores every kept edge; the Hungarian
+assignment over the scores, keeping pairs at match_threshold or more, matches one to one. A
+matched track takes the detection (velocity from its last two observations, embedding averaged);
+an unmatched confirmed track enters the pool, an unmatched tentative one dies; an unmatched
+detection scored new_track_min_score or more starts a tentative track, confirmed after n_init
+hits. One instance serves one stream; IDs come from a TrackIdAllocator that may be shared.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from fleetsight.common.geometry import quaternion_from_yaw
+from fleetsight.proto.messages import Track, Transform, Velocity
+
+from ..deepsort.bookkeeping import FrameClock, FrameRejected, InputCounters, TrackIdAllocator
+from ..deepsort.observation import Observation
+from .buffer import GlomotTrack, NodeBufferPool, source_nodes
+from .features import DetectionNodes, edge_features, prune, pseudo_depth
+from .network import SMPNet, load_weights
+from .settings import GlomotSettings
+
+
+@dataclass
+class GlomotState:
+    """What must survive a restart for IDs to stay stable (state.py writes it)."""
+
+    active: list[GlomotTrack] = field(default_factory=list)
+    pool: list[GlomotTrack] = field(default_factory=list)
+    ids: TrackIdAllocator = field(default_factory=TrackIdAllocator)
+    clock: FrameClock = field(default_factory=FrameClock)
+    now_s: float = 0.0
+    image_height: float = 0.0
+
+
+@dataclass(frozen=True)
+class GlomotStep:
+    tracks: list[Track]
+    frame_rejected: str | None = None
+    observations_rejected: dict[str, int] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+
+
+class GlomotTracker:
+    """step(seq, time_s, observations) for streams; update(observations, dt_s) is the algorithm."""
+
+    def __init__(
+        self,
+        settings: GlomotSettings,
+        state: GlomotState | None = None,
+        model: SMPNet | None = None,
+    ) -> None:
+        self.settings = settings
+        self.model = model if model is not None else load_weights(settings.weights)
+        self.state = state if state is not None else GlomotState()
+        self.pool = NodeBufferPool(settings.max_age_s)
+        self.pool.nodes = self.state.pool
+        self.counters = InputCounters()
+        self._known = None if settings.known_class_ids is None else set(settings.known_class_ids)
+
+    @property
+    def tracks(self) -> list[GlomotTrack]:
+        """Every live track: matched at the last keyframe, then the pool's."""
+        return self.state.active + self.pool.nodes
+
+    def step(
+        self,
+        seq: int,
+        time_s: float,
+        observations: list[Observation],
+        image_height: float | None = None,
+        messages: bool = True,
+    ) -> GlomotStep:
+        """The stream entry point: frame order and classes checked, refusals counted."""
+        try:
+            dt_s, notes = self.state.clock.advance(seq, time_s, self.settings.max_frame_interval_s)
+        except FrameRejected as refusal:
+            self.counters.frames_rejected[refusal.reason] += 1
+            return GlomotStep(self._as_messages() if messages else [], refusal.reason)
+        rejected: Counter[str] = Counter()
+        admitted = []
+        for observation in observations:
+            if self._known is not None and observation.class_id not in self._known:
+                rejected["unknown_class"] += 1
+            else:
+                admitted.append(observation)
+        self.counters.frames_processed += 1
+        self.counters.observations_accepted += len(admitted)
+        self.counters.observations_rejected.update(rejected)
+        self.counters.notes.update(notes)
+        tracks = self.update(admitted, dt_s, image_height, messages)
+        return GlomotStep(tracks, None, dict(rejected), tuple(notes))
+
+    def update(
+        self,
+        observations: list[Observation],
+        dt_s: float,
+        image_height: float | None = None,
+        messages: bool = True,
+    ) -> list[Track]:
+        """One keyframe dt_s seconds after the previous one."""
+        state = self.state
+        state.now_s += dt_s
+        self.pool.expire(state.now_s)
+        detections = self._detection_nodes(observations, image_height)
+        sources = self.tracks
+        for track in sources:
+            track.age += 1
+            track.time_since_update += 1
+        matches = self._associate(sources, observations, detections)
+        matched_sources = {i for i, _ in matches}
+        for i, j in matches:
+            self._take(sources[i], observations[j], detections, j)
+        active = [sources[i] for i, _ in sorted(matches)]
+        for index, track in enumerate(sources):
+            if index in matched_sources:
+                self.pool.release(track)
+            elif track.confirmed and not self.pool.holds(track):
+                self.pool.cache(track)
+        matched_detections = {j for _, j in matches}
+        for j, observation in enumerate(observations):
+            if (
+                j not in matched_detections
+                and observation.score >= self.settings.new_track_min_score
+            ):
+                active.append(self._new_track(observation, detections, j))
+        state.active = active
+        return self._as_messages() if messages else []
+
+    def scores(
+        self, observations: list[Observation], image_height: float | None = None
+    ) -> np.ndarray:
+        """(S, D) edge scores of the live tracks against observations at the current time (0 on
+        pruned edges); for inspection and tests."""
+        detections = self._detection_nodes(observations, image_height)
+        return self._edge_scores(self.tracks, observations, detections)
+
+    # -- association ------------------------------------------------------------------------
+
+    def _associate(
+        self,
+        sources: list[GlomotTrack],
+        observations: list[Observation],
+        detections: DetectionNodes,
+    ) -> list[tuple[int, int]]:
+        if not sources or not observations:
+            return []
+        scores = self._edge_scores(sources, observations, detections)
+        return assign(scores, self.settings.match_threshold)
+
+    def _edge_scores(
+        self,
+        sources: list[GlomotTrack],
+        observations: list[Observation],
+        detections: DetectionNodes,
+    ) -> np.ndarray:
+        s = self.settings
+        if not sources or not observations:
+            return np.zeros((len(sources), len(observations)))
+        dim = None if detections.embedding is None else detections.embedding.shape[1]
+        nodes = source_nodes(sources, self.state.now_s, s.velocity_decay_s, dim)
+        mask = prune(
+            nodes,
+            detections,
+            s.pruning.mode,
+            s.pruning.max_distance,
+            s.pruning.distance_per_second,
+            s.pruning.k,
+            s.motion_update,
+            s.world.covariance_sigmas if s.state_space == "world" else 0.0,
+        )
+        classes = np.array([t.class_id for t in sources])
+        mask &= classes[:, None] == np.array([o.class_id for o in observations])[None, :]
+        x, context = edge_features(nodes, detections, s.motion_update)
+        return self.model.scores(x, context, mask, nodes.dt_s)
+
+    # -- nodes ------------------------------------------------------------------------------
+
+    def _detection_nodes(
+        self, observations: list[Observation], image_height: float | None
+    ) -> DetectionNodes:
+        boxes = np.array([self._box(o) for o in observations], dtype=float).reshape(-1, 4)
+        if self.settings.state_space == "world" or not len(boxes):
+            depth = np.zeros(len(boxes))
+        else:
+            # Without the image's height (a caller that does not know it) the lowest box bottom
+            # seen so far stands in for it.
+            bottom = float((boxes[:, 1] + boxes[:, 3] / 2).max())
+            self.state.image_height = max(self.state.image_height, bottom)
+            height = image_height if image_height else self.state.image_height
+            depth = pseudo_depth(boxes, height, self.settings.pseudo_depth)
+        has = np.array([o.embedding is not None for o in observations], dtype=bool)
+        embedding = None
+        if has.any():
+            dim = len(next(o.embedding for o in observations if o.embedding is not None))
+            embedding = np.zeros((len(observations), dim))
+            for row, o in enumerate(observations):
+                if o.embedding is not None and len(o.embedding) == dim:
+                    embedding[row] = o.embedding
+                else:
+                    has[row] = False
+        return DetectionNodes(boxes, depth, embedding, has)
+
+    def _box(self, observation: Observation) -> list[float]:
+        m = observation.measurement
+        if self.settings.state_space == "world":
+            size = self.settings.world.object_size_m
+            return [m[0], m[1], size, size]
+        return [m[0], m[1], m[2] * m[3], m[3]]
+
+    def _std(self, observation: Observation) -> float:
+        if self.settings.state_space != "world" or observation.measurement_std is None:
+            return 0.0
+        return float(np.max(observation.measurement_std[:2])) / self.settings.world.object_size_m
+
+    def _take(
+        self, track: GlomotTrack, observation: Observation, detections: DetectionNodes, j: int
+    ) -> None:
+        box = detections.box[j]
+        elapsed = self.state.now_s - track.time_s
+        if elapsed > 0:
+            track.velocity = (box[:2] - track.box[:2]) / elapsed
+            track.has_velocity = True
+        track.box, track.time_s, track.depth = (
+            box.copy(),
+            self.state.now_s,
+            float(detections.depth[j]),
+        )
+        track.box_xyxy = observation.box_xyxy
+        track.std = self._std(observation)
+        track.yaw, track.z = float(observation.measurement[2]), float(observation.measurement[3])
+        if observation.embedding is not None:
+            if track.embedding is None or len(track.embedding) != len(observation.embedding):
+                track.embedding = observation.embedding
+            else:
+                mixed = (
+                    self.settings.embedding_momentum * track.embedding
+                    + (1 - self.settings.embedding_momentum) * observation.embedding
+                )
+                track.embedding = mixed / max(float(np.linalg.norm(mixed)), 1e-12)
+        track.hits += 1
+        track.time_since_update = 0
+        if track.hits >= self.settings.n_init:
+            track.confirmed = True
+
+    def _new_track(
+        self, observation: Observation, detections: DetectionNodes, j: int
+    ) -> GlomotTrack:
+        return GlomotTrack(
+            track_id=self.state.ids(),
+            class_id=observation.class_id,
+            class_name=observation.class_name,
+            box=detections.box[j].copy(),
+            time_s=self.state.now_s,
+            depth=float(detections.depth[j]),
+            embedding=observation.embedding,
+            confirmed=self.settings.n_init <= 1,
+            std=self._std(observation),
+            box_xyxy=observation.box_xyxy,
+            yaw=float(observation.measurement[2]),
+            z=float(observation.measurement[3]),
+        )
+
+    # -- output -----------------------------------------------------------------------------
+
+    def _as_messages(self) -> list[Track]:
+        out = []
+        for track in self.tracks:
+            state = (
+                "tentative" if not track.confirmed else ("lost" if track.in_pool else "confirmed")
+            )
+            vx, vy = (float(v) for v in track.velocity)
+            fields: dict[str, object] = {
+                "velocity": Velocity(linear_mps=[vx, vy, 0.0], angular_radps=[0.0, 0.0, 0.0])
+            }
+            if self.settings.state_space == "world":
+                fields["pose"] = Transform(
+                    translation_m=[float(track.box[0]), float(track.box[1]), track.z],
+                    rotation_xyzw=quaternion_from_yaw(track.yaw),
+                )
+            else:
+                cx, cy, w, h = (float(v) for v in track.box)
+                fields["box_xyxy"] = [cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2]
+            out.append(
+                Track(
+                    track_id=track.track_id,
+                    class_id=track.class_id,
+                    class_name=track.class_name,
+                    state=state,
+                    age=track.age,
+                    hits=track.hits,
+                    time_since_update=track.time_since_update,
+                    **fields,
+                )
+            )
+        return out
+
+
+def assign(scores: np.ndarray, threshold: float) -> list[tuple[int, int]]:
+    """One-to-one matches (source, detection) maximising the summed score over pairs scored at
+    threshold or more (the Hungarian algorithm; lower pairs are never chosen)."""
+    if not scores.size:
+        return []
+    allowed = scores >= threshold
+    if not allowed.any():
+        return []
+    cost = np.where(allowed, -scores, 1e6)
+    rows, columns = linear_sum_assignment(cost)
+    return [(int(i), int(j)) for i, j in zip(rows, columns, strict=True) if allowed[i, j]]

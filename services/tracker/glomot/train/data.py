@@ -1,0 +1,196 @@
+"""Labelled graphs from MOT17's training halves, built as the tracker builds them online.
+
+Only frames <= seqLength // 2 of each sequence are read (the val halves and MOT15 are evaluation
+data). The detections are det/det_noise.txt, the same noise model the benchmark runs on, each
+matched to a ground-truth identity by IoU >= 0.5 (Hungarian; unmatched ones are false positives)
+and kept from score 0.5 (the harness's min_score). A sample is one keyframe pair at a gap n drawn
+from 1..10: the source nodes are what the tracker would hold at keyframe t0 (every detection of
+t0, with the velocity from the same identity's previous keyframe observation, and the virtual
+nodes: identities seen twice or more, last seen at an earlier keyframe within max_age_s), the
+targets the detections of t1 = t0 + n; an edge is positive where both ends are one identity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from ...deepsort.spaces import box_iou
+from ...evaluation.mot import MotSequence, read_sequences
+from ..buffer import damped_velocity
+from ..features import DetectionNodes, SourceNodes, edge_features, prune, pseudo_depth
+from ..settings import GlomotSettings
+
+MIN_SCORE = 0.5
+MATCH_IOU = 0.5
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One frame's kept detections: box (N, 4) (cx, cy, w, h) px, identity (N,) (-1 false
+    positive), depth (N,) pseudo-depth."""
+
+    box: np.ndarray
+    identity: np.ndarray
+    depth: np.ndarray
+
+
+@dataclass(frozen=True)
+class TrainingSequence:
+    name: str
+    frame_rate: float
+    frames: list[Frame]  # frames[f - 1] is frame f of the training half
+
+
+@dataclass(frozen=True)
+class Graph:
+    """One sample: x (S, D, F), context (S, D, 3), mask (S, D) bool, dt_s (S,), label (S, D),
+    gap n."""
+
+    x: np.ndarray
+    context: np.ndarray
+    mask: np.ndarray
+    dt_s: np.ndarray
+    label: np.ndarray
+    gap: int
+
+
+def load_training_halves(data: Path, settings: GlomotSettings) -> list[TrainingSequence]:
+    """Every sequence under data, cut to its training half (frames <= seqLength // 2)."""
+    return [_training_half(s, settings) for s in read_sequences(data, "det_noise")]
+
+
+def _training_half(sequence: MotSequence, settings: GlomotSettings) -> TrainingSequence:
+    half = sequence.length // 2
+    gt = sequence.gt
+    if sequence.has_class_labels:
+        gt = gt[(gt[:, 6] == 1) & (gt[:, 7] == 1)]
+    frames = []
+    for frame in range(1, half + 1):
+        rows = sequence.detections_in(frame)
+        rows = rows[rows[:, 6] >= MIN_SCORE]
+        truth = gt[gt[:, 0] == frame]
+        box = np.column_stack(
+            [rows[:, 2] + rows[:, 4] / 2, rows[:, 3] + rows[:, 5] / 2, rows[:, 4], rows[:, 5]]
+        )
+        identity = np.full(len(rows), -1, dtype=int)
+        if len(rows) and len(truth):
+            iou = box_iou(_xyxy(rows[:, 2:6]), _xyxy(truth[:, 2:6]))
+            r, c = linear_sum_assignment(-iou)
+            good = iou[r, c] >= MATCH_IOU
+            identity[r[good]] = truth[c[good], 1].astype(int)
+        depth = pseudo_depth(box, sequence.height, settings.pseudo_depth)
+        frames.append(Frame(box, identity, depth))
+    return TrainingSequence(sequence.name, sequence.frame_rate, frames)
+
+
+def _xyxy(xywh: np.ndarray) -> np.ndarray:
+    return np.hstack([xywh[:, :2], xywh[:, :2] + xywh[:, 2:]])
+
+
+def sample_graph(
+    sequence: TrainingSequence,
+    rng: np.random.Generator,
+    settings: GlomotSettings,
+    max_gap: int = 10,
+) -> Graph | None:
+    """A random keyframe pair of the sequence at a random gap; None when it has no edge."""
+    gap = int(rng.integers(1, max_gap + 1))
+    history = int(np.ceil(settings.max_age_s * sequence.frame_rate / gap)) + 1
+    count = len(sequence.frames)
+    if count <= gap * 2:
+        return None
+    t1 = int(rng.integers(gap * 2 + 1, count + 1))
+    keyframes = [t1 - gap * k for k in range(1, history + 2) if t1 - gap * k >= 1]
+    sources = _sources(sequence, keyframes, t1, settings)
+    if sources is None:
+        return None
+    nodes, identity = sources
+    target = sequence.frames[t1 - 1]
+    if not len(target.box):
+        return None
+    detections = DetectionNodes(
+        target.box, target.depth, None, np.zeros(len(target.box), dtype=bool)
+    )
+    s = settings.pruning
+    mask = prune(nodes, detections, s.mode, s.max_distance, s.distance_per_second, s.k)
+    if not mask.any():
+        return None
+    x, context = edge_features(nodes, detections)
+    label = (identity[:, None] == target.identity[None, :]) & (identity[:, None] >= 0)
+    return Graph(x, context, mask, nodes.dt_s, (label & mask).astype(np.float32), gap)
+
+
+def _sources(
+    sequence: TrainingSequence, keyframes: list[int], t1: int, settings: GlomotSettings
+) -> tuple[SourceNodes, np.ndarray] | None:
+    """The tracker's source nodes at t1 from the keyframes before it (newest first)."""
+    t0 = keyframes[0]
+    rate = sequence.frame_rate
+    last: dict[int, tuple[int, np.ndarray, float]] = {}  # identity -> (frame, box, depth)
+    previous: dict[int, tuple[int, np.ndarray]] = {}
+    for frame in keyframes:  # newest first: the first sighting is the last observation
+        observed = sequence.frames[frame - 1]
+        for row, ident in enumerate(observed.identity.tolist()):
+            if ident < 0:
+                continue
+            if ident not in last:
+                last[ident] = (frame, observed.box[row], float(observed.depth[row]))
+            elif ident not in previous:
+                previous[ident] = (frame, observed.box[row])
+    rows: list[tuple[np.ndarray, int, float, np.ndarray, bool, int]] = []
+    newest = sequence.frames[t0 - 1]
+    for row, ident in enumerate(newest.identity.tolist()):
+        if ident < 0:  # a false positive at t0: a tentative track of its own
+            rows.append((newest.box[row], t0, float(newest.depth[row]), np.zeros(2), False, -1))
+    for ident, (frame, box, depth) in last.items():
+        pooled = frame != t0
+        if pooled and (ident not in previous or (t1 - frame) / rate > settings.max_age_s):
+            continue  # seen once and lost: a tentative track, dead; or too old for the pool
+        velocity, moving = np.zeros(2), False
+        if ident in previous:
+            before, old_box = previous[ident]
+            velocity, moving = (box[:2] - old_box[:2]) * rate / (frame - before), True
+        rows.append((box, frame, depth, velocity, moving, ident))
+    if not rows:
+        return None
+    boxes, frames, depths, velocities, has_velocity, identities = zip(*rows, strict=True)
+    dt_s = (t1 - np.array(frames, dtype=float)) / rate
+    nodes = SourceNodes(
+        box=np.array(boxes, dtype=float),
+        velocity=damped_velocity(np.array(velocities), dt_s, settings.velocity_decay_s),
+        has_velocity=np.array(has_velocity, dtype=bool),
+        dt_s=dt_s,
+        depth=np.array(depths, dtype=float),
+        embedding=None,
+        has_embedding=np.zeros(len(boxes), dtype=bool),
+        std=np.zeros(len(boxes)),
+    )
+    return nodes, np.array(identities, dtype=int)
+
+
+def collate(graphs: list[Graph]) -> dict[str, np.ndarray]:
+    """Graphs padded to one batch: x (B, S, D, F), context (B, S, D, 3), mask, label (B, S, D),
+    dt_s (B, S), gap (B,); padding edges are masked out."""
+    s = max(g.x.shape[0] for g in graphs)
+    d = max(g.x.shape[1] for g in graphs)
+    b = len(graphs)
+    batch = {
+        "x": np.zeros((b, s, d, graphs[0].x.shape[2]), np.float32),
+        "context": np.zeros((b, s, d, graphs[0].context.shape[2]), np.float32),
+        "mask": np.zeros((b, s, d), np.float32),
+        "label": np.zeros((b, s, d), np.float32),
+        "dt_s": np.zeros((b, s), np.float32),
+        "gap": np.array([g.gap for g in graphs], np.float32),
+    }
+    for index, g in enumerate(graphs):
+        gs, gd = g.x.shape[:2]
+        batch["x"][index, :gs, :gd] = g.x
+        batch["context"][index, :gs, :gd] = g.context
+        batch["mask"][index, :gs, :gd] = g.mask
+        batch["label"][index, :gs, :gd] = g.label
+        batch["dt_s"][index, :gs] = g.dt_s
+    return batch

@@ -1,0 +1,169 @@
+"""`fleetsight train glomot`: AdamW on sampled frame-pair graphs, checkpoints, resume, export.
+
+Each step draws `batch` graphs (a sequence by its length, a gap in 1..10, a keyframe pair) from
+the MOT17 training halves, pads them into one batch and takes one AdamW step (lr 1.5e-4) on the
+focal + temporal-consistency loss. A checkpoint (model, optimiser, step, sampler state) is written
+every checkpoint_every steps and at the end; --resume continues from the newest. The result is
+exported to the numpy weight file with its metadata (feature layout, architecture, training
+record).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from fleetsight.common.errors import ConfigError
+
+from ..features import FEATURES
+from ..network import SHIPPED_WEIGHTS
+from ..settings import GlomotSettings
+from .data import Graph, TrainingSequence, collate, load_training_halves, sample_graph
+from .model import LAMBDA_APP, LAMBDA_DEPTH, LAMBDA_FEET, TorchSMPNet, losses
+
+DEFAULT_DATA = Path("../shared/data/mot/MOT17-train")
+
+
+@dataclass(frozen=True)
+class GlomotTrainConfig:
+    data: Path = DEFAULT_DATA
+    out: Path = SHIPPED_WEIGHTS
+    steps: int = 3000
+    minutes: float | None = None
+    batch: int = 16
+    learning_rate: float = 1.5e-4
+    seed: int = 0
+    checkpoint_every: int = 200
+    checkpoint_dir: Path = Path("glomot_checkpoints")
+    resume: bool = False
+    threads: int = 1
+    max_gap: int = 10
+    progress: bool = True
+
+
+class GlomotTrainer:
+    def __init__(self, config: GlomotTrainConfig, settings: GlomotSettings | None = None) -> None:
+        if "MOT15" in str(config.data) or "val" in config.data.name.lower():
+            raise ConfigError(f"{config.data}: GLoMOT trains on MOT17 training halves only")
+        self.config = config
+        self.settings = settings or GlomotSettings()
+        torch.set_num_threads(config.threads)
+        torch.manual_seed(config.seed)
+        self.rng = np.random.default_rng(config.seed)
+        self.sequences: list[TrainingSequence] = load_training_halves(config.data, self.settings)
+        lengths = np.array([len(s.frames) for s in self.sequences], dtype=float)
+        self.weights = lengths / lengths.sum()
+        self.model = TorchSMPNet()
+        self.optimiser = torch.optim.AdamW(self.model.parameters(), lr=config.learning_rate)
+        self.step = 0
+        self.elapsed_s = 0.0
+        self.history: list[dict[str, float]] = []
+
+    def sample_batch(self) -> dict[str, torch.Tensor]:
+        graphs: list[Graph] = []
+        while len(graphs) < self.config.batch:
+            index = int(self.rng.choice(len(self.sequences), p=self.weights))
+            graph = sample_graph(
+                self.sequences[index], self.rng, self.settings, self.config.max_gap
+            )
+            if graph is not None:
+                graphs.append(graph)
+        return {k: torch.from_numpy(v) for k, v in collate(graphs).items()}
+
+    def train_step(self) -> dict[str, float]:
+        batch = self.sample_batch()
+        logits, weights = self.model(batch["x"], batch["context"], batch["mask"], batch["dt_s"])
+        terms = losses(logits, weights, batch)
+        self.optimiser.zero_grad()
+        terms["total"].backward()
+        self.optimiser.step()
+        self.step += 1
+        return {k: float(v.detach()) for k, v in terms.items()}
+
+    def run(self) -> Path:
+        c = self.config
+        if c.resume:
+            self._resume()
+        started = time.monotonic() - self.elapsed_s
+        bar = tqdm(total=c.steps, initial=self.step, desc="train glomot", disable=not c.progress)
+        running: dict[str, float] = {}
+        while self.step < c.steps:
+            if c.minutes is not None and time.monotonic() - started > 60 * c.minutes:
+                break
+            terms = self.train_step()
+            running = {k: 0.98 * running.get(k, v) + 0.02 * v for k, v in terms.items()}
+            bar.update()
+            bar.set_postfix(loss=f"{running['total']:.4f}", cls=f"{running['cls']:.4f}")
+            if self.step % 50 == 0:
+                self.history.append(
+                    {"step": self.step, **{k: round(v, 5) for k, v in running.items()}}
+                )
+            if self.step % c.checkpoint_every == 0:
+                self.elapsed_s = time.monotonic() - started
+                self._checkpoint()
+                self.export()
+        bar.close()
+        self.elapsed_s = time.monotonic() - started
+        self._checkpoint()
+        return self.export()
+
+    def export(self) -> Path:
+        metadata: dict[str, Any] = {
+            "trained": True,
+            "data": str(self.config.data),
+            "sequences": [s.name for s in self.sequences],
+            "split": "train-half (frames <= seqLength // 2)",
+            "detections": "det_noise, score >= 0.5, identities by IoU >= 0.5 to gt",
+            "steps": self.step,
+            "batch": self.config.batch,
+            "learning_rate": self.config.learning_rate,
+            "seed": self.config.seed,
+            "max_gap": self.config.max_gap,
+            "lambdas": [LAMBDA_APP, LAMBDA_DEPTH, LAMBDA_FEET],
+            "train_seconds": round(self.elapsed_s, 1),
+            "loss_history": self.history[-40:],
+            "settings": json.loads(self.settings.model_dump_json()),
+            "features": list(FEATURES),
+        }
+        self.model.export(self.config.out, metadata)
+        return self.config.out
+
+    def _checkpoint(self) -> None:
+        directory = self.config.checkpoint_dir
+        directory.mkdir(parents=True, exist_ok=True)
+        path = directory / f"step_{self.step:07d}.pt"
+        torch.save(
+            {
+                "model": self.model.state_dict(),
+                "optimiser": self.optimiser.state_dict(),
+                "step": self.step,
+                "elapsed_s": self.elapsed_s,
+                "rng": self.rng.bit_generator.state,
+                "torch_rng": torch.get_rng_state(),
+                "history": self.history,
+            },
+            path,
+        )
+        (directory / "latest.txt").write_text(path.name, encoding="utf-8")
+
+    def _resume(self) -> None:
+        latest = self.config.checkpoint_dir / "latest.txt"
+        if not latest.is_file():
+            return
+        saved = torch.load(
+            self.config.checkpoint_dir / latest.read_text(encoding="utf-8").strip(),
+            weights_only=False,
+        )
+        self.model.load_state_dict(saved["model"])
+        self.optimiser.load_state_dict(saved["optimiser"])
+        self.step, self.elapsed_s = int(saved["step"]), float(saved["elapsed_s"])
+        self.rng.bit_generator.state = saved["rng"]
+        torch.set_rng_state(saved["torch_rng"])
+        self.history = list(saved["history"])
