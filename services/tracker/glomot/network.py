@@ -2,8 +2,8 @@
 
 The forward pass is written once against a small array interface (ArrayOps), so the numpy
 inference here and the torch training model (train/model.py) run the very same arithmetic; the
-tracker service imports only this numpy side. Shapes: edge features x (..., S, D, F), ACAM
-context (..., S, D, 3), edge mask (..., S, D) (1 kept, 0 pruned), dt (..., S) seconds.
+tracker service imports only this numpy side. The graph is held as edge lists (EdgeGraph): only
+the edges pruning kept cost anything, and a batch of graphs is one disjoint graph.
 
 1. ACAM: context -> MLP -> softmax(z / T), T = 0.5 -> (w_pos, w_app); the position group is
    scaled by 2 w_pos, the appearance group by 2 w_app (2: equal weights leave them as they are).
@@ -81,9 +81,9 @@ class ArrayOps(Protocol):
     def relu(self, x: Any) -> Any: ...
     def tanh(self, x: Any) -> Any: ...
     def exp(self, x: Any) -> Any: ...
-    def amax(self, x: Any, axis: int) -> Any: ...
-    def sum(self, x: Any, axis: int) -> Any: ...
     def log1p(self, x: Any) -> Any: ...
+    def row_max(self, x: Any) -> Any: ...
+    def scatter_sum(self, values: Any, index: Any, size: int) -> Any: ...
 
 
 class NumpyOps:
@@ -99,93 +99,103 @@ class NumpyOps:
     def exp(self, x: np.ndarray) -> np.ndarray:
         return np.exp(x)
 
-    def amax(self, x: np.ndarray, axis: int) -> np.ndarray:
-        return np.max(x, axis=axis, keepdims=True)
-
-    def sum(self, x: np.ndarray, axis: int) -> np.ndarray:
-        return np.sum(x, axis=axis, keepdims=True)
-
     def log1p(self, x: np.ndarray) -> np.ndarray:
         return np.log1p(x)
+
+    def row_max(self, x: np.ndarray) -> np.ndarray:
+        return np.max(x, axis=-1, keepdims=True)
+
+    def scatter_sum(self, values: np.ndarray, index: np.ndarray, size: int) -> np.ndarray:
+        """(size, H): the rows of values (E, H) summed by index (E,)."""
+        out = np.zeros((size, values.shape[1]), dtype=values.dtype)
+        np.add.at(out, index, values)
+        return out
+
+
+@dataclass(frozen=True)
+class EdgeGraph:
+    """The pruned bipartite graph as edge lists: E edges from source[e] (of sources) to
+    detection[e] (of detections); x (E, F) features, context (E, 3), dt_s (E, 1) the source's
+    seconds since last seen. Several graphs batch as one with offset indices."""
+
+    x: Any
+    context: Any
+    dt_s: Any
+    source: Any
+    detection: Any
+    sources: int
+    detections: int
 
 
 def acam_weights(params: dict[str, Any], context: Any, ops: ArrayOps, temperature: float) -> Any:
     """(..., 2) softmax weights (w_pos, w_app) of ACAM for contexts (..., 3)."""
     hidden = ops.relu(_linear(params, "acam1", context))
     logits = _linear(params, "acam2", hidden) / temperature
-    logits = logits - ops.amax(logits, -1)
+    logits = logits - ops.row_max(logits)
     weights = ops.exp(logits)
-    return weights / ops.sum(weights, -1)
+    return weights / (weights[..., 0:1] + weights[..., 1:2])
 
 
 def forward(
-    params: dict[str, Any],
-    x: Any,
-    context: Any,
-    mask: Any,
-    dt_s: Any,
-    ops: ArrayOps,
-    arch: Architecture,
+    params: dict[str, Any], graph: EdgeGraph, ops: ArrayOps, arch: Architecture
 ) -> tuple[Any, Any]:
-    """Edge logits (..., S, D) and ACAM weights (..., S, D, 2)."""
-    weights = acam_weights(params, context, ops, arch.temperature)
+    """Edge logits (E,) and ACAM weights (E, 2)."""
+    x = graph.x
+    weights = acam_weights(params, graph.context, ops, arch.temperature)
     app, pos = GROUPS["app"], GROUPS["pos"]
     scaled = ops.cat(
         [
-            x[..., app[0] : app[1]] * (2 * weights[..., 1:2]),
-            x[..., pos[0] : pos[1]] * (2 * weights[..., 0:1]),
-            x[..., pos[1] :],
+            x[:, app[0] : app[1]] * (2 * weights[:, 1:2]),
+            x[:, pos[0] : pos[1]] * (2 * weights[:, 0:1]),
+            x[:, pos[1] :],
         ]
     )
-    edge_mask = mask[..., None]
+    src, det = graph.source, graph.detection
+    ones = 0 * x[:, :1] + 1
+    source_count = ops.scatter_sum(ones, src, graph.sources)
+    detection_count = ops.scatter_sum(ones, det, graph.detections)
     edge_stream = ops.relu(_linear(params, "edge2", ops.relu(_linear(params, "edge1", scaled))))
-    edge = ops.relu(_linear(params, "encode_edge", scaled)) * edge_mask
-    source = ops.relu(_linear(params, "encode_source", _masked_mean(edge, edge_mask, -2, ops)))
-    detection = ops.relu(
-        _linear(params, "encode_detection", _masked_mean(edge, edge_mask, -3, ops))
+    edge = ops.relu(_linear(params, "encode_edge", scaled))
+    source = ops.relu(
+        _linear(params, "encode_source", _mean(edge, src, source_count, graph.sources, ops))
     )
-    time = dt_s[..., :, None, None] + 0 * x[..., :1]  # (..., S, D, 1): each edge's source dt
-    time = ops.cat([time, ops.log1p(time)])
+    detection = ops.relu(
+        _linear(
+            params, "encode_detection", _mean(edge, det, detection_count, graph.detections, ops)
+        )
+    )
+    time = ops.cat([graph.dt_s, ops.log1p(graph.dt_s)])
     initial = edge
     for _ in range(arch.steps):
-        source_at, detection_at = _broadcast(source, detection, edge)
+        source_at, detection_at = source[src], detection[det]
         edge = ops.relu(
             _linear(params, "update_edge", ops.cat([source_at, detection_at, edge, initial]))
         )
-        edge = edge * edge_mask
         to_source = ops.relu(_linear(params, "message_source", ops.cat([detection_at, edge])))
         to_detection = ops.relu(_linear(params, "message_detection", ops.cat([source_at, edge])))
-        gathered_source = _time_aware(params, "tam_source", to_source, time, edge_mask, -2, ops)
+        gathered_source = _time_aware(
+            params, "tam_source", to_source, time, src, graph.sources, ops
+        )
         gathered_detection = _time_aware(
-            params, "tam_detection", to_detection, time, edge_mask, -3, ops
+            params, "tam_detection", to_detection, time, det, graph.detections, ops
         )
         source = ops.relu(_linear(params, "update_source", ops.cat([source, gathered_source])))
         detection = ops.relu(
             _linear(params, "update_detection", ops.cat([detection, gathered_detection]))
         )
-    source_at, detection_at = _broadcast(source, detection, edge)
     hidden = ops.relu(
-        _linear(params, "classify1", ops.cat([edge_stream, edge, source_at, detection_at]))
+        _linear(params, "classify1", ops.cat([edge_stream, edge, source[src], detection[det]]))
     )
-    return _linear(params, "classify2", hidden)[..., 0], weights
+    return _linear(params, "classify2", hidden)[:, 0], weights
 
 
 def _linear(params: dict[str, Any], name: str, x: Any) -> Any:
     return x @ params[f"{name}.weight"].T + params[f"{name}.bias"]
 
 
-def _masked_mean(values: Any, mask: Any, axis: int, ops: ArrayOps) -> Any:
-    """Mean over kept edges along axis (-2: a source's edges, -3: a detection's), axis dropped."""
-    total = ops.sum(values * mask, axis)
-    count = ops.sum(mask, axis)
-    mean = total / (count + (count == 0))
-    return mean[..., 0, :, :] if axis == -3 else mean[..., :, 0, :]
-
-
-def _broadcast(source: Any, detection: Any, edge: Any) -> tuple[Any, Any]:
-    """Source (..., S, H) and detection (..., D, H) vectors at every edge (..., S, D, H)."""
-    zero = 0 * edge
-    return source[..., :, None, :] + zero, detection[..., None, :, :] + zero
+def _mean(values: Any, index: Any, count: Any, size: int, ops: ArrayOps) -> Any:
+    """(size, H): each node's mean over its edges (zero for a node without edges)."""
+    return ops.scatter_sum(values, index, size) / (count + (count == 0))
 
 
 def _time_aware(
@@ -193,21 +203,20 @@ def _time_aware(
     name: str,
     messages: Any,
     time: Any,
-    mask: Any,
-    axis: int,
+    index: Any,
+    size: int,
     ops: ArrayOps,
 ) -> Any:
-    """TAM: a node's attention-weighted sum of its incoming messages (..., S|D, H), each message
-    scored from itself and its edge's dt; pruned edges get no weight."""
-    score = _linear(
-        params, f"{name}2", ops.tanh(_linear(params, f"{name}1", ops.cat([messages, time])))
-    )
-    score = score * mask - 1e4 * (1 - mask)
-    score = score - ops.amax(score, axis)
-    weight = ops.exp(score) * mask
-    weight = weight / (ops.sum(weight, axis) + 1e-9)
-    gathered = ops.sum(weight * messages, axis)
-    return gathered[..., 0, :, :] if axis == -3 else gathered[..., :, 0, :]
+    """TAM: each node's attention-weighted sum of its incoming messages (E, H) -> (size, H), a
+    softmax over the node's edges of scores from each message and its edge's dt."""
+    hidden = ops.tanh(_linear(params, f"{name}1", ops.cat([messages, time])))
+    score = _linear(params, f"{name}2", hidden)
+    # One shift for all nodes leaves each node's softmax as it is; the scores are bounded (a
+    # linear map of tanh), so no node's exponentials underflow.
+    weight = ops.exp(score - ops.row_max(score.T).T)
+    total = ops.scatter_sum(weight, index, size)
+    gathered = ops.scatter_sum(weight * messages, index, size)
+    return gathered / (total + 1e-12)
 
 
 @dataclass(frozen=True)
@@ -218,34 +227,38 @@ class SMPNet:
     arch: Architecture
     metadata: dict[str, Any]
 
-    def logits(
-        self, x: np.ndarray, context: np.ndarray, mask: np.ndarray, dt_s: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Edge logits (S, D) and ACAM weights (S, D, 2)."""
-        logits, weights = forward(
-            self.params,
-            x.astype(np.float32),
-            context.astype(np.float32),
-            mask.astype(np.float32),
-            dt_s.astype(np.float32),
-            NumpyOps(),
-            self.arch,
-        )
-        return logits, weights
-
     def scores(
         self, x: np.ndarray, context: np.ndarray, mask: np.ndarray, dt_s: np.ndarray
     ) -> np.ndarray:
-        """(S, D) probabilities in [0, 1]; 0 on pruned edges."""
+        """(S, D) probabilities in [0, 1] for dense features x (S, D, F), contexts (S, D, 3), the
+        kept edges mask (S, D) and the sources' dt_s (S,); 0 on pruned edges."""
+        out = np.zeros(mask.shape)
         if not mask.any():
-            return np.zeros(mask.shape)
-        logits, _ = self.logits(x, context, mask, dt_s)
-        probability: np.ndarray = 1.0 / (1.0 + np.exp(-np.clip(logits, -30, 30)))
-        return np.where(mask, probability, 0.0)
+            return out
+        graph = dense_to_graph(x, context, mask, dt_s)
+        logits, _ = forward(self.params, graph, NumpyOps(), self.arch)
+        out[graph.source, graph.detection] = 1.0 / (1.0 + np.exp(-np.clip(logits, -30, 30)))
+        return out
 
     @property
     def size_bytes(self) -> int:
         return sum(int(p.nbytes) for p in self.params.values())
+
+
+def dense_to_graph(
+    x: np.ndarray, context: np.ndarray, mask: np.ndarray, dt_s: np.ndarray
+) -> EdgeGraph:
+    """The kept edges of dense (S, D, ...) arrays as an EdgeGraph (float32)."""
+    source, detection = np.nonzero(mask)
+    return EdgeGraph(
+        x=x[source, detection].astype(np.float32),
+        context=context[source, detection].astype(np.float32),
+        dt_s=dt_s[source].astype(np.float32)[:, None],
+        source=source,
+        detection=detection,
+        sources=mask.shape[0],
+        detections=mask.shape[1],
+    )
 
 
 def random_model(seed: int = 0, arch: Architecture | None = None) -> SMPNet:

@@ -22,6 +22,7 @@ from ...deepsort.spaces import box_iou
 from ...evaluation.mot import MotSequence, read_sequences
 from ..buffer import damped_velocity
 from ..features import DetectionNodes, SourceNodes, edge_features, prune, pseudo_depth
+from ..network import EdgeGraph, dense_to_graph
 from ..settings import GlomotSettings
 
 MIN_SCORE = 0.5
@@ -47,13 +48,10 @@ class TrainingSequence:
 
 @dataclass(frozen=True)
 class Graph:
-    """One sample: x (S, D, F), context (S, D, 3), mask (S, D) bool, dt_s (S,), label (S, D),
-    gap n."""
+    """One sample: its kept edges (network.EdgeGraph, numpy), label (E,) 1 where both ends are
+    one identity, gap n."""
 
-    x: np.ndarray
-    context: np.ndarray
-    mask: np.ndarray
-    dt_s: np.ndarray
+    edges: EdgeGraph
     label: np.ndarray
     gap: int
 
@@ -121,7 +119,8 @@ def sample_graph(
         return None
     x, context = edge_features(nodes, detections)
     label = (identity[:, None] == target.identity[None, :]) & (identity[:, None] >= 0)
-    return Graph(x, context, mask, nodes.dt_s, (label & mask).astype(np.float32), gap)
+    edges = dense_to_graph(x, context, mask, nodes.dt_s)
+    return Graph(edges, label[edges.source, edges.detection].astype(np.float32), gap)
 
 
 def _sources(
@@ -172,25 +171,23 @@ def _sources(
     return nodes, np.array(identities, dtype=int)
 
 
-def collate(graphs: list[Graph]) -> dict[str, np.ndarray]:
-    """Graphs padded to one batch: x (B, S, D, F), context (B, S, D, 3), mask, label (B, S, D),
-    dt_s (B, S), gap (B,); padding edges are masked out."""
-    s = max(g.x.shape[0] for g in graphs)
-    d = max(g.x.shape[1] for g in graphs)
-    b = len(graphs)
-    batch = {
-        "x": np.zeros((b, s, d, graphs[0].x.shape[2]), np.float32),
-        "context": np.zeros((b, s, d, graphs[0].context.shape[2]), np.float32),
-        "mask": np.zeros((b, s, d), np.float32),
-        "label": np.zeros((b, s, d), np.float32),
-        "dt_s": np.zeros((b, s), np.float32),
-        "gap": np.array([g.gap for g in graphs], np.float32),
-    }
-    for index, g in enumerate(graphs):
-        gs, gd = g.x.shape[:2]
-        batch["x"][index, :gs, :gd] = g.x
-        batch["context"][index, :gs, :gd] = g.context
-        batch["mask"][index, :gs, :gd] = g.mask
-        batch["label"][index, :gs, :gd] = g.label
-        batch["dt_s"][index, :gs] = g.dt_s
-    return batch
+def collate(graphs: list[Graph]) -> tuple[EdgeGraph, np.ndarray, np.ndarray]:
+    """Graphs as one disjoint graph (indices offset), its labels (E,) and each edge's gap (E,)."""
+    source_offsets = np.cumsum([0] + [g.edges.sources for g in graphs])
+    detection_offsets = np.cumsum([0] + [g.edges.detections for g in graphs])
+    edges = EdgeGraph(
+        x=np.concatenate([g.edges.x for g in graphs]),
+        context=np.concatenate([g.edges.context for g in graphs]),
+        dt_s=np.concatenate([g.edges.dt_s for g in graphs]),
+        source=np.concatenate(
+            [g.edges.source + o for g, o in zip(graphs, source_offsets, strict=False)]
+        ),
+        detection=np.concatenate(
+            [g.edges.detection + o for g, o in zip(graphs, detection_offsets, strict=False)]
+        ),
+        sources=int(source_offsets[-1]),
+        detections=int(detection_offsets[-1]),
+    )
+    label = np.concatenate([g.label for g in graphs])
+    gap = np.concatenate([np.full(len(g.label), g.gap, np.float32) for g in graphs])
+    return edges, label, gap

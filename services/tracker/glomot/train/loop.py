@@ -23,12 +23,19 @@ from tqdm import tqdm
 from fleetsight.common.errors import ConfigError
 
 from ..features import FEATURES
-from ..network import SHIPPED_WEIGHTS
+from ..network import SHIPPED_WEIGHTS, EdgeGraph
 from ..settings import GlomotSettings
 from .data import Graph, TrainingSequence, collate, load_training_halves, sample_graph
 from .model import LAMBDA_APP, LAMBDA_DEPTH, LAMBDA_FEET, TorchSMPNet, losses
 
 DEFAULT_DATA = Path("../shared/data/mot/MOT17-train")
+
+
+@dataclass(frozen=True)
+class Batch:
+    edges: EdgeGraph
+    label: torch.Tensor
+    gap: torch.Tensor
 
 
 @dataclass(frozen=True)
@@ -66,7 +73,8 @@ class GlomotTrainer:
         self.elapsed_s = 0.0
         self.history: list[dict[str, float]] = []
 
-    def sample_batch(self) -> dict[str, torch.Tensor]:
+    def sample_batch(self) -> Batch:
+        """`batch` graphs as one: the edges (torch), labels (E,) and gaps (E,)."""
         graphs: list[Graph] = []
         while len(graphs) < self.config.batch:
             index = int(self.rng.choice(len(self.sequences), p=self.weights))
@@ -75,12 +83,24 @@ class GlomotTrainer:
             )
             if graph is not None:
                 graphs.append(graph)
-        return {k: torch.from_numpy(v) for k, v in collate(graphs).items()}
+        edges, label, gap = collate(graphs)
+        as_torch = EdgeGraph(
+            x=torch.from_numpy(edges.x),
+            context=torch.from_numpy(edges.context),
+            dt_s=torch.from_numpy(edges.dt_s),
+            source=torch.from_numpy(edges.source),
+            detection=torch.from_numpy(edges.detection),
+            sources=edges.sources,
+            detections=edges.detections,
+        )
+        return Batch(as_torch, torch.from_numpy(label), torch.from_numpy(gap))
+
+    def batch_losses(self, batch: Batch) -> dict[str, torch.Tensor]:
+        logits, weights = self.model(batch.edges)
+        return losses(logits, weights, batch.edges, batch.label, batch.gap)
 
     def train_step(self) -> dict[str, float]:
-        batch = self.sample_batch()
-        logits, weights = self.model(batch["x"], batch["context"], batch["mask"], batch["dt_s"])
-        terms = losses(logits, weights, batch)
+        terms = self.batch_losses(self.sample_batch())
         self.optimiser.zero_grad()
         terms["total"].backward()
         self.optimiser.step()

@@ -10,7 +10,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..network import Architecture, forward, save_weights
+from ..network import Architecture, EdgeGraph, forward, save_weights
 
 FOCAL_GAMMA = 2.0
 FOCAL_ALPHA = 0.25
@@ -30,14 +30,15 @@ class TorchOps:
     def exp(self, x: torch.Tensor) -> torch.Tensor:
         return torch.exp(x)
 
-    def amax(self, x: torch.Tensor, axis: int) -> torch.Tensor:
-        return torch.amax(x, dim=axis, keepdim=True)
-
-    def sum(self, x: torch.Tensor, axis: int) -> torch.Tensor:
-        return torch.sum(x, dim=axis, keepdim=True)
-
     def log1p(self, x: torch.Tensor) -> torch.Tensor:
         return torch.log1p(x)
+
+    def row_max(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.amax(x, dim=-1, keepdim=True).detach()
+
+    def scatter_sum(self, values: torch.Tensor, index: torch.Tensor, size: int) -> torch.Tensor:
+        out = torch.zeros((size, values.shape[1]), dtype=values.dtype)
+        return out.index_add(0, index, values)
 
 
 class TorchSMPNet(nn.Module):
@@ -57,13 +58,9 @@ class TorchSMPNet(nn.Module):
             for kind in ("weight", "bias")
         }
 
-    def forward(
-        self, x: torch.Tensor, context: torch.Tensor, mask: torch.Tensor, dt_s: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Edge logits (B, S, D) and ACAM weights (B, S, D, 2)."""
-        logits, weights = forward(
-            self.parameters_by_name(), x, context, mask, dt_s, TorchOps(), self.arch
-        )
+    def forward(self, graph: EdgeGraph) -> tuple[torch.Tensor, torch.Tensor]:
+        """Edge logits (E,) and ACAM weights (E, 2)."""
+        logits, weights = forward(self.parameters_by_name(), graph, TorchOps(), self.arch)
         return logits, weights
 
     def numpy_parameters(self) -> dict[str, np.ndarray]:
@@ -74,28 +71,29 @@ class TorchSMPNet(nn.Module):
 
 
 def losses(
-    logits: torch.Tensor, weights: torch.Tensor, batch: dict[str, torch.Tensor]
+    logits: torch.Tensor,
+    weights: torch.Tensor,
+    graph: EdgeGraph,
+    label: torch.Tensor,
+    gap: torch.Tensor,
 ) -> dict[str, torch.Tensor]:
-    """Focal loss over kept edges plus the temporal-consistency terms on the true edges.
+    """Focal loss over the kept edges (E,) plus the temporal-consistency terms on the true ones.
 
     The terms of eqs. 5-7 read the features as SMPNet sees them after ACAM: the appearance
-    distance scaled by 2 w_app and the foot displacement (in source heights, per frame of gap)
-    scaled by 2 w_pos, so they regularise ACAM on true pairs; the pseudo-depth difference is an
-    input ACAM does not scale, so L_depth is reported but carries no gradient.
+    distance scaled by 2 w_app and the foot displacement (in source heights, per frame of gap
+    n) scaled by 2 w_pos, so they regularise ACAM on true pairs; the pseudo-depth difference is
+    an input ACAM does not scale, so L_depth is reported but carries no gradient.
     """
-    mask, label, x = batch["mask"], batch["label"], batch["x"]
+    x = graph.x
     probability = torch.sigmoid(logits)
     bce = nn.functional.binary_cross_entropy_with_logits(logits, label, reduction="none")
     p_true = probability * label + (1 - probability) * (1 - label)
     alpha = FOCAL_ALPHA * label + (1 - FOCAL_ALPHA) * (1 - label)
-    focal = alpha * (1 - p_true) ** FOCAL_GAMMA * bce
-    edges = mask.sum().clamp(min=1)
-    cls = (focal * mask).sum() / edges
-    positive = label * mask
-    count = positive.sum().clamp(min=1)
-    app = ((2 * weights[..., 1] * x[..., 0]) * positive).sum() / count
-    depth = (x[..., 12] * positive).sum() / count
-    foot = torch.linalg.vector_norm(x[..., 2:4], dim=-1) / batch["gap"][:, None, None]
-    feet = ((2 * weights[..., 0] * foot) * positive).sum() / count
+    cls = (alpha * (1 - p_true) ** FOCAL_GAMMA * bce).mean()
+    count = label.sum().clamp(min=1)
+    app = (2 * weights[:, 1] * x[:, 0] * label).sum() / count
+    depth = (x[:, 12] * label).sum() / count
+    foot = torch.linalg.vector_norm(x[:, 2:4], dim=-1) / gap
+    feet = (2 * weights[:, 0] * foot * label).sum() / count
     total = cls + LAMBDA_APP * app + LAMBDA_DEPTH * depth + LAMBDA_FEET * feet
     return {"total": total, "cls": cls, "app": app, "depth": depth, "feet": feet}
