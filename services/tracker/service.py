@@ -30,7 +30,7 @@ from .glomot.settings import GlomotSettings
 from .glomot.tracker import GlomotState, GlomotTracker
 from .nearest import NearestNeighbourTracker, frame_interval_s
 from .nearest import Observation as FloorObservation
-from .settings import NearestNeighbourSettings, TrackerSettings
+from .settings import AutoSettings, NearestNeighbourSettings, TrackerSettings
 from .state_io import TrackerStateError, state_from_dict, state_to_dict
 
 SERVICE = "tracker"
@@ -46,8 +46,11 @@ class TrackerService:
             PoseSet if settings.input == "poses" else DetectionSet
         )
         self._frame_id = "world" if settings.input == "poses" else "image"
-        self._streams: dict[str, _DeepSortStream | _NearestStream | _GlomotStream] = {}
+        self._streams: dict[
+            str, _DeepSortStream | _NearestStream | _GlomotStream | _AutoStream
+        ] = {}
         self._ids = TrackIdAllocator()
+        self._details: dict[str, str] = {}
         self._next_save = time.monotonic() + settings.state_save_period_s
         self._deepsort: DeepSortSettings | None = None
         if isinstance(settings.algorithm, DeepSortSettings):
@@ -57,10 +60,16 @@ class TrackerService:
             self._restore(self._deepsort)
         self._glomot: GlomotSettings | None = None
         self._glomot_model: SMPNet | None = None
+        self._auto: AutoSettings | None = None
+        space = {"state_space": "world" if settings.input == "poses" else "image"}
+        if isinstance(settings.algorithm, AutoSettings):
+            # Both ready for every camera; nothing is saved (a restart measures the rate again).
+            self._auto = settings.algorithm
+            self._deepsort = settings.algorithm.deepsort.model_copy(update=space)
+            self._glomot = settings.algorithm.glomot.model_copy(update=space)
+            self._glomot_model = load_weights(self._glomot.weights)
         if isinstance(settings.algorithm, GlomotSettings):
-            self._glomot = settings.algorithm.model_copy(
-                update={"state_space": "world" if settings.input == "poses" else "image"}
-            )
+            self._glomot = settings.algorithm.model_copy(update=space)
             # A weight file that does not fit the feature layout stops the service here, with
             # the reason (GlomotWeightsError), not at its first frame.
             self._glomot_model = load_weights(self._glomot.weights)
@@ -75,13 +84,15 @@ class TrackerService:
     def handle(self, sample: InboundSample) -> None:
         start_ns = time.time_ns()
         message: PoseSet | DetectionSet = decode_message(sample.payload, self._input_type)
-        tracks = self._stream(message.camera_id).step(message, self.runtime)
+        stream = self._stream(message.camera_id)
+        tracker = stream.name  # before the step: auto may switch after it
+        tracks = stream.step(message, self.runtime)
         out = TrackSet(
             camera_id=message.camera_id,
             seq=message.seq,
             capture_ns=message.capture_ns,
             stages=message.stages,
-            tracker=self.settings.algorithm.type,
+            tracker=tracker,
             frame_id=self._frame_id,
             tracks=tracks,
         ).with_stage(SERVICE, start_ns, time.time_ns())
@@ -91,10 +102,14 @@ class TrackerService:
             self._next_save = time.monotonic() + self.settings.state_save_period_s
             self._save()
 
-    def _stream(self, camera_id: str) -> _DeepSortStream | _NearestStream | _GlomotStream:
+    def _stream(
+        self, camera_id: str
+    ) -> _DeepSortStream | _NearestStream | _GlomotStream | _AutoStream:
         if camera_id not in self._streams:
             algorithm = self.settings.algorithm
-            if self._glomot is not None:
+            if self._auto is not None:
+                self._streams[camera_id] = _AutoStream(self, camera_id, self._auto)
+            elif self._glomot is not None:
                 self._streams[camera_id] = _GlomotStream(
                     self._new_glomot(GlomotState(ids=self._ids))
                 )
@@ -114,7 +129,21 @@ class TrackerService:
         assert self._glomot is not None and self._glomot_model is not None
         return GlomotTracker(self._glomot, state, self._glomot_model)
 
+    def new_deepsort(self) -> _DeepSortStream:
+        assert self._deepsort is not None
+        return _DeepSortStream(DeepSortTracker(self._deepsort, TrackerState(ids=self._ids)))
+
+    def new_glomot(self) -> _GlomotStream:
+        return _GlomotStream(self._new_glomot(GlomotState(ids=self._ids)))
+
+    def describe(self, camera_id: str, line: str) -> None:
+        """One line per camera in the service status's detail (auto's choice)."""
+        self._details[camera_id] = line
+        self.runtime.detail = "; ".join(f"{c}: {d}" for c, d in sorted(self._details.items()))
+
     def _save(self) -> None:
+        if self._auto is not None:
+            return
         if self.settings.state_file is None or (self._deepsort is None and self._glomot is None):
             return
         cameras: dict[str, object] = {}
@@ -194,7 +223,47 @@ class TrackerService:
         log.info("restored GLoMOT tracks of %d cameras from %s", len(states), path)
 
 
+class _AutoStream:
+    """auto: DeepSORT while the first frames measure the keyframe rate, then GLoMOT below
+    glomot_below_hz (its tracks start afresh: the two keep different states), else DeepSORT."""
+
+    def __init__(self, service: TrackerService, camera_id: str, settings: AutoSettings) -> None:
+        self.service, self.camera_id, self.settings = service, camera_id, settings
+        self.inner: _DeepSortStream | _GlomotStream = service.new_deepsort()
+        self.captures: list[int] = []
+        self.decided = False
+        service.describe(camera_id, "deepsort (measuring the keyframe rate)")
+
+    @property
+    def name(self) -> str:
+        return self.inner.name
+
+    def step(self, message: PoseSet | DetectionSet, runtime: ServiceRuntime) -> list[Track]:
+        tracks = self.inner.step(message, runtime)  # refuses bad frames before they are timed
+        if not self.decided:
+            self.captures.append(message.capture_ns)
+            if len(self.captures) >= self.settings.measure_frames:
+                self._decide()
+        return tracks
+
+    def _decide(self) -> None:
+        intervals = sorted(b - a for a, b in zip(self.captures, self.captures[1:], strict=False))
+        median_s = intervals[len(intervals) // 2] / 1e9
+        rate_hz = 1.0 / median_s if median_s > 0 else float("inf")
+        self.decided = True
+        threshold = self.settings.glomot_below_hz
+        if rate_hz < threshold:
+            self.inner = self.service.new_glomot()
+            line = f"glomot (keyframes {rate_hz:.1f} Hz < {threshold:g} Hz)"
+        else:
+            line = f"deepsort (keyframes {rate_hz:.1f} Hz >= {threshold:g} Hz)"
+        self.service.describe(self.camera_id, line)
+        log.info("camera %s: %s", self.camera_id, line)
+
+
 class _GlomotStream:
+    name = "glomot"
+
     def __init__(self, tracker: GlomotTracker) -> None:
         self.tracker = tracker
 
@@ -220,6 +289,8 @@ class _GlomotStream:
 
 
 class _DeepSortStream:
+    name = "deepsort"
+
     def __init__(self, tracker: DeepSortTracker) -> None:
         self.tracker = tracker
 
@@ -242,6 +313,8 @@ class _DeepSortStream:
 
 class _NearestStream:
     """The foundation's tracker, for poses on the floor."""
+
+    name = "nearest_neighbour"
 
     def __init__(self, tracker: NearestNeighbourTracker, default_frame_interval_s: float) -> None:
         self.tracker = tracker

@@ -29,13 +29,31 @@ class NearestNeighbourSettings(StrictModel):
     velocity_gain: float = Field(0.3, gt=0, le=1, description="beta: weight of the new velocity")
 
 
+class AutoSettings(StrictModel):
+    """Per camera: GLoMOT when the measured keyframe rate is low, DeepSORT otherwise."""
+
+    type: Literal["auto"] = "auto"
+    glomot_below_hz: float = Field(
+        10.0, gt=0, description="GLoMOT where the camera's keyframe rate is under this"
+    )
+    measure_frames: int = Field(
+        5,
+        ge=2,
+        description="frames whose capture times measure the rate (the median interval); DeepSORT "
+        "tracks them meanwhile, and a switch to GLoMOT starts its tracks afresh",
+    )
+    deepsort: DeepSortSettings = Field(default_factory=DeepSortSettings)
+    glomot: GlomotSettings = Field(default_factory=GlomotSettings)
+
+
 # The algorithm its `type` names: the adapted DeepSORT (default), the foundation's simple
-# nearest-neighbour tracker, or GLoMOT (glomot/settings.py) for low keyframe rates.
+# nearest-neighbour tracker, GLoMOT (glomot/settings.py) for low keyframe rates, or auto (one of the
+# two per camera by its measured keyframe rate).
 if TYPE_CHECKING:  # what the validated field holds
-    AlgorithmSettings = DeepSortSettings | NearestNeighbourSettings | GlomotSettings
+    AlgorithmSettings = DeepSortSettings | NearestNeighbourSettings | GlomotSettings | AutoSettings
 else:  # chosen by its `type` key, deepsort when absent
     AlgorithmSettings = choice_of(
-        DeepSortSettings, NearestNeighbourSettings, GlomotSettings, default=DEEPSORT
+        DeepSortSettings, NearestNeighbourSettings, GlomotSettings, AutoSettings, default=DEEPSORT
     )
 
 

@@ -137,9 +137,8 @@ def prune(
     if not len(sources) or not len(detections):
         return np.zeros((len(sources), len(detections)), dtype=bool)
     predicted = sources.predicted_box(motion_update)
-    distance = np.linalg.norm(
-        predicted[:, None, :2] - detections.box[None, :, :2], axis=2
-    ) / np.maximum(predicted[:, 3:4], _EPS)
+    offset = predicted[:, None, :2] - detections.box[None, :, :2]
+    distance = np.sqrt((offset * offset).sum(axis=2)) / np.maximum(predicted[:, 3:4], _EPS)
     gate = max_distance + distance_per_second * sources.dt_s + std_sigmas * sources.std
     near = distance <= gate[:, None]
     if mode == "distance":
@@ -153,49 +152,57 @@ def prune(
 
 
 def _mutual_knn(distance: np.ndarray, k: int) -> np.ndarray:
-    rows = np.argsort(distance, axis=1, kind="stable")[:, :k]
-    columns = np.argsort(distance, axis=0, kind="stable")[:k, :]
-    by_row = np.zeros_like(distance, dtype=bool)
-    by_column = np.zeros_like(distance, dtype=bool)
-    np.put_along_axis(by_row, rows, True, axis=1)
-    np.put_along_axis(by_column, columns, True, axis=0)
+    """(S, D) bool: pairs where each is among the other's k nearest (ties broken by index)."""
+    s, d = distance.shape
+    by_row = np.ones_like(distance, dtype=bool)
+    by_column = np.ones_like(distance, dtype=bool)
+    if d > k:
+        by_row[:] = False
+        rows = np.argpartition(distance, k - 1, axis=1)[:, :k]
+        np.put_along_axis(by_row, rows, True, axis=1)
+    if s > k:
+        by_column[:] = False
+        columns = np.argpartition(distance, k - 1, axis=0)[:k, :]
+        np.put_along_axis(by_column, columns, True, axis=0)
     return by_row & by_column
 
 
 def edge_features(
-    sources: SourceNodes, detections: DetectionNodes, motion_update: bool = True
+    sources: SourceNodes,
+    detections: DetectionNodes,
+    source_index: np.ndarray,
+    detection_index: np.ndarray,
+    motion_update: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Dense edge features (S, D, FEATURE_DIM) float32 and ACAM contexts (S, D, CONTEXT_DIM)."""
-    s, d = len(sources), len(detections)
-    x = np.zeros((s, d, FEATURE_DIM), dtype=np.float32)
-    context = np.zeros((s, d, CONTEXT_DIM), dtype=np.float32)
-    if not s or not d:
+    """Features (E, FEATURE_DIM) float32 and ACAM contexts (E, CONTEXT_DIM) of the E edges
+    source_index[e] -> detection_index[e]."""
+    count = len(source_index)
+    x = np.zeros((count, FEATURE_DIM), dtype=np.float32)
+    context = np.zeros((count, CONTEXT_DIM), dtype=np.float32)
+    if not count:
         return x, context
-    heights = np.maximum(sources.box[:, 3], _EPS)[:, None]
-    both = sources.has_embedding[:, None] & detections.has_embedding[None, :]
+    i, j = source_index, detection_index
+    box_i, box_j = sources.box[i], detections.box[j]
+    heights = np.maximum(box_i[:, 3], _EPS)[:, None]
+    both = sources.has_embedding[i] & detections.has_embedding[j]
     if sources.embedding is not None and detections.embedding is not None and both.any():
-        cosine = 1.0 - sources.embedding @ detections.embedding.T
-        x[..., 0] = np.where(both, cosine, 0.0)
-        x[..., 1] = both
-    foot_i, foot_j = foot_points(sources.box), foot_points(detections.box)
-    delta = (foot_j[None, :, :] - foot_i[:, None, :]) / heights[..., None]
-    x[..., 2:4] = np.clip(delta, -_CLIP, _CLIP)
-    ratios = np.log(
-        np.maximum(detections.box[None, :, 2:4], _EPS) / np.maximum(sources.box[:, None, 2:4], _EPS)
-    )
-    x[..., 4:6] = ratios
-    x[..., 6] = sources.dt_s[:, None]
-    predicted = foot_points(sources.predicted_box(motion_update))
-    residual = np.clip(
-        (foot_j[None, :, :] - predicted[:, None, :]) / heights[..., None], -_CLIP, _CLIP
-    )
-    x[..., 7:9] = residual
-    x[..., 9] = np.linalg.norm(residual, axis=2)
-    x[..., 10] = (sources.has_velocity & motion_update)[:, None]
-    depth_diff = detections.depth[None, :] - sources.depth[:, None]
-    x[..., 11] = depth_diff
-    x[..., 12] = np.abs(depth_diff)
-    context[..., 0] = np.minimum(np.linalg.norm(delta, axis=2), _CLIP) / _CLIP
-    context[..., 1] = x[..., 0]
-    context[..., 2] = x[..., 1]
+        cosine = 1.0 - np.einsum("ek,ek->e", sources.embedding[i], detections.embedding[j])
+        x[:, 0] = np.where(both, cosine, 0.0)
+        x[:, 1] = both
+    foot_j = foot_points(box_j)
+    delta = (foot_j - foot_points(box_i)) / heights
+    x[:, 2:4] = np.clip(delta, -_CLIP, _CLIP)
+    x[:, 4:6] = np.log(np.maximum(box_j[:, 2:4], _EPS) / np.maximum(box_i[:, 2:4], _EPS))
+    x[:, 6] = sources.dt_s[i]
+    predicted = foot_points(sources.predicted_box(motion_update)[i])
+    residual = np.clip((foot_j - predicted) / heights, -_CLIP, _CLIP)
+    x[:, 7:9] = residual
+    x[:, 9] = np.sqrt((residual * residual).sum(axis=1))
+    x[:, 10] = sources.has_velocity[i] & motion_update
+    depth_diff = detections.depth[j] - sources.depth[i]
+    x[:, 11] = depth_diff
+    x[:, 12] = np.abs(depth_diff)
+    context[:, 0] = np.minimum(np.sqrt((delta * delta).sum(axis=1)), _CLIP) / _CLIP
+    context[:, 1] = x[:, 0]
+    context[:, 2] = x[:, 1]
     return x, context

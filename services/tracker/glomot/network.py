@@ -23,10 +23,19 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+from scipy import sparse
 
 from fleetsight.common.errors import ConfigError
 
-from .features import CONTEXT_DIM, FEATURE_DIM, FEATURES, GROUPS
+from .features import (
+    CONTEXT_DIM,
+    FEATURE_DIM,
+    FEATURES,
+    GROUPS,
+    DetectionNodes,
+    SourceNodes,
+    edge_features,
+)
 
 FORMAT = "fleetsight.glomot-weights.v1"
 SHIPPED_WEIGHTS = Path(__file__).with_name("weights") / "glomot_mot17.npz"
@@ -87,6 +96,12 @@ class ArrayOps(Protocol):
 
 
 class NumpyOps:
+    """numpy's side; one instance per forward pass (it caches the scatter matrices of the
+    graph's two index arrays)."""
+
+    def __init__(self) -> None:
+        self._scatter: dict[tuple[int, int], Any] = {}
+
     def cat(self, parts: list[np.ndarray]) -> np.ndarray:
         return np.concatenate(parts, axis=-1)
 
@@ -107,9 +122,21 @@ class NumpyOps:
 
     def scatter_sum(self, values: np.ndarray, index: np.ndarray, size: int) -> np.ndarray:
         """(size, H): the rows of values (E, H) summed by index (E,)."""
-        out = np.zeros((size, values.shape[1]), dtype=values.dtype)
-        np.add.at(out, index, values)
-        return out
+        key = (id(index), size)
+        if key not in self._scatter:
+            # A (size, E) 0/1 matrix: one product sums every node's edges (np.add.at costs ten
+            # times more); dense while small (building a sparse one costs more there).
+            count = len(index)
+            if size * count <= 200_000:
+                self._scatter[key] = (np.arange(size)[:, None] == index[None, :]).astype(np.float32)
+            else:
+                order = np.argsort(index, kind="stable")
+                pointers = np.searchsorted(index[order], np.arange(size + 1))
+                self._scatter[key] = sparse.csr_matrix(
+                    (np.ones(count, dtype=np.float32), order, pointers), shape=(size, count)
+                )
+        summed: np.ndarray = self._scatter[key] @ values
+        return summed
 
 
 @dataclass(frozen=True)
@@ -166,13 +193,22 @@ def forward(
     )
     time = ops.cat([graph.dt_s, ops.log1p(graph.dt_s)])
     initial = edge
+    h = arch.hidden
     for _ in range(arch.steps):
-        source_at, detection_at = source[src], detection[det]
         edge = ops.relu(
-            _linear(params, "update_edge", ops.cat([source_at, detection_at, edge, initial]))
+            _linear_parts(
+                params,
+                "update_edge",
+                [(source, src), (detection, det), (edge, None), (initial, None)],
+                h,
+            )
         )
-        to_source = ops.relu(_linear(params, "message_source", ops.cat([detection_at, edge])))
-        to_detection = ops.relu(_linear(params, "message_detection", ops.cat([source_at, edge])))
+        to_source = ops.relu(
+            _linear_parts(params, "message_source", [(detection, det), (edge, None)], h)
+        )
+        to_detection = ops.relu(
+            _linear_parts(params, "message_detection", [(source, src), (edge, None)], h)
+        )
         gathered_source = _time_aware(
             params, "tam_source", to_source, time, src, graph.sources, ops
         )
@@ -184,13 +220,32 @@ def forward(
             _linear(params, "update_detection", ops.cat([detection, gathered_detection]))
         )
     hidden = ops.relu(
-        _linear(params, "classify1", ops.cat([edge_stream, edge, source[src], detection[det]]))
+        _linear_parts(
+            params,
+            "classify1",
+            [(edge_stream, None), (edge, None), (source, src), (detection, det)],
+            h,
+        )
     )
     return _linear(params, "classify2", hidden)[:, 0], weights
 
 
 def _linear(params: dict[str, Any], name: str, x: Any) -> Any:
     return x @ params[f"{name}.weight"].T + params[f"{name}.bias"]
+
+
+def _linear_parts(
+    params: dict[str, Any], name: str, parts: list[tuple[Any, Any]], width: int
+) -> Any:
+    """The linear layer on the concatenation of parts, each (rows, width) and gathered to the
+    edges by its index where one is given: node vectors are projected before they are gathered
+    (S + D rows instead of E), the same sum as concatenating first."""
+    weight = params[f"{name}.weight"]
+    total = params[f"{name}.bias"]
+    for k, (values, index) in enumerate(parts):
+        projected = values @ weight[:, k * width : (k + 1) * width].T
+        total = total + (projected if index is None else projected[index])
+    return total
 
 
 def _mean(values: Any, index: Any, count: Any, size: int, ops: ArrayOps) -> Any:
@@ -227,37 +282,33 @@ class SMPNet:
     arch: Architecture
     metadata: dict[str, Any]
 
-    def scores(
-        self, x: np.ndarray, context: np.ndarray, mask: np.ndarray, dt_s: np.ndarray
-    ) -> np.ndarray:
-        """(S, D) probabilities in [0, 1] for dense features x (S, D, F), contexts (S, D, 3), the
-        kept edges mask (S, D) and the sources' dt_s (S,); 0 on pruned edges."""
-        out = np.zeros(mask.shape)
-        if not mask.any():
-            return out
-        graph = dense_to_graph(x, context, mask, dt_s)
+    def edge_scores(self, graph: EdgeGraph) -> np.ndarray:
+        """(E,) probabilities in [0, 1] of the graph's edges."""
+        if not len(graph.source):
+            return np.zeros(0)
         logits, _ = forward(self.params, graph, NumpyOps(), self.arch)
-        out[graph.source, graph.detection] = 1.0 / (1.0 + np.exp(-np.clip(logits, -30, 30)))
-        return out
+        probability: np.ndarray = 1.0 / (1.0 + np.exp(-np.clip(logits, -30, 30)))
+        return probability
 
     @property
     def size_bytes(self) -> int:
         return sum(int(p.nbytes) for p in self.params.values())
 
 
-def dense_to_graph(
-    x: np.ndarray, context: np.ndarray, mask: np.ndarray, dt_s: np.ndarray
+def edge_graph(
+    sources: SourceNodes, detections: DetectionNodes, mask: np.ndarray, motion_update: bool = True
 ) -> EdgeGraph:
-    """The kept edges of dense (S, D, ...) arrays as an EdgeGraph (float32)."""
+    """The edges kept by mask (S, D) with their features, as an EdgeGraph (float32)."""
     source, detection = np.nonzero(mask)
+    x, context = edge_features(sources, detections, source, detection, motion_update)
     return EdgeGraph(
-        x=x[source, detection].astype(np.float32),
-        context=context[source, detection].astype(np.float32),
-        dt_s=dt_s[source].astype(np.float32)[:, None],
+        x=x,
+        context=context,
+        dt_s=sources.dt_s[source].astype(np.float32)[:, None],
         source=source,
         detection=detection,
-        sources=mask.shape[0],
-        detections=mask.shape[1],
+        sources=len(sources),
+        detections=len(detections),
     )
 
 

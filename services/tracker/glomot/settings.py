@@ -15,7 +15,7 @@ class PruningSettings(StrictModel):
     """Which source-detection edges the graph keeps (the paper's pre-pruned graph G'_t)."""
 
     mode: Literal["distance", "knn", "both", "either"] = Field(
-        "distance",
+        "both",
         description="distance: centre distance within the gate; knn: mutual k nearest "
         "neighbours; both: both tests; either: one of them",
     )

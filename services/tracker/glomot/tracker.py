@@ -24,8 +24,8 @@ from fleetsight.proto.messages import Track, Transform, Velocity
 from ..deepsort.bookkeeping import FrameClock, FrameRejected, InputCounters, TrackIdAllocator
 from ..deepsort.observation import Observation
 from .buffer import GlomotTrack, NodeBufferPool, source_nodes
-from .features import DetectionNodes, edge_features, prune, pseudo_depth
-from .network import SMPNet, load_weights
+from .features import DetectionNodes, prune, pseudo_depth
+from .network import SMPNet, edge_graph, load_weights
 from .settings import GlomotSettings
 
 
@@ -179,8 +179,10 @@ class GlomotTracker:
         )
         classes = np.array([t.class_id for t in sources])
         mask &= classes[:, None] == np.array([o.class_id for o in observations])[None, :]
-        x, context = edge_features(nodes, detections, s.motion_update)
-        return self.model.scores(x, context, mask, nodes.dt_s)
+        graph = edge_graph(nodes, detections, mask, s.motion_update)
+        scores = np.zeros(mask.shape)
+        scores[graph.source, graph.detection] = self.model.edge_scores(graph)
+        return scores
 
     # -- nodes ------------------------------------------------------------------------------
 

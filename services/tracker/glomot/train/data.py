@@ -21,8 +21,8 @@ from scipy.optimize import linear_sum_assignment
 from ...deepsort.spaces import box_iou
 from ...evaluation.mot import MotSequence, read_sequences
 from ..buffer import damped_velocity
-from ..features import DetectionNodes, SourceNodes, edge_features, prune, pseudo_depth
-from ..network import EdgeGraph, dense_to_graph
+from ..features import DetectionNodes, SourceNodes, prune, pseudo_depth
+from ..network import EdgeGraph, edge_graph
 from ..settings import GlomotSettings
 
 MIN_SCORE = 0.5
@@ -117,9 +117,8 @@ def sample_graph(
     mask = prune(nodes, detections, s.mode, s.max_distance, s.distance_per_second, s.k)
     if not mask.any():
         return None
-    x, context = edge_features(nodes, detections)
     label = (identity[:, None] == target.identity[None, :]) & (identity[:, None] >= 0)
-    edges = dense_to_graph(x, context, mask, nodes.dt_s)
+    edges = edge_graph(nodes, detections, mask)
     return Graph(edges, label[edges.source, edges.detection].astype(np.float32), gap)
 
 
