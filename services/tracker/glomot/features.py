@@ -59,15 +59,19 @@ class SourceNodes:
     embedding: np.ndarray | None
     has_embedding: np.ndarray
     std: np.ndarray
+    shift: np.ndarray | None = None  # (2,) the camera's motion this step, added to predictions
 
     def __len__(self) -> int:
         return len(self.box)
 
     def predicted_box(self, motion_update: bool = True) -> np.ndarray:
-        """(S, 4): the centre advanced by velocity x dt (the node motion status update)."""
+        """(S, 4): the centre advanced by velocity x dt (the node motion status update), and by
+        the camera's shift where one was measured."""
         box = self.box.copy()
         if motion_update:
             box[:, :2] += self.velocity * self.dt_s[:, None] * self.has_velocity[:, None]
+        if self.shift is not None:
+            box[:, :2] += self.shift
         return box
 
 
@@ -114,6 +118,25 @@ def pseudo_depth(
     d_occ = 1.0 / (1.0 + occlusion)
     depth: np.ndarray = w_size * d_size + w_pos * d_pos + w_occ * d_occ
     return depth
+
+
+def camera_shift(
+    predicted: np.ndarray, detections: np.ndarray, max_offset: float = 0.5, min_matches: int = 3
+) -> np.ndarray | None:
+    """(2,) the frame's common motion: the median offset from predicted boxes (K, 4) of the
+    sources seen at the last keyframe to their nearest detections (D, 4), pairs within max_offset
+    source heights; None with fewer than min_matches such pairs (as DeepSORT's camera_shift)."""
+    if min(len(predicted), len(detections)) < min_matches:
+        return None
+    offset = detections[None, :, :2] - predicted[:, None, :2]
+    squared = (offset * offset).sum(axis=2)
+    nearest = squared.argmin(axis=1)
+    rows = np.arange(len(predicted))
+    close = squared[rows, nearest] < (max_offset * predicted[:, 3]) ** 2
+    if np.count_nonzero(close) < min_matches:
+        return None
+    shift: np.ndarray = np.median(offset[rows[close], nearest[close]], axis=0)
+    return shift
 
 
 def foot_points(boxes: np.ndarray) -> np.ndarray:

@@ -56,12 +56,12 @@ class GlomotSettings(StrictModel):
         None, description="SMPNet weights (.npz with its metadata); None: the shipped file"
     )
     match_threshold: float = Field(
-        0.3, gt=0, lt=1, description="edges scored below this are never matched"
+        0.35, gt=0, lt=1, description="edges scored below this are never matched"
     )
     new_track_min_score: float = Field(
-        0.5, ge=0, le=1, description="an unmatched detection starts a track at this score or more"
+        0.6, ge=0, le=1, description="an unmatched detection starts a track at this score or more"
     )
-    n_init: int = Field(2, ge=1, description="hits before a new track is confirmed")
+    n_init: int = Field(1, ge=1, description="hits before a new track is confirmed")
     max_age_s: float = Field(
         3.0, gt=0, description="seconds a lost track waits in the buffer pool before it leaves"
     )
@@ -79,6 +79,11 @@ class GlomotSettings(StrictModel):
     )
     motion_update: bool = Field(
         True, description="NM: advance buffered nodes by their velocity (off: they stand still)"
+    )
+    camera_motion: bool = Field(
+        False,
+        description="image space: add the frame's common motion (the median offset from the "
+        "tracks seen at the last keyframe to their nearest detections) to every prediction",
     )
     pruning: PruningSettings = Field(default_factory=PruningSettings)
     world: WorldFeatureSettings = Field(default_factory=WorldFeatureSettings)

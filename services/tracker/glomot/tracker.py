@@ -24,7 +24,7 @@ from fleetsight.proto.messages import Track, Transform, Velocity
 from ..deepsort.bookkeeping import FrameClock, FrameRejected, InputCounters, TrackIdAllocator
 from ..deepsort.observation import Observation
 from .buffer import GlomotTrack, NodeBufferPool, source_nodes
-from .features import DetectionNodes, prune, pseudo_depth
+from .features import DetectionNodes, camera_shift, prune, pseudo_depth
 from .network import SMPNet, edge_graph, load_weights
 from .settings import GlomotSettings
 
@@ -167,6 +167,9 @@ class GlomotTracker:
             return np.zeros((len(sources), len(observations)))
         dim = None if detections.embedding is None else detections.embedding.shape[1]
         nodes = source_nodes(sources, self.state.now_s, s.velocity_decay_s, dim)
+        if s.camera_motion and s.state_space == "image":
+            fresh = np.array([t.time_since_update == 1 for t in sources], dtype=bool)
+            nodes.shift = camera_shift(nodes.predicted_box(s.motion_update)[fresh], detections.box)
         mask = prune(
             nodes,
             detections,

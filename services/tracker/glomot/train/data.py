@@ -21,7 +21,7 @@ from scipy.optimize import linear_sum_assignment
 from ...deepsort.spaces import box_iou
 from ...evaluation.mot import MotSequence, read_sequences
 from ..buffer import damped_velocity
-from ..features import DetectionNodes, SourceNodes, prune, pseudo_depth
+from ..features import DetectionNodes, SourceNodes, camera_shift, prune, pseudo_depth
 from ..network import EdgeGraph, edge_graph
 from ..settings import GlomotSettings
 
@@ -113,6 +113,9 @@ def sample_graph(
     detections = DetectionNodes(
         target.box, target.depth, None, np.zeros(len(target.box), dtype=bool)
     )
+    if settings.camera_motion:
+        fresh = nodes.dt_s == nodes.dt_s.min()  # the sources seen at t0
+        nodes.shift = camera_shift(nodes.predicted_box()[fresh], detections.box)
     s = settings.pruning
     mask = prune(nodes, detections, s.mode, s.max_distance, s.distance_per_second, s.k)
     if not mask.any():
