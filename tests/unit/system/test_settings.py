@@ -117,7 +117,8 @@ def test_a_choice_without_type_tunes_the_default(tmp_path):
     with pytest.raises(ConfigError) as refused:
         load_settings(FleetSightSettings, path)
     assert str(refused.value).splitlines()[1:] == [
-        "  tracker.algorithm.type: unknown type 'kalman'; the types are deepsort, nearest_neighbour"
+        "  tracker.algorithm.type: unknown type 'kalman'; the types are deepsort, "
+        "nearest_neighbour, glomot, auto"
     ]
 
 

@@ -78,8 +78,8 @@ def test_pruning_by_distance_follows_the_prediction_and_knn_is_mutual():
 def test_edge_features_have_the_issues_layout_and_work_without_appearance():
     sources = _sources([[100, 100, 20, 50]], velocity=[[10, 0]], dt=0.5)
     detections = _detections([[110, 110, 22, 55]])
-    x, context = edge_features(sources, detections)
-    row = dict(zip(FEATURES, x[0, 0].tolist(), strict=True))
+    x, context = edge_features(sources, detections, np.array([0]), np.array([0]))
+    row = dict(zip(FEATURES, x[0].tolist(), strict=True))
     assert row["app_present"] == 0 and row["app_cos_distance"] == 0
     # Foot points (100, 125) -> (110, 137.5): dx 10 / 50, dy 12.5 / 50.
     assert row["pos_foot_dx"] == pytest.approx(0.2) and row["pos_foot_dy"] == pytest.approx(0.25)
@@ -88,7 +88,7 @@ def test_edge_features_have_the_issues_layout_and_work_without_appearance():
     # Predicted foot (105, 125): the motion residual is (5, 12.5) / 50.
     assert row["mo_dx"] == pytest.approx(0.1) and row["mo_dy"] == pytest.approx(0.25)
     assert row["mo_has_velocity"] == 1
-    assert context.shape == (1, 1, 3)
+    assert context.shape == (1, 3)
 
 
 def test_acam_weights_sum_to_one_and_react_to_context():
@@ -229,3 +229,12 @@ def test_training_refuses_evaluation_data(tmp_path):
 
     with pytest.raises(ConfigError, match="training halves only"):
         GlomotTrainer(GlomotTrainConfig(data=tmp_path / "MOT15-train"))
+
+
+def test_the_camera_shift_is_the_median_offset_to_the_nearest_detections():
+    from fleetsight.tracker.glomot.features import camera_shift
+
+    predicted = np.array([[100, 100, 20, 100], [300, 100, 20, 100], [500, 100, 20, 100.0]])
+    detections = predicted + [[10, -5, 0, 0], [12, -5, 0, 0], [30, -5, 0, 0]]
+    np.testing.assert_allclose(camera_shift(predicted, detections), [12, -5])
+    assert camera_shift(predicted[:2], detections[:2]) is None  # too few pairs
