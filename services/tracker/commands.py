@@ -112,6 +112,9 @@ def _register_train_glomot(registry: CommandRegistry) -> None:
         "--checkpoint-dir", type=Path, default=Path("glomot_checkpoints"), help="checkpoints here"
     )
     train.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
+    train.add_argument(
+        "--config", type=Path, help="YAML/JSON of GlomotSettings the training graphs are built with"
+    )
     train.set_defaults(handler=_train_glomot)
 
 
@@ -132,7 +135,22 @@ def _train_glomot(arguments: argparse.Namespace) -> int:
         resume=arguments.resume,
         threads=arguments.threads,
     )
-    print(f"wrote {GlomotTrainer(config).run()}")
+    settings = None
+    if arguments.config is not None:
+        import pydantic
+
+        from fleetsight.common.errors import ConfigError
+        from fleetsight.common.settings import describe_validation_error, read_config_file
+
+        from .glomot.settings import GlomotSettings
+
+        try:
+            settings = GlomotSettings(**read_config_file(arguments.config))
+        except pydantic.ValidationError as error:
+            raise ConfigError(
+                describe_validation_error(error, f"config file {arguments.config}")
+            ) from error
+    print(f"wrote {GlomotTrainer(config, settings).run()}")
     return 0
 
 

@@ -40,6 +40,8 @@ class GlomotTrack:
     box_xyxy: np.ndarray | None = None
     yaw: float = 0.0
     z: float = 0.0
+    history: list[tuple[float, np.ndarray]] = field(default_factory=list, repr=False)
+    """Earlier observations (time_s, centre (2,)), oldest first: the velocity's baseline."""
 
     @property
     def in_pool(self) -> bool:

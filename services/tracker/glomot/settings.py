@@ -71,6 +71,12 @@ class GlomotSettings(StrictModel):
         description="the node motion status update damps a buffered node's velocity with this "
         "time constant (a lost object's straight line grows less sure)",
     )
+    velocity_baseline_s: float = Field(
+        0.0,
+        ge=0,
+        description="a track's velocity spans its last observation and the newest earlier one at "
+        "least this long before (the oldest kept if none is); 0: the last two observations",
+    )
     embedding_momentum: float = Field(
         0.9, ge=0, lt=1, description="a track's embedding: this much old, the rest new"
     )

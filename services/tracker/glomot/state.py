@@ -94,6 +94,7 @@ def _track_to_dict(track: GlomotTrack) -> dict[str, Any]:
         "box_xyxy": None if track.box_xyxy is None else track.box_xyxy.tolist(),
         "yaw": track.yaw,
         "z": track.z,
+        "history": [[t, centre.tolist()] for t, centre in track.history],
     }
 
 
@@ -120,6 +121,10 @@ def _track_from_dict(item: dict[str, Any]) -> GlomotTrack:
         box_xyxy=None if box_xyxy is None else _finite_array(box_xyxy, (4,), "box_xyxy"),
         yaw=_finite(float(item["yaw"]), "yaw"),
         z=_finite(float(item["z"]), "z"),
+        history=[
+            (_finite(float(t), "history time"), _finite_array(c, (2,), "history centre"))
+            for t, c in item.get("history", [])
+        ],
     )
 
 

@@ -230,9 +230,17 @@ class GlomotTracker:
         self, track: GlomotTrack, observation: Observation, detections: DetectionNodes, j: int
     ) -> None:
         box = detections.box[j]
-        elapsed = self.state.now_s - track.time_s
-        if elapsed > 0:
-            track.velocity = (box[:2] - track.box[:2]) / elapsed
+        now = self.state.now_s
+        if now > track.time_s:
+            track.history.append((track.time_s, track.box[:2].copy()))
+            baseline = self.settings.velocity_baseline_s
+            old_enough = [k for k, (t, _) in enumerate(track.history) if now - t >= baseline]
+            # The newest observation at least the baseline back (the oldest when none is); older
+            # ones are no longer needed.
+            reference = old_enough[-1] if old_enough else 0
+            del track.history[:reference]
+            ref_time, ref_centre = track.history[0]
+            track.velocity = (box[:2] - ref_centre) / (now - ref_time)
             track.has_velocity = True
         track.box, track.time_s, track.depth = (
             box.copy(),

@@ -189,3 +189,14 @@ def test_robots_on_the_floor_keep_their_ids_through_a_miss(shipped):
     assert ids[3] == ids[11] == [1, 2]
     pose = next(tr for tr in tracker.step(12, 12 / FPS, []).tracks if tr.track_id == 1).pose
     assert pose is not None and pose.translation_m[0] == pytest.approx(0.5 * 11 / FPS)
+
+
+def test_the_velocity_spans_the_baseline_not_the_last_two_jittered_boxes(shipped):
+    tracker = GlomotTracker(GlomotSettings(velocity_baseline_s=0.3), model=shipped)
+    # 100 px per second to the right, the box at 0.2 s jittered 6 px back.
+    for seq, (t, x) in enumerate([(0.0, 100.0), (0.1, 110.0), (0.2, 114.0), (0.4, 140.0)]):
+        tracker.step(seq, t, [box(x, 300)], image_height=720.0)
+    (track,) = tracker.tracks
+    # From the observation at 0.1 s (the newest at least 0.3 s back): 30 px in 0.3 s.
+    assert track.velocity[0] == pytest.approx(100.0)
+    assert [t for t, _ in track.history] == pytest.approx([0.1, 0.2])

@@ -132,7 +132,7 @@ def _sources(
     t0 = keyframes[0]
     rate = sequence.frame_rate
     last: dict[int, tuple[int, np.ndarray, float]] = {}  # identity -> (frame, box, depth)
-    previous: dict[int, tuple[int, np.ndarray]] = {}
+    earlier: dict[int, list[tuple[int, np.ndarray]]] = {}  # the sightings before, newest first
     for frame in keyframes:  # newest first: the first sighting is the last observation
         observed = sequence.frames[frame - 1]
         for row, ident in enumerate(observed.identity.tolist()):
@@ -140,8 +140,13 @@ def _sources(
                 continue
             if ident not in last:
                 last[ident] = (frame, observed.box[row], float(observed.depth[row]))
-            elif ident not in previous:
-                previous[ident] = (frame, observed.box[row])
+            else:
+                earlier.setdefault(ident, []).append((frame, observed.box[row]))
+    baseline = settings.velocity_baseline_s * rate
+    previous = {
+        ident: next(((f, b) for f, b in seen if last[ident][0] - f >= baseline), seen[-1])
+        for ident, seen in earlier.items()
+    }
     rows: list[tuple[np.ndarray, int, float, np.ndarray, bool, int]] = []
     newest = sequence.frames[t0 - 1]
     for row, ident in enumerate(newest.identity.tolist()):
