@@ -72,7 +72,7 @@ class GlomotSettings(StrictModel):
         "time constant (a lost object's straight line grows less sure)",
     )
     velocity_baseline_s: float = Field(
-        0.0,
+        0.3,
         ge=0,
         description="a track's velocity spans its last observation and the newest earlier one at "
         "least this long before (the oldest kept if none is); 0: the last two observations",

@@ -4,7 +4,7 @@ Per keyframe: expire the pool's old nodes; source nodes = the tracks matched at 
 plus the pool's virtual nodes (advanced by the node motion status update); prune the bipartite
 graph to the new detections (same class only); SMPNet scores every kept edge; the Hungarian
 assignment over the scores, keeping pairs at match_threshold or more, matches one to one. A
-matched track takes the detection (velocity from its last two observations, embedding averaged);
+matched track takes the detection (velocity over velocity_baseline_s, embedding averaged);
 an unmatched confirmed track enters the pool, an unmatched tentative one dies; an unmatched
 detection scored new_track_min_score or more starts a tentative track, confirmed after n_init
 hits. One instance serves one stream; IDs come from a TrackIdAllocator that may be shared.

@@ -48,7 +48,16 @@ def published():
             keys.data_key("cam0", "tracks"),
             lambda s: received.append(decode_message(s.payload.to_bytes(), TrackSet)),
         )
-        time.sleep(0.3)
+        # Handshake: the subscription has reached the router once a probe published comes back.
+        probe = TrackSet(
+            camera_id="cam0", seq=0, capture_ns=0, tracker="probe", frame_id="image", tracks=[]
+        )
+        deadline = time.monotonic() + 10
+        while not received and time.monotonic() < deadline:
+            service_session.put(keys.data_key("cam0", "tracks"), encode_message(probe))
+            time.sleep(0.1)
+        time.sleep(0.2)
+        received.clear()
 
         def make(algorithm: dict) -> tuple[TrackerService, ServiceRuntime]:
             runtime = ServiceRuntime(service_session, "tracker", "test")
