@@ -25,9 +25,13 @@ from .deepsort.bookkeeping import FrameClock, TrackIdAllocator
 from .deepsort.observation import Observation, build_observations
 from .deepsort.settings import DeepSortSettings
 from .deepsort.tracker import DeepSortTracker, TrackerState
+from .glomot import state as glomot_state
+from .glomot.network import SMPNet, load_weights
+from .glomot.settings import GlomotSettings
+from .glomot.tracker import GlomotState, GlomotTracker
 from .nearest import NearestNeighbourTracker, frame_interval_s
 from .nearest import Observation as FloorObservation
-from .settings import NearestNeighbourSettings, TrackerSettings
+from .settings import AutoSettings, NearestNeighbourSettings, TrackerSettings
 from .state_io import TrackerStateError, state_from_dict, state_to_dict
 
 SERVICE = "tracker"
@@ -50,10 +54,9 @@ class TrackerService:
         )
         self._frame_id = "world" if settings.input == "poses" else "image"
         # One stream per camera, bounded; a camera silent for the idle timeout is forgotten.
-        self._streams: CameraTable[_DeepSortStream | _NearestStream] = CameraTable.from_settings(
-            self.ingress.settings
-        )
+        self._streams: CameraTable[_Stream] = CameraTable.from_settings(self.ingress.settings)
         self._ids = TrackIdAllocator()
+        self._details: dict[str, str] = {}
         self._next_save = time.monotonic() + settings.state_save_period_s
         self._deepsort: DeepSortSettings | None = None
         if isinstance(settings.algorithm, DeepSortSettings):
@@ -61,6 +64,22 @@ class TrackerService:
                 update={"state_space": "world" if settings.input == "poses" else "image"}
             )
             self._restore(self._deepsort)
+        self._glomot: GlomotSettings | None = None
+        self._glomot_model: SMPNet | None = None
+        self._auto: AutoSettings | None = None
+        space = {"state_space": "world" if settings.input == "poses" else "image"}
+        if isinstance(settings.algorithm, AutoSettings):
+            # Both ready for every camera; nothing is saved (a restart measures the rate again).
+            self._auto = settings.algorithm
+            self._deepsort = settings.algorithm.deepsort.model_copy(update=space)
+            self._glomot = settings.algorithm.glomot.model_copy(update=space)
+            self._glomot_model = load_weights(self._glomot.weights)
+        if isinstance(settings.algorithm, GlomotSettings):
+            self._glomot = settings.algorithm.model_copy(update=space)
+            # A weight file that does not fit the feature layout stops the service here, with
+            # the reason (GlomotWeightsError), not at its first frame.
+            self._glomot_model = load_weights(self._glomot.weights)
+            self._restore_glomot()
 
     def run(self) -> None:
         try:
@@ -71,13 +90,15 @@ class TrackerService:
     def handle(self, sample: InboundSample) -> None:
         start_ns = time.time_ns()
         message: PoseSet | DetectionSet = self.ingress.message(sample, self._input_type)
-        tracks = self._stream(message.camera_id).step(message, self.runtime)
+        stream = self._stream(message.camera_id)
+        tracker = stream.name  # before the step: auto may switch after it
+        tracks = stream.step(message, self.runtime)
         out = TrackSet(
             camera_id=message.camera_id,
             seq=message.seq,
             capture_ns=message.capture_ns,
             stages=message.stages,
-            tracker=self.settings.algorithm.type,
+            tracker=tracker,
             frame_id=self._frame_id,
             tracks=tracks,
         ).with_stage(SERVICE, start_ns, time.time_ns())
@@ -87,35 +108,58 @@ class TrackerService:
             self._next_save = time.monotonic() + self.settings.state_save_period_s
             self._save()
 
-    def _stream(self, camera_id: str) -> _DeepSortStream | _NearestStream:
-        return self._streams.use(camera_id, self._new_stream)
+    def _stream(self, camera_id: str) -> _Stream:
+        return self._streams.use(camera_id, lambda: self._new_stream(camera_id))
 
-    def _new_stream(self) -> _DeepSortStream | _NearestStream:
-        clock = FrameClock(resync_after_frames=self.settings.clock_resync_frames)
+    def _new_stream(self, camera_id: str) -> _Stream:
         algorithm = self.settings.algorithm
+        if self._auto is not None:
+            return _AutoStream(self, camera_id, self._auto)
+        if self._glomot is not None:
+            return self.new_glomot()
         if self._deepsort is not None:
-            state = TrackerState(ids=self._ids, clock=clock)
-            return _DeepSortStream(DeepSortTracker(self._deepsort, state))
+            return self.new_deepsort()
         assert isinstance(algorithm, NearestNeighbourSettings)  # the settings' other choice
         return _NearestStream(
             NearestNeighbourTracker(algorithm, self._ids),
             self.settings.default_frame_interval_s,
-            clock,
+            self._new_clock(),
         )
+
+    def _new_clock(self) -> FrameClock:
+        return FrameClock(resync_after_frames=self.settings.clock_resync_frames)
 
     # -- state file -------------------------------------------------------------------------
 
+    def _new_glomot(self, state: GlomotState) -> GlomotTracker:
+        assert self._glomot is not None and self._glomot_model is not None
+        return GlomotTracker(self._glomot, state, self._glomot_model)
+
+    def new_deepsort(self) -> _DeepSortStream:
+        assert self._deepsort is not None
+        state = TrackerState(ids=self._ids, clock=self._new_clock())
+        return _DeepSortStream(DeepSortTracker(self._deepsort, state))
+
+    def new_glomot(self) -> _GlomotStream:
+        return _GlomotStream(self._new_glomot(GlomotState(ids=self._ids, clock=self._new_clock())))
+
+    def describe(self, camera_id: str, line: str) -> None:
+        """One line per camera in the service status's detail (auto's choice)."""
+        self._details[camera_id] = line
+        self.runtime.detail = "; ".join(f"{c}: {d}" for c, d in sorted(self._details.items()))
+
     def _save(self) -> None:
-        if self.settings.state_file is None or self._deepsort is None:
+        if self._auto is not None:
             return
-        document = {
-            "format": STATE_FORMAT,
-            "cameras": {
-                camera: state_to_dict(stream.tracker)
-                for camera, stream in self._streams.snapshot().items()
-                if isinstance(stream, _DeepSortStream)  # all of them, with DeepSORT settings
-            },
-        }
+        if self.settings.state_file is None or (self._deepsort is None and self._glomot is None):
+            return
+        cameras: dict[str, object] = {}
+        for camera, running in self._streams.snapshot().items():
+            if isinstance(running, _DeepSortStream):
+                cameras[camera] = state_to_dict(running.tracker)
+            elif isinstance(running, _GlomotStream):
+                cameras[camera] = glomot_state.state_to_dict(running.tracker)
+        document = {"format": STATE_FORMAT, "cameras": cameras}
         path = Path(self.settings.state_file)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -156,6 +200,38 @@ class TrackerService:
             path,
         )
 
+    def _restore_glomot(self) -> None:
+        assert self._glomot is not None
+        if self.settings.state_file is None or not Path(self.settings.state_file).exists():
+            return
+        path = Path(self.settings.state_file)
+        try:
+            document = json.loads(path.read_text(encoding="utf-8"))
+            if document.get("format") != STATE_FORMAT:
+                raise TrackerStateError(
+                    f"format {document.get('format')!r} is not {STATE_FORMAT!r}"
+                )
+            states = {
+                camera: glomot_state.state_from_dict(data, self._glomot.state_space)
+                for camera, data in document["cameras"].items()
+            }
+        except (
+            OSError,
+            ValueError,
+            KeyError,
+            AttributeError,
+            glomot_state.GlomotStateError,
+        ) as error:
+            log.warning("ignoring tracker state %s: %s", path, error)
+            return
+        self._ids.next_id = max([state.ids.next_id for state in states.values()], default=1)
+        for camera, state in states.items():
+            state.ids = self._ids
+            self._restore_clock(camera, state.clock)
+            self._streams.restore(camera, _GlomotStream(self._new_glomot(state)))
+        log.info("restored GLoMOT tracks of %d cameras from %s", len(states), path)
+
+
     def _restore_clock(self, camera: str, clock: FrameClock) -> None:
         """A saved stamp further ahead than the allowed skew cannot be a real capture time (a
         bad message got in before): forget it, or every frame would be refused until the
@@ -171,7 +247,75 @@ class TrackerService:
             clock.last_seq, clock.last_time_s = None, None
 
 
+
+class _AutoStream:
+    """auto: DeepSORT while the first frames measure the keyframe rate, then GLoMOT below
+    glomot_below_hz (its tracks start afresh: the two keep different states), else DeepSORT."""
+
+    def __init__(self, service: TrackerService, camera_id: str, settings: AutoSettings) -> None:
+        self.service, self.camera_id, self.settings = service, camera_id, settings
+        self.inner: _DeepSortStream | _GlomotStream = service.new_deepsort()
+        self.captures: list[int] = []
+        self.decided = False
+        service.describe(camera_id, "deepsort (measuring the keyframe rate)")
+
+    @property
+    def name(self) -> str:
+        return self.inner.name
+
+    def step(self, message: PoseSet | DetectionSet, runtime: ServiceRuntime) -> list[Track]:
+        tracks = self.inner.step(message, runtime)  # refuses bad frames before they are timed
+        if not self.decided:
+            self.captures.append(message.capture_ns)
+            if len(self.captures) >= self.settings.measure_frames:
+                self._decide()
+        return tracks
+
+    def _decide(self) -> None:
+        intervals = sorted(b - a for a, b in zip(self.captures, self.captures[1:], strict=False))
+        median_s = intervals[len(intervals) // 2] / 1e9
+        rate_hz = 1.0 / median_s if median_s > 0 else float("inf")
+        self.decided = True
+        threshold = self.settings.glomot_below_hz
+        if rate_hz < threshold:
+            self.inner = self.service.new_glomot()
+            line = f"glomot (keyframes {rate_hz:.1f} Hz < {threshold:g} Hz)"
+        else:
+            line = f"deepsort (keyframes {rate_hz:.1f} Hz >= {threshold:g} Hz)"
+        self.service.describe(self.camera_id, line)
+        log.info("camera %s: %s", self.camera_id, line)
+
+
+class _GlomotStream:
+    name = "glomot"
+
+    def __init__(self, tracker: GlomotTracker) -> None:
+        self.tracker = tracker
+
+    def step(self, message: PoseSet | DetectionSet, runtime: ServiceRuntime) -> list[Track]:
+        height: float | None = None
+        if isinstance(message, PoseSet):
+            observations, refused = build_observations(message.poses, Observation.from_pose)
+        else:
+            observations, refused = build_observations(
+                message.detections, Observation.from_detection
+            )
+            height = float(message.image_height)
+        result = self.tracker.step(
+            message.seq, message.capture_ns / 1e9, observations, image_height=height
+        )
+        if result.frame_rejected is not None:
+            raise MessageRejected(
+                f"frame {message.seq} of {message.camera_id}", reason=result.frame_rejected
+            )
+        for reason, count in (refused + Counter(result.observations_rejected)).items():
+            runtime.counters.record_rejected(reason, count)
+        return result.tracks
+
+
 class _DeepSortStream:
+    name = "deepsort"
+
     def __init__(self, tracker: DeepSortTracker) -> None:
         self.tracker = tracker
 
@@ -194,6 +338,8 @@ class _DeepSortStream:
 
 class _NearestStream:
     """The foundation's tracker, for poses on the floor."""
+
+    name = "nearest_neighbour"
 
     # Order is checked in seconds like DeepSORT's (FrameClock); this is its largest step.
     _MAX_INTERVAL_S = 10.0
@@ -224,3 +370,6 @@ class _NearestStream:
         )
         self.last_capture_ns = message.capture_ns
         return tracks
+
+
+_Stream = _DeepSortStream | _NearestStream | _GlomotStream | _AutoStream
