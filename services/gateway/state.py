@@ -68,9 +68,10 @@ class LiveState:
 
     def put_tracks(self, tracks: TrackSet) -> None:
         with self._lock:
+            # First: the table of every camera heard refuses one too many before anything is kept.
+            self._receive(tracks.camera_id, tracks.capture_ns)
             self._tracks.put(tracks.camera_id, tracks)
             self._see_classes((t.class_id, t.class_name) for t in tracks.tracks)
-            self._receive(tracks.camera_id, tracks.capture_ns)
         now_ns = time.time_ns()
         self.history.put(tracks, now_ns)
         if self.observe is not None:
@@ -78,9 +79,9 @@ class LiveState:
 
     def put_poses(self, poses: PoseSet) -> None:
         with self._lock:
+            self._receive(poses.camera_id, poses.capture_ns)
             self._poses.put(poses.camera_id, poses)
             self._see_classes((p.class_id, p.class_name) for p in poses.poses)
-            self._receive(poses.camera_id, poses.capture_ns)
         if self.observe is not None:
             self.observe("poses", poses, time.time_ns())
 

@@ -231,7 +231,6 @@ class TrackerService:
             self._streams.restore(camera, _GlomotStream(self._new_glomot(state)))
         log.info("restored GLoMOT tracks of %d cameras from %s", len(states), path)
 
-
     def _restore_clock(self, camera: str, clock: FrameClock) -> None:
         """A saved stamp further ahead than the allowed skew cannot be a real capture time (a
         bad message got in before): forget it, or every frame would be refused until the
@@ -245,7 +244,6 @@ class TrackerService:
                 clock.last_time_s,
             )
             clock.last_seq, clock.last_time_s = None, None
-
 
 
 class _AutoStream:

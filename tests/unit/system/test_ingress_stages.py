@@ -139,9 +139,10 @@ def test_gateway_refuses_mismatched_keys_and_future_stamps(session):
 
 
 def test_gateway_state_is_bounded_and_forgets_silent_cameras():
-    state = LiveState(IngressSettings(max_cameras=2, camera_idle_timeout_s=60.0))
+    state = LiveState(ingress=IngressSettings(max_cameras=2, camera_idle_timeout_s=60.0))
     clock = [0.0]
-    state._tracks._clock = lambda: clock[0]  # the table's monotonic clock, stepped by hand
+    # The tables' monotonic clock, stepped by hand (the cameras heard, and their tracks).
+    state._received._clock = state._tracks._clock = lambda: clock[0]
     now = time.time_ns()
 
     def tracks(camera):
