@@ -12,7 +12,9 @@ import os
 import tempfile
 import time
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, TypeVar
 
 from fleetsight.common.errors import MessageRejected
 from fleetsight.common.ingress import CameraTable, Ingress
@@ -37,6 +39,7 @@ from .state_io import TrackerStateError, state_from_dict, state_to_dict
 SERVICE = "tracker"
 STATE_FORMAT = "fleetsight.tracker-service-state.v1"
 log = logging.getLogger("fleetsight.tracker")
+_SavedState = TypeVar("_SavedState", TrackerState, GlomotState)
 
 
 class TrackerService:
@@ -171,39 +174,28 @@ class TrackerService:
             log.warning("cannot save tracker state to %s: %s", path, error)
 
     def _restore(self, deepsort: DeepSortSettings) -> None:
-        if self.settings.state_file is None or not Path(self.settings.state_file).exists():
-            return
-        path = Path(self.settings.state_file)
-        try:
-            document = json.loads(path.read_text(encoding="utf-8"))
-            if document.get("format") != STATE_FORMAT:
-                raise TrackerStateError(
-                    f"format {document.get('format')!r} is not {STATE_FORMAT!r}"
-                )
-            states = {
-                camera: state_from_dict(data, deepsort)
-                for camera, data in document["cameras"].items()
-            }
-        except (OSError, ValueError, KeyError, AttributeError, TrackerStateError) as error:
-            # A bad state file costs the old IDs, not the service: start fresh and say why.
-            log.warning("ignoring tracker state %s: %s", path, error)
-            return
-        self._ids.next_id = max([state.ids.next_id for state in states.values()], default=1)
+        states = self._read_states(lambda data: state_from_dict(data, deepsort))
         for camera, state in states.items():
-            state.ids = self._ids
-            self._restore_clock(camera, state.clock)
             self._streams.restore(camera, _DeepSortStream(DeepSortTracker(deepsort, state)))
-        log.info(
-            "restored %d tracks of %d cameras from %s",
-            sum(len(s.tracks) for s in states.values()),
-            len(states),
-            path,
-        )
+        if states:
+            tracks = sum(len(s.tracks) for s in states.values())
+            log.info("restored %d DeepSORT tracks of %d cameras", tracks, len(states))
 
     def _restore_glomot(self) -> None:
         assert self._glomot is not None
+        space = self._glomot.state_space
+        states = self._read_states(lambda data: glomot_state.state_from_dict(data, space))
+        for camera, state in states.items():
+            self._streams.restore(camera, _GlomotStream(self._new_glomot(state)))
+        if states:
+            log.info("restored GLoMOT tracks of %d cameras", len(states))
+
+    def _read_states(self, parse: Callable[[Any], _SavedState]) -> dict[str, _SavedState]:
+        """Every camera's saved state, sharing this service's ID allocator, clocks checked; {}
+        without a state file. A bad file costs the old IDs, not the service: start fresh and
+        say why."""
         if self.settings.state_file is None or not Path(self.settings.state_file).exists():
-            return
+            return {}
         path = Path(self.settings.state_file)
         try:
             document = json.loads(path.read_text(encoding="utf-8"))
@@ -211,25 +203,23 @@ class TrackerService:
                 raise TrackerStateError(
                     f"format {document.get('format')!r} is not {STATE_FORMAT!r}"
                 )
-            states = {
-                camera: glomot_state.state_from_dict(data, self._glomot.state_space)
-                for camera, data in document["cameras"].items()
-            }
+            states = {camera: parse(data) for camera, data in document["cameras"].items()}
         except (
             OSError,
             ValueError,
             KeyError,
             AttributeError,
+            TrackerStateError,
             glomot_state.GlomotStateError,
         ) as error:
             log.warning("ignoring tracker state %s: %s", path, error)
-            return
+            return {}
         self._ids.next_id = max([state.ids.next_id for state in states.values()], default=1)
         for camera, state in states.items():
             state.ids = self._ids
             self._restore_clock(camera, state.clock)
-            self._streams.restore(camera, _GlomotStream(self._new_glomot(state)))
-        log.info("restored GLoMOT tracks of %d cameras from %s", len(states), path)
+        log.info("read the tracker state of %d cameras from %s", len(states), path)
+        return states
 
     def _restore_clock(self, camera: str, clock: FrameClock) -> None:
         """A saved stamp further ahead than the allowed skew cannot be a real capture time (a
