@@ -64,7 +64,7 @@ def run_service(
             session,
             service,
             instance or (camera.id if camera else default_instance_name()),
-            camera_scope=camera.id if camera else "*",
+            camera_scope=camera.id if camera else _camera_scope(service, settings),
             status_period_s=settings.status_period_s,
             ingress=settings.ingress,
         )
@@ -72,6 +72,15 @@ def run_service(
         runtime.start()
         log.info("%s %s started (pid %d)", service, runtime.instance, os.getpid())
         return _run_until_stopped(loop, runtime, stop_requested)
+
+
+def _camera_scope(service: str, settings: FleetSightSettings) -> str:
+    """The camera its status names: a detector's one camera where it takes one (several
+    detectors sharing the cameras, each tells its own), else '*'."""
+    cameras = settings.detector.cameras if service == "detector" else "*"
+    if isinstance(cameras, list) and len(cameras) == 1:
+        return cameras[0]
+    return cameras if isinstance(cameras, str) else "*"
 
 
 def service_loop(

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from fleetsight.camera.settings import CameraSettings, require_calibrations
 from fleetsight.common.settings import IngressSettings, RootSettings, ZenohSettings
@@ -52,6 +52,50 @@ class FleetSightSettings(RootSettings):
         if duplicates:
             raise ValueError(f"camera ids must be unique; repeated: {', '.join(duplicates)}")
         return cameras
+
+    @model_validator(mode="after")
+    def _detectors_take_known_cameras_once(self) -> FleetSightSettings:
+        """`supervisor.detectors`: run by `up` (so `detector` is in `services`), each camera
+        a known one and taken by one detector at most (two would detect, so track, it twice)."""
+        detectors = self.supervisor.detectors
+        if detectors is None:
+            return self
+        if "detector" not in self.supervisor.services:
+            raise ValueError(
+                "supervisor.detectors lists detector instances but supervisor.services does not "
+                "list detector: add it there, or remove supervisor.detectors"
+            )
+        known = [camera.id for camera in self.cameras]
+        taken: dict[str, str] = {}
+        for detector in detectors:
+            takes = known if detector.cameras == "*" else detector.cameras
+            unknown = [camera for camera in takes if camera not in known]
+            if unknown:
+                raise ValueError(
+                    f"supervisor.detectors: {detector.instance} takes {', '.join(unknown)}, not "
+                    f"in `cameras` (cameras: {', '.join(known)})"
+                )
+            for camera in takes:
+                if camera in taken:
+                    raise ValueError(
+                        f"supervisor.detectors: camera {camera} is taken by both "
+                        f"{taken[camera]} and {detector.instance}; each camera needs exactly one "
+                        "detector (two would detect, so track, every robot twice)"
+                    )
+                taken[camera] = detector.instance
+        return self
+
+    def cameras_without_a_detector(self) -> list[str]:
+        """Cameras no `supervisor.detectors` entry takes: their frames reach no detector, so
+        they give no tracks (fine for a camera only recording). Empty without that list."""
+        if self.supervisor.detectors is None:
+            return []
+        taken: set[str] = set()
+        for detector in self.supervisor.detectors:
+            if detector.cameras == "*":
+                return []
+            taken.update(detector.cameras)
+        return [camera.id for camera in self.cameras if camera.id not in taken]
 
     def require_calibrations(self) -> None:
         """ConfigError naming the first real camera without a calibration, where this config

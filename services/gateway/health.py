@@ -37,8 +37,9 @@ class ExpectedService:
 
     @property
     def label(self) -> str:
-        """Its name in reasons, as `fleetsight up` names its child (camera-cam0, detector)."""
-        return f"{self.service}-{self.instance}" if self.service == "camera" else self.service
+        """Its name in reasons, as `fleetsight up` names its child (camera-cam0, detector,
+        detector-det-a)."""
+        return self.service if self.instance is None else f"{self.service}-{self.instance}"
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,11 @@ class HealthSources:
         for service, why in settings.expected_services().items():
             if service == "camera":
                 expected += [ExpectedService("camera", c.id, why) for c in settings.cameras]
+            elif service == "detector" and settings.supervisor.detectors is not None:
+                expected += [
+                    ExpectedService("detector", d.instance, why)
+                    for d in settings.supervisor.detectors
+                ]
             else:
                 expected.append(ExpectedService(service, None, why))
         return cls(tuple(expected), supervisor_report)

@@ -99,14 +99,38 @@ def _run(arguments: argparse.Namespace) -> int:
 
     settings = load(arguments.config)
     logging.getLogger().setLevel(settings.log_level.upper())
+    if arguments.service == "detector":
+        settings = _with_instance_cameras(settings, arguments.instance)
     return run_service(
         arguments.service, settings, instance=arguments.instance, camera_id=arguments.camera
     )
 
 
+def _with_instance_cameras(
+    settings: FleetSightSettings, instance: str | None
+) -> FleetSightSettings:
+    """A detector named in `supervisor.detectors` takes that entry's cameras (`up` starts each
+    one as `run detector --instance NAME`; a container or a hand-run process does the same)."""
+    entry = settings.supervisor.detector_instance(instance)
+    if entry is None:
+        if settings.supervisor.detectors is not None:
+            names = ", ".join(d.instance for d in settings.supervisor.detectors)
+            logging.getLogger("fleetsight.run").warning(
+                "detector instance %r is not in supervisor.detectors (%s): it takes "
+                "detector.cameras (%s)",
+                instance,
+                names,
+                settings.detector.cameras,
+            )
+        return settings
+    detector = settings.detector.model_copy(update={"cameras": entry.cameras})
+    return settings.model_copy(update={"detector": detector})
+
+
 def _up(arguments: argparse.Namespace, *, demo: bool = False) -> int:
     import tempfile
 
+    from .config_check import idle_cameras_note
     from .supervisor import Supervisor, child_specs
 
     settings = load(arguments.config)
@@ -125,6 +149,9 @@ def _up(arguments: argparse.Namespace, *, demo: bool = False) -> int:
             banner=banner,
             report_path=Path(folder) / "children.json",
         )
+        note = idle_cameras_note(settings)
+        if note:
+            supervisor.say(note)
         return supervisor.run()
 
 

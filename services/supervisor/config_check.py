@@ -186,7 +186,7 @@ def summary(settings: FleetSightSettings, path: str) -> str:
     sentences = [
         f"{source} is valid.",
         f"{count} camera{'s' if count != 1 else ''}: {cameras}.",
-        f"Detector: {_describe_detector(settings)}.",
+        f"Detector: {_describe_detector(settings)}{_describe_instances(settings)}.",
         f"Pose solver: {settings.pose.solver.type}{_calibrations(settings)}.",
         f"Tracker: {settings.tracker.algorithm.type} on {settings.tracker.input}.",
         f"Gateway: http://{gateway.host}:{gateway.port}.",
@@ -198,12 +198,36 @@ def summary(settings: FleetSightSettings, path: str) -> str:
         for service, why in settings.expected_services().items()
         if why is not None
     ]
+    note = idle_cameras_note(settings)
+    notes += [note] if note else []
     if settings.router.enabled:
         from fleetsight.common.zenoh_session import exposure_warning
 
         warning = exposure_warning(settings.router.zenoh_settings(settings.zenoh))
         notes += [warning] if warning else []
     return " ".join(sentences + notes)
+
+
+def idle_cameras_note(settings: FleetSightSettings) -> str | None:
+    """The warning for cameras no `supervisor.detectors` entry takes; None when each has one."""
+    idle = settings.cameras_without_a_detector()
+    if not idle:
+        return None
+    return (
+        f"Warning: no entry of supervisor.detectors takes camera{'s' if len(idle) > 1 else ''} "
+        f"{', '.join(idle)}: its frames reach no detector, so it gives no tracks (add it to a "
+        "detector's cameras, unless it only records)."
+    )
+
+
+def _describe_instances(settings: FleetSightSettings) -> str:
+    if settings.supervisor.detectors is None:
+        return ""
+    each = "; ".join(
+        f"{d.instance} on {'every camera' if d.cameras == '*' else ', '.join(d.cameras)}"
+        for d in settings.supervisor.detectors
+    )
+    return f", {len(settings.supervisor.detectors)} instances ({each})"
 
 
 def _calibrations(settings: FleetSightSettings) -> str:

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from fleetsight.common.settings import (
     AccessControlSettings,
@@ -13,6 +13,7 @@ from fleetsight.common.settings import (
     UserPasswordSettings,
     ZenohSettings,
 )
+from fleetsight.proto.messages import CameraId
 
 ServiceName = Literal["camera", "detector", "pose", "tracker", "gateway"]
 PIPELINE_ORDER: tuple[ServiceName, ...] = ("camera", "detector", "pose", "tracker", "gateway")
@@ -63,6 +64,42 @@ class RestartPolicy(StrictModel):
     stop_timeout_s: float = Field(5.0, gt=0, description="SIGTERM to SIGKILL on shutdown")
 
 
+# An instance name is a Zenoh key chunk (fleetsight/@status/detector/<instance>); the camera id
+# pattern is a safe one, and `detector-<instance>` names its child in the log.
+DetectorInstanceName = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")]
+
+
+class DetectorInstance(StrictModel):
+    """One detector process `fleetsight up` runs: its instance name and the cameras it takes.
+    Every other detector setting is the `detector` section's."""
+
+    instance: DetectorInstanceName = Field(description="its instance name on Zenoh")
+    cameras: list[CameraId] | Literal["*"] = Field(
+        description="the `cameras` ids it subscribes to; \"*\": every camera"
+    )
+
+
 class SupervisorSettings(StrictModel):
     services: list[ServiceName] = Field(default_factory=lambda: list(PIPELINE_ORDER))
+    detectors: list[DetectorInstance] | None = Field(
+        None,
+        min_length=1,
+        description="several detector processes, each taking its own cameras (each camera "
+        "exactly one's); None: one detector, instance `detector`, taking `detector.cameras`",
+    )
     restart: RestartPolicy = Field(default_factory=RestartPolicy)
+
+    @field_validator("detectors")
+    @classmethod
+    def _unique_instances(
+        cls, detectors: list[DetectorInstance] | None
+    ) -> list[DetectorInstance] | None:
+        names = [detector.instance for detector in detectors or []]
+        repeated = sorted({name for name in names if names.count(name) > 1})
+        if repeated:
+            raise ValueError(f"detector instance names must be unique; repeated: {repeated}")
+        return detectors
+
+    def detector_instance(self, instance: str | None) -> DetectorInstance | None:
+        """The `detectors` entry of this instance name; None without one."""
+        return next((d for d in self.detectors or [] if d.instance == instance), None)

@@ -348,7 +348,8 @@ class Supervisor:
 
 
 def child_specs(settings: FleetSightSettings, config_path: str | None) -> list[ChildSpec]:
-    """The router (if enabled) then each configured service; one camera child per camera."""
+    """The router (if enabled) then each configured service; one camera child per camera, and
+    one detector child per `supervisor.detectors` entry where that list is set."""
     base = [sys.executable, "-m", "fleetsight.cli", "run"]
     config = ["--config", str(config_path)] if config_path else []
     specs: list[ChildSpec] = []
@@ -371,6 +372,18 @@ def child_specs(settings: FleetSightSettings, config_path: str | None) -> list[C
                         [*base, "camera", "--camera", camera.id, *config],
                         service="camera",
                         instance=camera.id,  # a camera's instance is its id (fleetsight.runner)
+                    )
+                )
+        elif service == "detector" and settings.supervisor.detectors is not None:
+            # Each its own process and restart budget; `run detector --instance NAME` takes the
+            # cameras of its entry (commands._run), so the command line names only the instance.
+            for detector in settings.supervisor.detectors:
+                specs.append(
+                    ChildSpec(
+                        f"detector-{detector.instance}",
+                        [*base, "detector", "--instance", detector.instance, *config],
+                        service="detector",
+                        instance=detector.instance,
                     )
                 )
         else:

@@ -4,6 +4,7 @@ each other (one per "host"), and two cameras shared by two detector processes.""
 import json
 import subprocess
 import sys
+import time
 
 import httpx
 import pytest
@@ -153,3 +154,71 @@ def test_two_detectors_share_two_cameras(tmp_path):
         assert health.returncode == 0 and "detector det-a is running" in health.stdout, health
     finally:
         processes.close()
+
+
+
+def _arena_camera(camera_id: str, seed: int, fps: float, **pose) -> dict:
+    """A simulated arena camera at a low rate: two torch detectors (about 16 ms a frame each
+    alone) keep up on a shared 2-core machine, with the cameras' rendering beside them."""
+    arena = {"seed": seed, "fps": fps, **pose}
+    return {"id": camera_id, "source": {"type": "sim", "arena": arena}}
+
+
+def _intake(system) -> tuple[float, dict[str, int]]:
+    """Per detector instance: frames it received so far (processed, or replaced by a newer one
+    before use), whatever its speed."""
+    rows = system.get("/v1/health")["services"]
+    return time.monotonic(), {
+        r["instance"]: r["status"]["processed"] + r["status"]["dropped"]
+        for r in rows
+        if r["service"] == "detector" and r["status"]
+    }
+
+
+def test_up_runs_two_detectors_each_on_its_own_arena_camera(system_factory):
+    """`fleetsight up` with `supervisor.detectors`: two arena cameras (own seeds, own poses, 3
+    and 6 fps), two keypoint-network detector processes each taking one; tracks keep both camera
+    ids at the gateway, each detector's status names its own camera, and each receives its own
+    camera's rate (one taking both would receive about 9 frames a second)."""
+    system = system_factory(
+        cameras=[
+            _arena_camera("cam0", 1, 3.0),
+            _arena_camera("cam1", 2, 6.0, camera={"yaw_deg": 30.0, "x_m": 0.2}),
+        ],
+        detector={"model": {"type": "network"}},
+        pose={"solver": {"type": "pnp_ft"}},
+        supervisor={
+            "detectors": [
+                {"instance": "det-a", "cameras": ["cam0"]},
+                {"instance": "det-b", "cameras": ["cam1"]},
+            ]
+        },
+    )
+    system.wait_for(
+        lambda: {"cam0", "cam1"} <= set(_tracks_by_camera(system.url)),
+        40,
+        "tracks of both arena cameras",
+    )
+
+    def detectors() -> dict[str, dict]:
+        rows = system.get("/v1/health")["services"]
+        return {r["instance"]: r for r in rows if r["service"] == "detector"}
+
+    rows = system.wait_for(
+        lambda: (d := detectors()) and all(r["state"] == "running" for r in d.values()) and d,
+        15,
+        "both detectors running",
+    )
+    assert set(rows) == {"det-a", "det-b"}  # two processes, no third one
+    assert rows["det-a"]["status"]["camera_id"] == "cam0"
+    assert rows["det-b"]["status"]["camera_id"] == "cam1"
+    assert rows["det-a"]["status"]["pid"] != rows["det-b"]["status"]["pid"]
+    assert rows["det-a"]["supervisor"]["name"] == "detector-det-a"
+    start, before = _intake(system)
+    time.sleep(4)
+    end, after = _intake(system)
+    rate = {i: (after[i] - before[i]) / (end - start) for i in ("det-a", "det-b")}
+    assert 2.0 <= rate["det-a"] <= 4.5 and 4.5 <= rate["det-b"] <= 7.5, rate
+    for row in detectors().values():
+        status = row["status"]
+        assert status["processed"] > 0 and status["rejected"] == 0 and status["errors"] == 0
