@@ -75,7 +75,7 @@ class DetectorInstance(StrictModel):
 
     instance: DetectorInstanceName = Field(description="its instance name on Zenoh")
     cameras: list[CameraId] | Literal["*"] = Field(
-        description="the `cameras` ids it subscribes to; \"*\": every camera"
+        description='the `cameras` ids it subscribes to; "*": every camera'
     )
 
 

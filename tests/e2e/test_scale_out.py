@@ -156,7 +156,6 @@ def test_two_detectors_share_two_cameras(tmp_path):
         processes.close()
 
 
-
 def _arena_camera(camera_id: str, seed: int, fps: float, **pose) -> dict:
     """A simulated arena camera at a low rate: two torch detectors (about 16 ms a frame each
     alone) keep up on a shared 2-core machine, with the cameras' rendering beside them."""

@@ -62,7 +62,10 @@ def test_a_named_instance_takes_its_entrys_cameras():
     ("detectors", "services", "reason"),
     [
         (
-            [{"instance": "a", "cameras": ["cam0", "cam1"]}, {"instance": "b", "cameras": ["cam1"]}],
+            [
+                {"instance": "a", "cameras": ["cam0", "cam1"]},
+                {"instance": "b", "cameras": ["cam1"]},
+            ],
             None,
             "camera cam1 is taken by both a and b",
         ),
