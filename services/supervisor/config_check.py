@@ -227,7 +227,8 @@ def _describe_instances(settings: FleetSightSettings) -> str:
         f"{d.instance} on {'every camera' if d.cameras == '*' else ', '.join(d.cameras)}"
         for d in settings.supervisor.detectors
     )
-    return f", {len(settings.supervisor.detectors)} instances ({each})"
+    count = len(settings.supervisor.detectors)
+    return f", {count} instance{'s' if count != 1 else ''} ({each})"
 
 
 def _calibrations(settings: FleetSightSettings) -> str:

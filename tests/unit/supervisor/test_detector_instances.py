@@ -97,7 +97,7 @@ def test_a_camera_no_detector_takes_is_warned_of():
     note = idle_cameras_note(config)
     assert note is not None and "takes camera cam1: its frames reach no detector" in note
     text = summary(config, "x.yaml")
-    assert note in text and "1 instances (det-a on cam0, cam2)" in text
+    assert note in text and "1 instance (det-a on cam0, cam2)" in text
     assert settings([{"instance": "all", "cameras": "*"}]).cameras_without_a_detector() == []
 
 
