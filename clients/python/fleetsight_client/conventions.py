@@ -37,6 +37,7 @@ def filter_params(
     ids_name: str = "id",
     max_rate_hz: float | None = None,
     convention: Convention | None = None,
+    fields: Iterable[str] | None = None,
 ) -> dict[str, str]:
     """The query of a request or stream: None leaves a parameter out (the gateway's default).
 
@@ -52,4 +53,6 @@ def filter_params(
         params["max_rate_hz"] = f"{max_rate_hz:g}"
     if convention is not None:
         params.update(convention.params())
+    if fields is not None:
+        params["fields"] = ",".join(fields)
     return params

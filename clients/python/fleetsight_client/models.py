@@ -223,26 +223,44 @@ class CameraSummary(WireModel):
     """One row of GET /v1/cameras."""
 
     camera_id: str
+    configured: bool | None = None
+    """Whether the gateway's config names this camera (None: a gateway older than the field)."""
     last_seq: int | None = None
     last_capture_ns: int | None = None
     age_ms: float | None = None
+    stale: bool | None = None
+    """True: silent past the gateway's stale_camera_s; None: never heard from."""
     fps: float | None = None
     camera_state: str | None = None
     tracks: int = 0
 
 
+class StaleCamera(WireModel):
+    """A camera left out of ``sets`` because it has been silent past stale_camera_s."""
+
+    camera_id: str
+    last_capture_ns: int
+    age_ms: float
+    silent_s: float
+
+
 class Tracks(WireModel):
-    """GET /v1/tracks: the newest TrackSet per camera."""
+    """GET /v1/tracks: the newest TrackSet per live camera."""
 
     count: int
     sets: list[TrackSet]
+    age_ms: dict[str, float] = Field(default_factory=dict)
+    """Camera id -> now - capture of its set, milliseconds."""
+    stale: list[StaleCamera] = Field(default_factory=list)
 
 
 class Poses(WireModel):
-    """GET /v1/poses: the newest PoseSet per camera."""
+    """GET /v1/poses: the newest PoseSet per live camera."""
 
     count: int
     sets: list[PoseSet]
+    age_ms: dict[str, float] = Field(default_factory=dict)
+    stale: list[StaleCamera] = Field(default_factory=list)
 
 
 class TrackLookup(WireModel):
@@ -252,6 +270,9 @@ class TrackLookup(WireModel):
     seq: int
     capture_ns: int
     frame_id: str
+    age_ms: float | None = None
+    stale: bool = False
+    """True when the track's camera is silent: this is the last known track, not a live one."""
     track: Track
 
 
@@ -275,3 +296,216 @@ class TracksMessage(StreamMessage):
 
 class PosesMessage(StreamMessage):
     data: PoseSet
+
+
+# -- Newer REST answers (cameras/{id}, robots, history, poses/at) --------------------------------
+
+
+class Intrinsics(WireModel):
+    """Pinhole intrinsics in pixels."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+
+class CameraInfo(WireModel):
+    """GET /v1/cameras/{id}: the calibration the pose service solves with and what the camera last
+    delivered. The calibration fields are None for a camera whose calibration is not known yet
+    (the gateway then sends ``calibration: null``)."""
+
+    camera_id: str
+    source: str
+    """The configured source type (sim, synthetic, video, ...)."""
+    width: int | None = None
+    height: int | None = None
+    intrinsics: Intrinsics | None = None
+    K: list[list[float]] | None = None
+    """3x3 camera matrix, pixels."""
+    distortion: list[float] | None = None
+    """OpenCV order k1 k2 p1 p2 k3."""
+    world_pose: Transform | None = None
+    """The camera in the world (ENU metres, xyzw; camera axes OpenCV's: x right, y down, z
+    forward)."""
+    rms_px: float | None = None
+    calibration_source: str | None = None
+    fps: float | None = None
+    camera_state: str | None = None
+    last_seq: int | None = None
+    last_capture_ns: int | None = None
+    age_ms: float | None = None
+    stale: bool | None = None
+    """None: never heard from."""
+    tracks: int = 0
+
+
+class RobotSummary(WireModel):
+    """One robot type of the registry, counted (GET /v1/robots' rows, PUT's answer)."""
+
+    name: str
+    class_id: int
+    description: str = ""
+    drive: str | None = None
+    keypoints: int
+    primitives: int
+
+
+class DetectorClass(WireModel):
+    class_id: int
+    name: str
+
+
+class DetectorInfo(WireModel):
+    """Which robot types the configured detector finds: a type added over PUT reaches the pose
+    service, but the detector only knows the types its model was trained on."""
+
+    classes: list[DetectorClass] | None = None
+    """None: the model file names its classes itself."""
+    model: str
+    knows_this_type: bool | None = None
+    """Only on answers about one type; None when ``classes`` is None."""
+    note: str = ""
+
+
+class Robots(WireModel):
+    """GET /v1/robots."""
+
+    registry_file: str | None = None
+    editable: bool
+    """False when the gateway has no pose.registry_file (PUT answers 409)."""
+    robots: list[RobotSummary]
+    detector: DetectorInfo
+
+
+class RobotDetail(WireModel):
+    """GET /v1/robots/{name}. ``robot`` is the registry's RobotType as JSON (keypoints, skeleton,
+    primitives; the body PUT takes back), kept a dict: its shape is the registry's, not the wire
+    contract's."""
+
+    robot: dict[str, Any]
+    materials: dict[str, Any] = Field(default_factory=dict)
+    detector: DetectorInfo
+
+
+class RobotPut(WireModel):
+    """PUT /v1/robots/{name}'s answer."""
+
+    robot: RobotSummary
+    created: bool
+    registry_file: str
+    taken_up_by: str = ""
+    detector: DetectorInfo
+
+
+class TrackSample(WireModel):
+    """One sample of a track's history (native convention: world ENU, metres, xyzw; no
+    covariance)."""
+
+    capture_ns: int
+    camera_id: str
+    frame_id: str
+    class_id: int
+    class_name: str
+    state: str
+    pose: Transform | None = None
+    box_xyxy: list[float] | None = None
+    linear_mps: list[float] | None = None
+
+
+class TrackHistory(WireModel):
+    """GET /v1/tracks/{id}/history."""
+
+    track_id: int
+    since_ns: int
+    until_ns: int
+    history_s: float
+    """How far back the gateway keeps samples."""
+    count: int
+    samples: list[TrackSample]
+
+
+class RobotAt(WireModel):
+    """One robot of GET /v1/poses/at: its pose interpolated between the samples ``before_ms``
+    before and ``after_ms`` after the instant (0 and 0 with ``interpolated`` false on an exact
+    hit); ``age_ms`` is now - t."""
+
+    camera_id: str
+    frame_id: str
+    track_id: int
+    class_id: int
+    class_name: str
+    pose: Transform
+    interpolated: bool
+    before_ms: float
+    after_ms: float
+    age_ms: float
+
+
+class PosesAt(WireModel):
+    """GET /v1/poses/at."""
+
+    t_ns: int
+    count: int
+    robots: list[RobotAt]
+
+
+# -- Partial stream items (fields=) ----------------------------------------------------------
+
+
+class PartialTrack(WireModel):
+    """A track of a stream opened with ``fields=``: only the asked fields are present, the others
+    are None (every field is optional, unlike Track)."""
+
+    track_id: int | None = None
+    class_id: int | None = None
+    class_name: str | None = None
+    state: str | None = None
+    pose: Transform | None = None
+    box_xyxy: list[float] | None = None
+    velocity: Velocity | None = None
+    covariance: list[list[float]] | None = None
+    age: int | None = None
+    hits: int | None = None
+    time_since_update: int | None = None
+
+
+class PartialPose(WireModel):
+    """A pose of a stream opened with ``fields=`` (see PartialTrack)."""
+
+    detection_index: int | None = None
+    class_id: int | None = None
+    class_name: str | None = None
+    score: float | None = None
+    camera: Transform | None = None
+    world: Transform | None = None
+    reprojection_error_px: float | None = None
+    keypoints_used: int | None = None
+    covariance: list[list[float]] | None = None
+    flags: list[str] | None = None
+
+
+class PartialTrackSet(MessageSet):
+    """A TrackSet whose tracks carry only the fields asked for (the set's own fields are whole)."""
+
+    schema_: str = Field("fleetsight.trackset.v1", alias="schema")
+    tracker: str
+    frame_id: str
+    tracks: list[PartialTrack] = Field(default_factory=list)
+
+
+class PartialPoseSet(MessageSet):
+    """A PoseSet whose poses carry only the fields asked for."""
+
+    schema_: str = Field("fleetsight.poseset.v1", alias="schema")
+    solver: str
+    poses: list[PartialPose] = Field(default_factory=list)
+    failures: list[PoseFailure] = Field(default_factory=list)
+
+
+class PartialTracksMessage(StreamMessage):
+    data: PartialTrackSet
+
+
+class PartialPosesMessage(StreamMessage):
+    data: PartialPoseSet

@@ -32,7 +32,13 @@ from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidStatus
 
 from fleetsight_client.errors import GatewayUnreachable, StreamRefused
-from fleetsight_client.models import PosesMessage, StreamMessage, TracksMessage
+from fleetsight_client.models import (
+    PartialPosesMessage,
+    PartialTracksMessage,
+    PosesMessage,
+    StreamMessage,
+    TracksMessage,
+)
 
 Message = TypeVar("Message", bound=StreamMessage)
 _FATAL_CLOSE_CODES = frozenset({1003, 1007, 1008})
@@ -218,3 +224,13 @@ class TrackStream(Stream[TracksMessage]):
 
 class PoseStream(Stream[PosesMessage]):
     model = PosesMessage
+
+
+class PartialTrackStream(Stream[PartialTracksMessage]):
+    """A tracks stream opened with ``fields=``: tracks carry only the asked fields."""
+
+    model = PartialTracksMessage
+
+
+class PartialPoseStream(Stream[PartialPosesMessage]):
+    model = PartialPosesMessage
