@@ -1,6 +1,7 @@
 """FleetSight tracks to CoppeliaSim object poses, through the ZMQ Remote API.
 
-Tracks come from the gateway's WebSocket (fleetsight_client's reconnecting stream). Each TrackSet
+Tracks come from the gateway's WebSocket (fleetsight_client's reconnecting stream) or, with
+``source: zenoh``, from the Zenoh bus directly (zenoh_source.py). Each TrackSet
 in the world frame moves the mapped scene objects with ``sim.setObjectPose(handle, pose,
 relativeTo)`` (CoppeliaSim 4.6 and later: pose ``[x y z qx qy qz qw]``, see frames.py); in stepping
 mode one ``sim.step()`` follows each set. Every call to CoppeliaSim runs on one worker thread (the
@@ -81,7 +82,8 @@ class CoppeliaSimBridge:
         self.settings = settings
         self.counts: Counter[str] = Counter()
         """poses_set, sets_applied, steps, and what was skipped: not_world_frame, no_pose,
-        state_<state>, unmapped, bad_pose, refused_by_coppeliasim."""
+        state_<state>, unmapped, bad_pose, refused_by_coppeliasim; from Zenoh also
+        undecodable and replaced (zenoh_source.py)."""
         self._assigner = ObjectAssigner(settings.mappings)
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="coppeliasim")
         self._client: Any = None
@@ -189,9 +191,26 @@ class CoppeliaSimBridge:
 
     async def run(self, count: int | None = None) -> None:
         """Connect to CoppeliaSim, then apply tracks as they stream (``count`` sets, or for
-        ever); the stream reconnects through gateway restarts by itself."""
+        ever); the gateway's stream reconnects through gateway restarts by itself, and a Zenoh
+        client session reconnects to its router by itself."""
         loop = asyncio.get_running_loop()
         await loop.run_in_executor(self._worker, self.connect)
+        if self.settings.source == "zenoh":
+            await self._run_zenoh(loop, count)
+        else:
+            await self._run_gateway(loop, count)
+        log.info("bridge stopped: %s", dict(self.counts))
+
+    async def _run_zenoh(self, loop: asyncio.AbstractEventLoop, count: int | None) -> None:
+        from fleetsight_coppeliasim.zenoh_source import ZenohTracks
+
+        async with ZenohTracks(self.settings.zenoh, self.counts) as tracks:
+            async for track_set in tracks:
+                await loop.run_in_executor(self._worker, self.apply, track_set)
+                if count is not None and self.counts["sets_applied"] >= count:
+                    break
+
+    async def _run_gateway(self, loop: asyncio.AbstractEventLoop, count: int | None) -> None:
         source = self.settings.gateway
         async with AsyncFleetSightClient(
             source.url, token=source.token, convention=Convention()
@@ -202,7 +221,6 @@ class CoppeliaSimBridge:
                     await loop.run_in_executor(self._worker, self.apply, message.data)
                     if count is not None and self.counts["sets_applied"] >= count:
                         break
-        log.info("bridge stopped: %s", dict(self.counts))
 
     def close(self) -> None:
         self._worker.shutdown(wait=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -20,6 +20,23 @@ class GatewaySource(Strict):
     token: str | None = Field(None, description="bearer token, where the gateway requires one")
     camera: str | None = Field(None, description="only this camera's tracks (None: every camera)")
     max_rate_hz: float | None = Field(None, gt=0, description="None: the gateway's limit")
+
+
+class ZenohSource(Strict):
+    """Tracks from the Zenoh bus (``fleetsight/<camera>/tracks``) instead of the gateway; needs
+    the optional extra ``fleetsight-coppeliasim[zenoh]``."""
+
+    connect: list[str] = Field(
+        default_factory=lambda: ["tcp/127.0.0.1:7447"],
+        min_length=1,
+        description="Zenoh endpoints (the FleetSight router's), e.g. tcp/10.0.0.5:7447",
+    )
+    mode: Literal["client", "peer"] = "client"
+    camera: str | None = Field(
+        None,
+        pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$",
+        description="only this camera's tracks (None: every camera)",
+    )
 
 
 class CoppeliaSimEndpoint(Strict):
@@ -74,7 +91,11 @@ class ObjectMapping(Strict):
 
 
 class BridgeSettings(Strict):
+    source: Literal["gateway", "zenoh"] = Field(
+        "gateway", description="where tracks come from: the gateway's WebSocket or the Zenoh bus"
+    )
     gateway: GatewaySource = Field(default_factory=GatewaySource)
+    zenoh: ZenohSource = Field(default_factory=ZenohSource)
     coppeliasim: CoppeliaSimEndpoint = Field(default_factory=CoppeliaSimEndpoint)
     world: WorldPlacement = Field(default_factory=WorldPlacement)
     states: list[str] = Field(
