@@ -8,13 +8,14 @@ import threading
 
 import pytest
 from coppeliasim_server import FakeCoppeliaSim
+from fleetsight_coppeliasim import BridgeSettings, CoppeliaSimBridge
+from fleetsight_coppeliasim.zenoh_source import decode_track_set, tracks_key
+from support import free_port
+
 from fleetsight.common.codec import encode_message
 from fleetsight.common.settings import ZenohSettings
 from fleetsight.common.zenoh_session import open_session
 from fleetsight.proto.messages import Track, TrackSet, Transform
-from fleetsight_coppeliasim import BridgeSettings, CoppeliaSimBridge
-from fleetsight_coppeliasim.zenoh_source import decode_track_set, tracks_key
-from support import free_port
 
 pytestmark = pytest.mark.timeout(30)
 
