@@ -13,6 +13,8 @@ Every finding names its check, what it is about, and why, in one line a person c
   time against local receive time, the median over the window; transport delay included);
 * ``exposure``: the config's router (or this client's own session) listens beyond loopback
   with no authentication (common.zenoh_session.exposure_warning says which endpoints);
+* ``gateway``: the gateway's /v1/health (gateway.py) cannot be reached, answers no health
+  document, or says ``degraded`` or ``down`` (with its reasons);
 * ``calibration``: a camera's calibration (``created``, else the file's modification time for
   ``pose.calibration_dir``) is older than ``max_calibration_age_days``.
 """
@@ -29,6 +31,7 @@ from typing import Any
 
 from fleetsight.settings import FleetSightSettings
 
+from .gateway import GatewayCheck
 from .probe import EndpointCheck, Heard, Observation
 
 FRAME_STAGES = ("camera", "detector", "pose", "tracker")
@@ -194,6 +197,18 @@ def calibration_findings(settings: FleetSightSettings, thresholds: Thresholds) -
                 )
             )
     return findings
+
+
+def gateway_findings(check: GatewayCheck) -> list[Finding]:
+    """A problem line when the gateway is unreachable or not ``ok``."""
+    if not check.reachable:
+        return [Finding("gateway", check.url, f"unreachable: {check.error}")]
+    if check.status is None:
+        return [Finding("gateway", check.url, str(check.error))]
+    if check.status == "ok":
+        return []
+    why = "; ".join(check.reasons) or "no reason given"
+    return [Finding("gateway", check.url, f"/v1/health says {check.status}: {why}")]
 
 
 def exposure_findings(settings: FleetSightSettings) -> list[Finding]:

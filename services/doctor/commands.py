@@ -29,6 +29,13 @@ def register(registry: CommandRegistry) -> None:
     doctor.add_argument("--max-age-ms", type=float, default=1000.0, help="data age limit")
     doctor.add_argument("--max-skew-ms", type=float, default=250.0, help="clock skew limit")
     doctor.add_argument("--max-calibration-age-days", type=float, default=365.0)
+    doctor.add_argument(
+        "--gateway",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="ask the gateway's /v1/health at gateway.host:port (auto: when the config runs the "
+        "gateway; token from FLEETSIGHT_GATEWAY_TOKEN if set)",
+    )
     doctor.set_defaults(handler=_doctor)
 
 
@@ -44,7 +51,8 @@ def _doctor(arguments: argparse.Namespace) -> int:
         arguments.max_age_ms, arguments.max_skew_ms, arguments.max_calibration_age_days
     )
     window_s = arguments.wait_s or max(2.0, 3 * settings.status_period_s)
-    report = examine(settings, thresholds, window_s)
+    gateway = {"auto": None, "on": True, "off": False}[arguments.gateway]
+    report = examine(settings, thresholds, window_s, gateway)
     print(json.dumps(report, indent=1) if arguments.json else _text(report))
     return EXIT_OK if report["ok"] else EXIT_PROBLEMS
 
@@ -70,6 +78,10 @@ def _text(report: dict[str, Any]) -> str:
             f"{row['dropped']:>6} {row['rejected']:>5} {row['errors']:>4} {age:>7} "
             f"{row['clock_offset_ms']:>+8.1f}"
         )
+    if report["gateway"] is not None:
+        check = report["gateway"]
+        verdict = check["status"] or f"FAILED: {check['error']}"
+        lines.append(f"gateway {check['url']}: {verdict}")
     for problem in report["problems"]:
         lines.append(f"PROBLEM {problem['check']}: {problem['message']}")
     lines.append("ok" if report["ok"] else f"{len(report['problems'])} problem(s)")

@@ -58,6 +58,7 @@ def test_a_healthy_pipeline(pipeline):
     report = json.loads(result.stdout)
     assert result.returncode == 0, report["problems"]
     assert report["ok"] and report["router"][0]["reachable"]
+    assert report["gateway"]["status"] == "ok" and report["gateway"]["url"] == pipeline.url
     rows = {row["service"]: row for row in report["services"]}
     assert {"camera", "detector", "pose", "tracker", "gateway"} <= set(rows)
     for stage in ("camera", "detector", "pose", "tracker"):
@@ -67,6 +68,7 @@ def test_a_healthy_pipeline(pipeline):
     text = doctor(pipeline.config, "--wait-s", "1", "--max-calibration-age-days", "100000")
     assert text.returncode == 0 and text.stdout.strip().endswith("ok")
     assert "tracker" in text.stdout and "router tcp/127.0.0.1:" in text.stdout
+    assert f"gateway {pipeline.url}: ok" in text.stdout
 
 
 def test_an_old_calibration_is_flagged(pipeline):
@@ -80,7 +82,7 @@ def test_an_old_calibration_is_flagged(pipeline):
 
 def test_a_skewed_clock_is_flagged(pipeline):
     session = open_session(ZenohSettings(connect=[pipeline.router_endpoint]))
-    stop = time.monotonic() + 2.5
+    stop = time.monotonic() + 30
     process = subprocess.Popen(
         [
             sys.executable,
@@ -101,7 +103,9 @@ def test_a_skewed_clock_is_flagged(pipeline):
         env=clean_environment(),
     )
     try:
-        while time.monotonic() < stop:
+        # until the doctor is done: its start (imports, the session) is slow on a busy machine,
+        # and a fixed 2.5 s could end before its window began
+        while process.poll() is None and time.monotonic() < stop:
             status = service_status("recorder", "far-host-1")
             status = status.model_copy(
                 update={"capture_ns": time.time_ns() + 5_000_000_000, "host": "far-host"}
@@ -138,6 +142,9 @@ def test_a_stopped_stage_is_silent_and_the_next_stalled(pipeline):
     stopped = by_check.get("silent", []) + by_check.get("missing", [])
     assert [s.split()[0] for s in stopped] == ["detector"], report["problems"]
     assert {s.split()[0] for s in by_check["stalled"]} == {"pose", "tracker"}
+    # the gateway sees it too (its /v1/health is degraded, naming the detector)
+    assert by_check["gateway"] == [pipeline.url], report["problems"]
+    assert "detector" in next(p for p in report["problems"] if p["check"] == "gateway")["message"]
 
 
 def test_no_router(tmp_path):
@@ -145,8 +152,10 @@ def test_no_router(tmp_path):
     result = doctor(config, "--json")
     report = json.loads(result.stdout)
     assert result.returncode == 1 and not report["ok"]
-    (problem,) = report["problems"]
+    # the router, and the gateway the config runs (nothing is up)
+    problem, gateway = report["problems"]
     assert problem["check"] == "router" and "connection refused" in problem["message"]
+    assert gateway["check"] == "gateway" and gateway["message"].startswith("unreachable: ")
     text = doctor(config)
     assert text.returncode == 1
     assert "cannot reach the router at tcp/127.0.0.1:" in text.stdout
