@@ -1,9 +1,13 @@
 # fleetsight-coppeliasim --config clients/coppeliasim/bridge.example.yaml
+source: gateway         # or zenoh: straight from the bus (pip install './clients/coppeliasim[zenoh]')
 gateway:
   url: http://127.0.0.1:8000
   # token: ...          # where the gateway requires bearer tokens
   # camera: cam0        # only this camera's tracks
   max_rate_hz: 30
+zenoh:                  # used with source: zenoh
+  connect: [tcp/127.0.0.1:7447]   # the FleetSight router
+  # camera: cam0        # only this camera's tracks (fleetsight/cam0/tracks)
 coppeliasim:
   host: 127.0.0.1
   port: 23000           # the ZMQ Remote API add-on's default

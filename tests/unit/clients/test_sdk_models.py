@@ -238,3 +238,26 @@ def test_a_newer_gateways_extra_fields_are_kept():
     )
     assert message.age_ms == 4.5 and message.model_extra == {"quality": "ok"}
     assert message.data.model_extra == {"something_new": 1}
+
+
+def test_partial_items_have_the_wire_items_fields_all_optional():
+    """A fields= stream's items: the same keys as Track / Pose (and exactly the ones the gateway
+    lets a client select), every one optional."""
+    from fleetsight_client import PartialPose, PartialTrack
+    from fleetsight_client.models import Pose as SdkPose
+    from fleetsight_client.models import Track as SdkTrack
+
+    from fleetsight.gateway.params import ITEM_FIELDS
+
+    for partial, whole, kind in (
+        (PartialTrack, SdkTrack, "tracks"),
+        (PartialPose, SdkPose, "poses"),
+    ):
+        assert set(partial.model_fields) == set(whole.model_fields) == ITEM_FIELDS[kind]
+        assert all(not f.is_required() for f in partial.model_fields.values())
+        assert partial.model_validate({}).model_dump(exclude_none=True) == {}
+    track = PartialTrack.model_validate(
+        {"track_id": 4, "pose": {"translation_mm": [1.0, 2.0, 3.0], "rotation_xyzw": [0, 0, 0, 1]}}
+    )
+    assert track.track_id == 4 and track.pose.translation_metres == [0.001, 0.002, 0.003]
+    assert track.state is None
