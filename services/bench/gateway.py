@@ -8,11 +8,26 @@ TrackSet of ``robots`` tracks at ``rate_hz``, stamped with capture_ns = the publ
 each: the live clients alone, then with ``stalled`` more clients that connect and never read (the
 gateway's latest-only queues must keep them from slowing the others or growing its memory).
 
-Figures: ``live_delivered_fraction`` (distinct messages each live client received / messages
-published while it listened, both phases), ``added_latency_p99_ms`` (p99 of receipt - publish over
-both phases: the Zenoh hop on loopback, the gateway and the WebSocket together, so an upper bound
-of what the gateway adds), the p99 of each phase, and the gateway process's resident memory
-before the clients connect and at the end.
+Figures:
+
+- ``live_delivered_fraction``: distinct messages each live client received / messages published
+  while it listened, both phases.
+- ``added_latency_p99_ms``: what the gateway itself adds, p99 over both phases. The gateway
+  stamps (time.time_ns) each sample when its Zenoh callback takes it and observes, once the
+  write of that message to one client's socket has returned, the time since then in its
+  histogram ``fleetsight_gateway_send_latency_seconds`` (decode, fan-out, the client's
+  latest-only queue and rate limit, serialisation, the write). The bench reads the histogram from
+  /metrics before and after each phase and takes the p99 of the difference, interpolated inside
+  its bucket (0.5 ms buckets up to 10 ms) as Prometheus' histogram_quantile does. Every send
+  counts, the stalled clients' few before their sockets fill included.
+- ``added_latency_p99_ms_without_stalled`` / ``_with_stalled``: the same per phase.
+- ``client_receipt_p99_ms`` (and ``client_receipt_p50_ms``): receipt at the bench's clients -
+  publish (capture_ns = publish time), both phases: the publisher's Zenoh hop to the router and
+  on to the gateway, the gateway, the loopback WebSocket and the clients' own scheduling (100
+  client sockets in this process, on the same cores). ``live_p99_ms_without_stalled`` /
+  ``live_p99_ms_with_stalled`` (and the p50s) are this figure per phase.
+- ``rss_mb_start`` / ``rss_mb_end``: the gateway process's resident memory before the clients
+  connect and at the end; ``gateway_cpu_per_s_*``: its CPU seconds per second of each phase.
 """
 
 from __future__ import annotations
@@ -34,6 +49,7 @@ from typing import Any
 import httpx
 import websockets
 import yaml
+from prometheus_client.parser import text_string_to_metric_families
 
 from fleetsight.common.codec import encode_message, zenoh_encoding_of
 from fleetsight.common.errors import FleetSightError
@@ -139,19 +155,21 @@ async def _phases(
     await asyncio.sleep(1.0)  # every client connected before the first phase counts
     publisher = _Publisher(session, rate_hz, robots)
     publisher.start()
+    metrics_url = f"http://127.0.0.1:{port}/metrics"
     try:
-        cpu_0 = _cpu_s(gateway.pid)
+        cpu_0, sends_0 = _cpu_s(gateway.pid), await _send_buckets(metrics_url)
         first = await _phase(publisher, seconds)
-        cpu_1 = _cpu_s(gateway.pid)
+        cpu_1, sends_1 = _cpu_s(gateway.pid), await _send_buckets(metrics_url)
         sockets = [
             await websockets.connect(url, max_queue=1, max_size=None) for _ in range(stalled)
         ]
-        cpu_2 = _cpu_s(gateway.pid)
+        cpu_2, sends_2 = _cpu_s(gateway.pid), await _send_buckets(metrics_url)
         second = await _phase(publisher, seconds)
         cpu_3 = _cpu_s(gateway.pid)
     finally:
         publisher.stop()
     await asyncio.sleep(_GRACE_S)
+    sends_3 = await _send_buckets(metrics_url)
     for task in readers:
         task.cancel()
     for socket in sockets:
@@ -160,10 +178,18 @@ async def _phases(
     with_stalled = _latencies(live, *second)
     published = (first[1] - first[0] + 1) + (second[1] - second[0] + 1)
     delivered = sum(_count(c, *first) + _count(c, *second) for c in live)
+    sends_without = _minus(sends_1, sends_0)
+    sends_with = _minus(sends_3, sends_2)
     return {
         "messages_published": published,
         "live_delivered_fraction": round(delivered / (published * clients), 5),
-        "added_latency_p99_ms": _p99(without + with_stalled),
+        "added_latency_p99_ms": _bucket_quantile(_plus(sends_without, sends_with), 0.99),
+        "added_latency_p50_ms": _bucket_quantile(_plus(sends_without, sends_with), 0.5),
+        "added_latency_p99_ms_without_stalled": _bucket_quantile(sends_without, 0.99),
+        "added_latency_p99_ms_with_stalled": _bucket_quantile(sends_with, 0.99),
+        "gateway_sends_observed": int(_plus(sends_without, sends_with)[-1][1]),
+        "client_receipt_p50_ms": round(statistics.median(without + with_stalled), 3),
+        "client_receipt_p99_ms": _p99(without + with_stalled),
         "live_p50_ms_without_stalled": round(statistics.median(without), 3),
         "live_p99_ms_without_stalled": _p99(without),
         "live_p50_ms_with_stalled": round(statistics.median(with_stalled), 3),
@@ -207,6 +233,51 @@ def _latencies(clients: list[_Client], first: int, last: int) -> list[float]:
         for seq, at in c.received.items()
         if first <= seq <= last
     ]
+
+
+Buckets = list[tuple[float, float]]
+"""A cumulative histogram: (upper bound in seconds, count of observations <= it), ascending."""
+
+
+async def _send_buckets(metrics_url: str) -> Buckets:
+    """The gateway's fleetsight_gateway_send_latency_seconds for the tracks stream, now."""
+    async with httpx.AsyncClient() as http:
+        text = (await http.get(metrics_url, timeout=10.0)).raise_for_status().text
+    for family in text_string_to_metric_families(text):
+        if family.name != "fleetsight_gateway_send_latency_seconds":
+            continue
+        return sorted(
+            (float(s.labels["le"]), s.value)
+            for s in family.samples
+            if s.name.endswith("_bucket") and s.labels.get("stream") == "tracks"
+        )
+    raise FleetSightError("the gateway's /metrics has no fleetsight_gateway_send_latency_seconds")
+
+
+def _minus(later: Buckets, earlier: Buckets) -> Buckets:
+    return [(le, a - b) for (le, a), (_, b) in zip(later, earlier, strict=True)]
+
+
+def _plus(one: Buckets, other: Buckets) -> Buckets:
+    return [(le, a + b) for (le, a), (_, b) in zip(one, other, strict=True)]
+
+
+def _bucket_quantile(buckets: Buckets, q: float) -> float:
+    """The q-quantile in ms, interpolated linearly inside its bucket (Prometheus'
+    histogram_quantile); the last finite bound when it falls in the +Inf bucket."""
+    total = buckets[-1][1]
+    if total <= 0:
+        raise FleetSightError("the gateway observed no sends: is it up?")
+    rank = q * total
+    lower_le, lower_count = 0.0, 0.0
+    for le, count in buckets:
+        if count >= rank:
+            if le == float("inf"):
+                return round(lower_le * 1e3, 3)
+            inside = (rank - lower_count) / (count - lower_count) if count > lower_count else 1.0
+            return round((lower_le + (le - lower_le) * inside) * 1e3, 3)
+        lower_le, lower_count = le, count
+    return round(lower_le * 1e3, 3)
 
 
 def _count(client: _Client, first: int, last: int) -> int:
@@ -317,7 +388,11 @@ def _report(result: dict[str, Any]) -> None:
         f"{result['robots']} robots; then {result['stalled']} stalled clients beside them\n"
         f"  delivered to live clients: {100 * result['live_delivered_fraction']:.2f} % "
         f"(target >= 99 %)\n"
-        f"  receipt - publish p99: {result['added_latency_p99_ms']:.1f} ms (target <= 10 ms); "
+        f"  added by the gateway (Zenoh receipt -> socket write done) p99: "
+        f"{result['added_latency_p99_ms']:.1f} ms (target <= 10 ms); without stalled "
+        f"{result['added_latency_p99_ms_without_stalled']:.1f} ms, with "
+        f"{result['added_latency_p99_ms_with_stalled']:.1f} ms\n"
+        f"  at the clients (receipt - publish) p99: {result['client_receipt_p99_ms']:.1f} ms; "
         f"without stalled {result['live_p99_ms_without_stalled']:.1f} ms, with "
         f"{result['live_p99_ms_with_stalled']:.1f} ms (target: within 10 %)\n"
         f"  gateway RSS {result['rss_mb_start']:.0f} MB -> {result['rss_mb_end']:.0f} MB; CPU "

@@ -78,16 +78,18 @@ class ZenohBridge:
         if topic == "tracks":
             tracks = self.ingress.message(sample, TrackSet)
             self.state.put_tracks(tracks)
-            self._fan_out("tracks", tracks, start_ns)
+            self._fan_out("tracks", tracks, sample.received_ns, start_ns)
         else:
             poses = self.ingress.message(sample, PoseSet)
             self.state.put_poses(poses)
-            self._fan_out("poses", poses, start_ns)
+            self._fan_out("poses", poses, sample.received_ns, start_ns)
 
-    def _fan_out(self, kind: StreamKind, message: Message, start_ns: int) -> None:
+    def _fan_out(
+        self, kind: StreamKind, message: Message, received_ns: int, start_ns: int
+    ) -> None:
         self.runtime.record_output(message, start_ns)
         if self._loop is not None:
-            self._loop.call_soon_threadsafe(self.hub.publish, kind, message)
+            self._loop.call_soon_threadsafe(self.hub.publish, kind, message, received_ns)
 
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
         try:

@@ -26,6 +26,11 @@ if TYPE_CHECKING:
 
 CONTENT_TYPE = "text/plain; version=0.0.4; charset=utf-8"
 _LATENCY_BUCKETS_S = (0.001, 0.0025, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.5, 5.0)
+SEND_LATENCY_BUCKETS_S = (
+    *(round(i * 0.0005, 4) for i in range(1, 21)),  # 0.5 ms steps to 10 ms: the target is a p99 <= 10 ms
+    0.0125, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1, 0.2, 0.5, 1.0, 2.5,
+)  # fmt: skip
+"""Fine below 10 ms so that `fleetsight bench gateway` can read a p99 from the buckets."""
 
 
 class GatewayMetrics:
@@ -75,6 +80,14 @@ class GatewayMetrics:
             "Age of a message when the gateway handed it to a WebSocket client (send - capture)",
             ["stream"],
             buckets=_LATENCY_BUCKETS_S,
+            registry=r,
+        )
+        self.send_latency = Histogram(
+            "fleetsight_gateway_send_latency_seconds",
+            "Time from the gateway taking a sample from Zenoh to the end of its write to one "
+            "WebSocket client (decode, fan-out, the client's queue and rate limit, the write)",
+            ["stream"],
+            buckets=SEND_LATENCY_BUCKETS_S,
             registry=r,
         )
         self.http_rejected = Counter(

@@ -59,6 +59,9 @@ class Published:
     a hundred clients asking for the same thing share one serialisation."""
 
     message: Message
+    received_ns: int = 0
+    """time.time_ns() when the gateway took the sample from Zenoh (the start of
+    fleetsight_gateway_send_latency_seconds)."""
     _texts: dict[tuple[Convention, frozenset[str] | None], str] = field(default_factory=dict)
 
     def data_text(self, convention: Convention, fields: frozenset[str] | None) -> str:
@@ -94,6 +97,8 @@ class StreamClient:
     last_sent_monotonic: float = 0.0
     wake: asyncio.Event = field(default_factory=asyncio.Event)
     closed: bool = False
+    in_flight_received_ns: int | None = None
+    """received_ns of the message whose text next_text returned last (None for a notice)."""
 
     def close(self) -> None:
         """The socket is gone: next_text returns None from now on."""
@@ -106,7 +111,7 @@ class StreamClient:
         if narrowed is None:
             return
         if narrowed is not message:  # a narrowed copy: its own serialisation
-            published = Published(narrowed)
+            published = Published(narrowed, published.received_ns)
         if narrowed.camera_id in self.pending:
             self.dropped_since_sent += 1
             self.dropped_total += 1
@@ -124,6 +129,7 @@ class StreamClient:
             await self.wake.wait()
         if self.closed:
             return None
+        self.in_flight_received_ns = None
         if self.notices:
             return json.dumps(self.notices.pop(0))
         wait_s = self.last_sent_monotonic + self.min_interval_s - time.monotonic()
@@ -144,12 +150,22 @@ class StreamClient:
             f'"stale":{"true" if age_s > self.stale_after_s else "false"},"data":{data}}}'
         )
         self.dropped_since_sent = 0
+        self.in_flight_received_ns = published.received_ns
         self.sent += 1
         self.last_sent_monotonic = time.monotonic()
         if self.metrics is not None:
             self.metrics.ws_sent.labels(self.kind).inc()
             self.metrics.ws_send_age.labels(self.kind).observe(age_s)
         return text
+
+    def send_done(self) -> None:
+        """The text next_text returned has been written to the socket: observe the time from the
+        sample's receipt to now (what the gateway adds: decoding, fan-out, this client's queue and
+        rate limit, serialisation and the socket write)."""
+        received_ns, self.in_flight_received_ns = self.in_flight_received_ns, None
+        if received_ns is not None and self.metrics is not None:
+            seconds = max(0, time.time_ns() - received_ns) / 1e9
+            self.metrics.send_latency.labels(self.kind).observe(seconds)
 
     def notify(self, notice: dict[str, Any]) -> None:
         camera = notice.get("camera_id")
@@ -184,13 +200,15 @@ class StreamHub:
                 count = sum(1 for c in self._clients if c.kind == kind)
                 self.metrics.ws_clients.labels(kind).set(count)
 
-    def publish(self, kind: StreamKind, message: Message) -> None:
+    def publish(self, kind: StreamKind, message: Message, received_ns: int | None = None) -> None:
+        """Offer ``message`` to every client of ``kind``; ``received_ns`` is when the gateway took
+        it from Zenoh (time.time_ns(); now when not given)."""
         key = (kind, message.camera_id)
         self._last_heard[key] = (time.monotonic(), message.capture_ns)
         if key in self._stale:
             self._stale.discard(key)
             self._notify(kind, {"type": "live", "camera_id": message.camera_id})
-        published = Published(message)
+        published = Published(message, received_ns if received_ns is not None else time.time_ns())
         for client in self._clients:
             if client.kind == kind:
                 client.offer(published)

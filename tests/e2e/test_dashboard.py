@@ -68,3 +68,62 @@ def test_dashboard_shows_live_tracks_and_health(system_factory, tmp_path):
         page.screenshot(path=str(tmp_path / "dashboard.png"))
         browser.close()
     assert not errors, errors
+
+
+# Pixels of the preview's current frame near the ground-truth overlay's magenta (255, 0, 255),
+# read back through a canvas (the stream is same-origin, so the canvas is not tainted).
+MAGENTA_PIXELS = """image => {
+  const canvas = document.createElement("canvas");
+  canvas.width = image.naturalWidth;
+  canvas.height = image.naturalHeight;
+  const context = canvas.getContext("2d");
+  context.drawImage(image, 0, 0);
+  const data = context.getImageData(0, 0, canvas.width, canvas.height).data;
+  let count = 0;
+  for (let i = 0; i < data.length; i += 4) {
+    if (data[i] > 190 && data[i + 1] < 90 && data[i + 2] > 190) count += 1;
+  }
+  return count;
+}"""
+
+
+def test_ground_truth_toggle_draws_and_hides_the_overlay(system_factory):
+    """A sim camera publishes its GroundTruthSet on fleetsight/<camera>/groundtruth; the toggle
+    (shown for sim cameras only) asks the gateway's preview to draw it, and clicking again stops."""
+    system = system_factory(
+        cameras=[{"id": "cam0", "source": {"type": "sim", "arena": {"seed": 3}}}]
+    )
+    system.wait_for(lambda: len(system.tracks()) > 0, 60, "tracks from the sim camera")
+    errors: list[str] = []
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page.on("pageerror", lambda error: errors.append(str(error)))
+        page.goto(system.url + "/")
+        page.wait_for_function(
+            "!document.getElementById('truth-toggle').hidden", timeout=20_000
+        )
+        page.wait_for_function(
+            "document.getElementById('preview').naturalWidth > 0", timeout=20_000
+        )
+        page.wait_for_timeout(1000)  # a few frames in
+        without = page.eval_on_selector("#preview", MAGENTA_PIXELS)
+
+        page.click("#truth-on")
+        assert "truth=true" in page.eval_on_selector("#preview", "i => i.src")
+        # Five robots' boxes (2 px outlines) and keypoints: hundreds of magenta pixels.
+        page.wait_for_function(
+            f"(({MAGENTA_PIXELS})(document.getElementById('preview'))) > {without + 300}",
+            timeout=20_000,
+        )
+        shown = page.eval_on_selector("#preview", MAGENTA_PIXELS)
+
+        page.click("#truth-on")
+        assert "truth=" not in page.eval_on_selector("#preview", "i => i.src")
+        page.wait_for_function(
+            f"(({MAGENTA_PIXELS})(document.getElementById('preview'))) <= {without + 50}",
+            timeout=20_000,
+        )
+        browser.close()
+    assert not errors, errors
+    assert shown > without + 300, (shown, without)

@@ -77,6 +77,7 @@ async def _serve(websocket: WebSocket, kind: StreamKind) -> None:
     try:
         while (text := await client.next_text()) is not None:
             await websocket.send_text(text)
+            client.send_done()
     except (WebSocketDisconnect, WebSocketDisconnected):
         pass  # the client left mid-send; any other failure goes on to FailuresAsJson
     finally:
