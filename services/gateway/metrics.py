@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
@@ -31,6 +32,16 @@ SEND_LATENCY_BUCKETS_S = (
     0.0125, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1, 0.2, 0.5, 1.0, 2.5,
 )  # fmt: skip
 """Fine below 10 ms so that `fleetsight bench gateway` can read a p99 from the buckets."""
+
+
+@dataclass(frozen=True)
+class StreamInstruments:
+    """One stream's (tracks or poses) labelled children of the WebSocket instruments."""
+
+    sent: Counter
+    dropped: Counter
+    send_age: Histogram
+    send_latency: Histogram
 
 
 class GatewayMetrics:
@@ -90,12 +101,26 @@ class GatewayMetrics:
             buckets=SEND_LATENCY_BUCKETS_S,
             registry=r,
         )
+        self._streams: dict[str, StreamInstruments] = {}
         self.http_rejected = Counter(
             "fleetsight_http_rejected",
             "HTTP requests answered with a 4xx, by status code",
             ["code"],
             registry=r,
         )
+
+    def stream(self, kind: str) -> StreamInstruments:
+        """The per-stream children, made once: ``labels()`` takes a lock and builds a key, and a
+        fan-out to 100 clients would pay that three times per send."""
+        found = self._streams.get(kind)
+        if found is None:
+            found = self._streams[kind] = StreamInstruments(
+                sent=self.ws_sent.labels(kind),
+                dropped=self.ws_dropped.labels(kind),
+                send_age=self.ws_send_age.labels(kind),
+                send_latency=self.send_latency.labels(kind),
+            )
+        return found
 
     def observe(self, topic: str, message: TrackSet | PoseSet, now_ns: int) -> None:
         """Called for every message the bridge takes in."""

@@ -58,6 +58,7 @@ def build_server(
         log_level=settings.log_level,
         access_log=False,
         ws="websockets-sansio",
+        ws_per_message_deflate=settings.gateway.ws_compression,
         ssl_certfile=settings.gateway.ssl_certfile,
         ssl_keyfile=settings.gateway.ssl_keyfile,
     )

@@ -45,6 +45,13 @@ class GatewaySettings(StrictModel):
         description="WebSocket clients at once (both streams together); one more is closed with "
         "code 1013 (try again later)",
     )
+    ws_compression: bool = Field(
+        False,
+        description="offer permessage-deflate on the WebSocket streams: about 5x fewer bytes of "
+        "JSON, but zlib runs once per client per message (a deflate stream cannot be shared "
+        "between clients), the largest cost of the fan-out with 100 clients; for clients on "
+        "slow links",
+    )
     registry_max_bytes: int = Field(
         65_536, ge=1024, description="largest robot type a PUT /v1/robots/{name} accepts"
     )

@@ -19,7 +19,7 @@ from typing import Any, Literal
 from fleetsight.proto.messages import PoseSet, TrackSet
 
 from .conventions import Convention
-from .metrics import GatewayMetrics
+from .metrics import GatewayMetrics, StreamInstruments
 from .params import class_matches, track_matches
 
 StreamKind = Literal["tracks", "poses"]
@@ -100,6 +100,11 @@ class StreamClient:
     in_flight_received_ns: int | None = None
     """received_ns of the message whose text next_text returned last (None for a notice)."""
 
+    def __post_init__(self) -> None:
+        self._instruments: StreamInstruments | None = (
+            None if self.metrics is None else self.metrics.stream(self.kind)
+        )
+
     def close(self) -> None:
         """The socket is gone: next_text returns None from now on."""
         self.closed = True
@@ -115,8 +120,8 @@ class StreamClient:
         if narrowed.camera_id in self.pending:
             self.dropped_since_sent += 1
             self.dropped_total += 1
-            if self.metrics is not None:
-                self.metrics.ws_dropped.labels(self.kind).inc()
+            if self._instruments is not None:
+                self._instruments.dropped.inc()
         self.pending[narrowed.camera_id] = published
         self.pending.move_to_end(narrowed.camera_id)
         self.wake.set()
@@ -153,9 +158,9 @@ class StreamClient:
         self.in_flight_received_ns = published.received_ns
         self.sent += 1
         self.last_sent_monotonic = time.monotonic()
-        if self.metrics is not None:
-            self.metrics.ws_sent.labels(self.kind).inc()
-            self.metrics.ws_send_age.labels(self.kind).observe(age_s)
+        if self._instruments is not None:
+            self._instruments.sent.inc()
+            self._instruments.send_age.observe(age_s)
         return text
 
     def send_done(self) -> None:
@@ -163,9 +168,9 @@ class StreamClient:
         sample's receipt to now (what the gateway adds: decoding, fan-out, this client's queue and
         rate limit, serialisation and the socket write)."""
         received_ns, self.in_flight_received_ns = self.in_flight_received_ns, None
-        if received_ns is not None and self.metrics is not None:
+        if received_ns is not None and self._instruments is not None:
             seconds = max(0, time.time_ns() - received_ns) / 1e9
-            self.metrics.send_latency.labels(self.kind).observe(seconds)
+            self._instruments.send_latency.observe(seconds)
 
     def notify(self, notice: dict[str, Any]) -> None:
         camera = notice.get("camera_id")
