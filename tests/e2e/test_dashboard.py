@@ -73,6 +73,7 @@ def test_dashboard_shows_live_tracks_and_health(system_factory, tmp_path):
 # Pixels of the preview's current frame near the ground-truth overlay's magenta (255, 0, 255),
 # read back through a canvas (the stream is same-origin, so the canvas is not tainted).
 MAGENTA_PIXELS = """image => {
+  if (!image.naturalWidth) return -1;  // a new stream, no frame decoded yet
   const canvas = document.createElement("canvas");
   canvas.width = image.naturalWidth;
   canvas.height = image.naturalHeight;
@@ -93,7 +94,9 @@ def test_ground_truth_toggle_draws_and_hides_the_overlay(system_factory):
     system = system_factory(
         cameras=[{"id": "cam0", "source": {"type": "sim", "arena": {"seed": 3}}}]
     )
-    system.wait_for(lambda: len(system.tracks()) > 0, 60, "tracks from the sim camera")
+    system.wait_for(
+        lambda: {"camera", "gateway"} <= set(system.health_pids()), 60, "the camera and gateway up"
+    )
     errors: list[str] = []
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
@@ -121,9 +124,11 @@ def test_ground_truth_toggle_draws_and_hides_the_overlay(system_factory):
         page.click("#truth-on")
         assert "truth=" not in page.eval_on_selector("#preview", "i => i.src")
         page.wait_for_function(
-            f"(({MAGENTA_PIXELS})(document.getElementById('preview'))) <= {without + 50}",
+            f"(n => n >= 0 && n <= {without + 50})"
+            f"(({MAGENTA_PIXELS})(document.getElementById('preview')))",
             timeout=20_000,
         )
+        hidden = page.eval_on_selector("#preview", MAGENTA_PIXELS)
         browser.close()
     assert not errors, errors
-    assert shown > without + 300, (shown, without)
+    assert shown > without + 300 and hidden <= without + 50, (without, shown, hidden)
