@@ -84,9 +84,7 @@ class ZenohBridge:
             self.state.put_poses(poses)
             self._fan_out("poses", poses, sample.received_ns, start_ns)
 
-    def _fan_out(
-        self, kind: StreamKind, message: Message, received_ns: int, start_ns: int
-    ) -> None:
+    def _fan_out(self, kind: StreamKind, message: Message, received_ns: int, start_ns: int) -> None:
         self.runtime.record_output(message, start_ns)
         if self._loop is not None:
             self._loop.call_soon_threadsafe(self.hub.publish, kind, message, received_ns)

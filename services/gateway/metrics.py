@@ -27,11 +27,12 @@ if TYPE_CHECKING:
 
 CONTENT_TYPE = "text/plain; version=0.0.4; charset=utf-8"
 _LATENCY_BUCKETS_S = (0.001, 0.0025, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.5, 5.0)
+# 0.5 ms steps up to 10 ms (the issue's target is a p99 <= 10 ms added by the gateway), coarser
+# above: fine enough for `fleetsight bench gateway` to read a p99 from the buckets.
 SEND_LATENCY_BUCKETS_S = (
-    *(round(i * 0.0005, 4) for i in range(1, 21)),  # 0.5 ms steps to 10 ms: the target is a p99 <= 10 ms
+    *(round(i * 0.0005, 4) for i in range(1, 21)),
     0.0125, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1, 0.2, 0.5, 1.0, 2.5,
 )  # fmt: skip
-"""Fine below 10 ms so that `fleetsight bench gateway` can read a p99 from the buckets."""
 
 
 @dataclass(frozen=True)

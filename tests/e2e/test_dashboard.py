@@ -103,9 +103,7 @@ def test_ground_truth_toggle_draws_and_hides_the_overlay(system_factory):
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.on("pageerror", lambda error: errors.append(str(error)))
         page.goto(system.url + "/")
-        page.wait_for_function(
-            "!document.getElementById('truth-toggle').hidden", timeout=20_000
-        )
+        page.wait_for_function("!document.getElementById('truth-toggle').hidden", timeout=20_000)
         page.wait_for_function(
             "document.getElementById('preview').naturalWidth > 0", timeout=20_000
         )
