@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
@@ -26,6 +27,22 @@ if TYPE_CHECKING:
 
 CONTENT_TYPE = "text/plain; version=0.0.4; charset=utf-8"
 _LATENCY_BUCKETS_S = (0.001, 0.0025, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.5, 5.0)
+# 0.5 ms steps up to 10 ms (the issue's target is a p99 <= 10 ms added by the gateway), coarser
+# above: fine enough for `fleetsight bench gateway` to read a p99 from the buckets.
+SEND_LATENCY_BUCKETS_S = (
+    *(round(i * 0.0005, 4) for i in range(1, 21)),
+    0.0125, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1, 0.2, 0.5, 1.0, 2.5,
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class StreamInstruments:
+    """One stream's (tracks or poses) labelled children of the WebSocket instruments."""
+
+    sent: Counter
+    dropped: Counter
+    send_age: Histogram
+    send_latency: Histogram
 
 
 class GatewayMetrics:
@@ -77,12 +94,34 @@ class GatewayMetrics:
             buckets=_LATENCY_BUCKETS_S,
             registry=r,
         )
+        self.send_latency = Histogram(
+            "fleetsight_gateway_send_latency_seconds",
+            "Time from the gateway taking a sample from Zenoh to the end of its write to one "
+            "WebSocket client (decode, fan-out, the client's queue and rate limit, the write)",
+            ["stream"],
+            buckets=SEND_LATENCY_BUCKETS_S,
+            registry=r,
+        )
+        self._streams: dict[str, StreamInstruments] = {}
         self.http_rejected = Counter(
             "fleetsight_http_rejected",
             "HTTP requests answered with a 4xx, by status code",
             ["code"],
             registry=r,
         )
+
+    def stream(self, kind: str) -> StreamInstruments:
+        """The per-stream children, made once: ``labels()`` takes a lock and builds a key, and a
+        fan-out to 100 clients would pay that three times per send."""
+        found = self._streams.get(kind)
+        if found is None:
+            found = self._streams[kind] = StreamInstruments(
+                sent=self.ws_sent.labels(kind),
+                dropped=self.ws_dropped.labels(kind),
+                send_age=self.ws_send_age.labels(kind),
+                send_latency=self.send_latency.labels(kind),
+            )
+        return found
 
     def observe(self, topic: str, message: TrackSet | PoseSet, now_ns: int) -> None:
         """Called for every message the bridge takes in."""
