@@ -179,7 +179,7 @@ class TrackerService:
             self._streams.restore(camera, _DeepSortStream(DeepSortTracker(deepsort, state)))
         if states:
             tracks = sum(len(s.tracks) for s in states.values())
-            log.info("restored %d DeepSORT tracks of %d cameras", tracks, len(states))
+            log.info("restored %d tracks of %d cameras (DeepSORT)", tracks, len(states))
 
     def _restore_glomot(self) -> None:
         assert self._glomot is not None

@@ -38,7 +38,10 @@ def doctor(config, *flags):
 @pytest.fixture(scope="module")
 def pipeline(module_systems):
     system = module_systems.start(
-        cameras=[{"id": "cam0", "source": {"type": "synthetic"}, "calibration": OLD_CALIBRATION}]
+        cameras=[{"id": "cam0", "source": {"type": "synthetic"}, "calibration": OLD_CALIBRATION}],
+        # Shorter than a stopped stage's silence when the doctor asks (1 s, the doctor's start,
+        # its 2 s window): the gateway names it too (default 5 s).
+        gateway={"alive_timeout_s": 2.5},
     )
     system.wait_for(
         lambda: (

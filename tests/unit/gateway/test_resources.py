@@ -78,17 +78,18 @@ def test_a_sim_camera_and_an_unknown_one():
 
 
 def test_a_silent_camera_is_stale_not_live():
-    config = settings(gateway={"stale_camera_s": 0.2})
+    # Long enough that the first request lands before it on a loaded machine.
+    config = settings(gateway={"stale_camera_s": 1.0})
     state = LiveState()
     with TestClient(create_app(config, state=state)) as client:
         state.put_tracks(tracks("cam0"))
         assert client.get("/v1/tracks").json()["count"] == 1
-        time.sleep(0.3)
+        time.sleep(1.1)
         body = client.get("/v1/tracks").json()
         one = client.get("/v1/tracks/1").json()
         camera = client.get("/v1/cameras/cam0").json()
     assert body["count"] == 0 and body["sets"] == []
-    assert body["stale"][0]["camera_id"] == "cam0" and body["stale"][0]["silent_s"] >= 0.2
+    assert body["stale"][0]["camera_id"] == "cam0" and body["stale"][0]["silent_s"] >= 1.0
     assert one["stale"] is True and camera["stale"] is True
 
 

@@ -114,7 +114,7 @@ def test_a_silent_camera_gets_a_stale_notice_then_a_live_one(served):
         assert socket.receive_json()["type"] == "tracks"
         notice = socket.receive_json()  # within a few check periods of 0.2 s
         assert notice["type"] == "stale" and notice["camera_id"] == "cam0"
-        assert notice["silent_s"] > 0.2
+        assert notice["silent_s"] >= 0.2  # rounded in the notice
         client.portal.call(hub.publish, "tracks", tracks("cam0"))
         assert socket.receive_json() == {"type": "live", "camera_id": "cam0"}
         assert socket.receive_json()["type"] == "tracks"
