@@ -24,7 +24,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from ..kalman import MEASUREMENT_DIM
-from .observation import Observation
+from .observation import UNRELIABLE_YAW_STD_RAD, Observation
 from .settings import DeepSortSettings
 from .spaces import StateSpace
 from .track import TrackRecord
@@ -74,6 +74,7 @@ class FrameCostModel:
         )
         d1 = space.kalman.gating_distances(projected, innovation, measurements)
         raw_proximity = space.proximity_cost(means, measurements)
+        _ignore_unknown_yaw(space, observations, means, projected, innovation, d1, raw_proximity)
         near = raw_proximity < space.proximity_threshold
         proximity = np.minimum(np.maximum(raw_proximity, 0.0), 1.0)
         same_class = (
@@ -147,3 +148,32 @@ def _combined_cost(
         weight * motion + (1 - weight) * np.where(appearance_known, d2, 0.0),
         substitute,
     )
+
+
+def _ignore_unknown_yaw(
+    space: StateSpace,
+    observations: list[Observation],
+    means: np.ndarray,
+    projected: np.ndarray,
+    innovation: np.ndarray,
+    d1: np.ndarray,
+    raw_proximity: np.ndarray,
+) -> None:
+    """Gate a pose flagged unreliable (its yaw std UNRELIABLE_YAW_STD_RAD: a flipped or turned
+    solve) on where it is, not on which way it faces: its columns of d1 and raw_proximity (T, D)
+    are recomputed, in place, with each track's own predicted yaw in place of the pose's. Without
+    this a robot read back to front fails both gates and starts a new track. Rare (a few poses a
+    minute), so one small product per pair."""
+    for column, observation in enumerate(observations):
+        std = observation.measurement_std
+        if std is None or std[2] < UNRELIABLE_YAW_STD_RAD:
+            continue
+        for row in range(len(means)):
+            measurement = observation.measurement.copy()
+            measurement[2] = projected[row, 2]
+            d1[row, column] = space.kalman.gating_distances(
+                projected[row : row + 1], innovation[row : row + 1], measurement[None]
+            )[0, 0]
+            raw_proximity[row, column] = space.proximity_cost(
+                means[row : row + 1], measurement[None]
+            )[0, 0]

@@ -66,3 +66,17 @@ def test_the_tracker_keeps_its_heading_through_a_flagged_turned_solve():
 
     assert heading_after(["unreliable"]) == pytest.approx(0.2, abs=1e-3)
     assert abs(heading_after([]) - 0.2) > math.radians(5.0)
+
+
+def test_a_flagged_back_to_front_solve_keeps_the_track_and_its_heading():
+    # The case the flag exists for: a mirror-symmetric robot read back to front (yaw + 180°).
+    # Its yaw is outside the proximity stage's heading gate, but the cascade gates on the
+    # Mahalanobis distance, where the flagged yaw weighs nothing: same track, same heading.
+    tracker = DeepSortTracker(DeepSortSettings(state_space="world", n_init=1))
+    for frame in range(10):
+        (track,) = tracker.update([Observation.from_pose(_pose(0.01 * frame, 0.2, []))], 1 / 30)
+    flipped = Observation.from_pose(_pose(0.10, 0.2 + math.pi, ["unreliable"]))
+    (after,) = tracker.update([flipped], 1 / 30)
+    assert after.track_id == track.track_id and after.time_since_update == 0
+    assert after.pose is not None
+    assert yaw_from_quaternion(after.pose.rotation_xyzw) == pytest.approx(0.2, abs=1e-3)
