@@ -16,6 +16,7 @@ from pathlib import Path
 from pydantic import ValidationError
 from yaml import YAMLError
 
+from fleetsight.common.file_watch import FileChangeWatch
 from fleetsight.robots.registry import RobotRegistry, load_registry
 
 
@@ -27,32 +28,26 @@ class RegistryWatcher:
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.path = Path(path)
-        self.poll_interval_s = poll_interval_s
         self.error: str | None = None
         self.reloads = 0
-        self._clock = clock
-        self._next_check = float("-inf")
-        self._signature: tuple[int, int] | None = None
+        self._file = FileChangeWatch(self.path, poll_interval_s, clock)
         self._registry = load_registry()
 
     def current(self) -> RobotRegistry:
-        now = self._clock()
-        if now >= self._next_check:
-            self._next_check = now + self.poll_interval_s
+        if self._file.due():
             self._check()
         return self._registry
 
     def _check(self) -> None:
         try:
-            status = self.path.stat()
+            changed = self._file.changed()
         except OSError:
-            if self._signature is not None:  # the file went away: back to the packaged one
-                self._registry, self._signature, self.error = load_registry(), None, None
+            if self._file.signature is not None:  # the file went away: back to the packaged one
+                self._registry, self.error = load_registry(), None
+                self._file.forget()
             return
-        signature = (status.st_mtime_ns, status.st_size)
-        if signature == self._signature:
+        if not changed:
             return
-        self._signature = signature
         try:
             self._registry = load_registry(self.path)
             self.error = None

@@ -14,6 +14,7 @@ from pathlib import Path
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.calibration_file import read_calibration
 from fleetsight.common.errors import ConfigError
+from fleetsight.common.file_watch import FileChangeWatch
 
 
 class CalibrationWatcher:
@@ -24,31 +25,24 @@ class CalibrationWatcher:
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.path = Path(path)
-        self.poll_interval_s = poll_interval_s
         self.error: str | None = None
         self.reloads = 0
-        self._clock = clock
-        self._next_check = float("-inf")
-        self._signature: tuple[int, int] | None = None
+        self._file = FileChangeWatch(self.path, poll_interval_s, clock)
         self._calibration: CameraCalibration | None = None
 
     def current(self) -> CameraCalibration | None:
-        now = self._clock()
-        if now >= self._next_check:
-            self._next_check = now + self.poll_interval_s
+        if self._file.due():
             self._check()
         return self._calibration
 
     def _check(self) -> None:
         try:
-            status = self.path.stat()
+            changed = self._file.changed()
         except OSError as error:
             self._forget(f"calibration file {self.path} is missing: {error.strerror}")
             return
-        signature = (status.st_mtime_ns, status.st_size)
-        if signature == self._signature:
+        if not changed:
             return
-        self._signature = signature
         try:
             self._calibration = read_calibration(self.path)
             self.error = None
@@ -57,7 +51,8 @@ class CalibrationWatcher:
             self._forget(str(error))
 
     def _forget(self, reason: str) -> None:
-        self._calibration, self._signature, self.error = None, None, reason
+        self._calibration, self.error = None, reason
+        self._file.forget()
 
 
 class CalibrationDirectory:
