@@ -2,19 +2,27 @@
 rule that a gateway open beyond loopback has tokens.
 
 * With no token configured the gateway is open (on loopback only, unless allow_anonymous).
-* With any token configured, every request needs one, except /v1/health and the package's own
-  files (the dashboard page, its scripts, the API docs and the OpenAPI document: they hold no
-  data). HTTP: ``Authorization: Bearer <token>``; WebSocket and the camera preview: that header
-  or ``?token=<token>`` (a browser cannot set headers on a WebSocket or an ``<img>``). A read
-  token reads; an admin token also changes (any method but GET, HEAD and OPTIONS).
+* With any token configured, every request needs one except /v1/health: the API, the streams, the
+  dashboard page and its files, the API docs and the OpenAPI document (a route added later is
+  guarded too: the guard sits in front of the router). Where the token may come from:
+  ``Authorization: Bearer <token>`` on anything; ``?token=<token>`` on a WebSocket and the camera
+  preview (a browser cannot set headers on a WebSocket or an ``<img>``); and in a browser, a
+  cookie. Opening a page (``/``, ``/docs``, ``/redoc``) with ``?token=<token>`` answers 303 back
+  to the page without it and sets the ``fleetsight_token`` cookie (HttpOnly, SameSite=Strict), so
+  the token leaves the address bar and history, and the page's own requests (fetch, WebSocket,
+  ``<img>``, its scripts) carry it without the page's script ever holding it.
+* A read token reads; an admin token also changes (any method but GET, HEAD and OPTIONS), and a
+  change takes its token from the Authorization header only: a browser attaches cookies by
+  itself, so a cookie that could change things would let a page of a neighbouring site (same
+  host, another port: SameSite does not tell those apart) make the browser do it (CSRF).
 * A WebSocket whose handshake carries an ``Origin`` (a browser page) is served only when that
   origin is the gateway's own (its dashboard) or in ``allowed_origins``: otherwise any page open
-  in the lab's browser could read the streams (cross-site WebSocket hijacking). CORS for the REST
-  API follows the same list (CORSMiddleware, added in app.py).
+  in the lab's browser could read the streams (cross-site WebSocket hijacking), the cookie
+  included. CORS for the REST API follows the same list (CORSMiddleware, added in app.py).
 
-Refusals: HTTP 401 (no or unknown token, with ``WWW-Authenticate: Bearer``) or 403 (read token on
-a change), a JSON body naming the problem; WebSocket: accepted, one ``{"type": "error"}``
-message, then close code 4401 (token) or 4403 (scope or Origin).
+Refusals: HTTP 401 (no or unknown token, with ``WWW-Authenticate: Bearer``) or 403 (read token or
+cookie on a change), a JSON body naming the problem; WebSocket: accepted, one
+``{"type": "error"}`` message, then close code 4401 (token) or 4403 (scope or Origin).
 """
 
 from __future__ import annotations
@@ -24,10 +32,11 @@ import ipaddress
 import json
 import logging
 from dataclasses import dataclass
+from http.cookies import CookieError, SimpleCookie
 from typing import Literal
-from urllib.parse import parse_qs, urlsplit
+from urllib.parse import parse_qsl, quote, unquote, urlencode, urlsplit
 
-from starlette.responses import JSONResponse
+from starlette.responses import JSONResponse, Response
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from fleetsight.common.errors import ConfigError
@@ -35,14 +44,19 @@ from fleetsight.common.errors import ConfigError
 from .settings import GatewaySettings
 
 Scope_ = Literal["read", "admin"]
-PUBLIC_PATHS = frozenset(
-    {"/v1/health", "/", "/docs", "/redoc", "/docs/oauth2-redirect", "/openapi.json"}
-)
-PUBLIC_PREFIXES = ("/static/", "/docs-assets/")
+TokenSource = Literal["header", "query", "cookie"]
+PUBLIC_PATHS = frozenset({"/v1/health"})
+PAGE_PATHS = frozenset({"/", "/docs", "/redoc"})
+"""Pages a person opens in a browser: ``?token=`` on them sets the cookie (303 to the page)."""
+COOKIE = "fleetsight_token"
 QUERY_TOKEN_SUFFIX = "/preview.mjpg"
 READ_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 WS_UNAUTHORIZED = 4401
 WS_FORBIDDEN = 4403
+_REQUIRED = (
+    "a bearer token is required (Authorization: Bearer <token>; WebSocket and the preview: or "
+    "?token=<token>; in a browser, open /?token=<token> once)"
+)
 log = logging.getLogger("fleetsight.gateway")
 
 
@@ -51,6 +65,12 @@ class Refusal:
     status: int
     error: str
     message: str
+
+
+@dataclass(frozen=True)
+class Credential:
+    token: str
+    source: TokenSource
 
 
 class Access:
@@ -75,20 +95,30 @@ class Access:
                 found = scope
         return found
 
-    def check_token(self, token: str | None, method: str, path: str) -> Refusal | None:
-        if not self.enabled or path in PUBLIC_PATHS or path.startswith(PUBLIC_PREFIXES):
+    def check_token(self, credential: Credential | None, method: str, path: str) -> Refusal | None:
+        if not self.enabled or path in PUBLIC_PATHS:
             return None
-        if not token:
-            return Refusal(
-                401,
-                "unauthorized",
-                "a bearer token is required "
-                "(Authorization: Bearer <token>; WebSocket: or ?token=<token>)",
-            )
-        scope = self.scope_of(token)
+        if credential is None or not credential.token:
+            return Refusal(401, "unauthorized", _REQUIRED)
+        scope = self.scope_of(credential.token)
         if scope is None:
-            return Refusal(401, "unauthorized", "the bearer token is not one of the gateway's")
-        if method not in READ_METHODS and scope != "admin":
+            where = (
+                f"the {COOKIE} cookie holds a token that is not one of the gateway's (open "
+                "/?token=<token> again)"
+                if credential.source == "cookie"
+                else "the bearer token is not one of the gateway's"
+            )
+            return Refusal(401, "unauthorized", where)
+        if method in READ_METHODS:
+            return None
+        if credential.source == "cookie":
+            return Refusal(
+                403,
+                "forbidden",
+                f"{method} takes its token from the Authorization header, not the {COOKIE} "
+                "cookie (a browser sends cookies by itself: a neighbouring site could use it)",
+            )
+        if scope != "admin":
             return Refusal(403, "forbidden", f"{method} needs an admin token; this one may read")
         return None
 
@@ -119,22 +149,18 @@ class AccessGuard:
         if scope["type"] not in ("http", "websocket"):
             await self.app(scope, receive, send)
             return
-        headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
-        token = _bearer(headers.get("authorization"))
+        headers = _headers(scope)
+        credential = _credential(scope, headers) if self.access.enabled else None
         refusal = None
-        # A WebSocket or an <img> (the preview) cannot send headers: they may pass ?token=.
-        if token is None and (
-            scope["type"] == "websocket" or scope["path"].endswith(QUERY_TOKEN_SUFFIX)
-        ):
-            query = parse_qs(scope.get("query_string", b"").decode("latin-1"))
-            token = (query.get("token") or [None])[0]
         if scope["type"] == "websocket":
             refusal = self.access.check_origin(headers.get("origin"), headers.get("host"))
-        refusal = refusal or self.access.check_token(
-            token, scope.get("method", "GET"), scope["path"]
-        )
+        method = scope.get("method", "GET")
+        refusal = refusal or self.access.check_token(credential, method, scope["path"])
         if refusal is None:
-            await self.app(scope, receive, send)
+            if credential is not None and _is_login(scope, credential, method):
+                await _login(scope, credential.token)(scope, receive, send)
+            else:
+                await self.app(scope, receive, send)
             return
         _count(scope, refusal)
         if scope["type"] == "http":
@@ -147,6 +173,63 @@ class AccessGuard:
             )
         else:
             await _refuse_socket(receive, send, refusal)
+
+
+def _headers(scope: Scope) -> dict[str, str]:
+    return {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
+
+
+def _credential(scope: Scope, headers: dict[str, str]) -> Credential | None:
+    """The request's token and where it came from: the Authorization header first, then
+    ``?token=`` where a browser cannot send headers (a WebSocket, the preview's ``<img>``) or
+    opens a page, then the cookie."""
+    token = _bearer(headers.get("authorization"))
+    if token is not None:
+        return Credential(token, "header")
+    path = scope["path"]
+    if scope["type"] == "websocket" or path.endswith(QUERY_TOKEN_SUFFIX) or path in PAGE_PATHS:
+        query = dict(parse_qsl(scope.get("query_string", b"").decode("latin-1")))
+        if "token" in query:
+            return Credential(query["token"], "query")
+    cookie = headers.get("cookie")
+    if cookie:
+        try:
+            morsel = SimpleCookie(cookie).get(COOKIE)
+        except CookieError:
+            morsel = None  # a malformed Cookie header: as if none (the others are not ours)
+        if morsel is not None:
+            return Credential(unquote(morsel.value), "cookie")
+    return None
+
+
+def _is_login(scope: Scope, credential: Credential, method: str) -> bool:
+    return (
+        scope["type"] == "http"
+        and credential.source == "query"
+        and method == "GET"
+        and scope["path"] in PAGE_PATHS
+    )
+
+
+def _login(scope: Scope, token: str) -> Response:
+    """303 back to the page without ``token`` in its query, setting the cookie."""
+    query = [
+        (k, v)
+        for k, v in parse_qsl(scope.get("query_string", b"").decode("latin-1"))
+        if k != "token"
+    ]
+    root = str(scope.get("root_path", "")).rstrip("/")
+    location = root + scope["path"] + (f"?{urlencode(query)}" if query else "")
+    response = Response(status_code=303, headers={"Location": location})
+    response.set_cookie(
+        COOKIE,
+        quote(token, safe=""),
+        path="/",
+        httponly=True,
+        samesite="strict",
+        secure=scope.get("scheme") == "https",
+    )
+    return response
 
 
 def _bearer(header: str | None) -> str | None:

@@ -59,7 +59,8 @@ class GatewaySettings(StrictModel):
         default_factory=list,
         description="bearer tokens that may read every endpoint and stream (env: "
         "FLEETSIGHT_GATEWAY__READ_TOKENS='[\"...\"]'); with any token set, every endpoint but "
-        "/v1/health and the package's own pages needs one",
+        "/v1/health needs one (the dashboard and API docs too: open /?token=<token> once in a "
+        "browser, which sets a cookie)",
     )
     admin_tokens: list[SecretStr] = Field(
         default_factory=list,

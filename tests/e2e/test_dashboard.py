@@ -70,6 +70,42 @@ def test_dashboard_shows_live_tracks_and_health(system_factory, tmp_path):
     assert not errors, errors
 
 
+TOKEN = "dashboard-read-token"
+
+
+def test_with_tokens_the_dashboard_opens_once_with_its_token(system_factory):
+    """With tokens set the page itself needs one: /?token= sets the cookie (and leaves the address
+    bar), then the page's fetches, its WebSocket and the preview's <img> carry it."""
+    system = system_factory(gateway={"read_tokens": [TOKEN]})
+    system.wait_for(
+        lambda: len(system.health_pids()) == 6, 60, "a running demo"
+    )  # /v1/health: open
+    errors: list[str] = []
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page.on("pageerror", lambda error: errors.append(str(error)))
+        refused = page.goto(system.url + "/")
+        assert refused is not None and refused.status == 401
+        assert page.context.request.get(system.url + "/static/dashboard.js").status == 401
+        opened = page.goto(system.url + f"/?token={TOKEN}")
+        assert opened is not None and opened.status == 200
+        assert page.url == system.url + "/"  # the token left the address bar
+        page.wait_for_function(
+            "document.querySelectorAll('#tracks tbody tr').length === 5", timeout=30_000
+        )
+        page.wait_for_function(
+            "document.querySelectorAll('#services li.ok').length === 6", timeout=15_000
+        )
+        page.wait_for_function(
+            "document.getElementById('preview').naturalWidth > 0", timeout=20_000
+        )
+        assert page.text_content("#connection") == "live"
+        assert page.context.request.get(system.url + "/openapi.json").status == 200
+        browser.close()
+    assert not errors, errors
+
+
 # Pixels of the preview's current frame near the ground-truth overlay's magenta (255, 0, 255),
 # read back through a canvas (the stream is same-origin, so the canvas is not tainted).
 MAGENTA_PIXELS = """image => {

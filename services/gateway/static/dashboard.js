@@ -9,13 +9,12 @@ const TRAIL_MS = 5000;
 const COLOURS = ["#4cc9f0", "#f72585", "#b5e48c", "#ffb703", "#9d4edd", "#fb8500", "#06d6a0", "#ef476f"];
 const GRID_M = 0.5;
 
-// With gateway tokens set, open the dashboard as /#token=<token>: the fragment never leaves the
-// browser; REST calls send it as a bearer token, the WebSocket as ?token= (browsers cannot set
-// headers on a WebSocket).
-const TOKEN = new URLSearchParams(location.hash.slice(1)).get("token");
-
+// With gateway tokens set, the dashboard is opened once as /?token=<token>: the gateway answers
+// with a redirect to / that sets an HttpOnly, SameSite=Strict cookie (auth.py). Every request of
+// this page -- fetch (credentials "same-origin"), the WebSocket handshake, the preview's <img> --
+// carries that cookie by itself; the script never sees the token.
 function api(path) {
-  return fetch(path, TOKEN ? { headers: { Authorization: `Bearer ${TOKEN}` } } : {});
+  return fetch(path, { credentials: "same-origin" });
 }
 
 function colourOf(trackId) { return COLOURS[trackId % COLOURS.length]; }
@@ -28,7 +27,6 @@ function yawOf(q) {
 function connect() {
   const params = new URLSearchParams({ max_rate_hz: "30" });
   if (state.camera) params.set("camera", state.camera);
-  if (TOKEN) params.set("token", TOKEN);
   const query = `?${params}`;
   const scheme = location.protocol === "https:" ? "wss" : "ws";
   const socket = new WebSocket(`${scheme}://${location.host}/v1/stream/tracks${query}`);
@@ -91,7 +89,6 @@ function showPreview() {
   const on = document.getElementById("preview-on").checked;
   if (!on || !state.camera) { image.removeAttribute("src"); image.dataset.loaded = ""; return; }
   const params = new URLSearchParams({ fps: "10" });
-  if (TOKEN) params.set("token", TOKEN);
   if (document.getElementById("truth-on").checked) params.set("truth", "true");
   // Closing the old stream (a new src) is what lets the gateway stop encoding it.
   image.src = `/v1/cameras/${encodeURIComponent(state.camera)}/preview.mjpg?${params}`;

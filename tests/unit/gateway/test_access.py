@@ -43,7 +43,6 @@ def test_without_tokens_everything_is_open():
 def test_tokens_and_scopes(tmp_path):
     with client_for(tmp_path, read_tokens=[READ], admin_tokens=[ADMIN]) as client:
         assert client.get("/v1/health").status_code == 200  # the one open endpoint
-        assert client.get("/").status_code == 200 and client.get("/openapi.json").status_code == 200
         missing = client.get("/v1/tracks")
         assert missing.status_code == 401 and missing.headers["www-authenticate"].startswith(
             "Bearer"
@@ -67,7 +66,7 @@ def test_tokens_and_scopes(tmp_path):
 
 def test_the_openapi_document_declares_the_bearer_scheme():
     with client_for(read_tokens=[READ]) as client:
-        document = client.get("/openapi.json").json()
+        document = client.get("/openapi.json", headers=bearer(READ)).json()
     assert document["components"]["securitySchemes"]["bearer"]["scheme"] == "bearer"
     assert document["paths"]["/v1/tracks"]["get"]["security"] == [{"bearer": []}]
     assert document["paths"]["/v1/health"]["get"]["security"] == []

@@ -90,7 +90,7 @@ def test_every_operation_conforms_to_the_openapi_document(served):
     assert (
         httpx.get(f"{served}/v1/tracks", headers=headers).json()["count"] == 3
     )  # the data is there
-    paths = httpx.get(f"{served}/openapi.json").json()["paths"]
+    paths = httpx.get(f"{served}/openapi.json", headers=headers).json()["paths"]
     operations = sum(len(methods) for methods in paths.values())
     st = Path(sys.executable).with_name("st")
     result = subprocess.run(
