@@ -4,20 +4,30 @@ prefixed ``fleetsight_``.
 Two sources. What the gateway sees pass (stage latencies from each message's stage stamps, message
 age at receipt, WebSocket clients, sends, drops and refusals) is counted as it happens in
 instruments owned by one ``GatewayMetrics`` (its own CollectorRegistry: no process-global
-registry, so two apps in one process never share counts). What every service reports in its
-ServiceStatus (fps, processed, dropped, rejected by reason, errors) is read from the LiveState at
-scrape time by a custom collector: the services' own counters, never re-derived.
+registry, so two apps in one process never share counts). The per-send ones (sent, dropped, send
+age and latency) are plain numbers the event loop alone updates (``LoopCounter``,
+``LoopHistogram``), read by a collector at scrape time: prometheus-client's instruments take a
+lock per update, several per send, and the fan-out to 100 clients is the gateway's hot path.
+What every service reports in its ServiceStatus (fps, processed, dropped, rejected by reason,
+errors) is read from the LiveState at scrape time by a custom collector: the services' own
+counters, never re-derived.
 """
 
 from __future__ import annotations
 
 import time
+from bisect import bisect_left
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
-from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, Metric
+from prometheus_client.core import (
+    CounterMetricFamily,
+    GaugeMetricFamily,
+    HistogramMetricFamily,
+    Metric,
+)
 from prometheus_client.registry import Collector
 
 from fleetsight.proto.messages import PoseSet, TrackSet
@@ -35,14 +45,51 @@ SEND_LATENCY_BUCKETS_S = (
 )  # fmt: skip
 
 
+class LoopCounter:
+    """A counter only the event loop adds to (no lock); read from any thread at scrape time."""
+
+    __slots__ = ("value",)
+
+    def __init__(self) -> None:
+        self.value = 0
+
+    def inc(self, amount: int = 1) -> None:
+        self.value += amount
+
+
+class LoopHistogram:
+    """A histogram only the event loop observes into (no lock): a count per bucket and the sum."""
+
+    __slots__ = ("bounds", "counts", "sum")
+
+    def __init__(self, bounds: tuple[float, ...]) -> None:
+        self.bounds = bounds
+        self.counts = [0] * (len(bounds) + 1)  # the last: above every bound (+Inf)
+        self.sum = 0.0
+
+    def observe(self, value: float) -> None:
+        # bucket i counts bounds[i-1] < value <= bounds[i], as Prometheus' "le" means.
+        self.counts[bisect_left(self.bounds, value)] += 1
+        self.sum += value
+
+    def cumulative(self) -> tuple[list[tuple[str, float]], float]:
+        """(le, count <= le) pairs ending with +Inf, and the sum: one consistent copy."""
+        counts, total = list(self.counts), self.sum  # list() of ints: atomic under the GIL
+        buckets, running = [], 0
+        for bound, count in zip((*self.bounds, float("inf")), counts, strict=True):
+            running += count
+            buckets.append(("+Inf" if bound == float("inf") else repr(float(bound)), running))
+        return buckets, total
+
+
 @dataclass(frozen=True)
 class StreamInstruments:
-    """One stream's (tracks or poses) labelled children of the WebSocket instruments."""
+    """One stream's (tracks or poses) per-send instruments."""
 
-    sent: Counter
-    dropped: Counter
-    send_age: Histogram
-    send_latency: Histogram
+    sent: LoopCounter
+    dropped: LoopCounter
+    send_age: LoopHistogram
+    send_latency: LoopHistogram
 
 
 class GatewayMetrics:
@@ -72,37 +119,14 @@ class GatewayMetrics:
         self.ws_clients = Gauge(
             "fleetsight_ws_clients", "WebSocket clients connected now", ["stream"], registry=r
         )
-        self.ws_sent = Counter(
-            "fleetsight_ws_messages_sent", "WebSocket messages sent", ["stream"], registry=r
-        )
-        self.ws_dropped = Counter(
-            "fleetsight_ws_messages_dropped",
-            "WebSocket messages replaced by a newer one before a slow client took them",
-            ["stream"],
-            registry=r,
-        )
         self.ws_refused = Counter(
             "fleetsight_ws_refused",
             "WebSocket connections refused, by reason",
             ["reason"],
             registry=r,
         )
-        self.ws_send_age = Histogram(
-            "fleetsight_ws_send_age_seconds",
-            "Age of a message when the gateway handed it to a WebSocket client (send - capture)",
-            ["stream"],
-            buckets=_LATENCY_BUCKETS_S,
-            registry=r,
-        )
-        self.send_latency = Histogram(
-            "fleetsight_gateway_send_latency_seconds",
-            "Time from the gateway taking a sample from Zenoh to the end of its write to one "
-            "WebSocket client (decode, fan-out, the client's queue and rate limit, the write)",
-            ["stream"],
-            buckets=SEND_LATENCY_BUCKETS_S,
-            registry=r,
-        )
         self._streams: dict[str, StreamInstruments] = {}
+        r.register(_StreamCollector(self._streams))
         self.http_rejected = Counter(
             "fleetsight_http_rejected",
             "HTTP requests answered with a 4xx, by status code",
@@ -111,15 +135,14 @@ class GatewayMetrics:
         )
 
     def stream(self, kind: str) -> StreamInstruments:
-        """The per-stream children, made once: ``labels()`` takes a lock and builds a key, and a
-        fan-out to 100 clients would pay that three times per send."""
+        """The stream's instruments (made on first use; only the event loop calls this)."""
         found = self._streams.get(kind)
         if found is None:
             found = self._streams[kind] = StreamInstruments(
-                sent=self.ws_sent.labels(kind),
-                dropped=self.ws_dropped.labels(kind),
-                send_age=self.ws_send_age.labels(kind),
-                send_latency=self.send_latency.labels(kind),
+                sent=LoopCounter(),
+                dropped=LoopCounter(),
+                send_age=LoopHistogram(_LATENCY_BUCKETS_S),
+                send_latency=LoopHistogram(SEND_LATENCY_BUCKETS_S),
             )
         return found
 
@@ -138,6 +161,45 @@ class GatewayMetrics:
 
     def render(self) -> bytes:
         return generate_latest(self.registry)
+
+
+class _StreamCollector(Collector):
+    """The WebSocket streams' per-send instruments, under the names prometheus-client would give
+    them."""
+
+    def __init__(self, streams: dict[str, StreamInstruments]) -> None:
+        self._streams = streams
+
+    def collect(self) -> Iterator[Metric]:
+        sent = CounterMetricFamily(
+            "fleetsight_ws_messages_sent", "WebSocket messages sent", labels=["stream"]
+        )
+        dropped = CounterMetricFamily(
+            "fleetsight_ws_messages_dropped",
+            "WebSocket messages replaced by a newer one before a slow client took them",
+            labels=["stream"],
+        )
+        send_age = HistogramMetricFamily(
+            "fleetsight_ws_send_age_seconds",
+            "Age of a message when the gateway handed it to a WebSocket client (send - capture)",
+            labels=["stream"],
+        )
+        send_latency = HistogramMetricFamily(
+            "fleetsight_gateway_send_latency_seconds",
+            "Time from the gateway taking a sample from Zenoh to the end of its write to one "
+            "WebSocket client (decode, fan-out, the client's queue and rate limit, the write)",
+            labels=["stream"],
+        )
+        for kind, instruments in sorted(list(self._streams.items())):
+            sent.add_metric([kind], instruments.sent.value)
+            dropped.add_metric([kind], instruments.dropped.value)
+            for family, histogram in (
+                (send_age, instruments.send_age),
+                (send_latency, instruments.send_latency),
+            ):
+                buckets, total = histogram.cumulative()
+                family.add_metric([kind], buckets, total)
+        yield from (sent, dropped, send_age, send_latency)
 
 
 class _StatusCollector(Collector):

@@ -64,6 +64,14 @@ class Published:
     fleetsight_gateway_send_latency_seconds)."""
     _texts: dict[tuple[Convention, frozenset[str] | None], str] = field(default_factory=dict)
 
+    def narrowed(self, wanted: StreamFilter) -> Published | None:
+        """This message as a client with filter ``wanted`` gets it: itself, a narrowed copy
+        (with serialisations of its own), or None (another camera)."""
+        kept = wanted.apply(self.message)
+        if kept is None or kept is self.message:
+            return None if kept is None else self
+        return Published(kept, self.received_ns)
+
     def data_text(self, convention: Convention, fields: frozenset[str] | None) -> str:
         key = (convention, fields)
         text = self._texts.get(key)
@@ -111,19 +119,17 @@ class StreamClient:
         self.wake.set()
 
     def offer(self, published: Published) -> None:
-        message = published.message
-        narrowed = self.filter.apply(message)
-        if narrowed is None:
-            return
-        if narrowed is not message:  # a narrowed copy: its own serialisation
-            published = Published(narrowed, published.received_ns)
-        if narrowed.camera_id in self.pending:
+        """Queue ``published`` (already narrowed to this client's filter: StreamHub.publish),
+        replacing the pending message of its camera."""
+        camera = published.message.camera_id
+        pending = self.pending
+        if camera in pending:
             self.dropped_since_sent += 1
             self.dropped_total += 1
             if self._instruments is not None:
                 self._instruments.dropped.inc()
-        self.pending[narrowed.camera_id] = published
-        self.pending.move_to_end(narrowed.camera_id)
+            pending.move_to_end(camera)
+        pending[camera] = published
         self.wake.set()
 
     async def next_text(self) -> str | None:
@@ -214,9 +220,19 @@ class StreamHub:
             self._stale.discard(key)
             self._notify(kind, {"type": "live", "camera_id": message.camera_id})
         published = Published(message, received_ns if received_ns is not None else time.time_ns())
+        # One narrowed copy per distinct filter, so clients asking for the same thing share its
+        # serialisations too (Published caches them per convention and fields).
+        by_filter: dict[StreamFilter, Published | None] = {}
         for client in self._clients:
-            if client.kind == kind:
-                client.offer(published)
+            if client.kind != kind:
+                continue
+            wanted = client.filter
+            if wanted in by_filter:
+                shared = by_filter[wanted]
+            else:
+                shared = by_filter[wanted] = published.narrowed(wanted)
+            if shared is not None:
+                client.offer(shared)
 
     def check_stale(self, stale_after_s: float) -> None:
         """Tell the clients of every camera silent for longer than ``stale_after_s`` (once)."""

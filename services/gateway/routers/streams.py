@@ -74,15 +74,24 @@ async def _serve(websocket: WebSocket, kind: StreamKind) -> None:
     receiver = asyncio.create_task(_drain_incoming(websocket))
     # No task per message: the receiver's end (the client left) wakes the queue with nothing.
     receiver.add_done_callback(lambda _: client.close())
+    # The send loop is a task of its own: this handler runs under a dozen ASGI layers (uvicorn,
+    # the middleware, routing), each a coroutine frame that every resume passes through, and it
+    # would resume once per message per client; the task's stack is the loop and the send.
+    sender = asyncio.create_task(_send_loop(websocket, client))
     try:
-        while (text := await client.next_text()) is not None:
-            await websocket.send_text(text)
-            client.send_done()
+        await sender
     except (WebSocketDisconnect, WebSocketDisconnected):
         pass  # the client left mid-send; any other failure goes on to FailuresAsJson
     finally:
         hub.remove(client)
         receiver.cancel()
+        sender.cancel()
+
+
+async def _send_loop(websocket: WebSocket, client: StreamClient) -> None:
+    while (text := await client.next_text()) is not None:
+        await websocket.send_text(text)
+        client.send_done()
 
 
 async def _refuse(websocket: WebSocket, error: str, message: str, code: int) -> None:
