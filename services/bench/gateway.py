@@ -6,7 +6,12 @@ TrackSet of ``robots`` tracks at ``rate_hz``, stamped with capture_ns = the publ
 ``clients`` live WebSocket clients read every message and note when it arrived. Two phases of
 ``seconds``
 each: the live clients alone, then with ``stalled`` more clients that connect and never read (the
-gateway's latest-only queues must keep them from slowing the others or growing its memory).
+gateway's latest-only queues must keep them from slowing the others or growing its memory). Until
+a stalled client's socket is full the gateway cannot tell it from a live one and writes to it
+like to any other; the second phase starts ``stalled_settle_s`` after they connect, once their
+sockets are full (gateway.ws_send_buffer_bytes bounds the gateway's side), and
+``stalled_messages_sent_with_stalled`` says how many messages the gateway still wrote to them
+during it.
 
 Figures:
 
@@ -60,6 +65,10 @@ from fleetsight.proto.messages import Track, TrackSet, Transform
 
 _GRACE_S = 0.5
 """Time after a phase's last publication for its messages to arrive before counting."""
+_STALL_SETTLE_S = 5.0
+"""Time between the stalled clients connecting and the second phase: their sockets fill first
+(about gateway.ws_send_buffer_bytes on the gateway's side plus the client kernel's receive
+buffer; ~100 messages of 3 KB, 3-4 s at 30 Hz)."""
 
 
 @dataclass
@@ -157,19 +166,22 @@ async def _phases(
     publisher.start()
     metrics_url = f"http://127.0.0.1:{port}/metrics"
     try:
-        cpu_0, sends_0 = _cpu_s(gateway.pid), await _send_buckets(metrics_url)
+        cpu_0, (sends_0, _) = _cpu_s(gateway.pid), await _scrape(metrics_url)
         first = await _phase(publisher, seconds)
-        cpu_1, sends_1 = _cpu_s(gateway.pid), await _send_buckets(metrics_url)
+        cpu_1, (sends_1, _) = _cpu_s(gateway.pid), await _scrape(metrics_url)
         sockets = [
             await websockets.connect(url, max_queue=1, max_size=None) for _ in range(stalled)
         ]
-        cpu_2, sends_2 = _cpu_s(gateway.pid), await _send_buckets(metrics_url)
+        # Until the stalled clients' sockets are full, the gateway cannot tell them from live
+        # ones (module docstring): the phase measures what comes after.
+        await asyncio.sleep(_STALL_SETTLE_S if stalled else 0.0)
+        cpu_2, (sends_2, sent_2) = _cpu_s(gateway.pid), await _scrape(metrics_url)
         second = await _phase(publisher, seconds)
         cpu_3 = _cpu_s(gateway.pid)
     finally:
         publisher.stop()
     await asyncio.sleep(_GRACE_S)
-    sends_3 = await _send_buckets(metrics_url)
+    sends_3, sent_3 = await _scrape(metrics_url)
     for task in readers:
         task.cancel()
     for socket in sockets:
@@ -178,6 +190,7 @@ async def _phases(
     with_stalled = _latencies(live, *second)
     published = (first[1] - first[0] + 1) + (second[1] - second[0] + 1)
     delivered = sum(_count(c, *first) + _count(c, *second) for c in live)
+    delivered_second = sum(_count(c, *second) for c in live)
     sends_without = _minus(sends_1, sends_0)
     sends_with = _minus(sends_3, sends_2)
     return {
@@ -188,6 +201,10 @@ async def _phases(
         "added_latency_p99_ms_without_stalled": _bucket_quantile(sends_without, 0.99),
         "added_latency_p99_ms_with_stalled": _bucket_quantile(sends_with, 0.99),
         "gateway_sends_observed": int(_plus(sends_without, sends_with)[-1][1]),
+        "stalled_settle_s": _STALL_SETTLE_S if stalled else 0.0,
+        # Messages the gateway wrote during the second phase beyond what the live clients
+        # received: to the stalled clients (and any a live client had not read at the end).
+        "stalled_messages_sent_with_stalled": max(0, int(sent_3 - sent_2) - delivered_second),
         "client_receipt_p50_ms": round(statistics.median(without + with_stalled), 3),
         "client_receipt_p99_ms": _p99(without + with_stalled),
         "live_p50_ms_without_stalled": round(statistics.median(without), 3),
@@ -239,19 +256,26 @@ Buckets = list[tuple[float, float]]
 """A cumulative histogram: (upper bound in seconds, count of observations <= it), ascending."""
 
 
-async def _send_buckets(metrics_url: str) -> Buckets:
-    """The gateway's fleetsight_gateway_send_latency_seconds for the tracks stream, now."""
+async def _scrape(metrics_url: str) -> tuple[Buckets, float]:
+    """The gateway's fleetsight_gateway_send_latency_seconds for the tracks stream and its
+    fleetsight_ws_messages_sent_total, now."""
     async with httpx.AsyncClient() as http:
         text = (await http.get(metrics_url, timeout=10.0)).raise_for_status().text
+    buckets: Buckets | None = None
+    sent = 0.0
     for family in text_string_to_metric_families(text):
-        if family.name != "fleetsight_gateway_send_latency_seconds":
-            continue
-        return sorted(
-            (float(s.labels["le"]), s.value)
-            for s in family.samples
-            if s.name.endswith("_bucket") and s.labels.get("stream") == "tracks"
+        tracks = [s for s in family.samples if s.labels.get("stream") == "tracks"]
+        if family.name == "fleetsight_gateway_send_latency_seconds":
+            buckets = sorted(
+                (float(s.labels["le"]), s.value) for s in tracks if s.name.endswith("_bucket")
+            )
+        elif family.name == "fleetsight_ws_messages_sent":
+            sent = sum(s.value for s in tracks if s.name.endswith("_total"))
+    if buckets is None:
+        raise FleetSightError(
+            "the gateway's /metrics has no fleetsight_gateway_send_latency_seconds"
         )
-    raise FleetSightError("the gateway's /metrics has no fleetsight_gateway_send_latency_seconds")
+    return buckets, sent
 
 
 def _minus(later: Buckets, earlier: Buckets) -> Buckets:

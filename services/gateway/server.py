@@ -18,6 +18,7 @@ from .bridge import SERVICE, ZenohBridge
 from .history import TrackHistory
 from .state import LiveState
 from .streams import StreamHub
+from .ws_protocol import bounded_websocket_protocol
 
 log = logging.getLogger("fleetsight.gateway")
 
@@ -57,7 +58,7 @@ def build_server(
         port=settings.gateway.port,
         log_level=settings.log_level,
         access_log=False,
-        ws="websockets-sansio",
+        ws=bounded_websocket_protocol(gateway.ws_send_buffer_bytes),
         ws_per_message_deflate=settings.gateway.ws_compression,
         ssl_certfile=settings.gateway.ssl_certfile,
         ssl_keyfile=settings.gateway.ssl_keyfile,

@@ -52,6 +52,16 @@ class GatewaySettings(StrictModel):
         "between clients), the largest cost of the fan-out with 100 clients; for clients on "
         "slow links",
     )
+    ws_send_buffer_bytes: int = Field(
+        131_072,
+        ge=8192,
+        le=64 * 1024 * 1024,
+        description="bytes a WebSocket client may leave unread in the gateway's socket and "
+        "transport buffers before its latest-only queue starts replacing messages (a fixed "
+        "SO_SNDBUF: Linux would grow it to megabytes, so a stalled client kept taking every "
+        "message for tens of seconds and a slow one read old ones); raise it for clients far "
+        "away on fast links (it bounds what is in flight per round trip)",
+    )
     registry_max_bytes: int = Field(
         65_536, ge=1024, description="largest robot type a PUT /v1/robots/{name} accepts"
     )

@@ -258,3 +258,7 @@ class StreamHub:
     @property
     def client_count(self) -> int:
         return len(self._clients)
+
+    @property
+    def clients(self) -> tuple[StreamClient, ...]:
+        return tuple(self._clients)
