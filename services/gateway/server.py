@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import logging
 
 import uvicorn
@@ -28,6 +29,11 @@ def serve(settings: FleetSightSettings, *, instance: str) -> int:
     zenoh_settings = settings.zenoh.for_service("gateway")
     with open_session(zenoh_settings) as session:  # closed on the way out, whatever happens
         server = build_server(settings, session, instance)
+        # What exists now (FastAPI's routes, pydantic's schemas, the imported modules: ~80,000
+        # objects) lives as long as the process: frozen out of the collector's reach, a full
+        # collection walks only what came after (the track history, live messages) instead of
+        # pausing every stream to walk all of it again.
+        gc.freeze()
         scheme = "https" if settings.gateway.ssl_certfile else "http"
         log.info(
             "gateway listening on %s://%s:%d", scheme, settings.gateway.host, settings.gateway.port
