@@ -75,7 +75,8 @@ class LoopHistogram:
     def cumulative(self) -> tuple[list[tuple[str, float]], float]:
         """(le, count <= le) pairs ending with +Inf, and the sum: one consistent copy."""
         counts, total = list(self.counts), self.sum  # list() of ints: atomic under the GIL
-        buckets, running = [], 0
+        buckets: list[tuple[str, float]] = []
+        running = 0.0
         for bound, count in zip((*self.bounds, float("inf")), counts, strict=True):
             running += count
             buckets.append(("+Inf" if bound == float("inf") else repr(float(bound)), running))
