@@ -218,8 +218,10 @@ def _login(scope: Scope, token: str) -> Response:
         for k, v in parse_qsl(scope.get("query_string", b"").decode("latin-1"))
         if k != "token"
     ]
-    root = str(scope.get("root_path", "")).rstrip("/")
-    location = root + scope["path"] + (f"?{urlencode(query)}" if query else "")
+    root, path = str(scope.get("root_path", "")).rstrip("/"), scope["path"]
+    if not path.startswith(root + "/"):  # servers differ on whether path includes root_path
+        path = root + path
+    location = path + (f"?{urlencode(query)}" if query else "")
     response = Response(status_code=303, headers={"Location": location})
     response.set_cookie(
         COOKIE,
