@@ -48,6 +48,28 @@ class AdaptiveNoiseSettings(StrictModel):
         "same way by a std or more (a turn or a reversal pushes the residuals the same way frame "
         "after frame; a box that jumps once with an occlusion or the detector's noise does not)",
     )
+    activation: Literal["always", "measured_pace"] = Field(
+        "always",
+        description="always: on from the first frame; measured_pace: on only while the camera's "
+        "scene moves faster than the fixed noise expects (deepsort/pace.py: the median planar "
+        "surprise of recent matches reaches pace_on_median), the fixed noise otherwise",
+    )
+    pace_window: int = Field(
+        300, ge=1, description="matches of confirmed tracks the measured pace is the median of"
+    )
+    pace_on_median: float = Field(
+        0.5,
+        gt=0,
+        description="measured_pace: the adaptive model turns on once the window's median planar "
+        "surprise u = r^2 / S reaches this (a consistent filter's median is 0.69; MOT17 at its own "
+        "pace measures 0.32-0.57 with the fixed noise)",
+    )
+    pace_off_median: float = Field(
+        0.35,
+        ge=0,
+        description="measured_pace: ... and off again once it falls below this (lower than the "
+        "on-threshold: the adapted filter surprises itself less); 0 keeps it on",
+    )
     manoeuvre_prior_follows_scale: bool = Field(
         True,
         description="the prior is manoeuvre_prior times the track's planar noise scale (at most "
@@ -212,6 +234,11 @@ class DeepSortSettings(StrictModel):
         "at low frame rates a new track's box rarely overlaps its next detection",
     )
     n_init: int = Field(2, ge=1, description="hits before a tentative track is confirmed")
+    confirm_first_frame: bool = Field(
+        False,
+        description="tracks born on a stream's first frame are confirmed at once (ByteTrack's "
+        "rule: nothing seen yet can be confused with them)",
+    )
     max_age: int = Field(30, ge=1, description="missed frames before a confirmed track is deleted")
     max_frame_interval_s: float = Field(
         5.0, gt=0, description="longest time step predicted in one go; longer gaps are clamped"

@@ -48,6 +48,7 @@ from .frame_costs import FrameCostModel, FrameCosts
 from .gallery import AppearanceGallery
 from .matching import Match, matching_cascade, min_cost_matching, sliced
 from .observation import Observation
+from .pace import PaceMeter
 from .settings import DeepSortSettings
 from .spaces import StateSpace, make_space, observation_stds
 from .track import Life, TrackRecord
@@ -90,6 +91,15 @@ class DeepSortTracker:
         self._known_classes = (
             None if settings.known_class_ids is None else set(settings.known_class_ids)
         )
+        # The camera's measured pace switches the adaptive noise (activation measured_pace).
+        self._pace = PaceMeter(self.space.adaptive_noise)
+        # update() calls so far (a restored tracker starts again at 0, but with its tracks).
+        self._updates = 0
+
+    @property
+    def adapting(self) -> bool:
+        """True while the adaptive motion model acts (enabled, and on by the measured pace)."""
+        return self.space.adaptive_noise.enabled and self._pace.active
 
     @property
     def tracks(self) -> list[TrackRecord]:
@@ -120,6 +130,7 @@ class DeepSortTracker:
         self, observations: list[Observation], dt_s: float, messages: bool = True
     ) -> list[Track]:
         """Algorithm 2 for one frame, dt_s seconds after the previous one."""
+        self._updates += 1
         measurements = np.array([o.measurement for o in observations]).reshape(-1, MEASUREMENT_DIM)
         observations, measurements = self._distinct(observations, measurements)
         means, covariances = self._predict(dt_s)
@@ -177,7 +188,7 @@ class DeepSortTracker:
         means = np.stack([t.mean for t in self.tracks])
         covariances = np.stack([t.covariance for t in self.tracks])
         acceleration_std = self.space.acceleration_std(means)
-        if self.space.adaptive_noise.enabled:
+        if self.adapting:
             acceleration_std *= np.sqrt(np.stack([t.noise_scale for t in self.tracks]))
         means, covariances = self.space.kalman.predict_many(
             means, covariances, acceleration_std, dt_s
@@ -195,11 +206,12 @@ class DeepSortTracker:
         fresh = [
             i for i, t in enumerate(self.tracks) if t.is_confirmed and t.time_since_update == 1
         ]
-        shift = (
-            self.space.camera_shift(means[fresh], measurements, self.state.camera_shift)
-            if fresh
-            else None
-        )
+        # While the measured pace holds the adaptive model off, the search starts from no motion
+        # as well: on MOT17 at its own pace the prior cost up to 3.6 HOTA (MOT17-11, training
+        # half) with the fixed noise, and nothing with the adaptive one (docs/tracker.md, "Pace").
+        adaptive = self.space.adaptive_noise
+        prior = self.state.camera_shift if self.adapting or not adaptive.enabled else None
+        shift = self.space.camera_shift(means[fresh], measurements, prior) if fresh else None
         self.state.camera_shift = shift
         if shift is not None:
             # In place: each track's mean is a row of this array since _predict.
@@ -279,11 +291,20 @@ class DeepSortTracker:
         matched = [observations[j] for j in columns]
         stds = observation_stds(self.space, matched, measurements[columns])
         means, covariances = means[rows], covariances[rows]
-        adaptive = self.space.adaptive_noise.enabled
-        if adaptive:
-            covariances, scales, innovations = self._adapt(
-                rows, means, covariances, measurements[columns], stds, dt_s
-            )
+        adaptive = self.adapting
+        if self.space.adaptive_noise.enabled:
+            innovations = self._innovations(means, covariances, measurements[columns], stds)
+            # Confirmed and matched the frame before too (before mark_hit below resets it): a
+            # track found again after misses has a long-range prediction, not the scene's pace.
+            fresh = [
+                k
+                for k, i in enumerate(rows)
+                if self.tracks[i].is_confirmed and self.tracks[i].time_since_update == 1
+            ]
+            if adaptive:
+                covariances, scales = self._adapt(
+                    rows, means, covariances, measurements[columns], stds, innovations, dt_s
+                )
         means, covariances = self.space.kalman.update_many(
             means, covariances, measurements[columns], stds
         )
@@ -296,6 +317,30 @@ class DeepSortTracker:
             track.last_box_xyxy = observation.box_xyxy
             track.vote_class(observation.class_id, observation.class_name, observation.score)
             track.mark_hit(self.settings.n_init)
+        if self.space.adaptive_noise.enabled:
+            self._measure_pace(innovations[fresh])
+
+    def _innovations(
+        self, means: np.ndarray, covariances: np.ndarray, measurements: np.ndarray, stds: np.ndarray
+    ) -> np.ndarray:
+        """The residuals (K, 4) of measurements (K, 4) with stds (K, 4) from predictions (K, 8),
+        (K, 8, 8), in units of their predicted std (the innovation covariance's diagonal)."""
+        residuals = self.space.kalman.residuals(measurements, means[:, :MEASUREMENT_DIM])
+        variances = np.diagonal(covariances, axis1=1, axis2=2)[:, :MEASUREMENT_DIM] + stds**2
+        innovations: np.ndarray = residuals / np.sqrt(variances)
+        return innovations
+
+    def _measure_pace(self, innovations: np.ndarray) -> None:
+        """Feed the pace meter the planar surprises of matched tracks' residuals in stds (K, 4);
+        where the meter turns the adaptive model off, every track goes back to the default
+        noise."""
+        was_active = self._pace.active
+        planar = 0.5 * (innovations[:, 0] ** 2 + innovations[:, 1] ** 2)
+        self._pace.add(planar)
+        if was_active and not self._pace.active:
+            for track in self.tracks:
+                track.noise_scale = np.ones(MEASUREMENT_DIM)
+                track.last_innovation = np.zeros(MEASUREMENT_DIM)
 
     def _adapt(
         self,
@@ -304,17 +349,17 @@ class DeepSortTracker:
         covariances: np.ndarray,
         measurements: np.ndarray,
         stds: np.ndarray,
+        innovations: np.ndarray,
         dt_s: float,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The adaptive noise of the matched tracks (rows), from their predictions (K, 8),
-        (K, 8, 8) and measurements (K, 4) with stds (K, 4): the covariances with the noise of a
-        likely manoeuvre added (kalman.with_manoeuvre_noise), the new noise scales (K, 4)
-        (kalman.adapt_noise_scales) and the residuals in stds (K, 4)."""
+        (K, 8, 8), measurements (K, 4) with stds (K, 4) and residuals in stds (K, 4): the
+        covariances with the noise of a likely manoeuvre added (kalman.with_manoeuvre_noise) and
+        the new noise scales (K, 4) (kalman.adapt_noise_scales)."""
         settings = self.space.adaptive_noise
         kalman = self.space.kalman
         residuals = kalman.residuals(measurements, means[:, :MEASUREMENT_DIM])
         variances = np.diagonal(covariances, axis1=1, axis2=2)[:, :MEASUREMENT_DIM] + stds**2
-        innovations = residuals / np.sqrt(variances)
         current = np.stack([self.tracks[i].noise_scale for i in rows])
         if settings.manoeuvre_prior > 0 and dt_s > 0:
             # A track that has surprised its filter before (noise scale > 1) is likelier to
@@ -338,7 +383,7 @@ class DeepSortTracker:
         scales = adapt_noise_scales(
             current, innovations**2, settings.rate, settings.max_surprise, settings.max_scale
         )
-        return covariances, scales, innovations
+        return covariances, scales
 
     def _mark_missed(self, unmatched_tracks: list[int]) -> None:
         for track_index in unmatched_tracks:
@@ -356,6 +401,8 @@ class DeepSortTracker:
         newcomers = [observations[j] for j in unmatched_detections]
         stds = observation_stds(self.space, newcomers, measurements[unmatched_detections])
         newborn_scale = self._newborn_noise_scale()
+        # ByteTrack's rule: what a stream's first frame shows has no track to be confused with.
+        first_frame = self.settings.confirm_first_frame and self._updates == 1 and not self.tracks
         for observation, measurement_std in zip(newcomers, stds, strict=True):
             mean, covariance = self.space.kalman.initiate(
                 observation.measurement,
@@ -364,7 +411,7 @@ class DeepSortTracker:
             )
             gallery = AppearanceGallery(self.settings.gallery_size)
             gallery.add(observation.embedding)
-            life = Life.CONFIRMED if self.settings.n_init <= 1 else Life.TENTATIVE
+            life = Life.CONFIRMED if self.settings.n_init <= 1 or first_frame else Life.TENTATIVE
             track = TrackRecord(
                 track_id=self.state.ids(),
                 class_id=observation.class_id,
@@ -382,7 +429,7 @@ class DeepSortTracker:
     def _newborn_noise_scale(self) -> np.ndarray:
         """(4,) the process-noise scale a new track starts with (AdaptiveNoiseSettings)."""
         adaptive = self.space.adaptive_noise
-        if not adaptive.enabled or adaptive.newborn_scale == "default":
+        if not self.adapting or adaptive.newborn_scale == "default":
             return np.ones(MEASUREMENT_DIM)
         confirmed = [t.noise_scale for t in self.tracks if t.is_confirmed]
         if not confirmed:

@@ -77,3 +77,47 @@ def test_the_noise_scale_grows_through_a_manoeuvre_and_shrinks_back(image_tracke
     assert before == pytest.approx(1.0)
     assert peak > 2.0
     assert after < 1.5
+
+
+MEASURED_PACE = {
+    "adaptive_noise": AdaptiveNoiseSettings(activation="measured_pace", pace_window=50),
+    "camera_motion_prior": True,
+}
+
+
+def crowd(jerk_px: float, frames: int = 120, seed: int = 0) -> list[list]:
+    """Six boxes 150 px apart walking right at 2 px per frame, each changing its own velocity by
+    N(0, jerk_px) px per frame (independently: a common motion would be the camera's), the
+    centres jittered by 1 px (a detector's noise)."""
+    rng = np.random.default_rng(seed)
+    centres = np.stack([100.0 + 150.0 * np.arange(6), np.full(6, 400.0)], axis=1)
+    velocities = np.tile([2.0, 0.0], (6, 1))
+    scene = []
+    for _ in range(frames):
+        velocities += rng.normal(0.0, jerk_px, velocities.shape)
+        velocities = np.clip(velocities, -12.0, 12.0)
+        centres += velocities
+        seen = centres + rng.normal(0.0, 1.0, centres.shape)
+        scene.append([box(cx, cy) for cx, cy in seen])
+    return scene
+
+
+def test_at_a_calm_pace_the_measured_pace_keeps_the_fixed_noise_exactly(image_tracker):
+    frames = crowd(jerk_px=0.0)
+    measured = image_tracker(image=MEASURED_PACE)
+    fixed = image_tracker()  # adaptive noise off
+    for a, b in zip(run(measured, frames), run(fixed, frames), strict=True):
+        assert [t.model_dump() for t in a.tracks] == [t.model_dump() for t in b.tracks]
+    assert not measured.adapting
+
+
+def test_an_erratic_scene_switches_the_adaptive_noise_on_and_keeps_more_ids(image_tracker):
+    frames = crowd(jerk_px=1.0)
+    measured = image_tracker(image=MEASURED_PACE)
+    early = run(measured, frames[:5])
+    assert not measured.adapting  # too few matches measured yet
+    results = early + run(measured, frames[5:], start=5)
+    assert measured.adapting
+    fixed = run(image_tracker(), frames)
+    assert len(confirmed_ids(results)) <= 8
+    assert len(confirmed_ids(fixed)) > 2 * len(confirmed_ids(results))
