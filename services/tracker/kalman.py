@@ -63,6 +63,7 @@ class ConstantVelocityKalman:
         self._motion_dt_s: float | None = None
         self._transition = np.eye(STATE_DIM)
         self._noise_templates = np.zeros((MEASUREMENT_DIM, STATE_DIM * STATE_DIM))
+        self._sustained_templates = np.zeros((MEASUREMENT_DIM, STATE_DIM * STATE_DIM))
 
     def initiate(
         self, measurement: np.ndarray, measurement_std: np.ndarray, velocity_std: np.ndarray
@@ -73,18 +74,30 @@ class ConstantVelocityKalman:
         return mean, covariance
 
     def predict_many(
-        self, means: np.ndarray, covariances: np.ndarray, acceleration_std: np.ndarray, dt_s: float
+        self,
+        means: np.ndarray,
+        covariances: np.ndarray,
+        acceleration_std: np.ndarray,
+        dt_s: float,
+        sustained_std: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Every track moved forward by dt_s seconds.
 
-        means (N, 8), covariances (N, 8, 8), acceleration_std (N, 4) in units per second squared.
+        means (N, 8), covariances (N, 8, 8), acceleration_std (N, 4) of the white acceleration
+        (units per s^1.5). sustained_std (N, 4), units per s^2: an acceleration held over the
+        whole interval (piecewise constant), Q += s^2 [[dt^4/4, dt^3/2], [dt^3/2, dt^2]]: its
+        position variance grows as dt^4 where the white noise's grows as dt^3, so it matters at
+        long intervals (low frame rates) and hardly at 30 fps.
         """
         predicted_means = means.copy()
         predicted_means[:, :MEASUREMENT_DIM] += dt_s * means[:, MEASUREMENT_DIM:]
         if self._angular.size:
             predicted_means[:, self._angular] = wrap_angles(predicted_means[:, self._angular])
         transition, templates = self._motion_matrices(dt_s)
-        noise = ((acceleration_std**2) @ templates).reshape(-1, STATE_DIM, STATE_DIM)
+        variances = (acceleration_std**2) @ templates
+        if sustained_std is not None:
+            variances += (sustained_std**2) @ self._sustained_templates
+        noise = variances.reshape(-1, STATE_DIM, STATE_DIM)
         return predicted_means, transition @ covariances @ transition.T + noise
 
     def project_many(
@@ -204,10 +217,16 @@ class ConstantVelocityKalman:
             templates[index, index, index + MEASUREMENT_DIM] = dt_s**2 / 2.0
             templates[index, index + MEASUREMENT_DIM, index] = dt_s**2 / 2.0
             templates[index, index + MEASUREMENT_DIM, index + MEASUREMENT_DIM] = dt_s
+            sustained = np.zeros((MEASUREMENT_DIM, STATE_DIM, STATE_DIM))
+            sustained[index, index, index] = dt_s**4 / 4.0
+            sustained[index, index, index + MEASUREMENT_DIM] = dt_s**3 / 2.0
+            sustained[index, index + MEASUREMENT_DIM, index] = dt_s**3 / 2.0
+            sustained[index, index + MEASUREMENT_DIM, index + MEASUREMENT_DIM] = dt_s**2
             self._transition, self._noise_templates = (
                 transition,
                 templates.reshape(MEASUREMENT_DIM, -1),
             )
+            self._sustained_templates = sustained.reshape(MEASUREMENT_DIM, -1)
             self._motion_dt_s = dt_s
         return self._transition, self._noise_templates
 

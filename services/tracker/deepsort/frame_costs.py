@@ -10,7 +10,8 @@ the stage matrices below restricted to its candidates (+inf = the pair may never
   c = d1 / t1 alone;
 * ``cascade``: the same, in image space only where the predicted box and the detection overlap at
   least ``image.cascade_min_iou`` (confirmed tracks know their velocity; a new track's prediction
-  stands still, so its next box may not overlap at low frame rates);
+  stands still, so its next box may not overlap at low frame rates: a track confirmed with one hit,
+  on a stream's first frame, is spared the test);
 * ``proximity``: the space's proximity cost where it passes the space's threshold and classes match;
 * ``reclassify``: the proximity cost where the detection, of another class, stands on the track
   (the space's same-object test) and its appearance, where known, passes the gate.
@@ -92,8 +93,11 @@ class FrameCostModel:
         combined_admissible = (d1 <= gate) & appearance_passes & same_class
         cascade_admissible = combined_admissible
         if space.cascade_max_proximity is not None:
+            # A track with one hit (confirmed on a stream's first frame) does not know its
+            # velocity yet: like a tentative one, it is not asked to overlap its next box.
+            unmoved = np.array([t.hits <= 1 for t in tracks])[:, None]
             cascade_admissible = combined_admissible & (
-                raw_proximity <= space.cascade_max_proximity
+                (raw_proximity <= space.cascade_max_proximity) | unmoved
             )
         same_object = space.same_object(means, measurements)
         if same_object is None:

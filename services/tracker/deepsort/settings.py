@@ -55,7 +55,7 @@ class AdaptiveNoiseSettings(StrictModel):
         "surprise of recent matches reaches pace_on_median), the fixed noise otherwise",
     )
     pace_window: int = Field(
-        300, ge=1, description="matches of confirmed tracks the measured pace is the median of"
+        100, ge=1, description="matches of confirmed tracks the measured pace is the median of"
     )
     pace_on_median: float = Field(
         0.5,
@@ -65,10 +65,11 @@ class AdaptiveNoiseSettings(StrictModel):
         "pace measures 0.32-0.57 with the fixed noise)",
     )
     pace_off_median: float = Field(
-        0.35,
+        0.0,
         ge=0,
         description="measured_pace: ... and off again once it falls below this (lower than the "
-        "on-threshold: the adapted filter surprises itself less); 0 keeps it on",
+        "on-threshold: the adapted filter surprises itself less); 0: once on, it stays on for the "
+        "stream (a camera that has filmed fast motion will again)",
     )
     manoeuvre_prior_follows_scale: bool = Field(
         True,
@@ -91,6 +92,14 @@ class ImageSpaceSettings(StrictModel):
     aspect_acceleration_std: float = Field(
         0.1, gt=0, description="white acceleration of aspect, per s^1.5"
     )
+    sustained_acceleration_std_per_height: float = Field(
+        0.5,
+        ge=0,
+        description="an acceleration of centre and height held over each whole frame interval "
+        "(piecewise constant), heights per s^2: a walker speeds up, slows or turns for longer "
+        "than a frame, so at low frame rates the position drifts from the constant velocity as "
+        "dt^2 (variance dt^4), faster than white noise (dt^3) admits; 0 turns it off",
+    )
     initial_velocity_std_per_height: float = Field(
         2.0, gt=0, description="std of a new track's unknown velocity, heights per second"
     )
@@ -104,10 +113,11 @@ class ImageSpaceSettings(StrictModel):
         "moves everyone)",
     )
     camera_motion_prior: bool = Field(
-        False,
+        True,
         description="search for the frame's common motion around the last frame's first (a pan "
         "faster than camera_motion_max_offset per frame is then still found), around no motion "
-        "when that finds too few pairs",
+        "when that finds too few pairs; while the measured pace holds the adaptive noise off, "
+        "around no motion only",
     )
     camera_motion_min_matches: int = Field(
         3,
@@ -121,11 +131,17 @@ class ImageSpaceSettings(StrictModel):
         description="a pair measures the shift only if its centres are this many box heights "
         "apart or less",
     )
-    # Off by default in image space: on MOT17 it gains 1-5 HOTA at 2-4x the pace but costs 1.2 at
-    # the pace the filter was tuned for (docs/tracker.md, "Pace"); docs/tracker_pace.yaml turns it
-    # on.
+    # Switched by the camera's measured pace in image space: always on, it gained 1-5 HOTA on
+    # MOT17 at 2-4x the pace but cost 1.2 at the pace the filter was tuned for (docs/tracker.md,
+    # "Pace"); docs/tracker_pace.yaml keeps it always on.
     adaptive_noise: AdaptiveNoiseSettings = Field(
-        default_factory=lambda: AdaptiveNoiseSettings(enabled=False)
+        default_factory=lambda: AdaptiveNoiseSettings(activation="measured_pace")
+    )
+    confirm_first_frame: bool = Field(
+        True,
+        description="tracks born on a stream's first frame are confirmed at once (ByteTrack's "
+        "rule: nothing seen yet can be confused with them); at 3 fps a sequence of a few seconds "
+        "otherwise loses its whole first frame",
     )
     cascade_min_iou: float = Field(
         0.01,
@@ -234,11 +250,7 @@ class DeepSortSettings(StrictModel):
         "at low frame rates a new track's box rarely overlaps its next detection",
     )
     n_init: int = Field(2, ge=1, description="hits before a tentative track is confirmed")
-    confirm_first_frame: bool = Field(
-        False,
-        description="tracks born on a stream's first frame are confirmed at once (ByteTrack's "
-        "rule: nothing seen yet can be confused with them)",
-    )
+
     max_age: int = Field(30, ge=1, description="missed frames before a confirmed track is deleted")
     max_frame_interval_s: float = Field(
         5.0, gt=0, description="longest time step predicted in one go; longer gaps are clamped"

@@ -40,6 +40,10 @@ class StateSpace(Protocol):
     def acceleration_std(self, means: np.ndarray) -> np.ndarray:
         """Process noise std (N, 4) at states (N, 8)."""
 
+    def sustained_acceleration_std(self, means: np.ndarray) -> np.ndarray | None:
+        """Std (N, 4) of an acceleration held over a frame interval at states (N, 8)
+        (kalman.ConstantVelocityKalman.predict_many); None: none."""
+
     def initial_velocity_std(self, measurement: np.ndarray) -> np.ndarray:
         """Std (4,) of a new track's unknown rates."""
 
@@ -102,6 +106,13 @@ class ImageSpace:
             self.settings.acceleration_std_per_height,
             self.settings.aspect_acceleration_std,
         )
+
+    def sustained_acceleration_std(self, means: np.ndarray) -> np.ndarray | None:
+        per_height = self.settings.sustained_acceleration_std_per_height
+        if not per_height:
+            return None
+        # The aspect keeps its white noise only: a box's shape jumps, it does not accelerate.
+        return _height_relative(means[:, 3], per_height, 0.0)
 
     def initial_velocity_std(self, measurement: np.ndarray) -> np.ndarray:
         relative = self.settings.initial_velocity_std_per_height * max(
@@ -205,6 +216,9 @@ class WorldSpace:
             s.height_acceleration_std,
         ]
         return np.tile(row, (len(means), 1))
+
+    def sustained_acceleration_std(self, means: np.ndarray) -> np.ndarray | None:
+        return None  # robots' motion is tuned on the floor with the white noise alone
 
     def initial_velocity_std(self, measurement: np.ndarray) -> np.ndarray:
         s = self.settings

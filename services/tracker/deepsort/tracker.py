@@ -188,10 +188,15 @@ class DeepSortTracker:
         means = np.stack([t.mean for t in self.tracks])
         covariances = np.stack([t.covariance for t in self.tracks])
         acceleration_std = self.space.acceleration_std(means)
+        sustained_std = self.space.sustained_acceleration_std(means)
         if self.adapting:
-            acceleration_std *= np.sqrt(np.stack([t.noise_scale for t in self.tracks]))
+            # The scale is of the track's acceleration variance, white and sustained alike.
+            scale = np.sqrt(np.stack([t.noise_scale for t in self.tracks]))
+            acceleration_std *= scale
+            if sustained_std is not None:
+                sustained_std *= scale
         means, covariances = self.space.kalman.predict_many(
-            means, covariances, acceleration_std, dt_s
+            means, covariances, acceleration_std, dt_s, sustained_std
         )
         for track, mean, covariance in zip(self.tracks, means, covariances, strict=True):
             # Views of the stacked arrays: _follow_the_camera shifts them in place.
@@ -402,7 +407,12 @@ class DeepSortTracker:
         stds = observation_stds(self.space, newcomers, measurements[unmatched_detections])
         newborn_scale = self._newborn_noise_scale()
         # ByteTrack's rule: what a stream's first frame shows has no track to be confused with.
-        first_frame = self.settings.confirm_first_frame and self._updates == 1 and not self.tracks
+        first_frame = (
+            self.settings.state_space == "image"
+            and self.settings.image.confirm_first_frame
+            and self._updates == 1
+            and not self.tracks
+        )
         for observation, measurement_std in zip(newcomers, stds, strict=True):
             mean, covariance = self.space.kalman.initiate(
                 observation.measurement,

@@ -7,9 +7,11 @@ from deepsort_builders import box, robot, run
 
 from fleetsight.tracker.deepsort.settings import AdaptiveNoiseSettings
 
-# Both spaces run with fixed noise by default (docs/tracker.md, "Pace"); docs/tracker_pace.yaml
-# turns the adaptive noise on, as here.
+# Image space switches the adaptive noise by the measured pace by default, world space keeps the
+# fixed noise (docs/tracker.md, "Pace"); docs/tracker_pace.yaml turns it on always, as here.
 ADAPTIVE_NOISE = {"adaptive_noise": AdaptiveNoiseSettings()}
+# The fixed noise of old: no adaptation, no camera-motion prior.
+FIXED_NOISE = {"adaptive_noise": AdaptiveNoiseSettings(enabled=False), "camera_motion_prior": False}
 ADAPTIVE_FLOOR_NOISE = {"adaptive_noise": AdaptiveNoiseSettings(manoeuvre_needs_persistence=False)}
 
 
@@ -53,7 +55,7 @@ def test_a_box_that_reverses_or_turns_between_frames_keeps_its_id(image_tracker,
     # 5 px per frame on a 40 x 100 px box: 150 px/s, a brisk walk seen from close by.
     frames = [[box(cx, cy)] for cx, cy in box_path(5.0, manoeuvre)]
     assert confirmed_ids(run(image_tracker(image=ADAPTIVE_NOISE), frames)) == {1}
-    assert len(confirmed_ids(run(image_tracker(), frames))) > 1
+    assert len(confirmed_ids(run(image_tracker(image=FIXED_NOISE), frames))) > 1
 
 
 @pytest.mark.parametrize("manoeuvre", ["reverse", "turn"])
@@ -80,8 +82,7 @@ def test_the_noise_scale_grows_through_a_manoeuvre_and_shrinks_back(image_tracke
 
 
 MEASURED_PACE = {
-    "adaptive_noise": AdaptiveNoiseSettings(activation="measured_pace", pace_window=50),
-    "camera_motion_prior": True,
+    "adaptive_noise": AdaptiveNoiseSettings(activation="measured_pace", pace_window=50)
 }
 
 
@@ -105,7 +106,7 @@ def crowd(jerk_px: float, frames: int = 120, seed: int = 0) -> list[list]:
 def test_at_a_calm_pace_the_measured_pace_keeps_the_fixed_noise_exactly(image_tracker):
     frames = crowd(jerk_px=0.0)
     measured = image_tracker(image=MEASURED_PACE)
-    fixed = image_tracker()  # adaptive noise off
+    fixed = image_tracker(image=FIXED_NOISE)
     for a, b in zip(run(measured, frames), run(fixed, frames), strict=True):
         assert [t.model_dump() for t in a.tracks] == [t.model_dump() for t in b.tracks]
     assert not measured.adapting
@@ -118,6 +119,6 @@ def test_an_erratic_scene_switches_the_adaptive_noise_on_and_keeps_more_ids(imag
     assert not measured.adapting  # too few matches measured yet
     results = early + run(measured, frames[5:], start=5)
     assert measured.adapting
-    fixed = run(image_tracker(), frames)
+    fixed = run(image_tracker(image=FIXED_NOISE), frames)
     assert len(confirmed_ids(results)) <= 8
     assert len(confirmed_ids(fixed)) > 2 * len(confirmed_ids(results))

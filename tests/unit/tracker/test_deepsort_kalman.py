@@ -170,3 +170,23 @@ def test_only_the_listed_components_can_manoeuvre():
         covariances, residuals, variances, 1 / 30, 0.01, (0, 1, 2, 3), eligible
     )
     np.testing.assert_allclose(kept, covariances)
+
+
+def test_a_sustained_acceleration_adds_its_piecewise_constant_noise_growing_as_dt_to_the_fourth():
+    """Q += s^2 [[dt^4/4, dt^3/2], [dt^3/2, dt^2]] on top of the white noise: negligible at
+    30 fps, the larger part at 3 fps (issue 13: real walkers accelerate for longer than a frame)."""
+    kalman = ConstantVelocityKalman()
+    means, covariances = started(kalman)
+    white = np.ones((1, 4))
+    sustained = np.array([[2.0, 2.0, 0.0, 1.0]])
+    for dt in (1.0 / 30.0, 1.0 / 3.0, 1.0 / 30.0):
+        plain = kalman.predict_many(means, covariances, white, dt)[1][0]
+        held = kalman.predict_many(means, covariances, white, dt, sustained)[1][0]
+        added = (held - plain)[np.ix_([0, 4], [0, 4])]
+        np.testing.assert_allclose(
+            added, 4.0 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]]), atol=1e-12
+        )
+        np.testing.assert_allclose((held - plain)[2], 0.0, atol=1e-12)  # aspect: none given
+    short_share = (1 / 30) ** 4 / 4 * 4.0 / ((1 / 30) ** 3 / 3)
+    long_share = (1 / 3) ** 4 / 4 * 4.0 / ((1 / 3) ** 3 / 3)
+    assert long_share == pytest.approx(10 * short_share)

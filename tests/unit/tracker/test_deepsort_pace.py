@@ -7,9 +7,7 @@ from fleetsight.tracker.deepsort.settings import AdaptiveNoiseSettings
 
 
 def meter(**settings) -> PaceMeter:
-    return PaceMeter(
-        AdaptiveNoiseSettings(activation="measured_pace", pace_window=10, **settings)
-    )
+    return PaceMeter(AdaptiveNoiseSettings(activation="measured_pace", pace_window=10, **settings))
 
 
 def test_always_is_on_from_the_start_and_stays_on():
