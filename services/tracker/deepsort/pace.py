@@ -37,7 +37,8 @@ class PaceMeter:
         """Record the planar surprises u (K,) of this frame's matches and decide the switch: on
         when the window is full and its median reaches the on-threshold, off when it falls below
         the off-threshold."""
-        if self._always or not len(surprise):
+        # Always on, or on and latched (no off-threshold): nothing left to decide.
+        if self._always or not len(surprise) or (self.active and not self._off):
             return
         size = len(self._window)
         values = surprise[-size:]

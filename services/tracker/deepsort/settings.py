@@ -93,7 +93,7 @@ class ImageSpaceSettings(StrictModel):
         0.1, gt=0, description="white acceleration of aspect, per s^1.5"
     )
     sustained_acceleration_std_per_height: float = Field(
-        0.5,
+        0.0,
         ge=0,
         description="an acceleration of centre and height held over each whole frame interval "
         "(piecewise constant), heights per s^2: a walker speeds up, slows or turns for longer "
@@ -113,7 +113,7 @@ class ImageSpaceSettings(StrictModel):
         "moves everyone)",
     )
     camera_motion_prior: bool = Field(
-        True,
+        False,
         description="search for the frame's common motion around the last frame's first (a pan "
         "faster than camera_motion_max_offset per frame is then still found), around no motion "
         "when that finds too few pairs; while the measured pace holds the adaptive noise off, "
@@ -131,14 +131,15 @@ class ImageSpaceSettings(StrictModel):
         description="a pair measures the shift only if its centres are this many box heights "
         "apart or less",
     )
-    # Switched by the camera's measured pace in image space: always on, it gained 1-5 HOTA on
-    # MOT17 at 2-4x the pace but cost 1.2 at the pace the filter was tuned for (docs/tracker.md,
-    # "Pace"); docs/tracker_pace.yaml keeps it always on.
+    # Off by default in image space: always on, it gained 1-5 HOTA on MOT17 at 2-4x the pace but
+    # cost 1.2 at the pace the filter was tuned for; switched by the measured pace (with the
+    # sustained noise and the first frame's rule) it still cost 1.2 / 2.6 on the evaluated half
+    # (docs/tracker.md, "Pace"). docs/tracker_pace.yaml turns it on, switched by the pace.
     adaptive_noise: AdaptiveNoiseSettings = Field(
-        default_factory=lambda: AdaptiveNoiseSettings(activation="measured_pace")
+        default_factory=lambda: AdaptiveNoiseSettings(enabled=False, activation="measured_pace")
     )
     confirm_first_frame: bool = Field(
-        True,
+        False,
         description="tracks born on a stream's first frame are confirmed at once (ByteTrack's "
         "rule: nothing seen yet can be confused with them); at 3 fps a sequence of a few seconds "
         "otherwise loses its whole first frame",

@@ -14,9 +14,7 @@ from fleetsight.tracker.deepsort.tracker import DeepSortTracker
 
 
 def test_a_track_is_tentative_until_n_init_hits_then_confirmed(image_tracker):
-    # (Not the stream's first frame's rule, image.confirm_first_frame: tested below.)
-    tracker = image_tracker(n_init=3, image={"confirm_first_frame": False})
-    results = run(tracker, [[box(100 + 2 * f, 200)] for f in range(4)])
+    results = run(image_tracker(n_init=3), [[box(100 + 2 * f, 200)] for f in range(4)])
     assert [r.tracks[0].state for r in results] == [
         "tentative",
         "tentative",
@@ -189,8 +187,7 @@ def test_an_unknown_state_space_is_refused_by_the_config_and_by_the_tracker():
 def test_without_tentative_motion_matching_new_tracks_at_low_frame_rate_rely_on_overlap(
     image_tracker,
 ):
-    # (Without the first frame's confirmation, which would let the cascade take the box.)
-    tracker = image_tracker(tentative_motion_matching=False, image={"confirm_first_frame": False})
+    tracker = image_tracker(tentative_motion_matching=False)
     run(tracker, [[box(100 + 45 * f, 300)] for f in range(12)], fps=3.0)
     # The faithful Algorithm 2: a 40 px wide box that moves 45 px never overlaps its last
     # position, so each frame's tentative track dies unmatched and the next frame starts another.
@@ -250,12 +247,20 @@ def test_a_camera_pan_moves_every_prediction_even_an_occluded_ones_prediction(
 
 
 def test_confirm_first_frame_confirms_only_what_the_stream_s_first_frame_shows(image_tracker):
-    tracker = image_tracker()  # image.confirm_first_frame is on by default
+    tracker = image_tracker(image={"confirm_first_frame": True})
     first, second = run(
         tracker, [[box(100, 300), box(400, 300)], [box(101, 300), box(400, 300), box(800, 300)]]
     )
     assert [t.state for t in first.tracks] == ["confirmed", "confirmed"]
     states = {t.track_id: t.state for t in second.tracks}
     assert states == {1: "confirmed", 2: "confirmed", 3: "tentative"}
-    plain = run(image_tracker(image={"confirm_first_frame": False}), [[box(100, 300)]])[0]
+    plain = run(image_tracker(), [[box(100, 300)]])[0]  # off by default
     assert [t.state for t in plain.tracks] == ["tentative"]
+
+
+def test_first_frame_tracks_at_low_frame_rate_are_followed_without_overlap(image_tracker):
+    # As test_low_frame_rate_motion_...: 3 fps, 45 px per frame on 40 px wide boxes. Confirmed at
+    # once, they do not know their velocity yet: the cascade spares them its overlap test.
+    tracker = image_tracker(image={"confirm_first_frame": True})
+    run(tracker, [[box(100 + 45 * f, 300), box(900 - 45 * f, 420)] for f in range(12)], fps=3.0)
+    assert tracker.state.ids.next_id == 3

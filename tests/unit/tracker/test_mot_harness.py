@@ -164,11 +164,12 @@ def test_cli_scores_our_tracker_and_writes_the_issue_json(tmp_path, capsys):
     assert set(document) == {"tracker", "data", "det", "split", "speedup", "gaps"}
     assert document["speedup"] == 1
     # Perfect detections of two well-separated walkers at constant speed: no ID switch, no false
-    # positive, and nothing missed: the first frame's tracks are confirmed at once
-    # (image.confirm_first_frame), every later frame extends them. Gap 1: 30 frames x 2 walkers,
-    # all 60 found; gap 2: 15 frames, all 30: every metric is 100.
-    for gap, frames in (("1", 30), ("2", 15)):
-        scores = document["gaps"][gap]
+    # positive, and only each track's first frame (tentative until n_init = 2 hits) is missed.
+    # Gap 1: 30 frames x 2 walkers, 58 of 60 found: MOTA = 58/60, IDF1 = 2*58 / (2*58 + 2),
+    # DetA = 58/60, AssA = 29/30 (each track misses its walker once), HOTA = sqrt(DetA * AssA).
+    # Gap 2: 15 frames, 28 of 30 found, likewise.
+    for gap, frames, found in (("1", 30, 58), ("2", 15, 28)):
+        scores, total = document["gaps"][gap], 2 * frames
         assert set(scores) == {
             "HOTA",
             "DetA",
@@ -180,11 +181,14 @@ def test_cli_scores_our_tracker_and_writes_the_issue_json(tmp_path, capsys):
             "frames",
         }
         assert (scores["IDSW"], scores["sequences"], scores["frames"]) == (0, 1, frames)
-        for metric in ("MOTA", "IDF1", "DetA", "AssA", "HOTA"):
-            assert scores[metric] == pytest.approx(100.0)
+        assert scores["MOTA"] == pytest.approx(100 * found / total)
+        assert scores["IDF1"] == pytest.approx(100 * 2 * found / (2 * found + total - found))
+        assert scores["DetA"] == pytest.approx(100 * found / total)
+        assert scores["AssA"] == pytest.approx(100 * (frames - 1) / frames)
+        assert scores["HOTA"] == pytest.approx(math.sqrt(scores["DetA"] * scores["AssA"]))
     assert set(document["gaps"]) == {"1", "2"}
     assert out.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "| deepsort | 1 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 0 |" in capsys.readouterr().out
+    assert "| deepsort | 1 | 96.7 | 96.7 | 96.7 | 98.3 | 96.7 | 0 |" in capsys.readouterr().out
 
 
 def test_cli_speedup_is_recorded_and_combines_with_gaps(tmp_path, capsys):

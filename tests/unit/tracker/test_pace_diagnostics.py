@@ -34,9 +34,9 @@ def test_a_steady_walker_gives_true_pairs_all_taken_inside_the_gate():
     log = PairLog()
     diagnose_sequence(walking(3.0), DeepSortBenchmarkSettings(), log)
     summary = log.summary(9.49)
-    # Confirmed on frame 1 (image.confirm_first_frame): a true pair in each of frames 2..30.
-    assert summary["true_pairs"] == 29
-    assert summary["outcome"] == {"true": 29, "wrong": 0, "none": 0}
+    # Confirmed from frame 2 on (n_init 2): a true pair in each of frames 3..30.
+    assert summary["true_pairs"] == 28
+    assert summary["outcome"] == {"true": 28, "wrong": 0, "none": 0}
     assert summary["gated_out_share"] == 0.0
 
 
