@@ -93,12 +93,12 @@ class FrameCostModel:
         combined_admissible = (d1 <= gate) & appearance_passes & same_class
         cascade_admissible = combined_admissible
         if space.cascade_max_proximity is not None:
-            # A track with one hit (confirmed on a stream's first frame) does not know its
-            # velocity yet: like a tentative one, it is not asked to overlap its next box.
-            unmoved = np.array([t.hits <= 1 for t in tracks])[:, None]
-            cascade_admissible = combined_admissible & (
-                (raw_proximity <= space.cascade_max_proximity) | unmoved
-            )
+            overlapping = raw_proximity <= space.cascade_max_proximity
+            if settings.image.confirm_first_frame:
+                # A track with one hit (confirmed on a stream's first frame) does not know its
+                # velocity yet: like a tentative one, it is not asked to overlap its next box.
+                overlapping |= np.array([t.hits <= 1 for t in tracks])[:, None]
+            cascade_admissible = combined_admissible & overlapping
         same_object = space.same_object(means, measurements)
         if same_object is None:
             reclassify = np.full(d1.shape, np.inf)
