@@ -21,7 +21,9 @@ Per frame:
 With adaptive noise (settings.AdaptiveNoiseSettings; off by default, on in
 docs/tracker_pace.yaml) step 1 scales each track's process noise by its own factor, grown by
 surprising measurements and shrunk back by calm ones, and step 4 first adds the noise of a likely
-manoeuvre (kalman.with_manoeuvre_noise), so the velocity follows a reversal at once (issue 13).
+manoeuvre (kalman.with_manoeuvre_noise), so the velocity follows a reversal at once (issue 13);
+with activation measured_pace (as in docs/tracker_pace.yaml) only once the camera's measured pace
+(pace.PaceMeter) says its scene moves faster than the fixed noise expects.
 
 In world space two poses closer than duplicate_distance_m are one robot seen twice: before step
 1 the lower-scored one is dropped (counted as note `duplicate_suppressed`).
