@@ -244,3 +244,23 @@ def test_a_camera_pan_moves_every_prediction_even_an_occluded_ones_prediction(
     assert tracker.tracks[3].time_since_update == 1
     assert tracker.tracks[3].mean[0] - occluded_x == pytest.approx(expected_shift, abs=0.5)
     assert tracker.state.ids.next_id == 5
+
+
+def test_confirm_first_frame_confirms_only_what_the_stream_s_first_frame_shows(image_tracker):
+    tracker = image_tracker(image={"confirm_first_frame": True})
+    first, second = run(
+        tracker, [[box(100, 300), box(400, 300)], [box(101, 300), box(400, 300), box(800, 300)]]
+    )
+    assert [t.state for t in first.tracks] == ["confirmed", "confirmed"]
+    states = {t.track_id: t.state for t in second.tracks}
+    assert states == {1: "confirmed", 2: "confirmed", 3: "tentative"}
+    plain = run(image_tracker(), [[box(100, 300)]])[0]  # off by default
+    assert [t.state for t in plain.tracks] == ["tentative"]
+
+
+def test_first_frame_tracks_at_low_frame_rate_are_followed_without_overlap(image_tracker):
+    # As test_low_frame_rate_motion_...: 3 fps, 45 px per frame on 40 px wide boxes. Confirmed at
+    # once, they do not know their velocity yet: the cascade spares them its overlap test.
+    tracker = image_tracker(image={"confirm_first_frame": True})
+    run(tracker, [[box(100 + 45 * f, 300), box(900 - 45 * f, 420)] for f in range(12)], fps=3.0)
+    assert tracker.state.ids.next_id == 3
