@@ -200,6 +200,32 @@ their own at up to 2 m/s, turning at up to 3 rad/s, stopping dead and reversing 
 as every arena robot is (contact_distance_m)."""
 
 
+CROWDED_MOTION = MotionConfig(
+    mode="random",
+    robots=20,
+    # Solid at a robot's length: the longest type is 0.36 m bumper to tail and 0.3 m wide, so two
+    # robots cannot merge head-on (the default 0.3 m only keeps them apart side by side).
+    contact_distance_m=0.36,
+    min_separation_m=0.42,
+    random=RandomMotionConfig(
+        max_speed_mps=1.5,
+        max_accel_mps2=3.0,
+        max_yaw_rate_dps=180.0,
+        max_yaw_accel_dps2=720.0,
+        spin_probability=0.1,
+        stop_probability=0.15,
+        stop_seconds=(0.3, 1.5),
+        close_pass_probability=0.5,  # half the drives aim just past another robot
+        overspeed_factor=1.0,  # 1.5 m/s is the top speed, separation push included
+    ),
+    # Waypoints up to 0.5 m beyond the view: robots drive out of it and come back (entries, exits).
+    outside_margin_m=0.5,
+)
+"""The crowded case (issue 14; `eval tracking --arena --scenario crowded`): 20 look-alike robots
+driving on their own at up to 1.5 m/s, crossing paths and passing close (half the drives aim just
+past another robot), leaving and re-entering the view; solid at 0.36 m between centres."""
+
+
 class ArenaConfig(StrictModel):
     seed: int = Field(0, ge=0)
     fps: float = Field(30.0, gt=0.0, le=240.0)

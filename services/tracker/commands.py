@@ -68,9 +68,17 @@ def register(registry: CommandRegistry) -> None:
     tracking.add_argument(
         "--scenario",
         default="default",
-        choices=("default", "fast"),
-        help="arena: default (a formation on a figure eight) or fast (erratic robots up to 2 m/s, "
-        "3 rad/s turns, stops and reversals)",
+        choices=("default", "fast", "crowded"),
+        help="arena: default (a formation on a figure eight), fast (erratic robots up to 2 m/s, "
+        "3 rad/s turns, stops and reversals) or crowded (20 robots up to 1.5 m/s, crossing, "
+        "entering and leaving, camera at 2.5 m)",
+    )
+    tracking.add_argument(
+        "--arena-cache",
+        type=Path,
+        metavar="DIR",
+        help="arena: keep each perceived sequence here and reuse it while the perception code, "
+        "weights and scene are unchanged (the key covers them)",
     )
     tracking.add_argument("--model", help="arena: detector weights (default: the shipped ones)")
     tracking.set_defaults(handler=_eval_tracking)

@@ -1,37 +1,38 @@
 """`fleetsight eval tracking --arena`: rendered arena sequences through the real perception chain.
 
-Per evaluation seed: render a 5-robot formation sequence (close passes and occlusions among
-look-alike robots), turn each frame's pixels into detections (the keypoint network) and poses
-(PnP-FT with the sim camera's calibration), and keep the simulator's truth only as the MOT ground
-truth. Perception runs once per frame; each gap n then tracks every n-th frame:
+Per evaluation seed: render a sequence of look-alike robots (the scenario: a 5-robot formation,
+fast erratic robots, or a crowd of 20), turn each frame's pixels into detections (the keypoint
+network) and poses (PnP-FT with the sim camera's calibration), and keep the simulator's truth only
+as the MOT ground truth. Perception runs once per frame (and, with a cache folder, once per seed
+and code version: perception.py); each gap n then tracks every n-th frame:
 
-* `deepsort` tracks the poses on the floor (world space, as the tracker service does) and reports
-  each confirmed track as the box of its robot type's mesh projected at the track's pose;
-* the peers (and `--tracker deepsort-image`) track the detector's boxes.
+* `deepsort` and `glomot` track the poses on the floor (world space, as the tracker service does)
+  and report each confirmed track as the box of its robot type's mesh projected at the track's
+  pose;
+* the peers track the detector's boxes.
 """
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from pathlib import Path
+from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from fleetsight.common.arguments import integer_list
-from fleetsight.proto.messages import Pose, Transform
+from fleetsight.proto.messages import Transform
 
 from ..deepsort.observation import Observation, build_observations
-from ..deepsort.settings import DeepSortSettings
 from ..deepsort.tracker import DeepSortTracker
+from ..glomot.network import load_weights
+from ..glomot.tracker import GlomotTracker
 from .harness import GapResult, TrackerFactory, evaluate_gap
-from .mot import MotSequence, apply_protocol
+from .mot import apply_protocol
+from .perception import PerceivedSequence
+from .perception import perceive as perceive_config
 from .scoring import score
-
-if TYPE_CHECKING:
-    from fleetsight.arena.scene import Arena
+from .settings import DeepSortBenchmarkSettings
 
 ARENA_FRAMES = 1000
 ARENA_FPS = 30.0
@@ -50,78 +51,38 @@ def parse_seeds(text: str, tuning: bool = False) -> list[int]:
     ]
 
 
-@dataclass(frozen=True)
-class PerceivedFrame:
-    """One frame's perception: detection boxes (N, 4) px, scores (N,), and the poses solved."""
-
-    boxes_xyxy: np.ndarray
-    scores: np.ndarray
-    poses: list[Pose]
-
-
-ARENA_SCENARIOS = ("default", "fast")
+ARENA_SCENARIOS = ("default", "fast", "crowded")
+WORLD_TRACKERS = ("deepsort", "glomot")
+"""The trackers the harness runs on the floor poses; every other one tracks the detector's
+boxes."""
 
 
 def arena_config(seed: int, scenario: str = "default") -> dict[str, Any]:
-    """The benchmark's scene, camera 2 m up looking down, 30 fps. default: 5 look-alike robots in a
+    """The benchmark's scene, looking straight down, 30 fps. default: 5 look-alike robots in a
     double-column formation whose leader drives a figure-eight (the columns pass close to each
-    other where the path crosses); fast: 5 robots driving on their own, fast and erratically
-    (fleetsight.arena.settings.FAST_ERRATIC_MOTION: up to 2 m/s, 3 rad/s turns, stops and
-    reversals)."""
-    from fleetsight.arena.settings import FAST_ERRATIC_MOTION
+    other where the path crosses), camera 2 m up; fast: 5 robots driving on their own, fast and
+    erratically (fleetsight.arena.settings.FAST_ERRATIC_MOTION: up to 2 m/s, 3 rad/s turns, stops
+    and reversals), camera 2 m up; crowded: 20 robots driving on their own at up to 1.5 m/s,
+    crossing, passing close, leaving and re-entering the view (CROWDED_MOTION), camera 2.5 m up."""
+    from fleetsight.arena.settings import CROWDED_MOTION, FAST_ERRATIC_MOTION
 
     if scenario not in ARENA_SCENARIOS:
         raise ValueError(
             f"unknown arena scenario {scenario!r}: one of {', '.join(ARENA_SCENARIOS)}"
         )
-    motion: dict[str, Any] = (
-        FAST_ERRATIC_MOTION.model_dump()
-        if scenario == "fast"
-        else {
+    height_m = 2.0
+    motion: dict[str, Any]
+    if scenario == "fast":
+        motion = FAST_ERRATIC_MOTION.model_dump()
+    elif scenario == "crowded":
+        motion, height_m = CROWDED_MOTION.model_dump(), 2.5
+    else:
+        motion = {
             "mode": "formation",
             "robots": 5,
             "formation": {"leader_path": "figure_eight", "path_scale": 0.5},
         }
-    )
-    return {"seed": seed, "fps": ARENA_FPS, "camera": {"height_m": 2.0}, "motion": motion}
-
-
-class PerceptionChain:
-    """Pixels -> keypoint network -> PnP-FT, as the detector and pose services run them."""
-
-    def __init__(self, arena: Arena, model_path: str | None = None) -> None:
-        from fleetsight.common.pinhole import calibration_of
-        from fleetsight.detector.backends.loading import detector_for
-        from fleetsight.detector.backends.torch_backend import TorchBackend
-        from fleetsight.pose.pnp_ft import PnPFT
-
-        # One thread: two contend with the rendering on a small machine (docs/tracker.md,
-        # "fleetsight eval tracking", --arena).
-        self._detector = detector_for(TorchBackend(model_path, threads=1))
-        self._pose = PnPFT()
-        self._calibration = calibration_of(arena.camera)
-
-    def __call__(self, image_bgr: np.ndarray) -> PerceivedFrame:
-        detections = self._detector.detect([image_bgr])[0]
-        poses = [
-            self._pose.estimate(d, self._calibration, detection_index=i)
-            for i, d in enumerate(detections)
-        ]
-        return PerceivedFrame(
-            boxes_xyxy=np.array([d.box_xyxy for d in detections], dtype=float).reshape(-1, 4),
-            scores=np.array([d.score for d in detections], dtype=float),
-            poses=[p for p in poses if isinstance(p, Pose)],
-        )
-
-
-@dataclass(frozen=True)
-class PerceivedSequence:
-    """A rendered sequence: its MOT ground truth and detections (full rate) and every frame's
-    poses."""
-
-    sequence: MotSequence
-    frames: list[PerceivedFrame]
-    project_box: Callable[[int, np.ndarray], np.ndarray | None]
+    return {"seed": seed, "fps": ARENA_FPS, "camera": {"height_m": height_m}, "motion": motion}
 
 
 def perceive(
@@ -129,45 +90,41 @@ def perceive(
     frames: int = ARENA_FRAMES,
     model_path: str | None = None,
     scenario: str = "default",
+    cache_dir: Path | None = None,
 ) -> PerceivedSequence:
-    """Render and perceive one sequence (the slow part: once per seed); seeds come checked from
-    parse_seeds (evaluation seeds, or training seeds for tuning)."""
-    from fleetsight.arena.export import mot_lines
-    from fleetsight.arena.scene import Arena
+    """Render and perceive one scenario's sequence (the slow part: once per seed, or once per
+    seed and code version with cache_dir); seeds come checked from parse_seeds (evaluation
+    seeds, or training seeds for tuning)."""
+    return perceive_config(arena_config(seed, scenario), frames, model_path, cache_dir)
 
-    arena = Arena.from_config(arena_config(seed, scenario))
-    chain = PerceptionChain(arena, model_path)
-    gt_rows, detection_rows, perceived = [], [], []
-    for index in tqdm(range(frames), desc=f"arena seed {seed}", unit="frame", file=sys.stderr):
-        image, _, truth = arena.render(index)
-        frame = chain(image)
-        perceived.append(frame)
-        gt_rows += [[float(v) for v in line.split(",")] for line in mot_lines(truth, index + 1)]
-        for box, box_score in zip(frame.boxes_xyxy, frame.scores, strict=True):
-            detection_rows.append(
-                [index + 1, -1, box[0], box[1], box[2] - box[0], box[3] - box[1], box_score]
-            )
-    sequence = MotSequence(
-        name=f"arena-{seed}",
-        frame_rate=arena.fps,
-        length=frames,
-        width=arena.camera.width,
-        height=arena.camera.height,
-        gt=np.array(gt_rows, dtype=float).reshape(-1, 9),
-        detections=np.array(detection_rows, dtype=float).reshape(-1, 7),
-    )
-    return PerceivedSequence(sequence, perceived, _box_projector(arena))
+
+def world_tracker_factory(
+    name: str, settings: DeepSortBenchmarkSettings
+) -> Callable[[], DeepSortTracker | GlomotTracker]:
+    """A fresh tracker on the floor per sequence: DeepSORT or GLoMOT in world space (GLoMOT's
+    weights are loaded once, here, so a bad file fails before any rendering)."""
+    if name == "deepsort":
+        deepsort = settings.tracker.model_copy(update={"state_space": "world"})
+        return lambda: DeepSortTracker(deepsort)
+    if name == "glomot":
+        glomot = settings.glomot.model_copy(update={"state_space": "world"})
+        model = load_weights(glomot.weights)
+        return lambda: GlomotTracker(glomot, model=model)
+    raise ValueError(f"{name!r} does not track on the floor: one of {', '.join(WORLD_TRACKERS)}")
 
 
 def evaluate_world_gap(
-    perceived: list[PerceivedSequence], gap: int, settings: DeepSortSettings
+    perceived: list[PerceivedSequence],
+    gap: int,
+    make_tracker: Callable[[], DeepSortTracker | GlomotTracker],
 ) -> GapResult:
-    """DeepSORT on the floor over every n-th frame of each sequence, scored together."""
-    world = settings.model_copy(update={"state_space": "world"})
+    """A floor tracker (world_tracker_factory) over every n-th frame of each sequence, scored
+    together: the frame's poses in, the confirmed tracks matched this frame out, each as its
+    robot's projected box."""
     selected, outputs = [], {}
     for item in perceived:
         sequence = apply_protocol(item.sequence, "all", gap)
-        tracker = DeepSortTracker(world)
+        tracker = make_tracker()
         rows = []
         for number, frame in enumerate(item.frames[::gap], start=1):
             observations, _ = build_observations(frame.poses, Observation.from_pose)
@@ -192,30 +149,6 @@ def evaluate_box_gap(
 ) -> GapResult:
     """A box tracker (a peer, or DeepSORT on image boxes) on the detector's boxes."""
     return evaluate_gap(make_tracker, [item.sequence for item in perceived], "all", gap)
-
-
-def _box_projector(arena: Arena) -> Callable[[int, np.ndarray], np.ndarray | None]:
-    """(class id, T_world_robot (4, 4)) -> the mesh's image box [x1, y1, x2, y2] clipped, or
-    None."""
-    from fleetsight.arena.models import build_robot_models
-
-    models = {model.class_id: model for model in build_robot_models(arena.registry).values()}
-    camera = arena.camera
-
-    def project(class_id: int, world_from_robot: np.ndarray) -> np.ndarray | None:
-        model = models.get(class_id)
-        if model is None:
-            return None
-        vertices = model.vertices @ world_from_robot[:3, :3].T + world_from_robot[:3, 3]
-        pixels, depth = camera.project(vertices)
-        pixels = pixels[depth > 0]
-        if not len(pixels):
-            return None
-        low = np.clip(pixels.min(axis=0), 0, [camera.width, camera.height])
-        high = np.clip(pixels.max(axis=0), 0, [camera.width, camera.height])
-        return None if np.any(high - low < 1) else np.concatenate([low, high])
-
-    return project
 
 
 def _pose_matrix(transform: Transform) -> np.ndarray:

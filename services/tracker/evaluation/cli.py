@@ -68,10 +68,12 @@ def _run_arena(arguments: argparse.Namespace, gaps: list[int]) -> int:
     from .arena import (
         ARENA_FRAMES,
         DEFAULT_ARENA_SEEDS,
+        WORLD_TRACKERS,
         evaluate_box_gap,
         evaluate_world_gap,
         parse_seeds,
         perceive,
+        world_tracker_factory,
     )
 
     if arguments.speedup != 1:
@@ -90,13 +92,19 @@ def _run_arena(arguments: argparse.Namespace, gaps: list[int]) -> int:
     )
     settings = _benchmark_settings(arguments)
     make_tracker = partial(make_box_tracker, arguments.tracker, settings=settings)
-    if arguments.tracker != "deepsort":
-        make_tracker(30.0)  # a missing peer package fails here, before any rendering
+    on_floor = arguments.tracker in WORLD_TRACKERS
+    # A missing peer package or a bad weight file fails here, before any rendering.
+    make_floor_tracker = world_tracker_factory(arguments.tracker, settings) if on_floor else None
+    if make_floor_tracker is None:
+        make_tracker(30.0)
     frames = arguments.arena_frames or ARENA_FRAMES
-    perceived = [perceive(seed, frames, arguments.model, arguments.scenario) for seed in seeds]
+    perceived = [
+        perceive(seed, frames, arguments.model, arguments.scenario, arguments.arena_cache)
+        for seed in seeds
+    ]
     results = [
-        evaluate_world_gap(perceived, gap, settings.tracker)
-        if arguments.tracker == "deepsort"
+        evaluate_world_gap(perceived, gap, make_floor_tracker)
+        if make_floor_tracker is not None
         else evaluate_box_gap(perceived, gap, make_tracker)
         for gap in gaps
     ]
