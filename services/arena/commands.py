@@ -90,7 +90,14 @@ def _register_contact_sheet_and_bench(registry: CommandRegistry) -> None:
     sheet = registry.noun(
         "sim", "contact-sheet", help="frames at 0.5, 1.5 and 2.5 m with truth drawn"
     )
-    sheet.add_argument("--out", type=Path, default=Path("docs/arena/contact_sheet.png"))
+    sheet.add_argument(
+        "--out", type=Path, help="default docs/arena/contact_sheet.png (crowded.png)"
+    )
+    sheet.add_argument(
+        "--crowded",
+        action="store_true",
+        help="one frame of the tracking benchmark's crowded scenario (20 robots, 2.5 m up) instead",
+    )
     sheet.set_defaults(handler=_contact_sheet)
 
     bench = registry.noun(
@@ -170,7 +177,10 @@ def _export(arguments: argparse.Namespace) -> int:
 def _contact_sheet(arguments: argparse.Namespace) -> int:
     from .contact_sheet import main
 
-    main([str(arguments.out)])
+    main(
+        ([str(arguments.out)] if arguments.out else [])
+        + (["--crowded"] if arguments.crowded else [])
+    )
     return 0
 
 
