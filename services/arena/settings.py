@@ -218,12 +218,14 @@ CROWDED_MOTION = MotionConfig(
         close_pass_probability=0.5,  # half the drives aim just past another robot
         overspeed_factor=1.0,  # 1.5 m/s is the top speed, separation push included
     ),
-    # Waypoints up to 0.5 m beyond the view: robots drive out of it and come back (entries, exits).
-    outside_margin_m=0.5,
+    # Waypoints up to 0.3 m beyond the view region (0.15 m inside the image's edge): robots drive
+    # out of the picture and back, about one exit per second among the 20, most back within 1.5 s
+    # (0.5 m: half as many again, and more of them gone for longer than a tracker's memory).
+    outside_margin_m=0.3,
 )
 """The crowded case (issue 14; `eval tracking --arena --scenario crowded`): 20 look-alike robots
 driving on their own at up to 1.5 m/s, crossing paths and passing close (half the drives aim just
-past another robot), leaving and re-entering the view; solid at 0.36 m between centres."""
+past another robot), leaving the view and coming back; solid at 0.36 m between centres."""
 
 
 class ArenaConfig(StrictModel):
