@@ -238,7 +238,14 @@ class TrackerService:
 
 class _AutoStream:
     """auto: DeepSORT while the first frames measure the keyframe rate, then GLoMOT below
-    glomot_below_hz (its tracks start afresh: the two keep different states), else DeepSORT."""
+    glomot_below_hz (its tracks start afresh: the two keep different states), else DeepSORT.
+
+    The rate is measured on, over the last measure_frames frames: a stream whose first frames
+    came slowly (a detector warming up: its first inferences take seconds) switches once its
+    rate is clearly on the other side, SWITCH_MARGIN beyond the threshold, so that a rate near
+    the threshold does not flap between the two."""
+
+    SWITCH_MARGIN = 0.1
 
     def __init__(self, service: TrackerService, camera_id: str, settings: AutoSettings) -> None:
         self.service, self.camera_id, self.settings = service, camera_id, settings
@@ -253,22 +260,32 @@ class _AutoStream:
 
     def step(self, message: PoseSet | DetectionSet, runtime: ServiceRuntime) -> list[Track]:
         tracks = self.inner.step(message, runtime)  # refuses bad frames before they are timed
-        if not self.decided:
-            self.captures.append(message.capture_ns)
-            if len(self.captures) >= self.settings.measure_frames:
-                self._decide()
+        self.captures.append(message.capture_ns)
+        del self.captures[: -self.settings.measure_frames]
+        if len(self.captures) >= self.settings.measure_frames:
+            self._decide()
         return tracks
 
     def _decide(self) -> None:
         intervals = sorted(b - a for a, b in zip(self.captures, self.captures[1:], strict=False))
         median_s = intervals[len(intervals) // 2] / 1e9
         rate_hz = 1.0 / median_s if median_s > 0 else float("inf")
-        self.decided = True
         threshold = self.settings.glomot_below_hz
+        on_glomot = self.inner.name == "glomot"
+        if self.decided:  # a switch needs the rate clearly across, and starts tracks afresh
+            margin = threshold * self.SWITCH_MARGIN
+            if on_glomot and rate_hz < threshold + margin:
+                return
+            if not on_glomot and rate_hz >= threshold - margin:
+                return
+        self.decided = True
         if rate_hz < threshold:
-            self.inner = self.service.new_glomot()
+            if not on_glomot:
+                self.inner = self.service.new_glomot()
             line = f"glomot (keyframes {rate_hz:.1f} Hz < {threshold:g} Hz)"
         else:
+            if on_glomot:
+                self.inner = self.service.new_deepsort()
             line = f"deepsort (keyframes {rate_hz:.1f} Hz >= {threshold:g} Hz)"
         self.service.describe(self.camera_id, line)
         log.info("camera %s: %s", self.camera_id, line)

@@ -40,7 +40,9 @@ class AutoSettings(StrictModel):
         5,
         ge=2,
         description="frames whose capture times measure the rate (the median interval); DeepSORT "
-        "tracks them meanwhile, and a switch to GLoMOT starts its tracks afresh",
+        "tracks the first ones meanwhile; measured on over the last this many, a rate 10 % "
+        "across the threshold switches again (a detector's slow warm-up); a switch starts the "
+        "tracks afresh",
     )
     deepsort: DeepSortSettings = Field(default_factory=DeepSortSettings)
     glomot: GlomotSettings = Field(default_factory=GlomotSettings)

@@ -4,6 +4,7 @@ import ast
 import itertools
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -226,3 +227,50 @@ def test_tracking_image_boxes_without_a_pose_service(system_factory):
     assert track_set["frame_id"] == "image" and track_set["tracker"] == "deepsort"
     assert all(t["box_xyxy"] is not None for t in track_set["tracks"])
     assert [s["name"] for s in track_set["stages"]] == ["camera", "detector", "tracker"]
+
+
+@pytest.mark.parametrize(
+    ("algorithm", "fps", "detail"),
+    [
+        ({"type": "glomot"}, 10.0, None),
+        ({"type": "auto"}, 4.0, r"cam0: glomot \(keyframes [34]\.\d Hz < 10 Hz\)"),
+    ],
+    ids=["glomot", "auto"],
+)
+def test_up_with_glomot_or_auto_delivers_tracks_to_the_gateway(
+    system_factory, algorithm, fps, detail
+):
+    # The real processes with tracker: {algorithm: glomot | auto}; at 4 fps auto picks GLoMOT
+    # (DeepSORT tracks the first frames while they measure the rate).
+    system = system_factory(
+        cameras=[{"id": "cam0", "source": {"type": "synthetic", "fps": fps}}],
+        tracker={"algorithm": algorithm},
+    )
+    track_set = system.wait_for(
+        lambda: (
+            (s := system.get("/v1/tracks")["sets"])
+            and s[0]["tracker"] == "glomot"
+            and len([t for t in s[0]["tracks"] if t["state"] == "confirmed"]) == 5
+            and s[0]
+        ),
+        60,
+        "five confirmed GLoMOT tracks",
+    )
+    assert track_set["frame_id"] == "world"
+    ids = {t["track_id"] for t in track_set["tracks"] if t["state"] == "confirmed"}
+    later = system.wait_for(
+        lambda: (s := system.get("/v1/tracks")["sets"][0])["seq"] >= track_set["seq"] + 5 and s,
+        30,
+        "five more frames",
+    )
+    assert {t["track_id"] for t in later["tracks"] if t["state"] == "confirmed"} == ids
+    if detail is not None:
+        status = system.wait_for(
+            lambda: next(
+                (r["status"] for r in system.get("/v1/health")["services"]
+                 if r["service"] == "tracker" and r["status"]), None
+            ),
+            10,
+            "the tracker's status",
+        )  # fmt: skip
+        assert re.fullmatch(detail, status["detail"]), status["detail"]

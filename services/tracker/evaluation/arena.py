@@ -30,6 +30,7 @@ from ..glomot.tracker import GlomotTracker
 from .harness import GapResult, TrackerFactory, evaluate_gap
 from .mot import apply_protocol
 from .perception import PerceivedSequence
+from .perception import PerceptionChain as PerceptionChain  # re-exported: it lived here before
 from .perception import perceive as perceive_config
 from .scoring import score
 from .settings import DeepSortBenchmarkSettings

@@ -103,3 +103,19 @@ def test_auto_picks_glomot_at_low_keyframe_rates_and_says_so(published, fps, cho
     _wait(received, 6)
     assert [m.tracker for m in received] == ["deepsort"] * 3 + [chosen] * 3
     assert runtime.detail.startswith(f"cam0: {chosen} (keyframes {fps:.1f} Hz")
+
+
+def test_auto_measures_on_and_leaves_glomot_once_a_slow_start_is_over(published):
+    # A detector warming up delivers the first frames at 2 Hz, then 30 Hz: auto first picks
+    # GLoMOT, then DeepSORT once the last measure_frames frames come clearly above the threshold.
+    make, received = published
+    service, runtime = make({"type": "auto", "measure_frames": 3})
+    times = [0.0, 0.5, 1.0] + [1.0 + k / 30 for k in range(1, 8)]
+    for seq, capture_s in enumerate(times):
+        runtime.handle_safely(service.handle, sample(detections(seq, capture_s)))
+    _wait(received, len(times))
+    trackers = [m.tracker for m in received]
+    assert trackers[:3] == ["deepsort"] * 3 and "glomot" in trackers, trackers
+    assert trackers[-1] == "deepsort", trackers
+    assert runtime.detail.startswith("cam0: deepsort (keyframes 30.0 Hz >= 10 Hz)"), runtime.detail
+    assert runtime.counters.errors == 0
