@@ -37,13 +37,24 @@ class PruningSettings(StrictModel):
 class WorldFeatureSettings(StrictModel):
     """World floor: poses in metres stand in for boxes."""
 
+    # 3 m, not a robot's 0.36 m: the network learnt its scale from pedestrians' boxes in MOT17;
+    # normalised by a robot's size, a robot's 1.5 m/s reads as 5 heights a second, far outside
+    # what it saw. Chosen with match_threshold on the crowded arena's tuning seeds (1, 2; IDF1 at
+    # n = 10: 0.3 m 40.4, 1 m 50.6, 2 m 61.4, 3 m 70.1, 4 m 71.0, 5 m 68.9; docs/glomot.md).
     object_size_m: float = Field(
-        0.3,
+        3.0,
         gt=0,
         description="the length that plays a box height's part (normalises floor displacements)",
     )
     covariance_sigmas: float = Field(
         3.0, ge=0, description="the pruning gate widens by this many pose std (from covariance)"
+    )
+    match_threshold: float = Field(
+        0.2,
+        gt=0,
+        lt=1,
+        description="on the floor, edges scored below this are never matched (the image-space "
+        "match_threshold's part; floor edges score lower)",
     )
 
 

@@ -154,7 +154,9 @@ class GlomotTracker:
         if not sources or not observations:
             return []
         scores = self._edge_scores(sources, observations, detections)
-        return assign(scores, self.settings.match_threshold)
+        world = self.settings.state_space == "world"
+        threshold = self.settings.world.match_threshold if world else self.settings.match_threshold
+        return assign(scores, threshold)
 
     def _edge_scores(
         self,
