@@ -191,3 +191,40 @@ def test_fast_motion_is_a_plain_config_whose_erratic_part_can_be_turned_off():
     assert not np.array_equal(
         calm_speed, np.linalg.norm(simulate_fast(0).velocities[:, :, :2], axis=2)
     )
+
+
+# The crowded scenario (issue 14: `eval tracking --arena --scenario crowded`): 20 robots under a
+# camera 2.5 m up, in the region that camera sees.
+def simulate_crowded(seed: int, seconds: float = 20):
+    from fleetsight.arena.scene import Arena
+    from fleetsight.arena.settings import CROWDED_MOTION
+
+    arena = Arena.from_config(
+        {"seed": seed, "camera": {"height_m": 2.5}, "motion": CROWDED_MOTION.model_dump()}
+    )
+    return arena, arena.trajectory(int(seconds * 30))
+
+
+@pytest.mark.parametrize("seed", [0, 10100])
+def test_crowded_robots_are_fast_solid_and_come_and_go(seed):
+    from fleetsight.arena.scene import floor_view_region
+    from fleetsight.arena.settings import CROWDED_MOTION
+
+    arena, trajectory = simulate_crowded(seed)
+    xy = trajectory.poses[:, :, :2]
+    speed = np.linalg.norm(trajectory.velocities[:, :, :2], axis=2)
+    assert xy.shape[1] == 20
+    assert 1.45 <= speed.max() <= 1.5 + 1e-9
+    distance = np.linalg.norm(xy[:, :, None] - xy[:, None], axis=3) + np.eye(20) * 9
+    assert distance.min() >= CROWDED_MOTION.contact_distance_m - 0.02
+    # Close passes: pairs within 0.45 m of each other while closing in at over 0.5 m/s.
+    closing = -np.diff(distance, axis=0) * 30
+    assert ((distance[1:] < 0.45) & (closing > 0.5)).sum() > 100
+    # Exits and returns: a robot whose centre is 0.2 m beyond the image's floor is out of it.
+    x0, x1, y0, y1 = floor_view_region(arena.camera)
+    out = (xy[..., 0] < x0 - 0.2) | (xy[..., 0] > x1 + 0.2) | (xy[..., 1] < y0 - 0.2)
+    out |= xy[..., 1] > y1 + 0.2
+    exits = out[1:] & ~out[:-1]
+    returns = ~out[1:] & out[:-1]
+    assert exits.sum() >= 3 and returns.sum() >= 3, (exits.sum(), returns.sum())
+    assert out.mean() < 0.1  # most robots are in view most of the time
