@@ -56,6 +56,15 @@ class WorldFeatureSettings(StrictModel):
         description="on the floor, edges scored below this are never matched (the image-space "
         "match_threshold's part; floor edges score lower)",
     )
+    heading_gate_deg: float | None = Field(
+        90.0,
+        gt=0,
+        le=180,
+        description="an edge whose source and pose headings differ by more is pruned (the pose's "
+        "yaw where it is reliable: not flagged unreliable); None: no heading gate. Chosen on the "
+        "crowded arena's tuning seeds (60 / 90 / 120 / none: IDF1 at n = 10 69.1 / 73.5 / 72.3 / "
+        "70.1)",
+    )
 
 
 class GlomotSettings(StrictModel):

@@ -184,6 +184,8 @@ class GlomotTracker:
         )
         classes = np.array([t.class_id for t in sources])
         mask &= classes[:, None] == np.array([o.class_id for o in observations])[None, :]
+        if s.state_space == "world" and s.world.heading_gate_deg is not None:
+            mask &= _heading_gate(sources, observations, np.deg2rad(s.world.heading_gate_deg))
         graph = edge_graph(nodes, detections, mask, s.motion_update)
         scores = np.zeros(mask.shape)
         scores[graph.source, graph.detection] = self.model.edge_scores(graph)
@@ -251,7 +253,9 @@ class GlomotTracker:
         )
         track.box_xyxy = observation.box_xyxy
         track.std = self._std(observation)
-        track.yaw, track.z = float(observation.measurement[2]), float(observation.measurement[3])
+        if _yaw_trusted(observation):  # a pose read back to front keeps the track's heading
+            track.yaw = float(observation.measurement[2])
+        track.z = float(observation.measurement[3])
         if observation.embedding is not None:
             if track.embedding is None or len(track.embedding) != len(observation.embedding):
                 track.embedding = observation.embedding
@@ -317,6 +321,25 @@ class GlomotTracker:
                 )
             )
         return out
+
+
+def _heading_gate(
+    sources: list[GlomotTrack], observations: list[Observation], gate_rad: float
+) -> np.ndarray:
+    """(S, D) bool: edges whose headings differ by at most gate_rad; a pose whose yaw is not to
+    be trusted (flagged unreliable: its yaw std is UNRELIABLE_YAW_STD_RAD) passes every gate."""
+    track_yaw = np.array([t.yaw for t in sources], dtype=float)
+    pose_yaw = np.array([o.measurement[2] for o in observations], dtype=float)
+    trusted = np.array([_yaw_trusted(o) for o in observations], dtype=bool)
+    turn = np.abs((pose_yaw[None, :] - track_yaw[:, None] + np.pi) % (2 * np.pi) - np.pi)
+    gate: np.ndarray = (turn <= gate_rad) | ~trusted[None, :]
+    return gate
+
+
+def _yaw_trusted(observation: Observation) -> bool:
+    """False for a pose flagged unreliable (its yaw std is UNRELIABLE_YAW_STD_RAD)."""
+    std = observation.measurement_std
+    return std is None or bool(std[2] < 1.0)
 
 
 def assign(scores: np.ndarray, threshold: float) -> list[tuple[int, int]]:

@@ -117,3 +117,30 @@ def test_the_cache_key_changes_with_the_scene_and_the_frames():
     assert key != cache_key(config, 301, None)
     assert key != cache_key(arena_config(10101, "crowded"), 300, None)
     assert key != cache_key(arena_config(10100, "fast"), 300, None)
+
+
+def test_the_floor_heading_gate_prunes_a_turned_robot_unless_its_yaw_is_unreliable():
+    from fleetsight.tracker.deepsort.observation import Observation
+    from fleetsight.tracker.glomot.settings import GlomotSettings
+    from fleetsight.tracker.glomot.tracker import GlomotTracker
+
+    def pose(yaw: float, flags: list[str]) -> Observation:
+        at = Transform(translation_m=[0.0, 0.0, 0.0], rotation_xyzw=quaternion_from_yaw(yaw))
+        covariance = np.diag([1e-4, 1e-4, 1e-4, 1e-3, 1e-3, 1e-3]).tolist()
+        return Observation.from_pose(
+            Pose(detection_index=0, class_id=0, class_name="r", score=0.9, camera=at, world=at,
+                 covariance=covariance, flags=flags)
+        )  # fmt: skip
+
+    tracker = GlomotTracker(GlomotSettings(state_space="world"))
+    tracker.step(0, 0.0, [pose(0.0, [])])
+    # At the same spot: the same heading scores, a robot facing the other way is pruned (score
+    # 0), a pose read back to front (flagged unreliable) is not.
+    same, turned, flipped = (
+        tracker.scores([pose(yaw, flags)])[0, 0]
+        for yaw, flags in ((0.1, []), (3.0, []), (3.0, ["unreliable"]))
+    )
+    assert same > 0.2 and turned == 0.0 and flipped > 0.2
+    ungated = GlomotTracker(GlomotSettings(state_space="world", world={"heading_gate_deg": None}))
+    ungated.step(0, 0.0, [pose(0.0, [])])
+    assert ungated.scores([pose(3.0, [])])[0, 0] > 0.0
