@@ -62,8 +62,8 @@ class WorldFeatureSettings(StrictModel):
         le=180,
         description="an edge whose source and pose headings differ by more is pruned (the pose's "
         "yaw where it is reliable: not flagged unreliable); None: no heading gate. Chosen on the "
-        "crowded arena's tuning seeds (60 / 90 / 120 / none: IDF1 at n = 10 69.1 / 73.5 / 72.3 / "
-        "70.1)",
+        "crowded arena's tuning seeds (IDF1 at n = 10, the gate applied to the scores: 60 / 90 / "
+        "120 / none 69.1 / 73.5 / 72.3 / 70.1; as built, pruning before the network, 90: 75.0)",
     )
 
 
