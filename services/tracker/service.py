@@ -240,9 +240,9 @@ class _AutoStream:
     """auto: DeepSORT while the first frames measure the keyframe rate, then GLoMOT below
     glomot_below_hz (its tracks start afresh: the two keep different states), else DeepSORT.
 
-    The rate is measured on, over the last measure_frames frames: a stream whose first frames
-    came slowly (a detector warming up: its first inferences take seconds) switches once its
-    rate is clearly on the other side, SWITCH_MARGIN beyond the threshold, so that a rate near
+    The rate is measured on, over the last measure_frames frames: a stream whose rate changes
+    (its first frames come while the detector warms up; the machine's load changes) switches once
+    the rate is clearly on the other side, SWITCH_MARGIN beyond the threshold, so that a rate near
     the threshold does not flap between the two."""
 
     SWITCH_MARGIN = 0.1

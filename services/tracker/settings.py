@@ -41,7 +41,7 @@ class AutoSettings(StrictModel):
         ge=2,
         description="frames whose capture times measure the rate (the median interval); DeepSORT "
         "tracks the first ones meanwhile; measured on over the last this many, a rate 10 % "
-        "across the threshold switches again (a detector's slow warm-up); a switch starts the "
+        "across the threshold switches again (a warm-up, a change of load); a switch starts the "
         "tracks afresh",
     )
     deepsort: DeepSortSettings = Field(default_factory=DeepSortSettings)
