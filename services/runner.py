@@ -101,6 +101,7 @@ def service_loop(
     if service == "detector":
         from fleetsight.detector.service import DetectorService
 
+        _export_shipped_onnx_if_needed(settings)
         return DetectorService(runtime, settings.detector, settings.ingress).run
     if service == "pose":
         from fleetsight.camera.calibration import effective_calibration
@@ -115,6 +116,25 @@ def service_loop(
 
         return TrackerService(runtime, settings.tracker, settings.ingress).run
     raise FleetSightError(f"unknown service {service!r}; services: {', '.join(SERVICES)}")
+
+
+def _export_shipped_onnx_if_needed(settings: FleetSightSettings) -> None:
+    """`backend: onnx` without `weights` (the `fast` profile) reads the shipped weights' ONNX
+    export; where none exists yet it is written now, once, into the cache (loads torch for
+    the export only; fleetsight.detector.onnx_cache)."""
+    from fleetsight.detector.settings import NetworkDetectorSettings
+
+    model = settings.detector.model
+    if not isinstance(model, NetworkDetectorSettings) or model.backend != "onnx" or model.weights:
+        return
+    from fleetsight.detector.onnx_cache import cached_export_dir, shipped_onnx_path
+
+    if shipped_onnx_path() is not None:
+        return
+    log.info("exporting the shipped detector weights to ONNX into %s (once)", cached_export_dir())
+    from fleetsight.detector.export_onnx import export_shipped_to_cache
+
+    log.info("ONNX export ready: %s", export_shipped_to_cache())
 
 
 def _file_source_start(

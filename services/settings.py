@@ -7,7 +7,7 @@ deploy/fleetsight.yaml for an annotated example.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
@@ -25,8 +25,55 @@ from fleetsight.supervisor.settings import (
 )
 from fleetsight.tracker.settings import TrackerSettings
 
+ProfileName = Literal["accurate", "fast"]
+
+PROFILES: dict[str, dict[str, Any]] = {
+    # The defaults, written out: torch serves the shipped weights on one thread.
+    "accurate": {"detector": {"model": {"backend": "torch", "threads": 1}}},
+    # The same weights under ONNX Runtime: half the detector's CPU per frame for the same
+    # keypoints (the export matches torch to 2e-5); two threads split the refiner's crops.
+    "fast": {"detector": {"model": {"backend": "onnx", "threads": 2}}},
+}
+"""What each `profile` sets, as config sections; README, *Performance*, has what each measured.
+A profile only fills keys the file and the FLEETSIGHT_* variables leave unset."""
+
+
+def apply_profile(data: dict[str, Any], profile: str) -> dict[str, Any]:
+    """``data`` (a config mapping) with the profile's values under it: a key the data sets wins.
+    The detector model's keys apply to the keypoint network only (a colour_blob model, or a
+    model with its own `weights` or `backend`, keeps its own)."""
+    if profile not in PROFILES:
+        raise ValueError(f"unknown profile {profile!r}; the profiles are {', '.join(PROFILES)}")
+    values = PROFILES[profile]
+    model = _section(_section(data, "detector"), "model")
+    if model.get("type", "network") != "network" or {"weights", "backend"} & set(model):
+        values = {**values, "detector": {}}
+    return _under(values, data)
+
+
+def _section(data: Any, key: str) -> dict[str, Any]:
+    value = data.get(key) if isinstance(data, dict) else None
+    return value if isinstance(value, dict) else {}
+
+
+def _under(defaults: dict[str, Any], data: dict[str, Any]) -> dict[str, Any]:
+    """A deep merge where ``data`` wins; a section that is not a mapping in ``data`` (a model
+    object, a bad value for validation to name) stays as it is."""
+    merged = dict(data)
+    for key, value in defaults.items():
+        if key not in merged:
+            merged[key] = value
+        elif isinstance(value, dict) and isinstance(merged[key], dict):
+            merged[key] = _under(value, merged[key])
+    return merged
+
 
 class FleetSightSettings(RootSettings):
+    profile: ProfileName | None = Field(
+        None,
+        description="a named set of defaults under the file's own values: accurate (the "
+        "defaults: torch) or fast (ONNX Runtime, the same weights; see README, Performance)",
+    )
     zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
     router: RouterSettings = Field(default_factory=RouterSettings)
     robot: SimpleRobotModel = Field(default_factory=SimpleRobotModel)
@@ -43,6 +90,17 @@ class FleetSightSettings(RootSettings):
     supervisor: SupervisorSettings = Field(default_factory=SupervisorSettings)
     status_period_s: float = Field(1.0, gt=0, description="how often services publish status")
     log_level: Literal["debug", "info", "warning", "error"] = "info"
+
+    @model_validator(mode="before")
+    @classmethod
+    def _profile_defaults(cls, data: Any) -> Any:
+        """The profile's values under what the file and the environment set."""
+        if not isinstance(data, dict) or data.get("profile") is None:
+            return data
+        profile = data["profile"]
+        if profile not in PROFILES:  # the field's own check names the choices
+            return data
+        return apply_profile(data, str(profile))
 
     @field_validator("cameras")
     @classmethod

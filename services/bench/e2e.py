@@ -22,6 +22,7 @@ from fleetsight.common.errors import ConfigError
 
 from .harness import BenchSystem
 from .metrics import (
+    cpu_ms_per_frame,
     dropped_by_service,
     in_window,
     latency_summary,
@@ -85,11 +86,15 @@ def run_config(
     warmup_s: float,
     say: Callable[[str], None] = print,
     overrides: dict[str, Any] | None = None,
+    profile: str | None = None,
 ) -> dict[str, Any]:
     """One configuration's figures (the JSON's `configs` entry). ``overrides``: config sections
-    over the configuration's (the tests run the simple stages on a synthetic camera)."""
+    over the configuration's (the tests run the simple stages on a synthetic camera);
+    ``profile``: the config's `profile` (fleetsight.profiles; None: the defaults)."""
     overrides = overrides or {}
     sections: dict[str, Any] = {"tracker": {"algorithm": {"type": TRACKER}}}
+    if profile is not None:
+        sections["profile"] = profile
     if "cameras" not in overrides:
         sections["cameras"] = camera_entries(config, say)
     sections.update(overrides)
@@ -118,11 +123,13 @@ def run_config(
         else config.camera,
         "camera_fps": config.fps / config.keyframe_every,
         "tracker": TRACKER,
+        "profile": profile or "default",
         "fps": stages["tracker"]["fps"] if "tracker" in stages else 0.0,
         "latency_ms": latency_summary(ages),
         "stages": stages,
         "cpu_percent": {name: p["cpu_percent"] for name, p in processes.items()},
         "rss_mb": {name: p["peak_rss_mb"] for name, p in processes.items()},
+        "cpu_ms_per_frame": cpu_ms_per_frame(window),
         "dropped": dropped_by_service(window),
         "tracks_at_end": tracked,
         "seconds": round(end - start, 2),
@@ -139,7 +146,7 @@ def markdown_table(results: Sequence[dict[str, Any]]) -> str:
     header = (
         "| config | frame | robots | camera | fps | p50 ms | p95 ms | p99 ms | "
         + " | ".join(f"{s} fps / p99 ms" for s in stage_names)
-        + " | CPU % (det/pose/trk) | peak RSS MiB (det) |"
+        + " | CPU % (det/pose/trk) | CPU ms/frame (cam/det/pose/trk/gw) | peak RSS MiB (det) |"
     )
     rule = "|" + "---|" * (header.count("|") - 1)
     rows = [header, rule]
@@ -150,14 +157,25 @@ def markdown_table(results: Sequence[dict[str, Any]]) -> str:
             for s in stage_names
         ]
         cpu = "/".join(_fmt(r["cpu_percent"].get(s), 0) for s in ("detector", "pose", "tracker"))
+        per_frame = r.get("cpu_ms_per_frame", {})
+        cpu_ms = "/".join(
+            _fmt(per_frame.get(s))
+            for s in ("camera-cam0", "detector", "pose", "tracker", "gateway")
+        )
         latency = r["latency_ms"]
         rows.append(
-            f"| {r['name']} | {r['frame']} | {r['robots']} | {r['camera']} | {_fmt(r['fps'])} | "
+            f"| {_named(r)} | {r['frame']} | {r['robots']} | {r['camera']} | {_fmt(r['fps'])} | "
             f"{_fmt(latency['p50'])} | {_fmt(latency['p95'])} | {_fmt(latency['p99'])} | "
             + " | ".join(cells)
-            + f" | {cpu} | {_fmt(r['rss_mb'].get('detector'), 0)} |"
+            + f" | {cpu} | {cpu_ms} | {_fmt(r['rss_mb'].get('detector'), 0)} |"
         )
     return "\n".join(rows)
+
+
+def _named(result: dict[str, Any]) -> str:
+    """The configuration's name, with the profile where one was chosen."""
+    profile = result.get("profile", "default")
+    return result["name"] if profile == "default" else f"{result['name']} ({profile})"
 
 
 def _fmt(value: Any, digits: int = 1) -> str:
@@ -179,7 +197,7 @@ def plot_histogram(results: Sequence[dict[str, Any]], path: Path) -> Path:
     for result in results:
         samples = result["latency_samples_ms"]
         if samples:
-            axes.hist(samples, bins=bins, histtype="step", linewidth=1.5, label=result["name"])
+            axes.hist(samples, bins=bins, histtype="step", linewidth=1.5, label=_named(result))
     axes.set_xlabel("capture → WebSocket receipt (ms)")
     axes.set_ylabel("TrackSets")
     axes.set_title("fleetsight bench e2e: end-to-end latency")
@@ -198,11 +216,16 @@ def bench_e2e(
     json_path: Path | None = None,
     plot_path: Path | None = None,
     overrides: dict[str, Any] | None = None,
+    profiles: Sequence[str | None] = (None,),
 ) -> dict[str, Any]:
+    """Every selected configuration under every profile in ``profiles`` (None: the defaults)."""
     results = []
     for config in select(only):
-        results.append(run_config(config, seconds, warmup_s, overrides=overrides))
-        print(markdown_table(results[-1:]).splitlines()[-1], flush=True)
+        for profile in profiles:
+            results.append(
+                run_config(config, seconds, warmup_s, overrides=overrides, profile=profile)
+            )
+            print(markdown_table(results[-1:]).splitlines()[-1], flush=True)
     print()
     print(markdown_table(results))
     document = {"configs": results, "host_note": HOST_NOTE}

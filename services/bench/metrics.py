@@ -118,6 +118,33 @@ def process_figures(window: Observations) -> dict[str, dict[str, float | None]]:
     return figures
 
 
+def cpu_ms_per_frame(window: Observations) -> dict[str, float | None]:
+    """Per service process: CPU milliseconds (user + system, /proc) per input it handled over
+    the window. The inputs handled are the growth of its status' ``processed`` counter, matched
+    to the process by pid. CPU time per frame moves far less with the machine's load than a
+    stage's wall time, so it is the figure to compare between runs on a shared machine. None
+    where the process restarted, reported no status or handled nothing."""
+    if len(window.processes) < 2:
+        return {}
+    first, last = window.processes[0][1], window.processes[-1][1]
+    processed: dict[int, list[int]] = {}
+    for _, status in window.statuses:
+        if "pid" in status and "processed" in status:
+            processed.setdefault(int(status["pid"]), []).append(int(status["processed"]))
+    figures: dict[str, float | None] = {}
+    for name, reading in last.items():
+        before = first.get(name)
+        counts = processed.get(reading.pid, [])
+        handled = counts[-1] - counts[0] if len(counts) >= 2 else 0
+        if before is None or before.pid != reading.pid or handled <= 0:
+            figures[name] = None
+            continue
+        # The statuses and the /proc readings span (almost) the same window: scale the CPU
+        # to the statuses' span by the count of inputs, not by time.
+        figures[name] = round((reading.cpu_s - before.cpu_s) * 1000.0 / handled, 2)
+    return figures
+
+
 def dropped_by_service(window: Observations) -> dict[str, int]:
     """Inputs each service replaced by a newer one before use, over the window (its status)."""
     first: dict[str, int] = {}

@@ -46,6 +46,7 @@ def _row(result: dict[str, Any]) -> dict[str, Any]:
         "fps_per_camera": result["fps"],
         "latency_ms": result["latency_ms"],
         "cpu_percent": result["cpu_percent"],
+        "cpu_ms_per_frame": result["cpu_ms_per_frame"],
         "load_average": result["load_average"],
     }
 
@@ -110,6 +111,7 @@ def bench_scaling(
     cameras: Sequence[int] = CAMERAS,
     json_path: Path | None = None,
     plot_path: Path | None = None,
+    profile: str | None = None,
 ) -> dict[str, Any]:
     configs, skipped = scaling_configs(robots, cameras)
     if skipped:
@@ -119,11 +121,12 @@ def bench_scaling(
         )
     rows = []
     for config in configs:
-        rows.append(_row(run_config(config, seconds, warmup_s)))
+        rows.append(_row(run_config(config, seconds, warmup_s, profile=profile)))
         print(markdown_table(rows[-1:]).splitlines()[-1], flush=True)
     print()
     print(markdown_table(rows))
     document = {
+        "profile": profile or "default",
         "rows": rows,
         "skipped_robots": skipped,
         "skipped_reason": f"the arena places at most {MAX_ARENA_ROBOTS} robots",

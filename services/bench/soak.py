@@ -111,6 +111,7 @@ def bench_soak(
     config_name: str = "vga-5",
     json_path: Path | None = None,
     plot_path: Path | None = None,
+    profile: str | None = None,
 ) -> dict[str, Any]:
     config = select([config_name])[0]
     warmup_min = 0.1 * minutes if warmup_minutes is None else warmup_minutes
@@ -118,6 +119,7 @@ def bench_soak(
     sections = {
         "cameras": camera_entries(config, print),
         "tracker": {"algorithm": {"type": TRACKER}},
+        **({"profile": profile} if profile else {}),
     }
     intervals = []
     with BenchSystem(sections) as system:
@@ -134,6 +136,7 @@ def bench_soak(
     summary = summarise(intervals, warmup_min)
     document = {
         "config": config.name,
+        "profile": profile or "default",
         "minutes": minutes,
         "warmup_minutes": warmup_min,
         "interval_s": interval_s,

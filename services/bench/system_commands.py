@@ -19,6 +19,13 @@ def register(registry: CommandRegistry) -> None:
     e2e.add_argument("--warmup", type=float, default=5.0, help="seconds after the first tracks")
     e2e.add_argument("--json", type=Path, help="write the figures here (and the plot beside it)")
     e2e.add_argument("--plot", type=Path, help="latency histogram PNG")
+    e2e.add_argument(
+        "--profile",
+        action="append",
+        choices=_profiles(),
+        help="run each configuration under this config profile (repeat for several; default: "
+        "the defaults alone)",
+    )
     e2e.set_defaults(handler=_e2e)
 
     scaling = registry.noun(
@@ -30,6 +37,7 @@ def register(registry: CommandRegistry) -> None:
     scaling.add_argument("--cameras", type=int, nargs="+", default=None, help="camera counts")
     scaling.add_argument("--json", type=Path, help="write the rows here (and the plot beside it)")
     scaling.add_argument("--plot", type=Path, help="PNG of cost against robots and cameras")
+    scaling.add_argument("--profile", choices=_profiles(), help="config profile (default: none)")
     scaling.set_defaults(handler=_scaling)
 
     faults = registry.noun(
@@ -45,13 +53,27 @@ def register(registry: CommandRegistry) -> None:
     soak.add_argument("--only", default="vga-5", metavar="NAME", help="an e2e configuration")
     soak.add_argument("--json", type=Path, help="write the series and figures here")
     soak.add_argument("--plot", type=Path, help="PNG of RSS and latency over time")
+    soak.add_argument("--profile", choices=_profiles(), help="config profile (default: none)")
     soak.set_defaults(handler=_soak)
+
+
+def _profiles() -> list[str]:
+    from fleetsight.settings import PROFILES
+
+    return sorted(PROFILES)
 
 
 def _e2e(arguments: argparse.Namespace) -> int:
     from .e2e import bench_e2e
 
-    bench_e2e(arguments.only, arguments.seconds, arguments.warmup, arguments.json, arguments.plot)
+    bench_e2e(
+        arguments.only,
+        arguments.seconds,
+        arguments.warmup,
+        arguments.json,
+        arguments.plot,
+        profiles=arguments.profile or [None],
+    )
     return 0
 
 
@@ -65,6 +87,7 @@ def _scaling(arguments: argparse.Namespace) -> int:
         arguments.cameras or CAMERAS,
         arguments.json,
         arguments.plot,
+        arguments.profile,
     )
     return 0
 
@@ -85,5 +108,6 @@ def _soak(arguments: argparse.Namespace) -> int:
         arguments.only,
         arguments.json,
         arguments.plot,
+        arguments.profile,
     )
     return 0

@@ -191,3 +191,37 @@ def _max_difference(
         backend.set_head_keypoints(head_keypoints)
         differences.append(float(np.abs(backend.forward(example.numpy()) - expected).max()))
     return max(differences)
+
+
+def export_shipped_to_cache() -> Path:
+    """The shipped weights' ONNX export (detector and refiner), written into the cache folder
+    (onnx_cache.py) if neither that folder nor the weights' own holds it; its path. Written to a
+    scratch folder first and renamed, so detectors starting together never read half a file."""
+    import shutil
+    import tempfile
+
+    from .onnx_cache import (
+        DETECTOR_ONNX_NAME,
+        REFINER_ONNX_NAME,
+        cached_export_dir,
+        shipped_onnx_path,
+    )
+    from .refiner.metadata import DEFAULT_REFINER_PATH
+
+    found = shipped_onnx_path()
+    if found is not None:
+        return found
+    target = cached_export_dir()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    scratch = Path(tempfile.mkdtemp(prefix=f".{target.name}-", dir=target.parent))
+    try:
+        export_onnx(DEFAULT_WEIGHTS_PATH, scratch / DETECTOR_ONNX_NAME)
+        export_refiner_onnx(DEFAULT_REFINER_PATH, scratch / REFINER_ONNX_NAME)
+        try:
+            scratch.rename(target)
+        except OSError:  # another detector finished first: its export is the same
+            if shipped_onnx_path() is None:
+                raise
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return target / DETECTOR_ONNX_NAME

@@ -23,13 +23,16 @@ def register(registry: CommandRegistry) -> None:
     run.add_argument("--config", help="YAML/TOML system config (FLEETSIGHT_* env overrides it)")
     run.add_argument("--instance", help="instance name (default: host-pid; camera: its id)")
     run.add_argument("--camera", help="camera service: which `cameras` entry (default: the first)")
+    _add_profile(run)
     run.set_defaults(handler=_run)
 
     up = registry.command("up", help="run the router and every configured service, supervised")
     up.add_argument("--config", help="YAML/TOML system config (default: the built-in demo)")
+    _add_profile(up)
     up.set_defaults(handler=_up)
 
     demo = registry.command("demo", help="`up` with the built-in demo config; prints the URL")
+    _add_profile(demo)
     demo.set_defaults(handler=_demo)
 
     clocks = registry.command(
@@ -87,6 +90,26 @@ def register(registry: CommandRegistry) -> None:
     router.set_defaults(handler=_config_zenoh_router)
 
 
+def _add_profile(parser: argparse.ArgumentParser) -> None:
+    from fleetsight.settings import PROFILES
+
+    parser.add_argument(
+        "--profile",
+        choices=sorted(PROFILES),
+        help="a named set of defaults under the config's own values (`profile` in the file; "
+        "this flag wins over it): accurate or fast (README, Performance)",
+    )
+
+
+def _use_profile(arguments: argparse.Namespace) -> None:
+    """--profile as FLEETSIGHT_PROFILE: it overrides the file's `profile` as every variable
+    does, and the children `up` starts inherit it."""
+    import os
+
+    if getattr(arguments, "profile", None):
+        os.environ["FLEETSIGHT_PROFILE"] = arguments.profile
+
+
 def load(config: str | None) -> FleetSightSettings:
     from fleetsight.common.settings import load_settings
     from fleetsight.settings import FleetSightSettings
@@ -97,6 +120,7 @@ def load(config: str | None) -> FleetSightSettings:
 def _run(arguments: argparse.Namespace) -> int:
     from fleetsight.runner import run_service
 
+    _use_profile(arguments)
     settings = load(arguments.config)
     logging.getLogger().setLevel(settings.log_level.upper())
     if arguments.service == "detector":
@@ -133,6 +157,7 @@ def _up(arguments: argparse.Namespace, *, demo: bool = False) -> int:
     from .config_check import idle_cameras_note
     from .supervisor import Supervisor, child_specs
 
+    _use_profile(arguments)
     settings = load(arguments.config)
     settings.require_calibrations()  # refused before any child starts
     url = URL_TEMPLATE.format(host=settings.gateway.host, port=settings.gateway.port)

@@ -130,20 +130,22 @@ def _exists(named: NamedPath) -> bool:
 
 
 def _missing_implicit_models(settings: FleetSightSettings) -> list[NamedPath]:
-    """`backend: onnx` without `weights` reads the shipped model's ONNX export, and its refiner
-    beside it: files only `fleetsight export detector --onnx` writes."""
+    """`backend: onnx` with `weights` reads the refiner's export beside them: a file only
+    `fleetsight export detector --onnx` writes. Without `weights` it reads the shipped model's
+    export, which the runner writes when it is missing."""
     from fleetsight.detector.settings import NetworkDetectorSettings
 
     model = settings.detector.model
     if not isinstance(model, NetworkDetectorSettings) or model.backend != "onnx":
         return []
-    from fleetsight.detector.model_metadata import DEFAULT_WEIGHTS_PATH
+    if model.weights is None:
+        # The shipped weights' export: `up` and `run detector` write it (into the cache) when
+        # it is missing, before the detector starts (fleetsight.detector.onnx_cache).
+        return []
     from fleetsight.detector.refiner.onnx_refiner import ONNX_REFINER_NAME
 
-    weights = Path(model.weights) if model.weights else DEFAULT_WEIGHTS_PATH.with_suffix(".onnx")
+    weights = Path(model.weights)
     missing: list[NamedPath] = []
-    if model.weights is None and not weights.is_file():
-        missing.append(NamedPath("detector.model.weights", weights, "file", implicit=True))
     refiner = weights.parent / ONNX_REFINER_NAME
     if model.refiner is not False and model.refiner_weights is None and not refiner.is_file():
         missing.append(NamedPath("detector.model.refiner_weights", refiner, "file", True))

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from fleetsight.common.errors import ModelError
 
+from .. import onnx_cache
 from ..model_metadata import DEFAULT_WEIGHTS_PATH
 from ..settings import BackendName, NetworkDetectorSettings
 from .base import Backend
@@ -130,6 +131,32 @@ def detector_for(
     return Detector(backend, params, keypoint_refiner)
 
 
+def _onnx_weights(settings: NetworkDetectorSettings) -> Path:
+    """The ONNX file an onnx / ultralytics_onnx backend reads: the settings' weights, else the
+    shipped weights' export (beside them or in the cache, onnx_cache.py)."""
+    if settings.weights is not None:
+        weights = Path(settings.weights)
+    elif settings.backend == "onnx":
+        weights = onnx_cache.shipped_onnx_path() or (
+            onnx_cache.cached_export_dir() / onnx_cache.DETECTOR_ONNX_NAME
+        )
+    else:
+        weights = DEFAULT_WEIGHTS_PATH.with_suffix(".onnx")
+    if settings.backend == "onnx" and not weights.is_file():
+        # The shipped weights are .pt only: backend onnx needs an export first.
+        export = "fleetsight export detector --onnx"
+        if settings.weights is None:
+            what = "the ONNX export of the shipped weights, which `fleetsight up` and `run` write"
+            command = f"{export} --out {weights}"
+        else:
+            what, command = "an ONNX export", f"{export} --out {weights}"
+        raise ModelError(
+            f"detector model {weights}: file not found; backend onnx reads {what}: run "
+            f"`{command}` (it writes this file and {onnx_cache.REFINER_ONNX_NAME} beside it)"
+        )
+    return weights
+
+
 def detector_from_settings(settings: NetworkDetectorSettings) -> Detector:
     """The detector the detector service runs; a missing or mismatched model file fails here."""
     if settings.backend == "torch":
@@ -139,20 +166,7 @@ def detector_from_settings(settings: NetworkDetectorSettings) -> Detector:
             settings.weights, device=settings.device, threads=settings.threads
         )
     else:
-        weights = Path(settings.weights or DEFAULT_WEIGHTS_PATH.with_suffix(".onnx"))
-        if settings.backend == "onnx" and not weights.is_file():
-            # The shipped weights are .pt only: backend onnx needs an export first.
-            from ..refiner.onnx_refiner import ONNX_REFINER_NAME
-
-            export = "fleetsight export detector --onnx"
-            if settings.weights is None:
-                what, command = "the ONNX export of the shipped weights", export
-            else:
-                what, command = "an ONNX export", f"{export} --out {weights}"
-            raise ModelError(
-                f"detector model {weights}: file not found; backend onnx reads {what}: run "
-                f"`{command}` (it writes this file and {ONNX_REFINER_NAME} beside it)"
-            )
+        weights = _onnx_weights(settings)
         backend = load_backend(weights, settings.backend, settings.model_map, settings.threads)
     return detector_for(
         backend,

@@ -74,14 +74,18 @@ def test_a_corrupt_refiner_onnx_file_is_named_as_the_refiner(garbage):
 
 
 def test_backend_onnx_without_an_export_names_the_export_command(tmp_path, monkeypatch):
-    # The shipped weights' folder may hold an export (a user ran the command): point the default
-    # at a folder that has none.
-    import fleetsight.detector.backends.loading as loading
+    # The shipped weights' folder or the cache may hold an export (a user or `up` ran it): point
+    # the cache at an empty folder and find no export beside the weights either.
+    from fleetsight.detector import onnx_cache
 
-    monkeypatch.setattr(loading, "DEFAULT_WEIGHTS_PATH", tmp_path / "keypointnet_small.pt")
+    monkeypatch.setenv(onnx_cache.CACHE_ENV, str(tmp_path))
+    monkeypatch.setattr(onnx_cache, "shipped_onnx_path", lambda: None)
+    wanted = onnx_cache.cached_export_dir() / "keypointnet_small.onnx"
+    assert wanted.parent.parent == tmp_path
     message = refusal(NetworkDetectorSettings(backend="onnx"))
-    assert message.startswith(f"detector model {tmp_path / 'keypointnet_small.onnx'}: file not")
-    assert "run `fleetsight export detector --onnx`" in message
+    assert message.startswith(f"detector model {wanted}: file not found")
+    assert "which `fleetsight up` and `run` write" in message
+    assert f"run `fleetsight export detector --onnx --out {wanted}`" in message
     assert "keypoint_refiner.onnx beside it" in message
 
 
