@@ -22,7 +22,6 @@ import threading
 import time
 from collections import Counter, OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Literal
 
 import zenoh
@@ -41,15 +40,38 @@ from .settings import IngressSettings
 ServiceState = Literal["starting", "running", "degraded", "stopping"]
 
 
-@dataclass(frozen=True)
 class InboundSample:
-    """A sample copied out of Zenoh's callback, safe to keep after the callback returns."""
+    """A sample taken out of Zenoh's callback, safe to keep after the callback returns.
 
-    key: str
-    payload: bytes
-    encoding: str
-    attachment: bytes | None
-    received_ns: int
+    ``payload`` may arrive as Zenoh's own ZBytes (which owns its data): it is copied into
+    ``bytes`` on first use, in the worker. A stage slower than its input replaces most samples
+    before it reads them (LatestChannel), and a 1920x1080 bgr8 frame is 6.2 MB: copying each one
+    in the callback cost the detector ~0.8 ms a frame it then dropped."""
+
+    __slots__ = ("_payload", "attachment", "encoding", "key", "received_ns")
+
+    def __init__(
+        self,
+        key: str,
+        payload: bytes | zenoh.ZBytes,
+        encoding: str,
+        attachment: bytes | None,
+        received_ns: int,
+    ) -> None:
+        self.key = key
+        self._payload = payload
+        self.encoding = encoding
+        self.attachment = attachment
+        self.received_ns = received_ns
+
+    @property
+    def payload(self) -> bytes:
+        if not isinstance(self._payload, bytes):
+            self._payload = self._payload.to_bytes()
+        return self._payload
+
+    def __repr__(self) -> str:
+        return f"InboundSample(key={self.key!r}, encoding={self.encoding!r})"
 
 
 Handler = Callable[[InboundSample], None]
@@ -207,7 +229,7 @@ class ServiceRuntime:
                 key,
                 InboundSample(
                     key=key,
-                    payload=sample.payload.to_bytes(),
+                    payload=sample.payload,  # copied when the worker reads it
                     encoding=str(sample.encoding),
                     attachment=attachment.to_bytes() if attachment is not None else None,
                     received_ns=time.time_ns(),
