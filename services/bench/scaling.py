@@ -55,13 +55,15 @@ def markdown_table(rows: Sequence[dict[str, Any]]) -> str:
     lines = [
         "| config | robots | cameras | "
         + " | ".join(f"{s} ms/frame" for s in STAGES)
-        + " | fps per camera | p99 latency ms |",
-        "|" + "---|" * (5 + len(STAGES)),
+        + " | CPU ms/frame (det/pose/trk) | fps per camera | p99 latency ms |",
+        "|" + "---|" * (6 + len(STAGES)),
     ]
     for row in rows:
         costs = " | ".join(_fmt(row["per_frame_ms"][s]) for s in STAGES)
+        cpu = row.get("cpu_ms_per_frame", {})
+        cpu_cells = "/".join(_fmt(cpu.get(s)) for s in ("detector", "pose", "tracker"))
         lines.append(
-            f"| {row['name']} | {row['robots']} | {row['cameras']} | {costs} | "
+            f"| {row['name']} | {row['robots']} | {row['cameras']} | {costs} | {cpu_cells} | "
             f"{_fmt(row['fps_per_camera'])} | {_fmt(row['latency_ms']['p99'])} |"
         )
     return "\n".join(lines)

@@ -8,6 +8,7 @@ from fleetsight.bench.faults import FAULTS
 from fleetsight.bench.faults import select as select_faults
 from fleetsight.bench.harness import Observations, StageRecord
 from fleetsight.bench.metrics import (
+    cpu_ms_per_frame,
     dropped_by_service,
     latency_summary,
     process_figures,
@@ -15,6 +16,7 @@ from fleetsight.bench.metrics import (
     stage_figures,
 )
 from fleetsight.bench.processes import ProcessSample
+from fleetsight.bench.scaling import markdown_table as scaling_table
 from fleetsight.bench.scaling import scaling_configs
 from fleetsight.bench.soak import slope_per_min, summarise
 from fleetsight.common.errors import ConfigError
@@ -132,3 +134,55 @@ def test_the_table_has_one_row_per_configuration():
     table = markdown_table([result])
     assert table.splitlines()[2].startswith("| vga-5 | 640x480 | 5 | recording | 12.5 | 80.0 |")
     assert "12.5 / 60.0" in table and "– / –" in table
+
+
+def test_cpu_per_frame_divides_by_the_inputs_each_process_handled():
+    first = {
+        "detector": ProcessSample("detector", 10, 1.0, 400, 400),
+        "pose": ProcessSample("pose", 11, 2.0, 200, 200),
+        "router": ProcessSample("router", 12, 5.0, 100, 100),
+    }
+    last = {
+        "detector": ProcessSample("detector", 10, 3.0, 400, 400),  # 2 s of CPU
+        "pose": ProcessSample("pose", 99, 0.5, 150, 150),  # restarted: no figure
+        "router": ProcessSample("router", 12, 6.0, 100, 100),  # no status: no figure
+    }
+    statuses = [
+        (0.0, {"service": "detector", "pid": 10, "processed": 100}),
+        (0.5, {"service": "pose", "pid": 99, "processed": 3}),
+        (1.0, {"service": "detector", "pid": 10, "processed": 150}),
+        (2.0, {"service": "detector", "pid": 10, "processed": 200}),  # 100 frames handled
+    ]
+    window = Observations(processes=[(0.0, first), (2.0, last)], statuses=statuses)
+    assert cpu_ms_per_frame(window) == {"detector": 20.0, "pose": None, "router": None}
+    assert cpu_ms_per_frame(Observations(processes=[(0.0, first)])) == {}
+
+
+def test_a_profile_names_its_row_and_the_scaling_table_has_the_cpu_per_frame():
+    result = {
+        "name": "vga-5",
+        "profile": "fast",
+        "frame": "640x480",
+        "robots": 5,
+        "camera": "recording",
+        "fps": 12.5,
+        "latency_ms": {"p50": 80.0, "p95": 95.0, "p99": 99.0},
+        "stages": {},
+        "cpu_percent": {},
+        "rss_mb": {},
+        "cpu_ms_per_frame": {"camera-cam0": 2.5, "detector": 30.0, "pose": None},
+    }
+    row = markdown_table([result]).splitlines()[2]
+    assert row.startswith("| vga-5 (fast) | 640x480 |")
+    assert "| 2.5/30.0/–/–/– |" in row
+    scaling_row = {
+        "name": "robots-5",
+        "robots": 5,
+        "cameras": 1,
+        "per_frame_ms": dict.fromkeys(("camera", "detector", "pose", "tracker"), 1.0),
+        "cpu_ms_per_frame": {"detector": 30.0, "pose": 12.0, "tracker": 2.0},
+        "fps_per_camera": 10.0,
+        "latency_ms": {"p99": 120.0},
+    }
+    line = scaling_table([scaling_row]).splitlines()[2]
+    assert line == "| robots-5 | 5 | 1 | 1.0 | 1.0 | 1.0 | 1.0 | 30.0/12.0/2.0 | 10.0 | 120.0 |"
