@@ -39,7 +39,13 @@ SUPERVISOR_REPORT_ENV = "FLEETSIGHT_SUPERVISOR_REPORT"
 SERVICE_PLACEHOLDER = "{service}"
 """Replaced by the service's name in zenoh.auth.user, .password_file, zenoh.tls.certificate and
 .private_key (ZenohSettings.for_service)."""
-_ENV_NOT_SETTINGS = frozenset({SUPERVISOR_PID_ENV, SUPERVISOR_REPORT_ENV, "FLEETSIGHT_LOG_LEVEL"})
+ONNX_CACHE_ENV = "FLEETSIGHT_ONNX_CACHE"
+"""Where the shipped detector weights' ONNX export is cached (fleetsight.detector.onnx_cache)."""
+PROCESS_VARIABLES = frozenset(
+    {SUPERVISOR_PID_ENV, SUPERVISOR_REPORT_ENV, ONNX_CACHE_ENV, "FLEETSIGHT_LOG_LEVEL"}
+)
+"""FLEETSIGHT_* variables that configure a process, not a settings field."""
+_ENV_NOT_SETTINGS = PROCESS_VARIABLES
 CHOICE_ERROR = "unknown_type"
 """The error type of a `type` that names none of a choice's members (see choice_of)."""
 # Prefix of the tags choice_of gives its members. Pydantic puts a member's tag in the location of

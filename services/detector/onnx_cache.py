@@ -15,10 +15,12 @@ import hashlib
 import os
 from pathlib import Path
 
+from fleetsight.common.settings import ONNX_CACHE_ENV
+
 from .model_metadata import DEFAULT_WEIGHTS_PATH
 from .refiner.metadata import DEFAULT_REFINER_PATH
 
-CACHE_ENV = "FLEETSIGHT_ONNX_CACHE"
+CACHE_ENV = ONNX_CACHE_ENV
 DETECTOR_ONNX_NAME = DEFAULT_WEIGHTS_PATH.with_suffix(".onnx").name
 REFINER_ONNX_NAME = "keypoint_refiner.onnx"
 """refiner/onnx_refiner.py's ONNX_REFINER_NAME (written out: that module imports onnxruntime)."""

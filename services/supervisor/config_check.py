@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any, Literal, Union, get_args, get_origin
 from pydantic import BaseModel
 
 from fleetsight.common.errors import ConfigError
+from fleetsight.common.settings import PROCESS_VARIABLES
 
 if TYPE_CHECKING:
     from fleetsight.camera.settings import CameraSettings
@@ -171,7 +172,7 @@ def summary(settings: FleetSightSettings, path: str) -> str:
     overrides = sorted(
         name[len("FLEETSIGHT_") :]
         for name in os.environ
-        if name.upper().startswith("FLEETSIGHT_") and name.upper() != "FLEETSIGHT_LOG_LEVEL"
+        if name.upper().startswith("FLEETSIGHT_") and name.upper() not in PROCESS_VARIABLES
     )
     source = f"config file {path}" + (
         f" with FLEETSIGHT_ overrides {', '.join(overrides)}" if overrides else ""
@@ -186,7 +187,7 @@ def summary(settings: FleetSightSettings, path: str) -> str:
         else ""
     )
     sentences = [
-        f"{source} is valid.",
+        f"{source} is valid" + (f" (profile {settings.profile})." if settings.profile else "."),
         f"{count} camera{'s' if count != 1 else ''}: {cameras}.",
         f"Detector: {_describe_detector(settings)}{_describe_instances(settings)}.",
         f"Pose solver: {settings.pose.solver.type}{_calibrations(settings)}.",

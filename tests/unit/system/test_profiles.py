@@ -145,3 +145,26 @@ def test_the_runner_writes_a_missing_export_into_the_cache(tmp_path, monkeypatch
     assert [p.name for p in path.parent.parent.iterdir()] == [path.parent.name]
     export.export_shipped_to_cache()
     assert len(written) == 2
+
+
+def test_config_check_names_the_profile_and_asks_for_no_export(tmp_path):
+    import subprocess
+    import sys
+
+    from support import REPO, clean_environment
+
+    config = tmp_path / "lab.yaml"
+    config.write_text("profile: fast\n")
+    environment = {**clean_environment(), onnx_cache.CACHE_ENV: str(tmp_path / "empty-cache")}
+    result = subprocess.run(
+        [sys.executable, "-m", "fleetsight.cli", "config", "check", str(config)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env=environment,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stderr  # the runner writes the export; none is missing
+    assert f"config file {config} with FLEETSIGHT_ overrides ONNX_CACHE" not in result.stdout
+    assert "is valid (profile fast)." in result.stdout
+    assert "onnx backend" in result.stdout
