@@ -3,6 +3,10 @@
 # file spells out the ones a lab changes first. Unknown keys are errors. Any value can be
 # overridden by an environment variable: FLEETSIGHT_<SECTION>__<KEY>, e.g. FLEETSIGHT_GATEWAY__PORT.
 
+# profile: fast             # named defaults under this file's keys: accurate (the defaults: the
+                            # detector on torch) or fast (the same weights under ONNX Runtime, half
+                            # the detector's CPU per frame); `fleetsight up --profile fast` too
+
 zenoh:                      # how each service joins the Zenoh network
   mode: client
   connect: ["tcp/127.0.0.1:7447"]
