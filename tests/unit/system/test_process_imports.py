@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ast
 import json
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable
@@ -103,6 +104,10 @@ SCENARIOS = {
     "detector-onnx": Scenario(
         ("run", "detector", "{config}"), frozenset({"cv2", "onnxruntime"}), config="onnx"
     ),
+    # `profile: fast`: the shipped weights' export, read from the cache (onnx_cache.py).
+    "detector-fast": Scenario(
+        ("run", "detector", "{config}"), frozenset({"cv2", "onnxruntime"}), config="fast"
+    ),
     # PnP-FT's pose refinement (pose/refinement.py) solves with scipy.optimize.
     "pose": Scenario(("run", "pose", "{config}"), frozenset({"cv2", "scipy"})),
     # DeepSORT's assignment (scipy.optimize.linear_sum_assignment) and its gate (scipy.stats.chi2).
@@ -154,13 +159,13 @@ class ProcessImports:
         return f"{group}: {shown}\n      pulled in by {culprit}: {' <- '.join(links)}"
 
 
-def probe(*arguments: str) -> ProcessImports:
+def probe(*arguments: str, environment: dict[str, str] | None = None) -> ProcessImports:
     result = subprocess.run(
         [sys.executable, str(PROBE), *arguments],
         capture_output=True,
         text=True,
         cwd=REPO,
-        env=clean_environment(),
+        env={**clean_environment(), **(environment or {})},
         timeout=240,
     )
     assert result.returncode == 0, f"the probe failed ({arguments}):\n{result.stderr[-4000:]}"
@@ -175,28 +180,44 @@ def probe(*arguments: str) -> ProcessImports:
 
 @pytest.fixture(scope="module")
 def configs(tmp_path_factory, shipped_onnx: Callable[[], Path]) -> Callable[[str], Path]:
-    """Config files by name: the built-in demo ("default"), or the ONNX backend ("onnx")."""
+    """Config files by name: the built-in demo ("default"), the ONNX backend ("onnx"), or the
+    fast profile ("fast", its export in the cache folder beside the file, _onnx_cache)."""
     folder = tmp_path_factory.mktemp("configs")
 
     def config(name: str) -> Path:
         path = folder / f"{name}.yaml"
         if not path.exists():
-            sections = {}
+            sections: dict[str, object] = {}
             if name == "onnx":
                 weights = str(shipped_onnx())
                 sections = {"detector": {"model": {"backend": "onnx", "weights": weights}}}
+            if name == "fast":
+                from fleetsight.detector.onnx_cache import shipped_fingerprint
+
+                cache = _onnx_cache(path) / shipped_fingerprint()
+                cache.mkdir(parents=True)
+                for exported in shipped_onnx().parent.glob("*.onnx"):
+                    shutil.copy(exported, cache / exported.name)
+                sections = {"profile": "fast"}
             path.write_text(yaml.safe_dump(sections))
         return path
 
     return config
 
 
+def _onnx_cache(config: Path) -> Path:
+    return config.parent / "onnx-cache"
+
+
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_a_process_loads_only_what_its_allow_list_names(name: str, configs) -> None:
+    from fleetsight.detector.onnx_cache import CACHE_ENV
+
     scenario = SCENARIOS[name]
     config = str(configs(scenario.config))
     imports = probe(
-        *(config if argument == "{config}" else argument for argument in scenario.probe)
+        *(config if argument == "{config}" else argument for argument in scenario.probe),
+        environment={CACHE_ENV: str(_onnx_cache(Path(config)))},
     )
     refused = {group: test for group, test in WATCHED.items() if group not in scenario.allowed}
     if scenario.no_perception:
