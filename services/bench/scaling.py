@@ -22,6 +22,9 @@ CAMERAS = (1, 2, 4)
 MAX_ARENA_ROBOTS = 20
 """fleetsight.arena.settings.MotionConfig.robots' bound: more do not fit the arena's floor."""
 STAGES = ("camera", "detector", "pose", "tracker")
+CPU_PROCESSES = ("detector", "pose", "tracker")
+_COLOURS = {stage: f"C{index}" for index, stage in enumerate(STAGES)}
+"""One colour per stage in both rows of the plot."""
 
 
 def scaling_configs(
@@ -61,7 +64,7 @@ def markdown_table(rows: Sequence[dict[str, Any]]) -> str:
     for row in rows:
         costs = " | ".join(_fmt(row["per_frame_ms"][s]) for s in STAGES)
         cpu = row.get("cpu_ms_per_frame", {})
-        cpu_cells = "/".join(_fmt(cpu.get(s)) for s in ("detector", "pose", "tracker"))
+        cpu_cells = "/".join(_fmt(cpu.get(s)) for s in CPU_PROCESSES)
         lines.append(
             f"| {row['name']} | {row['robots']} | {row['cameras']} | {costs} | {cpu_cells} | "
             f"{_fmt(row['fps_per_camera'])} | {_fmt(row['latency_ms']['p99'])} |"
@@ -74,6 +77,8 @@ def _fmt(value: float | None) -> str:
 
 
 def plot(rows: Sequence[dict[str, Any]], path: Path) -> Path:
+    """Top: each stage's median cost per frame from its stamps (wall time); bottom: each
+    process's CPU milliseconds per frame, which the machine's load moves far less."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -81,23 +86,30 @@ def plot(rows: Sequence[dict[str, Any]], path: Path) -> Path:
 
     by_robots = [r for r in rows if r["cameras"] == 1]
     by_cameras = [r for r in rows if r["robots"] == 5]
-    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
-    for stage in STAGES:
-        left.plot(
-            [r["robots"] for r in by_robots],
-            [r["per_frame_ms"][stage] or 0 for r in by_robots],
-            marker="o",
-            label=stage,
-        )
-        right.plot(
-            [r["cameras"] for r in by_cameras],
-            [r["per_frame_ms"][stage] or 0 for r in by_cameras],
-            marker="o",
-            label=stage,
-        )
-    left.set(xlabel="robots in view (1 camera)", ylabel="median ms per frame", title="robots")
-    right.set(xlabel="cameras (5 robots each)", ylabel="median ms per frame", title="cameras")
-    left.legend()
+    figure, axes = plt.subplots(2, 2, figsize=(10, 7), sharex="col")
+    for column, (subset, axis_key) in enumerate(((by_robots, "robots"), (by_cameras, "cameras"))):
+        for stage in STAGES:
+            axes[0][column].plot(
+                [r[axis_key] for r in subset],
+                [r["per_frame_ms"][stage] or 0 for r in subset],
+                marker="o",
+                label=stage,
+                color=_COLOURS[stage],
+            )
+        for process in CPU_PROCESSES:
+            axes[1][column].plot(
+                [r[axis_key] for r in subset],
+                [r.get("cpu_ms_per_frame", {}).get(process) or 0 for r in subset],
+                marker="o",
+                label=process,
+                color=_COLOURS[process],
+            )
+    axes[0][0].set(ylabel="median ms per frame (stamps)", title="robots (1 camera)")
+    axes[0][1].set(title="cameras (5 robots each)")
+    axes[1][0].set(xlabel="robots in view", ylabel="CPU ms per frame (/proc)")
+    axes[1][1].set(xlabel="cameras")
+    axes[0][0].legend()
+    axes[1][0].legend()
     figure.suptitle("fleetsight bench scaling (per-frame cost of each stage)")
     figure.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
