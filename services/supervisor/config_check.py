@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any, Literal, Union, get_args, get_origin
 from pydantic import BaseModel
 
 from fleetsight.common.errors import ConfigError
+from fleetsight.common.settings import PROCESS_VARIABLES
 
 if TYPE_CHECKING:
     from fleetsight.camera.settings import CameraSettings
@@ -130,20 +131,22 @@ def _exists(named: NamedPath) -> bool:
 
 
 def _missing_implicit_models(settings: FleetSightSettings) -> list[NamedPath]:
-    """`backend: onnx` without `weights` reads the shipped model's ONNX export, and its refiner
-    beside it: files only `fleetsight export detector --onnx` writes."""
+    """`backend: onnx` with `weights` reads the refiner's export beside them: a file only
+    `fleetsight export detector --onnx` writes. Without `weights` it reads the shipped model's
+    export, which the runner writes when it is missing."""
     from fleetsight.detector.settings import NetworkDetectorSettings
 
     model = settings.detector.model
     if not isinstance(model, NetworkDetectorSettings) or model.backend != "onnx":
         return []
-    from fleetsight.detector.model_metadata import DEFAULT_WEIGHTS_PATH
+    if model.weights is None:
+        # The shipped weights' export: `up` and `run detector` write it (into the cache) when
+        # it is missing, before the detector starts (fleetsight.detector.onnx_cache).
+        return []
     from fleetsight.detector.refiner.onnx_refiner import ONNX_REFINER_NAME
 
-    weights = Path(model.weights) if model.weights else DEFAULT_WEIGHTS_PATH.with_suffix(".onnx")
+    weights = Path(model.weights)
     missing: list[NamedPath] = []
-    if model.weights is None and not weights.is_file():
-        missing.append(NamedPath("detector.model.weights", weights, "file", implicit=True))
     refiner = weights.parent / ONNX_REFINER_NAME
     if model.refiner is not False and model.refiner_weights is None and not refiner.is_file():
         missing.append(NamedPath("detector.model.refiner_weights", refiner, "file", True))
@@ -169,7 +172,7 @@ def summary(settings: FleetSightSettings, path: str) -> str:
     overrides = sorted(
         name[len("FLEETSIGHT_") :]
         for name in os.environ
-        if name.upper().startswith("FLEETSIGHT_") and name.upper() != "FLEETSIGHT_LOG_LEVEL"
+        if name.upper().startswith("FLEETSIGHT_") and name.upper() not in PROCESS_VARIABLES
     )
     source = f"config file {path}" + (
         f" with FLEETSIGHT_ overrides {', '.join(overrides)}" if overrides else ""
@@ -184,7 +187,7 @@ def summary(settings: FleetSightSettings, path: str) -> str:
         else ""
     )
     sentences = [
-        f"{source} is valid.",
+        f"{source} is valid" + (f" (profile {settings.profile})." if settings.profile else "."),
         f"{count} camera{'s' if count != 1 else ''}: {cameras}.",
         f"Detector: {_describe_detector(settings)}{_describe_instances(settings)}.",
         f"Pose solver: {settings.pose.solver.type}{_calibrations(settings)}.",
