@@ -3,6 +3,10 @@
 Its keypoints project almost the same when its up axis is mirrored about the viewing ray; the
 flip is refined and compared with the solve, the better one kept, and the pose flagged
 `ambiguous` when the other is a distinct pose that explains the keypoints nearly as well.
+
+Under the ground-plane prior an upright solve whose flip is tilted past `max_tilt_deg` keeps its
+pose unflagged without refining the flip: the prior refuses that flip whatever its residual (a
+tilted pose is re-solved upright or refused, upright.py), so it is no second reading.
 """
 
 from __future__ import annotations
@@ -16,12 +20,15 @@ from ..solvers.base import reprojection_rmse
 
 
 def resolve_ambiguity(
-    pose: CameraPose, problem: PnPProblem, settings: PnPFTSettings
+    pose: CameraPose,
+    problem: PnPProblem,
+    settings: PnPFTSettings,
+    world_up: np.ndarray | None = None,
 ) -> tuple[CameraPose, bool]:
     """(better of pose and its planar flip, whether the other explains the keypoints nearly as
-    well)."""
+    well). world_up: (3,) the world's up axis in the camera frame where the ground prior holds."""
     flipped = planar_flip(pose, problem.object_points)
-    if flipped is None:
+    if flipped is None or _prior_decides(pose, flipped, world_up, settings):
         return pose, False
     flipped = refine_lm(flipped, problem)
     errors = reprojection_rmse(pose, problem), reprojection_rmse(flipped, problem)
@@ -32,6 +39,16 @@ def resolve_ambiguity(
         best_error, settings.covariance_noise_floor_px
     )
     return best, bool(apart and near)
+
+
+def _prior_decides(
+    pose: CameraPose, flipped: CameraPose, world_up: np.ndarray | None, settings: PnPFTSettings
+) -> bool:
+    """Is `pose` upright and its flip tilted past max_tilt_deg from (3,) world_up (camera frame)?"""
+    if world_up is None:
+        return False
+    cosine = np.cos(np.deg2rad(settings.ground_plane.max_tilt_deg))
+    return bool(pose.rotation[:, 2] @ world_up >= cosine > flipped.rotation[:, 2] @ world_up)
 
 
 def planar_flip(pose: CameraPose, object_points: np.ndarray) -> CameraPose | None:

@@ -32,7 +32,7 @@ from .consistency import (
 )
 from .keypoints import DetectedKeypoints, read_keypoints, require_calibration
 from .report import SolvedPose, as_pose, checked_residual
-from .solve import PoseSolvers
+from .solve import InitialFit, PoseSolvers
 from .upright import disagrees_with_prior, mirrored, tilt_deg, upright
 
 # Failures the floor solve may rescue: PnP lacked keypoints or found no acceptable solution. Bad
@@ -107,6 +107,12 @@ class PnPFT:
         keypoints = read_keypoints(detection, calibration, self.registry)
         return self._scores(keypoints, detection, calibration, prior)[1]
 
+    def _world_up_in_camera(self, calibration: CameraCalibration) -> np.ndarray | None:
+        """(3,) the world's up axis in the camera frame where the ground prior holds, else None."""
+        if not self.settings.ground_plane.enabled:
+            return None
+        return invert(world_from_camera(calibration))[:3, 2]
+
     def _solve(
         self,
         keypoints: DetectedKeypoints,
@@ -177,10 +183,13 @@ class PnPFT:
         depth_image: np.ndarray | None,
     ) -> tuple[PnPProblem, np.ndarray, bool]:
         """Steps 2-5: (the kept keypoints' problem, T_world_robot under the priors, ambiguous)."""
-        prior_pose, scores = self._scores(keypoints, detection, calibration, prior)
-        kept = keypoints.problem.subset(kept_keypoints(scores, self.settings))
-        camera_pose = self._solvers.final(kept, prior_pose)
-        camera_pose, ambiguous = resolve_ambiguity(camera_pose, kept, self.settings)
+        initial, scores = self._scores(keypoints, detection, calibration, prior)
+        kept_mask = kept_keypoints(scores, self.settings)
+        kept = keypoints.problem.subset(kept_mask)
+        camera_pose = self._solvers.final(kept, initial.pose, kept_mask, initial)
+        camera_pose, ambiguous = resolve_ambiguity(
+            camera_pose, kept, self.settings, self._world_up_in_camera(calibration)
+        )
         world_from_robot = self._refiner.with_priors(
             camera_pose, kept, world_from_camera(calibration), depth_image
         )
@@ -239,12 +248,17 @@ class PnPFT:
         detection: Detection,
         calibration: CameraCalibration,
         prior: Transform | np.ndarray | None,
-    ) -> tuple[CameraPose, KeypointScores]:
-        """Step 2: the prior pose G is measured against, and S, G, C."""
-        prior_pose = prior_from_track(prior, calibration) or self._solvers.initial(
-            keypoints.problem, keypoints.response
+    ) -> tuple[InitialFit, KeypointScores]:
+        """Step 2: the prior pose G is measured against (the track's, else the initial solve's),
+        and S, G, C."""
+        track_pose = prior_from_track(prior, calibration)
+        initial = (
+            InitialFit(track_pose, None)
+            if track_pose is not None
+            else self._solvers.initial_fit(keypoints.problem, keypoints.response)
         )
-        return prior_pose, score_keypoints(keypoints, prior_pose, detection.box_xyxy, self.settings)
+        scores = score_keypoints(keypoints, initial.pose, detection.box_xyxy, self.settings)
+        return initial, scores
 
     def _solve_on_floor(
         self, keypoints: DetectedKeypoints, calibration: CameraCalibration, pnp_failure: NoPose

@@ -3,9 +3,15 @@
 Also step 2's initial solve, the prior G is measured against when no track gives one: every
 keypoint the detector is confident about, inside RANSAC (`initial_solve_ransac`) so that an
 outlier cannot bend the prior it is then judged by.
+
+Where the keypoints step 3 keeps are exactly the confident ones and the initial solve used them
+all (no outlier found), the final solve would repeat it step for step (same points, same
+deterministic solver and LM): its result is reused (`InitialFit`).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -13,6 +19,15 @@ from ..errors import NoPose, SolverFailed
 from ..settings import PnPFTSettings
 from ..solvers import CameraPose, PnPProblem, RansacSolver, Solver, make_solver, refine_lm
 from ..solvers.base import reprojection_rmse
+
+
+@dataclass(frozen=True)
+class InitialFit:
+    """The initial solve's pose, and (K,) bool `solved_on`: the keypoints it was solved and
+    LM-refined on when it used every confident one (None: RANSAC set some aside)."""
+
+    pose: CameraPose
+    solved_on: np.ndarray | None
 
 
 class PoseSolvers:
@@ -33,6 +48,10 @@ class PoseSolvers:
 
     def initial(self, problem: PnPProblem, response: np.ndarray) -> CameraPose:
         """A first pose from every keypoint with S >= initial_confidence (no track prior)."""
+        return self.initial_fit(problem, response).pose
+
+    def initial_fit(self, problem: PnPProblem, response: np.ndarray) -> InitialFit:
+        """`initial`'s pose, with the keypoints it used when that was every confident one."""
         confident = response >= self.settings.initial_confidence
         needed = self.settings.minimum_keypoints_for_solver
         if confident.sum() < needed:
@@ -46,15 +65,28 @@ class PoseSolvers:
             else make_solver(self.settings.solver)
         )
         try:
-            return min(
+            pose = min(
                 (refine_lm(c, subset) for c in solver.solve(subset)),
                 key=lambda c: reprojection_rmse(c, subset),
             )
         except SolverFailed as failure:
             raise NoPose("no_solution", f"initial solve failed: {failure}") from failure
+        inliers = solver.last_inliers if isinstance(solver, RansacSolver) else None
+        whole = inliers is None or bool(inliers.all())
+        return InitialFit(pose, confident if whole else None)
 
-    def final(self, problem: PnPProblem, prior_pose: CameraPose) -> CameraPose:
-        """The best candidate by our own reprojection error, LM-refined when `refine_lm`."""
+    def final(
+        self,
+        problem: PnPProblem,
+        prior_pose: CameraPose,
+        kept: np.ndarray | None = None,
+        initial: InitialFit | None = None,
+    ) -> CameraPose:
+        """The best candidate by our own reprojection error, LM-refined when `refine_lm`;
+        `initial`'s pose where it was solved exactly so on the (K,) bool `kept` keypoints."""
+        if self._repeats(kept, initial):
+            assert initial is not None
+            return self._finite(initial.pose, problem)
         try:
             candidates = self._final.solve(problem, prior_pose)
         except SolverFailed as failure:
@@ -62,6 +94,22 @@ class PoseSolvers:
         if self.settings.refine_lm:
             candidates = [refine_lm(c, problem) for c in candidates]
         best = min(candidates, key=lambda c: reprojection_rmse(c, problem))
+        return self._finite(best, problem)
+
+    def _repeats(self, kept: np.ndarray | None, initial: InitialFit | None) -> bool:
+        """Would the final solve on `kept` repeat the initial one step for step?"""
+        return (
+            kept is not None
+            and initial is not None
+            and initial.solved_on is not None
+            and self.settings.refine_lm
+            and not self.settings.ransac
+            and self.settings.solver != "iterative"  # the only solver a prior pose seeds
+            and np.array_equal(kept, initial.solved_on)
+        )
+
+    @staticmethod
+    def _finite(best: CameraPose, problem: PnPProblem) -> CameraPose:
         if not np.isfinite(reprojection_rmse(best, problem)):
             raise NoPose("no_solution", "every solution puts keypoints behind the camera")
         return best

@@ -4,6 +4,7 @@ pose, and the reprojection error we compute ourselves rather than trusting a sol
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol
 
 import cv2
@@ -58,8 +59,11 @@ class CameraPose:
 
     @classmethod
     def from_rvec(cls, rvec: np.ndarray, tvec: np.ndarray) -> CameraPose:
-        rotation, _ = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64).reshape(3, 1))
-        return cls(rotation, np.asarray(tvec, dtype=np.float64).reshape(3))
+        rvec = np.asarray(rvec, dtype=np.float64).reshape(3)
+        rotation, _ = cv2.Rodrigues(rvec)
+        pose = cls(rotation, np.asarray(tvec, dtype=np.float64).reshape(3))
+        pose.__dict__["rvec"] = rvec  # what `rvec` would compute back, up to round-off
+        return pose
 
     @classmethod
     def from_matrix(cls, matrix: np.ndarray) -> CameraPose:
@@ -68,7 +72,7 @@ class CameraPose:
             np.asarray(matrix[:3, 3], dtype=np.float64),
         )
 
-    @property
+    @cached_property
     def rvec(self) -> np.ndarray:
         """(3,) Rodrigues vector, radians."""
         return cv2.Rodrigues(self.rotation)[0].reshape(3)
@@ -79,7 +83,7 @@ class CameraPose:
         return transform(self.rotation, self.translation)
 
     def is_finite(self) -> bool:
-        return bool(np.all(np.isfinite(self.rotation)) and np.all(np.isfinite(self.translation)))
+        return bool(np.isfinite(self.rotation).all() and np.isfinite(self.translation).all())
 
 
 class Solver(Protocol):

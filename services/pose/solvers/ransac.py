@@ -1,4 +1,10 @@
-"""RANSAC around any solver: minimal samples, inliers by reprojection distance, refit on inliers."""
+"""RANSAC around any solver: minimal samples, inliers by reprojection distance, refit on inliers.
+
+The fit on every point is tried first: where it explains every point within the threshold, that
+is the largest consensus there is, and RANSAC's answer (the refit on its inliers) is that very fit,
+so no sample is drawn; otherwise its inliers seed the consensus, which lets the classic bound on
+the number of samples stop as soon as it would have with that consensus found by a sample.
+"""
 
 from __future__ import annotations
 
@@ -39,16 +45,35 @@ class RansacSolver:
         count = len(problem)
         if count < self.minimum_points:
             raise SolverFailed(f"{self.name} needs >= {self.minimum_points} points, got {count}")
-        best_inliers = self._best_consensus(problem, prior)
-        if best_inliers.sum() < self.minimum_points:
+        whole, best = self._whole_fit(problem, prior)
+        if not best.all():
+            best = self._best_consensus(problem, prior, best)
+        if best.sum() < self.minimum_points:
             raise SolverFailed(f"{self.name}: no consensus of {self.minimum_points} inliers")
-        self.last_inliers = best_inliers
-        return self.inner.solve(problem.subset(best_inliers), prior)
+        self.last_inliers = best
+        if best.all() and whole:  # the refit on every point is the fit on every point
+            return whole
+        return self.inner.solve(problem.subset(best), prior)
 
-    def _best_consensus(self, problem: PnPProblem, prior: CameraPose | None) -> np.ndarray:
-        """(N,) bool: the largest inlier set any minimal sample's pose explains."""
+    def _whole_fit(
+        self, problem: PnPProblem, prior: CameraPose | None
+    ) -> tuple[list[CameraPose], np.ndarray]:
+        """(the inner solver's candidates on every point, (N,) bool the inliers of the one that
+        explains most); no candidates and no inliers where the inner solver fails."""
+        try:
+            candidates = self.inner.solve(problem, prior)
+        except SolverFailed:
+            return [], np.zeros(len(problem), dtype=bool)
+        consensus = [self._inliers(candidate, problem) for candidate in candidates]
+        return candidates, max(consensus, key=lambda inliers: int(inliers.sum()))
+
+    def _best_consensus(
+        self, problem: PnPProblem, prior: CameraPose | None, seed_inliers: np.ndarray
+    ) -> np.ndarray:
+        """(N,) bool: the largest inlier set any minimal sample's pose explains, or
+        `seed_inliers` (N,) bool where none explains more."""
         count = len(problem)
-        best = np.zeros(count, dtype=bool)
+        best = seed_inliers
         sample_size = min(count, self.minimum_points + 1)
         for iteration in range(self.iterations):
             if iteration >= self._iterations_needed(best.mean(), sample_size):
