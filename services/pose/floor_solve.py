@@ -122,10 +122,9 @@ def floor_covariance(
     )
 
 
-def _best_hypothesis_inliers(
-    model_xy: np.ndarray, world_xy: np.ndarray, inlier_distance_m: float
-) -> np.ndarray:
-    """(K,) bool: the keypoints within inlier_distance_m of the pair hypothesis most agree with."""
+def pair_fits(model_xy: np.ndarray, world_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The 2D rigid fit of every pair of (K, 2) model points onto their (K, 2) floor points:
+    ((H, 2, 2) rotations, (H, 2) translations in metres), H = K (K - 1) / 2."""
     first, second = np.triu_indices(len(model_xy), k=1)
     model_vectors = model_xy[second] - model_xy[first]
     world_vectors = world_xy[second] - world_xy[first]
@@ -137,6 +136,33 @@ def _best_hypothesis_inliers(
     model_mid = (model_xy[first] + model_xy[second]) / 2
     world_mid = (world_xy[first] + world_xy[second]) / 2
     translations = world_mid - np.einsum("hij,hj->hi", rotations, model_mid)
+    return rotations, translations
+
+
+def upright_hypotheses(
+    problem: PnPProblem, world_from_camera: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-frame poses ((H, 3, 3) R_camera_robot, (H, 3) t metres) of the robot level on the
+    floor, one per pair of the problem's keypoints whose rays meet their heights' planes: what a
+    RANSAC under the ground-plane prior may try instead of random minimal samples."""
+    world_xy = floor_points(
+        problem.normalized_image_points(), problem.object_points[:, 2], world_from_camera
+    )
+    usable = np.flatnonzero(np.isfinite(world_xy).all(axis=1))
+    rotations_2d, translations_2d = pair_fits(problem.object_points[usable, :2], world_xy[usable])
+    world = np.zeros((len(rotations_2d), 4, 4))
+    world[:, :2, :2] = rotations_2d
+    world[:, 2, 2] = world[:, 3, 3] = 1.0
+    world[:, :2, 3] = translations_2d
+    camera = np.linalg.inv(world_from_camera) @ world
+    return camera[:, :3, :3], camera[:, :3, 3]
+
+
+def _best_hypothesis_inliers(
+    model_xy: np.ndarray, world_xy: np.ndarray, inlier_distance_m: float
+) -> np.ndarray:
+    """(K,) bool: the keypoints within inlier_distance_m of the pair hypothesis most agree with."""
+    rotations, translations = pair_fits(model_xy, world_xy)
     # (H, K, 2): every keypoint placed by every hypothesis.
     predicted = np.einsum("hij,kj->hki", rotations, model_xy) + translations[:, None, :]
     distance = np.linalg.norm(predicted - world_xy[None], axis=2)  # (H, K) m

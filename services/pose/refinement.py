@@ -167,22 +167,32 @@ class PoseRefiner:
         problem: UndistortedProblem,
         depth: DepthSamples | None,
     ) -> tuple[float, tuple[np.ndarray, np.ndarray]]:
-        """(robust cost, (J^T W J (6, 6), J^T W r (6,))) of the stacked, sigma-divided residuals."""
+        """(robust cost, (6, 6) curvature, (6,) gradient) of the stacked, sigma-divided residuals.
+
+        A keypoint beyond the Huber scale costs linearly in its distance d: its curvature is
+        (scale / d) across its residual and none along it. Giving it that (instead of IRLS's
+        scale / d in both directions) makes the steps Newton steps of the same cost, which
+        converge in a few iterations where IRLS crawls (same minimum, same gradient)."""
         residuals_px, jacobian, depths = residuals_and_jacobian(
             world_from_robot, camera_from_world, problem
         )
         if np.any(depths <= 0):
             return float("inf"), (np.eye(6), np.zeros(6))
         sigma = self.keypoint_sigma_px
-        distances = np.sqrt(np.sum(residuals_px * residuals_px, axis=1)) / sigma
+        rows = residuals_px / sigma  # (N, 2)
+        distances = np.sqrt(np.einsum("ni,ni->n", rows, rows))
         cost, weights = huber(
             distances, self.robust_scale_px / sigma if self.robust_scale_px else None
         )
-        rows = residuals_px.reshape(-1) / sigma
-        jacobian = jacobian / sigma
-        row_weights = np.repeat(weights, 2)
-        information = (jacobian * row_weights[:, None]).T @ jacobian
-        gradient = jacobian.T @ (row_weights * rows)
+        jacobian = jacobian.reshape(-1, 2, 6) / sigma
+        weighted = jacobian * weights[:, None, None]
+        information = np.einsum("nia,nib->ab", weighted, jacobian)
+        gradient = np.einsum("nia,ni->a", weighted, rows)
+        outside = weights < 1.0
+        if outside.any():  # no curvature along an outside residual's direction
+            along = np.einsum("nia,ni->na", jacobian[outside], rows[outside])
+            along /= distances[outside, None]
+            information -= (along * weights[outside, None]).T @ along
         for part_rows, part_jacobian in self._prior_parts(
             world_from_robot, camera_from_world, depth
         ):
@@ -208,13 +218,18 @@ class PoseRefiner:
         return parts
 
     def _ground_jacobian(self, world_from_robot: np.ndarray) -> np.ndarray:
-        """(3, 6): z moves with tz; the up axis u with the rotation as du = -[u]x dr."""
-        up = world_from_robot[:3, 2]
-        tilt_sigma = np.deg2rad(self.ground.tilt_sigma_deg)
-        jacobian = np.zeros((3, 6))
-        jacobian[0, 2] = 1.0 / self.ground.height_sigma_m
-        jacobian[1:, 3:] = -skew(up[None])[0][:2] / tilt_sigma
-        return jacobian
+        """(3, 6): z moves with tz; the up axis u with the rotation as du = -[u]x dr, of which
+        the rows for u's x and y are kept."""
+        ux, uy, uz = (float(c) for c in world_from_robot[:3, 2])
+        height = 1.0 / self.ground.height_sigma_m
+        tilt = 1.0 / np.deg2rad(self.ground.tilt_sigma_deg)
+        return np.array(
+            [
+                [0.0, 0.0, height, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0, uz * tilt, -uy * tilt],
+                [0.0, 0.0, 0.0, -uz * tilt, 0.0, ux * tilt],
+            ]
+        )
 
     def _depth_part(
         self, world_from_robot: np.ndarray, camera_from_world: np.ndarray, depth: DepthSamples

@@ -64,6 +64,7 @@ class PnPFT:
             )
         )
         self._solvers = PoseSolvers(self.settings, seed)
+        self._extrinsics: tuple[tuple[float, ...], np.ndarray] | None = None
         self._refiner = PoseRefiner(
             self.settings.keypoint_sigma_px,
             self.settings.ground_plane,
@@ -107,11 +108,21 @@ class PnPFT:
         keypoints = read_keypoints(detection, calibration, self.registry)
         return self._scores(keypoints, detection, calibration, prior)[1]
 
+    def _camera_in_world(self, calibration: CameraCalibration) -> np.ndarray:
+        """(4, 4) T_world_camera, computed once while the calibration's pose stays the same
+        (a detection needs it at every step; a reloaded calibration changes the key)."""
+        key = (*calibration.rotation_xyzw, *calibration.position_m)
+        if self._extrinsics is None or self._extrinsics[0] != key:
+            matrix = world_from_camera(calibration)
+            matrix.setflags(write=False)  # shared by every step: nobody may change it
+            self._extrinsics = (key, matrix)
+        return self._extrinsics[1]
+
     def _world_up_in_camera(self, calibration: CameraCalibration) -> np.ndarray | None:
         """(3,) the world's up axis in the camera frame where the ground prior holds, else None."""
         if not self.settings.ground_plane.enabled:
             return None
-        return invert(world_from_camera(calibration))[:3, 2]
+        return invert(self._camera_in_world(calibration))[:3, 2]
 
     def _solve(
         self,
@@ -148,7 +159,7 @@ class PnPFT:
     ) -> SolvedPose:
         """Steps 2-6 of Algorithm 1 on the keypoints step 1 read, with the uprightness and track
         checks of upright.py."""
-        camera_in_world = world_from_camera(calibration)
+        camera_in_world = self._camera_in_world(calibration)
         kept, world_from_robot, ambiguous = self._refined(
             keypoints, detection, calibration, prior, depth_image
         )
@@ -191,7 +202,7 @@ class PnPFT:
             camera_pose, kept, self.settings, self._world_up_in_camera(calibration)
         )
         world_from_robot = self._refiner.with_priors(
-            camera_pose, kept, world_from_camera(calibration), depth_image
+            camera_pose, kept, self._camera_in_world(calibration), depth_image
         )
         return kept, world_from_robot, ambiguous
 
@@ -210,7 +221,7 @@ class PnPFT:
         """A tilted solve under the ground prior, re-solved: refined from the same floor position
         and heading stood upright, and solved anew with left and right swapped (a mirrored
         reading); the upright one that explains its keypoints best, else NoPose(not_upright)."""
-        camera_in_world = world_from_camera(calibration)
+        camera_in_world = self._camera_in_world(calibration)
         candidates = [
             (kept, self._refiner.refine(upright(world_from_robot), camera_in_world, kept, None))
         ]
@@ -255,7 +266,9 @@ class PnPFT:
         initial = (
             InitialFit(track_pose, None)
             if track_pose is not None
-            else self._solvers.initial_fit(keypoints.problem, keypoints.response)
+            else self._solvers.initial_fit(
+                keypoints.problem, keypoints.response, self._camera_in_world(calibration)
+            )
         )
         scores = score_keypoints(keypoints, initial.pose, detection.box_xyxy, self.settings)
         return initial, scores
@@ -268,10 +281,10 @@ class PnPFT:
         settings = self.settings.floor_solve
         problem = keypoints.problem.subset(keypoints.response >= settings.keypoint_confidence)
         try:
-            fit = solve_on_floor(problem, world_from_camera(calibration), settings)
+            fit = solve_on_floor(problem, self._camera_in_world(calibration), settings)
             used = problem.subset(fit.inliers)
             camera_pose = CameraPose.from_matrix(
-                invert(world_from_camera(calibration)) @ fit.world_from_robot
+                invert(self._camera_in_world(calibration)) @ fit.world_from_robot
             )
             residual = checked_residual(camera_pose, used, self.settings)
         except NoPose as floor_failure:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import NoPose, SolverFailed
+from ..floor_solve import upright_hypotheses
 from ..settings import PnPFTSettings
 from ..solvers import CameraPose, PnPProblem, RansacSolver, Solver, make_solver, refine_lm
 from ..solvers.base import reprojection_rmse
@@ -46,11 +47,23 @@ class PoseSolvers:
             seed,
         )
 
-    def initial(self, problem: PnPProblem, response: np.ndarray) -> CameraPose:
-        """A first pose from every keypoint with S >= initial_confidence (no track prior)."""
-        return self.initial_fit(problem, response).pose
+    def initial(
+        self,
+        problem: PnPProblem,
+        response: np.ndarray,
+        world_from_camera: np.ndarray | None = None,
+    ) -> CameraPose:
+        """A first pose from every keypoint with S >= initial_confidence (no track prior);
+        with (4, 4) `world_from_camera` and the ground prior on, RANSAC tries the robot level
+        on the floor from every pair of them instead of random samples."""
+        return self.initial_fit(problem, response, world_from_camera).pose
 
-    def initial_fit(self, problem: PnPProblem, response: np.ndarray) -> InitialFit:
+    def initial_fit(
+        self,
+        problem: PnPProblem,
+        response: np.ndarray,
+        world_from_camera: np.ndarray | None = None,
+    ) -> InitialFit:
         """`initial`'s pose, with the keypoints it used when that was every confident one."""
         confident = response >= self.settings.initial_confidence
         needed = self.settings.minimum_keypoints_for_solver
@@ -66,7 +79,7 @@ class PoseSolvers:
         )
         try:
             pose = min(
-                (refine_lm(c, subset) for c in solver.solve(subset)),
+                (refine_lm(c, subset) for c in self._candidates(solver, subset, world_from_camera)),
                 key=lambda c: reprojection_rmse(c, subset),
             )
         except SolverFailed as failure:
@@ -74,6 +87,16 @@ class PoseSolvers:
         inliers = solver.last_inliers if isinstance(solver, RansacSolver) else None
         whole = inliers is None or bool(inliers.all())
         return InitialFit(pose, confident if whole else None)
+
+    def _candidates(
+        self, solver: Solver, problem: PnPProblem, world_from_camera: np.ndarray | None
+    ) -> list[CameraPose]:
+        if not isinstance(solver, RansacSolver):
+            return solver.solve(problem)
+        hypotheses = None
+        if world_from_camera is not None and self.settings.ground_plane.enabled:
+            hypotheses = upright_hypotheses(problem, world_from_camera)
+        return solver.solve(problem, None, hypotheses)
 
     def final(
         self,

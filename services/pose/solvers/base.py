@@ -38,7 +38,12 @@ class PnPProblem:
         )
 
     def normalized_image_points(self) -> np.ndarray:
-        """(N, 2) undistorted normalised coordinates (x/z, y/z) of the image points."""
+        """(N, 2) undistorted normalised coordinates (x/z, y/z) of the image points (computed once
+        per problem: the refinement, the covariance and the floor hypotheses all need them)."""
+        return self._normalized
+
+    @cached_property
+    def _normalized(self) -> np.ndarray:
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-12)
         return cv2.undistortPoints(
             np.ascontiguousarray(self.image_points, dtype=np.float64).reshape(-1, 1, 2),
@@ -106,6 +111,31 @@ def project(pose: CameraPose, problem: PnPProblem) -> np.ndarray:
         problem.distortion,
     )
     return pixels.reshape(-1, 2)
+
+
+def project_many(
+    rotations: np.ndarray, translations: np.ndarray, problem: PnPProblem
+) -> tuple[np.ndarray, np.ndarray]:
+    """((H, N, 2) pixels of the problem's object points at H poses, distortion included, (H, N)
+    camera-frame depths in metres): OpenCV's 5-coefficient model (k1, k2, p1, p2, k3), as
+    cv2.projectPoints computes it, for many poses in one go. rotations: (H, 3, 3) R_camera_robot;
+    translations: (H, 3) metres."""
+    points = problem.object_points @ rotations.transpose(0, 2, 1) + translations[:, None, :]
+    depth = points[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x, y = points[..., 0] / depth, points[..., 1] / depth
+    k1, k2, p1, p2, k3 = np.resize(np.append(problem.distortion, np.zeros(5))[:5], 5)
+    r2 = x * x + y * y
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xy = 2 * x * y
+    distorted_x = x * radial + p1 * xy + p2 * (r2 + 2 * x * x)
+    distorted_y = y * radial + p1 * (r2 + 2 * y * y) + p2 * xy
+    k = problem.camera_matrix
+    pixels = np.stack(
+        [k[0, 0] * distorted_x + k[0, 1] * distorted_y + k[0, 2], k[1, 1] * distorted_y + k[1, 2]],
+        axis=-1,
+    )
+    return pixels, depth
 
 
 def reprojection_residuals(pose: CameraPose, problem: PnPProblem) -> np.ndarray:

@@ -4,6 +4,10 @@ The fit on every point is tried first: where it explains every point within the 
 is the largest consensus there is, and RANSAC's answer (the refit on its inliers) is that very fit,
 so no sample is drawn; otherwise its inliers seed the consensus, which lets the classic bound on
 the number of samples stop as soon as it would have with that consensus found by a sample.
+
+A caller may hand `solve` its own hypotheses instead of random samples (PnP-FT's upright robot
+on the floor from every pair of keypoints, floor_solve.py, under the ground-plane prior): all of
+them are scored at once (`project_many`), which costs less than one minimal solve in ten.
 """
 
 from __future__ import annotations
@@ -11,7 +15,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SolverFailed
-from .base import CameraPose, PnPProblem, Solver, reprojection_residuals
+from .base import CameraPose, PnPProblem, Solver, project_many, reprojection_residuals
+
+# (H, 3, 3) rotations and (H, 3) translations (metres) of camera-frame pose hypotheses.
+Hypotheses = tuple[np.ndarray, np.ndarray]
 
 
 class RansacSolver:
@@ -41,13 +48,24 @@ class RansacSolver:
         self._rng = np.random.default_rng(seed)
         self.last_inliers: np.ndarray | None = None
 
-    def solve(self, problem: PnPProblem, prior: CameraPose | None = None) -> list[CameraPose]:
+    def solve(
+        self,
+        problem: PnPProblem,
+        prior: CameraPose | None = None,
+        hypotheses: Hypotheses | None = None,
+    ) -> list[CameraPose]:
+        """The inner solver's candidates on the largest consensus found: among the fit on every
+        point and random minimal samples, or the given `hypotheses` when there are any."""
         count = len(problem)
         if count < self.minimum_points:
             raise SolverFailed(f"{self.name} needs >= {self.minimum_points} points, got {count}")
         whole, best = self._whole_fit(problem, prior)
         if not best.all():
-            best = self._best_consensus(problem, prior, best)
+            best = (
+                self._sampled_consensus(problem, prior, best)
+                if hypotheses is None or not len(hypotheses[0])
+                else self._hypotheses_consensus(problem, hypotheses, best)
+            )
         if best.sum() < self.minimum_points:
             raise SolverFailed(f"{self.name}: no consensus of {self.minimum_points} inliers")
         self.last_inliers = best
@@ -67,7 +85,20 @@ class RansacSolver:
         consensus = [self._inliers(candidate, problem) for candidate in candidates]
         return candidates, max(consensus, key=lambda inliers: int(inliers.sum()))
 
-    def _best_consensus(
+    def _hypotheses_consensus(
+        self, problem: PnPProblem, hypotheses: Hypotheses, seed_inliers: np.ndarray
+    ) -> np.ndarray:
+        """(N,) bool: the largest inlier set among the (H,) hypotheses' (ties: the smaller sum of
+        inlier distances), or `seed_inliers` where none explains more."""
+        pixels, depth = project_many(*hypotheses, problem)
+        distance = np.linalg.norm(pixels - problem.image_points, axis=2)  # (H, N) px
+        agree = (distance < self.threshold_px) & np.all(depth > 0, axis=1)[:, None]
+        residual = np.where(agree, distance, 0.0).sum(axis=1)
+        best = np.lexsort((residual, -agree.sum(axis=1)))[0]
+        inliers: np.ndarray = agree[best]
+        return inliers if inliers.sum() > seed_inliers.sum() else seed_inliers
+
+    def _sampled_consensus(
         self, problem: PnPProblem, prior: CameraPose | None, seed_inliers: np.ndarray
     ) -> np.ndarray:
         """(N,) bool: the largest inlier set any minimal sample's pose explains, or
