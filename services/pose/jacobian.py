@@ -62,15 +62,22 @@ def camera_points(
     return world @ camera_from_world[:3, :3].T + camera_from_world[:3, 3], rotated
 
 
+# d(x/z, y/z)/dX_camera = [[1, 0, -x/z], [0, 1, -y/z]] / z: its constant part, and where x/z, y/z go.
+_PROJECTION = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+_DEPTH_AXIS = np.array([0.0, 0.0, 1.0])
+# a x b = a[NEXT] b[PREVIOUS] - a[PREVIOUS] b[NEXT], componentwise along the last axis.
+_NEXT, _PREVIOUS = [1, 2, 0], [2, 0, 1]
+
+
 def residuals_and_jacobian(
     world_from_robot: np.ndarray, camera_from_world: np.ndarray, problem: UndistortedProblem
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(N, 2) residuals (projected minus detected, undistorted pixels), (2N, 6) their Jacobian with
     respect to the world perturbation, (N,) camera-frame depths (m; <= 0: behind the camera).
 
-    Written out in the camera frame, where a world perturbation (dt, dr) moves a point at offset s
-    from the robot's origin by M dt + (M dr) x s (M: the camera's rotation from the world), so each
-    row is a handful of products of the point's (u, v, s) instead of per-point 3x3 matrices."""
+    Written in the camera frame, where a world perturbation (dt, dr) moves a point at offset s
+    from the robot's origin by M dt + (M dr) x s (M: the camera's rotation from the world): a row
+    a of d(pixel)/dX_camera gives a M for dt and (s x a) M for dr, all points at once."""
     rotation = camera_from_world[:3, :3]
     offsets = problem.object_points @ (rotation @ world_from_robot[:3, :3]).T  # s, (N, 3) m
     points = offsets + (rotation @ world_from_robot[:3, 3] + camera_from_world[:3, 3])
@@ -78,14 +85,9 @@ def residuals_and_jacobian(
     inverse = 1.0 / np.where(np.abs(depth) > 1e-9, depth, 1e-9)
     uv = points[:, :2] * inverse[:, None]
     residuals = (uv - problem.normalised) * problem.focal
-    u, v = uv[:, 0], uv[:, 1]
-    s0, s1, s2 = offsets[:, 0], offsets[:, 1], offsets[:, 2]
-    ones, zeros = np.ones_like(u), np.zeros_like(u)
-    # d(u, v)/d(dt_camera, dr_camera) per point, times z: rows (N, 6) for u and for v.
-    row_u = np.stack([ones, zeros, -u, -u * s1, u * s0 + s2, -s1], axis=1)
-    row_v = np.stack([zeros, ones, -v, -s2 - v * s1, v * s0, s0], axis=1)
-    scale = problem.focal * inverse[:, None]  # (N, 2) f / z
-    camera_jacobian = np.stack([row_u * scale[:, :1], row_v * scale[:, 1:]], axis=1)
-    to_world = np.zeros((6, 6))
-    to_world[:3, :3] = to_world[3:, 3:] = rotation
-    return residuals, camera_jacobian.reshape(-1, 6) @ to_world, depth
+    scale = problem.focal * inverse[:, None]  # (N, 2) f / z, pixels per metre
+    rows = scale[:, :, None] * (_PROJECTION - uv[:, :, None] * _DEPTH_AXIS)  # (N, 2, 3)
+    ahead = offsets[:, None, :]
+    turns = ahead[..., _NEXT] * rows[..., _PREVIOUS] - ahead[..., _PREVIOUS] * rows[..., _NEXT]
+    jacobian = np.concatenate([rows, turns], axis=2).reshape(-1, 3) @ rotation
+    return residuals, jacobian.reshape(-1, 6), depth

@@ -180,18 +180,19 @@ class PoseRefiner:
             return float("inf"), (np.eye(6), np.zeros(6))
         sigma = self.keypoint_sigma_px
         rows = residuals_px / sigma  # (N, 2)
-        distances = np.sqrt(np.einsum("ni,ni->n", rows, rows))
+        distances = np.sqrt((rows * rows).sum(axis=1))
         cost, weights = huber(
             distances, self.robust_scale_px / sigma if self.robust_scale_px else None
         )
-        jacobian = jacobian.reshape(-1, 2, 6) / sigma
-        weighted = jacobian * weights[:, None, None]
-        information = np.einsum("nia,nib->ab", weighted, jacobian)
-        gradient = np.einsum("nia,ni->a", weighted, rows)
+        jacobian = jacobian / sigma  # (2N, 6)
+        weighted = jacobian * np.repeat(weights, 2)[:, None]
+        information = weighted.T @ jacobian
+        gradient = weighted.T @ rows.reshape(-1)
         outside = weights < 1.0
         if outside.any():  # no curvature along an outside residual's direction
-            along = np.einsum("nia,ni->na", jacobian[outside], rows[outside])
-            along /= distances[outside, None]
+            pairs = jacobian.reshape(-1, 2, 6)[outside]
+            unit = rows[outside] / distances[outside, None]
+            along = pairs[:, 0] * unit[:, :1] + pairs[:, 1] * unit[:, 1:]  # (M, 6)
             information -= (along * weights[outside, None]).T @ along
         for part_rows, part_jacobian in self._prior_parts(
             world_from_robot, camera_from_world, depth
@@ -243,12 +244,12 @@ class PoseRefiner:
         return (points[:, 2] - depth.depth_m) / sigma, jacobian / sigma[:, None]
 
     def _ground_residuals(self, world_from_robot: np.ndarray) -> np.ndarray:
-        up = world_from_robot[:3, 2]  # robot z axis in the world; level robot: (0, 0, 1)
-        tilt_sigma = np.deg2rad(self.ground.tilt_sigma_deg)
+        """(3,) the robot's height and its up axis's world x and y, in sigmas (level: zeros)."""
+        tilt = 1.0 / np.deg2rad(self.ground.tilt_sigma_deg)
         return np.array(
             [
-                world_from_robot[2, 3] / self.ground.height_sigma_m,
-                up[0] / tilt_sigma,
-                up[1] / tilt_sigma,
+                float(world_from_robot[2, 3]) / self.ground.height_sigma_m,
+                float(world_from_robot[0, 2]) * tilt,
+                float(world_from_robot[1, 2]) * tilt,
             ]
         )

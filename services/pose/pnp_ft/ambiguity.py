@@ -62,13 +62,21 @@ def planar_flip(pose: CameraPose, object_points: np.ndarray) -> CameraPose | Non
     ray = centre_camera / np.linalg.norm(centre_camera)
     normal = pose.rotation[:, 2]
     mirrored = 2 * float(normal @ ray) * ray - normal
-    axis = np.cross(normal, mirrored)
-    if np.linalg.norm(axis) < 1e-6:
+    axis = _cross(normal, mirrored)
+    length = float(np.sqrt(axis @ axis))
+    if length < 1e-6:
         return None
     angle = float(np.arccos(np.clip(normal @ mirrored, -1.0, 1.0)))
-    turn = cv2.Rodrigues((axis / np.linalg.norm(axis) * angle).reshape(3, 1))[0]
+    turn = cv2.Rodrigues((axis * (angle / length)).reshape(3, 1))[0]
     rotation = turn @ pose.rotation
     return CameraPose(rotation, centre_camera - rotation @ centroid)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(3,) a x b of two (3,) vectors (np.cross costs more than its arithmetic here)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
 
 
 def rotation_angle_deg(rotation: np.ndarray) -> float:

@@ -93,11 +93,13 @@ def geometric_consistency(
     edges: (E, 2) skeleton; deviation: (E,) per edge, in sigmas; present: (K,) neighbours that
     may vouch. 0 for a keypoint with no present neighbour: nothing vouches for it.
     """
-    total, count = np.zeros(len(present)), np.zeros(len(present))
+    size = len(present)
+    total, count = np.zeros(size), np.zeros(size)
     for end, other in ((0, 1), (1, 0)):
         counts_here = present[edges[:, other]]
-        np.add.at(total, edges[:, end], np.where(counts_here, deviation, 0.0))
-        np.add.at(count, edges[:, end], counts_here.astype(float))
+        # bincount: the same sums in the same order as np.add.at, without its per-element cost
+        total += np.bincount(edges[:, end], np.where(counts_here, deviation, 0.0), size)
+        count += np.bincount(edges[:, end], counts_here.astype(float), size)
     with np.errstate(invalid="ignore", divide="ignore"):
         consistency = np.exp(-total / count)
     return np.where(count > 0, consistency, 0.0)
