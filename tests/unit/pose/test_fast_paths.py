@@ -108,3 +108,68 @@ def test_ransac_takes_the_fit_on_every_point_when_it_explains_them_all() -> None
     assert ransac._rng.bit_generator.state == state  # no sample drawn
     whole = make_solver("sqpnp").solve(problem)[0]
     np.testing.assert_allclose(candidates[0].matrix, whole.matrix, atol=1e-12)
+
+
+def test_the_final_solve_reuses_the_initial_one_only_where_it_would_repeat_it() -> None:
+    from fleetsight.pose.pnp_ft.solve import InitialFit, PoseSolvers
+    from fleetsight.pose.settings import PnPFTSettings
+
+    problem = _problem(planar_pose(0.1, 0.05, 1.1), noise_px=0.5, seed=7)
+    solvers = PoseSolvers(PnPFTSettings(), seed=0)
+    response = np.full(len(problem), 0.9)
+    fit = solvers.initial_fit(problem, response, _camera_in_world())
+    everything = np.ones(len(problem), dtype=bool)
+    assert fit.solved_on is not None and fit.solved_on.all()
+    assert solvers.final(problem, fit.pose, everything, fit) is fit.pose
+    fresh = solvers.final(problem, fit.pose)  # solved anew: the same pose
+    np.testing.assert_allclose(fresh.matrix, fit.pose.matrix, atol=1e-9)
+    fewer = everything.copy()
+    fewer[3] = False
+    subset = problem.subset(fewer)
+    assert solvers.final(subset, fit.pose, fewer, fit) is not fit.pose
+    set_aside = InitialFit(fit.pose, None)  # RANSAC set keypoints aside: solve again
+    assert solvers.final(problem, fit.pose, everything, set_aside) is not fit.pose
+
+
+def test_the_ambiguity_test_leaves_a_flip_the_ground_prior_refuses() -> None:
+    from fleetsight.pose.pnp_ft.ambiguity import planar_flip, resolve_ambiguity
+    from fleetsight.pose.settings import PnPFTSettings
+
+    truth = planar_pose(0.2, 0.0, 0.3)
+    problem = _problem(truth, noise_px=0.5, seed=8)
+    pose = CameraPose.from_matrix(invert(_camera_in_world()) @ truth)
+    world_up = invert(_camera_in_world())[:3, 2]
+    flipped = planar_flip(pose, problem.object_points)
+    assert flipped is not None and flipped.rotation[:, 2] @ world_up < np.cos(np.deg2rad(8.0))
+    settings = PnPFTSettings()
+    kept, ambiguous = resolve_ambiguity(pose, problem, settings, world_up)
+    assert kept is pose and not ambiguous
+    # Without the prior the flip is refined and compared: LM brings it back near the upright
+    # truth, which it then fits better than the unrefined pose.
+    best, _ = resolve_ambiguity(pose, problem, settings)
+    assert best is not pose and best.rotation[:, 2] @ world_up > np.cos(np.deg2rad(2.0))
+
+
+def test_the_refinement_ends_at_the_robust_cost_minimum() -> None:
+    from fleetsight.pose.refinement import PoseRefiner
+    from fleetsight.pose.settings import DepthSettings, GroundPlaneSettings
+
+    truth = planar_pose(-0.1, 0.2, 2.0)
+    problem = _problem(truth, noise_px=1.0, seed=9)
+    pixels = problem.image_points.copy()
+    pixels[[2, 5]] += [[9.0, -6.0], [-7.0, 8.0]]  # beyond the Huber scale: linear cost
+    problem = PnPProblem(problem.object_points, pixels, _K, _DISTORTION)
+    refiner = PoseRefiner(1.0, GroundPlaneSettings(), DepthSettings(), robust_scale_px=2.0)
+    start = perturbed(truth, np.array([0.01, 0.01, 0.01, 0.02, -0.02, 0.05]))
+    undistorted = UndistortedProblem.of(problem)
+    camera_from_world = invert(_camera_in_world())
+    refined = refiner.refine(start, _camera_in_world(), undistorted, None)
+    cost = refiner._system(refined, camera_from_world, undistorted, None)[0]
+    for axis in range(6):
+        for sign in (-1.0, 1.0):
+            delta = np.zeros(6)
+            delta[axis] = sign * 1e-5
+            moved = perturbed(refined, delta)
+            assert refiner._system(moved, camera_from_world, undistorted, None)[0] >= cost - 1e-9
+    gradient = refiner._system(refined, camera_from_world, undistorted, None)[1][1]
+    assert np.max(np.abs(gradient)) < 1e-4
