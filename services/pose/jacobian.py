@@ -62,7 +62,8 @@ def camera_points(
     return world @ camera_from_world[:3, :3].T + camera_from_world[:3, 3], rotated
 
 
-# d(x/z, y/z)/dX_camera = [[1, 0, -x/z], [0, 1, -y/z]] / z: its constant part, and where x/z, y/z go.
+# d(x/z, y/z)/dX_camera = [[1, 0, -x/z], [0, 1, -y/z]] / z: its constant part, and the axis that
+# x/z and y/z multiply.
 _PROJECTION = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 _DEPTH_AXIS = np.array([0.0, 0.0, 1.0])
 # a x b = a[NEXT] b[PREVIOUS] - a[PREVIOUS] b[NEXT], componentwise along the last axis.

@@ -107,8 +107,7 @@ class PoseSolvers:
     ) -> CameraPose:
         """The best candidate by our own reprojection error, LM-refined when `refine_lm`;
         `initial`'s pose where it was solved exactly so on the (K,) bool `kept` keypoints."""
-        if self._repeats(kept, initial):
-            assert initial is not None
+        if initial is not None and self._repeats(kept, initial.solved_on):
             return self._finite(initial.pose, problem)
         try:
             candidates = self._final.solve(problem, prior_pose)
@@ -116,19 +115,22 @@ class PoseSolvers:
             raise NoPose("no_solution", str(failure)) from failure
         if self.settings.refine_lm:
             candidates = [refine_lm(c, problem) for c in candidates]
-        best = min(candidates, key=lambda c: reprojection_rmse(c, problem))
-        return self._finite(best, problem)
+        errors = [reprojection_rmse(c, problem) for c in candidates]
+        best = int(np.argmin(errors))
+        if not np.isfinite(errors[best]):
+            raise NoPose("no_solution", "every solution puts keypoints behind the camera")
+        return candidates[best]
 
-    def _repeats(self, kept: np.ndarray | None, initial: InitialFit | None) -> bool:
-        """Would the final solve on `kept` repeat the initial one step for step?"""
+    def _repeats(self, kept: np.ndarray | None, solved_on: np.ndarray | None) -> bool:
+        """Would the final solve on (K,) bool `kept` repeat an initial one solved on (K,) bool
+        `solved_on` step for step?"""
         return (
             kept is not None
-            and initial is not None
-            and initial.solved_on is not None
+            and solved_on is not None
             and self.settings.refine_lm
             and not self.settings.ransac
             and self.settings.solver != "iterative"  # the only solver a prior pose seeds
-            and np.array_equal(kept, initial.solved_on)
+            and np.array_equal(kept, solved_on)
         )
 
     @staticmethod

@@ -62,7 +62,9 @@ def test_batched_projection_matches_opencv() -> None:
     problem = _problem(planar_pose(0.1, 0.2, -1.0))
     rng = np.random.default_rng(1)
     poses = [
-        CameraPose.from_rvec(rng.normal(0, 0.3, 3), np.array([0.0, 0.0, 1.5]) + rng.normal(0, 0.1, 3))
+        CameraPose.from_rvec(
+            rng.normal(0, 0.3, 3), np.array([0.0, 0.0, 1.5]) + rng.normal(0, 0.1, 3)
+        )
         for _ in range(5)
     ]
     pixels, depth = project_many(
@@ -78,7 +80,8 @@ def test_upright_hypotheses_contain_the_level_robot() -> None:
     truth = planar_pose(0.25, -0.1, 2.2)
     rotations, translations = upright_hypotheses(_problem(truth), _camera_in_world())
     assert len(rotations) == 14 * 13 // 2
-    world = _camera_in_world() @ np.array([CameraPose(r, t).matrix for r, t in zip(rotations, translations)])
+    poses = [CameraPose(r, t).matrix for r, t in zip(rotations, translations, strict=True)]
+    world = _camera_in_world() @ np.array(poses)
     # Exact keypoints: every pair gives the true pose back.
     np.testing.assert_allclose(world, np.broadcast_to(truth, world.shape), atol=1e-9)
 
