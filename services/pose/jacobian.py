@@ -62,23 +62,33 @@ def camera_points(
     return world @ camera_from_world[:3, :3].T + camera_from_world[:3, 3], rotated
 
 
+# d(x/z, y/z)/dX_camera = [[1, 0, -x/z], [0, 1, -y/z]] / z: its constant part, and the axis that
+# x/z and y/z multiply.
+_PROJECTION = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+_DEPTH_AXIS = np.array([0.0, 0.0, 1.0])
+# a x b = a[NEXT] b[PREVIOUS] - a[PREVIOUS] b[NEXT], componentwise along the last axis.
+_NEXT, _PREVIOUS = [1, 2, 0], [2, 0, 1]
+
+
 def residuals_and_jacobian(
     world_from_robot: np.ndarray, camera_from_world: np.ndarray, problem: UndistortedProblem
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(N, 2) residuals (projected minus detected, undistorted pixels), (2N, 6) their Jacobian with
-    respect to the world perturbation, (N,) camera-frame depths (m; <= 0: behind the camera)."""
-    points, rotated = camera_points(world_from_robot, camera_from_world, problem.object_points)
+    respect to the world perturbation, (N,) camera-frame depths (m; <= 0: behind the camera).
+
+    Written in the camera frame, where a world perturbation (dt, dr) moves a point at offset s
+    from the robot's origin by M dt + (M dr) x s (M: the camera's rotation from the world): a row
+    a of d(pixel)/dX_camera gives a M for dt and (s x a) M for dr, all points at once."""
+    rotation = camera_from_world[:3, :3]
+    offsets = problem.object_points @ (rotation @ world_from_robot[:3, :3]).T  # s, (N, 3) m
+    points = offsets + (rotation @ world_from_robot[:3, 3] + camera_from_world[:3, 3])
     depth = points[:, 2]
-    safe = np.where(np.abs(depth) > 1e-9, depth, 1e-9)
-    inverse = 1.0 / safe
-    projected = points[:, :2] * inverse[:, None]
-    residuals = (projected - problem.normalised) * problem.focal
-    # d(x/z, y/z)/dX_camera: (N, 2, 3)
-    projection = np.zeros((len(points), 2, 3))
-    projection[:, 0, 0] = inverse
-    projection[:, 1, 1] = inverse
-    projection[:, :, 2] = -projected * inverse[:, None]
-    projection *= problem.focal[None, :, None]
-    to_camera = projection @ camera_from_world[:3, :3]  # (N, 2, 3): d/dX_world
-    jacobian = np.concatenate([to_camera, -to_camera @ skew(rotated)], axis=2)
+    inverse = 1.0 / np.where(np.abs(depth) > 1e-9, depth, 1e-9)
+    uv = points[:, :2] * inverse[:, None]
+    residuals = (uv - problem.normalised) * problem.focal
+    scale = problem.focal * inverse[:, None]  # (N, 2) f / z, pixels per metre
+    rows = scale[:, :, None] * (_PROJECTION - uv[:, :, None] * _DEPTH_AXIS)  # (N, 2, 3)
+    ahead = offsets[:, None, :]
+    turns = ahead[..., _NEXT] * rows[..., _PREVIOUS] - ahead[..., _PREVIOUS] * rows[..., _NEXT]
+    jacobian = np.concatenate([rows, turns], axis=2).reshape(-1, 3) @ rotation
     return residuals, jacobian.reshape(-1, 6), depth

@@ -32,7 +32,7 @@ from .consistency import (
 )
 from .keypoints import DetectedKeypoints, read_keypoints, require_calibration
 from .report import SolvedPose, as_pose, checked_residual
-from .solve import PoseSolvers
+from .solve import InitialFit, PoseSolvers
 from .upright import disagrees_with_prior, mirrored, tilt_deg, upright
 
 # Failures the floor solve may rescue: PnP lacked keypoints or found no acceptable solution. Bad
@@ -64,6 +64,7 @@ class PnPFT:
             )
         )
         self._solvers = PoseSolvers(self.settings, seed)
+        self._extrinsics: tuple[tuple[float, ...], np.ndarray] | None = None
         self._refiner = PoseRefiner(
             self.settings.keypoint_sigma_px,
             self.settings.ground_plane,
@@ -107,6 +108,22 @@ class PnPFT:
         keypoints = read_keypoints(detection, calibration, self.registry)
         return self._scores(keypoints, detection, calibration, prior)[1]
 
+    def _camera_in_world(self, calibration: CameraCalibration) -> np.ndarray:
+        """(4, 4) T_world_camera, computed once while the calibration's pose stays the same
+        (a detection needs it at every step; a reloaded calibration changes the key)."""
+        key = (*calibration.rotation_xyzw, *calibration.position_m)
+        if self._extrinsics is None or self._extrinsics[0] != key:
+            matrix = world_from_camera(calibration)
+            matrix.setflags(write=False)  # shared by every step: nobody may change it
+            self._extrinsics = (key, matrix)
+        return self._extrinsics[1]
+
+    def _world_up_in_camera(self, calibration: CameraCalibration) -> np.ndarray | None:
+        """(3,) the world's up axis in the camera frame where the ground prior holds, else None."""
+        if not self.settings.ground_plane.enabled:
+            return None
+        return invert(self._camera_in_world(calibration))[:3, 2]
+
     def _solve(
         self,
         keypoints: DetectedKeypoints,
@@ -142,7 +159,7 @@ class PnPFT:
     ) -> SolvedPose:
         """Steps 2-6 of Algorithm 1 on the keypoints step 1 read, with the uprightness and track
         checks of upright.py."""
-        camera_in_world = world_from_camera(calibration)
+        camera_in_world = self._camera_in_world(calibration)
         kept, world_from_robot, ambiguous = self._refined(
             keypoints, detection, calibration, prior, depth_image
         )
@@ -177,12 +194,15 @@ class PnPFT:
         depth_image: np.ndarray | None,
     ) -> tuple[PnPProblem, np.ndarray, bool]:
         """Steps 2-5: (the kept keypoints' problem, T_world_robot under the priors, ambiguous)."""
-        prior_pose, scores = self._scores(keypoints, detection, calibration, prior)
-        kept = keypoints.problem.subset(kept_keypoints(scores, self.settings))
-        camera_pose = self._solvers.final(kept, prior_pose)
-        camera_pose, ambiguous = resolve_ambiguity(camera_pose, kept, self.settings)
+        initial, scores = self._scores(keypoints, detection, calibration, prior)
+        kept_mask = kept_keypoints(scores, self.settings)
+        kept = keypoints.problem.subset(kept_mask)
+        camera_pose = self._solvers.final(kept, initial.pose, kept_mask, initial)
+        camera_pose, ambiguous = resolve_ambiguity(
+            camera_pose, kept, self.settings, self._world_up_in_camera(calibration)
+        )
         world_from_robot = self._refiner.with_priors(
-            camera_pose, kept, world_from_camera(calibration), depth_image
+            camera_pose, kept, self._camera_in_world(calibration), depth_image
         )
         return kept, world_from_robot, ambiguous
 
@@ -201,7 +221,7 @@ class PnPFT:
         """A tilted solve under the ground prior, re-solved: refined from the same floor position
         and heading stood upright, and solved anew with left and right swapped (a mirrored
         reading); the upright one that explains its keypoints best, else NoPose(not_upright)."""
-        camera_in_world = world_from_camera(calibration)
+        camera_in_world = self._camera_in_world(calibration)
         candidates = [
             (kept, self._refiner.refine(upright(world_from_robot), camera_in_world, kept, None))
         ]
@@ -239,12 +259,19 @@ class PnPFT:
         detection: Detection,
         calibration: CameraCalibration,
         prior: Transform | np.ndarray | None,
-    ) -> tuple[CameraPose, KeypointScores]:
-        """Step 2: the prior pose G is measured against, and S, G, C."""
-        prior_pose = prior_from_track(prior, calibration) or self._solvers.initial(
-            keypoints.problem, keypoints.response
+    ) -> tuple[InitialFit, KeypointScores]:
+        """Step 2: the prior pose G is measured against (the track's, else the initial solve's),
+        and S, G, C."""
+        track_pose = prior_from_track(prior, calibration)
+        initial = (
+            InitialFit(track_pose, None)
+            if track_pose is not None
+            else self._solvers.initial_fit(
+                keypoints.problem, keypoints.response, self._camera_in_world(calibration)
+            )
         )
-        return prior_pose, score_keypoints(keypoints, prior_pose, detection.box_xyxy, self.settings)
+        scores = score_keypoints(keypoints, initial.pose, detection.box_xyxy, self.settings)
+        return initial, scores
 
     def _solve_on_floor(
         self, keypoints: DetectedKeypoints, calibration: CameraCalibration, pnp_failure: NoPose
@@ -254,10 +281,10 @@ class PnPFT:
         settings = self.settings.floor_solve
         problem = keypoints.problem.subset(keypoints.response >= settings.keypoint_confidence)
         try:
-            fit = solve_on_floor(problem, world_from_camera(calibration), settings)
+            fit = solve_on_floor(problem, self._camera_in_world(calibration), settings)
             used = problem.subset(fit.inliers)
             camera_pose = CameraPose.from_matrix(
-                invert(world_from_camera(calibration)) @ fit.world_from_robot
+                invert(self._camera_in_world(calibration)) @ fit.world_from_robot
             )
             residual = checked_residual(camera_pose, used, self.settings)
         except NoPose as floor_failure:

@@ -4,6 +4,7 @@ pose, and the reprojection error we compute ourselves rather than trusting a sol
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol
 
 import cv2
@@ -37,7 +38,12 @@ class PnPProblem:
         )
 
     def normalized_image_points(self) -> np.ndarray:
-        """(N, 2) undistorted normalised coordinates (x/z, y/z) of the image points."""
+        """(N, 2) undistorted normalised coordinates (x/z, y/z) of the image points (computed once
+        per problem: the refinement, the covariance and the floor hypotheses all need them)."""
+        return self._normalized
+
+    @cached_property
+    def _normalized(self) -> np.ndarray:
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-12)
         return cv2.undistortPoints(
             np.ascontiguousarray(self.image_points, dtype=np.float64).reshape(-1, 1, 2),
@@ -58,8 +64,11 @@ class CameraPose:
 
     @classmethod
     def from_rvec(cls, rvec: np.ndarray, tvec: np.ndarray) -> CameraPose:
-        rotation, _ = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64).reshape(3, 1))
-        return cls(rotation, np.asarray(tvec, dtype=np.float64).reshape(3))
+        rvec = np.asarray(rvec, dtype=np.float64).reshape(3)
+        rotation, _ = cv2.Rodrigues(rvec)
+        pose = cls(rotation, np.asarray(tvec, dtype=np.float64).reshape(3))
+        pose.__dict__["rvec"] = rvec  # what `rvec` would compute back, up to round-off
+        return pose
 
     @classmethod
     def from_matrix(cls, matrix: np.ndarray) -> CameraPose:
@@ -68,7 +77,7 @@ class CameraPose:
             np.asarray(matrix[:3, 3], dtype=np.float64),
         )
 
-    @property
+    @cached_property
     def rvec(self) -> np.ndarray:
         """(3,) Rodrigues vector, radians."""
         return cv2.Rodrigues(self.rotation)[0].reshape(3)
@@ -79,7 +88,7 @@ class CameraPose:
         return transform(self.rotation, self.translation)
 
     def is_finite(self) -> bool:
-        return bool(np.all(np.isfinite(self.rotation)) and np.all(np.isfinite(self.translation)))
+        return bool(np.isfinite(self.rotation).all() and np.isfinite(self.translation).all())
 
 
 class Solver(Protocol):
@@ -102,6 +111,31 @@ def project(pose: CameraPose, problem: PnPProblem) -> np.ndarray:
         problem.distortion,
     )
     return pixels.reshape(-1, 2)
+
+
+def project_many(
+    rotations: np.ndarray, translations: np.ndarray, problem: PnPProblem
+) -> tuple[np.ndarray, np.ndarray]:
+    """((H, N, 2) pixels of the problem's object points at H poses, distortion included, (H, N)
+    camera-frame depths in metres): OpenCV's 5-coefficient model (k1, k2, p1, p2, k3), as
+    cv2.projectPoints computes it, for many poses in one go. rotations: (H, 3, 3) R_camera_robot;
+    translations: (H, 3) metres."""
+    points = problem.object_points @ rotations.transpose(0, 2, 1) + translations[:, None, :]
+    depth = points[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x, y = points[..., 0] / depth, points[..., 1] / depth
+    k1, k2, p1, p2, k3 = np.resize(np.append(problem.distortion, np.zeros(5))[:5], 5)
+    r2 = x * x + y * y
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xy = 2 * x * y
+    distorted_x = x * radial + p1 * xy + p2 * (r2 + 2 * x * x)
+    distorted_y = y * radial + p1 * (r2 + 2 * y * y) + p2 * xy
+    k = problem.camera_matrix
+    pixels = np.stack(
+        [k[0, 0] * distorted_x + k[0, 1] * distorted_y + k[0, 2], k[1, 1] * distorted_y + k[1, 2]],
+        axis=-1,
+    )
+    return pixels, depth
 
 
 def reprojection_residuals(pose: CameraPose, problem: PnPProblem) -> np.ndarray:
