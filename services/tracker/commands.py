@@ -73,6 +73,14 @@ def register(registry: CommandRegistry) -> None:
         "3 rad/s turns, stops and reversals)",
     )
     tracking.add_argument("--model", help="arena: detector weights (default: the shipped ones)")
+    tracking.add_argument(
+        "--ablation",
+        nargs="?",
+        const="shipped",
+        metavar="DIR",
+        help="--tracker glomot: evaluate every ablation variant whose weights are in DIR "
+        "(glomot_<variant>.npz; default: the shipped ones), one JSON entry per variant",
+    )
     tracking.set_defaults(handler=_eval_tracking)
 
     bench = registry.noun(
@@ -115,10 +123,45 @@ def _register_train_glomot(registry: CommandRegistry) -> None:
     train.add_argument(
         "--config", type=Path, help="YAML/JSON of GlomotSettings the training graphs are built with"
     )
+    train.add_argument(
+        "--variant",
+        metavar="NAME",
+        help="train an ablation variant instead of the full model (NM / SMP / PD off, or one "
+        "pseudo-depth part: docs/glomot.md, Ablation); its weights go to --out",
+    )
+    train.add_argument(
+        "--arena-seeds",
+        help="arena training seeds (< 10000), comma-separated: their truth with perception's "
+        "measured noise joins the MOT17 halves (docs/glomot.md, Training)",
+    )
+    train.add_argument("--arena-frames", type=int, default=1000, help="frames per arena seed")
+    train.add_argument(
+        "--arena-scenario", default="default", choices=("default", "fast"), help="arena scenario"
+    )
+    train.add_argument(
+        "--arena-share", type=float, default=0.25, help="fraction of graphs drawn from the arena"
+    )
+    train.add_argument(
+        "--arena-noise",
+        type=Path,
+        default=Path("glomot_arena_noise.json"),
+        help="perception's noise model: read if the file exists, else measured and written",
+    )
+    train.add_argument(
+        "--arena-noise-seed", type=int, default=1, help="training seed the noise is measured on"
+    )
+    train.add_argument(
+        "--arena-noise-frames",
+        type=int,
+        default=100,
+        help="frames rendered and perceived for it (every 10th of the sequence)",
+    )
     train.set_defaults(handler=_train_glomot)
 
 
 def _train_glomot(arguments: argparse.Namespace) -> int:
+    from fleetsight.common.arguments import integer_list
+
     from .glomot.network import SHIPPED_WEIGHTS
     from .glomot.train.loop import GlomotTrainConfig, GlomotTrainer
 
@@ -134,7 +177,21 @@ def _train_glomot(arguments: argparse.Namespace) -> int:
         checkpoint_dir=arguments.checkpoint_dir,
         resume=arguments.resume,
         threads=arguments.threads,
+        variant=arguments.variant,
+        arena_seeds=tuple(integer_list(arguments.arena_seeds, "--arena-seeds", minimum=None))
+        if arguments.arena_seeds
+        else (),
+        arena_frames=arguments.arena_frames,
+        arena_scenario=arguments.arena_scenario,
+        arena_share=arguments.arena_share,
+        arena_noise=arguments.arena_noise,
+        arena_noise_seed=arguments.arena_noise_seed,
+        arena_noise_frames=arguments.arena_noise_frames,
     )
+    if arguments.variant is not None and arguments.out is None:
+        from fleetsight.common.errors import ConfigError
+
+        raise ConfigError("--variant needs --out (the shipped weights are the full model's)")
     settings = None
     if arguments.config is not None:
         import pydantic

@@ -16,7 +16,7 @@ from fleetsight.common.settings import describe_validation_error, read_config_fi
 from .box_trackers import make_box_tracker
 from .harness import evaluate_gap
 from .mot import read_sequences
-from .report import as_document, markdown_table, plot_hota, write_json
+from .report import ablation_table, as_document, markdown_table, plot_hota, write_json
 from .settings import DeepSortBenchmarkSettings
 
 
@@ -24,6 +24,10 @@ def run_eval_tracking(arguments: argparse.Namespace) -> int:
     gaps = parse_gaps(arguments.gaps)
     if arguments.speedup < 1:
         raise ConfigError(f"--speedup must be an integer >= 1, got {arguments.speedup}")
+    if getattr(arguments, "ablation", None) is not None:
+        from .ablation import run_ablation
+
+        return run_ablation(arguments, gaps, _benchmark_settings(arguments), _report_ablation)
     if arguments.arena:
         return _run_arena(arguments, gaps)
     if arguments.data is None:
@@ -125,6 +129,13 @@ def _report(arguments: argparse.Namespace, document: dict[str, Any], title: str)
     )
     if plot is not None:
         plot_hota([document], plot, title)
+
+
+def _report_ablation(arguments: argparse.Namespace, documents: list[dict[str, Any]]) -> None:
+    print(f"{arguments.data} det={arguments.det} split={arguments.split}: GLoMOT ablation")
+    print(ablation_table(documents))
+    if arguments.json is not None:
+        write_json(documents, arguments.json)
 
 
 def parse_gaps(text: str) -> list[int]:

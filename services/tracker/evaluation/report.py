@@ -78,3 +78,18 @@ def plot_hota(documents: list[dict[str, Any]], path: Path, title: str) -> None:
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)
+
+
+def ablation_table(documents: list[dict[str, Any]]) -> str:
+    """One row per variant: its switches, then HOTA and IDF1 at every gap."""
+    gaps = list(documents[0]["gaps"]) if documents else []
+    header = "| variant | NM | SMP | PD (size, pos, occ) | " + " | ".join(
+        f"HOTA n={g} | IDF1 n={g}" for g in gaps
+    )
+    lines = [header + " |", "|" + "---|" * (4 + 2 * len(gaps))]
+    for d in documents:
+        marks = ["✓" if d["NM"] else "", "✓" if d["SMP"] else ""]
+        depth = ", ".join(f"{w:g}" for w in d["PD"]) if any(d["PD"]) else "off"
+        cells = [f"{d['gaps'][g]['HOTA']:.1f} | {d['gaps'][g]['IDF1']:.1f}" for g in gaps]
+        lines.append(f"| {d['variant']} | {marks[0]} | {marks[1]} | {depth} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)

@@ -42,6 +42,8 @@ class GlomotTrack:
     z: float = 0.0
     history: list[tuple[float, np.ndarray]] = field(default_factory=list, repr=False)
     """Earlier observations (time_s, centre (2,)), oldest first: the velocity's baseline."""
+    smoothed: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    """Image space, reported_box "smoothed": the box filter's mean (8,) and covariance (8, 8)."""
 
     @property
     def in_pool(self) -> bool:

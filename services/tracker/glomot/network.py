@@ -52,11 +52,16 @@ class Architecture:
     acam_hidden: int = 16
     tam_hidden: int = 16
     temperature: float = 0.5
+    # False: the ablation's plain edge classifier (the SMP-off rows of the paper's Table 2): the
+    # edge MLPs and the classifier on each edge's own features, no ACAM, no node stream, no
+    # message passing, no TAM.
+    message_passing: bool = True
 
     def parameter_shapes(self) -> dict[str, tuple[int, ...]]:
         """Every parameter's name and shape (weights (out, in), biases (out,), as torch's)."""
         h, f = self.hidden, FEATURE_DIM
-        layers = {
+        plain = {"edge1": (f, h), "edge2": (h, h), "classify1": (h, h), "classify2": (h, 1)}
+        layers = plain if not self.message_passing else {
             "acam1": (CONTEXT_DIM, self.acam_hidden),
             "acam2": (self.acam_hidden, 2),
             "edge1": (f, h),
@@ -166,8 +171,10 @@ def acam_weights(params: dict[str, Any], context: Any, ops: ArrayOps, temperatur
 def forward(
     params: dict[str, Any], graph: EdgeGraph, ops: ArrayOps, arch: Architecture
 ) -> tuple[Any, Any]:
-    """Edge logits (E,) and ACAM weights (E, 2)."""
+    """Edge logits (E,) and ACAM weights (E, 2) (0.5 each for the plain edge classifier)."""
     x = graph.x
+    if not arch.message_passing:
+        return _plain_forward(params, x, ops)
     weights = acam_weights(params, graph.context, ops, arch.temperature)
     app, pos = GROUPS["app"], GROUPS["pos"]
     scaled = ops.cat(
@@ -228,6 +235,13 @@ def forward(
         )
     )
     return _linear(params, "classify2", hidden)[:, 0], weights
+
+
+def _plain_forward(params: dict[str, Any], x: Any, ops: ArrayOps) -> tuple[Any, Any]:
+    """The plain edge classifier: MLPs on each edge's features alone."""
+    edge = ops.relu(_linear(params, "edge2", ops.relu(_linear(params, "edge1", x))))
+    hidden = ops.relu(_linear(params, "classify1", edge))
+    return _linear(params, "classify2", hidden)[:, 0], 0 * x[:, :2] + 0.5
 
 
 def _linear(params: dict[str, Any], name: str, x: Any) -> Any:

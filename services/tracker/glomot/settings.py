@@ -86,6 +86,18 @@ class GlomotSettings(StrictModel):
     motion_update: bool = Field(
         True, description="NM: advance buffered nodes by their velocity (off: they stand still)"
     )
+    reported_box: Literal["smoothed", "detection"] = Field(
+        "detection",
+        description="image space: the box a track reports; smoothed: its detections through a "
+        "constant-velocity Kalman filter (DeepSORT's image-space noise), detection: the last one",
+    )
+    smoothing_max_gap_s: float = Field(
+        0.1,
+        ge=0,
+        description="reported_box smoothed: a track's filter restarts at its detection when "
+        "it was last updated longer ago than this (at low frame rates the box is reported as "
+        "detected)",
+    )
     camera_motion: bool = Field(
         False,
         description="image space: add the frame's common motion (the median offset from the "

@@ -95,12 +95,16 @@ def _track_to_dict(track: GlomotTrack) -> dict[str, Any]:
         "yaw": track.yaw,
         "z": track.z,
         "history": [[t, centre.tolist()] for t, centre in track.history],
+        "smoothed": None
+        if track.smoothed is None
+        else [track.smoothed[0].tolist(), track.smoothed[1].tolist()],
     }
 
 
 def _track_from_dict(item: dict[str, Any]) -> GlomotTrack:
     embedding = item["embedding"]
     box_xyxy = item["box_xyxy"]
+    smoothed = item.get("smoothed")
     return GlomotTrack(
         track_id=int(item["track_id"]),
         class_id=int(item["class_id"]),
@@ -125,6 +129,12 @@ def _track_from_dict(item: dict[str, Any]) -> GlomotTrack:
             (_finite(float(t), "history time"), _finite_array(c, (2,), "history centre"))
             for t, c in item.get("history", [])
         ],
+        smoothed=None
+        if smoothed is None
+        else (
+            _finite_array(smoothed[0], (8,), "smoothed mean"),
+            _finite_array(smoothed[1], (8, 8), "smoothed covariance"),
+        ),
     )
 
 

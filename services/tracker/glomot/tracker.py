@@ -27,6 +27,7 @@ from .buffer import GlomotTrack, NodeBufferPool, source_nodes
 from .features import DetectionNodes, camera_shift, prune, pseudo_depth
 from .network import SMPNet, edge_graph, load_weights
 from .settings import GlomotSettings
+from .smoothing import BoxSmoother, smoothed_box
 
 
 @dataclass
@@ -65,6 +66,8 @@ class GlomotTracker:
         self.pool.nodes = self.state.pool
         self.counters = InputCounters()
         self._known = None if settings.known_class_ids is None else set(settings.known_class_ids)
+        self._smooths = settings.state_space == "image" and settings.reported_box == "smoothed"
+        self._smoother = BoxSmoother()
 
     @property
     def tracks(self) -> list[GlomotTrack]:
@@ -117,6 +120,7 @@ class GlomotTracker:
             track.time_since_update += 1
         matches = self._associate(sources, observations, detections)
         matched_sources = {i for i, _ in matches}
+        self._smooth([(sources[i], j) for i, j in matches], detections)
         for i, j in matches:
             self._take(sources[i], observations[j], detections, j)
         active = [sources[i] for i, _ in sorted(matches)]
@@ -248,6 +252,8 @@ class GlomotTracker:
             float(detections.depth[j]),
         )
         track.box_xyxy = observation.box_xyxy
+        if track.smoothed is not None:
+            track.box_xyxy = _xyxy(smoothed_box(track.smoothed[0]))
         track.std = self._std(observation)
         track.yaw, track.z = float(observation.measurement[2]), float(observation.measurement[3])
         if observation.embedding is not None:
@@ -264,10 +270,31 @@ class GlomotTracker:
         if track.hits >= self.settings.n_init:
             track.confirmed = True
 
+    def _smooth(self, pairs: list[tuple[GlomotTrack, int]], detections: DetectionNodes) -> None:
+        """reported_box "smoothed": the matched tracks' box filters take their detections; a
+        filter last updated more than smoothing_max_gap_s ago restarts at its detection (across
+        such gaps the velocity is too unsure for the filter to improve on the box)."""
+        now = self.state.now_s
+        recent, restarted = [], []
+        for track, j in pairs:
+            if track.smoothed is None:
+                continue
+            fresh = now - track.time_s <= self.settings.smoothing_max_gap_s
+            (recent if fresh else restarted).append((track, j))
+        for track, j in restarted:
+            track.smoothed = self._smoother.start(detections.box[j])
+        states = self._smoother.update_many(
+            [t.smoothed for t, _ in recent if t.smoothed is not None],
+            detections.box[[j for _, j in recent]].reshape(-1, 4),
+            np.array([max(now - t.time_s, 1e-6) for t, _ in recent]),
+        )
+        for (track, _), state in zip(recent, states, strict=True):
+            track.smoothed = state
+
     def _new_track(
         self, observation: Observation, detections: DetectionNodes, j: int
     ) -> GlomotTrack:
-        return GlomotTrack(
+        track = GlomotTrack(
             track_id=self.state.ids(),
             class_id=observation.class_id,
             class_name=observation.class_name,
@@ -281,6 +308,9 @@ class GlomotTracker:
             yaw=float(observation.measurement[2]),
             z=float(observation.measurement[3]),
         )
+        if self._smooths:
+            track.smoothed = self._smoother.start(track.box)
+        return track
 
     # -- output -----------------------------------------------------------------------------
 
@@ -300,8 +330,8 @@ class GlomotTracker:
                     rotation_xyzw=quaternion_from_yaw(track.yaw),
                 )
             else:
-                cx, cy, w, h = (float(v) for v in track.box)
-                fields["box_xyxy"] = [cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2]
+                box = track.box if track.smoothed is None else smoothed_box(track.smoothed[0])
+                fields["box_xyxy"] = _xyxy(box).tolist()
             out.append(
                 Track(
                     track_id=track.track_id,
@@ -328,3 +358,9 @@ def assign(scores: np.ndarray, threshold: float) -> list[tuple[int, int]]:
     cost = np.where(allowed, -scores, 1e6)
     rows, columns = linear_sum_assignment(cost)
     return [(int(i), int(j)) for i, j in zip(rows, columns, strict=True) if allowed[i, j]]
+
+
+def _xyxy(box: np.ndarray) -> np.ndarray:
+    """(4,) [x1, y1, x2, y2] of a box (4,) (cx, cy, w, h)."""
+    cx, cy, w, h = (float(v) for v in box)
+    return np.array([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])

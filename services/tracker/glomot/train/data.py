@@ -37,6 +37,7 @@ class Frame:
     box: np.ndarray
     identity: np.ndarray
     depth: np.ndarray
+    std: np.ndarray | None = None  # (N,) world poses' position std in object sizes; None: 0
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,7 @@ class TrainingSequence:
     name: str
     frame_rate: float
     frames: list[Frame]  # frames[f - 1] is frame f of the training half
+    world: bool = False  # poses on the floor (arena_data.py), not image boxes
 
 
 @dataclass(frozen=True)
@@ -113,15 +115,21 @@ def sample_graph(
     detections = DetectionNodes(
         target.box, target.depth, None, np.zeros(len(target.box), dtype=bool)
     )
-    if settings.camera_motion:
+    if settings.camera_motion and not sequence.world:
         fresh = nodes.dt_s == nodes.dt_s.min()  # the sources seen at t0
-        nodes.shift = camera_shift(nodes.predicted_box()[fresh], detections.box)
+        nodes.shift = camera_shift(
+            nodes.predicted_box(settings.motion_update)[fresh], detections.box
+        )
     s = settings.pruning
-    mask = prune(nodes, detections, s.mode, s.max_distance, s.distance_per_second, s.k)
+    nm = settings.motion_update
+    sigmas = settings.world.covariance_sigmas if sequence.world else 0.0
+    mask = prune(
+        nodes, detections, s.mode, s.max_distance, s.distance_per_second, s.k, nm, sigmas
+    )
     if not mask.any():
         return None
     label = (identity[:, None] == target.identity[None, :]) & (identity[:, None] >= 0)
-    edges = edge_graph(nodes, detections, mask)
+    edges = edge_graph(nodes, detections, mask, nm)
     return Graph(edges, label[edges.source, edges.detection].astype(np.float32), gap)
 
 
@@ -131,7 +139,8 @@ def _sources(
     """The tracker's source nodes at t1 from the keyframes before it (newest first)."""
     t0 = keyframes[0]
     rate = sequence.frame_rate
-    last: dict[int, tuple[int, np.ndarray, float]] = {}  # identity -> (frame, box, depth)
+    last: dict[int, tuple[int, np.ndarray, float, float]] = {}  # identity -> (frame, box,
+    # depth, std)
     earlier: dict[int, list[tuple[int, np.ndarray]]] = {}  # the sightings before, newest first
     for frame in keyframes:  # newest first: the first sighting is the last observation
         observed = sequence.frames[frame - 1]
@@ -139,7 +148,7 @@ def _sources(
             if ident < 0:
                 continue
             if ident not in last:
-                last[ident] = (frame, observed.box[row], float(observed.depth[row]))
+                last[ident] = (frame, observed.box[row], float(observed.depth[row]), _std(observed, row))
             else:
                 earlier.setdefault(ident, []).append((frame, observed.box[row]))
     baseline = settings.velocity_baseline_s * rate
@@ -147,12 +156,13 @@ def _sources(
         ident: next(((f, b) for f, b in seen if last[ident][0] - f >= baseline), seen[-1])
         for ident, seen in earlier.items()
     }
-    rows: list[tuple[np.ndarray, int, float, np.ndarray, bool, int]] = []
+    rows: list[tuple[np.ndarray, int, float, np.ndarray, bool, int, float]] = []
     newest = sequence.frames[t0 - 1]
     for row, ident in enumerate(newest.identity.tolist()):
         if ident < 0:  # a false positive at t0: a tentative track of its own
-            rows.append((newest.box[row], t0, float(newest.depth[row]), np.zeros(2), False, -1))
-    for ident, (frame, box, depth) in last.items():
+            depth, std = float(newest.depth[row]), _std(newest, row)
+            rows.append((newest.box[row], t0, depth, np.zeros(2), False, -1, std))
+    for ident, (frame, box, depth, std) in last.items():
         pooled = frame != t0
         if pooled and (ident not in previous or (t1 - frame) / rate > settings.max_age_s):
             continue  # seen once and lost: a tentative track, dead; or too old for the pool
@@ -160,10 +170,10 @@ def _sources(
         if ident in previous:
             before, old_box = previous[ident]
             velocity, moving = (box[:2] - old_box[:2]) * rate / (frame - before), True
-        rows.append((box, frame, depth, velocity, moving, ident))
+        rows.append((box, frame, depth, velocity, moving, ident, std))
     if not rows:
         return None
-    boxes, frames, depths, velocities, has_velocity, identities = zip(*rows, strict=True)
+    boxes, frames, depths, velocities, has_velocity, identities, stds = zip(*rows, strict=True)
     dt_s = (t1 - np.array(frames, dtype=float)) / rate
     nodes = SourceNodes(
         box=np.array(boxes, dtype=float),
@@ -173,9 +183,13 @@ def _sources(
         depth=np.array(depths, dtype=float),
         embedding=None,
         has_embedding=np.zeros(len(boxes), dtype=bool),
-        std=np.zeros(len(boxes)),
+        std=np.array(stds, dtype=float),
     )
     return nodes, np.array(identities, dtype=int)
+
+
+def _std(frame: Frame, row: int) -> float:
+    return 0.0 if frame.std is None else float(frame.std[row])
 
 
 def collate(graphs: list[Graph]) -> tuple[EdgeGraph, np.ndarray, np.ndarray]:

@@ -22,9 +22,11 @@ from tqdm import tqdm
 
 from fleetsight.common.errors import ConfigError
 
+from ..ablation import variant
 from ..features import FEATURES
 from ..network import SHIPPED_WEIGHTS, EdgeGraph
 from ..settings import GlomotSettings
+from .arena_data import NoiseModel, arena_training_sequence, measure_noise
 from .data import Graph, TrainingSequence, collate, load_training_halves, sample_graph
 from .model import LAMBDA_APP, LAMBDA_DEPTH, LAMBDA_FEET, TorchSMPNet, losses
 
@@ -53,25 +55,60 @@ class GlomotTrainConfig:
     threads: int = 1
     max_gap: int = 10
     progress: bool = True
+    variant: str | None = None  # an ablation variant (glomot/ablation.py); None: the full model
+    # Arena training seeds (< 10000 only) whose truth, with perception's measured noise
+    # (arena_data.py), joins the MOT17 halves; arena_share of the graphs are drawn from them.
+    arena_seeds: tuple[int, ...] = ()
+    arena_frames: int = 1000
+    arena_scenario: str = "default"
+    arena_share: float = 0.25
+    arena_noise: Path = Path("glomot_arena_noise.json")  # read if there, else measured + written
+    arena_noise_seed: int = 1
+    arena_noise_frames: int = 100
 
 
 class GlomotTrainer:
     def __init__(self, config: GlomotTrainConfig, settings: GlomotSettings | None = None) -> None:
         if "MOT15" in str(config.data) or "val" in config.data.name.lower():
             raise ConfigError(f"{config.data}: GLoMOT trains on MOT17 training halves only")
+        if config.arena_seeds and not 0 < config.arena_share < 1:
+            raise ConfigError(f"--arena-share must lie in (0, 1), got {config.arena_share}")
         self.config = config
+        self.variant = None if config.variant is None else variant(config.variant)
         self.settings = settings or GlomotSettings()
+        if self.variant is not None:
+            self.settings = self.variant.settings(self.settings)
         torch.set_num_threads(config.threads)
         torch.manual_seed(config.seed)
         self.rng = np.random.default_rng(config.seed)
         self.sequences: list[TrainingSequence] = load_training_halves(config.data, self.settings)
-        lengths = np.array([len(s.frames) for s in self.sequences], dtype=float)
-        self.weights = lengths / lengths.sum()
-        self.model = TorchSMPNet()
+        self.noise: NoiseModel | None = None
+        arena = self._arena_sequences()
+        self.weights = _sampling_weights(self.sequences, arena, config.arena_share)
+        self.sequences += arena
+        self.model = TorchSMPNet(None if self.variant is None else self.variant.architecture())
         self.optimiser = torch.optim.AdamW(self.model.parameters(), lr=config.learning_rate)
         self.step = 0
         self.elapsed_s = 0.0
         self.history: list[dict[str, float]] = []
+
+    def _arena_sequences(self) -> list[TrainingSequence]:
+        c = self.config
+        if not c.arena_seeds:
+            return []
+        from fleetsight.arena.seeds import require_training_seed
+
+        for seed in (*c.arena_seeds, c.arena_noise_seed):
+            require_training_seed(seed)  # before any work: evaluation seeds are refused
+        if c.arena_noise.is_file():
+            self.noise = NoiseModel.load(c.arena_noise)
+        else:
+            self.noise = measure_noise(c.arena_noise_seed, c.arena_noise_frames, c.arena_scenario)
+            self.noise.save(c.arena_noise)
+        return [
+            arena_training_sequence(seed, c.arena_frames, self.noise, self.settings, c.arena_scenario)
+            for seed in c.arena_seeds
+        ]
 
     def sample_batch(self) -> Batch:
         """`batch` graphs as one: the edges (torch), labels (E,) and gaps (E,)."""
@@ -152,6 +189,22 @@ class GlomotTrainer:
             "settings": json.loads(self.settings.model_dump_json()),
             "features": list(FEATURES),
         }
+        if self.variant is not None:
+            metadata.update(self.variant.describe())
+        if self.noise is not None:
+            metadata["arena"] = {
+                "seeds": list(self.config.arena_seeds),
+                "frames": self.config.arena_frames,
+                "scenario": self.config.arena_scenario,
+                "share": self.config.arena_share,
+                "noise": {
+                    "seed": self.noise.seed,
+                    "frames": self.noise.frames,
+                    "miss_rate": self.noise.miss_rate,
+                    "false_positives_per_frame": round(self.noise.false_positives_per_frame, 4),
+                    "error_std_m": float(np.std(self.noise.errors_m)) if self.noise.errors_m else 0,
+                },
+            }
         self.model.export(self.config.out, metadata)
         return self.config.out
 
@@ -187,3 +240,19 @@ class GlomotTrainer:
         self.rng.bit_generator.state = saved["rng"]
         torch.set_rng_state(saved["torch_rng"])
         self.history = list(saved["history"])
+
+
+def _sampling_weights(
+    mot: list[TrainingSequence], arena: list[TrainingSequence], arena_share: float
+) -> np.ndarray:
+    """Each sequence's chance to give a graph: by length within its kind, arena_share to the
+    arena sequences together (when there are any)."""
+    def by_length(sequences: list[TrainingSequence]) -> np.ndarray:
+        lengths = np.array([len(s.frames) for s in sequences], dtype=float)
+        return lengths / lengths.sum()
+
+    if not arena:
+        return by_length(mot)
+    return np.concatenate(
+        [(1 - arena_share) * by_length(mot), arena_share * by_length(arena)]
+    )
