@@ -136,7 +136,7 @@ def _register_train_glomot(registry: CommandRegistry) -> None:
     )
     train.add_argument("--arena-frames", type=int, default=1000, help="frames per arena seed")
     train.add_argument(
-        "--arena-scenario", default="default", choices=("default", "fast"), help="arena scenario"
+        "--arena-scenario", default="default", help="arena scenario (as eval tracking --scenario)"
     )
     train.add_argument(
         "--arena-share", type=float, default=0.25, help="fraction of graphs drawn from the arena"
@@ -154,7 +154,7 @@ def _register_train_glomot(registry: CommandRegistry) -> None:
         "--arena-noise-frames",
         type=int,
         default=100,
-        help="frames rendered and perceived for it (every 10th of the sequence)",
+        help="its first frames rendered and perceived",
     )
     train.set_defaults(handler=_train_glomot)
 

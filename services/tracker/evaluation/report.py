@@ -91,5 +91,7 @@ def ablation_table(documents: list[dict[str, Any]]) -> str:
         marks = ["✓" if d["NM"] else "", "✓" if d["SMP"] else ""]
         depth = ", ".join(f"{w:g}" for w in d["PD"]) if any(d["PD"]) else "off"
         cells = [f"{d['gaps'][g]['HOTA']:.1f} | {d['gaps'][g]['IDF1']:.1f}" for g in gaps]
-        lines.append(f"| {d['variant']} | {marks[0]} | {marks[1]} | {depth} | " + " | ".join(cells) + " |")
+        lines.append(
+            f"| {d['variant']} | {marks[0]} | {marks[1]} | {depth} | " + " | ".join(cells) + " |"
+        )
     return "\n".join(lines)

@@ -61,26 +61,30 @@ class Architecture:
         """Every parameter's name and shape (weights (out, in), biases (out,), as torch's)."""
         h, f = self.hidden, FEATURE_DIM
         plain = {"edge1": (f, h), "edge2": (h, h), "classify1": (h, h), "classify2": (h, 1)}
-        layers = plain if not self.message_passing else {
-            "acam1": (CONTEXT_DIM, self.acam_hidden),
-            "acam2": (self.acam_hidden, 2),
-            "edge1": (f, h),
-            "edge2": (h, h),
-            "encode_edge": (f, h),
-            "encode_source": (h, h),
-            "encode_detection": (h, h),
-            "update_edge": (4 * h, h),
-            "message_source": (2 * h, h),
-            "message_detection": (2 * h, h),
-            "tam_source1": (h + 2, self.tam_hidden),
-            "tam_source2": (self.tam_hidden, 1),
-            "tam_detection1": (h + 2, self.tam_hidden),
-            "tam_detection2": (self.tam_hidden, 1),
-            "update_source": (2 * h, h),
-            "update_detection": (2 * h, h),
-            "classify1": (4 * h, h),
-            "classify2": (h, 1),
-        }
+        layers = (
+            plain
+            if not self.message_passing
+            else {
+                "acam1": (CONTEXT_DIM, self.acam_hidden),
+                "acam2": (self.acam_hidden, 2),
+                "edge1": (f, h),
+                "edge2": (h, h),
+                "encode_edge": (f, h),
+                "encode_source": (h, h),
+                "encode_detection": (h, h),
+                "update_edge": (4 * h, h),
+                "message_source": (2 * h, h),
+                "message_detection": (2 * h, h),
+                "tam_source1": (h + 2, self.tam_hidden),
+                "tam_source2": (self.tam_hidden, 1),
+                "tam_detection1": (h + 2, self.tam_hidden),
+                "tam_detection2": (self.tam_hidden, 1),
+                "update_source": (2 * h, h),
+                "update_detection": (2 * h, h),
+                "classify1": (4 * h, h),
+                "classify2": (h, 1),
+            }
+        )
         shapes: dict[str, tuple[int, ...]] = {}
         for name, (fan_in, fan_out) in layers.items():
             shapes[f"{name}.weight"] = (fan_out, fan_in)

@@ -87,7 +87,7 @@ class GlomotSettings(StrictModel):
         True, description="NM: advance buffered nodes by their velocity (off: they stand still)"
     )
     reported_box: Literal["smoothed", "detection"] = Field(
-        "detection",
+        "smoothed",
         description="image space: the box a track reports; smoothed: its detections through a "
         "constant-velocity Kalman filter (DeepSORT's image-space noise), detection: the last one",
     )

@@ -118,8 +118,13 @@ def test_a_variant_trains_on_graphs_built_with_its_settings(tmp_path):
     assert not exported.arch.message_passing
     e = batch.edges
     graph = EdgeGraph(
-        e.x.numpy(), e.context.numpy(), e.dt_s.numpy(), e.source.numpy(), e.detection.numpy(),
-        e.sources, e.detections,
+        e.x.numpy(),
+        e.context.numpy(),
+        e.dt_s.numpy(),
+        e.source.numpy(),
+        e.detection.numpy(),
+        e.sources,
+        e.detections,
     )
     with torch.no_grad():
         logits, _ = trainer.model(batch.edges)
@@ -166,3 +171,79 @@ def test_ablation_refuses_a_wrong_folder_a_mislabelled_file_and_other_trackers(t
     assert "trained as variant 'full', not 'no-pd'" in capsys.readouterr().err
     assert main([*base, "--ablation", str(folder)]) == 2
     assert "--tracker glomot" in capsys.readouterr().err
+
+
+def _noise(miss: float = 0.0, ghosts: float = 0.0):
+    from fleetsight.tracker.glomot.train.arena_data import NoiseModel
+
+    return NoiseModel(
+        seed=1,
+        frames=10,
+        scenario="default",
+        miss_rate=[miss, miss, miss],
+        robots=[0, 0, 10],
+        errors_m=[[0.002, -0.001], [-0.001, 0.0]],
+        std_m=[0.003],
+        false_positives_per_frame=ghosts,
+        false_positive_offsets_m=[[0.05, 0.0]],
+    )
+
+
+def test_arena_training_sequences_are_floor_poses_with_the_measured_noise(tmp_path):
+    from fleetsight.arena.seeds import SeedSplitError
+    from fleetsight.tracker.glomot.settings import GlomotSettings
+    from fleetsight.tracker.glomot.train.arena_data import NoiseModel, arena_training_sequence
+    from fleetsight.tracker.glomot.train.data import sample_graph
+
+    settings = GlomotSettings()
+    with pytest.raises(SeedSplitError, match="reserved for evaluation"):
+        arena_training_sequence(10100, 5, _noise(), settings)
+    clean = arena_training_sequence(3, 30, _noise(), settings)
+    assert clean.world and len(clean.frames) == 30
+    first = clean.frames[0]
+    assert len(first.box) == 5 and set(first.identity) == {1, 2, 3, 4, 5}
+    np.testing.assert_allclose(first.box[:, 2:], settings.world.object_size_m)
+    assert not first.depth.any() and np.allclose(first.std, 0.003 / 0.3)
+    missed = arena_training_sequence(3, 30, _noise(miss=1.0), settings)
+    assert all(len(f.box) == 0 for f in missed.frames)
+    ghosts = arena_training_sequence(3, 30, _noise(ghosts=2.0), settings)
+    assert sum(int((f.identity == -1).sum()) for f in ghosts.frames) > 20
+    rng = np.random.default_rng(0)
+    graphs = [sample_graph(clean, rng, settings) for _ in range(20)]
+    graphs = [g for g in graphs if g is not None]
+    assert graphs and all(g.label.any() for g in graphs)
+    assert all(not g.edges.x[:, 4:6].any() for g in graphs)  # no size ratios on the floor
+    path = tmp_path / "noise.json"
+    _noise().save(path)
+    assert NoiseModel.load(path) == _noise()
+
+
+def test_training_with_arena_seeds_refuses_evaluation_seeds_before_any_work(tmp_path):
+    pytest.importorskip("torch")
+    from fleetsight.arena.seeds import SeedSplitError
+    from fleetsight.tracker.glomot.train.loop import GlomotTrainConfig, GlomotTrainer
+
+    data = _write_walkers(tmp_path / "MOT17-tiny")
+    noise = tmp_path / "noise.json"
+    _noise().save(noise)
+    with pytest.raises(SeedSplitError):
+        GlomotTrainer(GlomotTrainConfig(data=data, arena_seeds=(2, 10000), arena_noise=noise))
+    config = GlomotTrainConfig(
+        data=data,
+        out=tmp_path / "w.npz",
+        steps=4,
+        batch=8,
+        checkpoint_every=10,
+        checkpoint_dir=tmp_path / "ck",
+        progress=False,
+        arena_seeds=(2,),
+        arena_frames=40,
+        arena_noise=noise,
+        arena_share=0.5,
+    )
+    trainer = GlomotTrainer(config)
+    assert [s.name for s in trainer.sequences] == ["WALK-01", "arena-default-2"]
+    np.testing.assert_allclose(trainer.weights, [0.5, 0.5])
+    trainer.run()
+    arena = load_weights(config.out).metadata["arena"]
+    assert arena["seeds"] == [2] and arena["noise"]["seed"] == 1

@@ -3,7 +3,7 @@
 GLoMOT runs on the arena's floor poses (state_space world: a pose (x, y) is a box (x, y, L, L)),
 so its arena training graphs are made of poses. Rendering and perceiving every training frame
 costs the CPU minutes per hundred frames; instead the real perception chain (the keypoint
-network and PnP-FT, as `eval tracking --arena` runs them) perceives a few hundred frames of a
+network and PnP-FT, as `eval tracking --arena` runs them) perceives the first frames of one
 training seed once, and what it got wrong is measured against the truth there (NoiseModel):
 
 * misses: the fraction of in-view robots without a pose within MATCH_M, by how many of the
@@ -21,14 +21,12 @@ are accepted (fleetsight.arena.seeds.require_training_seed): the evaluation seed
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
-from tqdm import tqdm
 
 from ..settings import GlomotSettings
 from .data import Frame, TrainingSequence
@@ -45,7 +43,7 @@ class NoiseModel:
     """What perception got wrong on measured frames of a training seed (see the module)."""
 
     seed: int
-    frames: int  # perceived, every stride-th of the sequence
+    frames: int  # perceived (the sequence's first)
     scenario: str
     miss_rate: list[float]  # per VISIBILITY_BINS interval
     robots: list[int]  # robots seen per interval (how much each rate rests on)
@@ -69,37 +67,34 @@ def robot_positions(truth: FrameTruth) -> tuple[np.ndarray, np.ndarray, np.ndarr
     position = np.array([r.T_world_robot[:2, 3] for r in robots], dtype=float).reshape(-1, 2)
     ids = np.array([r.robot_id for r in robots], dtype=int)
     visible = np.array(
-        [np.count_nonzero(r.visibility == 2) / max(np.count_nonzero(r.visibility), 1) for r in robots]
+        [
+            int(np.count_nonzero(r.visibility == 2)) / max(int(np.count_nonzero(r.visibility)), 1)
+            for r in robots
+        ]
     )
     return position, ids, visible
 
 
 def measure_noise(
-    seed: int,
-    frames: int,
-    scenario: str = "default",
-    model_path: str | None = None,
-    stride: int = 10,
+    seed: int, frames: int, scenario: str = "default", model_path: str | None = None
 ) -> NoiseModel:
-    """Render and perceive `frames` frames of training seed `seed`, every stride-th (spread over
-    the sequence's passes and occlusions for the same cost), and measure the NoiseModel."""
+    """Render and perceive the first `frames` frames of training seed `seed` (the harness's
+    `perceive`, the real chain) and measure the NoiseModel against the simulator's truth."""
     from fleetsight.arena.scene import Arena
     from fleetsight.arena.seeds import require_training_seed
 
     from ...deepsort.observation import Observation, build_observations
-    from ...evaluation.arena import PerceptionChain, arena_config
+    from ...evaluation.arena import arena_config, perceive
 
-    arena = Arena.from_config(arena_config(require_training_seed(seed), scenario))
-    chain = PerceptionChain(arena, model_path)
+    config = arena_config(require_training_seed(seed), scenario)
+    perceived = perceive(seed, frames, model_path, scenario)
+    arena = Arena.from_config(config)
     bins = len(VISIBILITY_BINS) - 1
     seen, missed = np.zeros(bins), np.zeros(bins)
     errors, stds, offsets, false_positives = [], [], [], 0
-    for index in tqdm(
-        range(0, frames * stride, stride), desc=f"arena noise seed {seed}", file=sys.stderr
-    ):
-        image, _, truth = arena.render(index)
-        observations, _ = build_observations(chain(image).poses, Observation.from_pose)
-        position, _, visible = robot_positions(truth)
+    for index, frame in enumerate(perceived.frames):
+        observations, _ = build_observations(frame.poses, Observation.from_pose)
+        position, _, visible = robot_positions(arena.truth(index))
         measured = np.array([o.measurement[:2] for o in observations]).reshape(-1, 2)
         matched_robot, matched_pose = _match(position, measured)
         which = np.clip(np.digitize(visible, VISIBILITY_BINS) - 1, 0, bins - 1)
@@ -171,7 +166,9 @@ def arena_training_sequence(
         ghosts = rng.poisson(noise.false_positives_per_frame) if len(offsets) else 0
         if ghosts and len(position):
             near = position[rng.integers(len(position), size=ghosts)]
-            position = np.vstack([position, near + offsets[rng.integers(len(offsets), size=ghosts)]])
+            position = np.vstack(
+                [position, near + offsets[rng.integers(len(offsets), size=ghosts)]]
+            )
             ids = np.concatenate([ids, np.full(ghosts, -1)])
         count = len(position)
         box = np.column_stack([position, np.full((count, 2), size)])

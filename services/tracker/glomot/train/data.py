@@ -123,9 +123,7 @@ def sample_graph(
     s = settings.pruning
     nm = settings.motion_update
     sigmas = settings.world.covariance_sigmas if sequence.world else 0.0
-    mask = prune(
-        nodes, detections, s.mode, s.max_distance, s.distance_per_second, s.k, nm, sigmas
-    )
+    mask = prune(nodes, detections, s.mode, s.max_distance, s.distance_per_second, s.k, nm, sigmas)
     if not mask.any():
         return None
     label = (identity[:, None] == target.identity[None, :]) & (identity[:, None] >= 0)
@@ -148,7 +146,12 @@ def _sources(
             if ident < 0:
                 continue
             if ident not in last:
-                last[ident] = (frame, observed.box[row], float(observed.depth[row]), _std(observed, row))
+                last[ident] = (
+                    frame,
+                    observed.box[row],
+                    float(observed.depth[row]),
+                    _std(observed, row),
+                )
             else:
                 earlier.setdefault(ident, []).append((frame, observed.box[row]))
     baseline = settings.velocity_baseline_s * rate

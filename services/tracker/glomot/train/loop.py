@@ -98,15 +98,23 @@ class GlomotTrainer:
             return []
         from fleetsight.arena.seeds import require_training_seed
 
+        from ...evaluation.arena import arena_config
+
         for seed in (*c.arena_seeds, c.arena_noise_seed):
             require_training_seed(seed)  # before any work: evaluation seeds are refused
+        try:
+            arena_config(c.arena_noise_seed, c.arena_scenario)
+        except ValueError as error:
+            raise ConfigError(f"--arena-scenario: {error}") from error
         if c.arena_noise.is_file():
             self.noise = NoiseModel.load(c.arena_noise)
         else:
             self.noise = measure_noise(c.arena_noise_seed, c.arena_noise_frames, c.arena_scenario)
             self.noise.save(c.arena_noise)
         return [
-            arena_training_sequence(seed, c.arena_frames, self.noise, self.settings, c.arena_scenario)
+            arena_training_sequence(
+                seed, c.arena_frames, self.noise, self.settings, c.arena_scenario
+            )
             for seed in c.arena_seeds
         ]
 
@@ -247,12 +255,11 @@ def _sampling_weights(
 ) -> np.ndarray:
     """Each sequence's chance to give a graph: by length within its kind, arena_share to the
     arena sequences together (when there are any)."""
+
     def by_length(sequences: list[TrainingSequence]) -> np.ndarray:
         lengths = np.array([len(s.frames) for s in sequences], dtype=float)
         return lengths / lengths.sum()
 
     if not arena:
         return by_length(mot)
-    return np.concatenate(
-        [(1 - arena_share) * by_length(mot), arena_share * by_length(arena)]
-    )
+    return np.concatenate([(1 - arena_share) * by_length(mot), arena_share * by_length(arena)])
