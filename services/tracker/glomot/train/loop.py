@@ -73,6 +73,8 @@ class GlomotTrainer:
             raise ConfigError(f"{config.data}: GLoMOT trains on MOT17 training halves only")
         if config.arena_seeds and not 0 < config.arena_share < 1:
             raise ConfigError(f"--arena-share must lie in (0, 1), got {config.arena_share}")
+        if config.arena_seeds:
+            _check_arena(config)  # before any work: evaluation seeds are refused
         self.config = config
         self.variant = None if config.variant is None else variant(config.variant)
         self.settings = settings or GlomotSettings()
@@ -96,16 +98,6 @@ class GlomotTrainer:
         c = self.config
         if not c.arena_seeds:
             return []
-        from fleetsight.arena.seeds import require_training_seed
-
-        from ...evaluation.arena import arena_config
-
-        for seed in (*c.arena_seeds, c.arena_noise_seed):
-            require_training_seed(seed)  # before any work: evaluation seeds are refused
-        try:
-            arena_config(c.arena_noise_seed, c.arena_scenario)
-        except ValueError as error:
-            raise ConfigError(f"--arena-scenario: {error}") from error
         if c.arena_noise.is_file():
             self.noise = NoiseModel.load(c.arena_noise)
         else:
@@ -263,3 +255,17 @@ def _sampling_weights(
     if not arena:
         return by_length(mot)
     return np.concatenate([(1 - arena_share) * by_length(mot), arena_share * by_length(arena)])
+
+
+def _check_arena(config: GlomotTrainConfig) -> None:
+    """Training seeds only (< 10000) and a known scenario, else the reason."""
+    from fleetsight.arena.seeds import require_training_seed
+
+    from ...evaluation.arena import arena_config
+
+    for seed in (*config.arena_seeds, config.arena_noise_seed):
+        require_training_seed(seed)
+    try:
+        arena_config(config.arena_noise_seed, config.arena_scenario)
+    except ValueError as error:
+        raise ConfigError(f"--arena-scenario: {error}") from error
