@@ -48,17 +48,15 @@ class BoxSmoother:
         if not states:
             return []
         kalman = self._space.kalman
-        predicted = []
-        for (mean, covariance), dt in zip(states, dt_s, strict=True):
-            means, covariances = kalman.predict_many(
-                mean[None, :],
-                covariance[None, :, :],
-                self._space.acceleration_std(mean[None, :]),
-                float(dt),
+        means = np.stack([m for m, _ in states])
+        covariances = np.stack([c for _, c in states])
+        # One batched prediction per distinct interval: the tracks seen at the last keyframe
+        # share theirs; only pool returns differ.
+        for dt in np.unique(dt_s):
+            rows = np.flatnonzero(dt_s == dt)
+            means[rows], covariances[rows] = kalman.predict_many(
+                means[rows], covariances[rows], self._space.acceleration_std(means[rows]), float(dt)
             )
-            predicted.append((means[0], covariances[0]))
-        means = np.stack([m for m, _ in predicted])
-        covariances = np.stack([c for _, c in predicted])
         measurements = np.stack([_measurement(box) for box in boxes])
         if len(states) >= min_matches:
             means[:, :2] += np.median(measurements[:, :2] - means[:, :2], axis=0)
