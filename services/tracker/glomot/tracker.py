@@ -275,7 +275,8 @@ class GlomotTracker:
         filter last updated more than smoothing_max_gap_s ago restarts at its detection (across
         such gaps the velocity is too unsure for the filter to improve on the box)."""
         now = self.state.now_s
-        recent, restarted = [], []
+        recent: list[tuple[GlomotTrack, int]] = []
+        restarted: list[tuple[GlomotTrack, int]] = []
         for track, j in pairs:
             if track.smoothed is None:
                 continue
