@@ -13,7 +13,7 @@ from ..deepsort.observation import observations_from_boxes
 from ..deepsort.spaces import boxes_xyxy as boxes_xyxy_of
 from ..deepsort.tracker import DeepSortTracker
 from ..glomot.network import load_weights
-from ..glomot.tracker import GlomotTracker
+from ..glomot.tracker import GlomotTracker, reported_xyxy
 from ..peers import PEERS, make_peer
 from .settings import DeepSortBenchmarkSettings
 
@@ -58,8 +58,8 @@ class DeepSortBoxes:
 
 
 class GlomotBoxes:
-    """GLoMOT on image boxes, class-agnostic; reports confirmed tracks matched this frame (the
-    detection's box: GLoMOT keeps no filtered one)."""
+    """GLoMOT on image boxes, class-agnostic; reports confirmed tracks matched this frame (their
+    reported box: smoothed, or the detection's with reported_box detection)."""
 
     def __init__(self, frame_rate: float, settings: DeepSortBenchmarkSettings) -> None:
         self._tracker = GlomotTracker(settings.glomot, model=load_weights(settings.glomot.weights))
@@ -86,7 +86,7 @@ class GlomotBoxes:
         )
         self._frame += 1
         reported = [t for t in self._tracker.tracks if t.confirmed and t.time_since_update == 0]
-        boxes = np.array([t.box_xyxy for t in reported], dtype=float).reshape(-1, 4)
+        boxes = np.array([reported_xyxy(t) for t in reported], dtype=float).reshape(-1, 4)
         return boxes, np.array([t.track_id for t in reported], dtype=int)
 
 

@@ -252,8 +252,6 @@ class GlomotTracker:
             float(detections.depth[j]),
         )
         track.box_xyxy = observation.box_xyxy
-        if track.smoothed is not None:
-            track.box_xyxy = _xyxy(smoothed_box(track.smoothed[0]))
         track.std = self._std(observation)
         track.yaw, track.z = float(observation.measurement[2]), float(observation.measurement[3])
         if observation.embedding is not None:
@@ -331,8 +329,7 @@ class GlomotTracker:
                     rotation_xyzw=quaternion_from_yaw(track.yaw),
                 )
             else:
-                box = track.box if track.smoothed is None else smoothed_box(track.smoothed[0])
-                fields["box_xyxy"] = _xyxy(box).tolist()
+                fields["box_xyxy"] = reported_xyxy(track).tolist()
             out.append(
                 Track(
                     track_id=track.track_id,
@@ -361,7 +358,9 @@ def assign(scores: np.ndarray, threshold: float) -> list[tuple[int, int]]:
     return [(int(i), int(j)) for i, j in zip(rows, columns, strict=True) if allowed[i, j]]
 
 
-def _xyxy(box: np.ndarray) -> np.ndarray:
-    """(4,) [x1, y1, x2, y2] of a box (4,) (cx, cy, w, h)."""
+def reported_xyxy(track: GlomotTrack) -> np.ndarray:
+    """(4,) [x1, y1, x2, y2] the box an image-space track reports: its smoothed box where it has
+    a filter (reported_box smoothed), else its last detection's."""
+    box = track.box if track.smoothed is None else smoothed_box(track.smoothed[0])
     cx, cy, w, h = (float(v) for v in box)
     return np.array([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])
