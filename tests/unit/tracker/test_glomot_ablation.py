@@ -247,3 +247,19 @@ def test_training_with_arena_seeds_refuses_evaluation_seeds_before_any_work(tmp_
     trainer.run()
     arena = load_weights(config.out).metadata["arena"]
     assert arena["seeds"] == [2] and arena["noise"]["seed"] == 1
+
+
+def test_the_shipped_variants_are_all_there_and_each_is_its_variants():
+    from fleetsight.tracker.evaluation.ablation import _check_variant_file
+    from fleetsight.tracker.glomot.ablation import ABLATION_WEIGHTS
+
+    shipped = variants_in(ABLATION_WEIGHTS)
+    assert [v.name for v in shipped] == [v.name for v in VARIANTS]
+    for item in shipped:
+        _check_variant_file(item, ABLATION_WEIGHTS)
+        metadata = load_weights(item.weights_in(ABLATION_WEIGHTS)).metadata
+        assert (
+            metadata["steps"] == 1000
+            and metadata["settings"]["motion_update"] is item.motion_update
+        )
+        assert tuple(metadata["settings"]["pseudo_depth"]) == item.pseudo_depth
