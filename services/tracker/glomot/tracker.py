@@ -271,14 +271,16 @@ class GlomotTracker:
     def _smooth(self, pairs: list[tuple[GlomotTrack, int]], detections: DetectionNodes) -> None:
         """reported_box "smoothed": the matched tracks' box filters take their detections; a
         filter last updated more than smoothing_max_gap_s ago restarts at its detection (across
-        such gaps the velocity is too unsure for the filter to improve on the box)."""
+        such gaps the velocity is too unsure for the filter to improve on the box), as does a
+        track without one (restored from a state saved before the filter existed)."""
+        if not self._smooths:
+            return
         now = self.state.now_s
         recent: list[tuple[GlomotTrack, int]] = []
         restarted: list[tuple[GlomotTrack, int]] = []
         for track, j in pairs:
-            if track.smoothed is None:
-                continue
             fresh = now - track.time_s <= self.settings.smoothing_max_gap_s
+            fresh = fresh and track.smoothed is not None
             (recent if fresh else restarted).append((track, j))
         for track, j in restarted:
             track.smoothed = self._smoother.start(detections.box[j])

@@ -77,3 +77,15 @@ def test_the_box_filter_survives_save_and_restore(shipped):
     assert len(a) == len(b) == 10
     for (ra, _, _), (rb, _, _) in zip(a, b, strict=True):
         np.testing.assert_allclose(ra, rb)
+
+
+def test_a_track_restored_without_a_filter_gets_one_at_its_next_match(shipped):
+    tracker = GlomotTracker(GlomotSettings(), model=shipped)
+    _run(tracker, 30.0, 10)
+    document = json.loads(json.dumps(state_to_dict(tracker)))
+    for track in document["active"] + document["pool"]:
+        del track["smoothed"]  # a state file written before the filter existed
+    restored = GlomotTracker(GlomotSettings(), state_from_dict(document, "image"), shipped)
+    assert all(t.smoothed is None for t in restored.tracks)
+    _run(restored, 30.0, 2, start=10)
+    assert all(t.smoothed is not None for t in restored.state.active)
