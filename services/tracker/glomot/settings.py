@@ -92,7 +92,7 @@ class GlomotSettings(StrictModel):
         "constant-velocity Kalman filter (DeepSORT's image-space noise), detection: the last one",
     )
     smoothing_max_gap_s: float = Field(
-        0.2,
+        0.1,
         ge=0,
         description="reported_box smoothed: a track's filter restarts at its detection when "
         "it was last updated longer ago than this (at low frame rates the box is reported as "
