@@ -8,6 +8,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from .train.scene_mixes import SCENE_MIXES
+
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
 
@@ -68,6 +70,14 @@ def _add_budget_arguments(
         default=1,
         help="torch threads for the training step (default 1: the renderer needs the other core)",
     )
+    train.add_argument(
+        "--scenes",
+        choices=list(SCENE_MIXES),
+        default="default",
+        help="camera heights of the renders: default 0.5-2.5 m; close: half at 0.4-0.9 m (robots "
+        "close to the camera and cut by the frame border; the refiner also keeps 40 %% of the "
+        "whole robots' crops)",
+    )
 
 
 def register(registry: CommandRegistry) -> None:
@@ -97,6 +107,16 @@ def register(registry: CommandRegistry) -> None:
     _register_refiner(registry)
 
 
+def _add_refiner_from(train: argparse.ArgumentParser) -> None:
+    train.add_argument(
+        "--from",
+        dest="finetune_from",
+        type=Path,
+        help="fine-tune: start from these refiner weights (fresh optimiser and schedule; "
+        "--lr 3e-4 suits weights that start good)",
+    )
+
+
 def _register_refiner(registry: CommandRegistry) -> None:
     train = registry.noun(
         "train", "refiner", help="train the top-down keypoint refiner on crops of arena renders"
@@ -109,6 +129,7 @@ def _register_refiner(registry: CommandRegistry) -> None:
         default=96,
         help="crop side in pixels, a multiple of 16 (default 96)",
     )
+    _add_refiner_from(train)
     train.set_defaults(handler=_train_refiner)
 
 
@@ -128,6 +149,8 @@ def _train_refiner(arguments: argparse.Namespace) -> int:
         checkpoint_every=arguments.checkpoint_every,
         checkpoint_dir=arguments.checkpoint_dir or out.parent / "refiner_checkpoints",
         resume=arguments.resume,
+        init_from=arguments.finetune_from,
+        scenes=arguments.scenes,
         threads=arguments.threads,
     )
     _check_export_only(arguments, config)
@@ -160,7 +183,8 @@ def _add_finetune_arguments(parser: argparse.ArgumentParser) -> None:
         "--from",
         dest="finetune_from",
         type=Path,
-        help="with --coco: weights to start from (default: the shipped weights)",
+        help="weights to start from: with --coco the labels' fine-tune (default: the shipped "
+        "weights); without, a fine-tune on arena renders (fresh optimiser and schedule)",
     )
     parser.add_argument(
         "--arena-share",
@@ -258,6 +282,8 @@ def _train_detector(arguments: argparse.Namespace) -> int:
         checkpoint_every=arguments.checkpoint_every,
         checkpoint_dir=arguments.checkpoint_dir,
         resume=arguments.resume,
+        init_from=arguments.finetune_from,
+        scenes=arguments.scenes,
         threads=arguments.threads,
     )
     _check_export_only(arguments, config)

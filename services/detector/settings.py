@@ -98,6 +98,22 @@ class NetworkDetectorSettings(StrictModel):
         description="after the refiner, same-class boxes overlapping this much are one robot "
         "(1 keeps them all)",
     )
+    close_range_zoom: float | None = Field(
+        0.65,
+        gt=0,
+        lt=1,
+        description="robots close to the camera: when a candidate box spans more than "
+        "close_range_trigger of the frame's width or height, the network also reads the frame "
+        "shrunk by this factor (grey around it) and both passes' candidates go to Soft-NMS; "
+        "None: one pass (gain in docs/detector.md)",
+    )
+    close_range_trigger: float = Field(
+        0.5,
+        gt=0,
+        le=1,
+        description="fraction of the frame's width or height a candidate box must span to start "
+        "the close-range pass",
+    )
 
     @model_validator(mode="after")
     def _backend_options_fit(self) -> NetworkDetectorSettings:

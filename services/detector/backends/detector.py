@@ -20,6 +20,7 @@ from ..network.letterbox import LetterboxTransform, letterbox, to_network_batch
 from ..settings import NetworkDetectorSettings
 from ..softnms import SoftNmsParams, soft_nms
 from .base import Backend
+from .close_range import concatenated, moved_between_inputs, spans_frame
 
 if TYPE_CHECKING:  # annotations only: a detector without the refiner does not load it
     from ..refiner.refine import KeypointRefiner, RefinedKeypoints
@@ -45,6 +46,10 @@ class DetectorParams:
     keypoint_rescoring: bool = _DEFAULTS.keypoint_rescoring
     """After the refiner: score = box score x mean confidence of the keypoints it sees
     (FrameDetections.refined)."""
+    close_range_zoom: float | None = _DEFAULTS.close_range_zoom
+    """A second pass on the frame shrunk by this factor when a candidate spans more than
+    close_range_trigger of the frame (close_range.py); None: one pass."""
+    close_range_trigger: float = _DEFAULTS.close_range_trigger
 
     @classmethod
     def from_settings(cls, settings: NetworkDetectorSettings) -> DetectorParams:
@@ -55,6 +60,8 @@ class DetectorParams:
             embeddings=settings.embeddings,
             refined_duplicate_iou=settings.refined_duplicate_iou,
             keypoint_rescoring=settings.keypoint_rescoring,
+            close_range_zoom=settings.close_range_zoom,
+            close_range_trigger=settings.close_range_trigger,
         )
 
 
@@ -84,7 +91,10 @@ class Detector:
             return []
         inputs, transforms = self._letterbox_all(images_bgr)
         raw = self.backend.forward(to_network_batch(inputs))
-        found = [self._postprocess(raw[i], transforms[i]) for i in range(len(images_bgr))]
+        threshold = self.params.candidate_score_threshold
+        candidates = [self.backend.decode(raw[i], threshold) for i in range(len(images_bgr))]
+        candidates = self._with_close_range_pass(images_bgr, candidates, transforms)
+        found = [self._postprocess(c, t) for c, t in zip(candidates, transforms, strict=True)]
         if self.refiner is not None:
             refined = self.refiner.refine(images_bgr, [f.boxes_xyxy for f in found])
             found = [
@@ -120,10 +130,37 @@ class Detector:
             transforms.append(transform)
         return inputs, transforms
 
-    def _postprocess(self, raw: np.ndarray, transform: LetterboxTransform) -> FrameDetections:
-        candidates = self._best_candidates(
-            self.backend.decode(raw, self.params.candidate_score_threshold)
-        )
+    def _with_close_range_pass(
+        self,
+        images_bgr: list[np.ndarray],
+        candidates: list[Candidates],
+        transforms: list[LetterboxTransform],
+    ) -> list[Candidates]:
+        """Frames with a candidate spanning most of the frame are read again, shrunk by
+        close_range_zoom; those candidates join the first pass's (in its input pixels). Frames
+        without one cost nothing more."""
+        zoom = self.params.close_range_zoom
+        if zoom is None:
+            return candidates
+        trigger = self.params.close_range_trigger
+        wanted = [i for i, c in enumerate(candidates) if spans_frame(c, transforms[i], trigger)]
+        if not wanted:
+            return candidates
+        height, width = self.backend.input_size
+        zoomed = [letterbox(images_bgr[i], height, width, zoom) for i in wanted]
+        raw = self.backend.forward(to_network_batch([image for image, _ in zoomed]))
+        merged = list(candidates)
+        for row, index in enumerate(wanted):
+            extra = self.backend.decode(raw[row], self.params.candidate_score_threshold)
+            moved = moved_between_inputs(extra, zoomed[row][1], transforms[index])
+            merged[index] = concatenated(candidates[index], moved)
+        return merged
+
+    def _postprocess(
+        self, candidates: Candidates, transform: LetterboxTransform
+    ) -> FrameDetections:
+        """Candidates (input px) -> Soft-NMS survivors in frame pixels."""
+        candidates = self._best_candidates(candidates)
         kept, scores = soft_nms(
             candidates.boxes_xyxy, candidates.scores, candidates.class_ids, self.params.soft_nms
         )

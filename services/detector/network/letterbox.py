@@ -55,9 +55,11 @@ class LetterboxTransform:
 
 
 def letterbox_transform(
-    source_height: int, source_width: int, input_height: int, input_width: int
+    source_height: int, source_width: int, input_height: int, input_width: int, zoom: float = 1.0
 ) -> LetterboxTransform:
-    scale = min(input_height / source_height, input_width / source_width)
+    """zoom < 1 shrinks the frame further inside the input, centred (the detector's close-range
+    pass: robots that overflow the frame come out at sizes the network knows)."""
+    scale = min(input_height / source_height, input_width / source_width) * zoom
     resized_w, resized_h = round(source_width * scale), round(source_height * scale)
     # Whole-pixel padding, so the image placed on the canvas is exactly where the transform says.
     return LetterboxTransform(
@@ -70,11 +72,11 @@ def letterbox_transform(
 
 
 def letterbox(
-    image_bgr: np.ndarray, input_height: int, input_width: int
+    image_bgr: np.ndarray, input_height: int, input_width: int, zoom: float = 1.0
 ) -> tuple[np.ndarray, LetterboxTransform]:
     """BGR frame (H, W, 3) uint8 -> (input image (input_height, input_width, 3) uint8 BGR,
     transform); the input image is the frame itself (not a copy) when the frame already has the
-    input size."""
+    input size and zoom is 1. zoom: letterbox_transform."""
     if (
         image_bgr.ndim != 3
         or image_bgr.shape[2] != 3
@@ -86,8 +88,8 @@ def letterbox(
             f"dtype {image_bgr.dtype}"
         )
     height, width = image_bgr.shape[:2]
-    transform = letterbox_transform(height, width, input_height, input_width)
-    if (height, width) == (input_height, input_width):
+    transform = letterbox_transform(height, width, input_height, input_width, zoom)
+    if (height, width) == (input_height, input_width) and zoom == 1.0:
         return image_bgr, transform  # the frame is the input: nothing to scale or pad
     origin = -np.array([transform.pad_x, transform.pad_y]) / transform.scale
     return resample(image_bgr, origin, transform.scale, input_width, input_height), transform

@@ -26,13 +26,14 @@ from fleetsight.common.errors import ConfigError
 from fleetsight.common.settings import StrictModel
 from fleetsight.robots.registry import load_registry
 
-from ..model_file import save_model_file
+from ..model_file import load_model_file, save_model_file
 from ..model_metadata import TrainingRecord, metadata_for_registry
 from ..network.layout import anchor_points, check_input_size
 from ..network.model import KeypointNet
 from ..network.spec import PRESETS, NetworkSpec
 from .batches import SequencePool, build_batch
 from .losses import DetectionLoss
+from .scene_mixes import SCENE_MIXES
 from .scenes import BackgroundRenderer
 
 
@@ -55,6 +56,11 @@ class TrainConfig:
     checkpoint_every: int = 200
     checkpoint_dir: Path | None = None
     resume: Path | None = None
+    init_from: Path | None = None
+    """Fine-tune: start from this weights file's network (a fresh optimiser and schedule; its
+    training record's steps and time are added to this run's)."""
+    scenes: str = "default"
+    """Camera-height mix of the rendered sequences (train/scenes.py SCENE_MIXES)."""
     threads: int = 1
     augment: float = 1.0
     pool_capacity: int = 40
@@ -79,6 +85,12 @@ class TrainConfig:
             raise ConfigError(str(error)) from error
         if self.batch < 2 or self.sequences_per_batch < 1:
             raise ConfigError("--batch must be >= 2 and sequences per batch >= 1")
+        if self.scenes not in SCENE_MIXES:
+            raise ConfigError(f"unknown --scenes {self.scenes!r}; known: {list(SCENE_MIXES)}")
+        if self.init_from is not None and self.out.resolve() == self.init_from.resolve():
+            raise ConfigError(
+                f"--out {self.out} would overwrite the weights being fine-tuned; write a new file"
+            )
 
 
 def optimise(
@@ -141,6 +153,9 @@ class Trainer:
         self.step, self.elapsed_s = 0, 0.0
         self.losses: dict[str, float] = {}
         self.checkpoint_dir = config.checkpoint_dir or config.out.parent / "checkpoints"
+        self.initial_record: TrainingRecord | None = None
+        if config.init_from is not None:
+            self.initial_record = self._load_initial_weights(config.init_from)
         if config.resume is not None:
             self._load_checkpoint(config.resume)
         self.rng = np.random.default_rng([config.seed, self.step])
@@ -154,6 +169,17 @@ class Trainer:
         anchors, strides = anchor_points(self.config.crop_height, self.config.crop_width)
         self.loss = DetectionLoss(spec.layout, torch.from_numpy(anchors), torch.from_numpy(strides))
 
+    def _load_initial_weights(self, path: Path) -> TrainingRecord:
+        """Copy a weights file's network into self.network (same spec); returns its record."""
+        network, metadata = load_model_file(path, self.registry)
+        if metadata.network != self.spec:
+            raise ConfigError(
+                f"--from {path} holds network {metadata.network.model_dump()}, this run builds "
+                f"{self.spec.model_dump()} (pass the matching --size)"
+            )
+        self.network.load_state_dict(network.state_dict())
+        return metadata.training
+
     def run(self) -> Path:
         """Train until the budget is spent; write the weights file; return its path."""
         renderer = BackgroundRenderer(
@@ -161,6 +187,7 @@ class Trainer:
             first_sequence=self.step,
             class_names=self.registry.class_names,
             frames_per_sequence=self.config.frames_per_sequence,
+            mix=self.config.scenes,
         )
         pool = SequencePool(self.config.pool_capacity)
         try:
@@ -283,12 +310,14 @@ class Trainer:
         return self._export()
 
     def _record(self) -> TrainingRecord:
-        """How the weights being written were made: the file's training record."""
+        """How the weights being written were made: the file's training record (a fine-tune adds
+        the steps and time of the weights it started from)."""
+        before = self.initial_record
         return TrainingRecord(
             command=self.config.command,
             seed=self.config.seed,
-            steps=self.step,
-            wall_s=round(self.elapsed_s, 1),
+            steps=self.step + (before.steps if before else 0),
+            wall_s=round(self.elapsed_s + (before.wall_s if before else 0.0), 1),
             final_losses={k: round(v, 4) for k, v in self.losses.items()},
         )
 

@@ -5,16 +5,23 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from fleetsight.common.errors import ConfigError
 from fleetsight.robots.mirror import mirror_index
 
+from ..model_metadata import TrainingRecord
 from ..refiner.metadata import refiner_metadata
-from ..refiner.model_file import save_refiner_file
+from ..refiner.model_file import load_refiner_file, save_refiner_file
 from ..refiner.network import RefinerNet
 from ..refiner.spec import RefinerSpec
 from .batches import SequencePool
 from .loop import TrainConfig, Trainer
 from .refiner_crops import CropSample, frame_crops, stack_crops
 from .refiner_loss import RefinerLoss
+
+
+WHOLE_ROBOT_SHARE = {"default": 1.0, "close": 0.4}
+"""Per scene mix: the probability a crop of a robot wholly inside the image is kept (`close`
+fine-tunes on robots cut by the frame border: docs/detector.md)."""
 
 
 class RefinerTrainer(Trainer):
@@ -49,11 +56,22 @@ class RefinerTrainer(Trainer):
                         self.spec.expand,
                         self.flip,
                         self.config.augment,
+                        WHOLE_ROBOT_SHARE[self.config.scenes],
                     )
                 )
         batch = stack_crops(samples[: self.config.batch])
         total, terms = self.loss(self.network(batch.crops), batch)
         return self._optimise(total, terms)
+
+    def _load_initial_weights(self, path: Path) -> TrainingRecord:
+        network, metadata = load_refiner_file(path, self.registry)
+        if metadata.network != self.spec:
+            raise ConfigError(
+                f"--from {path} holds refiner {metadata.network.model_dump()}, this run builds "
+                f"{self.spec.model_dump()} (pass the matching --crop-size)"
+            )
+        self.network.load_state_dict(network.state_dict())
+        return metadata.training
 
     def _export(self) -> Path:
         record = self._record()

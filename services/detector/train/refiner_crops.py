@@ -52,15 +52,18 @@ def frame_crops(
     expand: float,
     flip: np.ndarray,
     strength: float,
+    keep_whole: float = 1.0,
 ) -> list[CropSample]:
     """Per usable robot: (crop (S, S, 3) uint8 BGR, keypoints (K, 2) crop px, visibility (K,) 0/1/2,
-    class id). flip (C, K): mirror_index."""
+    class id). flip (C, K): mirror_index. keep_whole: probability of keeping a robot with every
+    keypoint inside the image (below 1: robots cut by the frame border weigh more)."""
     out = []
     for index in range(len(frame.class_ids)):
         box = frame.boxes_xyxy[index].astype(np.float64)
-        if (box[2:] - box[:2]).min() < MIN_BOX_SIDE_PX or (
-            frame.visibility[index] > 0
-        ).sum() < MIN_LABELLED_KEYPOINTS:
+        in_image = int((frame.visibility[index] > 0).sum())
+        if (box[2:] - box[:2]).min() < MIN_BOX_SIDE_PX or in_image < MIN_LABELLED_KEYPOINTS:
+            continue
+        if in_image == frame.visibility.shape[1] and rng.random() >= keep_whole:
             continue
         window = crop_window(_jittered_box(rng, box, strength), crop_size, expand)
         crop = cut_crop(frame.image_bgr, window, crop_size)

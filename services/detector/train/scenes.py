@@ -20,6 +20,8 @@ import numpy as np
 from fleetsight.arena.seeds import EVALUATION_SEED_START, require_training_seed
 from fleetsight.robots.registry import NUM_KEYPOINTS
 
+from .scene_mixes import SCENE_MIXES
+
 if TYPE_CHECKING:
     from fleetsight.arena.truth import RobotTruth
 
@@ -55,10 +57,19 @@ def boxes_xyxy(robots: Sequence[RobotTruth], dtype: type[np.floating[Any]]) -> n
     return boxes
 
 
+def _camera_height_m(rng: np.random.Generator, mix: str) -> float:
+    if mix not in SCENE_MIXES:
+        raise ValueError(f"unknown scene mix {mix!r}; known: {list(SCENE_MIXES)}")
+    if mix == "close" and rng.random() < 0.5:
+        return float(rng.uniform(0.4, 0.9))
+    return float(rng.uniform(0.5, 2.5))
+
+
 def random_arena_config(
-    rng: np.random.Generator, arena_seed: int, class_names: list[str]
+    rng: np.random.Generator, arena_seed: int, class_names: list[str], mix: str = "default"
 ) -> dict[str, Any]:
-    """An arena config dict with every randomisable aspect drawn from `rng`."""
+    """An arena config dict with every randomisable aspect drawn from `rng` (camera heights by
+    `mix`, SCENE_MIXES)."""
     robots = int(rng.integers(1, 16))
     low_light = rng.uniform(0.15, 0.5)
     return {
@@ -69,7 +80,7 @@ def random_arena_config(
             "min_separation_m": float(rng.uniform(0.3, 0.5)),
         },
         "camera": {
-            "height_m": float(rng.uniform(0.5, 2.5)),
+            "height_m": _camera_height_m(rng, mix),
             "tilt_deg": float(rng.uniform(0.0, 35.0)),
             "yaw_deg": float(rng.uniform(0.0, 360.0)),
             "distortion": bool(rng.random() < 0.8),
@@ -128,13 +139,14 @@ def _render_forever(
     class_names: list[str],
     output: mp.Queue[RenderedSequence],
     parent_pid: int,
+    mix: str = "default",
 ) -> None:
     os.nice(9)  # frames are reused from a pool: the training step should win the CPU
     rng = np.random.default_rng([seed, first_sequence])
     counter = first_sequence
     while os.getppid() == parent_pid:  # a killed trainer must not leave its renderer running
         arena_seed = (seed * 7919 + counter) % EVALUATION_SEED_START
-        config = random_arena_config(rng, arena_seed, class_names)
+        config = random_arena_config(rng, arena_seed, class_names, mix)
         indices = sorted(int(i) for i in rng.choice(300, size=frames_per_sequence, replace=False))
         sequence = render_sequence(config, indices)
         while os.getppid() == parent_pid:
@@ -156,12 +168,21 @@ class BackgroundRenderer:
         frames_per_sequence: int,
         class_names: list[str],
         queue_size: int = 6,
+        mix: str = "default",
     ) -> None:
         context = mp.get_context("spawn")
         self._queue: mp.Queue[RenderedSequence] = context.Queue(maxsize=queue_size)
         self._process = context.Process(
             target=_render_forever,
-            args=(seed, first_sequence, frames_per_sequence, class_names, self._queue, os.getpid()),
+            args=(
+                seed,
+                first_sequence,
+                frames_per_sequence,
+                class_names,
+                self._queue,
+                os.getpid(),
+                mix,
+            ),
             daemon=True,
             name="detector-train-renderer",
         )
