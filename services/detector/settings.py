@@ -99,7 +99,7 @@ class NetworkDetectorSettings(StrictModel):
         "(1 keeps them all)",
     )
     close_range_zoom: float | None = Field(
-        0.65,
+        0.75,
         gt=0,
         lt=1,
         description="robots close to the camera: when a candidate box spans more than "
@@ -113,6 +113,14 @@ class NetworkDetectorSettings(StrictModel):
         le=1,
         description="fraction of the frame's width or height a candidate box must span to start "
         "the close-range pass",
+    )
+    close_range_containment: float = Field(
+        0.9,
+        gt=0,
+        le=1,
+        description="with the close-range pass: a detection this much (intersection / own area) "
+        "inside a better-scoring same-class box spanning more than close_range_trigger of the "
+        "frame is a part of that close robot (its wheel, arm, plate) and is dropped",
     )
 
     @model_validator(mode="after")

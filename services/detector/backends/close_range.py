@@ -45,3 +45,32 @@ def concatenated(first: Candidates, second: Candidates) -> Candidates:
         np.concatenate([first.keypoints, second.keypoints]),
         np.concatenate([first.embeddings, second.embeddings]),
     )
+
+
+def parts_of_close_robots(
+    boxes_xyxy: np.ndarray,
+    scores: np.ndarray,
+    class_ids: np.ndarray,
+    frame_wh: tuple[int, int],
+    trigger: float,
+    containment: float,
+) -> np.ndarray:
+    """(M,) bool: detections that are a part of a close robot — their box lies at least
+    `containment` (intersection / own area) inside a better-scoring box of the same class that
+    spans more than `trigger` of the frame's width or height. A robot filling the frame shows
+    wheels, arm and plate that look like small robots of its type; nothing else can hide inside
+    such a box without being mostly occluded by it. boxes (M, 4) frame px; scores (M,)."""
+    drop = np.zeros(len(scores), bool)
+    if len(scores) < 2:
+        return drop
+    sizes = boxes_xyxy[:, 2:] - boxes_xyxy[:, :2]
+    spans = ((sizes / np.asarray(frame_wh, np.float64)) > trigger).any(axis=1)
+    own_area = np.maximum(sizes.prod(axis=1), 1e-9)
+    for big in np.flatnonzero(spans):
+        low = np.maximum(boxes_xyxy[:, :2], boxes_xyxy[big, :2])
+        high = np.minimum(boxes_xyxy[:, 2:], boxes_xyxy[big, 2:])
+        inside = np.clip(high - low, 0.0, None).prod(axis=1) / own_area
+        part = (inside >= containment) & (class_ids == class_ids[big]) & (scores < scores[big])
+        part[big] = False
+        drop |= part & (own_area < own_area[big])
+    return drop

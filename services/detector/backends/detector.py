@@ -20,7 +20,12 @@ from ..network.letterbox import LetterboxTransform, letterbox, to_network_batch
 from ..settings import NetworkDetectorSettings
 from ..softnms import SoftNmsParams, soft_nms
 from .base import Backend
-from .close_range import concatenated, moved_between_inputs, spans_frame
+from .close_range import (
+    concatenated,
+    moved_between_inputs,
+    parts_of_close_robots,
+    spans_frame,
+)
 
 if TYPE_CHECKING:  # annotations only: a detector without the refiner does not load it
     from ..refiner.refine import KeypointRefiner, RefinedKeypoints
@@ -50,6 +55,9 @@ class DetectorParams:
     """A second pass on the frame shrunk by this factor when a candidate spans more than
     close_range_trigger of the frame (close_range.py); None: one pass."""
     close_range_trigger: float = _DEFAULTS.close_range_trigger
+    close_range_containment: float = _DEFAULTS.close_range_containment
+    """With the close-range pass: a detection this much inside a better same-class box spanning
+    more than close_range_trigger of the frame is a part of that robot, dropped."""
 
     @classmethod
     def from_settings(cls, settings: NetworkDetectorSettings) -> DetectorParams:
@@ -62,6 +70,7 @@ class DetectorParams:
             keypoint_rescoring=settings.keypoint_rescoring,
             close_range_zoom=settings.close_range_zoom,
             close_range_trigger=settings.close_range_trigger,
+            close_range_containment=settings.close_range_containment,
         )
 
 
@@ -102,6 +111,15 @@ class Detector:
                     self.params.refined_duplicate_iou
                 )
                 for f, r in zip(found, refined, strict=True)
+            ]
+        if self.params.close_range_zoom is not None:
+            found = [
+                f.without_parts_of_close_robots(
+                    image.shape[1::-1],
+                    self.params.close_range_trigger,
+                    self.params.close_range_containment,
+                )
+                for f, image in zip(found, images_bgr, strict=True)
             ]
         return [self._to_messages(f) for f in found]
 
@@ -246,11 +264,22 @@ class FrameDetections:
             self.class_ids,
             SoftNmsParams(method="hard", iou_threshold=iou_threshold, score_threshold=1e-9),
         )
-        kept = np.sort(kept)  # keep the best-first order Soft-NMS gave the survivors
+        return self.taken(np.sort(kept))  # keep the best-first order Soft-NMS gave the survivors
+
+    def without_parts_of_close_robots(
+        self, frame_wh: tuple[int, int], trigger: float, containment: float
+    ) -> FrameDetections:
+        """Drop detections inside a close robot's box (close_range.parts_of_close_robots)."""
+        drop = parts_of_close_robots(
+            self.boxes_xyxy, self.scores, self.class_ids, frame_wh, trigger, containment
+        )
+        return self.taken(np.flatnonzero(~drop)) if drop.any() else self
+
+    def taken(self, index: np.ndarray) -> FrameDetections:
         return FrameDetections(
-            self.boxes_xyxy[kept],
-            self.scores[kept],
-            self.class_ids[kept],
-            self.keypoints[kept],
-            self.embeddings[kept],
+            self.boxes_xyxy[index],
+            self.scores[index],
+            self.class_ids[index],
+            self.keypoints[index],
+            self.embeddings[index],
         )

@@ -13,7 +13,11 @@ import torch
 from fleetsight.arena.settings import ArenaConfig
 from fleetsight.common.errors import ConfigError
 from fleetsight.detector.backends.base import Backend
-from fleetsight.detector.backends.close_range import moved_between_inputs, spans_frame
+from fleetsight.detector.backends.close_range import (
+    moved_between_inputs,
+    parts_of_close_robots,
+    spans_frame,
+)
 from fleetsight.detector.backends.detector import Detector, DetectorParams
 from fleetsight.detector.model_file import load_model_file
 from fleetsight.detector.model_metadata import DEFAULT_WEIGHTS_PATH
@@ -187,3 +191,23 @@ def test_crops_of_whole_robots_can_be_thinned_and_cut_robots_are_always_kept():
     assert sorted(c[3] for c in every) == [0, 1]
     only_cut = frame_crops(rng, _two_robot_frame(), 64, 1.25, flips, 0.0, keep_whole=0.0)
     assert [c[3] for c in only_cut] == [1]
+
+
+def test_parts_of_a_close_robot_are_dropped_and_neighbours_kept():
+    boxes = np.array(
+        [
+            [0.0, 0.0, 600.0, 470.0],  # a robot filling the 640 x 480 frame
+            [100.0, 100.0, 300.0, 250.0],  # its wheel or arm, same class, inside it: a part
+            [500.0, 300.0, 700.0, 480.0],  # same class, half outside it: a neighbour
+            [50.0, 50.0, 150.0, 150.0],  # inside it but another class
+            [200.0, 200.0, 250.0, 250.0],  # inside it but scoring higher than it
+        ]
+    )
+    scores = np.array([0.6, 0.3, 0.3, 0.3, 0.7])
+    classes = np.array([0, 0, 0, 1, 0])
+    drop = parts_of_close_robots(boxes, scores, classes, (640, 480), 0.5, 0.9)
+    assert drop.tolist() == [False, True, False, False, False]
+    # Without a box spanning most of the frame nothing is a part (robots at a distance).
+    far = boxes.copy()
+    far[0] = [0.0, 0.0, 310.0, 230.0]
+    assert not parts_of_close_robots(far, scores, classes, (640, 480), 0.5, 0.9).any()
