@@ -34,7 +34,9 @@ def moved_between_inputs(
     boxes = target.to_input(source.to_source(corners)).reshape(-1, 4)
     keypoints = candidates.keypoints.copy()
     keypoints[..., :2] = target.to_input(source.to_source(keypoints[..., :2]))
-    return Candidates(boxes, candidates.scores, candidates.class_ids, keypoints, candidates.embeddings)
+    return Candidates(
+        boxes, candidates.scores, candidates.class_ids, keypoints, candidates.embeddings
+    )
 
 
 def concatenated(first: Candidates, second: Candidates) -> Candidates:

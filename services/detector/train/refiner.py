@@ -18,7 +18,6 @@ from .loop import TrainConfig, Trainer
 from .refiner_crops import CropSample, frame_crops, stack_crops
 from .refiner_loss import RefinerLoss
 
-
 WHOLE_ROBOT_SHARE = {"default": 1.0, "close": 0.4}
 """Per scene mix: the probability a crop of a robot wholly inside the image is kept (`close`
 fine-tunes on robots cut by the frame border: docs/detector.md)."""

@@ -162,7 +162,9 @@ def test_fine_tuning_on_renders_starts_from_the_given_weights(tmp_path):
         round(metadata.training.wall_s + 2.0, 1),
     )
     with pytest.raises(ConfigError, match="--size"):
-        Trainer(TrainConfig(out=tmp_path / "w.pt", steps=1, size="large", init_from=config.init_from))
+        Trainer(
+            TrainConfig(out=tmp_path / "w.pt", steps=1, size="large", init_from=config.init_from)
+        )
     with pytest.raises(ConfigError, match="overwrite"):
         TrainConfig(out=DEFAULT_WEIGHTS_PATH, steps=1, init_from=DEFAULT_WEIGHTS_PATH).validate()
 
