@@ -8,7 +8,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .train.scene_mixes import SCENE_MIXES
+from .train.settings import SCENE_MIXES
 
 if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry

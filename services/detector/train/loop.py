@@ -33,7 +33,7 @@ from ..network.model import KeypointNet
 from ..network.spec import PRESETS, NetworkSpec
 from .batches import SequencePool, build_batch
 from .losses import DetectionLoss
-from .scene_mixes import SCENE_MIXES
+from .settings import SCENE_MIXES
 from .scenes import BackgroundRenderer
 
 

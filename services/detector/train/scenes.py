@@ -20,7 +20,7 @@ import numpy as np
 from fleetsight.arena.seeds import EVALUATION_SEED_START, require_training_seed
 from fleetsight.robots.registry import NUM_KEYPOINTS
 
-from .scene_mixes import SCENE_MIXES
+from .settings import SCENE_MIXES
 
 if TYPE_CHECKING:
     from fleetsight.arena.truth import RobotTruth

@@ -203,7 +203,7 @@ def test_arena_training_sequences_are_floor_poses_with_the_measured_noise(tmp_pa
     first = clean.frames[0]
     assert len(first.box) == 5 and set(first.identity) == {1, 2, 3, 4, 5}
     np.testing.assert_allclose(first.box[:, 2:], settings.world.object_size_m)
-    assert not first.depth.any() and np.allclose(first.std, 0.003 / 0.3)
+    assert not first.depth.any() and np.allclose(first.std, 0.003 / settings.world.object_size_m)
     missed = arena_training_sequence(3, 30, _noise(miss=1.0), settings)
     assert all(len(f.box) == 0 for f in missed.frames)
     ghosts = arena_training_sequence(3, 30, _noise(ghosts=2.0), settings)

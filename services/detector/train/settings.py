@@ -1,4 +1,5 @@
-"""The camera-height mixes training can render (no imports: the CLI lists them as choices)."""
+"""Training's choices the command line lists (a settings leaf: no imports, so the CLI and every
+process that builds its parser can read them without loading training)."""
 
 SCENE_MIXES = ("default", "close")
 """How camera heights are drawn: `default` uniform 0.5–2.5 m; `close` (fine-tuning for robots close
