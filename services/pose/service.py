@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -100,8 +101,9 @@ class PoseService:
         _require_the_frames_size(calibration, detections)
         poses: list[Pose] = []
         failures: list[PoseFailure] = []
+        candidates = self._prior_candidates(detections.camera_id, calibration)
         for index, detection in enumerate(detections.detections):
-            result = self._solve(index, detection, detections.camera_id, calibration)
+            result = self._solve(index, detection, detections.camera_id, calibration, candidates)
             if isinstance(result, Pose):
                 poses.append(result)
             else:
@@ -141,46 +143,76 @@ class PoseService:
         return calibration
 
     def _solve(
-        self, index: int, detection: Detection, camera_id: str, calibration: CameraCalibration
+        self,
+        index: int,
+        detection: Detection,
+        camera_id: str,
+        calibration: CameraCalibration,
+        candidates: _PriorCandidates | None = None,
     ) -> Pose | PoseFailure:
+        """One detection's Pose or PoseFailure; ``candidates``: the frame's prior tracks (None:
+        no prior)."""
         if isinstance(self._solver, PlanarSolvers):
             return self._solver.solve(index, detection, camera_id, calibration)
         if self._registry is not None:  # an edited registry file applies from the next detection
             self._solver.registry = self._registry.current()
-        prior = (
-            self._prior(detection, camera_id, calibration) if self.settings.track_priors else None
-        )
+        prior = _prior(detection, candidates) if candidates is not None else None
         return self._solver.estimate(detection, calibration, prior=prior, detection_index=index)
 
-    def _prior(
-        self, detection: Detection, camera_id: str, calibration: CameraCalibration
-    ) -> np.ndarray | None:
-        """T_world_robot (4, 4) of the fresh confirmed track of this class whose floor point
-        projects inside the detection's box nearest its centre; None when no track qualifies."""
+    def _prior_candidates(
+        self, camera_id: str, calibration: CameraCalibration
+    ) -> _PriorCandidates | None:
+        """The camera's fresh confirmed tracks that can be a prior, their floor points projected
+        once for the whole frame (one projection call, not one per track and detection); None
+        without track priors or a world-frame TrackSet."""
+        if not self.settings.track_priors or isinstance(self._solver, PlanarSolvers):
+            return None
         tracks = self._cameras.get(camera_id)
         if tracks is None or tracks.frame_id != "world":
             return None
-        x1, y1, x2, y2 = detection.box_xyxy
-        centre = np.array([(x1 + x2) / 2, (y1 + y2) / 2])
-        best: Transform | None = None
-        best_distance = np.inf
-        for track in tracks.tracks:
-            pose = track.pose
-            if (
-                pose is None
-                or track.state != "confirmed"
-                or track.class_id != detection.class_id
-                or track.time_since_update > _PRIOR_MAX_FRAMES_MISSED
-            ):
-                continue
-            pixel = project(calibration, np.asarray([pose.translation_m]))[0]
-            inside = x1 <= pixel[0] <= x2 and y1 <= pixel[1] <= y2
-            distance = float(np.linalg.norm(pixel - centre))
-            if inside and distance < best_distance:
-                best, best_distance = pose, distance
-        if best is None:
-            return None
-        return transform(rotation_from_quaternion(best.rotation_xyzw), best.translation_m)
+        eligible = [
+            (track.class_id, track.pose)
+            for track in tracks.tracks
+            if track.pose is not None
+            and track.state == "confirmed"
+            and track.time_since_update <= _PRIOR_MAX_FRAMES_MISSED
+        ]
+        if not eligible:
+            return _PriorCandidates([], [], np.empty((0, 2)))
+        classes, poses = [c for c, _ in eligible], [p for _, p in eligible]
+        pixels = project(calibration, np.asarray([p.translation_m for p in poses]))
+        return _PriorCandidates(classes, poses, pixels)
+
+
+@dataclass(frozen=True)
+class _PriorCandidates:
+    """A frame's prior tracks: class ids, world poses and (N, 2) floor-point pixels, in the
+    TrackSet's order."""
+
+    class_ids: list[int]
+    poses: list[Transform]
+    pixels: np.ndarray
+
+
+def _prior(detection: Detection, candidates: _PriorCandidates) -> np.ndarray | None:
+    """T_world_robot (4, 4) of the candidate of the detection's class whose floor point projects
+    inside the detection's box nearest its centre; None when no candidate qualifies."""
+    x1, y1, x2, y2 = detection.box_xyxy
+    centre = np.array([(x1 + x2) / 2, (y1 + y2) / 2])
+    best: Transform | None = None
+    best_distance = np.inf
+    for class_id, pose, pixel in zip(
+        candidates.class_ids, candidates.poses, candidates.pixels, strict=True
+    ):
+        if class_id != detection.class_id:
+            continue
+        inside = x1 <= pixel[0] <= x2 and y1 <= pixel[1] <= y2
+        distance = float(np.linalg.norm(pixel - centre))
+        if inside and distance < best_distance:
+            best, best_distance = pose, distance
+    if best is None:
+        return None
+    return transform(rotation_from_quaternion(best.rotation_xyzw), best.translation_m)
 
 
 def _require_the_frames_size(calibration: CameraCalibration, detections: DetectionSet) -> None:
