@@ -13,7 +13,7 @@ from fleetsight.common.geometry import invert
 from fleetsight.common.pinhole import world_from_camera
 from fleetsight.proto.messages import Detection, Pose, PoseFailure, Transform
 from fleetsight.robots.mirror import mirror_index
-from fleetsight.robots.registry import RobotRegistry, load_registry
+from fleetsight.robots.registry import RobotRegistry, RobotType, load_registry
 
 from ..covariance import world_pose_covariance
 from ..errors import NoPose
@@ -65,12 +65,25 @@ class PnPFT:
         )
         self._solvers = PoseSolvers(self.settings, seed)
         self._extrinsics: tuple[tuple[float, ...], np.ndarray] | None = None
+        self._models: tuple[RobotRegistry, dict[int, np.ndarray]] = (self.registry, {})
         self._refiner = PoseRefiner(
             self.settings.keypoint_sigma_px,
             self.settings.ground_plane,
             self.settings.depth,
             self.settings.robust_scale_px,
         )
+
+    def _model_points(self, robot: RobotType) -> np.ndarray:
+        """(K, 3) a robot type's model keypoints, m, read-only: built once per registry (the
+        service may swap in an edited one) instead of from its keypoint list every detection."""
+        if self._models[0] is not self.registry:
+            self._models = (self.registry, {})
+        points = self._models[1].get(robot.class_id)
+        if points is None:
+            points = robot.keypoints_xyz()
+            points.setflags(write=False)  # shared by every detection of the type
+            self._models[1][robot.class_id] = points
+        return points
 
     @property
     def minimum_keypoints(self) -> int:
@@ -91,7 +104,7 @@ class PnPFT:
         """
         try:
             calibration = require_calibration(calibration)
-            keypoints = read_keypoints(detection, calibration, self.registry)
+            keypoints = read_keypoints(detection, calibration, self.registry, self._model_points)
             solved = self._solve(keypoints, detection, calibration, prior, depth_image)
         except NoPose as no_pose:
             self.failures[no_pose.reason] += 1
@@ -105,7 +118,7 @@ class PnPFT:
         prior: Transform | np.ndarray | None = None,
     ) -> KeypointScores:
         """Steps 1-3 alone, for diagnostics and tuning: S, G, C and the kept mask; raises NoPose."""
-        keypoints = read_keypoints(detection, calibration, self.registry)
+        keypoints = read_keypoints(detection, calibration, self.registry, self._model_points)
         return self._scores(keypoints, detection, calibration, prior)[1]
 
     def _camera_in_world(self, calibration: CameraCalibration) -> np.ndarray:

@@ -7,6 +7,7 @@ kept but gets S = 0, so it neither enters the solve nor vouches for its neighbou
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,13 +43,18 @@ def require_calibration(calibration: CameraCalibration | None) -> CameraCalibrat
 
 
 def read_keypoints(
-    detection: Detection, calibration: CameraCalibration, registry: RobotRegistry
+    detection: Detection,
+    calibration: CameraCalibration,
+    registry: RobotRegistry,
+    model_points: Callable[[RobotType], np.ndarray] | None = None,
 ) -> DetectedKeypoints:
-    """The detection's keypoints as a PnP problem over its robot type's model, with S."""
+    """The detection's keypoints as a PnP problem over its robot type's model, with S.
+
+    model_points: the robot type's (K, 3) model keypoints, m (default: built anew each call)."""
     robot = _robot_type(registry, detection)
     keypoints = _keypoint_rows(detection, robot)
     problem = PnPProblem(
-        robot.keypoints_xyz(),
+        robot.keypoints_xyz() if model_points is None else model_points(robot),
         keypoints[:, :2],
         camera_matrix(calibration),
         np.asarray(calibration.distortion, dtype=np.float64),
