@@ -33,8 +33,8 @@ from ..network.model import KeypointNet
 from ..network.spec import PRESETS, NetworkSpec
 from .batches import SequencePool, build_batch
 from .losses import DetectionLoss
-from .settings import SCENE_MIXES
 from .scenes import BackgroundRenderer
+from .settings import SCENE_MIXES
 
 
 @dataclass

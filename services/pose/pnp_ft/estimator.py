@@ -55,17 +55,10 @@ class PnPFT:
         self.failures: Counter[str] = Counter()
         self.floor_solves = 0
         self.unreliable = 0
-        # Per class id, the keypoint each keypoint becomes in a mirror image (upright.py).
-        self._mirror = dict(
-            zip(
-                (robot.class_id for robot in self.registry.robot_types),
-                mirror_index(self.registry),
-                strict=True,
-            )
-        )
         self._solvers = PoseSolvers(self.settings, seed)
         self._extrinsics: tuple[tuple[float, ...], np.ndarray] | None = None
         self._models: tuple[RobotRegistry, dict[int, np.ndarray]] = (self.registry, {})
+        self._mirrors: tuple[RobotRegistry, dict[int, np.ndarray]] | None = None
         self._refiner = PoseRefiner(
             self.settings.keypoint_sigma_px,
             self.settings.ground_plane,
@@ -84,6 +77,17 @@ class PnPFT:
             points.setflags(write=False)  # shared by every detection of the type
             self._models[1][robot.class_id] = points
         return points
+
+    def _mirror(self, robot: RobotType) -> np.ndarray:
+        """(K,) the keypoint each of a robot type's keypoints becomes in a mirror image
+        (upright.py), built once per registry: a type added by an edited registry has one too."""
+        if self._mirrors is None or self._mirrors[0] is not self.registry:
+            classes = (robot.class_id for robot in self.registry.robot_types)
+            self._mirrors = (
+                self.registry,
+                dict(zip(classes, mirror_index(self.registry), strict=True)),
+            )
+        return self._mirrors[1][robot.class_id]
 
     @property
     def minimum_keypoints(self) -> int:
@@ -239,7 +243,7 @@ class PnPFT:
             (kept, self._refiner.refine(upright(world_from_robot), camera_in_world, kept, None))
         ]
         try:
-            mirror = self._mirror[keypoints.robot.class_id]
+            mirror = self._mirror(keypoints.robot)
             candidates.append(
                 self._refined(
                     mirrored(keypoints, mirror), detection, calibration, None, depth_image

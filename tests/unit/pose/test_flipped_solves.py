@@ -101,3 +101,23 @@ def test_two_keypoints_on_the_wrong_part_cannot_tilt_the_robot(
         assert max(roll, pitch) < 1.0
     else:
         assert max(roll, pitch) > 1.5
+
+
+def test_a_robot_type_added_by_an_edited_registry_is_read_mirrored_too(
+    registry, camera, calibration, world_pose
+):
+    """The service swaps in an edited registry (pose.registry_file) without a restart: a type it
+    adds gets its mirror table then, not a KeyError on its first flipped reading."""
+    from fleetsight.robots.registry import RobotRegistry
+
+    estimator = PnPFT(registry=registry)
+    data = registry.model_dump(mode="json")
+    data["robots"].append({**data["robots"][0], "name": "added_twin", "class_id": 3})
+    estimator.registry = RobotRegistry.model_validate(data)
+    robot = estimator.registry.by_class_id(3)
+    truth = world_pose(0.15, -0.1, 35.0)
+    exact = detection_for(camera, robot, truth, noise_px=0.5, seed=3)
+    rows = np.asarray(exact.keypoints)
+    detection = with_keypoints(exact, rows[mirror_index(estimator.registry)[3]])
+    pose = estimator.estimate(detection, calibration)
+    assert isinstance(pose, Pose) and _tilt(pose) < 2.0
