@@ -57,13 +57,20 @@ def pipeline(module_systems):
 
     def on_output(sample):
         _, topic = keys.parse_data_key(str(sample.key_expr))
-        outputs[topic].append(json.loads(sample.payload.to_bytes()))
+        if topic in outputs:  # the tests' own frames arrive here too
+            outputs[topic].append(json.loads(sample.payload.to_bytes()))
 
     subscribers = [
         session.declare_subscriber(keys.ALL_STATUS, on_status),
         session.declare_subscriber("fleetsight/cam0/*", on_output),
     ]
-    time.sleep(0.5)
+    # A good frame through the whole chain first: every stage subscribed and its worker past its
+    # start-up (a process listed in /v1/health may still be loading its model), so the tests'
+    # counts below wait for the inputs they send and nothing else.
+    payload, encoding, attachment = _good_frame(seq=0)
+    session.put("fleetsight/cam0/frame", payload, encoding=encoding, attachment=attachment)
+    _wait(lambda: any(m["seq"] == 0 for m in outputs["tracks"]), "tracks for a warm-up frame", 90)
+    _wait(lambda: statuses.get("detector") is not None, "the detector's status", 30)
     yield system, session, statuses, outputs
     for subscriber in subscribers:
         subscriber.undeclare()
@@ -84,13 +91,13 @@ def _good_frame(seq: int, encoding: str = "bgr8"):
     return encode_frame(image, header)
 
 
-def _wait(predicate, what, timeout_s=10.0):
+def _wait(predicate, what, timeout_s=20.0, seen=None):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if predicate():
             return
         time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
+    raise AssertionError(f"timed out waiting for {what}" + (f"; have {seen()}" if seen else ""))
 
 
 def _rejections(statuses, service):
@@ -127,6 +134,7 @@ def test_detector_rejects_bad_frames_and_keeps_going(pipeline):
         _wait(
             lambda: _rejections(statuses, "detector") == expected,
             f"detector rejection counts {expected}",
+            seen=lambda: (_rejections(statuses, "detector"), statuses.get("detector")),
         )
     session.put("fleetsight/cam0/frame", payload, encoding=encoding, attachment=attachment)
     _wait(lambda: any(m["seq"] == 1 for m in outputs["tracks"]), "tracks for the good frame")
