@@ -57,8 +57,7 @@ class PnPFT:
         self.unreliable = 0
         self._solvers = PoseSolvers(self.settings, seed)
         self._extrinsics: tuple[tuple[float, ...], np.ndarray] | None = None
-        self._models: tuple[RobotRegistry, dict[int, np.ndarray]] = (self.registry, {})
-        self._mirrors: tuple[RobotRegistry, dict[int, np.ndarray]] | None = None
+        self._derived = _RegistryTables(self.registry)  # refuses a type without mirror twins
         self._refiner = PoseRefiner(
             self.settings.keypoint_sigma_px,
             self.settings.ground_plane,
@@ -66,28 +65,24 @@ class PnPFT:
             self.settings.robust_scale_px,
         )
 
+    def _tables(self) -> _RegistryTables:
+        """The tables of the current registry: the service may swap in an edited one."""
+        if self._derived.registry is not self.registry:
+            self._derived = _RegistryTables(self.registry)
+        return self._derived
+
     def _model_points(self, robot: RobotType) -> np.ndarray:
-        """(K, 3) a robot type's model keypoints, m, read-only: built once per registry (the
-        service may swap in an edited one) instead of from its keypoint list every detection."""
-        if self._models[0] is not self.registry:
-            self._models = (self.registry, {})
-        points = self._models[1].get(robot.class_id)
-        if points is None:
-            points = robot.keypoints_xyz()
-            points.setflags(write=False)  # shared by every detection of the type
-            self._models[1][robot.class_id] = points
-        return points
+        """(K, 3) a robot type's model keypoints, m, read-only: built once per registry instead of
+        from its keypoint list every detection."""
+        points = self._tables().model_points
+        if robot.class_id not in points:
+            points[robot.class_id] = robot.keypoints_xyz()
+            points[robot.class_id].setflags(write=False)  # shared by every detection of the type
+        return points[robot.class_id]
 
     def _mirror(self, robot: RobotType) -> np.ndarray:
-        """(K,) the keypoint each of a robot type's keypoints becomes in a mirror image
-        (upright.py), built once per registry: a type added by an edited registry has one too."""
-        if self._mirrors is None or self._mirrors[0] is not self.registry:
-            classes = (robot.class_id for robot in self.registry.robot_types)
-            self._mirrors = (
-                self.registry,
-                dict(zip(classes, mirror_index(self.registry), strict=True)),
-            )
-        return self._mirrors[1][robot.class_id]
+        """(K,) the keypoint each of a robot type's keypoints becomes in a mirror image."""
+        return self._tables().mirrors[robot.class_id]
 
     @property
     def minimum_keypoints(self) -> int:
@@ -318,3 +313,14 @@ class PnPFT:
             covariance=covariance,
             floor_solve=True,
         )
+
+
+class _RegistryTables:
+    """What PnP-FT derives from one robot registry, rebuilt when the registry is swapped: per
+    class id, the mirror index (upright.py) and the model keypoints (filled as types are seen)."""
+
+    def __init__(self, registry: RobotRegistry) -> None:
+        self.registry = registry
+        classes = [robot.class_id for robot in registry.robot_types]
+        self.mirrors = dict(zip(classes, mirror_index(registry), strict=True))
+        self.model_points: dict[int, np.ndarray] = {}

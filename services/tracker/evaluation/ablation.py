@@ -21,7 +21,7 @@ from fleetsight.common.errors import ConfigError
 from ..glomot.ablation import ABLATION_WEIGHTS, Variant, variants_in
 from ..glomot.network import load_weights
 from .box_trackers import make_box_tracker
-from .harness import evaluate_gap
+from .harness import evaluate_gaps
 from .mot import read_sequences
 from .report import as_document
 from .settings import DeepSortBenchmarkSettings
@@ -54,19 +54,15 @@ def run_ablation(
             )
             variant_settings = settings.model_copy(update={"glomot": glomot})
             make_tracker = partial(make_box_tracker, "glomot", settings=variant_settings)
-            results = []
-            for gap in gaps:
-                bar.set_postfix(variant=item.name, n=gap)
-                results.append(
-                    evaluate_gap(
-                        make_tracker,
-                        sequences,
-                        arguments.split,
-                        gap,
-                        lambda _: bar.update(),
-                        arguments.speedup,
-                    )
-                )
+            results = evaluate_gaps(
+                make_tracker,
+                sequences,
+                arguments.split,
+                gaps,
+                arguments.speedup,
+                on_gap=partial(_show_gap, bar, item.name),
+                on_sequence=lambda _: bar.update(),
+            )
             document = as_document(
                 "glomot",
                 str(arguments.data),
@@ -78,6 +74,10 @@ def run_ablation(
             documents.append({**item.describe(), **document})
     report(arguments, documents)
     return 0
+
+
+def _show_gap(bar: tqdm[Any], variant: str, gap: int) -> None:
+    bar.set_postfix(variant=variant, n=gap)
 
 
 def _check_variant_file(item: Variant, folder: Path) -> None:

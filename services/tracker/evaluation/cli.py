@@ -14,7 +14,7 @@ from fleetsight.common.errors import ConfigError
 from fleetsight.common.settings import describe_validation_error, read_config_file
 
 from .box_trackers import make_box_tracker
-from .harness import evaluate_gap
+from .harness import evaluate_gaps
 from .mot import read_sequences
 from .report import ablation_table, as_document, markdown_table, plot_hota, write_json
 from .settings import DeepSortBenchmarkSettings
@@ -38,22 +38,18 @@ def run_eval_tracking(arguments: argparse.Namespace) -> int:
     sequences = read_sequences(arguments.data, arguments.det)
     make_tracker = partial(make_box_tracker, arguments.tracker, settings=settings)
     make_tracker(30.0)  # a missing peer package fails here, before any work
-    results = []
     with tqdm(
         total=len(gaps) * len(sequences), desc=f"{arguments.tracker}", unit="seq", file=sys.stderr
     ) as bar:
-        for gap in gaps:
-            bar.set_postfix(n=gap)
-            results.append(
-                evaluate_gap(
-                    make_tracker,
-                    sequences,
-                    arguments.split,
-                    gap,
-                    lambda _: bar.update(),
-                    arguments.speedup,
-                )
-            )
+        results = evaluate_gaps(
+            make_tracker,
+            sequences,
+            arguments.split,
+            gaps,
+            arguments.speedup,
+            on_gap=lambda gap: bar.set_postfix(n=gap),
+            on_sequence=lambda _: bar.update(),
+        )
     document = as_document(
         arguments.tracker,
         str(arguments.data),

@@ -58,3 +58,21 @@ def evaluate_gap(
         if progress is not None:
             progress(sequence.name)
     return GapResult(gap, score(selected, outputs), len(selected), sum(s.length for s in selected))
+
+
+def evaluate_gaps(
+    make_tracker: TrackerFactory,
+    sequences: list[MotSequence],
+    split: str,
+    gaps: list[int],
+    speedup: int = 1,
+    on_gap: Callable[[int], None] | None = None,
+    on_sequence: Callable[[str], None] | None = None,
+) -> list[GapResult]:
+    """`evaluate_gap` for each gap in turn; ``on_gap`` hears of each gap before it starts."""
+    results = []
+    for gap in gaps:
+        if on_gap is not None:
+            on_gap(gap)
+        results.append(evaluate_gap(make_tracker, sequences, split, gap, on_sequence, speedup))
+    return results
