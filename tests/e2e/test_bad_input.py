@@ -67,9 +67,18 @@ def pipeline(module_systems):
     # A good frame through the whole chain first: every stage subscribed and its worker past its
     # start-up (a process listed in /v1/health may still be loading its model), so the tests'
     # counts below wait for the inputs they send and nothing else.
-    payload, encoding, attachment = _good_frame(seq=0)
-    session.put("fleetsight/cam0/frame", payload, encoding=encoding, attachment=attachment)
-    _wait(lambda: any(m["seq"] == 0 for m in outputs["tracks"]), "tracks for a warm-up frame", 90)
+    # A put before the router has propagated a stage's subscription is lost, so the frame is sent
+    # again (same seq, a later stamp: the tracker takes it as resequenced) until tracks come back.
+    deadline = time.monotonic() + 90
+    while not any(m["seq"] == 0 for m in outputs["tracks"]):
+        if time.monotonic() > deadline:
+            raise AssertionError(
+                f"no tracks for a warm-up frame in 90 s; have {sorted(statuses)}; log:\n"
+                + system.log()[-4000:]
+            )
+        payload, encoding, attachment = _good_frame(seq=0)
+        session.put("fleetsight/cam0/frame", payload, encoding=encoding, attachment=attachment)
+        _wait_quietly(lambda: any(m["seq"] == 0 for m in outputs["tracks"]), 3.0)
     _wait(lambda: statuses.get("detector") is not None, "the detector's status", 30)
     yield system, session, statuses, outputs
     for subscriber in subscribers:
@@ -91,13 +100,18 @@ def _good_frame(seq: int, encoding: str = "bgr8"):
     return encode_frame(image, header)
 
 
-def _wait(predicate, what, timeout_s=20.0, seen=None):
+def _wait_quietly(predicate, timeout_s: float) -> bool:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if predicate():
-            return
+            return True
         time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}" + (f"; have {seen()}" if seen else ""))
+    return False
+
+
+def _wait(predicate, what, timeout_s=20.0, seen=None):
+    if not _wait_quietly(predicate, timeout_s):
+        raise AssertionError(f"timed out waiting for {what}" + (f"; have {seen()}" if seen else ""))
 
 
 def _rejections(statuses, service):
