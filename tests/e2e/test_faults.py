@@ -92,7 +92,9 @@ def test_a_sigkilled_router_is_restarted_and_every_service_reconnects(system):
     _tracks_flow_after(system, killed_ns)
     # The gateway may still list the old router's last status for a moment: wait for the new one.
     after = system.wait_for(
-        lambda: p if len(p := system.health_pids()) == 6 and p["router"] != pids["router"] else None,
+        lambda: (
+            p if len(p := system.health_pids()) == 6 and p["router"] != pids["router"] else None
+        ),
         30,
         "six services again, with a new router",
     )
