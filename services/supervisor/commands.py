@@ -12,7 +12,22 @@ if TYPE_CHECKING:
     from fleetsight.cli import CommandRegistry
     from fleetsight.settings import FleetSightSettings
 
-URL_TEMPLATE = "http://{host}:{port}"
+URL_TEMPLATE = "{scheme}://{host}:{port}"
+
+
+def gateway_banner(settings: FleetSightSettings, demo: bool) -> str:
+    """The line `up` prints once the gateway is configured: where to open it and, with tokens set,
+    how (the page needs ?token= once; the token itself is never printed)."""
+    gateway = settings.gateway
+    scheme = "https" if gateway.ssl_certfile else "http"
+    url = URL_TEMPLATE.format(scheme=scheme, host=gateway.host, port=gateway.port)
+    banner = f"FleetSight is up: dashboard and gateway at {url} (API docs at {url}/docs)"
+    if gateway.read_tokens or gateway.admin_tokens:
+        banner += f"; tokens are set: open {url}/?token=<a read token> once in a browser"
+        banner += ", and send 'Authorization: Bearer <token>' from clients"
+    elif demo:
+        banner += f"; try: curl {url}/v1/tracks"
+    return banner
 
 
 def register(registry: CommandRegistry) -> None:
@@ -160,12 +175,7 @@ def _up(arguments: argparse.Namespace, *, demo: bool = False) -> int:
     _use_profile(arguments)
     settings = load(arguments.config)
     settings.require_calibrations()  # refused before any child starts
-    url = URL_TEMPLATE.format(host=settings.gateway.host, port=settings.gateway.port)
-    banner = None
-    if "gateway" in settings.supervisor.services:
-        banner = f"FleetSight is up: dashboard and gateway at {url} (API docs at {url}/docs)"
-        if demo:
-            banner += f"; try: curl {url}/v1/tracks"
+    banner = gateway_banner(settings, demo) if "gateway" in settings.supervisor.services else None
     # The children's states, for the gateway's health; gone with the supervisor.
     with tempfile.TemporaryDirectory(prefix="fleetsight-up-") as folder:
         supervisor = Supervisor(
