@@ -5,6 +5,14 @@ same camera replaces the pending one, and the next message it receives says how 
 Every message states its ``age_ms`` (send time - capture time) and ``stale`` (older than the
 stale_camera_s bound); a camera that falls silent for that long gets one ``{"type": "stale"}``
 notice (``StreamHub.check_stale``), and one ``{"type": "live"}`` when it speaks again.
+
+Two ways out to a socket. Where the server offers a ``DirectSend`` (the gateway's own uvicorn
+protocol, ws_protocol.py), a client that is idle, within its rate limit and writable is written to
+straight from ``StreamHub.publish``: one loop pass serves every such client of a message, with no
+task wake-up and none of the ASGI layers per send. A client that is busy, rate-limited or pushing
+back (its socket's buffer full) waits in its own send task (routers/streams.py), which takes the
+newest message once the socket drains. Without a DirectSend (another server, the TestClient) every
+message goes through the task and the ASGI send. Both ways send the same bytes.
 """
 
 from __future__ import annotations
@@ -14,7 +22,8 @@ import json
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from collections.abc import Sequence
+from typing import Any, Literal, Protocol
 
 from fleetsight.proto.messages import PoseSet, TrackSet
 
@@ -24,6 +33,28 @@ from .params import class_matches, track_matches
 
 StreamKind = Literal["tracks", "poses"]
 Message = TrackSet | PoseSet
+
+
+class DirectSend(Protocol):
+    """A WebSocket the hub writes text frames to without the ASGI send (ws_protocol.DirectSender);
+    the server puts one in ``scope["extensions"][DIRECT_SEND]``."""
+
+    def can_send(self) -> bool:
+        """Open and not pushing back: a send now goes out without waiting."""
+        ...
+
+    def send(self, parts: Sequence[bytes]) -> bool:
+        """Write one text frame of ``b"".join(parts)`` (UTF-8); False when the socket is closed or
+        closing (nothing written)."""
+        ...
+
+    async def wait_writable(self) -> None:
+        """Until the socket takes writes again (or is gone: ``send`` then says so)."""
+        ...
+
+
+DIRECT_SEND = "fleetsight.direct_send"
+"""The ASGI scope extension under which the gateway's uvicorn protocol offers a DirectSend."""
 
 
 @dataclass(frozen=True)
@@ -62,7 +93,7 @@ class Published:
     received_ns: int = 0
     """time.time_ns() when the gateway took the sample from Zenoh (the start of
     fleetsight_gateway_send_latency_seconds)."""
-    _texts: dict[tuple[Convention, frozenset[str] | None], str] = field(default_factory=dict)
+    _texts: dict[tuple[Convention, frozenset[str] | None], bytes] = field(default_factory=dict)
 
     def narrowed(self, wanted: StreamFilter) -> Published | None:
         """This message as a client with filter ``wanted`` gets it: itself, a narrowed copy
@@ -72,7 +103,8 @@ class Published:
             return None if kept is None else self
         return Published(kept, self.received_ns)
 
-    def data_text(self, convention: Convention, fields: frozenset[str] | None) -> str:
+    def data_text(self, convention: Convention, fields: frozenset[str] | None) -> bytes:
+        """The JSON of the message's ``data`` for this convention and fields, UTF-8, made once."""
         key = (convention, fields)
         text = self._texts.get(key)
         if text is None:
@@ -80,7 +112,7 @@ class Published:
             if fields is not None:
                 items = "tracks" if isinstance(self.message, TrackSet) else "poses"
                 data[items] = [{k: v for k, v in i.items() if k in fields} for i in data[items]]
-            text = self._texts[key] = json.dumps(data, separators=(",", ":"))
+            text = self._texts[key] = json.dumps(data, separators=(",", ":")).encode()
         return text
 
 
@@ -96,6 +128,9 @@ class StreamClient:
     """Keys of each track or pose to send (None: all of them)."""
     stale_after_s: float = 2.0
     metrics: GatewayMetrics | None = None
+    direct: DirectSend | None = None
+    """The socket, when the server offers a direct send (``offer`` then writes to it itself
+    while the client is idle)."""
     pending: OrderedDict[str, Published] = field(default_factory=OrderedDict)
     notices: list[dict[str, Any]] = field(default_factory=list)
     """Stale and live notices, sent before any data (at most one per camera change)."""
@@ -105,8 +140,14 @@ class StreamClient:
     last_sent_monotonic: float = 0.0
     wake: asyncio.Event = field(default_factory=asyncio.Event)
     closed: bool = False
+    busy: bool = False
+    """The send task has left its wait (a message to send, the rate limit or a full socket to
+    wait out): ``offer`` leaves the client to it."""
+    failure: Exception | None = None
+    """What went wrong in a send from ``offer`` (e.g. a message the convention cannot convert):
+    the send task raises it, as if the failure had been its own."""
     in_flight_received_ns: int | None = None
-    """received_ns of the message whose text next_text returned last (None for a notice)."""
+    """received_ns of the message whose frame next_frame returned last (None for a notice)."""
 
     def __post_init__(self) -> None:
         self._instruments: StreamInstruments | None = (
@@ -114,13 +155,15 @@ class StreamClient:
         )
 
     def close(self) -> None:
-        """The socket is gone: next_text returns None from now on."""
+        """The socket is gone: next_frame returns None from now on."""
         self.closed = True
         self.wake.set()
 
     def offer(self, published: Published) -> None:
         """Queue ``published`` (already narrowed to this client's filter: StreamHub.publish),
-        replacing the pending message of its camera."""
+        replacing the pending message of its camera; send it at once if the client is idle,
+        within its rate limit and its socket writable (a DirectSend), else wake its task."""
+        idle = not self.pending and not self.notices and not self.busy and not self.closed
         camera = published.message.camera_id
         pending = self.pending
         if camera in pending:
@@ -130,35 +173,64 @@ class StreamClient:
                 self._instruments.dropped.inc()
             pending.move_to_end(camera)
         pending[camera] = published
-        self.wake.set()
+        direct = self.direct
+        if (
+            idle
+            and direct is not None
+            and time.monotonic() >= self.last_sent_monotonic + self.min_interval_s
+            and direct.can_send()
+        ):
+            self._send_now(direct)
+        else:
+            self.wake.set()
 
-    async def next_text(self) -> str | None:
-        """Wait for a message and the client's rate limit; the JSON text to send, None once the
-        client is closed."""
+    def _send_now(self, direct: DirectSend) -> None:
+        try:
+            if direct.send(self._take_message()):
+                self.send_done()
+            else:
+                self.close()  # the socket is closing: the task ends, the handler cleans up
+        except Exception as error:  # one client's failure must not stop the fan-out
+            self.failure = error
+            self.close()
+
+    async def next_frame(self) -> Sequence[bytes] | None:
+        """Wait for a message, the client's rate limit and (with a DirectSend) a writable socket;
+        the parts of the text frame to send (UTF-8), None once the client is closed."""
+        self.busy = False
         while not self.pending and not self.notices and not self.closed:
             self.wake.clear()
             await self.wake.wait()
         if self.closed:
             return None
+        self.busy = True
         self.in_flight_received_ns = None
         if self.notices:
-            return json.dumps(self.notices.pop(0))
+            return [json.dumps(self.notices.pop(0)).encode()]
         wait_s = self.last_sent_monotonic + self.min_interval_s - time.monotonic()
         if wait_s > 0:
             await asyncio.sleep(wait_s)
+        if self.direct is not None:
+            # Before taking the message: the newest one goes out once the socket drains, and
+            # those replaced while it was full count as dropped.
+            await self.direct.wait_writable()
         if self.closed:
             return None
         if not self.pending:  # only a notice came in while waiting
-            return json.dumps(self.notices.pop(0))
+            return [json.dumps(self.notices.pop(0)).encode()]
+        return self._take_message()
+
+    def _take_message(self) -> list[bytes]:
+        """The oldest pending message's frame parts; counts it as sent."""
         _, published = self.pending.popitem(last=False)
         data = published.data_text(self.convention, self.fields)
         age_s = max(0, time.time_ns() - published.message.capture_ns) / 1e9
         # The envelope around the shared text: {"type", "dropped", "dropped_total", "age_ms",
         # "stale", "data"}.
-        text = (
+        head = (
             f'{{"type":"{self.kind}","dropped":{self.dropped_since_sent},'
             f'"dropped_total":{self.dropped_total},"age_ms":{age_s * 1e3:.3f},'
-            f'"stale":{"true" if age_s > self.stale_after_s else "false"},"data":{data}}}'
+            f'"stale":{"true" if age_s > self.stale_after_s else "false"},"data":'
         )
         self.dropped_since_sent = 0
         self.in_flight_received_ns = published.received_ns
@@ -167,12 +239,13 @@ class StreamClient:
         if self._instruments is not None:
             self._instruments.sent.inc()
             self._instruments.send_age.observe(age_s)
-        return text
+        return [head.encode(), data, b"}"]
 
     def send_done(self) -> None:
-        """The text next_text returned has been written to the socket: observe the time from the
-        sample's receipt to now (what the gateway adds: decoding, fan-out, this client's queue and
-        rate limit, serialisation and the socket write)."""
+        """The frame next_frame returned has been written to the socket: observe the time from
+        the sample's receipt to now (what the gateway adds: decoding, fan-out, this client's queue
+        and rate limit, serialisation and the socket write)."""
+        self.busy = False
         received_ns, self.in_flight_received_ns = self.in_flight_received_ns, None
         if received_ns is not None and self._instruments is not None:
             seconds = max(0, time.time_ns() - received_ns) / 1e9

@@ -9,15 +9,27 @@ kernel's buffers. A fixed SO_SNDBUF (which turns that autotuning off for the soc
 transport's write-buffer limits make the push-back come after ``send_buffer_bytes`` or so;
 from then on the client's sender waits, takes only the newest message when the socket drains,
 and costs nothing in between.
+
+The protocol also offers the streams a direct send (``scope["extensions"]["fleetsight.direct_send"]``,
+a ``DirectSender``): the text frame built here and written to the transport, past Starlette's
+WebSocket, the middleware's send wrappers, uvicorn's ASGI send and websockets' frame building.
+Measured on the gateway bench, those layers were most of the ~80 µs of CPU a send took, the
+``write`` itself the rest.
 """
 
 from __future__ import annotations
 
 import asyncio
 import socket
+import struct
+from collections.abc import Sequence
 from typing import Any
 
 from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
+from websockets.http11 import Request
+from websockets.protocol import State
+
+from .streams import DIRECT_SEND
 
 
 def bounded_websocket_protocol(send_buffer_bytes: int) -> type[asyncio.Protocol]:
@@ -27,6 +39,12 @@ def bounded_websocket_protocol(send_buffer_bytes: int) -> type[asyncio.Protocol]
         def connection_made(self, transport: asyncio.BaseTransport) -> None:
             super().connection_made(transport)
             bound_send_buffer(transport, send_buffer_bytes)
+
+        def handle_connect(self, event: Request) -> None:
+            super().handle_connect(event)
+            # The ASGI task it created has not run yet: the scope can still take the extension.
+            if self.response.status_code == 101:
+                self.scope["extensions"][DIRECT_SEND] = DirectSender(self)  # type: ignore[index]
 
     return BoundedWebSocketProtocol
 
@@ -40,3 +58,57 @@ def bound_send_buffer(transport: Any, send_buffer_bytes: int) -> None:
     if sock is not None and sock.family in (socket.AF_INET, socket.AF_INET6):
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, send_buffer_bytes // 4)
     transport.set_write_buffer_limits(high=send_buffer_bytes // 4, low=send_buffer_bytes // 8)
+
+
+class DirectSender:
+    """Text frames straight to a WebSocketsSansIOProtocol's transport (streams.DirectSend).
+
+    It keeps to what uvicorn's own send checks: nothing before the handshake's 101 or after a
+    close (ours or the peer's: the websockets connection leaves State.OPEN) or once the transport
+    is closing or lost. Push-back stays the transport's: ``can_send`` is False and
+    ``wait_writable`` waits while it is paused above its high-water mark, so a stalled client's
+    latest-only queue takes over as it does behind the ASGI send. With permessage-deflate
+    negotiated, the frame goes through the websockets connection (which compresses it)."""
+
+    __slots__ = ("_protocol",)
+
+    def __init__(self, protocol: WebSocketsSansIOProtocol) -> None:
+        self._protocol = protocol
+
+    def _open(self) -> bool:
+        p = self._protocol
+        return (
+            p.handshake_complete
+            and not p.disconnected
+            and not p.close_sent
+            and p.initial_response is None
+            and p.conn.state is State.OPEN
+            and not p.transport.is_closing()
+        )
+
+    def can_send(self) -> bool:
+        return self._protocol.writable.is_set() and self._open()
+
+    async def wait_writable(self) -> None:
+        await self._protocol.writable.wait()  # connection_lost sets it too
+
+    def send(self, parts: Sequence[bytes]) -> bool:
+        if not self._open():
+            return False
+        p = self._protocol
+        if p.conn.extensions:
+            p.conn.send_text(b"".join(parts))
+            p.transport.write(b"".join(p.conn.data_to_send()))
+        else:
+            p.transport.write(b"".join((text_frame_header(sum(map(len, parts))), *parts)))
+        return True
+
+
+def text_frame_header(length: int) -> bytes:
+    """RFC 6455 5.2 header of a final, unmasked (server to client) text frame of ``length``
+    payload bytes, no extension bits."""
+    if length < 126:
+        return bytes((0x81, length))
+    if length < 1 << 16:
+        return struct.pack("!BBH", 0x81, 126, length)
+    return struct.pack("!BBQ", 0x81, 127, length)

@@ -31,7 +31,7 @@ from ..params import (
     parse_ids,
     parse_rate,
 )
-from ..streams import StreamClient, StreamFilter, StreamKind
+from ..streams import DIRECT_SEND, DirectSend, StreamClient, StreamFilter, StreamKind
 
 router = APIRouter(prefix="/v1/stream", tags=["streams"])
 _POLICY_VIOLATION = 1008
@@ -89,9 +89,17 @@ async def _serve(websocket: WebSocket, kind: StreamKind) -> None:
 
 
 async def _send_loop(websocket: WebSocket, client: StreamClient) -> None:
-    while (text := await client.next_text()) is not None:
-        await websocket.send_text(text)
+    """What the hub leaves to the task (streams.py): the client was busy, rate-limited or its
+    socket full; every message where the server offers no direct send."""
+    direct = client.direct
+    while (parts := await client.next_frame()) is not None:
+        if direct is None:
+            await websocket.send_text(b"".join(parts).decode())
+        elif not direct.send(parts):
+            return  # the socket is closing: the client left
         client.send_done()
+    if client.failure is not None:
+        raise client.failure  # a send from the hub's fan-out failed: FailuresAsJson reports it
 
 
 async def _refuse(websocket: WebSocket, error: str, message: str, code: int) -> None:
@@ -124,6 +132,7 @@ def _client_from_query(websocket: WebSocket, kind: StreamKind) -> StreamClient:
         ),
     )
     convention = parse_convention(query.get("frame"), query.get("quaternion"), query.get("units"))
+    direct: DirectSend | None = (websocket.scope.get("extensions") or {}).get(DIRECT_SEND)
     return StreamClient(
         kind=kind,
         filter=stream_filter,
@@ -132,6 +141,7 @@ def _client_from_query(websocket: WebSocket, kind: StreamKind) -> StreamClient:
         fields=parse_fields(query.get("fields"), kind),
         stale_after_s=context.settings.stale_camera_s,
         metrics=context.metrics,
+        direct=direct,
     )
 
 
