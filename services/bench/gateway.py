@@ -3,10 +3,12 @@
 A Zenoh router and a publisher run here; the gateway runs as its own process (`fleetsight run
 gateway`, the production path) on private loopback ports. The publisher sends one camera's
 TrackSet of ``robots`` tracks at ``rate_hz``, stamped with capture_ns = the publish time;
-``clients`` live WebSocket clients read every message and note when it arrived. Two phases of
-``seconds``
-each: the live clients alone, then with ``stalled`` more clients that connect and never read (the
-gateway's latest-only queues must keep them from slowing the others or growing its memory). Until
+``clients`` live WebSocket clients read every message and note when it arrived. Three phases of
+``seconds`` each: the live clients alone, then with ``stalled`` more clients that connect and
+never read (the gateway's latest-only queues must keep them from slowing the others or growing its
+memory), then alone again once the stalled clients are gone; the "without stalled" figures pool
+the first and the third, so that a load drifting during the run (a shared machine) moves both
+sides of the comparison alike. Until
 a stalled client's socket is full the gateway cannot tell it from a live one and writes to it
 like to any other; the second phase starts ``stalled_settle_s`` after they connect, once their
 sockets are full (gateway.ws_send_buffer_bytes bounds the gateway's side), and
@@ -16,7 +18,7 @@ during it.
 Figures:
 
 - ``live_delivered_fraction``: distinct messages each live client received / messages published
-  while it listened, both phases.
+  while it listened, all three phases.
 - ``added_latency_p99_ms``: what the gateway itself adds, p99 over both phases. The gateway
   stamps (time.time_ns) each sample when its Zenoh callback takes it and observes, once the
   write of that message to one client's socket has returned, the time since then in its
@@ -25,14 +27,20 @@ Figures:
   /metrics before and after each phase and takes the p99 of the difference, interpolated inside
   its bucket (0.5 ms buckets up to 10 ms) as Prometheus' histogram_quantile does. Every send
   counts, the stalled clients' few before their sockets fill included.
-- ``added_latency_p99_ms_without_stalled`` / ``_with_stalled``: the same per phase.
+- ``added_latency_p99_ms_without_stalled`` / ``_with_stalled``: the same without (the first and
+  third phases) and with the stalled clients.
 - ``client_receipt_p99_ms`` (and ``client_receipt_p50_ms``): receipt at the bench's clients -
   publish (capture_ns = publish time), both phases: the publisher's Zenoh hop to the router and
   on to the gateway, the gateway, the loopback WebSocket and the clients' own scheduling (100
   client sockets in this process, on the same cores). ``live_p99_ms_without_stalled`` /
-  ``live_p99_ms_with_stalled`` (and the p50s) are this figure per phase.
+  ``live_p99_ms_with_stalled`` (and the p50s) are this figure without and with the stalled
+  clients, ``live_p99_with_over_without`` their ratio (target <= 1.10),
+  ``live_p99_ms_without_stalled_before`` / ``_after`` the first and third phases apart.
 - ``rss_mb_start`` / ``rss_mb_end``: the gateway process's resident memory before the clients
-  connect and at the end; ``gateway_cpu_per_s_*``: its CPU seconds per second of each phase.
+  connect and at the end; ``gateway_cpu_per_s_*``: its CPU seconds per second of each phase;
+  ``gateway_cpu_us_per_send_*``: its CPU per message written to a client (the figure a busy
+  machine moves least), ``gateway_loop_cpu_us_per_send_*`` the same for its event loop's thread
+  alone (the fan-out runs there: 100 sends of one message in a row make the last client late).
 """
 
 from __future__ import annotations
@@ -166,33 +174,44 @@ async def _phases(
     publisher.start()
     metrics_url = f"http://127.0.0.1:{port}/metrics"
     try:
-        cpu_0, (sends_0, _) = _cpu_s(gateway.pid), await _scrape(metrics_url)
+        before = await _Mark.now(gateway.pid, metrics_url)
         first = await _phase(publisher, seconds)
-        cpu_1, (sends_1, _) = _cpu_s(gateway.pid), await _scrape(metrics_url)
+        first_end = await _Mark.now(gateway.pid, metrics_url)
         sockets = [
             await websockets.connect(url, max_queue=1, max_size=None) for _ in range(stalled)
         ]
         # Until the stalled clients' sockets are full, the gateway cannot tell them from live
         # ones (module docstring): the phase measures what comes after.
         await asyncio.sleep(_STALL_SETTLE_S if stalled else 0.0)
-        cpu_2, (sends_2, sent_2) = _cpu_s(gateway.pid), await _scrape(metrics_url)
+        second_start = await _Mark.now(gateway.pid, metrics_url)
         second = await _phase(publisher, seconds)
-        cpu_3 = _cpu_s(gateway.pid)
+        second_end = await _Mark.now(gateway.pid, metrics_url)
+        for socket in sockets:
+            socket.transport.abort()
+        await asyncio.sleep(_GRACE_S)  # the gateway forgets them before the third phase
+        third_start = await _Mark.now(gateway.pid, metrics_url)
+        third = await _phase(publisher, seconds)
+        publisher.stop()
+        third_end = await _Mark.now(gateway.pid, metrics_url, grace=True)
     finally:
         publisher.stop()
-    await asyncio.sleep(_GRACE_S)
-    sends_3, sent_3 = await _scrape(metrics_url)
     for task in readers:
         task.cancel()
-    for socket in sockets:
-        socket.transport.abort()
-    without = _latencies(live, *first)
+    phases = (first, second, third)
+    without = _latencies(live, *first) + _latencies(live, *third)
     with_stalled = _latencies(live, *second)
-    published = (first[1] - first[0] + 1) + (second[1] - second[0] + 1)
-    delivered = sum(_count(c, *first) + _count(c, *second) for c in live)
+    published = sum(last - start + 1 for start, last in phases)
+    delivered = sum(_count(c, *phase) for c in live for phase in phases)
     delivered_second = sum(_count(c, *second) for c in live)
-    sends_without = _minus(sends_1, sends_0)
-    sends_with = _minus(sends_3, sends_2)
+    sends_without = _plus(first_end.minus(before), third_end.minus(third_start))
+    sends_with = second_end.minus(second_start)
+    cpu_without = first_end.cpu_s - before.cpu_s + third_end.cpu_s - third_start.cpu_s
+    loop_without = first_end.loop_cpu_s - before.loop_cpu_s + (
+        third_end.loop_cpu_s - third_start.loop_cpu_s
+    )
+    cpu_with = second_end.cpu_s - second_start.cpu_s
+    loop_with = second_end.loop_cpu_s - second_start.loop_cpu_s
+    first_p99, third_p99 = _p99(_latencies(live, *first)), _p99(_latencies(live, *third))
     return {
         "messages_published": published,
         "live_delivered_fraction": round(delivered / (published * clients), 5),
@@ -204,18 +223,59 @@ async def _phases(
         "stalled_settle_s": _STALL_SETTLE_S if stalled else 0.0,
         # Messages the gateway wrote during the second phase beyond what the live clients
         # received: to the stalled clients (and any a live client had not read at the end).
-        "stalled_messages_sent_with_stalled": max(0, int(sent_3 - sent_2) - delivered_second),
+        "stalled_messages_sent_with_stalled": max(
+            0, int(second_end.sent - second_start.sent) - delivered_second
+        ),
         "client_receipt_p50_ms": round(statistics.median(without + with_stalled), 3),
         "client_receipt_p99_ms": _p99(without + with_stalled),
+        # "without" pools the phases before and after the stalled clients: a load that drifts
+        # during the run moves both sides of the comparison alike.
         "live_p50_ms_without_stalled": round(statistics.median(without), 3),
         "live_p99_ms_without_stalled": _p99(without),
+        "live_p99_ms_without_stalled_before": first_p99,
+        "live_p99_ms_without_stalled_after": third_p99,
         "live_p50_ms_with_stalled": round(statistics.median(with_stalled), 3),
         "live_p99_ms_with_stalled": _p99(with_stalled),
+        "live_p99_with_over_without": round(_p99(with_stalled) / _p99(without), 3),
         # CPU seconds the gateway process used per second of each phase: a figure a busy
         # machine moves far less than the latencies.
-        "gateway_cpu_per_s_without_stalled": round((cpu_1 - cpu_0) / seconds, 3),
-        "gateway_cpu_per_s_with_stalled": round((cpu_3 - cpu_2) / seconds, 3),
+        "gateway_cpu_per_s_without_stalled": round(cpu_without / (2 * seconds), 3),
+        "gateway_cpu_per_s_with_stalled": round(cpu_with / seconds, 3),
+        # Per send (every message written to a client socket): the whole process, and its event
+        # loop's thread alone (the fan-out: what makes the last client of a message late).
+        "gateway_cpu_us_per_send_without_stalled": _per_send_us(cpu_without, sends_without),
+        "gateway_cpu_us_per_send_with_stalled": _per_send_us(cpu_with, sends_with),
+        "gateway_loop_cpu_us_per_send_without_stalled": _per_send_us(loop_without, sends_without),
+        "gateway_loop_cpu_us_per_send_with_stalled": _per_send_us(loop_with, sends_with),
     }
+
+
+@dataclass(frozen=True)
+class _Mark:
+    """The gateway's counters at one instant: CPU, its event loop's CPU, /metrics' sends."""
+
+    cpu_s: float
+    loop_cpu_s: float
+    buckets: Buckets
+    sent: float
+
+    @classmethod
+    async def now(cls, pid: int, metrics_url: str, grace: bool = False) -> _Mark:
+        """``grace``: after the last phase, the CPU now, the sends once its last messages are
+        out."""
+        cpu_s, loop_cpu_s = _cpu_s(pid), _cpu_s(pid, thread=pid)
+        if grace:
+            await asyncio.sleep(_GRACE_S)
+        buckets, sent = await _scrape(metrics_url)
+        return cls(cpu_s, loop_cpu_s, buckets, sent)
+
+    def minus(self, earlier: _Mark) -> Buckets:
+        return _minus(self.buckets, earlier.buckets)
+
+
+def _per_send_us(cpu_s: float, sends: Buckets) -> float | None:
+    count = sends[-1][1]
+    return round(cpu_s / count * 1e6, 1) if count > 0 else None
 
 
 async def _phase(publisher: _Publisher, seconds: float) -> tuple[int, int]:
@@ -391,9 +451,11 @@ def _rss_mb(pid: int) -> float:
     raise FleetSightError(f"no VmRSS for process {pid}")
 
 
-def _cpu_s(pid: int) -> float:
-    """User + system CPU seconds of the process so far (/proc/<pid>/stat, clock ticks)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+def _cpu_s(pid: int, thread: int | None = None) -> float:
+    """User + system CPU seconds so far (clock ticks) of the process, or of one of its threads
+    (the main thread's id is the process id: the gateway's event loop)."""
+    path = f"/proc/{pid}/stat" if thread is None else f"/proc/{pid}/task/{thread}/stat"
+    fields = Path(path).read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
@@ -418,10 +480,15 @@ def _report(result: dict[str, Any]) -> None:
         f"{result['added_latency_p99_ms_with_stalled']:.1f} ms\n"
         f"  at the clients (receipt - publish) p99: {result['client_receipt_p99_ms']:.1f} ms; "
         f"without stalled {result['live_p99_ms_without_stalled']:.1f} ms, with "
-        f"{result['live_p99_ms_with_stalled']:.1f} ms (target: within 10 %)\n"
+        f"{result['live_p99_ms_with_stalled']:.1f} ms, ratio "
+        f"{result['live_p99_with_over_without']:.3f} (target: within 10 %)\n"
         f"  gateway RSS {result['rss_mb_start']:.0f} MB -> {result['rss_mb_end']:.0f} MB; CPU "
         f"{result['gateway_cpu_per_s_without_stalled']:.2f} s/s without stalled clients, "
-        f"{result['gateway_cpu_per_s_with_stalled']:.2f} s/s with\n"
+        f"{result['gateway_cpu_per_s_with_stalled']:.2f} s/s with; per send "
+        f"{result['gateway_cpu_us_per_send_without_stalled']} us (event loop "
+        f"{result['gateway_loop_cpu_us_per_send_without_stalled']} us) without, "
+        f"{result['gateway_cpu_us_per_send_with_stalled']} us (event loop "
+        f"{result['gateway_loop_cpu_us_per_send_with_stalled']} us) with\n"
         f"  {result['cpu_count']} CPUs, load average {result['load_average_1m']} (a contended "
         "machine inflates every latency)"
     )

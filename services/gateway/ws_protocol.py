@@ -10,11 +10,10 @@ transport's write-buffer limits make the push-back come after ``send_buffer_byte
 from then on the client's sender waits, takes only the newest message when the socket drains,
 and costs nothing in between.
 
-The protocol also offers the streams a direct send (``scope["extensions"]["fleetsight.direct_send"]``,
-a ``DirectSender``): the text frame built here and written to the transport, past Starlette's
-WebSocket, the middleware's send wrappers, uvicorn's ASGI send and websockets' frame building.
-Measured on the gateway bench, those layers were most of the ~80 µs of CPU a send took, the
-``write`` itself the rest.
+The protocol also offers the streams a direct send (a ``DirectSender`` in
+``scope["extensions"]["fleetsight.direct_send"]``): the text frame is built here and written to
+the transport, past Starlette's WebSocket, the middleware's send wrappers, uvicorn's ASGI send and
+websockets' frame building, which were most of a send's CPU (README, "Performance").
 """
 
 from __future__ import annotations
@@ -44,7 +43,9 @@ def bounded_websocket_protocol(send_buffer_bytes: int) -> type[asyncio.Protocol]
             super().handle_connect(event)
             # The ASGI task it created has not run yet: the scope can still take the extension.
             if self.response.status_code == 101:
-                self.scope["extensions"][DIRECT_SEND] = DirectSender(self)  # type: ignore[index]
+                extensions = self.scope["extensions"]
+                if extensions is not None:
+                    extensions[DIRECT_SEND] = DirectSender(self)
 
     return BoundedWebSocketProtocol
 
@@ -63,12 +64,12 @@ def bound_send_buffer(transport: Any, send_buffer_bytes: int) -> None:
 class DirectSender:
     """Text frames straight to a WebSocketsSansIOProtocol's transport (streams.DirectSend).
 
-    It keeps to what uvicorn's own send checks: nothing before the handshake's 101 or after a
-    close (ours or the peer's: the websockets connection leaves State.OPEN) or once the transport
-    is closing or lost. Push-back stays the transport's: ``can_send`` is False and
-    ``wait_writable`` waits while it is paused above its high-water mark, so a stalled client's
-    latest-only queue takes over as it does behind the ASGI send. With permessage-deflate
-    negotiated, the frame goes through the websockets connection (which compresses it)."""
+    It keeps to what uvicorn's own send checks: nothing before the handshake's 101, after a close
+    (ours or the peer's) or once the transport is closing or lost. Push-back stays the
+    transport's: ``can_send`` is False and ``wait_writable`` waits while it is paused above its
+    high-water mark, so a stalled client's latest-only queue takes over as it does behind the ASGI
+    send. With permessage-deflate negotiated, the frame goes through the websockets connection
+    (which compresses it)."""
 
     __slots__ = ("_protocol",)
 
@@ -76,15 +77,11 @@ class DirectSender:
         self._protocol = protocol
 
     def _open(self) -> bool:
+        # The websockets connection leaves OPEN on any close, ours (the ASGI close, a keepalive
+        # timeout, a parser error) or the peer's, and is OPEN only once the 101 is out; a lost
+        # connection leaves it as it was, but its transport is closed then.
         p = self._protocol
-        return (
-            p.handshake_complete
-            and not p.disconnected
-            and not p.close_sent
-            and p.initial_response is None
-            and p.conn.state is State.OPEN
-            and not p.transport.is_closing()
-        )
+        return p.conn.state is State.OPEN and not p.transport.is_closing()
 
     def can_send(self) -> bool:
         return self._protocol.writable.is_set() and self._open()
