@@ -48,6 +48,10 @@ class DirectSend(Protocol):
         closing (nothing written)."""
         ...
 
+    def write(self, parts: Sequence[bytes]) -> None:
+        """``send`` without its check, right after ``can_send`` said yes."""
+        ...
+
     async def wait_writable(self) -> None:
         """Until the socket takes writes again (or is gone: ``send`` then says so)."""
         ...
@@ -174,22 +178,19 @@ class StreamClient:
             pending.move_to_end(camera)
         pending[camera] = published
         direct = self.direct
-        if (
-            idle
-            and direct is not None
-            and time.monotonic() >= self.last_sent_monotonic + self.min_interval_s
-            and direct.can_send()
-        ):
-            self._send_now(direct)
-        else:
-            self.wake.set()
+        if idle and direct is not None:
+            now = time.monotonic()
+            if now >= self.last_sent_monotonic + self.min_interval_s and direct.can_send():
+                self._send_now(direct, now)
+                return
+        self.wake.set()
 
-    def _send_now(self, direct: DirectSend) -> None:
+    def _send_now(self, direct: DirectSend, now: float) -> None:
+        """Write the pending message from the hub's pass (``direct.can_send()`` just said yes, and
+        nothing ran since: the write goes out unchecked)."""
         try:
-            if direct.send(self._take_message()):
-                self.send_done()
-            else:
-                self.close()  # the socket is closing: the task ends, the handler cleans up
+            direct.write(self._take_message(now))
+            self.send_done()
         except Exception as error:  # one client's failure must not stop the fan-out
             self.failure = error
             self.close()
@@ -218,10 +219,11 @@ class StreamClient:
             return None
         if not self.pending:  # only a notice came in while waiting
             return [json.dumps(self.notices.pop(0)).encode()]
-        return self._take_message()
+        return self._take_message(time.monotonic())
 
-    def _take_message(self) -> list[bytes]:
-        """The oldest pending message's frame parts; counts it as sent."""
+    def _take_message(self, now: float) -> list[bytes]:
+        """The oldest pending message's frame parts; counts it as sent at ``now``
+        (time.monotonic())."""
         _, published = self.pending.popitem(last=False)
         data = published.data_text(self.convention, self.fields)
         age_s = max(0, time.time_ns() - published.message.capture_ns) / 1e9
@@ -235,7 +237,7 @@ class StreamClient:
         self.dropped_since_sent = 0
         self.in_flight_received_ns = published.received_ns
         self.sent += 1
-        self.last_sent_monotonic = time.monotonic()
+        self.last_sent_monotonic = now
         if self._instruments is not None:
             self._instruments.sent.inc()
             self._instruments.send_age.observe(age_s)

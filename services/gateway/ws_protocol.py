@@ -71,17 +71,19 @@ class DirectSender:
     send. With permessage-deflate negotiated, the frame goes through the websockets connection
     (which compresses it)."""
 
-    __slots__ = ("_protocol",)
+    __slots__ = ("_conn", "_protocol", "_transport")
 
     def __init__(self, protocol: WebSocketsSansIOProtocol) -> None:
         self._protocol = protocol
+        # Both are set before the handshake and never replaced: read once, not per send.
+        self._conn = protocol.conn
+        self._transport = protocol.transport
 
     def _open(self) -> bool:
         # The websockets connection leaves OPEN on any close, ours (the ASGI close, a keepalive
         # timeout, a parser error) or the peer's, and is OPEN only once the 101 is out; a lost
         # connection leaves it as it was, but its transport is closed then.
-        p = self._protocol
-        return p.conn.state is State.OPEN and not p.transport.is_closing()
+        return self._conn.state is State.OPEN and not self._transport.is_closing()
 
     def can_send(self) -> bool:
         return self._protocol.writable.is_set() and self._open()
@@ -92,13 +94,19 @@ class DirectSender:
     def send(self, parts: Sequence[bytes]) -> bool:
         if not self._open():
             return False
-        p = self._protocol
-        if p.conn.extensions:
-            p.conn.send_text(b"".join(parts))
-            p.transport.write(b"".join(p.conn.data_to_send()))
-        else:
-            p.transport.write(b"".join((text_frame_header(sum(map(len, parts))), *parts)))
+        self.write(parts)
         return True
+
+    def write(self, parts: Sequence[bytes]) -> None:
+        if self._conn.extensions:
+            self._conn.send_text(b"".join(parts))
+            self._transport.write(b"".join(self._conn.data_to_send()))
+        else:
+            self._transport.write(b"".join((text_frame_header(sum(map(len, parts))), *parts)))
+
+
+_HEADER_16 = struct.Struct("!BBH")
+_HEADER_64 = struct.Struct("!BBQ")
 
 
 def text_frame_header(length: int) -> bytes:
@@ -107,5 +115,5 @@ def text_frame_header(length: int) -> bytes:
     if length < 126:
         return bytes((0x81, length))
     if length < 1 << 16:
-        return struct.pack("!BBH", 0x81, 126, length)
-    return struct.pack("!BBQ", 0x81, 127, length)
+        return _HEADER_16.pack(0x81, 126, length)
+    return _HEADER_64.pack(0x81, 127, length)
