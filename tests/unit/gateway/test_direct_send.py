@@ -160,11 +160,15 @@ def test_a_stalled_client_gets_the_newest_message_and_its_drop_count_when_it_rea
             served.publish(_tracks(seq, 10))
             time.sleep(0.012)
         time.sleep(0.2)
-        assert client.dropped_total > 0 and client.busy  # its task waits for the socket
+        # Its task waits for the socket, holding only the newest message.
+        assert client.busy and [p.message.seq for p in client.pending.values()] == [published]
         # Everything written before the socket filled, then the newest message once it drains.
-        frames = [json.loads(_payload(f)) for f in _read_frames(sock, rest, client.sent)]
+        written = client.sent
+        frames = [json.loads(_payload(f)) for f in _read_frames(sock, rest, written + 1)]
         sock.close()
     last = frames[-1]
+    seqs = [f["data"]["seq"] for f in frames]
+    assert seqs == sorted(set(seqs))  # in order, none twice
     assert last["data"]["seq"] == published and last["dropped"] > 0
     assert len(frames) + last["dropped_total"] == published
     assert sum(f["dropped"] for f in frames) == last["dropped_total"]
