@@ -206,8 +206,8 @@ async def _phases(
     sends_without = _plus(first_end.minus(before), third_end.minus(third_start))
     sends_with = second_end.minus(second_start)
     cpu_without = first_end.cpu_s - before.cpu_s + third_end.cpu_s - third_start.cpu_s
-    loop_without = first_end.loop_cpu_s - before.loop_cpu_s + (
-        third_end.loop_cpu_s - third_start.loop_cpu_s
+    loop_without = (
+        first_end.loop_cpu_s - before.loop_cpu_s + (third_end.loop_cpu_s - third_start.loop_cpu_s)
     )
     cpu_with = second_end.cpu_s - second_start.cpu_s
     loop_with = second_end.loop_cpu_s - second_start.loop_cpu_s

@@ -22,7 +22,7 @@ import asyncio
 import socket
 import struct
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
 from websockets.http11 import Request
@@ -43,7 +43,8 @@ def bounded_websocket_protocol(send_buffer_bytes: int) -> type[asyncio.Protocol]
             super().handle_connect(event)
             # The ASGI task it created has not run yet: the scope can still take the extension.
             if self.response.status_code == 101:
-                extensions = self.scope["extensions"]
+                # uvicorn types each extension as a dict; the ASGI spec leaves the value open.
+                extensions = cast(dict[str, Any] | None, self.scope["extensions"])
                 if extensions is not None:
                     extensions[DIRECT_SEND] = DirectSender(self)
 
