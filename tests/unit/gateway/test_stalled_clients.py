@@ -7,15 +7,11 @@ import threading
 import time
 
 import pytest
-import uvicorn
-from support import free_port
+from uvicorn_gateway import served_gateway
 
 from fleetsight.bench.gateway import _tracks
-from fleetsight.gateway.app import create_app
-from fleetsight.gateway.state import LiveState
 from fleetsight.gateway.streams import StreamHub
-from fleetsight.gateway.ws_protocol import bounded_websocket_protocol
-from fleetsight.settings import FleetSightSettings
+from fleetsight.gateway.ws_protocol import DirectSender, bounded_websocket_protocol
 
 pytestmark = pytest.mark.timeout(60)
 SEND_BUFFER = 32_768
@@ -29,26 +25,8 @@ HANDSHAKE = (
 
 @pytest.fixture
 def served():
-    hub = StreamHub()
-    app = create_app(FleetSightSettings(), state=LiveState(), hub=hub)
-    port = free_port()
-    config = uvicorn.Config(
-        app,
-        host="127.0.0.1",
-        port=port,
-        log_level="warning",
-        ws=bounded_websocket_protocol(SEND_BUFFER),
-    )
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 10
-    while not server.started:
-        assert time.monotonic() < deadline, "the gateway did not start"
-        time.sleep(0.02)
-    yield hub, port, server.servers[0].get_loop()
-    server.should_exit = True
-    thread.join(timeout=10)
+    with served_gateway(bounded_websocket_protocol(SEND_BUFFER)) as gateway:
+        yield gateway.hub, gateway.port, gateway.loop
 
 
 def _connect(port: int, receive_buffer: int | None = None) -> socket.socket:
@@ -84,6 +62,7 @@ def test_a_stalled_client_stops_being_written_to_and_a_live_one_gets_everything(
     stalled = _connect(port, receive_buffer=4096)  # never read
     _wait_for_clients(hub, 1)
     (slow,) = hub.clients
+    assert isinstance(slow.direct, DirectSender)  # the gateway's own send path
     live = _connect(port)
     stop, received = threading.Event(), [0]
     reader = threading.Thread(target=_read_all, args=(live, stop, received), daemon=True)
