@@ -107,7 +107,7 @@ class Published:
             return None if kept is None else self
         return Published(kept, self.received_ns)
 
-    def data_text(self, convention: Convention, fields: frozenset[str] | None) -> bytes:
+    def data_json(self, convention: Convention, fields: frozenset[str] | None) -> bytes:
         """The JSON of the message's ``data`` for this convention and fields, UTF-8, made once."""
         key = (convention, fields)
         text = self._texts.get(key)
@@ -225,7 +225,7 @@ class StreamClient:
         """The oldest pending message's frame parts; counts it as sent at ``now``
         (time.monotonic())."""
         _, published = self.pending.popitem(last=False)
-        data = published.data_text(self.convention, self.fields)
+        data = published.data_json(self.convention, self.fields)
         age_s = max(0, time.time_ns() - published.message.capture_ns) / 1e9
         # The envelope around the shared text: {"type", "dropped", "dropped_total", "age_ms",
         # "stale", "data"}.
