@@ -16,7 +16,12 @@ import numpy as np
 
 from fleetsight.common.geometry import invert
 
-from .jacobian import UndistortedProblem, residuals_and_jacobian
+from .jacobian import (
+    StackedProblems,
+    UndistortedProblem,
+    residuals_and_jacobian,
+    residuals_and_jacobian_many,
+)
 from .solvers.base import CameraPose, PnPProblem, reprojection_residuals
 
 _STEP = 1e-6  # metres / radians: central differences, well above float64 round-off for pixels ~1e2
@@ -89,3 +94,34 @@ def world_pose_covariance(
         world_from_robot, invert(world_from_camera), UndistortedProblem.of(problem)
     )
     return pose_covariance(jacobian, residuals, noise_floor_px, prior_information)
+
+
+def world_pose_covariances(
+    world_from_robot: np.ndarray,
+    world_from_camera: np.ndarray,
+    problems: list[UndistortedProblem],
+    noise_floor_px: float,
+    prior_information: np.ndarray | None = None,
+) -> np.ndarray:
+    """(B, 6, 6) `world_pose_covariance` of B robots seen by one camera, in one pass:
+    (B, 4, 4) world_from_robot, each fitted to its problem (padded rows masked out)."""
+    if len(problems) == 0:
+        return np.empty((0, 6, 6))
+    stacked = StackedProblems.of(problems)
+    residuals, jacobian, _ = residuals_and_jacobian_many(
+        world_from_robot, invert(world_from_camera), stacked.object_points, stacked.normalised,
+        stacked.focal,
+    )
+    mask = stacked.mask
+    residuals = residuals * mask[..., None]
+    flat = (jacobian * mask[..., None, None]).reshape(len(problems), -1, 6)  # (B, 2K, 6)
+    squares = (residuals * residuals).sum(axis=(1, 2))
+    freedom = 2 * mask.sum(axis=1) - 6
+    with np.errstate(divide="ignore", invalid="ignore"):
+        variance = np.where(freedom > 0, squares / np.maximum(freedom, 1), 0.0)
+    variance = np.maximum(variance, noise_floor_px**2)
+    information = flat.transpose(0, 2, 1) @ flat / variance[:, None, None]
+    if prior_information is not None:
+        information = information + prior_information
+    covariance = np.linalg.pinv(information, rcond=1e-12, hermitian=True)
+    return (covariance + covariance.transpose(0, 2, 1)) / 2

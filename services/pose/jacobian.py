@@ -38,6 +38,39 @@ class UndistortedProblem:
         return len(self.object_points)
 
 
+@dataclass(frozen=True)
+class StackedProblems:
+    """B robots' undistorted problems padded to K rows: object_points (B, K, 3) m, normalised
+    (B, K, 2), mask (B, K) bool (False: padding), focal (2,) pixels (one camera)."""
+
+    object_points: np.ndarray
+    normalised: np.ndarray
+    mask: np.ndarray
+    focal: np.ndarray
+
+    @classmethod
+    def of(cls, problems: list[UndistortedProblem]) -> StackedProblems:
+        """Padding repeats a robot's first keypoint (a point in front of the camera, so the
+        depth test holds) with its mask off."""
+        count = max(len(p) for p in problems)
+        objects = np.empty((len(problems), count, 3))
+        normalised = np.empty((len(problems), count, 2))
+        mask = np.zeros((len(problems), count), dtype=bool)
+        for index, problem in enumerate(problems):
+            size = len(problem)
+            objects[index, :size] = problem.object_points
+            objects[index, size:] = problem.object_points[0]
+            normalised[index, :size] = problem.normalised
+            normalised[index, size:] = problem.normalised[0]
+            mask[index, :size] = True
+        return cls(objects, normalised, mask, problems[0].focal)
+
+    def take(self, index: np.ndarray) -> StackedProblems:
+        return StackedProblems(
+            self.object_points[index], self.normalised[index], self.mask[index], self.focal
+        )
+
+
 def skew(vectors: np.ndarray) -> np.ndarray:
     """(N, 3, 3) cross-product matrices [v]x of (N, 3) vectors."""
     x, y, z = vectors[:, 0], vectors[:, 1], vectors[:, 2]
@@ -92,3 +125,33 @@ def residuals_and_jacobian(
     turns = ahead[..., _NEXT] * rows[..., _PREVIOUS] - ahead[..., _PREVIOUS] * rows[..., _NEXT]
     jacobian = np.concatenate([rows, turns], axis=2).reshape(-1, 3) @ rotation
     return residuals, jacobian.reshape(-1, 6), depth
+
+
+def residuals_and_jacobian_many(
+    world_from_robot: np.ndarray,
+    camera_from_world: np.ndarray,
+    object_points: np.ndarray,
+    normalised: np.ndarray,
+    focal: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`residuals_and_jacobian` for B robots seen by one camera at once: (B, K, 2) residuals,
+    (B, K, 2, 6) Jacobians, (B, K) depths (m). world_from_robot: (B, 4, 4); object_points:
+    (B, K, 3) robot frame, m; normalised: (B, K, 2); focal: (2,) pixels. Robots with fewer
+    keypoints are padded by the caller (the rows are masked there)."""
+    rotation = camera_from_world[:3, :3]
+    turned = rotation @ world_from_robot[:, :3, :3]  # (B, 3, 3) R_camera_robot
+    offsets = object_points @ turned.transpose(0, 2, 1)  # s, (B, K, 3) m
+    origin = world_from_robot[:, :3, 3] @ rotation.T + camera_from_world[:3, 3]  # (B, 3)
+    points = offsets + origin[:, None, :]
+    depth = points[..., 2]
+    inverse = 1.0 / np.where(np.abs(depth) > 1e-9, depth, 1e-9)
+    uv = points[..., :2] * inverse[..., None]
+    residuals = (uv - normalised) * focal
+    scale = focal * inverse[..., None]  # (B, K, 2) f / z, pixels per metre
+    rows = scale[..., None] * (_PROJECTION - uv[..., None] * _DEPTH_AXIS)  # (B, K, 2, 3)
+    ahead = offsets[:, :, None, :]
+    turns = ahead[..., _NEXT] * rows[..., _PREVIOUS] - ahead[..., _PREVIOUS] * rows[..., _NEXT]
+    # One (B K 2 2, 3) x (3, 3) product takes both blocks to world axes (a broadcast matmul over
+    # (B, K, 2, 3) would loop over B K 2 tiny products).
+    jacobian = np.concatenate([rows, turns], axis=-1).reshape(-1, 3) @ rotation
+    return residuals, jacobian.reshape(*depth.shape, 2, 6), depth

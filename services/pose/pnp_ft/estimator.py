@@ -4,7 +4,8 @@ floor solve where they end without a pose."""
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import replace
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -15,9 +16,11 @@ from fleetsight.proto.messages import Detection, Pose, PoseFailure, Transform
 from fleetsight.robots.mirror import mirror_index
 from fleetsight.robots.registry import RobotRegistry, RobotType, load_registry
 
-from ..covariance import world_pose_covariance
+from ..batched_refinement import BatchedRefiner
+from ..covariance import world_pose_covariance, world_pose_covariances
 from ..errors import NoPose
 from ..floor_solve import floor_covariance, solve_on_floor
+from ..jacobian import UndistortedProblem
 from ..refinement import PoseRefiner
 from ..settings import PnPFTSettings
 from ..solvers import CameraPose, PnPProblem
@@ -64,6 +67,7 @@ class PnPFT:
             self.settings.depth,
             self.settings.robust_scale_px,
         )
+        self._batched = BatchedRefiner(self._refiner)
 
     def _tables(self) -> _RegistryTables:
         """The tables of the current registry: the service may swap in an edited one."""
@@ -110,6 +114,104 @@ class PnPFT:
             return PoseFailure(detection_index=detection_index, reason=str(no_pose))
         return as_pose(solved, detection, detection_index, self.settings)
 
+    def estimate_frame(
+        self,
+        detections: Sequence[Detection],
+        calibration: CameraCalibration | None,
+        priors: Sequence[Transform | np.ndarray | None] | None = None,
+        depth_image: np.ndarray | None = None,
+    ) -> list[Pose | PoseFailure]:
+        """`estimate` for every detection of one camera frame (detection_index = position),
+        the prior refinement and the covariance run for all robots at once
+        (batched_refinement.py): the poses, flags and counters of one `estimate` each in order,
+        to round-off, at a fraction of the cost. priors: per detection, as `estimate`'s.
+
+        With a depth image (per-robot depth samples) or the ground prior off (nothing to refine)
+        each detection goes through `estimate`."""
+        priors = list(priors) if priors is not None else [None] * len(detections)
+        if len(priors) != len(detections):
+            raise ValueError(f"{len(priors)} priors for {len(detections)} detections")
+        if not self.settings.ground_plane.enabled or (
+            depth_image is not None and self.settings.depth.enabled
+        ):
+            return [
+                self.estimate(detection, calibration, prior, depth_image, index)
+                for index, (detection, prior) in enumerate(zip(detections, priors, strict=True))
+            ]
+        outcomes = [
+            self._unrefined_or_final(detection, calibration, prior)
+            for detection, prior in zip(detections, priors, strict=True)
+        ]
+        pending = [i for i, outcome in enumerate(outcomes) if isinstance(outcome, _Unrefined)]
+        if pending:
+            assert calibration is not None  # an _Unrefined outcome had one
+            for index, solved in zip(pending, self._finish([outcomes[i] for i in pending], calibration), strict=True):
+                outcomes[index] = solved
+        results: list[Pose | PoseFailure] = []
+        for index, (outcome, detection, prior) in enumerate(zip(outcomes, detections, priors, strict=True)):
+            if isinstance(outcome, NoPose):
+                self.failures[outcome.reason] += 1
+                results.append(PoseFailure(detection_index=index, reason=str(outcome)))
+                continue
+            assert isinstance(outcome, SolvedPose)
+            results.append(as_pose(self._checked_against(outcome, prior), detection, index, self.settings))
+        return results
+
+    def _unrefined_or_final(
+        self,
+        detection: Detection,
+        calibration: CameraCalibration | None,
+        prior: Transform | np.ndarray | None,
+    ) -> _Unrefined | SolvedPose | NoPose:
+        """Steps 1-5 before the prior refinement, or where they fail the floor solve's result
+        (or why there is none)."""
+        try:
+            calibration = require_calibration(calibration)
+            keypoints = read_keypoints(detection, calibration, self.registry, self._model_points)
+        except NoPose as no_pose:
+            return no_pose
+        try:
+            kept, camera_pose, ambiguous = self._unrefined(keypoints, detection, calibration, prior)
+        except NoPose as no_pose:
+            return self._rescued_or_failure(keypoints, calibration, no_pose)
+        return _Unrefined(keypoints, detection, kept, camera_pose, ambiguous)
+
+    def _finish(self, frame: list[_Unrefined], calibration: CameraCalibration) -> list[SolvedPose | NoPose]:
+        """The prior refinement of the frame's unrefined poses at once, then per robot the
+        uprightness and residual checks (the floor solve where they fail), and the covariances
+        at once."""
+        camera_in_world = self._camera_in_world(calibration)
+        problems = [UndistortedProblem.of(item.kept) for item in frame]
+        starts = np.stack([camera_in_world @ item.camera_pose.matrix for item in frame])
+        refined = self._batched.refine(starts, camera_in_world, problems)
+        outcomes: list[SolvedPose | NoPose] = []
+        for item, world_from_robot in zip(frame, refined, strict=True):
+            try:
+                outcomes.append(self._checked(item.keypoints, item.detection, calibration, item.kept, world_from_robot, item.ambiguous))
+            except NoPose as no_pose:
+                outcomes.append(self._rescued_or_failure(item.keypoints, calibration, no_pose))
+        posed = [i for i, outcome in enumerate(outcomes) if isinstance(outcome, _Checked)]
+        if posed:
+            checked = [outcomes[i] for i in posed]
+            covariances = world_pose_covariances(
+                np.stack([c.world_from_robot for c in checked]),
+                camera_in_world,
+                [UndistortedProblem.of(c.kept) for c in checked],
+                self.settings.covariance_noise_floor_px,
+                self._refiner.ground_information(),
+            )
+            for index, item, covariance in zip(posed, checked, covariances, strict=True):
+                outcomes[index] = item.solved(covariance)
+        return outcomes
+
+    def _rescued_or_failure(
+        self, keypoints: DetectedKeypoints, calibration: CameraCalibration, no_pose: NoPose
+    ) -> SolvedPose | NoPose:
+        try:
+            return self._rescued(keypoints, calibration, no_pose)
+        except NoPose as failure:
+            return failure
+
     def keypoint_scores(
         self,
         detection: Detection,
@@ -149,13 +251,27 @@ class PnPFT:
         try:
             solved = self._solve_pnp(keypoints, detection, calibration, prior, depth_image)
         except NoPose as no_pose:
-            floor = self.settings.floor_solve
-            if no_pose.reason not in _FLOOR_SOLVE_RESCUES or not (
-                floor.enabled and self.settings.ground_plane.enabled
-            ):
-                raise
-            solved = self._solve_on_floor(keypoints, calibration, no_pose)
-            self.floor_solves += 1
+            solved = self._rescued(keypoints, calibration, no_pose)
+        return self._checked_against(solved, prior)
+
+    def _rescued(
+        self, keypoints: DetectedKeypoints, calibration: CameraCalibration, no_pose: NoPose
+    ) -> SolvedPose:
+        """The floor solve where PnP failed for want of keypoints or of a good solution and the
+        ground prior holds; else (or when it finds nothing either) NoPose."""
+        floor = self.settings.floor_solve
+        if no_pose.reason not in _FLOOR_SOLVE_RESCUES or not (
+            floor.enabled and self.settings.ground_plane.enabled
+        ):
+            raise no_pose
+        solved = self._solve_on_floor(keypoints, calibration, no_pose)
+        self.floor_solves += 1
+        return solved
+
+    def _checked_against(
+        self, solved: SolvedPose, prior: Transform | np.ndarray | None
+    ) -> SolvedPose:
+        """Flagged unreliable (and counted) where it turns or jumps away from the track prior."""
         if disagrees_with_prior(solved.world_from_robot, prior_world_matrix(prior), self.settings):
             solved = replace(solved, unreliable=True)
             self.unreliable += 1
@@ -171,31 +287,43 @@ class PnPFT:
     ) -> SolvedPose:
         """Steps 2-6 of Algorithm 1 on the keypoints step 1 read, with the uprightness and track
         checks of upright.py."""
-        camera_in_world = self._camera_in_world(calibration)
         kept, world_from_robot, ambiguous = self._refined(
             keypoints, detection, calibration, prior, depth_image
         )
+        checked = self._checked(
+            keypoints, detection, calibration, kept, world_from_robot, ambiguous, depth_image
+        )
+        return checked.solved(
+            world_pose_covariance(
+                checked.world_from_robot,
+                self._camera_in_world(calibration),
+                checked.kept,
+                self.settings.covariance_noise_floor_px,
+                self._refiner.ground_information(),
+            )
+        )
+
+    def _checked(
+        self,
+        keypoints: DetectedKeypoints,
+        detection: Detection,
+        calibration: CameraCalibration,
+        kept: PnPProblem,
+        world_from_robot: np.ndarray,
+        ambiguous: bool,
+        depth_image: np.ndarray | None = None,
+    ) -> _Checked:
+        """Step 5's uprightness check (re-solved upright or mirrored where tilted) and step 6's
+        residual check of a refined pose; NoPose where either refuses it."""
         if self.settings.ground_plane.enabled and not self._is_upright(world_from_robot):
             kept, world_from_robot = self._upright_alternative(
                 keypoints, detection, calibration, depth_image, kept, world_from_robot
             )
-        camera_pose = CameraPose.from_matrix(invert(camera_in_world) @ world_from_robot)
+        camera_pose = CameraPose.from_matrix(
+            invert(self._camera_in_world(calibration)) @ world_from_robot
+        )
         residual = checked_residual(camera_pose, kept, self.settings)
-        covariance = world_pose_covariance(
-            world_from_robot,
-            camera_in_world,
-            kept,
-            self.settings.covariance_noise_floor_px,
-            self._refiner.ground_information(),
-        )
-        return SolvedPose(
-            camera_pose=camera_pose,
-            world_from_robot=world_from_robot,
-            residual_px=residual,
-            keypoints_used=len(kept),
-            covariance=covariance,
-            ambiguous=ambiguous,
-        )
+        return _Checked(camera_pose, world_from_robot, kept, residual, ambiguous)
 
     def _refined(
         self,
@@ -206,6 +334,21 @@ class PnPFT:
         depth_image: np.ndarray | None,
     ) -> tuple[PnPProblem, np.ndarray, bool]:
         """Steps 2-5: (the kept keypoints' problem, T_world_robot under the priors, ambiguous)."""
+        kept, camera_pose, ambiguous = self._unrefined(keypoints, detection, calibration, prior)
+        world_from_robot = self._refiner.with_priors(
+            camera_pose, kept, self._camera_in_world(calibration), depth_image
+        )
+        return kept, world_from_robot, ambiguous
+
+    def _unrefined(
+        self,
+        keypoints: DetectedKeypoints,
+        detection: Detection,
+        calibration: CameraCalibration,
+        prior: Transform | np.ndarray | None,
+    ) -> tuple[PnPProblem, CameraPose, bool]:
+        """Steps 2-5 up to the prior refinement: (the kept keypoints' problem, T_camera_robot,
+        ambiguous)."""
         initial, scores = self._scores(keypoints, detection, calibration, prior)
         kept_mask = kept_keypoints(scores, self.settings)
         kept = keypoints.problem.subset(kept_mask)
@@ -213,10 +356,7 @@ class PnPFT:
         camera_pose, ambiguous = resolve_ambiguity(
             camera_pose, kept, self.settings, self._world_up_in_camera(calibration)
         )
-        world_from_robot = self._refiner.with_priors(
-            camera_pose, kept, self._camera_in_world(calibration), depth_image
-        )
-        return kept, world_from_robot, ambiguous
+        return kept, camera_pose, ambiguous
 
     def _is_upright(self, world_from_robot: np.ndarray) -> bool:
         return tilt_deg(world_from_robot) <= self.settings.ground_plane.max_tilt_deg
@@ -324,3 +464,35 @@ class _RegistryTables:
         classes = [robot.class_id for robot in registry.robot_types]
         self.mirrors = dict(zip(classes, mirror_index(registry), strict=True))
         self.model_points: dict[int, np.ndarray] = {}
+
+
+@dataclass(frozen=True)
+class _Unrefined:
+    """A detection's pose before the prior refinement (estimate_frame refines a frame's at once)."""
+
+    keypoints: DetectedKeypoints
+    detection: Detection
+    kept: PnPProblem
+    camera_pose: CameraPose
+    ambiguous: bool
+
+
+@dataclass(frozen=True)
+class _Checked:
+    """A refined pose that passed the uprightness and residual checks, before its covariance."""
+
+    camera_pose: CameraPose
+    world_from_robot: np.ndarray
+    kept: PnPProblem
+    residual_px: float
+    ambiguous: bool
+
+    def solved(self, covariance: np.ndarray) -> SolvedPose:
+        return SolvedPose(
+            camera_pose=self.camera_pose,
+            world_from_robot=self.world_from_robot,
+            residual_px=self.residual_px,
+            keypoints_used=len(self.kept),
+            covariance=covariance,
+            ambiguous=self.ambiguous,
+        )
