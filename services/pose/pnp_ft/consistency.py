@@ -38,14 +38,19 @@ class KeypointScores:
 
 
 def prior_from_track(
-    prior: Transform | np.ndarray | None, calibration: CameraCalibration
+    prior: Transform | np.ndarray | None,
+    calibration: CameraCalibration,
+    camera_from_world: np.ndarray | None = None,
 ) -> CameraPose | None:
     """The camera-frame pose of a track's last T_world_robot ((4, 4) or a Transform); None when
-    there is none, or it is not finite, or it lies behind the camera."""
+    there is none, or it is not finite, or it lies behind the camera. camera_from_world: the
+    calibration's (4, 4) T_camera_world, if the caller keeps it."""
     matrix = prior_world_matrix(prior)
     if matrix is None:
         return None
-    pose = CameraPose.from_matrix(invert(world_from_camera(calibration)) @ matrix)
+    if camera_from_world is None:
+        camera_from_world = invert(world_from_camera(calibration))
+    pose = CameraPose.from_matrix(camera_from_world @ matrix)
     return pose if pose.translation[2] > 0 else None
 
 
@@ -66,11 +71,14 @@ def score_keypoints(
     prior_pose: CameraPose,
     box_xyxy: list[float],
     settings: PnPFTSettings,
+    edges: np.ndarray | None = None,
 ) -> KeypointScores:
-    """S, G and C per keypoint, G measured against the model projected at `prior_pose`."""
+    """S, G and C per keypoint, G measured against the model projected at `prior_pose`;
+    edges: the robot type's (E, 2) skeleton, if the caller keeps it."""
     problem, response = keypoints.problem, keypoints.response
     sigma = settings.sigma_fraction * detection_size_px(box_xyxy, problem.image_points, response)
-    edges = keypoints.robot.skeleton_indices()
+    if edges is None:
+        edges = keypoints.robot.skeleton_indices()
     expected_pixels = project(prior_pose, problem)
     expected = np.linalg.norm(expected_pixels[edges[:, 0]] - expected_pixels[edges[:, 1]], axis=1)
     observed = np.linalg.norm(

@@ -11,7 +11,7 @@ import numpy as np
 
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.geometry import invert
-from fleetsight.common.pinhole import world_from_camera
+from fleetsight.common.pinhole import camera_matrix, world_from_camera
 from fleetsight.proto.messages import Detection, Pose, PoseFailure, Transform
 from fleetsight.robots.mirror import mirror_index
 from fleetsight.robots.registry import RobotRegistry, RobotType, load_registry
@@ -59,7 +59,10 @@ class PnPFT:
         self.floor_solves = 0
         self.unreliable = 0
         self._solvers = PoseSolvers(self.settings, seed)
-        self._extrinsics: tuple[tuple[float, ...], np.ndarray] | None = None
+        self._extrinsics: tuple[tuple[float, ...], tuple[np.ndarray, np.ndarray]] | None = None
+        self._intrinsic_cache: tuple[tuple[float, ...], tuple[np.ndarray, np.ndarray]] | None = (
+            None
+        )
         self._derived = _RegistryTables(self.registry)  # refuses a type without mirror twins
         self._refiner = PoseRefiner(
             self.settings.keypoint_sigma_px,
@@ -84,6 +87,33 @@ class PnPFT:
             points[robot.class_id].setflags(write=False)  # shared by every detection of the type
         return points[robot.class_id]
 
+    def _edges(self, robot: RobotType) -> np.ndarray:
+        """(E, 2) a robot type's skeleton as keypoint indices, built once per registry."""
+        edges = self._tables().edges
+        if robot.class_id not in edges:
+            edges[robot.class_id] = robot.skeleton_indices()
+            edges[robot.class_id].setflags(write=False)
+        return edges[robot.class_id]
+
+    def _read(self, detection: Detection, calibration: CameraCalibration) -> DetectedKeypoints:
+        """Step 1 with the registry's and the calibration's tables kept between detections."""
+        return read_keypoints(
+            detection, calibration, self.registry, self._model_points, self._intrinsics(calibration)
+        )
+
+    def _intrinsics(self, calibration: CameraCalibration) -> tuple[np.ndarray, np.ndarray]:
+        """(3, 3) K and (5,) distortion, read-only, built again only when the calibration's
+        intrinsics change."""
+        key = (calibration.fx, calibration.fy, calibration.cx, calibration.cy,
+               *calibration.distortion)
+        if self._intrinsic_cache is None or self._intrinsic_cache[0] != key:
+            matrix = camera_matrix(calibration)
+            distortion = np.asarray(calibration.distortion, dtype=np.float64)
+            matrix.setflags(write=False)
+            distortion.setflags(write=False)
+            self._intrinsic_cache = (key, (matrix, distortion))
+        return self._intrinsic_cache[1]
+
     def _mirror(self, robot: RobotType) -> np.ndarray:
         """(K,) the keypoint each of a robot type's keypoints becomes in a mirror image."""
         return self._tables().mirrors[robot.class_id]
@@ -107,7 +137,7 @@ class PnPFT:
         """
         try:
             calibration = require_calibration(calibration)
-            keypoints = read_keypoints(detection, calibration, self.registry, self._model_points)
+            keypoints = self._read(detection, calibration)
             solved = self._solve(keypoints, detection, calibration, prior, depth_image)
         except NoPose as no_pose:
             self.failures[no_pose.reason] += 1
@@ -167,7 +197,7 @@ class PnPFT:
         (or why there is none)."""
         try:
             calibration = require_calibration(calibration)
-            keypoints = read_keypoints(detection, calibration, self.registry, self._model_points)
+            keypoints = self._read(detection, calibration)
         except NoPose as no_pose:
             return no_pose
         try:
@@ -219,24 +249,33 @@ class PnPFT:
         prior: Transform | np.ndarray | None = None,
     ) -> KeypointScores:
         """Steps 1-3 alone, for diagnostics and tuning: S, G, C and the kept mask; raises NoPose."""
-        keypoints = read_keypoints(detection, calibration, self.registry, self._model_points)
+        keypoints = self._read(detection, calibration)
         return self._scores(keypoints, detection, calibration, prior)[1]
 
     def _camera_in_world(self, calibration: CameraCalibration) -> np.ndarray:
         """(4, 4) T_world_camera, computed once while the calibration's pose stays the same
         (a detection needs it at every step; a reloaded calibration changes the key)."""
+        return self._extrinsic_pair(calibration)[0]
+
+    def _world_in_camera(self, calibration: CameraCalibration) -> np.ndarray:
+        """(4, 4) T_camera_world, kept as `_camera_in_world` is."""
+        return self._extrinsic_pair(calibration)[1]
+
+    def _extrinsic_pair(self, calibration: CameraCalibration) -> tuple[np.ndarray, np.ndarray]:
         key = (*calibration.rotation_xyzw, *calibration.position_m)
         if self._extrinsics is None or self._extrinsics[0] != key:
             matrix = world_from_camera(calibration)
+            inverse = invert(matrix)
             matrix.setflags(write=False)  # shared by every step: nobody may change it
-            self._extrinsics = (key, matrix)
+            inverse.setflags(write=False)
+            self._extrinsics = (key, (matrix, inverse))
         return self._extrinsics[1]
 
     def _world_up_in_camera(self, calibration: CameraCalibration) -> np.ndarray | None:
         """(3,) the world's up axis in the camera frame where the ground prior holds, else None."""
         if not self.settings.ground_plane.enabled:
             return None
-        return invert(self._camera_in_world(calibration))[:3, 2]
+        return self._world_in_camera(calibration)[:3, 2]
 
     def _solve(
         self,
@@ -320,7 +359,7 @@ class PnPFT:
                 keypoints, detection, calibration, depth_image, kept, world_from_robot
             )
         camera_pose = CameraPose.from_matrix(
-            invert(self._camera_in_world(calibration)) @ world_from_robot
+            self._world_in_camera(calibration) @ world_from_robot
         )
         residual = checked_residual(camera_pose, kept, self.settings)
         return _Checked(camera_pose, world_from_robot, kept, residual, ambiguous)
@@ -414,7 +453,9 @@ class PnPFT:
     ) -> tuple[InitialFit, KeypointScores]:
         """Step 2: the prior pose G is measured against (the track's, else the initial solve's),
         and S, G, C."""
-        track_pose = prior_from_track(prior, calibration)
+        track_pose = prior_from_track(
+            prior, calibration, self._world_in_camera(calibration)
+        )
         initial = (
             InitialFit(track_pose, None)
             if track_pose is not None
@@ -422,7 +463,9 @@ class PnPFT:
                 keypoints.problem, keypoints.response, self._camera_in_world(calibration)
             )
         )
-        scores = score_keypoints(keypoints, initial.pose, detection.box_xyxy, self.settings)
+        scores = score_keypoints(
+            keypoints, initial.pose, detection.box_xyxy, self.settings, self._edges(keypoints.robot)
+        )
         return initial, scores
 
     def _solve_on_floor(
@@ -436,7 +479,7 @@ class PnPFT:
             fit = solve_on_floor(problem, self._camera_in_world(calibration), settings)
             used = problem.subset(fit.inliers)
             camera_pose = CameraPose.from_matrix(
-                invert(self._camera_in_world(calibration)) @ fit.world_from_robot
+                self._world_in_camera(calibration) @ fit.world_from_robot
             )
             residual = checked_residual(camera_pose, used, self.settings)
         except NoPose as floor_failure:
@@ -464,6 +507,7 @@ class _RegistryTables:
         classes = [robot.class_id for robot in registry.robot_types]
         self.mirrors = dict(zip(classes, mirror_index(registry), strict=True))
         self.model_points: dict[int, np.ndarray] = {}
+        self.edges: dict[int, np.ndarray] = {}
 
 
 @dataclass(frozen=True)

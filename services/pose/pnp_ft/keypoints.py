@@ -47,17 +47,24 @@ def read_keypoints(
     calibration: CameraCalibration,
     registry: RobotRegistry,
     model_points: Callable[[RobotType], np.ndarray] | None = None,
+    intrinsics: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> DetectedKeypoints:
     """The detection's keypoints as a PnP problem over its robot type's model, with S.
 
-    model_points: the robot type's (K, 3) model keypoints, m (default: built anew each call)."""
+    model_points: the robot type's (K, 3) model keypoints, m (default: built anew each call);
+    intrinsics: the calibration's (3, 3) K and (5,) distortion, if the caller keeps them."""
     robot = _robot_type(registry, detection)
     keypoints = _keypoint_rows(detection, robot)
+    matrix, distortion = (
+        intrinsics
+        if intrinsics is not None
+        else (camera_matrix(calibration), np.asarray(calibration.distortion, dtype=np.float64))
+    )
     problem = PnPProblem(
         robot.keypoints_xyz() if model_points is None else model_points(robot),
         keypoints[:, :2],
-        camera_matrix(calibration),
-        np.asarray(calibration.distortion, dtype=np.float64),
+        matrix,
+        distortion,
     )
     return DetectedKeypoints(robot, problem, _detector_response(keypoints, calibration))
 
