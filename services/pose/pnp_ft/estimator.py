@@ -34,7 +34,7 @@ from .consistency import (
     score_keypoints,
 )
 from .keypoints import DetectedKeypoints, read_keypoints, require_calibration
-from .report import SolvedPose, as_pose, checked_residual
+from .report import SolvedPose, as_pose, checked_residual, checked_residuals
 from .solve import InitialFit, PoseSolvers
 from .upright import disagrees_with_prior, mirrored, tilt_deg, upright
 
@@ -206,33 +206,76 @@ class PnPFT:
             return self._rescued_or_failure(keypoints, calibration, no_pose)
         return _Unrefined(keypoints, detection, kept, camera_pose, ambiguous)
 
-    def _finish(self, frame: list[_Unrefined], calibration: CameraCalibration) -> list[SolvedPose | NoPose]:
-        """The prior refinement of the frame's unrefined poses at once, then per robot the
-        uprightness and residual checks (the floor solve where they fail), and the covariances
-        at once."""
+    def _finish(
+        self, frame: list[_Unrefined], calibration: CameraCalibration
+    ) -> list[SolvedPose | NoPose]:
+        """The prior refinement of the frame's unrefined poses at once; per robot the
+        uprightness check; the residual checks and covariances at once (the floor solve where
+        a check fails)."""
         camera_in_world = self._camera_in_world(calibration)
         problems = [UndistortedProblem.of(item.kept) for item in frame]
         starts = np.stack([camera_in_world @ item.camera_pose.matrix for item in frame])
         refined = self._batched.refine(starts, camera_in_world, problems)
-        outcomes: list[SolvedPose | NoPose] = []
-        for item, world_from_robot in zip(frame, refined, strict=True):
+        outcomes: list[SolvedPose | NoPose | None] = []  # None: upright, checked below
+        upright: list[tuple[int, PnPProblem, np.ndarray]] = []
+        for index, (item, world_from_robot) in enumerate(zip(frame, refined, strict=True)):
             try:
-                outcomes.append(self._checked(item.keypoints, item.detection, calibration, item.kept, world_from_robot, item.ambiguous))
+                upright.append((index, *self._stood_upright(item, calibration, world_from_robot)))
+                outcomes.append(None)
             except NoPose as no_pose:
                 outcomes.append(self._rescued_or_failure(item.keypoints, calibration, no_pose))
-        posed = [i for i, outcome in enumerate(outcomes) if isinstance(outcome, _Checked)]
-        if posed:
-            checked = [outcomes[i] for i in posed]
-            covariances = world_pose_covariances(
-                np.stack([c.world_from_robot for c in checked]),
-                camera_in_world,
-                [UndistortedProblem.of(c.kept) for c in checked],
-                self.settings.covariance_noise_floor_px,
-                self._refiner.ground_information(),
+        if upright:
+            self._check_and_cover(frame, calibration, upright, outcomes)
+        return [outcome for outcome in outcomes if outcome is not None]
+
+    def _check_and_cover(
+        self,
+        frame: list[_Unrefined],
+        calibration: CameraCalibration,
+        upright: list[tuple[int, PnPProblem, np.ndarray]],
+        outcomes: list[SolvedPose | NoPose | None],
+    ) -> None:
+        """Step 6 for the frame's upright poses at once: the residual check (the floor solve
+        where it refuses) and the covariance; fills their places in `outcomes`."""
+        posed = [index for index, _, _ in upright]
+        kept = [problem for _, problem, _ in upright]
+        world = np.stack([pose for _, _, pose in upright])
+        camera_in_world = self._camera_in_world(calibration)
+        camera = self._world_in_camera(calibration) @ world
+        residuals = checked_residuals(camera, kept, self.settings)
+        covariances = world_pose_covariances(
+            world,
+            camera_in_world,
+            [UndistortedProblem.of(problem) for problem in kept],
+            self.settings.covariance_noise_floor_px,
+            self._refiner.ground_information(),
+        )
+        for slot, index in enumerate(posed):
+            residual = residuals[slot]
+            outcomes[index] = (
+                self._rescued_or_failure(frame[index].keypoints, calibration, residual)
+                if isinstance(residual, NoPose)
+                else SolvedPose(
+                    camera_pose=CameraPose.from_matrix(camera[slot]),
+                    world_from_robot=world[slot],
+                    residual_px=residual,
+                    keypoints_used=len(kept[slot]),
+                    covariance=covariances[slot],
+                    ambiguous=frame[index].ambiguous,
+                )
             )
-            for index, item, covariance in zip(posed, checked, covariances, strict=True):
-                outcomes[index] = item.solved(covariance)
-        return outcomes
+
+    def _stood_upright(
+        self, item: _Unrefined, calibration: CameraCalibration, world_from_robot: np.ndarray
+    ) -> tuple[PnPProblem, np.ndarray]:
+        """(kept problem, T_world_robot) of a refined pose, re-solved where it is tilted (step 5's
+        uprightness check under the ground prior); NoPose(not_upright) where nothing upright
+        explains the keypoints."""
+        if not self._is_upright(world_from_robot):
+            return self._upright_alternative(
+                item.keypoints, item.detection, calibration, None, item.kept, world_from_robot
+            )
+        return item.kept, world_from_robot
 
     def _rescued_or_failure(
         self, keypoints: DetectedKeypoints, calibration: CameraCalibration, no_pose: NoPose

@@ -16,7 +16,7 @@ from fleetsight.proto.messages import Detection, Pose, Transform
 from ..errors import NoPose
 from ..settings import PnPFTSettings
 from ..solvers import CameraPose, PnPProblem
-from ..solvers.base import reprojection_rmse
+from ..solvers.base import reprojection_rmse, reprojection_rmse_many
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -43,12 +43,45 @@ class SolvedPose:
 def checked_residual(pose: CameraPose, problem: PnPProblem, settings: PnPFTSettings) -> float:
     """Our reprojection RMSE of `pose` over `problem`, pixels; NoPose above max_residual_px."""
     residual = reprojection_rmse(pose, problem)
-    if not residual <= settings.max_residual_px:
-        raise NoPose(
-            "high_residual",
-            f"reprojection RMSE {residual:.1f} px > {settings.max_residual_px} px",
-        )
+    failure = residual_failure(residual, settings)
+    if failure is not None:
+        raise failure
     return residual
+
+
+def checked_residuals(
+    camera_from_robot: np.ndarray, problems: list[PnPProblem], settings: PnPFTSettings
+) -> list[float | NoPose]:
+    """`checked_residual` of B robots of one camera at once: (B, 4, 4) T_camera_robot, each
+    robot's problem; per robot its RMSE (px) or the NoPose it would raise."""
+    count = max(len(problem) for problem in problems)
+    objects = np.zeros((len(problems), count, 3))
+    pixels = np.zeros((len(problems), count, 2))
+    mask = np.zeros((len(problems), count), dtype=bool)
+    for index, problem in enumerate(problems):
+        size = len(problem)
+        objects[index, :size] = problem.object_points
+        pixels[index, :size] = problem.image_points
+        mask[index, :size] = True
+    residuals = reprojection_rmse_many(
+        camera_from_robot,
+        objects,
+        pixels,
+        mask,
+        problems[0].camera_matrix,
+        problems[0].distortion,
+    ).tolist()
+    failures = [residual_failure(r, settings) for r in residuals]
+    return [r if failure is None else failure for r, failure in zip(residuals, failures, strict=True)]
+
+
+def residual_failure(residual: float, settings: PnPFTSettings) -> NoPose | None:
+    """NoPose(high_residual) for an RMSE (px) above max_residual_px (or NaN), else None."""
+    if residual <= settings.max_residual_px:
+        return None
+    return NoPose(
+        "high_residual", f"reprojection RMSE {residual:.1f} px > {settings.max_residual_px} px"
+    )
 
 
 def quality_flags(solved: SolvedPose, settings: PnPFTSettings) -> list[str]:

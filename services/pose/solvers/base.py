@@ -121,21 +121,48 @@ def project_many(
     cv2.projectPoints computes it, for many poses in one go. rotations: (H, 3, 3) R_camera_robot;
     translations: (H, 3) metres."""
     points = problem.object_points @ rotations.transpose(0, 2, 1) + translations[:, None, :]
+    return _pixels(points, problem.camera_matrix, problem.distortion), points[..., 2]
+
+
+def _pixels(points: np.ndarray, camera_matrix: np.ndarray, distortion: np.ndarray) -> np.ndarray:
+    """(..., 2) pixels of (..., 3) camera-frame points through OpenCV's 5-coefficient lens model
+    (k1, k2, p1, p2, k3), as cv2.projectPoints computes it."""
     depth = points[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         x, y = points[..., 0] / depth, points[..., 1] / depth
-    k1, k2, p1, p2, k3 = np.resize(np.append(problem.distortion, np.zeros(5))[:5], 5)
+    k1, k2, p1, p2, k3 = np.resize(np.append(distortion, np.zeros(5))[:5], 5)
     r2 = x * x + y * y
     radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
     xy = 2 * x * y
     distorted_x = x * radial + p1 * xy + p2 * (r2 + 2 * x * x)
     distorted_y = y * radial + p1 * (r2 + 2 * y * y) + p2 * xy
-    k = problem.camera_matrix
-    pixels = np.stack(
+    k = camera_matrix
+    return np.stack(
         [k[0, 0] * distorted_x + k[0, 1] * distorted_y + k[0, 2], k[1, 1] * distorted_y + k[1, 2]],
         axis=-1,
     )
-    return pixels, depth
+
+
+def reprojection_rmse_many(
+    camera_from_robot: np.ndarray,
+    object_points: np.ndarray,
+    image_points: np.ndarray,
+    mask: np.ndarray,
+    camera_matrix: np.ndarray,
+    distortion: np.ndarray,
+) -> np.ndarray:
+    """(B,) `reprojection_rmse` of B robots seen by one camera: (B, 4, 4) T_camera_robot,
+    (B, K, 3) object points (m) and (B, K, 2) detected pixels padded to K rows, (B, K) bool
+    mask (False: padding). inf for a pose that is not finite or puts a point behind the
+    camera. The lens model is cv2.projectPoints's in numpy (equal to it to ~1e-9 px)."""
+    rotations, translations = camera_from_robot[:, :3, :3], camera_from_robot[:, :3, 3]
+    points = object_points @ rotations.transpose(0, 2, 1) + translations[:, None, :]
+    squares = ((_pixels(points, camera_matrix, distortion) - image_points) ** 2).sum(axis=2)
+    with np.errstate(invalid="ignore"):
+        rmse = np.sqrt(np.where(mask, squares, 0.0).sum(axis=1) / mask.sum(axis=1))
+    finite = np.isfinite(camera_from_robot[:, :3, :]).all(axis=(1, 2))
+    behind = ((points[..., 2] <= 0) & mask).any(axis=1)
+    return np.where(finite & ~behind, rmse, np.inf)
 
 
 def reprojection_residuals(pose: CameraPose, problem: PnPProblem) -> np.ndarray:
