@@ -102,8 +102,10 @@ class PoseService:
         poses: list[Pose] = []
         failures: list[PoseFailure] = []
         candidates = self._prior_candidates(detections.camera_id, calibration)
-        for index, detection in enumerate(detections.detections):
-            result = self._solve(index, detection, detections.camera_id, calibration, candidates)
+        solved = self._solve_frame(
+            detections.camera_id, detections.detections, calibration, candidates
+        )
+        for result in solved:
             if isinstance(result, Pose):
                 poses.append(result)
             else:
@@ -142,22 +144,27 @@ class PoseService:
             )
         return calibration
 
-    def _solve(
+    def _solve_frame(
         self,
-        index: int,
-        detection: Detection,
         camera_id: str,
+        detections: list[Detection],
         calibration: CameraCalibration,
         candidates: _PriorCandidates | None = None,
-    ) -> Pose | PoseFailure:
-        """One detection's Pose or PoseFailure; ``candidates``: the frame's prior tracks (None:
-        no prior)."""
+    ) -> list[Pose | PoseFailure]:
+        """Every detection's Pose or PoseFailure, in order: PnP-FT solves the frame's robots
+        together (`PnPFT.estimate_frame`: their refinements and covariances batched)."""
         if isinstance(self._solver, PlanarSolvers):
-            return self._solver.solve(index, detection, camera_id, calibration)
-        if self._registry is not None:  # an edited registry file applies from the next detection
+            return [
+                self._solver.solve(index, detection, camera_id, calibration)
+                for index, detection in enumerate(detections)
+            ]
+        if self._registry is not None:  # an edited registry file applies from the next frame
             self._solver.registry = self._registry.current()
-        prior = _prior(detection, candidates) if candidates is not None else None
-        return self._solver.estimate(detection, calibration, prior=prior, detection_index=index)
+        priors = [
+            _prior(detection, candidates) if candidates is not None else None
+            for detection in detections
+        ]
+        return self._solver.estimate_frame(detections, calibration, priors)
 
     def _prior_candidates(
         self, camera_id: str, calibration: CameraCalibration

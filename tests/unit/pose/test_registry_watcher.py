@@ -59,10 +59,10 @@ def test_the_pose_service_solves_with_the_edited_registry(tmp_path):
     service._registry = RegistryWatcher(path, poll_interval_s=0.0)  # no waiting in a test
     detection = Detection(class_id=3, class_name="omni_big", score=0.9, box_xyxy=[0, 0, 10, 10])
     calibration = CameraCalibration()
-    before = service._solve(0, detection, "cam0", calibration)
+    (before,) = service._solve_frame("cam0", [detection], calibration)
     assert "class id 3 is not in the robot registry" in before.reason
     data = load_registry().model_dump(mode="json")
     data["robots"].append({**data["robots"][2], "name": "omni_big", "class_id": 3})
     path.write_text(json.dumps(data), encoding="utf-8")
-    after = service._solve(0, detection, "cam0", calibration)
+    (after,) = service._solve_frame("cam0", [detection], calibration)
     assert "not in the robot registry" not in after.reason, after.reason
