@@ -67,6 +67,14 @@ def register(registry: CommandRegistry) -> None:
         bench.add_argument("--frames", type=int, default=90)
         bench.add_argument("--stride", type=int, default=6)
         bench.add_argument("--json", type=Path, help="write the rows to this file")
+        if name == "pose":
+            bench.add_argument(
+                "--robots",
+                type=_int_list,
+                default=[1, 5, 20],
+                help="frame-cost rows: CPU ms per frame with this many robots, the frame solved "
+                "together and one detection at a time (empty: none)",
+            )
         if name == "pnp-ft":
             bench.add_argument(
                 "--keypoints",
@@ -106,6 +114,10 @@ def _print_rows(rows: list[dict[str, Any]], json_path: Path | None) -> None:
     from tabulate import tabulate
 
     print(tabulate(rows, headers="keys", floatfmt=".3f", tablefmt="github"))
+    _print_rows_json(rows, json_path)
+
+
+def _print_rows_json(rows: list[dict[str, Any]], json_path: Path | None) -> None:
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)
         json_path.write_text(json.dumps(rows, indent=2) + "\n")
@@ -113,11 +125,22 @@ def _print_rows(rows: list[dict[str, Any]], json_path: Path | None) -> None:
 
 
 def _bench_solvers(arguments: argparse.Namespace) -> int:
-    from .evaluation.benchmark import bench_solvers
+    from .evaluation.benchmark import DETECTOR_LIKE, bench_solvers
+    from .evaluation.frame_cost import frame_cost_rows
 
-    _print_rows(
-        bench_solvers(tuple(arguments.seeds), arguments.frames, arguments.stride), arguments.json
+    seeds = tuple(arguments.seeds)
+    rows = bench_solvers(seeds, arguments.frames, arguments.stride)
+    _print_rows(rows, None)
+    cost = frame_cost_rows(
+        seeds, tuple(arguments.robots), arguments.frames, arguments.stride, DETECTOR_LIKE
     )
+    if cost:
+        print()
+        _print_rows(
+            [{k: v for k, v in row.items() if k not in ("solver", "ransac")} for row in cost],
+            None,
+        )
+    _print_rows_json(rows + cost, arguments.json)
     return 0
 
 

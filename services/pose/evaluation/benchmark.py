@@ -33,11 +33,13 @@ DETECTOR_LIKE = Corruption(outlier_probability=0.08, occluded_offset_px=(3.0, 15
 
 @dataclass(frozen=True)
 class Case:
-    """One detection PnP-FT is scored on, the robot it shows, and the camera that saw it."""
+    """One detection PnP-FT is scored on, the robot it shows, the camera that saw it, and which
+    frame it is in (a frame's detections are solved together, as the pose service does)."""
 
     detection: Detection
     truth: RobotTruth
     calibration: CameraCalibration
+    frame: int = 0
 
 
 def benchmark_cases(
@@ -65,7 +67,8 @@ def _cases(
     stride: int,
     source_for_seed: Callable[[int], KeypointSource],
 ) -> list[Case]:
-    cases = []
+    cases: list[Case] = []
+    frame_number = 0
     for seed in (require_training_seed(s) for s in seeds):
         source = source_for_seed(seed)
         for scenario in scenarios():
@@ -77,8 +80,9 @@ def _cases(
                     if source.needs_image
                     else (None, None, arena.truth(frame_index))
                 )
+                frame_number += 1
                 cases += [
-                    Case(d.detection, d.truth, calibration)
+                    Case(d.detection, d.truth, calibration, frame_number)
                     for d in source.detections(image, truth)
                     if d.detection is not None
                 ]
@@ -91,7 +95,11 @@ def score(settings: PnPFTSettings, cases: list[Case]) -> dict[str, float]:
     estimator = PnPFT(settings)
     errors, missed = [], 0
     start = time.perf_counter()
-    results = [estimator.estimate(c.detection, c.calibration) for c in cases]
+    results = [
+        result
+        for frame in _frames(cases)
+        for result in estimator.estimate_frame([c.detection for c in frame], frame[0].calibration)
+    ]
     elapsed_ms = (time.perf_counter() - start) * 1000 / max(len(cases), 1)
     for result, case in zip(results, cases, strict=True):
         if isinstance(result, Pose):
@@ -107,6 +115,17 @@ def score(settings: PnPFTSettings, cases: list[Case]) -> dict[str, float]:
         "ms_per_detection": elapsed_ms,
         "detections": len(cases),
     }
+
+
+def _frames(cases: list[Case]) -> list[list[Case]]:
+    """The cases grouped by frame, in order."""
+    frames: list[list[Case]] = []
+    for case in cases:
+        if frames and frames[-1][-1].frame == case.frame:
+            frames[-1].append(case)
+        else:
+            frames.append([case])
+    return frames
 
 
 def bench_solvers(seeds: tuple[int, ...], frames: int, stride: int) -> list[dict[str, Any]]:

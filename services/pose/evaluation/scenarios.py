@@ -86,41 +86,50 @@ def run_sequence(
         image, depth, truth = (
             arena.render(frame_index) if render else (None, None, arena.truth(frame_index))
         )
-        for index, sourced in enumerate(source.detections(image, truth)):
-            errors, reason, unreliable = _errors_or_reason(
-                estimator, sourced, calibration, depth, index
-            )
+        sourced = source.detections(image, truth)
+        for record in _frame_records(estimator, sourced, calibration, depth):
+            errors, reason, unreliable, robot = record
             yield PoseRecord(
                 scenario=scenario.name,
                 height_m=scenario.height_m,
                 seed=seed,
                 frame_index=frame_index,
                 time_s=truth.time_s,
-                robot_id=sourced.truth.robot_id,
+                robot_id=robot.truth.robot_id,
                 errors=errors,
                 reason=reason,
                 unreliable=unreliable,
             )
 
 
-def _errors_or_reason(
+def _frame_records(
     estimator: PnPFT,
-    sourced: SourcedDetection,
+    sourced: list[SourcedDetection],
     calibration: CameraCalibration,
     depth: np.ndarray | None,
-    index: int,
-) -> tuple[np.ndarray | None, str | None, bool]:
-    """((6,) errors of the robot's pose, or why it has none ("not_detected": no detection), and
-    whether the pose is flagged unreliable)."""
-    if sourced.detection is None:
-        return None, "not_detected", False
-    result = estimator.estimate(
-        sourced.detection, calibration, depth_image=depth, detection_index=index
+) -> list[tuple[np.ndarray | None, str | None, bool, SourcedDetection]]:
+    """Per robot of one frame: (6,) errors of its pose, or why it has none ("not_detected": no
+    detection), whether the pose is flagged unreliable, and the robot. The frame's detections
+    are solved together (`PnPFT.estimate_frame`, as the pose service does)."""
+    detected = [s for s in sourced if s.detection is not None]
+    results = iter(
+        estimator.estimate_frame(
+            [s.detection for s in detected if s.detection is not None], calibration,
+            depth_image=depth,
+        )
     )
-    if isinstance(result, Pose):
-        errors = pose_errors(result, sourced.truth.T_world_robot)
-        return errors, None, "unreliable" in result.flags
-    return None, result.reason, False
+    records: list[tuple[np.ndarray | None, str | None, bool, SourcedDetection]] = []
+    for robot in sourced:
+        if robot.detection is None:
+            records.append((None, "not_detected", False, robot))
+            continue
+        result = next(results)
+        if isinstance(result, Pose):
+            errors = pose_errors(result, robot.truth.T_world_robot)
+            records.append((errors, None, "unreliable" in result.flags, robot))
+        else:
+            records.append((None, result.reason, False, robot))
+    return records
 
 
 SourceFactory = Callable[[int], KeypointSource]
