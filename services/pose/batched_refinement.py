@@ -60,41 +60,46 @@ class BatchedRefiner:
         """(B, 4, 4) refined T_world_robot of (B, 4, 4) starting poses, one camera."""
         if len(problems) == 0:
             return np.empty((0, 4, 4))
-        every = StackedProblems.of(problems)
+        stacked = StackedProblems.of(problems)
         camera_from_world = invert(world_from_camera)
-        current = np.array(world_from_robot, dtype=np.float64)
-        cost, information, gradient = self._systems(current, camera_from_world, every)
+        refined = np.array(world_from_robot, dtype=np.float64)
+        # The state of the robots still iterating (index: their rows in `refined`).
+        index = np.arange(len(problems))
+        current = refined.copy()
+        cost, information, gradient = self._systems(current, camera_from_world, stacked)
         damping = np.full(len(problems), 1e-3)
-        active = np.arange(len(problems))
-        stacked = every
         for _ in range(_MAX_ITERATIONS):
-            scale = np.maximum(np.diagonal(information[active], axis1=1, axis2=2), 1e-9)
-            damped = information[active] + (damping[active, None] * scale)[..., None] * _EYE
-            step = -np.linalg.solve(damped, gradient[active][..., None])[..., 0]
-            candidate = perturbed_many(current[active], step)
+            scale = np.maximum(np.diagonal(information, axis1=1, axis2=2), 1e-9)
+            damped = information + (damping[:, None] * scale)[..., None] * _EYE
+            step = -np.linalg.solve(damped, gradient[..., None])[..., 0]
+            candidate = perturbed_many(current, step)
             candidate_cost, candidate_information, candidate_gradient = self._systems(
                 candidate, camera_from_world, stacked
             )
-            better = candidate_cost < cost[active]
-            accepted = active[better]
-            # converged: the cost fell by under 1e-10 of itself, or the step was negligible
-            done = np.zeros(len(active), dtype=bool)
-            done[better] = (
-                cost[accepted] - candidate_cost[better] < 1e-10 * np.maximum(cost[accepted], 1.0)
-            ) | (np.max(np.abs(step[better]), axis=1) < _STEP_TOLERANCE)
-            current[accepted] = candidate[better]
-            cost[accepted] = candidate_cost[better]
-            information[accepted] = candidate_information[better]
-            gradient[accepted] = candidate_gradient[better]
-            damping[accepted] = np.maximum(damping[accepted] / 10, 1e-7)
-            damping[active[~better]] *= 10
-            done |= damping[active] > 1e8  # only a rejected step raises it past 1e8
-            if done.all():
-                break
+            better = candidate_cost < cost
+            # converged: the cost fell by under 1e-10 of itself, or the step was negligible;
+            # given up: a rejected step raised the damping past 1e8
+            done = np.where(
+                better,
+                (cost - candidate_cost < 1e-10 * np.maximum(cost, 1.0))
+                | (np.abs(step).max(axis=1) < _STEP_TOLERANCE),
+                damping * 10 > 1e8,
+            )
+            current = np.where(better[:, None, None], candidate, current)
+            cost = np.where(better, candidate_cost, cost)
+            information = np.where(better[:, None, None], candidate_information, information)
+            gradient = np.where(better[:, None], candidate_gradient, gradient)
+            damping = np.where(better, np.maximum(damping / 10, 1e-7), damping * 10)
             if done.any():
-                active = active[~done]
-                stacked = every.take(active)
-        return current
+                refined[index[done]] = current[done]
+                going = ~done
+                if not going.any():
+                    return refined
+                index, current, cost = index[going], current[going], cost[going]
+                information, gradient, damping = information[going], gradient[going], damping[going]
+                stacked = stacked.take(going)
+        refined[index] = current
+        return refined
 
     def _systems(
         self, world_from_robot: np.ndarray, camera_from_world: np.ndarray, stacked: StackedProblems
