@@ -147,11 +147,25 @@ def residuals_and_jacobian_many(
     inverse = 1.0 / np.where(np.abs(depth) > 1e-9, depth, 1e-9)
     uv = points[..., :2] * inverse[..., None]
     residuals = (uv - normalised) * focal
-    scale = focal * inverse[..., None]  # (B, K, 2) f / z, pixels per metre
-    rows = scale[..., None] * (_PROJECTION - uv[..., None] * _DEPTH_AXIS)  # (B, K, 2, 3)
-    ahead = offsets[:, :, None, :]
-    turns = ahead[..., _NEXT] * rows[..., _PREVIOUS] - ahead[..., _PREVIOUS] * rows[..., _NEXT]
-    # One (B K 2 2, 3) x (3, 3) product takes both blocks to world axes (a broadcast matmul over
-    # (B, K, 2, 3) would loop over B K 2 tiny products).
-    jacobian = np.concatenate([rows, turns], axis=-1).reshape(-1, 3) @ rotation
+    # residuals_and_jacobian's rows a (f/z (e_i - uv_i e_z)) and turns s x a, written out per
+    # entry: a dozen (B, K) products cost less than its broadcasts and index shuffles here.
+    across, down = focal[0] * inverse, focal[1] * inverse  # (B, K) f / z, pixels per metre
+    u, v = uv[..., 0], uv[..., 1]
+    sx, sy, sz = offsets[..., 0], offsets[..., 1], offsets[..., 2]
+    cu, dv = across * u, down * v
+    jacobian = np.empty((*depth.shape, 2, 6))  # camera axes: (d/dt, d/dr) per pixel coordinate
+    jacobian[..., 0, 0] = across
+    jacobian[..., 0, 1] = 0.0
+    jacobian[..., 0, 2] = -cu
+    jacobian[..., 0, 3] = -cu * sy
+    jacobian[..., 0, 4] = across * sz + cu * sx
+    jacobian[..., 0, 5] = -across * sy
+    jacobian[..., 1, 0] = 0.0
+    jacobian[..., 1, 1] = down
+    jacobian[..., 1, 2] = -dv
+    jacobian[..., 1, 3] = -(dv * sy + down * sz)
+    jacobian[..., 1, 4] = dv * sx
+    jacobian[..., 1, 5] = down * sx
+    # One (B K 2 2, 3) x (3, 3) product takes both blocks to world axes.
+    jacobian = jacobian.reshape(-1, 3) @ rotation
     return residuals, jacobian.reshape(*depth.shape, 2, 6), depth
