@@ -82,3 +82,34 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def rotation_angle_deg(rotation: np.ndarray) -> float:
     """The angle of a (3, 3) rotation, degrees."""
     return float(np.degrees(np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0))))
+
+
+def resolve_ambiguities(
+    poses: list[CameraPose],
+    problems: list[PnPProblem],
+    settings: PnPFTSettings,
+    world_up: np.ndarray | None = None,
+) -> list[tuple[CameraPose, bool]]:
+    """`resolve_ambiguity` for B robots of one camera: the prior's verdict (an upright solve
+    whose flip tilts past max_tilt_deg keeps its pose unflagged) taken for all of them at once,
+    `resolve_ambiguity` for the rest. The flip's up axis is the normal mirrored about the viewing
+    ray, which `planar_flip`'s rotation reproduces to round-off (where the normal lies along the
+    ray there is no flip, and the pose stays unflagged either way)."""
+    if world_up is None or not poses:
+        return [
+            resolve_ambiguity(p, q, settings, world_up)
+            for p, q in zip(poses, problems, strict=True)
+        ]
+    rotations = np.stack([pose.rotation for pose in poses])  # (B, 3, 3)
+    translations = np.stack([pose.translation for pose in poses])
+    centroids = np.stack([problem.object_points.mean(axis=0) for problem in problems])
+    centres = (rotations @ centroids[..., None])[..., 0] + translations
+    rays = centres / np.sqrt((centres * centres).sum(axis=1))[:, None]
+    normals = rotations[:, :, 2]
+    mirrored = 2 * (normals * rays).sum(axis=1)[:, None] * rays - normals
+    cosine = np.cos(np.deg2rad(settings.ground_plane.max_tilt_deg))
+    decided = ((normals @ world_up) >= cosine) & (cosine > mirrored @ world_up)
+    return [
+        (pose, False) if prior_decides else resolve_ambiguity(pose, problem, settings, world_up)
+        for pose, problem, prior_decides in zip(poses, problems, decided.tolist(), strict=True)
+    ]

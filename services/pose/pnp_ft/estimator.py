@@ -25,7 +25,7 @@ from ..refinement import PoseRefiner
 from ..settings import PnPFTSettings
 from ..solvers import CameraPose, PnPProblem
 from ..solvers.base import reprojection_rmse
-from .ambiguity import resolve_ambiguity
+from .ambiguity import resolve_ambiguities, resolve_ambiguity
 from .consistency import (
     KeypointScores,
     kept_keypoints,
@@ -193,18 +193,18 @@ class PnPFT:
         calibration: CameraCalibration | None,
         prior: Transform | np.ndarray | None,
     ) -> _Unrefined | SolvedPose | NoPose:
-        """Steps 1-5 before the prior refinement, or where they fail the floor solve's result
-        (or why there is none)."""
+        """Steps 1-4 (the PnP solve before the ambiguity test and the prior refinement), or
+        where they fail the floor solve's result (or why there is none)."""
         try:
             calibration = require_calibration(calibration)
             keypoints = self._read(detection, calibration)
         except NoPose as no_pose:
             return no_pose
         try:
-            kept, camera_pose, ambiguous = self._unrefined(keypoints, detection, calibration, prior)
+            kept, camera_pose = self._solved(keypoints, detection, calibration, prior)
         except NoPose as no_pose:
             return self._rescued_or_failure(keypoints, calibration, no_pose)
-        return _Unrefined(keypoints, detection, kept, camera_pose, ambiguous)
+        return _Unrefined(keypoints, detection, kept, camera_pose, False)
 
     def _finish(
         self, frame: list[_Unrefined], calibration: CameraCalibration
@@ -212,6 +212,16 @@ class PnPFT:
         """The prior refinement of the frame's unrefined poses at once; per robot the
         uprightness check; the residual checks and covariances at once (the floor solve where
         a check fails)."""
+        resolved = resolve_ambiguities(
+            [item.camera_pose for item in frame],
+            [item.kept for item in frame],
+            self.settings,
+            self._world_up_in_camera(calibration),
+        )
+        frame = [
+            replace(item, camera_pose=pose, ambiguous=ambiguous)
+            for item, (pose, ambiguous) in zip(frame, resolved, strict=True)
+        ]
         camera_in_world = self._camera_in_world(calibration)
         problems = [UndistortedProblem.of(item.kept) for item in frame]
         starts = np.stack([camera_in_world @ item.camera_pose.matrix for item in frame])
@@ -431,14 +441,24 @@ class PnPFT:
     ) -> tuple[PnPProblem, CameraPose, bool]:
         """Steps 2-5 up to the prior refinement: (the kept keypoints' problem, T_camera_robot,
         ambiguous)."""
-        initial, scores = self._scores(keypoints, detection, calibration, prior)
-        kept_mask = kept_keypoints(scores, self.settings)
-        kept = keypoints.problem.subset(kept_mask)
-        camera_pose = self._solvers.final(kept, initial.pose, kept_mask, initial)
+        kept, camera_pose = self._solved(keypoints, detection, calibration, prior)
         camera_pose, ambiguous = resolve_ambiguity(
             camera_pose, kept, self.settings, self._world_up_in_camera(calibration)
         )
         return kept, camera_pose, ambiguous
+
+    def _solved(
+        self,
+        keypoints: DetectedKeypoints,
+        detection: Detection,
+        calibration: CameraCalibration,
+        prior: Transform | np.ndarray | None,
+    ) -> tuple[PnPProblem, CameraPose]:
+        """Steps 2-4: (the kept keypoints' problem, T_camera_robot of the PnP solve on them)."""
+        initial, scores = self._scores(keypoints, detection, calibration, prior)
+        kept_mask = kept_keypoints(scores, self.settings)
+        kept = keypoints.problem.subset(kept_mask)
+        return kept, self._solvers.final(kept, initial.pose, kept_mask, initial)
 
     def _is_upright(self, world_from_robot: np.ndarray) -> bool:
         return tilt_deg(world_from_robot) <= self.settings.ground_plane.max_tilt_deg
