@@ -79,11 +79,10 @@ class BatchedRefiner:
             better = candidate_cost < cost
             # converged: the cost fell by under 1e-10 of itself, or the step was negligible;
             # given up: a rejected step raised the damping past 1e8
+            with np.errstate(invalid="ignore"):  # inf - inf where both are behind the camera
+                fell = cost - candidate_cost < 1e-10 * np.maximum(cost, 1.0)
             done = np.where(
-                better,
-                (cost - candidate_cost < 1e-10 * np.maximum(cost, 1.0))
-                | (np.abs(step).max(axis=1) < _STEP_TOLERANCE),
-                damping * 10 > 1e8,
+                better, fell | (np.abs(step).max(axis=1) < _STEP_TOLERANCE), damping * 10 > 1e8
             )
             current = np.where(better[:, None, None], candidate, current)
             cost = np.where(better, candidate_cost, cost)
