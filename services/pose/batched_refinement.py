@@ -107,7 +107,10 @@ class BatchedRefiner:
         each robot (cost inf, curvature I and gradient 0 for one with a keypoint behind the
         camera), padded rows contributing nothing."""
         residuals_px, jacobian, depths = residuals_and_jacobian_many(
-            world_from_robot, camera_from_world, stacked.object_points, stacked.normalised,
+            world_from_robot,
+            camera_from_world,
+            stacked.object_points,
+            stacked.normalised,
             stacked.focal,
         )
         count = len(depths)
@@ -139,9 +142,9 @@ class BatchedRefiner:
                 inside[..., None, None], jacobian, np.stack([across, 0 * across], axis=2)
             ).reshape(count, -1, 6)
             information = curved.transpose(0, 2, 1) @ curved
-            gradient = (flat.transpose(0, 2, 1) @ (rows * weights[..., None]).reshape(count, -1, 1))[
-                ..., 0
-            ]
+            gradient = (
+                flat.transpose(0, 2, 1) @ (rows * weights[..., None]).reshape(count, -1, 1)
+            )[..., 0]
         if self.refiner.ground.enabled:
             part_rows, part_jacobian = self._ground_parts(world_from_robot)
             cost += 0.5 * (part_rows * part_rows).sum(axis=1)
@@ -175,5 +178,3 @@ class BatchedRefiner:
 
 
 _EYE = np.eye(6)
-
-

@@ -109,7 +109,10 @@ def world_pose_covariances(
         return np.empty((0, 6, 6))
     stacked = StackedProblems.of(problems)
     residuals, jacobian, _ = residuals_and_jacobian_many(
-        world_from_robot, invert(world_from_camera), stacked.object_points, stacked.normalised,
+        world_from_robot,
+        invert(world_from_camera),
+        stacked.object_points,
+        stacked.normalised,
         stacked.focal,
     )
     mask = stacked.mask

@@ -114,7 +114,8 @@ def _frame_records(
     detected = [s for s in sourced if s.detection is not None]
     results = iter(
         estimator.estimate_frame(
-            [s.detection for s in detected if s.detection is not None], calibration,
+            [s.detection for s in detected if s.detection is not None],
+            calibration,
             depth_image=depth,
         )
     )

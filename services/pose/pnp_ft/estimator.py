@@ -17,15 +17,14 @@ from fleetsight.robots.mirror import mirror_index
 from fleetsight.robots.registry import RobotRegistry, RobotType, load_registry
 
 from ..batched_refinement import BatchedRefiner
-from ..covariance import world_pose_covariance, world_pose_covariances
+from ..covariance import world_pose_covariance
 from ..errors import NoPose
 from ..floor_solve import floor_covariance, solve_on_floor
-from ..jacobian import UndistortedProblem
 from ..refinement import PoseRefiner
 from ..settings import PnPFTSettings
 from ..solvers import CameraPose, PnPProblem
 from ..solvers.base import reprojection_rmse
-from .ambiguity import resolve_ambiguities, resolve_ambiguity
+from .ambiguity import resolve_ambiguity
 from .consistency import (
     KeypointScores,
     kept_keypoints,
@@ -33,8 +32,9 @@ from .consistency import (
     prior_world_matrix,
     score_keypoints,
 )
+from .frame import FrameSolve
 from .keypoints import DetectedKeypoints, read_keypoints, require_calibration
-from .report import SolvedPose, as_pose, checked_residual, checked_residuals
+from .report import SolvedPose, as_pose, checked_residual
 from .solve import InitialFit, PoseSolvers
 from .upright import disagrees_with_prior, mirrored, tilt_deg, upright
 
@@ -60,9 +60,7 @@ class PnPFT:
         self.unreliable = 0
         self._solvers = PoseSolvers(self.settings, seed)
         self._extrinsics: tuple[tuple[float, ...], tuple[np.ndarray, np.ndarray]] | None = None
-        self._intrinsic_cache: tuple[tuple[float, ...], tuple[np.ndarray, np.ndarray]] | None = (
-            None
-        )
+        self._intrinsic_cache: tuple[tuple[float, ...], tuple[np.ndarray, np.ndarray]] | None = None
         self._derived = _RegistryTables(self.registry)  # refuses a type without mirror twins
         self._refiner = PoseRefiner(
             self.settings.keypoint_sigma_px,
@@ -104,8 +102,13 @@ class PnPFT:
     def _intrinsics(self, calibration: CameraCalibration) -> tuple[np.ndarray, np.ndarray]:
         """(3, 3) K and (5,) distortion, read-only, built again only when the calibration's
         intrinsics change."""
-        key = (calibration.fx, calibration.fy, calibration.cx, calibration.cy,
-               *calibration.distortion)
+        key = (
+            calibration.fx,
+            calibration.fy,
+            calibration.cx,
+            calibration.cy,
+            *calibration.distortion,
+        )
         if self._intrinsic_cache is None or self._intrinsic_cache[0] != key:
             matrix = camera_matrix(calibration)
             distortion = np.asarray(calibration.distortion, dtype=np.float64)
@@ -168,128 +171,12 @@ class PnPFT:
                 self.estimate(detection, calibration, prior, depth_image, index)
                 for index, (detection, prior) in enumerate(zip(detections, priors, strict=True))
             ]
-        outcomes = [
-            self._unrefined_or_final(detection, calibration, prior)
-            for detection, prior in zip(detections, priors, strict=True)
-        ]
-        pending = [i for i, outcome in enumerate(outcomes) if isinstance(outcome, _Unrefined)]
-        if pending:
-            assert calibration is not None  # an _Unrefined outcome had one
-            for index, solved in zip(pending, self._finish([outcomes[i] for i in pending], calibration), strict=True):
-                outcomes[index] = solved
-        results: list[Pose | PoseFailure] = []
-        for index, (outcome, detection, prior) in enumerate(zip(outcomes, detections, priors, strict=True)):
-            if isinstance(outcome, NoPose):
-                self.failures[outcome.reason] += 1
-                results.append(PoseFailure(detection_index=index, reason=str(outcome)))
-                continue
-            assert isinstance(outcome, SolvedPose)
-            results.append(as_pose(self._checked_against(outcome, prior), detection, index, self.settings))
-        return results
-
-    def _unrefined_or_final(
-        self,
-        detection: Detection,
-        calibration: CameraCalibration | None,
-        prior: Transform | np.ndarray | None,
-    ) -> _Unrefined | SolvedPose | NoPose:
-        """Steps 1-4 (the PnP solve before the ambiguity test and the prior refinement), or
-        where they fail the floor solve's result (or why there is none)."""
-        try:
-            calibration = require_calibration(calibration)
-            keypoints = self._read(detection, calibration)
-        except NoPose as no_pose:
-            return no_pose
-        try:
-            kept, camera_pose = self._solved(keypoints, detection, calibration, prior)
-        except NoPose as no_pose:
-            return self._rescued_or_failure(keypoints, calibration, no_pose)
-        return _Unrefined(keypoints, detection, kept, camera_pose, False)
-
-    def _finish(
-        self, frame: list[_Unrefined], calibration: CameraCalibration
-    ) -> list[SolvedPose | NoPose]:
-        """The prior refinement of the frame's unrefined poses at once; per robot the
-        uprightness check; the residual checks and covariances at once (the floor solve where
-        a check fails)."""
-        resolved = resolve_ambiguities(
-            [item.camera_pose for item in frame],
-            [item.kept for item in frame],
-            self.settings,
-            self._world_up_in_camera(calibration),
-        )
-        frame = [
-            replace(item, camera_pose=pose, ambiguous=ambiguous)
-            for item, (pose, ambiguous) in zip(frame, resolved, strict=True)
-        ]
-        camera_in_world = self._camera_in_world(calibration)
-        problems = [UndistortedProblem.of(item.kept) for item in frame]
-        starts = np.stack([camera_in_world @ item.camera_pose.matrix for item in frame])
-        refined = self._batched.refine(starts, camera_in_world, problems)
-        outcomes: list[SolvedPose | NoPose | None] = []  # None: upright, checked below
-        upright: list[tuple[int, PnPProblem, np.ndarray]] = []
-        for index, (item, world_from_robot) in enumerate(zip(frame, refined, strict=True)):
-            try:
-                upright.append((index, *self._stood_upright(item, calibration, world_from_robot)))
-                outcomes.append(None)
-            except NoPose as no_pose:
-                outcomes.append(self._rescued_or_failure(item.keypoints, calibration, no_pose))
-        if upright:
-            self._check_and_cover(frame, calibration, upright, outcomes)
-        return [outcome for outcome in outcomes if outcome is not None]
-
-    def _check_and_cover(
-        self,
-        frame: list[_Unrefined],
-        calibration: CameraCalibration,
-        upright: list[tuple[int, PnPProblem, np.ndarray]],
-        outcomes: list[SolvedPose | NoPose | None],
-    ) -> None:
-        """Step 6 for the frame's upright poses at once: the residual check (the floor solve
-        where it refuses) and the covariance; fills their places in `outcomes`."""
-        posed = [index for index, _, _ in upright]
-        kept = [problem for _, problem, _ in upright]
-        world = np.stack([pose for _, _, pose in upright])
-        camera_in_world = self._camera_in_world(calibration)
-        camera = self._world_in_camera(calibration) @ world
-        residuals = checked_residuals(camera, kept, self.settings)
-        covariances = world_pose_covariances(
-            world,
-            camera_in_world,
-            [UndistortedProblem.of(problem) for problem in kept],
-            self.settings.covariance_noise_floor_px,
-            self._refiner.ground_information(),
-        )
-        for slot, index in enumerate(posed):
-            residual = residuals[slot]
-            outcomes[index] = (
-                self._rescued_or_failure(frame[index].keypoints, calibration, residual)
-                if isinstance(residual, NoPose)
-                else SolvedPose(
-                    camera_pose=CameraPose.from_matrix(camera[slot]),
-                    world_from_robot=world[slot],
-                    residual_px=residual,
-                    keypoints_used=len(kept[slot]),
-                    covariance=covariances[slot],
-                    ambiguous=frame[index].ambiguous,
-                )
-            )
-
-    def _stood_upright(
-        self, item: _Unrefined, calibration: CameraCalibration, world_from_robot: np.ndarray
-    ) -> tuple[PnPProblem, np.ndarray]:
-        """(kept problem, T_world_robot) of a refined pose, re-solved where it is tilted (step 5's
-        uprightness check under the ground prior); NoPose(not_upright) where nothing upright
-        explains the keypoints."""
-        if not self._is_upright(world_from_robot):
-            return self._upright_alternative(
-                item.keypoints, item.detection, calibration, None, item.kept, world_from_robot
-            )
-        return item.kept, world_from_robot
+        return FrameSolve(self).estimate(detections, calibration, priors)
 
     def _rescued_or_failure(
         self, keypoints: DetectedKeypoints, calibration: CameraCalibration, no_pose: NoPose
     ) -> SolvedPose | NoPose:
+        """`_rescued`'s pose, or the NoPose it raised."""
         try:
             return self._rescued(keypoints, calibration, no_pose)
         except NoPose as failure:
@@ -411,9 +298,7 @@ class PnPFT:
             kept, world_from_robot = self._upright_alternative(
                 keypoints, detection, calibration, depth_image, kept, world_from_robot
             )
-        camera_pose = CameraPose.from_matrix(
-            self._world_in_camera(calibration) @ world_from_robot
-        )
+        camera_pose = CameraPose.from_matrix(self._world_in_camera(calibration) @ world_from_robot)
         residual = checked_residual(camera_pose, kept, self.settings)
         return _Checked(camera_pose, world_from_robot, kept, residual, ambiguous)
 
@@ -516,9 +401,7 @@ class PnPFT:
     ) -> tuple[InitialFit, KeypointScores]:
         """Step 2: the prior pose G is measured against (the track's, else the initial solve's),
         and S, G, C."""
-        track_pose = prior_from_track(
-            prior, calibration, self._world_in_camera(calibration)
-        )
+        track_pose = prior_from_track(prior, calibration, self._world_in_camera(calibration))
         initial = (
             InitialFit(track_pose, None)
             if track_pose is not None
@@ -571,17 +454,6 @@ class _RegistryTables:
         self.mirrors = dict(zip(classes, mirror_index(registry), strict=True))
         self.model_points: dict[int, np.ndarray] = {}
         self.edges: dict[int, np.ndarray] = {}
-
-
-@dataclass(frozen=True)
-class _Unrefined:
-    """A detection's pose before the prior refinement (estimate_frame refines a frame's at once)."""
-
-    keypoints: DetectedKeypoints
-    detection: Detection
-    kept: PnPProblem
-    camera_pose: CameraPose
-    ambiguous: bool
 
 
 @dataclass(frozen=True)

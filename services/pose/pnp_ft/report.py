@@ -72,7 +72,9 @@ def checked_residuals(
         problems[0].distortion,
     ).tolist()
     failures = [residual_failure(r, settings) for r in residuals]
-    return [r if failure is None else failure for r, failure in zip(residuals, failures, strict=True)]
+    return [
+        r if failure is None else failure for r, failure in zip(residuals, failures, strict=True)
+    ]
 
 
 def residual_failure(residual: float, settings: PnPFTSettings) -> NoPose | None:

@@ -224,7 +224,10 @@ def test_the_stacked_covariances_and_residuals_are_each_robots(
     ground = PoseRefiner(1.0, PnPFTSettings().ground_plane, PnPFTSettings().depth)
     information = ground.ground_information()
     many = world_pose_covariances(
-        np.stack(poses), world_from_camera, [UndistortedProblem.of(p) for p in problems], 0.5,
+        np.stack(poses),
+        world_from_camera,
+        [UndistortedProblem.of(p) for p in problems],
+        0.5,
         information,
     )
     camera_poses = [CameraPose.from_matrix(invert(world_from_camera) @ pose) for pose in poses]
