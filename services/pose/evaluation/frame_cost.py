@@ -102,7 +102,8 @@ def frame_cost_rows(
     repeats: int = 3,
 ) -> list[dict[str, Any]]:
     """Per robot count and prior: CPU ms per frame and per robot, together and one by one (the
-    median of `repeats` alternating runs of each, so both see the same machine load)."""
+    median of `repeats` alternating runs of each after one warm-up run of each, so both see the
+    same machine load)."""
     rows = []
     for robots in robot_counts:
         scenes = frames_with(robots, seeds, frames, stride, corruption)
@@ -110,6 +111,8 @@ def frame_cost_rows(
         per_frame = detections / max(len(scenes), 1)
         for prior in (False, True):
             together, alone = [], []
+            _cpu_ms_per_frame(scenes, _together(prior))  # warm-up: first calls, caches
+            _cpu_ms_per_frame(scenes, _one_by_one(prior))
             for _ in range(repeats):
                 together.append(_cpu_ms_per_frame(scenes, _together(prior)))
                 alone.append(_cpu_ms_per_frame(scenes, _one_by_one(prior)))

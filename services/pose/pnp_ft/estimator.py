@@ -159,13 +159,16 @@ class PnPFT:
         (batched_refinement.py): the poses, flags and counters of one `estimate` each in order,
         to round-off, at a fraction of the cost. priors: per detection, as `estimate`'s.
 
-        With a depth image (per-robot depth samples) or the ground prior off (nothing to refine)
-        each detection goes through `estimate`."""
+        A lone detection (batching one robot costs more than `estimate`: bench pose's frame-cost
+        rows), a depth image (per-robot depth samples) or the ground prior off (nothing to refine)
+        sends each detection through `estimate`."""
         priors = list(priors) if priors is not None else [None] * len(detections)
         if len(priors) != len(detections):
             raise ValueError(f"{len(priors)} priors for {len(detections)} detections")
-        if not self.settings.ground_plane.enabled or (
-            depth_image is not None and self.settings.depth.enabled
+        if (
+            len(detections) < 2
+            or not self.settings.ground_plane.enabled
+            or (depth_image is not None and self.settings.depth.enabled)
         ):
             return [
                 self.estimate(detection, calibration, prior, depth_image, index)

@@ -109,6 +109,17 @@ def test_no_robots_and_one_robot(registry, camera, calibration, world_pose):
     (together,) = estimator.estimate_frame([detection], calibration)
     _assert_same([together], [PnPFT(registry=registry).estimate(detection, calibration)])
     assert isinstance(together, Pose)
+    # two detections, one refused before PnP: the batched steps run on a batch of one
+    unknown = detection.model_copy(update={"class_id": 99})
+    pair = PnPFT(registry=registry).estimate_frame([unknown, detection], calibration)
+    single = PnPFT(registry=registry)
+    _assert_same(
+        pair,
+        [
+            single.estimate(unknown, calibration),
+            single.estimate(detection, calibration, detection_index=1),
+        ],
+    )
 
 
 def test_a_frame_without_a_calibration_fails_every_detection(registry, camera, world_pose):
