@@ -4,17 +4,19 @@ floor solve where they end without a pose."""
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import replace
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from fleetsight.common.calibration import CameraCalibration
 from fleetsight.common.geometry import invert
-from fleetsight.common.pinhole import world_from_camera
+from fleetsight.common.pinhole import camera_matrix, world_from_camera
 from fleetsight.proto.messages import Detection, Pose, PoseFailure, Transform
 from fleetsight.robots.mirror import mirror_index
 from fleetsight.robots.registry import RobotRegistry, RobotType, load_registry
 
+from ..batched_refinement import BatchedRefiner
 from ..covariance import world_pose_covariance
 from ..errors import NoPose
 from ..floor_solve import floor_covariance, solve_on_floor
@@ -30,6 +32,7 @@ from .consistency import (
     prior_world_matrix,
     score_keypoints,
 )
+from .frame import FrameSolve
 from .keypoints import DetectedKeypoints, read_keypoints, require_calibration
 from .report import SolvedPose, as_pose, checked_residual
 from .solve import InitialFit, PoseSolvers
@@ -56,7 +59,8 @@ class PnPFT:
         self.floor_solves = 0
         self.unreliable = 0
         self._solvers = PoseSolvers(self.settings, seed)
-        self._extrinsics: tuple[tuple[float, ...], np.ndarray] | None = None
+        self._extrinsics: tuple[tuple[float, ...], tuple[np.ndarray, np.ndarray]] | None = None
+        self._intrinsic_cache: tuple[tuple[float, ...], tuple[np.ndarray, np.ndarray]] | None = None
         self._derived = _RegistryTables(self.registry)  # refuses a type without mirror twins
         self._refiner = PoseRefiner(
             self.settings.keypoint_sigma_px,
@@ -64,6 +68,7 @@ class PnPFT:
             self.settings.depth,
             self.settings.robust_scale_px,
         )
+        self._batched = BatchedRefiner(self._refiner)
 
     def _tables(self) -> _RegistryTables:
         """The tables of the current registry: the service may swap in an edited one."""
@@ -79,6 +84,38 @@ class PnPFT:
             points[robot.class_id] = robot.keypoints_xyz()
             points[robot.class_id].setflags(write=False)  # shared by every detection of the type
         return points[robot.class_id]
+
+    def _edges(self, robot: RobotType) -> np.ndarray:
+        """(E, 2) a robot type's skeleton as keypoint indices, built once per registry."""
+        edges = self._tables().edges
+        if robot.class_id not in edges:
+            edges[robot.class_id] = robot.skeleton_indices()
+            edges[robot.class_id].setflags(write=False)
+        return edges[robot.class_id]
+
+    def _read(self, detection: Detection, calibration: CameraCalibration) -> DetectedKeypoints:
+        """Step 1 with the registry's and the calibration's tables kept between detections."""
+        return read_keypoints(
+            detection, calibration, self.registry, self._model_points, self._intrinsics(calibration)
+        )
+
+    def _intrinsics(self, calibration: CameraCalibration) -> tuple[np.ndarray, np.ndarray]:
+        """(3, 3) K and (5,) distortion, read-only, built again only when the calibration's
+        intrinsics change."""
+        key = (
+            calibration.fx,
+            calibration.fy,
+            calibration.cx,
+            calibration.cy,
+            *calibration.distortion,
+        )
+        if self._intrinsic_cache is None or self._intrinsic_cache[0] != key:
+            matrix = camera_matrix(calibration)
+            distortion = np.asarray(calibration.distortion, dtype=np.float64)
+            matrix.setflags(write=False)
+            distortion.setflags(write=False)
+            self._intrinsic_cache = (key, (matrix, distortion))
+        return self._intrinsic_cache[1]
 
     def _mirror(self, robot: RobotType) -> np.ndarray:
         """(K,) the keypoint each of a robot type's keypoints becomes in a mirror image."""
@@ -103,12 +140,50 @@ class PnPFT:
         """
         try:
             calibration = require_calibration(calibration)
-            keypoints = read_keypoints(detection, calibration, self.registry, self._model_points)
+            keypoints = self._read(detection, calibration)
             solved = self._solve(keypoints, detection, calibration, prior, depth_image)
         except NoPose as no_pose:
             self.failures[no_pose.reason] += 1
             return PoseFailure(detection_index=detection_index, reason=str(no_pose))
         return as_pose(solved, detection, detection_index, self.settings)
+
+    def estimate_frame(
+        self,
+        detections: Sequence[Detection],
+        calibration: CameraCalibration | None,
+        priors: Sequence[Transform | np.ndarray | None] | None = None,
+        depth_image: np.ndarray | None = None,
+    ) -> list[Pose | PoseFailure]:
+        """`estimate` for every detection of one camera frame (detection_index = position),
+        the prior refinement and the covariance run for all robots at once
+        (batched_refinement.py): the poses, flags and counters of one `estimate` each in order,
+        to round-off, at a fraction of the cost. priors: per detection, as `estimate`'s.
+
+        A lone detection (batching one robot costs more than `estimate`: bench pose's frame-cost
+        rows), a depth image (per-robot depth samples) or the ground prior off (nothing to refine)
+        sends each detection through `estimate`."""
+        priors = list(priors) if priors is not None else [None] * len(detections)
+        if len(priors) != len(detections):
+            raise ValueError(f"{len(priors)} priors for {len(detections)} detections")
+        if (
+            len(detections) < 2
+            or not self.settings.ground_plane.enabled
+            or (depth_image is not None and self.settings.depth.enabled)
+        ):
+            return [
+                self.estimate(detection, calibration, prior, depth_image, index)
+                for index, (detection, prior) in enumerate(zip(detections, priors, strict=True))
+            ]
+        return FrameSolve(self).estimate(detections, calibration, priors)
+
+    def _rescued_or_failure(
+        self, keypoints: DetectedKeypoints, calibration: CameraCalibration, no_pose: NoPose
+    ) -> SolvedPose | NoPose:
+        """`_rescued`'s pose, or the NoPose it raised."""
+        try:
+            return self._rescued(keypoints, calibration, no_pose)
+        except NoPose as failure:
+            return failure
 
     def keypoint_scores(
         self,
@@ -117,24 +192,33 @@ class PnPFT:
         prior: Transform | np.ndarray | None = None,
     ) -> KeypointScores:
         """Steps 1-3 alone, for diagnostics and tuning: S, G, C and the kept mask; raises NoPose."""
-        keypoints = read_keypoints(detection, calibration, self.registry, self._model_points)
+        keypoints = self._read(detection, calibration)
         return self._scores(keypoints, detection, calibration, prior)[1]
 
     def _camera_in_world(self, calibration: CameraCalibration) -> np.ndarray:
         """(4, 4) T_world_camera, computed once while the calibration's pose stays the same
         (a detection needs it at every step; a reloaded calibration changes the key)."""
+        return self._extrinsic_pair(calibration)[0]
+
+    def _world_in_camera(self, calibration: CameraCalibration) -> np.ndarray:
+        """(4, 4) T_camera_world, kept as `_camera_in_world` is."""
+        return self._extrinsic_pair(calibration)[1]
+
+    def _extrinsic_pair(self, calibration: CameraCalibration) -> tuple[np.ndarray, np.ndarray]:
         key = (*calibration.rotation_xyzw, *calibration.position_m)
         if self._extrinsics is None or self._extrinsics[0] != key:
             matrix = world_from_camera(calibration)
+            inverse = invert(matrix)
             matrix.setflags(write=False)  # shared by every step: nobody may change it
-            self._extrinsics = (key, matrix)
+            inverse.setflags(write=False)
+            self._extrinsics = (key, (matrix, inverse))
         return self._extrinsics[1]
 
     def _world_up_in_camera(self, calibration: CameraCalibration) -> np.ndarray | None:
         """(3,) the world's up axis in the camera frame where the ground prior holds, else None."""
         if not self.settings.ground_plane.enabled:
             return None
-        return invert(self._camera_in_world(calibration))[:3, 2]
+        return self._world_in_camera(calibration)[:3, 2]
 
     def _solve(
         self,
@@ -149,13 +233,27 @@ class PnPFT:
         try:
             solved = self._solve_pnp(keypoints, detection, calibration, prior, depth_image)
         except NoPose as no_pose:
-            floor = self.settings.floor_solve
-            if no_pose.reason not in _FLOOR_SOLVE_RESCUES or not (
-                floor.enabled and self.settings.ground_plane.enabled
-            ):
-                raise
-            solved = self._solve_on_floor(keypoints, calibration, no_pose)
-            self.floor_solves += 1
+            solved = self._rescued(keypoints, calibration, no_pose)
+        return self._checked_against(solved, prior)
+
+    def _rescued(
+        self, keypoints: DetectedKeypoints, calibration: CameraCalibration, no_pose: NoPose
+    ) -> SolvedPose:
+        """The floor solve where PnP failed for want of keypoints or of a good solution and the
+        ground prior holds; else (or when it finds nothing either) NoPose."""
+        floor = self.settings.floor_solve
+        if no_pose.reason not in _FLOOR_SOLVE_RESCUES or not (
+            floor.enabled and self.settings.ground_plane.enabled
+        ):
+            raise no_pose
+        solved = self._solve_on_floor(keypoints, calibration, no_pose)
+        self.floor_solves += 1
+        return solved
+
+    def _checked_against(
+        self, solved: SolvedPose, prior: Transform | np.ndarray | None
+    ) -> SolvedPose:
+        """Flagged unreliable (and counted) where it turns or jumps away from the track prior."""
         if disagrees_with_prior(solved.world_from_robot, prior_world_matrix(prior), self.settings):
             solved = replace(solved, unreliable=True)
             self.unreliable += 1
@@ -171,31 +269,41 @@ class PnPFT:
     ) -> SolvedPose:
         """Steps 2-6 of Algorithm 1 on the keypoints step 1 read, with the uprightness and track
         checks of upright.py."""
-        camera_in_world = self._camera_in_world(calibration)
         kept, world_from_robot, ambiguous = self._refined(
             keypoints, detection, calibration, prior, depth_image
         )
+        checked = self._checked(
+            keypoints, detection, calibration, kept, world_from_robot, ambiguous, depth_image
+        )
+        return checked.solved(
+            world_pose_covariance(
+                checked.world_from_robot,
+                self._camera_in_world(calibration),
+                checked.kept,
+                self.settings.covariance_noise_floor_px,
+                self._refiner.ground_information(),
+            )
+        )
+
+    def _checked(
+        self,
+        keypoints: DetectedKeypoints,
+        detection: Detection,
+        calibration: CameraCalibration,
+        kept: PnPProblem,
+        world_from_robot: np.ndarray,
+        ambiguous: bool,
+        depth_image: np.ndarray | None = None,
+    ) -> _Checked:
+        """Step 5's uprightness check (re-solved upright or mirrored where tilted) and step 6's
+        residual check of a refined pose; NoPose where either refuses it."""
         if self.settings.ground_plane.enabled and not self._is_upright(world_from_robot):
             kept, world_from_robot = self._upright_alternative(
                 keypoints, detection, calibration, depth_image, kept, world_from_robot
             )
-        camera_pose = CameraPose.from_matrix(invert(camera_in_world) @ world_from_robot)
+        camera_pose = CameraPose.from_matrix(self._world_in_camera(calibration) @ world_from_robot)
         residual = checked_residual(camera_pose, kept, self.settings)
-        covariance = world_pose_covariance(
-            world_from_robot,
-            camera_in_world,
-            kept,
-            self.settings.covariance_noise_floor_px,
-            self._refiner.ground_information(),
-        )
-        return SolvedPose(
-            camera_pose=camera_pose,
-            world_from_robot=world_from_robot,
-            residual_px=residual,
-            keypoints_used=len(kept),
-            covariance=covariance,
-            ambiguous=ambiguous,
-        )
+        return _Checked(camera_pose, world_from_robot, kept, residual, ambiguous)
 
     def _refined(
         self,
@@ -206,17 +314,39 @@ class PnPFT:
         depth_image: np.ndarray | None,
     ) -> tuple[PnPProblem, np.ndarray, bool]:
         """Steps 2-5: (the kept keypoints' problem, T_world_robot under the priors, ambiguous)."""
-        initial, scores = self._scores(keypoints, detection, calibration, prior)
-        kept_mask = kept_keypoints(scores, self.settings)
-        kept = keypoints.problem.subset(kept_mask)
-        camera_pose = self._solvers.final(kept, initial.pose, kept_mask, initial)
-        camera_pose, ambiguous = resolve_ambiguity(
-            camera_pose, kept, self.settings, self._world_up_in_camera(calibration)
-        )
+        kept, camera_pose, ambiguous = self._unrefined(keypoints, detection, calibration, prior)
         world_from_robot = self._refiner.with_priors(
             camera_pose, kept, self._camera_in_world(calibration), depth_image
         )
         return kept, world_from_robot, ambiguous
+
+    def _unrefined(
+        self,
+        keypoints: DetectedKeypoints,
+        detection: Detection,
+        calibration: CameraCalibration,
+        prior: Transform | np.ndarray | None,
+    ) -> tuple[PnPProblem, CameraPose, bool]:
+        """Steps 2-5 up to the prior refinement: (the kept keypoints' problem, T_camera_robot,
+        ambiguous)."""
+        kept, camera_pose = self._solved(keypoints, detection, calibration, prior)
+        camera_pose, ambiguous = resolve_ambiguity(
+            camera_pose, kept, self.settings, self._world_up_in_camera(calibration)
+        )
+        return kept, camera_pose, ambiguous
+
+    def _solved(
+        self,
+        keypoints: DetectedKeypoints,
+        detection: Detection,
+        calibration: CameraCalibration,
+        prior: Transform | np.ndarray | None,
+    ) -> tuple[PnPProblem, CameraPose]:
+        """Steps 2-4: (the kept keypoints' problem, T_camera_robot of the PnP solve on them)."""
+        initial, scores = self._scores(keypoints, detection, calibration, prior)
+        kept_mask = kept_keypoints(scores, self.settings)
+        kept = keypoints.problem.subset(kept_mask)
+        return kept, self._solvers.final(kept, initial.pose, kept_mask, initial)
 
     def _is_upright(self, world_from_robot: np.ndarray) -> bool:
         return tilt_deg(world_from_robot) <= self.settings.ground_plane.max_tilt_deg
@@ -274,7 +404,7 @@ class PnPFT:
     ) -> tuple[InitialFit, KeypointScores]:
         """Step 2: the prior pose G is measured against (the track's, else the initial solve's),
         and S, G, C."""
-        track_pose = prior_from_track(prior, calibration)
+        track_pose = prior_from_track(prior, calibration, self._world_in_camera(calibration))
         initial = (
             InitialFit(track_pose, None)
             if track_pose is not None
@@ -282,7 +412,9 @@ class PnPFT:
                 keypoints.problem, keypoints.response, self._camera_in_world(calibration)
             )
         )
-        scores = score_keypoints(keypoints, initial.pose, detection.box_xyxy, self.settings)
+        scores = score_keypoints(
+            keypoints, initial.pose, detection.box_xyxy, self.settings, self._edges(keypoints.robot)
+        )
         return initial, scores
 
     def _solve_on_floor(
@@ -296,7 +428,7 @@ class PnPFT:
             fit = solve_on_floor(problem, self._camera_in_world(calibration), settings)
             used = problem.subset(fit.inliers)
             camera_pose = CameraPose.from_matrix(
-                invert(self._camera_in_world(calibration)) @ fit.world_from_robot
+                self._world_in_camera(calibration) @ fit.world_from_robot
             )
             residual = checked_residual(camera_pose, used, self.settings)
         except NoPose as floor_failure:
@@ -324,3 +456,25 @@ class _RegistryTables:
         classes = [robot.class_id for robot in registry.robot_types]
         self.mirrors = dict(zip(classes, mirror_index(registry), strict=True))
         self.model_points: dict[int, np.ndarray] = {}
+        self.edges: dict[int, np.ndarray] = {}
+
+
+@dataclass(frozen=True)
+class _Checked:
+    """A refined pose that passed the uprightness and residual checks, before its covariance."""
+
+    camera_pose: CameraPose
+    world_from_robot: np.ndarray
+    kept: PnPProblem
+    residual_px: float
+    ambiguous: bool
+
+    def solved(self, covariance: np.ndarray) -> SolvedPose:
+        return SolvedPose(
+            camera_pose=self.camera_pose,
+            world_from_robot=self.world_from_robot,
+            residual_px=self.residual_px,
+            keypoints_used=len(self.kept),
+            covariance=covariance,
+            ambiguous=self.ambiguous,
+        )
