@@ -14,7 +14,7 @@ from pydantic import Field, field_validator, model_validator
 from fleetsight.camera.settings import CameraSettings, require_calibrations
 from fleetsight.common.settings import IngressSettings, RootSettings, ZenohSettings
 from fleetsight.common.simple_robot import SimpleRobotModel
-from fleetsight.detector.settings import DetectorSettings
+from fleetsight.detector.settings import PROFILE_MODELS, DetectorSettings
 from fleetsight.gateway.settings import GatewaySettings
 from fleetsight.pose.settings import PoseSettings
 from fleetsight.supervisor.settings import (
@@ -28,11 +28,9 @@ from fleetsight.tracker.settings import TrackerSettings
 ProfileName = Literal["accurate", "fast"]
 
 PROFILES: dict[str, dict[str, Any]] = {
-    # The defaults, written out: torch serves the shipped weights on one thread.
-    "accurate": {"detector": {"model": {"backend": "torch", "threads": 1}}},
-    # The same weights under ONNX Runtime: half the detector's CPU per frame for the same
-    # keypoints (the export matches torch to 2e-5); two threads split the refiner's crops.
-    "fast": {"detector": {"model": {"backend": "onnx", "threads": 2}}},
+    # The detector's share of each profile is written beside its settings (PROFILE_MODELS).
+    "accurate": {"detector": {"model": PROFILE_MODELS["accurate"]}},
+    "fast": {"detector": {"model": PROFILE_MODELS["fast"]}},
 }
 """What each `profile` sets, as config sections; README, *Performance*, has what each measured.
 A profile only fills keys the file and the FLEETSIGHT_* variables leave unset."""
@@ -41,13 +39,19 @@ A profile only fills keys the file and the FLEETSIGHT_* variables leave unset.""
 def apply_profile(data: dict[str, Any], profile: str) -> dict[str, Any]:
     """``data`` (a config mapping) with the profile's values under it: a key the data sets wins.
     The detector model's keys apply to the keypoint network only (a colour_blob model, or a
-    model with its own `weights` or `backend`, keeps its own)."""
+    model with its own `weights` or `backend`, keeps its own; one with its own refiner, or none,
+    keeps its refiner's precision)."""
     if profile not in PROFILES:
         raise ValueError(f"unknown profile {profile!r}; the profiles are {', '.join(PROFILES)}")
     values = PROFILES[profile]
     model = _section(_section(data, "detector"), "model")
     if model.get("type", "network") != "network" or {"weights", "backend"} & set(model):
         values = {**values, "detector": {}}
+    elif "refiner_weights" in model or model.get("refiner") is False:
+        # A refiner of its own (or none): the profile's refiner precision does not apply.
+        profile_model = dict(_section(_section(values, "detector"), "model"))
+        profile_model.pop("refiner_precision", None)
+        values = {**values, "detector": {"model": profile_model}}
     return _under(values, data)
 
 

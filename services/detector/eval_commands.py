@@ -53,6 +53,12 @@ def _register_export(registry: CommandRegistry) -> None:
         help="its ONNX file (default: keypoint_refiner.onnx beside the detector's ONNX file)",
     )
     export.add_argument("--no-refiner", action="store_true", help="export the detector only")
+    export.add_argument(
+        "--no-int8",
+        action="store_true",
+        help="skip the refiner's INT8 twin (keypoint_refiner_int8.onnx beside its export, "
+        "calibrated on training-seed renders; what `refiner_precision: int8` reads)",
+    )
     export.set_defaults(handler=_export)
 
 
@@ -103,6 +109,13 @@ def _register_eval(registry: CommandRegistry) -> None:
         "publishes >= detector.model.score_threshold, 0.25)",
     )
     evaluate.add_argument("--json", type=Path, help="write the figures as JSON here")
+    evaluate.add_argument(
+        "--profile",
+        choices=("accurate", "fast"),
+        help="score the detector a config profile serves (fast: the shipped weights' ONNX export "
+        "and INT8 refiner, exported into the cache first if missing); not with --model or the "
+        "refiner flags other than --no-refiner-flip-test",
+    )
     _add_refiner_arguments(evaluate)
     evaluate.set_defaults(handler=_evaluate)
 
@@ -162,6 +175,13 @@ def _add_refiner_arguments(parser: argparse.ArgumentParser) -> None:
         help="the refiner also reads each crop mirrored and averages (smaller error, twice its "
         "time; default: on where the refiner runs)",
     )
+    parser.add_argument(
+        "--refiner-precision",
+        choices=("float32", "int8"),
+        default="float32",
+        help="int8: the refiner's INT8 twin under ONNX Runtime (keypoint_refiner_int8.onnx "
+        "beside an ONNX --model; what the fast profile serves)",
+    )
 
 
 def _refiner_option(arguments: argparse.Namespace) -> RefinerOption:
@@ -173,11 +193,56 @@ def _refiner_option(arguments: argparse.Namespace) -> RefinerOption:
         raise ConfigError("--refiner FILE and --no-refiner contradict each other")
     if arguments.no_refiner and arguments.refiner_flip_test:
         raise ConfigError("--refiner-flip-test needs the refiner; drop --no-refiner")
+    if arguments.refiner_precision == "int8" and arguments.no_refiner:
+        raise ConfigError("--refiner-precision int8 needs the refiner; drop --no-refiner")
+    if arguments.refiner_precision == "int8" and arguments.refiner is not None:
+        raise ConfigError(
+            "--refiner-precision int8 reads keypoint_refiner_int8.onnx beside the ONNX model; "
+            "give --refiner FILE (an INT8 .onnx runs as it is) or --refiner-precision, not both"
+        )
     return RefinerOption(
         enabled=False if arguments.no_refiner else (True if arguments.refiner else None),
         path=arguments.refiner,
         flip_test=arguments.refiner_flip_test is not False,
+        precision=arguments.refiner_precision,
     )
+
+
+def _profile_model(arguments: argparse.Namespace) -> tuple[Path | None, RefinerOption]:
+    """The model file and refiner the --profile's detector settings name (what the detector
+    service builds under that profile)."""
+    import dataclasses
+
+    from fleetsight.common.errors import ConfigError
+
+    from .backends.loading import RefinerOption
+    from .settings import PROFILE_MODELS, NetworkDetectorSettings
+
+    given = [
+        flag
+        for flag, value in (
+            ("--model", arguments.model),
+            ("--model-map", arguments.model_map),
+            ("--refiner", arguments.refiner),
+            ("--no-refiner", arguments.no_refiner or None),
+            ("--refiner-precision", None if arguments.refiner_precision == "float32" else 1),
+        )
+        if value is not None
+    ]
+    if given:
+        raise ConfigError(
+            f"--profile {arguments.profile} chooses the model and refiner itself; drop "
+            f"{', '.join(given)}"
+        )
+    settings = NetworkDetectorSettings.model_validate(PROFILE_MODELS[arguments.profile])
+    refiner = RefinerOption.from_settings(settings)
+    if arguments.refiner_flip_test is False:
+        refiner = dataclasses.replace(refiner, flip_test=False)
+    if settings.backend == "torch":
+        return (Path(settings.weights) if settings.weights else None), refiner
+    from .export_onnx import export_shipped_to_cache
+
+    return export_shipped_to_cache(), refiner
 
 
 def _export(arguments: argparse.Namespace) -> int:
@@ -200,6 +265,14 @@ def _export(arguments: argparse.Namespace) -> int:
             f"wrote {target} ({target.stat().st_size / 1e6:.1f} MB); ONNX Runtime vs torch max "
             f"|difference| {difference:.2e}"
         )
+        if not arguments.no_int8:
+            from .onnx_cache import REFINER_INT8_ONNX_NAME
+            from .train.quantize import quantize_refiner
+
+            quantized = quantize_refiner(
+                target, report.path, target.parent / REFINER_INT8_ONNX_NAME
+            )
+            print(f"wrote {quantized} ({quantized.stat().st_size / 1e6:.1f} MB), INT8")
     return 0
 
 
@@ -222,12 +295,16 @@ def _evaluate(arguments: argparse.Namespace) -> int:
         raise ConfigError(
             "--seeds, --tuning-seeds and --frames apply to arena sequences, not to a --coco set"
         )
+    path, refiner = (
+        _profile_model(arguments)
+        if arguments.profile
+        else (
+            arguments.model,
+            _refiner_option(arguments),
+        )
+    )
     model = EvaluatedModel(
-        arguments.model,
-        arguments.model_map,
-        arguments.threads,
-        _refiner_option(arguments),
-        arguments.score_threshold,
+        path, arguments.model_map, arguments.threads, refiner, arguments.score_threshold
     )
     if arguments.coco is not None:
         return run_labelled_evaluation(model, arguments.coco, arguments.images, arguments.json)

@@ -10,7 +10,8 @@ metadata_props (keys in onnx_backend.py): the file alone says which robots, keyp
 size it was trained for.
 
 The keypoint refiner: crops (B, 3, S, S) to the four outputs named as RawRefinerOutput's fields,
-its RefinerMetadata in the metadata_props (keys in refiner/onnx_refiner.py).
+its RefinerMetadata in the metadata_props (keys in refiner/onnx_refiner.py); beside it its INT8
+twin (train/quantize.py), which the `fast` profile serves.
 """
 
 from __future__ import annotations
@@ -194,7 +195,8 @@ def _max_difference(
 
 
 def export_shipped_to_cache() -> Path:
-    """The shipped weights' ONNX export (detector and refiner), written into the cache folder
+    """The shipped weights' ONNX export (detector, refiner and the refiner's INT8 twin, which
+    `refiner_precision: int8` reads: train/quantize.py), written into the cache folder
     (onnx_cache.py) if neither that folder nor the weights' own holds it; its path. Written to a
     scratch folder first and renamed, so detectors starting together never read half a file."""
     import shutil
@@ -202,11 +204,13 @@ def export_shipped_to_cache() -> Path:
 
     from .onnx_cache import (
         DETECTOR_ONNX_NAME,
+        REFINER_INT8_ONNX_NAME,
         REFINER_ONNX_NAME,
         cached_export_dir,
         shipped_onnx_path,
     )
     from .refiner.metadata import DEFAULT_REFINER_PATH
+    from .train.quantize import quantize_refiner
 
     found = shipped_onnx_path()
     if found is not None:
@@ -217,6 +221,11 @@ def export_shipped_to_cache() -> Path:
     try:
         export_onnx(DEFAULT_WEIGHTS_PATH, scratch / DETECTOR_ONNX_NAME)
         export_refiner_onnx(DEFAULT_REFINER_PATH, scratch / REFINER_ONNX_NAME)
+        quantize_refiner(
+            scratch / REFINER_ONNX_NAME,
+            scratch / DETECTOR_ONNX_NAME,
+            scratch / REFINER_INT8_ONNX_NAME,
+        )
         try:
             scratch.rename(target)
         except OSError:  # another detector finished first: its export is the same

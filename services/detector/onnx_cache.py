@@ -24,6 +24,16 @@ CACHE_ENV = ONNX_CACHE_ENV
 DETECTOR_ONNX_NAME = DEFAULT_WEIGHTS_PATH.with_suffix(".onnx").name
 REFINER_ONNX_NAME = "keypoint_refiner.onnx"
 """refiner/onnx_refiner.py's ONNX_REFINER_NAME (written out: that module imports onnxruntime)."""
+REFINER_INT8_ONNX_NAME = "keypoint_refiner_int8.onnx"
+"""The refiner's INT8 twin (train/quantize.py), beside its float export: `refiner_precision:
+int8`, the `fast` profile."""
+REFINER_INT8_RECIPE = "qdq-s8w-per-channel-u8a-minmax-v1"
+"""How train/quantize.py quantises the refiner (QDQ, per-channel int8 weights, uint8 activations,
+min-max calibration); written into the quantised file's metadata."""
+EXPORT_RECIPE = f"fleetsight-onnx-export-v2:refiner-int8={REFINER_INT8_RECIPE}"
+"""What the export writes (v2: the INT8 refiner beside the float files; train/quantize.py's
+recipe). Part of the cache key: change it whenever the exported or quantised graphs change, so a
+cache folder never holds graphs of an older recipe."""
 
 
 def cache_root() -> Path:
@@ -33,8 +43,8 @@ def cache_root() -> Path:
 def shipped_fingerprint(
     weights: Path = DEFAULT_WEIGHTS_PATH, refiner: Path = DEFAULT_REFINER_PATH
 ) -> str:
-    """The first 16 hex digits of the SHA-256 over both weights files' bytes."""
-    digest = hashlib.sha256()
+    """The first 16 hex digits of the SHA-256 over both weights files' bytes and EXPORT_RECIPE."""
+    digest = hashlib.sha256(EXPORT_RECIPE.encode())
     for path in (weights, refiner):
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
@@ -45,10 +55,14 @@ def cached_export_dir() -> Path:
     return cache_root() / shipped_fingerprint()
 
 
+EXPORT_FILES = (DETECTOR_ONNX_NAME, REFINER_ONNX_NAME, REFINER_INT8_ONNX_NAME)
+"""What a complete export folder holds (export_onnx.py::export_shipped_to_cache writes them)."""
+
+
 def shipped_onnx_path() -> Path | None:
     """The shipped weights' ONNX export: beside the weights, else in the cache; None if neither
-    holds both the detector's and the refiner's export."""
+    holds all of EXPORT_FILES."""
     for folder in (DEFAULT_WEIGHTS_PATH.parent, cached_export_dir()):
-        if (folder / DETECTOR_ONNX_NAME).is_file() and (folder / REFINER_ONNX_NAME).is_file():
+        if all((folder / name).is_file() for name in EXPORT_FILES):
             return folder / DETECTOR_ONNX_NAME
     return None

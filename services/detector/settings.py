@@ -15,6 +15,7 @@ from fleetsight.common.settings import StrictModel, choice_of
 
 SoftNmsMethod = Literal["gaussian", "linear", "hard"]
 BackendName = Literal["torch", "onnx", "ultralytics_onnx"]
+RefinerPrecision = Literal["float32", "int8"]
 
 
 class ColourBlobSettings(StrictModel):
@@ -81,6 +82,12 @@ class NetworkDetectorSettings(StrictModel):
     refiner_weights: str | None = Field(
         None, description="refiner weights file; None: the shipped one"
     )
+    refiner_precision: RefinerPrecision = Field(
+        "float32",
+        description="int8: backend onnx runs the refiner's INT8 twin (keypoint_refiner_int8.onnx "
+        "beside the detector's ONNX export; the `fast` profile): about a fifth less of the "
+        "refiner's CPU for keypoint AP within 0.005 (docs/detector.md, 'Speed')",
+    )
     keypoint_rescoring: bool = Field(
         True,
         description="after the refiner, score = box score x mean confidence of the keypoints it "
@@ -131,6 +138,20 @@ class NetworkDetectorSettings(StrictModel):
             raise ValueError("refiner_weights is set but refiner is false")
         if self.refiner_flip_test is True and self.refiner is False:
             raise ValueError("refiner_flip_test is set but refiner is false")
+        if self.refiner_precision == "int8":
+            if self.backend != "onnx":
+                raise ValueError(
+                    f"refiner_precision int8 runs under ONNX Runtime only (backend: onnx), not "
+                    f"backend {self.backend}"
+                )
+            if self.refiner is False:
+                raise ValueError("refiner_precision is int8 but refiner is false")
+            if self.refiner_weights is not None:
+                raise ValueError(
+                    "refiner_precision int8 reads keypoint_refiner_int8.onnx beside the "
+                    "detector's ONNX file; give refiner_weights (an .onnx file is run as it is) or "
+                    "refiner_precision, not both"
+                )
         if self.backend != "torch" and self.device != "cpu":
             raise ValueError(f"backend {self.backend} runs on the CPU only (device: cpu)")
         return self
@@ -140,6 +161,18 @@ if TYPE_CHECKING:  # what the validated field holds
     ModelSettings = NetworkDetectorSettings | ColourBlobSettings
 else:  # chosen by its `type` key, "network" when absent
     ModelSettings = choice_of(NetworkDetectorSettings, ColourBlobSettings, default="network")
+
+
+PROFILE_MODELS: dict[str, dict[str, object]] = {
+    # The defaults, written out: torch serves the shipped weights on one thread.
+    "accurate": {"backend": "torch", "threads": 1},
+    # The same weights under ONNX Runtime: half the detector's CPU per frame (the export matches
+    # torch to 2e-5); two threads split the refiner's crops; the refiner's INT8 twin takes 12 %
+    # off the detector's CPU for 0.006 keypoint AP at 1.5 m (docs/detector.md, "Speed").
+    "fast": {"backend": "onnx", "threads": 2, "refiner_precision": "int8"},
+}
+"""The detector model keys of each config profile (fleetsight.settings.PROFILES holds the whole
+profiles; `eval detector --profile` reads these)."""
 
 
 class DetectorSettings(StrictModel):

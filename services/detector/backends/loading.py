@@ -18,7 +18,7 @@ from fleetsight.common.errors import ModelError
 
 from .. import onnx_cache
 from ..model_metadata import DEFAULT_WEIGHTS_PATH
-from ..settings import BackendName, NetworkDetectorSettings
+from ..settings import BackendName, NetworkDetectorSettings, RefinerPrecision
 from .base import Backend
 from .detector import Detector, DetectorParams
 
@@ -85,16 +85,23 @@ class RefinerOption:
     enabled None: on behind our own models (torch, onnx), off behind Ultralytics exports, whose
     classes are a lab's own; path None: the shipped refiner, its ONNX export beside the model file
     behind the onnx backend (`fleetsight export detector --onnx` writes both); flip_test: the
-    refiner also reads each crop mirrored (KeypointRefiner)."""
+    refiner also reads each crop mirrored (KeypointRefiner); precision int8 (onnx backend, path
+    None): the refiner's INT8 twin beside the model file (train/quantize.py)."""
 
     enabled: bool | None = None
     path: Path | None = None
     flip_test: bool = True
+    precision: RefinerPrecision = "float32"
 
     @classmethod
     def from_settings(cls, settings: NetworkDetectorSettings) -> RefinerOption:
         path = Path(settings.refiner_weights) if settings.refiner_weights is not None else None
-        return cls(settings.refiner, path, settings.refiner_flip_test is not False)
+        return cls(
+            settings.refiner,
+            path,
+            settings.refiner_flip_test is not False,
+            settings.refiner_precision,
+        )
 
 
 def detector_for(
@@ -114,21 +121,37 @@ def detector_for(
     enabled = refiner.enabled if refiner.enabled is not None else backend.name in ("torch", "onnx")
     if not enabled:
         return Detector(backend, params)
-    from ..refiner.onnx_refiner import ONNX_REFINER_NAME
     from ..refiner.refine import KeypointRefiner
 
-    path = refiner.path
-    if path is None and backend.name == "onnx":
-        path = Path(backend.weights_path).parent / ONNX_REFINER_NAME
-        if not path.is_file():
-            raise ModelError(
-                f"keypoint refiner {path}: file not found; `fleetsight export detector --onnx` "
-                "writes it beside the detector's ONNX file (or run without the refiner)"
-            )
+    path = refiner.path if refiner.path is not None else _refiner_beside(backend, refiner)
     keypoint_refiner = KeypointRefiner.from_file(
         path, device=device, threads=threads, flip_test=refiner.flip_test
     )
     return Detector(backend, params, keypoint_refiner)
+
+
+def _refiner_beside(backend: Backend, refiner: RefinerOption) -> Path | None:
+    """The refiner export beside an onnx backend's model file (the float one, or its INT8 twin);
+    None (the shipped .pt) behind torch. A missing file is refused naming the command."""
+    if refiner.precision == "int8" and backend.name != "onnx":
+        raise ModelError(
+            f"refiner precision int8 runs under ONNX Runtime only (backend onnx), not behind the "
+            f"{backend.name} backend"
+        )
+    if backend.name != "onnx":
+        return None
+    name = (
+        onnx_cache.REFINER_INT8_ONNX_NAME
+        if refiner.precision == "int8"
+        else (onnx_cache.REFINER_ONNX_NAME)
+    )
+    path = Path(backend.weights_path).parent / name
+    if not path.is_file():
+        raise ModelError(
+            f"keypoint refiner {path}: file not found; `fleetsight export detector --onnx` "
+            "writes it beside the detector's ONNX file (or run without the refiner)"
+        )
+    return path
 
 
 def _onnx_weights(settings: NetworkDetectorSettings) -> Path:

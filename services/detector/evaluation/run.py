@@ -123,7 +123,7 @@ def run_bench(benched: BenchedModels, timing: bench.BenchTiming, json_path: Path
     with tempfile.TemporaryDirectory(prefix="fleetsight-bench-") as folder:
         scratch = Path(folder)
         entries = _bench_entries(benched, scratch)
-        onnx_refiner = _export_refiner_for_bench(benched.refiner, scratch)
+        onnx_refiner = _export_refiner_for_bench(benched.refiner, scratch, entries[1][1])
         runs = []
         with tqdm(total=len(entries) * len(frames), desc="bench detector", unit="run") as progress:
             for label, path, users_model in entries:
@@ -144,9 +144,10 @@ def _bench_entries(benched: BenchedModels, scratch: Path) -> list[tuple[str, Pat
     from .yolo_like import LABEL, export_yolo_like_onnx
 
     ours = benched.weights or DEFAULT_WEIGHTS_PATH
+    int8 = ", INT8 refiner" if benched.refiner.precision == "int8" else ""
     entries = [
         (ours.name, ours, False),
-        (f"{ours.name} (ONNX export)", export_onnx(ours, scratch / "ours.onnx").path, False),
+        (f"{ours.name} (ONNX export{int8})", export_onnx(ours, scratch / "ours.onnx").path, False),
     ]
     entries += [(path.name, path, True) for path in benched.models]
     if benched.reference:
@@ -171,8 +172,11 @@ def _benched_detector(
     return detector_for(backend, None, refiner, threads=benched.threads)
 
 
-def _export_refiner_for_bench(refiner: RefinerOption, scratch: Path) -> Path | None:
-    """The refiner's ONNX twin for the ONNX rows (None when the refiner is off)."""
+def _export_refiner_for_bench(
+    refiner: RefinerOption, scratch: Path, detector_onnx: Path
+) -> Path | None:
+    """The refiner's ONNX twin for the ONNX rows (None when the refiner is off); precision int8:
+    its INT8 twin, calibrated with `detector_onnx`'s boxes (train/quantize.py)."""
     if refiner.enabled is False:
         return None
     from ..export_onnx import export_refiner_onnx
@@ -180,4 +184,8 @@ def _export_refiner_for_bench(refiner: RefinerOption, scratch: Path) -> Path | N
 
     target = scratch / "refiner.onnx"
     export_refiner_onnx(refiner.path or DEFAULT_REFINER_PATH, target)
-    return target
+    if refiner.precision != "int8":
+        return target
+    from ..train.quantize import quantize_refiner
+
+    return quantize_refiner(target, detector_onnx, scratch / "refiner_int8.onnx")

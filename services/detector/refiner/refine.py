@@ -146,10 +146,11 @@ class KeypointRefiner:
                 np.zeros((0, self.spec.num_keypoints, 3)), np.zeros((0, self.spec.num_classes))
             )
             return [empty for _ in images_bgr]
-        readings = (
-            crops + [crop[:, ::-1] for crop in crops] if self.flip_test else crops
-        )  # one forward for both
-        crop_xy, confidence, classes = self._read(to_network_batch(readings))
+        batch = to_network_batch(crops)
+        if self.flip_test:  # one forward for both; mirroring the float batch's columns gives
+            # the same values as batching mirrored crops, without a copy of each crop
+            batch = np.concatenate([batch, batch[..., ::-1]])
+        crop_xy, confidence, classes = self._read(batch)
         if self.flip_test:
             crop_xy, confidence, classes = self._merge_mirror_reading(crop_xy, confidence, classes)
         frame_xy = np.stack([w.to_frame(xy) for w, xy in zip(windows, crop_xy, strict=True)])
