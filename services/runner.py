@@ -129,12 +129,13 @@ def _export_shipped_onnx_if_needed(settings: FleetSightSettings) -> None:
         return
     from fleetsight.detector.onnx_cache import cached_export_dir, shipped_onnx_path
 
-    if shipped_onnx_path() is not None:
+    int8 = model.refiner_precision == "int8"
+    if shipped_onnx_path(int8) is not None:
         return
     log.info("exporting the shipped detector weights to ONNX into %s (once)", cached_export_dir())
     from fleetsight.detector.export_onnx import export_shipped_to_cache
 
-    log.info("ONNX export ready: %s", export_shipped_to_cache())
+    log.info("ONNX export ready: %s", export_shipped_to_cache(int8))
 
 
 def _file_source_start(

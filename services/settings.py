@@ -39,19 +39,13 @@ A profile only fills keys the file and the FLEETSIGHT_* variables leave unset.""
 def apply_profile(data: dict[str, Any], profile: str) -> dict[str, Any]:
     """``data`` (a config mapping) with the profile's values under it: a key the data sets wins.
     The detector model's keys apply to the keypoint network only (a colour_blob model, or a
-    model with its own `weights` or `backend`, keeps its own; one with its own refiner, or none,
-    keeps its refiner's precision)."""
+    model with its own `weights` or `backend`, keeps its own)."""
     if profile not in PROFILES:
         raise ValueError(f"unknown profile {profile!r}; the profiles are {', '.join(PROFILES)}")
     values = PROFILES[profile]
     model = _section(_section(data, "detector"), "model")
     if model.get("type", "network") != "network" or {"weights", "backend"} & set(model):
         values = {**values, "detector": {}}
-    elif "refiner_weights" in model or model.get("refiner") is False:
-        # A refiner of its own (or none): the profile's refiner precision does not apply.
-        profile_model = dict(_section(_section(values, "detector"), "model"))
-        profile_model.pop("refiner_precision", None)
-        values = {**values, "detector": {"model": profile_model}}
     return _under(values, data)
 
 

@@ -54,9 +54,9 @@ def _register_export(registry: CommandRegistry) -> None:
     )
     export.add_argument("--no-refiner", action="store_true", help="export the detector only")
     export.add_argument(
-        "--no-int8",
+        "--int8",
         action="store_true",
-        help="skip the refiner's INT8 twin (keypoint_refiner_int8.onnx beside its export, "
+        help="also write the refiner's INT8 twin (keypoint_refiner_int8.onnx beside its export, "
         "calibrated on training-seed renders; what `refiner_precision: int8` reads)",
     )
     export.set_defaults(handler=_export)
@@ -112,9 +112,9 @@ def _register_eval(registry: CommandRegistry) -> None:
     evaluate.add_argument(
         "--profile",
         choices=("accurate", "fast"),
-        help="score the detector a config profile serves (fast: the shipped weights' ONNX export "
-        "and INT8 refiner, exported into the cache first if missing); not with --model or the "
-        "refiner flags other than --no-refiner-flip-test",
+        help="score the detector a config profile serves (fast: the shipped weights' ONNX export, "
+        "exported into the cache first if missing); not with --model or the refiner flags other "
+        "than --no-refiner-flip-test",
     )
     _add_refiner_arguments(evaluate)
     evaluate.set_defaults(handler=_evaluate)
@@ -242,7 +242,7 @@ def _profile_model(arguments: argparse.Namespace) -> tuple[Path | None, RefinerO
         return (Path(settings.weights) if settings.weights else None), refiner
     from .export_onnx import export_shipped_to_cache
 
-    return export_shipped_to_cache(), refiner
+    return export_shipped_to_cache(refiner.precision == "int8"), refiner
 
 
 def _export(arguments: argparse.Namespace) -> int:
@@ -265,7 +265,7 @@ def _export(arguments: argparse.Namespace) -> int:
             f"wrote {target} ({target.stat().st_size / 1e6:.1f} MB); ONNX Runtime vs torch max "
             f"|difference| {difference:.2e}"
         )
-        if not arguments.no_int8:
+        if arguments.int8:
             from .onnx_cache import REFINER_INT8_ONNX_NAME
             from .train.quantize import quantize_refiner
 

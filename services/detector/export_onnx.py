@@ -10,8 +10,8 @@ metadata_props (keys in onnx_backend.py): the file alone says which robots, keyp
 size it was trained for.
 
 The keypoint refiner: crops (B, 3, S, S) to the four outputs named as RawRefinerOutput's fields,
-its RefinerMetadata in the metadata_props (keys in refiner/onnx_refiner.py); beside it its INT8
-twin (train/quantize.py), which the `fast` profile serves.
+its RefinerMetadata in the metadata_props (keys in refiner/onnx_refiner.py); beside it, where
+asked for, its INT8 twin (train/quantize.py, `refiner_precision: int8`).
 """
 
 from __future__ import annotations
@@ -194,11 +194,12 @@ def _max_difference(
     return max(differences)
 
 
-def export_shipped_to_cache() -> Path:
-    """The shipped weights' ONNX export (detector, refiner and the refiner's INT8 twin, which
-    `refiner_precision: int8` reads: train/quantize.py), written into the cache folder
-    (onnx_cache.py) if neither that folder nor the weights' own holds it; its path. Written to a
-    scratch folder first and renamed, so detectors starting together never read half a file."""
+def export_shipped_to_cache(int8: bool = False) -> Path:
+    """The shipped weights' ONNX export (detector and refiner; with int8 also the refiner's INT8
+    twin, which `refiner_precision: int8` reads: train/quantize.py), written into the cache
+    folder (onnx_cache.py) if neither that folder nor the weights' own holds it; its path.
+    Written to a scratch folder first and renamed (the twin to a partial file, then renamed), so
+    detectors starting together never read half a file."""
     import shutil
     import tempfile
 
@@ -212,8 +213,13 @@ def export_shipped_to_cache() -> Path:
     from .refiner.metadata import DEFAULT_REFINER_PATH
     from .train.quantize import quantize_refiner
 
-    found = shipped_onnx_path()
+    found = shipped_onnx_path(int8)
     if found is not None:
+        return found
+    found = shipped_onnx_path()
+    if found is not None:  # the float export is there; only its INT8 twin is missing
+        folder = found.parent
+        quantize_refiner(folder / REFINER_ONNX_NAME, found, folder / REFINER_INT8_ONNX_NAME)
         return found
     target = cached_export_dir()
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -221,16 +227,19 @@ def export_shipped_to_cache() -> Path:
     try:
         export_onnx(DEFAULT_WEIGHTS_PATH, scratch / DETECTOR_ONNX_NAME)
         export_refiner_onnx(DEFAULT_REFINER_PATH, scratch / REFINER_ONNX_NAME)
-        quantize_refiner(
-            scratch / REFINER_ONNX_NAME,
-            scratch / DETECTOR_ONNX_NAME,
-            scratch / REFINER_INT8_ONNX_NAME,
-        )
+        if int8:
+            quantize_refiner(
+                scratch / REFINER_ONNX_NAME,
+                scratch / DETECTOR_ONNX_NAME,
+                scratch / REFINER_INT8_ONNX_NAME,
+            )
         try:
             scratch.rename(target)
         except OSError:  # another detector finished first: its export is the same
             if shipped_onnx_path() is None:
                 raise
+            if int8 and shipped_onnx_path(int8) is None:
+                shutil.copy(scratch / REFINER_INT8_ONNX_NAME, target / REFINER_INT8_ONNX_NAME)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     return target / DETECTOR_ONNX_NAME

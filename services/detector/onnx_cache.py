@@ -31,9 +31,9 @@ REFINER_INT8_RECIPE = "qdq-s8w-per-channel-u8a-minmax-v1"
 """How train/quantize.py quantises the refiner (QDQ, per-channel int8 weights, uint8 activations,
 min-max calibration); written into the quantised file's metadata."""
 EXPORT_RECIPE = f"fleetsight-onnx-export-v2:refiner-int8={REFINER_INT8_RECIPE}"
-"""What the export writes (v2: the INT8 refiner beside the float files; train/quantize.py's
-recipe). Part of the cache key: change it whenever the exported or quantised graphs change, so a
-cache folder never holds graphs of an older recipe."""
+"""What the export writes (v2: the refiner's INT8 twin may sit beside the float files;
+train/quantize.py's recipe). Part of the cache key: change it whenever the exported or quantised
+graphs change, so a cache folder never holds graphs of an older recipe."""
 
 
 def cache_root() -> Path:
@@ -55,14 +55,16 @@ def cached_export_dir() -> Path:
     return cache_root() / shipped_fingerprint()
 
 
-EXPORT_FILES = (DETECTOR_ONNX_NAME, REFINER_ONNX_NAME, REFINER_INT8_ONNX_NAME)
-"""What a complete export folder holds (export_onnx.py::export_shipped_to_cache writes them)."""
+EXPORT_FILES = (DETECTOR_ONNX_NAME, REFINER_ONNX_NAME)
+"""What a complete export folder holds (export_onnx.py::export_shipped_to_cache writes them; the
+INT8 twin only where asked for)."""
 
 
-def shipped_onnx_path() -> Path | None:
+def shipped_onnx_path(int8: bool = False) -> Path | None:
     """The shipped weights' ONNX export: beside the weights, else in the cache; None if neither
-    holds all of EXPORT_FILES."""
+    holds all of EXPORT_FILES (and, with int8, the refiner's INT8 twin)."""
+    names = (*EXPORT_FILES, REFINER_INT8_ONNX_NAME) if int8 else EXPORT_FILES
     for folder in (DEFAULT_WEIGHTS_PATH.parent, cached_export_dir()):
-        if all((folder / name).is_file() for name in EXPORT_FILES):
+        if all((folder / name).is_file() for name in names):
             return folder / DETECTOR_ONNX_NAME
     return None

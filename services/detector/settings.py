@@ -85,8 +85,9 @@ class NetworkDetectorSettings(StrictModel):
     refiner_precision: RefinerPrecision = Field(
         "float32",
         description="int8: backend onnx runs the refiner's INT8 twin (keypoint_refiner_int8.onnx "
-        "beside the detector's ONNX export; the `fast` profile): about a fifth less of the "
-        "refiner's CPU for keypoint AP within 0.005 (docs/detector.md, 'Speed')",
+        "beside the detector's ONNX export): 13 % less of the refiner's CPU on this AVX2 host "
+        "(2-6 % of the detector's) for 0.006 keypoint AP at 1.5 m; off in every profile "
+        "(docs/detector.md, 'The fast profile's CPU per frame')",
     )
     keypoint_rescoring: bool = Field(
         True,
@@ -166,10 +167,11 @@ else:  # chosen by its `type` key, "network" when absent
 PROFILE_MODELS: dict[str, dict[str, object]] = {
     # The defaults, written out: torch serves the shipped weights on one thread.
     "accurate": {"backend": "torch", "threads": 1},
-    # The same weights under ONNX Runtime: half the detector's CPU per frame (the export matches
-    # torch to 2e-5); two threads split the refiner's crops; the refiner's INT8 twin takes 12 %
-    # off the detector's CPU for 0.006 keypoint AP at 1.5 m (docs/detector.md, "Speed").
-    "fast": {"backend": "onnx", "threads": 2, "refiner_precision": "int8"},
+    # The same weights under ONNX Runtime: half the detector's CPU per frame for the same
+    # keypoints (the export matches torch to 2e-5); two threads split the refiner's crops. Not
+    # the INT8 refiner: 2-6 % of the detector's CPU here for 0.006 keypoint AP at 1.5 m
+    # (docs/detector.md, "The `fast` profile's CPU per frame").
+    "fast": {"backend": "onnx", "threads": 2},
 }
 """The detector model keys of each config profile (fleetsight.settings.PROFILES holds the whole
 profiles; `eval detector --profile` reads these)."""

@@ -147,9 +147,12 @@ def _refiner_beside(backend: Backend, refiner: RefinerOption) -> Path | None:
     )
     path = Path(backend.weights_path).parent / name
     if not path.is_file():
+        command = "fleetsight export detector --onnx" + (
+            " --int8" if refiner.precision == "int8" else ""
+        )
         raise ModelError(
-            f"keypoint refiner {path}: file not found; `fleetsight export detector --onnx` "
-            "writes it beside the detector's ONNX file (or run without the refiner)"
+            f"keypoint refiner {path}: file not found; `{command}` writes it beside the "
+            "detector's ONNX file (or run without the refiner)"
         )
     return path
 

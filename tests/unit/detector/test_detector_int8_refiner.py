@@ -95,7 +95,7 @@ def test_the_int8_file_is_quantised_and_keeps_the_refiners_metadata(exports):
 def test_a_missing_int8_twin_is_refused_naming_the_export_command(exports, tmp_path):
     lone = tmp_path / onnx_cache.DETECTOR_ONNX_NAME
     lone.write_bytes(exports.read_bytes())
-    with pytest.raises(ModelError, match="fleetsight export detector --onnx"):
+    with pytest.raises(ModelError, match="fleetsight export detector --onnx --int8"):
         _detector(lone, "int8")
 
 
@@ -129,17 +129,18 @@ def test_the_cache_key_changes_with_the_export_recipe(tmp_path, monkeypatch):
     assert onnx_cache.shipped_fingerprint(first, second) != before
 
 
-def test_a_folder_without_the_int8_twin_is_not_a_complete_export(tmp_path, monkeypatch):
+def test_a_folder_without_the_int8_twin_is_no_export_for_int8(tmp_path, monkeypatch):
     monkeypatch.setenv(onnx_cache.CACHE_ENV, str(tmp_path))
     if onnx_cache.shipped_onnx_path() is not None:
         pytest.skip("the weights folder holds an export of its own; the cache is not read")
     folder = onnx_cache.cached_export_dir()
     folder.mkdir(parents=True)
-    for name in (onnx_cache.DETECTOR_ONNX_NAME, onnx_cache.REFINER_ONNX_NAME):
+    for name in onnx_cache.EXPORT_FILES:
         (folder / name).write_bytes(b"onnx")
-    assert onnx_cache.shipped_onnx_path() is None
-    (folder / onnx_cache.REFINER_INT8_ONNX_NAME).write_bytes(b"onnx")
     assert onnx_cache.shipped_onnx_path() == folder / onnx_cache.DETECTOR_ONNX_NAME
+    assert onnx_cache.shipped_onnx_path(int8=True) is None
+    (folder / onnx_cache.REFINER_INT8_ONNX_NAME).write_bytes(b"onnx")
+    assert onnx_cache.shipped_onnx_path(int8=True) == folder / onnx_cache.DETECTOR_ONNX_NAME
 
 
 def test_mirroring_the_float_batch_equals_batching_mirrored_crops():

@@ -33,9 +33,9 @@ def test_fast_serves_the_network_under_onnx_runtime_and_accurate_is_the_default(
     assert (default.backend, default.threads) == ("torch", 1)
     assert accurate == default
     assert (fast.backend, fast.threads, fast.weights) == ("onnx", 2, None)
-    assert (default.refiner_precision, fast.refiner_precision) == ("float32", "int8")
-    # Only the runtime differs: the refiner, its flip test and the thresholds are the defaults'.
-    same = {"backend", "threads", "refiner_precision"}
+    # Only the runtime differs: the refiner, its precision and flip test and the thresholds are
+    # the defaults'.
+    same = {"backend", "threads"}
     assert fast.model_dump(exclude=same) == default.model_dump(exclude=same)
 
 
@@ -55,14 +55,6 @@ def test_the_file_and_the_environment_win_over_the_profile(tmp_path, no_profile_
 def test_a_model_of_its_own_keeps_its_own_runtime(model):
     merged = apply_profile({"detector": {"model": model}}, "fast")
     assert merged["detector"]["model"] == model
-
-
-@pytest.mark.parametrize("model", [{"refiner_weights": "/models/refiner.onnx"}, {"refiner": False}])
-def test_a_refiner_of_its_own_or_none_keeps_its_precision(model, no_profile_variable):
-    merged = apply_profile({"detector": {"model": model}}, "fast")
-    assert merged["detector"]["model"] == {"backend": "onnx", "threads": 2, **model}
-    served = FleetSightSettings(detector={"model": model}, profile="fast").detector.model
-    assert (served.backend, served.refiner_precision) == ("onnx", "float32")
 
 
 def test_an_unknown_profile_is_refused_naming_the_key_and_the_choices(tmp_path):
@@ -124,17 +116,14 @@ def test_fast_exports_the_shipped_weights_once_and_finds_the_same_robots(
     image = arena.render(0)[0]  # a training seed: nothing is chosen on it
     fast = detector_from_settings(FleetSightSettings(profile="fast").detector.model)
     assert fast.refiner is not None
-    assert fast.refiner.weights_path == target / onnx_cache.REFINER_INT8_ONNX_NAME
+    assert fast.refiner.weights_path == target / onnx_cache.REFINER_ONNX_NAME
     accurate = detector_from_settings(FleetSightSettings(profile="accurate").detector.model)
     found_fast, found_accurate = fast.detect([image])[0], accurate.detect([image])[0]
     assert len(found_fast) == len(found_accurate) >= 3
     for a, b in zip(found_fast, found_accurate, strict=True):
         assert a.class_id == b.class_id
-        assert np.allclose(a.box_xyxy, b.box_xyxy, atol=0.05)  # the network: the same graph
-        # The INT8 refiner: within tests/unit/detector/test_detector_int8_refiner.py's bounds.
-        distance = np.linalg.norm(np.subtract(a.keypoints, b.keypoints)[:, :2], axis=1)
-        seen = np.array(b.keypoints)[:, 2] > 0.5
-        assert distance[seen].mean() <= 0.6 and distance[seen].max() <= 3.0
+        assert np.allclose(a.keypoints, b.keypoints, atol=0.05)
+        assert np.allclose(a.box_xyxy, b.box_xyxy, atol=0.05)
 
 
 def test_the_runner_writes_a_missing_export_into_the_cache(tmp_path, monkeypatch):
@@ -166,7 +155,12 @@ def test_the_runner_writes_a_missing_export_into_the_cache(tmp_path, monkeypatch
     # Nothing half-written is left beside it, and a second call exports nothing.
     assert [p.name for p in path.parent.parent.iterdir()] == [path.parent.name]
     export.export_shipped_to_cache()
-    assert len(written) == 3
+    assert len(written) == 2
+    # refiner_precision int8 asks for the INT8 twin: only it is added to the complete folder.
+    assert onnx_cache.shipped_onnx_path(int8=True) is None
+    assert export.export_shipped_to_cache(int8=True) == path
+    assert written[2:] == [onnx_cache.REFINER_INT8_ONNX_NAME]
+    assert onnx_cache.shipped_onnx_path(int8=True) == path
 
 
 def test_config_check_names_the_profile_and_asks_for_no_export(tmp_path):
