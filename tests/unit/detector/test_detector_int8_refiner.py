@@ -147,3 +147,53 @@ def test_mirroring_the_float_batch_equals_batching_mirrored_crops():
     crops = list(np.random.default_rng(0).integers(0, 256, (3, 96, 96, 3), dtype=np.uint8))
     mirrored = to_network_batch([crop[:, ::-1] for crop in crops])
     assert np.array_equal(to_network_batch(crops)[..., ::-1], mirrored)
+
+
+@pytest.mark.parametrize(
+    ("arguments", "reason"),
+    [
+        (
+            ["--profile", "fast", "--model", "x.onnx"],
+            "--profile fast chooses the model and refiner itself; drop --model",
+        ),
+        (
+            ["--profile", "accurate", "--no-refiner", "--refiner-precision", "int8"],
+            "drop --no-refiner, --refiner-precision",
+        ),
+        (
+            ["--refiner-precision", "int8", "--no-refiner"],
+            "--refiner-precision int8 needs the refiner",
+        ),
+        (["--refiner-precision", "int8", "--refiner", "r.onnx"], "not both"),
+        (["--refiner-precision", "int8", "--tuning-seeds", "1"], "ONNX Runtime only"),
+    ],
+)
+def test_eval_detector_refuses_flags_that_contradict_with_the_reason(arguments, reason, capsys):
+    from fleetsight.cli import main
+
+    assert main(["eval", "detector", *arguments]) != 0
+    assert reason in capsys.readouterr().err
+
+
+def test_eval_detector_profile_scores_what_the_profile_serves(monkeypatch, exports):
+    import argparse
+
+    import fleetsight.detector.export_onnx as export
+    from fleetsight.detector.eval_commands import _profile_model
+
+    def given(profile: str) -> argparse.Namespace:
+        return argparse.Namespace(
+            profile=profile,
+            model=None,
+            model_map=None,
+            refiner=None,
+            no_refiner=False,
+            refiner_precision="float32",
+            refiner_flip_test=None,
+        )
+
+    monkeypatch.setattr(export, "export_shipped_to_cache", lambda int8=False: exports)
+    path, refiner = _profile_model(given("fast"))
+    assert (path, refiner.precision, refiner.flip_test) == (exports, "float32", True)
+    path, refiner = _profile_model(given("accurate"))
+    assert path is None and refiner.path is None  # the shipped .pt files, under torch
