@@ -205,6 +205,7 @@ def export_shipped_to_cache(int8: bool = False) -> Path:
 
     from .onnx_cache import (
         DETECTOR_ONNX_NAME,
+        EXPORT_FILES,
         REFINER_INT8_ONNX_NAME,
         REFINER_ONNX_NAME,
         cached_export_dir,
@@ -216,12 +217,13 @@ def export_shipped_to_cache(int8: bool = False) -> Path:
     found = shipped_onnx_path(int8)
     if found is not None:
         return found
-    found = shipped_onnx_path()
-    if found is not None:  # the float export is there; only its INT8 twin is missing
-        folder = found.parent
-        quantize_refiner(folder / REFINER_ONNX_NAME, found, folder / REFINER_INT8_ONNX_NAME)
-        return found
     target = cached_export_dir()
+    if all((target / name).is_file() for name in EXPORT_FILES):
+        # The cache holds the float export; only its INT8 twin is missing (the weights' own
+        # folder may not be writable, so the twin goes beside the cache's copy).
+        detector = target / DETECTOR_ONNX_NAME
+        quantize_refiner(target / REFINER_ONNX_NAME, detector, target / REFINER_INT8_ONNX_NAME)
+        return detector
     target.parent.mkdir(parents=True, exist_ok=True)
     scratch = Path(tempfile.mkdtemp(prefix=f".{target.name}-", dir=target.parent))
     try:
@@ -239,7 +241,9 @@ def export_shipped_to_cache(int8: bool = False) -> Path:
             if shipped_onnx_path() is None:
                 raise
             if int8 and shipped_onnx_path(int8) is None:
-                shutil.copy(scratch / REFINER_INT8_ONNX_NAME, target / REFINER_INT8_ONNX_NAME)
+                partial = target / f"{REFINER_INT8_ONNX_NAME}.partial"
+                shutil.copy(scratch / REFINER_INT8_ONNX_NAME, partial)
+                partial.replace(target / REFINER_INT8_ONNX_NAME)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     return target / DETECTOR_ONNX_NAME

@@ -140,16 +140,11 @@ def _refiner_beside(backend: Backend, refiner: RefinerOption) -> Path | None:
         )
     if backend.name != "onnx":
         return None
-    name = (
-        onnx_cache.REFINER_INT8_ONNX_NAME
-        if refiner.precision == "int8"
-        else (onnx_cache.REFINER_ONNX_NAME)
-    )
+    int8 = refiner.precision == "int8"
+    name = onnx_cache.REFINER_INT8_ONNX_NAME if int8 else onnx_cache.REFINER_ONNX_NAME
     path = Path(backend.weights_path).parent / name
     if not path.is_file():
-        command = "fleetsight export detector --onnx" + (
-            " --int8" if refiner.precision == "int8" else ""
-        )
+        command = "fleetsight export detector --onnx" + (" --int8" if int8 else "")
         raise ModelError(
             f"keypoint refiner {path}: file not found; `{command}` writes it beside the "
             "detector's ONNX file (or run without the refiner)"
@@ -163,7 +158,7 @@ def _onnx_weights(settings: NetworkDetectorSettings) -> Path:
     if settings.weights is not None:
         weights = Path(settings.weights)
     elif settings.backend == "onnx":
-        weights = onnx_cache.shipped_onnx_path() or (
+        weights = onnx_cache.shipped_onnx_path(settings.refiner_precision == "int8") or (
             onnx_cache.cached_export_dir() / onnx_cache.DETECTOR_ONNX_NAME
         )
     else:

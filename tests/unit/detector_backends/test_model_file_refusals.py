@@ -79,7 +79,7 @@ def test_backend_onnx_without_an_export_names_the_export_command(tmp_path, monke
     from fleetsight.detector import onnx_cache
 
     monkeypatch.setenv(onnx_cache.CACHE_ENV, str(tmp_path))
-    monkeypatch.setattr(onnx_cache, "shipped_onnx_path", lambda: None)
+    monkeypatch.setattr(onnx_cache, "shipped_onnx_path", lambda int8=False: None)
     wanted = onnx_cache.cached_export_dir() / "keypointnet_small.onnx"
     assert wanted.parent.parent == tmp_path
     message = refusal(NetworkDetectorSettings(backend="onnx"))
