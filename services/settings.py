@@ -14,7 +14,7 @@ from pydantic import Field, field_validator, model_validator
 from fleetsight.camera.settings import CameraSettings, require_calibrations
 from fleetsight.common.settings import IngressSettings, RootSettings, ZenohSettings
 from fleetsight.common.simple_robot import SimpleRobotModel
-from fleetsight.detector.settings import DetectorSettings
+from fleetsight.detector.settings import PROFILE_MODELS, DetectorSettings
 from fleetsight.gateway.settings import GatewaySettings
 from fleetsight.pose.settings import PoseSettings
 from fleetsight.supervisor.settings import (
@@ -28,11 +28,9 @@ from fleetsight.tracker.settings import TrackerSettings
 ProfileName = Literal["accurate", "fast"]
 
 PROFILES: dict[str, dict[str, Any]] = {
-    # The defaults, written out: torch serves the shipped weights on one thread.
-    "accurate": {"detector": {"model": {"backend": "torch", "threads": 1}}},
-    # The same weights under ONNX Runtime: half the detector's CPU per frame for the same
-    # keypoints (the export matches torch to 2e-5); two threads split the refiner's crops.
-    "fast": {"detector": {"model": {"backend": "onnx", "threads": 2}}},
+    # The detector's share of each profile is written beside its settings (PROFILE_MODELS).
+    "accurate": {"detector": {"model": PROFILE_MODELS["accurate"]}},
+    "fast": {"detector": {"model": PROFILE_MODELS["fast"]}},
 }
 """What each `profile` sets, as config sections; README, *Performance*, has what each measured.
 A profile only fills keys the file and the FLEETSIGHT_* variables leave unset."""

@@ -10,7 +10,8 @@ metadata_props (keys in onnx_backend.py): the file alone says which robots, keyp
 size it was trained for.
 
 The keypoint refiner: crops (B, 3, S, S) to the four outputs named as RawRefinerOutput's fields,
-its RefinerMetadata in the metadata_props (keys in refiner/onnx_refiner.py).
+its RefinerMetadata in the metadata_props (keys in refiner/onnx_refiner.py); beside it, where
+asked for, its INT8 twin (train/quantize.py, `refiner_precision: int8`).
 """
 
 from __future__ import annotations
@@ -193,35 +194,56 @@ def _max_difference(
     return max(differences)
 
 
-def export_shipped_to_cache() -> Path:
-    """The shipped weights' ONNX export (detector and refiner), written into the cache folder
-    (onnx_cache.py) if neither that folder nor the weights' own holds it; its path. Written to a
-    scratch folder first and renamed, so detectors starting together never read half a file."""
+def export_shipped_to_cache(int8: bool = False) -> Path:
+    """The shipped weights' ONNX export (detector and refiner; with int8 also the refiner's INT8
+    twin, which `refiner_precision: int8` reads: train/quantize.py), written into the cache
+    folder (onnx_cache.py) if neither that folder nor the weights' own holds it; its path.
+    Written to a scratch folder first and renamed (the twin to a partial file, then renamed), so
+    detectors starting together never read half a file."""
     import shutil
     import tempfile
 
     from .onnx_cache import (
         DETECTOR_ONNX_NAME,
+        EXPORT_FILES,
+        REFINER_INT8_ONNX_NAME,
         REFINER_ONNX_NAME,
         cached_export_dir,
         shipped_onnx_path,
     )
     from .refiner.metadata import DEFAULT_REFINER_PATH
+    from .train.quantize import quantize_refiner
 
-    found = shipped_onnx_path()
+    found = shipped_onnx_path(int8)
     if found is not None:
         return found
     target = cached_export_dir()
+    if all((target / name).is_file() for name in EXPORT_FILES):
+        # The cache holds the float export; only its INT8 twin is missing (the weights' own
+        # folder may not be writable, so the twin goes beside the cache's copy).
+        detector = target / DETECTOR_ONNX_NAME
+        quantize_refiner(target / REFINER_ONNX_NAME, detector, target / REFINER_INT8_ONNX_NAME)
+        return detector
     target.parent.mkdir(parents=True, exist_ok=True)
     scratch = Path(tempfile.mkdtemp(prefix=f".{target.name}-", dir=target.parent))
     try:
         export_onnx(DEFAULT_WEIGHTS_PATH, scratch / DETECTOR_ONNX_NAME)
         export_refiner_onnx(DEFAULT_REFINER_PATH, scratch / REFINER_ONNX_NAME)
+        if int8:
+            quantize_refiner(
+                scratch / REFINER_ONNX_NAME,
+                scratch / DETECTOR_ONNX_NAME,
+                scratch / REFINER_INT8_ONNX_NAME,
+            )
         try:
             scratch.rename(target)
         except OSError:  # another detector finished first: its export is the same
             if shipped_onnx_path() is None:
                 raise
+            if int8 and shipped_onnx_path(int8) is None:
+                partial = target / f"{REFINER_INT8_ONNX_NAME}.partial"
+                shutil.copy(scratch / REFINER_INT8_ONNX_NAME, partial)
+                partial.replace(target / REFINER_INT8_ONNX_NAME)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     return target / DETECTOR_ONNX_NAME

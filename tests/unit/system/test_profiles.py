@@ -33,7 +33,8 @@ def test_fast_serves_the_network_under_onnx_runtime_and_accurate_is_the_default(
     assert (default.backend, default.threads) == ("torch", 1)
     assert accurate == default
     assert (fast.backend, fast.threads, fast.weights) == ("onnx", 2, None)
-    # Only the runtime differs: the refiner, its flip test and the thresholds are the defaults'.
+    # Only the runtime differs: the refiner, its precision and flip test and the thresholds are
+    # the defaults'.
     same = {"backend", "threads"}
     assert fast.model_dump(exclude=same) == default.model_dump(exclude=same)
 
@@ -105,7 +106,7 @@ def test_fast_exports_the_shipped_weights_once_and_finds_the_same_robots(
     exported = shipped_onnx()
     target = onnx_cache.cached_export_dir()
     target.mkdir(parents=True)
-    for name in (onnx_cache.DETECTOR_ONNX_NAME, onnx_cache.REFINER_ONNX_NAME):
+    for name in onnx_cache.EXPORT_FILES:
         shutil.copy(exported.parent / name, target / name)
     assert export_shipped_to_cache() == target / onnx_cache.DETECTOR_ONNX_NAME
     _export_shipped_onnx_if_needed(FleetSightSettings(profile="fast"))
@@ -114,6 +115,8 @@ def test_fast_exports_the_shipped_weights_once_and_finds_the_same_robots(
     arena = Arena.from_config({"seed": 3, "motion": {"robots": 4}, "camera": {"height_m": 1.5}})
     image = arena.render(0)[0]  # a training seed: nothing is chosen on it
     fast = detector_from_settings(FleetSightSettings(profile="fast").detector.model)
+    assert fast.refiner is not None
+    assert fast.refiner.weights_path == target / onnx_cache.REFINER_ONNX_NAME
     accurate = detector_from_settings(FleetSightSettings(profile="accurate").detector.model)
     found_fast, found_accurate = fast.detect([image])[0], accurate.detect([image])[0]
     assert len(found_fast) == len(found_accurate) >= 3
@@ -135,16 +138,29 @@ def test_the_runner_writes_a_missing_export_into_the_cache(tmp_path, monkeypatch
         written.append(target.name)
         target.write_bytes(b"onnx")
 
+    def fake_quantize(source, detector, target):
+        written.append(target.name)
+        target.write_bytes(b"onnx")
+        return target
+
+    import fleetsight.detector.train.quantize as quantize
+
     monkeypatch.setattr(export, "export_onnx", fake_export)
     monkeypatch.setattr(export, "export_refiner_onnx", fake_export)
+    monkeypatch.setattr(quantize, "quantize_refiner", fake_quantize)
     path = export.export_shipped_to_cache()
     assert path == onnx_cache.cached_export_dir() / onnx_cache.DETECTOR_ONNX_NAME
-    assert written == [onnx_cache.DETECTOR_ONNX_NAME, onnx_cache.REFINER_ONNX_NAME]
+    assert written == list(onnx_cache.EXPORT_FILES)
     assert onnx_cache.shipped_onnx_path() == path
     # Nothing half-written is left beside it, and a second call exports nothing.
     assert [p.name for p in path.parent.parent.iterdir()] == [path.parent.name]
     export.export_shipped_to_cache()
     assert len(written) == 2
+    # refiner_precision int8 asks for the INT8 twin: only it is added to the complete folder.
+    assert onnx_cache.shipped_onnx_path(int8=True) is None
+    assert export.export_shipped_to_cache(int8=True) == path
+    assert written[2:] == [onnx_cache.REFINER_INT8_ONNX_NAME]
+    assert onnx_cache.shipped_onnx_path(int8=True) == path
 
 
 def test_config_check_names_the_profile_and_asks_for_no_export(tmp_path):
