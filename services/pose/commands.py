@@ -50,6 +50,12 @@ def register(registry: CommandRegistry) -> None:
     evaluate.add_argument(
         "--model", type=Path, help="detector weights for the detector variants (default: shipped)"
     )
+    evaluate.add_argument(
+        "--profile",
+        choices=("accurate", "fast"),
+        help="the detector a config profile serves, for the detector variants (fast: the shipped "
+        "weights under ONNX Runtime, exported into the cache first; default: torch, as accurate)",
+    )
     evaluate.add_argument("--frames", type=int, default=150, help="frames per sequence (30 fps)")
     evaluate.add_argument("--stride", type=int, default=3, help="evaluate every n-th frame")
     evaluate.add_argument("--json", type=Path, help="write the results to this file")
@@ -97,6 +103,10 @@ def _eval_pose(arguments: argparse.Namespace) -> int:
     unknown = sorted(set(arguments.variants) - set(VARIANTS))
     if unknown:
         raise ConfigError(f"unknown variants {unknown}; known: {list(VARIANTS)}")
+    if arguments.profile is not None and arguments.model is not None:
+        raise ConfigError(
+            f"--profile {arguments.profile} chooses the detector itself; drop --model"
+        )
     tuning = arguments.tuning_seeds is not None
     return run_eval_command(
         arguments.tuning_seeds if tuning else arguments.seeds,
@@ -107,6 +117,7 @@ def _eval_pose(arguments: argparse.Namespace) -> int:
         arguments.plot,
         arguments.model,
         tuning=tuning,
+        profile=arguments.profile,
     )
 
 

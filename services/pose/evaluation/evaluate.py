@@ -109,12 +109,26 @@ def _keypoint_source(
     return detector_source
 
 
-def shipped_detector_source(model: Path | None = None) -> DetectorKeypointSource:
-    """The detector as the detector service runs it by default (torch, one thread, refiner on)."""
-    from fleetsight.detector.backends.loading import detector_for
+def shipped_detector_source(
+    model: Path | None = None, profile: str | None = None
+) -> DetectorKeypointSource:
+    """The detector as the detector service runs it by default (torch, one thread, refiner on),
+    or under a config ``profile`` (accurate, fast: the shipped weights' ONNX export, written
+    into the export cache first if it is not there, as `fleetsight up` does)."""
+    from fleetsight.detector.backends.loading import detector_for, detector_from_settings
     from fleetsight.detector.backends.torch_backend import TorchBackend
 
-    detector = detector_for(TorchBackend(model, threads=1))
+    if profile is None:
+        detector = detector_for(TorchBackend(model, threads=1))
+    else:
+        from fleetsight.detector.settings import PROFILE_MODELS, NetworkDetectorSettings
+
+        settings = NetworkDetectorSettings.model_validate(PROFILE_MODELS[profile])
+        if settings.backend == "onnx":
+            from fleetsight.detector.export_onnx import export_shipped_to_cache
+
+            export_shipped_to_cache(settings.refiner_precision == "int8")
+        detector = detector_from_settings(settings)
     return DetectorKeypointSource(lambda image: detector.detect([image])[0])
 
 
@@ -127,9 +141,10 @@ def run_eval_command(
     plot_path: Path | None,
     model: Path | None = None,
     tuning: bool = False,
+    profile: str | None = None,
 ) -> int:
     needs_detector = any(v.startswith("detector") for v in variants)
-    source = shipped_detector_source(model) if needs_detector else None
+    source = shipped_detector_source(model, profile) if needs_detector else None
     document, records = evaluate_pose(
         seeds, variants, frames, stride, detector_source=source, tuning=tuning
     )

@@ -154,3 +154,27 @@ def test_eval_pose_takes_tuning_seeds_and_keeps_evaluation_seeds_apart(tmp_path)
         evaluate_pose(
             seeds=[10000], variants=["true_keypoints_1px"], frames=3, heights=(1.5,), tuning=True
         )
+
+
+def test_eval_pose_under_the_fast_profile_exports_once_and_agrees_with_torch(tmp_path, monkeypatch):
+    from fleetsight.detector.onnx_cache import CACHE_ENV
+
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
+    arguments = ["eval", "pose", "--tuning-seeds", "7", "--variants", "detector"]
+    arguments += ["--frames", "3", "--stride", "3"]
+    documents = {}
+    for profile in ("accurate", "fast"):
+        report = tmp_path / f"{profile}.json"
+        assert main([*arguments, "--profile", profile, "--json", str(report)]) == 0
+        documents[profile] = json.loads(report.read_text())["by_height"]["1.5"]["detector"]
+    # fast reads the shipped weights' export, written into the cache by this run.
+    assert sorted(p.suffix for p in (tmp_path / "cache").rglob("*.onnx"))
+    torch_row, onnx_row = documents["accurate"], documents["fast"]
+    assert (onnx_row["poses"], onnx_row["missed"]) == (torch_row["poses"], torch_row["missed"])
+    for axis, error in torch_row["mean_abs_error"].items():
+        assert onnx_row["mean_abs_error"][axis] == pytest.approx(error, abs=1e-3), axis
+
+
+def test_eval_pose_refuses_a_profile_with_a_model(capsys):
+    assert main(["eval", "pose", "--profile", "fast", "--model", "x.pt", "--frames", "3"]) != 0
+    assert "--profile fast chooses the detector itself; drop --model" in capsys.readouterr().err
