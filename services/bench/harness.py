@@ -47,6 +47,27 @@ def free_port() -> int:
         return port
 
 
+def read_stamps(payload: bytes) -> tuple[int, int, tuple[tuple[str, int, int], ...]]:
+    """(seq, capture_ns, stages) of a detection, pose or track message, stages as (name,
+    start_ns, end_ns). The services write the envelope's fields first (pydantic keeps the
+    models' field order), so only the head up to the end of ``stages`` is parsed: a 5-robot
+    DetectionSet is 13 kB, and parsing all of it on the machine under test cost the bench
+    ~0.26 ms a message. A message laid out otherwise is parsed whole. ValueError, KeyError or
+    TypeError when it has no such fields."""
+    body: Any = None
+    start = payload.find(b'"stages":[')
+    end = payload.find(b"]", start) if start >= 0 else -1
+    if end >= 0:
+        try:
+            body = json.loads(payload[: end + 1] + b"}")
+        except ValueError:  # a "]" inside a stage name: the head is cut short
+            body = None
+    if not isinstance(body, dict) or not {"seq", "capture_ns"} <= body.keys():
+        body = json.loads(payload)
+    stages = tuple((s["name"], int(s["start_ns"]), int(s["end_ns"])) for s in body["stages"])
+    return int(body["seq"]), int(body["capture_ns"]), stages
+
+
 @dataclass(frozen=True)
 class StageRecord:
     """One message on a stage's output key."""
@@ -220,15 +241,8 @@ class BenchSystem:
             received = time.monotonic()
             try:
                 camera_id, topic = keys.parse_data_key(str(sample.key_expr))
-                body = json.loads(sample.payload.to_bytes())
-                record = StageRecord(
-                    received,
-                    topic,
-                    camera_id,
-                    int(body["seq"]),
-                    int(body["capture_ns"]),
-                    tuple((s["name"], s["start_ns"], s["end_ns"]) for s in body["stages"]),
-                )
+                seq, capture_ns, stages = read_stamps(sample.payload.to_bytes())
+                record = StageRecord(received, topic, camera_id, seq, capture_ns, stages)
             except (ValueError, KeyError, TypeError):
                 return  # not ours to judge: the services count bad input themselves
             with observed.lock:
