@@ -119,3 +119,10 @@ def test_a_message_laid_out_otherwise_is_parsed_whole():
 def test_a_message_without_the_fields_is_refused(payload, error):
     with pytest.raises(error):
         read_stamps(payload)
+
+
+def test_only_the_head_is_parsed_for_the_services_layout():
+    """What follows `stages` in a message the codec wrote is never read: cut it to garbage."""
+    for payload in _messages(("camera", "detector")):
+        head = payload[: payload.index(b"]", payload.index(b'"stages":[')) + 1]
+        assert read_stamps(head + b',"detections": [{{{ not json') == _whole(payload)
