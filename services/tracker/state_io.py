@@ -108,6 +108,7 @@ def _track_to_dict(track: TrackRecord) -> dict[str, Any]:
         "age": track.age,
         "hits": track.hits,
         "time_since_update": track.time_since_update,
+        "lost_s": track.lost_s,
         "gallery": [embedding.tolist() for embedding in track.gallery.embeddings],
         "last_box_xyxy": None if track.last_box_xyxy is None else track.last_box_xyxy.tolist(),
         "class_votes": [
@@ -137,6 +138,8 @@ def _track_from_dict(item: dict[str, Any], gallery_size: int) -> TrackRecord:
         age=int(item["age"]),
         hits=int(item["hits"]),
         time_since_update=int(item["time_since_update"]),
+        # Files written before lost_s existed: the track counts as just seen (it lives on).
+        lost_s=_finite(float(item.get("lost_s", 0.0)), "lost_s"),
         last_box_xyxy=None if box is None else _finite_array(box, (4,), "last_box_xyxy"),
     )
     # Files written before class votes existed: the saved class, as if every hit had voted for it.

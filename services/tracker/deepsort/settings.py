@@ -201,6 +201,15 @@ class WorldSpaceSettings(StrictModel):
         description="... and their headings differ by at most this (a robot turning at 2 rad/s "
         "still passes at 3 fps)",
     )
+    # 10 s: max_age's 30 frames at 3 fps, where they held; at 30 fps they were 1 s, and a robot
+    # that left the view for longer came back as a new track (docs/tracker.md, "Arena fast").
+    max_age_s: float | None = Field(
+        10.0,
+        gt=0,
+        description="a confirmed track is deleted once it has had no pose for longer than this, "
+        "in seconds, instead of after max_age frames: a robot that drives out of the camera's "
+        "view comes back seconds later, whatever the frame rate; None: max_age frames",
+    )
     pose_std_floor_fraction: float = Field(
         0.5,
         ge=0,

@@ -23,7 +23,8 @@ class TrackRecord:
     noise_scale (4,) multiplies the space's acceleration variance for this track (grown by
     surprising measurements, shrunk back by calm ones).
     age counts frames since birth, hits the frames with a match, time_since_update the frames
-    since the last match (1 right after a prediction of a track matched last frame).
+    since the last match (1 right after a prediction of a track matched last frame), lost_s the
+    seconds since the last match (the frame intervals predicted over since).
     """
 
     track_id: int
@@ -36,6 +37,7 @@ class TrackRecord:
     age: int = 1
     hits: int = 1
     time_since_update: int = 0
+    lost_s: float = 0.0
     last_box_xyxy: np.ndarray | None = field(default=None, repr=False)
     class_votes: dict[int, float] = field(default_factory=dict)
     class_names: dict[int, str] = field(default_factory=dict, repr=False)
@@ -71,10 +73,16 @@ class TrackRecord:
     def mark_hit(self, n_init: int) -> None:
         self.hits += 1
         self.time_since_update = 0
+        self.lost_s = 0.0
         if self.life is Life.TENTATIVE and self.hits >= n_init:
             self.life = Life.CONFIRMED
 
-    def mark_missed(self, max_age: int) -> None:
+    def mark_missed(self, max_age: int, max_age_s: float | None = None) -> None:
+        """A miss: a tentative track dies, a confirmed one once missed for more than max_age
+        frames, or, where max_age_s is given, for more than max_age_s seconds instead."""
         # A tentative track gets no second chance: a false positive rarely repeats in place.
-        if self.life is Life.TENTATIVE or self.time_since_update > max_age:
+        too_old = (
+            self.time_since_update > max_age if max_age_s is None else self.lost_s > max_age_s
+        )
+        if self.life is Life.TENTATIVE or too_old:
             self.life = Life.DELETED

@@ -97,6 +97,9 @@ class DeepSortTracker:
         self._pace = PaceMeter(self.space.adaptive_noise)
         # update() calls so far (a restored tracker starts again at 0, but with its tracks).
         self._updates = 0
+        # World space: how long a confirmed track outlives its last pose, in seconds (a robot out
+        # of the camera's view for a few seconds comes back; docs/tracker.md, "Arena fast").
+        self._max_age_s = settings.world.max_age_s if settings.state_space == "world" else None
 
     @property
     def adapting(self) -> bool:
@@ -205,6 +208,7 @@ class DeepSortTracker:
             track.mean, track.covariance = mean, covariance
             track.age += 1
             track.time_since_update += 1
+            track.lost_s += dt_s
         return means, covariances
 
     def _follow_the_camera(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
@@ -234,7 +238,10 @@ class DeepSortTracker:
             confirmed,
             list(range(detections)),
             [t.time_since_update for t in self.tracks],
-            self.settings.max_age,
+            # With an age in seconds every live track has its level (the deletion bounds them).
+            self.settings.max_age
+            if self._max_age_s is None
+            else max((t.time_since_update for t in self.tracks), default=0),
         )
 
     def _match_tentative_by_motion(
@@ -394,7 +401,7 @@ class DeepSortTracker:
 
     def _mark_missed(self, unmatched_tracks: list[int]) -> None:
         for track_index in unmatched_tracks:
-            self.tracks[track_index].mark_missed(self.settings.max_age)
+            self.tracks[track_index].mark_missed(self.settings.max_age, self._max_age_s)
 
     def _start_tracks(
         self,
