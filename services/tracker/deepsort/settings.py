@@ -106,6 +106,14 @@ class ImageSpaceSettings(StrictModel):
     max_iou_distance: float = Field(
         0.7, gt=0, le=1, description="stage-2 pairs are admitted where 1 - IoU is below this"
     )
+    # 5: chosen on the MOT17 training half (1 / 2 / 3 / 5 / 8 / 15: ID switches at n = 1 569 /
+    # 489 / 467 / 459 / 470 / 480, HOTA 55.9 / 57.2 / 57.5 / 57.6 / 57.6 / 57.5; n = 10 +0.1).
+    proximity_max_lost: int = Field(
+        5,
+        ge=1,
+        description="confirmed tracks the cascade left free take part in the IoU stage if they "
+        "were last matched at most this many frames ago (1: the frame before, DeepSORT's rule)",
+    )
     camera_motion_compensation: bool = Field(
         True,
         description="shift every prediction by the frame's common motion: the median offset "
