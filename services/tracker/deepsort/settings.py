@@ -106,13 +106,17 @@ class ImageSpaceSettings(StrictModel):
     max_iou_distance: float = Field(
         0.7, gt=0, le=1, description="stage-2 pairs are admitted where 1 - IoU is below this"
     )
-    # 5: chosen on the MOT17 training half (1 / 2 / 3 / 5 / 8 / 15: ID switches at n = 1 569 /
-    # 489 / 467 / 459 / 470 / 480, HOTA 55.9 / 57.2 / 57.5 / 57.6 / 57.6 / 57.5; n = 10 +0.1).
-    proximity_max_lost: int = Field(
-        5,
-        ge=1,
+    # 0.2 s (6 frames at 30 fps): chosen on the MOT17 training half in frames first (1 / 2 / 3 /
+    # 5 / 8 / 15 frames at 30 fps: ID switches at n = 1 569 / 489 / 467 / 459 / 470 / 480, HOTA
+    # 55.9 / 57.2 / 57.5 / 57.6 / 57.6 / 57.5), then in seconds so that at 3 fps (n = 10) the rule
+    # stays DeepSORT's: in frames it cost 0.2 HOTA on MOT15 at n = 10 (docs/tracker.md).
+    proximity_max_lost_s: float = Field(
+        0.2,
+        ge=0,
         description="confirmed tracks the cascade left free take part in the IoU stage if they "
-        "were last matched at most this many frames ago (1: the frame before, DeepSORT's rule)",
+        "were matched the frame before (DeepSORT's rule) or at most this many seconds ago: a "
+        "box missed for a moment and found again off its prediction keeps its track; 0: "
+        "DeepSORT's rule alone",
     )
     camera_motion_compensation: bool = Field(
         True,

@@ -100,8 +100,9 @@ class DeepSortTracker:
         # World space: how long a confirmed track outlives its last pose, in seconds (a robot out
         # of the camera's view for a few seconds comes back; docs/tracker.md, "Arena fast").
         self._max_age_s = settings.world.max_age_s if settings.state_space == "world" else None
-        self._proximity_max_lost = (
-            settings.image.proximity_max_lost if settings.state_space == "image" else 1
+        # Image space: how long ago a confirmed track may have been matched to join the IoU stage.
+        self._proximity_max_lost_s = (
+            settings.image.proximity_max_lost_s if settings.state_space == "image" else 0.0
         )
 
     @property
@@ -268,11 +269,18 @@ class DeepSortTracker:
     ) -> tuple[list[Match], list[int], list[int]]:
         """Stage 2: tentative tracks still free, and confirmed ones matched last frame."""
         already = {i for i, _ in matched}
-        recent = self._proximity_max_lost
+        # The frame intervals summed in lost_s may round just past a whole number of frames.
+        recent_s = self._proximity_max_lost_s + 1e-9
+        recent = [
+            i
+            for i in unmatched_tracks
+            if self.tracks[i].time_since_update == 1 or self.tracks[i].lost_s <= recent_s
+        ]
         candidates = [
             i for i, t in enumerate(self.tracks) if not t.is_confirmed and i not in already
-        ] + [i for i in unmatched_tracks if self.tracks[i].time_since_update <= recent]
-        left_out = [i for i in unmatched_tracks if self.tracks[i].time_since_update > recent]
+        ] + recent
+        chosen = set(recent)
+        left_out = [i for i in unmatched_tracks if i not in chosen]
         matches, unmatched, unmatched_detections = min_cost_matching(
             sliced(costs.proximity), candidates, unmatched_detections
         )
