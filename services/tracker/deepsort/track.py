@@ -81,8 +81,6 @@ class TrackRecord:
         """A miss: a tentative track dies, a confirmed one once missed for more than max_age
         frames, or, where max_age_s is given, for more than max_age_s seconds instead."""
         # A tentative track gets no second chance: a false positive rarely repeats in place.
-        too_old = (
-            self.time_since_update > max_age if max_age_s is None else self.lost_s > max_age_s
-        )
+        too_old = self.time_since_update > max_age if max_age_s is None else self.lost_s > max_age_s
         if self.life is Life.TENTATIVE or too_old:
             self.life = Life.DELETED
