@@ -1,6 +1,6 @@
-"""image.proximity_max_lost_s: a box missed for a few frames that comes back off its constant-velocity
-prediction (it stopped behind the occluder) is found again by the IoU stage instead of starting a
-new track (issue 13, MOT15 ID switches)."""
+"""image.proximity_max_lost_s: a box missed for a few frames that comes back off its
+constant-velocity prediction (it stopped behind the occluder) is found again by the IoU stage
+instead of starting a new track (issue 13, MOT15 ID switches)."""
 
 import pytest
 
