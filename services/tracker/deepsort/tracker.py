@@ -11,12 +11,14 @@ Per frame:
    2b. (our adaptation for low frame rates, setting tentative_motion_matching) tentative tracks
    on the same gated cost: at 3 fps a new track's box rarely overlaps its next detection;
 3. proximity matching (1 - IoU for boxes, floor distance for poses) for tentative tracks still
-   free and for confirmed tracks matched in the previous frame but not in this one's cascade;
+   free and for confirmed tracks matched in the previous frame but not in this one's cascade (in
+   image space also those matched at most image.proximity_max_lost_s seconds ago);
    3b. (world space) a track still free takes a pose of another class lying within
    reclassify_distance_m of it: no other robot can stand there, the detector misread the type;
 4. Kalman update of the matched tracks, each voting for its pose's class; 5. misses: a tentative
-   track dies at once, a confirmed one after max_age; 6. a tentative track for every unmatched
-   detection, except (world space) one sitting on a track matched this frame.
+   track dies at once, a confirmed one after max_age (world space: world.max_age_s seconds);
+   6. a tentative track for every unmatched detection, except (world space) one sitting on a
+   track matched this frame.
 
 With adaptive noise (settings.AdaptiveNoiseSettings; off by default, on in
 docs/tracker_pace.yaml) step 1 scales each track's process noise by its own factor, grown by
