@@ -106,6 +106,18 @@ class ImageSpaceSettings(StrictModel):
     max_iou_distance: float = Field(
         0.7, gt=0, le=1, description="stage-2 pairs are admitted where 1 - IoU is below this"
     )
+    # 0.2 s (6 frames at 30 fps): chosen on the MOT17 training half in frames first (1 / 2 / 3 /
+    # 5 / 8 / 15 frames at 30 fps: ID switches at n = 1 569 / 489 / 467 / 459 / 470 / 480, HOTA
+    # 55.9 / 57.2 / 57.5 / 57.6 / 57.6 / 57.5), then in seconds so that at 3 fps (n = 10) the rule
+    # stays DeepSORT's: in frames it cost 0.2 HOTA on MOT15 at n = 10 (docs/tracker.md).
+    proximity_max_lost_s: float = Field(
+        0.2,
+        ge=0,
+        description="confirmed tracks the cascade left free take part in the IoU stage if they "
+        "were matched the frame before (DeepSORT's rule) or at most this many seconds ago: a "
+        "box missed for a moment and found again off its prediction keeps its track; 0: "
+        "DeepSORT's rule alone",
+    )
     camera_motion_compensation: bool = Field(
         True,
         description="shift every prediction by the frame's common motion: the median offset "
@@ -200,6 +212,15 @@ class WorldSpaceSettings(StrictModel):
         gt=0,
         description="... and their headings differ by at most this (a robot turning at 2 rad/s "
         "still passes at 3 fps)",
+    )
+    # 10 s: max_age's 30 frames at 3 fps, where they held; at 30 fps they were 1 s, and a robot
+    # that left the view for longer came back as a new track (docs/tracker.md, "Arena fast").
+    max_age_s: float | None = Field(
+        10.0,
+        gt=0,
+        description="a confirmed track is deleted once it has had no pose for longer than this, "
+        "in seconds, instead of after max_age frames: a robot that drives out of the camera's "
+        "view comes back seconds later, whatever the frame rate; None: max_age frames",
     )
     pose_std_floor_fraction: float = Field(
         0.5,

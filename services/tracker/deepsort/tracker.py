@@ -11,12 +11,14 @@ Per frame:
    2b. (our adaptation for low frame rates, setting tentative_motion_matching) tentative tracks
    on the same gated cost: at 3 fps a new track's box rarely overlaps its next detection;
 3. proximity matching (1 - IoU for boxes, floor distance for poses) for tentative tracks still
-   free and for confirmed tracks matched in the previous frame but not in this one's cascade;
+   free and for confirmed tracks matched in the previous frame but not in this one's cascade (in
+   image space also those matched at most image.proximity_max_lost_s seconds ago);
    3b. (world space) a track still free takes a pose of another class lying within
    reclassify_distance_m of it: no other robot can stand there, the detector misread the type;
 4. Kalman update of the matched tracks, each voting for its pose's class; 5. misses: a tentative
-   track dies at once, a confirmed one after max_age; 6. a tentative track for every unmatched
-   detection, except (world space) one sitting on a track matched this frame.
+   track dies at once, a confirmed one after max_age (world space: world.max_age_s seconds);
+   6. a tentative track for every unmatched detection, except (world space) one sitting on a
+   track matched this frame.
 
 With adaptive noise (settings.AdaptiveNoiseSettings; off by default, on in
 docs/tracker_pace.yaml) step 1 scales each track's process noise by its own factor, grown by
@@ -97,6 +99,13 @@ class DeepSortTracker:
         self._pace = PaceMeter(self.space.adaptive_noise)
         # update() calls so far (a restored tracker starts again at 0, but with its tracks).
         self._updates = 0
+        # World space: how long a confirmed track outlives its last pose, in seconds (a robot out
+        # of the camera's view for a few seconds comes back; docs/tracker.md, "Arena fast").
+        self._max_age_s = settings.world.max_age_s if settings.state_space == "world" else None
+        # Image space: how long ago a confirmed track may have been matched to join the IoU stage.
+        self._proximity_max_lost_s = (
+            settings.image.proximity_max_lost_s if settings.state_space == "image" else 0.0
+        )
 
     @property
     def adapting(self) -> bool:
@@ -205,6 +214,7 @@ class DeepSortTracker:
             track.mean, track.covariance = mean, covariance
             track.age += 1
             track.time_since_update += 1
+            track.lost_s += dt_s
         return means, covariances
 
     def _follow_the_camera(self, means: np.ndarray, measurements: np.ndarray) -> np.ndarray:
@@ -234,7 +244,10 @@ class DeepSortTracker:
             confirmed,
             list(range(detections)),
             [t.time_since_update for t in self.tracks],
-            self.settings.max_age,
+            # With an age in seconds every live track has its level (the deletion bounds them).
+            self.settings.max_age
+            if self._max_age_s is None
+            else max((t.time_since_update for t in self.tracks), default=0),
         )
 
     def _match_tentative_by_motion(
@@ -258,10 +271,18 @@ class DeepSortTracker:
     ) -> tuple[list[Match], list[int], list[int]]:
         """Stage 2: tentative tracks still free, and confirmed ones matched last frame."""
         already = {i for i, _ in matched}
+        # The frame intervals summed in lost_s may round just past a whole number of frames.
+        recent_s = self._proximity_max_lost_s + 1e-9
+        recent = [
+            i
+            for i in unmatched_tracks
+            if self.tracks[i].time_since_update == 1 or self.tracks[i].lost_s <= recent_s
+        ]
         candidates = [
             i for i, t in enumerate(self.tracks) if not t.is_confirmed and i not in already
-        ] + [i for i in unmatched_tracks if self.tracks[i].time_since_update == 1]
-        left_out = [i for i in unmatched_tracks if self.tracks[i].time_since_update != 1]
+        ] + recent
+        chosen = set(recent)
+        left_out = [i for i in unmatched_tracks if i not in chosen]
         matches, unmatched, unmatched_detections = min_cost_matching(
             sliced(costs.proximity), candidates, unmatched_detections
         )
@@ -394,7 +415,7 @@ class DeepSortTracker:
 
     def _mark_missed(self, unmatched_tracks: list[int]) -> None:
         for track_index in unmatched_tracks:
-            self.tracks[track_index].mark_missed(self.settings.max_age)
+            self.tracks[track_index].mark_missed(self.settings.max_age, self._max_age_s)
 
     def _start_tracks(
         self,
