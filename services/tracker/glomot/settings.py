@@ -56,6 +56,17 @@ class WorldFeatureSettings(StrictModel):
         description="on the floor, edges scored below this are never matched (the image-space "
         "match_threshold's part; floor edges score lower)",
     )
+    # Chosen on the default arena's tuning seeds 1 and 2 (300 frames, IDF1 at n = 1 / 10):
+    # 0.6 (the image-space value) 99.3 / 99.3, 0.5 99.3 / 99.3, 0.4 99.6 / 99.3, 0.3 100.0 / 99.8,
+    # 0.2 99.0 / 99.8 (a false pose starts a track); pose scores are lower than MOT17's boxes: a
+    # robot seen at 0.26-0.57 for its first 40 frames was never started at 0.6 (docs/glomot.md).
+    new_track_min_score: float = Field(
+        0.3,
+        ge=0,
+        le=1,
+        description="on the floor, an unmatched pose starts a track at this score or more (the "
+        "image-space new_track_min_score's part)",
+    )
     heading_gate_deg: float | None = Field(
         90.0,
         gt=0,

@@ -130,11 +130,10 @@ class GlomotTracker:
             elif track.confirmed and not self.pool.holds(track):
                 self.pool.cache(track)
         matched_detections = {j for _, j in matches}
+        world = self.settings.state_space == "world"
+        birth = (self.settings.world if world else self.settings).new_track_min_score
         for j, observation in enumerate(observations):
-            if (
-                j not in matched_detections
-                and observation.score >= self.settings.new_track_min_score
-            ):
+            if j not in matched_detections and observation.score >= birth:
                 active.append(self._new_track(observation, detections, j))
         state.active = active
         return self._as_messages() if messages else []

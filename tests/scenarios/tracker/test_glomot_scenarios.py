@@ -200,3 +200,31 @@ def test_the_velocity_spans_the_baseline_not_the_last_two_jittered_boxes(shipped
     # From the observation at 0.1 s (the newest at least 0.3 s back): 30 px in 0.3 s.
     assert track.velocity[0] == pytest.approx(100.0)
     assert [t for t, _ in track.history] == pytest.approx([0.1, 0.2])
+
+
+def test_on_the_floor_a_low_scored_pose_starts_a_track_where_a_box_would_not(shipped):
+    # Pose scores run lower than MOT17's boxes: the floor has its own birth threshold (0.3).
+    floor = GlomotTracker(GlomotSettings(state_space="world"), model=shipped)
+    result = floor.step(0, 0.0, [robot(0.0, 0.0, score=0.4), robot(2.0, 0.0, score=0.2)])
+    assert [(t.state, t.pose.translation_m[0]) for t in result.tracks if t.pose] == [
+        ("confirmed", 0.0)
+    ]
+    image = GlomotTracker(GlomotSettings(), model=shipped)
+    low = Observation.from_box_xyxy([80, 250, 120, 350], score=0.4)
+    assert image.step(0, 0.0, [low], image_height=720.0).tracks == []
+
+
+def test_a_robot_out_of_view_for_over_two_seconds_at_n_10_returns_with_its_id(shipped):
+    # 30 fps at n = 10: keyframes 1/3 s apart. Robot b is out of view for 7 keyframes (2.3 s;
+    # seen again 2.67 s after it was last seen, within max_age_s, which is in seconds).
+    tracker = GlomotTracker(GlomotSettings(state_space="world"), model=shipped)
+    ids = []
+    for frame in range(20):
+        t = frame / 3.0
+        poses = [robot(0.4 * t, 0.0), robot(3.0 - 0.3 * t, 2.0, yaw=3.14159)]
+        if 6 <= frame <= 12:
+            poses = poses[:1]
+        result = tracker.step(frame, t, poses)
+        ids.append(sorted(tr.track_id for tr in result.tracks if tr.time_since_update == 0))
+    assert ids[5] == [1, 2] and ids[9] == [1]
+    assert ids[13] == ids[19] == [1, 2]
