@@ -124,7 +124,7 @@ def fields_of_file(data: dict[str, Any]) -> dict[str, Any]:
         "cy": K[1][2],
         "distortion": _matrix(data, "dist", 1, 5)[0],
         "position_m": [row[3] for row in pose[:3]],
-        "rotation_xyzw": _quaternion(_rigid_rotation(pose)),
+        "rotation_xyzw": quaternion_from_rotation_rows(_rigid_rotation(pose)),
     }
     return fields | {key: data[key] for key in OPTIONAL_FILE_KEYS if key in data}
 
@@ -171,9 +171,10 @@ def _rigid_rotation(world_from_camera: list[list[float]]) -> list[list[float]]:
     return r
 
 
-def _quaternion(m: list[list[float]]) -> list[float]:
-    """Unit (x, y, z, w) quaternion of a rotation matrix, w >= 0 (common.geometry's algorithm,
-    without numpy)."""
+def quaternion_from_rotation_rows(m: list[list[float]]) -> list[float]:
+    """Unit (x, y, z, w) quaternion, w >= 0, of the rotation in the rows of a (4, 4) or (3, 3)
+    matrix: fleetsight.common.geometry.quaternion_from_rotation's branches in Python floats (no
+    numpy here; the same to round-off, at a tenth of the cost for one matrix)."""
     trace = m[0][0] + m[1][1] + m[2][2]
     if trace > 0:
         s = 2.0 * math.sqrt(trace + 1.0)
@@ -187,6 +188,6 @@ def _quaternion(m: list[list[float]]) -> list[float]:
     else:
         s = 2.0 * math.sqrt(1.0 + m[2][2] - m[0][0] - m[1][1])
         q = [(m[0][2] + m[2][0]) / s, (m[1][2] + m[2][1]) / s, s / 4, (m[1][0] - m[0][1]) / s]
-    norm = math.sqrt(sum(c * c for c in q))
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     sign = -1.0 if q[3] < 0 else 1.0
     return [sign * c / norm for c in q]

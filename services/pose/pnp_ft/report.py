@@ -6,11 +6,11 @@ a pose above `max_residual_px` is refused.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from fleetsight.common.calibration import quaternion_from_rotation_rows
 from fleetsight.proto.messages import Detection, Pose, Transform
 
 from ..errors import NoPose
@@ -124,27 +124,5 @@ def as_transform(matrix: np.ndarray) -> Transform:
     rows = matrix.tolist()  # Python floats: a dozen element reads cost less than numpy's
     return Transform(
         translation_m=[rows[0][3], rows[1][3], rows[2][3]],
-        rotation_xyzw=_quaternion(rows),
+        rotation_xyzw=quaternion_from_rotation_rows(rows),
     )
-
-
-def _quaternion(m: list[list[float]]) -> list[float]:
-    """Unit (x, y, z, w) quaternion, w >= 0, of the rotation in the rows of a (4, 4) or (3, 3)
-    matrix: fleetsight.common.geometry.quaternion_from_rotation's branches, in Python floats
-    (the same to round-off, at a tenth of the cost; tests/unit/pose/test_batched_frame.py)."""
-    trace = m[0][0] + m[1][1] + m[2][2]
-    if trace > 0:
-        s = 2.0 * math.sqrt(trace + 1.0)
-        q = [(m[2][1] - m[1][2]) / s, (m[0][2] - m[2][0]) / s, (m[1][0] - m[0][1]) / s, s / 4]
-    elif m[0][0] > m[1][1] and m[0][0] > m[2][2]:
-        s = 2.0 * math.sqrt(1.0 + m[0][0] - m[1][1] - m[2][2])
-        q = [s / 4, (m[0][1] + m[1][0]) / s, (m[0][2] + m[2][0]) / s, (m[2][1] - m[1][2]) / s]
-    elif m[1][1] > m[2][2]:
-        s = 2.0 * math.sqrt(1.0 + m[1][1] - m[0][0] - m[2][2])
-        q = [(m[0][1] + m[1][0]) / s, s / 4, (m[1][2] + m[2][1]) / s, (m[0][2] - m[2][0]) / s]
-    else:
-        s = 2.0 * math.sqrt(1.0 + m[2][2] - m[0][0] - m[1][1])
-        q = [(m[0][2] + m[2][0]) / s, (m[1][2] + m[2][1]) / s, s / 4, (m[1][0] - m[0][1]) / s]
-    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    sign = -1.0 if q[3] < 0 else 1.0
-    return [sign * c / norm for c in q]
