@@ -93,7 +93,10 @@ def bench_gateway(
     robots: int = 10,
     seconds: float = 10.0,
     json_path: Path | None = None,
+    stalled_settle_s: float = _STALL_SETTLE_S,
 ) -> dict[str, Any]:
+    """``stalled_settle_s``: how long the stalled clients connect before the second phase (their
+    sockets fill meanwhile; shorter only in tests, where nothing is timed)."""
     router_port, gateway_port = _free_port(), _free_port()
     router = open_session(
         ZenohSettings(mode="router", listen=[f"tcp/127.0.0.1:{router_port}"], connect=[])
@@ -121,6 +124,7 @@ def bench_gateway(
                     rate_hz,
                     robots,
                     seconds,
+                    stalled_settle_s,
                 )
             )
             result["rss_mb_start"] = rss_start
@@ -165,6 +169,7 @@ async def _phases(
     rate_hz: float,
     robots: int,
     seconds: float,
+    stalled_settle_s: float,
 ) -> dict[str, Any]:
     url = f"ws://127.0.0.1:{port}/v1/stream/tracks"
     live = [_Client() for _ in range(clients)]
@@ -182,7 +187,7 @@ async def _phases(
         ]
         # Until the stalled clients' sockets are full, the gateway cannot tell them from live
         # ones (module docstring): the phase measures what comes after.
-        await asyncio.sleep(_STALL_SETTLE_S if stalled else 0.0)
+        await asyncio.sleep(stalled_settle_s if stalled else 0.0)
         second_start = await _Mark.now(gateway.pid, metrics_url)
         second = await _phase(publisher, seconds)
         second_end = await _Mark.now(gateway.pid, metrics_url)
@@ -220,7 +225,7 @@ async def _phases(
         "added_latency_p99_ms_without_stalled": _bucket_quantile(sends_without, 0.99),
         "added_latency_p99_ms_with_stalled": _bucket_quantile(sends_with, 0.99),
         "gateway_sends_observed": int(_plus(sends_without, sends_with)[-1][1]),
-        "stalled_settle_s": _STALL_SETTLE_S if stalled else 0.0,
+        "stalled_settle_s": stalled_settle_s if stalled else 0.0,
         # Messages the gateway wrote during the second phase beyond what the live clients
         # received: to the stalled clients (and any a live client had not read at the end).
         "stalled_messages_sent_with_stalled": max(

@@ -24,7 +24,15 @@ ISSUE_KEYS = {
 
 def test_a_small_run_writes_every_figure(tmp_path):
     path = tmp_path / "gateway.json"
-    result = bench_gateway(clients=3, stalled=1, rate_hz=20, robots=2, seconds=1.0, json_path=path)
+    result = bench_gateway(
+        clients=3,
+        stalled=1,
+        rate_hz=20,
+        robots=2,
+        seconds=1.0,
+        json_path=path,
+        stalled_settle_s=0.5,
+    )
     written = json.loads(path.read_text())
     assert written == result and ISSUE_KEYS <= set(written)
     assert {"client_receipt_p99_ms", "added_latency_p50_ms"} <= set(written)
