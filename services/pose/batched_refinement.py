@@ -6,7 +6,7 @@ dozen numpy calls on arrays of 22 rows, so numpy's per-call cost, not arithmetic
 calls: keypoints padded to the frame's largest count (padded rows masked out of every sum), one
 damping factor and one stop test per robot, and a robot that has stopped leaves the active set
 while the others go on. Each robot takes the steps it would take alone; the poses agree with
-`PoseRefiner.refine` to round-off (tests/unit/pose/test_batched_refinement.py).
+`PoseRefiner.refine` to round-off (tests/unit/pose/test_batched_frame.py).
 
 Depth samples are per-robot lists of varying length: a refinement with depth stays on
 `PoseRefiner.refine` (the caller's choice; the pose service passes no depth).

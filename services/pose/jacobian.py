@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .solvers.base import PnPProblem
+from .solvers.base import PnPProblem, padded_rows
 
 
 @dataclass(frozen=True)
@@ -50,19 +50,9 @@ class StackedProblems:
 
     @classmethod
     def of(cls, problems: list[UndistortedProblem]) -> StackedProblems:
-        """Padding repeats a robot's first keypoint (a point in front of the camera, so the
-        depth test holds) with its mask off."""
-        count = max(len(p) for p in problems)
-        objects = np.empty((len(problems), count, 3))
-        normalised = np.empty((len(problems), count, 2))
-        mask = np.zeros((len(problems), count), dtype=bool)
-        for index, problem in enumerate(problems):
-            size = len(problem)
-            objects[index, :size] = problem.object_points
-            objects[index, size:] = problem.object_points[0]
-            normalised[index, :size] = problem.normalised
-            normalised[index, size:] = problem.normalised[0]
-            mask[index, :size] = True
+        """Padding repeats a robot's first keypoint (solvers.base.padded_rows) with its mask off."""
+        objects, mask = padded_rows([p.object_points for p in problems])
+        normalised, _ = padded_rows([p.normalised for p in problems])
         return cls(objects, normalised, mask, problems[0].focal)
 
     def take(self, index: np.ndarray) -> StackedProblems:

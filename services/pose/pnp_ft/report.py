@@ -16,7 +16,7 @@ from fleetsight.proto.messages import Detection, Pose, Transform
 from ..errors import NoPose
 from ..settings import PnPFTSettings
 from ..solvers import CameraPose, PnPProblem
-from ..solvers.base import reprojection_rmse, reprojection_rmse_many
+from ..solvers.base import padded_rows, reprojection_rmse, reprojection_rmse_many
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,15 +54,8 @@ def checked_residuals(
 ) -> list[float | NoPose]:
     """`checked_residual` of B robots of one camera at once: (B, 4, 4) T_camera_robot, each
     robot's problem; per robot its RMSE (px) or the NoPose it would raise."""
-    count = max(len(problem) for problem in problems)
-    objects = np.zeros((len(problems), count, 3))
-    pixels = np.zeros((len(problems), count, 2))
-    mask = np.zeros((len(problems), count), dtype=bool)
-    for index, problem in enumerate(problems):
-        size = len(problem)
-        objects[index, :size] = problem.object_points
-        pixels[index, :size] = problem.image_points
-        mask[index, :size] = True
+    objects, mask = padded_rows([problem.object_points for problem in problems])
+    pixels, _ = padded_rows([problem.image_points for problem in problems])
     residuals = reprojection_rmse_many(
         camera_from_robot,
         objects,

@@ -143,6 +143,20 @@ def _pixels(points: np.ndarray, camera_matrix: np.ndarray, distortion: np.ndarra
     )
 
 
+def padded_rows(arrays: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """((B, K, D) stack, (B, K) bool mask) of B (N_b, D) arrays padded to the longest, K rows.
+    A padded row repeats the array's first row (a real point: in front of the camera, so a
+    depth test over the stack holds) and is False in the mask, which every sum must apply."""
+    count = max(len(rows) for rows in arrays)
+    stacked = np.empty((len(arrays), count, arrays[0].shape[1]))
+    mask = np.zeros((len(arrays), count), dtype=bool)
+    for index, rows in enumerate(arrays):
+        stacked[index, : len(rows)] = rows
+        stacked[index, len(rows) :] = rows[0]
+        mask[index, : len(rows)] = True
+    return stacked, mask
+
+
 def reprojection_rmse_many(
     camera_from_robot: np.ndarray,
     object_points: np.ndarray,
