@@ -4,7 +4,7 @@ floor solve where they end without a pose."""
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -79,19 +79,11 @@ class PnPFT:
     def _model_points(self, robot: RobotType) -> np.ndarray:
         """(K, 3) a robot type's model keypoints, m, read-only: built once per registry instead of
         from its keypoint list every detection."""
-        points = self._tables().model_points
-        if robot.class_id not in points:
-            points[robot.class_id] = robot.keypoints_xyz()
-            points[robot.class_id].setflags(write=False)  # shared by every detection of the type
-        return points[robot.class_id]
+        return self._tables().per_type("model_points", robot, robot.keypoints_xyz)
 
     def _edges(self, robot: RobotType) -> np.ndarray:
         """(E, 2) a robot type's skeleton as keypoint indices, built once per registry."""
-        edges = self._tables().edges
-        if robot.class_id not in edges:
-            edges[robot.class_id] = robot.skeleton_indices()
-            edges[robot.class_id].setflags(write=False)
-        return edges[robot.class_id]
+        return self._tables().per_type("edges", robot, robot.skeleton_indices)
 
     def _read(self, detection: Detection, calibration: CameraCalibration) -> DetectedKeypoints:
         """Step 1 with the registry's and the calibration's tables kept between detections."""
@@ -449,14 +441,24 @@ class PnPFT:
 
 class _RegistryTables:
     """What PnP-FT derives from one robot registry, rebuilt when the registry is swapped: per
-    class id, the mirror index (upright.py) and the model keypoints (filled as types are seen)."""
+    class id, the mirror index (upright.py), and the model keypoints and skeleton edges (filled
+    as types are seen)."""
 
     def __init__(self, registry: RobotRegistry) -> None:
         self.registry = registry
         classes = [robot.class_id for robot in registry.robot_types]
         self.mirrors = dict(zip(classes, mirror_index(registry), strict=True))
-        self.model_points: dict[int, np.ndarray] = {}
-        self.edges: dict[int, np.ndarray] = {}
+        self._per_type: dict[tuple[str, int], np.ndarray] = {}
+
+    def per_type(self, table: str, robot: RobotType, build: Callable[[], np.ndarray]) -> np.ndarray:
+        """``build()`` for this robot type, made once and read-only (every detection of the
+        type shares it)."""
+        key = (table, robot.class_id)
+        if key not in self._per_type:
+            array = build()
+            array.setflags(write=False)
+            self._per_type[key] = array
+        return self._per_type[key]
 
 
 @dataclass(frozen=True)
