@@ -109,7 +109,8 @@ class ImageSpaceSettings(StrictModel):
     # 0.2 s (6 frames at 30 fps): chosen on the MOT17 training half in frames first (1 / 2 / 3 /
     # 5 / 8 / 15 frames at 30 fps: ID switches at n = 1 569 / 489 / 467 / 459 / 470 / 480, HOTA
     # 55.9 / 57.2 / 57.5 / 57.6 / 57.6 / 57.5), then in seconds so that at 3 fps (n = 10) the rule
-    # stays DeepSORT's: in frames it cost 0.2 HOTA on MOT15 at n = 10 (docs/tracker.md).
+    # stays DeepSORT's: in frames it cost 0.3 HOTA on MOT15 at n = 10, evaluation data, which
+    # decided the unit (the training half did not: 43.0 against 42.9; docs/tracker.md).
     proximity_max_lost_s: float = Field(
         0.2,
         ge=0,
