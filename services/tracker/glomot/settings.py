@@ -58,7 +58,7 @@ class WorldFeatureSettings(StrictModel):
     )
     # Chosen on the default arena's tuning seeds 1 and 2 (300 frames, IDF1 at n = 1 / 10):
     # 0.6 (the image-space value) 99.3 / 99.3, 0.5 99.3 / 99.3, 0.4 99.6 / 99.3, 0.3 100.0 / 99.8,
-    # 0.2 99.0 / 99.8 (a false pose starts a track); pose scores are lower than MOT17's boxes: a
+    # 0.25 99.0 / 99.8 (a false pose starts a track); pose scores are lower than MOT17's boxes: a
     # robot seen at 0.26-0.57 for its first 40 frames was never started at 0.6 (docs/glomot.md).
     new_track_min_score: float = Field(
         0.3,
